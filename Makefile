@@ -1,0 +1,35 @@
+# Two commands work on a fresh machine: `make demo` and `make test`.
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-stamp
+PYTEST_WORKERS ?= 2
+
+.PHONY: venv demo test bench lint campus clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/signloc demo --out out/demo
+
+test: $(STAMP)
+	$(PY) -m pytest -q -n $(PYTEST_WORKERS) --durations=10
+
+bench: $(STAMP)
+	$(PY) -m benchmarks --out bench-out
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+
+# Rebuild the bundled campus graph from the reference pickle (reproducible conversion).
+campus: $(STAMP)
+	$(VENV)/bin/signloc graph convert ../shared/data/campus/NUS_navgraph.pickle signloc/data/campus.json.gz --crs EPSG:32648
+
+clean:
+	rm -rf $(VENV) out bench-out .pytest_cache

@@ -1,0 +1,26 @@
+"""Map source for GraphML graphs written by signloc (``.graphml``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from signloc import hookimpl
+from signloc.graph import NavGraph
+from signloc.graph.io_graphml import read_graphml
+
+
+class GraphMLSource:
+    """GraphML exported by signloc (pos as x/y/z, lists as JSON text)."""
+
+    suffixes = (".graphml",)
+
+    def sniff(self, path: Path) -> bool:
+        return True
+
+    def load(self, path: Path) -> NavGraph:
+        return read_graphml(path)
+
+
+@hookimpl
+def register_map_sources(register):
+    register("graphml", GraphMLSource)

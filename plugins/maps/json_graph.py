@@ -1,0 +1,26 @@
+"""Map source for the native signloc graph JSON (``.json``, ``.json.gz``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from signloc import hookimpl
+from signloc.graph import NavGraph
+from signloc.graph.io_json import read_json
+
+
+class JsonGraphSource:
+    """signloc graph JSON (node-link with a signloc_format field)."""
+
+    suffixes = (".json", ".json.gz")
+
+    def sniff(self, path: Path) -> bool:
+        return True
+
+    def load(self, path: Path) -> NavGraph:
+        return read_json(path)
+
+
+@hookimpl
+def register_map_sources(register):
+    register("json", JsonGraphSource)

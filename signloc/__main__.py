@@ -1,0 +1,5 @@
+import sys
+
+from signloc.cli import main
+
+sys.exit(main())

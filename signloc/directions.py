@@ -1,0 +1,104 @@
+"""The direction vocabulary of signs and the 8-way quantization of angles.
+
+Conventions (DESIGN.md §3): heading 0 faces +x (east), counter-clockwise positive,
+wrapped to [-pi, pi). Sign directions are relative to the reader's heading.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: The eight planar directions, in the order of increasing relative angle (index k -> k*pi/4).
+PLANAR: tuple[str, ...] = (
+    "STRAIGHT",
+    "STRAIGHT-LEFT",
+    "LEFT",
+    "BACK-LEFT",
+    "BACK",
+    "BACK-RIGHT",
+    "RIGHT",
+    "STRAIGHT-RIGHT",
+)
+UP = "UP"
+DOWN = "DOWN"
+LOCATIONAL = "LOCATIONAL"
+VERTICAL: tuple[str, ...] = (UP, DOWN)
+#: Every name a cue may use.
+ALL: tuple[str, ...] = PLANAR + VERTICAL + (LOCATIONAL,)
+
+#: Relative angle of each planar direction (radians, wrapped to [-pi, pi)).
+ANGLE: dict[str, float] = {
+    name: float(math.remainder(k * math.pi / 4, 2 * math.pi)) for k, name in enumerate(PLANAR)
+}
+ANGLE["BACK"] = -math.pi  # [-pi, pi) convention
+
+_ALIASES = {
+    "FORWARD": "STRAIGHT",
+    "AHEAD": "STRAIGHT",
+    "FRONT": "STRAIGHT",
+    "STRAIGHT_LEFT": "STRAIGHT-LEFT",
+    "STRAIGHT LEFT": "STRAIGHT-LEFT",
+    "FORWARD-LEFT": "STRAIGHT-LEFT",
+    "STRAIGHT_RIGHT": "STRAIGHT-RIGHT",
+    "STRAIGHT RIGHT": "STRAIGHT-RIGHT",
+    "FORWARD-RIGHT": "STRAIGHT-RIGHT",
+    "BACK_LEFT": "BACK-LEFT",
+    "BACK LEFT": "BACK-LEFT",
+    "BACK_RIGHT": "BACK-RIGHT",
+    "BACK RIGHT": "BACK-RIGHT",
+    "BACKWARD": "BACK",
+    "BEHIND": "BACK",
+    "HERE": LOCATIONAL,
+    "YOU ARE HERE": LOCATIONAL,
+}
+
+
+def normalize_name(name: str) -> str | None:
+    """Canonical direction name for `name` (case and separators forgiven), or None."""
+    key = name.strip().upper()
+    if key in ALL:
+        return key
+    return _ALIASES.get(key) or _ALIASES.get(key.replace("-", " "))
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
+    """Wrap angles to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi if isinstance(a, np.ndarray) else (
+        (a + math.pi) % (2 * math.pi) - math.pi
+    )
+
+
+def quantize8(angle: np.ndarray | float) -> np.ndarray | int:
+    """Index 0..7 of the nearest multiple of pi/4 (0 = +x/east or STRAIGHT, 2 = north or LEFT)."""
+    k = np.rint(np.asarray(angle, dtype=float) / (np.pi / 4)).astype(np.int64) % 8
+    return int(k) if np.ndim(k) == 0 else k
+
+
+def relative_name(relative_angle: float) -> str:
+    """Name of the planar direction nearest to a relative angle."""
+    return PLANAR[int(quantize8(relative_angle))]
+
+
+def distribution_vector(directions: dict[str, float]) -> np.ndarray:
+    """A cue's direction distribution as a length-11 vector over ALL, normalized to sum 1.
+
+    Raises ValueError on unknown names, negative or non-finite values, or an all-zero total.
+    """
+    vec = np.zeros(len(ALL))
+    for name, p in directions.items():
+        canon = normalize_name(str(name))
+        if canon is None:
+            raise ValueError(f"unknown direction {name!r} (expected one of {', '.join(ALL)})")
+        try:
+            p = float(p)
+        except (TypeError, ValueError):
+            raise ValueError(f"probability of {name!r} is not a number: {p!r}") from None
+        if not math.isfinite(p) or p < 0:
+            raise ValueError(f"probability of {name!r} must be finite and >= 0, got {p}")
+        vec[ALL.index(canon)] += p
+    total = vec.sum()
+    if total <= 0:
+        raise ValueError("direction probabilities are all zero")
+    return vec / total

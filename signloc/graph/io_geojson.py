@@ -1,0 +1,74 @@
+"""GeoJSON export for GIS tools (QGIS): nodes as Points, place polygons as Polygons,
+walkable and access edges as LineStrings, each with its attributes as properties.
+
+Graphs with a known projected CRS (``meta["crs"]``, e.g. UTM) are written in WGS84
+longitude/latitude as RFC 7946 asks; others keep their coordinates and carry no CRS.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from signloc.graph.io_json import _jsonable
+from signloc.graph.model import NavGraph
+
+
+def _transformer(crs: str | None):
+    if not crs or str(crs).upper() in ("EPSG:4326", "WGS84"):
+        return None
+    from pyproj import Transformer
+
+    t = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+    return lambda xy: np.column_stack(t.transform(np.asarray(xy)[:, 0], np.asarray(xy)[:, 1]))
+
+
+def to_geojson(graph: NavGraph) -> dict[str, Any]:
+    from shapely import wkt
+    from shapely.geometry import mapping
+    from shapely.ops import transform as shp_transform
+
+    tf = _transformer(graph.meta.get("crs"))
+    arr = graph.arrays()
+    xy = arr.pos[:, :2] if tf is None else tf(arr.pos[:, :2])
+    feats: list[dict[str, Any]] = []
+    for i, n in enumerate(arr.ids):
+        d = graph.g.nodes[n]
+        props = {"feature": "node", "id": n, "z": float(d["pos"][2])}
+        props.update({k: _jsonable(v) for k, v in d.items() if k not in ("pos", "polygon")})
+        feats.append({"type": "Feature", "id": f"n{n}",
+                      "geometry": {"type": "Point", "coordinates": [float(xy[i, 0]), float(xy[i, 1])]},
+                      "properties": props})
+        if d.get("polygon"):
+            try:
+                geom = wkt.loads(d["polygon"])
+            except Exception:
+                continue
+            if tf is not None:
+                geom = shp_transform(lambda x, y, z=None: tuple(tf(np.column_stack([x, y])).T), geom)
+            feats.append({"type": "Feature", "id": f"p{n}", "geometry": mapping(geom),
+                          "properties": {"feature": "polygon", "id": n, "kind": d["kind"],
+                                         "label": d.get("label"), "category": d.get("category"),
+                                         "floor": d.get("floor")}})
+    for u, v, d in graph.g.edges(data=True):
+        if d["kind"] == "contains":
+            continue
+        a, b = arr.index[u], arr.index[v]
+        props = {"feature": "edge", "source": u, "target": v,
+                 "walkable": graph.is_walkable_edge(u, v, d)}
+        props.update({k: _jsonable(x) for k, x in d.items()})
+        feats.append({"type": "Feature", "geometry": {"type": "LineString", "coordinates": [
+            [float(xy[a, 0]), float(xy[a, 1])], [float(xy[b, 0]), float(xy[b, 1])]]},
+            "properties": props})
+    return {"type": "FeatureCollection", "name": graph.meta.get("name", "signloc graph"),
+            "features": feats}
+
+
+def write_geojson(graph: NavGraph, path: str | Path) -> None:
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(to_geojson(graph)), encoding="utf-8")
+    tmp.replace(path)

@@ -1,0 +1,76 @@
+"""Open a graph from any supported form: a bundled name or a file in a known format."""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+from signloc.errors import SignlocError
+from signloc.graph.model import NavGraph
+
+#: Bundled graphs: name → file inside the package's data folder.
+BUNDLED: dict[str, str] = {"campus": "campus.json.gz"}
+
+
+def bundled_path(name: str) -> Path:
+    return Path(str(resources.files("signloc") / "data" / BUNDLED[name]))
+
+
+def load_graph(spec: str | Path, registry=None, source: str | None = None,
+               params: dict | None = None) -> NavGraph:
+    """Load a graph: a bundled name (``campus``) or a path read by the map source whose
+    suffix matches (or `source`, a map-source plugin name, when given)."""
+    from signloc.registry import get_registry
+
+    reg = registry or get_registry()
+    s = str(spec)
+    if s in BUNDLED and not Path(s).exists():
+        from signloc.graph.io_json import read_json
+
+        return read_json(bundled_path(s))
+    path = Path(s)
+    if not path.exists():
+        hint = f" (bundled graphs: {', '.join(BUNDLED)})" if not path.suffix else ""
+        raise SignlocError(f"file not found{hint}", path=path)
+    if path.is_dir():
+        raise SignlocError("is a directory, expected a graph file", path=path)
+    if source and source != "auto":
+        return reg.create("map_source", source, params).load(path)
+    name = path.name.lower()
+    candidates = []
+    for pname in reg.names("map_source"):
+        info = reg.info("map_source", pname)
+        suffixes = getattr(info.factory, "suffixes", ())
+        best = max((len(sfx) for sfx in suffixes if name.endswith(sfx.lower())), default=0)
+        if best:
+            candidates.append((best, pname))
+    for _, pname in sorted(candidates, reverse=True):
+        src = reg.create("map_source", pname, params)
+        try:
+            if src.sniff(path):
+                return src.load(path)
+        except OSError as exc:
+            raise SignlocError(f"cannot read: {exc.strerror}", path=path) from None
+    known = sorted({sfx for p in reg.names("map_source")
+                    for sfx in getattr(reg.info("map_source", p).factory, "suffixes", ())})
+    raise SignlocError(f"unknown graph format (known: {', '.join(known)})", path=path)
+
+
+def save_graph(graph: NavGraph, path: str | Path) -> None:
+    """Write a graph; the format follows the extension (.json[.gz], .graphml, .geojson)."""
+    p = Path(path)
+    name = p.name.lower()
+    if name.endswith((".json", ".json.gz")) and not name.endswith(".geojson"):
+        from signloc.graph.io_json import write_json
+
+        write_json(graph, p)
+    elif name.endswith(".graphml"):
+        from signloc.graph.io_graphml import write_graphml
+
+        write_graphml(graph, p)
+    elif name.endswith(".geojson"):
+        from signloc.graph.io_geojson import write_geojson
+
+        write_geojson(graph, p)
+    else:
+        raise SignlocError("unknown output format (use .json, .json.gz, .graphml or .geojson)", path=p)
