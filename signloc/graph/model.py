@@ -184,19 +184,38 @@ class NavGraph:
         """The walkable nodes through which a place is reached (DESIGN.md §3).
 
         Its portals (access edges), the traversable nodes it contains, or the node itself
-        when it lies on the walkable graph (a stair room joined by path edges).
+        when it lies on the walkable graph (a stair room joined by path edges). Empty for
+        a place that no walkable node reaches.
         """
         arr = self.arrays()
         idx = arr.index[node_id]
         if arr.walk_ptr[idx + 1] > arr.walk_ptr[idx]:
             return [node_id]
+        def walkable(v: Any) -> bool:
+            j = arr.index[v]
+            return bool(arr.walk_ptr[j + 1] > arr.walk_ptr[j])
+
         out: list[Any] = []
         for _, v, d in self.g.out_edges(node_id, data=True):
             k = d["kind"]
             if k == "access" or (k == "contains" and self.g.nodes[v]["kind"] in TRAVERSABLE_KINDS):
-                j = arr.index[v]
-                if arr.walk_ptr[j + 1] > arr.walk_ptr[j]:
+                if walkable(v):
                     out.append(v)
+        if out:
+            return out
+        # A building or floor without entrances of its own: every walkable node it
+        # contains, so that the nearest one (reached through some entrance) is the target.
+        seen, stack = {node_id}, [node_id]
+        while stack:
+            x = stack.pop()
+            for _, v, d in self.g.out_edges(x, data=True):
+                if v in seen or d["kind"] not in ("contains", "access"):
+                    continue
+                seen.add(v)
+                if walkable(v):
+                    out.append(v)
+                elif d["kind"] == "contains":
+                    stack.append(v)
         return out
 
     def counts(self) -> dict[str, Counter]:
