@@ -27,9 +27,9 @@ def _transformer(crs: str | None):
 
 
 def to_geojson(graph: NavGraph) -> dict[str, Any]:
+    import shapely
     from shapely import wkt
     from shapely.geometry import mapping
-    from shapely.ops import transform as shp_transform
 
     tf = _transformer(graph.meta.get("crs"))
     arr = graph.arrays()
@@ -48,7 +48,7 @@ def to_geojson(graph: NavGraph) -> dict[str, Any]:
             except Exception:
                 continue
             if tf is not None:
-                geom = shp_transform(lambda x, y, z=None: tuple(tf(np.column_stack([x, y])).T), geom)
+                geom = shapely.transform(geom, tf)
             feats.append({"type": "Feature", "id": f"p{n}", "geometry": mapping(geom),
                           "properties": {"feature": "polygon", "id": n, "kind": d["kind"],
                                          "label": d.get("label"), "category": d.get("category"),

@@ -1,0 +1,87 @@
+"""Configuration: defaults, TOML loading, validation messages, overrides, secrets."""
+
+from __future__ import annotations
+
+import pytest
+
+from signloc.config import DEFAULT_PLUGINS, load_config, register_section, secret
+from signloc.errors import SignlocError
+from signloc.registry import Registry
+
+
+@pytest.fixture(autouse=True)
+def _section():
+    register_section("testsec", {"sigma": 0.5, "k": 3, "name": "x", "flag": False})
+
+
+def test_defaults_need_nothing():
+    cfg = load_config(None)
+    assert cfg.plugin("sign_parser") == ("mock", {})
+    assert cfg.plugin("motion_model") == ("topological", {})
+    assert set(DEFAULT_PLUGINS) == {"map_source", "text_spotter", "sign_detector", "sign_parser",
+                                    "motion_model"}
+    assert cfg.section("testsec")["sigma"] == 0.5
+
+
+def test_load_slots_and_sections(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text('[sign_parser]\nplugin = "vlm-http"\nmodel = "qwen"\napi_key_env = "MY_KEY"\n'
+                 '[testsec]\nsigma = 1\nk = 7\n')
+    cfg = load_config(p)
+    assert cfg.plugin("sign_parser") == ("vlm-http", {"model": "qwen", "api_key_env": "MY_KEY"})
+    sec = cfg.section("testsec")
+    assert sec["sigma"] == 1 and sec["k"] == 7 and sec["name"] == "x"
+    assert cfg.resolve_path("data/x.png") == tmp_path / "data" / "x.png"
+
+
+@pytest.mark.parametrize("text, key, problem", [
+    ("[testsec]\nsigmaa = 1\n", "testsec.sigmaa", "unknown key"),
+    ("[testsec]\nk = 'three'\n", "testsec.k", "expected int, got str"),
+    ("[testsec]\nk = 2.5\n", "testsec.k", "expected int, got float"),
+    ("[testsec]\nflag = 1\n", "testsec.flag", "expected bool"),
+    ("[nosuch]\na = 1\n", "nosuch", "unknown table [nosuch]"),
+    ("[sign_parser]\nplugin = 3\n", "sign_parser.plugin", "must be a string"),
+    ("sigma = 1\n", "sigma", "must be tables"),
+])
+def test_validation_names_key_and_file(tmp_path, text, key, problem):
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    with pytest.raises(SignlocError) as exc:
+        load_config(p)
+    msg = str(exc.value)
+    assert str(p) in msg and key in msg and problem in msg
+
+
+def test_invalid_toml_and_missing_file(tmp_path):
+    p = tmp_path / "broken.toml"
+    p.write_text("[testsec]\nsigma = = 1\n")
+    with pytest.raises(SignlocError) as exc:
+        load_config(p)
+    assert exc.value.line == 2 and "invalid TOML" in str(exc.value)
+    with pytest.raises(SignlocError, match="config file not found"):
+        load_config(tmp_path / "missing.toml")
+
+
+def test_cli_overrides_and_validation():
+    cfg = load_config(None)
+    cfg.set("testsec.k", 9)
+    cfg.set("sign_parser.plugin", "offline")
+    assert cfg.section("testsec")["k"] == 9
+    assert cfg.plugin("sign_parser")[0] == "offline"
+    with pytest.raises(SignlocError, match="expected int"):
+        cfg.set("testsec.k", "x")
+
+
+def test_secrets_come_from_the_environment(monkeypatch):
+    monkeypatch.setenv("SIGNLOC_TEST_KEY", "s3cret")
+    assert secret("SIGNLOC_TEST_KEY") == "s3cret"
+    assert secret(None) is None and secret("SIGNLOC_UNSET_KEY_X") is None
+
+
+def test_create_reports_unknown_plugin_with_config_file(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text('[text_spotter]\nplugin = "tesseract"\n')
+    cfg = load_config(p)
+    with pytest.raises(SignlocError) as exc:
+        cfg.create("text_spotter", registry=Registry(load_entry_points=False))
+    assert str(p) in str(exc.value) and "tesseract" in str(exc.value)
