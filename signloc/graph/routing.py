@@ -42,12 +42,16 @@ class Route:
 class Router:
     """Computes and caches `Route`s on a `NavGraph`'s walkable subgraph."""
 
-    def __init__(self, graph: NavGraph, cache_size: int = 4096) -> None:
+    #: Bytes of cached routes kept at most (a route costs 20 bytes per node).
+    CACHE_BYTES = 512 * 2**20
+
+    def __init__(self, graph: NavGraph, cache_size: int | None = None) -> None:
         self.graph = graph
         self.arrays = graph.arrays()
         self._rev = self.arrays.walk_csr().T.tocsr()
         self._cache: OrderedDict[tuple[int, ...], Route] = OrderedDict()
-        self.cache_size = cache_size
+        per_route = 20 * max(self.arrays.n, 1)
+        self.cache_size = cache_size or max(16, min(4096, self.CACHE_BYTES // per_route))
 
     def route_to_indices(self, targets: Iterable[int]) -> Route:
         """Route toward the nearest of the given node indices (multi-source)."""
