@@ -85,3 +85,22 @@ def test_create_reports_unknown_plugin_with_config_file(tmp_path):
     with pytest.raises(SignlocError) as exc:
         cfg.create("text_spotter", registry=Registry(load_entry_points=False))
     assert str(p) in str(exc.value) and "tesseract" in str(exc.value)
+
+
+def test_set_overrides_from_the_command_line(tmp_path):
+    import argparse
+
+    from signloc.cli.common import add_config_options, config_from_args
+
+    p = argparse.ArgumentParser()
+    add_config_options(p)
+    cfgfile = tmp_path / "c.toml"
+    cfgfile.write_text("[testsec]\nk = 4\n")
+    args = p.parse_args(["--config", str(cfgfile), "--set", "testsec.sigma=0.25",
+                         "--set", "sign_parser.plugin=offline", "--set", 'testsec.name="y z"'])
+    cfg = config_from_args(args)
+    sec = cfg.section("testsec")
+    assert sec == {"sigma": 0.25, "k": 4, "name": "y z", "flag": False}
+    assert cfg.plugin("sign_parser")[0] == "offline"
+    with pytest.raises(SignlocError, match="TABLE.KEY=VALUE"):
+        config_from_args(p.parse_args(["--set", "nodot"]))

@@ -79,7 +79,7 @@ def test_geojson_has_points_polygons_lines(campus, tmp_path):
     assert types["node"] == {"Point"}
     assert types["polygon"] <= {"Polygon", "MultiPolygon"}
     assert types["edge"] == {"LineString"}
-    lon, lat = next(f for f in doc["features"] if f["properties"].get("id") == 35)["geometry"]["coordinates"]
+    lon, lat = next(f for f in doc["features"] if f["properties"].get("node_id") == 35)["geometry"]["coordinates"]
     # UTM 48N (Singapore) → about 103.77 E, 1.29 N
     assert 103.7 < lon < 103.8 and 1.2 < lat < 1.35
     save_graph(campus, tmp_path / "c.geojson")
@@ -172,3 +172,15 @@ def test_written_json_is_gzip_when_asked(campus, tmp_path):
     with gzip.open(tmp_path / "x.json.gz", "rt") as f:
         assert json.loads(f.read())["signloc_format"] == 1
     assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_geojson_opens_with_gdal(campus, tmp_path):
+    """QGIS reads vector files through GDAL/OGR; so does pyogrio (via geopandas)."""
+    gpd = pytest.importorskip("geopandas")
+    path = tmp_path / "campus.geojson"
+    save_graph(campus, path)
+    df = gpd.read_file(path)
+    assert set(df.geom_type) >= {"Point", "LineString", "Polygon"}
+    assert df.crs is not None and df.crs.to_epsg() == 4326
+    points = df[df["feature"] == "node"]
+    assert len(points) == 604 and "label" in df.columns

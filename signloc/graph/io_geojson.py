@@ -37,7 +37,7 @@ def to_geojson(graph: NavGraph) -> dict[str, Any]:
     feats: list[dict[str, Any]] = []
     for i, n in enumerate(arr.ids):
         d = graph.g.nodes[n]
-        props = {"feature": "node", "id": n, "z": float(d["pos"][2])}
+        props = {"feature": "node", "node_id": n, "z": float(d["pos"][2])}
         props.update({k: _jsonable(v) for k, v in d.items() if k not in ("pos", "polygon")})
         feats.append({"type": "Feature", "id": f"n{n}",
                       "geometry": {"type": "Point", "coordinates": [float(xy[i, 0]), float(xy[i, 1])]},
@@ -50,7 +50,7 @@ def to_geojson(graph: NavGraph) -> dict[str, Any]:
             if tf is not None:
                 geom = shapely.transform(geom, tf)
             feats.append({"type": "Feature", "id": f"p{n}", "geometry": mapping(geom),
-                          "properties": {"feature": "polygon", "id": n, "kind": d["kind"],
+                          "properties": {"feature": "polygon", "node_id": n, "kind": d["kind"],
                                          "label": d.get("label"), "category": d.get("category"),
                                          "floor": d.get("floor")}})
     for u, v, d in graph.g.edges(data=True):

@@ -1,0 +1,35 @@
+"""Options shared by commands: ``--config`` and ``--set TABLE.KEY=VALUE`` overrides."""
+
+from __future__ import annotations
+
+import argparse
+import tomllib
+
+from signloc.config import Config, load_config
+from signloc.errors import SignlocError
+
+
+def add_config_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="C.toml", help="configuration file (TOML)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="TABLE.KEY=VALUE",
+                   help="override one config value (TOML syntax: 0.5, true, \"text\"); repeatable")
+
+
+def parse_override(text: str) -> tuple[str, object]:
+    """``filter.sigma=0.5`` → ("filter.sigma", 0.5); bare words are strings."""
+    key, sep, raw = text.partition("=")
+    if not sep or "." not in key:
+        raise SignlocError(f"--set {text!r}: expected TABLE.KEY=VALUE")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key.strip(), value
+
+
+def config_from_args(args: argparse.Namespace) -> Config:
+    """The config named by ``--config`` (or the defaults) with ``--set`` overrides applied."""
+    cfg = load_config(getattr(args, "config", None))
+    for text in getattr(args, "overrides", None) or []:
+        cfg.set(*parse_override(text))
+    return cfg
