@@ -109,6 +109,6 @@ class _Evil:
 
 
 def _raw_graph():
-    from plugins.maps.reference_pickle import safe_load
+    from signloc_plugins.maps.reference_pickle import safe_load
 
     return safe_load(CAMPUS_PICKLE)
