@@ -1,0 +1,363 @@
+"""Sign parser ``vlm-http``: a VLM behind any OpenAI-compatible chat-completions server.
+
+The sign crop goes to the model as a base64 data URL with a prompt asking for JSON
+(``{"cues": [{"label": ..., "direction": ...}]}``, directions from DESIGN.md §3), the
+OCR lines read inside the sign and — when the graph's labels are known — the place
+names most similar to them. The model is sampled ``samples`` times (iterative
+prompting, as in the paper) and the answers become an empirical distribution over
+directions per label (`signloc.signs.cues.empirical_cues`). Transport, retries,
+fallbacks and the cache live in `signloc.vlm.VlmClient`.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any
+
+import numpy as np
+
+from signloc import hookimpl
+from signloc.directions import ALL
+from signloc.labels import normalize
+from signloc.signs.cues import SampleCues, direction_name, empirical_cues
+from signloc.types import Cue, TextBox
+from signloc.vlm import VlmClient, VlmError, iter_json
+
+log = logging.getLogger(__name__)
+
+#: The JSON schema of an answer (strict mode: every key required, nothing else).
+CUE_SCHEMA: dict[str, Any] = {
+    "type": "object",
+    "properties": {
+        "cues": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "properties": {
+                    "label": {"type": "string"},
+                    "direction": {"type": "string", "enum": list(ALL)},
+                },
+                "required": ["label", "direction"],
+                "additionalProperties": False,
+            },
+        }
+    },
+    "required": ["cues"],
+    "additionalProperties": False,
+}
+
+DEFAULT_INSTRUCTIONS = """\
+The image shows a navigational (wayfinding) sign. List every destination named on the \
+sign together with the direction its arrow points, as seen by a person standing in \
+front of the sign and facing it.
+Use exactly one of these directions for each destination:
+- STRAIGHT: arrow pointing up (go straight ahead)
+- STRAIGHT-LEFT / STRAIGHT-RIGHT: arrow pointing diagonally up to the left / right
+- LEFT / RIGHT: arrow pointing left / right
+- BACK-LEFT / BACK-RIGHT: arrow pointing diagonally down to the left / right
+- BACK: arrow pointing down or backwards (go back)
+- UP / DOWN: take the stairs, lift or escalator to a higher / lower floor
+- LOCATIONAL: no arrow; the sign names the place where it stands ("you are here")
+Several destinations may share one arrow. Copy each destination's name as written on \
+the sign (without arrows, floor numbers or icons). Do not list text that is not a \
+destination (opening hours, warnings, logos).
+Answer with JSON only, in this form:
+{"cues": [{"label": "Central Library", "direction": "LEFT"}]}
+If the sign names no destination, answer {"cues": []}."""
+
+_LABEL_KEYS = ("label", "name", "place", "destination", "location", "target", "text", "title")
+_DIR_KEYS = ("direction", "directions", "dir", "arrow", "orientation", "heading")
+_LIST_KEYS = ("cues", "signs", "destinations", "navigational_cues", "items", "results", "labels",
+              "places", "answer", "output")
+_LINE = re.compile(
+    r"^\s*(?:[-*•\d.)]+\s+)?[\"']?(?P<label>[^:=\n]*?[^\s:=\"'])[\"']?\s*(?::|=>|->|→|=|–|—|\s-\s)\s*"
+    r"[\"']?(?P<dir>[A-Za-z][A-Za-z _-]{1,24}?|[←→↑↓↖↗↙↘])[\"']?\s*[.,;]?\s*$"
+)
+
+
+def _clean_label(value: Any) -> str | None:
+    if not isinstance(value, str):
+        return None
+    label = " ".join(value.replace("\u200b", "").split()).strip(" \"'`*•-–—:;,")
+    if not label or len(label) > 200 or direction_name(label) is not None:
+        return None  # empty, absurd, or just a direction word
+    return label
+
+
+def _direction_weights(value: Any) -> dict[str, float] | None:
+    """A direction value as the model gave it: a name, a list of names, or name → prob."""
+    if isinstance(value, str):
+        d = direction_name(value)
+        return {d: 1.0} if d else None
+    if isinstance(value, list | tuple):
+        names = [direction_name(v) for v in value if isinstance(v, str)]
+        names = [n for n in names if n]
+        if not names:
+            return None
+        return {n: names.count(n) / len(names) for n in dict.fromkeys(names)}
+    if isinstance(value, Mapping):
+        out: dict[str, float] = {}
+        for k, v in value.items():
+            d = direction_name(k)
+            try:
+                w = float(v)
+            except (TypeError, ValueError):
+                continue
+            if d and w > 0 and w == w and w != float("inf"):
+                out[d] = out.get(d, 0.0) + w
+        return out or None
+    return None
+
+
+def _item_cue(item: Any) -> tuple[str, dict[str, float]] | None:
+    if isinstance(item, Mapping):
+        low = {str(k).strip().lower(): v for k, v in item.items()}
+        label = next((_clean_label(low[k]) for k in _LABEL_KEYS if k in low and _clean_label(low[k])), None)
+        dirs = next((_direction_weights(low[k]) for k in _DIR_KEYS if k in low and _direction_weights(low[k])),
+                    None)
+        if label and dirs:
+            return label, dirs
+        return None
+    if isinstance(item, list | tuple) and len(item) == 2:
+        label, dirs = _clean_label(item[0]), _direction_weights(item[1])
+        return (label, dirs) if label and dirs else None
+    if isinstance(item, str):
+        found = _cues_from_lines(item)
+        return found[0] if found else None
+    return None
+
+
+def _cues_from_value(value: Any) -> SampleCues | None:
+    """Cues from a parsed JSON value of any of the shapes models produce (None: no cue list)."""
+    if isinstance(value, list):
+        cues = [c for c in (_item_cue(it) for it in value) if c]
+        return cues if cues or not value else None
+    if not isinstance(value, Mapping):
+        return None
+    low = {str(k).strip().lower(): v for k, v in value.items()}
+    for key in _LIST_KEYS:
+        if key in low:
+            inner = low[key]
+            if isinstance(inner, list):
+                cues = [c for c in (_item_cue(it) for it in inner) if c]
+                return cues if cues or not inner else None  # items, none usable: not an answer
+            if isinstance(inner, Mapping):
+                return _cues_from_value(inner)
+    single = _item_cue(value)
+    if single:
+        return [single]
+    # {"Central Library": "LEFT", "Lift Lobby": "UP"}
+    pairs = [(_clean_label(k), _direction_weights(v)) for k, v in value.items()]
+    pairs = [(lab, d) for lab, d in pairs if lab and d]
+    return pairs or None
+
+
+def _cues_from_lines(text: str) -> SampleCues:
+    out: SampleCues = []
+    for line in text.splitlines():
+        m = _LINE.match(line)
+        if not m:
+            continue
+        label, d = _clean_label(m.group("label")), direction_name(m.group("dir"))
+        if label and d:
+            out.append((label, {d: 1.0}))
+    return out
+
+
+def parse_answer(text: str) -> SampleCues | None:
+    """The cues of one model answer, or None when it holds nothing usable.
+
+    Accepts the schema's ``{"cues": [...]}`` and the variants models drift into
+    (a bare list, ``{"Label": "LEFT"}``, other key names, a direction list or a
+    probability map), JSON inside prose or code fences, JSON with trailing commas or
+    single quotes, and as a last resort "Label: LEFT" lines. Never raises.
+    """
+    try:
+        for value in iter_json(text):
+            cues = _cues_from_value(value)
+            if cues is not None:
+                return cues
+        cues = _cues_from_lines(text) if isinstance(text, str) else []
+        return cues or None
+    except Exception as exc:  # belt and braces: a model's answer must never crash a run
+        log.debug("could not parse a VLM answer (%s: %s)", type(exc).__name__, exc)
+        return None
+
+
+def _label_texts(labels: Any) -> list[str]:
+    """The place labels given in context (a list, a set, a mapping's keys, a LabelIndex)."""
+    if labels is None:
+        return []
+    if hasattr(labels, "texts") and not isinstance(labels, str | bytes):
+        labels = labels.texts
+    if isinstance(labels, Mapping):
+        labels = labels.keys()
+    if isinstance(labels, str) or not isinstance(labels, Iterable):
+        return []
+    out: dict[str, str] = {}
+    for lab in labels:
+        if isinstance(lab, str) and lab.strip():
+            out.setdefault(normalize(lab), " ".join(lab.split()))
+    return [v for k, v in out.items() if k]
+
+
+def candidate_labels(labels: Any, texts: list[str], limit: int) -> list[str]:
+    """Up to `limit` place labels, those most similar to the OCR text first."""
+    pool = _label_texts(labels)
+    if limit <= 0 or not pool:
+        return []
+    if not texts:
+        return pool[:limit]
+    from rapidfuzz import fuzz, process
+
+    queries = [normalize(t) for t in texts if normalize(t)]
+    if not queries:
+        return pool[:limit]
+    normed = [normalize(p) for p in pool]
+    scores = process.cdist(queries, normed, scorer=fuzz.WRatio, workers=1).max(axis=0)
+    order = np.argsort(-scores, kind="stable")[:limit]
+    return [pool[i] for i in order]
+
+
+def build_prompt(texts: list[str], candidates: list[str], instructions: str = DEFAULT_INSTRUCTIONS) -> str:
+    """The text part of the request (the image goes beside it)."""
+    parts = [instructions.strip()]
+    if texts:
+        lines = "\n".join(f"- {t}" for t in texts)
+        parts.append("A text detector read these lines inside the sign (they may contain errors):\n"
+                     + lines)
+    if candidates:
+        lines = "\n".join(f"- {c}" for c in candidates)
+        parts.append("Places known on the map near here (the sign may name some of them, "
+                     "or others; copy what the sign says):\n" + lines)
+    return "\n\n".join(parts)
+
+
+def _reading_order(texts: list[TextBox]) -> list[str]:
+    boxes = []
+    for t in texts or []:
+        s = getattr(t, "text", None)
+        if not isinstance(s, str) or not s.strip():
+            continue
+        try:
+            x0, y0, _, y1 = t.bbox
+        except Exception:
+            x0 = y0 = y1 = 0.0
+        boxes.append((round((y0 + y1) / 2 / 8), x0, " ".join(s.split())))
+    boxes.sort()
+    return list(dict.fromkeys(b[2] for b in boxes))
+
+
+class VlmHttpParser:
+    """Parse a sign with a VLM over HTTP (OpenAI-compatible chat completions), sampled
+    several times into direction distributions."""
+
+    def __init__(
+        self,
+        base_url: str = "http://127.0.0.1:8000/v1",
+        model: str = "",
+        api_key_env: str = "",
+        temperature: float = 0.7,
+        samples: int = 5,
+        timeout: float = 60.0,
+        concurrency: int = 4,
+        max_retries: int = 4,
+        backoff: float = 1.0,
+        max_backoff: float = 30.0,
+        cache_dir: str | None = None,
+        response_format: str = "json_schema",
+        use_n: bool = True,
+        max_tokens: int = 512,
+        top_p: float | None = None,
+        seed: int | None = None,
+        min_support: float = 0.5,
+        label_merge: float = 0.85,
+        spread: float = 0.0,
+        max_labels: int = 40,
+        include_ocr: bool = True,
+        image_format: str = "png",
+        max_side: int = 1024,
+        instructions: str = "",
+        extra_body: dict[str, Any] | None = None,
+        *,
+        sleep: Callable[[float], None] | None = None,
+    ) -> None:
+        if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+            raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
+        if not isinstance(min_support, int | float) or not 0.0 <= min_support <= 1.0:
+            raise ValueError(f"min_support must be in [0, 1], got {min_support!r}")
+        if not isinstance(label_merge, int | float) or not 0.0 < label_merge <= 1.0:
+            raise ValueError(f"label_merge must be in (0, 1], got {label_merge!r}")
+        if not isinstance(spread, int | float) or not 0.0 <= spread < 1.0:
+            raise ValueError(f"spread must be in [0, 1), got {spread!r}")
+        if isinstance(max_labels, bool) or not isinstance(max_labels, int) or max_labels < 0:
+            raise ValueError(f"max_labels must be an integer >= 0, got {max_labels!r}")
+        if image_format.lower() not in ("png", "jpg", "jpeg"):
+            raise ValueError(f"image_format must be png or jpeg, got {image_format!r}")
+        self.client = VlmClient(
+            base_url, model, api_key_env=api_key_env or None, temperature=temperature,
+            max_tokens=max_tokens, top_p=top_p, seed=seed, timeout=timeout,
+            concurrency=concurrency, max_retries=max_retries, backoff=backoff,
+            max_backoff=max_backoff, response_format=response_format, use_n=use_n,
+            cache_dir=cache_dir, extra_body=extra_body, sleep=sleep,
+        )
+        self.samples = samples
+        self.min_support = float(min_support)
+        self.label_merge = float(label_merge)
+        self.spread = float(spread)
+        self.max_labels = max_labels
+        self.include_ocr = bool(include_ocr)
+        self.image_format = image_format.lower()
+        self.max_side = int(max_side)
+        self.instructions = instructions.strip() or DEFAULT_INSTRUCTIONS
+        #: What the last `parse` did: samples asked/valid, requests sent, cache hit.
+        self.last: dict[str, Any] = {}
+
+    def __repr__(self) -> str:
+        return f"VlmHttpParser(samples={self.samples}, client={self.client!r})"
+
+    def prompt_for(self, texts: list[TextBox], context: Mapping[str, Any]) -> str:
+        """The prompt `parse` would send for this sign."""
+        lines = _reading_order(texts) if self.include_ocr else []
+        cands = candidate_labels(context.get("labels"), lines, self.max_labels)
+        return build_prompt(lines, cands, self.instructions)
+
+    def parse(self, crop: np.ndarray, texts: list[TextBox], context: dict[str, Any]) -> list[Cue]:
+        """Cues of one sign. Raises `signloc.vlm.VlmError` when the server cannot be
+        used or none of its answers holds a cue list."""
+        context = context or {}
+        prompt = self.prompt_for(texts, context)
+        result = self.client.complete(
+            prompt, image=crop, image_format=self.image_format, max_side=self.max_side,
+            samples=self.samples, schema=CUE_SCHEMA, schema_name="sign_cues",
+        )
+        readings = [parse_answer(t) for t in result.texts]
+        valid = sum(r is not None for r in readings)
+        self.last = {"image": context.get("image_name"), "samples": len(readings), "valid": valid,
+                     "requests": result.requests, "cached": result.from_cache}
+        if valid == 0:
+            excerpt = " ".join((result.texts[0] if result.texts else "").split())[:120]
+            raise VlmError(
+                f"VLM at {self.client.host} gave no usable answer in {len(readings)} sample(s)"
+                + (f" (first: {excerpt!r})" if excerpt else ""),
+                host=self.client.host, reason="unusable answer",
+            )
+        if valid < len(readings):
+            log.info("%d of %d VLM answers for %s held no cue list; using the other %d",
+                     len(readings) - valid, len(readings), context.get("image_name", "a sign"), valid)
+        cues = empirical_cues(readings, min_support=self.min_support,
+                              merge_threshold=self.label_merge, smoothing=self.spread)
+        log.debug("VLM cues for %s: %s", context.get("image_name", "a sign"),
+                  [(c.label, c.directions) for c in cues])
+        return cues
+
+    def close(self) -> None:
+        self.client.close()
+
+
+@hookimpl
+def register_sign_parsers(register):
+    register("vlm-http", VlmHttpParser,
+             description="VLM over HTTP (OpenAI-compatible chat completions), sampled into distributions")
