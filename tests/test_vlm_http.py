@@ -305,10 +305,13 @@ def test_server_refusing_n_falls_back_to_repeated_requests(server, make, crop, s
 def test_server_ignoring_n_is_topped_up(server, make, crop):
     server.honour_n = False  # like Ollama: answers one choice whatever n says
     server.set_contents([answer(("Lift Lobby", "LEFT"))] * 4 + [answer(("Lift Lobby", "BACK-LEFT"))])
-    cues = make(samples=5).parse(crop, [], {})
+    parser = make(samples=5)
+    cues = parser.parse(crop, [], {})
     assert len(server.requests) == 5
     assert server.bodies()[0]["n"] == 5
     assert dist(cues, "Lift Lobby") == pytest.approx({"LEFT": 0.8, "BACK-LEFT": 0.2})
+    parser.parse(crop[:300], [], {})  # remembered: no n any more
+    assert len(server.requests) == 10 and all("n" not in b for b in server.bodies()[5:])
 
 
 def test_repeated_requests_run_in_parallel_bounded(server, make, crop):
