@@ -377,6 +377,8 @@ _N_REFUSAL = re.compile(
     r"['\"`]n['\"`]|parameter n\b|\bn_choices\b|multiple (?:choices|completions)",
     re.I,
 )
+_TEMPERATURE_REFUSAL = re.compile(r"temperature.*(?:unsupported|not support|only the default)|"
+                                  r"(?:unsupported|not support).*temperature", re.I)
 _FORMAT_REFUSAL = re.compile(r"response_format|json_schema|json_object|schema|grammar|structured", re.I)
 
 
@@ -491,6 +493,8 @@ class VlmClient:
         self.format_mode = response_format
         self.use_n = bool(use_n)
         self._n_ok: bool | None = None if self.use_n else False
+        self._tokens_param = "max_tokens"
+        self._send_temperature = True
         if cache_dir is None:
             self.cache_dir: Path | None = default_cache_dir()
         elif str(cache_dir).strip() == "":
@@ -728,7 +732,9 @@ class VlmClient:
     def _body(self, messages: list[dict[str, Any]], n: int, schema: dict[str, Any] | None,
               schema_name: str, seed_offset: int) -> dict[str, Any]:
         body: dict[str, Any] = {"model": self.model, "messages": messages,
-                                "temperature": self.temperature, "max_tokens": self.max_tokens}
+                                self._tokens_param: self.max_tokens}
+        if self._send_temperature:
+            body["temperature"] = self.temperature
         if n > 1:
             body["n"] = n
         if self.top_p is not None:
@@ -760,6 +766,17 @@ class VlmClient:
                 sent += 1
                 if exc.feature == "n":
                     raise
+                if exc.feature in ("max_tokens", "temperature"):
+                    with self._lock:
+                        if exc.feature == "max_tokens":
+                            self._tokens_param = "max_completion_tokens"
+                        else:
+                            self._send_temperature = False
+                        self.stats.fallbacks.append(exc.feature)
+                    log.info("%s rejected %s (HTTP %d: %s); %s", self.host, exc.feature, exc.status,
+                             exc.message, "sending max_completion_tokens instead"
+                             if exc.feature == "max_tokens" else "using the model's default temperature")
+                    continue
                 with self._lock:
                     mode = self.format_mode
                     if "response_format" not in body:
@@ -825,6 +842,10 @@ class VlmClient:
                 message = self._redact(message)
                 if status in (400, 422, 500) and body.get("n", 1) > 1 and _N_REFUSAL.search(message):
                     raise _Rejected("n", status, message)
+                if status in (400, 422) and "max_tokens" in body and "max_completion_tokens" in message:
+                    raise _Rejected("max_tokens", status, message)
+                if status in (400, 422) and "temperature" in body and _TEMPERATURE_REFUSAL.search(message):
+                    raise _Rejected("temperature", status, message)
                 if status in (400, 422) and "response_format" in body and (
                     _FORMAT_REFUSAL.search(message) or not message
                 ):

@@ -519,3 +519,29 @@ def test_parse_answer_never_raises_on_hostile_input():
     for text in ["[" * 5000, "{" * 3000 + "}" * 3000, '{"cues": ' * 1000, "'" * 10000,
                  "\x00\xff" * 100, '{"cues": [1, 2, null, {"label": 5}]}', "```json\n```"]:
         assert parse_answer(text) is None or isinstance(parse_answer(text), list)
+
+
+def test_newer_openai_models_parameter_fallbacks(server, make, crop):
+    """o-series / GPT-5 style refusals: max_tokens renamed, temperature fixed at the default."""
+    server.queue += [
+        Reply(400, {"error": {"message": "Unsupported parameter: 'max_tokens' is not supported with this "
+                              "model. Use 'max_completion_tokens' instead.", "type": "invalid_request_error",
+                              "param": "max_tokens", "code": "unsupported_parameter"}}),
+        Reply(400, {"error": {"message": "Unsupported value: 'temperature' does not support 0.7 with this "
+                              "model. Only the default (1) value is supported.", "param": "temperature",
+                              "code": "unsupported_value"}}),
+    ]
+    server.set_contents([answer(("Lift Lobby", "UP"))])
+    cues = make(samples=2).parse(crop, [], {})
+    b = server.bodies()
+    assert len(b) == 3
+    assert "max_tokens" in b[0] and "max_completion_tokens" in b[1] and "max_tokens" not in b[1]
+    assert "temperature" in b[1] and "temperature" not in b[2] and b[2]["max_completion_tokens"] == 512
+    assert dist(cues, "Lift Lobby") == {"UP": 1.0}
+
+
+@pytest.mark.parametrize("bad", [np.zeros((0, 10, 3), np.uint8), np.zeros((5, 5, 3), np.float32), "x"])
+def test_bad_crop_is_a_clear_error(server, make, bad):
+    with pytest.raises(SignlocError, match="cannot send the sign crop"):
+        make().parse(bad, [], {"image_name": "f.jpg"})
+    assert server.requests == []

@@ -20,6 +20,7 @@ import numpy as np
 
 from signloc import hookimpl
 from signloc.directions import ALL
+from signloc.errors import SignlocError
 from signloc.labels import normalize
 from signloc.signs.cues import SampleCues, direction_name, empirical_cues
 from signloc.types import Cue, TextBox
@@ -329,10 +330,14 @@ class VlmHttpParser:
         used or none of its answers holds a cue list."""
         context = context or {}
         prompt = self.prompt_for(texts, context)
-        result = self.client.complete(
-            prompt, image=crop, image_format=self.image_format, max_side=self.max_side,
-            samples=self.samples, schema=CUE_SCHEMA, schema_name="sign_cues",
-        )
+        try:
+            result = self.client.complete(
+                prompt, image=crop, image_format=self.image_format, max_side=self.max_side,
+                samples=self.samples, schema=CUE_SCHEMA, schema_name="sign_cues",
+            )
+        except ValueError as exc:  # the crop is not an image (empty, wrong type)
+            raise SignlocError(f"cannot send the sign crop of {context.get('image_name') or 'an image'} "
+                               f"to the VLM: {exc}", key="sign_parser") from None
         readings = [parse_answer(t) for t in result.texts]
         valid = sum(r is not None for r in readings)
         self.last = {"image": context.get("image_name"), "samples": len(readings), "valid": valid,
