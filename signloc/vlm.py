@@ -135,6 +135,7 @@ _FENCE = re.compile(r"```[ \t]*([A-Za-z0-9_-]*)[^\n]*\n(.*?)(?:```|\Z)", re.S)
 _SMART = str.maketrans({"\u201c": '"', "\u201d": '"', "\u201e": '"', "\u2018": "'", "\u2019": "'"})
 _MAX_TEXT = 200_000
 _MAX_CANDIDATES = 40
+_SCAN_BUDGET = 2_000_000
 
 
 def _segments(text: str) -> Iterator[tuple[bool, str]]:
@@ -170,6 +171,7 @@ def _segments(text: str) -> Iterator[tuple[bool, str]]:
 def _balanced_spans(text: str) -> Iterator[str]:
     """Outermost {...} / [...] spans (string-aware), and unterminated tails at the end."""
     i, n = 0, len(text)
+    budget = _SCAN_BUDGET  # bounds the work on adversarial text ("{{{{...]")
     while i < n:
         if text[i] not in "{[":
             i += 1
@@ -178,6 +180,9 @@ def _balanced_spans(text: str) -> Iterator[str]:
         j = i
         quote = ""
         while j < n:
+            budget -= 1
+            if budget <= 0:
+                return
             c = text[j]
             if quote:
                 if c == "\\":
@@ -836,7 +841,9 @@ class VlmClient:
                     texts = _choice_texts(payload)
                     if texts is not None:
                         return texts, attempts
-                    reason = "the server answered 200 with no choices"
+                    message, _ = _error_info(payload, "")
+                    reason = "the server answered 200 with no choices" + (
+                        f" ({self._redact(message)})" if message else "")
                     raise self._fail(status, reason, attempts)
                 message, kind = _error_info(payload, text)
                 message = self._redact(message)

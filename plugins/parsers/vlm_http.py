@@ -157,7 +157,9 @@ def _cues_from_value(value: Any) -> SampleCues | None:
 
 def _cues_from_lines(text: str) -> SampleCues:
     out: SampleCues = []
-    for line in text.splitlines():
+    for line in text.splitlines()[:200]:
+        if len(line) > 300:
+            continue
         m = _LINE.match(line)
         if not m:
             continue
@@ -231,8 +233,8 @@ def build_prompt(texts: list[str], candidates: list[str], instructions: str = DE
                      + lines)
     if candidates:
         lines = "\n".join(f"- {c}" for c in candidates)
-        parts.append("Places known on the map near here (the sign may name some of them, "
-                     "or others; copy what the sign says):\n" + lines)
+        parts.append("Place names on the map (the sign may name some of them, or others; "
+                     "copy what the sign says):\n" + lines)
     return "\n\n".join(parts)
 
 

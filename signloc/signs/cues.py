@@ -111,13 +111,19 @@ _DIGITS = re.compile(r"\d+")
 
 def same_label(a: str, b: str, threshold: float) -> bool:
     """Whether two readings name the same place: fuzzy similarity at least `threshold`
-    and the same numbers ("Seminar Room 13" is not "Seminar Room 14")."""
+    and the same numbers and letters ("Seminar Room 13" is not "Seminar Room 14",
+    "Block A" is not "Block B")."""
     na, nb = normalize(a), normalize(b)
     if na == nb:
         return True
-    if _DIGITS.findall(na) != _DIGITS.findall(nb):
+    if _identifiers(na) != _identifiers(nb):
         return False
     return similarity(na, nb) >= threshold
+
+
+def _identifiers(norm: str) -> list[str]:
+    """The tokens that tell places apart: numbers and single letters ("Block B", "L2")."""
+    return [t for t in norm.split() if len(t) == 1 or _DIGITS.search(t)]
 
 
 @dataclass
