@@ -829,6 +829,8 @@ class VlmClient:
                 status, reason = None, f"timeout after {self.timeout:g} s ({type(exc).__name__})"
             except httpx.TransportError as exc:
                 status, reason = None, f"connection error ({type(exc).__name__}: {self._redact(str(exc))[:200]})"
+            except httpx.HTTPError as exc:  # redirects, undecodable bodies: not transient
+                raise self._fail(None, f"{type(exc).__name__}: {self._redact(str(exc))[:200]}", attempts) from None
             else:
                 status = resp.status_code
                 text = resp.text[:20_000]

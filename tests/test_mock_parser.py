@@ -82,7 +82,7 @@ def test_bad_annotation_file_is_reported_with_line(tmp_path):
         get_registry().create("sign_parser", "mock", {"annotations": str(tmp_path / "nope.jsonl")})
     with pytest.raises(SignlocError, match="spread"):
         get_registry().create("sign_parser", "mock", {"spread": 1.5})
-    with pytest.raises(SignlocError, match="accepts: annotations, spread"):
+    with pytest.raises(SignlocError, match="accepts: annotations, spread, once_per_frame"):
         get_registry().create("sign_parser", "mock", {"annotation": "x"})
 
 
@@ -92,3 +92,16 @@ def test_real_annotations_drive_the_mock():
     cues = parser.parse(CROP, [], {"image_name": "french.jpg"})
     assert len(cues) == 5
     assert {c.label: max(c.directions, key=c.directions.get) for c in cues}["Musée du LOUVRE"] == "RIGHT"
+
+
+def test_cues_given_once_per_frame(ann_file):
+    """Two sign regions of one frame (one shared context) do not duplicate the frame's cues."""
+    parser = MockParser(annotations=ann_file)
+    frame = {"image_name": "0001.jpg", "labels": []}
+    assert len(parser.parse(CROP, [], frame)) == 2
+    assert parser.parse(CROP, [], frame) == []          # second region of the same frame
+    again = {"image_name": "0001.jpg", "labels": []}    # the same image in a later run
+    assert len(parser.parse(CROP, [], again)) == 2
+    assert len(parser.parse(CROP, [], {"image_name": "0002.jpg"})) == 1
+    every = MockParser(annotations=ann_file, once_per_frame=False)
+    assert len(every.parse(CROP, [], frame)) == 2 and len(every.parse(CROP, [], frame)) == 2

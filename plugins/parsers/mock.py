@@ -5,7 +5,9 @@ an image are looked up by ``context["image_name"]`` (exact name, then file name,
 a unique path tail). ``spread`` moves that share of each cue's probability to the two
 neighbouring directions, to mimic a parser that is sure of the label but not quite of
 the arrow. Without annotations (no file configured) or for an image not in the file,
-it returns no cues.
+it returns no cues. The annotations are per image, so with ``once_per_frame`` (default)
+the cues are given once per frame: further regions parsed with the same context dict
+(the pipeline shares one per frame) get none, and a frame's cues are not duplicated.
 """
 
 from __future__ import annotations
@@ -27,10 +29,13 @@ log = logging.getLogger(__name__)
 class MockParser:
     """Cues from an annotation file keyed by image name (ground-truth parsing)."""
 
-    def __init__(self, annotations: str | os.PathLike[str] | None = None, spread: float = 0.0) -> None:
+    def __init__(self, annotations: str | os.PathLike[str] | None = None, spread: float = 0.0,
+                 once_per_frame: bool = True) -> None:
         if isinstance(spread, bool) or not isinstance(spread, int | float) or not 0.0 <= spread < 1.0:
             raise ValueError(f"spread must be a number in [0, 1), got {spread!r}")
         self.spread = float(spread)
+        self.once_per_frame = bool(once_per_frame)
+        self._last: tuple[Any, str] | None = None  # (context of the frame, image name) last answered
         self.path = None if not annotations else os.fspath(annotations)
         self.annotations = read_annotations(self.path) if self.path else {}
         if not self.path:
@@ -49,6 +54,13 @@ class MockParser:
         if pairs is None:
             log.debug("mock sign parser: %s is not in %s, no cues", name, self.path or "(no file)")
             return []
+        if self.once_per_frame:
+            # The pipeline parses each sign region of a frame with one shared context dict;
+            # the annotations are per image, so the frame's cues are given once, not per region.
+            if self._last is not None and self._last[0] is context and self._last[1] == name:
+                log.debug("mock sign parser: cues of %s already given for this frame", name)
+                return []
+            self._last = (context, name)
         return one_hot_cues(pairs, self.spread)
 
 
