@@ -215,11 +215,13 @@ def candidate_labels(labels: Any, texts: list[str], limit: int) -> list[str]:
         return pool[:limit]
     from rapidfuzz import fuzz, process
 
-    queries = [normalize(t) for t in texts if normalize(t)]
+    queries = [q for q in (normalize(t) for t in texts) if len(q) >= 3]  # "2", "B" match anything
     if not queries:
         return pool[:limit]
     normed = [normalize(p) for p in pool]
-    scores = process.cdist(queries, normed, scorer=fuzz.WRatio, workers=1).max(axis=0)
+    # whole-string similarity, plus WRatio's partial matching for lines holding a label and more
+    scores = (process.cdist(queries, normed, scorer=fuzz.ratio, workers=1)
+              + process.cdist(queries, normed, scorer=fuzz.WRatio, workers=1)).max(axis=0)
     order = np.argsort(-scores, kind="stable")[:limit]
     return [pool[i] for i in order]
 
