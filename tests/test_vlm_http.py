@@ -168,6 +168,12 @@ def test_only_garbage_is_an_error_not_a_crash(server, make, crop):
     assert isinstance(err.value, SignlocError)
 
 
+def test_empty_answers_hint_at_max_tokens(server, make, crop):
+    server.set_contents([""])
+    with pytest.raises(VlmError, match="larger max_tokens"):
+        make(samples=2).parse(crop, [], {})
+
+
 def test_empty_cue_list_is_a_valid_answer(server, make, crop):
     server.set_contents(['{"cues": []}'])
     assert make(samples=2).parse(crop, [], {}) == []
@@ -477,6 +483,9 @@ def test_candidate_labels_are_bounded_and_relevant():
     assert len(picked) == 10 and picked[0] == "Central Library"
     assert candidate_labels(pool, [], 5) == pool[:5]
     assert candidate_labels(None, ["x"], 5) == []
+    # a stray short OCR line ("2") does not pull in every label that contains a 2
+    pool = ["STAIR 2", "COM 2", "BIZ 2", "Fire Command Centre", "Stair 5"]
+    assert candidate_labels(pool, ["2", "Fire Command Centre", "Stair 5"], 2) == ["Fire Command Centre", "Stair 5"]
 
 
 def test_prompt_lists_at_most_max_labels(make):
@@ -545,3 +554,15 @@ def test_bad_crop_is_a_clear_error(server, make, bad):
     with pytest.raises(SignlocError, match="cannot send the sign crop"):
         make().parse(bad, [], {"image_name": "f.jpg"})
     assert server.requests == []
+
+
+def test_credentials_in_base_url_are_sent_as_basic_auth_and_hidden(server, crop, tmp_path):
+    server.queue.append(Reply(403, {"error": {"message": "forbidden for user proxyuser"}}))
+    url = server.url.replace("http://", "http://proxyuser:hunter2pass@")
+    p = VlmHttpParser(base_url=url, model="m", samples=1, cache_dir="", sleep=lambda s: None)
+    assert "hunter2pass" not in repr(p)
+    with pytest.raises(VlmError) as err:
+        p.parse(crop, [], {})
+    auth = server.requests[0]["headers"]["authorization"]
+    assert base64.b64decode(auth.split()[1]) == b"proxyuser:hunter2pass"
+    assert "hunter2pass" not in str(err.value) and err.value.status == 403

@@ -348,9 +348,10 @@ class VlmHttpParser:
                      "requests": result.requests, "cached": result.from_cache}
         if valid == 0:
             excerpt = " ".join((result.texts[0] if result.texts else "").split())[:120]
+            hint = (f" (first: {excerpt!r})" if excerpt else
+                    " (all answers were empty; a reasoning model may need a larger max_tokens)")
             raise VlmError(
-                f"VLM at {self.client.host} gave no usable answer in {len(readings)} sample(s)"
-                + (f" (first: {excerpt!r})" if excerpt else ""),
+                f"VLM at {self.client.host} gave no usable answer in {len(readings)} sample(s){hint}",
                 host=self.client.host, reason="unusable answer",
             )
         if valid < len(readings):
