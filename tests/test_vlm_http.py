@@ -202,9 +202,9 @@ def test_500_then_success_with_exponential_backoff(server, make, crop, sleeps):
 
 
 def test_stall_past_timeout_is_retried(server, make, crop, sleeps):
-    server.queue.append(Reply(200, completion(answer(("Lift Lobby", "LEFT"))), delay=3.0))
+    server.queue.append(Reply(200, completion(answer(("Lift Lobby", "LEFT"))), delay=6.0))
     server.set_contents([answer(("Lift Lobby", "RIGHT"))])
-    cues = make(timeout=0.4).parse(crop, [], {})
+    cues = make(timeout=1.0).parse(crop[:64, :64].copy(), [], {})  # small: the retry is quick
     assert len(server.requests) == 2
     assert len(sleeps) == 1
     assert dist(cues, "Lift Lobby") == {"RIGHT": 1.0}
