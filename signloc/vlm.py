@@ -514,6 +514,32 @@ class VlmClient:
         self._lock = threading.Lock()
         self.stats = ClientStats()
 
+    @classmethod
+    def from_params(cls, params: dict[str, Any], *, table: str = "vlm",
+                    source: str | os.PathLike[str] | None = None) -> VlmClient:
+        """A client from a config table (``base_url``, ``model``, ``api_key_env``, ...).
+
+        Unknown keys and bad values raise `SignlocError` naming ``table.key`` (and the
+        config file, if given) — for steps that offer an optional VLM, e.g. map building.
+        """
+        import inspect
+
+        params = dict(params)
+        accepted = [p for p in inspect.signature(cls.__init__).parameters
+                    if p not in ("self", "sleep", "rng", "transport")]
+        for k in params:
+            if k not in accepted:
+                raise SignlocError(f"unknown key (accepted: {', '.join(accepted)})", path=source,
+                                   key=f"{table}.{k}")
+        for k in ("base_url", "model"):
+            if k not in params:
+                raise SignlocError("missing (the VLM server's API root and model name are needed)",
+                                   path=source, key=f"{table}.{k}")
+        try:
+            return cls(params.pop("base_url"), params.pop("model"), **params)
+        except (TypeError, ValueError) as exc:
+            raise SignlocError(str(exc), path=source, key=table) from None
+
     # ----- presentation -------------------------------------------------------------
     def __repr__(self) -> str:
         key = f"{self.api_key_env}={_REDACTED}" if self._api_key else (self.api_key_env or "none")

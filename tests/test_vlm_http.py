@@ -566,3 +566,15 @@ def test_credentials_in_base_url_are_sent_as_basic_auth_and_hidden(server, crop,
     auth = server.requests[0]["headers"]["authorization"]
     assert base64.b64decode(auth.split()[1]) == b"proxyuser:hunter2pass"
     assert "hunter2pass" not in str(err.value) and err.value.status == 403
+
+
+def test_client_from_config_table(server, tmp_path):
+    client = VlmClient.from_params({"base_url": server.url, "model": "m", "timeout": 3.0})
+    assert client.timeout == 3.0 and client.url == f"{server.url}/chat/completions"
+    with pytest.raises(SignlocError, match=r"vlm\.temprature: unknown key"):
+        VlmClient.from_params({"base_url": server.url, "model": "m", "temprature": 1.0})
+    with pytest.raises(SignlocError, match=r"vlm\.model: missing"):
+        VlmClient.from_params({"base_url": server.url})
+    with pytest.raises(SignlocError, match="concurrency") as err:
+        VlmClient.from_params({"base_url": server.url, "model": "m", "concurrency": 0}, source="venue.toml")
+    assert err.value.path == "venue.toml"
