@@ -578,3 +578,23 @@ def test_client_from_config_table(server, tmp_path):
     with pytest.raises(SignlocError, match="concurrency") as err:
         VlmClient.from_params({"base_url": server.url, "model": "m", "concurrency": 0}, source="venue.toml")
     assert err.value.path == "venue.toml"
+
+
+def test_answer_shapes_of_other_servers(server, make, crop):
+    """Content as a list of parts, or only in reasoning_content, is still read."""
+    lib = answer(("Central Library", "LEFT"))
+    server.queue.append(Reply(200, {"choices": [
+        {"index": 0, "message": {"role": "assistant", "content": [{"type": "text", "text": lib}]}},
+        {"index": 1, "message": {"role": "assistant", "content": None, "reasoning_content": lib}},
+    ]}))
+    cues = make(samples=2).parse(crop, [], {})
+    assert dist(cues, "Central Library") == {"LEFT": 1.0}
+
+
+def test_200_without_choices_is_reported(server, make, crop):
+    server.queue.append(Reply(200, "<html>captive portal</html>"))
+    with pytest.raises(VlmError, match="200 with no choices"):
+        make(samples=1).parse(crop, [], {})
+    server.queue.append(Reply(200, {"error": {"message": "upstream model crashed"}}))
+    with pytest.raises(VlmError, match="upstream model crashed"):
+        make(samples=1).parse(crop[:50], [], {})
