@@ -92,6 +92,7 @@ class Config:
 
         name, params = self.plugin(slot)
         reg = registry or get_registry()
+        context.setdefault("base_dir", self.base_dir)  # for paths relative to the config file
         try:
             return reg.create(slot, name, params, **context)
         except SignlocError as exc:

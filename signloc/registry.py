@@ -137,7 +137,9 @@ class Registry:
         except (TypeError, ValueError):
             sig = None
         if sig is not None and not any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
-            accepted = [p for p in sig.parameters if p not in context]
+            # Keyword-only parameters are context (graph=, base_dir=), not config keys.
+            accepted = [p for p, v in sig.parameters.items()
+                        if p not in context and v.kind is not v.KEYWORD_ONLY]
             unknown = [k for k in params if k not in sig.parameters]
             if unknown:
                 raise SignlocError(

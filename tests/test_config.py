@@ -104,3 +104,12 @@ def test_set_overrides_from_the_command_line(tmp_path):
     assert cfg.plugin("sign_parser")[0] == "offline"
     with pytest.raises(SignlocError, match="TABLE.KEY=VALUE"):
         config_from_args(p.parse_args(["--set", "nodot"]))
+
+
+def test_plugin_paths_resolve_against_the_config_folder(tmp_path):
+    cfgdir = tmp_path / "conf"
+    cfgdir.mkdir()
+    p = cfgdir / "c.toml"
+    p.write_text('[sign_parser]\nplugin = "vlm-http"\nmodel = "m"\ncache_dir = "vlm-cache"\n')
+    parser = load_config(p).create("sign_parser")
+    assert parser.client.cache_dir == cfgdir / "vlm-cache"

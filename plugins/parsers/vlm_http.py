@@ -12,8 +12,10 @@ fallbacks and the cache live in `signloc.vlm.VlmClient`.
 from __future__ import annotations
 
 import logging
+import os
 import re
 from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -288,7 +290,10 @@ class VlmHttpParser:
         extra_body: dict[str, Any] | None = None,
         *,
         sleep: Callable[[float], None] | None = None,
+        base_dir: str | os.PathLike[str] | None = None,
     ) -> None:
+        if cache_dir and base_dir is not None and not Path(cache_dir).expanduser().is_absolute():
+            cache_dir = str(Path(base_dir) / cache_dir)  # relative to the config file's folder
         if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
             raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
         if not isinstance(min_support, int | float) or not 0.0 <= min_support <= 1.0:
