@@ -1,0 +1,523 @@
+"""Map source for OpenStreetMap XML files (``.osm``, ``.osm.bz2``, ``.osm.xml``), offline.
+
+The file is read with osmnx (``graph_from_xml`` for the ways, ``features_from_xml`` for
+building footprints and entrances) and turned into a signloc `NavGraph` in UTM metres:
+
+* the **walking network**: only ways whose ``highway`` tag is walkable (rule in
+  `is_walkable_way`, documented in docs/mapping.md), every edge both ways; chains of
+  degree-2 OSM nodes are contracted, keeping the vertices where the path turns
+  (Douglas-Peucker, ``turn_tolerance`` metres) and where the way type changes, so edge
+  directions stay faithful to the drawn path. Nodes of degree 1 are ``terminal``, the
+  others ``intersection``. Edges along ``highway=steps`` carry ``steps: true``;
+* **buildings** (``building=*``): nodes of kind ``building`` with ``label`` (the name),
+  ``aliases`` (short/alt/official names, ref), ``polygon`` (WKT, UTM), as in the bundled
+  campus graph, contained in one ``world`` node;
+* **entrances** (``entrance=*`` nodes): ``portal`` nodes (category ``entrance``) with
+  ``access`` edges to the building whose outline they lie on, and a path edge to the
+  nearest walkable node (or on the network when the entrance is a node of a footway).
+  A building without a mapped entrance gets an ``access`` edge (``inferred: true``) to
+  the nearest walkable node within ``inferred_entrance_radius`` metres.
+
+Node ids are namespaced strings: ``osm:node/<id>``, ``osm:way/<id>``,
+``osm:relation/<id>``, ``osm:world``.
+"""
+
+from __future__ import annotations
+
+import bz2
+import logging
+import math
+import xml.sax
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+from xml.etree.ElementTree import ParseError
+
+from signloc import hookimpl
+from signloc.errors import SignlocError
+from signloc.graph import NavGraph
+
+log = logging.getLogger(__name__)
+
+#: ``highway`` values that are walkable as such (foot access unless tagged otherwise).
+WALKABLE_HIGHWAYS: frozenset[str] = frozenset({
+    "footway", "pedestrian", "path", "steps", "living_street", "residential", "service",
+    "track", "crossing", "corridor", "elevator", "platform", "unclassified", "road",
+    "primary", "primary_link", "secondary", "secondary_link", "tertiary", "tertiary_link",
+})
+#: ``highway`` values walkable only with explicit foot access (foot=yes/designated/permissive).
+FOOT_ACCESS_HIGHWAYS: frozenset[str] = frozenset({
+    "cycleway", "bridleway", "trunk", "trunk_link", "busway",
+})
+#: Never walkable, whatever the tags say.
+NEVER_WALKABLE: frozenset[str] = frozenset({
+    "motorway", "motorway_link", "construction", "proposed", "abandoned", "raceway",
+    "bus_guideway", "escape", "razed", "planned", "disused",
+})
+FOOT_YES: frozenset[str] = frozenset({"yes", "designated", "permissive", "official"})
+FOOT_NO: frozenset[str] = frozenset({"no", "private", "use_sidepath", "discouraged"})
+ACCESS_NO: frozenset[str] = frozenset({"no", "private"})
+
+_WAY_TAGS = ("highway", "foot", "access", "footway", "indoor", "level", "name", "service",
+             "area", "tunnel", "bridge", "oneway", "sidewalk")
+_NODE_TAGS = ("highway", "entrance", "name", "door", "level", "ref")
+_NAME_KEYS = ("name", "name:en", "short_name", "alt_name", "official_name", "loc_name", "ref",
+              "addr:housename")
+
+
+def _tag(value: Any) -> str | None:
+    """One tag value as a lower-case string (osmnx may give lists after merges, or NaN)."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return None
+    if isinstance(value, list):
+        value = value[0] if value else None
+        return _tag(value)
+    return str(value).strip().lower()
+
+
+def is_walkable_way(tags: Mapping[str, Any], highways: Iterable[str] | None = None) -> bool:
+    """Whether a way with these tags belongs to the walking network.
+
+    Walkable: ``highway`` in `WALKABLE_HIGHWAYS` (or `highways` when given) unless
+    ``foot`` (or, without a ``foot`` tag, ``access``) forbids it; ``highway`` in
+    `FOOT_ACCESS_HIGHWAYS` (cycleways, bridleways, trunk roads) only with ``foot=yes``,
+    ``designated`` or ``permissive``. Motorways and ways under construction never.
+    """
+    hw = _tag(tags.get("highway"))
+    if hw is None or hw in NEVER_WALKABLE:
+        return False
+    foot = _tag(tags.get("foot"))
+    access = _tag(tags.get("access"))
+    if foot in FOOT_NO:
+        return False
+    allowed = frozenset(highways) if highways is not None else WALKABLE_HIGHWAYS
+    if hw in allowed:
+        return foot in FOOT_YES or access not in ACCESS_NO
+    if hw in FOOT_ACCESS_HIGHWAYS:
+        return foot in FOOT_YES
+    return False
+
+
+def _rdp_keep(xy: list[tuple[float, float]], tol: float) -> list[int]:
+    """Indices of the vertices Douglas-Peucker keeps (first and last always)."""
+    n = len(xy)
+    if n <= 2:
+        return list(range(n))
+    keep = [False] * n
+    keep[0] = keep[-1] = True
+    stack = [(0, n - 1)]
+    while stack:
+        a, b = stack.pop()
+        if b <= a + 1:
+            continue
+        (ax, ay), (bx, by) = xy[a], xy[b]
+        dx, dy = bx - ax, by - ay
+        seg = math.hypot(dx, dy)
+        best, at = -1.0, -1
+        for i in range(a + 1, b):
+            px, py = xy[i]
+            if seg < 1e-9:
+                d = math.hypot(px - ax, py - ay)
+            else:
+                d = abs(dy * (px - ax) - dx * (py - ay)) / seg
+            if d > best:
+                best, at = d, i
+        if best > tol:
+            keep[at] = True
+            stack.append((a, at))
+            stack.append((at, b))
+    return [i for i in range(n) if keep[i]]
+
+
+def _open_check(path: Path) -> None:
+    """Read the whole file once so that truncation and bad compression fail clearly."""
+    try:
+        if path.name.lower().endswith(".bz2"):
+            with bz2.open(path, "rb") as f:
+                while f.read(1 << 20):
+                    pass
+        else:
+            with open(path, "rb") as f:
+                f.read(1)
+    except EOFError:
+        raise SignlocError("truncated bzip2 file (compressed stream ended early)", path=path) from None
+    except OSError as exc:
+        raise SignlocError(f"cannot read OSM file: {exc}", path=path) from None
+
+
+def _missing_ref_message(path: Path) -> str:
+    """Name the first way that references a node absent from the file (error path only)."""
+    from xml.etree.ElementTree import iterparse
+
+    opener = bz2.open if path.name.lower().endswith(".bz2") else open
+    nodes: set[str] = set()
+    missing: list[tuple[str, str]] = []
+    try:
+        with opener(path, "rb") as f:
+            for _, el in iterparse(f, events=("end",)):
+                if el.tag == "node":
+                    nodes.add(el.get("id", ""))
+                elif el.tag == "way":
+                    for nd in el.iter("nd"):
+                        if nd.get("ref") not in nodes:
+                            missing.append((el.get("id", "?"), nd.get("ref", "?")))
+                    el.clear()
+    except (ParseError, OSError, EOFError):
+        pass
+    missing = [(w, r) for w, r in missing if r not in nodes]  # nodes may come after ways
+    if not missing:
+        return "ways reference OSM nodes that are not in the file (incomplete extract)"
+    w, r = missing[0]
+    return (f"{len(missing)} node reference(s) of ways point to nodes missing from the file, "
+            f"e.g. way {w} references node {r} (incomplete extract: export complete ways)")
+
+
+class OsmSource:
+    """OpenStreetMap XML (offline, osmnx): walking network, buildings, entrances in UTM."""
+
+    suffixes = (".osm", ".osm.bz2", ".osm.xml")
+
+    def __init__(
+        self,
+        highways: list[str] | None = None,
+        turn_tolerance: float = 1.0,
+        buildings: bool = True,
+        entrance_radius: float = 25.0,
+        inferred_entrance_radius: float = 30.0,
+        retain_all: bool = True,
+        crs: str | None = None,
+    ) -> None:
+        if turn_tolerance < 0:
+            raise ValueError("turn_tolerance must be >= 0 metres")
+        self.highways = None if highways is None else [str(h).lower() for h in highways]
+        self.turn_tolerance = float(turn_tolerance)
+        self.buildings = bool(buildings)
+        self.entrance_radius = float(entrance_radius)
+        self.inferred_entrance_radius = float(inferred_entrance_radius)
+        self.retain_all = bool(retain_all)
+        self.crs = crs
+
+    def sniff(self, path: Path) -> bool:
+        """An OSM XML file starts with an ``<osm`` root element."""
+        try:
+            opener = bz2.open if path.name.lower().endswith(".bz2") else open
+            with opener(path, "rb") as f:
+                head = f.read(2048)
+        except (OSError, EOFError):
+            return True  # let load() report the problem with the file
+        return b"<osm" in head
+
+    # ----- loading ------------------------------------------------------------------
+    def load(self, path: Path) -> NavGraph:
+        """Read the OSM file into a graph (see the module docstring)."""
+        path = Path(path)
+        if not path.exists():
+            raise SignlocError("file not found", path=path)
+        _open_check(path)
+        G = self._read_network(path)
+        feats = self._read_features(path) if self.buildings else None
+        return self._build(path, G, feats)
+
+    def _osmnx(self, path: Path, fn, *args, **kwargs):
+        """Call an osmnx reader with our tags, turning parse failures into SignlocError."""
+        import osmnx as ox
+
+        saved = (ox.settings.useful_tags_way, ox.settings.useful_tags_node,
+                 ox.settings.log_console)
+        ox.settings.useful_tags_way = sorted(set(saved[0]) | set(_WAY_TAGS))
+        ox.settings.useful_tags_node = sorted(set(saved[1]) | set(_NODE_TAGS))
+        try:
+            return fn(path, *args, **kwargs)
+        except xml.sax.SAXParseException as exc:
+            raise SignlocError(f"invalid or truncated OSM XML: {exc.getMessage()}",
+                               path=path, line=exc.getLineNumber()) from None
+        except ParseError as exc:
+            line = exc.position[0] if getattr(exc, "position", None) else None
+            raise SignlocError(f"invalid or truncated OSM XML: {exc}", path=path,
+                               line=line) from None
+        except EOFError:
+            raise SignlocError("truncated compressed file", path=path) from None
+        except UnicodeDecodeError as exc:
+            raise SignlocError(f"not UTF-8 text: {exc.reason}", path=path) from None
+        except ox._errors.InsufficientResponseError:
+            raise SignlocError("no OSM nodes or ways in the file", path=path) from None
+        except (KeyError, ValueError) as exc:  # ways referencing nodes absent from the file
+            if isinstance(exc, ValueError) and "missing nodes" not in str(exc):
+                raise
+            raise SignlocError(_missing_ref_message(path), path=path) from None
+        finally:
+            (ox.settings.useful_tags_way, ox.settings.useful_tags_node,
+             ox.settings.log_console) = saved
+
+    def _read_network(self, path: Path):
+        import osmnx as ox
+
+        G = self._osmnx(path, ox.graph_from_xml, simplify=False, retain_all=True,
+                        bidirectional=True)
+        missing = [n for n, d in G.nodes(data=True) if "x" not in d or "y" not in d]
+        if missing:
+            ways = sorted({d.get("osmid") for u, v, d in G.edges(missing, data=True)} |
+                          {d.get("osmid") for u, v, d in G.in_edges(missing, data=True)},
+                          key=str)
+            raise SignlocError(
+                f"{len(missing)} OSM node(s) referenced by ways are missing from the file "
+                f"(e.g. node {missing[0]} in way {ways[0] if ways else '?'}); "
+                "export complete ways", path=path)
+        # keep the walkable ways only
+        drop = [(u, v, k) for u, v, k, d in G.edges(keys=True, data=True)
+                if u == v or not is_walkable_way(d, self.highways)]
+        G.remove_edges_from(drop)
+        entrances = {n for n, d in G.nodes(data=True) if _tag(d.get("entrance"))}
+        G.remove_nodes_from([n for n in list(G.nodes) if G.degree(n) == 0 and n not in entrances])
+        return G
+
+    def _read_features(self, path: Path):
+        import osmnx as ox
+
+        try:
+            return self._osmnx(path, ox.features_from_xml,
+                               tags={"building": True, "entrance": True})
+        except SignlocError as exc:
+            if "no OSM nodes" in exc.problem:
+                return None
+            raise
+        except ValueError as exc:  # e.g. nothing matched the tags
+            log.info("%s: no building/entrance features (%s)", path, exc)
+            return None
+
+    # ----- graph construction -----------------------------------------------------------
+    def _build(self, path: Path, G, feats) -> NavGraph:
+        import networkx as nx
+        import numpy as np
+        import osmnx as ox
+        import pyproj
+        import shapely
+        from shapely.strtree import STRtree
+
+        has_net = G.number_of_edges() > 0
+        if has_net:
+            G = ox.project_graph(G, to_crs=self.crs)
+            crs = pyproj.CRS(G.graph["crs"])
+        elif feats is not None and len(feats):
+            crs = pyproj.CRS(self.crs) if self.crs else feats.estimate_utm_crs()
+        else:
+            raise SignlocError("no walkable ways and no buildings in the file", path=path)
+        if feats is not None and len(feats):
+            feats = feats.to_crs(crs)
+        epsg = crs.to_epsg()
+        crs_name = f"EPSG:{epsg}" if epsg else crs.to_string()
+
+        graph = NavGraph(meta={"crs": crs_name, "source": path.name, "source_format": "osm"})
+        xy = {n: (float(d["x"]), float(d["y"])) for n, d in G.nodes(data=True)}
+        entrance_tags = {n: d for n, d in G.nodes(data=True) if _tag(d.get("entrance"))}
+
+        # --- walking network: undirected view of the walkable ways, chains contracted
+        U = nx.Graph()
+        for u, v, d in G.edges(data=True):
+            if U.has_edge(u, v):
+                continue
+            hw = _tag(d.get("highway"))
+            U.add_edge(u, v, highway=hw, name=d.get("name"), steps=hw == "steps")
+        deg = dict(U.degree())
+
+        def key(n, m) -> tuple:
+            e = U.edges[n, m]
+            return (e["highway"], e["steps"])
+
+        def is_break(n) -> bool:
+            if deg[n] != 2 or n in entrance_tags:
+                return True
+            a, b = list(U.neighbors(n))
+            return key(n, a) != key(n, b)
+
+        breaks = {n for n in U.nodes if is_break(n)}
+        kept: dict[Any, str] = {}
+        edges_out: list[tuple[Any, Any, float, dict]] = []
+        visited: set[frozenset] = set()
+
+        def walk_chain(start, nxt) -> list:
+            chain = [start, nxt]
+            while chain[-1] not in breaks and chain[-1] != start:
+                a, b = list(U.neighbors(chain[-1]))
+                chain.append(b if a == chain[-2] else a)
+            return chain
+
+        starts = list(breaks)
+        # rings without any break point (a closed footway loop): break at one node
+        for comp in nx.connected_components(U):
+            if not comp & breaks:
+                n0 = min(comp)
+                breaks.add(n0)
+                starts.append(n0)
+        for s in starts:
+            for m in U.neighbors(s):
+                if frozenset((s, m)) in visited:
+                    continue
+                chain = walk_chain(s, m)
+                for a, b in zip(chain, chain[1:], strict=False):
+                    visited.add(frozenset((a, b)))
+                pts = [xy[n] for n in chain]
+                idx = _rdp_keep(pts, self.turn_tolerance)
+                attrs = U.edges[chain[0], chain[1]]
+                for i, j in zip(idx, idx[1:], strict=False):
+                    seg = chain[i:j + 1]
+                    length = float(sum(math.dist(xy[p], xy[q]) for p, q in zip(seg, seg[1:], strict=False)))
+                    edges_out.append((chain[i], chain[j], length, attrs))
+                for i in idx:
+                    kept[chain[i]] = ""
+        # degree in the contracted graph decides the kind
+        cdeg: dict[Any, set] = {n: set() for n in kept}
+        for u, v, _, _ in edges_out:
+            if u != v:
+                cdeg[u].add(v)
+                cdeg[v].add(u)
+        nid = {n: f"osm:node/{n}" for n in kept}
+        for n in kept:
+            d = G.nodes[n]
+            attrs: dict[str, Any] = {"osm_id": int(n)}
+            if n in entrance_tags:
+                kind = "portal"
+                attrs["category"] = "entrance"
+                attrs["entrance"] = _tag(d.get("entrance"))
+                if d.get("name"):
+                    attrs["label"] = str(d["name"])
+            else:
+                kind = "terminal" if len(cdeg[n]) == 1 else "intersection"
+            graph.add_node(nid[n], kind, (*xy[n], 0.0), **attrs)
+        for u, v, length, attrs in edges_out:
+            if u == v:
+                continue
+            extra: dict[str, Any] = {"highway": attrs["highway"]}
+            if attrs["steps"]:
+                extra["steps"] = True
+            if attrs.get("name") and isinstance(attrs["name"], str):
+                extra["name"] = attrs["name"]
+            a, b = nid[u], nid[v]
+            if graph.g.has_edge(a, b) and graph.g.edges[a, b]["length"] <= length:
+                continue  # parallel ways between the same nodes: keep the shorter
+            graph.add_path(a, b, length, **extra)
+
+        # --- world and buildings
+        graph.add_node("osm:world", "world", (*self._centre(xy, feats), 0.0), label=None)
+        walk_ids = [nid[n] for n in kept if n not in entrance_tags]
+        for n in walk_ids:
+            graph.g.add_edge("osm:world", n, kind="contains", length=0.0)
+        n_buildings = n_entrances = n_inferred = 0
+        if feats is not None and len(feats) and "building" in feats.columns:
+            bmask = feats["building"].notna() & (feats["building"].astype(str).str.lower() != "no")
+            bfeats = feats[bmask]
+            bids: list[str] = []
+            polys = []
+            for (etype, oid), row in bfeats.iterrows():
+                geom = row.geometry
+                if geom is None or geom.is_empty:
+                    continue
+                bid = f"osm:{etype}/{oid}"
+                label, aliases = self._names(row)
+                attrs = {"osm_id": int(oid), "osm_type": etype, "label": label,
+                         "aliases": aliases or None, "building_type": _tag(row.get("building"))}
+                if geom.geom_type in ("Polygon", "MultiPolygon"):
+                    geom = shapely.make_valid(geom) if not geom.is_valid else geom
+                    attrs["polygon"] = geom.wkt
+                    attrs["area"] = round(float(geom.area), 2)
+                    p = geom.representative_point()
+                    polys.append(geom)
+                    bids.append(bid)
+                else:
+                    p = geom.centroid
+                graph.add_node(bid, "building", (p.x, p.y, 0.0), **attrs)
+                graph.g.add_edge("osm:world", bid, kind="contains", length=0.0)
+                n_buildings += 1
+            tree = STRtree(polys) if polys else None
+            # entrances: nodes tagged entrance=*, on the network or beside it
+            ent = feats[feats["entrance"].notna()] if "entrance" in feats.columns else feats.iloc[:0]
+            walk_pts = np.array([graph.node(n)["pos"][:2] for n in walk_ids]).reshape(-1, 2)
+            walk_tree = STRtree(shapely.points(walk_pts)) if len(walk_pts) else None
+            has_entrance: set[str] = set()
+            for (etype, oid), row in ent.iterrows():
+                if etype != "node" or row.geometry is None or row.geometry.geom_type != "Point":
+                    continue
+                pid = f"osm:node/{oid}"
+                pt = row.geometry
+                if pid not in graph:
+                    label, _ = self._names(row)
+                    graph.add_node(pid, "portal", (pt.x, pt.y, 0.0), osm_id=int(oid),
+                                   category="entrance", entrance=_tag(row.get("entrance")),
+                                   label=label)
+                    if walk_tree is not None:
+                        j = walk_tree.query_nearest(pt, max_distance=self.entrance_radius)
+                        if len(j):
+                            graph.add_path(pid, walk_ids[int(j[0])])
+                if tree is not None:
+                    j = tree.query_nearest(pt, max_distance=1.0)
+                    if len(j):
+                        bid = bids[int(j[0])]
+                        graph.add_edge(bid, pid, "access")
+                        graph.add_edge(pid, bid, "access")
+                        has_entrance.add(bid)
+                        bname = graph.node(bid).get("label")
+                        if bname and not graph.node(pid).get("label"):
+                            graph.node(pid)["building"] = bname
+                n_entrances += 1
+            # buildings without a mapped entrance: nearest walkable node, inferred
+            if walk_tree is not None:
+                for bid, poly in zip(bids, polys, strict=True):
+                    if bid in has_entrance:
+                        continue
+                    j = walk_tree.query_nearest(poly, max_distance=self.inferred_entrance_radius)
+                    if len(j):
+                        w = walk_ids[int(j[0])]
+                        graph.add_edge(bid, w, "access", inferred=True)
+                        graph.add_edge(w, bid, "access", inferred=True)
+                        n_inferred += 1
+        graph.invalidate()
+        c = graph.counts()
+        graph.meta["osm"] = {
+            "walkable_ways_rule": "docs/mapping.md#walkable-ways",
+            "buildings": n_buildings,
+            "entrances": n_entrances,
+            "inferred_entrances": n_inferred,
+            "components": nx.number_connected_components(U) if U.number_of_nodes() else 0,
+            "nodes": dict(c["nodes"]),
+        }
+        if not self.retain_all and U.number_of_nodes():
+            self._largest_component(graph)
+        return graph
+
+    @staticmethod
+    def _names(row) -> tuple[str | None, list[str]]:
+        names: list[str] = []
+        for k in _NAME_KEYS:
+            v = row.get(k) if hasattr(row, "get") else None
+            if v is None or (isinstance(v, float) and math.isnan(v)):
+                continue
+            for part in str(v).split(";"):
+                part = part.strip()
+                if part and part not in names:
+                    names.append(part)
+        return (names[0] if names else None), names[1:]
+
+    @staticmethod
+    def _centre(xy: dict, feats) -> tuple[float, float]:
+        if xy:
+            xs = [p[0] for p in xy.values()]
+            ys = [p[1] for p in xy.values()]
+            return (min(xs) + max(xs)) / 2, (min(ys) + max(ys)) / 2
+        b = feats.total_bounds
+        return (b[0] + b[2]) / 2, (b[1] + b[3]) / 2
+
+    @staticmethod
+    def _largest_component(graph: NavGraph) -> None:
+        import networkx as nx
+
+        walk = graph.walkable_subgraph().to_undirected(as_view=True)
+        comps = sorted(nx.connected_components(walk), key=len, reverse=True)
+        drop = [n for comp in comps[1:] for n in comp
+                if graph.node(n)["kind"] in ("intersection", "terminal")]
+        graph.g.remove_nodes_from(drop)
+        graph.invalidate()
+
+
+@hookimpl
+def register_map_sources(register):
+    register("osm", OsmSource)
