@@ -1,0 +1,1 @@
+"""Map building: registration of floor plans to OSM footprints, stitching, venue manifests."""

@@ -1,0 +1,286 @@
+"""Registration of a floor's exterior polygon to its OSM footprint (paper Eq. 1).
+
+Finds the similarity transform M = T + s·R(θ)·F (F = identity, or a mirror about the
+x axis when mirroring is allowed) that maximizes IoU(M·P_fp, P_osm). IoU is flat far
+from the optimum and has local maxima at the symmetries of a building, so the search
+starts from many guesses: the centroids matched, the scale from the areas, and the
+rotation from every pairing of the minimum-rotated-rectangle axes and of the principal
+axes of both polygons (4 pairings each, × mirror), plus the prior rotation. Each start is
+refined with Nelder-Mead over (θ, log s, tx, ty) in normalized units; the best IoU wins,
+and among near-ties (symmetric buildings) the rotation closest to the prior wins.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+#: IoU differences smaller than this count as ties (resolved by the prior rotation).
+TIE_IOU = 0.02
+
+
+@dataclass(frozen=True)
+class Similarity:
+    """x' = s·R(θ)·F·x + t, F = diag(1, -1) when `mirror` (a 2D similarity)."""
+
+    theta: float = 0.0
+    scale: float = 1.0
+    tx: float = 0.0
+    ty: float = 0.0
+    mirror: bool = False
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """The 3×3 homogeneous matrix."""
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        f = -1.0 if self.mirror else 1.0
+        return np.array([[self.scale * c, -self.scale * s * f, self.tx],
+                         [self.scale * s, self.scale * c * f, self.ty],
+                         [0.0, 0.0, 1.0]])
+
+    def apply(self, xy: np.ndarray) -> np.ndarray:
+        """Transform points (n, 2) (or (n, 3): z is kept)."""
+        pts = np.asarray(xy, dtype=np.float64)
+        m = self.matrix
+        out = pts.copy()
+        out[..., :2] = pts[..., :2] @ m[:2, :2].T + m[:2, 2]
+        return out
+
+    def apply_geom(self, geom):
+        """Transform a shapely geometry."""
+        from shapely import affinity
+
+        m = self.matrix
+        return affinity.affine_transform(geom, [m[0, 0], m[0, 1], m[1, 0], m[1, 1], m[0, 2], m[1, 2]])
+
+    def rotate_heading(self, angle: float) -> float:
+        """The world direction of a local direction `angle` (radians)."""
+        a = -angle if self.mirror else angle
+        return a + self.theta
+
+    def compose(self, first: Similarity) -> Similarity:
+        """self ∘ first (apply `first`, then self)."""
+        m = self.matrix @ first.matrix
+        return Similarity.from_matrix(m)
+
+    @staticmethod
+    def from_matrix(m: np.ndarray) -> Similarity:
+        a, b, c, d = m[0, 0], m[0, 1], m[1, 0], m[1, 1]
+        det = a * d - b * c
+        mirror = det < 0
+        scale = math.sqrt(abs(det))
+        theta = math.atan2(c, a)
+        return Similarity(theta, scale, float(m[0, 2]), float(m[1, 2]), bool(mirror))
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"rotation_deg": math.degrees(self.theta), "scale": self.scale,
+                "translation": [self.tx, self.ty], "mirror": self.mirror}
+
+
+@dataclass
+class Registration:
+    """The result: the transform, its IoU and how the search went."""
+
+    transform: Similarity
+    iou: float
+    starts: int = 0
+    evaluations: int = 0
+    candidates: list[tuple[float, Similarity]] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"iou": round(self.iou, 4), **self.transform.as_dict(), "starts": self.starts,
+                "evaluations": self.evaluations}
+
+
+def iou(a, b) -> float:
+    """Intersection over union of two shapely areas (0 when either is empty)."""
+    if a.is_empty or b.is_empty:
+        return 0.0
+    inter = a.intersection(b).area
+    union = a.area + b.area - inter
+    return float(inter / union) if union > 0 else 0.0
+
+
+def _clean(poly):
+    import shapely
+
+    if poly is None or poly.is_empty:
+        raise ValueError("empty polygon")
+    if poly.geom_type not in ("Polygon", "MultiPolygon", "GeometryCollection"):
+        raise ValueError(f"expected a polygon, got {poly.geom_type}")
+    if not poly.is_valid:
+        poly = shapely.make_valid(poly)
+    poly = shapely.get_parts(poly)
+    polys = [p for p in poly if p.geom_type in ("Polygon", "MultiPolygon") and p.area > 0]
+    if not polys:
+        raise ValueError("polygon has no area")
+    return shapely.union_all(polys)
+
+
+def _simplified(poly, rel: float = 0.003, max_vertices: int = 200):
+    """`poly` simplified to `rel`·sqrt(area), coarser until it has ≤ `max_vertices`."""
+    import shapely
+
+    parts = [p for p in shapely.get_parts(poly) if p.area >= 0.005 * poly.area]
+    poly = shapely.union_all(parts) if parts else poly
+    tol = rel * math.sqrt(poly.area)
+    out = poly
+    for _ in range(6):
+        cand = poly.simplify(tol, preserve_topology=True)
+        if cand.is_empty or cand.area <= 0:
+            break
+        out = cand
+        if shapely.get_num_coordinates(out) <= max_vertices:
+            break
+        tol *= 2
+    return out
+
+
+def _axis_angles(poly) -> list[float]:
+    """Orientations (mod π) of the long axis: minimum rotated rectangle, principal axes."""
+    out = []
+    mrr = poly.minimum_rotated_rectangle
+    if mrr.geom_type == "Polygon":
+        c = np.asarray(mrr.exterior.coords)[:3]
+        e1, e2 = c[1] - c[0], c[2] - c[1]
+        e = e1 if np.hypot(*e1) >= np.hypot(*e2) else e2
+        out.append(math.atan2(e[1], e[0]))
+    # principal axes of the area (second moments from a triangulation-free boundary formula)
+    import shapely
+
+    pts = []
+    for p in shapely.get_parts(poly):
+        pts.append(np.asarray(p.exterior.coords))
+    xy = np.concatenate(pts)
+    # sample the area uniformly on a grid for the moments (robust to vertex density)
+    minx, miny, maxx, maxy = poly.bounds
+    n = 40
+    gx, gy = np.meshgrid(np.linspace(minx, maxx, n), np.linspace(miny, maxy, n))
+    inside = shapely.contains_xy(poly, gx.ravel(), gy.ravel())
+    if inside.sum() >= 3:
+        q = np.stack([gx.ravel()[inside], gy.ravel()[inside]], 1)
+        q = q - q.mean(0)
+        w, v = np.linalg.eigh(q.T @ q)
+        out.append(math.atan2(v[1, 1], v[0, 1]))
+    elif len(xy) >= 3:
+        q = xy - xy.mean(0)
+        w, v = np.linalg.eigh(q.T @ q)
+        out.append(math.atan2(v[1, 1], v[0, 1]))
+    return out
+
+
+def register_polygons(
+    floor_poly,
+    osm_poly,
+    *,
+    allow_mirror: bool = False,
+    allow_scale: bool = True,
+    prior_rotation: float | None = 0.0,
+    prior_scale: float | None = None,
+    extra_starts: int = 4,
+    seed: int = 0,
+    max_evals: int = 400,
+    refine_top: int = 8,
+) -> Registration:
+    """Similarity transform taking `floor_poly` (local metres) onto `osm_poly` (world).
+
+    `prior_rotation` (radians; None = no prior) is the expected rotation, used as an extra
+    start and to break near-ties between symmetric solutions. `allow_scale=False` fixes
+    the scale at `prior_scale` (or 1). Polygons are shapely geometries.
+    """
+    from scipy.optimize import minimize
+    from shapely import affinity
+
+    P = _clean(floor_poly)
+    Q = _clean(osm_poly)
+    # IoU hardly changes under a fine simplification, the cost of each evaluation does
+    P_full, Q_full = P, Q
+    P = _simplified(P)
+    Q = _simplified(Q)
+    cp, cq = P.centroid, Q.centroid
+    # normalized frame: both centred, unit length = sqrt(area of Q)
+    L = math.sqrt(Q.area)
+    Pn = affinity.affine_transform(P, [1, 0, 0, 1, -cp.x, -cp.y])
+    Qn = affinity.affine_transform(Q, [1 / L, 0, 0, 1 / L, -cq.x / L, -cq.y / L])
+    s_area = math.sqrt(Q.area / P.area)
+    s0 = (prior_scale if prior_scale else s_area) if allow_scale else (prior_scale or 1.0)
+    ap, aq = _axis_angles(P), _axis_angles(Q)
+    rng = np.random.default_rng(seed)
+    evals = 0
+
+    def make(x: np.ndarray, mirror: bool) -> Similarity:
+        theta, logs, tx, ty = x
+        s = math.exp(logs) if allow_scale else s0
+        return Similarity(theta, s / L, tx, ty, mirror)  # in the normalized frame
+
+    def cost(x: np.ndarray, mirror: bool) -> float:
+        nonlocal evals
+        evals += 1
+        return 1.0 - iou(make(x, mirror).apply_geom(Pn), Qn)
+
+    starts: list[tuple[float, bool]] = []
+    for mirror in ([False, True] if allow_mirror else [False]):
+        sgn = -1.0 if mirror else 1.0
+        for a in ap:
+            for b in aq:
+                for k in range(4):
+                    starts.append((b - sgn * a + k * math.pi / 2, mirror))
+        if prior_rotation is not None:
+            starts.append((prior_rotation, mirror))
+        for _ in range(extra_starts):
+            starts.append((float(rng.uniform(-math.pi, math.pi)), mirror))
+    # dedupe starts closer than 3 degrees
+    uniq: list[tuple[float, bool]] = []
+    for th, m in starts:
+        th = math.atan2(math.sin(th), math.cos(th))
+        if not any(m == m2 and abs(math.atan2(math.sin(th - t2), math.cos(th - t2))) < math.radians(3)
+                   for t2, m2 in uniq):
+            uniq.append((th, m))
+
+    results: list[tuple[float, np.ndarray, bool]] = []
+    for th, mirror in uniq:
+        x0 = np.array([th, math.log(s0), 0.0, 0.0])
+        c0 = cost(x0, mirror)
+        results.append((c0, x0, mirror))
+    # refine the most promising starts (all of them when few)
+    results.sort(key=lambda r: r[0])
+    refined: list[tuple[float, np.ndarray, bool]] = []
+    for _c0, x0, mirror in results[:refine_top]:
+        simplex = np.array([x0, x0 + [0.15, 0, 0, 0], x0 + [0, 0.1, 0, 0],
+                            x0 + [0, 0, 0.08, 0], x0 + [0, 0, 0, 0.08]])
+        if not allow_scale:
+            simplex[2, 1] = x0[1]
+            simplex[2, 2] += 0.04
+        res = minimize(cost, x0, args=(mirror,), method="Nelder-Mead",
+                       options={"initial_simplex": simplex, "maxfev": max_evals,
+                                "xatol": 1e-4, "fatol": 1e-5})
+        # a second, smaller restart escapes a collapsed simplex
+        res2 = minimize(cost, res.x, args=(mirror,), method="Nelder-Mead",
+                        options={"maxfev": max_evals // 2, "xatol": 1e-5, "fatol": 1e-6})
+        best = res2 if res2.fun <= res.fun else res
+        refined.append((float(best.fun), best.x, mirror))
+    refined.sort(key=lambda r: r[0])
+    best_cost = refined[0][0]
+    ties = [r for r in refined if r[0] <= best_cost + TIE_IOU]
+    if prior_rotation is not None and len(ties) > 1:
+        def dist(r):
+            d = r[1][0] - prior_rotation
+            return abs(math.atan2(math.sin(d), math.cos(d))) + (0.5 if r[2] else 0.0)
+
+        chosen = min(ties, key=dist)
+    else:
+        chosen = refined[0]
+    # back to world units: x_world = L * (M_n (x - cp)) + cq
+    def to_world(x: np.ndarray, mirror: bool) -> Similarity:
+        mn = make(x, mirror)
+        norm_in = Similarity(0.0, 1.0, -cp.x, -cp.y)
+        out = Similarity(0.0, L, cq.x, cq.y)
+        return out.compose(mn.compose(norm_in))
+
+    T = to_world(chosen[1], chosen[2])
+    cands = [(1.0 - c, to_world(x, m)) for c, x, m in refined[:6]]
+    return Registration(T, iou(T.apply_geom(P_full), Q_full), starts=len(uniq), evaluations=evals,
+                        candidates=cands)
