@@ -1,0 +1,439 @@
+"""Stitching floor graphs and the OSM walking network into one navigation graph.
+
+* Each floor graph (local metres, from a floor-plan map source) is moved into the world
+  frame by its registration transform, lifted to its floor's height, and its node ids are
+  namespaced ``"<building>/<floor>:<id>"`` so that ids from different sources never
+  collide (OSM ids are ``"osm:..."``; see plugins/maps/osm.py).
+* Floors of one building are joined through their vertical connectors: stairs, lifts,
+  escalators, ramps on consecutive floors matched by category and position (greedy
+  nearest pairs within ``connector_radius``), with walkable ``path`` edges whose length
+  is the height difference (``vertical: <category>``).
+* Buildings are joined to the OSM walking network at their entrances: ground-floor
+  portals with category/label entrance (else terminal nodes on the floor's exterior)
+  get a path edge to the building's OSM entrance or the nearest walkable OSM node within
+  ``entrance_radius``.
+* The hierarchy world → building → floor → place is made of ``contains`` edges.
+
+The result is a plain `NavGraph`; the localizer and the router use it unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from signloc.graph.model import TRAVERSABLE_KINDS, VERTICAL_CATEGORIES, NavGraph
+from signloc.mapping.registration import Similarity
+
+#: Labels that mark a floor-plan portal as a way out of the building.
+ENTRANCE_RE = re.compile(r"\b(entrance|entry|exit|main door|lobby door|eingang|ausgang|haupteingang)\b",
+                         re.IGNORECASE)
+
+
+@dataclass
+class FloorPiece:
+    """One floor graph to place: its building, name, level, height and transform."""
+
+    graph: NavGraph
+    building: str
+    name: str
+    level: int = 0
+    z: float = 0.0
+    transform: Similarity | None = None  # local → world; None = already in world metres
+    ground: bool | None = None  # has the entrances; None = the level-0 (or lowest) floor
+
+    @property
+    def key(self) -> str:
+        return f"{self.building}/{self.name}"
+
+
+@dataclass
+class StitchReport:
+    """What stitching did: per floor counts, vertical links, entrances, what was dropped."""
+
+    floors: dict[str, dict[str, Any]] = field(default_factory=dict)
+    vertical: list[dict[str, Any]] = field(default_factory=list)
+    entrances: list[dict[str, Any]] = field(default_factory=list)
+    dropped: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"floors": self.floors, "vertical": self.vertical, "entrances": self.entrances,
+                "dropped": self.dropped, "warnings": self.warnings}
+
+
+def _floor_node(graph: NavGraph) -> Any | None:
+    floors = list(graph.nodes("floor"))
+    return floors[0] if floors else None
+
+
+def floor_polygon(graph: NavGraph):
+    """The floor's exterior polygon (shapely) from its ``floor`` node, else None."""
+    from shapely import wkt
+
+    f = _floor_node(graph)
+    if f is None or not graph.node(f).get("polygon"):
+        return None
+    try:
+        geom = wkt.loads(graph.node(f)["polygon"])
+    except Exception:  # shapely raises its own error types for bad WKT
+        return None
+    return None if geom.is_empty else geom
+
+
+def place_floor(piece: FloorPiece) -> NavGraph:
+    """The floor graph in world coordinates with namespaced ids and floor attributes."""
+    from shapely import wkt
+
+    src = piece.graph
+    T = piece.transform or Similarity()
+    prefix = piece.key
+    out = NavGraph(meta={})
+    ids = {n: f"{prefix}:{n}" for n in src.g.nodes}
+    pos = np.array([src.node(n)["pos"] for n in src.g.nodes], dtype=float).reshape(-1, 3)
+    world = T.apply(pos) if len(pos) else pos
+    for (n, d), p in zip(src.g.nodes(data=True), world, strict=True):
+        attrs = {k: v for k, v in d.items() if k not in ("kind", "pos")}
+        if attrs.get("polygon"):
+            try:
+                attrs["polygon"] = T.apply_geom(wkt.loads(attrs["polygon"])).wkt
+            except Exception:
+                attrs.pop("polygon")
+        attrs["floor"] = prefix
+        attrs["building"] = piece.building
+        attrs["source_id"] = n
+        if d["kind"] == "floor":
+            attrs.setdefault("label", prefix)
+            attrs["level"] = piece.level
+        out.g.add_node(ids[n], kind=d["kind"], pos=[float(p[0]), float(p[1]), float(p[2] + piece.z)],
+                       **attrs)
+    for u, v, d in src.g.edges(data=True):
+        attrs = {k: x for k, x in d.items() if k not in ("kind", "length", "dir8")}
+        length = d.get("length")
+        if length is not None:
+            length = float(length) * T.scale
+        out.add_edge(ids[u], ids[v], d["kind"], length, **attrs)
+    # floor → place containment where the floor graph has none
+    f = _floor_node(out)
+    if f is not None:
+        for n, d in out.g.nodes(data=True):
+            if d["kind"] in ("place", "portal") and not any(
+                    out.g.edges[p, n]["kind"] == "contains" for p in out.g.predecessors(n)):
+                out.g.add_edge(f, n, kind="contains", length=0.0)
+    return out
+
+
+def _connectors(graph: NavGraph, nodes: list[Any]) -> list[Any]:
+    """Vertical connectors among `nodes`: places first, portals where no place has the category."""
+    out = []
+    for n in nodes:
+        d = graph.node(n)
+        if d["kind"] in ("place", "portal") and d.get("category") in VERTICAL_CATEGORIES:
+            out.append(n)
+    return out
+
+
+def _is_walk_node(graph: NavGraph, n: Any) -> bool:
+    return any(graph.is_walkable_edge(n, v, d) for _, v, d in graph.g.out_edges(n, data=True))
+
+
+def _reach(graph: NavGraph, n: Any, nodes: list[Any], radius: float, report: StitchReport) -> None:
+    """Make a connector place reachable: access edges to the nearest walkable node of its floor."""
+    if _is_walk_node(graph, n):
+        return
+    p = np.asarray(graph.node(n)["pos"])
+    cands = [m for m in nodes if m != n and graph.node(m)["kind"] in TRAVERSABLE_KINDS | {"portal"}
+             and _is_walk_node(graph, m)]
+    if not cands:
+        return
+    q = np.array([graph.node(m)["pos"] for m in cands])
+    d = np.hypot(q[:, 0] - p[0], q[:, 1] - p[1])
+    j = int(np.argmin(d))
+    if d[j] <= radius:
+        kind = "access" if graph.node(n)["kind"] == "place" else "path"
+        graph.add_edge(n, cands[j], kind, inferred=True)
+        graph.add_edge(cands[j], n, kind, inferred=True)
+        report.warnings.append(f"{graph.node(n).get('floor')}: connector {n} had no door; "
+                               f"linked to nearest walkable node {cands[j]} ({d[j]:.1f} m)")
+
+
+def join_floors(graph: NavGraph, floors: list[tuple[FloorPiece, list[Any]]],
+                connector_radius: float, report: StitchReport) -> None:
+    """Join consecutive floors of each building through matching vertical connectors."""
+    by_building: dict[str, list[tuple[FloorPiece, list[Any]]]] = {}
+    for piece, nodes in floors:
+        by_building.setdefault(piece.building, []).append((piece, nodes))
+    for _, items in by_building.items():
+        items.sort(key=lambda it: (it[0].z, it[0].level))
+        for (pa, na), (pb, nb) in zip(items, items[1:], strict=False):
+            ca, cb = _connectors(graph, na), _connectors(graph, nb)
+            for c in ca + cb:
+                _reach(graph, c, na if c in set(ca) else nb, connector_radius * 2, report)
+            used_b: set[Any] = set()
+            pairs = []
+            for u in ca:
+                for v in cb:
+                    du, dv = graph.node(u), graph.node(v)
+                    if du.get("category") != dv.get("category"):
+                        continue
+                    d = math.hypot(du["pos"][0] - dv["pos"][0], du["pos"][1] - dv["pos"][1])
+                    if d <= connector_radius:
+                        pairs.append((d, u, v))
+            pairs.sort(key=lambda t: t[0])
+            used_a: set[Any] = set()
+            for d, u, v in pairs:
+                if u in used_a or v in used_b:
+                    continue
+                used_a.add(u)
+                used_b.add(v)
+                dz = abs(graph.node(u)["pos"][2] - graph.node(v)["pos"][2])
+                cat = graph.node(u).get("category")
+                graph.add_path(u, v, max(dz, 1e-3), vertical=cat)
+                report.vertical.append({"from": u, "to": v, "category": cat,
+                                        "offset_m": round(d, 2), "dz": round(dz, 2)})
+            for u in ca:
+                if u not in used_a:
+                    report.warnings.append(f"{pa.key}: {graph.node(u).get('category')} {u} "
+                                           f"has no counterpart on {pb.key} within {connector_radius} m")
+            for v in cb:
+                if v not in used_b:
+                    report.warnings.append(f"{pb.key}: {graph.node(v).get('category')} {v} "
+                                           f"has no counterpart on {pa.key} within {connector_radius} m")
+            if not used_a:
+                report.warnings.append(f"{pa.key} and {pb.key} are not connected (no matching "
+                                       "stairs/lift/escalator)")
+
+
+def floor_entrances(graph: NavGraph, nodes: list[Any], exterior=None,
+                    edge_tol: float = 2.0) -> tuple[list[Any], str]:
+    """Entrance nodes of a placed floor and how they were found.
+
+    Portals whose category is ``entrance`` or whose label says entrance/exit; else the
+    terminal nodes within `edge_tol` metres of the floor's exterior (`exterior`, world).
+    """
+    ent = []
+    for n in nodes:
+        d = graph.node(n)
+        if d["kind"] not in ("portal", "terminal", "intersection"):
+            continue
+        cat = str(d.get("category") or "").lower()
+        if cat == "entrance" or (d.get("label") and ENTRANCE_RE.search(str(d["label"]))):
+            ent.append(n)
+    if ent:
+        return ent, "entrance portals"
+    if exterior is not None:
+        from shapely import Point
+
+        ring = exterior.boundary
+        ent = [n for n in nodes if graph.node(n)["kind"] == "terminal"
+               and ring.distance(Point(graph.node(n)["pos"][:2])) <= edge_tol]
+        if ent:
+            return ent, "terminals on the exterior"
+    return [], "none"
+
+
+def stitch(
+    pieces: list[FloorPiece],
+    osm: NavGraph | None = None,
+    osm_buildings: dict[str, Any] | None = None,
+    *,
+    connector_radius: float = 8.0,
+    entrance_radius: float = 30.0,
+    exterior_tolerance: float = 2.0,
+) -> tuple[NavGraph, StitchReport]:
+    """Join floor pieces and an optional OSM graph into one navigation graph.
+
+    `osm_buildings` maps a building name (FloorPiece.building) to the id of its OSM
+    building node in `osm`; buildings not in it get a building node of their own.
+    """
+    from shapely import union_all
+
+    report = StitchReport()
+    osm_buildings = dict(osm_buildings or {})
+    if osm is not None:
+        out = NavGraph(osm.g.copy(), meta=dict(osm.meta))
+    else:
+        out = NavGraph(meta={})
+    out.meta.setdefault("crs", None)
+    world = next(iter(out.nodes("world")), None)
+    placed: list[tuple[FloorPiece, list[Any]]] = []
+    for piece in pieces:
+        fg = place_floor(piece)
+        clash = [n for n in fg.g.nodes if n in out.g]
+        if clash:
+            report.dropped.append(f"{piece.key}: node ids collide with the graph ({clash[0]!r}); "
+                                  "floor names must be unique within a building")
+            continue
+        out.g.update(fg.g)
+        nodes = list(fg.g.nodes)
+        placed.append((piece, nodes))
+        c = fg.counts()
+        report.floors[piece.key] = {"nodes": dict(c["nodes"]), "edges": dict(c["edges"]),
+                                    "z": piece.z, "level": piece.level}
+    out.invalidate()
+
+    # hierarchy: world → building → floor
+    if world is None and placed:
+        allp = np.array([out.node(n)["pos"] for _, ns in placed for n in ns])
+        world = "world"
+        out.add_node(world, "world", (*allp[:, :2].mean(0), 0.0))
+    buildings: dict[str, Any] = {}
+    for piece, nodes in placed:
+        if piece.building in buildings:
+            continue
+        bid = osm_buildings.get(piece.building)
+        if bid is None or bid not in out.g:
+            bid = f"building:{piece.building}"
+            polys = [floor_polygon_of(out, n) for p2, ns in placed if p2.building == piece.building
+                     for n in ns if out.node(n)["kind"] == "floor"]
+            polys = [p for p in polys if p is not None]
+            poly = union_all(polys) if polys else None
+            if poly is not None and not poly.is_empty:
+                c = poly.representative_point()
+                xy = (c.x, c.y)
+            else:
+                xy = tuple(np.mean([out.node(n)["pos"][:2] for n in nodes], axis=0))
+            out.add_node(bid, "building", (*xy, 0.0), label=piece.building,
+                         polygon=poly.wkt if poly is not None and not poly.is_empty else None)
+            out.g.add_edge(world, bid, kind="contains", length=0.0)
+        else:
+            d = out.node(bid)
+            if not d.get("label"):
+                d["label"] = piece.building
+            elif d["label"] != piece.building:
+                aliases = list(d.get("aliases") or [])
+                if piece.building not in aliases:
+                    d["aliases"] = aliases + [piece.building]
+        buildings[piece.building] = bid
+    for piece, nodes in placed:
+        bid = buildings[piece.building]
+        for n in nodes:
+            if out.node(n)["kind"] == "floor":
+                out.g.add_edge(bid, n, kind="contains", length=0.0)
+    out.invalidate()
+
+    join_floors(out, placed, connector_radius, report)
+
+    # entrances: ground floors to OSM
+    osm_walk = []
+    if osm is not None:
+        osm_walk = [n for n in osm.g.nodes if osm.node(n)["kind"] in TRAVERSABLE_KINDS
+                    and _is_walk_node(osm, n)]
+    wpos = np.array([out.node(n)["pos"] for n in osm_walk]).reshape(-1, 3)
+    by_b: dict[str, list[tuple[FloorPiece, list[Any]]]] = {}
+    for piece, nodes in placed:
+        by_b.setdefault(piece.building, []).append((piece, nodes))
+    for bname, items in by_b.items():
+        bid = buildings[bname]
+        ground = [it for it in items if it[0].ground]
+        if not ground:
+            lv0 = [it for it in items if it[0].ground is None and it[0].level == 0]
+            ground = lv0 or [min(items, key=lambda it: (it[0].z, it[0].level))]
+        osm_ent = [v for _, v, d in out.g.out_edges(bid, data=True)
+                   if d["kind"] == "access" and out.node(v)["kind"] == "portal"
+                   and not str(v).startswith(f"{bname}/")]
+        # inferred OSM entrances are replaced by the real doors of the floor plans
+        inferred = [(u, v) for u, v, d in list(out.g.out_edges(bid, data=True)) + list(out.g.in_edges(bid, data=True))
+                    if d["kind"] == "access" and d.get("inferred")]
+        linked_any = False
+        for piece, nodes in ground:
+            ext = floor_polygon_of(out, next((n for n in nodes if out.node(n)["kind"] == "floor"), None))
+            ents, how = floor_entrances(out, nodes, ext, exterior_tolerance)
+            linked = []
+            for e in ents:
+                pe = np.asarray(out.node(e)["pos"])
+                target, dist = None, math.inf
+                for v in osm_ent:  # a mapped OSM entrance of this building first
+                    dv = math.dist(pe[:2], out.node(v)["pos"][:2])
+                    if dv < dist:
+                        target, dist = v, dv
+                if dist > entrance_radius and len(wpos):
+                    dd = np.hypot(wpos[:, 0] - pe[0], wpos[:, 1] - pe[1])
+                    j = int(np.argmin(dd))
+                    target, dist = osm_walk[j], float(dd[j])
+                if target is not None and dist <= entrance_radius:
+                    out.add_path(e, target)  # length from the 3D positions
+                    linked.append({"floor_node": e, "osm_node": target, "distance_m": round(dist, 2)})
+                elif osm is not None:
+                    report.warnings.append(f"{piece.key}: entrance {e} has no walkable OSM node "
+                                           f"within {entrance_radius} m")
+                out.add_edge(bid, e, "access")
+                out.add_edge(e, bid, "access")
+            # mapped OSM entrances not yet linked: to the nearest walkable node inside
+            for v in osm_ent:
+                if any(lk["osm_node"] == v for lk in linked):
+                    continue
+                inside = [n for n in nodes if out.node(n)["kind"] in TRAVERSABLE_KINDS | {"portal"}
+                          and _is_walk_node(out, n)]
+                if not inside:
+                    continue
+                pv = out.node(v)["pos"]
+                q = np.array([out.node(n)["pos"] for n in inside])
+                dd = np.hypot(q[:, 0] - pv[0], q[:, 1] - pv[1])
+                j = int(np.argmin(dd))
+                if dd[j] <= entrance_radius:
+                    out.add_path(v, inside[j])
+                    linked.append({"floor_node": inside[j], "osm_node": v,
+                                   "distance_m": round(float(dd[j]), 2), "via": "osm entrance"})
+            if not linked and osm is not None and len(wpos):
+                # last resort: the closest pair of floor and outdoor walkable nodes
+                inside = [n for n in nodes if out.node(n)["kind"] in TRAVERSABLE_KINDS
+                          and _is_walk_node(out, n)]
+                if inside:
+                    q = np.array([out.node(n)["pos"] for n in inside])
+                    dd = np.hypot(q[:, None, 0] - wpos[None, :, 0], q[:, None, 1] - wpos[None, :, 1])
+                    i, j = np.unravel_index(int(np.argmin(dd)), dd.shape)
+                    if dd[i, j] <= entrance_radius:
+                        out.add_path(inside[i], osm_walk[j])
+                        out.add_edge(bid, inside[i], "access")
+                        out.add_edge(inside[i], bid, "access")
+                        linked.append({"floor_node": inside[i], "osm_node": osm_walk[j],
+                                       "distance_m": round(float(dd[i, j]), 2), "via": "nearest"})
+                        how = "nearest nodes (no entrance known)"
+                        report.warnings.append(f"{piece.key}: no entrance known; joined at the "
+                                               f"nearest nodes ({dd[i, j]:.1f} m)")
+            if linked:
+                linked_any = True
+            report.entrances.append({"floor": piece.key, "found_by": how,
+                                     "candidates": len(ents), "links": linked})
+            if osm is not None and not linked:
+                report.warnings.append(f"{piece.key}: not connected to the OSM walking network")
+        if linked_any:
+            for u, v in inferred:
+                if out.g.has_edge(u, v):
+                    out.g.remove_edge(u, v)
+    out.invalidate()
+    for piece, _ in placed:
+        report.floors[piece.key]["vertical_links"] = sum(
+            1 for r in report.vertical if str(r["from"]).startswith(piece.key + ":")
+            or str(r["to"]).startswith(piece.key + ":"))
+    out.meta["stitch"] = {"floors": [p.key for p, _ in placed],
+                          "vertical_links": len(report.vertical),
+                          "entrance_links": sum(len(e["links"]) for e in report.entrances)}
+    return out, report
+
+
+def floor_polygon_of(graph: NavGraph, floor_node: Any):
+    """The shapely exterior of a floor node in `graph` (None if absent or bad)."""
+    from shapely import wkt
+
+    if floor_node is None or not graph.node(floor_node).get("polygon"):
+        return None
+    try:
+        g = wkt.loads(graph.node(floor_node)["polygon"])
+    except Exception:
+        return None
+    return None if g.is_empty else g
+
+
+def summary_counts(graph: NavGraph) -> dict[str, dict[str, int]]:
+    """Nodes by kind per floor ('outdoor' for nodes without a floor)."""
+    out: dict[str, Counter] = {}
+    for _, d in graph.g.nodes(data=True):
+        out.setdefault(str(d.get("floor") or "outdoor"), Counter())[d["kind"]] += 1
+    return {k: dict(v) for k, v in sorted(out.items())}
