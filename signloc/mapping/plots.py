@@ -1,0 +1,135 @@
+"""Overlay plots of a map build (matplotlib through signloc.plot; imported only when plotting).
+
+* ``floor_<building>_<floor>.png``: the floor graph (local metres) drawn on its floor-plan
+  image when the floor-plan source recorded ``px_per_m``/``north_deg`` in the graph's
+  meta, else on the floor's exterior polygon;
+* ``stitched.png``: the stitched graph on the OSM building footprints, zoomed to the
+  venue's buildings, with the registered floor exteriors outlined.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from signloc.graph.model import NavGraph
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "x"
+
+
+def _to_pixels(graph: NavGraph) -> NavGraph | None:
+    """A copy of a floor graph in image pixel coordinates (None without the frame meta)."""
+    from shapely import affinity, wkt
+
+    ppm = graph.meta.get("px_per_m")
+    if not ppm:
+        return None
+    t = math.radians(float(graph.meta.get("north_deg") or 0.0))
+    c, s = math.cos(t), math.sin(t)
+    ox, oy = graph.meta.get("origin") or (0.0, 0.0)
+    # local x' = X c + Y s + ox, y' = -X s + Y c + oy, X = col/ppm, Y = -row/ppm
+    out = NavGraph(graph.g.copy(), meta={})
+    for _, d in out.g.nodes(data=True):
+        x, y = d["pos"][0] - ox, d["pos"][1] - oy
+        X, Y = x * c - y * s, x * s + y * c
+        d["pos"] = [X * ppm, -Y * ppm, d["pos"][2]]
+        if d.get("polygon"):
+            try:
+                g = affinity.translate(wkt.loads(d["polygon"]), -ox, -oy)
+                g = affinity.affine_transform(g, [c * ppm, -s * ppm, -s * ppm, -c * ppm, 0, 0])
+                d["polygon"] = g.wkt
+            except Exception:
+                d.pop("polygon")
+    return out
+
+
+def _draw_exterior(ax, wkt_text: str | None, **style: Any) -> None:
+    if not wkt_text:
+        return
+    from shapely import wkt
+
+    try:
+        geom = wkt.loads(wkt_text)
+    except Exception:
+        return
+    for poly in getattr(geom, "geoms", [geom]):
+        if poly.geom_type != "Polygon":
+            continue
+        x, y = poly.exterior.xy
+        ax.plot(x, y, **style)
+
+
+def plot_build(result, out_dir: Path) -> list[Path]:
+    """Write the overlay PNGs of a `BuildResult` into `out_dir`; returns the files."""
+    from signloc.plot import draw_graph, new_figure
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    import matplotlib.pyplot as plt
+
+    for fr in result.floors:
+        if fr.graph is None:
+            continue
+        fig, (ax,) = new_figure(1, panel_size=8.0)
+        img = None
+        image = fr.graph.meta.get("image") or (fr.file if not str(fr.file).endswith(
+            (".json", ".json.gz", ".graphml")) else None)
+        pix = _to_pixels(fr.graph) if image else None
+        if pix is not None:
+            try:
+                import cv2
+
+                img = cv2.imread(str(image), cv2.IMREAD_COLOR)
+            except Exception:
+                img = None
+        if img is not None and pix is not None:
+            ax.imshow(img[:, :, ::-1], zorder=0)
+            draw_graph(ax, pix, labels=True)
+            ax.set_xlim(0, img.shape[1])
+            ax.set_ylim(img.shape[0], 0)
+        else:
+            draw_graph(ax, fr.graph, labels=True)
+            for n in fr.graph.nodes("floor"):
+                _draw_exterior(ax, fr.graph.node(n).get("polygon"), color="k", lw=1.0)
+        iou = f", IoU {fr.iou:.3f}" if fr.iou is not None else ""
+        status = "" if fr.ok else f" — FAILED: {fr.problem}"
+        ax.set_title(f"{fr.building}/{fr.floor}{iou}{status}"[:120], fontsize=9)
+        path = out_dir / f"floor_{_safe(fr.building)}_{_safe(fr.floor)}.png"
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+
+    g = result.graph
+    if g is not None:
+        fig, (ax,) = new_figure(1, panel_size=10.0)
+        # footprints of all OSM buildings (light), venue buildings (dark)
+        for n in g.nodes("building"):
+            d = g.node(n)
+            _draw_exterior(ax, d.get("polygon"), color="#8c564b", lw=0.6, alpha=0.7)
+        draw_graph(ax, g, [n for n, d in g.g.nodes(data=True) if not d.get("floor")], alpha=0.5)
+        floors = [n for n in g.nodes("floor")]
+        for n in floors:
+            _draw_exterior(ax, g.node(n).get("polygon"), color="#d62728", lw=1.4)
+        indoor = [n for n, d in g.g.nodes(data=True) if d.get("floor")]
+        if indoor:
+            draw_graph(ax, g, indoor, labels=False)
+            pts = np.array([g.node(n)["pos"][:2] for n in indoor])
+            lo, hi = pts.min(0), pts.max(0)
+            pad = max(60.0, 0.5 * float(np.max(hi - lo)))
+            ax.set_xlim(lo[0] - pad, hi[0] + pad)
+            ax.set_ylim(lo[1] - pad, hi[1] + pad)
+        ax.set_title(f"stitched graph ({g.meta.get('crs') or 'local'}): "
+                     f"{len(g)} nodes, {len(floors)} floors", fontsize=9)
+        path = out_dir / "stitched.png"
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+    return written
