@@ -447,7 +447,7 @@ class OsmSource:
                     if walk_tree is not None:
                         j = walk_tree.query_nearest(pt, max_distance=self.entrance_radius)
                         if len(j):
-                            graph.add_path(pid, walk_ids[int(j[0])])
+                            graph.add_path(pid, walk_ids[int(j[0])], link="entrance")
                 if tree is not None:
                     j = tree.query_nearest(pt, max_distance=1.0)
                     if len(j):
@@ -470,6 +470,10 @@ class OsmSource:
                         graph.add_edge(bid, w, "access", inferred=True)
                         graph.add_edge(w, bid, "access", inferred=True)
                         n_inferred += 1
+        # kinds by the final walkable degree (entrance links included)
+        for n in walk_ids:
+            nbrs = {v for _, v, d in graph.g.out_edges(n, data=True) if d["kind"] == "path"}
+            graph.node(n)["kind"] = "terminal" if len(nbrs) == 1 else "intersection"
         graph.invalidate()
         c = graph.counts()
         graph.meta["osm"] = {
