@@ -85,12 +85,20 @@ def plot_build(result, out_dir: Path) -> list[Path]:
             try:
                 import cv2
 
-                img = cv2.imread(str(image), cv2.IMREAD_COLOR)
+                img = cv2.imread(str(image), cv2.IMREAD_UNCHANGED)
+                if img is not None and img.ndim == 2:
+                    img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+                elif img is not None and img.shape[2] == 4:  # transparent plan: on white
+                    a = img[:, :, 3:4].astype(np.float32) / 255.0
+                    img = (img[:, :, :3] * a + 255.0 * (1 - a)).astype(np.uint8)
+                if img is not None and img.dtype != np.uint8:
+                    img = cv2.convertScaleAbs(img, alpha=255.0 / max(float(img.max()), 1.0))
             except Exception:
                 img = None
         if img is not None and pix is not None:
             ax.imshow(img[:, :, ::-1], zorder=0)
             draw_graph(ax, pix, labels=True)
+            ax.set_aspect("equal", adjustable="box")
             ax.set_xlim(0, img.shape[1])
             ax.set_ylim(img.shape[0], 0)
         else:
@@ -123,6 +131,7 @@ def plot_build(result, out_dir: Path) -> list[Path]:
             pts = np.array([g.node(n)["pos"][:2] for n in indoor])
             lo, hi = pts.min(0), pts.max(0)
             pad = max(60.0, 0.5 * float(np.max(hi - lo)))
+            ax.set_aspect("equal", adjustable="box")
             ax.set_xlim(lo[0] - pad, hi[0] + pad)
             ax.set_ylim(lo[1] - pad, hi[1] + pad)
         ax.set_title(f"stitched graph ({g.meta.get('crs') or 'local'}): "

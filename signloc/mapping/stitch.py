@@ -213,17 +213,22 @@ def floor_entrances(graph: NavGraph, nodes: list[Any], exterior=None,
                     edge_tol: float = 2.0) -> tuple[list[Any], str]:
     """Entrance nodes of a placed floor and how they were found.
 
-    Portals whose category is ``entrance`` or whose label says entrance/exit; else the
+    Portals whose category is ``entrance`` or whose label says entrance/exit (and the
+    doors of places so named or categorized); else the
     terminal nodes within `edge_tol` metres of the floor's exterior (`exterior`, world).
     """
     ent = []
     for n in nodes:
         d = graph.node(n)
-        if d["kind"] not in ("portal", "terminal", "intersection"):
+        if d["kind"] not in ("portal", "terminal", "intersection", "place"):
             continue
         cat = str(d.get("category") or "").lower()
         if cat == "entrance" or (d.get("label") and ENTRANCE_RE.search(str(d["label"]))):
-            ent.append(n)
+            if d["kind"] == "place":  # an entrance hall or lobby: its doors
+                ent.extend(v for _, v, e in graph.g.out_edges(n, data=True)
+                           if e["kind"] == "access" and v not in ent)
+            elif n not in ent:
+                ent.append(n)
     if ent:
         return ent, "entrance portals"
     if exterior is not None:
