@@ -58,6 +58,9 @@ def test_campus_walking_graph_and_buildings():
     labels = {g.node(n)["label"] for n in labelled}
     assert "Northwestern University Technological Institute" in labels
     assert "Fisk Hall" in labels
+    dropped = g.meta["osm"]["dropped_ways"]  # reported for the build summary
+    assert dropped["highway=cycleway without foot access"] >= 1
+    assert dropped["not a highway (building, barrier, landuse, ...)"] >= 475
     for n in g.nodes():
         x, y, z = g.node(n)["pos"]
         assert 440_000 < x < 447_000 and 4_652_000 < y < 4_660_000 and z == 0.0

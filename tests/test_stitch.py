@@ -182,3 +182,14 @@ def test_unmatched_connectors_when_floors_do_not_line_up():
     graph, report = stitch([a, b], osm, {NAME: bid})
     assert report.vertical == []
     assert any("not connected" in w for w in report.warnings)
+
+
+def test_labels_of_the_stitched_graph(stitched):
+    from signloc.labels import LabelIndex
+
+    _, bid, graph, _ = stitched
+    idx = LabelIndex.from_graph(graph)
+    hit = idx.match(NAME, k=1)[0]
+    assert hit.node == bid
+    stairs = idx.match("Stairs A", k=5)
+    assert {graph.node(m.node)["floor"] for m in stairs} >= {f"{NAME}/L0", f"{NAME}/L1"}

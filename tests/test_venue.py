@@ -243,6 +243,9 @@ name = "EG"
 image = "{image}"
 register = false
 origin = [0.0, 0.0]
+scale = 10.0
+[building.floor.params]
+ocr = false
 """
     res = build_venue(load_venue(_write(venue_dir, text, "image.toml")))
     fr = res.floors[0]

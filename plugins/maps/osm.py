@@ -75,6 +75,24 @@ def _tag(value: Any) -> str | None:
     return str(value).strip().lower()
 
 
+def drop_reason(tags: Mapping[str, Any], highways: Iterable[str] | None = None) -> str | None:
+    """Why a way is not walkable (None when it is), for the build summary."""
+    hw = _tag(tags.get("highway"))
+    if hw is None:
+        return "not a highway (building, barrier, landuse, ...)"
+    if is_walkable_way(tags, highways):
+        return None
+    if hw in NEVER_WALKABLE:
+        return f"highway={hw}"
+    if _tag(tags.get("foot")) in FOOT_NO:
+        return "foot access forbidden"
+    if hw in FOOT_ACCESS_HIGHWAYS:
+        return f"highway={hw} without foot access"
+    if _tag(tags.get("access")) in ACCESS_NO:
+        return "access=no/private"
+    return f"highway={hw} not in the walkable list"
+
+
 def is_walkable_way(tags: Mapping[str, Any], highways: Iterable[str] | None = None) -> bool:
     """Whether a way with these tags belongs to the walking network.
 
@@ -264,9 +282,17 @@ class OsmSource:
                 f"(e.g. node {missing[0]} in way {ways[0] if ways else '?'}); "
                 "export complete ways", path=path)
         # keep the walkable ways only
-        drop = [(u, v, k) for u, v, k, d in G.edges(keys=True, data=True)
-                if u == v or not is_walkable_way(d, self.highways)]
+        drop = []
+        reasons: dict[str, set] = {}
+        for u, v, k, d in G.edges(keys=True, data=True):
+            why = drop_reason(d, self.highways)
+            if why is not None:
+                drop.append((u, v, k))
+                reasons.setdefault(why, set()).add(d.get("osmid"))
+            elif u == v:
+                drop.append((u, v, k))
         G.remove_edges_from(drop)
+        G.graph["signloc_dropped_ways"] = {k: len(v) for k, v in sorted(reasons.items())}
         entrances = {n for n, d in G.nodes(data=True) if _tag(d.get("entrance"))}
         G.remove_nodes_from([n for n in list(G.nodes) if G.degree(n) == 0 and n not in entrances])
         return G
@@ -295,6 +321,7 @@ class OsmSource:
         from shapely.strtree import STRtree
 
         has_net = G.number_of_edges() > 0
+        dropped_ways = dict(G.graph.get("signloc_dropped_ways", {}))
         if has_net:
             G = ox.project_graph(G, to_crs=self.crs)
             crs = pyproj.CRS(G.graph["crs"])
@@ -482,6 +509,7 @@ class OsmSource:
             "entrances": n_entrances,
             "inferred_entrances": n_inferred,
             "components": nx.number_connected_components(U) if U.number_of_nodes() else 0,
+            "dropped_ways": dropped_ways,
             "nodes": dict(c["nodes"]),
         }
         if not self.retain_all and U.number_of_nodes():

@@ -73,6 +73,8 @@ def _print_summary(venue, result, summary: dict) -> None:
         print(f"OSM: {o.get('file')} [{o.get('crs')}]: {_fmt_counts(o.get('nodes', {}))}; "
               f"{o.get('buildings', 0)} buildings, {o.get('entrances', 0)} entrances "
               f"({o.get('inferred_entrances', 0)} buildings joined at an inferred entrance)")
+        if o.get("dropped_ways"):
+            print("OSM ways left out: " + "; ".join(f"{k}: {v}" for k, v in o["dropped_ways"].items()))
     print("floors:")
     for f in result.floors:
         iou = f"IoU {f.iou:.3f}" if f.iou is not None else (
