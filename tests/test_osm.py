@@ -41,7 +41,7 @@ def test_walkable_rule():
 def test_registered_and_picked_by_suffix():
     reg = get_registry()
     assert "osm" in reg.names("map_source")
-    assert {".osm", ".osm.bz2", ".osm.xml"} <= set(reg.info("map_source", "osm").factory.suffixes)
+    assert {".osm", ".osm.bz2", ".osm.gz", ".osm.xml"} <= set(reg.info("map_source", "osm").factory.suffixes)
 
 
 def test_campus_walking_graph_and_buildings():
@@ -156,6 +156,19 @@ def test_truncated_xml(tmp_path):
         load_graph(bad)
     assert str(bad) in str(e.value) and "truncated" in e.value.problem
     assert e.value.line and e.value.line > 1000
+
+
+def test_gzip_extract(tmp_path):
+    import gzip
+
+    gz = tmp_path / "oakland.osm.gz"
+    gz.write_bytes(gzip.compress(bz2.decompress(OAKLAND.read_bytes())))
+    a, b = load_graph(gz), load_graph(OAKLAND)
+    assert set(a.g.nodes) == set(b.g.nodes) and a.meta["crs"] == b.meta["crs"]
+    cut = tmp_path / "cut.osm.gz"
+    cut.write_bytes(gz.read_bytes()[:5000])
+    with pytest.raises(SignlocError, match="truncated"):
+        load_graph(cut)
 
 
 def test_truncated_bz2(tmp_path):

@@ -1,4 +1,4 @@
-"""Map source for OpenStreetMap XML files (``.osm``, ``.osm.bz2``, ``.osm.xml``), offline.
+"""Map source for OpenStreetMap XML files (``.osm``, ``.osm.bz2``, ``.osm.gz``, ``.osm.xml``), offline.
 
 The file is read with osmnx (``graph_from_xml`` for the ways, ``features_from_xml`` for
 building footprints and entrances) and turned into a signloc `NavGraph` in UTM metres:
@@ -149,25 +149,38 @@ def _rdp_keep(xy: list[tuple[float, float]], tol: float) -> list[int]:
 
 def _open_check(path: Path) -> None:
     """Read the whole file once so that truncation and bad compression fail clearly."""
+    import gzip
+    import zlib
+
     try:
-        if path.name.lower().endswith(".bz2"):
-            with bz2.open(path, "rb") as f:
+        opener = _opener(path)
+        with opener(path, "rb") as f:
+            if opener is open:
+                f.read(1)
+            else:
                 while f.read(1 << 20):
                     pass
-        else:
-            with open(path, "rb") as f:
-                f.read(1)
     except EOFError:
-        raise SignlocError("truncated bzip2 file (compressed stream ended early)", path=path) from None
+        raise SignlocError("truncated compressed file (the stream ended early)", path=path) from None
+    except (gzip.BadGzipFile, zlib.error) as exc:
+        raise SignlocError(f"corrupt gzip file: {exc}", path=path) from None
     except OSError as exc:
         raise SignlocError(f"cannot read OSM file: {exc}", path=path) from None
+
+
+def _opener(path: Path):
+    """open / bz2.open / gzip.open by suffix, as osmnx reads them."""
+    import gzip
+
+    name = path.name.lower()
+    return bz2.open if name.endswith(".bz2") else gzip.open if name.endswith(".gz") else open
 
 
 def _missing_ref_message(path: Path) -> str:
     """Name the first way that references a node absent from the file (error path only)."""
     from xml.etree.ElementTree import iterparse
 
-    opener = bz2.open if path.name.lower().endswith(".bz2") else open
+    opener = _opener(path)
     nodes: set[str] = set()
     missing: list[tuple[str, str]] = []
     try:
@@ -193,7 +206,7 @@ def _missing_ref_message(path: Path) -> str:
 class OsmSource:
     """OpenStreetMap XML (offline, osmnx): walking network, buildings, entrances in UTM."""
 
-    suffixes = (".osm", ".osm.bz2", ".osm.xml")
+    suffixes = (".osm", ".osm.bz2", ".osm.gz", ".osm.xml")
 
     def __init__(
         self,
@@ -218,8 +231,7 @@ class OsmSource:
     def sniff(self, path: Path) -> bool:
         """An OSM XML file starts with an ``<osm`` root element."""
         try:
-            opener = bz2.open if path.name.lower().endswith(".bz2") else open
-            with opener(path, "rb") as f:
+            with _opener(path)(path, "rb") as f:
                 head = f.read(2048)
         except (OSError, EOFError):
             return True  # let load() report the problem with the file
