@@ -251,3 +251,42 @@ ocr = false
     fr = res.floors[0]
     assert fr.ok, fr.problem
     assert fr.nodes.get("intersection", 0) > 10
+
+
+def test_bad_osm_params_name_the_manifest_key(venue_dir):
+    p = _write(venue_dir, GOOD.replace("turn_tolerance = 1.0", "turn_tol = 1.0"), "osmkey.toml")
+    with pytest.raises(SignlocError) as e:
+        build_venue(load_venue(p))
+    assert e.value.path == str(p) and e.value.key == "osm_params.turn_tol"
+    assert "turn_tolerance" in e.value.problem  # lists the accepted parameters
+
+
+def test_osm_only_venue(venue_dir, tmp_path, capsys):
+    p = _write(venue_dir, '[venue]\nosm = "@OSM@"\nbuildings = "all"\n', "osm_only.toml")
+    out = tmp_path / "campus.json"
+    assert main(["build-map", str(p), "--out", str(out), "--no-progress"]) == 0
+    g = load_graph(out)
+    assert sum(1 for _ in g.nodes("building")) == 473
+    assert "OSM ways left out" in capsys.readouterr().out
+
+
+def test_listed_buildings_only(venue_dir):
+    text = GOOD.replace('buildings = "all"', "").replace("[venue]", '[venue]\nbuildings = "listed"')
+    res = build_venue(load_venue(_write(venue_dir, text, "listed.toml")))
+    labels = sorted(res.graph.node(n).get("label") for n in res.graph.nodes("building"))
+    assert labels == ["Fisk Hall", "Norris University Center"]
+    assert any("not listed" in d for d in res.dropped)
+
+
+def test_unreadable_plan_fails_that_floor_only(venue_dir):
+    (venue_dir / "notimage.png").write_text("this is not an image\n")
+    text = GOOD + """
+[[building.floor]]
+name = "bad"
+image = "notimage.png"
+level = 3
+"""
+    res = build_venue(load_venue(_write(venue_dir, text, "badimage.toml")))
+    (bad,) = res.failures
+    assert bad.floor == "bad" and ("notimage.png" in bad.problem or "floorplan" in bad.problem)
+    assert sum(f.ok for f in res.floors) == 3 and res.graph is not None

@@ -334,7 +334,13 @@ def build_venue(venue: Venue, *, progress: bool = False, registry=None) -> Build
         if venue.crs:
             params.setdefault("crs", venue.crs)
         with tqdm(total=1, desc="OSM", disable=not progress, leave=False) as bar:
-            osm = load_graph(venue.osm, registry=reg, source="osm", params=params)
+            try:
+                osm = load_graph(venue.osm, registry=reg, source="osm", params=params)
+            except SignlocError as exc:
+                if exc.key and exc.key.startswith("map_source"):  # a bad [osm_params] key
+                    raise SignlocError(exc.problem, path=venue.path,
+                                       key="osm_params" + exc.key[len("map_source"):]) from None
+                raise
             bar.update()
         osm_stats = dict(osm.meta.get("osm", {}))
         osm_stats["file"] = str(venue.osm)
@@ -372,6 +378,11 @@ def build_venue(venue: Venue, *, progress: bool = False, registry=None) -> Build
             fg, src = _load_floor(f, b.name, reg)
         except SignlocError as exc:
             fr.problem = f"cannot read the floor: {exc}"
+            continue
+        except Exception as exc:  # a map source failing on one plan must not stop the build
+            log.debug("floor %s/%s failed", b.name, f.name, exc_info=True)
+            fr.problem = (f"the map source failed on {f.file}: {type(exc).__name__}: {exc} "
+                          "(run with SIGNLOC_DEBUG=1 -v -v for details)")
             continue
         fr.graph, fr.source_obj = fg, src
         c = fg.counts()
@@ -422,9 +433,10 @@ def build_venue(venue: Venue, *, progress: bool = False, registry=None) -> Build
             r = register_polygons(poly, footprint, allow_mirror=f.mirror,
                                   allow_scale=not f.fix_scale,
                                   prior_rotation=0.0 if north_known else None)
-        except ValueError as exc:
+        except Exception as exc:  # degenerate polygons (shapely/scipy errors): this floor only
+            log.debug("registration of %s failed", piece.key, exc_info=True)
             fr.ok = False
-            fr.problem = f"registration failed: {exc}"
+            fr.problem = f"registration failed: {type(exc).__name__}: {exc}"
             continue
         fr.iou = round(r.iou, 4)
         fr.registration = {"method": "iou", "osm_building": bid, **r.as_dict()}
