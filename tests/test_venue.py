@@ -153,7 +153,9 @@ level = 2
     p = _write(venue_dir, text, "partial.toml")
     out = tmp_path / "g.json"
     summary = tmp_path / "summary.json"
-    rc = main(["build-map", str(p), "--out", str(out), "--summary", str(summary), "--no-progress"])
+    plots = tmp_path / "plots"
+    rc = main(["build-map", str(p), "--out", str(out), "--summary", str(summary), "--no-progress",
+               "--plot", str(plots)])
     text_out = capsys.readouterr().out
     assert rc == 0 and out.exists()
     assert "Norris/thin: FAILED" in text_out and "IoU" in text_out and "below min_iou" in text_out
@@ -164,18 +166,23 @@ level = 2
     assert len(s["dropped"]) >= 2
     g = load_graph(out)
     assert "Norris/thin:0" not in g and "Norris/G:0" in g
+    # overlays: one per floor that could be read (failed ones titled so), and the stitched one
+    names = sorted(x.name for x in plots.iterdir())
+    assert names == ["floor_Fisk_L0.png", "floor_Fisk_L1.png", "floor_Norris_G.png",
+                     "floor_Norris_hollow.png", "floor_Norris_thin.png", "stitched.png"]
+    assert all((plots / n).stat().st_size > 10_000 for n in names)
 
 
 def test_nothing_built_exits_2(venue_dir, tmp_path, capsys):
     text = """
 [venue]
-osm = "@OSM@"
 [[building]]
-name = "Norris"
-osm_name = "Norris University Center"
+name = "Hollow"
 [[building.floor]]
-name = "thin"
-graph = "thin.json"
+name = "G"
+graph = "empty.json"
+register = false
+origin = [0.0, 0.0]
 """
     p = _write(venue_dir, text, "none.toml")
     out = tmp_path / "g.json"
@@ -189,17 +196,6 @@ def test_invalid_manifest_exits_2_via_cli(venue_dir, tmp_path):
     r = subprocess.run([sys.executable, "-m", "signloc", "build-map", str(p), "--out",
                         str(tmp_path / "g.json")], capture_output=True, text=True)
     assert r.returncode == 2 and "venue.bogus" in r.stderr and "Traceback" not in r.stderr
-
-
-def test_plots(venue_dir, tmp_path, capsys):
-    p = _write(venue_dir, GOOD)
-    plots = tmp_path / "plots"
-    rc = main(["build-map", str(p), "--out", str(tmp_path / "g.json.gz"), "--plot", str(plots),
-               "--no-progress"])
-    assert rc == 0
-    names = sorted(x.name for x in plots.iterdir())
-    assert names == ["floor_Fisk_L0.png", "floor_Fisk_L1.png", "floor_Norris_G.png", "stitched.png"]
-    assert all((plots / n).stat().st_size > 10_000 for n in names)
 
 
 def test_manual_placement_without_osm(venue_dir, tmp_path):
