@@ -30,6 +30,8 @@ import numpy as np
 from signloc.graph.model import TRAVERSABLE_KINDS, VERTICAL_CATEGORIES, NavGraph
 from signloc.mapping.registration import Similarity
 
+#: A mapped OSM entrance is preferred over a walkable node up to this much farther (m).
+ENTRANCE_PREFERENCE_M = 5.0
 #: Labels that mark a floor-plan portal as a way out of the building.
 ENTRANCE_RE = re.compile(r"\b(entrance|entry|exit|main door|lobby door|eingang|ausgang|haupteingang)\b",
                          re.IGNORECASE)
@@ -353,14 +355,15 @@ def stitch(
             for e in ents:
                 pe = np.asarray(out.node(e)["pos"])
                 target, dist = None, math.inf
-                for v in osm_ent:  # a mapped OSM entrance of this building first
+                for v in osm_ent:  # the nearest mapped OSM entrance of this building ...
                     dv = math.dist(pe[:2], out.node(v)["pos"][:2])
                     if dv < dist:
                         target, dist = v, dv
-                if dist > entrance_radius and len(wpos):
+                if len(wpos):  # ... unless a walkable OSM node is clearly nearer
                     dd = np.hypot(wpos[:, 0] - pe[0], wpos[:, 1] - pe[1])
                     j = int(np.argmin(dd))
-                    target, dist = osm_walk[j], float(dd[j])
+                    if float(dd[j]) + ENTRANCE_PREFERENCE_M < dist:
+                        target, dist = osm_walk[j], float(dd[j])
                 if target is not None and dist <= entrance_radius:
                     out.add_path(e, target)  # length from the 3D positions
                     linked.append({"floor_node": e, "osm_node": target, "distance_m": round(dist, 2)})
