@@ -1,1 +1,1 @@
-"""Map building: registration of floor plans to OSM footprints, stitching, venue manifests."""
+"""Map building: graphs from public maps (floor plans, OpenStreetMap) and their tools."""
