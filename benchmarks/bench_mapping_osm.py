@@ -89,10 +89,56 @@ def bench_registration(n: int = 30, noise: float = 0.005, seed: int = 7) -> dict
             "seconds_max": round(max(secs), 3)}
 
 
+def bench_stitch(n_buildings: int = 10, floors: int = 3, seed: int = 1) -> dict:
+    """Register and stitch `floors` synthetic floors into each of `n_buildings` NU buildings."""
+    import numpy as np
+    from shapely import wkt
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from mapping_helpers import make_floor  # the floor graphs the tests use
+
+    from signloc.graph.load import load_graph
+    from signloc.mapping.registration import Similarity, register_polygons
+    from signloc.mapping.stitch import FloorPiece, stitch
+
+    osm = load_graph(FILES["campus_nu"])
+    named = sorted((n for n in osm.nodes("building") if osm.node(n).get("label")
+                    and osm.node(n).get("area", 0) > 500), key=str)
+    rng = np.random.default_rng(seed)
+    chosen = [named[i] for i in rng.choice(len(named), n_buildings, replace=False)]
+    pieces, ids, ious = [], {}, []
+    t0 = time.perf_counter()
+    for b in chosen:
+        Q = wkt.loads(osm.node(b)["polygon"])
+        c = Q.centroid
+        local = Similarity(float(rng.uniform(-3, 3)), 1.0, 0, 0).compose(
+            Similarity(0, 1, -c.x, -c.y)).apply_geom(Q)
+        name = osm.node(b)["label"].replace("/", " ").replace(":", " ")
+        ids[name] = b
+        for lv in range(floors):
+            r = register_polygons(local, Q, prior_rotation=None)
+            ious.append(r.iou)
+            pieces.append(FloorPiece(make_floor(local, entrance=lv == 0), name, f"L{lv}", lv,
+                                     4.0 * lv, r.transform))
+    t_reg = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    graph, report = stitch(pieces, osm, ids)
+    t_stitch = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    graph.router().route_to_places([n for n in graph.nodes("place")][:1])
+    t_route = time.perf_counter() - t2
+    return {"buildings": n_buildings, "floors": len(pieces), "nodes": len(graph),
+            "registration_s_per_floor": round(t_reg / len(pieces), 3),
+            "iou_min": round(min(ious), 4), "stitch_s": round(t_stitch, 3),
+            "vertical_links": len(report.vertical),
+            "entrance_links": sum(len(e["links"]) for e in report.entrances),
+            "first_route_s": round(t_route, 3)}
+
+
 def main(out_dir: str | Path = "bench-out") -> dict:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    res = {"loads": bench_loads(), "registration": bench_registration()}
+    res = {"loads": bench_loads(), "registration": bench_registration(), "stitch": bench_stitch()}
     nu = res["loads"]["campus_nu"]
     res["targets"] = {"campus_osm_le_30s": nu["median_s"] <= 30.0,
                       "memory_le_2GB": nu["peak_rss_mb"] <= 2048,
@@ -103,6 +149,11 @@ def main(out_dir: str | Path = "bench-out") -> dict:
     rg = res["registration"]
     print(f"registration: {rg['footprints']} NU footprints, IoU median {rg['iou_median']} min "
           f"{rg['iou_min']}, {rg['seconds_median']} s median per footprint")
+    st = res["stitch"]
+    print(f"stitch: {st['floors']} floors in {st['buildings']} buildings registered "
+          f"({st['registration_s_per_floor']} s/floor, IoU min {st['iou_min']}) and stitched in "
+          f"{st['stitch_s']} s: {st['nodes']} nodes, {st['vertical_links']} vertical links, "
+          f"{st['entrance_links']} entrance links")
     print(f"targets: {res['targets']}")
     (out / "mapping_osm.json").write_text(json.dumps(res, indent=2) + "\n")
     return res

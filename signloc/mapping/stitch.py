@@ -402,9 +402,10 @@ def stitch(
                         out.add_edge(inside[i], bid, "access")
                         linked.append({"floor_node": inside[i], "osm_node": osm_walk[j],
                                        "distance_m": round(float(dd[i, j]), 2), "via": "nearest"})
-                        how = "nearest nodes (no entrance known)"
-                        report.warnings.append(f"{piece.key}: no entrance known; joined at the "
-                                               f"nearest nodes ({dd[i, j]:.1f} m)")
+                        how = ("nearest nodes (no entrance known)" if not ents else
+                               "nearest nodes (no entrance within reach)")
+                        report.warnings.append(f"{piece.key}: {how[15:-1]}; joined at the "
+                                               f"nearest indoor/outdoor nodes ({dd[i, j]:.1f} m)")
             if linked:
                 linked_any = True
             report.entrances.append({"floor": piece.key, "found_by": how,
