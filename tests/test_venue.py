@@ -164,6 +164,8 @@ level = 2
     failed = {f["floor"]: f["problem"] for f in s["floors"] if not f["ok"]}
     assert set(failed) == {"thin", "hollow"}
     assert len(s["dropped"]) >= 2
+    assert any("building[1].floor[1]" in d and "thin.json" in d for d in s["dropped"])
+    assert f"{p}: building[1].floor[2] (" in text_out  # the hollow floor, named in the manifest
     g = load_graph(out)
     assert "Norris/thin:0" not in g and "Norris/G:0" in g
     # overlays: one per floor that could be read (failed ones titled so), and the stitched one

@@ -84,6 +84,7 @@ def _print_summary(venue, result, summary: dict) -> None:
               f"edges: {_fmt_counts(f.edges)}")
         if not f.ok:
             print(f"    reason: {f.problem}")
+            print(f"    where: {venue.path}: {f.key} ({f.file})")
     st = result.stitch
     if st:
         print(f"vertical links: {len(st.get('vertical', []))}; entrance links: "

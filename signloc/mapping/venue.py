@@ -231,6 +231,7 @@ class FloorResult:
     nodes: dict[str, int] = field(default_factory=dict)
     edges: dict[str, int] = field(default_factory=dict)
     file: str | None = None
+    key: str | None = None  # where the floor is in the manifest, e.g. building[0].floor[1]
     graph: NavGraph | None = None  # the floor graph in local coordinates (for plots)
     source_obj: Any = None
 
@@ -256,7 +257,8 @@ class BuildResult:
         return {
             "nodes": dict(counts["nodes"]) if counts else {},
             "edges": dict(counts["edges"]) if counts else {},
-            "floors": [{"building": f.building, "floor": f.floor, "ok": f.ok,
+            "floors": [{"building": f.building, "floor": f.floor, "ok": f.ok, "file": f.file,
+                        "key": f.key,
                         "problem": f.problem, "iou": f.iou, "nodes": f.nodes, "edges": f.edges,
                         "registration": f.registration} for f in self.floors],
             "osm": self.osm_stats,
@@ -372,7 +374,7 @@ def build_venue(venue: Venue, *, progress: bool = False, registry=None) -> Build
     all_floors = [(b, f) for b in venue.buildings for f in b.floors]
     t1 = time.perf_counter()
     for b, f in tqdm(all_floors, desc="floors", disable=not progress, leave=False):
-        fr = FloorResult(b.name, f.name, ok=False, file=str(f.file))
+        fr = FloorResult(b.name, f.name, ok=False, file=str(f.file), key=f.key)
         results.append(fr)
         try:
             fg, src = _load_floor(f, b.name, reg)
@@ -470,7 +472,8 @@ def build_venue(venue: Venue, *, progress: bool = False, registry=None) -> Build
     timings["stitch"] = time.perf_counter() - t3
     for fr in results:
         if not fr.ok:
-            dropped.append(f"{fr.building}/{fr.floor}: {fr.problem}")
+            dropped.append(f"{fr.building}/{fr.floor} ({venue.path.name}: {fr.key}, "
+                           f"{Path(fr.file).name}): {fr.problem}")
     if graph is not None and not registered and venue.buildings and any(b.floors for b in venue.buildings):
         warnings.append("no floor could be built; the graph holds the OSM data only")
     return BuildResult(graph, results, osm_stats, dropped, warnings, stitch_info, timings)
