@@ -450,6 +450,15 @@ def build_venue(venue: Venue, *, progress: bool = False, registry=None) -> Build
             continue
         piece.transform = r.transform
         registered.append(piece)
+        # hints that disagree with the registration are worth a look
+        if "scale" in f.hints and abs(math.log(r.transform.scale)) > math.log(1.3):
+            warnings.append(f"{piece.key}: registration scales the plan by "
+                            f"{r.transform.scale:.2f}; check its scale hint ({f.hints['scale']} px/m)")
+        if north_known:
+            rot = math.degrees(math.atan2(math.sin(r.transform.theta), math.cos(r.transform.theta)))
+            if abs(rot) > 30:
+                warnings.append(f"{piece.key}: registration turns the plan by {rot:.0f} degrees "
+                                "although its north is given; check the north hint")
     timings["registration"] = time.perf_counter() - t2
 
     t3 = time.perf_counter()
