@@ -430,7 +430,8 @@ def build_venue(venue: Venue, *, progress: bool = False, registry=None) -> Build
             fr.ok = False
             fr.problem = "the floor graph has no floor node with an exterior polygon"
             continue
-        north_known = "north" in f.hints or piece.graph.meta.get("north_deg") is not None
+        # only a north given in the manifest is a prior (the source's default 0 is not)
+        north_known = "north" in f.hints or "north_deg" in f.params
         try:
             r = register_polygons(poly, footprint, allow_mirror=f.mirror,
                                   allow_scale=not f.fix_scale,
