@@ -288,3 +288,24 @@ level = 3
     (bad,) = res.failures
     assert bad.floor == "bad" and ("notimage.png" in bad.problem or "floorplan" in bad.problem)
     assert sum(f.ok for f in res.floors) == 3 and res.graph is not None
+
+
+def test_registration_contradicting_hints_is_reported(venue_dir):
+    half = Similarity(0.0, 0.5, 0, 0).apply_geom(_local(_footprint("Fisk Hall"), 0.8))
+    save_graph(make_floor(half, name="L0"), venue_dir / "fisk_half.json")
+    text = f"""
+[venue]
+osm = "{NU_OSM}"
+[[building]]
+name = "Fisk"
+osm_name = "Fisk Hall"
+[[building.floor]]
+name = "L0"
+graph = "fisk_half.json"
+scale = 20.0
+north = 0.0
+"""
+    res = build_venue(load_venue(_write(venue_dir, text, "hints.toml")))
+    assert not res.failures and res.floors[0].iou > 0.95
+    assert any("scales the plan by 2.00" in w for w in res.warnings)
+    assert any("turns the plan by" in w for w in res.warnings)
