@@ -312,6 +312,29 @@ def _load_floor(spec: FloorSpec, bname: str, registry) -> tuple[NavGraph, Any]:
     return src.load(spec.file), src
 
 
+_OSM_CACHE: dict[tuple, NavGraph] = {}
+
+
+def _load_osm(path: Path, registry, params: dict[str, Any]) -> NavGraph:
+    """The OSM graph of `path`, parsed once per process for the same file and parameters
+    (repeated builds in one session reuse it); callers get a copy they may edit."""
+    import copy
+    import json
+
+    from signloc.graph.load import load_graph
+
+    st = path.stat()
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns,
+           json.dumps(params, sort_keys=True, default=str), id(registry))
+    if key not in _OSM_CACHE:
+        graph = load_graph(path, registry=registry, source="osm", params=params)
+        while len(_OSM_CACHE) >= 2:
+            _OSM_CACHE.pop(next(iter(_OSM_CACHE)))
+        _OSM_CACHE[key] = graph
+    cached = _OSM_CACHE[key]
+    return NavGraph(cached.g.copy(), meta=copy.deepcopy(cached.meta))
+
+
 def build_venue(venue: Venue, *, progress: bool = False, registry=None) -> BuildResult:
     """Build the venue's graph: OSM, floors, registration, stitching (see module doc)."""
     import time
@@ -319,7 +342,6 @@ def build_venue(venue: Venue, *, progress: bool = False, registry=None) -> Build
     from shapely import wkt
     from tqdm import tqdm
 
-    from signloc.graph.load import load_graph
     from signloc.mapping.registration import Similarity, register_polygons
     from signloc.mapping.stitch import FloorPiece, floor_polygon, stitch
     from signloc.registry import get_registry
@@ -337,7 +359,7 @@ def build_venue(venue: Venue, *, progress: bool = False, registry=None) -> Build
             params.setdefault("crs", venue.crs)
         with tqdm(total=1, desc="OSM", disable=not progress, leave=False) as bar:
             try:
-                osm = load_graph(venue.osm, registry=reg, source="osm", params=params)
+                osm = _load_osm(venue.osm, reg, params)
             except SignlocError as exc:
                 if exc.key and exc.key.startswith("map_source"):  # a bad [osm_params] key
                     raise SignlocError(exc.problem, path=venue.path,
