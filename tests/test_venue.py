@@ -260,7 +260,8 @@ def test_bad_osm_params_name_the_manifest_key(venue_dir):
 
 
 def test_osm_only_venue(venue_dir, tmp_path, capsys):
-    p = _write(venue_dir, '[venue]\nosm = "@OSM@"\nbuildings = "all"\n', "osm_only.toml")
+    p = _write(venue_dir, '[venue]\nosm = "@OSM@"\nbuildings = "all"\n'
+               '[osm_params]\nturn_tolerance = 1.0\n', "osm_only.toml")
     out = tmp_path / "campus.json"
     assert main(["build-map", str(p), "--out", str(out), "--no-progress"]) == 0
     g = load_graph(out)
