@@ -193,3 +193,60 @@ def test_labels_of_the_stitched_graph(stitched):
     assert hit.node == bid
     stairs = idx.match("Stairs A", k=5)
     assert {graph.node(m.node)["floor"] for m in stairs} >= {f"{NAME}/L0", f"{NAME}/L1"}
+
+
+def _floor_subgraph(campus, floor: str, T: Similarity):
+    """One floor of the reference campus graph, moved into a local frame by T (z = 0)."""
+    from signloc.graph import NavGraph
+
+    keep = [n for n, d in campus.g.nodes(data=True) if d.get("floor") == floor]
+    g = NavGraph(meta={})
+    for n in keep:
+        d = dict(campus.node(n))
+        x, y = T.apply(np.array([d.pop("pos")[:2]]))[0]
+        if d.get("polygon"):
+            geom = wkt.loads(d["polygon"])
+            d["polygon"] = None if geom.is_empty else T.apply_geom(geom).wkt
+        kind = d.pop("kind")
+        g.add_node(n, kind, (x, y, 0.0), **{k: v for k, v in d.items() if k not in ("floor", "building")})
+    for u, v, d in campus.g.edges(data=True):
+        if u in g.g and v in g.g:
+            g.add_edge(u, v, d["kind"], **{k: x for k, x in d.items() if k not in ("kind", "length", "dir8")})
+    return g
+
+
+def test_reference_campus_floors_restitched(campus):
+    """COM3's two floors, scrambled into local frames, registered back onto their own
+    exteriors and stitched: the stairs matched are the reference graph's own vertical links."""
+    rng = np.random.default_rng(4)
+    pieces, truth = [], {}
+    for floor, level, z in (("COM3_L1", 1, 3.0), ("COM3_B1", 0, 0.0)):
+        fnode = next(n for n in campus.nodes("floor") if campus.node(n)["label"] == floor)
+        exterior = wkt.loads(campus.node(fnode)["polygon"])
+        T = Similarity(float(rng.uniform(-math.pi, math.pi)), 1.0, *rng.uniform(-500, 500, 2))
+        local = _floor_subgraph(campus, floor, T)
+        r = register_polygons(wkt.loads(local.node(fnode)["polygon"]), exterior,
+                              prior_rotation=None, allow_scale=False)
+        assert r.iou > 0.98
+        pieces.append(FloorPiece(local, "COM 3", floor.split("_")[1], level, z, r.transform))
+        truth.update({f"COM 3/{floor.split('_')[1]}:{n}": campus.node(n)["pos"]
+                      for n in local.g.nodes})
+    graph, report = stitch(pieces, None, connector_radius=5.0)
+    # every node back where the reference has it (registration recovers the frame)
+    err = [math.dist(graph.node(n)["pos"][:2], p[:2]) for n, p in truth.items()]
+    assert max(err) < 1.0
+    links = {frozenset((graph.node(r["from"])["source_id"], graph.node(r["to"])["source_id"]))
+             for r in report.vertical}
+    ref = {frozenset((u, v)) for u, v, d in campus.g.edges(data=True) if d["kind"] == "path"
+           and campus.node(u).get("floor") in ("COM3_L1", "COM3_B1")
+           and campus.node(v).get("floor") in ("COM3_L1", "COM3_B1")
+           and campus.node(u)["floor"] != campus.node(v)["floor"]}
+    assert links == ref == {frozenset((42, 317)), frozenset((58, 353))}
+    # and the two floors route into each other through them
+    room_b1 = next(n for n in graph.nodes("place") if graph.node(n)["floor"] == "COM 3/B1"
+                   and graph.node(n).get("label") and not graph.is_vertical_place(n)
+                   and graph.access_nodes(n))
+    route = graph.router().route_to_places([room_b1])
+    l1 = [graph.arrays().index[n] for n in graph.nodes("intersection")
+          if graph.node(n)["floor"] == "COM 3/L1"]
+    assert np.isfinite(route.dist[l1]).mean() > 0.9
