@@ -250,3 +250,34 @@ def test_reference_campus_floors_restitched(campus):
     l1 = [graph.arrays().index[n] for n in graph.nodes("intersection")
           if graph.node(n)["floor"] == "COM 3/L1"]
     assert np.isfinite(route.dist[l1]).mean() > 0.9
+
+
+def test_connected_buildings_joined_by_an_explicit_link(campus):
+    """COM2 and COM3 (separate floor plans, one level) are joined as in the reference."""
+    rng = np.random.default_rng(8)
+    pieces = []
+    for floor, building in (("COM3_L1", "COM 3"), ("COM2_L1", "COM 2")):
+        fnode = next(n for n in campus.nodes("floor") if campus.node(n)["label"] == floor)
+        T = Similarity(float(rng.uniform(-math.pi, math.pi)), 1.0, *rng.uniform(-500, 500, 2))
+        local = _floor_subgraph(campus, floor, T)
+        r = register_polygons(wkt.loads(local.node(fnode)["polygon"]),
+                              wkt.loads(campus.node(fnode)["polygon"]), prior_rotation=None,
+                              allow_scale=False)
+        pieces.append(FloorPiece(local, building, "L1", 1, 3.0, r.transform))
+    graph, report = stitch(pieces, None, links=[("COM 3/L1", "COM 2/L1", 20.0)])
+    (link,) = report.links
+    ends = {graph.node(link["from"])["source_id"], graph.node(link["to"])["source_id"]}
+    assert 105 in ends  # the reference's bridge leaves COM3 at node 105
+    assert link["distance_m"] <= 15.0
+    e = graph.g.edges[link["from"], link["to"]]
+    assert e["kind"] == "path" and e["link"] == "bridge"
+    lift = next(n for n in graph.nodes("place") if graph.node(n).get("label") == "Lift"
+                and graph.node(n)["floor"] == "COM 2/L1")
+    route = graph.router().route_to_places([lift])
+    com3 = [graph.arrays().index[n] for n in graph.nodes("intersection")
+            if graph.node(n)["floor"] == "COM 3/L1"]
+    assert np.isfinite(route.dist[com3]).mean() > 0.9
+    # without the link the buildings are apart
+    apart, _ = stitch(pieces, None)
+    route = apart.router().route_to_places([lift])
+    assert not np.isfinite(route.dist[[apart.arrays().index[graph.arrays().ids[i]] for i in com3]]).any()

@@ -310,3 +310,14 @@ north = 0.0
     assert not res.failures and res.floors[0].iou > 0.95
     assert any("scales the plan by 2.00" in w for w in res.warnings)
     assert any("turns the plan by" in w for w in res.warnings)
+
+
+def test_links_between_buildings(venue_dir):
+    bad = GOOD + '\n[[link]]\nfrom = "Fisk/L0"\nto = "Norris/L9"\n'
+    with pytest.raises(SignlocError) as e:
+        load_venue(_write(venue_dir, bad, "badlink.toml"))
+    assert e.value.key == "link[0].to" and "Norris/G" in e.value.problem
+    far = GOOD + '\n[[link]]\nfrom = "Fisk/L0"\nto = "Norris/G"\nmax_distance = 15\n'
+    res = build_venue(load_venue(_write(venue_dir, far, "farlink.toml")))
+    assert res.stitch["links"] == []  # Fisk and Norris are far apart: reported, not linked
+    assert any("link Fisk/L0 - Norris/G" in w and "not linked" in w for w in res.warnings)

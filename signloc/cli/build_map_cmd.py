@@ -88,7 +88,8 @@ def _print_summary(venue, result, summary: dict) -> None:
     st = result.stitch
     if st:
         print(f"vertical links: {len(st.get('vertical', []))}; entrance links: "
-              f"{sum(len(e['links']) for e in st.get('entrances', []))}")
+              f"{sum(len(e['links']) for e in st.get('entrances', []))}; links between "
+              f"buildings: {len(st.get('links', []))}")
     if result.dropped:
         print("dropped:")
         for d in result.dropped:

@@ -12,6 +12,8 @@
   portals with category/label entrance (else terminal nodes on the floor's exterior)
   get a path edge to the building's OSM entrance or the nearest walkable OSM node within
   ``entrance_radius``.
+* Floors of different buildings can be joined explicitly (bridges, connected buildings):
+  the closest pair of walkable nodes of the two floors gets a path edge (``link: bridge``).
 * The hierarchy world → building → floor → place is made of ``contains`` edges.
 
 The result is a plain `NavGraph`; the localizer and the router use it unchanged.
@@ -61,12 +63,13 @@ class StitchReport:
     floors: dict[str, dict[str, Any]] = field(default_factory=dict)
     vertical: list[dict[str, Any]] = field(default_factory=list)
     entrances: list[dict[str, Any]] = field(default_factory=list)
+    links: list[dict[str, Any]] = field(default_factory=list)
     dropped: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         return {"floors": self.floors, "vertical": self.vertical, "entrances": self.entrances,
-                "dropped": self.dropped, "warnings": self.warnings}
+                "links": self.links, "dropped": self.dropped, "warnings": self.warnings}
 
 
 def _floor_node(graph: NavGraph) -> Any | None:
@@ -211,6 +214,36 @@ def join_floors(graph: NavGraph, floors: list[tuple[FloorPiece, list[Any]]],
                                        "stairs/lift/escalator)")
 
 
+def join_links(graph: NavGraph, floors: dict[str, list[Any]],
+               links: list[tuple[str, str, float]], report: StitchReport) -> None:
+    """Join floors of different buildings (bridges, connected buildings): for each
+    (floor key A, floor key B, max distance) the closest pair of walkable nodes."""
+    for a, b, max_d in links:
+        if a not in floors or b not in floors:
+            missing = a if a not in floors else b
+            report.warnings.append(f"link {a} - {b}: floor {missing} was not built")
+            continue
+
+        def walk(key: str) -> list[Any]:
+            return [n for n in floors[key] if graph.node(n)["kind"] in TRAVERSABLE_KINDS | {"portal"}
+                    and _is_walk_node(graph, n)]
+
+        na, nb = walk(a), walk(b)
+        if not na or not nb:
+            report.warnings.append(f"link {a} - {b}: a floor has no walkable nodes")
+            continue
+        pa = np.array([graph.node(n)["pos"] for n in na])
+        pb = np.array([graph.node(n)["pos"] for n in nb])
+        d = np.linalg.norm(pa[:, None, :] - pb[None, :, :], axis=2)
+        i, j = np.unravel_index(int(np.argmin(d)), d.shape)
+        if d[i, j] > max_d:
+            report.warnings.append(f"link {a} - {b}: the closest walkable nodes are "
+                                   f"{d[i, j]:.1f} m apart (max_distance {max_d} m); not linked")
+            continue
+        graph.add_path(na[i], nb[j], link="bridge")
+        report.links.append({"from": na[i], "to": nb[j], "distance_m": round(float(d[i, j]), 2)})
+
+
 def floor_entrances(graph: NavGraph, nodes: list[Any], exterior=None,
                     edge_tol: float = 2.0) -> tuple[list[Any], str]:
     """Entrance nodes of a placed floor and how they were found.
@@ -252,11 +285,14 @@ def stitch(
     connector_radius: float = 8.0,
     entrance_radius: float = 30.0,
     exterior_tolerance: float = 2.0,
+    links: list[tuple[str, str, float]] | None = None,
 ) -> tuple[NavGraph, StitchReport]:
     """Join floor pieces and an optional OSM graph into one navigation graph.
 
     `osm_buildings` maps a building name (FloorPiece.building) to the id of its OSM
     building node in `osm`; buildings not in it get a building node of their own.
+    `links` lists (floor key, floor key, max distance) pairs of floors of different
+    buildings to join at their closest walkable nodes (bridges, connected buildings).
     """
     from shapely import union_all
 
@@ -325,6 +361,8 @@ def stitch(
     out.invalidate()
 
     join_floors(out, placed, connector_radius, report)
+    if links:
+        join_links(out, {p.key: ns for p, ns in placed}, links, report)
 
     # entrances: ground floors to OSM
     osm_walk = []
@@ -423,6 +461,7 @@ def stitch(
             or str(r["to"]).startswith(piece.key + ":"))
     out.meta["stitch"] = {"floors": [p.key for p, _ in placed],
                           "vertical_links": len(report.vertical),
+                          "bridges": len(report.links),
                           "entrance_links": sum(len(e["links"]) for e in report.entrances)}
     return out, report
 

@@ -28,7 +28,8 @@ VENUE_KEYS = {
     "entrance_radius": (int, float), "min_iou": (int, float), "floor_height": (int, float),
     "exterior_tolerance": (int, float),
 }
-TOP_KEYS = {"venue", "osm_params", "building"}
+TOP_KEYS = {"venue", "osm_params", "building", "link"}
+LINK_KEYS = {"from": str, "to": str, "max_distance": (int, float)}
 BUILDING_KEYS = {
     "name": str, "osm_name": str, "osm_id": (str, int), "floor_height": (int, float),
     "floor": list,
@@ -86,6 +87,7 @@ class Venue:
     exterior_tolerance: float = 2.0
     min_iou: float = 0.8
     crs: str | None = None
+    links: list[tuple[str, str, float]] = field(default_factory=list)
 
 
 def _check(table: dict, allowed: dict, where: str, path: Path) -> None:
@@ -211,12 +213,34 @@ def load_venue(path: str | Path) -> Venue:
     min_iou = float(vt.get("min_iou", 0.8))
     if not 0 <= min_iou <= 1:
         raise SignlocError("must be in [0, 1]", path=path, key="venue.min_iou")
+    known_floors = {f"{b.name}/{f.name}" for b in buildings for f in b.floors}
+    links: list[tuple[str, str, float]] = []
+    raw_links = doc.get("link", [])
+    if not isinstance(raw_links, list):
+        raise SignlocError("must be an array of tables ([[link]])", path=path, key="link")
+    for i, lt in enumerate(raw_links):
+        lkey = f"link[{i}]"
+        if not isinstance(lt, dict):
+            raise SignlocError("must be a table ([[link]])", path=path, key=lkey)
+        _check(lt, LINK_KEYS, lkey, path)
+        for end in ("from", "to"):
+            if end not in lt:
+                raise SignlocError(f"missing key {end!r} (\"<building>/<floor>\")", path=path,
+                                   key=f"{lkey}.{end}")
+            if lt[end] not in known_floors:
+                raise SignlocError(f"no floor {lt[end]!r} in the manifest (floors: "
+                                   f"{', '.join(sorted(known_floors)) or 'none'})", path=path,
+                                   key=f"{lkey}.{end}")
+        dmax = float(lt.get("max_distance", 20.0))
+        if not dmax > 0:
+            raise SignlocError("must be > 0", path=path, key=f"{lkey}.max_distance")
+        links.append((lt["from"], lt["to"], dmax))
     return Venue(path=path, name=str(vt.get("name", path.stem)), osm=osm, osm_params=osm_params,
                  buildings=buildings, keep_buildings=keep,
                  connector_radius=float(vt.get("connector_radius", 8.0)),
                  entrance_radius=float(vt.get("entrance_radius", 30.0)),
                  exterior_tolerance=float(vt.get("exterior_tolerance", 2.0)),
-                 min_iou=min_iou, crs=vt.get("crs"))
+                 min_iou=min_iou, crs=vt.get("crs"), links=links)
 
 
 # ----- building -----------------------------------------------------------------------------
@@ -491,11 +515,12 @@ def build_venue(venue: Venue, *, progress: bool = False, registry=None) -> Build
         with tqdm(total=1, desc="stitching", disable=not progress, leave=False) as bar:
             graph, rep = stitch(registered, osm, osm_ids, connector_radius=venue.connector_radius,
                                 entrance_radius=venue.entrance_radius,
-                                exterior_tolerance=venue.exterior_tolerance)
+                                exterior_tolerance=venue.exterior_tolerance,
+                                links=venue.links)
             bar.update()
         dropped.extend(rep.dropped)
         warnings.extend(rep.warnings)
-        stitch_info = {"vertical": rep.vertical, "entrances": rep.entrances}
+        stitch_info = {"vertical": rep.vertical, "entrances": rep.entrances, "links": rep.links}
         for key, info in rep.floors.items():
             bname, fname = key.split("/", 1)
             fr = res_of[(bname, fname)]
