@@ -210,3 +210,20 @@ def test_cli_reports_bad_osm_file(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 2
     assert str(bad) in r.stderr and "Traceback" not in r.stderr
+
+
+def test_largest_component_only_and_parameters():
+    import networkx as nx
+
+    src = get_registry().create("map_source", "osm", {"retain_all": False, "turn_tolerance": 3.0})
+    g = src.load(OAKLAND)
+    walk = g.walkable_subgraph().to_undirected(as_view=True)
+    assert nx.number_connected_components(walk) == 1
+    full = load_graph(OAKLAND)
+    assert g.meta["osm"]["components"] == 3
+    assert sum(1 for _ in g.nodes(("intersection", "terminal"))) < sum(
+        1 for _ in full.nodes(("intersection", "terminal")))
+    with pytest.raises(SignlocError, match="turn_tolerance"):
+        get_registry().create("map_source", "osm", {"turn_tolerance": -1})
+    with pytest.raises(SignlocError, match="accepts"):
+        get_registry().create("map_source", "osm", {"bogus": 1})
