@@ -118,3 +118,26 @@ def test_bad_polygons():
         register_polygons(shapely.Polygon(), shapely.box(0, 0, 1, 1))
     with pytest.raises(ValueError):
         register_polygons(shapely.LineString([(0, 0), (1, 1)]), shapely.box(0, 0, 1, 1))
+
+
+def test_partial_plan_needs_a_fixed_scale():
+    """A plan covering 80 % of a building: with free scale a blown-up fit can beat the true
+    placement on IoU; with the plan's scale fixed the placement is right (docs/mapping.md)."""
+    rng = np.random.default_rng(0)
+    errs = []
+    for Q in _footprints(6, seed=21):
+        minx, miny, maxx, maxy = Q.bounds
+        part = Q.intersection(shapely.box(minx, miny, minx + 0.8 * (maxx - minx), maxy))
+        if part.geom_type != "Polygon":
+            continue
+        T = Similarity(float(rng.uniform(-3, 3)), 1.0, *rng.uniform(-1e3, 1e3, 2))
+        r = register_polygons(T.apply_geom(part), Q, allow_scale=False, prior_rotation=None)
+        true = np.asarray(part.exterior.coords)
+        est = r.transform.apply(T.apply(true))
+        errs.append(float(np.mean(np.hypot(*(est - true).T))) / math.sqrt(Q.area))
+        bounded = register_polygons(T.apply_geom(part), Q, prior_rotation=None,
+                                    scale_bounds=(0.9, 1.1))
+        assert 0.9 - 1e-9 <= bounded.transform.scale <= 1.1 + 1e-9
+    # vertex error relative to the building's size: mostly exact; a cut-off plan of some
+    # shapes slides along the footprint (IoU cannot tell), never a gross misfit
+    assert len(errs) >= 4 and float(np.median(errs)) < 0.01 and max(errs) < 0.25, errs

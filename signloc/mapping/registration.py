@@ -184,12 +184,15 @@ def register_polygons(
     seed: int = 0,
     max_evals: int = 400,
     refine_top: int = 8,
+    scale_bounds: tuple[float, float] | None = None,
 ) -> Registration:
     """Similarity transform taking `floor_poly` (local metres) onto `osm_poly` (world).
 
     `prior_rotation` (radians; None = no prior) is the expected rotation, used as an extra
     start and to break near-ties between symmetric solutions. `allow_scale=False` fixes
-    the scale at `prior_scale` (or 1). Polygons are shapely geometries.
+    the scale at `prior_scale` (or 1); `scale_bounds` (lo, hi) keeps it in a range (a
+    plan with a known scale that may cover only part of the footprint). Polygons are
+    shapely geometries.
     """
     from scipy.optimize import minimize
     from shapely import affinity
@@ -207,6 +210,8 @@ def register_polygons(
     Qn = affinity.affine_transform(Q, [1 / L, 0, 0, 1 / L, -cq.x / L, -cq.y / L])
     s_area = math.sqrt(Q.area / P.area)
     s0 = (prior_scale if prior_scale else s_area) if allow_scale else (prior_scale or 1.0)
+    if allow_scale and scale_bounds:
+        s0 = min(max(s0, scale_bounds[0]), scale_bounds[1])
     ap, aq = _axis_angles(P), _axis_angles(Q)
     rng = np.random.default_rng(seed)
     evals = 0
@@ -216,9 +221,14 @@ def register_polygons(
         s = math.exp(logs) if allow_scale else s0
         return Similarity(theta, s / L, tx, ty, mirror)  # in the normalized frame
 
+    log_lo, log_hi = (math.log(scale_bounds[0]), math.log(scale_bounds[1])) if scale_bounds \
+        else (-math.inf, math.inf)
+
     def cost(x: np.ndarray, mirror: bool) -> float:
         nonlocal evals
         evals += 1
+        if allow_scale and not log_lo <= x[1] <= log_hi:  # outside the allowed scales
+            return 1.0 + min(abs(x[1] - log_lo), abs(x[1] - log_hi))
         return 1.0 - iou(make(x, mirror).apply_geom(Pn), Qn)
 
     starts: list[tuple[float, bool]] = []
