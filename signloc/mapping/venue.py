@@ -323,7 +323,8 @@ def _load_floor(spec: FloorSpec, bname: str, registry) -> tuple[NavGraph, Any]:
     from signloc.graph.load import load_graph
 
     if spec.kind == "graph":
-        return load_graph(spec.file, registry=registry, source=spec.source), None
+        return load_graph(spec.file, registry=registry, source=spec.source,
+                          params=spec.params or None), None
     name = spec.source or "floorplan"
     params = dict(spec.params)
     for hint, value in spec.hints.items():
