@@ -1,0 +1,131 @@
+"""Odometry (topometric) motion model: particles carry x, y, z and heading.
+
+For each ``odometry`` event ``delta = [forward, sideways, up, rotation]`` (robot frame at
+the start of the increment; the rotation applies after the translation) every particle
+samples its own increment, with noise proportional to the increment's size:
+
+* forward/sideways: σ = ``trans_noise`` · |forward, sideways| (+ ``min_trans_noise``),
+* up: σ = ``trans_noise`` · |up|,
+* rotation: σ = ``rot_noise`` · |rotation| + ``rot_per_m`` · distance (+ ``min_rot_noise``).
+
+Each particle is then attached to the graph: its nearest walkable edge (a KD-tree over
+points sampled every ``step`` metres along the edges, heights scaled by ``z_scale`` so
+that floors stay apart) and the nearer end node of that edge, which is the node the sign
+observation sees. The particle's weight is multiplied by exp(-(d/``graph_sigma``)²),
+at least ``offgraph_weight``, where d is its distance from the graph; a particle that left
+the graph (always, when ``snap``) is re-drawn onto its nearest edge, near valid nodes.
+While moving along an edge the heading is pulled toward the edge's direction by
+``heading_snap`` (0 disables) when within ``snap_angle`` of it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from signloc import hookimpl
+from signloc.graph.model import NavGraph
+from signloc.particles import Particles
+
+
+class OdometryMotion:
+    """Odometry increments with proportional noise, attached to the nearest walkable edge."""
+
+    events = ("odometry",)
+
+    def __init__(self, graph: NavGraph, trans_noise: float = 0.08, rot_noise: float = 0.08,
+                 rot_per_m: float = 0.01, min_trans_noise: float = 0.02,
+                 min_rot_noise: float = 0.01, graph_sigma: float = 1.5,
+                 offgraph_weight: float = 0.05, snap: bool = True, heading_snap: float = 0.5,
+                 snap_angle: float = 0.6, step: float = 0.5, z_scale: float = 5.0) -> None:
+        from scipy.spatial import cKDTree
+
+        for name, v in (("trans_noise", trans_noise), ("rot_noise", rot_noise),
+                        ("rot_per_m", rot_per_m), ("graph_sigma", graph_sigma), ("step", step),
+                        ("z_scale", z_scale)):
+            if not float(v) >= 0 or (name in ("graph_sigma", "step", "z_scale") and float(v) <= 0):
+                raise ValueError(f"{name} must be positive, got {v}")
+        self.graph = graph
+        a = graph.arrays()
+        self.arrays = a
+        self.trans_noise, self.rot_noise, self.rot_per_m = float(trans_noise), float(rot_noise), float(rot_per_m)
+        self.min_trans_noise, self.min_rot_noise = float(min_trans_noise), float(min_rot_noise)
+        self.graph_sigma, self.offgraph_weight = float(graph_sigma), float(offgraph_weight)
+        self.snap, self.heading_snap, self.snap_angle = bool(snap), float(heading_snap), float(snap_angle)
+        self.z_scale = float(z_scale)
+        # one segment per undirected walkable edge
+        src, dst = a.walk_src.astype(np.int64), a.walk_dst.astype(np.int64)
+        keep = src < dst
+        if not keep.any():
+            keep = np.ones_like(src, dtype=bool)
+        self.seg_a, self.seg_b = src[keep], dst[keep]
+        pa, pb = a.pos[self.seg_a], a.pos[self.seg_b]
+        length = np.linalg.norm(pb - pa, axis=1)
+        counts = np.maximum(np.ceil(length / float(step)).astype(np.int64), 1) + 1
+        seg = np.repeat(np.arange(self.seg_a.size), counts)
+        start = np.repeat(np.cumsum(counts) - counts, counts)
+        t = (np.arange(seg.size) - start) / np.repeat(counts - 1, counts)
+        pts = pa[seg] + (pb - pa)[seg] * t[:, None]
+        self.sample_seg = seg
+        self.tree = cKDTree(self._scaled(pts))
+
+    def _scaled(self, xyz: np.ndarray) -> np.ndarray:
+        out = np.array(xyz, dtype=float, copy=True)
+        out[:, 2] *= self.z_scale
+        return out
+
+    def move(self, particles: Particles, event: dict[str, Any], rng: np.random.Generator) -> Particles:
+        a = self.arrays
+        n = len(particles)
+        f, s, u, r = (float(v) for v in event["delta"])
+        xyz = a.pos[particles.node].copy() if particles.xyz is None else particles.xyz.astype(float, copy=True)
+        heading = particles.heading.astype(float, copy=True)
+        weight = particles.weight.astype(float, copy=True)
+        dist = math.hypot(f, s)
+        st = self.trans_noise * dist + self.min_trans_noise
+        fn = f + rng.normal(0.0, st, n)
+        sn = s + rng.normal(0.0, st, n)
+        un = u + rng.normal(0.0, self.trans_noise * abs(u) + 1e-9, n)
+        sr = self.rot_noise * abs(r) + self.rot_per_m * dist + self.min_rot_noise
+        rn = r + rng.normal(0.0, sr, n)
+        c, si = np.cos(heading), np.sin(heading)
+        xyz[:, 0] += c * fn - si * sn
+        xyz[:, 1] += si * fn + c * sn
+        xyz[:, 2] += un
+        # attach to the graph
+        _, k = self.tree.query(self._scaled(xyz), k=1)
+        seg = self.sample_seg[k]
+        pa, pb = a.pos[self.seg_a[seg]], a.pos[self.seg_b[seg]]
+        ab = pb - pa
+        den = np.maximum((ab * ab).sum(axis=1), 1e-12)
+        t = np.clip(((xyz - pa) * ab).sum(axis=1) / den, 0.0, 1.0)
+        proj = pa + ab * t[:, None]
+        diff = xyz - proj
+        diff[:, 2] *= self.z_scale
+        d = np.linalg.norm(diff, axis=1)
+        weight *= np.maximum(np.exp(-((d / self.graph_sigma) ** 2)), self.offgraph_weight)
+        if self.snap:
+            xyz = proj
+        else:
+            far = d > 3.0 * self.graph_sigma
+            xyz[far] = proj[far]
+        node = np.where(t < 0.5, self.seg_a[seg], self.seg_b[seg])
+        if self.heading_snap > 0 and dist > 0.1:
+            ea = np.arctan2(ab[:, 1], ab[:, 0])
+            planar = np.hypot(ab[:, 0], ab[:, 1]) > 0.3
+            # the edge direction (either way) nearest to the particle's travel direction
+            travel = heading + math.atan2(s, f)
+            dd = (ea - travel + math.pi) % (2 * math.pi) - math.pi
+            dd = np.where(np.abs(dd) > math.pi / 2, (dd + 2 * math.pi) % (2 * math.pi) - math.pi, dd)
+            dd = (dd + math.pi / 2) % math.pi - math.pi / 2
+            pull = planar & (np.abs(dd) < self.snap_angle)
+            heading = np.where(pull, heading + self.heading_snap * dd, heading)
+        heading = (heading + rn + math.pi) % (2 * math.pi) - math.pi
+        return Particles(node.astype(np.int64), heading, weight, xyz)
+
+
+@hookimpl
+def register_motion_models(register):
+    register("odometry", OdometryMotion)

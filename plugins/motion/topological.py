@@ -1,0 +1,80 @@
+"""Topological motion model: discrete actions along graph edges (the ``action`` event).
+
+For each move of the event, every particle takes the walkable edge that best matches its
+heading + the move (`signloc.localization.actions`): UP/DOWN take a vertical edge. With
+probability ``slip`` it takes the next-best edge instead (a neighbouring edge within
+``max_turn``). A particle with no edge within ``max_turn`` of the wanted direction (or no
+vertical edge for UP/DOWN) stays and its weight is multiplied by ``stuck_weight``: the
+action contradicts that hypothesis. After the moves the heading turns by ``turn`` plus
+Gaussian noise of ``heading_noise`` radians.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from signloc import hookimpl
+from signloc.directions import PLANAR
+from signloc.graph.model import NavGraph
+from signloc.localization.actions import ActionGraph
+from signloc.particles import Particles
+
+
+class TopologicalMotion:
+    """Discrete actions along walkable edges (moves in the 8 directions, UP, DOWN)."""
+
+    events = ("action",)
+
+    def __init__(self, graph: NavGraph, slip: float = 0.05, max_turn: float = 1.2,
+                 stuck_weight: float = 0.2, heading_noise: float = 0.03) -> None:
+        for name, v in (("slip", slip), ("stuck_weight", stuck_weight)):
+            if not 0.0 <= float(v) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {v}")
+        if max_turn <= 0 or heading_noise < 0:
+            raise ValueError("max_turn must be > 0 and heading_noise >= 0")
+        self.graph = graph
+        self.actions = ActionGraph(graph)
+        self.slip = float(slip)
+        self.max_turn = float(max_turn)
+        self.stuck_weight = float(stuck_weight)
+        self.heading_noise = float(heading_noise)
+
+    def move(self, particles: Particles, event: dict[str, Any], rng: np.random.Generator) -> Particles:
+        node = particles.node.astype(np.int64, copy=True)
+        heading = particles.heading.astype(float, copy=True)
+        weight = particles.weight.astype(float, copy=True)
+        n = node.shape[0]
+        rows = np.arange(n)
+        act = self.actions
+        for move in event.get("moves", []):
+            e, cost = act.costs(node, heading, move)
+            limit = self.max_turn if move in PLANAR else math.inf
+            cost = np.where(cost <= limit, cost, np.inf)
+            if cost.shape[1] > 1:
+                order = np.argsort(cost, axis=1)[:, :2]
+                c1 = cost[rows, order[:, 0]]
+                c2 = cost[rows, order[:, 1]]
+                slip = (rng.random(n) < self.slip) & np.isfinite(c2)
+                j = np.where(slip, order[:, 1], order[:, 0])
+            else:
+                j = np.zeros(n, dtype=np.int64)
+                c1 = cost[:, 0]
+            ok = np.isfinite(c1)
+            edge = np.where(ok, e[rows, j], -1)
+            ec = np.where(ok, edge, 0)
+            node = np.where(ok, act.arrays.walk_dst[ec], node)
+            heading = act.heading_after(edge, heading)
+            weight = np.where(ok, weight, weight * self.stuck_weight)
+        turn = float(event.get("turn", 0.0))
+        noise = rng.normal(0.0, self.heading_noise, n) if self.heading_noise > 0 else 0.0
+        heading = (heading + turn + noise + math.pi) % (2 * math.pi) - math.pi
+        xyz = None if particles.xyz is None else act.arrays.pos[node].copy()
+        return Particles(node, heading, weight, xyz)
+
+
+@hookimpl
+def register_motion_models(register):
+    register("topological", TopologicalMotion)

@@ -1,0 +1,96 @@
+"""The semantics of topological actions (DESIGN.md §5), shared by the motion model and the
+simulator so that both mean the same thing by a move.
+
+At node v with heading θ, a planar move d takes the non-vertical walkable edge whose world
+direction is nearest to θ + angle(d); UP (DOWN) takes the vertical edge going up (down)
+nearest to θ. After a move the heading is the edge's direction (unchanged for an edge
+with less than ``MIN_PLANAR`` metres of horizontal extent, e.g. a lift shaft).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from signloc.directions import ANGLE, DOWN, PLANAR, UP
+from signloc.graph.model import VERTICAL_DZ
+
+if TYPE_CHECKING:
+    from signloc.graph.model import NavGraph
+
+#: Horizontal extent (m) under which an edge does not set the heading.
+MIN_PLANAR = 0.3
+
+
+def vertical_edges(graph: NavGraph) -> np.ndarray:
+    """bool per walkable CSR edge: does it change floor (`NavGraph.is_vertical_edge`)."""
+    a = graph.arrays()
+    v = np.abs(a.walk_dz) > VERTICAL_DZ
+    vplaces = [a.index[n] for n in graph.vertical_connectors()]
+    if vplaces:
+        cand = np.nonzero(np.isin(a.walk_src, vplaces) | np.isin(a.walk_dst, vplaces))[0]
+        for e in cand:
+            if not v[e]:
+                v[e] = graph.is_vertical_edge(a.ids[a.walk_src[e]], a.ids[a.walk_dst[e]])
+    return v
+
+
+class ActionGraph:
+    """Padded adjacency (n × max degree) of walkable edges for vectorized move choices."""
+
+    def __init__(self, graph: NavGraph) -> None:
+        a = graph.arrays()
+        self.arrays = a
+        deg = np.diff(a.walk_ptr).astype(np.int64)
+        dmax = max(int(deg.max()) if deg.size else 0, 1)
+        nbr = np.full((a.n, dmax), -1, dtype=np.int64)
+        if a.walk_dst.size:
+            rows = a.walk_src.astype(np.int64)
+            cols = np.arange(a.walk_dst.size) - a.walk_ptr[rows]
+            nbr[rows, cols] = np.arange(a.walk_dst.size)
+        self.nbr = nbr
+        self.vertical = vertical_edges(graph)
+        delta = a.pos[a.walk_dst] - a.pos[a.walk_src]
+        planar_len = np.hypot(delta[:, 0], delta[:, 1])
+        self.sets_heading = planar_len >= MIN_PLANAR
+        # sentinel edge at index m: angle 0, never valid
+        self.angle = np.append(a.walk_angle, 0.0)
+        self.dz = np.append(a.walk_dz, 0.0)
+        self.vert = np.append(self.vertical, False)
+
+    def costs(self, node: np.ndarray, heading: np.ndarray, move: str) -> tuple[np.ndarray, np.ndarray]:
+        """(edges (N × D), angular cost (N × D), inf where the edge cannot serve `move`)."""
+        e = self.nbr[node]
+        m = self.angle.size - 1
+        ec = np.where(e >= 0, e, m)
+        if move in PLANAR:
+            want = heading + ANGLE[move]
+            cost = np.abs((self.angle[ec] - want[:, None] + math.pi) % (2 * math.pi) - math.pi)
+            bad = (e < 0) | self.vert[ec]
+        elif move in (UP, DOWN):
+            cost = np.abs((self.angle[ec] - heading[:, None] + math.pi) % (2 * math.pi) - math.pi)
+            sgn = self.dz[ec] > 0 if move == UP else self.dz[ec] < 0
+            bad = (e < 0) | ~self.vert[ec] | ~sgn
+        else:
+            raise ValueError(f"unknown move {move!r}")
+        cost[bad] = np.inf
+        return e, cost
+
+    def best_edge(self, node: np.ndarray, heading: np.ndarray, move: str,
+                  max_turn: float = math.inf) -> np.ndarray:
+        """The CSR edge each state takes for `move` (-1 where no edge serves it)."""
+        e, cost = self.costs(node, heading, move)
+        j = np.argmin(cost, axis=1)
+        rows = np.arange(node.shape[0])
+        c = cost[rows, j]
+        limit = max_turn if move in PLANAR else math.inf
+        return np.where(np.isfinite(c) & (c <= limit), e[rows, j], -1)
+
+    def heading_after(self, edge: np.ndarray, heading: np.ndarray) -> np.ndarray:
+        """Heading after taking `edge` (-1: unchanged)."""
+        ok = edge >= 0
+        ec = np.where(ok, edge, 0)
+        sets = ok & self.sets_heading[ec]
+        return np.where(sets, self.arrays.walk_angle[ec], heading)

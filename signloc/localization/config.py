@@ -1,0 +1,55 @@
+"""The ``[filter]`` settings table: every parameter of the localizer with its default.
+
+See docs/localization.md for what each one does and why it has its default.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from signloc.config import register_section
+
+FILTER_DEFAULTS: dict[str, Any] = {
+    # --- particles and initialization
+    "particles": 0,  # 0: one particle per (traversable node, heading) state
+    "headings": 16,  # heading bins of the global initialization and reciprocal sampling
+    # --- observation model (DESIGN.md §8)
+    "sigma": 0.5,  # rad: angular tolerance of exp(-(dangle/sigma)^2)
+    "top_k": 5,  # label matches kept per cue
+    "match_threshold": 0.6,  # minimum fuzzy score of a match
+    "match_margin": 0.25,  # drop matches scoring more than this below the best one
+    "match_temperature": 0.05,  # p(u|label) ~ exp((score-best)/T); 0: proportional to score
+    "likelihood_floor": 0.05,  # l = floor + (1-floor) * l: one bad cue cannot zero a state
+    "combine": "geometric",  # geometric (mean of logs, the paper) or product
+    "at_target": 0.5,  # planar likelihood where the particle stands at the place itself
+    "vertical_miss": 0.02,  # UP/DOWN likelihood where the route does not change floor so
+    "locational_scale": 10.0,  # m: LOCATIONAL likelihood exp(-walking distance / scale)
+    "angle_bins": 1024,  # resolution of the tabulated angular likelihood
+    # --- resampling and recovery
+    "resample_ess": 0.5,  # resample when ESS < resample_ess * N
+    "resample_fit": 0.5,  # ... or when the belief explains the sign this much worse than the best state
+    "reciprocal_share": 0.05,  # share of particles drawn from the best states at each resampling
+    "reciprocal_max_share": 0.5,  # share when the belief does not explain the sign at all
+    "reciprocal_candidates": 20000,  # states scored for reciprocal sampling (all if fewer)
+    "reciprocal_relative": 0.5,  # states within this fraction of the best likelihood qualify
+    "lost_fit": 0.1,  # belief fit below this: lost flag, re-spread with the max share
+    "heading_jitter": 0.03,  # rad: noise on headings of resampled particles
+    "xyz_jitter": 0.3,  # m: noise on positions of resampled particles (topometric mode)
+    # --- estimate
+    "converged_mass": 0.5,  # converged when the estimate's mass reaches this
+}
+
+register_section("filter", FILTER_DEFAULTS)
+
+
+def filter_params(overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Defaults updated with `overrides` (a `Config.section("filter")` or a plain dict)."""
+    p = dict(FILTER_DEFAULTS)
+    if overrides:
+        unknown = set(overrides) - set(FILTER_DEFAULTS)
+        if unknown:
+            raise ValueError(f"unknown filter parameter(s): {', '.join(sorted(unknown))}")
+        p.update(overrides)
+    if p["combine"] not in ("geometric", "product"):
+        raise ValueError(f"filter.combine must be 'geometric' or 'product', got {p['combine']!r}")
+    return p

@@ -1,0 +1,254 @@
+"""The sign-centric particle filter over (node, heading), optionally topometric (x, y, z).
+
+Usage::
+
+    pf = ParticleFilter(graph, params=cfg.section("filter"), motion={"action": model}, seed=0)
+    pf.init_global()
+    info = pf.update_sign(cues)   # reweight, maybe resample; info.ignored / info.lost
+    pf.move(event)                # an action or odometry event dict (DESIGN.md §5)
+    est = pf.estimate()
+
+States: the traversable nodes × ``headings`` evenly spaced headings (278 × 16 = 4448 on
+the campus graph). Particles may also stand on other walkable nodes (doors, stairs) that
+motion takes them through.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from signloc.directions import wrap_angle
+from signloc.localization.config import filter_params
+from signloc.localization.estimate import Estimate, estimate
+from signloc.localization.observation import SignObservation
+from signloc.localization.resample import (
+    effective_sample_size,
+    low_variance,
+    reciprocal_draw,
+    reciprocal_share,
+)
+from signloc.particles import Particles
+from signloc.types import Cue
+
+if TYPE_CHECKING:
+    from signloc.graph.model import NavGraph
+    from signloc.labels import LabelIndex
+
+
+@dataclass
+class SignUpdate:
+    """What one sign did to the filter."""
+
+    ignored: bool = False  # every cue matched nothing: the filter is unchanged
+    unmatched: list[str] = field(default_factory=list)
+    resampled: bool = False
+    lost: bool = False  # the belief contradicted the sign; particles were re-spread
+    ess: float = 0.0
+    fit: float = 1.0  # how well the prior belief explains the sign vs. the best state (0..1)
+    reciprocal: int = 0  # particles drawn from the best states
+    matches: list[dict[str, Any]] = field(default_factory=list)
+
+
+class ParticleFilter:
+    """Monte Carlo localization on a `NavGraph` with sign observations."""
+
+    def __init__(self, graph: NavGraph, params: dict[str, Any] | None = None,
+                 motion: dict[str, Any] | None = None, seed: int | None = None,
+                 rng: np.random.Generator | None = None, labels: LabelIndex | None = None) -> None:
+        self.graph = graph
+        self.arrays = graph.arrays()
+        self.p = filter_params(params)
+        self.rng = rng if rng is not None else np.random.default_rng(seed)
+        self.obs = SignObservation(graph, self.p, labels=labels)
+        self.motion: dict[str, Any] = dict(motion or {})
+        h = int(self.p["headings"])
+        if h < 1:
+            raise ValueError("filter.headings must be >= 1")
+        trav = np.nonzero(self.arrays.traversable)[0]
+        if trav.size == 0:
+            trav = np.nonzero(np.diff(self.arrays.walk_ptr) > 0)[0]
+        if trav.size == 0:
+            raise ValueError("the graph has no traversable nodes to localize on")
+        self.state_nodes = trav.astype(np.int64)
+        self.state_headings = np.arange(h) * (2 * math.pi / h) - math.pi
+        self.n_states = trav.size * h
+        self.particles: Particles | None = None
+        self.lost = False
+        self.topometric = False
+
+    # ----- initialization ----------------------------------------------------------------
+    def _state(self, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        h = self.state_headings.size
+        return self.state_nodes[k // h], self.state_headings[k % h]
+
+    def _set(self, node: np.ndarray, heading: np.ndarray, weight: np.ndarray | None = None) -> None:
+        n = node.shape[0]
+        w = np.full(n, 1.0 / n) if weight is None else weight / weight.sum()
+        xyz = self.arrays.pos[node].copy() if self.topometric else None
+        self.particles = Particles(node.astype(np.int64), wrap_angle(heading.astype(float)), w, xyz)
+        self.lost = False
+
+    def init_global(self, n: int | None = None, topometric: bool | None = None) -> None:
+        """Uniform over traversable nodes × headings: one particle per state when n is 0 or
+        None and `particles` is 0, else n states drawn uniformly (random headings)."""
+        if topometric is not None:
+            self.topometric = topometric
+        n = int(n if n is not None else self.p["particles"])
+        if n <= 0:
+            k = np.arange(self.n_states)
+            node, heading = self._state(k)
+        else:
+            node = self.state_nodes[self.rng.integers(0, self.state_nodes.size, n)]
+            heading = self.rng.uniform(-math.pi, math.pi, n)
+        self._set(node, heading)
+
+    def init_prior(self, *, floor: str | None = None, building: str | None = None,
+                   node: Any = None, xy: tuple[float, float] | None = None, sigma: float = 5.0,
+                   heading: float | None = None, heading_sigma: float = 0.3,
+                   n: int | None = None) -> None:
+        """Initialize from a prior: a floor name, a building (name or node id), and/or a
+        known pose (a node id or x, y) with positional uncertainty `sigma` (m) and a heading
+        with `heading_sigma` (rad). Raises ValueError when no state fits the prior."""
+        a = self.arrays
+        cand = self.state_nodes
+        if floor is not None:
+            cand = np.array([i for i in cand if self.graph.node(a.ids[i]).get("floor") == floor],
+                            dtype=np.int64)
+        if building is not None:
+            names = {str(building)}
+            if building in self.graph:
+                names.add(str(self.graph.node(building).get("label")))
+            cand = np.array([i for i in cand
+                             if str(self.graph.node(a.ids[i]).get("building")) in names],
+                            dtype=np.int64)
+        weight = np.ones(cand.size)
+        if node is not None or xy is not None:
+            if node is not None:
+                if node not in self.graph:
+                    raise ValueError(f"prior node {node!r} is not in the graph")
+                centre = a.pos[a.index[node], :2]
+            else:
+                centre = np.asarray(xy, dtype=float)
+            d2 = ((a.pos[cand, :2] - centre) ** 2).sum(axis=1)
+            weight = np.exp(-0.5 * d2 / max(sigma, 1e-6) ** 2)
+            keep = weight > 1e-6
+            cand, weight = cand[keep], weight[keep]
+        if cand.size == 0:
+            raise ValueError("no traversable node matches the prior")
+        n = int(n if n is not None else self.p["particles"]) or cand.size * self.state_headings.size
+        pick = cand[low_variance(weight / weight.sum(), n, self.rng)]
+        if heading is None:
+            hd = self.rng.uniform(-math.pi, math.pi, n)
+        else:
+            hd = heading + self.rng.normal(0.0, heading_sigma, n)
+        self._set(pick, hd)
+
+    # ----- observation -------------------------------------------------------------------
+    def _require(self) -> Particles:
+        if self.particles is None:
+            self.init_global()
+        assert self.particles is not None
+        return self.particles
+
+    def candidate_states(self) -> tuple[np.ndarray, np.ndarray]:
+        """The (node, heading) states scored for reciprocal sampling: all of them when there
+        are at most ``reciprocal_candidates``, else that many drawn uniformly."""
+        m = int(self.p["reciprocal_candidates"])
+        if self.n_states <= m:
+            k = np.arange(self.n_states)
+            return self._state(k)
+        node = self.state_nodes[self.rng.integers(0, self.state_nodes.size, m)]
+        return node, self.rng.uniform(-math.pi, math.pi, m)
+
+    def update_sign(self, cues: list[Cue]) -> SignUpdate:
+        """Reweight by a sign's likelihood; resample (with reciprocal sampling) when needed."""
+        p = self._require()
+        sign = self.obs.prepare(cues)
+        info = SignUpdate(unmatched=list(sign.unmatched), matches=sign.report())
+        if sign.empty:
+            info.ignored = True
+            info.ess = effective_sample_size(p.weight)
+            return info
+        lik = self.obs.likelihood(sign, p.node, p.heading)
+        fit_num = float(np.dot(p.weight, lik))
+        cnode, chead = self.candidate_states()
+        clik = self.obs.likelihood(sign, cnode, chead)
+        best = float(clik.max()) if clik.size else 0.0
+        fit = min(fit_num / best, 1.0) if best > 0 else 0.0
+        w = p.weight * lik
+        tot = float(w.sum())
+        n = len(p)
+        if not math.isfinite(tot) or tot <= 0:
+            # Cannot happen with a positive floor; never leave an empty or NaN filter.
+            w = np.full(n, 1.0 / n)
+            fit = 0.0
+        else:
+            w /= tot
+        p.weight = w
+        info.fit = fit
+        info.ess = effective_sample_size(w)
+        lost = fit < float(self.p["lost_fit"])
+        if info.ess < float(self.p["resample_ess"]) * n or fit < float(self.p["resample_fit"]) or lost:
+            share = reciprocal_share(fit, float(self.p["reciprocal_share"]),
+                                     float(self.p["reciprocal_max_share"]), float(self.p["resample_fit"]))
+            if lost:
+                share = float(self.p["reciprocal_max_share"])
+            m = int(round(share * n))
+            rec = reciprocal_draw(clik, m, float(self.p["reciprocal_relative"]), self.rng)
+            self._resample(rec, cnode, chead)
+            info.resampled = True
+            info.reciprocal = int(rec.size)
+        info.lost = lost
+        self.lost = lost
+        return info
+
+    def _resample(self, rec: np.ndarray, cnode: np.ndarray, chead: np.ndarray) -> None:
+        p = self.particles
+        assert p is not None
+        n = len(p)
+        keep = low_variance(p.weight, n - rec.size, self.rng)
+        jit = float(self.p["heading_jitter"])
+        node = np.concatenate([p.node[keep], cnode[rec]])
+        heading = np.concatenate([p.heading[keep], chead[rec]])
+        if rec.size and self.state_headings.size > 1:
+            # spread reciprocal headings over their sector
+            half = math.pi / self.state_headings.size
+            heading[n - rec.size:] += self.rng.uniform(-half, half, rec.size)
+        if jit > 0:
+            heading = heading + self.rng.normal(0.0, jit, n)
+        xyz = None
+        if p.xyz is not None:
+            xyz = np.concatenate([p.xyz[keep], self.arrays.pos[cnode[rec]]])
+            xj = float(self.p["xyz_jitter"])
+            if xj > 0:
+                xyz[:, :2] += self.rng.normal(0.0, xj, (n, 2))
+        self.particles = Particles(node, wrap_angle(heading), np.full(n, 1.0 / n), xyz)
+
+    # ----- motion ------------------------------------------------------------------------
+    def move(self, event: dict[str, Any]) -> None:
+        """Apply a motion event with the motion model registered for its type."""
+        p = self._require()
+        model = self.motion.get(event["type"])
+        if model is None:
+            raise ValueError(f"no motion model handles {event['type']!r} events")
+        if event["type"] == "odometry" and p.xyz is None:
+            p.xyz = self.arrays.pos[p.node].copy()
+            self.topometric = True
+        q = model.move(p, event, self.rng)
+        w = np.asarray(q.weight, dtype=float)
+        tot = float(w.sum())
+        if not math.isfinite(tot) or tot <= 0:
+            w = np.full(len(q), 1.0 / len(q))
+        else:
+            w = w / tot
+        q.weight = w
+        q.heading = wrap_angle(np.asarray(q.heading, dtype=float))
+        self.particles = q
+
+    # ----- estimate ----------------------------------------------------------------------
+    def estimate(self) -> Estimate:
+        return estimate(self._require(), self.arrays, float(self.p["converged_mass"]))

@@ -1,0 +1,272 @@
+"""The sign observation model (DESIGN.md §8, the paper's Sec. "Sign-Centric Localization").
+
+For a state (node v, heading θ) and a sign with cues (label_j, D_j):
+
+* label_j is fuzzy-matched against the graph's place labels (`signloc.labels`); the
+  top-k distinct labels scoring at least ``match_threshold`` and within ``match_margin``
+  of the best are kept, with normalized weights p(u | label_j). A label shared by
+  several places is one candidate routed to the nearest of them.
+* per candidate u, one cached `Route` gives for every node the first edge of the shortest
+  walkable path toward u; its world angle a(v) is compared with θ turned by each planar
+  direction d: ``L_planar = Σ_d D(d) exp(-(wrap(a(v) - θ - angle_d)/σ)²)``. The sum over d
+  depends only on a(v) - θ, so it is tabulated once per cue (``angle_bins`` bins) and
+  looked up per particle.
+* UP/DOWN: ``D(UP)`` counts where the first vertical edge on the shortest path from v
+  toward u goes up (DOWN: goes down); otherwise ``vertical_miss`` times that mass. The
+  first vertical edge is found for all nodes at once by pointer jumping along next_hop.
+* LOCATIONAL: ``D(LOC) · exp(-dist(v, u) / locational_scale)``.
+* cue likelihood ``l_j = floor + (1 - floor) Σ_u p(u) L_u``; the sign's likelihood is the
+  geometric mean of the l_j (the paper) or their product.
+
+Cues whose label matches nothing are ignored and reported. Everything is vectorized over
+the particle arrays; per-target arrays are cached next to the router's routes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from signloc.directions import ALL, ANGLE, DOWN, LOCATIONAL, PLANAR, UP
+from signloc.labels import LabelIndex
+from signloc.types import Cue
+
+if TYPE_CHECKING:
+    from signloc.graph.model import NavGraph
+
+_I_UP, _I_DOWN, _I_LOC = ALL.index(UP), ALL.index(DOWN), ALL.index(LOCATIONAL)
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass
+class Target:
+    """Per-node arrays toward one candidate (a group of places sharing a label)."""
+
+    places: tuple[Any, ...]
+    angle: np.ndarray  # world angle of the first edge toward the target (0 where none)
+    ok: np.ndarray  # bool: there is a first edge (not at the target, reachable)
+    at: np.ndarray  # bool: the node is one of the target's access nodes
+    dist: np.ndarray  # walking distance (inf where unreachable)
+    next_hop: np.ndarray
+    edge: np.ndarray
+    _vertical: np.ndarray | None = None
+
+    def vertical(self, walk_dz: np.ndarray, vertical_edge: np.ndarray) -> np.ndarray:
+        """int8 per node: +1/-1 if the first vertical edge on the way goes up/down, else 0."""
+        if self._vertical is None:
+            self._vertical = first_vertical(self.next_hop, self.edge, walk_dz, vertical_edge)
+        return self._vertical
+
+
+def first_vertical(next_hop: np.ndarray, edge: np.ndarray, walk_dz: np.ndarray,
+                   vertical_edge: np.ndarray) -> np.ndarray:
+    """For every node, the sign of the first vertical edge along its route (0: none).
+
+    Pointer jumping: each round, a node not yet resolved looks twice as far along the
+    route tree, so the whole tree is resolved in O(log path length) vectorized rounds.
+    """
+    n = next_hop.shape[0]
+    val = np.zeros(n, dtype=np.int8)
+    has = edge >= 0
+    is_v = np.zeros(n, dtype=bool)
+    is_v[has] = vertical_edge[edge[has]]
+    val[is_v] = np.where(walk_dz[edge[is_v]] > 0, 1, -1).astype(np.int8)
+    resolved = is_v | ~has
+    ptr = np.where(has, next_hop, np.arange(n)).astype(np.int64)
+    for _ in range(64):
+        todo = ~resolved
+        if not todo.any():
+            break
+        j = ptr[todo]
+        val[todo] = val[j]
+        resolved_new = resolved.copy()
+        resolved_new[todo] = resolved[j]
+        ptr_new = ptr.copy()
+        ptr_new[todo] = ptr[j]
+        resolved, ptr = resolved_new, ptr_new
+    return val
+
+
+@dataclass
+class PreparedCue:
+    """A cue ready for evaluation: its direction vector, angular table and candidates."""
+
+    label: str
+    vector: np.ndarray
+    table: np.ndarray
+    planar: float
+    up: float
+    down: float
+    loc: float
+    targets: list[tuple[Target, float]]
+    matches: list[tuple[str, float]]
+
+
+@dataclass
+class PreparedSign:
+    cues: list[PreparedCue]
+    unmatched: list[str] = field(default_factory=list)
+
+    @property
+    def empty(self) -> bool:
+        return not self.cues
+
+    def report(self) -> list[dict[str, Any]]:
+        return [{"label": c.label, "matches": [[t, round(s, 3)] for t, s in c.matches]}
+                for c in self.cues]
+
+
+class SignObservation:
+    """Likelihood of signs for arrays of (node index, heading) states."""
+
+    def __init__(self, graph: NavGraph, params: dict[str, Any],
+                 labels: LabelIndex | None = None, cache_size: int = 4096) -> None:
+        self.graph = graph
+        self.arrays = graph.arrays()
+        self.router = graph.router()
+        self.p = params
+        self.labels = labels if labels is not None else LabelIndex.from_graph(graph)
+        self.group_texts = list(self.labels.groups)
+        first = {}
+        for i, t in enumerate(self.labels.texts):
+            first.setdefault(t, i)
+        self._first = np.array([first[t] for t in self.group_texts], dtype=np.int64)
+        self._match_cache: dict[str, list[tuple[str, float]]] = {}
+        self._targets: OrderedDict[tuple[int, ...], Target] = OrderedDict()
+        self._table_cache: dict[tuple[float, ...], np.ndarray] = {}
+        self.cache_size = cache_size
+        a = self.arrays
+        from signloc.localization.actions import vertical_edges
+
+        self._vertical_edge = vertical_edges(graph)
+        self._walk_dz = a.walk_dz
+
+    # ----- matching and targets ----------------------------------------------------------
+    def match(self, label: str) -> list[tuple[str, float]]:
+        """(normalized label, weight p(u | label)) of the kept candidates, best first."""
+        hit = self._match_cache.get(label)
+        if hit is not None:
+            return hit
+        p = self.p
+        out: list[tuple[str, float]] = []
+        if self.group_texts:
+            s = self.labels.scores(label)[self._first]
+            k = min(int(p["top_k"]), s.size)
+            top = np.argpartition(-s, k - 1)[:k] if k < s.size else np.arange(s.size)
+            top = top[np.argsort(-s[top], kind="stable")]
+            best = float(s[top[0]]) if top.size else 0.0
+            keep = [int(i) for i in top
+                    if s[i] >= p["match_threshold"] and s[i] >= best - p["match_margin"]]
+            if keep:
+                sc = s[keep]
+                t = float(p["match_temperature"])
+                w = np.exp((sc - sc.max()) / t) if t > 0 else sc.astype(float)
+                w = w / w.sum()
+                out = [(self.group_texts[i], float(wi)) for i, wi in zip(keep, w, strict=True)]
+        if len(self._match_cache) > 100000:
+            self._match_cache.clear()
+        self._match_cache[label] = out
+        return out
+
+    def target(self, text: str) -> Target:
+        """The cached per-node arrays toward the places labelled `text` (normalized)."""
+        places = tuple(self.labels.groups[text])
+        route = self.router.route_to_places(places)
+        key = route.sources
+        hit = self._targets.get(key)
+        if hit is not None:
+            self._targets.move_to_end(key)
+            return hit
+        a = self.arrays
+        ok = route.edge >= 0
+        angle = np.zeros(a.n)
+        angle[ok] = a.walk_angle[route.edge[ok]]
+        at = np.zeros(a.n, dtype=bool)
+        at[list(route.sources)] = True
+        tgt = Target(places, angle, ok, at, route.dist, route.next_hop, route.edge)
+        self._targets[key] = tgt
+        if len(self._targets) > self.cache_size:
+            self._targets.popitem(last=False)
+        return tgt
+
+    def _table(self, vec: np.ndarray) -> np.ndarray:
+        key = tuple(np.round(vec[: len(PLANAR)], 6))
+        hit = self._table_cache.get(key)
+        if hit is not None:
+            return hit
+        bins = int(self.p["angle_bins"])
+        rel = (np.arange(bins) + 0.5) * (TWO_PI / bins)
+        table = np.zeros(bins)
+        sigma = float(self.p["sigma"])
+        for k, name in enumerate(PLANAR):
+            if vec[k] > 0:
+                d = (rel - ANGLE[name] + math.pi) % TWO_PI - math.pi
+                table += vec[k] * np.exp(-((d / sigma) ** 2))
+        if len(self._table_cache) > 10000:
+            self._table_cache.clear()
+        self._table_cache[key] = table
+        return table
+
+    def prepare(self, cues: list[Cue]) -> PreparedSign:
+        """Match the cues' labels and fetch (or compute) the routes of their candidates."""
+        from signloc.directions import distribution_vector
+
+        out = PreparedSign([])
+        for cue in cues:
+            matches = self.match(cue.label)
+            if not matches:
+                out.unmatched.append(cue.label)
+                continue
+            vec = distribution_vector(cue.directions)
+            targets = [(self.target(text), w) for text, w in matches]
+            planar = float(vec[: len(PLANAR)].sum())
+            out.cues.append(PreparedCue(
+                label=cue.label, vector=vec, table=self._table(vec), planar=planar,
+                up=float(vec[_I_UP]), down=float(vec[_I_DOWN]), loc=float(vec[_I_LOC]),
+                targets=targets, matches=[(t, w) for t, w in matches],
+            ))
+        return out
+
+    # ----- evaluation --------------------------------------------------------------------
+    def cue_likelihood(self, cue: PreparedCue, node: np.ndarray, heading: np.ndarray) -> np.ndarray:
+        """Σ_u p(u) L_u for every state (before the floor)."""
+        bins = cue.table.shape[0]
+        scale = bins / TWO_PI
+        hb = heading * scale
+        total = np.zeros(node.shape[0])
+        at_value = float(self.p["at_target"]) * cue.planar
+        for tgt, w in cue.targets:
+            like = np.zeros(node.shape[0])
+            if cue.planar > 0:
+                b = np.floor(tgt.angle[node] * scale - hb).astype(np.int64) % bins
+                like = cue.table[b]
+                like = np.where(tgt.ok[node], like, 0.0)
+                if at_value > 0:
+                    like = like + at_value * tgt.at[node]
+            if cue.up > 0 or cue.down > 0:
+                v = tgt.vertical(self._walk_dz, self._vertical_edge)[node]
+                miss = float(self.p["vertical_miss"])
+                like = like + cue.up * np.where(v > 0, 1.0, miss) + cue.down * np.where(v < 0, 1.0, miss)
+            if cue.loc > 0:
+                like = like + cue.loc * np.exp(-tgt.dist[node] / float(self.p["locational_scale"]))
+            total += w * like
+        return total
+
+    def likelihood(self, sign: PreparedSign, node: np.ndarray, heading: np.ndarray) -> np.ndarray:
+        """The sign's likelihood for every state (in [floor^J or floor, ~1]; never zero)."""
+        n = node.shape[0]
+        if sign.empty:
+            return np.ones(n)
+        floor = float(self.p["likelihood_floor"])
+        logl = np.zeros(n)
+        for cue in sign.cues:
+            lc = self.cue_likelihood(cue, node, heading)
+            np.clip(lc, 0.0, 1.0, out=lc)
+            logl += np.log(floor + (1.0 - floor) * lc)
+        if self.p["combine"] == "geometric":
+            logl /= len(sign.cues)
+        return np.exp(logl)

@@ -1,0 +1,135 @@
+"""Running the filter over a sequence of events (used by `signloc localize` and the demo)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from signloc.errors import SignlocError
+from signloc.localization.filter import ParticleFilter
+from signloc.sequence import Event
+
+if TYPE_CHECKING:
+    from signloc.config import Config
+    from signloc.graph.model import NavGraph
+
+#: The built-in motion plugin used for an event type the configured one does not handle.
+FALLBACK_MOTION = {"action": "topological", "odometry": "odometry"}
+
+
+@dataclass
+class Localizer:
+    """A particle filter plus its motion models and (lazily) the sign pipeline."""
+
+    graph: NavGraph
+    config: Config
+    particles: int | None = None
+    seed: int | None = None
+    registry: Any = None
+    on_sign: Callable[[Event, dict[str, Any], ParticleFilter], None] | None = None
+    filter: ParticleFilter = field(init=False)
+    _motion: dict[str, Any] = field(default_factory=dict, init=False)
+    _pipeline: Any = field(default=None, init=False)
+
+    def __post_init__(self) -> None:
+        params = self.config.section("filter")
+        try:
+            self.filter = ParticleFilter(self.graph, params=params, seed=self.seed)
+        except ValueError as exc:
+            raise SignlocError(str(exc), path=self.config.source, key="filter") from None
+
+    def motion_for(self, etype: str) -> Any:
+        if etype in self._motion:
+            return self._motion[etype]
+        name, params = self.config.plugin("motion_model")
+        model = self.config.create("motion_model", registry=self.registry, graph=self.graph)
+        if etype not in getattr(model, "events", ()):
+            from signloc.registry import get_registry
+
+            reg = self.registry or get_registry()
+            fallback = FALLBACK_MOTION.get(etype)
+            if fallback is None or fallback not in reg.names("motion_model"):
+                raise SignlocError(f"motion model {name!r} does not handle {etype!r} events "
+                                   f"and no built-in one is installed")
+            model = reg.create("motion_model", fallback, {}, graph=self.graph)
+        self._motion[etype] = model
+        self.filter.motion[etype] = model
+        return model
+
+    def _sign_pipeline(self, ev: Event, seq_path: Path) -> Any:
+        if self._pipeline is None:
+            try:
+                from signloc.signs.pipeline import SignPipeline
+            except ImportError as exc:
+                raise SignlocError(
+                    f"image events need the sign pipeline (signloc.signs.pipeline), which is not "
+                    f"available in this build: {exc}", path=seq_path, line=ev.line) from None
+            self._pipeline = SignPipeline(self.config, self.graph, registry=self.registry)
+        return self._pipeline
+
+    def run(self, events: Iterable[Event], seq_path: str | Path) -> Iterable[dict[str, Any]]:
+        """Feed the events to the filter; yields one result record per sign/image event."""
+        seq_path = Path(seq_path)
+        events = list(events)
+        topometric = any(e.type == "odometry" for e in events)
+        self.filter.init_global(self.particles, topometric=topometric)
+        for ev in events:
+            if ev.type in ("action", "odometry"):
+                self.motion_for(ev.type)
+                try:
+                    self.filter.move(ev.data)
+                except (KeyError, ValueError) as exc:
+                    raise SignlocError(f"bad {ev.type} event: {exc}", path=seq_path,
+                                       line=ev.line) from None
+                continue
+            extra: dict[str, Any] = {}
+            cues = ev.cues
+            if ev.type == "image":
+                pipe = self._sign_pipeline(ev, seq_path)
+                img = Path(ev.data["path"])
+                if not img.is_absolute():
+                    img = seq_path.parent / img
+                if not img.exists():
+                    raise SignlocError(f"image not found: {img}", path=seq_path, line=ev.line)
+                res = pipe.process(img)
+                cues = list(res.cues) if not getattr(res, "skipped", None) else []
+                if getattr(res, "skipped", None):
+                    extra["skipped"] = res.skipped
+            info = self.filter.update_sign(cues)
+            est = self.filter.estimate()
+            rec: dict[str, Any] = {"event": ev.index, **est.to_json()}
+            if info.ignored or extra.get("skipped"):
+                rec["ignored"] = True
+            if info.unmatched:
+                rec["unmatched"] = info.unmatched
+            if info.lost:
+                rec["lost"] = True
+            rec.update(extra)
+            rec["heading"] = round(rec["heading"], 5)
+            rec["confidence"] = round(rec["confidence"], 5)
+            for k in ("x", "y", "z"):
+                rec[k] = round(rec[k], 3)
+            if self.on_sign is not None:
+                self.on_sign(ev, rec, self.filter)
+            yield rec
+
+
+def heading_ok(est: float, gt: float | None, tol: float = math.pi / 4) -> bool:
+    """Is an estimated heading within `tol` of the ground truth (None: not checked)."""
+    if gt is None:
+        return True
+    d = (est - gt + math.pi) % (2 * math.pi) - math.pi
+    return bool(abs(d) <= tol + 1e-9)
+
+
+def particles_snapshot(pf: ParticleFilter) -> dict[str, np.ndarray]:
+    """Positions and weights of the particles (for plotting)."""
+    p = pf.particles
+    assert p is not None
+    xyz = p.xyz if p.xyz is not None else pf.arrays.pos[p.node]
+    return {"xyz": np.array(xyz, copy=True), "weight": p.weight.copy(), "heading": p.heading.copy()}
