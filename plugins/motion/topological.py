@@ -28,8 +28,9 @@ class TopologicalMotion:
 
     events = ("action",)
 
-    def __init__(self, graph: NavGraph, slip: float = 0.05, max_turn: float = 1.2,
-                 stuck_weight: float = 0.2, heading_noise: float = 0.03) -> None:
+    def __init__(self, graph: NavGraph, slip: float = 0.05, max_turn: float = 0.7,
+                 stuck_weight: float = 0.05, heading_noise: float = 0.03,
+                 move_sigma: float = 0.0) -> None:
         for name, v in (("slip", slip), ("stuck_weight", stuck_weight)):
             if not 0.0 <= float(v) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {v}")
@@ -41,6 +42,7 @@ class TopologicalMotion:
         self.max_turn = float(max_turn)
         self.stuck_weight = float(stuck_weight)
         self.heading_noise = float(heading_noise)
+        self.move_sigma = float(move_sigma)
 
     def move(self, particles: Particles, event: dict[str, Any], rng: np.random.Generator) -> Particles:
         node = particles.node.astype(np.int64, copy=True)
@@ -67,7 +69,13 @@ class TopologicalMotion:
             ec = np.where(ok, edge, 0)
             node = np.where(ok, act.arrays.walk_dst[ec], node)
             heading = act.heading_after(edge, heading)
-            weight = np.where(ok, weight, weight * self.stuck_weight)
+            if self.move_sigma > 0 and move in PLANAR:
+                # soft fit of the edge taken: free within the move's 45° sector
+                excess = np.maximum(np.where(ok, c1, 0.0) - math.pi / 8, 0.0)
+                fit = np.maximum(np.exp(-((excess / self.move_sigma) ** 2)), self.stuck_weight)
+                weight = weight * np.where(ok, fit, self.stuck_weight)
+            else:
+                weight = np.where(ok, weight, weight * self.stuck_weight)
         turn = float(event.get("turn", 0.0))
         noise = rng.normal(0.0, self.heading_noise, n) if self.heading_noise > 0 else 0.0
         heading = (heading + turn + noise + math.pi) % (2 * math.pi) - math.pi

@@ -15,6 +15,7 @@ FILTER_DEFAULTS: dict[str, Any] = {
     "headings": 16,  # heading bins of the global initialization and reciprocal sampling
     # --- observation model (DESIGN.md §8)
     "sigma": 0.5,  # rad: angular tolerance of exp(-(dangle/sigma)^2)
+    "sector_halfwidth": 0.0,  # rad: dangle counts from the sector edge (pi/8: 8-way quantization)
     "top_k": 5,  # label matches kept per cue
     "match_threshold": 0.6,  # minimum fuzzy score of a match
     "match_margin": 0.25,  # drop matches scoring more than this below the best one

@@ -10,7 +10,9 @@ For a state (node v, heading θ) and a sign with cues (label_j, D_j):
   walkable path toward u; its world angle a(v) is compared with θ turned by each planar
   direction d: ``L_planar = Σ_d D(d) exp(-(wrap(a(v) - θ - angle_d)/σ)²)``. The sum over d
   depends only on a(v) - θ, so it is tabulated once per cue (``angle_bins`` bins) and
-  looked up per particle.
+  looked up per particle. With ``sector_halfwidth`` h > 0 the angular error is measured
+  from the edge of the direction's sector (|Δ| - h, at least 0): a sign quantizes the way
+  to 8 names, so any edge within ±h of the named direction fits equally well.
 * UP/DOWN: ``D(UP)`` counts where the first vertical edge on the shortest path from v
   toward u goes up (DOWN: goes down); otherwise ``vertical_miss`` times that mass. The
   first vertical edge is found for all nodes at once by pointer jumping along next_hop.
@@ -202,9 +204,11 @@ class SignObservation:
         rel = (np.arange(bins) + 0.5) * (TWO_PI / bins)
         table = np.zeros(bins)
         sigma = float(self.p["sigma"])
+        half = float(self.p["sector_halfwidth"])
         for k, name in enumerate(PLANAR):
             if vec[k] > 0:
                 d = (rel - ANGLE[name] + math.pi) % TWO_PI - math.pi
+                d = np.maximum(np.abs(d) - half, 0.0)
                 table += vec[k] * np.exp(-((d / sigma) ** 2))
         if len(self._table_cache) > 10000:
             self._table_cache.clear()
