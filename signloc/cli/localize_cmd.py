@@ -1,0 +1,52 @@
+"""``signloc localize --graph GRAPH --sequence SEQ.jsonl --out RESULT.jsonl [--config C.toml]
+[--particles N] [--seed S]``: run the particle filter over a sequence (DESIGN.md §5, §6)."""
+
+from __future__ import annotations
+
+import argparse
+
+from signloc.errors import SignlocError
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("localize", help="localize a sign sequence")
+    p.add_argument("--graph", default="campus", help="a graph file or bundled name (default campus)")
+    p.add_argument("--sequence", required=True, help="sequence file (JSON Lines)")
+    p.add_argument("--out", required=True, help="result file to write (JSON Lines)")
+    p.add_argument("--config", help="TOML config ([filter], [motion_model], sign pipeline)")
+    p.add_argument("--particles", type=int, help="number of particles (default: one per state)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_localize)
+
+
+def localize_file(graph, config, sequence, out, particles=None, seed=0, registry=None):
+    """Localize one sequence file into a result file; returns the result records."""
+    from signloc.localization.run import Localizer
+    from signloc.sequence import ResultWriter, read_sequence
+
+    events = read_sequence(sequence, graph)
+    loc = Localizer(graph, config, particles=particles, seed=seed, registry=registry)
+    records = []
+    with ResultWriter(out) as w:
+        for rec in loc.run(events, sequence):
+            w.write(rec)
+            records.append(rec)
+    return records
+
+
+def cmd_localize(args: argparse.Namespace) -> int:
+    from signloc.config import load_config
+    from signloc.graph.load import load_graph
+
+    if args.particles is not None and args.particles < 1:
+        raise SignlocError("--particles must be at least 1")
+    config = load_config(args.config)
+    graph = load_graph(args.graph)
+    recs = localize_file(graph, config, args.sequence, args.out, args.particles, args.seed)
+    last = recs[-1] if recs else None
+    msg = f"wrote {len(recs)} estimates to {args.out}"
+    if last is not None:
+        msg += (f"; last: node {last['node']} heading {last['heading']:.2f} "
+                f"confidence {last['confidence']:.2f}{' (converged)' if last['converged'] else ''}")
+    print(msg)
+    return 0

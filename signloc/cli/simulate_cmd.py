@@ -1,0 +1,37 @@
+"""``signloc simulate --graph GRAPH --out DIR [--n N] [--signs K] [--noise clean|realistic]
+[--motion actions|odometry] [--seed S]``: simulated sign sequences (DESIGN.md §5)."""
+
+from __future__ import annotations
+
+import argparse
+
+from signloc.errors import SignlocError
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("simulate", help="simulate sign sequences on a graph")
+    p.add_argument("--graph", default="campus", help="a graph file or bundled name (default campus)")
+    p.add_argument("--out", required=True, help="folder for seq_000.jsonl, ...")
+    p.add_argument("--n", type=int, default=10, help="number of sequences (default 10)")
+    p.add_argument("--signs", type=int, default=5, help="signs per sequence (default 5)")
+    p.add_argument("--noise", choices=("clean", "realistic"), default="realistic")
+    p.add_argument("--motion", choices=("actions", "odometry"), default="actions")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_simulate)
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from signloc.graph.load import load_graph
+    from signloc.simulate import simulate_to_dir
+
+    if args.n < 1 or args.signs < 1:
+        raise SignlocError("--n and --signs must be at least 1")
+    graph = load_graph(args.graph)
+    try:
+        paths = simulate_to_dir(graph, args.out, n=args.n, signs=args.signs, noise=args.noise,
+                                motion=args.motion, seed=args.seed)
+    except ValueError as exc:
+        raise SignlocError(str(exc), path=args.graph) from None
+    print(f"wrote {len(paths)} sequences of {args.signs} signs to {args.out} "
+          f"(noise {args.noise}, motion {args.motion}, seed {args.seed})")
+    return 0

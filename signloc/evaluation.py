@@ -1,0 +1,114 @@
+"""Localization metrics (DESIGN.md §7), as in the paper's table.
+
+At each sign with ground truth the estimate is correct if its node equals the ground-truth
+node and its heading is within π/4. A sequence is localized at sign i of n if the estimates
+are correct from sign i through the last; it fails if no such i exists. Reported: the i/n
+of every sequence, the share localized by sign 1 and by sign 2, and the success rate.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from signloc.errors import SignlocError
+
+HEADING_TOL = math.pi / 4
+
+
+@dataclass
+class SequenceScore:
+    name: str
+    n: int  # signs with ground truth
+    first: int | None  # 1-based sign from which every estimate is correct; None: failed
+    correct: list[bool] = field(default_factory=list)
+
+    @property
+    def label(self) -> str:
+        return f"{self.first}/{self.n}" if self.first is not None else f"-/{self.n}"
+
+
+def _same_node(a: Any, b: Any) -> bool:
+    return a == b or str(a) == str(b)
+
+
+def score_sequence(name: str, gts: list[tuple[Any, float | None]], estimates: list[dict[str, Any] | None]) -> SequenceScore:
+    """Score one sequence: ground truth (node, heading) and estimates per sign, in order."""
+    correct = []
+    for (node, heading), est in zip(gts, estimates, strict=True):
+        ok = est is not None and _same_node(est.get("node"), node)
+        if ok and heading is not None:
+            h = est.get("heading")
+            ok = h is not None and abs((float(h) - heading + math.pi) % (2 * math.pi) - math.pi) <= HEADING_TOL + 1e-9
+        correct.append(bool(ok))
+    first = None
+    for i in range(len(correct)):
+        if all(correct[i:]):
+            first = i + 1
+            break
+    return SequenceScore(name, len(correct), first, correct)
+
+
+def summarize(scores: list[SequenceScore]) -> dict[str, Any]:
+    """Share localized by sign 1 and 2, success rate, and per-sequence i/n."""
+    m = len(scores)
+    by = lambda k: sum(1 for s in scores if s.first is not None and s.first <= k) / m if m else 0.0  # noqa: E731
+    return {
+        "sequences": m,
+        "localized_by_sign_1": by(1),
+        "localized_by_sign_2": by(2),
+        "success_rate": sum(1 for s in scores if s.first is not None) / m if m else 0.0,
+        "per_sequence": {s.name: s.label for s in scores},
+        "correct": {s.name: s.correct for s in scores},
+    }
+
+
+def evaluate_dirs(sequences: str | os.PathLike[str], results: str | os.PathLike[str]) -> list[SequenceScore]:
+    """Score every ``*.jsonl`` sequence in `sequences` against the same-named file in `results`."""
+    from signloc.sequence import read_results, read_sequence
+
+    sdir, rdir = Path(sequences), Path(results)
+    for d, what in ((sdir, "sequences"), (rdir, "results")):
+        if not d.is_dir():
+            raise SignlocError(f"{what} folder not found", path=d)
+    files = sorted(sdir.glob("*.jsonl"))
+    if not files:
+        raise SignlocError("no .jsonl sequence files", path=sdir)
+    scores = []
+    for f in files:
+        events = read_sequence(f)
+        rpath = rdir / f.name
+        if not rpath.exists():
+            raise SignlocError(f"no result file for sequence {f.name}", path=rpath)
+        by_event = {r["event"]: r for r in read_results(rpath)}
+        gts, ests = [], []
+        for ev in events:
+            if ev.type in ("sign", "image") and ev.gt is not None:
+                gts.append((ev.gt.node, ev.gt.heading))
+                ests.append(by_event.get(ev.index))
+        scores.append(score_sequence(f.stem, gts, ests))
+    return scores
+
+
+def format_table(scores: list[SequenceScore], per_row: int = 10) -> str:
+    """The paper's table: i/n per sequence (rows of `per_row`), then the summary shares."""
+    lines = []
+    for k in range(0, len(scores), per_row):
+        chunk = scores[k:k + per_row]
+        w = max(8, *(len(s.name) for s in chunk)) + 1
+        lines.append("".join(s.name.rjust(w) for s in chunk))
+        lines.append("".join(s.label.rjust(w) for s in chunk))
+        lines.append("")
+    s = summarize(scores)
+    lines.append(f"sequences: {s['sequences']}   localized by sign 1: {s['localized_by_sign_1']:.0%}   "
+                 f"by sign 2: {s['localized_by_sign_2']:.0%}   success: {s['success_rate']:.0%}")
+    return "\n".join(lines)
+
+
+def scores_json(scores: list[SequenceScore]) -> dict[str, Any]:
+    out = summarize(scores)
+    out["sequences_detail"] = [asdict(s) for s in scores]
+    return out
