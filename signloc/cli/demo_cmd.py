@@ -1,0 +1,130 @@
+"""``signloc demo [--out DIR]``: the main job on the bundled campus graph.
+
+Simulates a handful of realistic sign sequences, localizes them, prints the evaluation
+table of DESIGN.md §7 and writes one PNG per sequence: a panel per sign showing the graph
+(the ground truth's floor in front), the particles after that sign (dot size ∝ mass), the
+estimate and the ground truth.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("demo", help="simulate, localize and evaluate on the bundled campus graph")
+    p.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    p.add_argument("--graph", default="campus", help="graph (default: the bundled campus)")
+    p.add_argument("--n", type=int, default=6, help="number of sequences (default 6)")
+    p.add_argument("--signs", type=int, default=5, help="signs per sequence (default 5)")
+    p.add_argument("--noise", choices=("clean", "realistic"), default="realistic")
+    p.add_argument("--motion", choices=("actions", "odometry"), default="actions")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--config", help="TOML config for the localizer")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNGs")
+    p.set_defaults(func=cmd_demo)
+
+
+def _floor_of(graph, node: Any) -> str:
+    d = graph.node(node)
+    return str(d.get("floor") or f"outdoor z={d['pos'][2]:g}")
+
+
+def plot_sequence(graph, snapshots: list[dict[str, Any]], out: Path, title: str) -> None:
+    """Small multiples: one panel per sign (particles, estimate, ground truth)."""
+    from signloc.plot import draw_graph, floor_groups, new_figure
+
+    groups = floor_groups(graph)
+    fig, axes = new_figure(max(len(snapshots), 1), panel_size=4.5)
+    a = graph.arrays()
+    for ax, snap in zip(axes, snapshots, strict=False):
+        gt = snap["gt"]
+        floor = _floor_of(graph, gt) if gt is not None else None
+        front = groups.get(floor) if floor is not None else None
+        draw_graph(ax, graph, alpha=0.15)
+        if front:
+            draw_graph(ax, graph, front, alpha=0.8)
+        xyz, w = snap["xyz"], snap["weight"]
+        # aggregate mass on (rounded) positions so dot size shows probability
+        key = np.round(xyz[:, :2], 1)
+        uniq, inv = np.unique(key, axis=0, return_inverse=True)
+        mass = np.bincount(inv.reshape(-1), weights=w)
+        ax.scatter(uniq[:, 0], uniq[:, 1], s=4 + 400 * mass, c="#ff7f0e", alpha=0.6,
+                   edgecolors="none", zorder=6, label="particles")
+        rec = snap["rec"]
+        ax.scatter([rec["x"]], [rec["y"]], marker="x", s=80, c="#d62728", zorder=8, label="estimate")
+        ax.arrow(rec["x"], rec["y"], 6 * math.cos(rec["heading"]), 6 * math.sin(rec["heading"]),
+                 color="#d62728", width=0.4, zorder=8)
+        if gt is not None:
+            p = a.pos[a.index[gt]]
+            ax.scatter([p[0]], [p[1]], marker="*", s=140, c="#2ca02c", zorder=7, label="ground truth")
+            if snap["gt_heading"] is not None:
+                h = snap["gt_heading"]
+                ax.arrow(p[0], p[1], 6 * math.cos(h), 6 * math.sin(h), color="#2ca02c", width=0.4, zorder=7)
+        mark = "correct" if snap["ok"] else "wrong"
+        ax.set_title(f"sign {snap['i']}: {mark}, conf {rec['confidence']:.2f}"
+                     + (" (lost)" if rec.get("lost") else ""), fontsize=9)
+        ax.tick_params(labelsize=5)
+    if axes:
+        axes[0].legend(loc="upper left", fontsize=6)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from signloc.cli.localize_cmd import localize_file  # noqa: F401  (same code path)
+    from signloc.config import load_config
+    from signloc.evaluation import format_table, score_sequence, scores_json
+    from signloc.graph.load import load_graph
+    from signloc.localization.run import Localizer, heading_ok, particles_snapshot
+    from signloc.sequence import ResultWriter, read_sequence
+    from signloc.simulate import simulate_to_dir
+
+    out = Path(args.out)
+    seq_dir, res_dir, fig_dir = out / "sequences", out / "results", out / "figures"
+    for d in (seq_dir, res_dir, fig_dir):
+        d.mkdir(parents=True, exist_ok=True)
+    graph = load_graph(args.graph)
+    config = load_config(args.config)
+    print(f"simulating {args.n} {args.noise} sequences of {args.signs} signs "
+          f"({args.motion}) on {args.graph} ...")
+    paths = simulate_to_dir(graph, seq_dir, n=args.n, signs=args.signs, noise=args.noise,
+                            motion=args.motion, seed=args.seed)
+    scores = []
+    for path in tqdm(paths, desc="localizing", unit="seq", disable=None):
+        events = read_sequence(path, graph)
+        snaps: list[dict[str, Any]] = []
+
+        def on_sign(ev, rec, pf, snaps=snaps):
+            ok = ev.gt is not None and rec["node"] == ev.gt.node and heading_ok(rec["heading"], ev.gt.heading)
+            snaps.append({**particles_snapshot(pf), "rec": dict(rec), "i": len(snaps) + 1,
+                          "gt": None if ev.gt is None else ev.gt.node,
+                          "gt_heading": None if ev.gt is None else ev.gt.heading, "ok": ok})
+
+        loc = Localizer(graph, config, seed=args.seed, on_sign=on_sign)
+        with ResultWriter(res_dir / path.name) as w:
+            for rec in loc.run(events, path):
+                w.write(rec)
+        gts = [(s["gt"], s["gt_heading"]) for s in snaps if s["gt"] is not None]
+        ests = [s["rec"] for s in snaps if s["gt"] is not None]
+        sc = score_sequence(path.stem, gts, ests)
+        scores.append(sc)
+        if not args.no_plots:
+            plot_sequence(graph, snaps, fig_dir / f"{path.stem}.png",
+                          f"{path.stem}: localized at {sc.label}")
+    print(format_table(scores))
+    (out / "metrics.json").write_text(json.dumps(scores_json(scores), indent=2))
+    print(f"sequences, results, figures and metrics.json in {out}")
+    return 0

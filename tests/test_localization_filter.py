@@ -1,0 +1,154 @@
+"""The particle filter on small hand-made graphs: one sign puts the mass where it must."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from loc_graphs import plus_graph, two_floor_graph
+
+from signloc.localization import ParticleFilter
+from signloc.registry import get_registry
+from signloc.types import Cue
+
+
+def _mass(pf, node_id, heading=None, tol=math.pi / 4):
+    p = pf.particles
+    sel = p.node == pf.arrays.index[node_id]
+    if heading is not None:
+        sel &= np.abs((p.heading - heading + math.pi) % (2 * math.pi) - math.pi) <= tol
+    return float(p.weight[sel].sum())
+
+
+def _check(pf):
+    p = pf.particles
+    assert len(p) > 0
+    assert np.all(np.isfinite(p.weight)) and np.all(np.isfinite(p.heading))
+    assert abs(p.weight.sum() - 1.0) < 1e-9
+
+
+def test_global_init_is_nodes_times_headings():
+    pf = ParticleFilter(plus_graph(), seed=0)
+    pf.init_global()
+    assert len(pf.particles) == 5 * 16  # C, N, E, S, W x 16 headings
+    pf.init_global(n=200)
+    assert len(pf.particles) == 200
+
+
+def test_sign_a_left_at_plus_junction():
+    pf = ParticleFilter(plus_graph(), seed=0)
+    pf.init_global()
+    pf.update_sign([Cue("Archive", {"LEFT": 1.0})])
+    # "A <-": at C the robot must face north; the same sign read at C facing east is wrong
+    assert _mass(pf, "C", math.pi / 2) > 5 * _mass(pf, "C", 0.0)
+    # a second cue "B ^" leaves only C facing north
+    pf.update_sign([Cue("Archive", {"LEFT": 1.0}), Cue("Bookshop", {"STRAIGHT": 1.0})])
+    est = pf.estimate()
+    assert est.node == "C"
+    assert abs((est.heading - math.pi / 2 + math.pi) % (2 * math.pi) - math.pi) < math.pi / 8
+    assert est.confidence > 0.5 and est.converged
+    _check(pf)
+
+
+def test_fuzzy_labels_and_unmatched_cues():
+    pf = ParticleFilter(plus_graph(), seed=0)
+    pf.init_global()
+    before = pf.particles.weight.copy()
+    info = pf.update_sign([Cue("Zanzibar Harbour Authority", {"LEFT": 1.0})])
+    assert info.ignored and info.unmatched == ["Zanzibar Harbour Authority"]
+    assert np.array_equal(before, pf.particles.weight)
+    info = pf.update_sign([Cue("CAFE", {"RIGHT": 1.0}), Cue("Nowhere Land", {"LEFT": 1.0}),
+                           Cue("dokc", {"BACK": 1.0})])
+    assert not info.ignored and info.unmatched == ["Nowhere Land"]
+    # Cafe to the right and Dock behind: at C facing north
+    assert _mass(pf, "C", math.pi / 2) == max(_mass(pf, n, h) for n in "CNESW"
+                                              for h in np.arange(8) * math.pi / 4 - math.pi)
+
+
+def test_contradictory_signs_never_nan():
+    pf = ParticleFilter(plus_graph(), seed=0)
+    pf.init_global()
+    for _ in range(5):
+        pf.update_sign([Cue("Archive", {"LEFT": 1.0}), Cue("Archive", {"RIGHT": 1.0}), Cue("Archive", {"BACK": 1.0}),
+                        Cue("Bookshop", {"UP": 1.0})])
+        _check(pf)
+    for combine in ("product", "geometric"):
+        pf = ParticleFilter(plus_graph(), params={"combine": combine, "likelihood_floor": 0.0}, seed=1)
+        pf.init_global()
+        for _ in range(3):
+            pf.update_sign([Cue("Archive", {"LEFT": 1.0}), Cue("Archive", {"RIGHT": 1.0})])
+            _check(pf)
+
+
+def test_recovery_after_a_wrong_sign():
+    pf = ParticleFilter(plus_graph(), seed=3)
+    pf.init_global()
+    good = [Cue("Archive", {"LEFT": 1.0}), Cue("Bookshop", {"STRAIGHT": 1.0})]
+    for _ in range(3):
+        pf.update_sign(good)
+    assert pf.estimate().node == "C"
+    # deliberately wrong: everything points the other way
+    wrong = [Cue("Archive", {"RIGHT": 1.0}), Cue("Bookshop", {"BACK": 1.0}), Cue("Dock", {"STRAIGHT": 1.0})]
+    info = pf.update_sign(wrong)
+    assert info.resampled and info.reciprocal > 0
+    _check(pf)
+    for _ in range(2):
+        pf.update_sign(good)
+    est = pf.estimate()
+    assert est.node == "C" and abs(est.heading - math.pi / 2) < math.pi / 4
+
+
+def test_wrong_convergence_recovers_with_reciprocal_sampling():
+    g = plus_graph()
+    pf = ParticleFilter(g, seed=5)
+    # a confident but wrong prior: at E facing south
+    pf.init_prior(node="E", sigma=0.5, heading=-math.pi / 2, heading_sigma=0.05)
+    assert pf.estimate().node == "E"
+    good = [Cue("Archive", {"LEFT": 1.0}), Cue("Bookshop", {"STRAIGHT": 1.0}), Cue("Cafe", {"RIGHT": 1.0})]
+    info = pf.update_sign(good)
+    assert info.lost and info.fit < 0.1
+    for _ in range(2):
+        pf.update_sign(good)
+    assert pf.estimate().node == "C"
+
+
+def test_up_down_and_locational_cues():
+    g = two_floor_graph()
+    pf = ParticleFilter(g, seed=0)
+    pf.init_global()
+    pf.update_sign([Cue("Library", {"UP": 1.0})])
+    a = pf.arrays
+    z = a.pos[pf.particles.node, 2]
+    assert pf.particles.weight[z < 1].sum() > 0.9
+    pf.init_global()
+    pf.update_sign([Cue("Gym", {"DOWN": 1.0})])
+    z = a.pos[pf.particles.node, 2]
+    assert pf.particles.weight[z > 1].sum() > 0.9
+    pf = ParticleFilter(plus_graph(), seed=0)
+    pf.init_global()
+    pf.update_sign([Cue("Archive", {"LOCATIONAL": 1.0})])
+    assert pf.estimate().node == "W"
+
+
+def test_priors():
+    g = two_floor_graph()
+    pf = ParticleFilter(g, seed=0)
+    pf.init_prior(floor="L1")
+    assert {g.node(pf.arrays.ids[i])["floor"] for i in np.unique(pf.particles.node)} == {"L1"}
+    pf.init_prior(node="g1", sigma=3.0, heading=0.0, heading_sigma=0.1, n=500)
+    assert pf.estimate().node == "g1"
+    assert abs(pf.estimate().heading) < 0.2
+
+
+def test_actions_move_mass_along_the_right_edges():
+    g = plus_graph()
+    reg = get_registry()
+    motion = reg.create("motion_model", "topological", {"slip": 0.0}, graph=g)
+    pf = ParticleFilter(g, motion={"action": motion}, seed=0)
+    pf.init_prior(node="C", sigma=0.1, heading=math.pi / 2, heading_sigma=0.05, n=400)
+    pf.move({"type": "action", "moves": ["STRAIGHT"], "turn": 0.0})
+    assert _mass(pf, "N", math.pi / 2) > 0.99
+    pf.move({"type": "action", "moves": ["BACK", "LEFT"], "turn": math.pi / 2})
+    # back to C (facing south), left = east, then turn left: facing north at E
+    assert _mass(pf, "E", math.pi / 2) > 0.99
+    _check(pf)
