@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from signloc import hookimpl
-from signloc.directions import PLANAR
+from signloc.directions import ANGLE, PLANAR
 from signloc.graph.model import NavGraph
 from signloc.localization.actions import ActionGraph
 from signloc.particles import Particles
@@ -44,6 +44,14 @@ class TopologicalMotion:
         self.heading_noise = float(heading_noise)
         self.move_sigma = float(move_sigma)
 
+    def _weigh(self, weight: np.ndarray, ok: np.ndarray, cost: np.ndarray) -> np.ndarray:
+        """Stuck particles lose weight; with move_sigma, also a soft fit beyond the sector."""
+        if self.move_sigma > 0:
+            excess = np.maximum(np.where(ok, cost, 0.0) - math.pi / 8, 0.0)
+            fit = np.maximum(np.exp(-((excess / self.move_sigma) ** 2)), self.stuck_weight)
+            return weight * np.where(ok, fit, self.stuck_weight)
+        return np.where(ok, weight, weight * self.stuck_weight)
+
     def move(self, particles: Particles, event: dict[str, Any], rng: np.random.Generator) -> Particles:
         node = particles.node.astype(np.int64, copy=True)
         heading = particles.heading.astype(float, copy=True)
@@ -51,7 +59,27 @@ class TopologicalMotion:
         n = node.shape[0]
         rows = np.arange(n)
         act = self.actions
+        lut = act.planar_lut()
+        bins = act.LUT_BINS
         for move in event.get("moves", []):
+            if lut is not None and move in PLANAR:
+                # table lookup: best / second-best edge for the wanted direction bin
+                wb = np.floor((heading + ANGLE[move]) * (bins / (2 * math.pi))).astype(np.int64) % bins
+                k = node * bins + wb
+                e1, c1, e2, c2 = lut[0][k], lut[1][k], lut[2][k], lut[3][k]
+                ok = c1 <= self.max_turn
+                if self.slip > 0:
+                    slip = (c2 <= self.max_turn) & (rng.random(n) < self.slip)
+                    edge = np.where(slip, e2, e1)
+                else:
+                    edge = e1
+                edge = np.where(ok, edge, -1)
+                c1 = np.where(ok, c1, np.inf)
+                ec = np.where(ok, edge, 0)
+                node = np.where(ok, act.arrays.walk_dst[ec], node)
+                heading = act.heading_after(edge, heading)
+                weight = self._weigh(weight, ok, c1)
+                continue
             e, cost = act.costs(node, heading, move)
             limit = self.max_turn if move in PLANAR else math.inf
             cost = np.where(cost <= limit, cost, np.inf)
@@ -69,13 +97,8 @@ class TopologicalMotion:
             ec = np.where(ok, edge, 0)
             node = np.where(ok, act.arrays.walk_dst[ec], node)
             heading = act.heading_after(edge, heading)
-            if self.move_sigma > 0 and move in PLANAR:
-                # soft fit of the edge taken: free within the move's 45° sector
-                excess = np.maximum(np.where(ok, c1, 0.0) - math.pi / 8, 0.0)
-                fit = np.maximum(np.exp(-((excess / self.move_sigma) ** 2)), self.stuck_weight)
-                weight = weight * np.where(ok, fit, self.stuck_weight)
-            else:
-                weight = np.where(ok, weight, weight * self.stuck_weight)
+            weight = self._weigh(weight, ok, c1) if move in PLANAR else np.where(
+                ok, weight, weight * self.stuck_weight)
         turn = float(event.get("turn", 0.0))
         noise = rng.normal(0.0, self.heading_noise, n) if self.heading_noise > 0 else 0.0
         heading = (heading + turn + noise + math.pi) % (2 * math.pi) - math.pi

@@ -59,6 +59,43 @@ class ActionGraph:
         self.angle = np.append(a.walk_angle, 0.0)
         self.dz = np.append(a.walk_dz, 0.0)
         self.vert = np.append(self.vertical, False)
+        self._lut: tuple[np.ndarray, ...] | None = None
+
+    #: resolution of the planar move lookup table (bins over 2π)
+    LUT_BINS = 256
+    #: build the lookup table only up to this many entries (nodes × bins)
+    LUT_MAX = 8_000_000
+
+    def planar_lut(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """Per (node, wanted-direction bin): best and second-best non-vertical edge and their
+        angular costs, so that a planar move is a few gathers per particle (None: too big)."""
+        a = self.arrays
+        bins = self.LUT_BINS
+        if a.n * bins > self.LUT_MAX:
+            return None
+        if self._lut is None:
+            m = self.angle.size - 1
+            want = (np.arange(bins) + 0.5) * (2 * math.pi / bins)
+            e = self.nbr  # (n, D)
+            ec = np.where(e >= 0, e, m)
+            cost = np.abs((self.angle[ec][:, None, :] - want[None, :, None] + math.pi)
+                          % (2 * math.pi) - math.pi)  # (n, bins, D)
+            bad = (e < 0) | self.vert[ec]
+            cost[np.broadcast_to(bad[:, None, :], cost.shape)] = np.inf
+            d = cost.shape[2]
+            if d > 1:
+                order = np.argsort(cost, axis=2)[:, :, :2]
+            else:
+                order = np.zeros(cost.shape[:2] + (2,), dtype=np.int64)
+            c1 = np.take_along_axis(cost, order[:, :, :1], axis=2)[:, :, 0]
+            c2 = (np.take_along_axis(cost, order[:, :, 1:2], axis=2)[:, :, 0] if d > 1
+                  else np.full(c1.shape, np.inf))
+            e1 = np.take_along_axis(np.broadcast_to(e[:, None, :], cost.shape), order[:, :, :1], axis=2)[:, :, 0]
+            e2 = (np.take_along_axis(np.broadcast_to(e[:, None, :], cost.shape), order[:, :, 1:2], axis=2)[:, :, 0]
+                  if d > 1 else np.full(c1.shape, -1))
+            self._lut = (e1.reshape(-1).astype(np.int64), c1.reshape(-1).astype(np.float32),
+                         e2.reshape(-1).astype(np.int64), c2.reshape(-1).astype(np.float32))
+        return self._lut
 
     def costs(self, node: np.ndarray, heading: np.ndarray, move: str) -> tuple[np.ndarray, np.ndarray]:
         """(edges (N × D), angular cost (N × D), inf where the edge cannot serve `move`)."""

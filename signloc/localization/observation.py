@@ -55,6 +55,7 @@ class Target:
     dist: np.ndarray  # walking distance (inf where unreachable)
     next_hop: np.ndarray
     edge: np.ndarray
+    comb: np.ndarray  # int32: angle bin of the first edge + bins * (0 ok, 1 at target, 2 none)
     _vertical: np.ndarray | None = None
 
     def vertical(self, walk_dz: np.ndarray, vertical_edge: np.ndarray) -> np.ndarray:
@@ -139,13 +140,17 @@ class SignObservation:
         self._first = np.array([first[t] for t in self.group_texts], dtype=np.int64)
         self._match_cache: dict[str, list[tuple[str, float]]] = {}
         self._targets: OrderedDict[tuple[int, ...], Target] = OrderedDict()
+        self._text_targets: dict[str, Target] = {}
         self._table_cache: dict[tuple[float, ...], np.ndarray] = {}
         self.cache_size = cache_size
-        a = self.arrays
+        bins = int(params["angle_bins"])
+        if bins < 8 or bins & (bins - 1):
+            raise ValueError(f"filter.angle_bins must be a power of two >= 8, got {bins}")
+        self.bins = bins
         from signloc.localization.actions import vertical_edges
 
         self._vertical_edge = vertical_edges(graph)
-        self._walk_dz = a.walk_dz
+        self._walk_dz = self.arrays.walk_dz
 
     # ----- matching and targets ----------------------------------------------------------
     def match(self, label: str) -> list[tuple[str, float]]:
@@ -176,12 +181,16 @@ class SignObservation:
 
     def target(self, text: str) -> Target:
         """The cached per-node arrays toward the places labelled `text` (normalized)."""
+        hit = self._text_targets.get(text)
+        if hit is not None and hit.places == tuple(self.labels.groups[text]):
+            return hit
         places = tuple(self.labels.groups[text])
         route = self.router.route_to_places(places)
         key = route.sources
         hit = self._targets.get(key)
         if hit is not None:
             self._targets.move_to_end(key)
+            self._text_targets[text] = hit
             return hit
         a = self.arrays
         ok = route.edge >= 0
@@ -189,10 +198,16 @@ class SignObservation:
         angle[ok] = a.walk_angle[route.edge[ok]]
         at = np.zeros(a.n, dtype=bool)
         at[list(route.sources)] = True
-        tgt = Target(places, angle, ok, at, route.dist, route.next_hop, route.edge)
+        bins = self.bins
+        base = np.floor(angle * (bins / TWO_PI)).astype(np.int64) % bins
+        off = np.where(ok, 0, np.where(at, bins, 2 * bins))
+        comb = (base + off).astype(np.int32)
+        tgt = Target(places, angle, ok, at, route.dist, route.next_hop, route.edge, comb)
         self._targets[key] = tgt
+        self._text_targets[text] = tgt
         if len(self._targets) > self.cache_size:
-            self._targets.popitem(last=False)
+            old = self._targets.popitem(last=False)[1]
+            self._text_targets = {t: v for t, v in self._text_targets.items() if v is not old}
         return tgt
 
     def _table(self, vec: np.ndarray) -> np.ndarray:
@@ -200,7 +215,7 @@ class SignObservation:
         hit = self._table_cache.get(key)
         if hit is not None:
             return hit
-        bins = int(self.p["angle_bins"])
+        bins = self.bins
         rel = (np.arange(bins) + 0.5) * (TWO_PI / bins)
         table = np.zeros(bins)
         sigma = float(self.p["sigma"])
@@ -210,6 +225,8 @@ class SignObservation:
                 d = (rel - ANGLE[name] + math.pi) % TWO_PI - math.pi
                 d = np.maximum(np.abs(d) - half, 0.0)
                 table += vec[k] * np.exp(-((d / sigma) ** 2))
+        at_value = float(self.p["at_target"]) * float(vec[: len(PLANAR)].sum())
+        table = np.concatenate([table, np.full(bins, at_value), np.zeros(bins)])
         if len(self._table_cache) > 10000:
             self._table_cache.clear()
         self._table_cache[key] = table
@@ -236,29 +253,34 @@ class SignObservation:
         return out
 
     # ----- evaluation --------------------------------------------------------------------
-    def cue_likelihood(self, cue: PreparedCue, node: np.ndarray, heading: np.ndarray) -> np.ndarray:
+    def heading_bins(self, heading: np.ndarray) -> np.ndarray:
+        """Headings as int32 angle bins (shared by every cue of a sign)."""
+        return np.floor(heading * (self.bins / TWO_PI)).astype(np.int32)
+
+    def cue_likelihood(self, cue: PreparedCue, node: np.ndarray, heading: np.ndarray,
+                       hb: np.ndarray | None = None) -> np.ndarray:
         """Σ_u p(u) L_u for every state (before the floor)."""
-        bins = cue.table.shape[0]
-        scale = bins / TWO_PI
-        hb = heading * scale
-        total = np.zeros(node.shape[0])
-        at_value = float(self.p["at_target"]) * cue.planar
+        bins = self.bins
+        lo = np.int32(bins - 1)
+        hi = np.int32(~(bins - 1))
+        if hb is None:
+            hb = self.heading_bins(heading)
+        total = None
         for tgt, w in cue.targets:
-            like = np.zeros(node.shape[0])
             if cue.planar > 0:
-                b = np.floor(tgt.angle[node] * scale - hb).astype(np.int64) % bins
-                like = cue.table[b]
-                like = np.where(tgt.ok[node], like, 0.0)
-                if at_value > 0:
-                    like = like + at_value * tgt.at[node]
+                # bin of (edge angle - heading), plus the block for at-target / unreachable
+                c = tgt.comb[node]
+                like = cue.table[(c & hi) | ((c - hb) & lo)]
+            else:
+                like = np.zeros(node.shape[0])
             if cue.up > 0 or cue.down > 0:
                 v = tgt.vertical(self._walk_dz, self._vertical_edge)[node]
                 miss = float(self.p["vertical_miss"])
                 like = like + cue.up * np.where(v > 0, 1.0, miss) + cue.down * np.where(v < 0, 1.0, miss)
             if cue.loc > 0:
                 like = like + cue.loc * np.exp(-tgt.dist[node] / float(self.p["locational_scale"]))
-            total += w * like
-        return total
+            total = like * w if total is None else total + like * w
+        return total if total is not None else np.zeros(node.shape[0])
 
     def likelihood(self, sign: PreparedSign, node: np.ndarray, heading: np.ndarray) -> np.ndarray:
         """The sign's likelihood for every state (in [floor^J or floor, ~1]; never zero)."""
@@ -267,8 +289,9 @@ class SignObservation:
             return np.ones(n)
         floor = float(self.p["likelihood_floor"])
         logl = np.zeros(n)
+        hb = self.heading_bins(heading)
         for cue in sign.cues:
-            lc = self.cue_likelihood(cue, node, heading)
+            lc = self.cue_likelihood(cue, node, heading, hb)
             np.clip(lc, 0.0, 1.0, out=lc)
             logl += np.log(floor + (1.0 - floor) * lc)
         if self.p["combine"] == "geometric":
