@@ -196,6 +196,8 @@ def _scale_child(n_particles: int) -> dict[str, Any]:
     from signloc.localization import ParticleFilter
     from signloc.types import Cue
 
+    import scipy.sparse.csgraph  # noqa: F401  (library import, not routing)
+
     t = time.perf_counter()
     graph, names = street_grid()
     graph.arrays()
@@ -205,7 +207,7 @@ def _scale_child(n_particles: int) -> dict[str, Any]:
     rng = np.random.default_rng(1)
     res = {"nodes": graph.arrays().n, "particles": len(pf.particles), "graph_build_s": round(build_s, 2)}
     times = []
-    for rep in range(3):  # each with three new labels: routing is cold every time
+    for rep in range(5):  # each with three new labels: routing is cold every time
         pick = rng.choice(len(names), 3, replace=False)
         cues = [Cue(names[int(i)], {["LEFT", "STRAIGHT", "RIGHT"][m]: 1.0}) for m, i in enumerate(pick)]
         t = time.perf_counter()

@@ -219,14 +219,17 @@ class ParticleFilter:
             half = math.pi / self.state_headings.size
             heading[n - rec.size:] += self.rng.uniform(-half, half, rec.size)
         if jit > 0:
-            heading = heading + self.rng.normal(0.0, jit, n)
+            heading += self.rng.normal(0.0, jit, n)
+        heading += math.pi
+        np.remainder(heading, 2 * math.pi, out=heading)
+        heading -= math.pi
         xyz = None
         if p.xyz is not None:
             xyz = np.concatenate([p.xyz[keep], self.arrays.pos[cnode[rec]]])
             xj = float(self.p["xyz_jitter"])
             if xj > 0:
                 xyz[:, :2] += self.rng.normal(0.0, xj, (n, 2))
-        self.particles = Particles(node, wrap_angle(heading), np.full(n, 1.0 / n), xyz)
+        self.particles = Particles(node, heading, np.full(n, 1.0 / n), xyz)
 
     # ----- motion ------------------------------------------------------------------------
     def move(self, event: dict[str, Any]) -> None:

@@ -173,6 +173,10 @@ class SignObservation:
                 t = float(p["match_temperature"])
                 w = np.exp((sc - sc.max()) / t) if t > 0 else sc.astype(float)
                 w = w / w.sum()
+                # candidates with negligible weight cost a route each and change nothing
+                sel = w >= float(p["match_min_weight"])
+                keep = [i for i, s_ in zip(keep, sel, strict=True) if s_]
+                w = w[sel] / w[sel].sum()
                 out = [(self.group_texts[i], float(wi)) for i, wi in zip(keep, w, strict=True)]
         if len(self._match_cache) > 100000:
             self._match_cache.clear()
@@ -288,12 +292,15 @@ class SignObservation:
         if sign.empty:
             return np.ones(n)
         floor = float(self.p["likelihood_floor"])
-        logl = np.zeros(n)
+        prod = None
         hb = self.heading_bins(heading)
         for cue in sign.cues:
             lc = self.cue_likelihood(cue, node, heading, hb)
             np.clip(lc, 0.0, 1.0, out=lc)
-            logl += np.log(floor + (1.0 - floor) * lc)
-        if self.p["combine"] == "geometric":
-            logl /= len(sign.cues)
-        return np.exp(logl)
+            lc *= 1.0 - floor
+            lc += floor
+            prod = lc if prod is None else prod * lc
+        assert prod is not None
+        if self.p["combine"] == "geometric" and len(sign.cues) > 1:
+            np.power(prod, 1.0 / len(sign.cues), out=prod)
+        return prod

@@ -25,10 +25,13 @@ def low_variance(weight: np.ndarray, m: int, rng: np.random.Generator) -> np.nda
     if m <= 0:
         return np.zeros(0, dtype=np.int64)
     c = np.cumsum(weight)
-    c /= c[-1]
-    u = (rng.random() + np.arange(m)) / m
-    idx = np.searchsorted(c, u, side="left")
-    return np.minimum(idx, weight.shape[0] - 1)
+    c *= m / c[-1]
+    # draws u_j = (r + j): particle i is drawn once per integer step its cumsum crosses
+    k = np.floor(c - rng.random()).astype(np.int64) + 1
+    k = np.clip(k, 0, m)
+    k[-1] = m
+    counts = np.diff(k, prepend=0)
+    return np.repeat(np.arange(weight.shape[0]), np.maximum(counts, 0))
 
 
 def reciprocal_draw(likelihood: np.ndarray, m: int, relative: float,
