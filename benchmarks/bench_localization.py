@@ -41,7 +41,7 @@ def _median_ms(fn, reps: int, setup=None) -> float:
 
 
 # ----- accuracy -----------------------------------------------------------------------------
-def accuracy(graph, n: int, noise: str, motion: str, seed: int = 100) -> dict[str, Any]:
+def accuracy(graph, n: int, noise: str, motion: str, seed: int = 100, stops: str = "any") -> dict[str, Any]:
     from signloc.config import load_config
     from signloc.evaluation import score_sequence, summarize
     from signloc.localization.run import Localizer
@@ -49,7 +49,8 @@ def accuracy(graph, n: int, noise: str, motion: str, seed: int = 100) -> dict[st
     from signloc.simulate import simulate_to_dir
 
     with tempfile.TemporaryDirectory() as tmp:
-        paths = simulate_to_dir(graph, tmp, n=n, signs=5, noise=noise, motion=motion, seed=seed)
+        paths = simulate_to_dir(graph, tmp, n=n, signs=5, noise=noise, motion=motion, seed=seed,
+                                stops=stops)
         cfg = load_config(None)
         scores = []
         t0 = time.perf_counter()
@@ -63,7 +64,7 @@ def accuracy(graph, n: int, noise: str, motion: str, seed: int = 100) -> dict[st
     hist: dict[str, int] = {}
     for sc in scores:
         hist[sc.label] = hist.get(sc.label, 0) + 1
-    return {"noise": noise, "motion": motion, "sequences": n,
+    return {"noise": noise, "motion": motion, "stops": stops, "sequences": n,
             "by_sign_1": s["localized_by_sign_1"], "by_sign_2": s["localized_by_sign_2"],
             "success": s["success_rate"], "i_over_n": dict(sorted(hist.items())),
             "seconds": round(elapsed, 2)}

@@ -35,6 +35,8 @@ if TYPE_CHECKING:
 
 NOISE_MODELS = ("clean", "realistic")
 MOTIONS = ("actions", "odometry")
+#: Where signs stand: any traversable node, or junctions only (degree >= 3: decision points).
+STOPS = ("any", "junctions")
 
 DISTRACTORS = (
     "Auditorium", "Exhibition Hall", "Bus Stop", "Taxi Stand", "Admin Office", "Loading Bay",
@@ -110,7 +112,7 @@ class Simulator:
 
     def __init__(self, graph: NavGraph, noise: str = "realistic", motion: str = "actions",
                  seed: int = 0, min_cues: int = 2, max_cues: int = 5,
-                 place_scale: float = 60.0, max_groups: int = 400) -> None:
+                 place_scale: float = 60.0, max_groups: int = 400, stops: str = "any") -> None:
         from scipy.sparse.csgraph import connected_components
 
         from signloc.localization.actions import ActionGraph
@@ -136,8 +138,16 @@ class Simulator:
             raise ValueError("the graph has no traversable nodes")
         sizes = np.bincount(comp[trav], minlength=ncomp)
         big = int(np.argmax(sizes))
-        self.stops = trav[comp[trav] == big]
         self.in_big = comp == big
+        if stops not in STOPS:
+            raise ValueError(f"unknown stops {stops!r} (one of {', '.join(STOPS)})")
+        deg = np.diff(a.walk_ptr)
+        self.stop_mask = a.traversable & self.in_big
+        if stops == "junctions":
+            junction = self.stop_mask & (deg >= 3)
+            if junction.sum() >= 2:
+                self.stop_mask = junction
+        self.stops = np.nonzero(self.stop_mask)[0]
         # display text per normalized label; groups a robot can be sent to
         display: dict[str, str] = {}
         for nid in graph.labelled_nodes():
@@ -257,7 +267,7 @@ class Simulator:
         moves: list[str] = []
         x, h = v, heading
         for step in range(n_edges + 20):
-            if step >= n_edges and a.traversable[x]:
+            if step >= n_edges and self.stop_mask[x]:
                 break
             route = self.router.route_to_indices([dest])
             if x == dest or route.edge[x] < 0:
@@ -274,12 +284,12 @@ class Simulator:
             moves.append(move)
             h = float(act.heading_after(np.array([e]), np.array([h]))[0])
             x = int(a.walk_dst[e])
-        if not a.traversable[x]:  # never stop off the state space: stop at the last stop
+        if not self.stop_mask[x]:  # never stop off the state space: stop at the last stop
             x, h, keep = v, heading, 0
             hh = heading
             for i, e in enumerate(edges):
                 hh = float(act.heading_after(np.array([e]), np.array([hh]))[0])
-                if a.traversable[a.walk_dst[e]]:
+                if self.stop_mask[a.walk_dst[e]]:
                     x, h, keep = int(a.walk_dst[e]), hh, i + 1
             edges, moves = edges[:keep], moves[:keep]
         return edges, moves, x, h, dest
@@ -357,21 +367,22 @@ class Simulator:
 
 
 def simulate(graph: NavGraph, n: int = 10, signs: int = 5, noise: str = "realistic",
-             motion: str = "actions", seed: int = 0) -> list[list[dict[str, Any]]]:
+             motion: str = "actions", seed: int = 0, stops: str = "any") -> list[list[dict[str, Any]]]:
     """`n` simulated sequences of `signs` signs each (lists of event dicts)."""
-    sim = Simulator(graph, noise=noise, motion=motion, seed=seed)
+    sim = Simulator(graph, noise=noise, motion=motion, seed=seed, stops=stops)
     return [sim.sequence(signs) for _ in range(n)]
 
 
 def simulate_to_dir(graph: NavGraph, out: str | os.PathLike[str], n: int = 10, signs: int = 5,
-                    noise: str = "realistic", motion: str = "actions", seed: int = 0) -> list[Path]:
+                    noise: str = "realistic", motion: str = "actions", seed: int = 0,
+                    stops: str = "any") -> list[Path]:
     """Write `n` sequences as ``seq_000.jsonl``, ... into `out`; returns the paths."""
     from signloc.sequence import write_sequence
 
     outdir = Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
     paths = []
-    for i, seq in enumerate(simulate(graph, n, signs, noise, motion, seed)):
+    for i, seq in enumerate(simulate(graph, n, signs, noise, motion, seed, stops)):
         p = outdir / f"seq_{i:03d}.jsonl"
         write_sequence(p, seq)
         paths.append(p)

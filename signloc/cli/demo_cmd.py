@@ -72,7 +72,11 @@ def plot_sequence(graph, snapshots: list[dict[str, Any]], out: Path, title: str)
                      + (" (lost)" if rec.get("lost") else ""), fontsize=9)
         ax.tick_params(labelsize=5)
     if axes:
-        axes[0].legend(loc="upper left", fontsize=6)
+        handles, labels = axes[0].get_legend_handles_labels()
+        keep = {}
+        for h, lab in zip(handles, labels, strict=True):
+            keep[lab] = h  # the last one drawn (the ground truth's floor, in front)
+        axes[0].legend(list(keep.values()), list(keep.keys()), loc="upper left", fontsize=6)
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(out, dpi=110)
