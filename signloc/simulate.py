@@ -4,7 +4,8 @@ A robot walks along walkable edges toward random destinations (so it takes stair
 the destination is on another floor), stops at traversable nodes, turns to face a sign and
 reads it. Each sign has 2–5 cues naming reachable places, pointing in the direction of
 shortest travel relative to the robot's heading (quantized to the 8 names; UP/DOWN when
-the shortest way changes floor), sometimes a LOCATIONAL cue for a place within a few
+the shortest way starts with a floor change: its first vertical edge within
+``vertical_reach`` = 25 m of walking), sometimes a LOCATIONAL cue for a place within a few
 metres. Motion between signs is an ``action`` event (the moves the robot made, with the
 semantics of `signloc.localization.actions`) or a series of ``odometry`` events.
 
@@ -112,7 +113,8 @@ class Simulator:
 
     def __init__(self, graph: NavGraph, noise: str = "realistic", motion: str = "actions",
                  seed: int = 0, min_cues: int = 2, max_cues: int = 5,
-                 place_scale: float = 60.0, max_groups: int = 400, stops: str = "any") -> None:
+                 place_scale: float = 60.0, max_groups: int = 400, stops: str = "any",
+                 vertical_reach: float = 25.0) -> None:
         from scipy.sparse.csgraph import connected_components
 
         from signloc.localization.actions import ActionGraph
@@ -128,6 +130,7 @@ class Simulator:
         self.noise_name, self.noise, self.motion = noise, NOISE[noise], motion
         self.rng = np.random.default_rng(seed)
         self.min_cues, self.max_cues, self.place_scale = min_cues, max_cues, place_scale
+        self.vertical_reach = vertical_reach
         self.actions = ActionGraph(graph)
         self.router = graph.router()
         self.obs = SignObservation(graph, filter_params())
@@ -175,7 +178,7 @@ class Simulator:
 
     # ----- signs -------------------------------------------------------------------------
     def _direction(self, tgt, v: int, heading: float) -> str:
-        vert = int(tgt.vertical(self.obs._walk_dz, self.obs._vertical_edge)[v])
+        vert = int(tgt.vertical(self.obs._walk_dz, self.obs._vertical_edge, self.vertical_reach)[v])
         if vert > 0:
             return UP
         if vert < 0:

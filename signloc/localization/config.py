@@ -24,7 +24,8 @@ FILTER_DEFAULTS: dict[str, Any] = {
     "likelihood_floor": 0.05,  # l = floor + (1-floor) * l: one bad cue cannot zero a state
     "combine": "geometric",  # geometric (mean of logs, the paper) or product
     "at_target": 0.5,  # planar likelihood where the particle stands at the place itself
-    "vertical_miss": 0.02,  # UP/DOWN likelihood where the route does not change floor so
+    "vertical_miss": 0.02,
+    "vertical_reach": 25.0,  # m: UP/DOWN means a vertical connector within this walk  # UP/DOWN likelihood where the route does not change floor so
     "locational_scale": 10.0,  # m: LOCATIONAL likelihood exp(-walking distance / scale)
     "angle_bins": 1024,  # resolution of the tabulated angular likelihood
     # --- resampling and recovery

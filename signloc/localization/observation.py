@@ -13,9 +13,10 @@ For a state (node v, heading θ) and a sign with cues (label_j, D_j):
   looked up per particle. With ``sector_halfwidth`` h > 0 the angular error is measured
   from the edge of the direction's sector (|Δ| - h, at least 0): a sign quantizes the way
   to 8 names, so any edge within ±h of the named direction fits equally well.
-* UP/DOWN: ``D(UP)`` counts where the first vertical edge on the shortest path from v
-  toward u goes up (DOWN: goes down); otherwise ``vertical_miss`` times that mass. The
-  first vertical edge is found for all nodes at once by pointer jumping along next_hop.
+* UP/DOWN: ``D(UP)`` counts where the shortest way from v toward u starts with a vertical
+  connector going up (DOWN: down): its first vertical edge goes up and is reached within
+  ``vertical_reach`` metres; otherwise ``vertical_miss`` times that mass. The first
+  vertical edge is found for all nodes at once by pointer jumping along next_hop.
 * LOCATIONAL: ``D(LOC) · exp(-dist(v, u) / locational_scale)``.
 * cue likelihood ``l_j = floor + (1 - floor) Σ_u p(u) L_u``; the sign's likelihood is the
   geometric mean of the l_j (the paper) or their product.
@@ -58,26 +59,35 @@ class Target:
     comb: np.ndarray  # int32: angle bin of the first edge + bins * (0 ok, 1 at target, 2 none)
     _vertical: np.ndarray | None = None
 
-    def vertical(self, walk_dz: np.ndarray, vertical_edge: np.ndarray) -> np.ndarray:
-        """int8 per node: +1/-1 if the first vertical edge on the way goes up/down, else 0."""
+    def vertical(self, walk_dz: np.ndarray, vertical_edge: np.ndarray,
+                 reach: float = math.inf) -> np.ndarray:
+        """int8 per node: +1/-1 if the first vertical edge on the way goes up/down and is
+        reached within `reach` metres of walking (the way *starts* with a vertical
+        connector), else 0."""
         if self._vertical is None:
             self._vertical = first_vertical(self.next_hop, self.edge, walk_dz, vertical_edge)
-        return self._vertical
+        sgn, vnode = self._vertical
+        if not math.isfinite(reach):
+            return sgn
+        ok = vnode >= 0
+        d = np.full(sgn.shape[0], np.inf)
+        d[ok] = self.dist[ok] - self.dist[vnode[ok]]
+        return np.where(d <= reach, sgn, 0).astype(np.int8)
 
 
 def first_vertical(next_hop: np.ndarray, edge: np.ndarray, walk_dz: np.ndarray,
-                   vertical_edge: np.ndarray) -> np.ndarray:
-    """For every node, the sign of the first vertical edge along its route (0: none).
+                   vertical_edge: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For every node, the sign of the first vertical edge along its route (0: none) and
+    the node where that edge starts (-1: none).
 
     Pointer jumping: each round, a node not yet resolved looks twice as far along the
     route tree, so the whole tree is resolved in O(log path length) vectorized rounds.
     """
     n = next_hop.shape[0]
-    val = np.zeros(n, dtype=np.int8)
     has = edge >= 0
     is_v = np.zeros(n, dtype=bool)
     is_v[has] = vertical_edge[edge[has]]
-    val[is_v] = np.where(walk_dz[edge[is_v]] > 0, 1, -1).astype(np.int8)
+    vnode = np.where(is_v, np.arange(n), -1).astype(np.int64)
     resolved = is_v | ~has
     ptr = np.where(has, next_hop, np.arange(n)).astype(np.int64)
     for _ in range(64):
@@ -85,13 +95,16 @@ def first_vertical(next_hop: np.ndarray, edge: np.ndarray, walk_dz: np.ndarray,
         if not todo.any():
             break
         j = ptr[todo]
-        val[todo] = val[j]
+        vnode[todo] = vnode[j]
         resolved_new = resolved.copy()
         resolved_new[todo] = resolved[j]
         ptr_new = ptr.copy()
         ptr_new[todo] = ptr[j]
         resolved, ptr = resolved_new, ptr_new
-    return val
+    sgn = np.zeros(n, dtype=np.int8)
+    ok = vnode >= 0
+    sgn[ok] = np.where(walk_dz[edge[vnode[ok]]] > 0, 1, -1)
+    return sgn, vnode
 
 
 @dataclass
@@ -278,7 +291,8 @@ class SignObservation:
             else:
                 like = np.zeros(node.shape[0])
             if cue.up > 0 or cue.down > 0:
-                v = tgt.vertical(self._walk_dz, self._vertical_edge)[node]
+                v = tgt.vertical(self._walk_dz, self._vertical_edge,
+                                 float(self.p["vertical_reach"]))[node]
                 miss = float(self.p["vertical_miss"])
                 like = like + cue.up * np.where(v > 0, 1.0, miss) + cue.down * np.where(v < 0, 1.0, miss)
             if cue.loc > 0:
