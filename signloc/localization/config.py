@@ -20,7 +20,8 @@ FILTER_DEFAULTS: dict[str, Any] = {
     "match_threshold": 0.6,  # minimum fuzzy score of a match
     "match_margin": 0.25,  # drop matches scoring more than this below the best one
     "match_temperature": 0.05,
-    "match_min_weight": 0.02,  # drop candidates whose normalized weight is below this  # p(u|label) ~ exp((score-best)/T); 0: proportional to score
+    "match_min_weight": 0.02,
+    "match_full_score": 0.8,  # cues whose best match scores below this count less (0: off)  # drop candidates whose normalized weight is below this  # p(u|label) ~ exp((score-best)/T); 0: proportional to score
     "likelihood_floor": 0.05,  # l = floor + (1-floor) * l: one bad cue cannot zero a state
     "combine": "geometric",  # geometric (mean of logs, the paper) or product
     "at_target": 0.5,  # planar likelihood where the particle stands at the place itself

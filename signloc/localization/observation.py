@@ -120,6 +120,7 @@ class PreparedCue:
     loc: float
     targets: list[tuple[Target, float]]
     matches: list[tuple[str, float]]
+    confidence: float = 1.0  # how sure the label match is (1: fully; 0: the cue says nothing)
 
 
 @dataclass
@@ -152,6 +153,7 @@ class SignObservation:
             first.setdefault(t, i)
         self._first = np.array([first[t] for t in self.group_texts], dtype=np.int64)
         self._match_cache: dict[str, list[tuple[str, float]]] = {}
+        self._match_best: dict[str, float] = {}
         self._targets: OrderedDict[tuple[int, ...], Target] = OrderedDict()
         self._text_targets: dict[str, Target] = {}
         self._table_cache: dict[tuple[float, ...], np.ndarray] = {}
@@ -179,6 +181,7 @@ class SignObservation:
             top = np.argpartition(-s, k - 1)[:k] if k < s.size else np.arange(s.size)
             top = top[np.argsort(-s[top], kind="stable")]
             best = float(s[top[0]]) if top.size else 0.0
+            self._match_best[label] = best
             keep = [int(i) for i in top
                     if s[i] >= p["match_threshold"] and s[i] >= best - p["match_margin"]]
             if keep:
@@ -193,8 +196,16 @@ class SignObservation:
                 out = [(self.group_texts[i], float(wi)) for i, wi in zip(keep, w, strict=True)]
         if len(self._match_cache) > 100000:
             self._match_cache.clear()
+            self._match_best.clear()
         self._match_cache[label] = out
         return out
+
+    def match_confidence(self, best: float) -> float:
+        """0 at ``match_threshold``, rising linearly to 1 at ``match_full_score``."""
+        lo, hi = float(self.p["match_threshold"]), float(self.p["match_full_score"])
+        if hi <= lo:
+            return 1.0
+        return float(min(max((best - lo) / (hi - lo), 0.0), 1.0))
 
     def target(self, text: str) -> Target:
         """The cached per-node arrays toward the places labelled `text` (normalized)."""
@@ -266,6 +277,7 @@ class SignObservation:
                 label=cue.label, vector=vec, table=self._table(vec), planar=planar,
                 up=float(vec[_I_UP]), down=float(vec[_I_DOWN]), loc=float(vec[_I_LOC]),
                 targets=targets, matches=[(t, w) for t, w in matches],
+                confidence=self.match_confidence(self._match_best.get(cue.label, 1.0)),
             ))
         return out
 
@@ -311,6 +323,9 @@ class SignObservation:
         for cue in sign.cues:
             lc = self.cue_likelihood(cue, node, heading, hb)
             np.clip(lc, 0.0, 1.0, out=lc)
+            if cue.confidence < 1.0:  # a doubtful match moves the cue toward "no information"
+                lc *= cue.confidence
+                lc += 1.0 - cue.confidence
             lc *= 1.0 - floor
             lc += floor
             prod = lc if prod is None else prod * lc
