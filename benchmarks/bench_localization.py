@@ -194,10 +194,10 @@ def street_grid(side: int = 317, spacing: float = 50.0, places: int = 2000, seed
 def _scale_child(n_particles: int) -> dict[str, Any]:
     import resource
 
+    import scipy.sparse.csgraph  # noqa: F401  (library import, not routing)
+
     from signloc.localization import ParticleFilter
     from signloc.types import Cue
-
-    import scipy.sparse.csgraph  # noqa: F401  (library import, not routing)
 
     t = time.perf_counter()
     graph, names = street_grid()
@@ -208,7 +208,7 @@ def _scale_child(n_particles: int) -> dict[str, Any]:
     rng = np.random.default_rng(1)
     res = {"nodes": graph.arrays().n, "particles": len(pf.particles), "graph_build_s": round(build_s, 2)}
     times = []
-    for rep in range(5):  # each with three new labels: routing is cold every time
+    for _rep in range(5):  # each with three new labels: routing is cold every time
         pick = rng.choice(len(names), 3, replace=False)
         cues = [Cue(names[int(i)], {["LEFT", "STRAIGHT", "RIGHT"][m]: 1.0}) for m, i in enumerate(pick)]
         t = time.perf_counter()
@@ -248,7 +248,7 @@ def main(out_dir: str | os.PathLike[str] = "bench-out", quick: bool = False) -> 
               f"{r['by_sign_2']:.0%}  success {r['success']:.0%}  ({n} sequences, {r['seconds']} s)  "
               f"i/n {r['i_over_n']}")
     res["speed"] = sp = speed(graph)
-    print("speed (campus, %d particles, medians): " % sp["particles"]
+    print(f"speed (campus, {sp['particles']} particles, medians): "
           + ", ".join(f"{k} {v}" for k, v in sp.items() if k != "particles"))
     res["scale"] = sc = scale(200_000 if quick else 1_000_000)
     print(f"scale: {sc}")
