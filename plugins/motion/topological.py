@@ -3,7 +3,9 @@
 For each move of the event, every particle takes the walkable edge that best matches its
 heading + the move (`signloc.localization.actions`): UP/DOWN take a vertical edge. With
 probability ``slip`` it takes the next-best edge instead (a neighbouring edge within
-``max_turn``). A particle with no edge within ``max_turn`` of the wanted direction (or no
+``max_turn``). A particle with no edge within ``max_turn`` of the wanted direction
+(``max_turn_next`` for the moves after the first, when the heading is already an edge's
+direction and only the 8-way quantization of the move separates it from the edge; or no
 vertical edge for UP/DOWN) stays and its weight is multiplied by ``stuck_weight``: the
 action contradicts that hypothesis. After the moves the heading turns by ``turn`` plus
 Gaussian noise of ``heading_noise`` radians.
@@ -30,7 +32,7 @@ class TopologicalMotion:
 
     def __init__(self, graph: NavGraph, slip: float = 0.05, max_turn: float = 0.7,
                  stuck_weight: float = 0.05, heading_noise: float = 0.03,
-                 move_sigma: float = 0.0) -> None:
+                 move_sigma: float = 0.0, max_turn_next: float = 0.45) -> None:
         for name, v in (("slip", slip), ("stuck_weight", stuck_weight)):
             if not 0.0 <= float(v) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {v}")
@@ -40,6 +42,8 @@ class TopologicalMotion:
         self.actions = ActionGraph(graph)
         self.slip = float(slip)
         self.max_turn = float(max_turn)
+        # after the first move the heading is an edge direction: a tighter tolerance
+        self.max_turn_next = float(max_turn_next) if max_turn_next > 0 else self.max_turn
         self.stuck_weight = float(stuck_weight)
         self.heading_noise = float(heading_noise)
         self.move_sigma = float(move_sigma)
@@ -61,15 +65,16 @@ class TopologicalMotion:
         act = self.actions
         lut = act.planar_lut()
         bins = act.LUT_BINS
-        for move in event.get("moves", []):
+        for step, move in enumerate(event.get("moves", [])):
+            limit = self.max_turn if step == 0 else self.max_turn_next
             if lut is not None and move in PLANAR:
                 # table lookup: best / second-best edge for the wanted direction bin
                 wb = np.floor((heading + ANGLE[move]) * (bins / (2 * math.pi))).astype(np.int64) % bins
                 k = node * bins + wb
                 e1, c1, e2, c2 = lut[0][k], lut[1][k], lut[2][k], lut[3][k]
-                ok = c1 <= self.max_turn
+                ok = c1 <= limit
                 if self.slip > 0:
-                    slip = (c2 <= self.max_turn) & (rng.random(n) < self.slip)
+                    slip = (c2 <= limit) & (rng.random(n) < self.slip)
                     edge = np.where(slip, e2, e1)
                 else:
                     edge = e1
@@ -81,7 +86,7 @@ class TopologicalMotion:
                 weight = self._weigh(weight, ok, c1)
                 continue
             e, cost = act.costs(node, heading, move)
-            limit = self.max_turn if move in PLANAR else math.inf
+            limit = limit if move in PLANAR else math.inf
             cost = np.where(cost <= limit, cost, np.inf)
             if cost.shape[1] > 1:
                 order = np.argsort(cost, axis=1)[:, :2]
