@@ -47,29 +47,45 @@ def plot_sequence(graph, snapshots: list[dict[str, Any]], out: Path, title: str)
         gt = snap["gt"]
         floor = _floor_of(graph, gt) if gt is not None else None
         front = groups.get(floor) if floor is not None else None
-        draw_graph(ax, graph, alpha=0.15)
+        draw_graph(ax, graph, alpha=0.12)
         if front:
-            draw_graph(ax, graph, front, alpha=0.8)
+            draw_graph(ax, graph, front, alpha=0.5)
         xyz, w = snap["xyz"], snap["weight"]
         # aggregate mass on (rounded) positions so dot size shows probability
         key = np.round(xyz[:, :2], 1)
         uniq, inv = np.unique(key, axis=0, return_inverse=True)
         mass = np.bincount(inv.reshape(-1), weights=w)
-        ax.scatter(uniq[:, 0], uniq[:, 1], s=4 + 400 * mass, c="#ff7f0e", alpha=0.6,
-                   edgecolors="none", zorder=6, label="particles")
+        ax.scatter(uniq[:, 0], uniq[:, 1], s=6 + 600 * mass, c="#ff7f0e", alpha=0.7,
+                   edgecolors="#8c4a00", linewidths=0.3, zorder=9, label="particles (size: mass)")
         rec = snap["rec"]
-        ax.scatter([rec["x"]], [rec["y"]], marker="x", s=80, c="#d62728", zorder=8, label="estimate")
-        ax.arrow(rec["x"], rec["y"], 6 * math.cos(rec["heading"]), 6 * math.sin(rec["heading"]),
-                 color="#d62728", width=0.4, zorder=8)
+        pts = [[rec["x"], rec["y"]]]
         if gt is not None:
             p = a.pos[a.index[gt]]
-            ax.scatter([p[0]], [p[1]], marker="*", s=140, c="#2ca02c", zorder=7, label="ground truth")
+            pts.append(list(p[:2]))
+            ax.scatter([p[0]], [p[1]], marker="*", s=260, c="#2ca02c", edgecolors="k", linewidths=0.5,
+                       zorder=11, label="ground truth")
             if snap["gt_heading"] is not None:
                 h = snap["gt_heading"]
-                ax.arrow(p[0], p[1], 6 * math.cos(h), 6 * math.sin(h), color="#2ca02c", width=0.4, zorder=7)
+                ax.arrow(p[0], p[1], 8 * math.cos(h), 8 * math.sin(h), color="#2ca02c", width=0.6, zorder=11)
+        ax.scatter([rec["x"]], [rec["y"]], marker="X", s=160, c="#d62728", edgecolors="k", linewidths=0.5,
+                   zorder=12, label="estimate")
+        ax.arrow(rec["x"], rec["y"], 8 * math.cos(rec["heading"]), 8 * math.sin(rec["heading"]),
+                 color="#d62728", width=0.6, zorder=12)
+        # zoom on where the belief is: the heaviest particle spots, estimate and truth
+        order = np.argsort(-mass)
+        cum = np.cumsum(mass[order])
+        heavy = uniq[order[: int(np.searchsorted(cum, 0.8)) + 1]]
+        box = np.vstack([heavy, np.asarray(pts)])
+        lo, hi = box.min(axis=0) - 25.0, box.max(axis=0) + 25.0
+        span = max(float((hi - lo).max()), 120.0)
+        mid = (lo + hi) / 2
+        ax.set_aspect("equal", adjustable="box")
+        ax.set_xlim(mid[0] - span / 2, mid[0] + span / 2)
+        ax.set_ylim(mid[1] - span / 2, mid[1] + span / 2)
         mark = "correct" if snap["ok"] else "wrong"
         ax.set_title(f"sign {snap['i']}: {mark}, conf {rec['confidence']:.2f}"
                      + (" (lost)" if rec.get("lost") else ""), fontsize=9)
+        ax.ticklabel_format(useOffset=False, style="plain")
         ax.tick_params(labelsize=5)
     if axes:
         handles, labels = axes[0].get_legend_handles_labels()
