@@ -78,6 +78,15 @@ def test_odometry_along_an_edge_attaches_to_the_end_node():
     g = plus_graph()
     a = g.arrays()
     m = get_registry().create("motion_model", "odometry", {}, graph=g)
+    kd = get_registry().create("motion_model", "odometry", {"grid_cell": 0.0}, graph=g)
+    assert m.grid is not None and kd.grid is None
+    pts = np.random.default_rng(3).uniform(-15, 15, (500, 3)) * [1, 1, 0]
+    # the voxel grid finds the nearest sample to within about a cell
+    seg_d = []
+    for model in (m, kd):
+        k = model.nearest_sample(pts)
+        seg_d.append(np.linalg.norm(pts - model.tree.data[k] * [1, 1, 1 / model.z_scale], axis=1))
+    assert np.all(seg_d[0] <= seg_d[1] + 1.5)
     rng = np.random.default_rng(0)
     p = _particles(g, "C", math.pi / 2, xyz=True)
     q = p
@@ -91,7 +100,8 @@ def test_odometry_along_an_edge_attaches_to_the_end_node():
     r = m.move(q, {"type": "odometry", "delta": [0.0, 0.0, 0.0, -math.pi / 2]}, rng)
     r = m.move(r, {"type": "odometry", "delta": [6.0, 0.0, 0.0, 0.0]}, rng)
     assert r.weight.sum() < 0.5 * w0
-    assert np.max(np.abs(r.xyz[:, 0])) < 3.5  # stays on the N arm / door
+    # snapped back onto the N arm / door (a few near the tie with the E arm may take that)
+    assert np.mean(np.abs(r.xyz[:, 0]) < 1e-6) > 0.95
 
 
 @pytest.mark.parametrize("up", [True, False])

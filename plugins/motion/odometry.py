@@ -16,11 +16,16 @@ at least ``offgraph_weight``, where d is its distance from the graph; a particle
 the graph (always, when ``snap``) is re-drawn onto its nearest edge, near valid nodes.
 While moving along an edge the heading is pulled toward the edge's direction by
 ``heading_snap`` (0 disables) when within ``snap_angle`` of it.
+
+The nearest sample is looked up in a voxel grid (``grid_cell`` metres; a distance
+transform of the rasterized samples, built once per graph) when the grid has at most
+``grid_max_cells`` cells, else found with the KD-tree.
 """
 
 from __future__ import annotations
 
 import math
+import weakref
 from typing import Any
 
 import numpy as np
@@ -28,6 +33,9 @@ import numpy as np
 from signloc import hookimpl
 from signloc.graph.model import NavGraph
 from signloc.particles import Particles
+
+#: voxel grids per graph (built once per process and graph: ~1 s on the campus graph)
+_GRIDS: dict[tuple, tuple[weakref.ref, Any]] = {}
 
 
 class OdometryMotion:
@@ -39,7 +47,8 @@ class OdometryMotion:
                  rot_per_m: float = 0.01, min_trans_noise: float = 0.02,
                  min_rot_noise: float = 0.01, graph_sigma: float = 1.5,
                  offgraph_weight: float = 0.05, snap: bool = True, heading_snap: float = 0.5,
-                 snap_angle: float = 0.6, step: float = 0.5, z_scale: float = 5.0) -> None:
+                 snap_angle: float = 0.6, step: float = 0.5, z_scale: float = 5.0,
+                 grid_cell: float = 1.0, grid_max_cells: int = 6_000_000) -> None:
         from scipy.spatial import cKDTree
 
         for name, v in (("trans_noise", trans_noise), ("rot_noise", rot_noise),
@@ -70,6 +79,47 @@ class OdometryMotion:
         pts = pa[seg] + (pb - pa)[seg] * t[:, None]
         self.sample_seg = seg
         self.tree = cKDTree(self._scaled(pts))
+        key = (id(a), float(step), self.z_scale, float(grid_cell), int(grid_max_cells))
+        hit = _GRIDS.get(key)
+        if hit is not None and hit[0]() is a:
+            self.grid = hit[1]
+        else:
+            self.grid = self._build_grid(pts, float(grid_cell), int(grid_max_cells))
+            _GRIDS[key] = (weakref.ref(a), self.grid)
+
+    def _build_grid(self, pts: np.ndarray, cell: float, max_cells: int):
+        """A voxel grid holding each cell's nearest sample point (a distance transform of
+        the rasterized samples, heights weighted by z_scale), so that attaching a particle
+        is one lookup instead of a KD-tree query. None when disabled or too large."""
+        if cell <= 0 or pts.shape[0] == 0:
+            return None
+        from scipy.ndimage import distance_transform_edt
+
+        size = np.array([cell, cell, cell])
+        lo = pts.min(axis=0) - np.array([10.0, 10.0, 2.0])
+        hi = pts.max(axis=0) + np.array([10.0, 10.0, 2.0])
+        shape = (np.ceil((hi - lo) / size).astype(np.int64) + 1)
+        if int(np.prod(shape)) > max_cells:
+            return None
+        idx = np.floor((pts - lo) / size).astype(np.int64)
+        empty = np.ones(tuple(shape), dtype=bool)
+        empty[idx[:, 0], idx[:, 1], idx[:, 2]] = False
+        owner = np.full(tuple(shape), -1, dtype=np.int64)
+        owner[idx[:, 0], idx[:, 1], idx[:, 2]] = np.arange(pts.shape[0])
+        ind = distance_transform_edt(empty, sampling=(cell, cell, cell * self.z_scale),
+                                     return_distances=False, return_indices=True)
+        nearest = owner[ind[0], ind[1], ind[2]].astype(np.int32).reshape(-1)
+        return lo, size, shape, nearest
+
+    def nearest_sample(self, xyz: np.ndarray) -> np.ndarray:
+        """Index of the (approximately, within a grid cell) nearest sample point."""
+        if self.grid is None:
+            return self.tree.query(self._scaled(xyz), k=1)[1]
+        lo, size, shape, nearest = self.grid
+        i = np.floor((xyz - lo) / size).astype(np.int64)
+        np.clip(i, 0, shape - 1, out=i)
+        flat = (i[:, 0] * shape[1] + i[:, 1]) * shape[2] + i[:, 2]
+        return nearest[flat]
 
     def _scaled(self, xyz: np.ndarray) -> np.ndarray:
         out = np.array(xyz, dtype=float, copy=True)
@@ -95,8 +145,7 @@ class OdometryMotion:
         xyz[:, 1] += si * fn + c * sn
         xyz[:, 2] += un
         # attach to the graph
-        _, k = self.tree.query(self._scaled(xyz), k=1)
-        seg = self.sample_seg[k]
+        seg = self.sample_seg[self.nearest_sample(xyz)]
         pa, pb = a.pos[self.seg_a[seg]], a.pos[self.seg_b[seg]]
         ab = pb - pa
         den = np.maximum((ab * ab).sum(axis=1), 1e-12)
