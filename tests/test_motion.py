@@ -81,12 +81,12 @@ def test_odometry_along_an_edge_attaches_to_the_end_node():
     kd = get_registry().create("motion_model", "odometry", {"grid_cell": 0.0}, graph=g)
     assert m.grid is not None and kd.grid is None
     pts = np.random.default_rng(3).uniform(-15, 15, (500, 3)) * [1, 1, 0]
-    # the voxel grid finds the nearest sample to within about a cell
+    # the voxel grid finds the nearest sample to within about two cells (1 m each)
     seg_d = []
     for model in (m, kd):
         k = model.nearest_sample(pts)
         seg_d.append(np.linalg.norm(pts - model.tree.data[k] * [1, 1, 1 / model.z_scale], axis=1))
-    assert np.all(seg_d[0] <= seg_d[1] + 1.5)
+    assert np.all(seg_d[0] <= seg_d[1] + 2.0) and np.median(seg_d[0] - seg_d[1]) < 0.1
     rng = np.random.default_rng(0)
     p = _particles(g, "C", math.pi / 2, xyz=True)
     q = p

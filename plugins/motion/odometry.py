@@ -112,7 +112,7 @@ class OdometryMotion:
         return lo, size, shape, nearest
 
     def nearest_sample(self, xyz: np.ndarray) -> np.ndarray:
-        """Index of the (approximately, within a grid cell) nearest sample point."""
+        """Index of the nearest sample point (with the grid: to within about two cells)."""
         if self.grid is None:
             return self.tree.query(self._scaled(xyz), k=1)[1]
         lo, size, shape, nearest = self.grid
