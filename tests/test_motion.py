@@ -100,8 +100,9 @@ def test_odometry_along_an_edge_attaches_to_the_end_node():
     r = m.move(q, {"type": "odometry", "delta": [0.0, 0.0, 0.0, -math.pi / 2]}, rng)
     r = m.move(r, {"type": "odometry", "delta": [6.0, 0.0, 0.0, 0.0]}, rng)
     assert r.weight.sum() < 0.5 * w0
-    # snapped back onto the N arm / door (a few near the tie with the E arm may take that)
-    assert np.mean(np.abs(r.xyz[:, 0]) < 1e-6) > 0.95
+    # snapped back onto the N arm / door (particles that odometry noise left short of N,
+    # e.g. at y = 4, are nearer to the E arm after 6 m east and snap there)
+    assert np.mean(np.abs(r.xyz[:, 0]) < 1e-6) > 0.85
 
 
 @pytest.mark.parametrize("up", [True, False])
