@@ -207,16 +207,20 @@ def _scale_child(n_particles: int) -> dict[str, Any]:
     pf.init_global(n=n_particles)
     rng = np.random.default_rng(1)
     res = {"nodes": graph.arrays().n, "particles": len(pf.particles), "graph_build_s": round(build_s, 2)}
-    times = []
+    times: list[float] = []
+    cpu: list[float] = []  # process CPU time: less sensitive to other load on shared cores
     for _rep in range(5):  # each with three new labels: routing is cold every time
         pick = rng.choice(len(names), 3, replace=False)
         cues = [Cue(names[int(i)], {["LEFT", "STRAIGHT", "RIGHT"][m]: 1.0}) for m, i in enumerate(pick)]
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         info = pf.update_sign(cues)
         times.append((time.perf_counter() - t) * 1000)
+        cpu.append((time.process_time() - c) * 1000)
         res.setdefault("resampled", []).append(info.resampled)
     res["update_cold_ms"] = [round(x, 1) for x in times]
     res["update_cold_median_ms"] = round(statistics.median(times), 1)
+    res["update_cold_cpu_median_ms"] = round(statistics.median(cpu), 1)
+    res["load_average"] = round(os.getloadavg()[0], 2)
     res["peak_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
     return res
 
@@ -264,6 +268,7 @@ def main(out_dir: str | os.PathLike[str] = "bench-out", quick: bool = False) -> 
     t["resample<=1ms"] = sp["resample_ms"] <= 1.0
     if "update_cold_median_ms" in sc:
         t["scale_update<=300ms"] = sc["update_cold_median_ms"] <= 300.0
+        t["scale_update_cpu<=300ms"] = sc["update_cold_cpu_median_ms"] <= 300.0
         t["scale_peak<=2GB"] = sc["peak_rss_mb"] <= 2048.0
     print("targets: " + ", ".join(f"{k} {'met' if v else 'NOT met'}" for k, v in t.items()))
     out = Path(out_dir)

@@ -210,16 +210,23 @@ class ParticleFilter:
         p = self.particles
         assert p is not None
         n = len(p)
-        keep = low_variance(p.weight, n - rec.size, self.rng)
+        k = n - rec.size
+        keep = low_variance(p.weight, k, self.rng)
         jit = float(self.p["heading_jitter"])
-        node = np.concatenate([p.node[keep], cnode[rec]])
-        heading = np.concatenate([p.heading[keep], chead[rec]])
+        node = np.empty(n, dtype=p.node.dtype)
+        np.take(p.node, keep, out=node[:k])
+        node[k:] = cnode[rec]
+        heading = np.empty(n)
+        np.take(p.heading, keep, out=heading[:k])
+        heading[k:] = chead[rec]
         if rec.size and self.state_headings.size > 1:
             # spread reciprocal headings over their sector
             half = math.pi / self.state_headings.size
             heading[n - rec.size:] += self.rng.uniform(-half, half, rec.size)
         if jit > 0:
-            heading += self.rng.normal(0.0, jit, n)
+            noise = self.rng.standard_normal(n, dtype=np.float32)
+            noise *= jit
+            heading += noise
         heading += math.pi
         np.remainder(heading, 2 * math.pi, out=heading)
         heading -= math.pi
