@@ -74,3 +74,73 @@ def test_bad_config_and_ignored_signs(campus, tmp_path, capsys):
     assert main(["localize", "--sequence", str(p), "--out", str(out), "--config", str(bad)]) == 2
     err = capsys.readouterr().err
     assert "teleport" in err and "topological" in err
+
+
+def test_prior_from_config(campus, tmp_path, capsys):
+    from signloc.localization.run import Localizer
+
+    cfg_path = tmp_path / "prior.toml"
+    cfg_path.write_text('[filter]\nprior_floor = "COM3_B1"\n')
+    loc = Localizer(campus, load_config(cfg_path), seed=0)
+    loc._init(False)
+    a = campus.arrays()
+    floors = {campus.node(a.ids[i]).get("floor") for i in set(loc.filter.particles.node.tolist())}
+    assert floors == {"COM3_B1"}
+    nid = a.ids[int(a.traversable.nonzero()[0][0])]
+    cfg_path.write_text(f'[filter]\nprior_node = "{nid}"\nprior_sigma = 1.0\nprior_heading = 0.5\n')
+    loc = Localizer(campus, load_config(cfg_path), seed=0)
+    loc._init(False)
+    est = loc.filter.estimate()
+    assert est.node == nid and abs(est.heading - 0.5) < 0.3
+    cfg_path.write_text('[filter]\nprior_node = "no-such-node"\n')
+    p = tmp_path / "s.jsonl"
+    p.write_text(json.dumps({"type": "sign", "cues": []}) + "\n")
+    capsys.readouterr()
+    assert main(["localize", "--sequence", str(p), "--out", str(tmp_path / "r.jsonl"),
+                 "--config", str(cfg_path)]) == 2
+    assert "prior_node" in capsys.readouterr().err
+
+
+def test_image_events_use_the_sign_pipeline(campus, tmp_path, monkeypatch):
+    """The localizer's side of the SignPipeline contract (SignPipeline(config, graph,
+    registry=None).process(path) -> result with .cues and .skipped), with a stand-in
+    pipeline that reads cues from a JSON file next to each image."""
+    import sys
+    import types
+
+    from signloc.types import Cue
+
+    class StandInPipeline:
+        def __init__(self, config, graph, registry=None):
+            self.graph = graph
+
+        def process(self, image_path):
+            data = json.loads(image_path.read_text())
+            cues = [Cue(c["label"], c["directions"]) for c in data.get("cues", [])]
+            return types.SimpleNamespace(cues=cues, skipped=data.get("skipped"))
+
+    mod = types.ModuleType("signloc.signs.pipeline")
+    mod.SignPipeline = StandInPipeline
+    monkeypatch.setitem(sys.modules, "signloc.signs.pipeline", mod)
+    seqs = simulate_to_dir(campus, tmp_path / "sim", n=1, signs=3, noise="clean", seed=3)
+    lines = []
+    for k, ev in enumerate(read_sequence(seqs[0], campus)):
+        d = dict(ev.data)
+        if ev.type == "sign":
+            img = tmp_path / f"frame{k}.jpg"
+            img.write_text(json.dumps({"cues": d.pop("cues")}))
+            d = {"type": "image", "path": img.name, "gt": d["gt"]}
+        lines.append(json.dumps(d))
+    skipped = tmp_path / "skipped.jpg"
+    skipped.write_text(json.dumps({"skipped": "no sign text"}))
+    lines.append(json.dumps({"type": "image", "path": skipped.name}))
+    seq = tmp_path / "img.jsonl"
+    seq.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "r.jsonl"
+    assert main(["localize", "--sequence", str(seq), "--out", str(out)]) == 0
+    recs = read_results(out)
+    assert len(recs) == 4
+    assert recs[-1]["ignored"] is True and recs[-1]["skipped"] == "no sign text"
+    assert recs[-1]["node"] == recs[-2]["node"] and recs[-1]["confidence"] == recs[-2]["confidence"]
+    (tmp_path / "frame0.jpg").unlink()
+    assert main(["localize", "--sequence", str(seq), "--out", str(out)]) == 2

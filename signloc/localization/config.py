@@ -13,6 +13,13 @@ FILTER_DEFAULTS: dict[str, Any] = {
     # --- particles and initialization
     "particles": 0,  # 0: one particle per (traversable node, heading) state
     "headings": 16,  # heading bins of the global initialization and reciprocal sampling
+    # --- prior (empty: global initialization)
+    "prior_floor": "",  # a floor name (node attribute `floor`)
+    "prior_building": "",  # a building label or node id
+    "prior_node": "",  # a node id: known pose, with prior_sigma metres of uncertainty
+    "prior_sigma": 5.0,
+    "prior_heading": float("nan"),  # rad; nan: unknown
+    "prior_heading_sigma": 0.3,
     # --- observation model (DESIGN.md §8)
     "sigma": 0.5,  # rad: angular tolerance of exp(-(dangle/sigma)^2)
     "sector_halfwidth": 0.0,  # rad: dangle counts from the sector edge (pi/8: 8-way quantization)

@@ -72,12 +72,35 @@ class Localizer:
             self._pipeline = SignPipeline(self.config, self.graph, registry=self.registry)
         return self._pipeline
 
+    def _init(self, topometric: bool) -> None:
+        """Global initialization, or from the prior of the ``[filter]`` table."""
+        p = self.filter.p
+        floor, building, node = p["prior_floor"], p["prior_building"], p["prior_node"]
+        if not (floor or building or node):
+            self.filter.init_global(self.particles, topometric=topometric)
+            return
+        nid: Any = None
+        if node:
+            nid = node if node in self.graph else (int(node) if node.lstrip("-").isdigit() else node)
+            if nid not in self.graph:
+                raise SignlocError(f"prior node {node!r} is not in the graph",
+                                   path=self.config.source, key="filter.prior_node")
+        heading = p["prior_heading"]
+        try:
+            self.filter.init_prior(floor=floor or None, building=building or None, node=nid,
+                                   sigma=float(p["prior_sigma"]),
+                                   heading=None if heading is None or not math.isfinite(heading) else heading,
+                                   heading_sigma=float(p["prior_heading_sigma"]), n=self.particles)
+        except ValueError as exc:
+            raise SignlocError(str(exc), path=self.config.source, key="filter") from None
+
     def run(self, events: Iterable[Event], seq_path: str | Path) -> Iterable[dict[str, Any]]:
         """Feed the events to the filter; yields one result record per sign/image event."""
         seq_path = Path(seq_path)
         events = list(events)
         topometric = any(e.type == "odometry" for e in events)
-        self.filter.init_global(self.particles, topometric=topometric)
+        self.filter.topometric = topometric
+        self._init(topometric)
         for ev in events:
             if ev.type in ("action", "odometry"):
                 self.motion_for(ev.type)
