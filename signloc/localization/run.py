@@ -69,7 +69,11 @@ class Localizer:
                 raise SignlocError(
                     f"image events need the sign pipeline (signloc.signs.pipeline), which is not "
                     f"available in this build: {exc}", path=seq_path, line=ev.line) from None
-            self._pipeline = SignPipeline(self.config, self.graph, registry=self.registry)
+            pipe = SignPipeline(self.config, self.graph, registry=self.registry)
+            prepare = getattr(pipe, "prepare", None)
+            if callable(prepare):  # report a bad plugin name or parameter once, up front
+                prepare()
+            self._pipeline = pipe
         return self._pipeline
 
     def _init(self, topometric: bool) -> None:
