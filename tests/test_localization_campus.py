@@ -144,3 +144,19 @@ def test_image_events_use_the_sign_pipeline(campus, tmp_path, monkeypatch):
     assert recs[-1]["node"] == recs[-2]["node"] and recs[-1]["confidence"] == recs[-2]["confidence"]
     (tmp_path / "frame0.jpg").unlink()
     assert main(["localize", "--sequence", str(seq), "--out", str(out)]) == 2
+
+
+def test_filter_table_is_known_in_a_fresh_process(tmp_path):
+    """[filter] is registered by the localizer's module: `signloc localize --config` must
+    import it before reading the config (a fresh interpreter has not imported it yet)."""
+    import subprocess
+    import sys
+
+    seq = tmp_path / "s.jsonl"
+    seq.write_text(json.dumps({"type": "sign", "cues": [{"label": "COM 3", "directions": {"LEFT": 1}}]}) + "\n")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[filter]\nsigma = 0.4\n")
+    proc = subprocess.run([sys.executable, "-m", "signloc", "localize", "--sequence", str(seq),
+                           "--out", str(tmp_path / "r.jsonl"), "--config", str(cfg)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr

@@ -104,8 +104,7 @@ def plot_sequence(graph, snapshots: list[dict[str, Any]], out: Path, title: str)
 def cmd_demo(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from signloc.cli.localize_cmd import localize_file  # noqa: F401  (same code path)
-    from signloc.config import load_config
+    from signloc.cli.localize_cmd import load_localize_config
     from signloc.evaluation import format_table, score_sequence, scores_json
     from signloc.graph.load import load_graph
     from signloc.localization.run import Localizer, heading_ok, particles_snapshot
@@ -117,7 +116,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     for d in (seq_dir, res_dir, fig_dir):
         d.mkdir(parents=True, exist_ok=True)
     graph = load_graph(args.graph)
-    config = load_config(args.config)
+    config = load_localize_config(args.config)
     print(f"simulating {args.n} {args.noise} sequences of {args.signs} signs "
           f"({args.motion}) on {args.graph} ...")
     paths = simulate_to_dir(graph, seq_dir, n=args.n, signs=args.signs, noise=args.noise,

@@ -19,6 +19,21 @@ def add_parser(sub) -> None:
     p.set_defaults(func=cmd_localize)
 
 
+def load_localize_config(path):
+    """Load a config after the modules that own its settings tables registered them:
+    ``[filter]`` (the localizer) and, when the sign pipeline is installed, its tables."""
+    import importlib
+
+    import signloc.localization.config  # noqa: F401  registers [filter]
+    from signloc.config import load_config
+
+    try:
+        importlib.import_module("signloc.signs.pipeline")  # registers [signs] (image events)
+    except ImportError:
+        pass
+    return load_config(path)
+
+
 def localize_file(graph, config, sequence, out, particles=None, seed=0, registry=None):
     """Localize one sequence file into a result file; returns the result records."""
     from signloc.localization.run import Localizer
@@ -35,12 +50,11 @@ def localize_file(graph, config, sequence, out, particles=None, seed=0, registry
 
 
 def cmd_localize(args: argparse.Namespace) -> int:
-    from signloc.config import load_config
     from signloc.graph.load import load_graph
 
     if args.particles is not None and args.particles < 1:
         raise SignlocError("--particles must be at least 1")
-    config = load_config(args.config)
+    config = load_localize_config(args.config)
     graph = load_graph(args.graph)
     recs = localize_file(graph, config, args.sequence, args.out, args.particles, args.seed)
     last = recs[-1] if recs else None
