@@ -71,6 +71,10 @@ class OdometryMotion:
             keep = np.ones_like(src, dtype=bool)
         self.seg_a, self.seg_b = src[keep], dst[keep]
         pa, pb = a.pos[self.seg_a], a.pos[self.seg_b]
+        self.seg_pa, self.seg_ab = pa, pb - pa
+        self.seg_inv_den = 1.0 / np.maximum((self.seg_ab ** 2).sum(axis=1), 1e-12)
+        self.seg_angle = np.arctan2(self.seg_ab[:, 1], self.seg_ab[:, 0])
+        self.seg_planar = np.hypot(self.seg_ab[:, 0], self.seg_ab[:, 1]) > 0.3
         length = np.linalg.norm(pb - pa, axis=1)
         counts = np.maximum(np.ceil(length / float(step)).astype(np.int64), 1) + 1
         seg = np.repeat(np.arange(self.seg_a.size), counts)
@@ -135,43 +139,41 @@ class OdometryMotion:
         weight = particles.weight.astype(float, copy=True)
         dist = math.hypot(f, s)
         st = self.trans_noise * dist + self.min_trans_noise
-        fn = f + rng.normal(0.0, st, n)
-        sn = s + rng.normal(0.0, st, n)
-        un = u + rng.normal(0.0, self.trans_noise * abs(u) + 1e-9, n)
         sr = self.rot_noise * abs(r) + self.rot_per_m * dist + self.min_rot_noise
-        rn = r + rng.normal(0.0, sr, n)
+        z = rng.standard_normal((4, n), dtype=np.float32)
+        fn = f + st * z[0]
+        sn = s + st * z[1]
         c, si = np.cos(heading), np.sin(heading)
         xyz[:, 0] += c * fn - si * sn
         xyz[:, 1] += si * fn + c * sn
-        xyz[:, 2] += un
-        # attach to the graph
+        xyz[:, 2] += u + (self.trans_noise * abs(u)) * z[2]
+        # attach to the graph: exact projection onto the nearest sample's segment
         seg = self.sample_seg[self.nearest_sample(xyz)]
-        pa, pb = a.pos[self.seg_a[seg]], a.pos[self.seg_b[seg]]
-        ab = pb - pa
-        den = np.maximum((ab * ab).sum(axis=1), 1e-12)
-        t = np.clip(((xyz - pa) * ab).sum(axis=1) / den, 0.0, 1.0)
+        pa, ab = self.seg_pa[seg], self.seg_ab[seg]
+        rel = xyz - pa
+        t = np.einsum("ij,ij->i", rel, ab) * self.seg_inv_den[seg]
+        np.clip(t, 0.0, 1.0, out=t)
         proj = pa + ab * t[:, None]
         diff = xyz - proj
         diff[:, 2] *= self.z_scale
-        d = np.linalg.norm(diff, axis=1)
-        weight *= np.maximum(np.exp(-((d / self.graph_sigma) ** 2)), self.offgraph_weight)
+        d2 = np.einsum("ij,ij->i", diff, diff)
+        weight *= np.maximum(np.exp(-d2 / (self.graph_sigma ** 2)), self.offgraph_weight)
         if self.snap:
             xyz = proj
         else:
-            far = d > 3.0 * self.graph_sigma
+            far = d2 > (3.0 * self.graph_sigma) ** 2
             xyz[far] = proj[far]
         node = np.where(t < 0.5, self.seg_a[seg], self.seg_b[seg])
         if self.heading_snap > 0 and dist > 0.1:
-            ea = np.arctan2(ab[:, 1], ab[:, 0])
-            planar = np.hypot(ab[:, 0], ab[:, 1]) > 0.3
             # the edge direction (either way) nearest to the particle's travel direction
             travel = heading + math.atan2(s, f)
-            dd = (ea - travel + math.pi) % (2 * math.pi) - math.pi
-            dd = np.where(np.abs(dd) > math.pi / 2, (dd + 2 * math.pi) % (2 * math.pi) - math.pi, dd)
-            dd = (dd + math.pi / 2) % math.pi - math.pi / 2
-            pull = planar & (np.abs(dd) < self.snap_angle)
-            heading = np.where(pull, heading + self.heading_snap * dd, heading)
-        heading = (heading + rn + math.pi) % (2 * math.pi) - math.pi
+            dd = (self.seg_angle[seg] - travel + math.pi / 2) % math.pi - math.pi / 2
+            pull = self.seg_planar[seg] & (np.abs(dd) < self.snap_angle)
+            heading = heading + np.where(pull, self.heading_snap * dd, 0.0)
+        heading = heading + (r + sr * z[3])
+        heading += math.pi
+        np.remainder(heading, 2 * math.pi, out=heading)
+        heading -= math.pi
         return Particles(node.astype(np.int64), heading, weight, xyz)
 
 
