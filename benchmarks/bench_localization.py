@@ -29,14 +29,21 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
-def _median_ms(fn, reps: int, setup=None) -> float:
-    times = []
+_CPU: dict[str, float] = {}
+
+
+def _median_ms(fn, reps: int, setup=None, name: str | None = None) -> float:
+    """Median wall time (ms); the median process CPU time goes to _CPU[name]."""
+    times, cpu = [], []
     for _ in range(reps):
         if setup is not None:
             setup()
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
         times.append((time.perf_counter() - t) * 1000.0)
+        cpu.append((time.process_time() - c) * 1000.0)
+    if name:
+        _CPU[name] = float(statistics.median(cpu))
     return float(statistics.median(times))
 
 
@@ -106,7 +113,7 @@ def speed(graph, reps: int = 200) -> dict[str, float]:
         pf.particles = prior.copy()
 
     out["sign_update_cold_ms"] = _median_ms(lambda: pf.update_sign(signs[next(k) % len(signs)]),
-                                            min(reps, 60), clear)
+                                            min(reps, 60), clear, name="sign_update_cold_ms")
     for s in signs:  # warm every cache
         pf.obs.prepare(s)
     k = iter(range(10**9))
@@ -114,12 +121,12 @@ def speed(graph, reps: int = 200) -> dict[str, float]:
     def reset():
         pf.particles = prior.copy()
 
-    out["sign_update_warm_ms"] = _median_ms(lambda: pf.update_sign(signs[next(k) % len(signs)]), reps, reset)
+    out["sign_update_warm_ms"] = _median_ms(lambda: pf.update_sign(signs[next(k) % len(signs)]), reps, reset, name="sign_update_warm_ms")
     # likelihood alone (no resampling decision): the observation model's share
     prepared = [pf.obs.prepare(s) for s in signs]
     k = iter(range(10**9))
     out["observation_ms"] = _median_ms(
-        lambda: pf.obs.likelihood(prepared[next(k) % len(prepared)], prior.node, prior.heading), reps)
+        lambda: pf.obs.likelihood(prepared[next(k) % len(prepared)], prior.node, prior.heading), reps, name="observation_ms")
     # resampling: low-variance + reciprocal share from scored candidate states
     pf.particles = prior.copy()
     pf.particles.weight = np.random.default_rng(0).random(n)
@@ -138,16 +145,17 @@ def speed(graph, reps: int = 200) -> dict[str, float]:
         pf.particles = prior.copy()
         pf.particles.weight = w0.copy()
 
-    out["resample_ms"] = _median_ms(resample, reps, rs_reset)
+    out["resample_ms"] = _median_ms(resample, reps, rs_reset, name="resample_ms")
     rng = np.random.default_rng(0)
     act1 = {"type": "action", "moves": ["STRAIGHT"], "turn": 0.0}
     act3 = {"type": "action", "moves": ["STRAIGHT", "LEFT", "STRAIGHT"], "turn": 1.57}
-    out["motion_action_1move_ms"] = _median_ms(lambda: topo.move(prior, act1, rng), reps)
-    out["motion_action_3moves_ms"] = _median_ms(lambda: topo.move(prior, act3, rng), reps)
+    out["motion_action_1move_ms"] = _median_ms(lambda: topo.move(prior, act1, rng), reps, name="motion_action_1move_ms")
+    out["motion_action_3moves_ms"] = _median_ms(lambda: topo.move(prior, act3, rng), reps, name="motion_action_3moves_ms")
     pxyz = prior.copy()
     pxyz.xyz = a.pos[pxyz.node].copy()
     odo_ev = {"type": "odometry", "delta": [2.0, 0.0, 0.0, 0.1]}
-    out["motion_odometry_ms"] = _median_ms(lambda: odo.move(pxyz, odo_ev, rng), reps)
+    out["motion_odometry_ms"] = _median_ms(lambda: odo.move(pxyz, odo_ev, rng), reps, name="motion_odometry_ms")
+    out.update({f"{k2}_cpu": v for k2, v in _CPU.items()})
     return {k2: (round(v, 3) if isinstance(v, float) else v) for k2, v in out.items()}
 
 
@@ -263,6 +271,8 @@ def main(out_dir: str | os.PathLike[str] = "bench-out", quick: bool = False) -> 
     t["clean_success==1"] = acc[("clean", "actions")]["success"] >= 1.0
     t["odometry_by2>=0.85"] = acc[("realistic", "odometry")]["by_sign_2"] >= 0.85
     t["update_warm<=1ms"] = sp["sign_update_warm_ms"] <= 1.0
+    t["update_warm_cpu<=1ms"] = sp["sign_update_warm_ms_cpu"] <= 1.0
+    t["motion_odometry_cpu<=1ms"] = sp["motion_odometry_ms_cpu"] <= 1.0
     t["update_cold<=20ms"] = sp["sign_update_cold_ms"] <= 20.0
     t["motion<=1ms"] = sp["motion_action_3moves_ms"] <= 1.0
     t["resample<=1ms"] = sp["resample_ms"] <= 1.0
