@@ -157,7 +157,8 @@ class SignObservation:
         self._targets: OrderedDict[tuple[int, ...], Target] = OrderedDict()
         self._text_targets: dict[str, Target] = {}
         self._table_cache: dict[tuple[float, ...], np.ndarray] = {}
-        self.cache_size = cache_size
+        # per target ~38 bytes per node: keep the cache within ~512 MB on large graphs
+        self.cache_size = max(16, min(cache_size, int(512e6 // (38 * max(self.arrays.n, 1)))))
         bins = int(params["angle_bins"])
         if bins < 8 or bins & (bins - 1):
             raise ValueError(f"filter.angle_bins must be a power of two >= 8, got {bins}")
