@@ -41,6 +41,26 @@ DEFAULTS: dict[str, dict[str, Any]] = {
 }
 
 
+#: Settings tables declared by modules of their own: table → module that registers it.
+#: Imported on first use, so that `load_config` knows every table without importing
+#: the whole library up front.
+SECTION_MODULES: dict[str, str] = {
+    "filter": "signloc.localization.config",
+    "signs": "signloc.signs.shortlist",
+}
+
+
+def _known_section(name: str) -> bool:
+    if name not in DEFAULTS and name in SECTION_MODULES:
+        import importlib
+
+        try:
+            importlib.import_module(SECTION_MODULES[name])
+        except ModuleNotFoundError:
+            return False
+    return name in DEFAULTS
+
+
 def register_section(name: str, defaults: dict[str, Any]) -> None:
     """Declare a settings table (used by modules that own settings)."""
     DEFAULTS.setdefault(name, {}).update(defaults)
@@ -66,6 +86,7 @@ class Config:
 
     def section(self, name: str) -> dict[str, Any]:
         """A settings table with defaults filled in."""
+        _known_section(name)
         out = copy.deepcopy(DEFAULTS.get(name, {}))
         out.update(self.sections.get(name, {}))
         return out
@@ -109,7 +130,7 @@ def secret(env_name: str | None) -> str | None:
 
 
 def _check_value(table: str, key: str, value: Any, source: Path | None) -> None:
-    if table not in DEFAULTS:
+    if not _known_section(table):
         known = ", ".join(sorted(set(SLOTS) | set(DEFAULTS)))
         raise SignlocError(f"unknown table [{table}] (known: {known})", path=source, key=table)
     defaults = DEFAULTS[table]

@@ -113,3 +113,16 @@ def test_plugin_paths_resolve_against_the_config_folder(tmp_path):
     p.write_text('[sign_parser]\nplugin = "vlm-http"\nmodel = "m"\ncache_dir = "vlm-cache"\n')
     parser = load_config(p).create("sign_parser")
     assert parser.client.cache_dir == cfgdir / "vlm-cache"
+
+
+def test_tables_of_library_modules_are_known_in_a_fresh_process(tmp_path):
+    import subprocess
+    import sys
+
+    p = tmp_path / "c.toml"
+    p.write_text("[filter]\nsigma = 0.4\n")
+    code = ("import sys; from signloc.config import load_config; "
+            f"c = load_config({str(p)!r}); print(c.section('filter')['sigma'])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "0.4"
