@@ -114,7 +114,7 @@ class Simulator:
     def __init__(self, graph: NavGraph, noise: str = "realistic", motion: str = "actions",
                  seed: int = 0, min_cues: int = 2, max_cues: int = 5,
                  place_scale: float = 60.0, max_groups: int = 400, stops: str = "any",
-                 vertical_reach: float = 25.0) -> None:
+                 vertical_reach: float = 25.0, spread_directions: bool = True) -> None:
         from scipy.sparse.csgraph import connected_components
 
         from signloc.localization.actions import ActionGraph
@@ -131,6 +131,7 @@ class Simulator:
         self.rng = np.random.default_rng(seed)
         self.min_cues, self.max_cues, self.place_scale = min_cues, max_cues, place_scale
         self.vertical_reach = vertical_reach
+        self.spread_directions = spread_directions
         self.actions = ActionGraph(graph)
         self.router = graph.router()
         self.obs = SignObservation(graph, filter_params())
@@ -230,11 +231,12 @@ class Simulator:
         if cand:
             w = np.exp(-np.asarray(dist) / self.place_scale)
             k = min(int(rng.integers(self.min_cues, self.max_cues + 1)), len(cand))
-            pick = rng.choice(len(cand), size=k, replace=False, p=w / w.sum())
-            for i in pick:
-                text = cand[int(i)]
-                name = self._direction(self._target(text), v, heading)
-                cues.append((text, name))
+            if self.spread_directions:
+                cues = self._spread_pick(cand, w, k, v, heading)
+            else:
+                pick = rng.choice(len(cand), size=k, replace=False, p=w / w.sum())
+                cues = [(cand[int(i)], self._direction(self._target(cand[int(i)]), v, heading))
+                        for i in pick]
         if near is not None and rng.random() < 0.2:
             cues.append((near[1], LOCATIONAL))
         out = []
@@ -253,6 +255,20 @@ class Simulator:
                         "directions": {name: 1.0}})
         order = rng.permutation(len(out))
         return [out[int(i)] for i in order]
+
+    def _spread_pick(self, cand: list[str], w: np.ndarray, k: int, v: int,
+                     heading: float) -> list[tuple[str, str]]:
+        """k cues drawn by weight, first one per direction, as wayfinding signs list
+        destinations per branch; then more places in directions already named."""
+        keys = self.rng.random(len(cand)) ** (1.0 / np.maximum(w, 1e-12))  # weighted order
+        order = np.argsort(-keys)[: max(4 * k, 16)]
+        named = [(cand[int(i)], self._direction(self._target(cand[int(i)]), v, heading))
+                 for i in order]
+        first, rest, seen = [], [], set()
+        for text, name in named:
+            (rest if name in seen else first).append((text, name))
+            seen.add(name)
+        return (first + rest)[:k]
 
     # ----- walking -----------------------------------------------------------------------
     def _new_dest(self, v: int) -> int:
@@ -370,22 +386,25 @@ class Simulator:
 
 
 def simulate(graph: NavGraph, n: int = 10, signs: int = 5, noise: str = "realistic",
-             motion: str = "actions", seed: int = 0, stops: str = "any") -> list[list[dict[str, Any]]]:
+             motion: str = "actions", seed: int = 0, stops: str = "any",
+             spread_directions: bool = True) -> list[list[dict[str, Any]]]:
     """`n` simulated sequences of `signs` signs each (lists of event dicts)."""
-    sim = Simulator(graph, noise=noise, motion=motion, seed=seed, stops=stops)
+    sim = Simulator(graph, noise=noise, motion=motion, seed=seed, stops=stops,
+                    spread_directions=spread_directions)
     return [sim.sequence(signs) for _ in range(n)]
 
 
 def simulate_to_dir(graph: NavGraph, out: str | os.PathLike[str], n: int = 10, signs: int = 5,
                     noise: str = "realistic", motion: str = "actions", seed: int = 0,
-                    stops: str = "any") -> list[Path]:
+                    stops: str = "any", spread_directions: bool = True) -> list[Path]:
     """Write `n` sequences as ``seq_000.jsonl``, ... into `out`; returns the paths."""
     from signloc.sequence import write_sequence
 
     outdir = Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
     paths = []
-    for i, seq in enumerate(simulate(graph, n, signs, noise, motion, seed, stops)):
+    for i, seq in enumerate(simulate(graph, n, signs, noise, motion, seed, stops,
+                                     spread_directions)):
         p = outdir / f"seq_{i:03d}.jsonl"
         write_sequence(p, seq)
         paths.append(p)

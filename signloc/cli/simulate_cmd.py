@@ -17,6 +17,9 @@ def add_parser(sub) -> None:
     p.add_argument("--noise", choices=("clean", "realistic"), default="realistic")
     p.add_argument("--motion", choices=("actions", "odometry"), default="actions")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--same-direction-cues", action="store_true",
+                   help="draw a sign's places by distance only (default: one place per direction "
+                        "first, as wayfinding signs list destinations per branch)")
     p.set_defaults(func=cmd_simulate)
 
 
@@ -29,7 +32,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     graph = load_graph(args.graph)
     try:
         paths = simulate_to_dir(graph, args.out, n=args.n, signs=args.signs, noise=args.noise,
-                                motion=args.motion, seed=args.seed)
+                                motion=args.motion, seed=args.seed,
+                                spread_directions=not args.same_direction_cues)
     except ValueError as exc:
         raise SignlocError(str(exc), path=args.graph) from None
     print(f"wrote {len(paths)} sequences of {args.signs} signs to {args.out} "
