@@ -1,0 +1,1 @@
+"""Map building: graphs from public maps (floor plans, OpenStreetMap) and their tools."""

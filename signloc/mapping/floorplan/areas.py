@@ -1,0 +1,273 @@
+"""Enclosed areas of a plan (connected components → shapely polygons) and their classes.
+
+Rooms are told apart from traversable spaces (corridors, lobbies) by colour (venue maps:
+the walkable fill), by connectivity (how many other areas open onto them through door
+gaps) and by shape (thinness = area / width²; a corridor is long for its width).
+Coordinates here are working pixels: x = column, y = row.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage as ndi
+from shapely.geometry import MultiPolygon, Polygon
+
+from signloc.mapping.floorplan.preprocess import disk
+
+
+@dataclass
+class Area:
+    """One enclosed area (label `id` in the label image)."""
+
+    id: int
+    polygon: Polygon
+    area_px: float
+    width_px: float  # twice the largest inscribed radius
+    traversable: bool = False
+    neighbours: set[int] = field(default_factory=set)
+    category: str = "room"
+    label: str | None = None
+
+    @property
+    def thinness(self) -> float:
+        return self.area_px / max(self.width_px, 1.0) ** 2
+
+
+@dataclass
+class Segmentation:
+    """Label image of areas, gap pixels between them, and the areas by id."""
+
+    labels: np.ndarray  # int32, 0 = none
+    gaps: np.ndarray  # bool: free pixels closed off from every area (door openings, corners)
+    areas: dict[int, Area]
+    footprint: np.ndarray  # bool: the building's outline, filled
+
+
+def _cv_morph(mask: np.ndarray, op: str, radius_px: float) -> np.ndarray:
+    import cv2
+
+    if radius_px < 0.5:
+        return mask.copy()
+    k = disk(radius_px).astype(np.uint8)
+    code = {"close": cv2.MORPH_CLOSE, "open": cv2.MORPH_OPEN, "dilate": cv2.MORPH_DILATE,
+            "erode": cv2.MORPH_ERODE}[op]
+    return cv2.morphologyEx(mask.astype(np.uint8), code, k).astype(bool)
+
+
+def fill_small_holes(mask: np.ndarray, max_area_px: float) -> np.ndarray:
+    """Fill holes (background not reachable from the border) smaller than `max_area_px`."""
+    holes = ndi.binary_fill_holes(mask) & ~mask
+    lab, n = ndi.label(holes)
+    if n == 0:
+        return mask
+    sizes = np.bincount(lab.ravel())
+    small = sizes <= max_area_px
+    small[0] = False
+    return mask | small[lab]
+
+
+def footprint_mask(walls: np.ndarray, walkable: np.ndarray | None, px_per_m: float,
+                   gap_m: float = 2.0) -> np.ndarray:
+    """The building outline, filled: walls (and walkable fills) closed over openings up to
+    `gap_m`, holes filled; small separate pieces (legends, scale bars) dropped."""
+    drawn = walls.copy()
+    if walkable is not None:
+        drawn |= walkable
+    drawn = _cv_morph(drawn, "close", 0.5 * gap_m * px_per_m)
+    filled = ndi.binary_fill_holes(drawn)
+    lab, n = ndi.label(filled)
+    if n == 0:
+        return filled
+    sizes = np.bincount(lab.ravel())
+    sizes[0] = 0
+    keep = sizes >= 0.02 * sizes.max()
+    keep[0] = False
+    return keep[lab]
+
+
+def mask_polygon(mask: np.ndarray, offset: tuple[int, int] = (0, 0),
+                 simplify_px: float = 1.0) -> Polygon | MultiPolygon | None:
+    """Outer contours (with holes) of a bool mask as a shapely (Multi)Polygon in x/y pixels."""
+    import cv2
+
+    m = mask.astype(np.uint8)
+    contours, hier = cv2.findContours(m, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    if not contours:
+        return None
+    hier = hier[0]
+    polys = []
+    oy, ox = offset
+    for i, c in enumerate(contours):
+        if hier[i][3] != -1 or len(c) < 3:
+            continue
+        shell = c[:, 0, :].astype(np.float64) + (ox, oy)
+        holes = []
+        j = hier[i][2]
+        while j != -1:
+            h = contours[j]
+            if len(h) >= 3:
+                holes.append(h[:, 0, :].astype(np.float64) + (ox, oy))
+            j = hier[j][0]
+        p = Polygon(shell, holes).buffer(0)
+        if not p.is_empty:
+            polys.append(p)
+    if not polys:
+        return None
+    geom = polys[0] if len(polys) == 1 else MultiPolygon(
+        [g for p in polys for g in (p.geoms if hasattr(p, "geoms") else [p])])
+    return geom.simplify(simplify_px) if simplify_px > 0 else geom
+
+
+def _largest(geom) -> Polygon:
+    if isinstance(geom, MultiPolygon):
+        return max(geom.geoms, key=lambda g: g.area)
+    return geom
+
+
+def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | None,
+            px_per_m: float, door_width_m: float, min_area_m2: float,
+            hole_fill_m2: float, room_fill: np.ndarray | None = None) -> Segmentation:
+    """Label the enclosed areas.
+
+    Line plans: free space of the walls closed over door openings (`door_width_m`), minus
+    what touches the image border (outside). Venue maps: the walkable-colour regions are
+    areas of their own (traversable); rooms are the remaining free space inside the outline.
+    """
+    closed = _cv_morph(walls, "close", 0.5 * door_width_m * px_per_m)
+    free = ~closed & footprint
+    min_px = min_area_m2 * px_per_m ** 2
+    labels = np.zeros(walls.shape, np.int32)
+    next_id = 1
+    walk_ids: set[int] = set()
+    if walkable is not None:
+        walk = _cv_morph(walkable, "open", 1.0)
+        walk = fill_small_holes(walk, hole_fill_m2 * px_per_m ** 2)
+        lab, n = ndi.label(walk, structure=np.ones((3, 3)))
+        sizes = np.bincount(lab.ravel())
+        for i in range(1, n + 1):
+            if sizes[i] >= min_px:
+                labels[lab == i] = next_id
+                walk_ids.add(next_id)
+                next_id += 1
+        free &= ~_cv_morph(walk, "dilate", 1.5)
+        if room_fill is not None:
+            # venue maps: rooms are the uniform fills (slivers of gradients opened away)
+            free = _cv_morph(room_fill & ~walls & footprint, "open", 1.0) & free
+    lab, n = ndi.label(free)
+    border = set(np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]])).tolist())
+    sizes = np.bincount(lab.ravel())
+    remap = np.zeros(n + 1, np.int32)
+    for i in range(1, n + 1):
+        if i not in border and sizes[i] >= min_px:
+            remap[i] = next_id
+            next_id += 1
+    room_lab = remap[lab]
+    labels = np.where(labels > 0, labels, room_lab)
+    gaps = ~walls & (labels == 0) & footprint
+    areas = _areas_from_labels(labels, px_per_m)
+    for i in walk_ids:
+        if i in areas:
+            areas[i].traversable = True
+            areas[i].category = "corridor"
+    seg = Segmentation(labels, gaps, areas, footprint)
+    _neighbours(seg)
+    return seg
+
+
+def _areas_from_labels(labels: np.ndarray, px_per_m: float) -> dict[int, Area]:
+    """Polygon, size and width of every label."""
+    n = int(labels.max())
+    if n == 0:
+        return {}
+    import cv2
+
+    # distance to any non-area pixel (L2, 5×5 mask: fast and accurate enough for widths)
+    dt = cv2.distanceTransform((labels > 0).astype(np.uint8), cv2.DIST_L2, 5)
+    sizes = np.bincount(labels.ravel(), minlength=n + 1)
+    out: dict[int, Area] = {}
+    for i, sl in enumerate(ndi.find_objects(labels), start=1):
+        if sl is None:
+            continue
+        poly = mask_polygon(labels[sl] == i, offset=(sl[0].start, sl[1].start), simplify_px=1.0)
+        if poly is None:
+            continue
+        width = 2.0 * float(dt[sl][labels[sl] == i].max())
+        out[i] = Area(i, _largest(poly), float(sizes[i]), width)
+    return out
+
+
+def gap_contacts(seg: Segmentation, reach_px: float = 2.5) -> list[tuple[int, np.ndarray]]:
+    """Gap components with the labels they touch: [(component pixel rows/cols, labels)].
+
+    Returned as a list of (labels array, (rows, cols)) pairs, one per gap component that
+    touches at least two areas — candidate door openings and passages.
+    """
+    lab, n = ndi.label(seg.gaps, structure=np.ones((3, 3)))
+    if n == 0:
+        return []
+    r = max(1, int(np.ceil(reach_px)))
+    grown = ndi.grey_dilation(lab, size=(2 * r + 1, 2 * r + 1))
+    # pairs (gap component, area label) where a gap component's dilation covers an area pixel
+    sel = (grown > 0) & (seg.labels > 0)
+    pairs = np.unique(np.stack([grown[sel], seg.labels[sel]], axis=1), axis=0)
+    out = []
+    if len(pairs) == 0:
+        return out
+    comps = ndi.find_objects(lab)
+    order = np.argsort(pairs[:, 0], kind="stable")
+    pairs = pairs[order]
+    starts = np.flatnonzero(np.r_[True, pairs[1:, 0] != pairs[:-1, 0]])
+    ends = np.r_[starts[1:], len(pairs)]
+    for s, e in zip(starts, ends, strict=True):
+        g = int(pairs[s, 0])
+        touched = pairs[s:e, 1]
+        if len(touched) < 2:
+            continue
+        sl = comps[g - 1]
+        rr, cc = np.nonzero(lab[sl] == g)
+        out.append((touched, (rr + sl[0].start, cc + sl[1].start)))
+    return out
+
+
+def _neighbours(seg: Segmentation) -> None:
+    for touched, _ in gap_contacts(seg):
+        ids = [int(t) for t in touched if int(t) in seg.areas]
+        for a in ids:
+            seg.areas[a].neighbours.update(b for b in ids if b != a)
+
+
+def classify(seg: Segmentation, px_per_m: float, min_thinness: float = 3.0,
+             min_degree: int = 3, min_corridor_width_m: float = 0.9) -> None:
+    """Mark traversable areas of a line plan (venue maps have them by colour already).
+
+    Traversable: many openings (degree ≥ `min_degree`) and thin (long for its width), or the
+    hub with the most openings (a lobby). Rooms keep category ``room``.
+    """
+    if any(a.traversable for a in seg.areas.values()):
+        return
+    if not seg.areas:
+        return
+    max_deg = max(len(a.neighbours) for a in seg.areas.values())
+    for a in seg.areas.values():
+        deg = len(a.neighbours)
+        wide_enough = a.width_px >= min_corridor_width_m * px_per_m
+        if wide_enough and ((deg >= min_degree and a.thinness >= min_thinness)
+                            or (deg >= max(4, min_degree) and deg >= 0.6 * max_deg)):
+            a.traversable = True
+            a.category = "corridor"
+
+
+def traversable_mask(seg: Segmentation, max_gap_px: float = float("inf")) -> np.ndarray:
+    """Union of the traversable areas and the (small) gaps that join two of them."""
+    ids = np.array(sorted(i for i, a in seg.areas.items() if a.traversable), np.int32)
+    if len(ids) == 0:
+        return np.zeros(seg.labels.shape, bool)
+    lut = np.zeros(int(seg.labels.max()) + 1, bool)
+    lut[ids] = True
+    mask = lut[seg.labels]
+    for touched, (rr, cc) in gap_contacts(seg):
+        if int(lut[touched].sum()) >= 2 and len(rr) <= max_gap_px:
+            mask[rr, cc] = True
+    return mask

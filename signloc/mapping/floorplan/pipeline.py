@@ -1,0 +1,364 @@
+"""`extract_floor`: a floor-plan image → the NavGraph of one floor.
+
+Stages: preprocess (composite, downscale, ink mask, walkable colour) → optional OCR (text
+boxes erased from the line mask and used as labels) → walls → enclosed areas (polygons)
+→ traversable vs rooms → centre lines (skeleton graph, pruned, simplified) → doors,
+stairs, lifts → metric graph with place, portal and floor nodes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from shapely.geometry import Point, Polygon
+from shapely.ops import unary_union
+
+from signloc.errors import SignlocError
+from signloc.graph.model import NavGraph
+from signloc.mapping.floorplan import areas as A
+from signloc.mapping.floorplan import portals as P
+from signloc.mapping.floorplan import preprocess as pre
+from signloc.mapping.floorplan.graph_build import FloorGraph, Frame
+from signloc.mapping.floorplan.skeleton import centreline_graph
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class FloorplanParams:
+    """Parameters of the extraction (the ``[map_source]`` table of the ``floorplan`` plugin).
+
+    Scale/frame: ``px_per_m`` (pixels per metre of the image; None: `default_px_per_m` is
+    assumed and the graph's meta says so), ``north_deg`` (compass bearing of the image's up
+    direction), ``origin`` ([x, y] metres of the image's top-left corner), ``z`` (floor
+    height, metres), ``floor`` (floor name), ``building``.
+    Raster: ``work_px_per_m`` (working resolution), ``max_pixels`` (cap of the working
+    raster), ``ink_threshold`` (255 − min(RGB) at or above which a pixel is a line).
+    Walkable colour: ``walkable_color`` ("auto" detects it, "none" for line plans, or
+    '#rrggbb' / [r, g, b]), ``color_tol`` (RGB distance).
+    Geometry (metres): ``wall_min_thickness_m``, ``wall_max_thickness_m``, ``door_width_m``
+    (openings up to this are closed to separate rooms), ``min_area_m2`` (smallest area),
+    ``hole_fill_m2`` (obstacles in corridors smaller than this are ignored), ``clutter_m``
+    (strokes with a smaller extent are clutter), ``spur_m``, ``simplify_m``, ``turn_deg``,
+    ``snap_m`` (a door joins an existing centre-line node this close), ``exterior_simplify_m``.
+    Symbols: ``stairs`` (detect hatching), ``lifts`` (detect the crossed-box symbol),
+    ``stair_min_lines``.
+    Optional steps: ``ocr`` (run the text spotter ``ocr_plugin`` with ``ocr_params``: labels
+    and text removal), ``vlm`` (a VLM review through ``signloc.vlm``; off by default).
+    """
+
+    px_per_m: float | None = None
+    default_px_per_m: float = 10.0
+    north_deg: float = 0.0
+    origin: tuple[float, float] = (0.0, 0.0)
+    z: float = 0.0
+    floor: str = "F0"
+    building: str | None = None
+    work_px_per_m: float = 20.0
+    max_pixels: int = 12_000_000
+    ink_threshold: int = 128
+    walkable_color: Any = "auto"
+    color_tol: float = 40.0
+    wall_min_thickness_m: float = 0.1
+    wall_max_thickness_m: float = 0.6
+    door_width_m: float = 1.4
+    min_area_m2: float = 1.5
+    hole_fill_m2: float = 25.0
+    clutter_m: float = 0.5
+    spur_m: float = 1.0
+    simplify_m: float = 0.4
+    turn_deg: float = 35.0
+    snap_m: float = 1.0
+    exterior_simplify_m: float = 0.5
+    stairs: bool = True
+    lifts: bool = True
+    stair_min_lines: int = 5
+    ocr: bool = False
+    ocr_plugin: str = "ppocr"
+    ocr_params: dict[str, Any] = field(default_factory=dict)
+    vlm: bool = False
+    vlm_params: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_dict(cls, params: dict[str, Any] | None) -> FloorplanParams:
+        """Validate a parameter table (unknown keys and bad values name the key)."""
+        params = dict(params or {})
+        names = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = [k for k in params if k not in names]
+        if unknown:
+            raise SignlocError(f"unknown floor-plan parameter {unknown[0]!r}; known: "
+                               f"{', '.join(sorted(names))}", key=f"map_source.{unknown[0]}")
+        p = cls(**params)
+        p.validate()
+        return p
+
+    def validate(self) -> None:
+        def bad(key: str, why: str):
+            raise SignlocError(why, key=f"map_source.{key}")
+
+        for k in ("default_px_per_m", "work_px_per_m", "wall_max_thickness_m", "door_width_m",
+                  "color_tol", "min_area_m2"):
+            v = getattr(self, k)
+            if not isinstance(v, (int, float)) or not v > 0:
+                bad(k, f"must be a positive number, got {v!r}")
+        if self.px_per_m is not None and (not isinstance(self.px_per_m, (int, float))
+                                          or not self.px_per_m > 0):
+            bad("px_per_m", f"must be a positive number, got {self.px_per_m!r}")
+        if not 0 < int(self.ink_threshold) < 256:
+            bad("ink_threshold", "must be in 1..255")
+        if isinstance(self.walkable_color, str) and self.walkable_color.lower() in ("auto", "none"):
+            pass
+        elif self.walkable_color is not None:
+            pre.parse_color(self.walkable_color, key="map_source.walkable_color")
+        if not (isinstance(self.origin, (list, tuple)) and len(self.origin) == 2):
+            bad("origin", f"must be [x, y], got {self.origin!r}")
+
+
+def _spot_text(raster: pre.Raster, p: FloorplanParams, spotter) -> list:
+    """Text boxes (working pixels) from the injected spotter or the configured plugin."""
+    if spotter is None:
+        from signloc.errors import PluginNotFound
+        from signloc.registry import get_registry
+
+        try:
+            spotter = get_registry().create("text_spotter", p.ocr_plugin, p.ocr_params)
+        except PluginNotFound as exc:
+            raise SignlocError(
+                f"ocr = true needs the text spotter plugin {p.ocr_plugin!r}, which is not "
+                f"installed ({exc.problem}); set ocr = false to extract without labels",
+                key="map_source.ocr") from None
+    bgr = np.ascontiguousarray(raster.rgb[..., ::-1])
+    return list(spotter.spot(bgr))
+
+
+def _vlm_review(graph: NavGraph, raster: pre.Raster, p: FloorplanParams) -> None:
+    """Hook for the optional VLM step (labelling symbols, removing clutter).
+
+    Needs the shared client `signloc.vlm`; this branch only provides the hook, so asking
+    for it without that module is refused with a clear message.
+    """
+    try:
+        import signloc.vlm  # noqa: F401
+    except ImportError:
+        raise SignlocError("vlm = true needs the shared VLM client (signloc.vlm), which is not "
+                           "installed; set vlm = false", key="map_source.vlm") from None
+    raise SignlocError("the floor-plan VLM review is not implemented yet (only its hook); "
+                       "set vlm = false", key="map_source.vlm")
+
+
+@dataclass
+class Extraction:
+    """Everything the pipeline produced (for plots, tests and evaluation)."""
+
+    graph: NavGraph
+    raster: pre.Raster
+    walls: np.ndarray
+    lines: np.ndarray
+    walkable: np.ndarray | None
+    walkable_color: tuple[int, int, int] | None
+    seg: A.Segmentation
+    traversable: np.ndarray
+    stairs: list[Polygon]
+    texts: list
+    frame: Frame
+    timings: dict[str, float]
+
+
+def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dict | None = None,
+                  spotter=None) -> Extraction:
+    """Run the whole pipeline on an image file (or an RGB array) and return the extraction.
+
+    `spotter` injects a text spotter (anything with ``spot(bgr) -> [TextBox]``); otherwise
+    ``params.ocr`` creates ``params.ocr_plugin`` through the registry.
+    """
+    p = params if isinstance(params, FloorplanParams) else FloorplanParams.from_dict(params)
+    path = None if isinstance(source, np.ndarray) else Path(source)
+    t: dict[str, float] = {}
+    t0 = time.perf_counter()
+    rgb = pre.load_rgb(path) if path is not None else np.ascontiguousarray(source[..., :3])
+    ppm = float(p.px_per_m or p.default_px_per_m)
+    raster = pre.working_raster(rgb, ppm, p.work_px_per_m, p.max_pixels, p.ink_threshold)
+    del rgb
+    pre.check_not_blank(raster, path)
+    q = raster.px_per_m
+    t["preprocess"] = time.perf_counter() - t0
+
+    # walkable colour
+    t0 = time.perf_counter()
+    color = None
+    wc = p.walkable_color
+    if isinstance(wc, str) and wc.lower() == "auto":
+        color = pre.detect_walkable_color(raster.rgb, raster.ink, q, p.color_tol)
+    elif not (wc is None or (isinstance(wc, str) and wc.lower() == "none")):
+        color = pre.parse_color(wc, key="map_source.walkable_color")
+    walkable = pre.color_mask(raster.rgb, color, p.color_tol) if color is not None else None
+    t["colour"] = time.perf_counter() - t0
+
+    # text
+    t0 = time.perf_counter()
+    texts = _spot_text(raster, p, spotter) if (p.ocr or spotter is not None) else []
+    quads = [np.asarray(tb.quad, np.float64) for tb in texts]
+    t["ocr"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    lines, walls = pre.walls_from_ink(raster.ink, q, p.wall_min_thickness_m,
+                                      p.wall_max_thickness_m, p.clutter_m, quads)
+    if walkable is not None:
+        walls &= ~A._cv_morph(walkable, "erode", 1.0)
+    room_fill = None
+    if walkable is not None:
+        room_fill = pre.room_fill_mask(raster.rgb, raster.ink, walkable)
+    footprint = A.footprint_mask(walls | room_fill if room_fill is not None else walls,
+                                 walkable, q, max(2.0, p.door_width_m))
+    seg = A.segment(walls, footprint, walkable, q, p.door_width_m, p.min_area_m2, p.hole_fill_m2,
+                    room_fill)
+    A.classify(seg, q)
+    trav = A.traversable_mask(seg, max_gap_px=(2 * p.door_width_m * q) ** 2)
+    if not trav.any():
+        raise SignlocError("no walkable area found (no corridor colour and no area with several "
+                           "openings); set walkable_color or check px_per_m", path=path)
+    t["areas"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    trav_s = A.fill_small_holes(trav, p.hole_fill_m2 * q * q)
+    sk = centreline_graph(trav_s, q, p.spur_m, p.simplify_m, p.turn_deg)
+    if sk.number_of_edges() == 0:
+        raise SignlocError("walkable area too small for a centre line", path=path)
+    t["skeleton"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    stairs = P.find_stairs(lines, q, p.stair_min_lines, allowed=footprint) if p.stairs else []
+    doors = P.find_doors(seg, q, p.wall_max_thickness_m)
+    t["symbols"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    frame = Frame(q, float(p.north_deg), (float(p.origin[0]), float(p.origin[1])), float(p.z))
+    fg = FloorGraph(frame, str(p.floor), p.building)
+    fg.add_centrelines(sk)
+    labels = _labels_in_areas(seg, texts)
+    stair_of_area = _stairs_in_areas(seg, stairs)
+    place_of: dict[int, Any] = {}
+    for i, a in sorted(seg.areas.items()):
+        label = labels.get(i)
+        cat = P.category_from_label(label)
+        if a.traversable:
+            if not label:
+                continue
+            cat = cat or "corridor"
+        elif cat is None:
+            if i in stair_of_area:
+                cat = "stairs"
+            elif p.lifts and P.has_lift_symbol(lines, a.polygon, q):
+                cat = "lift"
+            else:
+                cat = "room"
+        wpoly = frame.geom(a.polygon)
+        rp = a.polygon.centroid if a.polygon.contains(a.polygon.centroid) else \
+            a.polygon.representative_point()
+        xy = frame.xy(np.array([[rp.x, rp.y]]))[0]
+        place_of[i] = fg.add_place((float(xy[0]), float(xy[1])), wpoly.simplify(0.1), label, cat,
+                                   area_m2=round(a.area_px / q / q, 2))
+    for d in doors:
+        if d.room not in place_of:
+            continue
+        xy = frame.xy(np.array([d.xy]))[0]
+        cat = fg.graph.node(place_of[d.room]).get("category")
+        pcat = cat if cat in ("stairs", "lift", "escalator") else "door"
+        fg.add_portal(place_of[d.room], (float(xy[0]), float(xy[1])), pcat, p.snap_m,
+                      assumed=True if d.assumed else None)
+    # stairs drawn inside traversable space (venue maps): places of their own
+    for poly in stairs:
+        if any(poly.intersection(seg.areas[i].polygon).area > 0.3 * poly.area
+               for i in stair_of_area.keys()):
+            continue
+        _add_open_stairs(fg, frame, poly, p)
+    exterior = _exterior(seg, walls, frame, p.exterior_simplify_m)
+    fg.add_floor(exterior)
+    graph = fg.graph
+    if p.vlm:
+        _vlm_review(graph, raster, p)
+    graph.meta.update({
+        "px_per_m": ppm, "scale_assumed": p.px_per_m is None, "north_deg": float(p.north_deg),
+        "work_px_per_m": q, "walkable_color": list(color) if color else None,
+        "image": str(path) if path else None, "image_shape": list(raster.original_shape),
+    })
+    t["graph"] = time.perf_counter() - t0
+    return Extraction(graph, raster, walls, lines, walkable, color, seg, trav_s, stairs, texts,
+                      frame, t)
+
+
+def _labels_in_areas(seg: A.Segmentation, texts: list) -> dict[int, str]:
+    """Join the OCR strings whose box centre falls in each area (reading order)."""
+    out: dict[int, list[tuple[float, float, str]]] = {}
+    h, w = seg.labels.shape
+    for tb in texts:
+        q = np.asarray(tb.quad, np.float64)
+        cx, cy = q.mean(axis=0)
+        r, c = int(round(cy)), int(round(cx))
+        if not (0 <= r < h and 0 <= c < w):
+            continue
+        i = int(seg.labels[r, c])
+        if i == 0:
+            pt = Point(cx, cy)
+            near = [(a.polygon.distance(pt), k) for k, a in seg.areas.items()]
+            if not near:
+                continue
+            d, i = min(near)
+            if d > 3:
+                continue
+        text = str(tb.text).strip()
+        if text:
+            out.setdefault(i, []).append((cy, cx, text))
+    return {i: " ".join(s for _, _, s in sorted(v)) for i, v in out.items()}
+
+
+def _stairs_in_areas(seg: A.Segmentation, stairs: list[Polygon]) -> dict[int, Polygon]:
+    """Rooms (non-traversable areas) that are mostly stair hatching."""
+    out: dict[int, Polygon] = {}
+    for poly in stairs:
+        for i, a in seg.areas.items():
+            if a.traversable or not a.polygon.intersects(poly):
+                continue
+            inter = a.polygon.intersection(poly).area
+            if inter > 0.3 * min(a.polygon.area, poly.area):
+                out[i] = poly
+    return out
+
+
+def _add_open_stairs(fg: FloorGraph, frame: Frame, poly: Polygon, p: FloorplanParams) -> None:
+    """A stair flight drawn in open traversable space: a stairs place and its portal."""
+    from shapely.ops import nearest_points
+
+    wpoly = frame.geom(poly)
+    c = wpoly.centroid
+    place = fg.add_place((c.x, c.y), wpoly.simplify(0.1), "Stairs", "stairs", detected="hatching")
+    hub = fg.attach((c.x, c.y), p.snap_m)
+    if hub is None:
+        return
+    hp = fg.graph.node(hub)["pos"]
+    hub_pt = Point(hp[0], hp[1])
+    if wpoly.contains(hub_pt):
+        q = hub_pt
+    else:
+        q = nearest_points(wpoly.exterior, hub_pt)[0]
+    pid = fg.add_node(fg.new_id("d"), "portal", (q.x, q.y), category="stairs")
+    fg.graph.add_edge(place, pid, "access")
+    fg.graph.add_edge(pid, place, "access")
+    fg.graph.add_path(pid, hub)
+
+
+def _exterior(seg: A.Segmentation, walls: np.ndarray, frame: Frame, tol_m: float):
+    """The floor's outline (largest footprint component), simplified, in world metres."""
+    poly = A.mask_polygon(seg.footprint, simplify_px=0)
+    if poly is None:
+        return None
+    poly = A._largest(poly)
+    poly = Polygon(poly.exterior)
+    world = frame.geom(poly).simplify(tol_m)
+    return unary_union([world]) if not world.is_valid else world

@@ -1,0 +1,192 @@
+"""Portals and vertical connectors: doors between rooms and corridors, stairs, lifts.
+
+Doors are the gap components (free pixels that the door-closing sealed off) that touch a
+room and a traversable area; a room with no such gap that shares a wall with a corridor
+gets an *assumed* door at the nearest point. Stairs are found by their hatching (many long
+parallel strokes in a small area: a high density of parallel edges); lifts by the crossed
+box symbol (two long diagonals) or by their labels.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage as ndi
+from shapely.geometry import MultiPoint, Polygon
+from shapely.ops import nearest_points
+
+from signloc.mapping.floorplan.areas import Segmentation, gap_contacts
+
+
+@dataclass
+class Door:
+    room: int
+    corridor: int
+    xy: tuple[float, float]  # working pixels
+    assumed: bool = False
+
+
+def find_doors(seg: Segmentation, px_per_m: float, wall_max_thickness_m: float,
+               min_opening_m: float = 0.4, merge_m: float = 2.0) -> list[Door]:
+    """Doors: gap pixels within reach of both a room and a traversable area, one per
+    opening (pieces closer than `merge_m` merged); assumed doors for rooms without one."""
+    import cv2
+
+    trav = {i for i, a in seg.areas.items() if a.traversable}
+    doors: list[Door] = []
+    have: set[int] = set()
+    reach = 0.5 * wall_max_thickness_m * px_per_m + 2.0
+    lut = np.zeros(int(seg.labels.max()) + 1, bool)
+    lut[list(trav)] = True
+    is_cor = lut[seg.labels]
+    is_room = (seg.labels > 0) & ~is_cor
+    if trav and is_room.any():
+        d_cor = cv2.distanceTransform((~is_cor).astype(np.uint8), cv2.DIST_L2, 5)
+        d_room, (iy, ix) = ndi.distance_transform_edt(~is_room, return_indices=True)
+        door = seg.gaps & (d_cor <= reach) & (d_room <= reach)
+        room_of = np.where(door, seg.labels[iy, ix], 0)
+        del iy, ix
+        # split openings by the room they belong to: label each room's door pixels apart
+        lab, n = ndi.label(door, structure=np.ones((3, 3)))
+        if n:
+            key = lab.astype(np.int64) * (int(seg.labels.max()) + 1) + room_of
+            sel = door
+            keys, inv, counts = np.unique(key[sel], return_inverse=True, return_counts=True)
+            rr, cc = np.nonzero(sel)
+            sy = np.bincount(inv, weights=rr)
+            sx = np.bincount(inv, weights=cc)
+            chosen: dict[int, list[tuple[float, float]]] = {}
+            min_px = max(2.0, min_opening_m * px_per_m)
+            for j in np.argsort(-counts):
+                if counts[j] < min_px:
+                    break
+                room = int(keys[j] % (int(seg.labels.max()) + 1))
+                if room not in seg.areas:
+                    continue
+                xy = (float(sx[j] / counts[j]), float(sy[j] / counts[j]))
+                prev = chosen.setdefault(room, [])
+                if any(np.hypot(xy[0] - a, xy[1] - b) < merge_m * px_per_m for a, b in prev):
+                    continue
+                prev.append(xy)
+                doors.append(Door(room, -1, xy))
+                have.add(room)
+    # rooms that share a wall with a corridor but have no opening: an assumed door
+    reach = wall_max_thickness_m * px_per_m + 3.0
+    trav_polys = [(i, seg.areas[i].polygon) for i in trav]
+    for i, a in seg.areas.items():
+        if i in trav or i in have or not trav_polys:
+            continue
+        best = None
+        for j, poly in trav_polys:
+            d = a.polygon.distance(poly)
+            if d <= reach and (best is None or d < best[0]):
+                best = (d, j, poly)
+        if best is None:
+            continue
+        _, j, poly = best
+        p_room, p_cor = nearest_points(a.polygon.centroid, poly)
+        p_room, p_cor = nearest_points(a.polygon.exterior, p_cor)
+        xy = ((p_room.x + p_cor.x) / 2, (p_room.y + p_cor.y) / 2)
+        doors.append(Door(i, j, xy, assumed=True))
+    return doors
+
+
+def _bbox(rr, cc, shape, pad):
+    r0, r1 = max(0, rr.min() - pad), min(shape[0], rr.max() + pad + 1)
+    c0, c1 = max(0, cc.min() - pad), min(shape[1], cc.max() + pad + 1)
+    return (slice(r0, r1), slice(c0, c1))
+
+
+def find_stairs(lines: np.ndarray, px_per_m: float, min_lines: int = 5, window_m: float = 2.0,
+                stroke_m: float = 0.6, min_area_m2: float = 1.5,
+                allowed: np.ndarray | None = None) -> list[Polygon]:
+    """Regions of stair hatching, as polygons in working pixels.
+
+    Strokes at least `stroke_m` long in one axis are kept (opening with a line kernel), and
+    their rising edges counted across that axis in a `window_m` window: `min_lines` or more
+    parallel strokes per window (treads are ~0.3 m apart) mark stairs. Rotations up to ~10°
+    survive because the strokes are thickened by a pixel before the opening.
+    """
+    import cv2
+
+    p = px_per_m
+    L = max(3, int(round(stroke_m * p)))
+    m = lines.astype(np.uint8)
+    if p >= 8:
+        m = cv2.dilate(m, np.ones((3, 3), np.uint8))
+    vert = cv2.morphologyEx(m, cv2.MORPH_OPEN, np.ones((L, 1), np.uint8)).astype(bool)
+    horz = cv2.morphologyEx(m, cv2.MORPH_OPEN, np.ones((1, L), np.uint8)).astype(bool)
+    W = max(5, int(round(window_m * p)))
+    rise_x = np.zeros(lines.shape, np.float32)
+    rise_x[:, 1:] = vert[:, 1:] & ~vert[:, :-1]
+    rise_y = np.zeros(lines.shape, np.float32)
+    rise_y[1:, :] = horz[1:, :] & ~horz[:-1, :]
+    # mean number of strokes crossed along a W-long line through each pixel
+    dx = cv2.blur(rise_x, (W, W)) * W
+    dy = cv2.blur(rise_y, (W, W)) * W
+    hatch = (dx >= min_lines) | (dy >= min_lines)
+    if allowed is not None:
+        hatch &= allowed
+    lab, n = ndi.label(hatch)
+    out: list[Polygon] = []
+    if n == 0:
+        return out
+    sizes = np.bincount(lab.ravel())
+    for i, sl in enumerate(ndi.find_objects(lab), start=1):
+        if sizes[i] < min_area_m2 * p * p:
+            continue
+        rr, cc = np.nonzero(lab[sl] == i)
+        pts = np.c_[cc + sl[1].start, rr + sl[0].start]
+        hull = MultiPoint(pts[:: max(1, len(pts) // 400)].tolist()).convex_hull
+        if isinstance(hull, Polygon) and hull.area >= 0.5 * min_area_m2 * p * p:
+            out.append(hull)
+    return out
+
+
+def has_lift_symbol(lines: np.ndarray, polygon: Polygon, px_per_m: float) -> bool:
+    """A crossed box: two long diagonal strokes across a small room (the lift-shaft symbol)."""
+    import cv2
+
+    x0, y0, x1, y1 = (int(v) for v in polygon.bounds)
+    w, h = x1 - x0, y1 - y0
+    if w < 0.8 * px_per_m or h < 0.8 * px_per_m or w * h > (5.0 * px_per_m) ** 2:
+        return False
+    x0, y0 = max(0, x0), max(0, y0)
+    crop = lines[y0:y1 + 1, x0:x1 + 1].astype(np.uint8) * 255
+    inner = np.zeros_like(crop)
+    shrunk = polygon.buffer(-max(2.0, 0.1 * px_per_m))
+    if shrunk.is_empty or not hasattr(shrunk, "exterior"):
+        return False
+    pts = np.asarray(shrunk.exterior.coords) - (x0, y0)
+    cv2.fillPoly(inner, [np.round(pts).astype(np.int32)], 255)
+    crop &= inner
+    diag = math.hypot(w, h)
+    segs = cv2.HoughLinesP(crop, 1, np.pi / 180, threshold=max(10, int(0.3 * diag)),
+                           minLineLength=0.55 * diag, maxLineGap=3)
+    if segs is None:
+        return False
+    segs = np.asarray(segs).reshape(-1, 4).astype(np.float64)
+    ang = np.degrees(np.arctan2(segs[:, 3] - segs[:, 1], segs[:, 2] - segs[:, 0])) % 180
+    return bool(((ang > 20) & (ang < 70)).any() and ((ang > 110) & (ang < 160)).any())
+
+
+_CATEGORY_WORDS: list[tuple[str, re.Pattern]] = [
+    ("escalator", re.compile(r"escalator|rolltreppe|escalera mec|roltrap", re.I)),
+    ("lift", re.compile(r"\b(lift|elevator|aufzug|ascensor|elev\.?)\b", re.I)),
+    ("stairs", re.compile(r"stair|treppe|escalera|\bstg\b|trh", re.I)),
+    ("toilet", re.compile(r"\b(wc|toilet|restroom|lavatory|ba[nñ]o)s?\b", re.I)),
+    ("entrance", re.compile(r"entrance|eingang|entrada|\bexit\b|ausgang", re.I)),
+]
+
+
+def category_from_label(label: str | None) -> str | None:
+    """A place category named by a label (stairs, lift, escalator, toilet, entrance), or None."""
+    if not label:
+        return None
+    for cat, pat in _CATEGORY_WORDS:
+        if pat.search(label):
+            return cat
+    return None

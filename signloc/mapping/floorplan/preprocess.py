@@ -1,0 +1,293 @@
+"""Preprocessing of floor-plan images: load, composite, downscale, colour clustering, binarize.
+
+Everything here works on a *working raster*: the plan downscaled to a working resolution
+(`work_px_per_m`, capped by `max_pixels`), so that a 64 Mpx CAD plan and a 3 Mpx venue map
+cost about the same. Thin lines survive the downscaling because the ink (line) mask is
+computed at full resolution and downscaled as a coverage fraction, not as colours.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage as ndi
+
+from signloc.errors import SignlocError
+
+
+@dataclass
+class Raster:
+    """The plan at working resolution.
+
+    ``rgb`` (H×W×3 uint8, composited on white), ``ink`` (H×W float32 in [0, 1]: share of
+    line pixels), ``scale`` (working px per original px), ``px_per_m`` (working px per metre).
+    """
+
+    rgb: np.ndarray
+    ink: np.ndarray
+    scale: float
+    px_per_m: float
+    original_shape: tuple[int, int]
+
+
+def load_rgb(path: str | Path) -> np.ndarray:
+    """Read an image (any mode PIL reads: palette, RGBA, grey) composited onto white, RGB uint8."""
+    from PIL import Image, UnidentifiedImageError
+
+    p = Path(path)
+    if not p.exists():
+        raise SignlocError("file not found", path=p)
+    old = Image.MAX_IMAGE_PIXELS
+    Image.MAX_IMAGE_PIXELS = 400_000_000  # CAD plans reach 65 Mpx; still refuse absurd files
+    try:
+        with Image.open(p) as im:
+            im.load()
+            if im.mode in ("RGBA", "LA", "PA") or (im.mode == "P" and "transparency" in im.info):
+                arr = np.asarray(im.convert("RGBA"))
+            else:
+                arr = np.asarray(im.convert("RGB"))
+    except (UnidentifiedImageError, OSError, SyntaxError) as exc:
+        raise SignlocError(f"not a readable image ({exc})", path=p) from None
+    except Image.DecompressionBombError as exc:
+        raise SignlocError(f"image too large ({exc})", path=p) from None
+    finally:
+        Image.MAX_IMAGE_PIXELS = old
+    if arr.ndim != 3 or arr.shape[0] < 8 or arr.shape[1] < 8:
+        raise SignlocError(f"image too small ({arr.shape[1]}x{arr.shape[0]})", path=p)
+    if arr.shape[2] == 3:
+        return np.ascontiguousarray(arr)
+    return composite_white(arr)
+
+
+def composite_white(rgba: np.ndarray, rows: int = 1024) -> np.ndarray:
+    """Alpha-composite RGBA onto white in row blocks (integer maths, bounded memory)."""
+    h, w = rgba.shape[:2]
+    out = np.empty((h, w, 3), np.uint8)
+    for r0 in range(0, h, rows):
+        blk = rgba[r0:r0 + rows].astype(np.uint16)
+        a = blk[..., 3:4]
+        out[r0:r0 + rows] = ((blk[..., :3] * a + 255 * (255 - a) + 127) // 255).astype(np.uint8)
+    return out
+
+
+def ink_score(rgb: np.ndarray) -> np.ndarray:
+    """Distance from white in the whitest channel (255 − min(R, G, B)), uint8.
+
+    Black, dark grey and saturated CAD line colours (cyan, magenta, green) score high; the
+    light fills of venue maps (grey rooms, pastel corridors) and shadows score low.
+    """
+    return (255 - rgb.min(axis=2)).astype(np.uint8)
+
+
+def working_raster(rgb: np.ndarray, px_per_m: float, work_px_per_m: float,
+                   max_pixels: int, ink_threshold: int) -> Raster:
+    """Downscale to the working resolution; the ink mask is taken at full resolution first."""
+    import cv2
+
+    h, w = rgb.shape[:2]
+    scale = min(1.0, work_px_per_m / px_per_m, float(np.sqrt(max_pixels / (h * w))))
+    ink_full = (ink_score(rgb) >= ink_threshold).astype(np.uint8) * 255
+    if scale < 0.999:
+        size = (max(8, round(w * scale)), max(8, round(h * scale)))
+        small = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+        ink = cv2.resize(ink_full, size, interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
+        scale = size[0] / w
+    else:
+        small, ink, scale = rgb, ink_full.astype(np.float32) / 255.0, 1.0
+    return Raster(small, ink, scale, px_per_m * scale, (h, w))
+
+
+def check_not_blank(raster: Raster, path: str | Path | None) -> None:
+    """Refuse plans with (almost) no lines, or plans that are (almost) all ink."""
+    share = float((raster.ink > 0.25).mean())
+    std = float(raster.rgb.std())
+    if std < 2.0 or share < 1e-4:
+        raise SignlocError("blank plan: no lines or colours found", path=path)
+    if share > 0.85:
+        raise SignlocError(f"plan is {share:.0%} ink (all black or inverted?)", path=path)
+
+
+def parse_color(value: str | list | tuple, key: str = "walkable_color") -> tuple[int, int, int]:
+    """'#rrggbb' or [r, g, b] → an RGB tuple; a SignlocError naming `key` otherwise."""
+    if isinstance(value, str):
+        s = value.strip().lstrip("#")
+        if len(s) == 6:
+            try:
+                return tuple(int(s[i:i + 2], 16) for i in (0, 2, 4))  # type: ignore[return-value]
+            except ValueError:
+                pass
+    elif isinstance(value, (list, tuple)) and len(value) == 3:
+        if all(isinstance(v, (int, float)) and 0 <= v <= 255 for v in value):
+            return tuple(int(v) for v in value)  # type: ignore[return-value]
+    raise SignlocError(f"not a colour: {value!r} (use '#rrggbb' or [r, g, b])", key=key)
+
+
+def color_mask(rgb: np.ndarray, color: tuple[int, int, int], tol: float) -> np.ndarray:
+    """Pixels within `tol` (Euclidean RGB distance) of `color`."""
+    d = rgb.astype(np.int32) - np.asarray(color, np.int32)
+    return (d * d).sum(axis=2) <= tol * tol
+
+
+def detect_walkable_color(rgb: np.ndarray, ink: np.ndarray, px_per_m: float, tol: float,
+                          min_area_m2: float = 40.0) -> tuple[int, int, int] | None:
+    """The walkable colour of a venue map, or None for a plain line plan.
+
+    Candidates are the frequent *saturated* fill colours (quantized RGB bins). The walkable
+    one is the colour whose largest connected region is big and most elongated/branched
+    (corridor networks: large perimeter for their area), rather than compact room fills.
+    """
+    step = max(1, int(px_per_m // 4))  # ~4 px/m is plenty to pick a fill colour
+    if step > 1:
+        rgb, ink, px_per_m = rgb[::step, ::step], ink[::step, ::step], px_per_m / step
+    hsv_max = rgb.max(axis=2).astype(np.int32)
+    hsv_min = rgb.min(axis=2).astype(np.int32)
+    sat = (hsv_max - hsv_min) / np.maximum(hsv_max, 1)
+    cand = (sat > 0.18) & (hsv_max > 110) & (ink < 0.5)
+    if cand.mean() < 0.003:
+        return None
+    q = (rgb[cand] // 16).astype(np.int32)
+    keys = q[:, 0] * 256 + q[:, 1] * 16 + q[:, 2]
+    bins, counts = np.unique(keys, return_counts=True)
+    order = np.argsort(-counts)
+    min_px = min_area_m2 * px_per_m ** 2
+    best, best_score = None, 0.0
+    tried: list[np.ndarray] = []
+    pix = rgb[cand]
+    for b in bins[order[:8]]:
+        if counts[bins == b][0] < min_px * 0.5:
+            break
+        mean = pix[keys == b].mean(axis=0)
+        if any(np.linalg.norm(mean - t) < tol for t in tried):
+            continue
+        tried.append(mean)
+        m = color_mask(rgb, tuple(mean), tol)
+        lab, n = ndi.label(m)
+        if n == 0:
+            continue
+        sizes = np.bincount(lab.ravel())[1:]
+        k = int(np.argmax(sizes)) + 1
+        area = float(sizes[k - 1])
+        if area < min_px:
+            continue
+        comp = lab == k
+        perim = float((comp ^ ndi.binary_erosion(comp)).sum())
+        branching = perim / (2.0 * np.sqrt(np.pi * area))  # 1 for a disc, large for networks
+        score = area * branching
+        if score > best_score:
+            best, best_score = tuple(int(round(v)) for v in mean), score
+    return best  # type: ignore[return-value]
+
+
+def erase_boxes(mask: np.ndarray, quads: list[np.ndarray], grow_px: float = 1.0) -> np.ndarray:
+    """Clear text boxes (quads in working pixels, x/y order) from a mask, slightly grown."""
+    import cv2
+
+    if not quads:
+        return mask
+    out = mask.astype(np.uint8).copy()
+    for q in quads:
+        q = np.asarray(q, np.float64)
+        c = q.mean(axis=0)
+        d = q - c
+        n = np.linalg.norm(d, axis=1, keepdims=True)
+        q2 = c + d * (1 + grow_px / np.maximum(n, 1e-6))
+        cv2.fillPoly(out, [np.round(q2).astype(np.int32)], 0)
+    return out.astype(bool)
+
+
+def remove_small_components(mask: np.ndarray, max_extent_px: float) -> np.ndarray:
+    """Drop connected components whose bounding box diagonal is under `max_extent_px`."""
+    lab, n = ndi.label(mask, structure=np.ones((3, 3)))
+    if n == 0:
+        return mask
+    objs = ndi.find_objects(lab)
+    keep = np.zeros(n + 1, bool)
+    for i, sl in enumerate(objs, start=1):
+        dy = sl[0].stop - sl[0].start
+        dx = sl[1].stop - sl[1].start
+        keep[i] = (dx * dx + dy * dy) ** 0.5 >= max_extent_px
+    return keep[lab]
+
+
+def fill_thin_holes(mask: np.ndarray, max_half_width_px: float) -> np.ndarray:
+    """Fill enclosed background regions narrower than 2·`max_half_width_px` (outlined walls).
+
+    CAD plans draw walls as outlines; the inside of an outline is a thin enclosed region
+    (its largest inscribed radius is under half a wall thickness), whereas rooms are wide.
+    """
+    import cv2
+
+    bg = ~mask
+    lab, n = ndi.label(bg)
+    if n == 0:
+        return mask
+    # a region survives an erosion by r (slightly more than the half-width) iff it is wider
+    r = max(1, int(np.floor(max_half_width_px)) + 1)
+    core = cv2.erode(bg.astype(np.uint8), disk(r).astype(np.uint8)).astype(bool)
+    wide = np.zeros(n + 1, bool)
+    wide[np.unique(lab[core])] = True
+    fill = ~wide
+    fill[0] = False
+    # never fill the background that touches the border
+    border = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
+    fill[border] = False
+    return mask | fill[lab]
+
+
+def disk(radius_px: float) -> np.ndarray:
+    """A disc structuring element of the given radius (at least 3×3)."""
+    r = max(1, int(round(radius_px)))
+    y, x = np.ogrid[-r:r + 1, -r:r + 1]
+    return (x * x + y * y) <= r * r + 0.5
+
+
+def walls_from_ink(ink: np.ndarray, px_per_m: float, wall_min_thickness_m: float,
+                   wall_max_thickness_m: float, clutter_m: float,
+                   text_quads: list[np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Binarize the ink and keep the walls: (lines, walls), both bool H×W.
+
+    `lines` is every stroke (text and clutter removed) — used for symbols such as stair
+    hatching; `walls` keeps only strokes at least `wall_min_thickness_m` thick, after
+    outlined walls are filled, so that door arcs, furniture and hatching drop out.
+    """
+    lines = ink >= 0.2
+    if text_quads:
+        lines = erase_boxes(lines, text_quads, grow_px=max(1.0, 0.1 * px_per_m))
+    lines = remove_small_components(lines, clutter_m * px_per_m)
+    filled = fill_thin_holes(lines, 0.5 * wall_max_thickness_m * px_per_m)
+    k = wall_min_thickness_m * px_per_m
+    if k >= 1.5:
+        size = int(round(k))
+        walls = ndi.binary_opening(filled, structure=np.ones((size, size), bool))
+    else:
+        walls = filled
+    walls = remove_small_components(walls, clutter_m * px_per_m)
+    return lines, walls
+
+
+def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: float = 8.0,
+                   min_share: float = 0.01, max_colors: int = 6) -> np.ndarray:
+    """Pixels of the uniform room fills of a venue map (colour clustering).
+
+    The frequent exact colours among drawn, non-line, non-walkable pixels (grey rooms,
+    pastel shops) each cover at least `min_share` of the drawn area; gradients (shadows,
+    anti-aliasing) do not, so they stay out of the rooms.
+    """
+    score = 255 - rgb.min(axis=2).astype(np.int32)
+    cand = (score >= 30) & (ink < 0.2) & ~walkable
+    if not cand.any():
+        return np.zeros(rgb.shape[:2], bool)
+    px = rgb[cand].astype(np.int32)
+    keys = (px[:, 0] << 16) | (px[:, 1] << 8) | px[:, 2]
+    vals, counts = np.unique(keys, return_counts=True)
+    order = np.argsort(-counts)[:max_colors]
+    out = np.zeros(rgb.shape[:2], bool)
+    total = float(cand.sum())
+    for k in order:
+        if counts[k] < min_share * total:
+            break
+        v = int(vals[k])
+        out |= color_mask(rgb, ((v >> 16) & 255, (v >> 8) & 255, v & 255), tol)
+    return out & ~walkable

@@ -1,0 +1,294 @@
+"""Centre lines of traversable space: skeleton → pixel graph → pruned, simplified graph.
+
+The skeleton (scikit-image) is traced into a graph whose nodes are junction clusters and
+end pixels and whose edges carry their pixel polylines. Short spurs (shorter than the local
+half-width plus `spur_m`, the typical corner branches of a skeleton) are pruned, nearby
+junctions merged, and every edge is simplified (Douglas–Peucker); vertices where the path
+turns by more than `turn_deg` become nodes of their own.
+Coordinates are working pixels as (x = column, y = row).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import networkx as nx
+import numpy as np
+from scipy import ndimage as ndi
+
+_NB8 = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
+
+
+@dataclass
+class SkeletonGraph:
+    """`graph`: nx.MultiGraph; node attr ``xy`` (x, y), ``r`` (half-width, px); edge attr
+    ``line`` ((k, 2) float array of x/y from u to v) and ``length`` (px)."""
+
+    graph: nx.MultiGraph
+
+
+def skeletonize_mask(mask: np.ndarray) -> np.ndarray:
+    from skimage.morphology import skeletonize
+
+    return skeletonize(mask)
+
+
+def trace(skel: np.ndarray, dt: np.ndarray) -> nx.MultiGraph:
+    """Trace a one-pixel skeleton into nodes (junction clusters, ends) and polyline edges."""
+    sk = skel.astype(bool)
+    nb = ndi.convolve(sk.astype(np.uint8), np.ones((3, 3), np.uint8), mode="constant") - 1
+    nb = np.where(sk, nb, 0)
+    is_node = sk & (nb != 2)
+    nlab, n_nodes = ndi.label(is_node, structure=np.ones((3, 3)))
+    g = nx.MultiGraph()
+    if n_nodes:
+        coms = ndi.center_of_mass(is_node, nlab, range(1, n_nodes + 1))
+        for i, (r, c) in enumerate(coms, start=1):
+            rr, cc = int(round(r)), int(round(c))
+            g.add_node(i, xy=(float(c), float(r)), r=float(dt[min(max(rr, 0), dt.shape[0] - 1),
+                                                                  min(max(cc, 0), dt.shape[1] - 1)]))
+    h, w = sk.shape
+    # chains: skeleton pixels of degree 2, traced between node clusters
+    chain = sk & ~is_node
+    clab, n_chains = ndi.label(chain, structure=np.ones((3, 3)))
+    objs = ndi.find_objects(clab)
+    next_node = n_nodes + 1
+    for ci, sl in enumerate(objs, start=1):
+        if sl is None:
+            continue
+        rr, cc = np.nonzero(clab[sl] == ci)
+        pix = set(zip((rr + sl[0].start).tolist(), (cc + sl[1].start).tolist(), strict=True))
+        # an end of the chain has one chain neighbour (or none: a single pixel)
+        def chain_nbs(p, pix=pix):
+            return [(p[0] + dr, p[1] + dc) for dr, dc in _NB8 if (p[0] + dr, p[1] + dc) in pix]
+
+        start = next((p for p in pix if len(chain_nbs(p)) <= 1), None)
+        loop = start is None
+        if loop:
+            start = next(iter(pix))
+        order = [start]
+        seen = {start}
+        cur = start
+        while True:
+            nxt = [q for q in chain_nbs(cur) if q not in seen]
+            if not nxt:
+                break
+            # prefer 4-neighbours to keep the walk on the chain
+            nxt.sort(key=lambda q: abs(q[0] - cur[0]) + abs(q[1] - cur[1]))
+            cur = nxt[0]
+            seen.add(cur)
+            order.append(cur)
+
+        def node_at(p):
+            found = []
+            for dr, dc in _NB8:
+                y, x = p[0] + dr, p[1] + dc
+                if 0 <= y < h and 0 <= x < w and nlab[y, x]:
+                    found.append(int(nlab[y, x]))
+            return found
+
+        ends = []
+        for p in (order[0], order[-1]):
+            cand = node_at(p)
+            ends.append(cand[0] if cand else None)
+        if len(order) == 1:
+            cand = sorted(set(node_at(order[0])))
+            ends = [cand[0] if cand else None, cand[1] if len(cand) > 1 else (cand[0] if cand else None)]
+        pts = [(float(c), float(r)) for r, c in order]
+        u, v = ends
+        if u is None:
+            u = next_node
+            next_node += 1
+            g.add_node(u, xy=pts[0], r=float(dt[order[0]]))
+        if v is None:
+            if loop:
+                v = u
+            else:
+                v = next_node
+                next_node += 1
+                g.add_node(v, xy=pts[-1], r=float(dt[order[-1]]))
+        line = np.array([g.nodes[u]["xy"], *pts, g.nodes[v]["xy"]], np.float64)
+        _add(g, u, v, line)
+    # adjacent node clusters (junction pixels touching each other across clusters)
+    return g
+
+
+def _add(g: nx.MultiGraph, u, v, line: np.ndarray) -> None:
+    seg = np.diff(line, axis=0)
+    length = float(np.hypot(seg[:, 0], seg[:, 1]).sum())
+    g.add_edge(u, v, line=line, length=length)
+
+
+def _oriented(g: nx.MultiGraph, u, v, k) -> np.ndarray:
+    line = g.edges[u, v, k]["line"]
+    a = np.asarray(g.nodes[u]["xy"])
+    return line if np.hypot(*(line[0] - a)) <= np.hypot(*(line[-1] - a)) else line[::-1]
+
+
+def _merge_degree2(g: nx.MultiGraph, n) -> bool:
+    """Replace node n of degree 2 (two distinct edges) by one edge joining its neighbours."""
+    edges = list(g.edges(n, keys=True))
+    if len(edges) != 2:
+        return False
+    (_, a, ka), (_, b, kb) = edges
+    if a == n or b == n:  # self loop
+        return False
+    la = _oriented(g, a, n, ka)
+    lb = _oriented(g, n, b, kb)
+    g.remove_node(n)
+    _add(g, a, b, np.vstack([la, lb[1:]]))
+    return True
+
+
+def prune(g: nx.MultiGraph, spur_px: float, spur_factor: float = 1.8,
+          min_component_px: float = 0.0) -> None:
+    """Remove terminal spurs shorter than spur_px + spur_factor·(half-width at the junction)."""
+    changed = True
+    while changed:
+        changed = False
+        for n in [n for n in g.nodes if g.degree(n) == 1]:
+            if n not in g or g.degree(n) != 1:
+                continue
+            (_, m, k) = next(iter(g.edges(n, keys=True)))
+            if g.degree(m) < 3:
+                continue
+            length = g.edges[n, m, k]["length"]
+            if length < spur_px + spur_factor * g.nodes[m]["r"]:
+                g.remove_node(n)
+                changed = True
+                if g.degree(m) == 2:
+                    _merge_degree2(g, m)
+        for n in [n for n in g.nodes if g.degree(n) == 2]:
+            if n in g and g.degree(n) == 2 and len(set(g.neighbors(n))) == 2:
+                changed |= _merge_degree2(g, n)
+    # tiny isolated pieces
+    for comp in list(nx.connected_components(g)):
+        total = sum(d["length"] for _, _, d in g.subgraph(comp).edges(data=True))
+        if total < min_component_px:
+            g.remove_nodes_from(comp)
+
+
+def merge_junctions(g: nx.MultiGraph, factor: float = 1.0, min_px: float = 0.0) -> None:
+    """Contract edges between junctions that are shorter than factor·max(half-widths)."""
+    changed = True
+    while changed:
+        changed = False
+        for u, v, k, d in list(g.edges(keys=True, data=True)):
+            if u == v or u not in g or v not in g or not g.has_edge(u, v, k):
+                continue
+            if g.degree(u) < 3 or g.degree(v) < 3:
+                continue
+            if d["length"] <= max(factor * max(g.nodes[u]["r"], g.nodes[v]["r"]), min_px):
+                _contract(g, u, v, k)
+                changed = True
+                break
+
+
+def _contract(g: nx.MultiGraph, u, v, k) -> None:
+    pu, pv = np.asarray(g.nodes[u]["xy"]), np.asarray(g.nodes[v]["xy"])
+    mid = tuple(((pu + pv) / 2).tolist())
+    g.remove_edge(u, v, k)
+    for _, w, kk, d in list(g.edges(v, keys=True, data=True)):
+        line = _oriented(g, v, w, kk).copy() if w != v else d["line"].copy()
+        g.remove_edge(v, w, kk)
+        line[0] = mid
+        if w == v:
+            line[-1] = mid
+            _add(g, u, u, line)
+        else:
+            _add(g, u, w, line)
+    for _, w, kk in list(g.edges(u, keys=True)):
+        line = _oriented(g, u, w, kk).copy()
+        line[0] = mid
+        if w == u:
+            line[-1] = mid
+        g.edges[u, w, kk]["line"] = line
+        seg = np.diff(line, axis=0)
+        g.edges[u, w, kk]["length"] = float(np.hypot(seg[:, 0], seg[:, 1]).sum())
+    g.nodes[u]["xy"] = mid
+    g.nodes[u]["r"] = max(g.nodes[u]["r"], g.nodes[v]["r"])
+    g.remove_node(v)
+
+
+def simplify_and_split(g: nx.MultiGraph, tol_px: float, turn_deg: float) -> nx.Graph:
+    """Simplify polylines; turning vertices become nodes. Returns a simple nx.Graph whose
+    nodes have ``xy`` and ``turn`` (bool) and edges ``line`` and ``length``."""
+    from shapely.geometry import LineString
+
+    out = nx.Graph()
+    for n, d in g.nodes(data=True):
+        out.add_node(n, xy=tuple(d["xy"]), r=d["r"], turn=False)
+    nid = max([n for n in g.nodes if isinstance(n, int)], default=0) + 1
+    cos_t = math.cos(math.radians(turn_deg))
+    for u, v, k in g.edges(keys=True):
+        line = _oriented(g, u, v, k)
+        if u == v and len(line) < 4:
+            continue
+        simp = np.asarray(LineString(line).simplify(tol_px).coords)
+        if len(simp) < 2:
+            continue
+        cuts = [0]
+        for i in range(1, len(simp) - 1):
+            a = simp[i] - simp[i - 1]
+            b = simp[i + 1] - simp[i]
+            na, nb = np.hypot(*a), np.hypot(*b)
+            if na < 1e-9 or nb < 1e-9:
+                continue
+            if float(a @ b) / (na * nb) < cos_t:
+                cuts.append(i)
+        cuts.append(len(simp) - 1)
+        ids = [u]
+        for i in cuts[1:-1]:
+            out.add_node(nid, xy=tuple(simp[i].tolist()), r=0.0, turn=True)
+            ids.append(nid)
+            nid += 1
+        ids.append(v)
+        for j in range(len(ids) - 1):
+            a, b = ids[j], ids[j + 1]
+            piece = simp[cuts[j]:cuts[j + 1] + 1]
+            length = float(np.hypot(*np.diff(piece, axis=0).T).sum())
+            if a == b:
+                continue
+            if out.has_edge(a, b):  # parallel edges: keep the shorter
+                if out.edges[a, b]["length"] <= length:
+                    continue
+            out.add_edge(a, b, line=piece, length=length)
+    out.remove_nodes_from([n for n in list(out.nodes) if out.degree(n) == 0])
+    return out
+
+
+def centreline_graph(mask: np.ndarray, px_per_m: float, spur_m: float, simplify_m: float,
+                     turn_deg: float, min_component_m: float = 3.0,
+                     skeleton_px_per_m: float = 8.0) -> nx.Graph:
+    """The pruned, simplified centre-line graph of a traversable mask (working pixels).
+
+    The skeleton is computed at `skeleton_px_per_m` (thinning costs pixels × half-width);
+    coordinates are scaled back to working pixels.
+    """
+    import cv2
+
+    f = min(1.0, skeleton_px_per_m / px_per_m)
+    if f < 0.99:
+        h, w = mask.shape
+        size = (max(4, round(w * f)), max(4, round(h * f)))
+        small = cv2.resize(mask.astype(np.uint8) * 255, size, interpolation=cv2.INTER_AREA) >= 128
+        fx, fy = size[0] / w, size[1] / h
+    else:
+        small, fx, fy = mask, 1.0, 1.0
+    dt = cv2.distanceTransform(small.astype(np.uint8), cv2.DIST_L2, 5)
+    skel = skeletonize_mask(small)
+    mg = trace(skel, dt)
+    if fx != 1.0 or fy != 1.0:
+        inv = np.array([1.0 / fx, 1.0 / fy])
+        for _, d in mg.nodes(data=True):
+            d["xy"] = (d["xy"][0] * inv[0], d["xy"][1] * inv[1])
+            d["r"] = d["r"] * inv[0]
+        for _, _, d in mg.edges(data=True):
+            d["line"] = d["line"] * inv
+            seg = np.diff(d["line"], axis=0)
+            d["length"] = float(np.hypot(seg[:, 0], seg[:, 1]).sum())
+    prune(mg, spur_m * px_per_m, min_component_px=min_component_m * px_per_m)
+    merge_junctions(mg, factor=1.0, min_px=0.5 * px_per_m)
+    prune(mg, spur_m * px_per_m, min_component_px=min_component_m * px_per_m)
+    return simplify_and_split(mg, simplify_m * px_per_m, turn_deg)
