@@ -233,7 +233,11 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
     t["skeleton"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    stairs = P.find_stairs(lines, q, p.stair_min_lines, allowed=footprint) if p.stairs else []
+    stairs = []
+    if p.stairs:
+        stairs = P.find_stairs(lines, q, p.stair_min_lines, allowed=footprint)
+        if color is not None:
+            stairs += P.find_texture_stairs(P.mixed_walkable_mask(raster.rgb, color), q)
     doors = P.find_doors(seg, q, p.wall_max_thickness_m)
     t["symbols"] = time.perf_counter() - t0
 

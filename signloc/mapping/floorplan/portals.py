@@ -102,7 +102,7 @@ def _bbox(rr, cc, shape, pad):
 
 def find_stairs(lines: np.ndarray, px_per_m: float, min_lines: int = 5, window_m: float = 2.0,
                 stroke_m: float = 0.6, min_area_m2: float = 1.5,
-                allowed: np.ndarray | None = None) -> list[Polygon]:
+                allowed: np.ndarray | None = None, max_area_m2: float = 60.0) -> list[Polygon]:
     """Regions of stair hatching, as polygons in working pixels.
 
     Strokes at least `stroke_m` long in one axis are kept (opening with a line kernel), and
@@ -136,12 +136,63 @@ def find_stairs(lines: np.ndarray, px_per_m: float, min_lines: int = 5, window_m
         return out
     sizes = np.bincount(lab.ravel())
     for i, sl in enumerate(ndi.find_objects(lab), start=1):
-        if sizes[i] < min_area_m2 * p * p:
+        if sizes[i] < min_area_m2 * p * p or sizes[i] > max_area_m2 * p * p:
             continue
         rr, cc = np.nonzero(lab[sl] == i)
         pts = np.c_[cc + sl[1].start, rr + sl[0].start]
         hull = MultiPoint(pts[:: max(1, len(pts) // 400)].tolist()).convex_hull
         if isinstance(hull, Polygon) and hull.area >= 0.5 * min_area_m2 * p * p:
+            out.append(hull)
+    return out
+
+
+def mixed_walkable_mask(rgb: np.ndarray, color: tuple[int, int, int], tol: float = 25.0,
+                        t_range: tuple[float, float] = (0.3, 0.88)) -> np.ndarray:
+    """Pixels that are the walkable colour darkened by fine dark strokes (t·colour, t < 1).
+
+    Venue maps draw stair flights in the walkable colour with hatching too fine for the
+    raster: the flights read as walkable colour blended with the line colour.
+    """
+    w = np.asarray(color, np.float32)
+    px = rgb.astype(np.float32)
+    t = (px @ w) / float(w @ w)
+    res = np.linalg.norm(px - t[..., None] * w, axis=2)
+    return (t > t_range[0]) & (t < t_range[1]) & (res < tol)
+
+
+def find_texture_stairs(mixed: np.ndarray, px_per_m: float, share: float = 0.25,
+                        min_area_m2: float = 6.0, max_area_m2: float = 80.0,
+                        min_void_m2: float = 0.8, min_side_m: float = 2.0) -> list[Polygon]:
+    """Stair cores in venue maps: dense blobs of hatched walkable colour around a void.
+
+    A stair core (flights turning around a central well) is a ring of hatching; furniture
+    and seating blocks are solid or elongated and are not kept.
+    """
+    import cv2
+
+    p = px_per_m
+    Wd = max(5, int(round(1.2 * p)))
+    dens = cv2.blur(mixed.astype(np.float32), (Wd, Wd)) > share
+    lab, n = ndi.label(dens)
+    out: list[Polygon] = []
+    for i, sl in enumerate(ndi.find_objects(lab), start=1):
+        if sl is None:
+            continue
+        comp = lab[sl] == i
+        area = comp.sum() / p / p
+        h, w = comp.shape
+        if area < 0.5 * min_area_m2 or min(h, w) < min_side_m * p:
+            continue
+        filled = ndi.binary_fill_holes(comp)
+        farea = filled.sum() / p / p
+        if not (min_area_m2 <= farea <= max_area_m2) or (farea - area) < min_void_m2:
+            continue
+        if max(h, w) > 3.0 * min(h, w):
+            continue
+        rr, cc = np.nonzero(filled)
+        pts = np.c_[cc + sl[1].start, rr + sl[0].start]
+        hull = MultiPoint(pts[:: max(1, len(pts) // 400)].tolist()).convex_hull
+        if isinstance(hull, Polygon):
             out.append(hull)
     return out
 
