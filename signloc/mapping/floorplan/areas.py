@@ -155,15 +155,29 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
         if room_fill is not None:
             # venue maps: rooms are the uniform fills (slivers of gradients opened away)
             free = _cv_morph(room_fill & ~walls & footprint, "open", 1.0) & free
+    seal_r = 0.5 * door_width_m * px_per_m
+    if walkable is None:
+        # line plans: door openings are sealed by *dilating* the walls (a closing does not
+        # seal a gap in a thin wall), the cores labelled, then grown back to the walls
+        free = ~_cv_morph(walls, "dilate", seal_r) & footprint
     lab, n = ndi.label(free)
     border = set(np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]])).tolist())
     sizes = np.bincount(lab.ravel())
     remap = np.zeros(n + 1, np.int32)
+    core_min = min_px if walkable is not None else 0.25 * min_px
     for i in range(1, n + 1):
-        if i not in border and sizes[i] >= min_px:
+        if i not in border and sizes[i] >= core_min:
             remap[i] = next_id
             next_id += 1
     room_lab = remap[lab]
+    if walkable is None:
+        room_lab = _grow(room_lab, ~walls & footprint, seal_r + 2.0)
+        # pixels where two areas meet (across a sealed opening) are the gaps between them
+        big = np.int32(2**30)
+        lmax = ndi.grey_dilation(room_lab, size=(3, 3))
+        lmin = ndi.grey_erosion(np.where(room_lab == 0, big, room_lab), size=(3, 3))
+        meet = (room_lab > 0) & (lmin != big) & (lmax != lmin)
+        room_lab[meet] = 0
     labels = np.where(labels > 0, labels, room_lab)
     gaps = ~walls & (labels == 0) & footprint
     areas = _areas_from_labels(labels, px_per_m)
@@ -174,6 +188,13 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
     seg = Segmentation(labels, gaps, areas, footprint)
     _neighbours(seg)
     return seg
+
+
+def _grow(labels: np.ndarray, allowed: np.ndarray, max_dist: float) -> np.ndarray:
+    """Assign allowed unlabelled pixels within `max_dist` to the nearest label."""
+    d, (iy, ix) = ndi.distance_transform_edt(labels == 0, return_indices=True)
+    grown = labels[iy, ix]
+    return np.where((labels > 0) | (allowed & (d <= max_dist)), grown, 0).astype(np.int32)
 
 
 def _areas_from_labels(labels: np.ndarray, px_per_m: float) -> dict[int, Area]:

@@ -65,7 +65,7 @@ class FloorplanParams:
     ink_threshold: int = 128
     walkable_color: Any = "auto"
     color_tol: float = 40.0
-    wall_min_thickness_m: float = 0.1
+    wall_min_thickness_m: float = 0.15
     wall_max_thickness_m: float = 0.6
     door_width_m: float = 1.4
     min_area_m2: float = 1.5
