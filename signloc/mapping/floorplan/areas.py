@@ -171,7 +171,7 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
             next_id += 1
     room_lab = remap[lab]
     if walkable is None:
-        room_lab = _grow(room_lab, ~walls & footprint, seal_r + 2.0)
+        room_lab = _grow(room_lab, ~walls & footprint, 1.5 * seal_r + 2.0)
         # pixels where two areas meet (across a sealed opening) are the gaps between them
         big = np.int32(2**30)
         lmax = ndi.grey_dilation(room_lab, size=(3, 3))

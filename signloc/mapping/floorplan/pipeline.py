@@ -70,7 +70,7 @@ class FloorplanParams:
     door_width_m: float = 1.4
     min_area_m2: float = 1.5
     hole_fill_m2: float = 25.0
-    clutter_m: float = 0.5
+    clutter_m: float = 0.8
     spur_m: float = 1.0
     simplify_m: float = 0.4
     turn_deg: float = 35.0
@@ -263,8 +263,8 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
             else:
                 cat = "room"
         wpoly = frame.geom(a.polygon)
-        rp = a.polygon.centroid if a.polygon.contains(a.polygon.centroid) else \
-            a.polygon.representative_point()
+        shell = Polygon(a.polygon.exterior)  # labels and symbols punch holes: ignore them
+        rp = shell.centroid if shell.contains(shell.centroid) else a.polygon.representative_point()
         xy = frame.xy(np.array([[rp.x, rp.y]]))[0]
         place_of[i] = fg.add_place((float(xy[0]), float(xy[1])), wpoly.simplify(0.1), label, cat,
                                    area_m2=round(a.area_px / q / q, 2))

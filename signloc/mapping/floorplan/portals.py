@@ -38,7 +38,7 @@ def find_doors(seg: Segmentation, px_per_m: float, wall_max_thickness_m: float,
     trav = {i for i, a in seg.areas.items() if a.traversable}
     doors: list[Door] = []
     have: set[int] = set()
-    reach = 0.5 * wall_max_thickness_m * px_per_m + 2.0
+    reach = 2.5  # a door gap touches both sides; farther would reach through walls
     lut = np.zeros(int(seg.labels.max()) + 1, bool)
     lut[list(trav)] = True
     is_cor = lut[seg.labels]

@@ -276,7 +276,7 @@ def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: 
     anti-aliasing) do not, so they stay out of the rooms.
     """
     score = 255 - rgb.min(axis=2).astype(np.int32)
-    cand = (score >= 30) & (ink < 0.2) & ~walkable
+    cand = (score >= 10) & (ink < 0.2) & ~walkable
     if not cand.any():
         return np.zeros(rgb.shape[:2], bool)
     px = rgb[cand].astype(np.int32)
