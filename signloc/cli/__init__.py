@@ -27,6 +27,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "parse_sign_cmd",
     "eval_signs_cmd",
     "demo_cmd",
+    "render_plan_cmd",
 )
 
 

@@ -141,3 +141,45 @@ def evaluate(extracted: NavGraph, truth: NavGraph, tol: float = 1.5,
     res["labelled_places"] = len(labelled)
     res["label_accuracy"] = ok / len(labelled) if labelled else None
     return res
+
+
+def wall_iou(pred: np.ndarray, walls_m: list[np.ndarray], px_per_m: float,
+             flips: tuple[bool, ...] = (True, False)) -> dict[str, Any]:
+    """IoU of an extracted wall mask with true wall polygons given in metres.
+
+    The true polygons ((k, 2) arrays of x/y in metres, e.g. MLSTRUCT's wall rectangles) are
+    rasterized at `px_per_m`; the offset between the plan image and the polygons' frame is
+    unknown, so it is found by FFT cross-correlation (with and without flipping y, as the
+    source's y may point up). Returns iou, the shift (pixels) and whether y was flipped.
+    """
+    import cv2
+    from scipy.signal import fftconvolve
+
+    best: dict[str, Any] | None = None
+    for flip in flips:
+        pts = [np.c_[w[:, 0], -w[:, 1] if flip else w[:, 1]] * px_per_m for w in walls_m]
+        allp = np.vstack(pts)
+        x0, y0 = allp.min(axis=0)
+        x1, y1 = allp.max(axis=0)
+        truth = np.zeros((int(np.ceil(y1 - y0)) + 2, int(np.ceil(x1 - x0)) + 2), np.uint8)
+        for p in pts:
+            cv2.fillPoly(truth, [np.round(p - (x0, y0)).astype(np.int32)], 1)
+        corr = fftconvolve(pred.astype(np.float32), truth[::-1, ::-1].astype(np.float32),
+                           mode="full")
+        r, c = np.unravel_index(int(np.argmax(corr)), corr.shape)
+        dy, dx = r - truth.shape[0] + 1, c - truth.shape[1] + 1
+        placed = np.zeros(pred.shape, bool)
+        ys, xs = max(0, dy), max(0, dx)
+        ye, xe = min(pred.shape[0], dy + truth.shape[0]), min(pred.shape[1], dx + truth.shape[1])
+        if ye > ys and xe > xs:
+            placed[ys:ye, xs:xe] = truth[ys - dy:ye - dy, xs - dx:xe - dx].astype(bool)
+        inter = float((placed & pred).sum())
+        union = float((placed | pred).sum())
+        iou = inter / union if union else 0.0
+        res = {"iou": iou, "shift_px": [int(dx), int(dy)], "flip_y": flip,
+               "truth_px": int(truth.sum()), "pred_px": int(pred.sum()),
+               "precision": inter / max(1.0, float(pred.sum())),
+               "recall": inter / max(1.0, float(truth.sum()))}
+        if best is None or iou > best["iou"]:
+            best = res
+    return best or {"iou": 0.0}

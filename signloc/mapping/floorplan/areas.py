@@ -278,6 +278,12 @@ def classify(seg: Segmentation, px_per_m: float, min_thinness: float = 3.0,
                             or (deg >= max(4, min_degree) and deg >= 0.6 * max_deg)):
             a.traversable = True
             a.category = "corridor"
+    if not any(a.traversable for a in seg.areas.values()):
+        # an open-plan floor: the largest, best connected area is the walkable hall
+        best = max(seg.areas.values(), key=lambda a: (len(a.neighbours), a.area_px))
+        if best.width_px >= min_corridor_width_m * px_per_m:
+            best.traversable = True
+            best.category = "hall"
 
 
 def traversable_mask(seg: Segmentation, max_gap_px: float = float("inf")) -> np.ndarray:

@@ -208,7 +208,7 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
 
     t0 = time.perf_counter()
     lines, walls = pre.walls_from_ink(raster.ink, q, p.wall_min_thickness_m,
-                                      p.wall_max_thickness_m, p.clutter_m, quads)
+                                      p.wall_max_thickness_m, p.clutter_m, quads, raster.scale)
     if walkable is not None:
         walls &= ~A._cv_morph(walkable, "erode", 1.0)
     room_fill = None

@@ -245,14 +245,17 @@ def disk(radius_px: float) -> np.ndarray:
 
 def walls_from_ink(ink: np.ndarray, px_per_m: float, wall_min_thickness_m: float,
                    wall_max_thickness_m: float, clutter_m: float,
-                   text_quads: list[np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+                   text_quads: list[np.ndarray] | None = None,
+                   scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Binarize the ink and keep the walls: (lines, walls), both bool H×W.
 
     `lines` is every stroke (text and clutter removed) — used for symbols such as stair
     hatching; `walls` keeps only strokes at least `wall_min_thickness_m` thick, after
     outlined walls are filled, so that door arcs, furniture and hatching drop out.
+    `scale` (working px per original px) lowers the coverage threshold so that one-pixel
+    lines of a strongly downscaled plan survive.
     """
-    lines = ink >= 0.2
+    lines = ink >= min(0.2, 0.6 * scale)
     if text_quads:
         lines = erase_boxes(lines, text_quads, grow_px=max(1.0, 0.1 * px_per_m))
     lines = remove_small_components(lines, clutter_m * px_per_m)

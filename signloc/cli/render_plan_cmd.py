@@ -1,0 +1,42 @@
+"""``signloc render-plan``: synthetic floor plans with their ground-truth graphs."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from signloc.errors import SignlocError
+
+
+def add_parser(sub) -> None:
+    from signloc.mapping.render_plan import LAYOUTS, STYLES
+
+    p = sub.add_parser("render-plan", help="draw synthetic floor plans with ground-truth graphs")
+    p.add_argument("--out", required=True, help="folder to write plan_<seed>_<style>.png/.graph.json")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the first plan")
+    p.add_argument("--n", type=int, default=1, help="number of plans (seeds seed..seed+n-1)")
+    p.add_argument("--style", default="lines", help=f"drawing style: {', '.join(STYLES)} or all")
+    p.add_argument("--layout", default=None, help=f"corridor layout: {', '.join(LAYOUTS)} (random)")
+    p.add_argument("--px-per-m", type=float, default=20.0, help="image scale (pixels per metre)")
+    p.add_argument("--floor", default="F0", help="floor name of the graph")
+    p.set_defaults(func=cmd_render_plan)
+
+
+def cmd_render_plan(args: argparse.Namespace) -> int:
+    from signloc.mapping.render_plan import LAYOUTS, STYLES, write_plan
+
+    styles = list(STYLES) if args.style == "all" else [args.style]
+    for s in styles:
+        if s not in STYLES:
+            raise SignlocError(f"unknown style {s!r} (styles: {', '.join(STYLES)}, all)",
+                               key="--style")
+    if args.layout is not None and args.layout not in LAYOUTS:
+        raise SignlocError(f"unknown layout {args.layout!r} (layouts: {', '.join(LAYOUTS)})",
+                           key="--layout")
+    if args.n < 1 or not args.px_per_m > 0:
+        raise SignlocError("--n must be >= 1 and --px-per-m > 0")
+    for seed in range(args.seed, args.seed + args.n):
+        for s in styles:
+            r = write_plan(args.out, seed, s, args.layout, args.px_per_m, args.floor)
+            print(json.dumps(r))
+    return 0
