@@ -78,7 +78,7 @@ class FloorplanParams:
     exterior_simplify_m: float = 0.5
     stairs: bool = True
     lifts: bool = True
-    stair_min_lines: int = 5
+    stair_min_lines: int = 4
     ocr: bool = False
     ocr_plugin: str = "ppocr"
     ocr_params: dict[str, Any] = field(default_factory=dict)

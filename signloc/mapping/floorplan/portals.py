@@ -100,8 +100,8 @@ def _bbox(rr, cc, shape, pad):
     return (slice(r0, r1), slice(c0, c1))
 
 
-def find_stairs(lines: np.ndarray, px_per_m: float, min_lines: int = 5, window_m: float = 2.0,
-                stroke_m: float = 0.6, min_area_m2: float = 1.5,
+def find_stairs(lines: np.ndarray, px_per_m: float, min_lines: int = 4, window_m: float = 1.5,
+                stroke_m: float = 0.6, min_area_m2: float = 1.0,
                 allowed: np.ndarray | None = None, max_area_m2: float = 60.0) -> list[Polygon]:
     """Regions of stair hatching, as polygons in working pixels.
 

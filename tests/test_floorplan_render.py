@@ -1,0 +1,79 @@
+"""Extraction on rendered plans (ground truth known) and the metrics themselves."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from signloc.graph.load import load_graph
+from signloc.mapping.extraction_eval import evaluate, match_nodes
+from signloc.mapping.floorplan import extract_floor
+from signloc.mapping.render_plan import generate_plan, plan_graph, write_plan
+
+
+@pytest.fixture(scope="module")
+def plans(tmp_path_factory):
+    out = tmp_path_factory.mktemp("plans")
+    return [write_plan(out, seed, style) for seed in (11, 12) for style in ("lines", "venue")]
+
+
+def test_ground_truth_graph_is_consistent(plans):
+    for r in plans:
+        g = load_graph(r["graph"])
+        c = g.counts()["nodes"]
+        assert c["place"] == c["portal"] > 5 and c["floor"] == 1
+        # every place reachable: its portal joins the walkable graph
+        for p in g.nodes("place"):
+            (portal,) = [v for _, v, d in g.g.out_edges(p, data=True) if d["kind"] == "access"]
+            assert any(d["kind"] == "path" for _, _, d in g.g.out_edges(portal, data=True))
+        cats = {g.node(p).get("category") for p in g.nodes("place")}
+        assert {"stairs", "lift", "room"} <= cats
+
+
+@pytest.mark.parametrize("i", range(4))
+def test_rendered_plan_nodes_recovered(plans, i):
+    r = plans[i]
+    params = json.loads(open(r["params"]).read())
+    ex = extract_floor(r["image"], params)
+    res = evaluate(ex.graph, load_graph(r["graph"]), tol=1.5)
+    assert res["node_recall"] >= 0.9, res
+    assert res["node_precision"] >= 0.75, res
+    assert res["edge_recall"] >= 0.85, res
+    assert res["dir8_agreement"] >= 0.85, res
+    # stairs and the lift are recognised by their symbols
+    cats = [ex.graph.node(n).get("category") for n in ex.graph.nodes("place")]
+    assert "stairs" in cats
+    # the graph is metric in the truth frame and every node knows its floor
+    assert all(d.get("floor") == "F0" for _, d in ex.graph.g.nodes(data=True))
+
+
+def test_match_nodes_is_one_to_one_and_respects_tolerance():
+    truth = plan_graph(generate_plan(3, "L"))
+    ext = plan_graph(generate_plan(3, "L"))
+    rng = np.random.default_rng(0)
+    for n in ext.g.nodes:
+        ext.g.nodes[n]["pos"] = [v + float(rng.normal(0, 0.3)) if k < 2 else v
+                                 for k, v in enumerate(ext.g.nodes[n]["pos"])]
+    ext.invalidate()
+    m = match_nodes(ext, truth, tol=1.5)
+    assert len(set(m.values())) == len(m)
+    assert len(m) >= 0.95 * sum(1 for n in truth.g.nodes if truth.node(n)["kind"] != "floor")
+    # shifted far away: nothing matches
+    for n in ext.g.nodes:
+        ext.g.nodes[n]["pos"][0] += 50.0
+    assert match_nodes(ext, truth, tol=1.5) == {}
+    res = evaluate(truth, truth)
+    assert res["node_precision"] == res["node_recall"] == res["edge_recall"] == 1.0
+    assert res["dir8_agreement"] == 1.0 and res["label_accuracy"] == 1.0
+
+
+def test_render_plan_cli(tmp_path, capsys):
+    from signloc.cli import main
+
+    assert main(["render-plan", "--out", str(tmp_path), "--seed", "4", "--style", "all"]) == 0
+    lines = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    assert {r["style"] for r in lines} == {"lines", "venue"}
+    assert (tmp_path / "plan_4_venue.png").is_file()
+    assert main(["render-plan", "--out", str(tmp_path), "--style", "nope"]) == 2
