@@ -1,0 +1,119 @@
+"""The real venue map of TUM's MI building (corridors filled yellow-green), ground floor."""
+
+from __future__ import annotations
+
+import networkx as nx
+import numpy as np
+import pytest
+
+PPM = 12.0  # pixels per metre assumed for the plan (finger corridors ~2.5 m wide)
+
+#: Wing regions in image pixels (col0, row0, col1, row1): ten fingers, library, audimax, hall.
+TOP = [163, 680, 1187, 1701, 2210]  # finger corridor columns, fingers 13, 11, 09, 07, 05
+BOTTOM = [981, 1445, 1859, 2400, 2795]  # fingers 12, 10, 08, 06, 04
+FINGERS = [(c - 110, 250, c + 110, 1000) for c in TOP] + [(c - 140, 1450, c + 140, 2260)
+                                                          for c in BOTTOM]
+LIBRARY = (130, 1265, 700, 1740)  # wing 03
+AUDIMAX = (2560, 920, 3120, 1450)  # wing 02 (its entrance side)
+HALL = (475, 1080, 2640, 1424)  # wing 01, the main hall
+
+
+@pytest.fixture(scope="module")
+def mi(shared_data):
+    from signloc.mapping.floorplan import extract_floor
+
+    path = shared_data / "floorplans" / "navigatum_tum_mi" / "mi_overlay_EG.png"
+    return extract_floor(path, {"px_per_m": PPM, "floor": "EG", "building": "MI", "z": 0.0})
+
+
+def _px(graph, n):
+    x, y, _ = graph.node(n)["pos"]
+    return x * PPM, -y * PPM
+
+
+def _in(box, c, r):
+    return box[0] <= c <= box[2] and box[1] <= r <= box[3]
+
+
+def _main_component(graph):
+    walk = nx.Graph()
+    for u, v, d in graph.g.edges(data=True):
+        if d["kind"] == "path":
+            walk.add_edge(u, v)
+    return max(nx.connected_components(walk), key=len)
+
+
+def test_walkable_colour_detected(mi):
+    assert mi.walkable_color is not None
+    assert np.linalg.norm(np.subtract(mi.walkable_color, (241, 255, 155))) < 20
+
+
+def test_one_connected_corridor_graph_reaches_all_wings(mi):
+    g = mi.graph
+    comp = _main_component(g)
+    trav = [n for n in g.nodes(("intersection", "terminal"))]
+    assert len(trav) > 100
+    assert sum(n in comp for n in trav) >= 0.9 * len(trav)
+    pts = [(n, *_px(g, n)) for n in comp if g.node(n)["kind"] in ("intersection", "terminal")]
+    for box in FINGERS + [LIBRARY, AUDIMAX, HALL]:
+        inside = [n for n, c, r in pts if _in(box, c, r)]
+        assert len(inside) >= 3, f"wing {box}: {len(inside)} corridor nodes"
+    # the graph runs the length of each finger: nodes near its far end
+    for i, box in enumerate(FINGERS):
+        rows = [r for n, c, r in pts if box[0] <= c <= box[2] and box[1] <= r <= box[3]]
+        if i < 5:
+            assert min(rows) < 380, f"top finger {i} ends at row {min(rows)}"
+        else:  # wing 04's corridor stops at row ~1900 (a large room fills its far end)
+            end = 1850 if i == 9 else 1950
+            assert max(rows) > end, f"bottom finger {i} ends at row {max(rows)}"
+    # and spans the building from west to east
+    cols = [c for _, c, _ in pts]
+    assert min(cols) < 250 and max(cols) > 2800
+
+
+def test_intersections_at_wing_junctions(mi):
+    g = mi.graph
+    deg = {n: sum(1 for _, _, d in g.g.out_edges(n, data=True) if d["kind"] == "path")
+           for n in g.nodes("intersection")}
+    junctions = [_px(g, n) for n, k in deg.items() if k >= 3]
+    for c in TOP:  # where a top finger's corridor meets the hall or the cross corridor
+        assert any(abs(x - c) < 150 and 900 < y < 1250 for x, y in junctions), c
+    for c in BOTTOM:
+        assert any(abs(x - c) < 200 and 1300 < y < 1650 for x, y in junctions), c
+
+
+def test_stairs_found_in_the_stair_cores(mi):
+    g = mi.graph
+    stairs = [_px(g, n) for n in g.nodes("place") if g.node(n).get("category") == "stairs"]
+    assert len(stairs) >= 14
+    for c in TOP:  # each top finger has a stair core at its far end
+        assert any(abs(x - c) < 150 and y < 420 for x, y in stairs), c
+    for c in BOTTOM[:3]:
+        assert any(abs(x - c) < 200 and y > 1900 for x, y in stairs), c
+    # every stairs place is reachable: a portal with a path into the corridor graph
+    for n in g.nodes("place"):
+        if g.node(n).get("category") != "stairs":
+            continue
+        portals = [v for _, v, d in g.g.out_edges(n, data=True) if d["kind"] == "access"]
+        assert portals and all(any(d["kind"] == "path" for _, _, d in g.g.out_edges(p, data=True))
+                               for p in portals)
+
+
+def test_graph_is_metric_and_attributed(mi):
+    g = mi.graph
+    pos = np.array([g.node(n)["pos"] for n in g.g.nodes])
+    # x east, y north: the image's y axis points down, so every y is <= 0 here
+    assert (pos[:, 1] <= 1e-6).all() and (pos[:, 0] >= 0).all()
+    assert pos[:, 0].max() == pytest.approx(3220 / PPM, rel=0.1)
+    assert all(d.get("floor") == "EG" and d.get("building") == "MI"
+               for _, d in g.g.nodes(data=True))
+    (fl,) = list(g.nodes("floor"))
+    from shapely import wkt
+
+    ext = wkt.loads(g.node(fl)["polygon"])
+    assert ext.area > 0.3 * (3220 * 2584) / PPM ** 2 * 0.5
+    assert sum(1 for _, _, d in g.g.out_edges(fl, data=True) if d["kind"] == "contains") > 50
+    # path edges carry lengths and 8-way directions
+    for u, v, d in g.g.edges(data=True):
+        if d["kind"] == "path":
+            assert d["length"] >= 0 and 0 <= d["dir8"] < 8
