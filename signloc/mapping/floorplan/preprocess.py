@@ -103,10 +103,10 @@ def check_not_blank(raster: Raster, path: str | Path | None) -> None:
     """Refuse plans with (almost) no lines, or plans that are (almost) all ink."""
     share = float((raster.ink > 0.25).mean())
     std = float(raster.rgb.std())
-    if std < 2.0 or share < 1e-4:
-        raise SignlocError("blank plan: no lines or colours found", path=path)
     if share > 0.85:
         raise SignlocError(f"plan is {share:.0%} ink (all black or inverted?)", path=path)
+    if std < 2.0 or share < 1e-4:
+        raise SignlocError("blank plan: no lines or colours found", path=path)
 
 
 def parse_color(value: str | list | tuple, key: str = "walkable_color") -> tuple[int, int, int]:
