@@ -114,6 +114,6 @@ def test_graph_is_metric_and_attributed(mi):
     assert ext.area > 0.3 * (3220 * 2584) / PPM ** 2 * 0.5
     assert sum(1 for _, _, d in g.g.out_edges(fl, data=True) if d["kind"] == "contains") > 50
     # path edges carry lengths and 8-way directions
-    for u, v, d in g.g.edges(data=True):
+    for _, _, d in g.g.edges(data=True):
         if d["kind"] == "path":
             assert d["length"] >= 0 and 0 <= d["dir8"] < 8

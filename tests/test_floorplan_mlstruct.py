@@ -37,7 +37,7 @@ def _walls(fp_json, fid):
 
 
 def test_working_resolution_and_scale(extracted):
-    for fid, ex in extracted.items():
+    for ex in extracted.values():
         assert ex.raster.px_per_m == pytest.approx(20.0, rel=0.02)
         assert max(ex.raster.rgb.shape[:2]) < 1400  # 64 Mpx downscaled ~9x
         assert ex.graph.meta["scale_assumed"] is False

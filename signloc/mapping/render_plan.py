@@ -352,7 +352,7 @@ def render(plan: Plan, style: str = "lines", px_per_m: float = 20.0, margin_m: f
                           bg, -1)
         cv2.putText(img, r.label, org, font, scale, text_col, 1, lineType=cv2.LINE_AA)
     params = {"px_per_m": px_per_m, "origin": [ox, oy], "north_deg": 0.0,
-              "walkable_color": "#%02x%02x%02x" % cor_col if venue else "none"}
+              "walkable_color": "#{:02x}{:02x}{:02x}".format(*cor_col) if venue else "none"}
     return img, params
 
 

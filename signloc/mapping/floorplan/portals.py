@@ -18,7 +18,7 @@ from scipy import ndimage as ndi
 from shapely.geometry import MultiPoint, Polygon
 from shapely.ops import nearest_points
 
-from signloc.mapping.floorplan.areas import Segmentation, gap_contacts
+from signloc.mapping.floorplan.areas import Segmentation
 
 
 @dataclass
