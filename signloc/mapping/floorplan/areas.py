@@ -191,10 +191,21 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
 
 
 def _grow(labels: np.ndarray, allowed: np.ndarray, max_dist: float) -> np.ndarray:
-    """Assign allowed unlabelled pixels within `max_dist` to the nearest label."""
-    d, (iy, ix) = ndi.distance_transform_edt(labels == 0, return_indices=True)
-    grown = labels[iy, ix]
-    return np.where((labels > 0) | (allowed & (d <= max_dist)), grown, 0).astype(np.int32)
+    """Grow labels into allowed unlabelled pixels, step by step (geodesically, so a label
+    never jumps across a wall), for up to `max_dist` pixels."""
+    import cv2
+
+    lab = labels.astype(np.float32)  # exact for ids < 2**24
+    free = allowed & (labels == 0)
+    k = np.ones((3, 3), np.uint8)
+    for _ in range(int(np.ceil(max_dist))):
+        grown = cv2.dilate(lab, k)
+        take = free & (grown > 0)
+        if not take.any():
+            break
+        lab[take] = grown[take]
+        free &= ~take
+    return lab.astype(np.int32)
 
 
 def _areas_from_labels(labels: np.ndarray, px_per_m: float) -> dict[int, Area]:

@@ -214,6 +214,9 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
     room_fill = None
     if walkable is not None:
         room_fill = pre.room_fill_mask(raster.rgb, raster.ink, walkable)
+        # strokes drawn on a room (labels, symbols, hatching, door arcs) belong to the room
+        on_room = A._cv_morph(room_fill, "dilate", 2.0) & ~A._cv_morph(walkable, "dilate", 2.0)
+        room_fill = room_fill | (lines & ~walls & on_room)
     footprint = A.footprint_mask(walls | room_fill if room_fill is not None else walls,
                                  walkable, q, max(2.0, p.door_width_m))
     seg = A.segment(walls, footprint, walkable, q, p.door_width_m, p.min_area_m2, p.hole_fill_m2,
