@@ -311,14 +311,19 @@ def _labels_in_areas(seg: A.Segmentation, texts: list) -> dict[int, str]:
         if not (0 <= r < h and 0 <= c < w):
             continue
         i = int(seg.labels[r, c])
-        if i == 0:
+        if i == 0:  # on a letter, or in the hole the erased text left: the area around it
             pt = Point(cx, cy)
-            near = [(a.polygon.distance(pt), k) for k, a in seg.areas.items()]
-            if not near:
-                continue
-            d, i = min(near)
-            if d > 3:
-                continue
+            shells = [(a.area_px, k) for k, a in seg.areas.items()
+                      if Polygon(a.polygon.exterior).contains(pt)]
+            if shells:
+                i = min(shells)[1]
+            else:
+                near = [(a.polygon.distance(pt), k) for k, a in seg.areas.items()]
+                if not near:
+                    continue
+                d, i = min(near)
+                if d > 3:
+                    continue
         text = str(tb.text).strip()
         if text:
             out.setdefault(i, []).append((cy, cx, text))
