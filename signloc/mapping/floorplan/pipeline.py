@@ -266,8 +266,7 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
             else:
                 cat = "room"
         wpoly = frame.geom(a.polygon)
-        shell = Polygon(a.polygon.exterior)  # labels and symbols punch holes: ignore them
-        rp = shell.centroid if shell.contains(shell.centroid) else a.polygon.representative_point()
+        rp = _room_point(a.polygon)
         xy = frame.xy(np.array([[rp.x, rp.y]]))[0]
         place_of[i] = fg.add_place((float(xy[0]), float(xy[1])), wpoly.simplify(0.1), label, cat,
                                    area_m2=round(a.area_px / q / q, 2))
@@ -328,6 +327,24 @@ def _labels_in_areas(seg: A.Segmentation, texts: list) -> dict[int, str]:
         if text:
             out.setdefault(i, []).append((cy, cx, text))
     return {i: " ".join(s for _, _, s in sorted(v)) for i, v in out.items()}
+
+
+def _room_point(poly: Polygon) -> Point:
+    """Where a room's place node goes: the centre of its outline (labels and symbols punch
+    holes, and a hole reaching the wall makes a notch: both are ignored), else the nearest
+    point of the room to that centre."""
+    from shapely.ops import nearest_points
+
+    shell = Polygon(poly.exterior)
+    c = shell.centroid
+    if shell.contains(c):
+        return c
+    hull = poly.convex_hull
+    if hull.area <= 1.25 * shell.area:  # nearly convex, notched by a label: its box centre
+        c = poly.minimum_rotated_rectangle.centroid
+        if hull.contains(c):
+            return c
+    return nearest_points(poly, c)[0]
 
 
 def _stairs_in_areas(seg: A.Segmentation, stairs: list[Polygon]) -> dict[int, Polygon]:
