@@ -43,6 +43,7 @@ class Segmentation:
     gaps: np.ndarray  # bool: free pixels closed off from every area (door openings, corners)
     areas: dict[int, Area]
     footprint: np.ndarray  # bool: the building's outline, filled
+    contacts: list | None = None  # cache of gap_contacts
 
 
 def _cv_morph(mask: np.ndarray, op: str, radius_px: float) -> np.ndarray:
@@ -146,11 +147,13 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
         walk = fill_small_holes(walk, hole_fill_m2 * px_per_m ** 2)
         lab, n = ndi.label(walk, structure=np.ones((3, 3)))
         sizes = np.bincount(lab.ravel())
+        remap_w = np.zeros(n + 1, np.int32)
         for i in range(1, n + 1):
             if sizes[i] >= min_px:
-                labels[lab == i] = next_id
+                remap_w[i] = next_id
                 walk_ids.add(next_id)
                 next_id += 1
+        labels = remap_w[lab]
         free &= ~_cv_morph(walk, "dilate", 1.5)
         if room_fill is not None:
             # venue maps: rooms are the uniform fills (slivers of gradients opened away)
@@ -236,8 +239,11 @@ def gap_contacts(seg: Segmentation, reach_px: float = 2.5) -> list[tuple[int, np
     Returned as a list of (labels array, (rows, cols)) pairs, one per gap component that
     touches at least two areas — candidate door openings and passages.
     """
+    if seg.contacts is not None and reach_px == 2.5:
+        return seg.contacts
     lab, n = ndi.label(seg.gaps, structure=np.ones((3, 3)))
     if n == 0:
+        seg.contacts = []
         return []
     r = max(1, int(np.ceil(reach_px)))
     grown = ndi.grey_dilation(lab, size=(2 * r + 1, 2 * r + 1))
@@ -260,6 +266,8 @@ def gap_contacts(seg: Segmentation, reach_px: float = 2.5) -> list[tuple[int, np
         sl = comps[g - 1]
         rr, cc = np.nonzero(lab[sl] == g)
         out.append((touched, (rr + sl[0].start, cc + sl[1].start)))
+    if reach_px == 2.5:
+        seg.contacts = out
     return out
 
 

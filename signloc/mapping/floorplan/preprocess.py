@@ -125,9 +125,14 @@ def parse_color(value: str | list | tuple, key: str = "walkable_color") -> tuple
 
 
 def color_mask(rgb: np.ndarray, color: tuple[int, int, int], tol: float) -> np.ndarray:
-    """Pixels within `tol` (Euclidean RGB distance) of `color`."""
-    d = rgb.astype(np.int32) - np.asarray(color, np.int32)
-    return (d * d).sum(axis=2) <= tol * tol
+    """Pixels within `tol` (Euclidean RGB distance) of `color` (per-channel squared-difference
+    lookup tables: three gathers instead of full int32 arithmetic)."""
+    v = np.arange(256, dtype=np.int32)
+    d2 = np.zeros(rgb.shape[:2], np.int32)
+    for ch in range(3):
+        lut = (v - int(round(float(color[ch])))) ** 2
+        d2 += lut[rgb[..., ch]]
+    return d2 <= tol * tol
 
 
 def detect_walkable_color(rgb: np.ndarray, ink: np.ndarray, px_per_m: float, tol: float,
@@ -282,12 +287,13 @@ def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: 
     cand = (score >= 10) & (ink < 0.2) & ~walkable
     if not cand.any():
         return np.zeros(rgb.shape[:2], bool)
-    px = rgb[cand].astype(np.int32)
+    step = 3 if cand.size > 2_000_000 else 1  # colour statistics need no full raster
+    px = rgb[::step, ::step][cand[::step, ::step]].astype(np.int32)
     keys = (px[:, 0] << 16) | (px[:, 1] << 8) | px[:, 2]
     vals, counts = np.unique(keys, return_counts=True)
     order = np.argsort(-counts)[:max_colors]
     out = np.zeros(rgb.shape[:2], bool)
-    total = float(cand.sum())
+    total = float(len(px))
     for k in order:
         if counts[k] < min_share * total:
             break
