@@ -63,9 +63,14 @@ class FloorGraph:
         self._tree_keys: list[tuple[Any, Any]] = []
         self._count = 0
 
+    @property
+    def prefix(self) -> str:
+        """Node ids start with ``building/floor`` (or the floor), unique across a venue."""
+        return f"{self.building}/{self.floor}" if self.building else self.floor
+
     def new_id(self, tag: str) -> str:
         self._count += 1
-        return f"{self.floor}:{tag}{self._count}"
+        return f"{self.prefix}:{tag}{self._count}"
 
     def _attrs(self, **kw: Any) -> dict[str, Any]:
         kw.setdefault("floor", self.floor)
@@ -164,7 +169,7 @@ class FloorGraph:
         else:
             pos = np.array([d["pos"] for _, d in g.g.nodes(data=True)] or [[0, 0, 0]])
             xy = (float(pos[:, 0].mean()), float(pos[:, 1].mean()))
-        fid = self.floor
+        fid = self.prefix
         attrs = {"label": self.floor}
         if exterior is not None and not exterior.is_empty:
             attrs["polygon"] = exterior.wkt

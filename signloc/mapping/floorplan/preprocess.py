@@ -260,11 +260,17 @@ def walls_from_ink(ink: np.ndarray, px_per_m: float, wall_min_thickness_m: float
     `scale` (working px per original px) lowers the coverage threshold so that one-pixel
     lines of a strongly downscaled plan survive.
     """
-    lines = ink >= min(0.2, 0.6 * scale)
+    raw = ink >= min(0.2, 0.6 * scale)
+    in_text = None
     if text_quads:
-        lines = erase_boxes(lines, text_quads, grow_px=max(1.0, 0.1 * px_per_m))
+        in_text = ~erase_boxes(np.ones(raw.shape, bool), text_quads,
+                               grow_px=max(1.0, 0.1 * px_per_m))
+    lines = raw & ~in_text if in_text is not None else raw
     lines = remove_small_components(lines, clutter_m * px_per_m)
-    filled = fill_thin_holes(lines, 0.5 * wall_max_thickness_m * px_per_m)
+    # walls come from all strokes: a text box that overlaps a wall must not cut it;
+    # what of the text survives as "wall" is dropped below
+    src = remove_small_components(raw, clutter_m * px_per_m) if in_text is not None else lines
+    filled = fill_thin_holes(src, 0.5 * wall_max_thickness_m * px_per_m)
     k = wall_min_thickness_m * px_per_m
     if k >= 1.5:
         size = int(round(k))
@@ -272,6 +278,14 @@ def walls_from_ink(ink: np.ndarray, px_per_m: float, wall_min_thickness_m: float
     else:
         walls = filled
     walls = remove_small_components(walls, clutter_m * px_per_m)
+    if in_text is not None and in_text.any():
+        lab, n = ndi.label(walls, structure=np.ones((3, 3)))
+        if n:
+            tot = np.bincount(lab.ravel(), minlength=n + 1)
+            txt = np.bincount(lab[in_text], minlength=n + 1)
+            drop = txt >= 0.6 * np.maximum(tot, 1)
+            drop[0] = False
+            walls &= ~drop[lab]
     return lines, walls
 
 
