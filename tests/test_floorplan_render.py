@@ -44,7 +44,7 @@ def test_rendered_plan_nodes_recovered(plans, i):
     assert res["dir8_agreement"] >= 0.85, res
     # stairs and the lift are recognised by their symbols
     cats = [ex.graph.node(n).get("category") for n in ex.graph.nodes("place")]
-    assert "stairs" in cats
+    assert "stairs" in cats and "lift" in cats
     # the graph is metric in the truth frame and every node knows its floor
     assert all(d.get("floor") == "F0" for _, d in ex.graph.g.nodes(data=True))
 

@@ -203,12 +203,13 @@ def has_lift_symbol(lines: np.ndarray, polygon: Polygon, px_per_m: float) -> boo
 
     x0, y0, x1, y1 = (int(v) for v in polygon.bounds)
     w, h = x1 - x0, y1 - y0
-    if w < 0.8 * px_per_m or h < 0.8 * px_per_m or w * h > (5.0 * px_per_m) ** 2:
+    if w < 0.8 * px_per_m or h < 0.8 * px_per_m or w * h > 40.0 * px_per_m ** 2:
         return False
     x0, y0 = max(0, x0), max(0, y0)
     crop = lines[y0:y1 + 1, x0:x1 + 1].astype(np.uint8) * 255
     inner = np.zeros_like(crop)
-    shrunk = polygon.buffer(-max(2.0, 0.1 * px_per_m))
+    shrunk = Polygon(polygon.exterior).buffer(-max(2.0, 0.1 * px_per_m))  # the symbol's
+    # strokes punch holes into the room: use its outline
     if shrunk.is_empty or not hasattr(shrunk, "exterior"):
         return False
     pts = np.asarray(shrunk.exterior.coords) - (x0, y0)
@@ -216,7 +217,8 @@ def has_lift_symbol(lines: np.ndarray, polygon: Polygon, px_per_m: float) -> boo
     crop &= inner
     diag = math.hypot(w, h)
     segs = cv2.HoughLinesP(crop, 1, np.pi / 180, threshold=max(10, int(0.3 * diag)),
-                           minLineLength=0.55 * diag, maxLineGap=3)
+                           minLineLength=0.55 * diag,
+                           maxLineGap=int(1.5 * px_per_m))  # a label may sit on the cross
     if segs is None:
         return False
     segs = np.asarray(segs).reshape(-1, 4).astype(np.float64)
