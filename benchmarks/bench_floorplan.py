@@ -54,7 +54,7 @@ def _child(path: Path, params: dict) -> dict:
 
 def bench_rendered(out_dir: Path, seeds=range(100, 108), ocr: bool = False) -> dict:
     from signloc.graph.load import load_graph
-    from signloc.mapping.extraction_eval import evaluate
+    from signloc.mapping.extraction_eval import evaluate, match_nodes
     from signloc.mapping.floorplan import extract_floor
     from signloc.mapping.render_plan import write_plan
 
@@ -68,11 +68,21 @@ def bench_rendered(out_dir: Path, seeds=range(100, 108), ocr: bool = False) -> d
             t = time.perf_counter()
             ex = extract_floor(r["image"], params)
             dt = time.perf_counter() - t
-            res = evaluate(ex.graph, load_graph(r["graph"]), tol=1.5)
+            truth = load_graph(r["graph"])
+            res = evaluate(ex.graph, truth, tol=1.5)
+            inv = {t: e for e, t in match_nodes(ex.graph, truth, 1.5).items()}
+            vert = {"stairs": [0, 0], "lift": [0, 0]}
+            for n in truth.nodes("place"):
+                cat = truth.node(n).get("category")
+                if cat in vert:
+                    e = inv.get(n)
+                    vert[cat][1] += 1
+                    vert[cat][0] += int(e is not None and ex.graph.node(e).get("category") == cat)
             rows.append({"seed": seed, "style": style, "layout": r["layout"], "seconds": dt,
                          **{k: res[k] for k in ("node_recall", "node_precision", "edge_recall",
                                                 "dir8_agreement", "label_accuracy")},
-                         "per_class": {k: res[k] for k in ("centreline", "place", "portal")}})
+                         "per_class": {k: res[k] for k in ("centreline", "place", "portal")},
+                         "vertical": vert})
     def med(k):
         vals = [r[k] for r in rows if r[k] is not None]
         return statistics.median(vals) if vals else None
@@ -83,6 +93,10 @@ def bench_rendered(out_dir: Path, seeds=range(100, 108), ocr: bool = False) -> d
     out["min_node_precision"] = min(r["node_precision"] for r in rows)
     out["label_accuracy"] = med("label_accuracy") if ocr else "not measured (no ppocr spotter)"
     out["plans"] = len(rows)
+    for cat in ("stairs", "lift"):
+        found = sum(r["vertical"][cat][0] for r in rows)
+        total = sum(r["vertical"][cat][1] for r in rows)
+        out[f"{cat}_recognised"] = f"{found}/{total}"
     (out_dir / "rendered.json").write_text(json.dumps(rows, indent=1))
     return out
 
@@ -97,7 +111,8 @@ def main(out_dir: str | Path = "bench-out/floorplan") -> dict:
     print(f"rendered plans ({r['plans']}): node recall {r['node_recall']:.3f} "
           f"(min {r['min_node_recall']:.3f}), precision {r['node_precision']:.3f} "
           f"(min {r['min_node_precision']:.3f}), edge recall {r['edge_recall']:.3f}, "
-          f"dir8 {r['dir8_agreement']:.3f}, label accuracy {r['label_accuracy']}")
+          f"dir8 {r['dir8_agreement']:.3f}, label accuracy {r['label_accuracy']}; stairs "
+          f"{r['stairs_recognised']}, lifts {r['lift_recognised']} recognised by their symbols")
     if MI.exists():
         params = {"px_per_m": 12.0, "ocr": ocr}
         runs = [_child(MI, params) for _ in range(3)]
