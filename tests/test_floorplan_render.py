@@ -47,6 +47,19 @@ def test_rendered_plan_nodes_recovered(plans, i):
     assert "stairs" in cats and "lift" in cats
     # the graph is metric in the truth frame and every node knows its floor
     assert all(d.get("floor") == "F0" for _, d in ex.graph.g.nodes(data=True))
+    # the frame maps back to the image (used by the overlay)
+    pos = np.array([ex.graph.node(n)["pos"][:2] for n in ex.graph.nodes("place")])
+    back = ex.frame.xy(ex.frame.px(pos))
+    assert np.allclose(back, pos)
+
+
+def test_overlay_drawn(plans, tmp_path):
+    from signloc.mapping.floorplan.overlay import draw_overlay
+
+    r = plans[1]
+    ex = extract_floor(r["image"], json.loads(open(r["params"]).read()))
+    img = draw_overlay(ex, tmp_path / "o.png")
+    assert (tmp_path / "o.png").is_file() and img.shape[:2] == ex.raster.rgb.shape[:2]
 
 
 def test_match_nodes_is_one_to_one_and_respects_tolerance():
@@ -77,3 +90,20 @@ def test_render_plan_cli(tmp_path, capsys):
     assert {r["style"] for r in lines} == {"lines", "venue"}
     assert (tmp_path / "plan_4_venue.png").is_file()
     assert main(["render-plan", "--out", str(tmp_path), "--style", "nope"]) == 2
+
+
+def test_frame_flips_y_and_applies_north():
+    from signloc.mapping.floorplan.graph_build import Frame
+
+    f = Frame(px_per_m=20.0, north_deg=0.0)
+    # image y points down: a pixel below the origin is south (negative y)
+    assert np.allclose(f.xy(np.array([[40.0, 60.0]])), [[2.0, -3.0]])
+    f = Frame(px_per_m=20.0, north_deg=90.0, origin=(100.0, 50.0))
+    # the image's up points east: one metre up in the image is +x in the world
+    d = f.xy(np.array([[0.0, -20.0]])) - f.xy(np.array([[0.0, 0.0]]))
+    assert np.allclose(d, [[1.0, 0.0]])
+    pts = np.random.default_rng(1).uniform(-500, 500, (20, 2))
+    assert np.allclose(f.px(f.xy(pts)), pts)
+    from shapely.geometry import Point
+
+    assert np.allclose(f.geom(Point(0, -20)).coords[0], f.xy(np.array([[0.0, -20.0]]))[0])

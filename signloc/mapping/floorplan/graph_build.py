@@ -40,6 +40,15 @@ class Frame:
         c, s = math.cos(t), math.sin(t)
         return np.c_[X * c + Y * s + self.origin[0], -X * s + Y * c + self.origin[1]]
 
+    def px(self, xy: np.ndarray) -> np.ndarray:
+        """(n, 2) world x/y → (n, 2) working-pixel x/y (the inverse of `xy`)."""
+        p = np.asarray(xy, np.float64).reshape(-1, 2) - np.asarray(self.origin)
+        t = math.radians(self.north_deg)
+        c, s = math.cos(t), math.sin(t)
+        X = p[:, 0] * c - p[:, 1] * s
+        Y = p[:, 0] * s + p[:, 1] * c
+        return np.c_[X * self.px_per_m, -Y * self.px_per_m]
+
     def geom(self, g: BaseGeometry) -> BaseGeometry:
         """A shapely geometry in pixels → world."""
         t = math.radians(self.north_deg)
