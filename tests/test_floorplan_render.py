@@ -107,3 +107,15 @@ def test_frame_flips_y_and_applies_north():
     from shapely.geometry import Point
 
     assert np.allclose(f.geom(Point(0, -20)).coords[0], f.xy(np.array([[0.0, -20.0]]))[0])
+
+
+def test_jpeg_compressed_venue_map(plans, tmp_path):
+    """JPEG noise and ringing must not split rooms or lose the corridor colour."""
+    from PIL import Image
+
+    r = plans[1]  # a venue-style plan
+    jpg = tmp_path / "plan.jpg"
+    Image.open(r["image"]).convert("RGB").save(jpg, quality=60)
+    ex = extract_floor(jpg, json.loads(open(r["params"]).read()))
+    res = evaluate(ex.graph, load_graph(r["graph"]), tol=1.5)
+    assert res["node_recall"] >= 0.9 and res["node_precision"] >= 0.85, res

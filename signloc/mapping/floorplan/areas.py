@@ -157,7 +157,9 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
         free &= ~_cv_morph(walk, "dilate", 1.5)
         if room_fill is not None:
             # venue maps: rooms are the uniform fills (slivers of gradients opened away)
-            free = _cv_morph(room_fill & ~walls & footprint, "open", 1.0) & free
+            # (closed first: JPEG ringing around strokes must not split a room)
+            rf = _cv_morph(room_fill, "close", 2.0)
+            free = _cv_morph(rf & ~walls & footprint, "open", 1.0) & free
     seal_r = 0.5 * door_width_m * px_per_m
     if walkable is None:
         # line plans: door openings are sealed by *dilating* the walls (a closing does not

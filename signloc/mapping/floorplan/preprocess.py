@@ -289,13 +289,14 @@ def walls_from_ink(ink: np.ndarray, px_per_m: float, wall_min_thickness_m: float
     return lines, walls
 
 
-def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: float = 8.0,
-                   min_share: float = 0.01, max_colors: int = 6) -> np.ndarray:
+def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: float = 10.0,
+                   min_share: float = 0.01, max_colors: int = 8) -> np.ndarray:
     """Pixels of the uniform room fills of a venue map (colour clustering).
 
-    The frequent exact colours among drawn, non-line, non-walkable pixels (grey rooms,
-    pastel shops) each cover at least `min_share` of the drawn area; gradients (shadows,
-    anti-aliasing) do not, so they stay out of the rooms.
+    The frequent colours (bins of 8 levels per channel, then their mean colour; bins closer
+    than `tol` merged) among drawn, non-line, non-walkable pixels — grey rooms, pastel
+    shops — each cover at least `min_share` of the drawn area; gradients (shadows,
+    anti-aliasing) do not, so they stay out of the rooms. Binning keeps JPEG noise in.
     """
     score = 255 - rgb.min(axis=2).astype(np.int32)
     cand = (score >= 10) & (ink < 0.2) & ~walkable
@@ -303,14 +304,21 @@ def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: 
         return np.zeros(rgb.shape[:2], bool)
     step = 3 if cand.size > 2_000_000 else 1  # colour statistics need no full raster
     px = rgb[::step, ::step][cand[::step, ::step]].astype(np.int32)
-    keys = (px[:, 0] << 16) | (px[:, 1] << 8) | px[:, 2]
-    vals, counts = np.unique(keys, return_counts=True)
-    order = np.argsort(-counts)[:max_colors]
+    q = px >> 3
+    keys = (q[:, 0] << 10) | (q[:, 1] << 5) | q[:, 2]
+    vals, inv, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    sums = np.zeros((len(vals), 3))
+    np.add.at(sums, inv, px)
+    order = np.argsort(-counts)
     out = np.zeros(rgb.shape[:2], bool)
     total = float(len(px))
+    chosen: list[np.ndarray] = []
     for k in order:
-        if counts[k] < min_share * total:
+        if counts[k] < min_share * total or len(chosen) >= max_colors:
             break
-        v = int(vals[k])
-        out |= color_mask(rgb, ((v >> 16) & 255, (v >> 8) & 255, v & 255), tol)
+        mean = sums[k] / counts[k]
+        if any(np.linalg.norm(mean - c) < tol for c in chosen):
+            continue
+        chosen.append(mean)
+        out |= color_mask(rgb, tuple(mean), tol)
     return out & ~walkable
