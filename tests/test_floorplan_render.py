@@ -119,3 +119,35 @@ def test_jpeg_compressed_venue_map(plans, tmp_path):
     ex = extract_floor(jpg, json.loads(open(r["params"]).read()))
     res = evaluate(ex.graph, load_graph(r["graph"]), tol=1.5)
     assert res["node_recall"] >= 0.9 and res["node_precision"] >= 0.85, res
+
+
+def test_scale_bar_label_values():
+    from signloc.mapping.floorplan.scale import scale_bar_value
+
+    assert scale_bar_value("10 m") == 10.0
+    assert scale_bar_value("0 5 10 m") == 10.0
+    assert scale_bar_value("2,5m") == 2.5
+    assert scale_bar_value("Room 10") is None and scale_bar_value("10 min") is None
+
+
+def test_scale_read_from_a_scale_bar(tmp_path):
+    """Without px_per_m, a "10 m" label beside a bar gives the scale (OCR injected)."""
+    from signloc.types import TextBox
+
+    r = write_plan(tmp_path, 9, "venue", scale_bar=True)
+    params = json.loads(open(r["params"]).read())
+    bx0, by0, bx1, by1 = params.pop("scale_bar")
+    true_ppm = params.pop("px_per_m")
+    yc = (by0 + by1) / 2
+
+    class Spotter:  # what OCR reads there: the bar's label to the right of its end
+        def spot(self, image):
+            q = np.array([[bx1 + 10, yc - 8], [bx1 + 55, yc - 8], [bx1 + 55, yc + 8],
+                          [bx1 + 10, yc + 8]], float)
+            return [TextBox(q, "10 m", 0.95)]
+
+    ex = extract_floor(r["image"], params, spotter=Spotter())
+    assert ex.graph.meta["scale_source"] == "scale bar"
+    assert ex.graph.meta["px_per_m"] == pytest.approx(true_ppm, rel=0.03)
+    res = evaluate(ex.graph, load_graph(r["graph"]), tol=1.5)
+    assert res["node_recall"] >= 0.9, res

@@ -19,6 +19,7 @@ def add_parser(sub) -> None:
     p.add_argument("--layout", default=None, help=f"corridor layout: {', '.join(LAYOUTS)} (random)")
     p.add_argument("--px-per-m", type=float, default=20.0, help="image scale (pixels per metre)")
     p.add_argument("--floor", default="F0", help="floor name of the graph")
+    p.add_argument("--scale-bar", action="store_true", help="draw a 10 m scale bar")
     p.set_defaults(func=cmd_render_plan)
 
 
@@ -37,6 +38,7 @@ def cmd_render_plan(args: argparse.Namespace) -> int:
         raise SignlocError("--n must be >= 1 and --px-per-m > 0")
     for seed in range(args.seed, args.seed + args.n):
         for s in styles:
-            r = write_plan(args.out, seed, s, args.layout, args.px_per_m, args.floor)
+            r = write_plan(args.out, seed, s, args.layout, args.px_per_m, args.floor,
+                           scale_bar=args.scale_bar)
             print(json.dumps(r))
     return 0

@@ -243,8 +243,14 @@ def exterior(plan: Plan):
 
 # ----- drawing -------------------------------------------------------------------------
 def render(plan: Plan, style: str = "lines", px_per_m: float = 20.0, margin_m: float = 4.0,
-           rng_seed: int | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-    """Draw a plan; returns (RGB uint8 image, the parameters that map it to the graph)."""
+           rng_seed: int | None = None, scale_bar: bool = False) -> tuple[np.ndarray, dict[str, Any]]:
+    """Draw a plan; returns (RGB uint8 image, the parameters that map it to the graph).
+
+    `scale_bar` adds a 10 m bar with end ticks and the label "10 m" under the building
+    (the margin grows to make room); ``params["scale_bar"]`` then gives its pixel box.
+    """
+    if scale_bar:
+        margin_m = max(margin_m, 6.0)
     import cv2
 
     if style not in STYLES:
@@ -351,13 +357,26 @@ def render(plan: Plan, style: str = "lines", px_per_m: float = 20.0, margin_m: f
             cv2.rectangle(img, (org[0] - 2, org[1] - th - 3), (org[0] + tw + 2, org[1] + base),
                           bg, -1)
         cv2.putText(img, r.label, org, font, scale, text_col, 1, lineType=cv2.LINE_AA)
+    bar = None
+    if scale_bar:
+        x0b, yb = P((x0, y0 - 3.0))
+        x1b = x0b + int(round(10.0 * px_per_m))
+        cv2.line(img, (x0b, yb), (x1b, yb), text_col, 3)
+        for xb in (x0b, x1b):
+            cv2.line(img, (xb, yb - 8), (xb, yb + 8), text_col, 2)
+        fs = 0.5 * px_per_m / 20.0
+        cv2.putText(img, "10 m", (x1b + 12, yb + 6), cv2.FONT_HERSHEY_SIMPLEX, fs, text_col, 1,
+                    lineType=cv2.LINE_AA)
+        bar = [x0b, yb - 8, x1b, yb + 8]
     params = {"px_per_m": px_per_m, "origin": [ox, oy], "north_deg": 0.0,
               "walkable_color": "#{:02x}{:02x}{:02x}".format(*cor_col) if venue else "none"}
+    if bar is not None:
+        params["scale_bar"] = bar
     return img, params
 
 
 def write_plan(out_dir: str | Path, seed: int, style: str = "lines", layout: str | None = None,
-               px_per_m: float = 20.0, floor: str = "F0") -> dict[str, Any]:
+               px_per_m: float = 20.0, floor: str = "F0", scale_bar: bool = False) -> dict[str, Any]:
     """Generate, draw and write one plan: ``plan_<seed>_<style>.png`` + ``.graph.json`` +
     ``.params.json`` (the extraction parameters). Returns the paths and counts."""
     import json
@@ -369,7 +388,7 @@ def write_plan(out_dir: str | Path, seed: int, style: str = "lines", layout: str
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plan = generate_plan(seed, layout)
-    img, params = render(plan, style, px_per_m)
+    img, params = render(plan, style, px_per_m, scale_bar=scale_bar)
     graph = plan_graph(plan, floor=floor)
     stem = f"plan_{seed}_{style}"
     png = out / f"{stem}.png"

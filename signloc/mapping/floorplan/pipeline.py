@@ -200,9 +200,29 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
     walkable = pre.color_mask(raster.rgb, color, p.color_tol) if color is not None else None
     t["colour"] = time.perf_counter() - t0
 
-    # text
+    # text (and, without a given scale, a scale bar read from it)
     t0 = time.perf_counter()
     texts = _spot_text(raster, p, spotter) if (p.ocr or spotter is not None) else []
+    scale_source = "param" if p.px_per_m else "assumed"
+    bar = None
+    if p.px_per_m is None and texts:
+        from signloc.mapping.floorplan.scale import find_scale_bar
+
+        found = find_scale_bar(raster.ink >= 0.2, texts)
+        if found is not None:
+            ppm_work, bar = found
+            ppm = ppm_work / raster.scale  # pixels per metre of the original image
+            old_scale = raster.scale
+            rgb = pre.load_rgb(path) if path is not None else np.ascontiguousarray(source[..., :3])
+            raster = pre.working_raster(rgb, ppm, p.work_px_per_m, p.max_pixels, p.ink_threshold)
+            del rgb
+            f = raster.scale / old_scale
+            for tb in texts:
+                tb.quad = np.asarray(tb.quad, np.float64) * f
+            q = raster.px_per_m
+            scale_source = "scale bar"
+            if color is not None:
+                walkable = pre.color_mask(raster.rgb, color, p.color_tol)
     quads = [np.asarray(tb.quad, np.float64) for tb in texts]
     t["ocr"] = time.perf_counter() - t0
 
@@ -290,7 +310,8 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
     if p.vlm:
         _vlm_review(graph, raster, p)
     graph.meta.update({
-        "px_per_m": ppm, "scale_assumed": p.px_per_m is None, "north_deg": float(p.north_deg),
+        "px_per_m": ppm, "scale_assumed": scale_source == "assumed", "scale_source": scale_source,
+        "scale_bar": bar, "north_deg": float(p.north_deg),
         "work_px_per_m": q, "walkable_color": list(color) if color else None,
         "image": str(path) if path else None, "image_shape": list(raster.original_shape),
     })
