@@ -43,13 +43,19 @@ def test_working_resolution_and_scale(extracted):
         assert ex.graph.meta["scale_assumed"] is False
 
 
-def test_walls_recovered_wall_only_plan(extracted, fp_json):
+def test_walls_recovered_wall_only_plan(extracted, fp_json, shared_data):
     ex = extracted[1058]
     res = wall_iou(ex.walls, _walls(fp_json, 1058), ex.raster.px_per_m)
-    print("wall IoU 2cb0:", res)
+    print("wall IoU 2cb0 (outlines closed only):", res)
     assert res["flip_y"] is True  # fp.json's y points north, the image's down
-    assert res["precision"] >= 0.85
-    assert res["iou"] >= 0.3
+    assert res["precision"] >= 0.85 and res["iou"] >= 0.3
+    # the exterior walls' outlines leak after the 7.5x downscaling: outline_walls fills them
+    name, ppm = PLANS[1058]
+    ex2 = extract_floor(shared_data / "floorplans" / "mlstruct_fp" / name,
+                        {"px_per_m": ppm, **PARAMS, "outline_walls": True})
+    res2 = wall_iou(ex2.walls, _walls(fp_json, 1058), ex2.raster.px_per_m)
+    print("wall IoU 2cb0 (outline_walls):", res2)
+    assert res2["precision"] >= 0.85 and res2["iou"] >= 0.7
 
 
 def test_walls_recovered_full_cad_plan(extracted, fp_json):

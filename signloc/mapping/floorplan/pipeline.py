@@ -47,6 +47,9 @@ class FloorplanParams:
     ``hole_fill_m2`` (obstacles in corridors smaller than this are ignored), ``clutter_m``
     (strokes with a smaller extent are clutter), ``spur_m``, ``simplify_m``, ``turn_deg``,
     ``snap_m`` (a door joins an existing centre-line node this close), ``exterior_simplify_m``.
+    ``outline_walls`` (fill wall outlines left open — for wall-only CAD renderings; on full
+    CAD sheets it also fills furniture channels and cuts corridors: false by default;
+    "auto" = when the plan is downscaled more than 2×).
     Symbols: ``stairs`` (detect hatching), ``lifts`` (detect the crossed-box symbol),
     ``stair_min_lines``.
     Optional steps: ``ocr`` (run the text spotter ``ocr_plugin`` with ``ocr_params``: labels
@@ -76,6 +79,7 @@ class FloorplanParams:
     turn_deg: float = 35.0
     snap_m: float = 1.0
     exterior_simplify_m: float = 0.5
+    outline_walls: Any = False
     stairs: bool = True
     lifts: bool = True
     stair_min_lines: int = 4
@@ -116,6 +120,8 @@ class FloorplanParams:
             pass
         elif self.walkable_color is not None:
             pre.parse_color(self.walkable_color, key="map_source.walkable_color")
+        if self.outline_walls not in (True, False, "auto"):
+            bad("outline_walls", f"must be true, false or \"auto\", got {self.outline_walls!r}")
         if not (isinstance(self.origin, (list, tuple)) and len(self.origin) == 2):
             bad("origin", f"must be [x, y], got {self.origin!r}")
 
@@ -228,7 +234,8 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
 
     t0 = time.perf_counter()
     lines, walls = pre.walls_from_ink(raster.ink, q, p.wall_min_thickness_m,
-                                      p.wall_max_thickness_m, p.clutter_m, quads, raster.scale)
+                                      p.wall_max_thickness_m, p.clutter_m, quads, raster.scale,
+                                      p.outline_walls)
     if walkable is not None:
         walls &= ~A._cv_morph(walkable, "erode", 1.0)
     room_fill = None

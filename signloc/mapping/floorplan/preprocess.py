@@ -241,6 +241,39 @@ def fill_thin_holes(mask: np.ndarray, max_half_width_px: float) -> np.ndarray:
     return mask | fill[lab]
 
 
+def fill_outline_walls(filled: np.ndarray, px_per_m: float, wall_max_thickness_m: float,
+                       min_len_m: float = 1.5, max_hatch_share: float = 0.35) -> np.ndarray:
+    """Fill the inside of outlined walls that a leak keeps open (a door cut or a pixel lost
+    in downscaling leaves the outline unclosed, so `fill_thin_holes` cannot fill it): the
+    background channels narrower than `wall_max_thickness_m` (removed by an opening with
+    that disc) that are long (`min_len_m`) and thin for their extent — but not the gaps of
+    hatching, where such channels crowd (`max_hatch_share` of a 1.5 m window)."""
+    import cv2
+
+    r = max(1, int(round(0.5 * wall_max_thickness_m * px_per_m)))
+    bg = (~filled).astype(np.uint8)
+    opened = cv2.morphologyEx(bg, cv2.MORPH_OPEN, disk(r).astype(np.uint8)).astype(bool)
+    thin = (bg > 0) & ~opened
+    lab, n = ndi.label(thin, structure=np.ones((3, 3)))
+    if n == 0:
+        return filled
+    sizes = np.bincount(lab.ravel(), minlength=n + 1)
+    keep = np.zeros(n + 1, bool)
+    L = min_len_m * px_per_m
+    for i, sl in enumerate(ndi.find_objects(lab), start=1):
+        if sl is None:
+            continue
+        h, w = sl[0].stop - sl[0].start, sl[1].stop - sl[1].start
+        # long, and no wider on average than a wall (rings and L shapes included)
+        keep[i] = max(h, w) >= L and sizes[i] <= 1.2 * (2 * r + 1) * (h + w)
+    cand = keep[lab]
+    if not cand.any():
+        return filled
+    win = int(1.5 * px_per_m) | 1
+    cand &= cv2.blur(cand.astype(np.float32), (win, win)) < max_hatch_share
+    return filled | cand
+
+
 def disk(radius_px: float) -> np.ndarray:
     """A disc structuring element of the given radius (at least 3×3)."""
     r = max(1, int(round(radius_px)))
@@ -251,14 +284,16 @@ def disk(radius_px: float) -> np.ndarray:
 def walls_from_ink(ink: np.ndarray, px_per_m: float, wall_min_thickness_m: float,
                    wall_max_thickness_m: float, clutter_m: float,
                    text_quads: list[np.ndarray] | None = None,
-                   scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+                   scale: float = 1.0, outline_walls: bool | str = "auto") -> tuple[np.ndarray, np.ndarray]:
     """Binarize the ink and keep the walls: (lines, walls), both bool H×W.
 
     `lines` is every stroke (text and clutter removed) — used for symbols such as stair
     hatching; `walls` keeps only strokes at least `wall_min_thickness_m` thick, after
     outlined walls are filled, so that door arcs, furniture and hatching drop out.
     `scale` (working px per original px) lowers the coverage threshold so that one-pixel
-    lines of a strongly downscaled plan survive.
+    lines of a strongly downscaled plan survive. `outline_walls` fills leaky wall outlines
+    (`fill_outline_walls`); "auto" does so for plans downscaled more than 2× (CAD drawings,
+    whose outlines leak after downscaling), where small symbols no longer form channels.
     """
     raw = ink >= min(0.2, 0.6 * scale)
     in_text = None
@@ -271,6 +306,8 @@ def walls_from_ink(ink: np.ndarray, px_per_m: float, wall_min_thickness_m: float
     # what of the text survives as "wall" is dropped below
     src = remove_small_components(raw, clutter_m * px_per_m) if in_text is not None else lines
     filled = fill_thin_holes(src, 0.5 * wall_max_thickness_m * px_per_m)
+    if outline_walls is True or (outline_walls == "auto" and scale < 0.5):
+        filled = fill_outline_walls(filled, px_per_m, wall_max_thickness_m)
     k = wall_min_thickness_m * px_per_m
     if k >= 1.5:
         size = int(round(k))
