@@ -12,7 +12,6 @@ from typing import Any
 
 from signloc import hookimpl
 from signloc.graph import NavGraph
-from signloc.mapping.floorplan import FloorplanParams, extract_floor
 
 
 class FloorplanSource:
@@ -21,6 +20,9 @@ class FloorplanSource:
     suffixes = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
 
     def __init__(self, spotter: Any = None, **params: Any) -> None:
+        # imported here: the registry loads every plugin at start-up, this one is heavy
+        from signloc.mapping.floorplan import FloorplanParams
+
         self.params = FloorplanParams.from_dict(params)
         self.spotter = spotter
         self.last = None  # the last Extraction (masks, polygons, timings) for plots
@@ -31,6 +33,8 @@ class FloorplanSource:
         return head.startswith((b"\x89PNG", b"\xff\xd8", b"II*\x00", b"MM\x00*"))
 
     def load(self, path: Path) -> NavGraph:
+        from signloc.mapping.floorplan import extract_floor
+
         self.last = extract_floor(Path(path), self.params, spotter=self.spotter)
         return self.last.graph
 
