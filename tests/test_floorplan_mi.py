@@ -117,3 +117,13 @@ def test_graph_is_metric_and_attributed(mi):
     for _, _, d in g.g.edges(data=True):
         if d["kind"] == "path":
             assert d["length"] >= 0 and 0 <= d["dir8"] < 8
+
+
+def test_rooms_are_separate_places_with_doors(mi):
+    """Rooms are told apart (thin partition lines keep them apart) and most have a door."""
+    g = mi.graph
+    places = [n for n in g.nodes("place") if g.node(n).get("category") == "room"]
+    assert len(places) >= 250
+    with_door = [n for n in places
+                 if any(d["kind"] == "access" for _, _, d in g.g.out_edges(n, data=True))]
+    assert len(with_door) >= 150

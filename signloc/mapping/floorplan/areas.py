@@ -157,8 +157,9 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
         free &= ~_cv_morph(walk, "dilate", 1.5)
         if room_fill is not None:
             # venue maps: rooms are the uniform fills (slivers of gradients opened away)
-            # (closed first: JPEG ringing around strokes must not split a room)
-            rf = _cv_morph(room_fill, "close", 2.0)
+            # (small holes filled first: JPEG ringing around strokes must not split a room;
+            # a closing would bridge rooms where their walls are drawn dashed)
+            rf = fill_small_holes(room_fill, 2.0 * px_per_m ** 2)
             free = _cv_morph(rf & ~walls & footprint, "open", 1.0) & free
     seal_r = 0.5 * door_width_m * px_per_m
     if walkable is None:

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy import ndimage as ndi
 from shapely.geometry import Point, Polygon
 from shapely.ops import unary_union
 
@@ -241,9 +242,17 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
     room_fill = None
     if walkable is not None:
         room_fill = pre.room_fill_mask(raster.rgb, raster.ink, walkable)
-        # strokes drawn on a room (labels, symbols, hatching, door arcs) belong to the room
+        # strokes drawn on a room (labels, symbols, hatching) belong to the room; thin
+        # strokes joined to the walls are partitions between rooms and stay out
         on_room = A._cv_morph(room_fill, "dilate", 2.0) & ~A._cv_morph(walkable, "dilate", 2.0)
-        room_fill = room_fill | (lines & ~walls & on_room)
+        strokes = lines & ~walls
+        slab, ns = ndi.label(strokes, structure=np.ones((3, 3)))
+        if ns:
+            touch = np.zeros(ns + 1, bool)
+            touch[np.unique(slab[A._cv_morph(walls, "dilate", 1.5) & strokes])] = True
+            touch[0] = True
+            strokes = ~touch[slab]
+        room_fill = room_fill | (strokes & on_room)
     footprint = A.footprint_mask(walls | room_fill if room_fill is not None else walls,
                                  walkable, q, max(2.0, p.door_width_m))
     seg = A.segment(walls, footprint, walkable, q, p.door_width_m, p.min_area_m2, p.hole_fill_m2,

@@ -326,7 +326,7 @@ def walls_from_ink(ink: np.ndarray, px_per_m: float, wall_min_thickness_m: float
     return lines, walls
 
 
-def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: float = 10.0,
+def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: float = 8.0,
                    min_share: float = 0.01, max_colors: int = 8) -> np.ndarray:
     """Pixels of the uniform room fills of a venue map (colour clustering).
 
@@ -344,8 +344,19 @@ def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: 
     q = px >> 3
     keys = (q[:, 0] << 10) | (q[:, 1] << 5) | q[:, 2]
     vals, inv, counts = np.unique(keys, return_inverse=True, return_counts=True)
-    sums = np.zeros((len(vals), 3))
-    np.add.at(sums, inv, px)
+    # the centre of a bin is its most frequent exact colour (a mean would drift towards
+    # the gradients — shadows — that share the bin)
+    exact = (px[:, 0] << 16) | (px[:, 1] << 8) | px[:, 2]
+    order_px = np.lexsort((exact, inv))
+    ex_sorted, bin_sorted = exact[order_px], inv[order_px]
+    brk = np.flatnonzero(np.r_[True, (ex_sorted[1:] != ex_sorted[:-1]) | (bin_sorted[1:] != bin_sorted[:-1])])
+    run = np.diff(np.r_[brk, len(ex_sorted)])
+    mode = np.zeros(len(vals), np.int64)
+    best = np.zeros(len(vals), np.int64)
+    for b_, e_, n_ in zip(bin_sorted[brk], ex_sorted[brk], run, strict=True):
+        if n_ > best[b_]:
+            best[b_], mode[b_] = n_, e_
+    sums = np.c_[(mode >> 16) & 255, (mode >> 8) & 255, mode & 255].astype(np.float64) * counts[:, None]
     order = np.argsort(-counts)
     out = np.zeros(rgb.shape[:2], bool)
     total = float(len(px))
