@@ -1,0 +1,207 @@
+"""Sign detector ``text-cluster`` (the default; no model).
+
+Signs are panels of a uniform colour carrying lines of text of similar height, stacked
+and aligned, with arrows beside them. The detector
+1. clusters the spotted text lines: similar heights, small vertical gaps, overlapping or
+   aligned (left, right or centre) horizontal extents;
+2. finds each cluster's panel: the panel colour is the median colour inside its text
+   boxes; the region of that colour connected to the text (within a window of a few line
+   heights) bounds the panel, so arrows and icons beside the text fall inside it;
+3. merges clusters that end up on the same panel, and scores a region by how uniform its
+   background is.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from signloc import hookimpl
+from signloc.types import SignRegion, TextBox
+
+
+def _h(b: TextBox) -> float:
+    x0, y0, x1, y1 = b.bbox
+    return max(y1 - y0, 1.0)
+
+
+class TextClusterDetector:
+    """Groups text lines into sign panels by proximity, alignment and background colour.
+
+    Parameters (``[sign_detector]`` with ``plugin = "text-cluster"``): ``max_line_gap``
+    (vertical gap between lines of one sign, in line heights), ``align_tol`` (edge
+    alignment tolerance, in line heights), ``height_ratio`` (max ratio of line heights in
+    one sign), ``expand_x``/``expand_y`` (how far the panel may extend beyond its text, in
+    line heights), ``color_tol`` (colour distance still "panel background", as a fraction
+    of the text contrast), ``min_score`` (drop regions whose background is less uniform),
+    ``min_chars`` (ignore text boxes with fewer alphanumerics).
+    """
+
+    def __init__(self, max_line_gap: float = 1.8, align_tol: float = 2.0, height_ratio: float = 1.9,
+                 expand_x: float = 4.0, expand_y: float = 1.5, color_tol: float = 0.4,
+                 min_score: float = 0.3, min_chars: int = 2) -> None:
+        if min(max_line_gap, align_tol, expand_x, expand_y, color_tol) < 0 or height_ratio < 1:
+            raise ValueError("gaps, tolerances and expansions must be >= 0 and height_ratio >= 1")
+        self.max_line_gap = float(max_line_gap)
+        self.align_tol = float(align_tol)
+        self.height_ratio = float(height_ratio)
+        self.expand_x = float(expand_x)
+        self.expand_y = float(expand_y)
+        self.color_tol = float(color_tol)
+        self.min_score = float(min_score)
+        self.min_chars = int(min_chars)
+
+    # ----- clustering -------------------------------------------------------------
+    def _linked(self, a: TextBox, b: TextBox) -> bool:
+        ax0, ay0, ax1, ay1 = a.bbox
+        bx0, by0, bx1, by1 = b.bbox
+        ha, hb = _h(a), _h(b)
+        if max(ha, hb) / min(ha, hb) > self.height_ratio:
+            return False
+        h = max(ha, hb)
+        vgap = max(0.0, by0 - ay1, ay0 - by1)
+        if vgap > self.max_line_gap * h:
+            return False
+        if vgap == 0.0:  # same row: only when close (a label split into two boxes)
+            return max(0.0, bx0 - ax1, ax0 - bx1) < 1.5 * h
+        overlap = min(ax1, bx1) - max(ax0, bx0) > 0
+        tol = self.align_tol * h
+        aligned = (abs(ax0 - bx0) < tol or abs(ax1 - bx1) < tol
+                   or abs((ax0 + ax1) / 2 - (bx0 + bx1) / 2) < tol)
+        return overlap or aligned
+
+    def clusters(self, texts: list[TextBox], image: np.ndarray | None = None) -> list[list[TextBox]]:
+        """Groups of text boxes that look like the lines of one sign (with the image: on
+        backgrounds of the same colour)."""
+        boxes = [t for t in texts if sum(c.isalnum() for c in t.text) >= self.min_chars]
+        n = len(boxes)
+        colors = [_box_colors(image, b) for b in boxes] if image is not None else None
+        parent = list(range(n))
+
+        def find(i: int) -> int:
+            while parent[i] != i:
+                parent[i] = parent[parent[i]]
+                i = parent[i]
+            return i
+
+        for i in range(n):
+            for j in range(i + 1, n):
+                if self._linked(boxes[i], boxes[j]) and (colors is None or _same_panel(colors[i], colors[j])):
+                    parent[find(i)] = find(j)
+        groups: dict[int, list[TextBox]] = {}
+        for i in range(n):
+            groups.setdefault(find(i), []).append(boxes[i])
+        return list(groups.values())
+
+    # ----- panels -----------------------------------------------------------------
+    def _panel(self, image: np.ndarray, group: list[TextBox]) -> tuple[tuple[float, float, float, float], float]:
+        import cv2
+
+        H, W = image.shape[:2]
+        bb = np.array([t.bbox for t in group])
+        x0, y0, x1, y1 = bb[:, 0].min(), bb[:, 1].min(), bb[:, 2].max(), bb[:, 3].max()
+        h = float(np.median([_h(t) for t in group]))
+        wx0 = int(max(0, x0 - self.expand_x * h))
+        wy0 = int(max(0, y0 - self.expand_y * h))
+        wx1 = int(min(W, x1 + self.expand_x * h))
+        wy1 = int(min(H, y1 + self.expand_y * h))
+        win = image[wy0:wy1, wx0:wx1].astype(np.float32)
+        samples = []
+        seeds = np.zeros(win.shape[:2], np.uint8)
+        for t in group:
+            bx0, by0, bx1, by1 = (int(round(v)) for v in t.bbox)
+            bx0, by0 = max(bx0 - wx0, 0), max(by0 - wy0, 0)
+            bx1, by1 = min(bx1 - wx0, win.shape[1]), min(by1 - wy0, win.shape[0])
+            if bx1 - bx0 >= 2 and by1 - by0 >= 2:
+                samples.append(win[by0:by1, bx0:bx1].reshape(-1, 3))
+                seeds[by0:by1, bx0:bx1] = 1
+        box = (float(x0), float(y0), float(x1), float(y1))
+        if not samples:
+            return box, 0.0
+        px = np.concatenate(samples)
+        bg = np.median(px, axis=0)
+        d = np.linalg.norm(px - bg, axis=1)
+        contrast = max(float(np.percentile(d, 96)), 30.0)
+        dist = np.linalg.norm(win - bg, axis=2)
+        same = (dist < self.color_tol * contrast).astype(np.uint8)
+        k = max(3, int(h / 4) | 1)
+        same = cv2.morphologyEx(same, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+        num, labels, stats, _ = cv2.connectedComponentsWithStats(same, connectivity=4)
+        hit = np.unique(labels[(seeds > 0) & (same > 0)])
+        hit = hit[hit > 0]
+        if hit.size == 0:
+            return box, 0.0
+        # keep components that are a real part of the text area's background
+        seed_counts = np.bincount(labels[seeds > 0], minlength=num)
+        keep = [i for i in hit if seed_counts[i] >= 0.05 * seeds.sum()]
+        if not keep:
+            keep = [int(hit[np.argmax(seed_counts[hit])])]
+        region = np.isin(labels, keep).astype(np.uint8)
+        region = cv2.morphologyEx(region, cv2.MORPH_CLOSE, np.ones((k, k), np.uint8))
+        ys, xs = np.nonzero(region)
+        px0, py0 = min(x0, xs.min() + wx0), min(y0, ys.min() + wy0)
+        px1, py1 = max(x1, xs.max() + 1 + wx0), max(y1, ys.max() + 1 + wy0)
+        inside = same[int(py0 - wy0):int(py1 - wy0), int(px0 - wx0):int(px1 - wx0)]
+        score = float(inside.mean()) if inside.size else 0.0
+        return (float(px0), float(py0), float(px1), float(py1)), score
+
+    def detect(self, image: np.ndarray, texts: list[TextBox]) -> list[SignRegion]:
+        """Sign regions, largest first, each with the text boxes whose centre lies inside."""
+        regions: list[SignRegion] = []
+        for group in self.clusters(list(texts), image):
+            box, score = self._panel(image, group)
+            if score < self.min_score:
+                continue
+            regions.append(SignRegion(box, score, []))
+        regions = _merge(regions)
+        for r in regions:
+            x0, y0, x1, y1 = r.box
+            r.texts = [t for t in texts if x0 <= np.mean(t.quad[:, 0]) <= x1 and y0 <= np.mean(t.quad[:, 1]) <= y1]
+        regions.sort(key=lambda r: -(r.box[2] - r.box[0]) * (r.box[3] - r.box[1]))
+        return regions
+
+
+def _box_colors(image: np.ndarray, b: TextBox) -> tuple[np.ndarray, float] | None:
+    """(median colour, contrast) inside a text box: its background and how far text is."""
+    H, W = image.shape[:2]
+    x0, y0, x1, y1 = (int(round(v)) for v in b.bbox)
+    x0, y0, x1, y1 = max(0, x0), max(0, y0), min(W, x1), min(H, y1)
+    if x1 - x0 < 2 or y1 - y0 < 2:
+        return None
+    px = image[y0:y1, x0:x1].reshape(-1, 3).astype(np.float32)
+    bg = np.median(px, axis=0)
+    return bg, max(30.0, float(np.percentile(np.linalg.norm(px - bg, axis=1), 96)))
+
+
+def _same_panel(a: tuple[np.ndarray, float] | None, b: tuple[np.ndarray, float] | None) -> bool:
+    if a is None or b is None:
+        return True
+    return float(np.linalg.norm(a[0] - b[0])) < 0.35 * min(a[1], b[1])
+
+
+def _merge(regions: list[SignRegion]) -> list[SignRegion]:
+    """Merge regions that overlap much (clusters on the same panel)."""
+    changed = True
+    while changed:
+        changed = False
+        for i in range(len(regions)):
+            for j in range(i + 1, len(regions)):
+                a, b = regions[i].box, regions[j].box
+                ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+                iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+                inter = ix * iy
+                small = min((a[2] - a[0]) * (a[3] - a[1]), (b[2] - b[0]) * (b[3] - b[1]))
+                if small > 0 and inter / small > 0.5:
+                    box = (min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3]))
+                    regions[i] = SignRegion(box, max(regions[i].score, regions[j].score), [])
+                    del regions[j]
+                    changed = True
+                    break
+            if changed:
+                break
+    return regions
+
+
+@hookimpl
+def register_sign_detectors(register):
+    register("text-cluster", TextClusterDetector,
+             description="groups text lines and arrows into sign panels (no model)")

@@ -1,0 +1,266 @@
+"""Arrow glyphs on sign panels: foreground segmentation and shape analysis (no model).
+
+An arrow is a filled glyph that is mirror-symmetric about its long axis, narrow at one
+end (the tip), widest a little behind the tip (the head's base) and of roughly constant
+width behind that (the shaft). Its pointing direction is the long axis oriented towards
+the head. Letters, pictograms (stairs, lifts, info rings), triangles, borders and
+dividers fail at least one of these tests.
+
+Image angles are counter-clockwise from the image's +x with y up (pi/2 = towards the top
+of the image). On a sign read head-on an arrow pointing up means STRAIGHT (DESIGN.md §3;
+docs/signs.md): relative angle = image angle − pi/2.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from signloc.directions import PLANAR
+from signloc.types import TextBox
+
+
+@dataclass
+class Arrow:
+    """One arrow glyph: its box (x0, y0, x1, y1) in the crop, centre, image angle (radians),
+    relative angle (0 = STRAIGHT) and a shape confidence in (0, 1]."""
+
+    box: tuple[float, float, float, float]
+    center: tuple[float, float]
+    image_angle: float
+    relative_angle: float
+    confidence: float
+
+    @property
+    def direction(self) -> str:
+        from signloc.directions import relative_name
+
+        return relative_name(self.relative_angle)
+
+    def distribution(self, base_sigma_deg: float = 13.0, min_prob: float = 0.01) -> dict[str, float]:
+        """Probability over the 8 planar directions: a Gaussian in angle around the measured
+        direction, wider when the shape is less clearly an arrow, so an arrow drawn between
+        two of the 8 directions (or seen at an angle) spreads mass to both."""
+        return angle_distribution(self.relative_angle, self.confidence, base_sigma_deg, min_prob)
+
+
+def angle_distribution(relative_angle: float, confidence: float = 1.0, base_sigma_deg: float = 13.0,
+                       min_prob: float = 0.01) -> dict[str, float]:
+    """Distribution over PLANAR for a measured relative angle (see `Arrow.distribution`)."""
+    sigma = math.radians(base_sigma_deg + 20.0 * (1.0 - float(np.clip(confidence, 0.0, 1.0))))
+    k = np.arange(8) * (math.pi / 4)
+    diff = np.angle(np.exp(1j * (relative_angle - k)))
+    p = np.exp(-0.5 * (diff / sigma) ** 2)
+    p /= p.sum()
+    p[p < min_prob] = 0.0
+    p /= p.sum()
+    return {PLANAR[i]: float(round(p[i], 4)) for i in np.flatnonzero(p)}
+
+
+@dataclass
+class Segmentation:
+    """Foreground mask of a sign crop and the colours it was built from."""
+
+    mask: np.ndarray
+    background: np.ndarray
+    foreground: np.ndarray | None
+
+
+def is_word(box: TextBox, min_alnum: int = 2) -> bool:
+    """Whether a text box holds real text (OCR also "reads" arrows as symbols like ←, 个)."""
+    return sum(c.isascii() and c.isalnum() for c in box.text) >= min_alnum
+
+
+def word_boxes(texts: Sequence[TextBox]) -> list[TextBox]:
+    """Text boxes of real text, each trimmed of symbol characters at its ends (an arrow the
+    OCR read as part of the line, "← Library", must stay visible to the arrow finder)."""
+    out = []
+    for b in texts:
+        if not is_word(b):
+            continue
+        t = b.text
+        n = len(t)
+        lead = len(t) - len(t.lstrip("".join(c for c in t if not (c.isascii() and (c.isalnum() or c in "()@&-.,' ")))))
+        trail = len(t) - len(t.rstrip("".join(c for c in t if not (c.isascii() and (c.isalnum() or c in "()@&-.,' ")))))
+        if (lead or trail) and n > 0:
+            q = np.asarray(b.quad, dtype=np.float32)
+            # quad order: top-left, top-right, bottom-right, bottom-left
+            top, bot = q[1] - q[0], q[2] - q[3]
+            a0, a1 = lead / n, 1.0 - trail / n
+            q = np.array([q[0] + a0 * top, q[0] + a1 * top, q[3] + a1 * bot, q[3] + a0 * bot], np.float32)
+            b = TextBox(q, t, b.score)
+        out.append(b)
+    return out
+
+
+def text_height(texts: Sequence[TextBox]) -> float:
+    """Median height of the real text boxes (pixels); 0 when there are none."""
+    words = [b for b in texts if is_word(b)]
+    if not words:
+        return 0.0
+    return float(np.median([b.bbox[3] - b.bbox[1] for b in words]))
+
+
+def segment(crop: np.ndarray, texts: Sequence[TextBox] = ()) -> Segmentation:
+    """Foreground (glyphs) vs. panel background.
+
+    With text boxes, the panel colour is the median colour inside them (strokes cover a
+    minority of a text box) and the glyph colour their most distant pixels; the threshold
+    lies half way. Without text, Otsu on grey levels, the minority class as foreground.
+    """
+    import cv2
+
+    img = crop.astype(np.float32)
+    h, w = crop.shape[:2]
+    texts = word_boxes(texts)
+    samples = []
+    for b in texts:
+        x0, y0, x1, y1 = (int(round(v)) for v in b.bbox)
+        x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, x1), min(h, y1)
+        if x1 - x0 >= 2 and y1 - y0 >= 2:
+            samples.append(img[y0:y1, x0:x1].reshape(-1, 3))
+    if samples:
+        px = np.concatenate(samples)
+        bg = np.median(px, axis=0)
+        d = np.linalg.norm(px - bg, axis=1)
+        far = d >= np.percentile(d, 92)
+        fg = px[far].mean(axis=0) if far.any() else None
+        contrast = float(np.percentile(d, 96))
+        if contrast >= 30:
+            dist = np.linalg.norm(img - bg, axis=2)
+            mask = (dist > 0.5 * contrast).astype(np.uint8) * 255
+            return Segmentation(mask, bg, fg)
+    gray = cv2.cvtColor(crop, cv2.COLOR_BGR2GRAY)
+    _, m = cv2.threshold(gray, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    if (m > 0).mean() > 0.5:
+        m = 255 - m
+    bg = np.median(img[m == 0], axis=0) if (m == 0).any() else np.zeros(3)
+    fg = np.median(img[m > 0], axis=0) if (m > 0).any() else None
+    return Segmentation(m, bg, fg)
+
+
+def _mask_texts(mask: np.ndarray, texts: Sequence[TextBox], pad: float = 2.0) -> np.ndarray:
+    import cv2
+
+    out = mask.copy()
+    for b in texts:
+        q = np.asarray(b.quad, dtype=np.float32)
+        c = q.mean(axis=0)
+        grow = (q - c) * 1.0 + np.sign(q - c) * pad
+        cv2.fillPoly(out, [np.round(c + grow).astype(np.int32)], 0)
+    return out
+
+
+def analyze_shape(xs: np.ndarray, ys: np.ndarray) -> tuple[float, float] | None:
+    """(image angle, confidence) if the pixel set is an arrow, else None."""
+    import cv2
+
+    n = xs.size
+    if n < 40:
+        return None
+    pts = np.stack([xs, ys], axis=1).astype(np.float64)
+    c = pts.mean(axis=0)
+    d = pts - c
+    cov = d.T @ d / n
+    evals, evecs = np.linalg.eigh(cov)
+    if evals[0] <= 0:
+        return None
+    major = evecs[:, 1]
+    minor = evecs[:, 0]
+    t = d @ major
+    s = d @ minor
+    length = t.max() - t.min()
+    if length < 8:
+        return None
+    # solidity against the convex hull
+    hull = cv2.convexHull(pts.astype(np.float32))
+    hull_area = float(cv2.contourArea(hull)) + 0.5 * float(cv2.arcLength(hull, True))
+    solidity = n / max(hull_area, 1.0)
+    if not 0.45 <= solidity <= 0.92:
+        return None
+    nb = int(np.clip(length / 2.0, 8, 24))
+    edges = np.linspace(t.min(), t.max() + 1e-6, nb + 1)
+    idx = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, nb - 1)
+    counts = np.bincount(idx, minlength=nb).astype(float)
+    width = counts / (length / nb)
+    # mirror symmetry about the long axis: per slice, the mean offset is ~0
+    ssum = np.bincount(idx, weights=s, minlength=nb)
+    mean_s = ssum / np.maximum(counts, 1)
+    valid = counts > 0
+    asym = float(np.sum(np.abs(mean_s[valid]) * counts[valid]) / np.sum(width[valid] * counts[valid]))
+    if asym > 0.12:
+        return None
+    half = nb // 2
+    first, second = width[:half], width[nb - half:]
+    if first.max() >= second.max():
+        head, tail, sign = first, second[::-1], -1.0  # head at the low-t end
+    else:
+        head, tail, sign = second[::-1], first, 1.0  # reorder: head[0] is the tip end
+    max_head = head.max()
+    tail_w = float(np.median(tail))
+    if tail_w <= 0:
+        return None
+    ratio = max_head / tail_w
+    tip = float(head[:2].mean())
+    if ratio < 1.6 or tip > 0.6 * max_head:
+        return None
+    # the shaft is roughly constant
+    if tail.size >= 3 and (tail.max() - tail.min()) > 0.9 * max_head:
+        return None
+    direction = major * sign
+    angle = math.atan2(-direction[1], direction[0])
+    conf = float(np.clip((ratio - 1.6) / 1.0, 0, 1) * 0.4 + (1 - asym / 0.12) * 0.3
+                 + (1 - tip / (0.6 * max_head)) * 0.3)
+    return angle, max(0.05, min(1.0, conf))
+
+
+def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentation | None = None,
+                min_size: float | None = None, max_size: float | None = None) -> list[Arrow]:
+    """Arrows in a sign crop (BGR). Text boxes are masked out first and set the scale:
+    an arrow is between 0.5 and 5 text heights long unless `min_size`/`max_size` say so."""
+    import cv2
+
+    texts = word_boxes(texts)
+    seg = seg or segment(crop, texts)
+    mask = _mask_texts(seg.mask, texts) if texts else seg.mask
+    th = text_height(texts) or max(12.0, min(crop.shape[:2]) / 8)
+    lo = min_size if min_size is not None else 0.5 * th
+    hi = max_size if max_size is not None else 5.0 * th
+    num, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    out: list[Arrow] = []
+    for i in range(1, num):
+        x, y, w, h, area = (int(v) for v in stats[i])
+        size = math.hypot(w, h)
+        if x <= 0 or y <= 0 or x + w >= mask.shape[1] or y + h >= mask.shape[0]:
+            continue  # touches the crop's edge: the scene around the panel, not a glyph
+        if size < lo or max(w, h) > hi or area < 0.08 * lo * lo:
+            continue
+        ys, xs = np.nonzero(labels[y:y + h, x:x + w] == i)
+        res = analyze_shape(xs + x, ys + y)
+        if res is None:
+            continue
+        angle, conf = res
+        rel = float(math.remainder(angle - math.pi / 2, 2 * math.pi))
+        out.append(Arrow((float(x), float(y), float(x + w), float(y + h)),
+                         (float(xs.mean() + x), float(ys.mean() + y)), angle, rel, conf))
+    return out
+
+
+def find_dividers(seg: Segmentation, texts: Sequence[TextBox] = (), min_frac: float = 0.5) -> list[float]:
+    """y positions of horizontal rules (dividers between groups of lines) in a crop."""
+    import cv2
+
+    texts = word_boxes(texts)
+    mask = _mask_texts(seg.mask, texts) if texts else seg.mask
+    H, W = mask.shape[:2]
+    th = text_height(texts) or 20.0
+    num, _, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    ys = []
+    for i in range(1, num):
+        x, y, w, h, area = (int(v) for v in stats[i])
+        if w >= min_frac * W and h <= max(0.35 * th, 0.08 * w) and area >= 0.5 * w * max(1, th / 15):
+            ys.append(float(cents[i][1]))
+    return sorted(ys)

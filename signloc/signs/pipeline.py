@@ -1,0 +1,257 @@
+"""The sign pipeline: image file → navigational cues (the paper's Sec. "Sign Parsing").
+
+read (safely) → spot text (slot ``text_spotter``) → shortlist (text matches a place
+label?) → detect signs (slot ``sign_detector``) → parse each sign (slot ``sign_parser``)
+→ snap each cue's label to a place (`signloc.labels.LabelIndex`).
+
+A frame that cannot be read, has no text, or no text matching a place is not an error for
+a run: `SignResult.skipped` / `SignResult.error` say why and the frame has no cues.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from signloc.config import Config
+from signloc.errors import SignlocError
+from signloc.labels import LabelIndex
+from signloc.signs.shortlist import shortlist
+from signloc.types import Cue, SignRegion, TextBox
+
+if TYPE_CHECKING:
+    from signloc.graph.model import NavGraph
+    from signloc.registry import Registry
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class SignResult:
+    """What the pipeline found in one image (DESIGN.md §6b).
+
+    ``signs``: one entry per parsed sign, ``{"box": [x0, y0, x1, y1], "cues": [Cue]}`` (box in
+    the pixels of the original image); ``cues``: all signs' cues; ``skipped``: why the frame
+    has no cues (shortlisted out, unreadable, ...); ``error``: set when the frame failed
+    (unreadable file, plugin failure) rather than just having nothing useful.
+    """
+
+    image: str
+    signs: list[dict[str, Any]] = field(default_factory=list)
+    cues: list[Cue] = field(default_factory=list)
+    skipped: str | None = None
+    error: str | None = None
+    texts: list[TextBox] = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        """The object `signloc parse-sign` prints."""
+        return {
+            "image": self.image,
+            "signs": [{"box": [round(float(v), 1) for v in s["box"]],
+                       "cues": [c.to_json() for c in s["cues"]]} for s in self.signs],
+            "skipped": self.skipped,
+            **({"error": self.error} if self.error else {}),
+        }
+
+
+def read_image(path: str | os.PathLike[str], max_pixels: int = 100_000_000, max_side: int = 1920,
+               max_bytes: int = 64 * 1024 * 1024) -> tuple[np.ndarray, float]:
+    """Decode an image file to BGR uint8, downscaled so its longer side ≤ `max_side`.
+
+    Returns the image and the scale applied (≤ 1). The pixel count is read from the file's
+    header first: images over `max_pixels` are refused before decoding (decompression
+    bombs). Raises SignlocError (naming the file) for missing, empty, non-image files.
+    """
+    import cv2
+
+    p = Path(path)
+    try:
+        size = p.stat().st_size
+    except FileNotFoundError:
+        raise SignlocError("image file not found", path=p) from None
+    except OSError as exc:
+        raise SignlocError(f"cannot read image: {exc.strerror}", path=p) from None
+    if p.is_dir():
+        raise SignlocError("is a folder, not an image", path=p)
+    if size == 0:
+        raise SignlocError("image file is empty", path=p)
+    if size > max_bytes:
+        raise SignlocError(f"image file too large ({size} bytes > {max_bytes})", path=p)
+    w = h = None
+    try:
+        from PIL import Image
+
+        Image.MAX_IMAGE_PIXELS = None  # we check the size ourselves, before any decoding
+        with Image.open(p) as im:
+            w, h = im.size
+    except ImportError:  # pragma: no cover - PIL comes with matplotlib
+        pass
+    except Exception:
+        w = h = None  # not a format PIL knows: let OpenCV try
+    if w is not None and h is not None:
+        if w <= 0 or h <= 0:
+            raise SignlocError("image has no pixels", path=p)
+        if w * h > max_pixels:
+            raise SignlocError(f"image too large: {w}x{h} = {w * h} pixels exceeds the limit of "
+                               f"{max_pixels} (decompression bomb?)", path=p)
+    try:
+        data = np.fromfile(str(p), dtype=np.uint8)
+    except OSError as exc:
+        raise SignlocError(f"cannot read image: {exc.strerror}", path=p) from None
+    flag = cv2.IMREAD_COLOR
+    if w is not None and h is not None:
+        longest = max(w, h)
+        # decode at 1/2, 1/4 or 1/8 directly when the image is much larger than needed
+        for factor, f in ((8, cv2.IMREAD_REDUCED_COLOR_8), (4, cv2.IMREAD_REDUCED_COLOR_4),
+                          (2, cv2.IMREAD_REDUCED_COLOR_2)):
+            if longest / factor >= max_side:
+                flag = f
+                break
+    try:
+        img = cv2.imdecode(data, flag)
+    except cv2.error as exc:
+        raise SignlocError(f"cannot decode image: {str(exc).strip().splitlines()[-1]}", path=p) from None
+    if img is None:
+        raise SignlocError("not an image OpenCV can read (unknown format or corrupt file)", path=p)
+    if img.ndim == 2:
+        img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+    elif img.shape[2] == 4:
+        img = cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)
+    if img.size == 0 or min(img.shape[:2]) < 8:
+        raise SignlocError(f"image too small ({img.shape[1]}x{img.shape[0]} pixels)", path=p)
+    orig_w = w if w is not None else img.shape[1]
+    longest = max(img.shape[:2])
+    if longest > max_side:
+        f = max_side / longest
+        img = cv2.resize(img, (max(1, round(img.shape[1] * f)), max(1, round(img.shape[0] * f))),
+                         interpolation=cv2.INTER_AREA)
+    return np.ascontiguousarray(img), img.shape[1] / float(orig_w)
+
+
+class SignPipeline:
+    """Runs the configured spotter, detector and parser on images.
+
+    ``graph`` gives the place labels (shortlisting, the parser's context, snapping); without
+    one, nothing is shortlisted out and labels are not snapped. Plugins are created on
+    first use, once.
+    """
+
+    def __init__(self, config: Config | None = None, graph: NavGraph | None = None,
+                 registry: Registry | None = None) -> None:
+        from signloc.config import load_config
+
+        self.config = config if config is not None else load_config(None)
+        self.settings = self.config.section("signs")
+        self.graph = graph
+        self.registry = registry
+        self.index = LabelIndex.from_graph(graph) if graph is not None else None
+        self.labels: list[str] = sorted({str(graph.node(n)["label"]) for n in graph.labelled_nodes()}) if graph is not None else []
+        self._plugins: dict[str, Any] = {}
+
+    def plugin(self, slot: str) -> Any:
+        """The plugin instance of a slot (created once)."""
+        if slot not in self._plugins:
+            self._plugins[slot] = self.config.create(slot, registry=self.registry, graph=self.graph)
+        return self._plugins[slot]
+
+    def process(self, image_path: str | os.PathLike[str]) -> SignResult:
+        """Cues found in one image file; never raises for a bad image (see SignResult)."""
+        import time
+
+        name = Path(image_path).name
+        res = SignResult(image=name)
+        t0 = time.perf_counter()
+        s = self.settings
+        try:
+            image, scale = read_image(image_path, max_pixels=int(s["max_pixels"]), max_side=int(s["max_side"]),
+                                      max_bytes=int(s["max_bytes"]))
+        except SignlocError as exc:
+            res.error = res.skipped = exc.format()
+            return res
+        res.timings["read"] = time.perf_counter() - t0
+        try:
+            self._run(image, scale, res)
+        except SignlocError as exc:  # a plugin's bad config or a failing service
+            res.error = res.skipped = f"{name}: {exc.format()}"
+            res.signs, res.cues = [], []
+        res.timings["total"] = time.perf_counter() - t0
+        return res
+
+    def process_array(self, image: np.ndarray, name: str = "<array>") -> SignResult:
+        """Like `process` for an image already in memory (BGR uint8)."""
+        res = SignResult(image=name)
+        try:
+            self._run(np.ascontiguousarray(image), 1.0, res)
+        except SignlocError as exc:
+            res.error = res.skipped = f"{name}: {exc.format()}"
+        return res
+
+    def _run(self, image: np.ndarray, scale: float, res: SignResult) -> None:
+        import time
+
+        s = self.settings
+        t = time.perf_counter()
+        spotter = self.plugin("text_spotter")
+        texts = list(spotter.spot(image))
+        res.timings["spot"] = time.perf_counter() - t
+        res.texts = texts
+        if self.index is not None:
+            sl = shortlist(texts, self.index, threshold=float(s["shortlist_threshold"]),
+                           min_chars=int(s["min_text_chars"]))
+            if not sl.keep:
+                res.skipped = f"shortlisted out: {sl.reason}"
+                return
+        elif not texts:
+            res.skipped = "shortlisted out: no text found"
+            return
+        t = time.perf_counter()
+        regions: list[SignRegion] = list(self.plugin("sign_detector").detect(image, texts))
+        res.timings["detect"] = time.perf_counter() - t
+        if not regions:
+            res.skipped = "no sign panel found around the text"
+            return
+        parser = self.plugin("sign_parser")
+        context = {"image_name": res.image, "labels": self.labels, "graph": self.graph}
+        t = time.perf_counter()
+        H, W = image.shape[:2]
+        margin = float(s["region_margin"])
+        for region in regions:
+            x0, y0, x1, y1 = region.box
+            mx, my = margin * (x1 - x0), margin * (y1 - y0)
+            cx0, cy0 = int(max(0, np.floor(x0 - mx))), int(max(0, np.floor(y0 - my)))
+            cx1, cy1 = int(min(W, np.ceil(x1 + mx))), int(min(H, np.ceil(y1 + my)))
+            if cx1 - cx0 < 4 or cy1 - cy0 < 4:
+                continue
+            crop = image[cy0:cy1, cx0:cx1]
+            inside = region.texts or [b for b in texts if cx0 <= b.quad[:, 0].mean() <= cx1
+                                      and cy0 <= b.quad[:, 1].mean() <= cy1]
+            local = [TextBox(np.asarray(b.quad, dtype=np.float32) - np.float32([cx0, cy0]), b.text, b.score)
+                     for b in inside]
+            cues = list(parser.parse(crop, local, context))
+            for c in cues:
+                self._snap(c)
+            if cues:
+                box = [v / scale for v in (x0, y0, x1, y1)]
+                res.signs.append({"box": box, "cues": cues})
+                res.cues.extend(cues)
+        res.timings["parse"] = time.perf_counter() - t
+        if not res.cues:
+            res.skipped = "no cue could be read from the sign(s)"
+
+    def _snap(self, cue: Cue) -> None:
+        """Fill ``cue.place`` (and the canonical label) from the best-matching place."""
+        if self.index is None or cue.place is not None:
+            return
+        m = self.index.best(cue.label, threshold=float(self.settings["snap_threshold"]))
+        if m is None:
+            return
+        if cue.raw is None:
+            cue.raw = cue.label
+        cue.place = m.node
+        cue.label = str(self.graph.node(m.node).get("label", cue.label))
