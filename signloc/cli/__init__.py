@@ -26,6 +26,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "build_map_cmd",
     "parse_sign_cmd",
     "eval_signs_cmd",
+    "render_signs_cmd",
     "demo_cmd",
 )
 

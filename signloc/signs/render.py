@@ -384,7 +384,8 @@ def _occlude(img: np.ndarray, quad: np.ndarray, keep: list[np.ndarray], rng: np.
 def place_in_scene(panel: np.ndarray, rng: np.random.Generator, size: tuple[int, int] = (640, 480),
                    width_frac: tuple[float, float] = (0.5, 0.85), perspective: float = 0.12,
                    blur: float = 1.0, noise: float = 6.0, occlusion: float = 0.3,
-                   distractor: float = 0.3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                   distractor: float = 0.3, text_height: int = 30,
+                   min_text: float = 16.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Warp a panel into a scene of `size` (w, h). Returns the image, the homography from
     panel to image and the panel's quad in the image."""
     import cv2
@@ -393,7 +394,8 @@ def place_in_scene(panel: np.ndarray, rng: np.random.Generator, size: tuple[int,
     img = _background(Hh, W, rng)
     ph, pw = panel.shape[:2]
     scale = float(rng.uniform(*width_frac)) * W / pw
-    scale = min(scale, 0.9 * Hh / ph)
+    scale = max(scale, min_text / max(text_height, 1))  # keep the text readable
+    scale = min(scale, 0.94 * W / pw, 0.9 * Hh / ph)
     tw, th = pw * scale, ph * scale
     x0 = float(rng.uniform(0.03 * W, max(0.03 * W, W - tw - 0.03 * W)))
     y0 = float(rng.uniform(0.03 * Hh, max(0.03 * Hh, Hh - th - 0.03 * Hh)))
@@ -461,15 +463,15 @@ def render_sign(cues: Sequence[tuple[str, str]], rng: np.random.Generator, size:
     panel, style = render_panel(cues, rng, layout=layout, text_height=text_height)
     img, Hm, quad = place_in_scene(panel, rng, size=size, width_frac=width_frac,
                                    perspective=0.12 if effects else 0.0,
-                                   distractor=0.3 if effects else 0.0)
+                                   distractor=0.3 if effects else 0.0, text_height=text_height)
     if effects and rng.random() < 0.35:
         # protect the panel's content (everything not the background colour)
         bg = np.array(SCHEMES[style["scheme"]][0], np.int16)
         content = (np.abs(panel.astype(np.int16) - bg).max(axis=2) > 40).astype(np.uint8) * 255
-        cnts, _ = cv2.findContours(content, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        num, _, stats, _ = cv2.connectedComponentsWithStats(content, connectivity=8)
         keep = []
-        for c in cnts:
-            x, y, w, h = cv2.boundingRect(c)
+        for i in range(1, num):
+            x, y, w, h = (int(v) for v in stats[i][:4])
             box = np.array([[x, y], [x + w, y], [x + w, y + h], [x, y + h]], np.float32)[None]
             keep.append(cv2.perspectiveTransform(box, Hm)[0])
         # the border line is content too, but it may be hidden: keep only compact parts
