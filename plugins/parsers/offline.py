@@ -24,7 +24,14 @@ import numpy as np
 from signloc import hookimpl
 from signloc.directions import DOWN, LOCATIONAL, PLANAR, UP
 from signloc.labels import LabelIndex, normalize
-from signloc.signs.arrows import Arrow, angle_distribution, find_arrows, find_dividers, is_word, segment
+from signloc.signs.arrows import (
+    Arrow,
+    angle_distribution,
+    find_arrows,
+    find_dividers,
+    is_word,
+    segment,
+)
 from signloc.types import Cue, TextBox
 
 #: Words at either end of a line that say "change floor" (lower case, normalized).

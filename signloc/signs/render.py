@@ -192,8 +192,8 @@ class _Font:
         self.spec = spec
         self.height = height  # cap height target in pixels
         if isinstance(spec, str):
-            from PIL import ImageFont
             import matplotlib
+            from PIL import ImageFont
 
             path = Path(matplotlib.get_data_path()) / "fonts" / "ttf" / spec
             self.font = ImageFont.truetype(str(path), size=int(height * 1.38))
@@ -303,7 +303,7 @@ def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layo
     line_tops: list[int] = []
     for gi, g in enumerate(groups):
         tops = []
-        for i in g:
+        for _ in g:
             tops.append(y)
             y += pitch
         line_tops += tops
@@ -317,7 +317,8 @@ def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layo
                     length = arrow_len
                 cy = (tops[0] + tops[-1] + H) / 2
                 _fill_poly(panel, arrow_polygon((arrow_cx, cy), length, direction_image_angle(d), arrow_style), fg)
-        y += group_gap - (pitch - H) + (pitch - H) if gi < len(groups) - 1 else 0
+        if gi < len(groups) - 1:
+            y += group_gap
         if layout == "grouped" and gi < len(groups) - 1:
             ly = int(y - group_gap / 2 - (pitch - H) / 2)
             cv2.line(panel, (pad // 2, ly), (width - pad // 2, ly), fg, max(2, H // 12), cv2.LINE_AA)

@@ -1,0 +1,112 @@
+"""Arrow glyphs, direction distributions, line cleaning and association (no OCR)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from signloc.directions import PLANAR
+from signloc.signs.arrows import angle_distribution, find_arrows
+from signloc.signs.render import arrow_polygon, direction_image_angle, draw_icon
+from signloc.types import TextBox
+
+
+def _panel(draw, size=(200, 160), bg=(110, 50, 10), fg=(255, 255, 255)):
+    img = np.empty((size[1], size[0], 3), np.uint8)
+    img[:] = bg
+    draw(img, fg, bg)
+    return img
+
+
+@pytest.mark.parametrize("direction", PLANAR)
+@pytest.mark.parametrize("style", ["standard", "bold", "slim"])
+def test_arrow_direction_each_of_eight(direction, style):
+    import cv2
+
+    def draw(img, fg, bg):
+        pts = arrow_polygon((100, 80), 70, direction_image_angle(direction), style)
+        cv2.fillPoly(img, [np.round(pts * 16).astype(np.int32)], fg, cv2.LINE_AA, shift=4)
+
+    arrows = find_arrows(_panel(draw), min_size=20, max_size=150)
+    assert len(arrows) == 1
+    assert arrows[0].direction == direction
+    dist = arrows[0].distribution()
+    assert max(dist, key=dist.get) == direction
+    assert math.isclose(sum(dist.values()), 1.0, abs_tol=1e-3)
+
+
+@pytest.mark.parametrize("icon", ["stairs", "lift", "info"])
+def test_icons_and_shapes_are_not_arrows(icon):
+    import cv2
+
+    def draw(img, fg, bg):
+        draw_icon(img, icon, (60, 40, 130, 110), fg, bg)
+        cv2.rectangle(img, (150, 20), (185, 60), fg, -1)  # a filled square
+        cv2.fillPoly(img, [np.array([(150, 140), (190, 140), (170, 100)], np.int32)], fg)  # a triangle
+
+    assert find_arrows(_panel(draw), min_size=20, max_size=150) == []
+
+
+def test_distribution_spreads_between_directions():
+    on_bin = angle_distribution(0.0, 1.0)
+    assert max(on_bin.values()) > 0.9
+    between = angle_distribution(math.radians(22.5), 1.0)
+    assert set(between) >= {"STRAIGHT", "STRAIGHT-LEFT"}
+    assert abs(between["STRAIGHT"] - between["STRAIGHT-LEFT"]) < 0.05
+    unsure = angle_distribution(0.0, 0.2)
+    assert unsure["STRAIGHT"] < on_bin["STRAIGHT"] and len(unsure) >= 3
+
+
+def test_clean_line_vertical_words():
+    from plugins.parsers.offline import clean_line
+
+    assert clean_line("Central Library  Up") == ("Central Library", "UP")
+    assert clean_line("Downstairs Stair 5") == ("Stair 5", "DOWN")
+    assert clean_line("← COM 3 →") == ("COM 3", None)
+    assert clean_line("Pick-up Point") == ("Pick-up Point", None)
+
+
+def _box(x0, y0, x1, y1, text):
+    return TextBox(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], np.float32), text, 0.99)
+
+
+def test_parser_associates_rows_groups_and_plaques():
+    """Synthetic text boxes over a drawn panel: one arrow per row, then a shared arrow."""
+    import cv2
+
+    from plugins.parsers.offline import OfflineParser
+
+    img = np.empty((300, 400, 3), np.uint8)
+    img[:] = (110, 50, 10)
+    fg = (255, 255, 255)
+    for angle, cy in ((math.pi, 40), (0.0, 100)):  # LEFT on row 1, RIGHT on row 2
+        pts = arrow_polygon((40, cy), 44, angle, "standard")  # image angles
+        cv2.fillPoly(img, [np.round(pts).astype(np.int32)], fg)
+    pts = arrow_polygon((40, 220), 60, math.pi / 2, "bold")  # shared by rows 3 and 4: STRAIGHT
+    cv2.fillPoly(img, [np.round(pts).astype(np.int32)], fg)
+    cv2.line(img, (10, 160), (390, 160), fg, 3)  # divider
+    texts = [_box(90, 28, 300, 52, "Central Library"), _box(90, 88, 260, 112, "COM 3"),
+             _box(90, 185, 300, 209, "Seminar Room 13"), _box(90, 232, 300, 256, "Stair 5 Up")]
+    for t in texts:  # some ink inside each text box, like letters
+        x0, y0, x1, y1 = (int(v) for v in t.bbox)
+        cv2.putText(img, t.text, (x0, y1 - 4), cv2.FONT_HERSHEY_SIMPLEX, 0.6, fg, 2)
+    parser = OfflineParser(label_threshold=0)
+    cues = {c.label: c for c in parser.parse(img, texts, {})}
+    top = {k: max(c.directions, key=c.directions.get) for k, c in cues.items()}
+    assert top == {"Central Library": "LEFT", "COM 3": "RIGHT", "Seminar Room 13": "STRAIGHT", "Stair 5": "UP"}
+    plaque = np.empty((80, 300, 3), np.uint8)
+    plaque[:] = (245, 245, 245)
+    cv2.putText(plaque, "Central Library", (20, 50), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (20, 20, 20), 2)
+    (c,) = parser.parse(plaque, [_box(15, 25, 240, 58, "Central Library")], {})
+    assert max(c.directions, key=c.directions.get) == "LOCATIONAL"
+
+
+def test_parser_filters_lines_by_labels():
+    from plugins.parsers.offline import OfflineParser
+
+    img = np.full((80, 300, 3), 240, np.uint8)
+    texts = [_box(15, 10, 200, 35, "Central Library"), _box(15, 45, 200, 70, "NO SMOKING")]
+    cues = OfflineParser().parse(img, texts, {"labels": ["Central Library", "COM 3"]})
+    assert [c.label for c in cues] == ["Central Library"]

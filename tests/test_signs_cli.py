@@ -1,0 +1,76 @@
+"""parse-sign, eval-signs and render-signs through the real command line entry point."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+from signloc.cli import main
+
+DATA = Path(__file__).resolve().parent / "data" / "signs"
+
+
+def test_eval_signs_cli_table_json_and_failures(tmp_path, capsys):
+    lines = (DATA / "annotations.jsonl").read_text().splitlines()[:3]
+    images = tmp_path / "imgs"
+    images.mkdir()
+    for rec in map(json.loads, lines):
+        shutil.copy(DATA / rec["image"], images / rec["image"])
+    (images / "broken.jpg").write_text("no image here")
+    lines.append(json.dumps({"image": "broken.jpg", "cues": [{"label": "COM 3", "direction": "LEFT"}]}))
+    lines.append(json.dumps({"image": "absent.jpg", "cues": [{"label": "COM 3", "direction": "LEFT"}]}))
+    ann = tmp_path / "ann.jsonl"
+    ann.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "m.json"
+    rc = main(["eval-signs", "--images", str(images), "--annotations", str(ann), "--json", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0
+    assert "Cue precision" in text and "Sign accuracy" in text and "failed frames: 2" in text
+    assert "not an image" in text and "not found" in text
+    m = json.loads(out.read_text())
+    assert set(m) >= {"cue_precision", "cue_recall", "sign_accuracy", "images", "failed"}
+    assert m["images"] == 5 and m["failed"] == 2
+    assert m["cue_precision"] >= 0.85 and m["sign_accuracy"] <= 0.6  # 2 of 5 signs failed
+
+
+def test_eval_signs_bad_annotations(tmp_path, capsys):
+    ann = tmp_path / "a.jsonl"
+    ann.write_text('{"image": "x.jpg", "cues": []}\n{"image": "y.jpg", "cues": [{"label": "A", "direction": "SIDEWAYS"}]}\n')
+    rc = main(["eval-signs", "--images", str(tmp_path), "--annotations", str(ann)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "a.jsonl:2" in err
+
+
+def test_parse_sign_cli(tmp_path, capsys):
+    name = json.loads((DATA / "annotations.jsonl").read_text().splitlines()[0])["image"]
+    assert main(["parse-sign", str(DATA / name)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["image"] == name and out["skipped"] is None and out["signs"][0]["cues"]
+    bad = tmp_path / "bad.png"
+    bad.write_bytes(b"\x89PNG garbage")
+    assert main(["parse-sign", str(bad)]) == 2
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["skipped"] and "bad.png" in cap.err
+
+
+def test_render_signs_cli_and_sequence_images(tmp_path, campus, capsys):
+    from signloc.signs.evaluation import read_annotations
+    from signloc.signs.render import render_sequence_images
+
+    assert main(["render-signs", "--out", str(tmp_path / "r"), "--n", "3", "--seed", "5", "--no-sign", "1"]) == 0
+    truth = read_annotations(tmp_path / "r" / "annotations.jsonl")
+    assert len(truth) == 4 and sum(1 for v in truth.values() if not v) == 1
+    for name, cues in truth.items():
+        assert (tmp_path / "r" / name).stat().st_size > 1000
+        labels = {str(campus.node(n)["label"]) for n in campus.labelled_nodes()}
+        assert all(lab in labels for lab, _ in cues)
+    assert main(["render-signs", "--out", str(tmp_path / "x"), "--size", "big"]) == 2
+    events = [{"type": "sign", "cues": [{"label": "COM 3", "directions": {"LEFT": 0.7, "STRAIGHT-LEFT": 0.3}}],
+               "gt": {"node": 1, "heading": 0.0}, "t": 1.0},
+              {"type": "action", "moves": ["STRAIGHT"]}]
+    out = render_sequence_images(events, campus, tmp_path / "seq" / "frames", seed=1, size=(640, 360))
+    assert out[1] == events[1]
+    assert out[0]["type"] == "image" and out[0]["gt"] == events[0]["gt"] and out[0]["t"] == 1.0
+    assert (tmp_path / "seq" / out[0]["path"]).is_file()
+    assert out[0]["truth"] == [{"label": "COM 3", "direction": "LEFT"}]

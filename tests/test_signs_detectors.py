@@ -1,0 +1,137 @@
+"""Sign detectors: text-cluster on a rendered scene, onnx with a model built by the test."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from signloc.types import TextBox
+
+DATA = Path(__file__).resolve().parent / "data" / "signs"
+
+
+def _box(x0, y0, x1, y1, text):
+    return TextBox(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], np.float32), text, 0.99)
+
+
+def _iou(a, b):
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    return inter / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter)
+
+
+def test_text_cluster_finds_panels_and_separates_signs():
+    import cv2
+
+    from plugins.detectors.text_cluster import TextClusterDetector
+
+    img = np.full((400, 700, 3), (150, 170, 160), np.uint8)
+    cv2.rectangle(img, (40, 40), (360, 220), (110, 50, 10), -1)   # navy panel, 3 lines + arrows
+    cv2.rectangle(img, (420, 300), (660, 360), (240, 240, 240), -1)  # a white plate
+    texts = [_box(120, 60, 330, 90, "Central Library"), _box(120, 110, 300, 140, "COM 3"),
+             _box(120, 160, 340, 190, "Seminar Room 13"), _box(440, 315, 640, 345, "NO SMOKING")]
+    for t in texts:
+        x0, _, _, y1 = t.bbox
+        col = (255, 255, 255) if x0 < 400 else (20, 20, 160)
+        cv2.putText(img, t.text, (int(x0), int(y1) - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.7, col, 2)
+    regions = TextClusterDetector().detect(img, texts)
+    assert len(regions) == 2
+    big, small = regions
+    assert _iou(big.box, (40, 40, 361, 221)) > 0.85, big.box  # the panel, arrows' column included
+    assert [t.text for t in big.texts] == ["Central Library", "COM 3", "Seminar Room 13"]
+    assert [t.text for t in small.texts] == ["NO SMOKING"]
+
+
+def test_text_cluster_on_rendered_scene():
+    """Real OCR boxes of a committed image: the region covers the annotated panel."""
+    import json
+
+    import cv2
+
+    from plugins.detectors.text_cluster import TextClusterDetector
+    from plugins.spotters.ppocr import PPOCRSpotter
+    from signloc.signs.evaluation import read_annotations
+
+    lines = [json.loads(x) for x in (DATA / "annotations.jsonl").read_text().splitlines()]
+    rec = next(r for r in lines if r["layout"] == "arrow-right")
+    assert read_annotations(DATA / "annotations.jsonl")[rec["image"]]
+    img = cv2.imread(str(DATA / rec["image"]))
+    texts = PPOCRSpotter().spot(img)
+    regions = TextClusterDetector().detect(img, texts)
+    assert max(_iou(r.box, rec["panel"]) for r in regions) > 0.75
+
+
+def _yolo_model(path: Path, rows: np.ndarray, size: int = 64) -> None:
+    """An ONNX graph whose output is `rows` (1, N, C) plus 0 × mean(input) (so it is a real
+    function of the image) — enough to test letterbox, scoring, NMS and mapping."""
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    inp = helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, size, size])
+    out = helper.make_tensor_value_info("output0", TensorProto.FLOAT, list(rows.shape))
+    nodes = [
+        helper.make_node("Constant", [], ["rows"], value=numpy_helper.from_array(rows.astype(np.float32))),
+        helper.make_node("ReduceMean", ["images"], ["m"], keepdims=0),
+        helper.make_node("Constant", [], ["zero"], value=numpy_helper.from_array(np.float32(0.0))),
+        helper.make_node("Mul", ["m", "zero"], ["z"]),
+        helper.make_node("Add", ["rows", "z"], ["output0"]),
+    ]
+    graph = helper.make_graph(nodes, "tiny_yolo", [inp], [out])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)])
+    model.ir_version = 8
+    onnx.checker.check_model(model)
+    onnx.save(model, str(path))
+
+
+def test_onnx_detector_letterbox_scores_nms(tmp_path):
+    from plugins.detectors.onnx_detector import OnnxDetector
+
+    rows = np.array([[
+        [32, 32, 20, 10, 0.9, 0.1, 0.95],   # kept: score 0.9 * 0.95
+        [33, 32, 20, 10, 0.8, 0.1, 0.90],   # overlaps the first: suppressed by NMS
+        [10, 40, 8, 8, 0.9, 0.9, 0.20],     # class 0 only: dropped when classes = [1]
+        [50, 20, 6, 6, 0.1, 0.0, 0.99],     # low objectness
+    ]], np.float32)
+    model = tmp_path / "tiny.onnx"
+    _yolo_model(model, rows)
+    det = OnnxDetector(model=str(model), classes=[1], score_threshold=0.3)
+    img = np.zeros((64, 128, 3), np.uint8)  # letterboxed to 64×64: scale 0.5, pad y 16
+    texts = [_box(50, 24, 70, 40, "COM 3"), _box(0, 0, 10, 10, "far")]
+    regions = det.detect(img, texts)
+    assert len(regions) == 1
+    r = regions[0]
+    assert r.score == pytest.approx(0.855, abs=1e-3)
+    assert r.box == pytest.approx((44.0, 22.0, 84.0, 42.0), abs=0.5)
+    assert [t.text for t in r.texts] == ["COM 3"]
+    det_all = OnnxDetector(model=str(model), score_threshold=0.3)
+    assert len(det_all.detect(img, [])) == 2
+
+
+def test_onnx_detector_yolov8_layout_and_errors(tmp_path):
+    from plugins.detectors.onnx_detector import OnnxDetector
+    from signloc.errors import SignlocError
+
+    rows = np.zeros((1, 6, 40), np.float32)  # (1, C, N): 4 box values + 2 classes, 40 anchors
+    rows[0, :, 3] = [32, 32, 16, 16, 0.1, 0.8]
+    model = tmp_path / "v8.onnx"
+    _yolo_model(model, rows)
+    regions = OnnxDetector(model=str(model), layout="xywh-classes").detect(np.zeros((64, 64, 3), np.uint8), [])
+    assert len(regions) == 1 and regions[0].box == pytest.approx((24, 24, 40, 40), abs=0.5)
+    with pytest.raises(SignlocError, match="not found"):
+        OnnxDetector(model=str(tmp_path / "none.onnx"))
+    with pytest.raises(ValueError, match="layout"):
+        OnnxDetector(model=str(model), layout="xyxy")
+    (tmp_path / "bad.onnx").write_bytes(b"not a model")
+    with pytest.raises(SignlocError, match="cannot load ONNX model"):
+        OnnxDetector(model=str(tmp_path / "bad.onnx")).detect(np.zeros((64, 64, 3), np.uint8), [])
+
+
+def test_detector_plugins_registered():
+    from signloc.registry import Registry
+
+    reg = Registry()
+    assert {"text-cluster", "onnx"} <= set(reg.names("sign_detector"))
+    assert "ppocr" in reg.names("text_spotter") and "offline" in reg.names("sign_parser")

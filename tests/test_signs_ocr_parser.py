@@ -1,0 +1,89 @@
+"""The real PP-OCR ONNX models and the offline parser on the committed rendered signs."""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from signloc.config import load_config
+from signloc.labels import similarity
+from signloc.signs.evaluation import evaluate, read_annotations
+
+DATA = Path(__file__).resolve().parent / "data" / "signs"
+
+
+@pytest.fixture(scope="module")
+def pipeline(campus):
+    from signloc.signs.pipeline import SignPipeline
+
+    cfg = load_config(None)
+    cfg.set("sign_parser.plugin", "offline")
+    return SignPipeline(cfg, campus)
+
+
+@pytest.fixture(scope="module")
+def truth():
+    return read_annotations(DATA / "annotations.jsonl")
+
+
+def test_committed_set_is_small_and_annotated(truth):
+    assert len(truth) >= 25
+    total = sum(p.stat().st_size for p in DATA.iterdir())
+    assert total < 3_000_000
+    for name, cues in truth.items():
+        assert (DATA / name).is_file()
+        assert cues, name
+
+
+def test_ppocr_reads_rendered_signs_without_network(truth, monkeypatch):
+    """Real det+rec models from the rapidocr wheel; any network connection would fail."""
+    import cv2
+
+    from plugins.spotters.ppocr import PPOCRSpotter
+
+    def no_network(*args, **kwargs):
+        raise OSError("network access attempted")
+
+    monkeypatch.setattr(socket.socket, "connect", no_network)
+    monkeypatch.setattr(socket, "create_connection", no_network)
+    spotter = PPOCRSpotter(threads=1)
+    names = sorted(truth)[:2]
+    for name in names:
+        boxes = spotter.spot(cv2.imread(str(DATA / name)))
+        assert boxes and all(b.quad.shape == (4, 2) and 0 < b.score <= 1 for b in boxes)
+        read = [b.text for b in boxes]
+        for label, _ in truth[name]:
+            best = max(similarity(label, t) for t in read)
+            assert best >= 0.7, (name, label, read)
+    assert spotter.spot(np.zeros((4, 4, 3), np.uint8)) == []
+
+
+def test_offline_parser_on_committed_signs(pipeline, truth):
+    names = sorted(truth)[::3]  # 10 of the 30 (the benchmark runs them all)
+    results = {}
+    for name in names:
+        r = pipeline.process(DATA / name)
+        assert r.error is None, r.error
+        results[name] = (r.cues, r.skipped, r.error)
+        for c in r.cues:
+            assert math.isclose(sum(c.directions.values()), 1.0, abs_tol=1e-3)
+            assert c.place is not None and c.raw
+    ev = evaluate(results, {n: truth[n] for n in names})
+    assert ev.cue_precision >= 0.85, ev.table()
+    assert ev.cue_recall >= 0.85, ev.table()
+    assert ev.sign_accuracy >= 0.7, ev.table()
+
+
+def test_parse_sign_json_matches_design(pipeline, truth):
+    name = sorted(truth)[1]
+    out = pipeline.process(DATA / name).to_json()
+    json.dumps(out)
+    assert out["image"] == name and out["skipped"] is None
+    assert out["signs"] and len(out["signs"][0]["box"]) == 4
+    cue = out["signs"][0]["cues"][0]
+    assert set(cue) >= {"label", "raw", "place", "directions"}

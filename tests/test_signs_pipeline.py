@@ -1,0 +1,113 @@
+"""The sign pipeline on bad input: the frame gets a clear reason, nothing crashes."""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from signloc.config import load_config
+from signloc.errors import SignlocError
+from signloc.signs.pipeline import SignPipeline, read_image
+
+DATA = Path(__file__).resolve().parent / "data" / "signs"
+
+
+def _png_header_only(path: Path, w: int, h: int) -> None:
+    """A PNG claiming w×h pixels (a decompression bomb's header) with a tiny IDAT."""
+    def chunk(tag: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
+
+    ihdr = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\x00" * 64))
+                     + chunk(b"IEND", b""))
+
+
+@pytest.fixture(scope="module")
+def pipeline(campus):
+    cfg = load_config(None)
+    cfg.set("sign_parser.plugin", "offline")
+    return SignPipeline(cfg, campus)
+
+
+def test_read_image_rejects_bad_files(tmp_path):
+    (tmp_path / "notes.jpg").write_text("not an image at all")
+    (tmp_path / "empty.png").write_bytes(b"")
+    _png_header_only(tmp_path / "bomb.png", 50_000, 50_000)
+    cases = {"notes.jpg": "not an image", "empty.png": "empty", "bomb.png": "decompression bomb",
+             "missing.jpg": "not found"}
+    for name, words in cases.items():
+        with pytest.raises(SignlocError) as e:
+            read_image(tmp_path / name)
+        assert words in str(e.value) and name in str(e.value)
+    with pytest.raises(SignlocError, match="folder"):
+        read_image(tmp_path)
+
+
+def test_huge_image_is_downscaled(tmp_path):
+    import cv2
+
+    img = np.full((3000, 4000, 3), 200, np.uint8)
+    cv2.imwrite(str(tmp_path / "big.jpg"), img)
+    out, scale = read_image(tmp_path / "big.jpg", max_side=1000)
+    assert max(out.shape[:2]) == 1000 and scale == pytest.approx(0.25)
+    gray = tmp_path / "gray.png"
+    cv2.imwrite(str(gray), np.full((40, 50), 90, np.uint8))
+    assert read_image(gray)[0].shape == (40, 50, 3)
+
+
+def test_pipeline_counts_bad_frames_as_no_sign(pipeline, tmp_path):
+    import cv2
+
+    (tmp_path / "a.jpg").write_text("garbage")
+    (tmp_path / "b.jpg").write_bytes(b"")
+    _png_header_only(tmp_path / "c.png", 40_000, 40_000)
+    cv2.imwrite(str(tmp_path / "blank.png"), np.full((240, 320, 3), 128, np.uint8))
+    img = np.full((240, 480, 3), 240, np.uint8)
+    cv2.putText(img, "NO SMOKING", (40, 130), cv2.FONT_HERSHEY_DUPLEX, 1.6, (20, 20, 160), 3)
+    cv2.imwrite(str(tmp_path / "other.png"), img)
+    for name in ("a.jpg", "b.jpg", "c.png"):
+        r = pipeline.process(tmp_path / name)
+        assert r.error and r.skipped and r.cues == [] and name in r.error
+    r = pipeline.process(tmp_path / "blank.png")
+    assert r.error is None and r.cues == [] and r.skipped == "shortlisted out: no text found"
+    r = pipeline.process(tmp_path / "other.png")
+    assert r.error is None and r.cues == [] and "no text matches a place label" in r.skipped
+    assert "NO SMOKING" in r.skipped
+
+
+def test_pipeline_boxes_in_original_pixels(campus, tmp_path):
+    """A frame larger than max_side is parsed downscaled; boxes come back in its pixels."""
+    import cv2
+
+    from signloc.signs.evaluation import read_annotations
+
+    name = sorted(read_annotations(DATA / "annotations.jsonl"))[0]
+    img = cv2.imread(str(DATA / name))
+    big = cv2.resize(img, (img.shape[1] * 2, img.shape[0] * 2))
+    cv2.imwrite(str(tmp_path / "big.png"), big)
+    cfg = load_config(None)
+    cfg.set("sign_parser.plugin", "offline")
+    cfg.set("signs.max_side", 640)
+    r = SignPipeline(cfg, campus).process(tmp_path / "big.png")
+    assert r.cues, r.skipped
+    x0, y0, x1, y1 = r.signs[0]["box"]
+    assert x1 > img.shape[1] * 0.9  # in the 2x image's pixels
+
+
+def test_shortlist_reason():
+    from signloc.labels import LabelIndex
+    from signloc.signs.shortlist import shortlist
+    from signloc.types import TextBox
+
+    idx = LabelIndex([(1, "Central Library"), (2, "Stair 5")])
+    q = np.zeros((4, 2), np.float32)
+    assert shortlist([], idx).reason == "no text found"
+    r = shortlist([TextBox(q, "Centrol Library", 0.9), TextBox(q, "EXIT", 0.9)], idx)
+    assert r.keep and r.matches[0][1].node == 1
+    assert shortlist([TextBox(q, "Stair 5 Up", 0.9)], idx).keep
+    r = shortlist([TextBox(q, "EXIT", 0.9)], idx)
+    assert not r.keep and "'EXIT'" in r.reason
