@@ -1,0 +1,123 @@
+"""Sign parsing benchmark: accuracy of the offline parser and speed of the whole pipeline.
+
+- accuracy on the committed rendered set (tests/data/signs; targets: cue precision ≥ 0.85,
+  cue recall ≥ 0.85, sign accuracy ≥ 0.7) and on a fresh, larger rendered set;
+- speed of spot + shortlist + detect + offline parse per 1280×720 frame on one core
+  (target ≤ 1.5 s) and of frames shortlisted out (target ≤ 0.8 s); medians.
+
+Run: ``python -m benchmarks.bench_signs OUT_DIR [--fresh N] [--frames N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMITTED = ROOT / "tests" / "data" / "signs"
+
+
+def _pipeline(graph: Any) -> Any:
+    from signloc.config import load_config
+    from signloc.signs.pipeline import SignPipeline
+
+    cfg = load_config(None)
+    cfg.set("sign_parser.plugin", "offline")
+    cfg.set("text_spotter.threads", 1)
+    return SignPipeline(cfg, graph)
+
+
+def _accuracy(pipe: Any, folder: Path) -> dict[str, Any]:
+    from signloc.signs.evaluation import evaluate, read_annotations
+
+    truth = read_annotations(folder / "annotations.jsonl")
+    results = {}
+    for name in truth:
+        r = pipe.process(folder / name)
+        results[name] = (r.cues, r.skipped, r.error)
+    ev = evaluate(results, truth)
+    print(ev.table(f"offline ({folder.name})"))
+    return ev.summary()
+
+
+def _one_core() -> str:
+    try:
+        cpus = sorted(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpus[-1]})
+        return f"pinned to cpu {cpus[-1]}"
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return "not pinned"
+
+
+def main(out_dir: str | os.PathLike[str], fresh: int = 60, frames: int = 12) -> dict[str, Any]:
+    """Run the benchmark, print the figures, return them (also written to signs.json)."""
+    import cv2
+
+    from signloc.graph.load import load_graph
+    from signloc.signs.render import render_dataset
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    pinned = _one_core()
+    graph = load_graph("campus")
+    pipe = _pipeline(graph)
+    _ = pipe.plugin("text_spotter").engine  # load the models outside the timings
+    result: dict[str, Any] = {"cpu": pinned}
+    result["committed"] = _accuracy(pipe, COMMITTED)
+    if fresh:
+        fresh_dir = out / "fresh"
+        render_dataset(fresh_dir, fresh, seed=777, graph=graph)
+        result["fresh"] = _accuracy(pipe, fresh_dir)
+    # speed on 1280×720 frames: signs, and frames without any place text
+    speed_dir = out / "frames_1280x720"
+    render_dataset(speed_dir, frames, seed=4242, graph=graph, size=(1280, 720), no_sign=frames // 2,
+                   width_frac=(0.3, 0.55))
+    truth = [json.loads(x) for x in (speed_dir / "annotations.jsonl").read_text().splitlines()]
+    kept, out_t, stages = [], [], []
+    for rec in truth:
+        path = speed_dir / rec["image"]
+        assert cv2.imread(str(path)).shape[:2] == (720, 1280)
+        t = time.perf_counter()
+        r = pipe.process(path)
+        dt = time.perf_counter() - t
+        if r.skipped and r.skipped.startswith("shortlisted out"):
+            out_t.append(dt)
+        else:
+            kept.append(dt)
+            stages.append(r.timings)
+    result["frame_s_median"] = round(float(np.median(kept)), 3) if kept else None
+    result["frame_s_max"] = round(float(np.max(kept)), 3) if kept else None
+    result["shortlisted_out_s_median"] = round(float(np.median(out_t)), 3) if out_t else None
+    result["frames"] = len(kept)
+    result["shortlisted_out_frames"] = len(out_t)
+    for key in ("read", "spot", "detect", "parse"):
+        vals = [s[key] for s in stages if key in s]
+        if vals:
+            result[f"{key}_s_median"] = round(float(np.median(vals)), 3)
+    c = result["committed"]
+    result["targets_met"] = bool(
+        c["cue_precision"] >= 0.85 and c["cue_recall"] >= 0.85 and c["sign_accuracy"] >= 0.7
+        and (result["frame_s_median"] or 0) <= 1.5 and (result["shortlisted_out_s_median"] or 0) <= 0.8)
+    print(f"1280x720 frames ({pinned}): {result['frame_s_median']} s median per frame with a sign "
+          f"(n={len(kept)}, target 1.5), {result['shortlisted_out_s_median']} s shortlisted out "
+          f"(n={len(out_t)}, target 0.8); stages: "
+          + ", ".join(f"{k} {result.get(k + '_s_median')}" for k in ("read", "spot", "detect", "parse")))
+    (out / "signs.json").write_text(json.dumps(result, indent=2) + "\n")
+    return result
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("out_dir", nargs="?", default="bench-out/signs")
+    ap.add_argument("--fresh", type=int, default=60)
+    ap.add_argument("--frames", type=int, default=12)
+    a = ap.parse_args()
+    res = main(a.out_dir, fresh=a.fresh, frames=a.frames)
+    sys.exit(0 if res["targets_met"] else 1)
