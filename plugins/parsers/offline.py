@@ -31,6 +31,7 @@ from signloc.signs.arrows import (
     find_dividers,
     is_word,
     segment,
+    text_height,
 )
 from signloc.types import Cue, TextBox
 
@@ -40,12 +41,15 @@ VERTICAL_WORDS: dict[str, str] = {
     "down": DOWN, "downstairs": DOWN, "downward": DOWN, "downwards": DOWN, "go down": DOWN,
     "level down": DOWN,
 }
+_GLUED = re.compile(r"([^A-Za-z\s])(UP|Up|DOWN|Down|UPSTAIRS|Upstairs|DOWNSTAIRS|Downstairs)$")
 _EDGE_JUNK = re.compile(r"^[^0-9A-Za-z(@]+|[^0-9A-Za-z)]+$")
 
 
 def clean_line(text: str) -> tuple[str, str | None]:
     """(label text, UP/DOWN or None): strips direction words and symbols at the ends."""
     t = " ".join(str(text).split())
+    # OCR often glues the direction word to the label: "Seminar Room 91(ALC)UP"
+    t = _GLUED.sub(r"\1 \2", t)
     vertical = None
     changed = True
     while changed and t:
@@ -56,8 +60,8 @@ def clean_line(text: str) -> tuple[str, str | None]:
         words = t.split()
         for n in (2, 1):
             if len(words) > n:
-                tail = normalize(" ".join(words[-n:]))
-                head = normalize(" ".join(words[:n]))
+                tail = normalize(" ".join(words[-n:])).replace("0", "o")
+                head = normalize(" ".join(words[:n])).replace("0", "o")
                 if tail in VERTICAL_WORDS:
                     vertical = vertical or VERTICAL_WORDS[tail]
                     t, changed = " ".join(words[:-n]), True
@@ -100,6 +104,29 @@ def build_lines(texts: list[TextBox], max_gap: float = 1.5) -> list[tuple[str, t
     return out
 
 
+class _Line:
+    """A text line's geometry: its extent and centre line y(x) from the OCR quads."""
+
+    def __init__(self, members: list[TextBox]) -> None:
+        qs = [np.asarray(b.quad, dtype=float) for b in members]
+        pts = np.concatenate(qs)
+        self.x0, self.x1 = float(pts[:, 0].min()), float(pts[:, 0].max())
+        slopes, halves, centres = [], [], []
+        for q in qs:  # quad order: top-left, top-right, bottom-right, bottom-left
+            for a, b in ((q[0], q[1]), (q[3], q[2])):
+                if abs(b[0] - a[0]) > 1e-6:
+                    slopes.append((b[1] - a[1]) / (b[0] - a[0]))
+            halves.append(0.25 * (np.linalg.norm(q[3] - q[0]) + np.linalg.norm(q[2] - q[1])))
+            centres.append(q.mean(axis=0))
+        self.slope = float(np.clip(np.median(slopes), -0.5, 0.5)) if slopes else 0.0
+        self.half_height = float(np.mean(halves))
+        c = np.mean(centres, axis=0)
+        self.cx, self.cy = float(c[0]), float(c[1])
+
+    def y_at(self, x: float) -> float:
+        return self.cy + self.slope * (x - self.cx)
+
+
 class OfflineParser:
     """Offline sign parser: OCR lines + arrow glyphs, associated by layout.
 
@@ -108,11 +135,13 @@ class OfflineParser:
     ``max_arrow_gap`` (in line heights: farther arrows are not associated), ``sigma_deg``
     (angular spread of a clear arrow's distribution), ``locational_prob`` (mass on
     LOCATIONAL for lines of a sign without arrows), ``vertical_prob`` (mass on UP/DOWN when
-    a line says "Up"/"Down"), ``min_chars`` (shorter lines are noise).
+    a line says "Up"/"Down"), ``min_chars`` (shorter lines are noise), ``min_text_height``
+    (crops whose text is smaller, in pixels, are enlarged before the glyph analysis).
     """
 
     def __init__(self, label_threshold: float = 0.6, max_arrow_gap: float = 3.0, sigma_deg: float = 13.0,
-                 locational_prob: float = 0.8, vertical_prob: float = 0.9, min_chars: int = 2) -> None:
+                 locational_prob: float = 0.8, vertical_prob: float = 0.9, min_chars: int = 2,
+                 min_text_height: float = 28.0) -> None:
         for name, v in (("label_threshold", label_threshold), ("locational_prob", locational_prob),
                         ("vertical_prob", vertical_prob)):
             if not 0.0 <= float(v) <= 1.0:
@@ -125,6 +154,7 @@ class OfflineParser:
         self.locational_prob = float(locational_prob)
         self.vertical_prob = float(vertical_prob)
         self.min_chars = int(min_chars)
+        self.min_text_height = float(min_text_height)
         self._index_key: Any = None
         self._index: LabelIndex | None = None
 
@@ -155,12 +185,22 @@ class OfflineParser:
             lines.append((raw, label, vertical, box, members))
         if not lines:
             return []
+        th = text_height(texts)
+        if 0 < th < self.min_text_height:
+            # small signs: analyse glyphs at a size where arrow shapes are measurable
+            import cv2
+
+            f = min(self.min_text_height / th, 4.0)
+            crop = cv2.resize(crop, None, fx=f, fy=f, interpolation=cv2.INTER_CUBIC)
+            texts = [TextBox(np.asarray(b.quad, dtype=np.float32) * f, b.text, b.score) for b in texts]
+            lines = [(r, lab, v, tuple(x * f for x in bx), [TextBox(np.asarray(m.quad, dtype=np.float32) * f, m.text, m.score)
+                                                             for m in mem]) for r, lab, v, bx, mem in lines]
         seg = segment(crop, texts)
         arrows = find_arrows(crop, texts, seg=seg)
         dividers = find_dividers(seg, texts) if arrows else []
         cues: list[Cue] = []
-        for raw, label, vertical, box, _members in lines:
-            arrow, gap = self._associate(box, arrows, dividers)
+        for raw, label, vertical, _box, members in lines:
+            arrow, gap = self._associate(_Line(members), arrows, dividers)
             dist: dict[str, float]
             if vertical is not None:
                 dist = {vertical: self.vertical_prob}
@@ -184,27 +224,31 @@ class OfflineParser:
             cues.append(Cue(label=label, directions={k: round(v / total, 4) for k, v in dist.items()}, raw=raw))
         return cues
 
-    def _associate(self, box: tuple[float, float, float, float], arrows: list[Arrow],
-                   dividers: list[float]) -> tuple[Arrow | None, float]:
+    def _associate(self, line: _Line, arrows: list[Arrow],
+                   dividers: list[tuple[float, float]]) -> tuple[Arrow | None, float]:
+        """The arrow for a line: smallest vertical gap between the arrow and the line's
+        centre line extended to the arrow (signs seen at an angle have slanted rows), then
+        centre distance and horizontal distance; never across a divider rule."""
         if not arrows:
             return None, float("inf")
-        x0, y0, x1, y1 = box
-        h = max(y1 - y0, 1.0)
-        cy = (y0 + y1) / 2
+        h = max(2.0 * line.half_height, 1.0)
         best, best_cost, best_gap = None, float("inf"), float("inf")
         for a in arrows:
             ax0, ay0, ax1, ay1 = a.box
-            acy = (ay0 + ay1) / 2
-            gv = max(0.0, ay0 - y1, y0 - ay1) / h
-            gh = max(0.0, ax0 - x1, x0 - ax1) / h
-            inside = ax0 > x0 + 0.5 * h and ax1 < x1 - 0.5 * h  # an arrow in the middle of text
-            cost = gv + 0.05 * gh + (5.0 if inside else 0.0)
-            lo, hi = min(cy, acy), max(cy, acy)
-            if any(lo < d < hi for d in dividers):
-                cost += 10.0
+            acx, acy = (ax0 + ax1) / 2, (ay0 + ay1) / 2
+            dv = abs(acy - line.y_at(acx))
+            gap = max(0.0, dv - (ay1 - ay0) / 2 - line.half_height) / h
+            gh = max(0.0, ax0 - line.x1, line.x0 - ax1) / h
+            inside = ax0 > line.x0 + 0.5 * h and ax1 < line.x1 - 0.5 * h  # an arrow within the text
+            cost = gap + 0.15 * dv / h + 0.05 * gh + (5.0 if inside else 0.0)
+            lx = min(max(acx, line.x0), line.x1)
+            for b0, b1 in dividers:  # y = b0 + b1 * x
+                if (line.y_at(lx) - (b0 + b1 * lx)) * (acy - (b0 + b1 * acx)) < 0:
+                    cost += 10.0
+                    break
             if cost < best_cost:
-                best, best_cost, best_gap = a, cost, gv
-        if best is None or best_cost > self.max_arrow_gap:
+                best, best_cost, best_gap = a, cost, gap
+        if best is None or best_gap > self.max_arrow_gap or best_cost >= 10.0:
             return None, float("inf")
         return best, best_gap
 

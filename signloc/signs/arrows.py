@@ -74,6 +74,16 @@ def is_word(box: TextBox, min_alnum: int = 2) -> bool:
     return sum(c.isascii() and c.isalnum() for c in box.text) >= min_alnum
 
 
+def _char_weight(c: str) -> float:
+    """Rough width of a character in a text box, in average letters: a symbol the OCR read
+    in place of an arrow or icon stands for a glyph several letters wide (and its gap)."""
+    if c.isspace():
+        return 0.6
+    if c.isascii() and (c.isalnum() or c in "()@&-.,'"):
+        return 1.0
+    return 4.0
+
+
 def word_boxes(texts: Sequence[TextBox]) -> list[TextBox]:
     """Text boxes of real text, each trimmed of symbol characters at its ends (an arrow the
     OCR read as part of the line, "← Library", must stay visible to the arrow finder)."""
@@ -82,14 +92,15 @@ def word_boxes(texts: Sequence[TextBox]) -> list[TextBox]:
         if not is_word(b):
             continue
         t = b.text
-        n = len(t)
-        lead = len(t) - len(t.lstrip("".join(c for c in t if not (c.isascii() and (c.isalnum() or c in "()@&-.,' ")))))
-        trail = len(t) - len(t.rstrip("".join(c for c in t if not (c.isascii() and (c.isalnum() or c in "()@&-.,' ")))))
-        if (lead or trail) and n > 0:
+        weights = np.array([_char_weight(c) for c in t])
+        textual = np.flatnonzero([c.isascii() and (c.isalnum() or c in "()@&-.,'") for c in t])
+        if textual.size and (textual[0] > 0 or textual[-1] < len(t) - 1):
             q = np.asarray(b.quad, dtype=np.float32)
             # quad order: top-left, top-right, bottom-right, bottom-left
             top, bot = q[1] - q[0], q[2] - q[3]
-            a0, a1 = lead / n, 1.0 - trail / n
+            total = float(weights.sum())
+            a0 = float(weights[:textual[0]].sum()) / total
+            a1 = 1.0 - float(weights[textual[-1] + 1:].sum()) / total
             q = np.array([q[0] + a0 * top, q[0] + a1 * top, q[3] + a1 * bot, q[3] + a0 * bot], np.float32)
             b = TextBox(q, t, b.score)
         out.append(b)
@@ -217,6 +228,17 @@ def analyze_shape(xs: np.ndarray, ys: np.ndarray) -> tuple[float, float] | None:
     return angle, max(0.05, min(1.0, conf))
 
 
+def _hole_fraction(sub: np.ndarray) -> float:
+    """Share of a component's outline-enclosed area that is background (its holes)."""
+    import cv2
+
+    filled = np.zeros((sub.shape[0] + 2, sub.shape[1] + 2), np.uint8)
+    cnts, _ = cv2.findContours(np.pad(sub, 1), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    cv2.drawContours(filled, cnts, -1, 1, thickness=-1)
+    total = int(filled.sum())
+    return (total - int(sub.sum())) / total if total else 0.0
+
+
 def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentation | None = None,
                 min_size: float | None = None, max_size: float | None = None) -> list[Arrow]:
     """Arrows in a sign crop (BGR). Text boxes are masked out first and set the scale:
@@ -238,7 +260,10 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
             continue  # touches the crop's edge: the scene around the panel, not a glyph
         if size < lo or max(w, h) > hi or area < 0.08 * lo * lo:
             continue
-        ys, xs = np.nonzero(labels[y:y + h, x:x + w] == i)
+        sub = (labels[y:y + h, x:x + w] == i).astype(np.uint8)
+        if _hole_fraction(sub) > 0.08:
+            continue  # rings, outlined boxes, icons with counters: arrows are solid
+        ys, xs = np.nonzero(sub)
         res = analyze_shape(xs + x, ys + y)
         if res is None:
             continue
@@ -249,18 +274,23 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
     return out
 
 
-def find_dividers(seg: Segmentation, texts: Sequence[TextBox] = (), min_frac: float = 0.5) -> list[float]:
-    """y positions of horizontal rules (dividers between groups of lines) in a crop."""
+def find_dividers(seg: Segmentation, texts: Sequence[TextBox] = (), min_frac: float = 0.5) -> list[tuple[float, float]]:
+    """Horizontal rules (dividers between groups of lines) in a crop, as lines
+    y = b0 + b1·x (b1 ≠ 0 when the sign is seen rolled or at an angle), top to bottom."""
     import cv2
 
     texts = word_boxes(texts)
     mask = _mask_texts(seg.mask, texts) if texts else seg.mask
     H, W = mask.shape[:2]
     th = text_height(texts) or 20.0
-    num, _, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    ys = []
+    num, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    out = []
     for i in range(1, num):
         x, y, w, h, area = (int(v) for v in stats[i])
-        if w >= min_frac * W and h <= max(0.35 * th, 0.08 * w) and area >= 0.5 * w * max(1, th / 15):
-            ys.append(float(cents[i][1]))
-    return sorted(ys)
+        if w >= min_frac * W and h <= max(0.35 * th, 0.1 * w) and area >= 0.5 * w * max(1, th / 15):
+            ys, xs = np.nonzero(labels[y:y + h, x:x + w] == i)
+            b1, b0 = np.polyfit(xs.astype(float) + x, ys.astype(float) + y, 1)
+            resid = float(np.std(ys + y - (b0 + b1 * (xs + x))))
+            if resid <= max(2.0, 0.2 * th):  # thin and straight: a rule, not a blob
+                out.append((float(b0), float(b1)))
+    return sorted(out, key=lambda d: d[0] + d[1] * W / 2)

@@ -118,11 +118,12 @@ def random_direction(rng: np.random.Generator) -> str:
 
 
 # ----- glyphs ---------------------------------------------------------------------------
-ARROW_STYLES: dict[str, tuple[float, float, float]] = {
-    # shaft width, head width, head length (fractions of the arrow length)
-    "standard": (0.28, 0.75, 0.45),
-    "bold": (0.36, 0.80, 0.45),
-    "slim": (0.18, 0.60, 0.38),
+ARROW_STYLES: dict[str, tuple[float, float, float, float]] = {
+    # shaft width, head width, head length, sweep of the head's barbs (fractions of the length)
+    "standard": (0.28, 0.75, 0.45, 0.0),
+    "bold": (0.36, 0.80, 0.45, 0.0),
+    "slim": (0.18, 0.60, 0.38, 0.0),
+    "swept": (0.24, 0.72, 0.36, 0.12),  # barbed head, as on many airport/transit signs
 }
 
 
@@ -130,10 +131,10 @@ def arrow_polygon(center: tuple[float, float], length: float, image_angle: float
                   style: str = "standard") -> np.ndarray:
     """The 7 corners of a filled arrow pointing at `image_angle` (radians, counter-clockwise
     from the image's +x with y up, i.e. pi/2 points to the top of the image)."""
-    w, W, h = ARROW_STYLES[style]
+    w, W, h, sweep = ARROW_STYLES[style]
     L = 1.0
-    pts = np.array([(-L / 2, -w / 2), (L / 2 - h, -w / 2), (L / 2 - h, -W / 2), (L / 2, 0.0),
-                    (L / 2 - h, W / 2), (L / 2 - h, w / 2), (-L / 2, w / 2)]) * length
+    pts = np.array([(-L / 2, -w / 2), (L / 2 - h, -w / 2), (L / 2 - h - sweep, -W / 2), (L / 2, 0.0),
+                    (L / 2 - h - sweep, W / 2), (L / 2 - h, w / 2), (-L / 2, w / 2)]) * length
     c, s = math.cos(image_angle), math.sin(image_angle)
     x = center[0] + pts[:, 0] * c - pts[:, 1] * s
     y = center[1] - (pts[:, 0] * s + pts[:, 1] * c)
@@ -386,7 +387,7 @@ def place_in_scene(panel: np.ndarray, rng: np.random.Generator, size: tuple[int,
                    width_frac: tuple[float, float] = (0.5, 0.85), perspective: float = 0.12,
                    blur: float = 1.0, noise: float = 6.0, occlusion: float = 0.3,
                    distractor: float = 0.3, text_height: int = 30,
-                   min_text: float = 16.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                   min_text: float = 16.0, roll_deg: float = 4.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Warp a panel into a scene of `size` (w, h). Returns the image, the homography from
     panel to image and the panel's quad in the image."""
     import cv2
@@ -410,6 +411,11 @@ def place_in_scene(panel: np.ndarray, rng: np.random.Generator, size: tuple[int,
         dst[0, 1] -= yaw * th
         dst[3, 1] += yaw * th
     dst += rng.uniform(-0.02, 0.02, size=(4, 2)).astype(np.float32) * np.float32([tw, th])
+    # camera roll: a few degrees
+    roll = math.radians(float(rng.uniform(-roll_deg, roll_deg)))
+    c0 = dst.mean(axis=0)
+    rot = np.array([[math.cos(roll), -math.sin(roll)], [math.sin(roll), math.cos(roll)]], np.float32)
+    dst = (dst - c0) @ rot.T + c0
     src = np.array([[0, 0], [pw, 0], [pw, ph], [0, ph]], np.float32)
     Hm = cv2.getPerspectiveTransform(src, dst)
     warped = cv2.warpPerspective(panel, Hm, (W, Hh), flags=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
@@ -463,8 +469,9 @@ def render_sign(cues: Sequence[tuple[str, str]], rng: np.random.Generator, size:
     text_height = int(rng.integers(26, 36))
     panel, style = render_panel(cues, rng, layout=layout, text_height=text_height)
     img, Hm, quad = place_in_scene(panel, rng, size=size, width_frac=width_frac,
-                                   perspective=0.12 if effects else 0.0,
-                                   distractor=0.3 if effects else 0.0, text_height=text_height)
+                                   perspective=0.18 if effects else 0.0,
+                                   distractor=0.3 if effects else 0.0, text_height=text_height,
+                                   roll_deg=4.0 if effects else 0.0)
     if effects and rng.random() < 0.35:
         # protect the panel's content (everything not the background colour)
         bg = np.array(SCHEMES[style["scheme"]][0], np.int16)
