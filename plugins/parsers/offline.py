@@ -136,12 +136,12 @@ class OfflineParser:
     (angular spread of a clear arrow's distribution), ``locational_prob`` (mass on
     LOCATIONAL for lines of a sign without arrows), ``vertical_prob`` (mass on UP/DOWN when
     a line says "Up"/"Down"), ``min_chars`` (shorter lines are noise), ``min_text_height``
-    (crops whose text is smaller, in pixels, are enlarged before the glyph analysis).
+    (crops whose OCR text boxes are lower, in pixels, are enlarged before the glyph analysis).
     """
 
     def __init__(self, label_threshold: float = 0.6, max_arrow_gap: float = 3.0, sigma_deg: float = 13.0,
                  locational_prob: float = 0.8, vertical_prob: float = 0.9, min_chars: int = 2,
-                 min_text_height: float = 28.0) -> None:
+                 min_text_height: float = 44.0) -> None:
         for name, v in (("label_threshold", label_threshold), ("locational_prob", locational_prob),
                         ("vertical_prob", vertical_prob)):
             if not 0.0 <= float(v) <= 1.0:

@@ -153,16 +153,37 @@ def segment(crop: np.ndarray, texts: Sequence[TextBox] = ()) -> Segmentation:
     return Segmentation(m, bg, fg)
 
 
-def _mask_texts(mask: np.ndarray, texts: Sequence[TextBox], pad: float = 2.0) -> np.ndarray:
+def _mask_texts(mask: np.ndarray, texts: Sequence[TextBox], pad: float = 2.0, trim: float = 0.3) -> np.ndarray:
+    """Blank the text lines in a glyph mask. OCR boxes reach beyond the first and last
+    letter (by about a third of their height): the box is trimmed at both ends by `trim`
+    heights so that an arrow right next to the text keeps its shaft."""
     import cv2
 
     out = mask.copy()
     for b in texts:
-        q = np.asarray(b.quad, dtype=np.float32)
+        q = np.asarray(b.quad, dtype=np.float32)  # top-left, top-right, bottom-right, bottom-left
+        along = (q[1] - q[0]) + (q[2] - q[3])
+        length = float(np.linalg.norm(along)) / 2
+        height = float(np.linalg.norm(q[3] - q[0]) + np.linalg.norm(q[2] - q[1])) / 2
+        if length > 4 * trim * height:
+            u = along / (2 * length)
+            cut = trim * height
+            q = np.array([q[0] + u * cut, q[1] - u * cut, q[2] - u * cut, q[3] + u * cut], np.float32)
         c = q.mean(axis=0)
-        grow = (q - c) * 1.0 + np.sign(q - c) * pad
+        grow = (q - c) + np.sign(q - c) * pad
         cv2.fillPoly(out, [np.round(c + grow).astype(np.int32)], 0)
     return out
+
+
+def _asymmetry(t: np.ndarray, s: np.ndarray, nb: int = 16) -> float:
+    """Mean |offset| of the slices' centres from the axis, relative to their width."""
+    edges = np.linspace(t.min(), t.max() + 1e-6, nb + 1)
+    idx = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, nb - 1)
+    counts = np.bincount(idx, minlength=nb).astype(float)
+    mean_s = np.bincount(idx, weights=s, minlength=nb) / np.maximum(counts, 1)
+    width = counts / max((t.max() - t.min()) / nb, 1e-6)
+    v = counts > 0
+    return float(np.sum(np.abs(mean_s[v]) * counts[v]) / max(np.sum(width[v] * counts[v]), 1e-6))
 
 
 def analyze_shape(xs: np.ndarray, ys: np.ndarray) -> tuple[float, float] | None:
@@ -179,10 +200,19 @@ def analyze_shape(xs: np.ndarray, ys: np.ndarray) -> tuple[float, float] | None:
     evals, evecs = np.linalg.eigh(cov)
     if evals[0] <= 0:
         return None
-    major = evecs[:, 1]
-    minor = evecs[:, 0]
-    t = d @ major
-    s = d @ minor
+    # the long axis: PCA, refined to the best mirror-symmetry axis nearby (squat arrows
+    # and arrows seen at an angle have a PCA axis a little off their symmetry axis)
+    pca = math.atan2(evecs[1, 1], evecs[0, 1])
+    best = None
+    for da in np.radians(np.arange(-30.0, 30.01, 2.5)):
+        a = pca + da
+        major = np.array([math.cos(a), math.sin(a)])
+        t = d @ major
+        s = d @ np.array([-major[1], major[0]])
+        asym_a = _asymmetry(t, s)
+        if best is None or asym_a < best[0]:
+            best = (asym_a, major, t, s)
+    _, major, t, s = best
     length = t.max() - t.min()
     if length < 8:
         return None
