@@ -111,3 +111,25 @@ def test_shortlist_reason():
     assert shortlist([TextBox(q, "Stair 5 Up", 0.9)], idx).keep
     r = shortlist([TextBox(q, "EXIT", 0.9)], idx)
     assert not r.keep and "'EXIT'" in r.reason
+
+
+def test_pipeline_survives_a_failing_parser_and_reports_bad_plugins(campus):
+    """A parser that raises (a bug, a dead service) fails that frame only; a bad plugin
+    name is reported up front by prepare() with the available names."""
+    from signloc.registry import Registry
+
+    class Broken:
+        def parse(self, crop, texts, context):
+            raise RuntimeError("model server went away")
+
+    reg = Registry()
+    reg.register("sign_parser", "broken", Broken)
+    cfg = load_config(None)
+    cfg.set("sign_parser.plugin", "broken")
+    pipe = SignPipeline(cfg, campus, registry=reg).prepare()
+    name = sorted(p.name for p in DATA.glob("*.jpg"))[0]
+    r = pipe.process(DATA / name)
+    assert r.cues == [] and "model server went away" in r.error
+    cfg.set("sign_parser.plugin", "nope")
+    with pytest.raises(SignlocError, match="available: .*offline"):
+        SignPipeline(cfg, campus, registry=reg).prepare()

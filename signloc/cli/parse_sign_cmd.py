@@ -32,7 +32,7 @@ def make_pipeline(args: argparse.Namespace) -> Any:
         # the mock parser (the global default) needs an annotation file: read the sign instead
         cfg.set("sign_parser.plugin", "offline")
     graph = load_graph(args.graph or cfg.section("graph")["default"])
-    return SignPipeline(cfg, graph)
+    return SignPipeline(cfg, graph).prepare()
 
 
 def cmd_parse_sign(args: argparse.Namespace) -> int:

@@ -154,6 +154,13 @@ class SignPipeline:
         self.labels: list[str] = sorted({str(graph.node(n)["label"]) for n in graph.labelled_nodes()}) if graph is not None else []
         self._plugins: dict[str, Any] = {}
 
+    def prepare(self) -> SignPipeline:
+        """Create the spotter, detector and parser now, so that a bad plugin name or
+        parameter is reported once (SignlocError) instead of failing every frame."""
+        for slot in ("text_spotter", "sign_detector", "sign_parser"):
+            self.plugin(slot)
+        return self
+
     def plugin(self, slot: str) -> Any:
         """The plugin instance of a slot (created once)."""
         if slot not in self._plugins:
@@ -180,6 +187,10 @@ class SignPipeline:
         except SignlocError as exc:  # a plugin's bad config or a failing service
             res.error = res.skipped = f"{name}: {exc.format()}"
             res.signs, res.cues = [], []
+        except Exception as exc:  # a plugin bug must not end a long run: count the frame
+            log.debug("sign pipeline failed on %s", name, exc_info=True)
+            res.error = res.skipped = f"{name}: sign pipeline failed: {type(exc).__name__}: {exc}"
+            res.signs, res.cues = [], []
         res.timings["total"] = time.perf_counter() - t0
         return res
 
@@ -190,6 +201,11 @@ class SignPipeline:
             self._run(np.ascontiguousarray(image), 1.0, res)
         except SignlocError as exc:
             res.error = res.skipped = f"{name}: {exc.format()}"
+            res.signs, res.cues = [], []
+        except Exception as exc:
+            log.debug("sign pipeline failed on %s", name, exc_info=True)
+            res.error = res.skipped = f"{name}: sign pipeline failed: {type(exc).__name__}: {exc}"
+            res.signs, res.cues = [], []
         return res
 
     def _run(self, image: np.ndarray, scale: float, res: SignResult) -> None:
