@@ -32,13 +32,13 @@ class TextClusterDetector:
     alignment tolerance, in line heights), ``height_ratio`` (max ratio of line heights in
     one sign), ``expand_x``/``expand_y`` (how far the panel may extend beyond its text, in
     line heights), ``color_tol`` (colour distance still "panel background", as a fraction
-    of the text contrast), ``min_score`` (drop regions whose background is less uniform),
+    of the text contrast, at most ``max_color_dist`` in BGR units), ``min_score`` (drop regions whose background is less uniform),
     ``min_chars`` (ignore text boxes with fewer alphanumerics).
     """
 
     def __init__(self, max_line_gap: float = 1.8, align_tol: float = 2.0, height_ratio: float = 1.9,
                  expand_x: float = 4.0, expand_y: float = 1.5, color_tol: float = 0.4,
-                 min_score: float = 0.3, min_chars: int = 2) -> None:
+                 min_score: float = 0.3, min_chars: int = 2, max_color_dist: float = 60.0) -> None:
         if min(max_line_gap, align_tol, expand_x, expand_y, color_tol) < 0 or height_ratio < 1:
             raise ValueError("gaps, tolerances and expansions must be >= 0 and height_ratio >= 1")
         self.max_line_gap = float(max_line_gap)
@@ -49,6 +49,7 @@ class TextClusterDetector:
         self.color_tol = float(color_tol)
         self.min_score = float(min_score)
         self.min_chars = int(min_chars)
+        self.max_color_dist = float(max_color_dist)
 
     # ----- clustering -------------------------------------------------------------
     def _linked(self, a: TextBox, b: TextBox) -> bool:
@@ -93,7 +94,9 @@ class TextClusterDetector:
         return list(groups.values())
 
     # ----- panels -----------------------------------------------------------------
-    def _panel(self, image: np.ndarray, group: list[TextBox]) -> tuple[tuple[float, float, float, float], float]:
+    def _panels(self, image: np.ndarray, group: list[TextBox]) -> list[tuple[tuple[float, float, float, float], float, list[TextBox]]]:
+        """The panel(s) behind a cluster of lines: (box, score, lines) per connected region
+        of the panel colour — lines on separate blades of one post are separate signs."""
         import cv2
 
         H, W = image.shape[:2]
@@ -106,52 +109,56 @@ class TextClusterDetector:
         wy1 = int(min(H, y1 + self.expand_y * h))
         win = image[wy0:wy1, wx0:wx1].astype(np.float32)
         samples = []
-        seeds = np.zeros(win.shape[:2], np.uint8)
+        rects = []
         for t in group:
             bx0, by0, bx1, by1 = (int(round(v)) for v in t.bbox)
             bx0, by0 = max(bx0 - wx0, 0), max(by0 - wy0, 0)
             bx1, by1 = min(bx1 - wx0, win.shape[1]), min(by1 - wy0, win.shape[0])
+            rects.append((bx0, by0, bx1, by1))
             if bx1 - bx0 >= 2 and by1 - by0 >= 2:
                 samples.append(win[by0:by1, bx0:bx1].reshape(-1, 3))
-                seeds[by0:by1, bx0:bx1] = 1
-        box = (float(x0), float(y0), float(x1), float(y1))
+        whole = (float(x0), float(y0), float(x1), float(y1))
         if not samples:
-            return box, 0.0
+            return [(whole, 0.0, group)]
         px = np.concatenate(samples)
         bg = np.median(px, axis=0)
         d = np.linalg.norm(px - bg, axis=1)
         contrast = max(float(np.percentile(d, 96)), 30.0)
         dist = np.linalg.norm(win - bg, axis=2)
-        same = (dist < self.color_tol * contrast).astype(np.uint8)
-        k = max(3, int(h / 4) | 1)
+        same = (dist < min(self.color_tol * contrast, self.max_color_dist)).astype(np.uint8)
         same = cv2.morphologyEx(same, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-        num, labels, stats, _ = cv2.connectedComponentsWithStats(same, connectivity=4)
-        hit = np.unique(labels[(seeds > 0) & (same > 0)])
-        hit = hit[hit > 0]
-        if hit.size == 0:
-            return box, 0.0
-        # keep components that are a real part of the text area's background
-        seed_counts = np.bincount(labels[seeds > 0], minlength=num)
-        keep = [i for i in hit if seed_counts[i] >= 0.05 * seeds.sum()]
-        if not keep:
-            keep = [int(hit[np.argmax(seed_counts[hit])])]
-        region = np.isin(labels, keep).astype(np.uint8)
-        region = cv2.morphologyEx(region, cv2.MORPH_CLOSE, np.ones((k, k), np.uint8))
-        ys, xs = np.nonzero(region)
-        px0, py0 = min(x0, xs.min() + wx0), min(y0, ys.min() + wy0)
-        px1, py1 = max(x1, xs.max() + 1 + wx0), max(y1, ys.max() + 1 + wy0)
-        inside = same[int(py0 - wy0):int(py1 - wy0), int(px0 - wx0):int(px1 - wx0)]
-        score = float(inside.mean()) if inside.size else 0.0
-        return (float(px0), float(py0), float(px1), float(py1)), score
+        num, labels, _, _ = cv2.connectedComponentsWithStats(same, connectivity=4)
+        # each line belongs to the panel-coloured region that fills most of its box
+        owner: dict[int, list[TextBox]] = {}
+        for t, (bx0, by0, bx1, by1) in zip(group, rects, strict=True):
+            lab = labels[by0:by1, bx0:bx1].ravel()
+            lab = lab[lab > 0]
+            key = int(np.bincount(lab).argmax()) if lab.size else 0
+            owner.setdefault(key, []).append(t)
+        k = max(3, int(h / 4) | 1)
+        out = []
+        for key, members in owner.items():
+            mb = np.array([t.bbox for t in members])
+            mx0, my0, mx1, my1 = mb[:, 0].min(), mb[:, 1].min(), mb[:, 2].max(), mb[:, 3].max()
+            if key == 0:
+                out.append(((float(mx0), float(my0), float(mx1), float(my1)), 0.0, members))
+                continue
+            region = cv2.morphologyEx((labels == key).astype(np.uint8), cv2.MORPH_CLOSE, np.ones((k, k), np.uint8))
+            ys, xs = np.nonzero(region)
+            px0, py0 = min(mx0, xs.min() + wx0), min(my0, ys.min() + wy0)
+            px1, py1 = max(mx1, xs.max() + 1 + wx0), max(my1, ys.max() + 1 + wy0)
+            inside = same[int(py0 - wy0):int(py1 - wy0), int(px0 - wx0):int(px1 - wx0)]
+            score = float(inside.mean()) if inside.size else 0.0
+            out.append(((float(px0), float(py0), float(px1), float(py1)), score, members))
+        return out
 
     def detect(self, image: np.ndarray, texts: list[TextBox]) -> list[SignRegion]:
         """Sign regions, largest first, each with the text boxes whose centre lies inside."""
         regions: list[SignRegion] = []
         for group in self.clusters(list(texts), image):
-            box, score = self._panel(image, group)
-            if score < self.min_score:
-                continue
-            regions.append(SignRegion(box, score, []))
+            for box, score, _members in self._panels(image, group):
+                if score >= self.min_score:
+                    regions.append(SignRegion(box, score, []))
         regions = _merge(regions)
         for r in regions:
             x0, y0, x1, y1 = r.box
@@ -175,7 +182,7 @@ def _box_colors(image: np.ndarray, b: TextBox) -> tuple[np.ndarray, float] | Non
 def _same_panel(a: tuple[np.ndarray, float] | None, b: tuple[np.ndarray, float] | None) -> bool:
     if a is None or b is None:
         return True
-    return float(np.linalg.norm(a[0] - b[0])) < 0.35 * min(a[1], b[1])
+    return float(np.linalg.norm(a[0] - b[0])) < min(0.35 * min(a[1], b[1]), 50.0)
 
 
 def _merge(regions: list[SignRegion]) -> list[SignRegion]:

@@ -120,6 +120,9 @@ class _Line:
             centres.append(q.mean(axis=0))
         self.slope = float(np.clip(np.median(slopes), -0.5, 0.5)) if slopes else 0.0
         self.half_height = float(np.mean(halves))
+        rows = build_lines(members)
+        if len(rows) > 1:  # a label written over several rows
+            self.half_height = max(self.half_height, (float(pts[:, 1].max()) - float(pts[:, 1].min())) / 2)
         c = np.mean(centres, axis=0)
         self.cx, self.cy = float(c[0]), float(c[1])
 
@@ -160,7 +163,7 @@ class OfflineParser:
 
     def _labels(self, context: dict[str, Any]) -> LabelIndex | None:
         labels = context.get("labels")
-        if labels is None:
+        if not labels:  # no graph: keep every line
             return None
         if isinstance(labels, LabelIndex):
             return labels
@@ -178,11 +181,11 @@ class OfflineParser:
             label, vertical = clean_line(raw)
             if sum(c.isalnum() for c in label) < self.min_chars:
                 continue
-            if index is not None and self.label_threshold > 0:
-                m = index.best(label, threshold=self.label_threshold)
-                if m is None:
-                    continue
             lines.append((raw, label, vertical, box, members))
+        if index is not None:
+            lines = self._merge_rows(lines, index)
+            if self.label_threshold > 0:
+                lines = [ln for ln in lines if index.best(ln[1], threshold=self.label_threshold) is not None]
         if not lines:
             return []
         th = text_height(texts)
@@ -224,6 +227,33 @@ class OfflineParser:
             cues.append(Cue(label=label, directions={k: round(v / total, 4) for k, v in dist.items()}, raw=raw))
         return cues
 
+    def _merge_rows(self, lines: list, index: LabelIndex) -> list:
+        """Join consecutive rows that together match a place label better than either
+        alone ("Théâtre" / "du PALAIS-ROYAL")."""
+        def score(text: str) -> float:
+            m = index.best(text, threshold=0.0)
+            return m.score if m else 0.0
+
+        out = list(lines)
+        i = 0
+        while i < len(out) - 1:
+            a, b = out[i], out[i + 1]
+            ax0, ay0, ax1, ay1 = a[3]
+            bx0, by0, bx1, by1 = b[3]
+            h = max(ay1 - ay0, by1 - by0)
+            adjacent = 0 <= by0 - ay1 < 0.8 * h or (by0 < ay1 and by0 > ay0 + 0.5 * (ay1 - ay0))
+            aligned = abs(ax0 - bx0) < 1.5 * h or abs((ax0 + ax1) - (bx0 + bx1)) < 3.0 * h
+            if adjacent and aligned and a[2] is None:
+                label = f"{a[1]} {b[1]}"
+                s_ab = score(label)
+                if s_ab >= self.label_threshold and s_ab > max(score(a[1]), score(b[1])) + 0.02:
+                    box = (min(ax0, bx0), min(ay0, by0), max(ax1, bx1), max(ay1, by1))
+                    out[i] = (f"{a[0]} {b[0]}", label, b[2], box, a[4] + b[4])
+                    del out[i + 1]
+                    continue
+            i += 1
+        return out
+
     def _associate(self, line: _Line, arrows: list[Arrow],
                    dividers: list[tuple[float, float]]) -> tuple[Arrow | None, float]:
         """The arrow for a line: smallest vertical gap between the arrow and the line's
@@ -240,7 +270,8 @@ class OfflineParser:
             gap = max(0.0, dv - (ay1 - ay0) / 2 - line.half_height) / h
             gh = max(0.0, ax0 - line.x1, line.x0 - ax1) / h
             inside = ax0 > line.x0 + 0.5 * h and ax1 < line.x1 - 0.5 * h  # an arrow within the text
-            cost = gap + 0.15 * dv / h + 0.05 * gh + (5.0 if inside else 0.0)
+            # a doubtful shape (a pictogram beside the text) yields to a clear arrow in the row
+            cost = gap + 0.15 * dv / h + 0.05 * gh + max(0.0, 0.3 - a.confidence) + (5.0 if inside else 0.0)
             lx = min(max(acx, line.x0), line.x1)
             for b0, b1 in dividers:  # y = b0 + b1 * x
                 if (line.y_at(lx) - (b0 + b1 * lx)) * (acy - (b0 + b1 * acx)) < 0:

@@ -203,8 +203,10 @@ def analyze_shape(xs: np.ndarray, ys: np.ndarray) -> tuple[float, float] | None:
     # the long axis: PCA, refined to the best mirror-symmetry axis nearby (squat arrows
     # and arrows seen at an angle have a PCA axis a little off their symmetry axis)
     pca = math.atan2(evecs[1, 1], evecs[0, 1])
+    # a squat glyph's PCA axis says little: search every orientation then
+    span = 30.0 if evals[1] > 2.25 * evals[0] else 90.0
     best = None
-    for da in np.radians(np.arange(-30.0, 30.01, 2.5)):
+    for da in np.radians(np.arange(-span, span + 0.01, 2.5)):
         a = pca + da
         major = np.array([math.cos(a), math.sin(a)])
         t = d @ major
@@ -237,10 +239,12 @@ def analyze_shape(xs: np.ndarray, ys: np.ndarray) -> tuple[float, float] | None:
     half = nb // 2
     first, second = width[:half], width[nb - half:]
     if first.max() >= second.max():
-        head, tail, sign = first, second[::-1], -1.0  # head at the low-t end
+        head, tail, sign = first, second[::-1], -1.0  # head at the low-t end; tail[0] = tail end
     else:
-        head, tail, sign = second[::-1], first, 1.0  # reorder: head[0] is the tip end
+        head, tail, sign = second[::-1], first, 1.0  # head[0] is the tip end
     max_head = head.max()
+    # the shaft: the outer 80 % of the tail half (a long head may reach into that half)
+    tail = tail[: max(2, int(round(0.8 * tail.size)))]
     tail_w = float(np.median(tail))
     if tail_w <= 0:
         return None
