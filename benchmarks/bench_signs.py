@@ -47,6 +47,66 @@ def _accuracy(pipe: Any, folder: Path) -> dict[str, Any]:
     return ev.summary()
 
 
+def _real_photos() -> dict[str, Any] | None:
+    """The offline pipeline on the real sign photos of ../shared/data/signs/easyocr_examples,
+    with a graph holding their annotated destinations (plus a few decoys) as places."""
+    from signloc.config import load_config
+    from signloc.graph.model import NavGraph
+    from signloc.signs.evaluation import evaluate
+    from signloc.signs.pipeline import SignPipeline
+
+    folder = ROOT.parent / "shared" / "data" / "signs" / "easyocr_examples"
+    if not (folder / "annotations.json").is_file():
+        return None
+    ann = json.loads((folder / "annotations.json").read_text(encoding="utf-8"))
+    truth = {k: [(lab, d.upper()) for lab, d in v["text labels"].items()]
+             for k, v in ann.items() if not k.startswith("_")}
+    g = NavGraph()
+    labels = [lab for cues in truth.values() for lab, _ in cues] + ["Gare du Nord", "Opéra", "Busan"]
+    for i, lab in enumerate(labels):
+        g.add_node(i, "place", (float(i), 0.0, 0.0), label=lab)
+    cfg = load_config(None)
+    cfg.set("sign_parser.plugin", "offline")
+    pipe = SignPipeline(cfg, g)
+    results = {}
+    for name in truth:
+        r = pipe.process(folder / name)
+        results[name] = (r.cues, r.skipped, r.error)
+    ev = evaluate(results, truth)
+    print(ev.table("offline (real photos)"))
+    out = ev.summary()
+    out["per_image"] = {s.image: f"{s.correct}/{s.annotated}" for s in ev.scores}
+    return out
+
+
+def _sequence_images(pipe: Any, graph: Any, out: Path, n: int = 12) -> dict[str, Any]:
+    """Round trip of `render_sequence_images`: sign events with cues on any campus label
+    (as a simulator emits them) → 1280×720 images → the pipeline → the same cues?"""
+    from signloc.directions import ALL
+    from signloc.signs.evaluation import evaluate
+    from signloc.signs.render import pick_labels, random_direction, render_sequence_images
+
+    rng = np.random.default_rng(99)
+    labels = sorted({str(graph.node(v)["label"]) for v in graph.labelled_nodes()})
+    events = []
+    for _ in range(n):
+        k = int(rng.integers(1, 5))
+        cues = [{"label": lab, "directions": {random_direction(rng): 0.8, ALL[int(rng.integers(8))]: 0.2}}
+                for lab in pick_labels(labels, k, rng)]
+        events.append({"type": "sign", "cues": cues})
+    frames = out / "sequence" / "frames"
+    rendered = render_sequence_images(events, graph, frames, seed=5)
+    truth, results = {}, {}
+    for ev in rendered:
+        name = Path(ev["path"]).name
+        truth[name] = [(c["label"], c["direction"]) for c in ev["truth"]]
+        r = pipe.process(frames.parent / ev["path"])
+        results[name] = (r.cues, r.skipped, r.error)
+    ev = evaluate(results, truth)
+    print(ev.table("offline (sequence images)"))
+    return ev.summary()
+
+
 def _one_core() -> str:
     try:
         cpus = sorted(os.sched_getaffinity(0))
@@ -75,6 +135,10 @@ def main(out_dir: str | os.PathLike[str], fresh: int = 60, frames: int = 12) -> 
         fresh_dir = out / "fresh"
         render_dataset(fresh_dir, fresh, seed=777, graph=graph)
         result["fresh"] = _accuracy(pipe, fresh_dir)
+    result["sequence_images"] = _sequence_images(pipe, graph, out)
+    real = _real_photos()
+    if real is not None:
+        result["real_photos"] = real
     # speed on 1280×720 frames: signs, and frames without any place text
     speed_dir = out / "frames_1280x720"
     render_dataset(speed_dir, frames, seed=4242, graph=graph, size=(1280, 720), no_sign=frames // 2,

@@ -110,3 +110,21 @@ def test_parser_filters_lines_by_labels():
     texts = [_box(15, 10, 200, 35, "Central Library"), _box(15, 45, 200, 70, "NO SMOKING")]
     cues = OfflineParser().parse(img, texts, {"labels": ["Central Library", "COM 3"]})
     assert [c.label for c in cues] == ["Central Library"]
+
+
+def test_rows_of_one_label_are_joined_and_stacked_rows_are_not():
+    """A label on two rows becomes one cue; two labels stacked stay two; boxes the OCR
+    split along one slanted row are one line."""
+    from plugins.parsers.offline import OfflineParser, build_lines
+
+    labels = {"labels": ["Theatre du Palais-Royal", "Palais", "COM 3", "Stair 5", "Seminar Room 13"]}
+    img = np.full((200, 400, 3), (110, 50, 10), np.uint8)
+    texts = [_box(90, 20, 220, 50, "Theatre"), _box(90, 55, 330, 85, "du PALAIS-ROYAL"),
+             _box(90, 120, 200, 150, "COM 3"), _box(90, 155, 220, 185, "Stair 5")]
+    cues = OfflineParser().parse(img, texts, labels)
+    assert sorted(c.label for c in cues) == ["COM 3", "Stair 5", "Theatre du PALAIS-ROYAL"]
+    assert all(c.directions == cues[0].directions for c in cues)  # a plaque: LOCATIONAL
+    slanted = [TextBox(np.array([[10, 40], [200, 30], [200, 60], [10, 70]], np.float32), "Seminar Room", 0.9),
+               TextBox(np.array([[195, 30], [260, 27], [260, 57], [195, 60]], np.float32), "13 Up", 0.9),
+               TextBox(np.array([[10, 80], [200, 70], [200, 100], [10, 110]], np.float32), "COM 3", 0.9)]
+    assert [raw for raw, _, _ in build_lines(slanted)] == ["Seminar Room 13 Up", "COM 3"]

@@ -74,3 +74,22 @@ def test_render_signs_cli_and_sequence_images(tmp_path, campus, capsys):
     assert out[0]["type"] == "image" and out[0]["gt"] == events[0]["gt"] and out[0]["t"] == 1.0
     assert (tmp_path / "seq" / out[0]["path"]).is_file()
     assert out[0]["truth"] == [{"label": "COM 3", "direction": "LEFT"}]
+
+
+def test_renderer_wraps_long_labels_and_annotates_exactly():
+    import numpy as np
+
+    from signloc.signs.render import _wrap, render_panel, render_sign
+
+    assert _wrap("Executive Education Room (Alpha) B1-27", 24) == ["Executive Education", "Room (Alpha) B1-27"]
+    assert _wrap("COM 3", 24) == ["COM 3"]
+    rng = np.random.default_rng(0)
+    cues = [("Executive Education Room (Alpha) B1-27", "LEFT"), ("COM 3", "UP")]
+    for layout in ("arrow-left", "arrow-right", "grouped", "icons"):
+        panel, style = render_panel(cues, rng, layout=layout)
+        assert panel.ndim == 3 and style["layout"] == layout
+    sign = render_sign([("COM 3", "LOCATIONAL")], rng, size=(320, 240))
+    assert sign.layout == "plaque" and sign.image.shape == (240, 320, 3)
+    x0, y0, x1, y1 = sign.panel_box
+    assert 0 <= x0 < x1 <= 320 and 0 <= y0 < y1 <= 240
+    assert sign.annotation("a.jpg")["cues"] == [{"label": "COM 3", "direction": "LOCATIONAL"}]

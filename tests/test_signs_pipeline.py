@@ -133,3 +133,18 @@ def test_pipeline_survives_a_failing_parser_and_reports_bad_plugins(campus):
     cfg.set("sign_parser.plugin", "nope")
     with pytest.raises(SignlocError, match="available: .*offline"):
         SignPipeline(cfg, campus, registry=reg).prepare()
+
+
+def test_shortlist_two_row_label():
+    from signloc.labels import LabelIndex
+    from signloc.signs.shortlist import shortlist
+    from signloc.types import TextBox
+
+    idx = LabelIndex([(1, "Shaw Foundation Alumni House"), (2, "COM 3")])
+
+    def box(y, text):
+        return TextBox(np.array([[10, y], [200, y], [200, y + 30], [10, y + 30]], np.float32), text, 0.9)
+
+    r = shortlist([box(10, "Shaw Foundation"), box(50, "Alumni House")], idx)
+    assert r.keep and r.matches[0][1].node == 1
+    assert not shortlist([box(10, "Shaw Foundation"), box(150, "Alumni House")], idx).keep

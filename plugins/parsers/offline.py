@@ -78,19 +78,34 @@ def _box_union(boxes: list[TextBox]) -> tuple[float, float, float, float]:
     return float(b[:, 0].min()), float(b[:, 1].min()), float(b[:, 2].max()), float(b[:, 3].max())
 
 
+def _centre_line(b: TextBox) -> tuple[float, float, float, float]:
+    """(centre x, centre y, slope, height) of a text box from its quad."""
+    q = np.asarray(b.quad, dtype=float)  # top-left, top-right, bottom-right, bottom-left
+    c = q.mean(axis=0)
+    dx = (q[1, 0] - q[0, 0]) + (q[2, 0] - q[3, 0])
+    dy = (q[1, 1] - q[0, 1]) + (q[2, 1] - q[3, 1])
+    slope = float(np.clip(dy / dx, -0.5, 0.5)) if abs(dx) > 1e-6 else 0.0
+    h = 0.5 * (np.linalg.norm(q[3] - q[0]) + np.linalg.norm(q[2] - q[1]))
+    return float(c[0]), float(c[1]), slope, float(h)
+
+
 def build_lines(texts: list[TextBox], max_gap: float = 1.5) -> list[tuple[str, tuple[float, float, float, float], list[TextBox]]]:
-    """Join text boxes on the same row that are at most `max_gap` heights apart."""
+    """Join text boxes that continue one another on the same row (the next box starts
+    where the previous ends, at most `max_gap` heights later, on its slanted centre line)."""
     boxes = sorted(texts, key=lambda b: b.bbox[0])
     lines: list[list[TextBox]] = []
     for b in boxes:
-        x0, y0, x1, y1 = b.bbox
-        h = y1 - y0
+        bx, by, _, bh = _centre_line(b)
+        x0 = b.bbox[0]
         placed = False
         for line in lines:
-            lx0, ly0, lx1, ly1 = _box_union(line)
-            lh = ly1 - ly0
-            overlap = min(y1, ly1) - max(y0, ly0)
-            if overlap > 0.5 * min(h, lh) and x0 - lx1 < max_gap * max(h, lh) and 0.55 < h / max(lh, 1e-6) < 1.8:
+            last = line[-1]
+            lx, ly, ls, lh = _centre_line(last)
+            lx1 = last.bbox[2]
+            h = max(bh, lh)
+            on_row = abs(by - (ly + ls * (bx - lx))) < 0.5 * min(bh, lh)
+            follows = -0.8 * h < x0 - lx1 < max_gap * h
+            if on_row and follows and 0.55 < bh / max(lh, 1e-6) < 1.8:
                 line.append(b)
                 placed = True
                 break
@@ -98,9 +113,8 @@ def build_lines(texts: list[TextBox], max_gap: float = 1.5) -> list[tuple[str, t
             lines.append([b])
     out = []
     for line in lines:
-        line.sort(key=lambda b: b.bbox[0])
         out.append((" ".join(b.text for b in line), _box_union(line), line))
-    out.sort(key=lambda x: (x[1][1], x[1][0]))
+    out.sort(key=lambda x: (_centre_line(x[2][0])[1], x[1][0]))
     return out
 
 
@@ -228,26 +242,32 @@ class OfflineParser:
         return cues
 
     def _merge_rows(self, lines: list, index: LabelIndex) -> list:
-        """Join consecutive rows that together match a place label better than either
-        alone ("Théâtre" / "du PALAIS-ROYAL")."""
-        def score(text: str) -> float:
+        """Join a row with the row directly below it when together they match a place
+        label (nearly) as well as either alone and that label is a longer one: a long label
+        written on two rows ("Théâtre" / "du PALAIS-ROYAL")."""
+        def best(text: str) -> tuple[float, int]:
             m = index.best(text, threshold=0.0)
-            return m.score if m else 0.0
+            return (m.score, len(m.text)) if m else (0.0, 0)
 
         out = list(lines)
         i = 0
         while i < len(out) - 1:
             a, b = out[i], out[i + 1]
-            ax0, ay0, ax1, ay1 = a[3]
-            bx0, by0, bx1, by1 = b[3]
-            h = max(ay1 - ay0, by1 - by0)
-            adjacent = 0 <= by0 - ay1 < 0.8 * h or (by0 < ay1 and by0 > ay0 + 0.5 * (ay1 - ay0))
-            aligned = abs(ax0 - bx0) < 1.5 * h or abs((ax0 + ax1) - (bx0 + bx1)) < 3.0 * h
-            if adjacent and aligned and a[2] is None:
+            ax, ay, aslope, ah = _centre_line(a[4][0])
+            bx, by, _, bh = _centre_line(b[4][0])
+            h = max(ah, bh)
+            below = 0.6 * h < by - (ay + aslope * (bx - ax)) < 2.0 * h
+            ax0, bx0 = a[3][0], b[3][0]
+            aligned = abs(ax0 - bx0) < 1.5 * h or abs((a[3][0] + a[3][2]) - (b[3][0] + b[3][2])) < 3.0 * h
+            if below and aligned and a[2] is None:
                 label = f"{a[1]} {b[1]}"
-                s_ab = score(label)
-                if s_ab >= self.label_threshold and s_ab > max(score(a[1]), score(b[1])) + 0.02:
-                    box = (min(ax0, bx0), min(ay0, by0), max(ax1, bx1), max(ay1, by1))
+                (s_ab, n_ab), (s_a, n_a), (s_b, n_b) = best(label), best(a[1]), best(b[1])
+                better = s_ab > max(s_a, s_b) + 0.02
+                as_good_longer = s_ab + 0.05 >= max(s_a, s_b) and n_ab > max(n_a, n_b)
+                if s_ab >= self.label_threshold and (better or as_good_longer):
+                    x0, y0, x1, y1 = a[3]
+                    u0, v0, u1, v1 = b[3]
+                    box = (min(x0, u0), min(y0, v0), max(x1, u1), max(y1, v1))
                     out[i] = (f"{a[0]} {b[0]}", label, b[2], box, a[4] + b[4])
                     del out[i + 1]
                     continue

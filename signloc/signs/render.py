@@ -231,10 +231,20 @@ class _Font:
 
 
 # ----- panels ---------------------------------------------------------------------------
+def _wrap(label: str, wrap_chars: int) -> list[str]:
+    """One row, or two split at the space nearest the middle when the label is long."""
+    if len(label) <= wrap_chars or " " not in label.strip():
+        return [label]
+    spaces = [i for i, c in enumerate(label) if c == " "]
+    cut = min(spaces, key=lambda i: abs(i - len(label) / 2))
+    return [label[:cut].strip(), label[cut + 1:].strip()]
+
+
 def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layout: str | None = None,
                  scheme: int | None = None, font: str | int | None = None,
-                 text_height: int = 30) -> tuple[np.ndarray, dict[str, Any]]:
-    """Draw a sign panel (BGR) for `cues`; returns it and the style used."""
+                 text_height: int = 30, wrap_chars: int = 24) -> tuple[np.ndarray, dict[str, Any]]:
+    """Draw a sign panel (BGR) for `cues`; returns it and the style used. Labels longer
+    than `wrap_chars` are written on two rows (as real signs do), sharing one arrow."""
     import cv2
 
     if not cues:
@@ -262,16 +272,18 @@ def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layo
     pitch = int(H * 2.1)
     gap = int(H * 0.9)
 
-    texts: list[str] = []
+    texts: list[list[str]] = []  # the rows of each cue: long labels wrap onto two rows
     for label, d in cues:
+        rows = _wrap(label, wrap_chars)
         if d in (UP, DOWN):
             word = VERTICAL_WORDS[d][int(rng.integers(len(VERTICAL_WORDS[d])))]
-            texts.append(f"{label}  {word}")
-        else:
-            texts.append(label)
-    widths = [f.size(t)[0] for t in texts]
+            rows[-1] = f"{rows[-1]}  {word}"
+        texts.append(rows)
+    widths = [f.size(r)[0] for rows in texts for r in rows]
     text_w = max(widths)
     n = len(cues)
+    row_pitch = int(H * 1.45)
+    blocks = [H + (len(rows) - 1) * row_pitch for rows in texts]
 
     # groups of consecutive lines sharing a direction (grouped layout only)
     groups: list[list[int]] = []
@@ -293,7 +305,7 @@ def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layo
     if plaque_icon:
         icon_w = int(H * 1.3) + gap
     width = pad * 2 + arrow_w + icon_w + text_w
-    height = pad * 2 + n * pitch - (pitch - H) + group_gap * (len(groups) - 1) + int(H * 0.2)
+    height = pad * 2 + sum(blocks) + (n - 1) * (pitch - H) + group_gap * (len(groups) - 1) + int(H * 0.2)
     panel = np.empty((height, width, 3), np.uint8)
     panel[:] = bg
     arrow_right = layout == "arrow-right"
@@ -304,27 +316,28 @@ def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layo
     line_tops: list[int] = []
     for gi, g in enumerate(groups):
         tops = []
-        for _ in g:
+        for i in g:
             tops.append(y)
-            y += pitch
+            y += blocks[i] + (pitch - H)
         line_tops += tops
         if has_arrows:
             d = dirs[g[0]]
             if d != LOCATIONAL:
+                bottom = tops[-1] + blocks[g[-1]]
                 if layout == "grouped":
-                    span = tops[-1] + H - tops[0]
-                    length = min(max(arrow_len, span * 0.9), H * 2.6)
+                    length = min(max(arrow_len, (bottom - tops[0]) * 0.9), H * 2.6)
                 else:
                     length = arrow_len
-                cy = (tops[0] + tops[-1] + H) / 2
+                cy = (tops[0] + bottom) / 2
                 _fill_poly(panel, arrow_polygon((arrow_cx, cy), length, direction_image_angle(d), arrow_style), fg)
         if gi < len(groups) - 1:
             y += group_gap
         if layout == "grouped" and gi < len(groups) - 1:
             ly = int(y - group_gap / 2 - (pitch - H) / 2)
             cv2.line(panel, (pad // 2, ly), (width - pad // 2, ly), fg, max(2, H // 12), cv2.LINE_AA)
-    for i, (t, top) in enumerate(zip(texts, line_tops, strict=True)):
-        panel = f.draw(panel, t, text_x, top, fg)
+    for i, (rows, top) in enumerate(zip(texts, line_tops, strict=True)):
+        for r, row in enumerate(rows):
+            panel = f.draw(panel, row, text_x, top + r * row_pitch, fg)
         if i in icon_lines:
             kind = icon_kinds[int(rng.integers(len(icon_kinds)))]
             ix = text_x - icon_w

@@ -40,6 +40,22 @@ def _strip_vertical(text: str) -> str:
     return " ".join(words)
 
 
+def _stacked_pairs(texts: list[TextBox]) -> list[tuple[TextBox, TextBox]]:
+    """Pairs of text lines directly above one another (left- or centre-aligned)."""
+    boxes = sorted(texts, key=lambda t: t.bbox[1])
+    pairs = []
+    for i, a in enumerate(boxes):
+        ax0, ay0, ax1, ay1 = a.bbox
+        h = ay1 - ay0
+        for b in boxes[i + 1:]:
+            bx0, by0, bx1, by1 = b.bbox
+            if by0 - ay1 > 0.8 * h:
+                break
+            if by0 > ay0 + 0.5 * h and (abs(ax0 - bx0) < 1.5 * h or abs((ax0 + ax1) - (bx0 + bx1)) < 3 * h):
+                pairs.append((a, b))
+    return pairs
+
+
 def shortlist(texts: list[TextBox], index: LabelIndex, threshold: float = 0.75,
               min_chars: int = 3) -> ShortlistResult:
     """Keep the frame when at least one text line matches a place label (score ≥ threshold)."""
@@ -54,6 +70,12 @@ def shortlist(texts: list[TextBox], index: LabelIndex, threshold: float = 0.75,
         m = index.best(t.text, threshold=threshold) or index.best(_strip_vertical(t.text), threshold=threshold)
         if m is not None:
             matches.append((t, m))
+    if not matches:  # a long label written on two rows matches only as a whole
+        for a, b in _stacked_pairs(texts):
+            m = index.best(_strip_vertical(f"{a.text} {b.text}"), threshold=threshold)
+            if m is not None:
+                matches.append((a, m))
+                break
     if matches:
         return ShortlistResult(True, matches)
     shown = ", ".join(repr(t.text) for t in texts[:4]) + (", ..." if len(texts) > 4 else "")
