@@ -66,6 +66,8 @@ def test_clean_line_vertical_words():
     assert clean_line("Downstairs Stair 5") == ("Stair 5", "DOWN")
     assert clean_line("← COM 3 →") == ("COM 3", None)
     assert clean_line("Pick-up Point") == ("Pick-up Point", None)
+    assert clean_line("Downstairs") == ("", "DOWN")
+    assert clean_line("Room B1-02D0WN") == ("Room B1-02", "DOWN")
 
 
 def _box(x0, y0, x1, y1, text):

@@ -70,6 +70,8 @@ def clean_line(text: str) -> tuple[str, str | None]:
                     vertical = vertical or VERTICAL_WORDS[head]
                     t, changed = " ".join(words[n:]), True
                     break
+    if normalize(t).replace("0", "o") in VERTICAL_WORDS:  # the whole line is "Downstairs"
+        return "", VERTICAL_WORDS[normalize(t).replace("0", "o")]
     return t.strip(), vertical
 
 
@@ -191,7 +193,8 @@ class OfflineParser:
         """Cues of one sign (crop BGR, text boxes in crop coordinates)."""
         index = self._labels(context or {})
         lines = []
-        for raw, box, members in build_lines([b for b in texts if is_word(b)]):
+        # single characters count here ("COM" + "3"); arrow glyphs read as symbols do not
+        for raw, box, members in build_lines([b for b in texts if is_word(b, min_alnum=1)]):
             label, vertical = clean_line(raw)
             if sum(c.isalnum() for c in label) < self.min_chars:
                 continue

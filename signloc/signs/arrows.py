@@ -187,7 +187,13 @@ def _asymmetry(t: np.ndarray, s: np.ndarray, nb: int = 16) -> float:
 
 
 def analyze_shape(xs: np.ndarray, ys: np.ndarray) -> tuple[float, float] | None:
-    """(image angle, confidence) if the pixel set is an arrow, else None."""
+    """(image angle, confidence) if the pixel set is an arrow, else None.
+
+    The long axis is searched among the most mirror-symmetric axes near the PCA axis (all
+    orientations for squat glyphs): perspective skews an arrow so that its PCA axis, or
+    even its most symmetric one, may be a little off; the first candidate axis along which
+    the glyph has a head, a tip and a shaft wins.
+    """
     import cv2
 
     n = xs.size
@@ -200,29 +206,38 @@ def analyze_shape(xs: np.ndarray, ys: np.ndarray) -> tuple[float, float] | None:
     evals, evecs = np.linalg.eigh(cov)
     if evals[0] <= 0:
         return None
-    # the long axis: PCA, refined to the best mirror-symmetry axis nearby (squat arrows
-    # and arrows seen at an angle have a PCA axis a little off their symmetry axis)
+    hull = cv2.convexHull(pts.astype(np.float32))
+    hull_area = float(cv2.contourArea(hull)) + 0.5 * float(cv2.arcLength(hull, True))
+    solidity = n / max(hull_area, 1.0)
+    if not 0.45 <= solidity <= 0.92:
+        return None
     pca = math.atan2(evecs[1, 1], evecs[0, 1])
-    # a squat glyph's PCA axis says little: search every orientation then
     span = 30.0 if evals[1] > 2.25 * evals[0] else 90.0
-    best = None
+    cands = []
     for da in np.radians(np.arange(-span, span + 0.01, 2.5)):
         a = pca + da
         major = np.array([math.cos(a), math.sin(a)])
         t = d @ major
         s = d @ np.array([-major[1], major[0]])
-        asym_a = _asymmetry(t, s)
-        if best is None or asym_a < best[0]:
-            best = (asym_a, major, t, s)
-    _, major, t, s = best
+        cands.append((_asymmetry(t, s), a, major, t, s))
+    cands.sort(key=lambda x: x[0])
+    tried: list[float] = []
+    for _asym, a, major, t, s in cands:
+        if len(tried) >= 4:
+            break
+        if any(abs(math.remainder(a - b, math.pi)) < math.radians(10) for b in tried):
+            continue
+        tried.append(a)
+        res = _arrow_along(major, t, s)
+        if res is not None:
+            return res
+    return None
+
+
+def _arrow_along(major: np.ndarray, t: np.ndarray, s: np.ndarray) -> tuple[float, float] | None:
+    """The head/tip/shaft tests along one axis (t: along, s: across)."""
     length = t.max() - t.min()
     if length < 8:
-        return None
-    # solidity against the convex hull
-    hull = cv2.convexHull(pts.astype(np.float32))
-    hull_area = float(cv2.contourArea(hull)) + 0.5 * float(cv2.arcLength(hull, True))
-    solidity = n / max(hull_area, 1.0)
-    if not 0.45 <= solidity <= 0.92:
         return None
     nb = int(np.clip(length / 2.0, 8, 24))
     edges = np.linspace(t.min(), t.max() + 1e-6, nb + 1)
