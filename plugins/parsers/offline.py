@@ -41,7 +41,7 @@ VERTICAL_WORDS: dict[str, str] = {
     "down": DOWN, "downstairs": DOWN, "downward": DOWN, "downwards": DOWN, "go down": DOWN,
     "level down": DOWN,
 }
-_GLUED = re.compile(r"([^A-Za-z\s])(UP|Up|DOWN|Down|UPSTAIRS|Upstairs|DOWNSTAIRS|Downstairs)$")
+_GLUED = re.compile(r"([^A-Za-z\s])(UP|Up|DOWN|D0WN|Down|D0wn|UPSTAIRS|Upstairs|DOWNSTAIRS|Downstairs)$")
 _EDGE_JUNK = re.compile(r"^[^0-9A-Za-z(@]+|[^0-9A-Za-z)]+$")
 
 
