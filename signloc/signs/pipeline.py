@@ -85,13 +85,21 @@ def read_image(path: str | os.PathLike[str], max_pixels: int = 100_000_000, max_
         raise SignlocError(f"image file too large ({size} bytes > {max_bytes})", path=p)
     w = h = None
     try:
+        import warnings
+
         from PIL import Image
 
-        Image.MAX_IMAGE_PIXELS = None  # we check the size ourselves, before any decoding
-        with Image.open(p) as im:
-            w, h = im.size
+        with warnings.catch_warnings():  # only the header is read; we check the size below
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(p) as im:
+                w, h = im.size
     except ImportError:  # pragma: no cover - PIL comes with matplotlib
         pass
+    except Image.DecompressionBombError:  # over twice PIL's own limit
+        if max_pixels <= 2 * int(Image.MAX_IMAGE_PIXELS or 0):
+            raise SignlocError(f"image too large: more than {max_pixels} pixels "
+                               "(decompression bomb?)", path=p) from None
+        w = h = None  # the configured limit is higher than PIL's: OpenCV's applies
     except Exception:
         w = h = None  # not a format PIL knows: let OpenCV try
     if w is not None and h is not None:
