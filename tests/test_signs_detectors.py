@@ -135,3 +135,25 @@ def test_detector_plugins_registered():
     reg = Registry()
     assert {"text-cluster", "onnx"} <= set(reg.names("sign_detector"))
     assert "ppocr" in reg.names("text_spotter") and "offline" in reg.names("sign_parser")
+
+
+def test_onnx_detector_from_config_relative_model(tmp_path, campus):
+    """The onnx plugin through the config and the pipeline: model path relative to the
+    config file; the pipeline parses the region it returns."""
+    import cv2
+
+    from signloc.config import load_config
+    from signloc.signs.pipeline import SignPipeline
+
+    rows = np.array([[[320, 320, 640, 480, 0.9, 0.99]]], np.float32)  # the 640×480 frame, letterboxed
+    (tmp_path / "models").mkdir()
+    _yolo_model(tmp_path / "models" / "whole.onnx", rows, size=640)
+    cfg_path = tmp_path / "c.toml"
+    cfg_path.write_text('[sign_detector]\nplugin = "onnx"\nmodel = "models/whole.onnx"\n'
+                        '[sign_parser]\nplugin = "offline"\n')
+    pipe = SignPipeline(load_config(cfg_path), campus).prepare()
+    name = sorted(p.name for p in DATA.glob("*.jpg"))[0]
+    img = cv2.imread(str(DATA / name))
+    r = pipe.process(DATA / name)
+    assert r.error is None and r.cues
+    assert r.signs[0]["box"] == pytest.approx([0, 0, img.shape[1], img.shape[0]], abs=1)

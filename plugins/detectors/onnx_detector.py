@@ -51,13 +51,14 @@ class OnnxDetector:
     empty = all), ``score_threshold``, ``nms_threshold``, ``max_detections``, ``rgb`` (feed
     RGB, default true), ``normalize`` (scale pixels to [0, 1], default true), ``threads``,
     ``channels_first`` (output is (1, C, N); default: true for "xywh-classes" when C < N).
+    A relative ``model`` path is taken relative to the config file (context ``base_dir``).
     """
 
     def __init__(self, model: str | None = None, input_size: int | list[int] | None = None,
                  layout: str = "xywh-score", classes: list[int] | None = None,
                  score_threshold: float = 0.25, nms_threshold: float = 0.45, max_detections: int = 20,
                  rgb: bool = True, normalize: bool = True, threads: int = 1,
-                 channels_first: bool | None = None) -> None:
+                 channels_first: bool | None = None, base_dir: str | Path | None = None) -> None:
         if not model:
             raise ValueError("the onnx detector needs 'model', the path of an .onnx file")
         if layout not in LAYOUTS:
@@ -65,6 +66,8 @@ class OnnxDetector:
         if not 0 <= float(score_threshold) <= 1 or not 0 <= float(nms_threshold) <= 1:
             raise ValueError("score_threshold and nms_threshold must be in [0, 1]")
         self.model_path = Path(model).expanduser()
+        if not self.model_path.is_absolute() and base_dir is not None:
+            self.model_path = Path(base_dir) / self.model_path  # relative to the config file
         if not self.model_path.is_file():
             raise SignlocError("ONNX detector model not found", path=self.model_path)
         if input_size is None:

@@ -172,7 +172,8 @@ class SignPipeline:
     def plugin(self, slot: str) -> Any:
         """The plugin instance of a slot (created once)."""
         if slot not in self._plugins:
-            self._plugins[slot] = self.config.create(slot, registry=self.registry, graph=self.graph)
+            self._plugins[slot] = self.config.create(slot, registry=self.registry, graph=self.graph,
+                                                     base_dir=self.config.base_dir)
         return self._plugins[slot]
 
     def process(self, image_path: str | os.PathLike[str]) -> SignResult:
