@@ -398,11 +398,12 @@ def _occlude(img: np.ndarray, quad: np.ndarray, keep: list[np.ndarray], rng: np.
 
 def place_in_scene(panel: np.ndarray, rng: np.random.Generator, size: tuple[int, int] = (640, 480),
                    width_frac: tuple[float, float] = (0.5, 0.85), perspective: float = 0.12,
-                   blur: float = 1.0, noise: float = 6.0, occlusion: float = 0.3,
                    distractor: float = 0.3, text_height: int = 30,
                    min_text: float = 16.0, roll_deg: float = 4.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Warp a panel into a scene of `size` (w, h). Returns the image, the homography from
-    panel to image and the panel's quad in the image."""
+    """Warp a panel into a scene of `size` (w, h): panel width a `width_frac` share of the
+    image (but its text at least `min_text` px high), yaw up to `perspective`, roll up to
+    `roll_deg`, a distractor notice with probability `distractor`. Returns the image, the
+    homography from panel to image and the panel's quad in the image."""
     import cv2
 
     W, Hh = size
