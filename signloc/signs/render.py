@@ -150,6 +150,28 @@ def direction_image_angle(direction: str) -> float:
     return ANGLE[direction] + math.pi / 2
 
 
+#: Unicode arrows (DejaVu has them) for the "glyph" style: arrows set in the sign's font.
+ARROW_GLYPHS: dict[str, str] = {
+    "STRAIGHT": "\u2191", "STRAIGHT-LEFT": "\u2196", "LEFT": "\u2190", "BACK-LEFT": "\u2199",
+    "BACK": "\u2193", "BACK-RIGHT": "\u2198", "RIGHT": "\u2192", "STRAIGHT-RIGHT": "\u2197",
+    UP: "\u2191", DOWN: "\u2193",
+}
+
+
+def draw_arrow_glyph(img: np.ndarray, center: tuple[float, float], length: float, direction: str,
+                     color: tuple[int, int, int]) -> np.ndarray:
+    """Draw the arrow of `direction` as a DejaVu Sans Bold character centred at `center`."""
+    import matplotlib
+    from PIL import Image, ImageDraw, ImageFont
+
+    path = Path(matplotlib.get_data_path()) / "fonts" / "ttf" / "DejaVuSans-Bold.ttf"
+    font = ImageFont.truetype(str(path), size=max(8, int(length * 1.25)))
+    pil = Image.fromarray(img)
+    ImageDraw.Draw(pil).text(center, ARROW_GLYPHS[direction], font=font, fill=tuple(int(c) for c in color),
+                             anchor="mm")
+    return np.asarray(pil).copy()
+
+
 def _fill_poly(img: np.ndarray, pts: np.ndarray, color: tuple[int, int, int]) -> None:
     import cv2
 
@@ -267,7 +289,7 @@ def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layo
         font = pool[int(rng.integers(len(pool)))]
     H = int(text_height)
     f = _Font(font, H)
-    arrow_style = str(rng.choice(list(ARROW_STYLES)))
+    arrow_style = str(rng.choice(list(ARROW_STYLES) + ["glyph"]))
     pad = int(H * 0.9)
     pitch = int(H * 2.1)
     gap = int(H * 0.9)
@@ -329,7 +351,10 @@ def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layo
                 else:
                     length = arrow_len
                 cy = (tops[0] + bottom) / 2
-                _fill_poly(panel, arrow_polygon((arrow_cx, cy), length, direction_image_angle(d), arrow_style), fg)
+                if arrow_style == "glyph":
+                    panel = draw_arrow_glyph(panel, (arrow_cx, cy), length, d, fg)
+                else:
+                    _fill_poly(panel, arrow_polygon((arrow_cx, cy), length, direction_image_angle(d), arrow_style), fg)
         if gi < len(groups) - 1:
             y += group_gap
         if layout == "grouped" and gi < len(groups) - 1:
