@@ -175,6 +175,11 @@ def _mask_texts(mask: np.ndarray, texts: Sequence[TextBox], pad: float = 2.0, tr
     return out
 
 
+#: Largest mean offset of slice centres from the axis (share of the width) an arrow may
+#: have: perspective shears a diagonal arrow so that no axis is a perfect mirror.
+MAX_ASYMMETRY = 0.2
+
+
 def _asymmetry(t: np.ndarray, s: np.ndarray, nb: int = 16) -> float:
     """Mean |offset| of the slices' centres from the axis, relative to their width."""
     edges = np.linspace(t.min(), t.max() + 1e-6, nb + 1)
@@ -249,7 +254,7 @@ def _arrow_along(major: np.ndarray, t: np.ndarray, s: np.ndarray) -> tuple[float
     mean_s = ssum / np.maximum(counts, 1)
     valid = counts > 0
     asym = float(np.sum(np.abs(mean_s[valid]) * counts[valid]) / np.sum(width[valid] * counts[valid]))
-    if asym > 0.12:
+    if asym > MAX_ASYMMETRY:
         return None
     half = nb // 2
     first, second = width[:half], width[nb - half:]
@@ -272,7 +277,7 @@ def _arrow_along(major: np.ndarray, t: np.ndarray, s: np.ndarray) -> tuple[float
         return None
     direction = major * sign
     angle = math.atan2(-direction[1], direction[0])
-    conf = float(np.clip((ratio - 1.6) / 1.0, 0, 1) * 0.4 + (1 - asym / 0.12) * 0.3
+    conf = float(np.clip((ratio - 1.6) / 1.0, 0, 1) * 0.4 + (1 - min(asym / 0.12, 1.0)) * 0.3
                  + (1 - tip / (0.6 * max_head)) * 0.3)
     return angle, max(0.05, min(1.0, conf))
 
@@ -289,7 +294,8 @@ def _hole_fraction(sub: np.ndarray) -> float:
 
 
 def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentation | None = None,
-                min_size: float | None = None, max_size: float | None = None) -> list[Arrow]:
+                min_size: float | None = None, max_size: float | None = None,
+                min_confidence: float = 0.18) -> list[Arrow]:
     """Arrows in a sign crop (BGR). Text boxes are masked out first and set the scale:
     an arrow is between 0.5 and 5 text heights long unless `min_size`/`max_size` say so."""
     import cv2
@@ -317,6 +323,8 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
         if res is None:
             continue
         angle, conf = res
+        if conf < min_confidence:
+            continue  # barely an arrow: pictograms (stairs, walking figures) end up here
         rel = float(math.remainder(angle - math.pi / 2, 2 * math.pi))
         out.append(Arrow((float(x), float(y), float(x + w), float(y + h)),
                          (float(xs.mean() + x), float(ys.mean() + y)), angle, rel, conf))
