@@ -1,0 +1,312 @@
+"""Sign parser ``offline``: OCR lines + arrow glyphs + layout, no network and no VLM.
+
+For one sign crop and the text lines spotted in it:
+1. lines: text boxes on the same row and close together are one line; direction words
+   ("Up", "Downstairs", ...) and stray symbols at the ends are cut from the label;
+2. labels: with the graph's place labels in the context, only lines that fuzzy-match one
+   are kept (headers, "EXIT", icons read as characters are dropped);
+3. arrows: `signloc.signs.arrows.find_arrows` (shape analysis of the glyphs that are not text);
+4. association: each line takes the arrow nearest to its row (vertical gap first,
+   horizontal distance as tie-break) not separated from it by a divider rule, so one
+   arrow can serve a group of lines and a line's own arrow wins over its neighbours';
+5. directions: the arrow's angle gives a distribution over the 8 planar directions (mass
+   on neighbours by the angle's distance and the shape's confidence); a direction word on
+   the line gives UP/DOWN; a sign with no arrow at all is a plaque: LOCATIONAL.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+import numpy as np
+
+from signloc import hookimpl
+from signloc.directions import DOWN, LOCATIONAL, PLANAR, UP
+from signloc.labels import LabelIndex, normalize
+from signloc.signs.arrows import (
+    Arrow,
+    angle_distribution,
+    find_arrows,
+    find_dividers,
+    is_word,
+    segment,
+    text_height,
+)
+from signloc.types import Cue, TextBox
+
+#: Words at either end of a line that say "change floor" (lower case, normalized).
+VERTICAL_WORDS: dict[str, str] = {
+    "up": UP, "upstairs": UP, "upward": UP, "upwards": UP, "go up": UP, "level up": UP,
+    "down": DOWN, "downstairs": DOWN, "downward": DOWN, "downwards": DOWN, "go down": DOWN,
+    "level down": DOWN,
+}
+_GLUED = re.compile(r"([^A-Za-z\s])(UP|Up|DOWN|D0WN|Down|D0wn|UPSTAIRS|Upstairs|DOWNSTAIRS|Downstairs)$")
+_EDGE_JUNK = re.compile(r"^[^0-9A-Za-z(@]+|[^0-9A-Za-z)]+$")
+
+
+def clean_line(text: str) -> tuple[str, str | None]:
+    """(label text, UP/DOWN or None): strips direction words and symbols at the ends."""
+    t = " ".join(str(text).split())
+    # OCR often glues the direction word to the label: "Seminar Room 91(ALC)UP"
+    t = _GLUED.sub(r"\1 \2", t)
+    vertical = None
+    changed = True
+    while changed and t:
+        changed = False
+        t2 = _EDGE_JUNK.sub("", t).strip()
+        if t2 != t:
+            t, changed = t2, True
+        words = t.split()
+        for n in (2, 1):
+            if len(words) > n:
+                tail = normalize(" ".join(words[-n:])).replace("0", "o")
+                head = normalize(" ".join(words[:n])).replace("0", "o")
+                if tail in VERTICAL_WORDS:
+                    vertical = vertical or VERTICAL_WORDS[tail]
+                    t, changed = " ".join(words[:-n]), True
+                    break
+                if head in VERTICAL_WORDS:
+                    vertical = vertical or VERTICAL_WORDS[head]
+                    t, changed = " ".join(words[n:]), True
+                    break
+    if normalize(t).replace("0", "o") in VERTICAL_WORDS:  # the whole line is "Downstairs"
+        return "", VERTICAL_WORDS[normalize(t).replace("0", "o")]
+    return t.strip(), vertical
+
+
+def _box_union(boxes: list[TextBox]) -> tuple[float, float, float, float]:
+    b = np.array([x.bbox for x in boxes])
+    return float(b[:, 0].min()), float(b[:, 1].min()), float(b[:, 2].max()), float(b[:, 3].max())
+
+
+def _centre_line(b: TextBox) -> tuple[float, float, float, float]:
+    """(centre x, centre y, slope, height) of a text box from its quad."""
+    q = np.asarray(b.quad, dtype=float)  # top-left, top-right, bottom-right, bottom-left
+    c = q.mean(axis=0)
+    dx = (q[1, 0] - q[0, 0]) + (q[2, 0] - q[3, 0])
+    dy = (q[1, 1] - q[0, 1]) + (q[2, 1] - q[3, 1])
+    slope = float(np.clip(dy / dx, -0.5, 0.5)) if abs(dx) > 1e-6 else 0.0
+    h = 0.5 * (np.linalg.norm(q[3] - q[0]) + np.linalg.norm(q[2] - q[1]))
+    return float(c[0]), float(c[1]), slope, float(h)
+
+
+def build_lines(texts: list[TextBox], max_gap: float = 1.5) -> list[tuple[str, tuple[float, float, float, float], list[TextBox]]]:
+    """Join text boxes that continue one another on the same row (the next box starts
+    where the previous ends, at most `max_gap` heights later, on its slanted centre line)."""
+    boxes = sorted(texts, key=lambda b: b.bbox[0])
+    lines: list[list[TextBox]] = []
+    for b in boxes:
+        bx, by, _, bh = _centre_line(b)
+        x0 = b.bbox[0]
+        placed = False
+        for line in lines:
+            last = line[-1]
+            lx, ly, ls, lh = _centre_line(last)
+            lx1 = last.bbox[2]
+            h = max(bh, lh)
+            on_row = abs(by - (ly + ls * (bx - lx))) < 0.5 * min(bh, lh)
+            follows = -0.8 * h < x0 - lx1 < max_gap * h
+            if on_row and follows and 0.55 < bh / max(lh, 1e-6) < 1.8:
+                line.append(b)
+                placed = True
+                break
+        if not placed:
+            lines.append([b])
+    out = []
+    for line in lines:
+        out.append((" ".join(b.text for b in line), _box_union(line), line))
+    out.sort(key=lambda x: (_centre_line(x[2][0])[1], x[1][0]))
+    return out
+
+
+class _Line:
+    """A text line's geometry: its extent and centre line y(x) from the OCR quads."""
+
+    def __init__(self, members: list[TextBox]) -> None:
+        qs = [np.asarray(b.quad, dtype=float) for b in members]
+        pts = np.concatenate(qs)
+        self.x0, self.x1 = float(pts[:, 0].min()), float(pts[:, 0].max())
+        slopes, halves, centres = [], [], []
+        for q in qs:  # quad order: top-left, top-right, bottom-right, bottom-left
+            for a, b in ((q[0], q[1]), (q[3], q[2])):
+                if abs(b[0] - a[0]) > 1e-6:
+                    slopes.append((b[1] - a[1]) / (b[0] - a[0]))
+            halves.append(0.25 * (np.linalg.norm(q[3] - q[0]) + np.linalg.norm(q[2] - q[1])))
+            centres.append(q.mean(axis=0))
+        self.slope = float(np.clip(np.median(slopes), -0.5, 0.5)) if slopes else 0.0
+        self.half_height = float(np.mean(halves))
+        rows = build_lines(members)
+        if len(rows) > 1:  # a label written over several rows
+            self.half_height = max(self.half_height, (float(pts[:, 1].max()) - float(pts[:, 1].min())) / 2)
+        c = np.mean(centres, axis=0)
+        self.cx, self.cy = float(c[0]), float(c[1])
+
+    def y_at(self, x: float) -> float:
+        return self.cy + self.slope * (x - self.cx)
+
+
+class OfflineParser:
+    """Offline sign parser: OCR lines + arrow glyphs, associated by layout.
+
+    Parameters (``[sign_parser]`` table with ``plugin = "offline"``): ``label_threshold``
+    (a line is kept when it matches a place label at least this well; 0 keeps every line),
+    ``max_arrow_gap`` (in line heights: farther arrows are not associated), ``sigma_deg``
+    (angular spread of a clear arrow's distribution), ``locational_prob`` (mass on
+    LOCATIONAL for lines of a sign without arrows), ``vertical_prob`` (mass on UP/DOWN when
+    a line says "Up"/"Down"), ``min_chars`` (shorter lines are noise), ``min_text_height``
+    (crops whose OCR text boxes are lower, in pixels, are enlarged before the glyph analysis).
+    """
+
+    def __init__(self, label_threshold: float = 0.6, max_arrow_gap: float = 3.0, sigma_deg: float = 13.0,
+                 locational_prob: float = 0.8, vertical_prob: float = 0.9, min_chars: int = 2,
+                 min_text_height: float = 44.0) -> None:
+        for name, v in (("label_threshold", label_threshold), ("locational_prob", locational_prob),
+                        ("vertical_prob", vertical_prob)):
+            if not 0.0 <= float(v) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {v}")
+        if float(max_arrow_gap) <= 0 or float(sigma_deg) <= 0:
+            raise ValueError("max_arrow_gap and sigma_deg must be > 0")
+        self.label_threshold = float(label_threshold)
+        self.max_arrow_gap = float(max_arrow_gap)
+        self.sigma_deg = float(sigma_deg)
+        self.locational_prob = float(locational_prob)
+        self.vertical_prob = float(vertical_prob)
+        self.min_chars = int(min_chars)
+        self.min_text_height = float(min_text_height)
+        self._index_key: Any = None
+        self._index: LabelIndex | None = None
+
+    def _labels(self, context: dict[str, Any]) -> LabelIndex | None:
+        labels = context.get("labels")
+        if not labels:  # no graph: keep every line
+            return None
+        if isinstance(labels, LabelIndex):
+            return labels
+        key = id(labels), len(labels)
+        if self._index_key != key:
+            self._index = LabelIndex([(i, str(lab)) for i, lab in enumerate(labels)])
+            self._index_key = key
+        return self._index
+
+    def parse(self, crop: np.ndarray, texts: list[TextBox], context: dict[str, Any]) -> list[Cue]:
+        """Cues of one sign (crop BGR, text boxes in crop coordinates)."""
+        index = self._labels(context or {})
+        lines = []
+        # single characters count here ("COM" + "3"); arrow glyphs read as symbols do not
+        for raw, box, members in build_lines([b for b in texts if is_word(b, min_alnum=1)]):
+            label, vertical = clean_line(raw)
+            if sum(c.isalnum() for c in label) < self.min_chars:
+                continue
+            lines.append((raw, label, vertical, box, members))
+        if index is not None:
+            lines = self._merge_rows(lines, index)
+            if self.label_threshold > 0:
+                lines = [ln for ln in lines if index.best(ln[1], threshold=self.label_threshold) is not None]
+        if not lines:
+            return []
+        th = text_height(texts)
+        if 0 < th < self.min_text_height:
+            # small signs: analyse glyphs at a size where arrow shapes are measurable
+            import cv2
+
+            f = min(self.min_text_height / th, 4.0)
+            crop = cv2.resize(crop, None, fx=f, fy=f, interpolation=cv2.INTER_CUBIC)
+            texts = [TextBox(np.asarray(b.quad, dtype=np.float32) * f, b.text, b.score) for b in texts]
+            lines = [(r, lab, v, tuple(x * f for x in bx), [TextBox(np.asarray(m.quad, dtype=np.float32) * f, m.text, m.score)
+                                                             for m in mem]) for r, lab, v, bx, mem in lines]
+        seg = segment(crop, texts)
+        arrows = find_arrows(crop, texts, seg=seg)
+        dividers = find_dividers(seg, texts) if arrows else []
+        cues: list[Cue] = []
+        for raw, label, vertical, _box, members in lines:
+            arrow, gap = self._associate(_Line(members), arrows, dividers)
+            dist: dict[str, float]
+            if vertical is not None:
+                dist = {vertical: self.vertical_prob}
+                rest = 1.0 - self.vertical_prob
+                if rest > 0:
+                    if arrow is not None:
+                        for k, p in arrow.distribution(self.sigma_deg).items():
+                            dist[k] = dist.get(k, 0.0) + rest * p
+                    else:
+                        dist[LOCATIONAL] = rest
+            elif arrow is not None:
+                # a far arrow is a less certain association: widen the spread
+                conf = arrow.confidence * (1.0 if gap <= 1.0 else max(0.3, 1.0 - 0.25 * (gap - 1.0)))
+                dist = angle_distribution(arrow.relative_angle, conf, self.sigma_deg)
+            elif not arrows:
+                rest = (1.0 - self.locational_prob) / len(PLANAR)
+                dist = {LOCATIONAL: self.locational_prob, **({d: rest for d in PLANAR} if rest > 0 else {})}
+            else:
+                continue  # arrows on the sign but none near this line: not a cue we can read
+            total = sum(dist.values())
+            cues.append(Cue(label=label, directions={k: round(v / total, 4) for k, v in dist.items()}, raw=raw))
+        return cues
+
+    def _merge_rows(self, lines: list, index: LabelIndex) -> list:
+        """Join a row with the row directly below it when together they match a place
+        label (nearly) as well as either alone and that label is a longer one: a long label
+        written on two rows ("Théâtre" / "du PALAIS-ROYAL")."""
+        def best(text: str) -> tuple[float, int]:
+            m = index.best(text, threshold=0.0)
+            return (m.score, len(m.text)) if m else (0.0, 0)
+
+        out = list(lines)
+        i = 0
+        while i < len(out) - 1:
+            a, b = out[i], out[i + 1]
+            ax, ay, aslope, ah = _centre_line(a[4][0])
+            bx, by, _, bh = _centre_line(b[4][0])
+            h = max(ah, bh)
+            below = 0.6 * h < by - (ay + aslope * (bx - ax)) < 2.0 * h
+            ax0, bx0 = a[3][0], b[3][0]
+            aligned = abs(ax0 - bx0) < 1.5 * h or abs((a[3][0] + a[3][2]) - (b[3][0] + b[3][2])) < 3.0 * h
+            if below and aligned and a[2] is None:
+                label = f"{a[1]} {b[1]}"
+                (s_ab, n_ab), (s_a, n_a), (s_b, n_b) = best(label), best(a[1]), best(b[1])
+                better = s_ab > max(s_a, s_b) + 0.02
+                as_good_longer = s_ab + 0.05 >= max(s_a, s_b) and n_ab > max(n_a, n_b)
+                if s_ab >= self.label_threshold and (better or as_good_longer):
+                    x0, y0, x1, y1 = a[3]
+                    u0, v0, u1, v1 = b[3]
+                    box = (min(x0, u0), min(y0, v0), max(x1, u1), max(y1, v1))
+                    out[i] = (f"{a[0]} {b[0]}", label, b[2], box, a[4] + b[4])
+                    del out[i + 1]
+                    continue
+            i += 1
+        return out
+
+    def _associate(self, line: _Line, arrows: list[Arrow],
+                   dividers: list[tuple[float, float]]) -> tuple[Arrow | None, float]:
+        """The arrow for a line: smallest vertical gap between the arrow and the line's
+        centre line extended to the arrow (signs seen at an angle have slanted rows), then
+        centre distance and horizontal distance; never across a divider rule."""
+        if not arrows:
+            return None, float("inf")
+        h = max(2.0 * line.half_height, 1.0)
+        best, best_cost, best_gap = None, float("inf"), float("inf")
+        for a in arrows:
+            ax0, ay0, ax1, ay1 = a.box
+            acx, acy = (ax0 + ax1) / 2, (ay0 + ay1) / 2
+            dv = abs(acy - line.y_at(acx))
+            gap = max(0.0, dv - (ay1 - ay0) / 2 - line.half_height) / h
+            gh = max(0.0, ax0 - line.x1, line.x0 - ax1) / h
+            inside = ax0 > line.x0 + 0.5 * h and ax1 < line.x1 - 0.5 * h  # an arrow within the text
+            # a doubtful shape (a pictogram beside the text) yields to a clear arrow in the row
+            cost = gap + 0.15 * dv / h + 0.05 * gh + max(0.0, 0.3 - a.confidence) + (5.0 if inside else 0.0)
+            lx = min(max(acx, line.x0), line.x1)
+            for b0, b1 in dividers:  # y = b0 + b1 * x
+                if (line.y_at(lx) - (b0 + b1 * lx)) * (acy - (b0 + b1 * acx)) < 0:
+                    cost += 10.0
+                    break
+            if cost < best_cost:
+                best, best_cost, best_gap = a, cost, gap
+        if best is None or best_gap > self.max_arrow_gap or best_cost >= 10.0:
+            return None, float("inf")
+        return best, best_gap
+
+
+@hookimpl
+def register_sign_parsers(register):
+    register("offline", OfflineParser, description="offline sign parser: OCR lines + arrow glyphs (no VLM)")
