@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from signloc.cli.common import add_config_options
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("demo", help="simulate, localize and evaluate on the bundled campus graph")
@@ -26,7 +28,7 @@ def add_parser(sub) -> None:
     p.add_argument("--noise", choices=("clean", "realistic"), default="realistic")
     p.add_argument("--motion", choices=("actions", "odometry"), default="actions")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--config", help="TOML config for the localizer")
+    add_config_options(p)
     p.add_argument("--no-plots", action="store_true", help="skip the PNGs")
     p.set_defaults(func=cmd_demo)
 
@@ -104,7 +106,7 @@ def plot_sequence(graph, snapshots: list[dict[str, Any]], out: Path, title: str)
 def cmd_demo(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from signloc.cli.localize_cmd import load_localize_config
+    from signloc.cli.common import config_from_args
     from signloc.evaluation import format_table, score_sequence, scores_json
     from signloc.graph.load import load_graph
     from signloc.localization.run import Localizer, heading_ok, particles_snapshot
@@ -116,7 +118,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     for d in (seq_dir, res_dir, fig_dir):
         d.mkdir(parents=True, exist_ok=True)
     graph = load_graph(args.graph)
-    config = load_localize_config(args.config)
+    config = config_from_args(args)
     print(f"simulating {args.n} {args.noise} sequences of {args.signs} signs "
           f"({args.motion}) on {args.graph} ...")
     paths = simulate_to_dir(graph, seq_dir, n=args.n, signs=args.signs, noise=args.noise,

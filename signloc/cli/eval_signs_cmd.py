@@ -6,6 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
+from signloc.cli.common import add_config_options
 from signloc.errors import SignlocError
 
 
@@ -14,7 +15,7 @@ def add_parser(sub) -> None:
     p.add_argument("--images", required=True, help="folder with the annotated images")
     p.add_argument("--annotations", required=True, help="annotation JSON Lines (docs/signs.md)")
     p.add_argument("--json", dest="json_out", help="write the metrics as JSON to this file")
-    p.add_argument("--config", help="TOML config")
+    add_config_options(p)
     p.add_argument("--graph", help="graph whose place labels shortlist and snap (default: [graph] default)")
     p.add_argument("--parser", help="sign parser plugin (overrides the config; default 'offline' "
                    "when the config names none)")

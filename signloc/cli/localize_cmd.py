@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 
+from signloc.cli.common import add_config_options, config_from_args
 from signloc.errors import SignlocError
 
 
@@ -13,25 +14,10 @@ def add_parser(sub) -> None:
     p.add_argument("--graph", default="campus", help="a graph file or bundled name (default campus)")
     p.add_argument("--sequence", required=True, help="sequence file (JSON Lines)")
     p.add_argument("--out", required=True, help="result file to write (JSON Lines)")
-    p.add_argument("--config", help="TOML config ([filter], [motion_model], sign pipeline)")
+    add_config_options(p)
     p.add_argument("--particles", type=int, help="number of particles (default: one per state)")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=cmd_localize)
-
-
-def load_localize_config(path):
-    """Load a config after the modules that own its settings tables registered them:
-    ``[filter]`` (the localizer) and, when the sign pipeline is installed, its tables."""
-    import importlib
-
-    import signloc.localization.config  # noqa: F401  registers [filter]
-    from signloc.config import load_config
-
-    try:
-        importlib.import_module("signloc.signs.pipeline")  # registers [signs] (image events)
-    except ImportError:
-        pass
-    return load_config(path)
 
 
 def localize_file(graph, config, sequence, out, particles=None, seed=0, registry=None):
@@ -54,7 +40,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
 
     if args.particles is not None and args.particles < 1:
         raise SignlocError("--particles must be at least 1")
-    config = load_localize_config(args.config)
+    config = config_from_args(args)
     graph = load_graph(args.graph)
     recs = localize_file(graph, config, args.sequence, args.out, args.particles, args.seed)
     last = recs[-1] if recs else None
@@ -63,4 +49,12 @@ def cmd_localize(args: argparse.Namespace) -> int:
         msg += (f"; last: node {last['node']} heading {last['heading']:.2f} "
                 f"confidence {last['confidence']:.2f}{' (converged)' if last['converged'] else ''}")
     print(msg)
+    from collections import Counter
+
+    why = Counter(str(r.get("error") or r.get("skipped") or "no cue matched a place")
+                  for r in recs if r.get("ignored"))
+    if why:
+        print(f"{sum(why.values())} of {len(recs)} signs/frames gave no usable cue:")
+        for reason, k in why.most_common():
+            print(f"  {k} × {reason}")
     return 0

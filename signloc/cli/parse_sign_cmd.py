@@ -7,11 +7,13 @@ import json
 import sys
 from typing import Any
 
+from signloc.cli.common import add_config_options
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("parse-sign", help="parse the signs in an image into cues (JSON)")
     p.add_argument("image", help="an image file (JPEG, PNG, ...)")
-    p.add_argument("--config", help="TOML config (text_spotter, sign_detector, sign_parser, [signs])")
+    add_config_options(p)
     p.add_argument("--graph", help="graph whose place labels shortlist and snap (default: [graph] default)")
     p.add_argument("--parser", help="sign parser plugin (overrides the config; default 'offline' "
                    "when the config names none)")
@@ -21,11 +23,11 @@ def add_parser(sub) -> None:
 
 def make_pipeline(args: argparse.Namespace) -> Any:
     """The sign pipeline for a command's --config/--graph/--parser (shared with eval-signs)."""
-    from signloc.config import load_config
+    from signloc.cli.common import config_from_args
     from signloc.graph.load import load_graph
     from signloc.signs.pipeline import SignPipeline
 
-    cfg = load_config(args.config)
+    cfg = config_from_args(args)
     if args.parser:
         cfg.set("sign_parser.plugin", args.parser)
     elif "plugin" not in cfg.slots.get("sign_parser", {}):

@@ -124,13 +124,16 @@ class Localizer:
                 if not img.exists():
                     raise SignlocError(f"image not found: {img}", path=seq_path, line=ev.line)
                 res = pipe.process(img)
-                cues = list(res.cues) if not getattr(res, "skipped", None) else []
-                if getattr(res, "skipped", None):
-                    extra["skipped"] = res.skipped
+                skipped, error = getattr(res, "skipped", None), getattr(res, "error", None)
+                cues = [] if (skipped or error) else list(res.cues)
+                if skipped:
+                    extra["skipped"] = skipped
+                if error:
+                    extra["error"] = error  # the frame counts as "no sign"; the run goes on
             info = self.filter.update_sign(cues)
             est = self.filter.estimate()
             rec: dict[str, Any] = {"event": ev.index, **est.to_json()}
-            if info.ignored or extra.get("skipped"):
+            if info.ignored or not cues:
                 rec["ignored"] = True
             if info.unmatched:
                 rec["unmatched"] = info.unmatched
