@@ -9,63 +9,22 @@ each annotated cue is matched at most once (best label score first).
 
 from __future__ import annotations
 
-import json
 import os
 from collections import Counter
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from signloc.directions import ALL, distribution_vector, normalize_name
-from signloc.errors import SignlocError
+from signloc.directions import ALL, distribution_vector
 from signloc.labels import similarity
 from signloc.types import Cue
 
 
-def _read_annotations(path: str | os.PathLike[str]) -> dict[str, list[tuple[str, str]]]:
-    """Minimal reader of the §6b annotation JSONL (used only when
-    `signloc.signs.annotations` is not installed)."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SignlocError("annotation file not found", path=p) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SignlocError(f"cannot read annotations: {exc}", path=p) from None
-    out: dict[str, list[tuple[str, str]]] = {}
-    for n, line in enumerate(text.splitlines(), start=1):
-        if not line.strip():
-            continue
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError as exc:
-            raise SignlocError(f"invalid JSON: {exc.msg}", path=p, line=n) from None
-        if not isinstance(rec, dict) or not isinstance(rec.get("image"), str):
-            raise SignlocError("each line must be an object with an \"image\" name", path=p, line=n)
-        cues = rec.get("cues", [])
-        if not isinstance(cues, list):
-            raise SignlocError("\"cues\" must be a list", path=p, line=n)
-        items = []
-        for c in cues:
-            if not isinstance(c, dict) or not isinstance(c.get("label"), str):
-                raise SignlocError("each cue needs a \"label\" string", path=p, line=n)
-            d = normalize_name(str(c.get("direction", "")))
-            if d is None:
-                raise SignlocError(f"unknown direction {c.get('direction')!r} (one of {', '.join(ALL)})",
-                                   path=p, line=n)
-            items.append((c["label"], d))
-        out[rec["image"]] = items
-    return out
-
-
 def read_annotations(path: str | os.PathLike[str]) -> dict[str, list[tuple[str, str]]]:
-    """Annotations by image name: the project's reader if present, else `_read_annotations`."""
-    try:
-        from signloc.signs.annotations import read_annotations as reader
-    except ImportError:
-        reader = _read_annotations
+    """Annotations by image name (DESIGN.md §6b), read by `signloc.signs.annotations`."""
+    from signloc.signs.annotations import read_annotations as reader
+
     return reader(path)
 
 
