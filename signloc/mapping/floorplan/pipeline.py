@@ -52,7 +52,10 @@ class FloorplanParams:
     CAD sheets it also fills furniture channels and cuts corridors: false by default;
     "auto" = when the plan is downscaled more than 2×).
     Symbols: ``stairs`` (detect hatching), ``lifts`` (detect the crossed-box symbol),
-    ``stair_min_lines``.
+    ``stair_min_lines``. ``assume_doors``: which rooms without a drawn opening that share a
+    wall with a corridor get an assumed door: ``"labelled"`` (default: named rooms,
+    stairs and lifts; when no text was read at all, every room), ``"all"`` or ``"none"`` —
+    an unnamed closed box is more often a shaft or a void than a room with an undrawn door.
     Optional steps: ``ocr`` (run the text spotter ``ocr_plugin`` with ``ocr_params``: labels
     and text removal), ``vlm`` (a VLM review through ``signloc.vlm``; off by default).
     """
@@ -84,6 +87,7 @@ class FloorplanParams:
     stairs: bool = True
     lifts: bool = True
     stair_min_lines: int = 4
+    assume_doors: str = "labelled"
     ocr: bool = False
     ocr_plugin: str = "ppocr"
     ocr_params: dict[str, Any] = field(default_factory=dict)
@@ -121,6 +125,8 @@ class FloorplanParams:
             pass
         elif self.walkable_color is not None:
             pre.parse_color(self.walkable_color, key="map_source.walkable_color")
+        if self.assume_doors not in ("labelled", "all", "none"):
+            bad("assume_doors", f"must be \"labelled\", \"all\" or \"none\", got {self.assume_doors!r}")
         if self.outline_walls not in (True, False, "auto"):
             bad("outline_walls", f"must be true, false or \"auto\", got {self.outline_walls!r}")
         if not (isinstance(self.origin, (list, tuple)) and len(self.origin) == 2):
@@ -309,8 +315,12 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
     for d in doors:
         if d.room not in place_of:
             continue
-        xy = frame.xy(np.array([d.xy]))[0]
         cat = fg.graph.node(place_of[d.room]).get("category")
+        if d.assumed and (p.assume_doors == "none" or (
+                p.assume_doors == "labelled" and labels and not labels.get(d.room)
+                and cat not in ("stairs", "lift", "escalator"))):
+            continue
+        xy = frame.xy(np.array([d.xy]))[0]
         pcat = cat if cat in ("stairs", "lift", "escalator") else "door"
         fg.add_portal(place_of[d.room], (float(xy[0]), float(xy[1])), pcat, p.snap_m,
                       assumed=True if d.assumed else None)
