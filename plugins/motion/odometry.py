@@ -82,6 +82,7 @@ class OdometryMotion:
         t = (np.arange(seg.size) - start) / np.repeat(counts - 1, counts)
         pts = pa[seg] + (pb - pa)[seg] * t[:, None]
         self.sample_seg = seg
+        self._grid_seg: np.ndarray | None = None
         self.tree = cKDTree(self._scaled(pts))
         key = (id(a), float(step), self.z_scale, float(grid_cell), int(grid_max_cells))
         hit = _GRIDS.get(key)
@@ -125,6 +126,17 @@ class OdometryMotion:
         flat = (i[:, 0] * shape[1] + i[:, 1]) * shape[2] + i[:, 2]
         return nearest[flat]
 
+    def nearest_segment(self, xyz: np.ndarray) -> np.ndarray:
+        """Index of the walkable segment whose sample point is nearest to each position."""
+        if self.grid is None:
+            return self.sample_seg[self.nearest_sample(xyz)]
+        if self._grid_seg is None:
+            self._grid_seg = self.sample_seg[self.grid[3]]  # the grid's owner → its segment
+        lo, size, shape, _ = self.grid
+        i = ((xyz - lo) / size).astype(np.int64)  # positions lie above lo: truncation = floor
+        np.clip(i, 0, shape - 1, out=i)
+        return self._grid_seg[(i[:, 0] * shape[1] + i[:, 1]) * shape[2] + i[:, 2]]
+
     def _scaled(self, xyz: np.ndarray) -> np.ndarray:
         out = np.array(xyz, dtype=float, copy=True)
         out[:, 2] *= self.z_scale
@@ -148,10 +160,10 @@ class OdometryMotion:
         xyz[:, 1] += si * fn + c * sn
         xyz[:, 2] += u + (self.trans_noise * abs(u)) * z[2]
         # attach to the graph: exact projection onto the nearest sample's segment
-        seg = self.sample_seg[self.nearest_sample(xyz)]
-        pa, ab = self.seg_pa[seg], self.seg_ab[seg]
+        seg = self.nearest_segment(xyz)
+        pa, ab = np.take(self.seg_pa, seg, axis=0), np.take(self.seg_ab, seg, axis=0)
         rel = xyz - pa
-        t = np.einsum("ij,ij->i", rel, ab) * self.seg_inv_den[seg]
+        t = np.einsum("ij,ij->i", rel, ab) * self.seg_inv_den.take(seg)
         np.clip(t, 0.0, 1.0, out=t)
         proj = pa + ab * t[:, None]
         diff = xyz - proj
