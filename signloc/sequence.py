@@ -152,31 +152,37 @@ def parse_event(obj: Any, graph: NavGraph | None = None) -> tuple[str, dict[str,
     return etype, data, gt, t, cues
 
 
-def iter_sequence(path: str | os.PathLike[str], graph: NavGraph | None = None) -> Iterator[Event]:
-    """Events of a sequence file, validated one line at a time (blank lines skipped)."""
+def iter_json_lines(path: str | os.PathLike[str], what: str) -> Iterator[tuple[int, Any]]:
+    """(0-based line index, decoded object) of every non-blank line of a JSON Lines file;
+    a missing file, unreadable text or a line that is not JSON names the file (and line)."""
     p = Path(path)
     try:
         fh = p.open(encoding="utf-8")
     except FileNotFoundError:
-        raise SignlocError("sequence file not found", path=p) from None
+        raise SignlocError(f"{what} file not found", path=p) from None
     except OSError as exc:
-        raise SignlocError(f"cannot read sequence: {exc.strerror}", path=p) from None
+        raise SignlocError(f"cannot read {what}: {exc.strerror}", path=p) from None
     with fh:
         try:
             for i, text in enumerate(fh):
                 if not text.strip():
                     continue
                 try:
-                    obj = json.loads(text)
+                    yield i, json.loads(text)
                 except json.JSONDecodeError as exc:
                     raise SignlocError(f"not JSON: {exc.msg}", path=p, line=i + 1) from None
-                try:
-                    etype, data, gt, t, cues = parse_event(obj, graph)
-                except ValueError as exc:
-                    raise SignlocError(str(exc), path=p, line=i + 1) from None
-                yield Event(index=i, line=i + 1, type=etype, data=data, gt=gt, t=t, cues=cues)
         except UnicodeDecodeError:
             raise SignlocError("not UTF-8 text", path=p) from None
+
+
+def iter_sequence(path: str | os.PathLike[str], graph: NavGraph | None = None) -> Iterator[Event]:
+    """Events of a sequence file, validated one line at a time (blank lines skipped)."""
+    for i, obj in iter_json_lines(path, "sequence"):
+        try:
+            etype, data, gt, t, cues = parse_event(obj, graph)
+        except ValueError as exc:
+            raise SignlocError(str(exc), path=Path(path), line=i + 1) from None
+        yield Event(index=i, line=i + 1, type=etype, data=data, gt=gt, t=t, cues=cues)
 
 
 def read_sequence(path: str | os.PathLike[str], graph: NavGraph | None = None) -> list[Event]:
@@ -241,22 +247,10 @@ class ResultWriter:
 
 def read_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     """Records of a result file; each must carry an integer ``event`` and a ``node``."""
-    p = Path(path)
     out = []
-    try:
-        lines = p.read_text(encoding="utf-8").splitlines()
-    except FileNotFoundError:
-        raise SignlocError("result file not found", path=p) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SignlocError(f"cannot read results: {exc}", path=p) from None
-    for i, text in enumerate(lines):
-        if not text.strip():
-            continue
-        try:
-            rec = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise SignlocError(f"not JSON: {exc.msg}", path=p, line=i + 1) from None
+    for i, rec in iter_json_lines(path, "result"):
         if not isinstance(rec, dict) or not isinstance(rec.get("event"), int) or "node" not in rec:
-            raise SignlocError("a result needs an integer event and a node", path=p, line=i + 1)
+            raise SignlocError("a result needs an integer event and a node", path=Path(path),
+                               line=i + 1)
         out.append(rec)
     return out
