@@ -404,12 +404,6 @@ class OsmSource:
                     edges_out.append((chain[i], chain[j], length, attrs))
                 for i in idx:
                     kept[chain[i]] = ""
-        # degree in the contracted graph decides the kind
-        cdeg: dict[Any, set] = {n: set() for n in kept}
-        for u, v, _, _ in edges_out:
-            if u != v:
-                cdeg[u].add(v)
-                cdeg[v].add(u)
         nid = {n: f"osm:node/{n}" for n in kept}
         for n in kept:
             d = G.nodes[n]
@@ -421,7 +415,7 @@ class OsmSource:
                 if d.get("name"):
                     attrs["label"] = str(d["name"])
             else:
-                kind = "terminal" if len(cdeg[n]) == 1 else "intersection"
+                kind = "intersection"  # terminal or not: set below from the final degree
             graph.add_node(nid[n], kind, (*xy[n], 0.0), **attrs)
         for u, v, length, attrs in edges_out:
             if u == v:

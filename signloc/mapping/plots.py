@@ -9,7 +9,6 @@
 
 from __future__ import annotations
 
-import math
 import re
 from pathlib import Path
 from typing import Any
@@ -25,25 +24,23 @@ def _safe(name: str) -> str:
 
 def _to_pixels(graph: NavGraph) -> NavGraph | None:
     """A copy of a floor graph in image pixel coordinates (None without the frame meta)."""
-    from shapely import affinity, wkt
+    import shapely
+    from shapely import wkt
+
+    from signloc.mapping.floorplan.graph_build import Frame
 
     ppm = graph.meta.get("px_per_m")
     if not ppm:
         return None
-    t = math.radians(float(graph.meta.get("north_deg") or 0.0))
-    c, s = math.cos(t), math.sin(t)
     ox, oy = graph.meta.get("origin") or (0.0, 0.0)
-    # local x' = X c + Y s + ox, y' = -X s + Y c + oy, X = col/ppm, Y = -row/ppm
+    frame = Frame(float(ppm), float(graph.meta.get("north_deg") or 0.0), (float(ox), float(oy)))
     out = NavGraph(graph.g.copy(), meta={})
     for _, d in out.g.nodes(data=True):
-        x, y = d["pos"][0] - ox, d["pos"][1] - oy
-        X, Y = x * c - y * s, x * s + y * c
-        d["pos"] = [X * ppm, -Y * ppm, d["pos"][2]]
+        X, Y = frame.px(np.asarray([d["pos"][:2]]))[0]
+        d["pos"] = [float(X), float(Y), d["pos"][2]]
         if d.get("polygon"):
             try:
-                g = affinity.translate(wkt.loads(d["polygon"]), -ox, -oy)
-                g = affinity.affine_transform(g, [c * ppm, -s * ppm, -s * ppm, -c * ppm, 0, 0])
-                d["polygon"] = g.wkt
+                d["polygon"] = shapely.transform(wkt.loads(d["polygon"]), frame.px).wkt
             except Exception:
                 d.pop("polygon")
     return out

@@ -148,27 +148,23 @@ def _axis_angles(poly) -> list[float]:
         e1, e2 = c[1] - c[0], c[2] - c[1]
         e = e1 if np.hypot(*e1) >= np.hypot(*e2) else e2
         out.append(math.atan2(e[1], e[0]))
-    # principal axes of the area (second moments from a triangulation-free boundary formula)
+    # principal axes of the area: second moments of a uniform grid sample (robust to
+    # vertex density); the boundary vertices when the grid misses a thin polygon
     import shapely
 
-    pts = []
-    for p in shapely.get_parts(poly):
-        pts.append(np.asarray(p.exterior.coords))
-    xy = np.concatenate(pts)
-    # sample the area uniformly on a grid for the moments (robust to vertex density)
     minx, miny, maxx, maxy = poly.bounds
     n = 40
     gx, gy = np.meshgrid(np.linspace(minx, maxx, n), np.linspace(miny, maxy, n))
     inside = shapely.contains_xy(poly, gx.ravel(), gy.ravel())
     if inside.sum() >= 3:
         q = np.stack([gx.ravel()[inside], gy.ravel()[inside]], 1)
-        q = q - q.mean(0)
-        w, v = np.linalg.eigh(q.T @ q)
-        out.append(math.atan2(v[1, 1], v[0, 1]))
-    elif len(xy) >= 3:
-        q = xy - xy.mean(0)
-        w, v = np.linalg.eigh(q.T @ q)
-        out.append(math.atan2(v[1, 1], v[0, 1]))
+    else:
+        q = np.concatenate([np.asarray(p.exterior.coords) for p in shapely.get_parts(poly)])
+        if len(q) < 3:
+            return out
+    q = q - q.mean(0)
+    _, v = np.linalg.eigh(q.T @ q)
+    out.append(math.atan2(v[1, 1], v[0, 1]))
     return out
 
 

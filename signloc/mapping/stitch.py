@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import math
 import re
-from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -79,16 +78,7 @@ def _floor_node(graph: NavGraph) -> Any | None:
 
 def floor_polygon(graph: NavGraph):
     """The floor's exterior polygon (shapely) from its ``floor`` node, else None."""
-    from shapely import wkt
-
-    f = _floor_node(graph)
-    if f is None or not graph.node(f).get("polygon"):
-        return None
-    try:
-        geom = wkt.loads(graph.node(f)["polygon"])
-    except Exception:  # shapely raises its own error types for bad WKT
-        return None
-    return None if geom.is_empty else geom
+    return floor_polygon_of(graph, _floor_node(graph))
 
 
 def place_floor(piece: FloorPiece) -> NavGraph:
@@ -134,13 +124,9 @@ def place_floor(piece: FloorPiece) -> NavGraph:
 
 
 def _connectors(graph: NavGraph, nodes: list[Any]) -> list[Any]:
-    """Vertical connectors among `nodes`: places first, portals where no place has the category."""
-    out = []
-    for n in nodes:
-        d = graph.node(n)
-        if d["kind"] in ("place", "portal") and d.get("category") in VERTICAL_CATEGORIES:
-            out.append(n)
-    return out
+    """Vertical connectors among `nodes`: places and portals of a vertical category."""
+    return [n for n in nodes if graph.node(n)["kind"] in ("place", "portal")
+            and graph.node(n).get("category") in VERTICAL_CATEGORIES]
 
 
 def _is_walk_node(graph: NavGraph, n: Any) -> bool:
@@ -177,8 +163,9 @@ def join_floors(graph: NavGraph, floors: list[tuple[FloorPiece, list[Any]]],
         items.sort(key=lambda it: (it[0].z, it[0].level))
         for (pa, na), (pb, nb) in zip(items, items[1:], strict=False):
             ca, cb = _connectors(graph, na), _connectors(graph, nb)
-            for c in ca + cb:
-                _reach(graph, c, na if c in set(ca) else nb, connector_radius * 2, report)
+            for cs, ns in ((ca, na), (cb, nb)):
+                for c in cs:
+                    _reach(graph, c, ns, connector_radius * 2, report)
             used_b: set[Any] = set()
             pairs = []
             for u in ca:
@@ -411,15 +398,17 @@ def stitch(
                 out.add_edge(bid, e, "access")
                 out.add_edge(e, bid, "access")
             # mapped OSM entrances not yet linked: to the nearest walkable node inside
+            inside = q = None
             for v in osm_ent:
                 if any(lk["osm_node"] == v for lk in linked):
                     continue
-                inside = [n for n in nodes if out.node(n)["kind"] in TRAVERSABLE_KINDS | {"portal"}
-                          and _is_walk_node(out, n)]
+                if inside is None:  # the floor's walkable nodes, once per floor
+                    inside = [n for n in nodes if out.node(n)["kind"] in TRAVERSABLE_KINDS | {"portal"}
+                              and _is_walk_node(out, n)]
+                    q = np.array([out.node(n)["pos"] for n in inside])
                 if not inside:
                     continue
                 pv = out.node(v)["pos"]
-                q = np.array([out.node(n)["pos"] for n in inside])
                 dd = np.hypot(q[:, 0] - pv[0], q[:, 1] - pv[1])
                 j = int(np.argmin(dd))
                 if dd[j] <= entrance_radius:
@@ -477,11 +466,3 @@ def floor_polygon_of(graph: NavGraph, floor_node: Any):
     except Exception:
         return None
     return None if g.is_empty else g
-
-
-def summary_counts(graph: NavGraph) -> dict[str, dict[str, int]]:
-    """Nodes by kind per floor ('outdoor' for nodes without a floor)."""
-    out: dict[str, Counter] = {}
-    for _, d in graph.g.nodes(data=True):
-        out.setdefault(str(d.get("floor") or "outdoor"), Counter())[d["kind"]] += 1
-    return {k: dict(v) for k, v in sorted(out.items())}

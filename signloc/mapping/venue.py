@@ -144,6 +144,8 @@ def load_venue(path: str | Path) -> Venue:
     seen_b: set[str] = set()
     for i, bt in enumerate(blds):
         bkey = f"building[{i}]"
+        if not isinstance(bt, dict):
+            raise SignlocError("must be a table ([[building]])", path=path, key=bkey)
         _check(bt, BUILDING_KEYS, bkey, path)
         if "name" not in bt:
             raise SignlocError("missing key 'name'", path=path, key=f"{bkey}.name")

@@ -237,7 +237,7 @@ def _areas_from_labels(labels: np.ndarray, px_per_m: float) -> dict[int, Area]:
 
 
 def gap_contacts(seg: Segmentation, reach_px: float = 2.5) -> list[tuple[int, np.ndarray]]:
-    """Gap components with the labels they touch: [(component pixel rows/cols, labels)].
+    """Gap components with the labels they touch: [(labels, (rows, cols))].
 
     Returned as a list of (labels array, (rows, cols)) pairs, one per gap component that
     touches at least two areas — candidate door openings and passages.

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import numbers
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -119,6 +120,11 @@ class FloorplanParams:
         if self.px_per_m is not None and (not isinstance(self.px_per_m, (int, float))
                                           or not self.px_per_m > 0):
             bad("px_per_m", f"must be a positive number, got {self.px_per_m!r}")
+        for f in dataclasses.fields(self):  # every other numeric parameter: a number
+            v = getattr(self, f.name)
+            if (isinstance(f.default, (int, float)) and not isinstance(f.default, bool)
+                    and (isinstance(v, bool) or not isinstance(v, numbers.Real) or v != v)):
+                bad(f.name, f"must be a number, got {v!r}")
         if not 0 < int(self.ink_threshold) < 256:
             bad("ink_threshold", "must be in 1..255")
         if isinstance(self.walkable_color, str) and self.walkable_color.lower() in ("auto", "none"):
@@ -129,7 +135,9 @@ class FloorplanParams:
             bad("assume_doors", f"must be \"labelled\", \"all\" or \"none\", got {self.assume_doors!r}")
         if self.outline_walls not in (True, False, "auto"):
             bad("outline_walls", f"must be true, false or \"auto\", got {self.outline_walls!r}")
-        if not (isinstance(self.origin, (list, tuple)) and len(self.origin) == 2):
+        if not (isinstance(self.origin, (list, tuple)) and len(self.origin) == 2
+                and all(isinstance(v, numbers.Real) and not isinstance(v, bool)
+                        for v in self.origin)):
             bad("origin", f"must be [x, y], got {self.origin!r}")
 
 
@@ -197,7 +205,8 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
     rgb = pre.load_rgb(path) if path is not None else np.ascontiguousarray(source[..., :3])
     ppm = float(p.px_per_m or p.default_px_per_m)
     raster = pre.working_raster(rgb, ppm, p.work_px_per_m, p.max_pixels, p.ink_threshold)
-    del rgb
+    if p.px_per_m is not None or not (p.ocr or spotter is not None):
+        rgb = None  # no scale bar will be looked for: free the full-resolution image now
     pre.check_not_blank(raster, path)
     q = raster.px_per_m
     t["preprocess"] = time.perf_counter() - t0
@@ -226,9 +235,8 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
             ppm_work, bar = found
             ppm = ppm_work / raster.scale  # pixels per metre of the original image
             old_scale = raster.scale
-            rgb = pre.load_rgb(path) if path is not None else np.ascontiguousarray(source[..., :3])
+            # the image decoded above, resampled at the scale the bar gives
             raster = pre.working_raster(rgb, ppm, p.work_px_per_m, p.max_pixels, p.ink_threshold)
-            del rgb
             f = raster.scale / old_scale
             for tb in texts:
                 tb.quad = np.asarray(tb.quad, np.float64) * f
@@ -236,6 +244,7 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
             scale_source = "scale bar"
             if color is not None:
                 walkable = pre.color_mask(raster.rgb, color, p.color_tol)
+    rgb = None
     quads = [np.asarray(tb.quad, np.float64) for tb in texts]
     t["ocr"] = time.perf_counter() - t0
 

@@ -110,7 +110,6 @@ def trace(skel: np.ndarray, dt: np.ndarray) -> nx.MultiGraph:
                 g.add_node(v, xy=pts[-1], r=float(dt[order[-1]]))
         line = np.array([g.nodes[u]["xy"], *pts, g.nodes[v]["xy"]], np.float64)
         _add(g, u, v, line)
-    # adjacent node clusters (junction pixels touching each other across clusters)
     return g
 
 
