@@ -28,7 +28,6 @@ from __future__ import annotations
 import ast
 import base64
 import contextlib
-import email.utils
 import hashlib
 import json
 import logging
@@ -36,11 +35,9 @@ import math
 import os
 import random
 import re
-import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -342,6 +339,8 @@ def parse_retry_after(headers: Any, now: float | None = None) -> float | None:
         return max(0.0, v) if math.isfinite(v) else None
     except ValueError:
         pass
+    import email.utils  # lazy, like tempfile and concurrent.futures: only some calls need them
+
     try:
         when = email.utils.parsedate_to_datetime(ra)
     except (TypeError, ValueError, IndexError):
@@ -456,7 +455,8 @@ class VlmClient:
             raise ValueError("base_url is required, e.g. 'http://127.0.0.1:8000/v1'")
         parts = urlsplit(base_url.strip())
         if parts.scheme not in ("http", "https") or not parts.hostname:
-            raise ValueError(f"base_url must be an http(s) URL, got {base_url!r}")
+            shown = parts._replace(netloc=parts.netloc.rpartition("@")[2]).geturl()  # no user:password
+            raise ValueError(f"base_url must be an http(s) URL, got {shown!r}")
         if not isinstance(model, str) or not model.strip():
             raise ValueError("model is required (the name the server serves, e.g. 'Qwen/Qwen2.5-VL-7B-Instruct')")
         if response_format not in FORMAT_MODES:
@@ -471,6 +471,13 @@ class VlmClient:
                                 ("max_tokens", max_tokens, 1)):
             if isinstance(value, bool) or not isinstance(value, int) or value < lo:
                 raise ValueError(f"{name} must be an integer >= {lo}, got {value!r}")
+        # checked here: a bad value would otherwise fail every request (seed) or be sent as is
+        if top_p is not None and (isinstance(top_p, bool) or not isinstance(top_p, int | float)
+                                  or not 0.0 <= top_p <= 1.0):
+            raise ValueError(f"top_p must be a number in [0, 1], got {top_p!r}")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | float)
+                                 or not float(seed).is_integer()):
+            raise ValueError(f"seed must be an integer, got {seed!r}")
         if sleep is not None and not callable(sleep):
             raise ValueError("sleep must be callable")
         path = parts.path.rstrip("/")
@@ -612,18 +619,12 @@ class VlmClient:
         """
         if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
             raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
-        content: list[dict[str, Any]] = [{"type": "text", "text": prompt}]
         image_bytes = b""
         if image is not None:
             if isinstance(image, bytes | bytearray):
                 image_bytes = bytes(image)
             else:
                 image_bytes, image_mime = encode_image(image, fmt=image_format, max_side=max_side)
-            content.append({"type": "image_url", "image_url": {"url": data_url(image_bytes, image_mime)}})
-        messages: list[dict[str, Any]] = []
-        if system:
-            messages.append({"role": "system", "content": system})
-        messages.append({"role": "user", "content": content})
         if self.temperature == 0 and samples > 1:
             log.debug("temperature 0: %d samples would be identical, asking for 1", samples)
             samples = 1
@@ -635,6 +636,14 @@ class VlmClient:
             log.debug("VLM cache hit %s (%d answers)", key[:12], len(cached))
             return Completion(cached, from_cache=True)
 
+        # the request (with the image as a base64 data URL) is only built on a cache miss
+        content: list[dict[str, Any]] = [{"type": "text", "text": prompt}]
+        if image is not None:
+            content.append({"type": "image_url", "image_url": {"url": data_url(image_bytes, image_mime)}})
+        messages: list[dict[str, Any]] = []
+        if system:
+            messages.append({"role": "system", "content": system})
+        messages.append({"role": "user", "content": content})
         texts, requests, complete = self._sample(messages, samples, schema, schema_name)
         if complete:
             self._cache_put(key, texts, prompt)
@@ -689,6 +698,8 @@ class VlmClient:
                   "created": datetime.now(UTC).isoformat(timespec="seconds"),
                   "prompt_sha256": hashlib.sha256(prompt.encode("utf-8")).hexdigest(),
                   "answers": texts}
+        import tempfile
+
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=path.parent)
@@ -742,6 +753,8 @@ class VlmClient:
             texts.extend(got[:1])
             offsets = offsets[1:]
         if offsets:
+            from concurrent.futures import ThreadPoolExecutor
+
             with ThreadPoolExecutor(max_workers=min(self.concurrency, len(offsets)),
                                     thread_name_prefix="signloc-vlm") as pool:
                 futures = [pool.submit(self._request, messages, 1, schema, schema_name, off)
@@ -821,7 +834,7 @@ class VlmClient:
                                  self.host, sent_mode, exc.status, exc.message, nxt)
 
     def _fail(self, status: int | None, reason: str, attempts: int, what: str = "") -> VlmError:
-        reason = self._redact(reason)
+        reason, what = self._redact(reason), self._redact(what)
         head = f"VLM request to {self.host} failed"
         if status is not None:
             head += f": HTTP {status}"

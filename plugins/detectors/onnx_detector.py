@@ -58,7 +58,7 @@ class OnnxDetector:
                  layout: str = "xywh-score", classes: list[int] | None = None,
                  score_threshold: float = 0.25, nms_threshold: float = 0.45, max_detections: int = 20,
                  rgb: bool = True, normalize: bool = True, threads: int = 1,
-                 channels_first: bool | None = None, base_dir: str | Path | None = None) -> None:
+                 channels_first: bool | None = None, *, base_dir: str | Path | None = None) -> None:
         if not model:
             raise ValueError("the onnx detector needs 'model', the path of an .onnx file")
         if layout not in LAYOUTS:

@@ -5,7 +5,8 @@ an image are looked up by ``context["image_name"]`` (exact name, then file name,
 a unique path tail). ``spread`` moves that share of each cue's probability to the two
 neighbouring directions, to mimic a parser that is sure of the label but not quite of
 the arrow. Without annotations (no file configured) or for an image not in the file,
-it returns no cues. The annotations are per image, so with ``once_per_frame`` (default)
+it returns no cues. A relative ``annotations`` path is taken relative to the config
+file (context ``base_dir``). The annotations are per image, so with ``once_per_frame`` (default)
 the cues are given once per frame: further regions parsed with the same context dict
 (the pipeline shares one per frame) get none, and a frame's cues are not duplicated.
 """
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import os
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -30,13 +32,18 @@ class MockParser:
     """Cues from an annotation file keyed by image name (ground-truth parsing)."""
 
     def __init__(self, annotations: str | os.PathLike[str] | None = None, spread: float = 0.0,
-                 once_per_frame: bool = True) -> None:
+                 once_per_frame: bool = True, *, base_dir: str | os.PathLike[str] | None = None) -> None:
         if isinstance(spread, bool) or not isinstance(spread, int | float) or not 0.0 <= spread < 1.0:
             raise ValueError(f"spread must be a number in [0, 1), got {spread!r}")
         self.spread = float(spread)
         self.once_per_frame = bool(once_per_frame)
         self._last: tuple[Any, str] | None = None  # (context of the frame, image name) last answered
-        self.path = None if not annotations else os.fspath(annotations)
+        self.path = None
+        if annotations:
+            p = Path(annotations).expanduser()
+            if not p.is_absolute() and base_dir is not None:
+                p = Path(base_dir) / p  # relative to the config file's folder
+            self.path = os.fspath(p)
         self.annotations = read_annotations(self.path) if self.path else {}
         if not self.path:
             log.debug("mock sign parser without an annotation file: it will return no cues")

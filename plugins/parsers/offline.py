@@ -70,8 +70,9 @@ def clean_line(text: str) -> tuple[str, str | None]:
                     vertical = vertical or VERTICAL_WORDS[head]
                     t, changed = " ".join(words[n:]), True
                     break
-    if normalize(t).replace("0", "o") in VERTICAL_WORDS:  # the whole line is "Downstairs"
-        return "", VERTICAL_WORDS[normalize(t).replace("0", "o")]
+    whole = normalize(t).replace("0", "o")
+    if whole in VERTICAL_WORDS:  # the whole line is "Downstairs"
+        return "", VERTICAL_WORDS[whole]
     return t.strip(), vertical
 
 
@@ -211,10 +212,13 @@ class OfflineParser:
             import cv2
 
             f = min(self.min_text_height / th, 4.0)
+
+            def scaled(boxes: list[TextBox]) -> list[TextBox]:
+                return [TextBox(np.asarray(b.quad, dtype=np.float32) * f, b.text, b.score) for b in boxes]
+
             crop = cv2.resize(crop, None, fx=f, fy=f, interpolation=cv2.INTER_CUBIC)
-            texts = [TextBox(np.asarray(b.quad, dtype=np.float32) * f, b.text, b.score) for b in texts]
-            lines = [(r, lab, v, tuple(x * f for x in bx), [TextBox(np.asarray(m.quad, dtype=np.float32) * f, m.text, m.score)
-                                                             for m in mem]) for r, lab, v, bx, mem in lines]
+            texts = scaled(texts)
+            lines = [(r, lab, v, tuple(x * f for x in bx), scaled(mem)) for r, lab, v, bx, mem in lines]
         seg = segment(crop, texts)
         arrows = find_arrows(crop, texts, seg=seg)
         dividers = find_dividers(seg, texts) if arrows else []

@@ -12,6 +12,7 @@ fallbacks and the cache live in `signloc.vlm.VlmClient`.
 from __future__ import annotations
 
 import logging
+import math
 import os
 import re
 from collections.abc import Callable, Iterable, Mapping
@@ -108,7 +109,7 @@ def _direction_weights(value: Any) -> dict[str, float] | None:
                 w = float(v)
             except (TypeError, ValueError):
                 continue
-            if d and w > 0 and w == w and w != float("inf"):
+            if d and w > 0 and math.isfinite(w):
                 out[d] = out.get(d, 0.0) + w
         return out or None
     return None
@@ -117,9 +118,8 @@ def _direction_weights(value: Any) -> dict[str, float] | None:
 def _item_cue(item: Any) -> tuple[str, dict[str, float]] | None:
     if isinstance(item, Mapping):
         low = {str(k).strip().lower(): v for k, v in item.items()}
-        label = next((_clean_label(low[k]) for k in _LABEL_KEYS if k in low and _clean_label(low[k])), None)
-        dirs = next((_direction_weights(low[k]) for k in _DIR_KEYS if k in low and _direction_weights(low[k])),
-                    None)
+        label = next((lab for k in _LABEL_KEYS if k in low and (lab := _clean_label(low[k]))), None)
+        dirs = next((d for k in _DIR_KEYS if k in low and (d := _direction_weights(low[k]))), None)
         if label and dirs:
             return label, dirs
         return None
@@ -191,26 +191,29 @@ def parse_answer(text: str) -> SampleCues | None:
         return None
 
 
-def _label_texts(labels: Any) -> list[str]:
-    """The place labels given in context (a list, a set, a mapping's keys, a LabelIndex)."""
+def _labels_by_norm(labels: Any) -> dict[str, str]:
+    """The place labels given in context (a list, a set, a mapping's keys, a LabelIndex),
+    by normal form: normalized label -> the first label (whitespace collapsed) with it."""
     if labels is None:
-        return []
+        return {}
     if hasattr(labels, "texts") and not isinstance(labels, str | bytes):
         labels = labels.texts
     if isinstance(labels, Mapping):
         labels = labels.keys()
     if isinstance(labels, str) or not isinstance(labels, Iterable):
-        return []
+        return {}
     out: dict[str, str] = {}
     for lab in labels:
         if isinstance(lab, str) and lab.strip():
             out.setdefault(normalize(lab), " ".join(lab.split()))
-    return [v for k, v in out.items() if k]
+    out.pop("", None)
+    return out
 
 
 def candidate_labels(labels: Any, texts: list[str], limit: int) -> list[str]:
     """Up to `limit` place labels, those most similar to the OCR text first."""
-    pool = _label_texts(labels)
+    by_norm = _labels_by_norm(labels)
+    pool = list(by_norm.values())
     if limit <= 0 or not pool:
         return []
     if not texts:
@@ -220,7 +223,7 @@ def candidate_labels(labels: Any, texts: list[str], limit: int) -> list[str]:
     queries = [q for q in (normalize(t) for t in texts) if len(q) >= 3]  # "2", "B" match anything
     if not queries:
         return pool[:limit]
-    normed = [normalize(p) for p in pool]
+    normed = list(by_norm)  # the normal form of each label of `pool`
     # whole-string similarity, plus WRatio's partial matching for lines holding a label and more
     scores = (process.cdist(queries, normed, scorer=fuzz.ratio, workers=1)
               + process.cdist(queries, normed, scorer=fuzz.WRatio, workers=1)).max(axis=0)
@@ -304,8 +307,10 @@ class VlmHttpParser:
             raise ValueError(f"spread must be in [0, 1), got {spread!r}")
         if isinstance(max_labels, bool) or not isinstance(max_labels, int) or max_labels < 0:
             raise ValueError(f"max_labels must be an integer >= 0, got {max_labels!r}")
-        if image_format.lower() not in ("png", "jpg", "jpeg"):
+        if not isinstance(image_format, str) or image_format.lower() not in ("png", "jpg", "jpeg"):
             raise ValueError(f"image_format must be png or jpeg, got {image_format!r}")
+        if not isinstance(instructions, str):
+            raise ValueError(f"instructions must be a string, got {instructions!r}")
         self.client = VlmClient(
             base_url, model, api_key_env=api_key_env or None, temperature=temperature,
             max_tokens=max_tokens, top_p=top_p, seed=seed, timeout=timeout,

@@ -27,12 +27,14 @@ class PPOCRSpotter:
     (drop lines recognised with a lower score), ``box_thresh``/``unclip_ratio`` (DB
     detector post-processing), ``use_cls`` (the 180° text-direction classifier; off by
     default, signs are upright), ``log_level`` (rapidocr's own logger; silenced by default),
-    ``model_dir`` (a folder with other PP-OCR ONNX models of the same file names).
+    ``model_dir`` (a folder with other PP-OCR ONNX models of the same file names; a
+    relative path is taken relative to the config file).
     """
 
     def __init__(self, threads: int = 1, max_side: int = 960, min_score: float = 0.5,
                  box_thresh: float = 0.5, unclip_ratio: float = 1.6, use_cls: bool = False,
-                 log_level: str = "critical", model_dir: str | None = None) -> None:
+                 log_level: str = "critical", model_dir: str | None = None, *,
+                 base_dir: str | Path | None = None) -> None:
         if int(threads) < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         if int(max_side) < 64:
@@ -47,6 +49,8 @@ class PPOCRSpotter:
         self.use_cls = bool(use_cls)
         self.log_level = str(log_level)
         self.model_dir = model_dir
+        if model_dir and base_dir is not None and not Path(model_dir).expanduser().is_absolute():
+            self.model_dir = str(Path(base_dir) / model_dir)  # relative to the config file's folder
         self._engine: Any = None
         self._lock = threading.Lock()
 

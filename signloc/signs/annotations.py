@@ -110,7 +110,7 @@ def read_annotations(path: str | os.PathLike[str]) -> Annotations:
         # one JSON object for the whole file: the Sign-Understanding layout?
         try:
             whole = json.loads(text)
-        except ValueError:
+        except (ValueError, RecursionError):
             whole = None
         if isinstance(whole, dict) and "image" not in whole and "cues" not in whole:
             return _read_sign_understanding(whole, p)
@@ -122,6 +122,8 @@ def read_annotations(path: str | os.PathLike[str]) -> Annotations:
             continue
         try:
             obj = json.loads(line)
+        except RecursionError:
+            raise SignlocError("invalid JSON: nested too deeply", path=p, line=lineno) from None
         except ValueError as exc:
             raise SignlocError(f"invalid JSON: {exc.msg} (column {exc.colno})"
                                if isinstance(exc, json.JSONDecodeError) else f"invalid JSON: {exc}",

@@ -14,6 +14,7 @@ import re
 from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from itertools import islice
 
 from signloc.directions import ALL, LOCATIONAL, PLANAR, normalize_name
 from signloc.labels import normalize, similarity
@@ -128,14 +129,13 @@ def _identifiers(norm: str) -> list[str]:
 
 @dataclass
 class _Group:
-    names: Counter = field(default_factory=Counter)
-    order: list[str] = field(default_factory=list)
+    names: Counter = field(default_factory=Counter)  # label -> readings, in first-seen order
     votes: dict[int, dict[str, float]] = field(default_factory=dict)  # sample -> summed weights
     first: int = 0
 
     def representative(self) -> str:
-        best = max(self.names.values())
-        return next(n for n in self.order if self.names[n] == best)
+        """The most frequent reading (the first seen among equals)."""
+        return max(self.names, key=self.names.__getitem__)
 
 
 def empirical_cues(
@@ -165,21 +165,20 @@ def empirical_cues(
                 continue
             target = None
             for gi, g in enumerate(groups):
-                if any(same_label(label, n, merge_threshold) for n in g.order[:5]):
+                if any(same_label(label, n, merge_threshold) for n in islice(g.names, 5)):
                     # two different labels of one sample are two places, not one
-                    if gi in taken and not any(normalize(label) == normalize(n) for n in g.order):
+                    if gi in taken and not any(normalize(label) == normalize(n) for n in g.names):
                         continue
-                    target = g
+                    target = gi
                     break
             if target is None:
-                target = _Group(first=seq)
-                groups.append(target)
+                target = len(groups)
+                groups.append(_Group(first=seq))
             seq += 1
-            taken.add(groups.index(target))
-            if label not in target.names:
-                target.order.append(label)
-            target.names[label] += 1
-            vote = target.votes.setdefault(si, {})
+            taken.add(target)
+            group = groups[target]
+            group.names[label] += 1
+            vote = group.votes.setdefault(si, {})
             for d, w in dist.items():
                 vote[d] = vote.get(d, 0.0) + w / total
     out: list[tuple[float, int, Cue]] = []

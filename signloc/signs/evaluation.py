@@ -9,7 +9,6 @@ each annotated cue is matched at most once (best label score first).
 
 from __future__ import annotations
 
-import os
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
@@ -18,14 +17,8 @@ import numpy as np
 
 from signloc.directions import ALL, distribution_vector
 from signloc.labels import similarity
+from signloc.signs.annotations import read_annotations as read_annotations  # re-exported
 from signloc.types import Cue
-
-
-def read_annotations(path: str | os.PathLike[str]) -> dict[str, list[tuple[str, str]]]:
-    """Annotations by image name (DESIGN.md §6b), read by `signloc.signs.annotations`."""
-    from signloc.signs.annotations import read_annotations as reader
-
-    return reader(path)
 
 
 def top_direction(cue: Cue) -> str:

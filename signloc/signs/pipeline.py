@@ -12,13 +12,14 @@ from __future__ import annotations
 
 import logging
 import os
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from signloc.config import Config
+from signloc.config import Config, load_config
 from signloc.errors import SignlocError
 from signloc.labels import LabelIndex
 from signloc.signs.shortlist import shortlist
@@ -152,8 +153,6 @@ class SignPipeline:
 
     def __init__(self, config: Config | None = None, graph: NavGraph | None = None,
                  registry: Registry | None = None) -> None:
-        from signloc.config import load_config
-
         self.config = config if config is not None else load_config(None)
         self.settings = self.config.section("signs")
         self.graph = graph
@@ -172,14 +171,11 @@ class SignPipeline:
     def plugin(self, slot: str) -> Any:
         """The plugin instance of a slot (created once)."""
         if slot not in self._plugins:
-            self._plugins[slot] = self.config.create(slot, registry=self.registry, graph=self.graph,
-                                                     base_dir=self.config.base_dir)
+            self._plugins[slot] = self.config.create(slot, registry=self.registry, graph=self.graph)
         return self._plugins[slot]
 
     def process(self, image_path: str | os.PathLike[str]) -> SignResult:
         """Cues found in one image file; never raises for a bad image (see SignResult)."""
-        import time
-
         name = Path(image_path).name
         res = SignResult(image=name)
         t0 = time.perf_counter()
@@ -191,35 +187,30 @@ class SignPipeline:
             res.error = res.skipped = exc.format()
             return res
         res.timings["read"] = time.perf_counter() - t0
-        try:
-            self._run(image, scale, res)
-        except SignlocError as exc:  # a plugin's bad config or a failing service
-            res.error = res.skipped = f"{name}: {exc.format()}"
-            res.signs, res.cues = [], []
-        except Exception as exc:  # a plugin bug must not end a long run: count the frame
-            log.debug("sign pipeline failed on %s", name, exc_info=True)
-            res.error = res.skipped = f"{name}: sign pipeline failed: {type(exc).__name__}: {exc}"
-            res.signs, res.cues = [], []
+        self._run_guarded(image, scale, res)
         res.timings["total"] = time.perf_counter() - t0
         return res
 
     def process_array(self, image: np.ndarray, name: str = "<array>") -> SignResult:
         """Like `process` for an image already in memory (BGR uint8)."""
         res = SignResult(image=name)
-        try:
-            self._run(np.ascontiguousarray(image), 1.0, res)
-        except SignlocError as exc:
-            res.error = res.skipped = f"{name}: {exc.format()}"
-            res.signs, res.cues = [], []
-        except Exception as exc:
-            log.debug("sign pipeline failed on %s", name, exc_info=True)
-            res.error = res.skipped = f"{name}: sign pipeline failed: {type(exc).__name__}: {exc}"
-            res.signs, res.cues = [], []
+        self._run_guarded(image, 1.0, res)
         return res
 
-    def _run(self, image: np.ndarray, scale: float, res: SignResult) -> None:
-        import time
+    def _run_guarded(self, image: np.ndarray, scale: float, res: SignResult) -> None:
+        """`_run`, with a failure recorded in `res` (no cues) instead of raised."""
+        try:
+            self._run(image, scale, res)
+        except SignlocError as exc:  # a plugin's bad config or a failing service
+            res.error = res.skipped = f"{res.image}: {exc.format()}"
+            res.signs, res.cues = [], []
+        except Exception as exc:  # a plugin bug must not end a long run: count the frame
+            log.debug("sign pipeline failed on %s", res.image, exc_info=True)
+            res.error = res.skipped = f"{res.image}: sign pipeline failed: {type(exc).__name__}: {exc}"
+            res.signs, res.cues = [], []
 
+    def _run(self, image: np.ndarray, scale: float, res: SignResult) -> None:
+        image = np.ascontiguousarray(image)  # a no-op for the images `read_image` returns
         s = self.settings
         t = time.perf_counter()
         spotter = self.plugin("text_spotter")

@@ -522,7 +522,6 @@ def render_sign(cues: Sequence[tuple[str, str]], rng: np.random.Generator, size:
             box = np.array([[x, y], [x + w, y], [x + w, y + h], [x, y + h]], np.float32)[None]
             keep.append(cv2.perspectiveTransform(box, Hm)[0])
         # the border line is content too, but it may be hidden: keep only compact parts
-        ph, pw = panel.shape[:2]
         keep = [k for k in keep if (k[:, 0].max() - k[:, 0].min()) < 0.9 * (quad[:, 0].max() - quad[:, 0].min())]
         _occlude(img, quad.astype(np.float32), keep, rng)
         style["occluded"] = True
@@ -531,7 +530,7 @@ def render_sign(cues: Sequence[tuple[str, str]], rng: np.random.Generator, size:
     x0, y0 = np.floor(quad.min(axis=0)).astype(int)
     x1, y1 = np.ceil(quad.max(axis=0)).astype(int)
     box = (max(0, int(x0)), max(0, int(y0)), min(size[0], int(x1)), min(size[1], int(y1)))
-    ordered = [(lab, d) for lab, d in cues]
+    ordered = [(lab, d) for lab, d in cues]  # as tuples, in the order given
     return RenderedSign(img, ordered, box, style["layout"], style)
 
 

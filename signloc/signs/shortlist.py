@@ -32,10 +32,12 @@ class ShortlistResult:
     reason: str | None = None
 
 
+_VERTICAL_WORDS = frozenset({"up", "down", "upstairs", "downstairs"})
+
+
 def _strip_vertical(text: str) -> str:
     words = text.split()
-    drop = {"up", "down", "upstairs", "downstairs"}
-    while len(words) > 1 and words[-1].lower().strip(".:") in drop:
+    while len(words) > 1 and words[-1].lower().strip(".:") in _VERTICAL_WORDS:
         words.pop()
     return " ".join(words)
 
@@ -67,7 +69,11 @@ def shortlist(texts: list[TextBox], index: LabelIndex, threshold: float = 0.75,
     for t in texts:
         if sum(c.isalnum() for c in t.text) < min_chars:
             continue
-        m = index.best(t.text, threshold=threshold) or index.best(_strip_vertical(t.text), threshold=threshold)
+        m = index.best(t.text, threshold=threshold)
+        if m is None:  # "Library Up": try again without the floor-change word (if any)
+            stripped = _strip_vertical(t.text)
+            if stripped != " ".join(t.text.split()):
+                m = index.best(stripped, threshold=threshold)
         if m is not None:
             matches.append((t, m))
     if not matches:  # a long label written on two rows matches only as a whole
