@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from signloc.directions import wrap_angle
 from signloc.errors import SignlocError
 
 HEADING_TOL = math.pi / 4
@@ -35,6 +36,13 @@ def _same_node(a: Any, b: Any) -> bool:
     return a == b or str(a) == str(b)
 
 
+def heading_ok(est: float, gt: float | None, tol: float = HEADING_TOL) -> bool:
+    """Is an estimated heading within `tol` of the ground truth (None: not checked)."""
+    if gt is None:
+        return True
+    return bool(abs(wrap_angle(est - gt)) <= tol + 1e-9)
+
+
 def score_sequence(name: str, gts: list[tuple[Any, float | None]], estimates: list[dict[str, Any] | None]) -> SequenceScore:
     """Score one sequence: ground truth (node, heading) and estimates per sign, in order."""
     correct = []
@@ -42,13 +50,11 @@ def score_sequence(name: str, gts: list[tuple[Any, float | None]], estimates: li
         ok = est is not None and _same_node(est.get("node"), node)
         if ok and heading is not None:
             h = est.get("heading")
-            ok = h is not None and abs((float(h) - heading + math.pi) % (2 * math.pi) - math.pi) <= HEADING_TOL + 1e-9
+            ok = h is not None and heading_ok(float(h), heading)
         correct.append(bool(ok))
-    first = None
-    for i in range(len(correct)):
-        if all(correct[i:]):
-            first = i + 1
-            break
+    # the sign after the last wrong one, if that sign exists
+    last_wrong = max((i for i, c in enumerate(correct) if not c), default=-1)
+    first = last_wrong + 2 if last_wrong + 1 < len(correct) else None
     return SequenceScore(name, len(correct), first, correct)
 
 

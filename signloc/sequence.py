@@ -246,11 +246,16 @@ class ResultWriter:
 
 
 def read_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    """Records of a result file; each must carry an integer ``event`` and a ``node``."""
+    """Records of a result file; each must carry an integer ``event`` and a ``node``, and
+    its ``heading``, when given, must be a number (or null)."""
     out = []
     for i, rec in iter_json_lines(path, "result"):
         if not isinstance(rec, dict) or not isinstance(rec.get("event"), int) or "node" not in rec:
             raise SignlocError("a result needs an integer event and a node", path=Path(path),
+                               line=i + 1)
+        h = rec.get("heading")
+        if h is not None and (isinstance(h, bool) or not isinstance(h, int | float)):
+            raise SignlocError(f"result heading must be a number, got {h!r}", path=Path(path),
                                line=i + 1)
         out.append(rec)
     return out

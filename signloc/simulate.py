@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from signloc.directions import DOWN, LOCATIONAL, PLANAR, UP, quantize8
+from signloc.directions import DOWN, LOCATIONAL, PLANAR, UP, quantize8, wrap_angle
 from signloc.labels import normalize
 
 if TYPE_CHECKING:
@@ -278,8 +278,9 @@ class Simulator:
                 return d
         return v
 
-    def _walk(self, v: int, heading: float, dest: int) -> tuple[list[int], int, float, int]:
-        """Edges taken from v to the next stop; returns (edges, node, heading, dest)."""
+    def _walk(self, v: int, heading: float,
+              dest: int) -> tuple[list[int], list[str], int, float, int]:
+        """Edges taken from v to the next stop; returns (edges, moves, node, heading, dest)."""
         a, act, rng = self.a, self.actions, self.rng
         n_edges = int(rng.integers(2, 8))
         edges: list[int] = []
@@ -341,7 +342,7 @@ class Simulator:
 
         for e in edges:
             newh = float(act.heading_after(np.array([e]), np.array([h]))[0])
-            rot = (newh - h + math.pi) % (2 * math.pi) - math.pi
+            rot = wrap_angle(newh - h)
             if pending is not None:
                 emit(pending[0], pending[1], rot)
             elif abs(rot) > 1e-9:
@@ -373,7 +374,7 @@ class Simulator:
             if s > 0:
                 edges, moves, x, h, dest = self._walk(v, heading, dest)
                 turn = self._turn()
-                true_h = (h + turn + math.pi) % (2 * math.pi) - math.pi
+                true_h = wrap_angle(h + turn)
                 if self.motion == "actions":
                     reported = turn + (rng.normal(0.0, self.noise.turn) if self.noise.turn else 0.0)
                     events.append({"type": "action", "moves": moves, "turn": round(reported, 5)})

@@ -18,6 +18,7 @@ from typing import Any
 from signloc import hookimpl
 from signloc.errors import SignlocError
 from signloc.graph import NavGraph
+from signloc.graph.model import dir8_between
 
 _ALLOWED: dict[tuple[str, str], str] = {
     ("networkx.classes.digraph", "DiGraph"): "networkx.classes.digraph",
@@ -187,10 +188,8 @@ def convert(raw: Any, path: Path) -> NavGraph:
         if kind == "contains":
             graph.g.add_edge(u, v, kind=kind, length=0.0, **attrs)
         else:
-            from signloc.directions import quantize8
-
             graph.g.add_edge(u, v, kind=kind, length=math.dist(pu, pv),
-                             dir8=int(quantize8(math.atan2(pv[1] - pu[1], pv[0] - pu[0]))), **attrs)
+                             dir8=dir8_between(pu, pv), **attrs)
     _assign_floors(graph)
     return graph
 

@@ -32,6 +32,7 @@ import numpy as np
 
 from signloc import hookimpl
 from signloc.graph.model import NavGraph
+from signloc.localization.actions import MIN_PLANAR
 from signloc.particles import Particles
 
 #: voxel grids per graph (built once per process and graph: ~1 s on the campus graph)
@@ -74,7 +75,7 @@ class OdometryMotion:
         self.seg_pa, self.seg_ab = pa, pb - pa
         self.seg_inv_den = 1.0 / np.maximum((self.seg_ab ** 2).sum(axis=1), 1e-12)
         self.seg_angle = np.arctan2(self.seg_ab[:, 1], self.seg_ab[:, 0])
-        self.seg_planar = np.hypot(self.seg_ab[:, 0], self.seg_ab[:, 1]) > 0.3
+        self.seg_planar = np.hypot(self.seg_ab[:, 0], self.seg_ab[:, 1]) > MIN_PLANAR
         length = np.linalg.norm(pb - pa, axis=1)
         counts = np.maximum(np.ceil(length / float(step)).astype(np.int64), 1) + 1
         seg = np.repeat(np.arange(self.seg_a.size), counts)

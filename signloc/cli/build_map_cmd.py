@@ -32,14 +32,11 @@ def _fmt_counts(c: dict) -> str:
 
 
 def cmd_build_map(args: argparse.Namespace) -> int:
-    from signloc.graph.load import save_graph
+    from signloc.graph.load import output_format, save_graph
     from signloc.mapping.venue import build_venue, load_venue
 
     out = Path(args.out)
-    name = out.name.lower()
-    if not name.endswith((".json", ".json.gz", ".graphml", ".geojson")):
-        raise SignlocError("unknown output format (use .json, .json.gz, .graphml or .geojson)",
-                           path=out)
+    output_format(out)  # refuse an unknown extension before building
     venue = load_venue(args.venue)
     progress = not args.no_progress and sys.stderr.isatty()
     result = build_venue(venue, progress=progress)

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from signloc.cli.common import add_config_options
+from signloc.errors import SignlocError
 
 
 def add_parser(sub) -> None:
@@ -107,9 +108,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from signloc.cli.common import config_from_args
-    from signloc.evaluation import format_table, score_sequence, scores_json
+    from signloc.evaluation import format_table, heading_ok, score_sequence, scores_json
     from signloc.graph.load import load_graph
-    from signloc.localization.run import Localizer, heading_ok, particles_snapshot
+    from signloc.localization.run import Localizer, particles_snapshot
     from signloc.sequence import ResultWriter, read_sequence
     from signloc.simulate import simulate_to_dir
 
@@ -121,8 +122,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     print(f"simulating {args.n} {args.noise} sequences of {args.signs} signs "
           f"({args.motion}) on {args.graph} ...")
-    paths = simulate_to_dir(graph, seq_dir, n=args.n, signs=args.signs, noise=args.noise,
-                            motion=args.motion, seed=args.seed)
+    try:
+        paths = simulate_to_dir(graph, seq_dir, n=args.n, signs=args.signs, noise=args.noise,
+                                motion=args.motion, seed=args.seed)
+    except ValueError as exc:  # as in `signloc simulate`: a graph the simulator cannot use
+        raise SignlocError(str(exc), path=args.graph) from None
     scores = []
     for path in tqdm(paths, desc="localizing", unit="seq", disable=None):
         events = read_sequence(path, graph)

@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 
-from signloc.graph.load import load_graph, save_graph
-
 
 def add_parser(sub) -> None:
     p = sub.add_parser("graph", help="inspect, convert and plot navigation graphs")
@@ -31,6 +29,8 @@ def add_parser(sub) -> None:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
+    from signloc.graph.load import load_graph
+
     graph = load_graph(args.graph)
     c = graph.counts()
     if args.json:
@@ -52,6 +52,8 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
+    from signloc.graph.load import load_graph, save_graph
+
     graph = load_graph(args.input)
     if args.crs:
         graph.meta["crs"] = args.crs
@@ -62,6 +64,7 @@ def cmd_convert(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    from signloc.graph.load import load_graph
     from signloc.plot import plot_graph
 
     graph = load_graph(args.graph)

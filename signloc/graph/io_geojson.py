@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from signloc.errors import SignlocError
 from signloc.graph.io_json import _jsonable
 from signloc.graph.model import NavGraph
 
@@ -21,8 +22,13 @@ def _transformer(crs: str | None):
     if not crs or str(crs).upper() in ("EPSG:4326", "WGS84"):
         return None
     from pyproj import Transformer
+    from pyproj.exceptions import CRSError
 
-    t = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+    try:
+        t = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+    except CRSError as exc:
+        raise SignlocError(f"cannot convert the graph's CRS {crs!r} to WGS84: {exc}",
+                           key="meta.crs") from None
     return lambda xy: np.column_stack(t.transform(np.asarray(xy)[:, 0], np.asarray(xy)[:, 1]))
 
 

@@ -73,18 +73,27 @@ def read_graphml(path: str | Path) -> NavGraph:
                 raise SignlocError(f"node id {s!r} is not an integer", path=path) from None
         return s
 
-    def unscalar(d: dict) -> dict:
-        return {k: (json.loads(v) if k in json_keys and isinstance(v, str) else v) for k, v in d.items()}
+    def unscalar(d: dict, what: str) -> dict:
+        try:
+            return {k: (json.loads(v) if k in json_keys and isinstance(v, str) else v)
+                    for k, v in d.items()}
+        except json.JSONDecodeError as exc:
+            raise SignlocError(f"{what}: invalid JSON attribute: {exc}", path=path) from None
 
     nodes = []
     for n, d in g.nodes(data=True):
-        d = unscalar(d)
+        d = unscalar(d, f"node {n!r}")
         try:
             pos = [d.pop("x"), d.pop("y"), d.pop("z", 0.0)]
         except KeyError:
             raise SignlocError(f"node {n!r} has no x/y attributes", path=path) from None
         nodes.append({"id": nid(n), "pos": pos, "kind": d.pop("kind", "intersection"), **d})
-    edges = [{"source": nid(u), "target": nid(v), **unscalar(d)} for u, v, d in g.edges(data=True)]
-    doc = {"signloc_format": int(g.graph.get("signloc_format", 1)), "meta": meta,
-           "nodes": nodes, "edges": edges}
+    edges = [{"source": nid(u), "target": nid(v), **unscalar(d, f"edge ({u!r}, {v!r})")}
+             for u, v, d in g.edges(data=True)]
+    try:
+        version = int(g.graph.get("signloc_format", 1))
+    except (TypeError, ValueError):
+        raise SignlocError(f"invalid signloc_format {g.graph.get('signloc_format')!r}",
+                           path=path) from None
+    doc = {"signloc_format": version, "meta": meta, "nodes": nodes, "edges": edges}
     return from_dict(doc, path=path)

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from signloc.errors import SignlocError
-from signloc.graph.model import EDGE_KINDS, NODE_KINDS, NavGraph
+from signloc.graph.model import EDGE_KINDS, NODE_KINDS, NavGraph, dir8_between
 
 FORMAT_VERSION = 1
 _NODE_CORE = ("id", "kind", "pos")
@@ -125,6 +125,13 @@ def from_dict(doc: Any, path: Path | None = None, text: str | None = None) -> Na
                            and math.isfinite(v) for v in pos)):
             fail(f"node {nid!r}: pos must be 2 or 3 finite numbers, got {pos!r}", "nodes", i)
         attrs = {k: v for k, v in item.items() if k not in _NODE_CORE}
+        cat = attrs.get("category")
+        if cat is not None and not isinstance(cat, str):
+            fail(f"node {nid!r}: category must be a string, got {cat!r}", "nodes", i)
+        aliases = attrs.get("aliases")
+        if aliases is not None and not (isinstance(aliases, list)
+                                        and all(isinstance(a, str) for a in aliases)):
+            fail(f"node {nid!r}: aliases must be a list of strings, got {aliases!r}", "nodes", i)
         p = [float(v) for v in pos] + ([0.0] if len(pos) == 2 else [])
         g.add_node(nid, kind=item["kind"], pos=p, **attrs)
     for i, item in enumerate(doc["edges"]):
@@ -148,10 +155,7 @@ def from_dict(doc: Any, path: Path | None = None, text: str | None = None) -> Na
                 math.isfinite(length) and length >= 0):
             fail(f"edge #{i}: length must be a finite number >= 0, got {length!r}", "edges", i)
         if "dir8" not in attrs and item["kind"] != "contains":
-            pu, pv = g.nodes[u]["pos"], g.nodes[v]["pos"]
-            from signloc.directions import quantize8
-
-            attrs["dir8"] = int(quantize8(math.atan2(pv[1] - pu[1], pv[0] - pu[0])))
+            attrs["dir8"] = dir8_between(g.nodes[u]["pos"], g.nodes[v]["pos"])
         g.add_edge(u, v, kind=item["kind"], **attrs)
     return graph
 

@@ -56,21 +56,31 @@ def load_graph(spec: str | Path, registry=None, source: str | None = None,
     raise SignlocError(f"unknown graph format (known: {', '.join(known)})", path=path)
 
 
+def output_format(path: str | Path) -> str:
+    """The format `save_graph` writes to `path` ("json", "graphml" or "geojson"), by its
+    extension; raises SignlocError for any other extension."""
+    name = Path(path).name.lower()
+    if name.endswith((".json", ".json.gz")):
+        return "json"
+    if name.endswith(".graphml"):
+        return "graphml"
+    if name.endswith(".geojson"):
+        return "geojson"
+    raise SignlocError("unknown output format (use .json, .json.gz, .graphml or .geojson)",
+                       path=Path(path))
+
+
 def save_graph(graph: NavGraph, path: str | Path) -> None:
     """Write a graph; the format follows the extension (.json[.gz], .graphml, .geojson)."""
     p = Path(path)
-    name = p.name.lower()
-    if name.endswith((".json", ".json.gz")) and not name.endswith(".geojson"):
-        from signloc.graph.io_json import write_json
-
-        write_json(graph, p)
-    elif name.endswith(".graphml"):
-        from signloc.graph.io_graphml import write_graphml
-
-        write_graphml(graph, p)
-    elif name.endswith(".geojson"):
-        from signloc.graph.io_geojson import write_geojson
-
-        write_geojson(graph, p)
+    fmt = output_format(p)
+    if fmt == "json":
+        from signloc.graph.io_json import write_json as write
+    elif fmt == "graphml":
+        from signloc.graph.io_graphml import write_graphml as write
     else:
-        raise SignlocError("unknown output format (use .json, .json.gz, .graphml or .geojson)", path=p)
+        from signloc.graph.io_geojson import write_geojson as write
+    try:
+        write(graph, p)
+    except OSError as exc:
+        raise SignlocError(f"cannot write graph: {exc.strerror or exc}", path=p) from None

@@ -38,6 +38,11 @@ VERTICAL_CATEGORIES: frozenset[str] = frozenset({"stairs", "lift", "escalator", 
 VERTICAL_DZ = 0.5
 
 
+def dir8_between(pu: Any, pv: Any) -> int:
+    """The quantized world direction 0..7 (0 = east, 2 = north) of the step pu → pv."""
+    return int(quantize8(math.atan2(pv[1] - pu[1], pv[0] - pu[0])))
+
+
 @dataclass(frozen=True)
 class GraphArrays:
     """Array views of a graph, indexed 0..n-1 in `ids` order (structure of arrays)."""
@@ -109,7 +114,7 @@ class NavGraph:
             length = math.dist(pu, pv)
         data = {"kind": kind, "length": float(length), **attrs}
         if kind != "contains":
-            data["dir8"] = int(quantize8(math.atan2(pv[1] - pu[1], pv[0] - pu[0])))
+            data["dir8"] = dir8_between(pu, pv)
         self.g.add_edge(u, v, **data)
         self.invalidate()
 
@@ -188,13 +193,13 @@ class NavGraph:
         a place that no walkable node reaches.
         """
         arr = self.arrays()
-        idx = arr.index[node_id]
-        if arr.walk_ptr[idx + 1] > arr.walk_ptr[idx]:
-            return [node_id]
+
         def walkable(v: Any) -> bool:
             j = arr.index[v]
             return bool(arr.walk_ptr[j + 1] > arr.walk_ptr[j])
 
+        if walkable(node_id):
+            return [node_id]
         out: list[Any] = []
         for _, v, d in self.g.out_edges(node_id, data=True):
             k = d["kind"]

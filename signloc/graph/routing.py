@@ -49,6 +49,8 @@ class Router:
         self.graph = graph
         self.arrays = graph.arrays()
         self._rev = self.arrays.walk_csr().T.tocsr()
+        # (src, dst) of every CSR edge as one sorted key (rows sorted, dst sorted in a row)
+        self._edge_keys = self.arrays.walk_src.astype(np.int64) * self.arrays.n + self.arrays.walk_dst
         self._cache: OrderedDict[tuple[int, ...], Route] = OrderedDict()
         per_route = 20 * max(self.arrays.n, 1)
         self.cache_size = cache_size or max(16, min(4096, self.CACHE_BYTES // per_route))
@@ -101,9 +103,8 @@ class Router:
         has = np.nonzero(next_hop >= 0)[0]
         if has.size:
             # Destinations are sorted within each CSR row: binary-search them all at once.
-            keys = a.walk_src.astype(np.int64) * a.n + a.walk_dst
             want = has.astype(np.int64) * a.n + next_hop[has]
-            edge[has] = np.searchsorted(keys, want)
+            edge[has] = np.searchsorted(self._edge_keys, want)
         return edge
 
     def clear(self) -> None:

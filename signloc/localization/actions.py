@@ -74,28 +74,41 @@ class ActionGraph:
         if a.n * bins > self.LUT_MAX:
             return None
         if self._lut is None:
-            m = self.angle.size - 1
-            want = (np.arange(bins) + 0.5) * (2 * math.pi / bins)
-            e = self.nbr  # (n, D)
-            ec = np.where(e >= 0, e, m)
-            cost = np.abs((self.angle[ec][:, None, :] - want[None, :, None] + math.pi)
-                          % (2 * math.pi) - math.pi)  # (n, bins, D)
-            bad = (e < 0) | self.vert[ec]
-            cost[np.broadcast_to(bad[:, None, :], cost.shape)] = np.inf
-            d = cost.shape[2]
-            if d > 1:
-                order = np.argsort(cost, axis=2)[:, :, :2]
-            else:
-                order = np.zeros(cost.shape[:2] + (2,), dtype=np.int64)
-            c1 = np.take_along_axis(cost, order[:, :, :1], axis=2)[:, :, 0]
-            c2 = (np.take_along_axis(cost, order[:, :, 1:2], axis=2)[:, :, 0] if d > 1
-                  else np.full(c1.shape, np.inf))
-            e1 = np.take_along_axis(np.broadcast_to(e[:, None, :], cost.shape), order[:, :, :1], axis=2)[:, :, 0]
-            e2 = (np.take_along_axis(np.broadcast_to(e[:, None, :], cost.shape), order[:, :, 1:2], axis=2)[:, :, 0]
-                  if d > 1 else np.full(c1.shape, -1))
-            self._lut = (e1.reshape(-1).astype(np.int64), c1.reshape(-1).astype(np.float32),
-                         e2.reshape(-1).astype(np.int64), c2.reshape(-1).astype(np.float32))
+            # in blocks of nodes, so that the (nodes, bins, D) cost array stays small
+            step = max(1, self.LUT_BLOCK // (bins * self.nbr.shape[1]))
+            parts = [self._lut_rows(s, min(s + step, a.n)) for s in range(0, a.n, step)]
+            self._lut = tuple(np.concatenate([p[i] for p in parts]) if parts
+                              else np.zeros(0, dtype=dt)
+                              for i, dt in enumerate((np.int64, np.float32, np.int64, np.float32)))
         return self._lut
+
+    #: (nodes × bins × max degree) entries of the cost array built at once for the table
+    LUT_BLOCK = 4_000_000
+
+    def _lut_rows(self, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The planar lookup table's rows for nodes lo..hi-1 (see `planar_lut`)."""
+        bins = self.LUT_BINS
+        m = self.angle.size - 1
+        want = (np.arange(bins) + 0.5) * (2 * math.pi / bins)
+        e = self.nbr[lo:hi]  # (k, D)
+        ec = np.where(e >= 0, e, m)
+        cost = np.abs((self.angle[ec][:, None, :] - want[None, :, None] + math.pi)
+                      % (2 * math.pi) - math.pi)  # (k, bins, D)
+        bad = (e < 0) | self.vert[ec]
+        cost[np.broadcast_to(bad[:, None, :], cost.shape)] = np.inf
+        d = cost.shape[2]
+        if d > 1:
+            order = np.argsort(cost, axis=2)[:, :, :2]
+        else:
+            order = np.zeros(cost.shape[:2] + (2,), dtype=np.int64)
+        c1 = np.take_along_axis(cost, order[:, :, :1], axis=2)[:, :, 0]
+        c2 = (np.take_along_axis(cost, order[:, :, 1:2], axis=2)[:, :, 0] if d > 1
+              else np.full(c1.shape, np.inf))
+        e1 = np.take_along_axis(np.broadcast_to(e[:, None, :], cost.shape), order[:, :, :1], axis=2)[:, :, 0]
+        e2 = (np.take_along_axis(np.broadcast_to(e[:, None, :], cost.shape), order[:, :, 1:2], axis=2)[:, :, 0]
+              if d > 1 else np.full(c1.shape, -1))
+        return (e1.reshape(-1).astype(np.int64), c1.reshape(-1).astype(np.float32),
+                e2.reshape(-1).astype(np.int64), c2.reshape(-1).astype(np.float32))
 
     def costs(self, node: np.ndarray, heading: np.ndarray, move: str) -> tuple[np.ndarray, np.ndarray]:
         """(edges (N × D), angular cost (N × D), inf where the edge cannot serve `move`)."""

@@ -26,14 +26,14 @@ FILTER_DEFAULTS: dict[str, Any] = {
     "top_k": 5,  # label matches kept per cue
     "match_threshold": 0.6,  # minimum fuzzy score of a match
     "match_margin": 0.25,  # drop matches scoring more than this below the best one
-    "match_temperature": 0.05,
-    "match_min_weight": 0.02,
-    "match_full_score": 0.8,  # cues whose best match scores below this count less (0: off)  # drop candidates whose normalized weight is below this  # p(u|label) ~ exp((score-best)/T); 0: proportional to score
+    "match_temperature": 0.05,  # p(u|label) ~ exp((score-best)/T); 0: proportional to score
+    "match_min_weight": 0.02,  # drop candidates whose normalized weight is below this
+    "match_full_score": 0.8,  # cues whose best match scores below this count less (0: off)
     "likelihood_floor": 0.05,  # l = floor + (1-floor) * l: one bad cue cannot zero a state
     "combine": "geometric",  # geometric (mean of logs, the paper) or product
     "at_target": 0.5,  # planar likelihood where the particle stands at the place itself
-    "vertical_miss": 0.02,
-    "vertical_reach": 25.0,  # m: UP/DOWN means a vertical connector within this walk  # UP/DOWN likelihood where the route does not change floor so
+    "vertical_miss": 0.02,  # UP/DOWN likelihood where the route does not go up/down
+    "vertical_reach": 25.0,  # m: UP/DOWN means a vertical connector within this walk
     "locational_scale": 10.0,  # m: LOCATIONAL likelihood exp(-walking distance / scale)
     "angle_bins": 1024,  # resolution of the tabulated angular likelihood
     # --- resampling and recovery
@@ -63,4 +63,7 @@ def filter_params(overrides: dict[str, Any] | None = None) -> dict[str, Any]:
         p.update(overrides)
     if p["combine"] not in ("geometric", "product"):
         raise ValueError(f"filter.combine must be 'geometric' or 'product', got {p['combine']!r}")
+    for key in ("sigma", "locational_scale"):  # divisors of the observation model
+        if not float(p[key]) > 0:
+            raise ValueError(f"filter.{key} must be > 0, got {p[key]!r}")
     return p

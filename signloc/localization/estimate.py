@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from signloc.directions import wrap_angle
 from signloc.graph.model import GraphArrays
 from signloc.particles import Particles
 
@@ -72,7 +73,7 @@ def estimate(particles: Particles, arrays: GraphArrays, converged_mass: float = 
         heading = (s + 0.5) * (2 * math.pi / SECTORS) - math.pi
         xyz = arrays.pos[idx]
     conf = float(win.flat[flat])
-    heading = (heading + math.pi) % (2 * math.pi) - math.pi
+    heading = wrap_angle(heading)
     return Estimate(node=arrays.ids[idx], index=idx, heading=float(heading), x=float(xyz[0]),
                     y=float(xyz[1]), z=float(xyz[2]), confidence=min(conf, 1.0),
                     converged=bool(conf >= converged_mass))

@@ -34,8 +34,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from signloc.directions import ALL, ANGLE, DOWN, LOCATIONAL, PLANAR, UP
+from signloc.directions import ALL, ANGLE, DOWN, LOCATIONAL, PLANAR, UP, distribution_vector
 from signloc.labels import LabelIndex
+from signloc.localization.actions import vertical_edges
 from signloc.types import Cue
 
 if TYPE_CHECKING:
@@ -57,7 +58,8 @@ class Target:
     next_hop: np.ndarray
     edge: np.ndarray
     comb: np.ndarray  # int32: angle bin of the first edge + bins * (0 ok, 1 at target, 2 none)
-    _vertical: np.ndarray | None = None
+    _vertical: tuple[np.ndarray, np.ndarray] | None = None
+    _within: tuple[float, np.ndarray] | None = None  # (reach, vertical() for that reach)
 
     def vertical(self, walk_dz: np.ndarray, vertical_edge: np.ndarray,
                  reach: float = math.inf) -> np.ndarray:
@@ -69,10 +71,14 @@ class Target:
         sgn, vnode = self._vertical
         if not math.isfinite(reach):
             return sgn
+        if self._within is not None and self._within[0] == reach:
+            return self._within[1]
         ok = vnode >= 0
         d = np.full(sgn.shape[0], np.inf)
         d[ok] = self.dist[ok] - self.dist[vnode[ok]]
-        return np.where(d <= reach, sgn, 0).astype(np.int8)
+        out = np.where(d <= reach, sgn, 0).astype(np.int8)
+        self._within = (reach, out)
+        return out
 
 
 def first_vertical(next_hop: np.ndarray, edge: np.ndarray, walk_dz: np.ndarray,
@@ -163,8 +169,6 @@ class SignObservation:
         if bins < 8 or bins & (bins - 1):
             raise ValueError(f"filter.angle_bins must be a power of two >= 8, got {bins}")
         self.bins = bins
-        from signloc.localization.actions import vertical_edges
-
         self._vertical_edge = vertical_edges(graph)
         self._walk_dz = self.arrays.walk_dz
 
@@ -263,8 +267,6 @@ class SignObservation:
 
     def prepare(self, cues: list[Cue]) -> PreparedSign:
         """Match the cues' labels and fetch (or compute) the routes of their candidates."""
-        from signloc.directions import distribution_vector
-
         out = PreparedSign([])
         for cue in cues:
             matches = self.match(cue.label)

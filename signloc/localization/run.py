@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from signloc.errors import SignlocError
+from signloc.evaluation import heading_ok  # noqa: F401  (re-exported: tests and scripts use it)
 from signloc.localization.filter import ParticleFilter
 from signloc.sequence import Event
 
@@ -46,7 +47,7 @@ class Localizer:
     def motion_for(self, etype: str) -> Any:
         if etype in self._motion:
             return self._motion[etype]
-        name, params = self.config.plugin("motion_model")
+        name, _ = self.config.plugin("motion_model")
         model = self.config.create("motion_model", registry=self.registry, graph=self.graph)
         if etype not in getattr(model, "events", ()):
             from signloc.registry import get_registry
@@ -147,14 +148,6 @@ class Localizer:
             if self.on_sign is not None:
                 self.on_sign(ev, rec, self.filter)
             yield rec
-
-
-def heading_ok(est: float, gt: float | None, tol: float = math.pi / 4) -> bool:
-    """Is an estimated heading within `tol` of the ground truth (None: not checked)."""
-    if gt is None:
-        return True
-    d = (est - gt + math.pi) % (2 * math.pi) - math.pi
-    return bool(abs(d) <= tol + 1e-9)
 
 
 def particles_snapshot(pf: ParticleFilter) -> dict[str, np.ndarray]:
