@@ -140,7 +140,8 @@ class Registry:
             # Keyword-only parameters are context (graph=, base_dir=), not config keys.
             accepted = [p for p, v in sig.parameters.items()
                         if p not in context and v.kind is not v.KEYWORD_ONLY]
-            unknown = [k for k in params if k not in sig.parameters]
+            unknown = [k for k in params if k not in sig.parameters
+                       or sig.parameters[k].kind is sig.parameters[k].KEYWORD_ONLY]
             if unknown:
                 raise SignlocError(
                     f"{slot.replace('_', ' ')} plugin {name!r} has no parameter "

@@ -105,3 +105,15 @@ def test_cues_given_once_per_frame(ann_file):
     assert len(parser.parse(CROP, [], {"image_name": "0002.jpg"})) == 1
     every = MockParser(annotations=ann_file, once_per_frame=False)
     assert len(every.parse(CROP, [], frame)) == 2 and len(every.parse(CROP, [], frame)) == 2
+
+
+def test_annotation_path_is_relative_to_the_config_file(tmp_path):
+    from signloc.config import load_config
+
+    conf = tmp_path / "conf"
+    conf.mkdir()
+    (conf / "ann.jsonl").write_text('{"image": "a.jpg", "cues": [{"label": "Lift", "direction": "LEFT"}]}\n')
+    (conf / "c.toml").write_text('[sign_parser]\nplugin = "mock"\nannotations = "ann.jsonl"\n')
+    parser = load_config(conf / "c.toml").create("sign_parser")
+    cues = parser.parse(None, [], {"image_name": "a.jpg"})
+    assert [(c.label, max(c.directions, key=c.directions.get)) for c in cues] == [("Lift", "LEFT")]

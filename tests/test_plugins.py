@@ -146,3 +146,18 @@ def test_load_env_restricts_distributions(installed_example, tmp_path):
     res = _run(installed_example, "graph", "info", str(f),
                env_extra={"SIGNLOC_LOAD_PLUGINS": "signloc-textgraph"})
     assert res.returncode == 0, res.stderr
+
+
+def test_context_parameters_are_not_config_keys():
+    class _WithContext:
+        def __init__(self, threads: int = 1, *, base_dir=None) -> None:
+            self.base_dir = base_dir
+
+        def spot(self, image):
+            return []
+
+    reg = Registry(load_entry_points=False)
+    reg.register("text_spotter", "ctx", _WithContext)
+    assert reg.create("text_spotter", "ctx", {}, base_dir="/x").base_dir == "/x"
+    with pytest.raises(SignlocError, match="no parameter 'base_dir'.*accepts: threads"):
+        reg.create("text_spotter", "ctx", {"base_dir": "/y"}, base_dir="/x")
