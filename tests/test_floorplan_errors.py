@@ -114,3 +114,13 @@ def test_ppocr_labels_rendered_plan(tmp_path):
     ex = extract_floor(r["image"], {**params, "ocr": True})
     res = evaluate(ex.graph, load_graph(r["graph"]))
     assert res["label_accuracy"] >= 0.8, res
+
+
+def test_graph_info_warns_when_the_scale_is_assumed(tmp_path, capsys):
+    from signloc.cli import main
+    from signloc.mapping.render_plan import write_plan
+
+    r = write_plan(tmp_path, 102, "lines")
+    assert main(["graph", "info", r["image"]]) == 0
+    err = capsys.readouterr().err
+    assert "warning: scale assumed (10 px/m)" in err

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 
 def add_parser(sub) -> None:
@@ -45,6 +46,8 @@ def cmd_info(args: argparse.Namespace) -> int:
     floors = sorted({str(d.get("floor")) for _, d in graph.g.nodes(data=True) if d.get("floor")})
     if floors:
         print("floors: " + ", ".join(floors))
+    for warning in graph.meta.get("warnings") or []:
+        print(f"warning: {warning}", file=sys.stderr)
     src = graph.meta.get("source_counts")
     if src:
         print("source: " + ", ".join(f"{k} {v}" for k, v in src.items()))

@@ -350,6 +350,9 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
         "work_px_per_m": q, "walkable_color": list(color) if color else None,
         "image": str(path) if path else None, "image_shape": list(raster.original_shape),
     })
+    if scale_source == "assumed":
+        graph.meta.setdefault("warnings", []).append(
+            f"scale assumed ({ppm:g} px/m): give px_per_m, or turn on ocr to read a scale bar")
     t["graph"] = time.perf_counter() - t0
     return Extraction(graph, raster, walls, lines, walkable, color, seg, trav_s, stairs, texts,
                       frame, t)
