@@ -36,7 +36,7 @@ def test_import_signloc_and_cli_stay_light():
         "import sys, signloc, signloc.cli, signloc.graph.load, signloc.registry; "
         "signloc.cli.build_parser(); "
         "heavy = [m for m in ('osmnx', 'rapidocr', 'matplotlib', 'onnxruntime', 'cv2', 'httpx', "
-        "'geopandas', 'skimage') if m in sys.modules]; print(','.join(heavy))"
+        "'geopandas', 'skimage', 'starlette', 'uvicorn') if m in sys.modules]; print(','.join(heavy))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""

@@ -17,18 +17,35 @@ def add_parser(sub) -> None:
     add_config_options(p)
     p.add_argument("--particles", type=int, help="number of particles (default: one per state)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--particles-out", metavar="FILE.jsonl",
+                   help="also write per-event particle summaries (for `signloc view`)")
     p.set_defaults(func=cmd_localize)
 
 
-def localize_file(graph, config, sequence, out, particles=None, seed=0, registry=None):
-    """Localize one sequence file into a result file; returns the result records."""
+def localize_file(graph, config, sequence, out, particles=None, seed=0, registry=None,
+                  particles_out=None):
+    """Localize one sequence file into a result file; returns the result records.
+    With `particles_out`, per-event particle summaries go there (JSON Lines)."""
+    from contextlib import ExitStack
+
     from signloc.localization.run import Localizer
     from signloc.sequence import ResultWriter, read_sequence
 
     events = read_sequence(sequence, graph)
-    loc = Localizer(graph, config, particles=particles, seed=seed, registry=registry)
-    records = []
-    with ResultWriter(out) as w:
+    with ExitStack() as stack:
+        on_sign = None
+        if particles_out:
+            from signloc.localization.summary import particle_summary
+
+            pw = stack.enter_context(ResultWriter(particles_out))
+
+            def on_sign(ev, rec, pf):
+                pw.write(particle_summary(pf, ev.index))
+
+        loc = Localizer(graph, config, particles=particles, seed=seed, registry=registry,
+                        on_sign=on_sign)
+        records = []
+        w = stack.enter_context(ResultWriter(out))
         for rec in loc.run(events, sequence):
             w.write(rec)
             records.append(rec)
@@ -42,7 +59,8 @@ def cmd_localize(args: argparse.Namespace) -> int:
         raise SignlocError("--particles must be at least 1")
     config = config_from_args(args)
     graph = load_graph(args.graph)
-    recs = localize_file(graph, config, args.sequence, args.out, args.particles, args.seed)
+    recs = localize_file(graph, config, args.sequence, args.out, args.particles, args.seed,
+                         particles_out=args.particles_out)
     last = recs[-1] if recs else None
     msg = f"wrote {len(recs)} estimates to {args.out}"
     if last is not None:

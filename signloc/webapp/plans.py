@@ -1,0 +1,140 @@
+"""Floor-plan images under the graph: where each pixel lies in graph coordinates.
+
+A plan maps image pixels (column u, row v) to graph x/y by an affine transform
+``[[a, b, c], [d, e, f]]`` (x = a·u + b·v + c, y = d·u + e·v + f). A lone plan with a
+scale (``--plan IMAGE --px-per-m P``) puts pixel (0, 0) at the origin, x east, y north;
+a venue's plans use the registration its map build found (floor frame then similarity).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from signloc.errors import SignlocError
+
+IMAGE_TYPES = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg",
+               ".webp": "image/webp", ".gif": "image/gif"}
+
+
+@dataclass
+class Plan:
+    """One floor-plan image and its pixel → graph transform."""
+
+    path: Path
+    affine: np.ndarray  # (2, 3)
+    width: int
+    height: int
+    layer: str | None = None  # None: under every layer
+    px_per_m: float | None = None
+    _walls: np.ndarray | None = field(default=None, repr=False)
+
+    def to_json(self, i: int) -> dict[str, Any]:
+        return {"id": i, "url": f"api/plan/{i}", "name": self.path.name, "layer": self.layer,
+                "width": self.width, "height": self.height,
+                "affine": [[float(v) for v in row] for row in self.affine]}
+
+    @property
+    def media_type(self) -> str:
+        return IMAGE_TYPES.get(self.path.suffix.lower(), "application/octet-stream")
+
+    def to_pixels(self, xy: np.ndarray) -> np.ndarray:
+        m = np.vstack([self.affine, [0.0, 0.0, 1.0]])
+        inv = np.linalg.inv(m)
+        p = np.asarray(xy, np.float64).reshape(-1, 2)
+        return p @ inv[:2, :2].T + inv[:2, 2]
+
+    def walls(self) -> np.ndarray | None:
+        """The wall mask (bool H×W at the image's resolution) by the floor-plan pipeline's
+        wall detector; None when the scale is unknown."""
+        if self._walls is None and self.px_per_m:
+            from signloc.mapping.floorplan import preprocess as pre
+            from signloc.mapping.floorplan.pipeline import FloorplanParams
+
+            p = FloorplanParams()
+            raster = pre.working_raster(pre.load_rgb(self.path), self.px_per_m, p.work_px_per_m,
+                                        p.max_pixels, p.ink_threshold)
+            _, walls = pre.walls_from_ink(raster.ink, raster.px_per_m, p.wall_min_thickness_m,
+                                          p.wall_max_thickness_m, p.clutter_m, scale=raster.scale)
+            self._walls = walls
+            self._wall_scale = raster.scale
+        return self._walls
+
+    def on_wall(self, xy: np.ndarray) -> np.ndarray | None:
+        walls = self.walls()
+        if walls is None:
+            return None
+        px = self.to_pixels(xy) * self._wall_scale
+        c = np.round(px[:, 0]).astype(int)
+        r = np.round(px[:, 1]).astype(int)
+        inside = (c >= 0) & (r >= 0) & (c < walls.shape[1]) & (r < walls.shape[0])
+        hit = np.zeros(len(px), bool)
+        hit[inside] = walls[r[inside], c[inside]]
+        return hit
+
+
+def image_size(path: Path) -> tuple[int, int]:
+    from PIL import Image, UnidentifiedImageError
+
+    if path.suffix.lower() not in IMAGE_TYPES:
+        raise SignlocError(f"not a plan image the browser can show (use one of "
+                           f"{', '.join(sorted(IMAGE_TYPES))})", path=path)
+    try:
+        with Image.open(path) as im:
+            return im.size
+    except FileNotFoundError:
+        raise SignlocError("file not found", path=path) from None
+    except (UnidentifiedImageError, OSError) as exc:
+        raise SignlocError(f"not a readable image ({exc})", path=path) from None
+
+
+def lone_plan(path: Path, px_per_m: float, layer: str | None = None) -> Plan:
+    """A plan at `px_per_m` with pixel (0, 0) at the origin (x east, y north)."""
+    if not (math.isfinite(px_per_m) and px_per_m > 0):
+        raise SignlocError(f"--px-per-m must be a positive number, got {px_per_m}")
+    w, h = image_size(path)
+    s = 1.0 / px_per_m
+    return Plan(path.resolve(), np.array([[s, 0.0, 0.0], [0.0, -s, 0.0]]), w, h, layer, px_per_m)
+
+
+def venue_plans(venue_path: Path) -> tuple[list[Plan], list[str]]:
+    """The image floors of a venue manifest placed as its map build registers them.
+
+    Runs the venue's build (floor extraction and registration) to learn each plan's frame;
+    returns the plans and the build's warnings (floors that failed are left out).
+    """
+    from signloc.mapping.floorplan.graph_build import Frame
+    from signloc.mapping.registration import Similarity
+    from signloc.mapping.venue import build_venue, load_venue
+
+    venue = load_venue(venue_path)
+    result = build_venue(venue)
+    plans, notes = [], []
+    for fr in result.floors:
+        f = Path(fr.file)
+        if f.suffix.lower() not in IMAGE_TYPES:
+            continue
+        meta = fr.graph.meta if fr.graph is not None else {}
+        reg = fr.registration or {}
+        if not fr.ok or not meta.get("px_per_m") or not reg:
+            notes.append(f"{fr.building}/{fr.floor}: no registered plan ({fr.problem or 'no frame'})")
+            continue
+        ox, oy = meta.get("origin") or (0.0, 0.0)
+        frame = Frame(float(meta["px_per_m"]), float(meta.get("north_deg") or 0.0),
+                      (float(ox), float(oy)))
+        tx, ty = reg.get("translation") or (0.0, 0.0)
+        sim = Similarity(theta=math.radians(float(reg.get("rotation_deg", 0.0))),
+                         scale=float(reg.get("scale", 1.0)), tx=float(tx), ty=float(ty),
+                         mirror=bool(reg.get("mirror", False)))
+        base = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+        w0, wu, wv = sim.apply(frame.xy(base))
+        affine = np.array([[wu[0] - w0[0], wv[0] - w0[0], w0[0]],
+                           [wu[1] - w0[1], wv[1] - w0[1], w0[1]]])
+        w, h = image_size(f)
+        plans.append(Plan(f.resolve(), affine, w, h, f"{fr.building}/{fr.floor}",
+                          float(meta["px_per_m"])))
+    return plans, notes + list(result.warnings)

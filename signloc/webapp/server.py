@@ -1,0 +1,272 @@
+"""The NavGraphApp HTTP server: a Starlette app over an `EditSession` (docs/navgraphapp.md).
+
+Every request needs the access token (``X-Signloc-Token`` header, ``token`` query
+parameter, or the cookie the page sets). Files are only ever named by index (plans,
+run images) or fixed (the opened graph, ``--out``): no request carries a path.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import secrets
+import threading
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from starlette.applications import Starlette
+from starlette.requests import Request
+from starlette.responses import FileResponse, JSONResponse, Response
+from starlette.routing import Mount, Route
+from starlette.staticfiles import StaticFiles
+
+from signloc.webapp.plans import Plan
+from signloc.webapp.replay import Replay
+from signloc.webapp.session import EditError, EditSession, SaveConflict, layer_of
+
+TOKEN_HEADER = "x-signloc-token"
+COOKIE = "signloc_token"
+
+
+@dataclass
+class AppState:
+    session: EditSession
+    plans: list[Plan] = field(default_factory=list)
+    replay: Replay | None = None
+    token: str = field(default_factory=lambda: secrets.token_urlsafe(24))
+    title: str = "NavGraphApp"
+    notes: list[str] = field(default_factory=list)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+
+def static_dir() -> Path:
+    return Path(str(resources.files("signloc.webapp") / "static"))
+
+
+class TokenGuard:
+    """ASGI middleware: refuse (403) any request without the right token."""
+
+    def __init__(self, app, token: str) -> None:
+        self.app, self.token = app, token
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        req = Request(scope)
+        given = (req.headers.get(TOKEN_HEADER) or req.query_params.get("token")
+                 or req.cookies.get(COOKIE) or "")
+        if not secrets.compare_digest(given.encode(), self.token.encode()):
+            resp = JSONResponse({"error": "missing or wrong access token (open the URL that "
+                                 "signloc printed)"}, status_code=403)
+            return await resp(scope, receive, send)
+        return await self.app(scope, receive, send)
+
+
+def _rings(wkt_text: Any) -> list[list[list[float]]] | None:
+    if not isinstance(wkt_text, str) or not wkt_text:
+        return None
+    from shapely import wkt
+
+    try:
+        geom = wkt.loads(wkt_text)
+    except Exception:
+        return None
+    out = []
+    for g in getattr(geom, "geoms", [geom]):
+        ext = getattr(g, "exterior", None)
+        if ext is not None:
+            out.append([[round(x, 3), round(y, 3)] for x, y, *_ in ext.coords])
+    return out or None
+
+
+def client_node(item: dict[str, Any]) -> dict[str, Any]:
+    """A node for the page: its attributes, its layer and its polygon as rings."""
+    if item.get("deleted"):
+        return item
+    out = {k: v for k, v in item.items() if k != "polygon"}
+    out["layer"] = layer_of(item)
+    rings = _rings(item.get("polygon"))
+    if rings:
+        out["rings"] = rings
+    if item.get("polygon"):
+        out["has_polygon"] = True
+    return out
+
+
+def _client_patch(p: dict[str, Any]) -> dict[str, Any]:
+    return {**p, "nodes": [client_node(n) for n in p["nodes"]]}
+
+
+def graph_payload(state: AppState) -> dict[str, Any]:
+    from signloc.graph.io_json import to_dict
+    from signloc.graph.model import EDGE_KINDS, NODE_KINDS
+
+    s = state.session
+    doc = to_dict(s.graph)
+    nodes = [client_node(n) for n in doc["nodes"]]
+    edges = [{k: v for k, v in e.items() if k in ("source", "target", "kind", "length")}
+             for e in doc["edges"]]
+    layers = sorted({n["layer"] for n in nodes} | {p.layer for p in state.plans if p.layer},
+                    key=lambda x: (x != "outdoor", x))
+    return {"rev": s.rev, "readonly": s.readonly, "title": state.title,
+            "target": str(s.target) if s.target else None, "meta": doc["meta"],
+            "nodes": nodes, "edges": edges, "layers": layers or ["outdoor"],
+            "plans": [p.to_json(i) for i, p in enumerate(state.plans)],
+            "node_kinds": list(NODE_KINDS), "edge_kinds": list(EDGE_KINDS),
+            "can_undo": bool(s._undo), "can_redo": bool(s._redo),
+            "dirty": s.rev != s.saved_rev, "notes": state.notes,
+            "replay": state.replay is not None}
+
+
+def _error(exc: Exception, status: int) -> JSONResponse:
+    return JSONResponse({"error": str(exc)}, status_code=status)
+
+
+async def _body(request: Request) -> dict[str, Any]:
+    try:
+        body = await request.json()
+    except Exception:
+        raise EditError("the request body must be JSON") from None
+    if not isinstance(body, dict):
+        raise EditError("the request body must be a JSON object")
+    return body
+
+
+def create_app(state: AppState) -> Starlette:
+    """The ASGI app (wrapped in the token guard)."""
+    s = state.session
+
+    async def run(fn, *args):
+        """Run a graph operation off the event loop, one at a time."""
+        def locked():
+            with state.lock:
+                return fn(*args)
+        try:
+            return await asyncio.to_thread(locked)
+        except SaveConflict as exc:
+            return _error(exc, 409)
+        except EditError as exc:
+            return _error(exc, 400)
+
+    def as_json(fn):
+        async def handler(request: Request):
+            out = await run(fn, request)
+            return out if isinstance(out, Response) else JSONResponse(out)
+        return handler
+
+    async def index(request: Request):
+        resp = FileResponse(static_dir() / "index.html", headers={"Cache-Control": "no-store"})
+        resp.set_cookie(COOKIE, state.token, httponly=True, samesite="strict")
+        return resp
+
+    async def edit(request: Request):
+        try:
+            body = await _body(request)
+        except EditError as exc:
+            return _error(exc, 400)
+        out = await run(lambda: s.apply(body.get("ops"), body.get("base_rev")))
+        return out if isinstance(out, Response) else JSONResponse(_client_patch(out))
+
+    async def undo(request: Request):
+        out = await run(s.undo)
+        return out if isinstance(out, Response) else JSONResponse(_client_patch(out))
+
+    async def redo(request: Request):
+        out = await run(s.redo)
+        return out if isinstance(out, Response) else JSONResponse(_client_patch(out))
+
+    def wall_test():
+        by_layer = {p.layer: p for p in state.plans if p.px_per_m}
+        if not by_layer:
+            return None
+
+        def test(layer, xy):
+            plan = by_layer.get(layer) or by_layer.get(None)
+            return None if plan is None else plan.on_wall(xy)
+        return test
+
+    def validate(request: Request):
+        from signloc.webapp.validate import validate as run_checks
+
+        return run_checks(s.graph, wall_test())
+
+    async def plan(request: Request):
+        i = request.path_params["i"]
+        if not 0 <= i < len(state.plans):
+            return _error(EditError(f"no plan #{i}"), 404)
+        p = state.plans[i]
+        return FileResponse(p.path, media_type=p.media_type)
+
+    def export(request: Request):
+        import json
+
+        from signloc.graph.io_geojson import to_geojson
+
+        name = (s.target or s.source or Path("graph")).name.split(".")[0] or "graph"
+        return Response(json.dumps(to_geojson(s.graph)), media_type="application/geo+json",
+                        headers={"Content-Disposition": f'attachment; filename="{name}.geojson"'})
+
+    def run_info(request: Request):
+        if state.replay is None:
+            raise EditError("no run loaded (open with `signloc view`)")
+        return state.replay.to_json()
+
+    def run_particles(request: Request):
+        k = request.path_params["k"]
+        if state.replay is None or k not in state.replay.particles:
+            return {"frame": k, "nodes": [], "mass": [], "heading": [], "concentration": []}
+        return state.replay.particles[k]
+
+    async def run_image(request: Request):
+        k = request.path_params["k"]
+        img = state.replay.images.get(k) if state.replay else None
+        if img is None or not img.is_file():
+            return _error(EditError(f"no image for frame {k}"), 404)
+        return FileResponse(img)
+
+    routes = [
+        Route("/", index),
+        Route("/api/graph", as_json(lambda r: graph_payload(state))),
+        Route("/api/edit", edit, methods=["POST"]),
+        Route("/api/undo", undo, methods=["POST"]),
+        Route("/api/redo", redo, methods=["POST"]),
+        Route("/api/validate", as_json(validate)),
+        Route("/api/save", as_json(lambda r: s.save()), methods=["POST"]),
+        Route("/api/export.geojson", as_json(export)),
+        Route("/api/plan/{i:int}", plan),
+        Route("/api/run", as_json(run_info)),
+        Route("/api/run/particles/{k:int}", as_json(run_particles)),
+        Route("/api/run/image/{k:int}", run_image),
+        Mount("/static", StaticFiles(directory=static_dir()), name="static"),
+    ]
+    return TokenGuard(Starlette(routes=routes), state.token)
+
+
+def serve(state: AppState, host: str = "127.0.0.1", port: int = 0, open_browser: bool = False,
+          ready=None) -> None:
+    """Run the app with uvicorn until interrupted; prints the URL with the token.
+
+    `port` 0 picks a free port. `ready(url)` (if given) is called once the server listens.
+    """
+    import socket
+
+    import uvicorn
+
+    sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    sock.bind((host, port))
+    port = sock.getsockname()[1]
+    shown = f"[{host}]" if ":" in host else host
+    url = f"http://{shown}:{port}/?token={state.token}"
+    print(f"{state.title}: {url}", flush=True)
+    print("press Ctrl+C to stop", flush=True)
+    if open_browser:
+        import webbrowser
+
+        webbrowser.open(url)
+    config = uvicorn.Config(create_app(state), log_level="warning", lifespan="off")
+    server = uvicorn.Server(config)
+    if ready is not None:
+        ready(url)
+    server.run(sockets=[sock])
