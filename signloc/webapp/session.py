@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from signloc.graph.model import EDGE_KINDS, NODE_KINDS, NavGraph, dir8_between
+from signloc.graph.model import NODE_KINDS, NavGraph, dir8_between
 
 #: Node attributes an edit may set (``pos`` through ``move``).
 EDITABLE_ATTRS: frozenset[str] = frozenset(
@@ -86,6 +86,23 @@ class EditSession:
         self._undo: list[tuple[_Txn, _Txn]] = []
         self._redo: list[tuple[_Txn, _Txn]] = []
         self._disk = fingerprint(target) if target is not None else None
+        # the file's order of nodes and edges, so that undoing a deletion saves the same bytes
+        self._norder = {n: i for i, n in enumerate(graph.g.nodes)}
+        self._eorder = {e: i for i, e in enumerate(graph.g.edges)}
+
+    def ordered(self) -> NavGraph:
+        """The graph with nodes and edges in the loaded file's order (new ones last)."""
+        import networkx as nx
+
+        g, big = self.graph.g, len(self._norder) + len(self._eorder)
+        nodes = sorted(enumerate(g.nodes(data=True)),
+                       key=lambda t: (self._norder.get(t[1][0], big), t[0]))
+        edges = sorted(enumerate(g.edges(data=True)),
+                       key=lambda t: (self._eorder.get(t[1][:2], big), t[0]))
+        out = nx.DiGraph()
+        out.add_nodes_from(nd for _, nd in nodes)
+        out.add_edges_from(ed for _, ed in edges)
+        return NavGraph(out, meta=self.graph.meta)
 
     # ----- state ------------------------------------------------------------------
     def _snap_node(self, n: Any) -> dict | None:
@@ -411,7 +428,7 @@ class EditSession:
         gz = target.name.endswith(".gz")
         tmp = target.with_name(f".{target.name}.{os.getpid()}.edit" + (".json.gz" if gz else ".json"))
         try:
-            write_json(self.graph, tmp)
+            write_json(self.ordered(), tmp)
             if now is not None and _same_content(tmp, target, gz):
                 tmp.unlink()
                 self.saved_rev = self.rev

@@ -1,0 +1,343 @@
+"""NavGraphApp's HTTP API on its own (httpx against a real server on 127.0.0.1)."""
+
+from __future__ import annotations
+
+import gzip
+import json
+import subprocess
+import sys
+
+import httpx
+import pytest
+
+from signloc.graph.io_json import read_json
+from tests.webapp_helpers import campus_json, campus_run, edit_state, running
+
+
+@pytest.fixture()
+def campus_app(tmp_path):
+    path = campus_json(tmp_path)
+    state = edit_state(path)
+    with running(state) as url:
+        with httpx.Client(base_url=url, headers={"X-Signloc-Token": state.token}) as c:
+            yield c, state, path
+
+
+def _graph(c):
+    r = c.get("/api/graph")
+    assert r.status_code == 200, r.text
+    return r.json()
+
+
+def test_every_request_needs_the_token(tmp_path):
+    state = edit_state(campus_json(tmp_path))
+    with running(state) as url:
+        for path in ("/", "/api/graph", "/static/app.js", "/api/validate"):
+            assert httpx.get(url + path).status_code == 403
+            assert httpx.get(url + path, headers={"X-Signloc-Token": "wrong"}).status_code == 403
+        assert httpx.post(url + "/api/save").status_code == 403
+        assert httpx.get(url + "/api/graph", params={"token": state.token}).status_code == 200
+        page = httpx.get(url + "/", params={"token": state.token})
+        assert page.status_code == 200 and "NavGraphApp" in page.text
+        # the page's cookie lets its scripts and API calls through
+        cookie = page.cookies.get("signloc_token")
+        assert cookie == state.token
+        assert httpx.get(url + "/static/app.js", cookies={"signloc_token": cookie}).status_code == 200
+
+
+def test_load_campus(campus_app):
+    c, _, _ = campus_app
+    g = _graph(c)
+    assert len(g["nodes"]) == 604 and len(g["edges"]) == 1690
+    assert g["layers"][0] == "outdoor"
+    assert {"COM 3/COM3_L1", "COM 3/COM3_B1", "COM 2/COM2_L1"} <= set(g["layers"])
+    rings = [n for n in g["nodes"] if n.get("rings")]
+    assert len(rings) == 200 and all(len(r) >= 4 for n in rings for r in n["rings"])
+    assert not g["readonly"] and g["rev"] == 0
+
+
+def test_edits_round_trip_through_save(campus_app, tmp_path):
+    c, state, path = campus_app
+    original = path.read_bytes()
+    g = _graph(c)
+    node = next(n for n in g["nodes"] if n["kind"] == "intersection" and n["layer"] == "outdoor")
+    x, y, z = node["pos"]
+    r = c.post("/api/edit", json={"base_rev": 0, "ops": [
+        {"op": "move", "nodes": [{"id": node["id"], "pos": [x + 5, y - 3]}]}]})
+    assert r.status_code == 200, r.text
+    patch = r.json()
+    assert patch["rev"] == 1 and patch["can_undo"]
+    moved = next(n for n in patch["nodes"] if n["id"] == node["id"])
+    assert moved["pos"] == [x + 5, y - 3, z]
+    # the node's path edges follow it (geometric lengths)
+    assert patch["edges"] and all(e["length"] > 0 for e in patch["edges"] if e["kind"] == "path")
+    r = c.post("/api/edit", json={"base_rev": 1, "ops": [
+        {"op": "add_node", "kind": "place", "pos": [x + 10, y], "label": "Robot Lab",
+         "aliases": ["RL"], "category": "lab"},
+    ]})
+    new = next(n for n in r.json()["nodes"] if n.get("label") == "Robot Lab")
+    r = c.post("/api/edit", json={"base_rev": 2, "ops": [
+        {"op": "add_edge", "source": node["id"], "target": new["id"], "kind": "access"},
+        {"op": "set", "ids": [node["id"]], "attrs": {"label": "Junction A"}}]})
+    assert r.status_code == 200, r.text
+    assert c.post("/api/save").json()["unchanged"] is False
+    saved = read_json(path)
+    assert saved.node(node["id"])["pos"] == [x + 5, y - 3, z]
+    assert saved.node(node["id"])["label"] == "Junction A"
+    assert saved.node(new["id"])["aliases"] == ["RL"]
+    assert saved.g.edges[node["id"], new["id"]]["kind"] == "access"
+    assert saved.g.has_edge(new["id"], node["id"])
+    assert (path.parent / "campus.json.bak").read_bytes() == original
+    # `signloc graph info` shows the edits
+    info = subprocess.run([sys.executable, "-m", "signloc", "graph", "info", str(path), "--json"],
+                          capture_output=True, text=True, check=True)
+    counts = json.loads(info.stdout)
+    assert counts["nodes"]["place"] == 167 and counts["edges"]["access"] == 432
+
+
+def test_undo_redo_and_byte_stable_save(campus_app):
+    c, _, path = campus_app
+    original = path.read_bytes()
+    g = _graph(c)
+    nid = g["nodes"][5]["id"]
+    c.post("/api/edit", json={"ops": [{"op": "set", "ids": [nid], "attrs": {"label": "X"}}]})
+    c.post("/api/edit", json={"ops": [{"op": "delete_nodes", "ids": [nid]}]})
+    assert not any(n["id"] == nid for n in _graph(c)["nodes"])
+    r = c.post("/api/undo").json()
+    assert next(n for n in r["nodes"] if n["id"] == nid)["label"] == "X"
+    assert len(_graph(c)["edges"]) == 1690  # the node's edges came back with it
+    c.post("/api/undo")
+    assert c.post("/api/undo").status_code == 400  # nothing left to undo
+    c.post("/api/redo")
+    c.post("/api/undo")
+    restored = next(n for n in _graph(c)["nodes"] if n["id"] == nid)
+    assert restored == g["nodes"][5]
+    r = c.post("/api/save").json()
+    assert r["unchanged"] is True and path.read_bytes() == original
+    assert not (path.parent / "campus.json.bak").exists()
+
+
+def test_gz_graph_saves_byte_stable(tmp_path):
+    import shutil
+
+    from signloc.graph.load import bundled_path
+
+    path = tmp_path / "campus.json.gz"
+    shutil.copy(bundled_path("campus"), path)
+    before = path.read_bytes()
+    state = edit_state(path)
+    with running(state) as url:
+        c = httpx.Client(base_url=url, headers={"X-Signloc-Token": state.token})
+        assert c.post("/api/save").json()["unchanged"] is True
+        assert path.read_bytes() == before
+        c.post("/api/edit", json={"ops": [{"op": "delete_nodes", "ids": [0]}]})
+        assert c.post("/api/save").json()["unchanged"] is False
+    assert 0 not in read_json(path) and gzip.decompress(path.read_bytes())
+
+
+def test_save_refused_when_the_file_changed_on_disk(campus_app):
+    c, _, path = campus_app
+    c.post("/api/edit", json={"ops": [{"op": "set", "ids": [0], "attrs": {"label": "mine"}}]})
+    other = path.read_text().replace('"signloc_format": 1', '"signloc_format": 1 ', 1)
+    path.write_text(other)  # another tab / editor saved meanwhile
+    r = c.post("/api/save")
+    assert r.status_code == 409 and "changed on disk" in r.json()["error"]
+    assert path.read_text() == other
+
+
+def test_stale_revision_is_refused(campus_app):
+    c, _, _ = campus_app
+    assert c.post("/api/edit", json={"base_rev": 0, "ops": [
+        {"op": "set", "ids": [0], "attrs": {"label": "a"}}]}).status_code == 200
+    r = c.post("/api/edit", json={"base_rev": 0, "ops": [
+        {"op": "set", "ids": [0], "attrs": {"label": "b"}}]})
+    assert r.status_code == 409 and "another tab" in r.json()["error"]
+
+
+@pytest.mark.parametrize("ops, problem", [
+    ([{"op": "move", "nodes": [{"id": 999999, "pos": [1, 2]}]}], "unknown node 999999"),
+    ([{"op": "move", "nodes": [{"id": 0, "pos": ["a", 2]}]}], "finite numbers"),
+    ([{"op": "move", "nodes": [{"id": 0, "pos": [float("nan"), 2]}]}], "JSON"),
+    ([{"op": "add_edge", "source": 0, "target": "nowhere"}], "unknown node 'nowhere'"),
+    ([{"op": "add_edge", "source": 0, "target": 0}], "itself"),
+    ([{"op": "add_edge", "source": 0, "target": 1, "kind": "contains"}], "edge kind"),
+    ([{"op": "set", "ids": [0], "attrs": {"kind": "castle"}}], "unknown kind"),
+    ([{"op": "set", "ids": [0], "attrs": {"pos": [0, 0]}}], "cannot set pos"),
+    ([{"op": "set", "ids": [0], "attrs": {"aliases": "x"}}], "aliases"),
+    ([{"op": "connect", "connector": 0, "nodes": [1]}], "not a vertical connector"),
+    ([{"op": "teleport"}], "unknown op"),
+    # a good edit before a bad one is rolled back too
+    ([{"op": "set", "ids": [0], "attrs": {"label": "half"}},
+      {"op": "delete_nodes", "ids": [0, "ghost"]}], "unknown node 'ghost'"),
+])
+def test_bad_edits_are_refused_and_change_nothing(campus_app, ops, problem):
+    c, _, _ = campus_app
+    before = _graph(c)
+    body = json.dumps({"ops": ops}) if problem != "JSON" else '{"ops": [{"op": "move", ' \
+        '"nodes": [{"id": 0, "pos": [NaN, 2]}]}]}'
+    r = c.post("/api/edit", content=body, headers={"Content-Type": "application/json"})
+    assert r.status_code == 400
+    if problem != "JSON":
+        assert problem in r.json()["error"]
+    after = _graph(c)
+    assert after["nodes"] == before["nodes"] and after["edges"] == before["edges"]
+    assert after["rev"] == before["rev"]
+
+
+def test_bad_request_bodies(campus_app):
+    c, _, _ = campus_app
+    assert c.post("/api/edit", content=b"not json").status_code == 400
+    assert c.post("/api/edit", json=[1, 2]).status_code == 400
+    assert c.post("/api/edit", json={"ops": []}).status_code == 400
+
+
+def test_no_path_outside_the_opened_files(campus_app, tmp_path):
+    c, _, _ = campus_app
+    secret = tmp_path / "secret.txt"
+    secret.write_text("top secret")
+    for p in ("/static/../../../../etc/passwd", "/static/%2e%2e/%2e%2e/%2e%2e/etc/passwd",
+              "/static/..%2f..%2f..%2f..%2fetc%2fpasswd", f"/static/{secret}",
+              "/api/plan/0", "/api/plan/-1", "/api/plan/..%2f..%2fsecret.txt",
+              "/api/run/image/0", f"/{secret}", "/static/%2fetc%2fpasswd"):
+        r = c.get(p)
+        assert r.status_code in (400, 404), (p, r.status_code)
+        assert "root:" not in r.text and "top secret" not in r.text
+
+
+def test_export_geojson(campus_app):
+    c, _, _ = campus_app
+    r = c.get("/api/export.geojson")
+    assert r.status_code == 200 and "attachment" in r.headers["content-disposition"]
+    doc = r.json()
+    assert doc["type"] == "FeatureCollection"
+    points = [f for f in doc["features"] if f["geometry"]["type"] == "Point"]
+    assert len(points) == 604
+    lon, lat = points[0]["geometry"]["coordinates"]
+    assert 103 < lon < 104.5 and 1 < lat < 1.6  # Singapore, in WGS84
+
+
+def test_validation_finds_each_kind_of_problem(tmp_path):
+    from PIL import Image, ImageDraw
+
+    from signloc.graph.io_json import write_json
+    from signloc.graph.model import NavGraph
+
+    g = NavGraph()
+    for i, x in enumerate([0, 10, 20]):
+        g.add_node(i, "intersection", [x, -10, 0])
+    g.add_path(0, 1)
+    g.add_path(1, 2)
+    g.add_node(3, "intersection", [40, -40, 0])  # isolated
+    g.add_node(4, "place", [5, -15, 0], label="Office")  # no route
+    g.add_node(5, "place", [12, -5, 0], label="office")  # duplicate label (case)
+    g.add_node(6, "portal", [12, -9, 0])
+    g.add_path(6, 1)
+    g.add_edge(5, 6, "access")
+    g.add_edge(6, 5, "access")
+    g.add_node(7, "place", [20, -12, 0], label="Stairs", category="stairs")  # one end
+    g.add_edge(7, 2, "access")
+    g.add_edge(2, 7, "access")
+    path = tmp_path / "g.json"
+    write_json(g, path)
+    # a plan at 10 px/m with a thick wall at x = 15 m between nodes 1 and 2
+    img = Image.new("RGB", (500, 500), "white")
+    ImageDraw.Draw(img).rectangle([147, 0, 153, 499], fill="black")
+    img.save(tmp_path / "plan.png")
+    state = edit_state(path, plan=tmp_path / "plan.png", px_per_m=10.0)
+    with running(state) as url:
+        r = httpx.get(url + "/api/validate", headers={"X-Signloc-Token": state.token}).json()
+    assert r["walls_checked"]
+    by = {}
+    for issue in r["issues"]:
+        by.setdefault(issue["type"], []).append(issue)
+    assert [i["nodes"] for i in by["isolated"]] == [[3], [4]]
+    assert [i["nodes"][0] for i in by["unreachable"]] == [4]
+    assert by["duplicate_label"][0]["nodes"] == [4, 5]
+    assert [i["nodes"] for i in by["one_ended_connector"]] == [[7]]
+    assert [sorted(i["nodes"]) for i in by["crosses_wall"]] == [[1, 2]]
+    assert all(len(i["at"]) == 2 and i["layer"] == "outdoor" for i in r["issues"])
+
+
+def test_draw_a_graph_from_scratch_over_a_plan(tmp_path):
+    from PIL import Image
+
+    Image.new("RGB", (400, 300), "white").save(tmp_path / "plan.png")
+    out = tmp_path / "new.json"
+    state = edit_state(out, plan=tmp_path / "plan.png", px_per_m=20.0, floor="L1")
+    with running(state) as url:
+        c = httpx.Client(base_url=url, headers={"X-Signloc-Token": state.token})
+        g = _graph(c)
+        assert g["nodes"] == [] and g["layers"] == ["L1"]
+        assert g["plans"][0]["affine"] == [[0.05, 0.0, 0.0], [0.0, -0.05, 0.0]]
+        assert c.get("/api/plan/0").content[:4] == b"\x89PNG"
+        ops = [{"op": "add_node", "kind": "intersection", "pos": [1, -1], "floor": "L1"},
+               {"op": "add_node", "kind": "terminal", "pos": [9, -1], "floor": "L1"}]
+        p = c.post("/api/edit", json={"ops": ops}).json()
+        a, b = (n["id"] for n in p["nodes"])
+        c.post("/api/edit", json={"ops": [{"op": "add_edge", "source": a, "target": b}]})
+        r = c.post("/api/save").json()
+        assert r["bak"] is None and r["path"] == str(out.resolve())
+    g = read_json(out)
+    assert len(g) == 2 and g.g.edges[a, b]["length"] == pytest.approx(8.0)
+    assert g.meta["plan"] == {"image": "plan.png", "px_per_m": 20.0}
+
+
+def test_viewer_api_replays_a_run(tmp_path, campus):
+    from signloc.webapp.replay import load_replay
+    from signloc.webapp.server import AppState
+    from signloc.webapp.session import EditSession
+
+    run = campus_run(tmp_path)
+    replay = load_replay(campus, run["sequence"], run["results"], run["particles"])
+    state = AppState(EditSession(campus, None, readonly=True), replay=replay)
+    with running(state) as url:
+        c = httpx.Client(base_url=url, headers={"X-Signloc-Token": state.token})
+        assert _graph(c)["readonly"]
+        info = c.get("/api/run").json()
+        frames = info["frames"]
+        assert len(frames) == 5 and info["particles_source"] == "file"
+        assert all(f["type"] == "sign" and f["cues"] and f["gt"] for f in frames)
+        assert frames[1]["moves"], "the actions between signs are listed"
+        ps = c.get("/api/run/particles/4").json()
+        assert ps["nodes"] and sum(ps["mass"]) == pytest.approx(1.0, abs=1e-3)
+        r = c.post("/api/edit", json={"ops": [{"op": "delete_nodes", "ids": [0]}]})
+        assert r.status_code == 400 and "read-only" in r.json()["error"]
+        assert c.post("/api/save").status_code == 400
+    # re-running the filter (same defaults, seed 0) reproduces the run exactly
+    again = load_replay(campus, run["sequence"], run["results"])
+    assert again.source == "rerun" and not again.warnings
+    assert again.particles[4]["nodes"] == replay.particles[4]["nodes"]
+    # another seed does not, and says so
+    other = load_replay(campus, run["sequence"], run["results"], seed=7, n_particles=200)
+    assert other.warnings and "does not reproduce" in other.warnings[0]
+
+
+def test_edit_command_prints_url_and_serves(tmp_path):
+    path = campus_json(tmp_path)
+    proc = subprocess.Popen([sys.executable, "-m", "signloc", "edit", str(path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        url = line.split(": ", 1)[1].strip()
+        assert url.startswith("http://127.0.0.1:") and "?token=" in url
+        r = httpx.get(url.replace("/?", "/api/graph?"), timeout=10)
+        assert r.status_code == 200 and len(r.json()["nodes"]) == 604
+    finally:
+        proc.terminate()
+        proc.wait(10)
+
+
+@pytest.mark.parametrize("args, problem", [
+    (["edit", "{tmp}/missing.json"], "file not found"),
+    (["edit", "{tmp}/new.json", "--plan", "{tmp}/plan.png"], "--plan needs --px-per-m"),
+    (["edit", "campus", "--out", "{tmp}/x.graphml"], "--out must be a .json"),
+    (["edit", "{tmp}/new.json", "--plan", "{tmp}/nope.png", "--px-per-m", "10"], "file not found"),
+    (["edit", "{tmp}/new.json", "--plan", "{tmp}/bad.png", "--px-per-m", "10"], "not a readable image"),
+    (["view", "--sequence", "{tmp}/none.jsonl", "--results", "{tmp}/none.jsonl"], "not found"),
+])
+def test_bad_command_lines_exit_2(tmp_path, args, problem):
+    (tmp_path / "bad.png").write_bytes(b"not an image")
+    cmd = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    r = subprocess.run([sys.executable, "-m", "signloc", *cmd], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 2 and problem in r.stderr, r.stderr

@@ -1,0 +1,120 @@
+"""Helpers for the NavGraphApp tests: a real uvicorn server on 127.0.0.1 in a thread,
+a run (sequence, results, particle summaries) on the campus graph, Debian's Chromium."""
+
+from __future__ import annotations
+
+import contextlib
+import shutil
+import socket
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                 "--no-first-run", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync"]
+
+
+@contextlib.contextmanager
+def running(state):
+    """Serve `state` on a free port of 127.0.0.1; yields the base URL (no token)."""
+    import uvicorn
+
+    from signloc.webapp.server import create_app
+
+    sock = socket.socket()
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    server = uvicorn.Server(uvicorn.Config(create_app(state), log_level="warning",
+                                           lifespan="off"))
+    th = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
+    th.start()
+    deadline = time.monotonic() + 20
+    while not server.started:
+        if time.monotonic() > deadline or not th.is_alive():
+            raise RuntimeError("the test server did not start")
+        time.sleep(0.02)
+    try:
+        yield f"http://127.0.0.1:{port}"
+    finally:
+        server.should_exit = True
+        th.join(10)
+        sock.close()
+
+
+def edit_state(path: Path, out: Path | None = None, plan: Path | None = None,
+               px_per_m: float | None = None, floor: str | None = None):
+    """The AppState `signloc edit PATH [--out] [--plan --px-per-m]` would serve."""
+    import argparse
+
+    from signloc.cli.edit_cmd import open_for_edit
+
+    args = argparse.Namespace(graph=str(path), out=str(out) if out else None,
+                              plan=str(plan) if plan else None, px_per_m=px_per_m,
+                              floor=floor, venue=None)
+    return open_for_edit(args)
+
+
+def campus_json(tmp: Path) -> Path:
+    """A writable copy of the bundled campus graph as plain JSON."""
+    from signloc.graph.io_json import write_json
+    from signloc.graph.load import load_graph
+
+    path = tmp / "campus.json"
+    write_json(load_graph("campus"), path)
+    return path
+
+
+def campus_run(tmp: Path, signs: int = 5, seed: int = 3) -> dict[str, Path]:
+    """Simulate one campus sequence and localize it, recording particle summaries."""
+    from signloc.cli import main
+    from signloc.graph.load import load_graph
+    from signloc.simulate import simulate_to_dir
+
+    seq = simulate_to_dir(load_graph("campus"), tmp / "seqs", n=1, signs=signs, seed=seed)[0]
+    res, parts = tmp / "res.jsonl", tmp / "particles.jsonl"
+    assert main(["localize", "--sequence", str(seq), "--out", str(res),
+                 "--particles-out", str(parts)]) == 0
+    return {"sequence": seq, "results": res, "particles": parts}
+
+
+@contextlib.contextmanager
+def chromium_page(width: int = 1400, height: int = 850):
+    """A page of Debian's Chromium (headless, fresh profile) driven by Playwright."""
+    if not Path(CHROMIUM).exists():
+        pytest.fail(f"{CHROMIUM} not found: `make test` installs Debian's chromium (apt-get)")
+    from playwright.sync_api import sync_playwright
+
+    profile = tempfile.mkdtemp(prefix="signloc-chromium-")
+    try:
+        with sync_playwright() as p:
+            ctx = p.chromium.launch_persistent_context(
+                profile, executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS,
+                viewport={"width": width, "height": height})
+            page = ctx.pages[0] if ctx.pages else ctx.new_page()
+            errors: list[str] = []
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.errors = errors
+            try:
+                yield page
+            finally:
+                ctx.close()
+    finally:
+        shutil.rmtree(profile, ignore_errors=True)
+
+
+def not_blank(png: bytes) -> tuple[float, int]:
+    """(share of non-background pixels, number of distinct colours) of a screenshot."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    arr = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
+    bg = np.all(arr >= 245, axis=2)
+    colours = len(np.unique(arr.reshape(-1, 3)[::7], axis=0))
+    return float(1 - bg.mean()), colours
