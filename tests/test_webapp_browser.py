@@ -1,0 +1,256 @@
+"""NavGraphApp in a real browser (Debian's Chromium through Playwright), as a user works:
+drag a node, draw an edge, edit a label, undo/redo, box-select and move, validate, search,
+save, reload; step through a localization run in the viewer.
+
+Set SIGNLOC_SCREENSHOTS=DIR to keep the screenshots.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from signloc.graph.io_json import read_json
+from tests.webapp_helpers import (
+    campus_json,
+    campus_run,
+    chromium_page,
+    edit_state,
+    not_blank,
+    running,
+)
+
+
+def _shot(page, tmp_path: Path, name: str) -> bytes:
+    png = page.screenshot()
+    keep = os.environ.get("SIGNLOC_SCREENSHOTS")
+    target = Path(keep) if keep else tmp_path
+    target.mkdir(parents=True, exist_ok=True)
+    (target / f"{name}.png").write_bytes(png)
+    share, colours = not_blank(png)
+    assert share > 0.04 and colours > 20, f"{name}: looks blank ({share:.3f}, {colours} colours)"
+    return png
+
+
+def _open(page, url: str, token: str) -> None:
+    page.goto(f"{url}/?token={token}")
+    page.wait_for_function("window.app && (window.app.ready || window.app.error)", timeout=30000)
+    assert page.evaluate("window.app.error || null") is None
+
+
+def _lonely_node(page, layer="outdoor", kinds=("intersection",), exclude=(), near=None):
+    """A node of the layer on screen, at least 30 px from any other node (the nearest to
+    node `near` when given)."""
+    return page.evaluate("""([layer, kinds, exclude, near]) => {
+      const r = document.getElementById('map').getBoundingClientRect();
+      const ns = (app.byLayer.get(layer) || []).map(n => [n, app.screenOf(n.id)]);
+      if (near !== null) { const c = app.screenOf(near);
+        ns.sort((u, v) => Math.hypot(u[1][0] - c[0], u[1][1] - c[1]) - Math.hypot(v[1][0] - c[0], v[1][1] - c[1])); }
+      const inside = ([n, p]) => p[0] > r.left + 60 && p[0] < r.right - 120 && p[1] > r.top + 60 && p[1] < r.bottom - 60;
+      for (const [n, p] of ns) {
+        if (!kinds.includes(n.kind) || exclude.includes(n.id) || !inside([n, p])) continue;
+        if (ns.every(([m, q]) => m === n || Math.hypot(q[0] - p[0], q[1] - p[1]) > 30)) return n.id;
+      }
+      return null; }""", [layer, list(kinds), list(exclude), near])
+
+
+def _wait_rev(page, rev: int) -> None:
+    page.wait_for_function(f"window.app.rev >= {rev}", timeout=10000)
+
+
+def test_editor_user_flow(tmp_path):
+    path = campus_json(tmp_path)
+    state = edit_state(path)
+    graph = state.session.graph
+    with running(state) as url, chromium_page() as page:
+        _open(page, url, state.token)
+        _shot(page, tmp_path, "editor_campus")
+
+        # drag a node 60 px right and 40 px down
+        a = _lonely_node(page)
+        assert a is not None
+        x0, y0, z0 = graph.node(a)["pos"]
+        sx, sy = page.evaluate("(id) => app.screenOf(id)", a)
+        scale = page.evaluate("app.view.s")
+        page.mouse.move(sx, sy)
+        page.mouse.down()
+        page.mouse.move(sx + 30, sy + 20, steps=4)
+        page.mouse.move(sx + 60, sy + 40, steps=4)
+        page.mouse.up()
+        _wait_rev(page, 1)
+        x1, y1, z1 = graph.node(a)["pos"]
+        assert x1 - x0 == pytest.approx(60 / scale, rel=0.02)
+        assert y1 - y0 == pytest.approx(-40 / scale, rel=0.02) and z1 == z0
+
+        # draw an edge between the moved node and another one
+        b = _lonely_node(page, exclude=[a] + list(graph.g.successors(a)), near=a)
+        assert b is not None and not graph.g.has_edge(a, b)
+        page.click("button[data-tool=edge]")
+        for n in (a, b):
+            px, py = page.evaluate("(id) => app.screenOf(id)", n)
+            page.mouse.click(px, py)
+        _wait_rev(page, 2)
+        assert graph.g.edges[a, b]["kind"] == "path" and graph.g.has_edge(b, a)
+        page.keyboard.press("Escape")
+        page.click("button[data-tool=select]")
+
+        # edit b's label in the properties panel
+        px, py = page.evaluate("(id) => app.screenOf(id)", b)
+        page.mouse.click(px, py)
+        page.fill("#props input[name=label]", "Fountain Junction")
+        page.fill("#props input[name=aliases]", "Fountain, FJ")
+        page.click("#apply")
+        _wait_rev(page, 3)
+        assert graph.node(b)["label"] == "Fountain Junction"
+        assert graph.node(b)["aliases"] == ["Fountain", "FJ"]
+
+        # undo (button) and redo (keyboard)
+        page.click("#undo")
+        _wait_rev(page, 4)
+        assert "label" not in graph.node(b)
+        page.mouse.click(5, 300)  # focus the page, not an input
+        page.keyboard.press("Control+y")
+        _wait_rev(page, 5)
+        assert graph.node(b)["label"] == "Fountain Junction"
+
+        # search finds it; clicking the hit selects it
+        page.fill("#search", "fountain")
+        page.click("#results li")
+        assert page.evaluate("[...app.sel]") == [f"i{b}"]
+        # the jump zoomed in on b: zoom out with the wheel until a is in view again
+        box = page.locator("#map").bounding_box()
+        for _ in range(8):
+            pa = page.evaluate("(id) => app.screenOf(id)", a)
+            if box["x"] + 40 < pa[0] < box["x"] + box["width"] - 40 and \
+                    box["y"] + 40 < pa[1] < box["y"] + box["height"] - 40:
+                break
+            page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+            page.mouse.wheel(0, 300)
+            page.wait_for_timeout(50)
+        scale = page.evaluate("app.view.s")
+
+        # box-select (shift-drag) around a and b, then move both by dragging one
+        pa = page.evaluate("(id) => app.screenOf(id)", a)
+        pb = page.evaluate("(id) => app.screenOf(id)", b)
+        lo = (min(pa[0], pb[0]) - 12, min(pa[1], pb[1]) - 12)
+        hi = (max(pa[0], pb[0]) + 12, max(pa[1], pb[1]) + 12)
+        page.keyboard.down("Shift")
+        page.mouse.move(*lo)
+        page.mouse.down()
+        page.mouse.move(*hi, steps=5)
+        page.mouse.up()
+        page.keyboard.up("Shift")
+        selected = page.evaluate("app.sel.size")
+        assert selected >= 2, (page.evaluate("[...app.sel]"), a, b, pa, pb, lo, hi)
+        before = {k: list(graph.node(k)["pos"]) for k in (a, b)}
+        page.mouse.move(*pa)
+        page.mouse.down()
+        page.mouse.move(pa[0], pa[1] + 30, steps=5)
+        page.mouse.up()
+        _wait_rev(page, 6)
+        for k in (a, b):
+            assert graph.node(k)["pos"][1] - before[k][1] == pytest.approx(-30 / scale, rel=0.05)
+
+        # validation: the panel lists problems; a click jumps to one
+        page.click("#validate")
+        page.wait_for_selector("#issues li")
+        page.click("#issues li >> nth=0")
+        assert page.evaluate("app.sel.size") >= 1
+
+        # another floor
+        page.select_option("#layer", "COM 3/COM3_L1")
+        _shot(page, tmp_path, "editor_com3_l1")
+
+        page.click("#save")
+        page.wait_for_function("document.getElementById('status').textContent.startsWith('saved')")
+        assert page.errors == []
+
+        # reload: the page shows the saved graph
+        _open(page, url, state.token)
+        assert page.evaluate("(id) => app.nodes.get('i' + id).label", b) == "Fountain Junction"
+    saved = read_json(path)
+    assert saved.node(b)["label"] == "Fountain Junction" and saved.g.has_edge(a, b)
+    assert saved.node(a)["pos"] == pytest.approx(graph.node(a)["pos"])
+    assert (path.parent / "campus.json.bak").exists()
+
+
+def test_two_tabs_cannot_lose_each_others_edits(tmp_path):
+    state = edit_state(campus_json(tmp_path))
+    with running(state) as url, chromium_page() as one:
+        two = one.context.new_page()  # a second tab of the same browser
+        _open(one, url, state.token)
+        _open(two, url, state.token)
+        one.evaluate("edit([{op: 'set', ids: [0], attrs: {label: 'from tab one'}}])")
+        _wait_rev(one, 1)
+        two.evaluate("edit([{op: 'set', ids: [0], attrs: {label: 'from tab two'}}])")
+        two.wait_for_function("document.getElementById('status').classList.contains('error')")
+        assert "another tab" in two.inner_text("#status")
+        assert state.session.graph.node(0)["label"] == "from tab one"
+        # tab two reloaded the graph and can edit on top of it
+        two.wait_for_function("window.app.rev === 1")
+        assert two.evaluate("app.nodes.get('i0').label") == "from tab one"
+
+
+def test_draw_from_scratch_over_a_plan_in_the_browser(tmp_path):
+    from PIL import Image, ImageDraw
+
+    img = Image.new("RGB", (600, 400), "white")
+    d = ImageDraw.Draw(img)
+    d.rectangle([20, 20, 580, 380], outline="black", width=6)
+    d.rectangle([20, 180, 580, 220], fill="#dde")
+    img.save(tmp_path / "plan.png")
+    out = tmp_path / "drawn.json"
+    state = edit_state(out, plan=tmp_path / "plan.png", px_per_m=20.0, floor="L1")
+    with running(state) as url, chromium_page() as page:
+        _open(page, url, state.token)
+        page.click("button[data-tool=edge]")
+        box = page.locator("#map").bounding_box()
+        # click along the corridor: each click adds a node joined to the previous one
+        for i in range(4):
+            page.mouse.click(box["x"] + box["width"] * (0.25 + 0.15 * i), box["y"] + box["height"] / 2)
+            _wait_rev(page, 2 * i + 1)
+        _shot(page, tmp_path, "editor_from_scratch")
+        page.keyboard.press("Control+s")
+        page.wait_for_function("document.getElementById('status').textContent.startsWith('saved')")
+    g = read_json(out)
+    assert len(g) == 4 and g.counts()["summary"]["walkable_edges"] == 6
+    assert {d["floor"] for _, d in g.g.nodes(data=True)} == {"L1"}
+    xs = sorted(d["pos"][0] for _, d in g.g.nodes(data=True))
+    assert 0 < xs[0] < xs[-1] < 600 / 20.0  # on the plan, in metres
+
+
+def test_viewer_steps_through_a_run(tmp_path, campus):
+    from signloc.webapp.replay import load_replay
+    from signloc.webapp.server import AppState
+    from signloc.webapp.session import EditSession
+
+    run = campus_run(tmp_path)
+    replay = load_replay(campus, run["sequence"], run["results"], run["particles"])
+    state = AppState(EditSession(campus, None, readonly=True), replay=replay)
+    with running(state) as url, chromium_page() as page:
+        _open(page, url, state.token)
+        assert page.inner_text("#frame-label") == "1 / 5"
+        assert page.locator("#tools").is_hidden() and page.locator("#timeline").is_visible()
+        assert "cues" in page.inner_text("#frame")
+        png = _shot(page, tmp_path, "viewer_first")
+        import io
+
+        import numpy as np
+        from PIL import Image
+
+        arr = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+        orange = (arr[..., 0] > 200) & (abs(arr[..., 1] - 160) < 50) & (arr[..., 2] < 90)
+        assert orange.sum() > 50, "particles are drawn"
+        page.click("#next")
+        page.wait_for_function("document.getElementById('frame-label').textContent === '2 / 5'")
+        page.click("#play")
+        page.wait_for_function("document.getElementById('frame-label').textContent === '5 / 5'",
+                               timeout=15000)
+        last = replay.frames[-1]
+        text = page.inner_text("#frame")
+        assert f"node {last['estimate']['node']}" in text
+        assert ("converged" in text) == last["converged"]
+        _shot(page, tmp_path, "viewer_last")
+        assert page.errors == []
