@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 PYTEST_WORKERS ?= 2
 
-.PHONY: venv demo test bench lint campus clean
+.PHONY: venv demo test bench lint campus clean browser
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -18,7 +18,19 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/signloc demo --out out/demo
 
-test: $(STAMP)
+# The NavGraphApp browser tests drive Debian's Chromium (Playwright's own browsers are never
+# downloaded); on a fresh machine (root) it is installed from apt.
+CHROMIUM ?= /usr/bin/chromium
+browser:
+	@if [ ! -x $(CHROMIUM) ]; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver; \
+	  else \
+	    echo "the browser tests need Debian's chromium: sudo apt-get install chromium chromium-driver" >&2; exit 1; \
+	  fi; \
+	fi
+
+test: $(STAMP) browser
 	$(PY) -m pytest -q -n $(PYTEST_WORKERS) --durations=10
 
 bench: $(STAMP)

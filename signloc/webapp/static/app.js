@@ -40,9 +40,19 @@ function status(text, cls) {
 }
 
 // ----- data -------------------------------------------------------------------------------
+// Nodes share one shape (hidden class), so the drawing loops over thousands stay fast.
+class GNode {
+  constructor(r) {
+    this.id = r.id; this.kind = r.kind; this.pos = r.pos; this.layer = r.layer;
+    this.label = r.label ?? null; this.aliases = r.aliases ?? null; this.category = r.category ?? null;
+    this.floor = r.floor ?? null; this.building = r.building ?? null;
+    this.rings = r.rings ?? null; this.has_polygon = !!r.has_polygon;
+  }
+}
+
 function setGraph(g) {
   app.nodes.clear(); app.edges.clear();
-  for (const n of g.nodes) app.nodes.set(key(n.id), n);
+  for (const n of g.nodes) app.nodes.set(key(n.id), new GNode(n));
   for (const e of g.edges) app.edges.set(ekey(e.source, e.target), e);
   app.rev = g.rev; app.readonly = g.readonly; app.plans = g.plans; app.layers = g.layers;
   app.meta = g.meta; app.nodeKinds = g.node_kinds;
@@ -58,7 +68,7 @@ function applyPatch(p) {
   }
   for (const n of p.nodes) {
     if (n.deleted) { app.nodes.delete(key(n.id)); app.sel.delete(key(n.id)); }
-    else app.nodes.set(key(n.id), n);
+    else app.nodes.set(key(n.id), new GNode(n));
   }
   app.rev = p.rev;
   if (app.selEdge && !app.edges.has(app.selEdge)) app.selEdge = null;
@@ -127,14 +137,18 @@ function layerZ(layer) {
 // ----- view -------------------------------------------------------------------------------
 const canvas = $("map");
 const ctx = canvas.getContext("2d");
+// A copy of the last full drawing: while panning or zooming a large graph, frames shift
+// and scale this bitmap instead of redrawing every node (full redraw when the motion stops).
+const cache = { canvas: document.createElement("canvas"), valid: false };
+const FAST_ABOVE_MS = 20; // use the bitmap when a full drawing takes longer than this
 
 function toScreen(x, y) {
   const v = app.view;
-  return [(x - v.cx) * v.s + canvas.clientWidth / 2, (v.cy - y) * v.s + canvas.clientHeight / 2];
+  return [(x - v.cx) * v.s + app.cw / 2, (v.cy - y) * v.s + app.ch / 2];
 }
 function toWorld(px, py) {
   const v = app.view;
-  return [(px - canvas.clientWidth / 2) / v.s + v.cx, v.cy - (py - canvas.clientHeight / 2) / v.s];
+  return [(px - app.cw / 2) / v.s + v.cx, v.cy - (py - app.ch / 2) / v.s];
 }
 app.screenOf = (id) => {
   const n = app.nodes.get(key(id)); if (!n) return null;
@@ -160,7 +174,7 @@ function fit(nodes) {
   if (!isFinite(x0)) { x0 = -50; x1 = 50; y0 = -50; y1 = 50; }
   const w = Math.max(x1 - x0, 10), h = Math.max(y1 - y0, 10);
   app.view.cx = (x0 + x1) / 2; app.view.cy = (y0 + y1) / 2;
-  app.view.s = 0.9 * Math.min(canvas.clientWidth / w, canvas.clientHeight / h);
+  app.view.s = 0.9 * Math.min(app.cw / w, app.ch / h);
   redraw();
 }
 
@@ -170,18 +184,24 @@ function redraw() {
 
 function resize() {
   const dpr = window.devicePixelRatio || 1;
-  canvas.width = Math.round(canvas.clientWidth * dpr);
-  canvas.height = Math.round(canvas.clientHeight * dpr);
+  app.cw = canvas.clientWidth; app.ch = canvas.clientHeight;
+  canvas.width = Math.round(app.cw * dpr);
+  canvas.height = Math.round(app.ch * dpr);
   redraw();
 }
 
 function visible(n, m) {
   const [x, y] = toScreen(n.pos[0], n.pos[1]);
-  return x > -m && y > -m && x < canvas.clientWidth + m && y < canvas.clientHeight + m;
+  return x > -m && y > -m && x < app.cw + m && y < app.ch + m;
+}
+
+function segOff(x0, y0, x1, y1) {
+  const W = app.cw, H = app.ch;
+  return (x0 < 0 && x1 < 0) || (y0 < 0 && y1 < 0) || (x0 > W && x1 > W) || (y0 > H && y1 > H);
 }
 
 function drawPlans(dpr) {
-  const v = app.view, W = canvas.clientWidth, H = canvas.clientHeight;
+  const v = app.view, W = app.cw, H = app.ch;
   for (const p of app.plans) {
     if ((p.layer && p.layer !== app.layer) || !p.img.complete || !p.img.naturalWidth) continue;
     const A = p.affine, s = v.s;
@@ -216,23 +236,28 @@ function drawPolygons(nodes, alpha) {
   }
 }
 
-function drawSegments(layer, alpha) {
-  const groups = {};
+// The edges touching the current layer, or (others) those that do not.
+function drawSegments(others, alpha) {
+  const groups = {}, layer = app.layer;
   for (const sg of app.segs) {
     const on = sg.a.layer === layer || sg.b.layer === layer;
-    if ((layer === null) === on) continue;
+    if (others === on) continue;
     const g = sg.vertical ? "vertical" : sg.kind;
     (groups[g] = groups[g] || []).push(sg);
   }
   for (const [g, segs] of Object.entries(groups)) {
     ctx.beginPath();
-    for (const sg of segs) {
-      const [x0, y0] = toScreen(sg.a.pos[0], sg.a.pos[1]), [x1, y1] = toScreen(sg.b.pos[0], sg.b.pos[1]);
+    const v = app.view, W2 = app.cw / 2, H2 = app.ch / 2;
+    for (const sg of segs) { // toScreen inlined: this loop runs over every edge
+      const p = sg.a.pos, q = sg.b.pos;
+      const x0 = (p[0] - v.cx) * v.s + W2, y0 = (v.cy - p[1]) * v.s + H2;
+      const x1 = (q[0] - v.cx) * v.s + W2, y1 = (v.cy - q[1]) * v.s + H2;
+      if (segOff(x0, y0, x1, y1)) continue;
       ctx.moveTo(x0, y0); ctx.lineTo(x1, y1);
     }
     ctx.globalAlpha = alpha;
     ctx.strokeStyle = g === "vertical" ? VERTICAL_COLOR : EDGE_COLOR[g] || "#555";
-    ctx.lineWidth = g === "vertical" ? 2.5 : 1.2;
+    ctx.lineWidth = g === "vertical" ? 2.5 : segs.length > 3000 ? 1 : 1.2; // 1 px: the fast hairline path
     ctx.setLineDash(g === "access" ? [4, 3] : []);
     ctx.stroke();
   }
@@ -242,18 +267,21 @@ function drawSegments(layer, alpha) {
 function nodeRadius(n) { return n.kind === "place" || n.kind === "portal" ? 4 : 3; }
 
 function drawNodes(nodes, alpha) {
-  const byKind = {};
+  const byKind = {}, v = app.view, W = app.cw, H = app.ch;
   for (const n of nodes) {
     if (n.kind === "floor" || n.kind === "world") continue;
-    if (!visible(n, 10)) continue;
+    const x = (n.pos[0] - v.cx) * v.s + W / 2, y = (v.cy - n.pos[1]) * v.s + H / 2;
+    if (x < -10 || y < -10 || x > W + 10 || y > H + 10) continue;
     (byKind[n.kind] = byKind[n.kind] || []).push(n);
   }
   ctx.globalAlpha = alpha;
+  const many = Object.values(byKind).reduce((a, ns) => a + ns.length, 0) > 3000;
   for (const [kind, ns] of Object.entries(byKind)) {
     ctx.beginPath();
     for (const n of ns) {
-      const [x, y] = toScreen(n.pos[0], n.pos[1]), r = nodeRadius(n);
-      if (kind === "portal") { ctx.moveTo(x, y - r); ctx.lineTo(x + r, y); ctx.lineTo(x, y + r); ctx.lineTo(x - r, y); ctx.closePath(); }
+      const [x, y] = toScreen(n.pos[0], n.pos[1]), r = many ? 2 : nodeRadius(n);
+      if (many) ctx.rect(x - r, y - r, 2 * r, 2 * r); // thousands on screen: squares draw fastest
+      else if (kind === "portal") { ctx.moveTo(x, y - r); ctx.lineTo(x + r, y); ctx.lineTo(x, y + r); ctx.lineTo(x - r, y); ctx.closePath(); }
       else if (kind === "terminal") { ctx.rect(x - r, y - r, 2 * r, 2 * r); }
       else { ctx.moveTo(x + r, y); ctx.arc(x, y, r, 0, 2 * Math.PI); }
     }
@@ -314,7 +342,7 @@ function drawScaleBar() {
   const target = 120 / app.view.s; // metres in ~120 px
   const p = Math.pow(10, Math.floor(Math.log10(target)));
   const m = [1, 2, 5, 10].map((k) => k * p).filter((x) => x <= target).pop() || p;
-  const w = m * app.view.s, x = 14, y = canvas.clientHeight - 16;
+  const w = m * app.view.s, x = 14, y = app.ch - 16;
   ctx.fillStyle = "rgba(255,255,255,0.8)"; ctx.fillRect(x - 6, y - 18, w + 60, 26);
   ctx.strokeStyle = "#000"; ctx.lineWidth = 2; ctx.beginPath();
   ctx.moveTo(x, y - 4); ctx.lineTo(x, y); ctx.lineTo(x + w, y); ctx.lineTo(x + w, y - 4); ctx.stroke();
@@ -322,27 +350,51 @@ function drawScaleBar() {
   ctx.fillText(m >= 1000 ? `${m / 1000} km` : `${+m.toPrecision(3)} m`, x + w + 6, y);
 }
 
+function moving() { return !!(app.pan || app.zooming); }
+
+function blitCache(dpr) {
+  // the cache's centre showed world (cx, cy) at scale s; place it for the current view
+  const k = app.view.s / cache.s, [sx, sy] = toScreen(cache.cx, cache.cy);
+  ctx.setTransform(1, 0, 0, 1, 0, 0);
+  ctx.drawImage(cache.canvas, dpr * (sx - k * cache.w / 2), dpr * (sy - k * cache.h / 2),
+    dpr * k * cache.w, dpr * k * cache.h);
+  ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+}
+
 function draw() {
   const t0 = performance.now();
   app.dirtyDraw = false;
   const dpr = window.devicePixelRatio || 1;
   ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
-  ctx.clearRect(0, 0, canvas.clientWidth, canvas.clientHeight);
+  ctx.clearRect(0, 0, app.cw, app.ch);
+  if (moving() && cache.valid && app.lastFullMs > FAST_ABOVE_MS) {
+    blitCache(dpr);
+  } else {
+    drawStatic(dpr);
+    app.lastFullMs = performance.now() - t0;
+    cache.canvas.width = canvas.width; cache.canvas.height = canvas.height;
+    cache.canvas.getContext("2d").drawImage(canvas, 0, 0);
+    Object.assign(cache, { valid: true, cx: app.view.cx, cy: app.view.cy, s: app.view.s,
+      w: app.cw, h: app.ch });
+  }
+  if (app.readonly) drawRun();
+  drawSelection();
+  drawScaleBar();
+  app.lastDrawMs = performance.now() - t0; app.drawCount += 1;
+}
+
+function drawStatic(dpr) {
   drawPlans(dpr);
   const here = app.byLayer ? app.byLayer.get(app.layer) || [] : [];
   if ($("others").checked && app.byLayer) {
     for (const [l, ns] of app.byLayer) if (l !== app.layer) drawPolygons(ns, 0.25);
-    drawSegments(null, 0.12);
+    drawSegments(true, 0.12);
     for (const [l, ns] of app.byLayer) if (l !== app.layer) drawNodes(ns, 0.15);
   }
   drawPolygons(here, 1);
-  drawSegments(app.layer, 0.9);
+  drawSegments(false, 0.9);
   drawNodes(here, 1);
-  if (app.readonly) drawRun();
   drawLabels(here);
-  drawSelection();
-  drawScaleBar();
-  app.lastDrawMs = performance.now() - t0; app.drawCount += 1;
 }
 
 // ----- hit testing ------------------------------------------------------------------------
@@ -470,8 +522,8 @@ window.addEventListener("mouseup", async () => {
     }
     app.selEdge = null; showProps(); redraw();
   } else if (app.pan) {
-    if (!app.pan.moved) { app.sel.clear(); app.selEdge = null; showProps(); redraw(); }
-    app.pan = null;
+    if (!app.pan.moved) { app.sel.clear(); app.selEdge = null; showProps(); }
+    app.pan = null; redraw();
   }
 });
 
@@ -482,7 +534,9 @@ canvas.addEventListener("wheel", (ev) => {
   app.view.s *= Math.exp(-ev.deltaY * 0.0015);
   app.view.s = Math.min(Math.max(app.view.s, 1e-4), 1e4);
   const [nx, ny] = toWorld(px, py);
-  app.view.cx += wx - nx; app.view.cy += wy - ny; redraw();
+  app.view.cx += wx - nx; app.view.cy += wy - ny;
+  clearTimeout(app.zooming); app.zooming = setTimeout(() => { app.zooming = null; redraw(); }, 180);
+  redraw();
 }, { passive: false });
 
 function deleteSelection() {
