@@ -41,7 +41,16 @@ def _floor_of(graph, node: Any) -> str:
 
 def plot_sequence(graph, snapshots: list[dict[str, Any]], out: Path, title: str) -> None:
     """Small multiples: one panel per sign (particles, estimate, ground truth)."""
-    from signloc.plot import draw_graph, floor_groups, new_figure
+    from matplotlib.lines import Line2D
+
+    from signloc.plot import (
+        draw_graph,
+        finish_figure,
+        floor_groups,
+        legend_handles,
+        new_figure,
+        style_axes,
+    )
 
     groups = floor_groups(graph)
     fig, axes = new_figure(max(len(snapshots), 1), panel_size=4.5)
@@ -59,19 +68,19 @@ def plot_sequence(graph, snapshots: list[dict[str, Any]], out: Path, title: str)
         uniq, inv = np.unique(key, axis=0, return_inverse=True)
         mass = np.bincount(inv.reshape(-1), weights=w)
         ax.scatter(uniq[:, 0], uniq[:, 1], s=6 + 600 * mass, c="#ff7f0e", alpha=0.7,
-                   edgecolors="#8c4a00", linewidths=0.3, zorder=9, label="particles (size: mass)")
+                   edgecolors="#8c4a00", linewidths=0.3, zorder=9)
         rec = snap["rec"]
         pts = [[rec["x"], rec["y"]]]
         if gt is not None:
             p = a.pos[a.index[gt]]
             pts.append(list(p[:2]))
             ax.scatter([p[0]], [p[1]], marker="*", s=260, c="#2ca02c", edgecolors="k", linewidths=0.5,
-                       zorder=11, label="ground truth")
+                       zorder=11)
             if snap["gt_heading"] is not None:
                 h = snap["gt_heading"]
                 ax.arrow(p[0], p[1], 8 * math.cos(h), 8 * math.sin(h), color="#2ca02c", width=0.6, zorder=11)
         ax.scatter([rec["x"]], [rec["y"]], marker="X", s=160, c="#d62728", edgecolors="k", linewidths=0.5,
-                   zorder=12, label="estimate")
+                   zorder=12)
         ax.arrow(rec["x"], rec["y"], 8 * math.cos(rec["heading"]), 8 * math.sin(rec["heading"]),
                  color="#d62728", width=0.6, zorder=12)
         # zoom on where the belief is: the heaviest particle spots, estimate and truth
@@ -88,20 +97,33 @@ def plot_sequence(graph, snapshots: list[dict[str, Any]], out: Path, title: str)
         mark = "correct" if snap["ok"] else "wrong"
         ax.set_title(f"sign {snap['i']}: {mark}, conf {rec['confidence']:.2f}"
                      + (" (lost)" if rec.get("lost") else ""), fontsize=9)
-        ax.ticklabel_format(useOffset=False, style="plain")
-        ax.tick_params(labelsize=5)
-    if axes:
-        handles, labels = axes[0].get_legend_handles_labels()
-        keep = {}
-        for h, lab in zip(handles, labels, strict=True):
-            keep[lab] = h  # the last one drawn (the ground truth's floor, in front)
-        axes[0].legend(list(keep.values()), list(keep.keys()), loc="upper left", fontsize=6)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    import matplotlib.pyplot as plt
+        style_axes(ax, crs=graph.meta.get("crs"), fontsize=5)
+        _print_cues(ax, snap.get("cues") or [])
+    legend = legend_handles(faded=True) + [
+        Line2D([], [], ls="", marker="o", color="#ff7f0e", markeredgecolor="#8c4a00",
+               markersize=6, label="particles (area: mass)"),
+        Line2D([], [], ls="", marker="*", color="#2ca02c", markeredgecolor="k", markersize=10,
+               label="ground truth (arrow: heading)"),
+        Line2D([], [], ls="", marker="X", color="#d62728", markeredgecolor="k", markersize=8,
+               label="estimate (arrow: heading)")]
+    finish_figure(fig, out, title=title, dpi=110, legend=legend)
 
-    plt.close(fig)
+
+def _print_cues(ax, cues: list[tuple[str, dict[str, float]]], limit: int = 6) -> None:
+    """The sign's cues (label → directions) in the panel's upper left corner."""
+    if not cues:
+        text = "sign: no cues"
+    else:
+        lines = []
+        for label, dirs in cues[:limit]:
+            best = sorted(dirs.items(), key=lambda kv: -kv[1])[:2]
+            short = label if len(label) <= 26 else label[:25] + "…"
+            lines.append(f"{short}: " + ", ".join(f"{d} {p:.2f}" for d, p in best))
+        if len(cues) > limit:
+            lines.append(f"… {len(cues) - limit} more")
+        text = "sign:\n" + "\n".join(lines)
+    ax.text(0.02, 0.98, text, transform=ax.transAxes, va="top", ha="left", fontsize=5, zorder=20,
+            bbox=dict(boxstyle="round,pad=0.3", fc="white", ec="#999999", alpha=0.85))
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -136,7 +158,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
             ok = ev.gt is not None and rec["node"] == ev.gt.node and heading_ok(rec["heading"], ev.gt.heading)
             snaps.append({**particles_snapshot(pf), "rec": dict(rec), "i": len(snaps) + 1,
                           "gt": None if ev.gt is None else ev.gt.node,
-                          "gt_heading": None if ev.gt is None else ev.gt.heading, "ok": ok})
+                          "gt_heading": None if ev.gt is None else ev.gt.heading, "ok": ok,
+                          "cues": [(c.label, dict(c.directions)) for c in ev.cues]})
 
         loc = Localizer(graph, config, seed=args.seed, on_sign=on_sign)
         with ResultWriter(res_dir / path.name) as w:

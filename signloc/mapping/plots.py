@@ -64,11 +64,12 @@ def _draw_exterior(ax, wkt_text: str | None, **style: Any) -> None:
 
 def plot_build(result, out_dir: Path) -> list[Path]:
     """Write the overlay PNGs of a `BuildResult` into `out_dir`; returns the files."""
-    from signloc.plot import draw_graph, new_figure
+    from matplotlib.lines import Line2D
+
+    from signloc.plot import draw_graph, finish_figure, legend_handles, new_figure, style_axes
 
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
-    import matplotlib.pyplot as plt
 
     for fr in result.floors:
         if fr.graph is None:
@@ -92,23 +93,28 @@ def plot_build(result, out_dir: Path) -> list[Path]:
                     img = cv2.convertScaleAbs(img, alpha=255.0 / max(float(img.max()), 1.0))
             except Exception:
                 img = None
+        legend = legend_handles(vertical=False)
         if img is not None and pix is not None:
             ax.imshow(img[:, :, ::-1], zorder=0)
             draw_graph(ax, pix, labels=True)
             ax.set_aspect("equal", adjustable="box")
             ax.set_xlim(0, img.shape[1])
             ax.set_ylim(img.shape[0], 0)
+            style_axes(ax, unit="px", m_per_unit=1.0 / float(fr.graph.meta["px_per_m"]))
         else:
             draw_graph(ax, fr.graph, labels=True)
             for n in fr.graph.nodes("floor"):
                 _draw_exterior(ax, fr.graph.node(n).get("polygon"), color="k", lw=1.0)
+            style_axes(ax, unit="m, floor frame")
+            legend.append(Line2D([], [], color="k", lw=1, label="floor exterior"))
         iou = f", IoU {fr.iou:.3f}" if fr.iou is not None else ""
-        status = "" if fr.ok else f" — FAILED: {fr.problem}"
-        ax.set_title(f"{fr.building}/{fr.floor}{iou}{status}"[:120], fontsize=9)
+        ax.set_title(f"{fr.building}/{fr.floor}{iou}", fontsize=9)
+        if not fr.ok:
+            ax.text(0.5, 0.5, _wrap(f"FAILED: {fr.problem}"), transform=ax.transAxes, ha="center",
+                    va="center", fontsize=8, color="#b00020", zorder=20,
+                    bbox=dict(fc="white", ec="#b00020", alpha=0.9))
         path = out_dir / f"floor_{_safe(fr.building)}_{_safe(fr.floor)}.png"
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        finish_figure(fig, path, dpi=110, legend=legend)
         written.append(path)
 
     g = result.graph
@@ -131,11 +137,18 @@ def plot_build(result, out_dir: Path) -> list[Path]:
             ax.set_aspect("equal", adjustable="box")
             ax.set_xlim(lo[0] - pad, hi[0] + pad)
             ax.set_ylim(lo[1] - pad, hi[1] + pad)
-        ax.set_title(f"stitched graph ({g.meta.get('crs') or 'local'}): "
-                     f"{len(g)} nodes, {len(floors)} floors", fontsize=9)
+        ax.set_title(f"stitched graph: {len(g)} nodes, {len(floors)} floors", fontsize=9)
+        style_axes(ax, crs=g.meta.get("crs"))
+        legend = legend_handles() + [
+            Line2D([], [], color="#8c564b", lw=1, label="OSM building outline"),
+            Line2D([], [], color="#d62728", lw=1.4, label="registered floor exterior")]
         path = out_dir / "stitched.png"
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        finish_figure(fig, path, dpi=110, legend=legend)
         written.append(path)
     return written
+
+
+def _wrap(text: str, width: int = 60) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width)[:6])
