@@ -6,6 +6,7 @@ import gzip
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import httpx
 import pytest
@@ -341,3 +342,113 @@ def test_bad_command_lines_exit_2(tmp_path, args, problem):
     r = subprocess.run([sys.executable, "-m", "signloc", *cmd], capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 2 and problem in r.stderr, r.stderr
+
+
+def test_venue_plans_lie_where_the_map_build_puts_the_floor(tmp_path):
+    import numpy as np
+    from PIL import Image
+    from shapely import wkt
+
+    from signloc.mapping.render_plan import write_plan
+    from signloc.mapping.venue import build_venue, load_venue
+    from signloc.webapp.plans import venue_plans
+
+    r = write_plan(tmp_path, 101, "lines", px_per_m=20.0)
+    (tmp_path / "venue.toml").write_text(f"""
+[venue]
+name = "drawn"
+[[building]]
+name = "B"
+[[building.floor]]
+name = "L1"
+image = "{Path(r['image']).name}"
+level = 0
+scale = 20.0
+register = false
+origin = [100.0, 50.0]
+rotation = 30.0
+""")
+    plans, notes = venue_plans(tmp_path / "venue.toml")
+    assert len(plans) == 1 and plans[0].layer == "B/L1", notes
+    plan = plans[0]
+    graph = build_venue(load_venue(tmp_path / "venue.toml")).graph
+    floor = next(d for _, d in graph.g.nodes(data=True) if d["kind"] == "floor")
+    ext = np.asarray(wkt.loads(floor["polygon"]).exterior.coords)
+    px = plan.to_pixels(ext)
+    # the registered exterior, taken back to pixels, outlines the drawing's ink
+    ink = np.asarray(Image.open(r["image"]).convert("L")) < 128
+    rows, cols = np.nonzero(ink)
+    assert px[:, 0].min() == pytest.approx(cols.min(), abs=15)
+    assert px[:, 0].max() == pytest.approx(cols.max(), abs=15)
+    assert px[:, 1].min() == pytest.approx(rows.min(), abs=15)
+    assert px[:, 1].max() == pytest.approx(rows.max(), abs=15)
+    # and the affine turns by the manifest's 30 degrees, 1/20 m per pixel
+    a = np.asarray(plan.affine)
+    assert np.hypot(a[0, 0], a[1, 0]) == pytest.approx(0.05, rel=1e-3)
+    assert np.degrees(np.arctan2(a[1, 0], a[0, 0])) == pytest.approx(30.0, abs=0.5)
+
+
+def test_connect_floors_through_a_stair(campus_app):
+    c, state, _ = campus_app
+    g = state.session.graph
+    l1 = next(n for n, d in g.g.nodes(data=True) if d.get("floor") == "COM3_L1" and d["kind"] == "intersection")
+    b1 = next(n for n, d in g.g.nodes(data=True) if d.get("floor") == "COM3_B1" and d["kind"] == "intersection")
+    pos = g.node(l1)["pos"]
+    r = c.post("/api/edit", json={"ops": [{"op": "add_node", "kind": "place", "pos": pos,
+                                           "label": "New Stair", "category": "stairs",
+                                           "floor": "COM3_L1", "building": "COM 3"}]}).json()
+    stair = next(n["id"] for n in r["nodes"] if n.get("label") == "New Stair")
+    # the new place joined its floor's hierarchy
+    assert any(e["kind"] == "contains" and e["target"] == stair for e in r["edges"])
+    c.post("/api/edit", json={"ops": [{"op": "connect", "connector": stair, "nodes": [l1]}]})
+    issues = c.get("/api/validate").json()["issues"]
+    assert stair in [i["nodes"][0] for i in issues if i["type"] == "one_ended_connector"]
+    c.post("/api/edit", json={"ops": [{"op": "connect", "connector": stair, "nodes": [b1]}]})
+    issues = c.get("/api/validate").json()["issues"]
+    assert stair not in [i["nodes"][0] for i in issues if i["type"] == "one_ended_connector"]
+    assert g.is_walkable_edge(stair, b1) and g.is_walkable_edge(l1, stair)
+
+
+def test_viewer_shows_the_image_of_an_image_event(tmp_path, campus):
+    from PIL import Image
+
+    from signloc.webapp.replay import load_replay
+    from signloc.webapp.server import AppState
+    from signloc.webapp.session import EditSession
+
+    Image.new("RGB", (64, 48), "blue").save(tmp_path / "sign.png")
+    (tmp_path / "seq.jsonl").write_text(
+        '{"type": "action", "moves": ["STRAIGHT"]}\n'
+        '{"type": "image", "path": "sign.png", "gt": {"node": 0}}\n')
+    (tmp_path / "res.jsonl").write_text(
+        '{"event": 1, "node": 0, "x": 1.0, "y": 2.0, "z": 0.0, "heading": 0.5, '
+        '"confidence": 0.3, "converged": false, "ignored": true, "skipped": "no sign found"}\n')
+    (tmp_path / "parts.jsonl").write_text(
+        '{"event": 1, "nodes": [0, 1], "mass": [0.7, 0.3], "heading": [0.1, 2.0], '
+        '"concentration": [1.0, 0.5]}\n')
+    replay = load_replay(campus, tmp_path / "seq.jsonl", tmp_path / "res.jsonl",
+                         tmp_path / "parts.jsonl")
+    state = AppState(EditSession(campus, None, readonly=True), replay=replay)
+    with running(state) as url:
+        c = httpx.Client(base_url=url, headers={"X-Signloc-Token": state.token})
+        f = c.get("/api/run").json()["frames"][0]
+        assert f["type"] == "image" and f["ignored"] and f["error"] == "no sign found"
+        assert f["moves"] == [{"type": "action", "moves": ["STRAIGHT"], "turn": 0.0}]
+        img = c.get("/" + f["image"])
+        assert img.status_code == 200 and img.headers["content-type"] == "image/png"
+        assert c.get("/api/run/image/1").status_code == 404
+
+
+def test_view_command_serves_a_run(tmp_path):
+    run = campus_run(tmp_path, signs=3)
+    proc = subprocess.Popen([sys.executable, "-m", "signloc", "view", "--sequence",
+                             str(run["sequence"]), "--results", str(run["results"]),
+                             "--particle-summaries", str(run["particles"])],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        url = proc.stdout.readline().split(": ", 1)[1].strip()
+        r = httpx.get(url.replace("/?", "/api/run?"), timeout=10)
+        assert r.status_code == 200 and len(r.json()["frames"]) == 3
+    finally:
+        proc.terminate()
+        proc.wait(10)
