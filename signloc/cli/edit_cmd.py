@@ -105,21 +105,22 @@ def open_for_edit(args: argparse.Namespace):
 
 
 def cmd_edit(args: argparse.Namespace) -> int:
-    _check_port(args)
-    state = open_for_edit(args)
-    for note in state.notes:
-        print(f"note: {note}")
-    _serve(state, args)
-    return 0
+    return _launch(args, open_for_edit)
 
 
-def _serve(state, args) -> None:
+def _launch(args, open_state) -> int:
+    """Open the graph (and run), print its notes, serve until interrupted."""
     from signloc.webapp.server import serve
 
+    _check_port(args)
+    state = open_state(args)
+    for note in state.notes:
+        print(f"note: {note}")
     try:
         serve(state, host=args.host, port=args.port, open_browser=args.open)
     except OSError as exc:
         raise SignlocError(f"cannot listen on {args.host}:{args.port}: {exc.strerror or exc}") from None
+    return 0
 
 
 def open_for_view(args: argparse.Namespace):
@@ -142,9 +143,4 @@ def open_for_view(args: argparse.Namespace):
 
 
 def cmd_view(args: argparse.Namespace) -> int:
-    _check_port(args)
-    state = open_for_view(args)
-    for note in state.notes:
-        print(f"note: {note}")
-    _serve(state, args)
-    return 0
+    return _launch(args, open_for_view)
