@@ -748,7 +748,7 @@ async function seek(k) {
   $("slider").value = app.frame;
   const f = app.frames[app.frame];
   if (!app.particles.has(app.frame)) app.particles.set(app.frame, await api(`api/run/particles/${app.frame}`));
-  if ($("others").dataset.follow !== "off") {
+  if (app.follow !== false) { // the view follows the estimate
     const n = app.nodes.get(key(f.estimate.node));
     if (n) { app.layer = n.layer; $("layer").value = n.layer; app.view.cx = n.pos[0]; app.view.cy = n.pos[1]; }
   }
