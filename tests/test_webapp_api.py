@@ -452,3 +452,28 @@ def test_view_command_serves_a_run(tmp_path):
     finally:
         proc.terminate()
         proc.wait(10)
+
+
+def test_delete_edge_and_move_to_another_floor(campus_app):
+    c, state, _ = campus_app
+    g = state.session.graph
+    u, v = next((u, v) for u, v, d in g.g.edges(data=True)
+                if d["kind"] == "path" and g.g.has_edge(v, u))
+    r = c.post("/api/edit", json={"ops": [{"op": "delete_edge", "source": u, "target": v}]})
+    assert r.status_code == 200 and not g.g.has_edge(u, v) and not g.g.has_edge(v, u)
+    assert c.post("/api/edit", json={"ops": [{"op": "delete_edge", "source": u, "target": v}]}
+                  ).status_code == 400
+    c.post("/api/undo")
+    assert g.g.has_edge(u, v) and g.g.has_edge(v, u)
+    assert c.post("/api/edit", json={"ops": [{"op": "add_node", "id": u, "pos": [0, 0]}]}
+                  ).json()["error"].endswith("already exists")
+    # a node set to another floor leaves its floor node's hierarchy for the new one
+    n = next(n for n, d in g.g.nodes(data=True) if d.get("floor") == "COM3_L1"
+             and any(g.node(p)["kind"] == "floor" for p in g.g.predecessors(n)))
+    old = next(p for p in g.g.predecessors(n) if g.node(p)["kind"] == "floor")
+    c.post("/api/edit", json={"ops": [{"op": "set", "ids": [n],
+                                       "attrs": {"floor": "COM3_B1"}}]})
+    parents = [p for p in g.g.predecessors(n) if g.node(p)["kind"] == "floor"]
+    assert len(parents) == 1 and parents[0] != old and g.node(parents[0])["floor"] == "COM3_B1"
+    c.post("/api/undo")
+    assert [p for p in g.g.predecessors(n) if g.node(p)["kind"] == "floor"] == [old]

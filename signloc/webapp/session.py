@@ -305,6 +305,21 @@ class EditSession:
         for n in ids:
             self._touch_node(t, n)
             self._set_attrs(n, attrs)
+            if ("floor" in attrs or "building" in attrs) and \
+                    self.graph.g.nodes[n]["kind"] not in ("floor", "building", "world"):
+                self._reparent(t, n)
+
+    def _reparent(self, t: _Txn, n: Any) -> None:
+        """A node moved to another floor leaves its old floor node for the new one's."""
+        g = self.graph.g
+        for u, _, d in list(g.in_edges(n, data=True)):
+            if d["kind"] == "contains" and g.nodes[u]["kind"] == "floor":
+                self._touch_edge(t, u, n)
+                g.remove_edge(u, n)
+        parent = self._floor_node(g.nodes[n])
+        if parent is not None:
+            self._touch_edge(t, parent, n)
+            g.add_edge(parent, n, kind="contains", length=0.0)
 
     def new_id(self) -> Any:
         ints = [n for n in self.graph.g if isinstance(n, int) and not isinstance(n, bool)]
