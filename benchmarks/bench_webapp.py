@@ -66,6 +66,10 @@ def _bench_graph(path: Path) -> dict:
 
 
 def main(out_dir: Path) -> dict:
+    from tests.webapp_helpers import CHROMIUM
+
+    if not Path(CHROMIUM).exists():
+        return {"skipped": f"{CHROMIUM} not installed (apt-get install chromium)"}
     tmp = Path(tempfile.mkdtemp(prefix="bench-webapp-"))
     grid = tmp / "grid10k.json"
     write_json(street_grid(100, 100, places=200, seed=0), grid)
