@@ -269,6 +269,7 @@ def test_draw_a_graph_from_scratch_over_a_plan(tmp_path):
         c = httpx.Client(base_url=url, headers={"X-Signloc-Token": state.token})
         g = _graph(c)
         assert g["nodes"] == [] and g["layers"] == ["L1"]
+        assert g["layer_attrs"] == {"L1": {"floor": "L1"}}
         assert g["plans"][0]["affine"] == [[0.05, 0.0, 0.0], [0.0, -0.05, 0.0]]
         assert c.get("/api/plan/0").content[:4] == b"\x89PNG"
         ops = [{"op": "add_node", "kind": "intersection", "pos": [1, -1], "floor": "L1"},
@@ -372,6 +373,11 @@ rotation = 30.0
     assert len(plans) == 1 and plans[0].layer == "B/L1", notes
     plan = plans[0]
     graph = build_venue(load_venue(tmp_path / "venue.toml")).graph
+    from signloc.webapp.session import layer_of
+
+    # the plan lies under the layer of the stitched floor's nodes (floor "B/L1", building "B")
+    assert {layer_of(d) for _, d in graph.g.nodes(data=True) if d.get("floor")} == {"B/L1"}
+    assert plan.attrs == {"floor": "B/L1", "building": "B"}
     floor = next(d for _, d in graph.g.nodes(data=True) if d["kind"] == "floor")
     ext = np.asarray(wkt.loads(floor["polygon"]).exterior.coords)
     px = plan.to_pixels(ext)

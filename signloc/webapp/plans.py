@@ -31,10 +31,12 @@ class Plan:
     height: int
     layer: str | None = None  # None: under every layer
     px_per_m: float | None = None
+    attrs: dict[str, Any] = field(default_factory=dict)  # floor/building of nodes drawn on it
     _walls: np.ndarray | None = field(default=None, repr=False)
 
     def to_json(self, i: int) -> dict[str, Any]:
         return {"id": i, "url": f"api/plan/{i}", "name": self.path.name, "layer": self.layer,
+                "attrs": self.attrs,
                 "width": self.width, "height": self.height,
                 "affine": [[float(v) for v in row] for row in self.affine]}
 
@@ -98,7 +100,8 @@ def lone_plan(path: Path, px_per_m: float, layer: str | None = None) -> Plan:
         raise SignlocError(f"--px-per-m must be a positive number, got {px_per_m}")
     w, h = image_size(path)
     s = 1.0 / px_per_m
-    return Plan(path.resolve(), np.array([[s, 0.0, 0.0], [0.0, -s, 0.0]]), w, h, layer, px_per_m)
+    return Plan(path.resolve(), np.array([[s, 0.0, 0.0], [0.0, -s, 0.0]]), w, h, layer, px_per_m,
+                attrs={"floor": layer} if layer else {})
 
 
 def venue_plans(venue_path: Path) -> tuple[list[Plan], list[str]]:
@@ -135,6 +138,7 @@ def venue_plans(venue_path: Path) -> tuple[list[Plan], list[str]]:
         affine = np.array([[wu[0] - w0[0], wv[0] - w0[0], w0[0]],
                            [wu[1] - w0[1], wv[1] - w0[1], w0[1]]])
         w, h = image_size(f)
-        plans.append(Plan(f.resolve(), affine, w, h, f"{fr.building}/{fr.floor}",
-                          float(meta["px_per_m"])))
+        key = f"{fr.building}/{fr.floor}"  # the floor attribute of stitched nodes
+        plans.append(Plan(f.resolve(), affine, w, h, key, float(meta["px_per_m"]),
+                          attrs={"floor": key, "building": fr.building}))
     return plans, notes + list(result.warnings)

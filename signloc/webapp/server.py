@@ -109,9 +109,16 @@ def graph_payload(state: AppState) -> dict[str, Any]:
              for e in doc["edges"]]
     layers = sorted({n["layer"] for n in nodes} | {p.layer for p in state.plans if p.layer},
                     key=lambda x: (x != "outdoor", x))
+    # floor/building of a new node on each layer: as its nodes have them, else its plan's
+    layer_attrs = {p.layer: p.attrs for p in state.plans if p.layer}
+    for n in nodes:
+        if n["layer"] != "outdoor":
+            layer_attrs.setdefault(n["layer"], {"floor": n.get("floor"),
+                                                "building": n.get("building")})
     return {"rev": s.rev, "readonly": s.readonly, "title": state.title,
             "target": str(s.target) if s.target else None, "meta": doc["meta"],
             "nodes": nodes, "edges": edges, "layers": layers or ["outdoor"],
+            "layer_attrs": layer_attrs,
             "plans": [p.to_json(i) for i, p in enumerate(state.plans)],
             "node_kinds": list(NODE_KINDS), "edge_kinds": list(EDGE_KINDS),
             "can_undo": bool(s._undo), "can_redo": bool(s._redo),

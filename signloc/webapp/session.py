@@ -49,8 +49,8 @@ def layer_of(d: dict[str, Any]) -> str:
     floor = d.get("floor")
     if floor is None or floor == "":
         return "outdoor"
-    b = d.get("building")
-    return f"{b}/{floor}" if b else str(floor)
+    b, f = d.get("building"), str(floor)
+    return f"{b}/{f}" if b and not f.startswith(f"{b}/") else f  # stitched floors: "B/L1"
 
 
 def _finite_pos(value: Any, what: str) -> list[float]:

@@ -55,7 +55,7 @@ function setGraph(g) {
   for (const n of g.nodes) app.nodes.set(key(n.id), new GNode(n));
   for (const e of g.edges) app.edges.set(ekey(e.source, e.target), e);
   app.rev = g.rev; app.readonly = g.readonly; app.plans = g.plans; app.layers = g.layers;
-  app.meta = g.meta; app.nodeKinds = g.node_kinds;
+  app.meta = g.meta; app.nodeKinds = g.node_kinds; app.layerAttrs = g.layer_attrs;
   for (const p of app.plans) { p.img = new Image(); p.img.onload = redraw; p.img.src = p.url; }
   rebuild();
   updateButtons(g);
@@ -85,6 +85,8 @@ function updateButtons(p) {
   $("save").textContent = p.dirty ? "Save*" : "Save";
 }
 
+function isConnector(n) { return n.kind === "place" && VERTICAL_CATS.has(n.category); }
+
 // Per-layer node lists and the undirected edge segments to draw (rebuilt after each change).
 function rebuild() {
   app.byLayer = new Map();
@@ -98,7 +100,9 @@ function rebuild() {
     if (!a || !b || e.kind === "contains") continue;
     const rk = ekey(e.target, e.source);
     if (app.edges.has(rk) && rk < k) continue; // draw a two-way edge once
-    const vertical = a.layer !== b.layer || Math.abs(a.pos[2] - b.pos[2]) > 0.5;
+    // walkable edges that change floor (a non-walkable access edge, say entrance → building, is not)
+    const walkable = e.kind === "path" || (e.kind === "access" && (isConnector(a) || isConnector(b)));
+    const vertical = walkable && (a.layer !== b.layer || Math.abs(a.pos[2] - b.pos[2]) > 0.5);
     app.segs.push({ k, a, b, kind: e.kind, vertical });
   }
   fillLayers();
@@ -123,6 +127,7 @@ function fillLayers() {
 
 function layerAttrs(layer) {
   if (layer === "outdoor") return { floor: null, building: null };
+  if (app.layerAttrs && app.layerAttrs[layer]) return app.layerAttrs[layer];
   const i = layer.indexOf("/");
   return i < 0 ? { floor: layer, building: null } : { building: layer.slice(0, i), floor: layer.slice(i + 1) };
 }
@@ -611,7 +616,7 @@ function showProps() {
   if (one) html += field("x", "x (m)", one.pos[0].toFixed(3), "number") + field("y", "y (m)", one.pos[1].toFixed(3), "number");
   if (!app.readonly) {
     html += `<button type="submit" id="apply">Apply</button> <button type="button" id="del-nodes">Delete</button>`;
-    const conn = sel.find((n) => n.kind === "place" && VERTICAL_CATS.has(n.category));
+    const conn = sel.find(isConnector);
     if (conn && sel.length > 1) html += ` <button type="button" id="connect" title="access edges from the ${esc(conn.category)} to the other selected nodes">Connect via ${esc(conn.category)}</button>`;
     if (sel.length > 1) html += ` <button type="button" id="join" title="path edges between the selected nodes in selection order">Join path</button>`;
   }
@@ -622,7 +627,7 @@ function showProps() {
   const form = $("props-form");
   form.onsubmit = (ev) => { ev.preventDefault(); applyProps(form, sel, one); };
   $("del-nodes").onclick = deleteSelection;
-  const conn = sel.find((n) => n.kind === "place" && VERTICAL_CATS.has(n.category));
+  const conn = sel.find(isConnector);
   if ($("connect")) $("connect").onclick = () => edit([{ op: "connect", connector: conn.id, nodes: sel.filter((n) => n !== conn).map((n) => n.id) }], "floors connected");
   if ($("join")) $("join").onclick = () => edit(sel.slice(1).map((n, i) => ({ op: "add_edge", source: sel[i].id, target: n.id, kind: "path" })), "path joined");
 }
