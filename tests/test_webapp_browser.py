@@ -254,3 +254,40 @@ def test_viewer_steps_through_a_run(tmp_path, campus):
         assert ("converged" in text) == last["converged"]
         _shot(page, tmp_path, "viewer_last")
         assert page.errors == []
+
+
+def test_connect_floors_and_delete_in_the_browser(tmp_path):
+    state = edit_state(campus_json(tmp_path))
+    graph = state.session.graph
+    with running(state) as url, chromium_page() as page:
+        _open(page, url, state.token)
+        page.select_option("#layer", "COM 3/COM3_L1")
+        page.evaluate("fit(app.byLayer.get(app.layer))")
+        p = _lonely_node(page, layer="COM 3/COM3_L1", kinds=("place",))
+        page.mouse.click(*page.evaluate("(id) => app.screenOf(id)", p))
+        page.fill("#props input[name=category]", "escalator")
+        page.click("#apply")
+        _wait_rev(page, 1)
+        assert graph.is_vertical_place(p)
+        # the selection stays while switching floors: shift-click a node one floor down
+        page.select_option("#layer", "COM 3/COM3_B1")
+        page.evaluate("fit(app.byLayer.get(app.layer))")
+        q = _lonely_node(page, layer="COM 3/COM3_B1")
+        page.keyboard.down("Shift")
+        page.mouse.click(*page.evaluate("(id) => app.screenOf(id)", q))
+        page.keyboard.up("Shift")
+        page.click("#connect")
+        _wait_rev(page, 2)
+        assert graph.is_walkable_edge(p, q) and graph.is_walkable_edge(q, p)
+        assert graph.is_vertical_edge(p, q)
+        # delete q with the Delete key, then undo brings it back with its edges
+        page.mouse.click(*page.evaluate("(id) => app.screenOf(id)", q))
+        degree = graph.g.degree(q)
+        page.keyboard.press("Delete")
+        _wait_rev(page, 3)
+        assert q not in graph
+        page.keyboard.press("Control+z")
+        _wait_rev(page, 4)
+        assert q in graph and graph.g.degree(q) == degree and graph.g.has_edge(p, q)
+        _shot(page, tmp_path, "editor_connect")
+        assert page.errors == []
