@@ -187,10 +187,13 @@ def finish_figure(fig, out: str | Path, title: str = "", dpi: int = 130,
 
     top = 1.0
     if title:
+        import textwrap
+
         width_in = fig.get_size_inches()[0]
         size = min(12.0, max(7.0, 1.6 * 72 * width_in / max(len(title), 1) / 1.2))
-        fig.suptitle(title, fontsize=size)
-        top = 1 - (size / 72 * 1.9) / fig.get_size_inches()[1]
+        lines = textwrap.wrap(title, max(20, int(0.9 * 72 * width_in / (0.6 * size))))[:3]
+        fig.suptitle("\n".join(lines), fontsize=size)
+        top = 1 - (size / 72 * (1.9 + 1.2 * (len(lines) - 1))) / fig.get_size_inches()[1]
     bottom = 0.0
     if legend:
         ncol = min(len(legend), 6)

@@ -43,6 +43,21 @@ def test_graph_figure_is_readable(campus, tmp_path):
     assert (tmp_path / "g.png").stat().st_size > 50_000
 
 
+def test_long_titles_wrap_inside_the_figure(campus, tmp_path):
+    import matplotlib.pyplot as plt
+
+    fig, (ax,) = new_figure(1, panel_size=4.0)
+    draw_graph(ax, campus)
+    style_axes(ax)
+    title = "a very long title " * 12
+    finish_figure(fig, tmp_path / "t.png", title=title, close=False)
+    r = fig.canvas.get_renderer()
+    bb = fig._suptitle.get_window_extent(r)
+    assert bb.x0 >= 0 and bb.x1 <= fig.bbox.width and bb.y1 <= fig.bbox.height
+    assert not bb.overlaps(ax.get_window_extent(r))
+    plt.close(fig)
+
+
 def test_demo_panels_print_the_cues_and_name_faded_floors(campus, tmp_path):
     import matplotlib.pyplot as plt
 
