@@ -41,9 +41,11 @@ def test_every_request_needs_the_token(tmp_path):
         page = httpx.get(url + "/", params={"token": state.token})
         assert page.status_code == 200 and "NavGraphApp" in page.text
         # the page's cookie lets its scripts and API calls through
-        cookie = page.cookies.get("signloc_token")
+        name = f"signloc_token_{url.rsplit(':', 1)[1]}"  # per port
+        cookie = page.cookies.get(name)
         assert cookie == state.token
-        assert httpx.get(url + "/static/app.js", cookies={"signloc_token": cookie}).status_code == 200
+        assert httpx.get(url + "/static/app.js", cookies={name: cookie}).status_code == 200
+        assert httpx.get(url + "/static/app.js", cookies={name: "x"}).status_code == 403
 
 
 def test_load_campus(campus_app):

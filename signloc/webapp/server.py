@@ -44,6 +44,13 @@ def static_dir() -> Path:
     return Path(str(resources.files("signloc.webapp") / "static"))
 
 
+def cookie_name(scope) -> str:
+    """The token cookie, per port: cookies ignore ports, two servers on one host must not
+    overwrite each other's."""
+    server = scope.get("server") or ("", 0)
+    return f"{COOKIE}_{server[1]}"
+
+
 class TokenGuard:
     """ASGI middleware: refuse (403) any request without the right token."""
 
@@ -55,7 +62,7 @@ class TokenGuard:
             return await self.app(scope, receive, send)
         req = Request(scope)
         given = (req.headers.get(TOKEN_HEADER) or req.query_params.get("token")
-                 or req.cookies.get(COOKIE) or "")
+                 or req.cookies.get(cookie_name(scope)) or "")
         if not secrets.compare_digest(given.encode(), self.token.encode()):
             resp = JSONResponse({"error": "missing or wrong access token (open the URL that "
                                  "signloc printed)"}, status_code=403)
@@ -164,7 +171,7 @@ def create_app(state: AppState) -> Starlette:
 
     async def index(request: Request):
         resp = FileResponse(static_dir() / "index.html", headers={"Cache-Control": "no-store"})
-        resp.set_cookie(COOKIE, state.token, httponly=True, samesite="strict")
+        resp.set_cookie(cookie_name(request.scope), state.token, httponly=True, samesite="strict")
         return resp
 
     async def edit(request: Request):

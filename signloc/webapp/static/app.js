@@ -24,9 +24,12 @@ const app = {
 window.app = app;
 
 // ----- HTTP -------------------------------------------------------------------------------
+const TOKEN = new URLSearchParams(location.search).get("token") || "";
+
 async function api(path, body) {
-  const opts = body === undefined ? {} : { method: "POST", body: JSON.stringify(body),
-    headers: { "Content-Type": "application/json" } };
+  const headers = { "X-Signloc-Token": TOKEN };
+  const opts = body === undefined ? { headers } : { method: "POST", body: JSON.stringify(body),
+    headers: { ...headers, "Content-Type": "application/json" } };
   const r = await fetch(path, opts);
   let data = null;
   try { data = await r.json(); } catch (e) { data = { error: `HTTP ${r.status}` }; }
