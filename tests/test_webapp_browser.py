@@ -248,6 +248,7 @@ def test_viewer_steps_through_a_run(tmp_path, campus):
         page.click("#play")
         page.wait_for_function("document.getElementById('frame-label').textContent === '5 / 5'",
                                timeout=15000)
+        page.wait_for_function("document.getElementById('play').textContent === 'Play'")
         last = replay.frames[-1]
         text = page.inner_text("#frame")
         assert f"node {last['estimate']['node']}" in text

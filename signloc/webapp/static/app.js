@@ -797,13 +797,14 @@ async function setupViewer() {
   $("slider").oninput = () => seek(+$("slider").value);
   $("prev").onclick = () => seek(app.frame - 1);
   $("next").onclick = () => seek(app.frame + 1);
+  const stop = () => { clearInterval(app.playing); app.playing = null; $("play").textContent = "Play"; };
   $("play").onclick = () => {
-    if (app.playing) { clearInterval(app.playing); app.playing = null; $("play").textContent = "▶"; return; }
+    if (app.playing) { stop(); return; }
     if (app.frame >= app.frames.length - 1) seek(0);
-    $("play").textContent = "⏸";
+    $("play").textContent = "Pause";
     app.playing = setInterval(() => {
-      if (app.frame >= app.frames.length - 1) { clearInterval(app.playing); app.playing = null; $("play").textContent = "▶"; return; }
       seek(app.frame + 1);
+      if (app.frame >= app.frames.length - 1) stop();
     }, 800);
   };
   $("chart").onclick = (ev) => { const r = $("chart").getBoundingClientRect(); seek(Math.round((ev.clientX - r.left - 6) / (r.width - 12) * (app.frames.length - 1))); };
