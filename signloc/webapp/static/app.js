@@ -810,7 +810,10 @@ async function setupViewer() {
   $("chart").onclick = (ev) => { const r = $("chart").getBoundingClientRect(); seek(Math.round((ev.clientX - r.left - 6) / (r.width - 12) * (app.frames.length - 1))); };
   if (run.warnings.length) status(run.warnings.join(" "), "error");
   else status(`${app.frames.length} signs; particles: ${run.particles_source === "file" ? "as recorded" : run.particles_source === "rerun" ? "re-run (matches the results)" : "none"}`, "ok");
-  if (app.frames.length) await seek(0);
+  if (!app.frames.length) return;
+  const first = app.nodes.get(key(app.frames[0].estimate.node));
+  if (first) { app.layer = first.layer; $("layer").value = first.layer; fit(app.byLayer.get(first.layer) || []); }
+  await seek(0);
 }
 
 // ----- start ------------------------------------------------------------------------------
