@@ -193,32 +193,33 @@ def test_two_tabs_cannot_lose_each_others_edits(tmp_path):
         assert two.evaluate("app.nodes.get('i0').label") == "from tab one"
 
 
-def test_draw_from_scratch_over_a_plan_in_the_browser(tmp_path):
-    from PIL import Image, ImageDraw
-
-    img = Image.new("RGB", (600, 400), "white")
-    d = ImageDraw.Draw(img)
-    d.rectangle([20, 20, 580, 380], outline="black", width=6)
-    d.rectangle([20, 180, 580, 220], fill="#dde")
-    img.save(tmp_path / "plan.png")
+def test_draw_from_scratch_over_a_real_plan_in_the_browser(tmp_path, shared_data):
+    # a real venue plan (TUM Physik I, ground floor; 4.9129 px/m from its georeference)
+    plan = shared_data / "floorplans" / "navigatum_roomfinder" / "rf175_physik1_garching_EG.png"
+    ppm = 4.9129
     out = tmp_path / "drawn.json"
-    state = edit_state(out, plan=tmp_path / "plan.png", px_per_m=20.0, floor="L1")
+    state = edit_state(out, plan=plan, px_per_m=ppm, floor="EG")
     with running(state) as url, chromium_page() as page:
         _open(page, url, state.token)
+        _shot(page, tmp_path, "editor_real_plan")
         page.click("button[data-tool=edge]")
         box = page.locator("#map").bounding_box()
-        # click along the corridor: each click adds a node joined to the previous one
+        # click along a line: each click adds a node joined to the previous one
         for i in range(4):
             page.mouse.click(box["x"] + box["width"] * (0.25 + 0.15 * i), box["y"] + box["height"] / 2)
             _wait_rev(page, 2 * i + 1)
         _shot(page, tmp_path, "editor_from_scratch")
         page.keyboard.press("Control+s")
         page.wait_for_function("document.getElementById('status').textContent.startsWith('saved')")
+        page.click("#validate")
+        page.wait_for_selector("#issue-counts div")
+        assert "(no wall mask)" not in page.inner_text("#issue-counts")
     g = read_json(out)
     assert len(g) == 4 and g.counts()["summary"]["walkable_edges"] == 6
-    assert {d["floor"] for _, d in g.g.nodes(data=True)} == {"L1"}
+    assert {d["floor"] for _, d in g.g.nodes(data=True)} == {"EG"}
     xs = sorted(d["pos"][0] for _, d in g.g.nodes(data=True))
-    assert 0 < xs[0] < xs[-1] < 600 / 20.0  # on the plan, in metres
+    assert 0 < xs[0] < xs[-1] < 799 / ppm  # on the plan, in metres
+    assert g.meta["plan"] == {"image": plan.name, "px_per_m": ppm}
 
 
 def test_viewer_steps_through_a_run(tmp_path, campus):

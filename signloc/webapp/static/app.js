@@ -124,6 +124,7 @@ function fillLayers() {
     }
     sel.dataset.layers = want;
   }
+  for (const o of sel.options) o.textContent = `${o.value} (${(app.byLayer.get(o.value) || []).length})`;
   if (!app.layers.includes(app.layer)) app.layer = app.layers[0] || "outdoor";
   sel.value = app.layer;
 }
@@ -820,7 +821,7 @@ async function setupViewer() {
 async function main() {
   const t0 = performance.now();
   resize();
-  window.addEventListener("resize", resize);
+  new ResizeObserver(resize).observe(canvas); // also when the toolbar or side panel changes size
   const g = await api("api/graph");
   document.title = g.title; $("title").textContent = g.title;
   document.body.classList.toggle("readonly", g.readonly);
