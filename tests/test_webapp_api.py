@@ -485,3 +485,27 @@ def test_delete_edge_and_move_to_another_floor(campus_app):
     assert len(parents) == 1 and parents[0] != old and g.node(parents[0])["floor"] == "COM3_B1"
     c.post("/api/undo")
     assert [p for p in g.g.predecessors(n) if g.node(p)["kind"] == "floor"] == [old]
+
+
+def test_wall_check_on_a_real_venue_plan(tmp_path, shared_data):
+    """TUM Physik I (yellow corridors, grey room walls): edges along corridors pass, edges
+    through the building's outer wall or across rooms are flagged."""
+    import numpy as np
+
+    from signloc.graph.io_json import write_json
+    from signloc.graph.model import NavGraph
+    from signloc.webapp.plans import lone_plan
+    from signloc.webapp.validate import wall_crossings
+
+    image = shared_data / "floorplans" / "navigatum_roomfinder" / "rf175_physik1_garching_EG.png"
+    plan = lone_plan(image, 4.9129)
+    g = NavGraph()
+    pixels = {0: (200, 359), 1: (400, 359), 2: (300, 440), 3: (300, 300), 4: (60, 100),
+              5: (60, 300), 6: (300, 359)}
+    for n, (c, r) in pixels.items():
+        g.add_node(n, "intersection", list(plan.affine @ np.array([c, r, 1.0])) + [0.0])
+    for u, v in [(0, 1), (6, 3), (6, 2), (4, 5)]:  # corridor, hall, outer wall, rooms
+        g.add_path(u, v)
+    found = wall_crossings(g, lambda layer, xy: plan.on_wall(xy))
+    assert sorted(tuple(sorted(i["nodes"])) for i in found) == [(2, 6), (4, 5)]
+    write_json(g, tmp_path / "g.json")

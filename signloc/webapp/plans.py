@@ -51,9 +51,13 @@ class Plan:
         return p @ inv[:2, :2].T + inv[:2, 2]
 
     def walls(self) -> np.ndarray | None:
-        """The wall mask (bool H×W at the image's resolution) by the floor-plan pipeline's
-        wall detector; None when the scale is unknown."""
+        """The wall mask (bool, at the floor-plan pipeline's working resolution) found as
+        `extract_floor` finds it: thick strokes, less the plan's walkable colour (venue maps
+        fill corridors with a saturated colour that would otherwise count as ink); None when
+        the scale is unknown."""
         if self._walls is None and self.px_per_m:
+            from scipy import ndimage as ndi
+
             from signloc.mapping.floorplan import preprocess as pre
             from signloc.mapping.floorplan.pipeline import FloorplanParams
 
@@ -62,7 +66,11 @@ class Plan:
                                         p.max_pixels, p.ink_threshold)
             _, walls = pre.walls_from_ink(raster.ink, raster.px_per_m, p.wall_min_thickness_m,
                                           p.wall_max_thickness_m, p.clutter_m, scale=raster.scale)
-            self._walls = walls
+            color = pre.detect_walkable_color(raster.rgb, raster.ink, raster.px_per_m, p.color_tol)
+            if color is not None:
+                walkable = pre.color_mask(raster.rgb, color, p.color_tol)
+                walls &= ~ndi.binary_erosion(walkable)
+            self._walls = walls & ~_thick(walls, p.wall_max_thickness_m * raster.px_per_m)
             self._wall_scale = raster.scale
         return self._walls
 
@@ -77,6 +85,17 @@ class Plan:
         hit = np.zeros(len(px), bool)
         hit[inside] = walls[r[inside], c[inside]]
         return hit
+
+
+def _thick(mask: np.ndarray, max_width_px: float) -> np.ndarray:
+    """Parts of `mask` thicker than `max_width_px`: filled areas (a corridor colour the
+    walkable-colour detection missed, solid blocks), not walls, which are thinner."""
+    import cv2
+
+    r = int(np.ceil(max_width_px / 2)) + 1
+    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    opened = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, disk)
+    return cv2.dilate(opened, np.ones((3, 3), np.uint8)).astype(bool)
 
 
 def image_size(path: Path) -> tuple[int, int]:
