@@ -487,12 +487,11 @@ def test_delete_edge_and_move_to_another_floor(campus_app):
     assert [p for p in g.g.predecessors(n) if g.node(p)["kind"] == "floor"] == [old]
 
 
-def test_wall_check_on_a_real_venue_plan(tmp_path, shared_data):
+def test_wall_check_on_a_real_venue_plan(shared_data):
     """TUM Physik I (yellow corridors, grey room walls): edges along corridors pass, edges
     through the building's outer wall or across rooms are flagged."""
     import numpy as np
 
-    from signloc.graph.io_json import write_json
     from signloc.graph.model import NavGraph
     from signloc.webapp.plans import lone_plan
     from signloc.webapp.validate import wall_crossings
@@ -508,4 +507,3 @@ def test_wall_check_on_a_real_venue_plan(tmp_path, shared_data):
         g.add_path(u, v)
     found = wall_crossings(g, lambda layer, xy: plan.on_wall(xy))
     assert sorted(tuple(sorted(i["nodes"])) for i in found) == [(2, 6), (4, 5)]
-    write_json(g, tmp_path / "g.json")
