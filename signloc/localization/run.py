@@ -99,55 +99,75 @@ class Localizer:
         except ValueError as exc:
             raise SignlocError(str(exc), path=self.config.source, key="filter") from None
 
-    def run(self, events: Iterable[Event], seq_path: str | Path) -> Iterable[dict[str, Any]]:
-        """Feed the events to the filter; yields one result record per sign/image event."""
-        seq_path = Path(seq_path)
-        events = list(events)
-        topometric = any(e.type == "odometry" for e in events)
+    def start(self, topometric: bool) -> None:
+        """Initialize the filter (globally or from the ``[filter]`` prior) for a run that
+        will (``topometric``) or will not carry odometry."""
         self.filter.topometric = topometric
         self._init(topometric)
+
+    def move(self, ev: Event, seq_path: str | Path) -> None:
+        """Apply an action or odometry event."""
+        self.motion_for(ev.type)
+        try:
+            self.filter.move(ev.data)
+        except (KeyError, ValueError) as exc:
+            raise SignlocError(f"bad {ev.type} event: {exc}", path=Path(seq_path),
+                               line=ev.line) from None
+
+    def read_frame(self, ev: Event, seq_path: str | Path) -> tuple[list[Any], dict[str, Any]]:
+        """The cues of an image event's file and the result's extra fields (see `frame_cues`)."""
+        seq_path = Path(seq_path)
+        pipe = self._sign_pipeline(ev, seq_path)
+        img = Path(ev.data["path"])
+        if not img.is_absolute():
+            img = seq_path.parent / img
+        if not img.exists():
+            raise SignlocError(f"image not found: {img}", path=seq_path, line=ev.line)
+        return frame_cues(pipe.process(img))
+
+    def observe(self, ev: Event, cues: list[Any], extra: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Update the filter with a sign's (or a frame's) cues; returns the result record."""
+        info = self.filter.update_sign(cues)
+        est = self.filter.estimate()
+        rec: dict[str, Any] = {"event": ev.index, **est.to_json()}
+        if info.ignored or not cues:
+            rec["ignored"] = True
+        if info.unmatched:
+            rec["unmatched"] = info.unmatched
+        if info.lost:
+            rec["lost"] = True
+        rec.update(extra or {})
+        rec["heading"] = round(rec["heading"], 5)
+        rec["confidence"] = round(rec["confidence"], 5)
+        for k in ("x", "y", "z"):
+            rec[k] = round(rec[k], 3)
+        if self.on_sign is not None:
+            self.on_sign(ev, rec, self.filter)
+        return rec
+
+    def run(self, events: Iterable[Event], seq_path: str | Path) -> Iterable[dict[str, Any]]:
+        """Feed the events to the filter; yields one result record per sign/image event."""
+        events = list(events)
+        self.start(any(e.type == "odometry" for e in events))
         for ev in events:
             if ev.type in ("action", "odometry"):
-                self.motion_for(ev.type)
-                try:
-                    self.filter.move(ev.data)
-                except (KeyError, ValueError) as exc:
-                    raise SignlocError(f"bad {ev.type} event: {exc}", path=seq_path,
-                                       line=ev.line) from None
-                continue
-            extra: dict[str, Any] = {}
-            cues = ev.cues
-            if ev.type == "image":
-                pipe = self._sign_pipeline(ev, seq_path)
-                img = Path(ev.data["path"])
-                if not img.is_absolute():
-                    img = seq_path.parent / img
-                if not img.exists():
-                    raise SignlocError(f"image not found: {img}", path=seq_path, line=ev.line)
-                res = pipe.process(img)
-                skipped, error = getattr(res, "skipped", None), getattr(res, "error", None)
-                cues = [] if (skipped or error) else list(res.cues)
-                if skipped:
-                    extra["skipped"] = skipped
-                if error:
-                    extra["error"] = error  # the frame counts as "no sign"; the run goes on
-            info = self.filter.update_sign(cues)
-            est = self.filter.estimate()
-            rec: dict[str, Any] = {"event": ev.index, **est.to_json()}
-            if info.ignored or not cues:
-                rec["ignored"] = True
-            if info.unmatched:
-                rec["unmatched"] = info.unmatched
-            if info.lost:
-                rec["lost"] = True
-            rec.update(extra)
-            rec["heading"] = round(rec["heading"], 5)
-            rec["confidence"] = round(rec["confidence"], 5)
-            for k in ("x", "y", "z"):
-                rec[k] = round(rec[k], 3)
-            if self.on_sign is not None:
-                self.on_sign(ev, rec, self.filter)
-            yield rec
+                self.move(ev, seq_path)
+            elif ev.type == "image":
+                yield self.observe(ev, *self.read_frame(ev, seq_path))
+            else:
+                yield self.observe(ev, ev.cues)
+
+
+def frame_cues(res: Any) -> tuple[list[Any], dict[str, Any]]:
+    """A `SignResult`'s cues (none when the frame was skipped or failed) and the result
+    record's ``skipped``/``error`` fields: such a frame counts as "no sign", the run goes on."""
+    skipped, error = getattr(res, "skipped", None), getattr(res, "error", None)
+    extra: dict[str, Any] = {}
+    if skipped:
+        extra["skipped"] = skipped
+    if error:
+        extra["error"] = error
+    return ([] if (skipped or error) else list(res.cues)), extra
 
 
 def particles_snapshot(pf: ParticleFilter) -> dict[str, np.ndarray]:
