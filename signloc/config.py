@@ -47,6 +47,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
 SECTION_MODULES: dict[str, str] = {
     "filter": "signloc.localization.config",
     "signs": "signloc.signs.shortlist",
+    "service": "signloc.service.settings",
 }
 
 

@@ -29,6 +29,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "render_signs_cmd",
     "demo_cmd",
     "render_plan_cmd",
+    "serve_cmd",
 )
 
 

@@ -1,0 +1,156 @@
+"""A small Python client of the live localization service (``signloc serve``).
+
+    from signloc.client import Client
+    with Client("http://127.0.0.1:8765") as c:
+        sid = c.create_session(odometry=True, prior={"floor": "1"})["id"]
+        c.odometry(sid, [0.5, 0.0, 0.0, 0.02], t=12.3)
+        est = c.image(sid, jpeg_bytes, t=12.4, wait=True)
+        for pose in c.stream(sid):   # every new estimate
+            ...
+
+Connection failures are retried (httpx's transport retries, with backoff); a refused
+request raises `ServiceError` with the service's one-line reason.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+from signloc.errors import SignlocError
+
+
+class ServiceError(SignlocError):
+    """The service refused a request (``status``: its HTTP status)."""
+
+    def __init__(self, status: int, reason: str) -> None:
+        super().__init__(f"service answered {status}: {reason}")
+        self.status = status
+        self.reason = reason
+
+
+class Client:
+    """Blocking client; one per thread (it holds a connection pool)."""
+
+    def __init__(self, base_url: str = "http://127.0.0.1:8765", timeout: float = 60.0,
+                 retries: int = 3) -> None:
+        self.base_url = base_url.rstrip("/")
+        self.http = httpx.Client(base_url=self.base_url, timeout=timeout,
+                                 transport=httpx.HTTPTransport(retries=retries))
+
+    def close(self) -> None:
+        self.http.close()
+
+    def __enter__(self) -> Client:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def _call(self, method: str, path: str, **kw: Any) -> Any:
+        try:
+            r = self.http.request(method, path, **kw)
+        except httpx.TransportError as exc:
+            raise SignlocError(f"cannot reach the service at {self.base_url}: {exc}") from None
+        if r.status_code >= 400:
+            try:
+                reason = r.json().get("error", r.text)
+            except ValueError:
+                reason = r.text.strip() or r.reason_phrase
+            raise ServiceError(r.status_code, reason)
+        return None if r.status_code == 204 else r.json()
+
+    # ----- service and sessions ----------------------------------------------------------
+    def health(self) -> dict[str, Any]:
+        return self._call("GET", "/v1/health")
+
+    def metrics(self) -> str:
+        return self.http.get("/metrics").text
+
+    def sessions(self) -> list[dict[str, Any]]:
+        return self._call("GET", "/v1/sessions")["sessions"]
+
+    def create_session(self, id: str | None = None, prior: dict[str, Any] | None = None,
+                       odometry: bool = False, particles: int | None = None,
+                       seed: int | None = None) -> dict[str, Any]:
+        """A new session; ``odometry=True`` when odometry events will come (topometric)."""
+        body: dict[str, Any] = {"odometry": odometry}
+        for k, v in (("id", id), ("prior", prior), ("particles", particles), ("seed", seed)):
+            if v is not None:
+                body[k] = v
+        return self._call("POST", "/v1/sessions", json=body)
+
+    def session(self, sid: str) -> dict[str, Any]:
+        return self._call("GET", f"/v1/sessions/{sid}")
+
+    def delete_session(self, sid: str) -> None:
+        self._call("DELETE", f"/v1/sessions/{sid}")
+
+    def pose(self, sid: str) -> dict[str, Any]:
+        return self._call("GET", f"/v1/sessions/{sid}/pose")
+
+    # ----- events --------------------------------------------------------------------------
+    def event(self, sid: str, event: dict[str, Any]) -> dict[str, Any]:
+        """Post a sign, action or odometry event (a sequence line); a sign answers the estimate."""
+        return self._call("POST", f"/v1/sessions/{sid}/events", json=event)
+
+    def sign(self, sid: str, cues: list[dict[str, Any]], t: float | None = None) -> dict[str, Any]:
+        return self.event(sid, _with_t({"type": "sign", "cues": cues}, t))
+
+    def action(self, sid: str, moves: list[str], turn: float = 0.0, t: float | None = None) -> dict[str, Any]:
+        return self.event(sid, _with_t({"type": "action", "moves": moves, "turn": turn}, t))
+
+    def odometry(self, sid: str, delta: list[float], t: float | None = None) -> dict[str, Any]:
+        """A robot-frame increment [forward, sideways, up, rotation] (m, rad)."""
+        return self.event(sid, _with_t({"type": "odometry", "delta": list(delta)}, t))
+
+    def image(self, sid: str, data: bytes, t: float | None = None, name: str | None = None,
+              wait: bool = False, content_type: str = "image/jpeg") -> dict[str, Any]:
+        """Upload a frame. Without `wait` it is queued (the service may drop it for a newer
+        one); with `wait` the answer is the estimate after it (or ``dropped``)."""
+        params: dict[str, Any] = {"wait": "1" if wait else "0"}
+        if t is not None:
+            params["t"] = repr(float(t))
+        if name:
+            params["name"] = name
+        return self._call("POST", f"/v1/sessions/{sid}/images", params=params, content=data,
+                          headers={"content-type": content_type})
+
+    def stream(self, sid: str, open_timeout: float = 10.0) -> Iterator[dict[str, Any]]:
+        """Every new estimate of a session, as it comes (a WebSocket)."""
+        from websockets.sync.client import connect
+
+        url = "ws" + self.base_url[4:] + f"/v1/sessions/{sid}/stream"
+        with connect(url, open_timeout=open_timeout) as ws:
+            for msg in ws:
+                yield json.loads(msg)
+
+    def run_sequence(self, sid: str, path: str | Path) -> list[dict[str, Any]]:
+        """Post every event of a sequence file (images uploaded, waited for); returns the
+        estimates, one per sign or image event, as `signloc localize` writes them."""
+        from signloc.sequence import iter_json_lines
+
+        path = Path(path)
+        out = []
+        for _, obj in iter_json_lines(path, "sequence"):
+            if isinstance(obj, dict) and obj.get("type") == "image":
+                img = Path(obj.get("path", ""))
+                img = img if img.is_absolute() else path.parent / img
+                ctype = "image/png" if img.suffix.lower() == ".png" else "image/jpeg"
+                out.append(self.image(sid, img.read_bytes(), t=obj.get("t"), name=img.name,
+                                      wait=True, content_type=ctype))
+            else:
+                res = self.event(sid, obj)
+                if isinstance(obj, dict) and obj.get("type") == "sign":
+                    out.append(res)
+        return out
+
+
+def _with_t(event: dict[str, Any], t: float | None) -> dict[str, Any]:
+    if t is not None:
+        event["t"] = t
+    return event

@@ -1,0 +1,125 @@
+"""The service's state: graph, config, sessions, the frame pool, the store and metrics."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import secrets
+from typing import TYPE_CHECKING, Any
+
+from signloc.errors import SignlocError
+from signloc.service.frames import FramePool
+from signloc.service.metrics import Metrics
+from signloc.service.session import Refused, Session, new_spec
+from signloc.service.settings import service_settings
+from signloc.service.store import ID_RE, Store
+
+if TYPE_CHECKING:
+    from signloc.config import Config
+    from signloc.graph.model import NavGraph
+
+log = logging.getLogger(__name__)
+
+
+class Service:
+    """Everything behind the HTTP API (no web framework here: `signloc.service.app` is)."""
+
+    def __init__(self, graph: NavGraph, config: Config, state_dir: str | None = None,
+                 workers: int | None = None) -> None:
+        self.graph, self.config = graph, config
+        self.settings = service_settings(config)
+        if workers is not None:
+            if workers < 1:
+                raise SignlocError("--workers must be at least 1")
+            self.settings["workers"] = workers
+        self._check_plugins()
+        folder = state_dir if state_dir is not None else self.settings["state_dir"]
+        if folder and state_dir is None:
+            folder = str(config.resolve_path(folder))
+        self.store = Store(folder) if folder else None
+        self.sessions: dict[str, Session] = {}
+        self.pool = FramePool(int(self.settings["workers"]), self._make_pipeline)
+        self.metrics = Metrics(lambda: len(self.sessions), lambda: self.pool.busy,
+                               lambda: self.pool.waiting)
+
+    def _check_plugins(self) -> None:
+        """A bad plugin name or parameter is reported at start, not at the first frame: the
+        light plugins are created once here; the text spotter (model loading) only named."""
+        from signloc.registry import get_registry
+
+        reg = get_registry()
+        for slot in ("text_spotter",):
+            name, _ = self.config.plugin(slot)
+            try:
+                reg.info(slot, name)
+            except SignlocError as exc:
+                raise SignlocError(exc.problem, path=self.config.source, key=f"{slot}.plugin") from None
+        for slot in ("sign_detector", "sign_parser", "motion_model"):
+            self.config.create(slot, graph=self.graph)
+
+    def _make_pipeline(self) -> Any:
+        from signloc.signs.pipeline import SignPipeline
+
+        return SignPipeline(self.config, self.graph).prepare()
+
+    # ----- lifecycle -------------------------------------------------------------------
+    def start(self) -> None:
+        self.pool.start(asyncio.get_running_loop())
+        if self.store is not None:
+            for sid in self.store.saved():
+                try:
+                    meta, arrays, journal = self.store.load(sid)
+                    s = Session(self, meta["spec"])
+                    n = s.restore(meta, arrays, journal)
+                except (SignlocError, KeyError, ValueError, TypeError, Refused) as exc:
+                    log.error("session %s not restored: %s", sid, exc)
+                    continue
+                self.sessions[sid] = s
+                if n:
+                    self.save(s)
+                log.info("restored session %s (%d events, %d from the journal)", sid, s.applied, n)
+
+    def stop(self) -> None:
+        """Save every session and stop the pool (graceful shutdown)."""
+        for s in list(self.sessions.values()):
+            if self.store is not None:
+                self.save(s)
+            s.close()
+        self.pool.stop()
+        if self.store is not None:
+            self.store.close()
+
+    def save(self, s: Session) -> None:
+        if self.store is not None:
+            meta, arrays = s.state()
+            self.store.save(s.id, meta, arrays)
+
+    # ----- sessions --------------------------------------------------------------------
+    def create(self, body: Any) -> Session:
+        if not isinstance(body, dict):
+            raise Refused(400, "the session must be a JSON object")
+        sid = body.get("id") or secrets.token_hex(6)
+        if not isinstance(sid, str) or not ID_RE.match(sid):
+            raise Refused(400, "id must be 1-64 letters, digits, '.', '_' or '-'")
+        if sid in self.sessions:
+            raise Refused(409, f"session {sid!r} exists")
+        if len(self.sessions) >= int(self.settings["max_sessions"]):
+            raise Refused(503, f"too many sessions (max_sessions = {self.settings['max_sessions']})")
+        s = Session(self, new_spec(body, sid))
+        s.initialize()
+        self.sessions[sid] = s
+        self.save(s)
+        return s
+
+    def get(self, sid: str) -> Session:
+        s = self.sessions.get(sid)
+        if s is None:
+            raise Refused(404, f"no session {sid!r}")
+        return s
+
+    def delete(self, sid: str) -> None:
+        s = self.get(sid)
+        s.close()
+        del self.sessions[sid]
+        if self.store is not None:
+            self.store.delete(sid)

@@ -1,0 +1,115 @@
+"""The bounded image-parsing pool: a few daemon threads shared by all sessions.
+
+Each session has at most one frame being read and one waiting; a newer frame replaces the
+waiting one (keep the newest, count the dropped), so nothing queues without bound however
+fast frames arrive. Bookkeeping happens on the event loop; only `parse` runs in a thread.
+Threads are daemons: a hung VLM never blocks shutdown.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import queue
+import tempfile
+import threading
+from collections import deque
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+
+def safe_name(name: str | None, default: str = "frame.jpg") -> str:
+    """A plain file name from a client's name (no folders, no odd characters)."""
+    base = Path(name or "").name
+    keep = "".join(c for c in base if c.isalnum() or c in "._-")[:120].lstrip(".")
+    return keep or default
+
+
+def parse_bytes(pipeline: Any, data: bytes, name: str) -> Any:
+    """Run the sign pipeline on image bytes: they go through the same checked reader as
+    image files (size and pixel limits), under `name` (the mock parser keys on it)."""
+    with tempfile.TemporaryDirectory(prefix="signloc-frame-") as tmp:
+        path = Path(tmp) / safe_name(name)
+        path.write_bytes(data)
+        return pipeline.process(path)
+
+
+class FramePool:
+    """`workers` threads, each with its own sign pipeline (made by `make_pipeline`)."""
+
+    def __init__(self, workers: int, make_pipeline: Callable[[], Any]) -> None:
+        self.workers = int(workers)
+        self.make_pipeline = make_pipeline
+        self._jobs: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self._ready: deque[Any] = deque()  # sessions with a waiting frame, oldest first
+        self._idle = self.workers
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._threads: list[threading.Thread] = []
+
+    @property
+    def busy(self) -> int:
+        return self.workers - self._idle
+
+    @property
+    def waiting(self) -> int:
+        return len(self._ready)
+
+    def start(self, loop: asyncio.AbstractEventLoop) -> None:
+        self._loop = loop
+        for k in range(self.workers):
+            t = threading.Thread(target=self._work, name=f"signloc-frames-{k}", daemon=True)
+            t.start()
+            self._threads.append(t)
+
+    def stop(self) -> None:
+        """Stop the threads once they finish their frame (daemons: exit does not wait)."""
+        for _ in self._threads:
+            self._jobs.put(None)
+        self._ready.clear()
+
+    def offer(self, session: Any) -> None:
+        """`session` has a waiting frame: read it when a thread is free."""
+        if session not in self._ready:
+            self._ready.append(session)
+        self._dispatch()
+
+    def withdraw(self, session: Any) -> None:
+        if session in self._ready:
+            self._ready.remove(session)
+
+    def _dispatch(self) -> None:
+        while self._idle > 0 and self._ready:
+            session = self._ready.popleft()
+            item = session.take_frame()
+            if item is None:
+                continue
+            self._idle -= 1
+            self._jobs.put((session, item))
+
+    def _work(self) -> None:
+        pipeline = None
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                return
+            session, item = job
+            try:
+                if pipeline is None:
+                    pipeline = self.make_pipeline()
+                result: Any = parse_bytes(pipeline, item.data, item.name)
+            except Exception as exc:  # a broken plugin must not kill the thread
+                log.warning("frame %s failed: %s", item.name, exc)
+                result = exc
+            assert self._loop is not None
+            try:
+                self._loop.call_soon_threadsafe(self._done, session, item, result)
+            except RuntimeError:  # the loop is closed: shutting down
+                return
+
+    def _done(self, session: Any, item: Any, result: Any) -> None:
+        self._idle += 1
+        session.frame_done(item, result)
+        self._dispatch()

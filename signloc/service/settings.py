@@ -1,0 +1,34 @@
+"""The ``[service]`` settings table of `signloc serve`."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from signloc.config import Config, register_section
+from signloc.errors import SignlocError
+
+SERVICE_DEFAULTS: dict[str, Any] = {
+    "workers": 2,  # image-parsing threads (OCR, VLM) shared by all sessions
+    "frame_timeout": 20.0,  # s: a frame not read by then is dropped, later events go on
+    "max_image_bytes": 20 * 1024 * 1024,  # an upload larger than this is refused (413)
+    "max_event_bytes": 256 * 1024,  # a JSON event larger than this is refused (413)
+    "max_sessions": 64,
+    "state_dir": "",  # where sessions are saved ("" : not saved); relative to the config
+    "snapshot_every": 500,  # applied events between two snapshots of a session
+    "stream_queue": 64,  # estimates buffered per WebSocket client (oldest dropped)
+}
+register_section("service", SERVICE_DEFAULTS)
+
+_MIN = {"workers": 1, "frame_timeout": 0.01, "max_image_bytes": 1024, "max_event_bytes": 1024,
+        "max_sessions": 1, "snapshot_every": 1, "stream_queue": 1}
+
+
+def service_settings(config: Config) -> dict[str, Any]:
+    """The ``[service]`` table, with every number checked against its lower bound."""
+    s = config.section("service")
+    for key, low in _MIN.items():
+        v = s[key]
+        if isinstance(v, bool) or not isinstance(v, int | float) or not v >= low:
+            raise SignlocError(f"must be a number >= {low}, got {v!r}", path=config.source,
+                               key=f"service.{key}")
+    return s
