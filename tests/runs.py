@@ -16,9 +16,9 @@ OFFLINE_CONFIG = '[sign_parser]\nplugin = "offline"\n'
 
 
 def campus_run(graph: Any, out: Path, motion: str = "odometry", signs: int = 4, seed: int = 5,
-               dt: float = 0.5) -> tuple[list[dict[str, Any]], Path]:
-    """A simulated run where every other sign is a rendered photo (an image event), every
-    event carries a timestamp ``t`` (``dt`` apart); returns the events and the sequence file."""
+               dt: float = 0.5, photos: int = 2, t0: float = 0.0) -> tuple[list[dict[str, Any]], Path]:
+    """A simulated run where every `photos`-th sign is a rendered photo (an image event), every
+    event carries a timestamp ``t`` (``t0`` + ``dt`` apart); returns the events and the file."""
     from signloc.signs.render import render_sequence_images
 
     out.mkdir(parents=True, exist_ok=True)
@@ -27,9 +27,9 @@ def campus_run(graph: Any, out: Path, motion: str = "odometry", signs: int = 4, 
     events, k = [], 0
     for i, (ev, im) in enumerate(zip(seq, rendered, strict=True)):
         if ev["type"] == "sign":
-            ev = {key: v for key, v in im.items() if key != "truth"} if k % 2 == 0 else ev
+            ev = {key: v for key, v in im.items() if key != "truth"} if k % photos == 0 else ev
             k += 1
-        events.append({**ev, "t": round(i * dt, 3)})
+        events.append({**ev, "t": round(t0 + i * dt, 3)})
     path = out / f"{motion}.jsonl"
     write_sequence(path, events)
     return events, path

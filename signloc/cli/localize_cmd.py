@@ -12,11 +12,16 @@ from signloc.errors import SignlocError
 def add_parser(sub) -> None:
     p = sub.add_parser("localize", help="localize a sign sequence")
     p.add_argument("--graph", default="campus", help="a graph file or bundled name (default campus)")
-    p.add_argument("--sequence", required=True, help="sequence file (JSON Lines)")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--sequence", help="sequence file (JSON Lines)")
+    src.add_argument("--bag", help="a ROS bag instead: .bag, a ROS 2 folder (.db3/.mcap) or .mcap")
     p.add_argument("--out", required=True, help="result file to write (JSON Lines)")
     add_config_options(p)
     p.add_argument("--particles", type=int, help="number of particles (default: one per state)")
     p.add_argument("--seed", type=int, default=0)
+    from signloc.bags.options import add_bag_options
+
+    add_bag_options(p)
     p.set_defaults(func=cmd_localize)
 
 
@@ -42,6 +47,10 @@ def cmd_localize(args: argparse.Namespace) -> int:
         raise SignlocError("--particles must be at least 1")
     config = config_from_args(args)
     graph = load_graph(args.graph)
+    if args.bag:
+        from signloc.bags.options import localize_bag_args
+
+        return localize_bag_args(args, graph, config)
     recs = localize_file(graph, config, args.sequence, args.out, args.particles, args.seed)
     last = recs[-1] if recs else None
     msg = f"wrote {len(recs)} estimates to {args.out}"

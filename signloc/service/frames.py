@@ -11,30 +11,14 @@ from __future__ import annotations
 import asyncio
 import logging
 import queue
-import tempfile
 import threading
 from collections import deque
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
+from signloc.signs.image_bytes import parse_bytes
+
 log = logging.getLogger(__name__)
-
-
-def safe_name(name: str | None, default: str = "frame.jpg") -> str:
-    """A plain file name from a client's name (no folders, no odd characters)."""
-    base = Path(name or "").name
-    keep = "".join(c for c in base if c.isalnum() or c in "._-")[:120].lstrip(".")
-    return keep or default
-
-
-def parse_bytes(pipeline: Any, data: bytes, name: str) -> Any:
-    """Run the sign pipeline on image bytes: they go through the same checked reader as
-    image files (size and pixel limits), under `name` (the mock parser keys on it)."""
-    with tempfile.TemporaryDirectory(prefix="signloc-frame-") as tmp:
-        path = Path(tmp) / safe_name(name)
-        path.write_bytes(data)
-        return pipeline.process(path)
 
 
 class FramePool:
