@@ -10,9 +10,9 @@ from urllib.parse import urlparse
 
 import pytest
 from runs import OFFLINE_CONFIG, campus_run, localize_reference, same
-from service_proc import ServiceProcess
 
 from signloc.client import Client, ServiceError
+from signloc.service.process import MAIN, ServiceProcess
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
@@ -225,8 +225,6 @@ def test_kill_and_restart_loses_no_acknowledged_event(runs, tmp_path):
 def test_serve_refuses_a_bad_config_or_a_busy_port_with_one_line(tmp_path):
     import subprocess
     import sys
-
-    from service_proc import MAIN
 
     cfg = tmp_path / "bad.toml"
     cfg.write_text('[sign_parser]\nplugin = "nosuch"\n')

@@ -21,7 +21,9 @@ def bind(host: str, port: int) -> socket.socket:
     except socket.gaierror as exc:
         raise SignlocError(f"cannot resolve --host {host!r}: {exc.strerror}") from None
     family, _, _, _, addr = infos[0]
-    sock = socket.socket(family, socket.SOCK_STREAM)
+    # proto must be IPPROTO_TCP: asyncio only sets TCP_NODELAY on such sockets (else each
+    # answer waits ~40 ms for Nagle's algorithm and the client's delayed ACK)
+    sock = socket.socket(family, socket.SOCK_STREAM, socket.IPPROTO_TCP)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
         sock.bind(addr)

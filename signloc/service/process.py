@@ -1,4 +1,5 @@
-"""`signloc serve` as a real process on 127.0.0.1 (a free port), for tests and benchmarks."""
+"""`signloc serve` as a child process on 127.0.0.1 (a free port): for tests, benchmarks and
+scripts that want a service of their own."""
 
 from __future__ import annotations
 
@@ -55,6 +56,14 @@ class ServiceProcess:
                 return self
         self.kill()
         raise RuntimeError("signloc serve did not start:\n" + "".join(self.output))
+
+    def rss_mb(self) -> float:
+        """Resident memory of the service now (MB; Linux)."""
+        assert self.proc is not None
+        for line in Path(f"/proc/{self.proc.pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+        return float("nan")
 
     def kill(self) -> None:
         """SIGKILL: no chance to save anything."""

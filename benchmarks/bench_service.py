@@ -1,0 +1,173 @@
+"""The live service over HTTP on loopback (a real `signloc serve` process):
+
+- one session, sequential: latency of sign, action and odometry events (target p99 ≤ 5 ms);
+- load: 20 sessions × 200 events at once, one client thread each (p50/p99 per event type,
+  throughput, errors);
+- image events: latency minus the sign pipeline's own time on the same frame (target ≤ 10 ms);
+- soak: memory of the service while sessions keep posting, for SIGNLOC_BENCH_SOAK_S seconds
+  (default 20; 1800 for the 30-minute run).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from signloc.client import Client
+from signloc.graph.load import load_graph
+from signloc.service.process import ServiceProcess
+from signloc.simulate import simulate
+
+
+def _stats(ms: list[float]) -> dict:
+    a = np.asarray(ms)
+    return {"n": int(a.size), "p50_ms": round(float(np.median(a)), 3),
+            "p99_ms": round(float(np.percentile(a, 99)), 3), "max_ms": round(float(a.max()), 3)}
+
+
+def _events(graph, n_sessions: int, per_session: int, seed: int) -> list[list[dict]]:
+    out = []
+    for k in range(n_sessions):
+        motion = "odometry" if k % 2 else "actions"
+        evs: list[dict] = []
+        s = seed + k
+        while len(evs) < per_session:
+            evs += simulate(graph, n=1, signs=10, motion=motion, seed=s)[0]
+            s += 1000
+        out.append([{**e, "t": i * 0.1} for i, e in enumerate(evs[:per_session])])
+    return out
+
+
+def _drive(url: str, sid: str, events: list[dict], lat: dict[str, list[float]], errors: list[str]) -> None:
+    with Client(url) as c:
+        for ev in events:
+            t0 = time.perf_counter()
+            try:
+                c.event(sid, ev)
+            except Exception as exc:  # counted, reported
+                errors.append(f"{type(exc).__name__}: {exc}")
+                continue
+            lat.setdefault(ev["type"], []).append((time.perf_counter() - t0) * 1e3)
+
+
+def _single(url: str, graph) -> dict:
+    evs = _events(graph, 2, 400, seed=100)
+    lat: dict[str, list[float]] = {}
+    errors: list[str] = []
+    with Client(url) as c:
+        for k, seq in enumerate(evs):
+            sid = c.create_session(id=f"single-{k}", odometry=bool(k % 2))["id"]
+            _drive(url, sid, seq[:20], {}, errors)  # warm up
+            _drive(url, sid, seq[20:], lat, errors)
+            c.delete_session(sid)
+    return {"errors": len(errors), **{t: _stats(v) for t, v in sorted(lat.items())}}
+
+
+def _load(url: str, graph, sessions: int = 20, per_session: int = 200) -> dict:
+    evs = _events(graph, sessions, per_session, seed=200)
+    lat: dict[str, list[float]] = {}
+    errors: list[str] = []
+    with Client(url) as c:
+        ids = [c.create_session(id=f"load-{k}", odometry=bool(k % 2))["id"] for k in range(sessions)]
+    threads = [threading.Thread(target=_drive, args=(url, sid, seq, lat, errors)) for sid, seq in zip(ids, evs, strict=True)]
+    t0 = time.perf_counter()
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    wall = time.perf_counter() - t0
+    with Client(url) as c:
+        for sid in ids:
+            c.delete_session(sid)
+    n = sum(len(v) for v in lat.values())
+    return {"sessions": sessions, "events_per_session": per_session, "errors": len(errors),
+            "first_error": errors[0] if errors else None, "wall_s": round(wall, 2),
+            "throughput_events_per_s": round(n / wall, 1), **{t: _stats(v) for t, v in sorted(lat.items())}}
+
+
+def _images(url: str, graph, tmp: Path) -> dict:
+    from signloc.config import load_config
+    from signloc.signs.image_bytes import parse_bytes
+    from signloc.signs.pipeline import SignPipeline
+    from signloc.signs.render import render_sequence_images
+
+    seq = simulate(graph, n=1, signs=6, motion="actions", seed=7)[0]
+    frames = [e for e in render_sequence_images(seq, graph, tmp / "frames", seed=1) if e["type"] == "image"]
+    data = [(tmp / e["path"]).read_bytes() for e in frames]
+    cfg = load_config(None)
+    cfg.set("sign_parser.plugin", "offline")
+    pipe = SignPipeline(cfg, graph).prepare()
+    parse_bytes(pipe, data[0], "warm.jpg")
+    own = []
+    for k, d in enumerate(data):
+        t0 = time.perf_counter()
+        parse_bytes(pipe, d, f"f{k}.jpg")
+        own.append((time.perf_counter() - t0) * 1e3)
+    served = []
+    with Client(url) as c:
+        sid = c.create_session(id="images")["id"]
+        c.image(sid, data[0], name="warm.jpg", wait=True)
+        for k, d in enumerate(data):
+            t0 = time.perf_counter()
+            c.image(sid, d, name=f"f{k}.jpg", wait=True)
+            served.append((time.perf_counter() - t0) * 1e3)
+        c.delete_session(sid)
+    return {"frames": len(data), "pipeline_ms_median": round(float(np.median(own)), 1),
+            "served_ms_median": round(float(np.median(served)), 1),
+            "overhead_ms_median": round(float(np.median(served) - np.median(own)), 1)}
+
+
+def _soak(svc: ServiceProcess, graph, seconds: float) -> dict:
+    evs = _events(graph, 4, 400, seed=300)
+    stop = time.monotonic() + seconds
+    rss = [svc.rss_mb()]
+    counts = [0]
+    errors: list[str] = []
+
+    def robot(k: int) -> None:
+        with Client(svc.url) as c:
+            sid = c.create_session(id=f"soak-{k}", odometry=bool(k % 2))["id"]
+            t = 0.0
+            while time.monotonic() < stop:
+                for ev in evs[k]:
+                    t += 0.1
+                    try:
+                        c.event(sid, {**ev, "t": t})
+                        counts[0] += 1
+                    except Exception as exc:
+                        errors.append(str(exc))
+                    if time.monotonic() >= stop:
+                        break
+            c.delete_session(sid)
+
+    threads = [threading.Thread(target=robot, args=(k,)) for k in range(4)]
+    for t in threads:
+        t.start()
+    while any(t.is_alive() for t in threads):
+        time.sleep(min(5.0, max(0.5, seconds / 20)))
+        rss.append(svc.rss_mb())
+    half = len(rss) // 2
+    return {"seconds": seconds, "events": counts[0], "errors": len(errors),
+            "rss_mb_start": round(rss[0], 1), "rss_mb_mid": round(rss[half], 1),
+            "rss_mb_end": round(rss[-1], 1)}
+
+
+def main(out_dir: Path) -> dict:
+    graph = load_graph("campus")
+    soak_s = float(os.environ.get("SIGNLOC_BENCH_SOAK_S", "20"))
+    with tempfile.TemporaryDirectory() as tmp, ServiceProcess("--set", 'sign_parser.plugin="offline"',
+                                                              "--state-dir", str(Path(tmp) / "state")) as svc:
+        res = {"single_session": _single(svc.url, graph)}
+        print(f"single session: {res['single_session']}", flush=True)
+        res["load_20x200"] = _load(svc.url, graph)
+        print(f"load: {res['load_20x200']}", flush=True)
+        res["image_events"] = _images(svc.url, graph, Path(tmp))
+        print(f"images: {res['image_events']}", flush=True)
+        res["soak"] = _soak(svc, graph, soak_s)
+        print(f"soak: {res['soak']}", flush=True)
+    return res
