@@ -5,6 +5,7 @@ equivalent sequence file; the output bag reads back."""
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 from bag_helpers import write_run_bag
@@ -54,11 +55,13 @@ def test_bag_replay_gives_the_estimates_of_the_sequence(run, kind, raw, tmp_path
     assert len(msgs) == len(got)
     for (ts, m), rec in zip(msgs, got, strict=True):
         assert m.header.frame_id == "map"
-        assert abs(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 - rec["t"]) < 1e-6
+        stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+        assert abs(stamp - rec["t"]) < 1e-6 and abs(ts * 1e-9 - rec["t"]) < 1e-6
         assert (m.pose.pose.position.x, m.pose.pose.position.y) == pytest.approx((rec["x"], rec["y"]))
         q = m.pose.pose.orientation
-        assert 2 * __import__("math").atan2(q.z, q.w) == pytest.approx(rec["heading"], abs=1e-6) or \
-            abs(abs(rec["heading"]) - __import__("math").pi) < 1e-3
+        assert (q.x, q.y, q.z ** 2 + q.w ** 2) == pytest.approx((0.0, 0.0, 1.0))
+        dh = (2 * math.atan2(q.z, q.w) - rec["heading"] + math.pi) % (2 * math.pi) - math.pi
+        assert abs(dh) < 1e-6
         cov = m.pose.covariance.reshape(6, 6)
         assert cov[0, 0] == pytest.approx(rec["covariance"][0][0])
         assert cov[5, 5] == pytest.approx(rec["covariance"][2][2])
