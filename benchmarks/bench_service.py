@@ -91,35 +91,27 @@ def _load(url: str, graph, sessions: int = 20, per_session: int = 200) -> dict:
 
 
 def _images(url: str, graph, tmp: Path) -> dict:
-    from signloc.config import load_config
-    from signloc.signs.image_bytes import parse_bytes
-    from signloc.signs.pipeline import SignPipeline
     from signloc.signs.render import render_sequence_images
 
-    seq = simulate(graph, n=1, signs=6, motion="actions", seed=7)[0]
+    seq = simulate(graph, n=1, signs=8, motion="actions", seed=7)[0]
     frames = [e for e in render_sequence_images(seq, graph, tmp / "frames", seed=1) if e["type"] == "image"]
     data = [(tmp / e["path"]).read_bytes() for e in frames]
-    cfg = load_config(None)
-    cfg.set("sign_parser.plugin", "offline")
-    pipe = SignPipeline(cfg, graph).prepare()
-    parse_bytes(pipe, data[0], "warm.jpg")
-    own = []
-    for k, d in enumerate(data):
-        t0 = time.perf_counter()
-        parse_bytes(pipe, d, f"f{k}.jpg")
-        own.append((time.perf_counter() - t0) * 1e3)
-    served = []
+    served, read, over = [], [], []
     with Client(url) as c:
         sid = c.create_session(id="images")["id"]
         c.image(sid, data[0], name="warm.jpg", wait=True)
         for k, d in enumerate(data):
             t0 = time.perf_counter()
-            c.image(sid, d, name=f"f{k}.jpg", wait=True)
-            served.append((time.perf_counter() - t0) * 1e3)
+            res = c.image(sid, d, name=f"f{k}.jpg", wait=True)
+            ms = (time.perf_counter() - t0) * 1e3
+            served.append(ms)
+            read.append(res["read_ms"])
+            over.append(ms - res["read_ms"])
         c.delete_session(sid)
-    return {"frames": len(data), "pipeline_ms_median": round(float(np.median(own)), 1),
+    return {"frames": len(data), "pipeline_ms_median": round(float(np.median(read)), 1),
             "served_ms_median": round(float(np.median(served)), 1),
-            "overhead_ms_median": round(float(np.median(served) - np.median(own)), 1)}
+            "overhead_ms_median": round(float(np.median(over)), 2),
+            "overhead_ms_max": round(float(np.max(over)), 2)}
 
 
 def _soak(svc: ServiceProcess, graph, seconds: float) -> dict:

@@ -41,13 +41,29 @@ def test_bag_replay_gives_the_estimates_of_the_sequence(run, kind, raw, tmp_path
     bag = write_run_bag(tmp_path / name, events, seq.parent, kind, raw_images=raw)
     topic = "/camera/image" if raw else "/camera/image/compressed"
     out_bag = tmp_path / {"ros1": "poses.bag", "db3": "poses", "mcap": "poses.mcap"}[kind]
-    out = tmp_path / "res.jsonl"
-    assert _localize_bag(bag, cfg, out, "--image-topic", topic, "--rate", "0", "--out-bag", str(out_bag)) == 0
+    out = tmp_path / "results" / "run.jsonl"
+    extra = []
+    if kind == "ros1":  # ground truth from a side file, and the events read, for `eval`
+        gt = tmp_path / "gt.jsonl"
+        gt.write_text("".join(json.dumps({"t": e["t"], **e["gt"]}) + "\n" for e in events if e.get("gt")))
+        extra = ["--gt", str(gt), "--out-sequence", str(tmp_path / "sequences" / "run.jsonl")]
+    assert _localize_bag(bag, cfg, out, "--image-topic", topic, "--rate", "0", "--out-bag", str(out_bag),
+                         *extra) == 0
     got = [json.loads(line) for line in out.read_text().splitlines()]
     assert len(got) == len(ref) == sum(e["type"] == "image" for e in events)
     for a, b in zip(got, ref, strict=True):
         assert not same(a, b), same(a, b)
     assert got[-1]["converged"]
+    if kind == "ros1":
+        derived = [json.loads(line) for line in (tmp_path / "sequences" / "run.jsonl").read_text().splitlines()]
+        assert [e["type"] for e in derived] == [e["type"] for e in events]
+        for d_, e in zip(derived, events, strict=True):
+            assert d_["t"] == pytest.approx(e["t"], abs=1e-6)
+            if e["type"] == "odometry":
+                assert d_["delta"] == pytest.approx(e["delta"], abs=1e-9)
+            else:
+                assert d_["gt"]["node"] == e["gt"]["node"]
+        assert main(["eval", "--sequences", str(tmp_path / "sequences"), "--results", str(out.parent)]) == 0
     with AnyReader([out_bag]) as reader:
         (conn,) = reader.connections
         assert conn.topic == "/signloc/pose" and conn.msgtype == "geometry_msgs/msg/PoseWithCovarianceStamped"

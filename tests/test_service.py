@@ -81,7 +81,13 @@ def test_client_drives_campus_runs_and_gets_the_estimates_of_localize(runs):
         assert 'signloc_events_total{outcome="applied",type="odometry"}' in metrics
         assert 'signloc_update_latency_seconds{quantile="0.99",type="sign"}' in metrics
         assert "signloc_sessions 2.0" in metrics
+        ended = threading.Event()
+        waiter = threading.Thread(target=lambda: (list(Client(svc.url).stream(ids["actions"])), ended.set()),
+                                  daemon=True)
+        waiter.start()
+        time.sleep(0.5)
         c.delete_session(ids["actions"])
+        assert ended.wait(10)  # deleting a session ends its streams
         assert [s["id"] for s in c.sessions()] == [ids["odometry"]]
         with pytest.raises(ServiceError) as e:
             c.pose(ids["actions"])

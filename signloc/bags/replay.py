@@ -8,6 +8,8 @@ count. Each read frame gives a result line (as an image event of a sequence does
 
 from __future__ import annotations
 
+import bisect
+import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -32,14 +34,51 @@ def _has_odometry(bag: Path, odom_topic: str | None) -> bool:
         return any(c.topic == odom_topic and c.msgcount for c in reader.connections)
 
 
+#: a ground-truth line applies to a frame at most this far from it in time (s)
+GT_TOLERANCE = 0.5
+
+
+def read_ground_truth(path: str | Path, graph: NavGraph) -> list[tuple[float, dict[str, Any]]]:
+    """A ground-truth side file: JSON Lines ``{"t": s, "node": id, "heading": rad?}``,
+    sorted by time; bad lines name file and line."""
+    from signloc.sequence import _resolve_node, iter_json_lines
+
+    out = []
+    for i, obj in iter_json_lines(path, "ground-truth"):
+        try:
+            if not isinstance(obj, dict) or "t" not in obj or "node" not in obj:
+                raise ValueError("a ground-truth line needs t and node")
+            t, h = obj["t"], obj.get("heading")
+            for v, what in ((t, "t"), (h, "heading")):
+                if v is not None and (isinstance(v, bool) or not isinstance(v, int | float)
+                                      or not math.isfinite(v)):
+                    raise ValueError(f"{what} must be a finite number, got {v!r}")
+            node = _resolve_node(obj["node"], graph)
+        except ValueError as exc:
+            raise SignlocError(str(exc), path=path, line=i + 1) from None
+        out.append((float(t), {"node": node, "heading": None if h is None else float(h)}))
+    return sorted(out, key=lambda x: x[0])
+
+
+def _gt_at(gts: list[tuple[float, dict[str, Any]]], t: float) -> dict[str, Any] | None:
+    k = bisect.bisect_left(gts, t, key=lambda x: x[0])
+    near = [gts[j] for j in (k - 1, k) if 0 <= j < len(gts)]
+    best = min(near, key=lambda x: abs(x[0] - t), default=None)
+    return best[1] if best is not None and abs(best[0] - t) <= GT_TOLERANCE else None
+
+
 def localize_bag(graph: NavGraph, config: Config, bag: str | Path, out: str | Path,
                  image_topic: str | None, odom_topic: str | None, rate: float = 1.0,
                  out_bag: str | Path | None = None, particles: int | None = None,
-                 seed: int = 0) -> list[dict[str, Any]]:
-    """Localize a bag; writes the result lines to `out` (and the poses to `out_bag`)."""
+                 seed: int = 0, gt: str | Path | None = None,
+                 out_sequence: str | Path | None = None) -> list[dict[str, Any]]:
+    """Localize a bag; writes the result lines to `out` (and the poses to `out_bag`; the
+    events read, with ground truth from the side file `gt`, to `out_sequence`)."""
     from signloc.signs.pipeline import SignPipeline
 
     bag = Path(bag)
+    gts = read_ground_truth(gt, graph) if gt is not None else []
+    derived: list[dict[str, Any]] = []
     if rate < 0:
         raise SignlocError("--rate must be >= 0 (0: every frame)")
     loc = Localizer(graph, config, particles=particles, seed=seed)
@@ -59,7 +98,11 @@ def localize_bag(graph: NavGraph, config: Config, bag: str | Path, out: str | Pa
                 if be.type == "image" and rate > 0 and last_sign_t is not None \
                         and be.t - last_sign_t < 1.0 / rate:
                     continue
-                etype, data, gt, t, cues = parse_event(be.to_json())
+                obj = be.to_json()
+                if be.type == "image" and (g := _gt_at(gts, be.t)) is not None:
+                    obj["gt"] = g
+                derived.append(obj)
+                etype, data, _, t, cues = parse_event(obj)
                 ev = Event(index=index, line=index + 1, type=etype, data=data, t=t)
                 index += 1
                 if be.type == "odometry":
@@ -77,4 +120,8 @@ def localize_bag(graph: NavGraph, config: Config, bag: str | Path, out: str | Pa
     finally:
         if writer is not None:
             writer.__exit__(None, None, None)
+    if out_sequence is not None:
+        from signloc.sequence import write_sequence
+
+        write_sequence(out_sequence, derived)
     return records

@@ -156,7 +156,11 @@ def create_app(service: Service) -> Starlette:
                 if receiver in done:
                     getter.cancel()
                     return
-                await ws.send_text(json.dumps(_jsonable(getter.result())))
+                msg = getter.result()
+                if msg is None:  # the session was deleted or the service stops
+                    await ws.close(code=1001, reason="session closed")
+                    return
+                await ws.send_text(json.dumps(_jsonable(msg)))
         except (WebSocketDisconnect, RuntimeError):
             return
         finally:

@@ -55,6 +55,7 @@ class Item:
     cues: list[Cue] = field(default_factory=list)
     extra: dict[str, Any] = field(default_factory=dict)
     timer: asyncio.TimerHandle | None = None
+    read_ms: float | None = None  # the sign pipeline's time on this frame
 
 
 def parse_prior(raw: Any) -> dict[str, Any] | None:
@@ -233,6 +234,8 @@ class Session:
         else:
             item.cues, item.extra = frame_cues(result)
             self.service.metrics.frames.labels("read").inc()
+            total = getattr(result, "timings", {}).get("total")
+            item.read_ms = None if total is None else round(total * 1e3, 2)
         self.counts["frames_read"] += 1
         item.state, item.data = "ready", None
         self._pump()
@@ -277,6 +280,8 @@ class Session:
             m = self.service.metrics
             m.observe(head.ev.type, time.perf_counter() - head.received)
             m.events.labels(head.ev.type, "applied").inc()
+            if head.read_ms is not None:
+                result = {**result, "read_ms": head.read_ms}
             if not head.future.done():
                 head.future.set_result(result)
 
@@ -332,8 +337,12 @@ class Session:
                 "pending": len(self.items), **self.counts, "last": self.last}
 
     def close(self) -> None:
-        """Stop: pending events are answered 410, pending frames forgotten."""
+        """Stop: pending events are answered 410, pending frames forgotten, streams ended."""
         self.closed = True
+        for q in self.subscribers:
+            if q.full():
+                q.get_nowait()
+            q.put_nowait(None)
         self.service.pool.withdraw(self)
         for item in self.items:
             if item.timer is not None:
