@@ -218,6 +218,9 @@ def test_kill_and_restart_loses_no_acknowledged_event(runs, tmp_path):
     with ServiceProcess("--config", str(cfg), "--state-dir", str(state)) as svc2, Client(svc2.url) as c:
         assert sorted(s["id"] for s in c.sessions()) == ["bystander", "robot"]
         assert c.session("robot")["applied"] == half
+        with pytest.raises(ServiceError) as e:  # time order survives the restart too
+            c.odometry("robot", [0.0, 0.0, 0.0, 0.1], t=events[half - 1]["t"] - 0.1)
+        assert e.value.status == 409
         got += c.run_sequence("robot", rest)
         assert c.event("bystander", {"type": "action", "moves": ["STRAIGHT"]})["applied"]
         code = svc2.stop()

@@ -171,6 +171,9 @@ class Session:
             cues = [Cue(**c) for c in entry.get("cues", [])]
             self._apply(ev, entry["obj"], cues, entry.get("extra", {}), journal=False)
             self.next_index = max(self.next_index, entry["i"] + 1)
+            if ev.t is not None:
+                self.applied_t = max(self.applied_t, ev.t)
+                self.last_t = ev.t if self.last_t is None else max(self.last_t, ev.t)
             n += 1
         return n
 
@@ -187,6 +190,8 @@ class Session:
         if self.closed:
             raise Refused(404, f"session {self.id!r} was deleted")
         received = time.perf_counter()
+        if len(self.items) >= int(self.service.settings["max_pending"]):
+            raise Refused(503, f"session {self.id!r} has {len(self.items)} events waiting (max_pending)")
         ev = self._event(obj, self.next_index)
         if ev.type == "image" and data is None:
             raise Refused(400, "post image bytes to /images (an image path is not read by the service)")

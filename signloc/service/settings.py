@@ -13,6 +13,7 @@ SERVICE_DEFAULTS: dict[str, Any] = {
     "max_image_bytes": 20 * 1024 * 1024,  # an upload larger than this is refused (413)
     "max_event_bytes": 256 * 1024,  # a JSON event larger than this is refused (413)
     "max_sessions": 64,
+    "max_pending": 1000,  # events of a session waiting to be applied (behind a frame); more: 503
     "state_dir": "",  # where sessions are saved ("" : not saved); relative to the config
     "snapshot_every": 500,  # applied events between two snapshots of a session
     "stream_queue": 64,  # estimates buffered per WebSocket client (oldest dropped)
@@ -20,7 +21,7 @@ SERVICE_DEFAULTS: dict[str, Any] = {
 register_section("service", SERVICE_DEFAULTS)
 
 _MIN = {"workers": 1, "frame_timeout": 0.01, "max_image_bytes": 1024, "max_event_bytes": 1024,
-        "max_sessions": 1, "snapshot_every": 1, "stream_queue": 1}
+        "max_sessions": 1, "max_pending": 1, "snapshot_every": 1, "stream_queue": 1}
 
 
 def service_settings(config: Config) -> dict[str, Any]:
