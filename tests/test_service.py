@@ -180,15 +180,19 @@ def test_a_hanging_vlm_drops_frames_and_everything_else_goes_on(runs, tmp_path):
             sign = {"type": "sign", "cues": [{"label": "Central Library", "directions": {"LEFT": 1.0}}]}
             answers = []
             for k in range(8):  # frames keep coming, faster than they can be read
-                answers.append(c.image(a, frames[k % len(frames)], t=k * 0.1, name=f"f{k}.jpg"))
+                answers.append(c.image(a, frames[k % len(frames)], t=10 + k * 0.1, name=f"f{k}.jpg"))
                 t0 = time.perf_counter()
                 c.event(b, {**sign, "t": float(k)})  # the other robot is served at once
                 assert time.perf_counter() - t0 < 1.0
             assert all(r.get("queued") or r.get("dropped") for r in answers)
             t0 = time.perf_counter()
-            res = c.event(a, {**sign, "t": 5.0})  # waits for the frames before it, at most frame_timeout
+            early = c.event(a, {**sign, "t": 9.0})  # older than the frames: goes before them
+            assert time.perf_counter() - t0 < 1.0 and early["event"] == 8
+            assert c.session(a)["pending"] >= 1  # the frames are still there
+            t0 = time.perf_counter()
+            res = c.event(a, {**sign, "t": 15.0})  # waits for the frames before it, at most frame_timeout
             assert time.perf_counter() - t0 < 3.0 * 2 + 2
-            assert res["event"] == 8 and "node" in res
+            assert res["event"] == 9 and "node" in res
             info = c.session(a)
             assert info["frames_received"] == 8
             assert info["frames_dropped"] >= 5, json.dumps([info, res, answers])  # keep the newest: nothing piles up
