@@ -51,10 +51,20 @@ def _image(T: Any, t: float, path: Path, raw: bool, ros1: bool, seq: int) -> tup
         data=img.reshape(-1))
 
 
+def _gt_pose(T: Any, t: float, graph: Any, gt: dict[str, Any], ros1: bool, seq: int) -> Any:
+    x, y, z = (float(v) for v in graph.arrays().pos[graph.arrays().index[gt["node"]]])
+    h = float(gt.get("heading") or 0.0)
+    p = T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=x + 0.3, y=y - 0.2, z=z),
+                                    orientation=T["geometry_msgs/msg/Quaternion"](
+                                        x=0.0, y=0.0, z=math.sin(h / 2), w=math.cos(h / 2)))
+    return T["geometry_msgs/msg/PoseStamped"](header=_header(T, t, "map", ros1, seq), pose=p)
+
+
 def write_run_bag(path: Path, events: list[dict[str, Any]], base: Path, kind: str,
-                  raw_images: bool = False) -> Path:
+                  raw_images: bool = False, gt_graph: Any = None) -> Path:
     """A bag of `events` (odometry deltas integrated into /odom poses, image events as
-    /camera frames): `kind` is "ros1" (.bag), "db3" (ROS 2 folder) or "mcap" (bare file)."""
+    /camera frames; with `gt_graph`, their ground truth as /gt poses near the node):
+    `kind` is "ros1" (.bag), "db3" (ROS 2 folder) or "mcap" (bare file)."""
     from rosbags.typesys import Stores, get_typestore
 
     ros1 = kind == "ros1"
@@ -80,6 +90,8 @@ def write_run_bag(path: Path, events: list[dict[str, Any]], base: Path, kind: st
         cam_type = "sensor_msgs/msg/Image" if raw_images else "sensor_msgs/msg/CompressedImage"
         cam = writer.add_connection("/camera/image" + ("" if raw_images else "/compressed"), cam_type,
                                     typestore=store)
+        gtc = writer.add_connection("/gt", "geometry_msgs/msg/PoseStamped", typestore=store) \
+            if gt_graph is not None else None
         pose = [0.0, 0.0, 0.0, 0.3]
         t_first = events[0]["t"] - 0.25
         writer.write(odom, int(round(t_first * 1e9)), ser(_odom(T, t_first, pose, ros1, 0), "nav_msgs/msg/Odometry"))
@@ -94,6 +106,9 @@ def write_run_bag(path: Path, events: list[dict[str, Any]], base: Path, kind: st
             elif ev["type"] == "image":
                 mtype, msg = _image(T, ev["t"], base / ev["path"], raw_images, ros1, k)
                 writer.write(cam, ns, ser(msg, mtype))
+                if gtc is not None and ev.get("gt"):
+                    gmsg = _gt_pose(T, ev["t"], gt_graph, ev["gt"], ros1, k)
+                    writer.write(gtc, ns + 1000, ser(gmsg, "geometry_msgs/msg/PoseStamped"))
             else:
                 raise ValueError(f"a bag cannot carry {ev['type']} events")
     if tmp is not None:

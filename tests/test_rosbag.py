@@ -33,12 +33,13 @@ def _localize_bag(bag, cfg, out, *extra):
 
 
 @pytest.mark.parametrize("kind,raw", [("ros1", True), ("db3", False), ("mcap", False)])
-def test_bag_replay_gives_the_estimates_of_the_sequence(run, kind, raw, tmp_path):
+def test_bag_replay_gives_the_estimates_of_the_sequence(run, kind, raw, tmp_path, campus):
     from rosbags.highlevel import AnyReader
 
     d, cfg, events, seq, ref = run
     name = {"ros1": "run.bag", "db3": "run_db3", "mcap": "run.mcap"}[kind]
-    bag = write_run_bag(tmp_path / name, events, seq.parent, kind, raw_images=raw)
+    bag = write_run_bag(tmp_path / name, events, seq.parent, kind, raw_images=raw,
+                        gt_graph=campus if kind == "db3" else None)
     topic = "/camera/image" if raw else "/camera/image/compressed"
     out_bag = tmp_path / {"ros1": "poses.bag", "db3": "poses", "mcap": "poses.mcap"}[kind]
     out = tmp_path / "results" / "run.jsonl"
@@ -47,6 +48,8 @@ def test_bag_replay_gives_the_estimates_of_the_sequence(run, kind, raw, tmp_path
         gt = tmp_path / "gt.jsonl"
         gt.write_text("".join(json.dumps({"t": e["t"], **e["gt"]}) + "\n" for e in events if e.get("gt")))
         extra = ["--gt", str(gt), "--out-sequence", str(tmp_path / "sequences" / "run.jsonl")]
+    if kind == "db3":  # ground truth from a pose topic in the map frame
+        extra = ["--gt-topic", "/gt", "--out-sequence", str(tmp_path / "sequences" / "run.jsonl")]
     assert _localize_bag(bag, cfg, out, "--image-topic", topic, "--rate", "0", "--out-bag", str(out_bag),
                          *extra) == 0
     got = [json.loads(line) for line in out.read_text().splitlines()]
@@ -54,7 +57,7 @@ def test_bag_replay_gives_the_estimates_of_the_sequence(run, kind, raw, tmp_path
     for a, b in zip(got, ref, strict=True):
         assert not same(a, b), same(a, b)
     assert got[-1]["converged"]
-    if kind == "ros1":
+    if kind in ("ros1", "db3"):
         derived = [json.loads(line) for line in (tmp_path / "sequences" / "run.jsonl").read_text().splitlines()]
         assert [e["type"] for e in derived] == [e["type"] for e in events]
         for d_, e in zip(derived, events, strict=True):
@@ -63,6 +66,7 @@ def test_bag_replay_gives_the_estimates_of_the_sequence(run, kind, raw, tmp_path
                 assert d_["delta"] == pytest.approx(e["delta"], abs=1e-9)
             else:
                 assert d_["gt"]["node"] == e["gt"]["node"]
+                assert (d_["gt"]["heading"] - e["gt"]["heading"] + 1) % (2 * math.pi) - 1 == pytest.approx(0, abs=1e-5)
         assert main(["eval", "--sequences", str(tmp_path / "sequences"), "--results", str(out.parent)]) == 0
     with AnyReader([out_bag]) as reader:
         (conn,) = reader.connections

@@ -14,6 +14,8 @@ def add_bag_options(p: argparse.ArgumentParser) -> None:
                    help="read at most this many frames per second after shortlisting (0: all; default 1)")
     g.add_argument("--gt", metavar="GT.jsonl", help="ground truth side file: JSON Lines of "
                    '{"t": seconds, "node": id, "heading": rad} (matched to frames within 0.5 s)')
+    g.add_argument("--gt-topic", help="ground truth from a pose topic in the map frame "
+                   "(PoseStamped, PoseWithCovarianceStamped or Odometry): nearest node, yaw")
     g.add_argument("--out-sequence", metavar="SEQ.jsonl", help="also write the events read "
                    "(odometry, frames, ground truth) as a sequence file, for `signloc eval`")
     g.add_argument("--out-bag", help="also write the poses (PoseWithCovarianceStamped, frame map) "
@@ -28,7 +30,7 @@ def localize_bag_args(args: argparse.Namespace, graph: Any, config: Any) -> int:
         raise SignlocError("--bag needs --image-topic and/or --odom-topic")
     recs = localize_bag(graph, config, args.bag, args.out, args.image_topic, args.odom_topic,
                         rate=args.rate, out_bag=args.out_bag, particles=args.particles, seed=args.seed,
-                        gt=args.gt, out_sequence=args.out_sequence)
+                        gt=args.gt, gt_topic=args.gt_topic, out_sequence=args.out_sequence)
     msg = f"wrote {len(recs)} estimates to {args.out}"
     if args.out_bag:
         msg += f" and {args.out_bag}"

@@ -161,3 +161,29 @@ def bag_events(path: str | Path, image_topic: str | None, odom_topic: str | None
                     "png" not in getattr(msg, "format", "").lower() else "png"
                 yield BagEvent("image", t, data=image_bytes(msg, conn.msgtype), name=f"frame{k:06d}.{ext}")
                 k += 1
+
+
+GT_TYPES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped",
+            "nav_msgs/msg/Odometry")
+
+
+def topic_ground_truth(path: str | Path, topic: str, graph: Any) -> list[tuple[float, dict[str, Any]]]:
+    """Ground truth from a pose topic in the map frame (the graph's world frame): each
+    message → the nearest traversable node (in x, y, z) and the yaw as heading, by time."""
+    from scipy.spatial import cKDTree
+
+    p = Path(path)
+    a = graph.arrays()
+    cand = np.nonzero(a.traversable)[0]
+    tree = cKDTree(a.pos[cand])
+    out = []
+    with open_bag(p) as reader:
+        conns = _connections(reader, topic, GT_TYPES, "ground-truth", p)
+        for conn, logtime, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            pose = msg.pose.pose if hasattr(msg.pose, "pose") else msg.pose
+            xyz = (pose.position.x, pose.position.y, pose.position.z)
+            _, k = tree.query(xyz)
+            out.append((_stamp(msg, logtime), {"node": a.ids[cand[int(k)]],
+                                               "heading": yaw_of(pose.orientation)}))
+    return sorted(out, key=lambda x: x[0])

@@ -70,14 +70,21 @@ def _gt_at(gts: list[tuple[float, dict[str, Any]]], t: float) -> dict[str, Any] 
 def localize_bag(graph: NavGraph, config: Config, bag: str | Path, out: str | Path,
                  image_topic: str | None, odom_topic: str | None, rate: float = 1.0,
                  out_bag: str | Path | None = None, particles: int | None = None,
-                 seed: int = 0, gt: str | Path | None = None,
+                 seed: int = 0, gt: str | Path | None = None, gt_topic: str | None = None,
                  out_sequence: str | Path | None = None) -> list[dict[str, Any]]:
     """Localize a bag; writes the result lines to `out` (and the poses to `out_bag`; the
-    events read, with ground truth from the side file `gt`, to `out_sequence`)."""
+    events read, with ground truth from the side file `gt` or the pose topic `gt_topic`,
+    to `out_sequence`)."""
     from signloc.signs.pipeline import SignPipeline
 
     bag = Path(bag)
+    if gt is not None and gt_topic:
+        raise SignlocError("give --gt or --gt-topic, not both")
     gts = read_ground_truth(gt, graph) if gt is not None else []
+    if gt_topic:
+        from signloc.bags.read import topic_ground_truth
+
+        gts = topic_ground_truth(bag, gt_topic, graph)
     derived: list[dict[str, Any]] = []
     if rate < 0:
         raise SignlocError("--rate must be >= 0 (0: every frame)")
