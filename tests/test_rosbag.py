@@ -109,3 +109,11 @@ def test_bag_rate_and_bad_bags(run, tmp_path, capsys):
     assert "cannot read the bag" in capsys.readouterr().err
     assert _localize_bag(bag, cfg, out, "--image-topic", topic, "--rate", "0", "--out-bag", str(bag)) == 2
     assert "never overwritten" in capsys.readouterr().err
+    # a bad message half-way: exit 2 naming it, and no partial output bag is left behind
+    first_image = next(i for i, e in enumerate(events) if e["type"] == "image")
+    nan = {"type": "odometry", "delta": [float("nan"), 0.0, 0.0, 0.0], "t": events[first_image]["t"] + 0.1}
+    bad = write_run_bag(tmp_path / "nan.bag", [*events[: first_image + 1], nan], seq.parent, "ros1")
+    for name in ("poses.bag", "poses.mcap", "poses"):
+        assert _localize_bag(bad, cfg, out, "--image-topic", topic, "--out-bag", str(tmp_path / name)) == 2
+        assert "not finite" in capsys.readouterr().err
+        assert not (tmp_path / name).exists()

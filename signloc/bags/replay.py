@@ -9,6 +9,7 @@ count. Each read frame gives a result line (as an image event of a sequence does
 from __future__ import annotations
 
 import bisect
+import contextlib
 import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -91,15 +92,15 @@ def localize_bag(graph: NavGraph, config: Config, bag: str | Path, out: str | Pa
     loc = Localizer(graph, config, particles=particles, seed=seed)
     loc.start(_has_odometry(bag, odom_topic))
     pipe = SignPipeline(config, graph).prepare() if image_topic else None
-    writer = None
-    if out_bag is not None:
-        from signloc.bags.write import PoseBagWriter
-
-        writer = PoseBagWriter(out_bag).__enter__()
     records: list[dict[str, Any]] = []
     last_sign_t: float | None = None
     index = 0
-    try:
+    with contextlib.ExitStack() as stack:
+        writer = None
+        if out_bag is not None:
+            from signloc.bags.write import PoseBagWriter
+
+            writer = stack.enter_context(PoseBagWriter(out_bag))
         with ResultWriter(out) as w:
             for be in bag_events(bag, image_topic, odom_topic):
                 if be.type == "image" and rate > 0 and last_sign_t is not None \
@@ -124,9 +125,6 @@ def localize_bag(graph: NavGraph, config: Config, bag: str | Path, out: str | Pa
                 records.append(rec)
                 if writer is not None:
                     writer.write(be.t, rec)
-    finally:
-        if writer is not None:
-            writer.__exit__(None, None, None)
     if out_sequence is not None:
         from signloc.sequence import write_sequence
 

@@ -92,11 +92,18 @@ class PoseBagWriter:
         self.count += 1
 
     def __exit__(self, *exc: Any) -> None:
-        self.writer.close()
-        if self._tmp is not None:
-            try:
-                if exc[0] is None:
-                    mcap = next((Path(self._tmp.name) / "bag").glob("*.mcap"))
-                    shutil.move(str(mcap), self.path)
-            finally:
+        """Close the bag; after a failure remove it (a partial bag is never left behind)."""
+        failed = exc[0] is not None
+        try:
+            self.writer.close()
+            if self._tmp is not None and not failed:
+                mcap = next((Path(self._tmp.name) / "bag").glob("*.mcap"))
+                shutil.move(str(mcap), self.path)
+        finally:
+            if self._tmp is not None:
                 self._tmp.cleanup()
+            if failed and self._tmp is None:
+                if self.path.is_dir():
+                    shutil.rmtree(self.path, ignore_errors=True)
+                else:
+                    self.path.unlink(missing_ok=True)
