@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import bisect
+import logging
 import math
 import time
 from dataclasses import dataclass, field
@@ -29,6 +30,7 @@ if TYPE_CHECKING:
     from signloc.service.core import Service
 
 SOURCE = "<session>"
+log = logging.getLogger(__name__)
 
 
 class Refused(Exception):
@@ -280,6 +282,12 @@ class Session:
                 self.service.metrics.events.labels(head.ev.type, "refused").inc()
                 if not head.future.done():
                     head.future.set_exception(exc)
+                continue
+            except Exception as exc:  # a bug: answer 500, keep the session serving
+                log.exception("session %s: event %d failed", self.id, head.ev.index)
+                self.service.metrics.events.labels(head.ev.type, "failed").inc()
+                if not head.future.done():
+                    head.future.set_exception(Refused(500, f"internal error: {type(exc).__name__}: {exc}"))
                 continue
             self.applied_t = max(self.applied_t, head.t)
             m = self.service.metrics
