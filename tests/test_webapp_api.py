@@ -507,3 +507,18 @@ def test_wall_check_on_a_real_venue_plan(shared_data):
         g.add_path(u, v)
     found = wall_crossings(g, lambda layer, xy: plan.on_wall(xy))
     assert sorted(tuple(sorted(i["nodes"])) for i in found) == [(2, 6), (4, 5)]
+
+
+def test_edit_refuses_a_port_in_use(tmp_path):
+    import socket
+
+    busy = socket.socket()
+    busy.bind(("127.0.0.1", 0))
+    busy.listen(1)
+    port = busy.getsockname()[1]
+    try:
+        r = subprocess.run([sys.executable, "-m", "signloc", "edit", "campus", "--port", str(port)],
+                           capture_output=True, text=True, timeout=60)
+    finally:
+        busy.close()
+    assert r.returncode == 2 and "cannot listen" in r.stderr and "Traceback" not in r.stderr

@@ -116,10 +116,7 @@ def _launch(args, open_state) -> int:
     state = open_state(args)
     for note in state.notes:
         print(f"note: {note}")
-    try:
-        serve(state, host=args.host, port=args.port, open_browser=args.open)
-    except OSError as exc:
-        raise SignlocError(f"cannot listen on {args.host}:{args.port}: {exc.strerror or exc}") from None
+    serve(state, host=args.host, port=args.port, open_browser=args.open)  # bad --host/--port: exit 2
     return 0
 
 

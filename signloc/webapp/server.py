@@ -263,13 +263,11 @@ def serve(state: AppState, host: str = "127.0.0.1", port: int = 0, open_browser:
 
     `port` 0 picks a free port. `ready(url)` (if given) is called once the server listens.
     """
-    import socket
-
     import uvicorn
 
-    sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    sock.bind((host, port))
+    from signloc.service.server import bind  # the localization service's socket (TCP_NODELAY)
+
+    sock = bind(host, port)
     port = sock.getsockname()[1]
     shown = f"[{host}]" if ":" in host else host
     url = f"http://{shown}:{port}/?token={state.token}"
