@@ -30,6 +30,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "demo_cmd",
     "render_plan_cmd",
     "serve_cmd",
+    "edit_cmd",
 )
 
 
