@@ -31,7 +31,7 @@ DEFAULT_PLUGINS: dict[str, str] = {
     "map_source": "auto",
     "text_spotter": "ppocr",
     "sign_detector": "text-cluster",
-    "sign_parser": "mock",
+    "sign_parser": "offline",  # mock (ground truth from an annotation file) only when named
     "motion_model": "topological",
 }
 

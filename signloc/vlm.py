@@ -16,6 +16,9 @@ llama.cpp's ``llama-server`` and hosted APIs share, and papers over where they d
   date) and ``retry-after-ms``; never on other 4xx nor on a 429 whose body says
   ``insufficient_quota`` (that is billing, not load). Failures raise `VlmError`
   naming the host, the status and the server's reason — never the API key.
+* **A deadline per call** (``deadline``, seconds, default 30): all attempts, waits and
+  samples of one `complete` call share it, so a server that hangs costs at most that
+  long per frame, not ``timeout`` × attempts.
 * **A response cache** on disk, keyed by sha256 of the image bytes, the prompt, the
   model and the sampling parameters, so that re-running an evaluation sends nothing.
 
@@ -439,6 +442,7 @@ class VlmClient:
         seed: int | None = None,
         timeout: float = 60.0,
         connect_timeout: float | None = None,
+        deadline: float | None = 30.0,
         concurrency: int = 4,
         max_retries: int = 4,
         backoff: float = 1.0,
@@ -467,6 +471,9 @@ class VlmClient:
                 raise ValueError(f"{name} must be a number >= {lo}, got {value!r}")
         if timeout <= 0:
             raise ValueError("timeout must be > 0 seconds")
+        if deadline is not None and (isinstance(deadline, bool) or not isinstance(deadline, int | float)
+                                     or not math.isfinite(deadline) or deadline <= 0):
+            raise ValueError(f"deadline must be a number of seconds > 0 (or None for none), got {deadline!r}")
         for name, value, lo in (("concurrency", concurrency, 1), ("max_retries", max_retries, 0),
                                 ("max_tokens", max_tokens, 1)):
             if isinstance(value, bool) or not isinstance(value, int) or value < lo:
@@ -497,6 +504,7 @@ class VlmClient:
         self.seed = seed
         self.timeout = float(timeout)
         self.connect_timeout = float(connect_timeout) if connect_timeout else min(self.timeout, 10.0)
+        self.deadline = float(deadline) if deadline is not None else None
         self.concurrency = int(concurrency)
         self.max_retries = int(max_retries)
         self.backoff = float(backoff)
@@ -644,7 +652,8 @@ class VlmClient:
         if system:
             messages.append({"role": "system", "content": system})
         messages.append({"role": "user", "content": content})
-        texts, requests, complete = self._sample(messages, samples, schema, schema_name)
+        ends = time.monotonic() + self.deadline if self.deadline is not None else math.inf
+        texts, requests, complete = self._sample(messages, samples, schema, schema_name, ends)
         if complete:
             self._cache_put(key, texts, prompt)
         return Completion(texts, from_cache=False, requests=requests, complete=complete)
@@ -717,12 +726,12 @@ class VlmClient:
 
     # ----- sampling -----------------------------------------------------------------
     def _sample(self, messages: list[dict[str, Any]], samples: int, schema: dict[str, Any] | None,
-                schema_name: str) -> tuple[list[str], int, bool]:
+                schema_name: str, ends: float = math.inf) -> tuple[list[str], int, bool]:
         texts: list[str] = []
         requests = 0
         if samples > 1 and self._n_ok is not False:
             try:
-                got, r = self._request(messages, samples, schema, schema_name, seed_offset=0)
+                got, r = self._request(messages, samples, schema, schema_name, seed_offset=0, ends=ends)
                 requests += r
                 texts.extend(got[:samples])
                 if len(got) < samples:
@@ -748,7 +757,7 @@ class VlmClient:
         errors: list[VlmError] = []
         # The first request goes alone: a fallback or a fatal error is learnt once.
         if not texts:
-            got, r = self._request(messages, 1, schema, schema_name, seed_offset=offsets[0])
+            got, r = self._request(messages, 1, schema, schema_name, seed_offset=offsets[0], ends=ends)
             requests += r
             texts.extend(got[:1])
             offsets = offsets[1:]
@@ -757,7 +766,7 @@ class VlmClient:
 
             with ThreadPoolExecutor(max_workers=min(self.concurrency, len(offsets)),
                                     thread_name_prefix="signloc-vlm") as pool:
-                futures = [pool.submit(self._request, messages, 1, schema, schema_name, off)
+                futures = [pool.submit(self._request, messages, 1, schema, schema_name, off, ends)
                            for off in offsets]
                 for fut in futures:
                     try:
@@ -798,13 +807,13 @@ class VlmClient:
         return body
 
     def _request(self, messages: list[dict[str, Any]], n: int, schema: dict[str, Any] | None,
-                 schema_name: str, seed_offset: int) -> tuple[list[str], int]:
+                 schema_name: str, seed_offset: int, ends: float = math.inf) -> tuple[list[str], int]:
         """One logical request (with format fallbacks); returns (answer texts, HTTP requests)."""
         sent = 0
         while True:
             body = self._body(messages, n, schema, schema_name, seed_offset)
             try:
-                texts, r = self._post(body)
+                texts, r = self._post(body, ends)
                 return texts, sent + r
             except _Rejected as exc:
                 sent += 1
@@ -844,6 +853,11 @@ class VlmClient:
             msg += f" (after {attempts} attempts)"
         return VlmError(msg, host=self.host, status=status, reason=reason, attempts=attempts)
 
+    def _deadline_failure(self, status: int | None, reason: str, attempts: int) -> VlmError:
+        """The error when the call's `deadline` leaves no time for (another) attempt."""
+        last = f"; last: {reason}" if reason else ""
+        return self._fail(status, f"deadline of {self.deadline:g} s per call exceeded{last}", attempts)
+
     def _delay(self, attempt: int, retry_after: float | None) -> float:
         base = min(self.max_backoff, self.backoff * (2.0 ** attempt))
         delay = base * (0.5 + 0.5 * self._rng.random())  # "equal jitter"
@@ -851,21 +865,31 @@ class VlmClient:
             delay = max(delay, retry_after)  # callers refuse waits beyond max_backoff
         return delay
 
-    def _post(self, body: dict[str, Any]) -> tuple[list[str], int]:
-        """POST with retries; returns (texts, HTTP requests sent) or raises."""
+    def _post(self, body: dict[str, Any], ends: float = math.inf) -> tuple[list[str], int]:
+        """POST with retries until the monotonic time `ends` (the call's deadline);
+        returns (texts, HTTP requests sent) or raises."""
         import httpx
 
         client = self._http()
         attempts = 0
+        status: int | None = None
+        reason = ""
         while True:
+            left = ends - time.monotonic()
+            if left <= 0:
+                raise self._deadline_failure(status, reason, attempts)
             attempts += 1
             with self._lock:
                 self.stats.requests += 1
             retry_after: float | None = None
+            wait = min(self.timeout, left)
             try:
-                resp = client.post(self.url, json=body)
+                resp = client.post(self.url, json=body,
+                                   timeout=httpx.Timeout(wait, connect=min(self.connect_timeout, wait)))
             except httpx.TimeoutException as exc:
-                status, reason = None, f"timeout after {self.timeout:g} s ({type(exc).__name__})"
+                if ends - time.monotonic() <= 0:
+                    raise self._deadline_failure(None, f"timeout ({type(exc).__name__})", attempts) from None
+                status, reason = None, f"timeout after {wait:g} s ({type(exc).__name__})"
             except httpx.TransportError as exc:
                 status, reason = None, f"connection error ({type(exc).__name__}: {self._redact(str(exc))[:200]})"
             except httpx.HTTPError as exc:  # redirects, undecodable bodies: not transient
@@ -882,6 +906,13 @@ class VlmClient:
                     texts = _choice_texts(payload)
                     if texts is not None:
                         return texts, attempts
+                    if payload is None:
+                        ctype = resp.headers.get("content-type", "no content type")
+                        shown = self._redact(text[:80]).encode("unicode_escape").decode("ascii")
+                        reason = (f"the server answered 200 with a body that is not JSON ({ctype}, "
+                                  f"{len(resp.content)} bytes: {shown!r}); is base_url an "
+                                  "OpenAI-compatible API root?")
+                        raise self._fail(status, reason, attempts)
                     message, _ = _error_info(payload, "")
                     reason = "the server answered 200 with no choices" + (
                         f" ({self._redact(message)})" if message else "")
@@ -913,6 +944,8 @@ class VlmClient:
                                  f"{reason}; the server asks to retry after {retry_after:g} s, "
                                  f"more than max_backoff {self.max_backoff:g} s")
             delay = self._delay(attempts - 1, retry_after)
+            if time.monotonic() + delay >= ends:
+                raise self._deadline_failure(status, reason, attempts)
             with self._lock:
                 self.stats.retries += 1
             log.info("VLM request to %s failed (%s%s); retry %d/%d in %.2f s", self.host,

@@ -16,7 +16,7 @@ def _section():
 
 def test_defaults_need_nothing():
     cfg = load_config(None)
-    assert cfg.plugin("sign_parser") == ("mock", {})
+    assert cfg.plugin("sign_parser") == ("offline", {})  # users read signs; mock only when named
     assert cfg.plugin("motion_model") == ("topological", {})
     assert set(DEFAULT_PLUGINS) == {"map_source", "text_spotter", "sign_detector", "sign_parser",
                                     "motion_model"}

@@ -23,7 +23,8 @@ def test_eval_signs_cli_table_json_and_failures(tmp_path, capsys):
     ann = tmp_path / "ann.jsonl"
     ann.write_text("\n".join(lines) + "\n")
     out = tmp_path / "m.json"
-    rc = main(["eval-signs", "--images", str(images), "--annotations", str(ann), "--json", str(out)])
+    rc = main(["eval-signs", "--images", str(images), "--annotations", str(ann), "--json", str(out),
+               "--graph", "campus", "--details"])
     text = capsys.readouterr().out
     assert rc == 0
     assert "Cue precision" in text and "Sign accuracy" in text and "failed frames: 2" in text
@@ -32,6 +33,11 @@ def test_eval_signs_cli_table_json_and_failures(tmp_path, capsys):
     assert set(m) >= {"cue_precision", "cue_recall", "sign_accuracy", "images", "failed"}
     assert m["images"] == 5 and m["failed"] == 2
     assert m["cue_precision"] >= 0.85 and m["sign_accuracy"] <= 0.6  # 2 of 5 signs failed
+    # the two failed frames' cues are "label not read"; --details names them per image
+    assert m["errors"]["label not read"] >= 2 and set(m["errors"]) >= {"spurious", "split", "merged"}
+    assert "errors: label not read" in text
+    assert "broken.jpg: 0/1 correct" in text and "absent.jpg: 0/1 correct" in text
+    assert m["per_image"]["broken.jpg"]["errors"] == ["missed 'COM 3' (LEFT)"]
 
 
 def test_eval_signs_bad_annotations(tmp_path, capsys):
@@ -40,6 +46,34 @@ def test_eval_signs_bad_annotations(tmp_path, capsys):
     rc = main(["eval-signs", "--images", str(tmp_path), "--annotations", str(ann)])
     err = capsys.readouterr().err
     assert rc == 2 and "a.jsonl:2" in err
+
+
+def test_parse_sign_needs_no_graph(tmp_path, capsys, monkeypatch):
+    """With no --graph (and no [graph] default in a config) no map is loaded: labels stay
+    as read, nothing is shortlisted out; --graph snaps them to places; --no-graph wins
+    over a config that names one."""
+    import signloc.graph.load as gl
+
+    loaded = []
+    real_load = gl.load_graph
+    monkeypatch.setattr(gl, "load_graph", lambda name, *a, **k: loaded.append(name) or real_load(name, *a, **k))
+    rec = json.loads((DATA / "annotations.jsonl").read_text().splitlines()[0])
+    assert main(["parse-sign", str(DATA / rec["image"])]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert loaded == [] and out["skipped"] is None
+    cues = [c for s in out["signs"] for c in s["cues"]]
+    assert cues and all(c.get("place") is None for c in cues)
+    assert main(["parse-sign", str(DATA / rec["image"]), "--graph", "campus"]) == 0
+    snapped = [c for s in json.loads(capsys.readouterr().out)["signs"] for c in s["cues"]]
+    assert loaded == ["campus"] and any(c.get("place") is not None for c in snapped)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[graph]\ndefault = "campus"\n')
+    assert main(["parse-sign", str(DATA / rec["image"]), "--config", str(cfg), "--no-graph"]) == 0
+    capsys.readouterr()
+    assert loaded == ["campus"]
+    assert main(["parse-sign", str(DATA / rec["image"]), "--config", str(cfg)]) == 0
+    capsys.readouterr()
+    assert loaded == ["campus", "campus"]
 
 
 def test_parse_sign_cli(tmp_path, capsys):

@@ -596,8 +596,31 @@ def test_answer_shapes_of_other_servers(server, make, crop):
     assert dist(cues, "Central Library") == {"LEFT": 1.0}
 
 
-def test_200_without_choices_is_reported(server, make, crop):
+def test_hanging_server_costs_at_most_the_deadline(server, make, crop):
+    """A server that never answers in time: all attempts of one frame share the deadline,
+    instead of timeout × (max_retries + 1) plus the waits."""
+    import time
+
+    server.delay = 4.0  # every answer stalls
+    parser = make(samples=1, timeout=2.0, max_retries=4, deadline=1.2, sleep=None, backoff=0.05)
+    t = time.monotonic()
+    with pytest.raises(VlmError, match="deadline of 1.2 s per call exceeded") as err:
+        parser.parse(crop[:64, :64].copy(), [], {})
+    assert time.monotonic() - t < 2.0
+    assert err.value.status is None and "timeout" in str(err.value)
+    with pytest.raises(ValueError, match="deadline"):
+        make(deadline=0)
+
+
+def test_200_with_non_json_body_says_not_json(server, make, crop):
     server.queue.append(Reply(200, "<html>captive portal</html>"))
+    with pytest.raises(VlmError, match="200 with a body that is not JSON") as err:
+        make(samples=1).parse(crop, [], {})
+    assert "captive portal" in str(err.value) and "no choices" not in str(err.value)
+
+
+def test_200_without_choices_is_reported(server, make, crop):
+    server.queue.append(Reply(200, {"id": "x", "object": "chat.completion"}))
     with pytest.raises(VlmError, match="200 with no choices"):
         make(samples=1).parse(crop, [], {})
     server.queue.append(Reply(200, {"error": {"message": "upstream model crashed"}}))

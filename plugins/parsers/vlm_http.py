@@ -272,6 +272,7 @@ class VlmHttpParser:
         temperature: float = 0.7,
         samples: int = 5,
         timeout: float = 60.0,
+        deadline: float | None = 30.0,
         concurrency: int = 4,
         max_retries: int = 4,
         backoff: float = 1.0,
@@ -314,7 +315,7 @@ class VlmHttpParser:
         self.client = VlmClient(
             base_url, model, api_key_env=api_key_env or None, temperature=temperature,
             max_tokens=max_tokens, top_p=top_p, seed=seed, timeout=timeout,
-            concurrency=concurrency, max_retries=max_retries, backoff=backoff,
+            deadline=deadline, concurrency=concurrency, max_retries=max_retries, backoff=backoff,
             max_backoff=max_backoff, response_format=response_format, use_n=use_n,
             cache_dir=cache_dir, extra_body=extra_body, sleep=sleep,
         )

@@ -1,9 +1,12 @@
-"""``signloc eval-signs --images DIR --annotations FILE [--json OUT]``: the paper's Table I."""
+"""``signloc eval-signs --images DIR --annotations FILE [--json OUT] [--details]``: the paper's Table I,
+plus the errors counted by kind (label not read, direction wrong, label wrong, split,
+merged, spurious) and, with ``--details``, per image."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from signloc.cli.common import add_config_options
@@ -11,22 +14,28 @@ from signloc.errors import SignlocError
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("eval-signs", help="evaluate sign parsing against annotations (cue precision/recall, sign accuracy)")
+    from signloc.cli.parse_sign_cmd import add_graph_options
+
+    p = sub.add_parser("eval-signs", help="evaluate sign parsing against annotations (cue precision/recall, "
+                       "sign accuracy, errors by kind)")
     p.add_argument("--images", required=True, help="folder with the annotated images")
     p.add_argument("--annotations", required=True, help="annotation JSON Lines (docs/signs.md)")
     p.add_argument("--json", dest="json_out", help="write the metrics as JSON to this file")
     add_config_options(p)
-    p.add_argument("--graph", help="graph whose place labels shortlist and snap (default: [graph] default)")
-    p.add_argument("--parser", help="sign parser plugin (overrides the config; default 'offline' "
-                   "when the config names none)")
+    add_graph_options(p)
+    p.add_argument("--parser", help="sign parser plugin (overrides the config; default 'offline')")
     p.add_argument("--label-threshold", type=float, default=0.8,
                    help="fuzzy score for a parsed label to count as the annotated one (default 0.8)")
     p.add_argument("--name", default=None, help="method name in the table (default: the parser)")
     p.add_argument("--details", action="store_true", help="list the errors of every imperfect image")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (it goes to stderr, "
+                   "and only when stderr is a terminal)")
     p.set_defaults(func=cmd_eval_signs)
 
 
 def cmd_eval_signs(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
     from signloc.cli.parse_sign_cmd import make_pipeline
     from signloc.signs.evaluation import evaluate, read_annotations
 
@@ -38,18 +47,22 @@ def cmd_eval_signs(args: argparse.Namespace) -> int:
         raise SignlocError("no annotated images", path=args.annotations)
     pipe = make_pipeline(args)
     results = {}
-    for name in truth:
+    quiet = args.no_progress or not sys.stderr.isatty()
+    for name in tqdm(truth, desc="eval-signs", unit="image", disable=quiet, file=sys.stderr):
         r = pipe.process(images / name)
         results[name] = (r.cues, r.skipped, r.error)
     ev = evaluate(results, truth, label_threshold=args.label_threshold)
     print(ev.table(args.name or pipe.config.plugin("sign_parser")[0]))
     if args.details:
-        for s in ev.scores:
-            if not s.exact and s.annotated:
-                print(f"{s.image}: " + "; ".join(s.errors))
+        for line in ev.details():
+            print(line)
     if args.json_out:
         out = Path(args.json_out)
+        summary = ev.summary()
+        if args.details:
+            summary["per_image"] = {s.image: {"correct": s.correct, "parsed": s.parsed, "annotated": s.annotated,
+                                              "errors": s.errors} for s in ev.scores}
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(ev.summary(), indent=2) + "\n", encoding="utf-8")
+        out.write_text(json.dumps(summary, indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
         print(f"wrote {out}")
     return 0

@@ -4,7 +4,14 @@ cue precision = correct parsed cues / parsed cues; cue recall = correct parsed c
 annotated cues; sign accuracy = images whose parsed cue set equals the annotated set.
 A parsed cue is correct when its label matches the annotated label (normalized fuzzy
 match, ``label_threshold``) and its most probable direction is the annotated direction;
-each annotated cue is matched at most once (best label score first).
+each annotated cue is matched at most once (best label score first). Labels are compared
+in the forms of `signloc.signs.text.label_forms` (as written, without distances and times,
+Latin-script part), so "Seoul" read from "서울 Seoul ← 56Km" is the annotated cue.
+
+Every error has a kind (`ERROR_KINDS`): an annotated cue whose label was not read, read
+with the wrong direction, read as a wrong label but the right direction (a misread), split
+over several parsed cues or merged with another into one; a parsed cue with no annotated
+match is spurious.
 """
 
 from __future__ import annotations
@@ -16,9 +23,16 @@ from typing import Any
 import numpy as np
 
 from signloc.directions import ALL, distribution_vector
-from signloc.labels import similarity
+from signloc.labels import normalize, similarity
 from signloc.signs.annotations import read_annotations as read_annotations  # re-exported
+from signloc.signs.text import label_forms
 from signloc.types import Cue
+
+#: Error kinds, in the order tables list them.
+ERROR_KINDS: tuple[str, ...] = ("label not read", "direction wrong", "label wrong", "split", "merged",
+                                "spurious")
+#: A parsed label this similar to an annotated one (but below the match threshold) is a misread.
+MISREAD_SIMILARITY = 0.5
 
 
 def top_direction(cue: Cue) -> str:
@@ -34,22 +48,34 @@ class ImageScore:
     correct: int
     exact: bool
     errors: list[str] = field(default_factory=list)
+    kinds: Counter = field(default_factory=Counter)
+
+
+def label_score(parsed: Cue, truth_label: str) -> float:
+    """How well a parsed cue's label (or its raw reading) matches an annotated label."""
+    return max(similarity(a, b) for a in label_forms(parsed.label) + label_forms(parsed.raw or parsed.label)
+               for b in label_forms(truth_label))
+
+
+def _contains(outer: str, inner: str) -> bool:
+    """Whether `inner`'s words appear in `outer` (normalized, fuzzy)."""
+    from rapidfuzz import fuzz
+
+    o, i = normalize(outer), normalize(inner)
+    return bool(i) and len(i) < len(o) and fuzz.partial_ratio(o, i) >= 85.0
 
 
 def score_image(image: str, parsed: list[Cue], truth: list[tuple[str, str]],
                 label_threshold: float = 0.8) -> ImageScore:
     """Match parsed cues to annotated ones (one-to-one) and count the correct ones."""
-    pairs = []
-    for i, c in enumerate(parsed):
-        for j, (lab, _d) in enumerate(truth):
-            s = max(similarity(c.label, lab), similarity(c.raw or c.label, lab))
-            if s >= label_threshold:
-                pairs.append((s, i, j))
-    pairs.sort(reverse=True)
+    scores = [[label_score(c, lab) for lab, _d in truth] for c in parsed]
+    pairs = sorted(((scores[i][j], i, j) for i in range(len(parsed)) for j in range(len(truth))
+                    if scores[i][j] >= label_threshold), reverse=True)
     used_p: set[int] = set()
     used_t: set[int] = set()
     correct = 0
     errors: list[str] = []
+    kinds: Counter = Counter()
     for _s, i, j in pairs:
         if i in used_p or j in used_t:
             continue
@@ -60,10 +86,46 @@ def score_image(image: str, parsed: list[Cue], truth: list[tuple[str, str]],
             correct += 1
         else:
             errors.append(f"{truth[j][0]!r}: direction {got} instead of {truth[j][1]}")
-    errors += [f"extra cue {parsed[i].label!r}" for i in range(len(parsed)) if i not in used_p]
-    errors += [f"missed {truth[j][0]!r} ({truth[j][1]})" for j in range(len(truth)) if j not in used_t]
+            kinds["direction wrong"] += 1
+    _classify_unmatched(parsed, truth, scores, used_p, used_t, errors, kinds)
     exact = correct == len(truth) == len(parsed)
-    return ImageScore(image, len(parsed), len(truth), correct, exact, errors)
+    return ImageScore(image, len(parsed), len(truth), correct, exact, errors, kinds)
+
+
+def _classify_unmatched(parsed: list[Cue], truth: list[tuple[str, str]], scores: list[list[float]],
+                        used_p: set[int], used_t: set[int], errors: list[str], kinds: Counter) -> None:
+    """Name the errors of the cues left unmatched: merged, split, misread, missed, spurious."""
+    free_p = [i for i in range(len(parsed)) if i not in used_p]
+    free_t = [j for j in range(len(truth)) if j not in used_t]
+    for i in list(free_p):  # one parsed cue holding two or more annotated labels
+        inside = [j for j in free_t if _contains(parsed[i].label, truth[j][0])]
+        if len(inside) >= 2:
+            errors.append(f"merged {', '.join(repr(truth[j][0]) for j in inside)} into {parsed[i].label!r}")
+            kinds["merged"] += len(inside)
+            free_p.remove(i)
+            free_t = [j for j in free_t if j not in inside]
+    for j in list(free_t):  # one annotated label read as several parsed cues
+        parts = [i for i in free_p if _contains(truth[j][0], parsed[i].label)]
+        if len(parts) >= 2:
+            errors.append(f"split {truth[j][0]!r} into {', '.join(repr(parsed[i].label) for i in parts)}")
+            kinds["split"] += 1
+            free_t.remove(j)
+            free_p = [i for i in free_p if i not in parts]
+    for j in list(free_t):  # a misread label with the right direction
+        cands = sorted(((scores[i][j], i) for i in free_p if scores[i][j] >= MISREAD_SIMILARITY
+                        and top_direction(parsed[i]) == truth[j][1]), reverse=True)
+        if cands:
+            i = cands[0][1]
+            errors.append(f"{truth[j][0]!r}: label read as {parsed[i].label!r}")
+            kinds["label wrong"] += 1
+            free_t.remove(j)
+            free_p.remove(i)
+    for i in free_p:
+        errors.append(f"extra cue {parsed[i].label!r}")
+        kinds["spurious"] += 1
+    for j in free_t:
+        errors.append(f"missed {truth[j][0]!r} ({truth[j][1]})")
+        kinds["label not read"] += 1
 
 
 @dataclass
@@ -87,6 +149,19 @@ class SignEvaluation:
         return sum(s.correct for s in self.scores)
 
     @property
+    def error_kinds(self) -> dict[str, int]:
+        """Errors over all images by kind (`ERROR_KINDS`, all present)."""
+        total: Counter = Counter()
+        for s in self.scores:
+            total.update(s.kinds)
+        return {k: int(total.get(k, 0)) for k in ERROR_KINDS}
+
+    def details(self) -> list[str]:
+        """One line per imperfect image: its counts and its errors."""
+        return [f"{s.image}: {s.correct}/{s.annotated} correct, {s.parsed} parsed: " + "; ".join(s.errors)
+                for s in self.scores if not s.exact and (s.annotated or s.parsed)]
+
+    @property
     def cue_precision(self) -> float:
         return self.correct / self.parsed if self.parsed else 0.0
 
@@ -104,7 +179,8 @@ class SignEvaluation:
         return {"cue_precision": round(self.cue_precision, 4), "cue_recall": round(self.cue_recall, 4),
                 "sign_accuracy": round(self.sign_accuracy, 4), "images": len(self.scores),
                 "failed": len(self.failed), "skipped": len(self.skipped),
-                "parsed_cues": self.parsed, "annotated_cues": self.annotated, "correct_cues": self.correct}
+                "parsed_cues": self.parsed, "annotated_cues": self.annotated, "correct_cues": self.correct,
+                "errors": self.error_kinds}
 
     def table(self, name: str = "signloc") -> str:
         """A table like the paper's Table I, then why frames failed or were skipped."""
@@ -115,6 +191,9 @@ class SignEvaluation:
         lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
         lines.insert(1, "  ".join("-" * w for w in widths))
         lines.append(f"cues: {self.correct} correct of {self.parsed} parsed, {self.annotated} annotated")
+        kinds = self.error_kinds
+        if any(kinds.values()):
+            lines.append("errors: " + ", ".join(f"{k} {n}" for k, n in kinds.items()))
         if self.failed:
             lines.append(f"failed frames: {len(self.failed)}")
             for reason, n in Counter(_reason_kind(r) for r in self.failed.values()).most_common():
