@@ -3,12 +3,19 @@
 For one sign crop and the text lines spotted in it:
 1. lines: text boxes on the same row and close together are one line; direction words
    ("Up", "Downstairs", ...) and stray symbols at the ends are cut from the label;
-2. labels: with the graph's place labels in the context, only lines that fuzzy-match one
-   are kept (headers, "EXIT", icons read as characters are dropped);
-3. arrows: `signloc.signs.arrows.find_arrows` (shape analysis of the glyphs that are not text);
+2. labels: translations in other scripts give way to the Latin-script form, distances
+   and times ("2 km", "30 min") are cut (they stay in ``raw``); with the graph's place
+   labels in the context, only lines that fuzzy-match one are kept; without a graph,
+   lines that are not destinations (numbers, prices, notices, adverts: `signloc.signs.text`)
+   are dropped. "You are in ZONE F" gives a LOCATIONAL cue for "ZONE F";
+3. arrows: `signloc.signs.arrows.find_arrows` (shape analysis of the glyphs that are not
+   text) plus arrow and chevron characters the OCR read ("←", "‹", ">");
 4. association: each line takes the arrow nearest to its row (vertical gap first,
    horizontal distance as tie-break) not separated from it by a divider rule, so one
    arrow can serve a group of lines and a line's own arrow wins over its neighbours';
+   rows that continue one name (a two-row label) are joined: with a graph when together
+   they match a place better, without one when they share their arrow and the lower row
+   reads as a continuation ("du PALAIS-ROYAL", "401, 402, 403") or the sign is a plaque;
 5. directions: the arrow's angle gives a distribution over the 8 planar directions (mass
    on neighbours by the angle's distance and the shape's confidence); a direction word on
    the line gives UP/DOWN; a sign with no arrow at all is a plaque: LOCATIONAL.
@@ -17,6 +24,7 @@ For one sign crop and the text lines spotted in it:
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -30,8 +38,19 @@ from signloc.signs.arrows import (
     find_arrows,
     find_dividers,
     is_word,
+    merge_arrows,
     segment,
+    text_arrows,
     text_height,
+)
+from signloc.signs.text import (
+    continues,
+    is_here_marker,
+    latin_part,
+    latin_share,
+    not_a_destination,
+    place_here,
+    strip_measures,
 )
 from signloc.types import Cue, TextBox
 
@@ -147,6 +166,27 @@ class _Line:
         return self.cy + self.slope * (x - self.cx)
 
 
+#: What a lower row may be and still continue the name above it (not a notice or advert).
+_CONTINUATIONS = (None, "a number, not a name", "too short")
+
+
+@dataclass
+class _Text:
+    """One candidate line of a sign: the OCR text, the cleaned label, a direction word's
+    UP/DOWN, its box and OCR boxes, whether it names the place here ("You are in ..."),
+    and (once associated) its arrow and the gap to it in line heights."""
+
+    raw: str
+    label: str
+    vertical: str | None
+    box: tuple[float, ...]
+    members: list[TextBox]
+    here: bool = False
+    distance: bool = False
+    arrow: Arrow | None = None
+    gap: float = field(default=float("inf"))
+
+
 class OfflineParser:
     """Offline sign parser: OCR lines + arrow glyphs, associated by layout.
 
@@ -193,17 +233,7 @@ class OfflineParser:
     def parse(self, crop: np.ndarray, texts: list[TextBox], context: dict[str, Any]) -> list[Cue]:
         """Cues of one sign (crop BGR, text boxes in crop coordinates)."""
         index = self._labels(context or {})
-        lines = []
-        # single characters count here ("COM" + "3"); arrow glyphs read as symbols do not
-        for raw, box, members in build_lines([b for b in texts if is_word(b, min_alnum=1)]):
-            label, vertical = clean_line(raw)
-            if sum(c.isalnum() for c in label) < self.min_chars:
-                continue
-            lines.append((raw, label, vertical, box, members))
-        if index is not None:
-            lines = self._merge_rows(lines, index)
-            if self.label_threshold > 0:
-                lines = [ln for ln in lines if index.best(ln[1], threshold=self.label_threshold) is not None]
+        lines = self._read_lines(texts, index)
         if not lines:
             return []
         th = text_height(texts)
@@ -218,37 +248,134 @@ class OfflineParser:
 
             crop = cv2.resize(crop, None, fx=f, fy=f, interpolation=cv2.INTER_CUBIC)
             texts = scaled(texts)
-            lines = [(r, lab, v, tuple(x * f for x in bx), scaled(mem)) for r, lab, v, bx, mem in lines]
+            for ln in lines:
+                ln.box = tuple(x * f for x in ln.box)
+                ln.members = scaled(ln.members)
         seg = segment(crop, texts)
-        arrows = find_arrows(crop, texts, seg=seg)
+        arrows = merge_arrows(find_arrows(crop, texts, seg=seg), text_arrows(texts))
         dividers = find_dividers(seg, texts) if arrows else []
+        for ln in lines:
+            ln.arrow, ln.gap = (None, float("inf")) if ln.here else self._associate(_Line(ln.members), arrows, dividers)
+        lines = self._attach_distances(lines)
+        if index is None:
+            # numbers and notices may still be the second row of a name ("Hall" / "C2")
+            lines = [ln for ln in self._join_rows(lines, plaque=not arrows)
+                     if ln.here or not_a_destination(ln.label) is None]
         cues: list[Cue] = []
-        for raw, label, vertical, _box, members in lines:
-            arrow, gap = self._associate(_Line(members), arrows, dividers)
-            dist: dict[str, float]
-            if vertical is not None:
-                dist = {vertical: self.vertical_prob}
-                rest = 1.0 - self.vertical_prob
-                if rest > 0:
-                    if arrow is not None:
-                        for k, p in arrow.distribution(self.sigma_deg).items():
-                            dist[k] = dist.get(k, 0.0) + rest * p
-                    else:
-                        dist[LOCATIONAL] = rest
-            elif arrow is not None:
-                # a far arrow is a less certain association: widen the spread
-                conf = arrow.confidence * (1.0 if gap <= 1.0 else max(0.3, 1.0 - 0.25 * (gap - 1.0)))
-                dist = angle_distribution(arrow.relative_angle, conf, self.sigma_deg)
-            elif not arrows:
-                rest = (1.0 - self.locational_prob) / len(PLANAR)
-                dist = {LOCATIONAL: self.locational_prob, **({d: rest for d in PLANAR} if rest > 0 else {})}
-            else:
+        for ln in lines:
+            dist = self._distribution(ln, arrows)
+            if dist is None:
                 continue  # arrows on the sign but none near this line: not a cue we can read
             total = sum(dist.values())
-            cues.append(Cue(label=label, directions={k: round(v / total, 4) for k, v in dist.items()}, raw=raw))
+            cues.append(Cue(label=ln.label, directions={k: round(v / total, 4) for k, v in dist.items()}, raw=ln.raw))
         return cues
 
-    def _merge_rows(self, lines: list, index: LabelIndex) -> list:
+    def _read_lines(self, texts: list[TextBox], index: LabelIndex | None) -> list[_Text]:
+        """The sign's text lines that may be destinations, their labels cleaned."""
+        lines: list[_Text] = []
+        foreign: list[_Text] = []
+        distances: list[_Text] = []
+        # single characters count here ("COM" + "3"); arrow glyphs read as symbols do not
+        for raw, box, members in build_lines([b for b in texts if is_word(b, min_alnum=1)]):
+            text = latin_part(raw)
+            if is_here_marker(text):
+                continue
+            text, measures = strip_measures(text)
+            if measures and not any(c.isalpha() for c in text):
+                distances.append(_Text(raw, "", None, box, members, distance=True))
+                continue
+            here = place_here(text)
+            label, vertical = clean_line(here or text)
+            if sum(c.isalnum() for c in label) < self.min_chars:
+                continue
+            ln = _Text(raw, label, vertical, box, members, here=here is not None)
+            (foreign if latin_share(label) < 0.5 else lines).append(ln)
+        lines = lines or foreign  # translations give way to the Latin-script form
+        if index is not None:
+            lines = self._merge_rows(lines, index)
+            if self.label_threshold > 0:
+                lines = [ln for ln in lines if index.best(ln.label, threshold=self.label_threshold) is not None]
+        return lines + distances if lines else []
+
+    def _attach_distances(self, lines: list[_Text]) -> list[_Text]:
+        """A row holding only a distance or time ("← 56 km") belongs to the name right
+        above it: its arrow is that name's arrow. The distance rows themselves are dropped."""
+        names = [ln for ln in lines if not ln.distance]
+        for d in (ln for ln in lines if ln.distance and ln.arrow is not None):
+            above = [n for n in names if self._stacked(n, d)]
+            if above:
+                n = max(above, key=lambda x: x.box[3])
+                n.arrow, n.gap = d.arrow, d.gap
+        return names
+
+    def _distribution(self, ln: _Text, arrows: list[Arrow]) -> dict[str, float] | None:
+        """A line's direction distribution from its direction word, arrow or the plaque rule."""
+        arrow, gap = ln.arrow, ln.gap
+        if ln.here:
+            return {LOCATIONAL: 1.0}
+        if ln.vertical is not None:
+            dist = {ln.vertical: self.vertical_prob}
+            rest = 1.0 - self.vertical_prob
+            if rest > 0:
+                if arrow is not None:
+                    for k, p in arrow.distribution(self.sigma_deg).items():
+                        dist[k] = dist.get(k, 0.0) + rest * p
+                else:
+                    dist[LOCATIONAL] = rest
+            return dist
+        if arrow is not None:
+            # a far arrow is a less certain association: widen the spread
+            conf = arrow.confidence * (1.0 if gap <= 1.0 else max(0.3, 1.0 - 0.25 * (gap - 1.0)))
+            return angle_distribution(arrow.relative_angle, conf, self.sigma_deg)
+        if not arrows:
+            rest = (1.0 - self.locational_prob) / len(PLANAR)
+            return {LOCATIONAL: self.locational_prob, **({d: rest for d in PLANAR} if rest > 0 else {})}
+        return None
+
+    def _join_rows(self, lines: list[_Text], plaque: bool) -> list[_Text]:
+        """Without a graph: join a row with the row right below it when they are one name
+        set on two rows: the same height, aligned, close, the same arrow (or none), and the
+        lower row continues the upper (`signloc.signs.text.continues`) or the sign is a
+        plaque (no arrows: a plaque names one place)."""
+        out = sorted(lines, key=lambda ln: (ln.box[1], ln.box[0]))
+        i = 0
+        while i < len(out) - 1:
+            a = out[i]
+            j = next((k for k in range(i + 1, len(out)) if self._stacked(a, out[k])), None)
+            if j is not None:
+                b = out[j]
+                same_arrow = a.arrow is b.arrow
+                if same_arrow and a.vertical is None and not a.here and not b.here and (
+                        not_a_destination(a.label) is None) and not_a_destination(b.label) in _CONTINUATIONS and (
+                        plaque or continues(a.label, b.label)):
+                    out[i] = _Text(f"{a.raw} {b.raw}", f"{a.label} {b.label}", b.vertical,
+                                   (min(a.box[0], b.box[0]), min(a.box[1], b.box[1]),
+                                    max(a.box[2], b.box[2]), max(a.box[3], b.box[3])),
+                                   a.members + b.members, arrow=a.arrow, gap=min(a.gap, b.gap))
+                    del out[j]
+                    continue
+            i += 1
+        return out
+
+    @staticmethod
+    def _stacked(a: _Text, b: _Text) -> bool:
+        """Whether line b sits right below line a, of the same height and aligned with it."""
+        ha = _centre_line(a.members[-1])[3]
+        hb = _centre_line(b.members[0])[3]
+        h = max(ha, hb)
+        if not 0.7 <= ha / max(hb, 1e-6) <= 1.45:
+            return False
+        gap = b.box[1] - a.box[3]
+        if not -0.4 * h <= gap <= 0.9 * h:
+            return False
+        ax0, _, ax1, _ = a.box
+        bx0, _, bx1, _ = b.box
+        overlap = min(ax1, bx1) - max(ax0, bx0)
+        aligned = (abs(ax0 - bx0) < 1.0 * h or abs(ax1 - bx1) < 1.0 * h
+                   or abs((ax0 + ax1) - (bx0 + bx1)) < 2.0 * h)
+        return aligned and overlap > 0
+
+    def _merge_rows(self, lines: list[_Text], index: LabelIndex) -> list[_Text]:
         """Join a row with the row directly below it when together they match a place
         label (nearly) as well as either alone and that label is a longer one: a long label
         written on two rows ("Théâtre" / "du PALAIS-ROYAL")."""
@@ -260,22 +387,23 @@ class OfflineParser:
         i = 0
         while i < len(out) - 1:
             a, b = out[i], out[i + 1]
-            ax, ay, aslope, ah = _centre_line(a[4][0])
-            bx, by, _, bh = _centre_line(b[4][0])
+            ax, ay, aslope, ah = _centre_line(a.members[0])
+            bx, by, _, bh = _centre_line(b.members[0])
             h = max(ah, bh)
             below = 0.6 * h < by - (ay + aslope * (bx - ax)) < 2.0 * h
-            ax0, bx0 = a[3][0], b[3][0]
-            aligned = abs(ax0 - bx0) < 1.5 * h or abs((a[3][0] + a[3][2]) - (b[3][0] + b[3][2])) < 3.0 * h
-            if below and aligned and a[2] is None:
-                label = f"{a[1]} {b[1]}"
-                (s_ab, n_ab), (s_a, n_a), (s_b, n_b) = best(label), best(a[1]), best(b[1])
+            ax0, bx0 = a.box[0], b.box[0]
+            aligned = abs(ax0 - bx0) < 1.5 * h or abs((a.box[0] + a.box[2]) - (b.box[0] + b.box[2])) < 3.0 * h
+            if below and aligned and a.vertical is None:
+                label = f"{a.label} {b.label}"
+                (s_ab, n_ab), (s_a, n_a), (s_b, n_b) = best(label), best(a.label), best(b.label)
                 better = s_ab > max(s_a, s_b) + 0.02
                 as_good_longer = s_ab + 0.05 >= max(s_a, s_b) and n_ab > max(n_a, n_b)
                 if s_ab >= self.label_threshold and (better or as_good_longer):
-                    x0, y0, x1, y1 = a[3]
-                    u0, v0, u1, v1 = b[3]
+                    x0, y0, x1, y1 = a.box
+                    u0, v0, u1, v1 = b.box
                     box = (min(x0, u0), min(y0, v0), max(x1, u1), max(y1, v1))
-                    out[i] = (f"{a[0]} {b[0]}", label, b[2], box, a[4] + b[4])
+                    out[i] = _Text(f"{a.raw} {b.raw}", label, b.vertical, box, a.members + b.members,
+                                   here=a.here or b.here)
                     del out[i + 1]
                     continue
             i += 1

@@ -28,12 +28,16 @@ class PPOCRSpotter:
     detector post-processing), ``use_cls`` (the 180° text-direction classifier; off by
     default, signs are upright), ``log_level`` (rapidocr's own logger; silenced by default),
     ``model_dir`` (a folder with other PP-OCR ONNX models of the same file names; a
-    relative path is taken relative to the config file).
+    relative path is taken relative to the config file), ``upscale_below`` (images whose
+    longer side is shorter are enlarged, at most ``max_upscale`` times, towards
+    ``max_side`` before detection: crops and low-resolution frames carry text of a few
+    pixels that the detector misses at native size; 0 turns this off).
     """
 
     def __init__(self, threads: int = 1, max_side: int = 960, min_score: float = 0.5,
                  box_thresh: float = 0.5, unclip_ratio: float = 1.6, use_cls: bool = False,
-                 log_level: str = "critical", model_dir: str | None = None, *,
+                 log_level: str = "critical", model_dir: str | None = None,
+                 upscale_below: int = 640, max_upscale: float = 4.0, *,
                  base_dir: str | Path | None = None) -> None:
         if int(threads) < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
@@ -41,6 +45,10 @@ class PPOCRSpotter:
             raise ValueError(f"max_side must be >= 64, got {max_side}")
         if not 0.0 <= float(min_score) <= 1.0:
             raise ValueError(f"min_score must be in [0, 1], got {min_score}")
+        if int(upscale_below) < 0 or float(max_upscale) < 1.0:
+            raise ValueError(f"upscale_below must be >= 0 and max_upscale >= 1, got {upscale_below}, {max_upscale}")
+        self.upscale_below = int(upscale_below)
+        self.max_upscale = float(max_upscale)
         self.threads = int(threads)
         self.max_side = int(max_side)
         self.min_score = float(min_score)
@@ -118,6 +126,13 @@ class PPOCRSpotter:
         if img.shape[2] == 4:
             img = img[:, :, :3]
         img = np.ascontiguousarray(img, dtype=np.uint8)
+        longest = max(img.shape[:2])
+        f = 1.0
+        if 0 < longest < self.upscale_below:
+            import cv2
+
+            f = min(self.max_upscale, self.max_side / longest)
+            img = cv2.resize(img, None, fx=f, fy=f, interpolation=cv2.INTER_CUBIC)
         out = self.engine(img)
         if out is None or getattr(out, "boxes", None) is None or getattr(out, "txts", None) is None:
             return []
@@ -126,7 +141,8 @@ class PPOCRSpotter:
             text = str(text).strip()
             if not text or float(score) < self.min_score:
                 continue
-            boxes.append(TextBox(np.asarray(quad, dtype=np.float32).reshape(4, 2), text, float(score)))
+            quad = np.asarray(quad, dtype=np.float32).reshape(4, 2) / np.float32(f)
+            boxes.append(TextBox(quad, text, float(score)))
         boxes.sort(key=lambda b: (round(b.bbox[1] / 8), b.bbox[0]))
         return boxes
 

@@ -295,9 +295,12 @@ def _hole_fraction(sub: np.ndarray) -> float:
 
 def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentation | None = None,
                 min_size: float | None = None, max_size: float | None = None,
-                min_confidence: float = 0.18) -> list[Arrow]:
+                min_confidence: float = 0.18, max_ink_offset: float = 0.6) -> list[Arrow]:
     """Arrows in a sign crop (BGR). Text boxes are masked out first and set the scale:
-    an arrow is between 0.5 and 5 text heights long unless `min_size`/`max_size` say so."""
+    an arrow is between 0.5 and 5 text heights long unless `min_size`/`max_size` say so.
+    A sign prints its arrows in the ink of its text: a glyph whose mean colour is farther
+    from the text's ink than `max_ink_offset` × the ink-to-panel contrast (a red emblem on
+    a town sign, a coloured logo) is not taken as an arrow."""
     import cv2
 
     texts = word_boxes(texts)
@@ -307,6 +310,8 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
     lo = min_size if min_size is not None else 0.5 * th
     hi = max_size if max_size is not None else 5.0 * th
     num, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    ink = seg.foreground if texts else None
+    contrast = float(np.linalg.norm(ink - seg.background)) if ink is not None else 0.0
     out: list[Arrow] = []
     for i in range(1, num):
         x, y, w, h, area = (int(v) for v in stats[i])
@@ -319,6 +324,10 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
         if _hole_fraction(sub) > 0.08:
             continue  # rings, outlined boxes, icons with counters: arrows are solid
         ys, xs = np.nonzero(sub)
+        if contrast > 0 and max_ink_offset > 0:
+            colour = crop[ys + y, xs + x].reshape(-1, 3).astype(np.float32).mean(axis=0)
+            if float(np.linalg.norm(colour - ink)) > max_ink_offset * contrast:
+                continue
         res = analyze_shape(xs + x, ys + y)
         if res is None:
             continue
@@ -351,3 +360,55 @@ def find_dividers(seg: Segmentation, texts: Sequence[TextBox] = (), min_frac: fl
             if resid <= max(2.0, 0.2 * th):  # thin and straight: a rule, not a blob
                 out.append((float(b0), float(b1)))
     return sorted(out, key=lambda d: d[0] + d[1] * W / 2)
+
+
+#: Arrow and chevron characters the OCR reads in place of an arrow glyph, and the image
+#: angle each points to (radians, counter-clockwise from +x, y up).
+ARROW_CHARS: dict[str, float] = {
+    **dict.fromkeys("←⟵⬅◀◄‹«<", math.pi), **dict.fromkeys("→⟶➡➔➜▶►›»>", 0.0),
+    **dict.fromkeys("↑⬆▲", math.pi / 2), **dict.fromkeys("↓⬇▼", -math.pi / 2),
+    **dict.fromkeys("↖⬉", 3 * math.pi / 4), **dict.fromkeys("↗⬈", math.pi / 4),
+    **dict.fromkeys("↙⬋", -3 * math.pi / 4), **dict.fromkeys("↘⬊", -math.pi / 4),
+}
+
+
+def text_arrows(texts: Sequence[TextBox], confidence: float = 0.6) -> list[Arrow]:
+    """Arrows the OCR read as characters ("← Hall A", "‹ 1F", a lone "→"): one `Arrow` per
+    arrow or chevron character at either end of a text box (or making up the whole box),
+    placed where the character sits along the box."""
+    out: list[Arrow] = []
+    for b in texts:
+        t = b.text.strip()
+        if not t:
+            continue
+        ends = {0, len(t) - 1}
+        hits = [k for k in sorted(ends) if t[k] in ARROW_CHARS]
+        if not hits:
+            continue
+        weights = np.array([_char_weight(c) for c in t])
+        total = float(weights.sum())
+        q = np.asarray(b.quad, dtype=np.float32)  # top-left, top-right, bottom-right, bottom-left
+        for k in hits:
+            a0 = float(weights[:k].sum()) / total
+            a1 = float(weights[:k + 1].sum()) / total
+            top0, top1 = q[0] + a0 * (q[1] - q[0]), q[0] + a1 * (q[1] - q[0])
+            bot0, bot1 = q[3] + a0 * (q[2] - q[3]), q[3] + a1 * (q[2] - q[3])
+            pts = np.array([top0, top1, bot1, bot0])
+            x0, y0 = pts.min(axis=0)
+            x1, y1 = pts.max(axis=0)
+            angle = ARROW_CHARS[t[k]]
+            rel = float(math.remainder(angle - math.pi / 2, 2 * math.pi))
+            out.append(Arrow((float(x0), float(y0), float(x1), float(y1)),
+                             (float((x0 + x1) / 2), float((y0 + y1) / 2)), angle, rel, confidence))
+    return out
+
+
+def merge_arrows(glyphs: list[Arrow], read: list[Arrow]) -> list[Arrow]:
+    """Glyph arrows plus OCR-read ones; a glyph whose centre lies in a read arrow's box is
+    the same arrow and the read character wins (the glyph of a chevron or a small arrow is
+    where the shape analysis is least sure)."""
+    def inside(a: Arrow, b: Arrow) -> bool:
+        x0, y0, x1, y1 = b.box
+        return x0 <= a.center[0] <= x1 and y0 <= a.center[1] <= y1
+
+    return [g for g in glyphs if not any(inside(g, r) for r in read)] + read

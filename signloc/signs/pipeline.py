@@ -249,7 +249,7 @@ class SignPipeline:
                                       and cy0 <= b.quad[:, 1].mean() <= cy1]
             local = [TextBox(np.asarray(b.quad, dtype=np.float32) - np.float32([cx0, cy0]), b.text, b.score)
                      for b in inside]
-            cues = list(parser.parse(crop, local, context))
+            cues = self._new_cues(parser.parse(crop, local, context), res.cues)
             for c in cues:
                 self._snap(c)
             if cues:
@@ -259,6 +259,22 @@ class SignPipeline:
         res.timings["parse"] = time.perf_counter() - t
         if not res.cues:
             res.skipped = "no cue could be read from the sign(s)"
+
+    @staticmethod
+    def _new_cues(cues: list[Cue], seen: list[Cue]) -> list[Cue]:
+        """A region's cues less those already read in the frame (the same name on a shop
+        front and its poster, on two faces of a cube sign): one cue per destination."""
+        from signloc.labels import normalize
+
+        known = {normalize(c.label) for c in seen}
+        out = []
+        for c in cues:
+            key = normalize(c.label)
+            if key and key in known:
+                continue
+            known.add(key)
+            out.append(c)
+        return out
 
     def _snap(self, cue: Cue) -> None:
         """Fill ``cue.place`` (and the canonical label) from the best-matching place."""

@@ -44,6 +44,11 @@ _NOT_DESTINATION_LINES = frozenset({
 })
 #: Short names that are real destinations although they have few letters.
 SHORT_DESTINATIONS = frozenset({"wc", "atm", "bar", "spa", "zoo", "gym", "bus", "car", "gare", "lab", "inn"})
+#: Words that begin the second row of a name but hardly a name of their own.
+_CONTINUING = frozenset({
+    "of", "and", "for", "de", "du", "des", "d'", "et", "und", "von", "zum", "zur", "am", "im", "del", "della",
+    "y", "e", "di", "&", "-", "/",
+})
 _CONNECTORS = frozenset({
     "of", "and", "the", "for", "de", "du", "des", "la", "le", "les", "et", "d'", "l'", "der", "die", "das",
     "und", "am", "im", "zum", "zur", "von", "del", "y", "e", "di", "&", "-", "/",
@@ -62,12 +67,19 @@ def is_latin_letter(ch: str) -> bool:
         return False
 
 
+def is_foreign_letter(ch: str) -> bool:
+    """Whether a character is a letter of another script than Latin (CJK, Hangul, Thai,
+    Cyrillic, Devanagari, ...); signs like "º" or "ª" are not."""
+    o = ord(ch)
+    return ch.isalpha() and o >= 0x370 and not 0x1E00 <= o <= 0x1EFF and not is_latin_letter(ch)
+
+
 def latin_share(text: str) -> float:
-    """Share of the letters of `text` that are Latin (1.0 when it has no letters)."""
+    """Share of the letters of `text` that are not of another script (1.0 with no letters)."""
     letters = [c for c in text if c.isalpha()]
     if not letters:
         return 1.0
-    return sum(is_latin_letter(c) for c in letters) / len(letters)
+    return 1.0 - sum(is_foreign_letter(c) for c in letters) / len(letters)
 
 
 def latin_part(text: str) -> str:
@@ -148,7 +160,7 @@ def continues(upper: str, lower: str) -> bool:
         return False
     first = lo.split()[0].lower()
     last = up.split()[-1].lower()
-    if lo[0].islower() or lo[0] in "(&" or first in _CONNECTORS or last in _CONNECTORS or up[-1] in "-&/,":
+    if lo[0].islower() or lo[0] in "(&" or first in _CONTINUING or last in _CONNECTORS or up[-1] in "-&/,":
         return True
     return bool(re.fullmatch(r"[\dA-Z]{1,4}(?:\s*[,;/&]\s*[\dA-Z]{1,4})+|[A-Z]?\d{1,4}[A-Z]?", lo))
 
