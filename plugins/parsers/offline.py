@@ -23,6 +23,7 @@ For one sign crop and the text lines spotted in it:
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 from typing import Any
@@ -35,6 +36,7 @@ from signloc.labels import LabelIndex, normalize
 from signloc.signs.arrows import (
     Arrow,
     angle_distribution,
+    blade_direction,
     find_arrows,
     find_dividers,
     is_word,
@@ -237,6 +239,7 @@ class OfflineParser:
         if not lines:
             return []
         th = text_height(texts)
+        f = 1.0
         if 0 < th < self.min_text_height:
             # small signs: analyse glyphs at a size where arrow shapes are measurable
             import cv2
@@ -256,6 +259,11 @@ class OfflineParser:
         dividers = find_dividers(seg, texts) if arrows else []
         for ln in lines:
             ln.arrow, ln.gap = (None, float("inf")) if ln.here else self._associate(_Line(ln.members), arrows, dividers)
+            if ln.arrow is None and not ln.here and ln.vertical is None and not ln.distance:
+                ln.arrow = self._blade(ln, crop, seg, context or {}, f)
+                if ln.arrow is not None:
+                    ln.gap = 0.0
+                    arrows = [*arrows, ln.arrow]
         lines = self._attach_distances(lines)
         if index is None:
             # numbers and notices may still be the second row of a name ("Hall" / "C2")
@@ -269,6 +277,26 @@ class OfflineParser:
             total = sum(dist.values())
             cues.append(Cue(label=ln.label, directions={k: round(v / total, 4) for k, v in dist.items()}, raw=ln.raw))
         return cues
+
+    @staticmethod
+    def _blade(ln: _Text, crop: np.ndarray, seg: Any, context: dict[str, Any], f: float) -> Arrow | None:
+        """The line's finger-post blade as an arrow (`signloc.signs.arrows.blade_direction`),
+        looked for in the whole frame when the pipeline gives it (a sign region's crop often
+        cuts the blade's ends off)."""
+        h = 2.0 * _Line(ln.members).half_height
+        frame = context.get("frame")
+        if isinstance(frame, np.ndarray) and frame.ndim == 3:
+            ox, oy = context.get("crop_origin", (0, 0))
+            box = (ln.box[0] / f + ox, ln.box[1] / f + oy, ln.box[2] / f + ox, ln.box[3] / f + oy)
+            found = blade_direction(frame, seg, box, h / f)
+        else:
+            found = blade_direction(crop, seg, ln.box, h)
+        if found is None:
+            return None
+        angle, conf = found
+        x0, y0, x1, y1 = ln.box
+        return Arrow((x0, y0, x1, y1), ((x0 + x1) / 2, (y0 + y1) / 2), angle,
+                     float(math.remainder(angle - math.pi / 2, 2 * math.pi)), conf)
 
     def _read_lines(self, texts: list[TextBox], index: LabelIndex | None) -> list[_Text]:
         """The sign's text lines that may be destinations, their labels cleaned."""

@@ -412,3 +412,95 @@ def merge_arrows(glyphs: list[Arrow], read: list[Arrow]) -> list[Arrow]:
         return x0 <= a.center[0] <= x1 and y0 <= a.center[1] <= y1
 
     return [g for g in glyphs if not any(inside(g, r) for r in read)] + read
+
+
+def _end_taper(heights: np.ndarray, start: int, step: int, full: float,
+               centres: np.ndarray | None = None) -> tuple[float, bool] | None:
+    """Walking from `start` (inside the text span) in direction `step` along the column
+    heights of a panel: (length over which the panel narrows from 85 % to 10 % of its
+    height `full`, whether the walk hit the crop's edge first); None if it never narrows.
+    With the columns' vertical `centres`, a narrowing that is not a point (not steadily
+    narrower, or drifting off the panel's middle line: a slanted edge, clutter) counts
+    as a square end (length 0)."""
+    n = heights.size
+    i = start
+    last_full = None
+    while 0 <= i < n:
+        if heights[i] >= 0.85 * full:
+            last_full = i
+        if heights[i] < 0.1 * full:
+            if last_full is None:
+                return 0.0, False
+            length = abs(i - last_full)
+            if centres is not None and length >= 2:
+                lo, hi = sorted((last_full, i - step))
+                h = heights[lo:hi + 1]
+                steady = np.mean(np.diff(h if step > 0 else h[::-1]) <= 0.05 * full) >= 0.8
+                c = centres[lo:hi + 1]
+                centred = np.nanmax(np.abs(c - centres[last_full])) <= 0.2 * full
+                if not (steady and centred and length <= 1.5 * full):
+                    return 0.0, False
+            return float(length), False
+        i += step
+    return None if last_full is None else (abs((n - 1 if step > 0 else 0) - last_full), True)
+
+
+def blade_direction(crop: np.ndarray, seg: Segmentation, box: tuple[float, float, float, float],
+                    line_height: float) -> tuple[float, float] | None:
+    """(image angle, confidence) of a finger-post blade: a panel hardly taller than its
+    line of text whose one end is pointed (it narrows over a length of a quarter of its
+    height or more) while the other is cut square. The pointed end is the direction
+    (LEFT or RIGHT as seen). None for rectangular panels, rounded plaques and when the
+    panel's colour cannot be told from its surroundings."""
+    import cv2
+
+    if seg.foreground is None or line_height <= 0:
+        return None
+    x0, y0, x1, y1 = box
+    # look only at the line's surroundings: its blade, not the rest of the post
+    wx0, wx1 = max(0, int(x0 - 8 * line_height)), min(crop.shape[1], int(x1 + 8 * line_height) + 1)
+    wy0, wy1 = max(0, int(y0 - 3 * line_height)), min(crop.shape[0], int(y1 + 3 * line_height) + 1)
+    crop = crop[wy0:wy1, wx0:wx1]
+    box = (x0 - wx0, y0 - wy0, x1 - wx0, y1 - wy0)
+    img = crop.astype(np.float32)
+    contrast = float(np.linalg.norm(seg.foreground - seg.background))
+    if contrast < 30:
+        return None
+    # the panel: its own colour (a uniform paint), with the text line itself filled in
+    panel = (np.linalg.norm(img - seg.background, axis=2) < min(0.5 * contrast, 45.0)).astype(np.uint8)
+    x0, y0, x1, y1 = box
+    panel[max(0, int(y0)):int(np.ceil(y1)) + 1, max(0, int(x0)):int(np.ceil(x1)) + 1] = 1
+    panel = cv2.morphologyEx(panel, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+    cx, cy = int(round((x0 + x1) / 2)), int(round((y0 + y1) / 2))
+    H, W = panel.shape
+    if not (0 <= cx < W and 0 <= cy < H):
+        return None
+    _, labels = cv2.connectedComponents(panel, connectivity=4)
+    lab = labels[cy, cx]
+    if lab == 0:
+        return None
+    band0, band1 = max(0, int(cy - 2.5 * line_height)), min(H, int(cy + 2.5 * line_height) + 1)
+    comp = labels[band0:band1] == lab
+    heights = comp.sum(axis=0).astype(float)
+    rows = np.arange(comp.shape[0], dtype=float)[:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        centres = (comp * rows).sum(axis=0) / heights
+    span = heights[max(0, int(x0)):min(W, int(x1) + 1)]
+    if span.size == 0:
+        return None
+    full = float(np.median(span))
+    if not 1.1 * line_height <= full <= 4.0 * line_height:
+        return None  # a big panel (or none): its ends are not a pointer
+    if (comp[0].any() or comp[-1].any()) and full >= 0.9 * (band1 - band0):
+        return None  # the panel fills the band: not a blade
+    right = _end_taper(heights, min(W - 1, int(x1)), 1, full, centres)
+    left = _end_taper(heights, max(0, int(x0)), -1, full, centres)
+    if right is None or left is None:
+        return None
+    pointed = [(t >= 0.35 * full and not edge) for t, edge in (left, right)]
+    square = [(t <= 0.12 * full and not edge) for t, edge in (left, right)]
+    if pointed[1] and (square[0] or left[1]) and not pointed[0]:
+        return 0.0, 0.75 if square[0] else 0.5
+    if pointed[0] and (square[1] or right[1]) and not pointed[1]:
+        return math.pi, 0.75 if square[1] else 0.5
+    return None

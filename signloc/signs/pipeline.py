@@ -233,7 +233,7 @@ class SignPipeline:
             res.skipped = "no sign panel found around the text"
             return
         parser = self.plugin("sign_parser")
-        context = {"image_name": res.image, "labels": self.labels, "graph": self.graph}
+        context = {"image_name": res.image, "labels": self.labels, "graph": self.graph, "frame": image}
         t = time.perf_counter()
         H, W = image.shape[:2]
         margin = float(s["region_margin"])
@@ -249,6 +249,7 @@ class SignPipeline:
                                       and cy0 <= b.quad[:, 1].mean() <= cy1]
             local = [TextBox(np.asarray(b.quad, dtype=np.float32) - np.float32([cx0, cy0]), b.text, b.score)
                      for b in inside]
+            context["crop_origin"] = (cx0, cy0)  # where the crop sits in context["frame"]
             cues = self._new_cues(parser.parse(crop, local, context), res.cues)
             for c in cues:
                 self._snap(c)
@@ -263,14 +264,18 @@ class SignPipeline:
     @staticmethod
     def _new_cues(cues: list[Cue], seen: list[Cue]) -> list[Cue]:
         """A region's cues less those already read in the frame (the same name on a shop
-        front and its poster, on two faces of a cube sign): one cue per destination."""
+        front and its poster, on two faces of a cube sign, or part of it read again in a
+        second region with the same direction): one cue per destination."""
         from signloc.labels import normalize
+        from signloc.signs.evaluation import top_direction
 
         known = {normalize(c.label) for c in seen}
+        earlier = [(set(normalize(c.label).split()), top_direction(c)) for c in seen]
         out = []
         for c in cues:
             key = normalize(c.label)
-            if key and key in known:
+            words, d = set(key.split()), top_direction(c)
+            if key and (key in known or any(words <= w and d == wd for w, wd in earlier)):
                 continue
             known.add(key)
             out.append(c)
