@@ -129,3 +129,87 @@ def test_rows_of_one_label_are_joined_and_stacked_rows_are_not():
                TextBox(np.array([[195, 30], [260, 27], [260, 57], [195, 60]], np.float32), "13 Up", 0.9),
                TextBox(np.array([[10, 80], [200, 70], [200, 100], [10, 110]], np.float32), "COM 3", 0.9)]
     assert [raw for raw, _, _ in build_lines(slanted)] == ["Seminar Room 13 Up", "COM 3"]
+
+
+def _top(cues):
+    return {c.label: max(c.directions, key=c.directions.get) for c in cues}
+
+
+def test_arrow_read_by_the_ocr_as_a_character():
+    """No arrow glyph to see (the OCR box covers it): "‹ Hall A" and a lone "→" box still
+    give directions; a chevron header serves the lines below it."""
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    img = np.full((200, 400, 3), (110, 50, 10), np.uint8)
+    texts = [_box(20, 20, 200, 50, "‹ Hall A"), _box(20, 120, 200, 150, "Gourmet Street"),
+             _box(210, 120, 250, 150, "→")]
+    top = _top(OfflineParser(label_threshold=0).parse(img, texts, {}))
+    assert top == {"Hall A": "LEFT", "Gourmet Street": "RIGHT"}
+
+
+def test_you_are_in_zone_is_locational_on_a_sign_with_arrows():
+    import cv2
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    img = np.full((200, 400, 3), (110, 50, 10), np.uint8)
+    pts = arrow_polygon((40, 40), 44, math.pi, "standard")
+    cv2.fillPoly(img, [np.round(pts).astype(np.int32)], (255, 255, 255))
+    texts = [_box(90, 28, 300, 52, "Central Library"), _box(90, 130, 330, 154, "You are in ZONE F"),
+             _box(90, 165, 330, 189, "You are here")]
+    for t in texts:
+        x0, y0, x1, y1 = (int(v) for v in t.bbox)
+        cv2.putText(img, t.text, (x0, y1 - 4), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 2)
+    cues = OfflineParser(label_threshold=0).parse(img, texts, {})
+    assert _top(cues) == {"Central Library": "LEFT", "ZONE F": "LOCATIONAL"}
+
+
+def test_without_a_map_notices_numbers_and_translations_are_not_cues():
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    img = np.full((300, 400, 3), 240, np.uint8)
+    texts = [_box(15, 10, 250, 35, "Grand Ballroom"), _box(15, 60, 250, 85, "展览馆A/展示ホールA"),
+             _box(15, 110, 250, 135, "30% 0FF"), _box(15, 160, 250, 185, "SEASON OFF"),
+             _box(15, 210, 100, 235, "1F"), _box(15, 260, 250, 285, "Twinned with")]
+    assert _top(OfflineParser(label_threshold=0).parse(img, texts, {})) == {"Grand Ballroom": "LOCATIONAL"}
+
+
+def test_plaque_rows_are_one_name_and_a_distance_row_lends_its_arrow():
+    import cv2
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    plaque = np.full((120, 300, 3), 240, np.uint8)
+    texts = [_box(15, 20, 150, 50, "Grand"), _box(15, 50, 200, 80, "Ballroom")]
+    assert _top(OfflineParser().parse(plaque, texts, {})) == {"Grand Ballroom": "LOCATIONAL"}
+    road = np.full((200, 300, 3), (40, 120, 20), np.uint8)  # "Seoul" over "← 56Km"
+    pts = arrow_polygon((60, 140), 60, math.pi, "standard")
+    cv2.fillPoly(road, [np.round(pts).astype(np.int32)], (255, 255, 255))
+    texts = [_box(110, 60, 220, 95, "Seoul"), _box(110, 122, 220, 157, "56Km")]
+    for t in texts:
+        x0, y0, x1, y1 = (int(v) for v in t.bbox)
+        cv2.putText(road, t.text, (x0, y1 - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.9, (255, 255, 255), 2)
+    assert _top(OfflineParser().parse(road, texts, {})) == {"Seoul": "LEFT"}
+
+
+def test_finger_post_blade_points_by_its_shape():
+    """A white blade with a pointed end and no arrow glyph: the point gives the direction;
+    a rectangular plaque has none."""
+    import cv2
+
+    from signloc.signs.arrows import blade_direction, segment
+
+    for pointing, want in (("left", math.pi), ("right", 0.0)):
+        img = np.full((160, 420, 3), (200, 160, 90), np.uint8)  # sky
+        body = [(60, 50), (360, 50), (360, 110), (60, 110)]
+        tip = [(30, 80)] if pointing == "left" else [(390, 80)]
+        poly = ([tip[0]] + body) if pointing == "left" else body[:2] + tip + body[2:]
+        cv2.fillPoly(img, [np.array(poly, np.int32)], (245, 245, 245))
+        cv2.putText(img, "BORDEAUX", (110, 93), cv2.FONT_HERSHEY_SIMPLEX, 0.9, (40, 40, 40), 2)
+        box = (105, 65, 300, 97)
+        seg = segment(img, [_box(*box, "BORDEAUX")])
+        found = blade_direction(img, seg, box, 32.0)
+        assert found is not None and abs(found[0] - want) < 1e-6, (pointing, found)
+    img = np.full((160, 420, 3), (200, 160, 90), np.uint8)
+    cv2.rectangle(img, (60, 50), (360, 110), (245, 245, 245), -1)
+    cv2.putText(img, "BORDEAUX", (110, 93), cv2.FONT_HERSHEY_SIMPLEX, 0.9, (40, 40, 40), 2)
+    seg = segment(img, [_box(105, 65, 300, 97, "BORDEAUX")])
+    assert blade_direction(img, seg, (105, 65, 300, 97), 32.0) is None

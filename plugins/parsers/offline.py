@@ -393,8 +393,9 @@ class OfflineParser:
         h = max(ha, hb)
         if not 0.7 <= ha / max(hb, 1e-6) <= 1.45:
             return False
-        gap = b.box[1] - a.box[3]
-        if not -0.4 * h <= gap <= 0.9 * h:
+        # OCR boxes of tightly set rows overlap: the rows' centres tell "right below"
+        dy = (b.box[1] + b.box[3]) / 2 - (a.box[1] + a.box[3]) / 2
+        if not 0.5 * h <= dy <= 0.5 * (a.box[3] - a.box[1]) + 0.5 * (b.box[3] - b.box[1]) + 0.9 * h:
             return False
         ax0, _, ax1, _ = a.box
         bx0, _, bx1, _ = b.box

@@ -228,3 +228,25 @@ def evaluate(results: dict[str, tuple[list[Cue], str | None, str | None]],
             skipped[image] = skip
         scores.append(score_image(image, cues, cues_truth, label_threshold))
     return SignEvaluation(scores, failed, skipped)
+
+
+def evaluate_folders(pipe: Any, sets: list[tuple[Any, Any]], label_threshold: float = 0.8,
+                     progress: bool = False) -> tuple[SignEvaluation, dict[str, Any]]:
+    """Run a `signloc.signs.pipeline.SignPipeline` over several annotated folders
+    ((image folder, annotation file) pairs; image names must differ across folders) and
+    score them together. Returns the evaluation and each image's `SignResult`."""
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    truth: dict[str, list[tuple[str, str]]] = {}
+    jobs = []
+    for folder, annotations in sets:
+        for name, cues in read_annotations(annotations).items():
+            truth[name] = cues
+            jobs.append(Path(folder) / name)
+    runs = {}
+    for path in tqdm(jobs, desc="signs", unit="image", disable=not progress):
+        runs[path.name] = pipe.process(path)
+    ev = evaluate({k: (r.cues, r.skipped, r.error) for k, r in runs.items()}, truth, label_threshold)
+    return ev, runs

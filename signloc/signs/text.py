@@ -35,7 +35,7 @@ _NOT_DESTINATION = frozenset({
     "limit", "speed", "no", "not", "prohibited", "forbidden", "interdit", "verboten", "only",
     "take", "out", "menu", "price", "free", "new", "special", "offer", "welcome", "thank", "thanks",
     "twinned", "with", "caution", "warning", "danger", "attention", "keep", "please", "smoking",
-    "entry", "stop", "push", "pull", "cctv", "camera", "coming", "soon",
+    "entry", "stop", "push", "pull", "cctv", "camera", "coming", "soon", "route", "rte", "floor", "level",
 })
 #: Whole lines that are notices even though each word could be part of a name.
 _NOT_DESTINATION_LINES = frozenset({
