@@ -1,5 +1,8 @@
 """Sign parsing benchmark: accuracy of the offline parser and speed of the whole pipeline.
 
+- accuracy on the real photos of ../shared/data/signs (real_dev + easyocr_examples) with no
+  map: the parser's main measure (issue 8 targets: precision and recall ≥ 0.70, sign
+  accuracy ≥ 0.35), with the errors by kind and per image;
 - accuracy on the committed rendered set (tests/data/signs; targets: cue precision ≥ 0.85,
   cue recall ≥ 0.85, sign accuracy ≥ 0.7) and on a fresh, larger rendered set;
 - speed of spot + shortlist + detect + offline parse per 1280×720 frame on one core
@@ -48,34 +51,29 @@ def _accuracy(pipe: Any, folder: Path) -> dict[str, Any]:
 
 
 def _real_photos() -> dict[str, Any] | None:
-    """The offline pipeline on the real sign photos of ../shared/data/signs/easyocr_examples,
-    with a graph holding their annotated destinations (plus a few decoys) as places."""
+    """The parser's main measure: the offline pipeline with no map (every cue read, no
+    label filter) on the real photos of ../shared/data/signs (real_dev + easyocr_examples,
+    22 photos). Targets (issue 8): cue precision ≥ 0.70, recall ≥ 0.70, sign accuracy ≥ 0.35."""
     from signloc.config import load_config
-    from signloc.graph.model import NavGraph
-    from signloc.signs.evaluation import evaluate
+    from signloc.signs.evaluation import evaluate_folders
     from signloc.signs.pipeline import SignPipeline
 
-    folder = ROOT.parent / "shared" / "data" / "signs" / "easyocr_examples"
-    if not (folder / "annotations.json").is_file():
+    signs = ROOT.parent / "shared" / "data" / "signs"
+    sets = [(signs / "real_dev", signs / "real_dev" / "annotations.jsonl"),
+            (signs / "easyocr_examples", signs / "easyocr_examples" / "annotations.json")]
+    sets = [(f, a) for f, a in sets if a.is_file()]
+    if not sets:
         return None
-    ann = json.loads((folder / "annotations.json").read_text(encoding="utf-8"))
-    truth = {k: [(lab, d.upper()) for lab, d in v["text labels"].items()]
-             for k, v in ann.items() if not k.startswith("_")}
-    g = NavGraph()
-    labels = [lab for cues in truth.values() for lab, _ in cues] + ["Gare du Nord", "Opéra", "Busan"]
-    for i, lab in enumerate(labels):
-        g.add_node(i, "place", (float(i), 0.0, 0.0), label=lab)
     cfg = load_config(None)
-    cfg.set("sign_parser.plugin", "offline")
-    pipe = SignPipeline(cfg, g)
-    results = {}
-    for name in truth:
-        r = pipe.process(folder / name)
-        results[name] = (r.cues, r.skipped, r.error)
-    ev = evaluate(results, truth)
-    print(ev.table("offline (real photos)"))
+    cfg.set("text_spotter.threads", 1)
+    pipe = SignPipeline(cfg, None).prepare()
+    ev, runs = evaluate_folders(pipe, sets)
+    print(ev.table("offline, no map (real photos)"))
     out = ev.summary()
-    out["per_image"] = {s.image: f"{s.correct}/{s.annotated}" for s in ev.scores}
+    out["per_image"] = {s.image: f"{s.correct}/{s.annotated} ({s.parsed} parsed)" for s in ev.scores}
+    out["frame_s_median"] = round(float(np.median([r.timings["total"] for r in runs.values()
+                                                   if "total" in r.timings])), 3)
+    out["targets_met"] = bool(ev.cue_precision >= 0.7 and ev.cue_recall >= 0.7 and ev.sign_accuracy >= 0.35)
     return out
 
 

@@ -626,3 +626,44 @@ def test_200_without_choices_is_reported(server, make, crop):
     server.queue.append(Reply(200, {"error": {"message": "upstream model crashed"}}))
     with pytest.raises(VlmError, match="upstream model crashed"):
         make(samples=1).parse(crop[:50], [], {})
+
+
+def _prompt(server, k=-1):
+    return next(p["text"] for p in server.requests[k]["body"]["messages"][-1]["content"] if p["type"] == "text")
+
+
+def test_ocr_lines_go_into_the_prompt_with_their_boxes(server, make, crop, texts):
+    server.set_contents([answer(("Mairie du Ier", "LEFT"))])
+    make(samples=1, max_side=300).parse(crop, texts, {})  # the 600 px crop is sent at 300 px: boxes halve
+    prompt = _prompt(server)
+    assert "pixels of the 300x300 image" in prompt
+    assert '- "Mairie du Ier" [5, 10, 105, 25]' in prompt  # box (10, 20, 210, 50) at half scale
+    assert prompt.index('"Mairie du Ier"') < prompt.index('"Palais du LOUVRE"') < prompt.index('"Musée du LOUVRE"')
+    make(samples=1, ocr_boxes=False, cache_dir="").parse(crop, texts, {})
+    assert "- Mairie du Ier" in _prompt(server) and "[5, 10" not in _prompt(server)
+
+
+def test_hybrid_mode_checks_the_offline_cues_and_falls_back_to_them(server, make, shared_data, caplog):
+    """Hybrid: the offline parser reads the real Paris finger-post first; the VLM sees its
+    cues in the prompt and its answer is the result. A VLM that fails leaves the frame
+    with the offline cues (and a warning), not with none."""
+    from signloc.signs.pipeline import SignPipeline
+
+    cfg = load_config(None)
+    cfg.set("text_spotter.threads", 1)
+    pipe = SignPipeline(cfg, None)
+    img = cv2.imread(str(FRENCH))
+    spotted = pipe.plugin("text_spotter").spot(img)
+    server.set_contents([answer(("Mairie du Ier", "LEFT"), ("Musée du LOUVRE", "RIGHT"))])
+    parser = make(samples=1, mode="hybrid")
+    cues = parser.parse(img, spotted, {"image_name": "french.jpg"})
+    prompt = _prompt(server)
+    assert "An offline reader" in prompt and "- Palais du LOUVRE: RIGHT" in prompt
+    assert sorted(c.label for c in cues) == ["Mairie du Ier", "Musée du LOUVRE"]
+    server.queue.append(Reply(500, {"error": {"message": "model crashed"}}))
+    caplog.set_level(logging.WARNING)
+    fallback = make(samples=1, mode="hybrid", max_retries=0, cache_dir="").parse(img, spotted, {"image_name": "f"})
+    assert {c.label: max(c.directions, key=c.directions.get) for c in fallback}["Palais du LOUVRE"] == "RIGHT"
+    assert "using the offline cues" in caplog.text
+    with pytest.raises(ValueError, match="mode"):
+        make(mode="best")

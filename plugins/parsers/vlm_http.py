@@ -7,10 +7,18 @@ names most similar to them. The model is sampled ``samples`` times (iterative
 prompting, as in the paper) and the answers become an empirical distribution over
 directions per label (`signloc.signs.cues.empirical_cues`). Transport, retries,
 fallbacks and the cache live in `signloc.vlm.VlmClient`.
+
+OCR hints: with ``include_ocr`` the lines the text spotter read go into the prompt with
+their boxes (pixels of the image as sent), a common way to make a VLM read small text
+reliably. ``mode = "hybrid"``: the offline parser (``offline_parser``, default
+``offline``) reads the sign first and its cues go into the prompt to be checked and
+completed by the VLM; if the VLM cannot be reached or gives no usable answer, the
+offline cues are returned (with a warning) instead of failing the frame.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import os
@@ -231,31 +239,48 @@ def candidate_labels(labels: Any, texts: list[str], limit: int) -> list[str]:
     return [pool[i] for i in order]
 
 
-def build_prompt(texts: list[str], candidates: list[str], instructions: str = DEFAULT_INSTRUCTIONS) -> str:
-    """The text part of the request (the image goes beside it)."""
+def build_prompt(texts: list[str], candidates: list[str], instructions: str = DEFAULT_INSTRUCTIONS,
+                 draft: list[Cue] | None = None, size: tuple[int, int] | None = None) -> str:
+    """The text part of the request (the image goes beside it): instructions, the OCR
+    lines (with their boxes, if `size` (width, height) of the image is given), the
+    map's candidate names, and the offline parser's `draft` cues to check (hybrid)."""
     parts = [instructions.strip()]
     if texts:
         lines = "\n".join(f"- {t}" for t in texts)
-        parts.append("A text detector read these lines inside the sign (they may contain errors):\n"
+        where = (f" (boxes are [x0, y0, x1, y1] in pixels of the {size[0]}x{size[1]} image; "
+                 "use them to tell which arrow belongs to which line)" if size else "")
+        parts.append(f"A text detector read these lines inside the sign (they may contain errors){where}:\n"
                      + lines)
     if candidates:
         lines = "\n".join(f"- {c}" for c in candidates)
         parts.append("Place names on the map (the sign may name some of them, or others; "
                      "copy what the sign says):\n" + lines)
+    if draft is not None:
+        found = "\n".join(f"- {c.label}: {max(c.directions, key=c.directions.get)}" for c in draft) or "- (none)"
+        parts.append("An offline reader (OCR and arrow shapes) found these cues; it often misses "
+                     "arrows, misreads small text and takes adverts for destinations. Check each "
+                     "against the image: fix its label and direction, drop it if it is not a "
+                     "destination, and add the destinations it missed:\n" + found)
     return "\n\n".join(parts)
 
 
-def _reading_order(texts: list[TextBox]) -> list[str]:
+def _reading_order(texts: list[TextBox], scale: float | None = None) -> list[str]:
+    """OCR lines top to bottom, left to right; with `scale`, each with its box in the
+    pixels of the image as sent (``"Hall A" [12, 40, 96, 58]``)."""
     boxes = []
     for t in texts or []:
         s = getattr(t, "text", None)
         if not isinstance(s, str) or not s.strip():
             continue
         try:
-            x0, y0, _, y1 = t.bbox
+            x0, y0, x1, y1 = (float(v) for v in t.bbox)
         except Exception:
-            x0 = y0 = y1 = 0.0
-        boxes.append((round((y0 + y1) / 2 / 8), x0, " ".join(s.split())))
+            x0 = y0 = x1 = y1 = 0.0
+        text = " ".join(s.split())
+        if scale is not None:
+            box = ", ".join(str(max(0, round(v * scale))) for v in (x0, y0, x1, y1))
+            text = f"{json.dumps(text, ensure_ascii=False)} [{box}]"
+        boxes.append((round((y0 + y1) / 2 / 8), x0, text))
     boxes.sort()
     return list(dict.fromkeys(b[2] for b in boxes))
 
@@ -292,6 +317,9 @@ class VlmHttpParser:
         max_side: int = 1024,
         instructions: str = "",
         extra_body: dict[str, Any] | None = None,
+        ocr_boxes: bool = True,
+        mode: str = "vlm",
+        offline_parser: str = "offline",
         *,
         sleep: Callable[[float], None] | None = None,
         base_dir: str | os.PathLike[str] | None = None,
@@ -312,6 +340,8 @@ class VlmHttpParser:
             raise ValueError(f"image_format must be png or jpeg, got {image_format!r}")
         if not isinstance(instructions, str):
             raise ValueError(f"instructions must be a string, got {instructions!r}")
+        if mode not in ("vlm", "hybrid"):
+            raise ValueError(f"mode must be 'vlm' or 'hybrid', got {mode!r}")
         self.client = VlmClient(
             base_url, model, api_key_env=api_key_env or None, temperature=temperature,
             max_tokens=max_tokens, top_p=top_p, seed=seed, timeout=timeout,
@@ -328,23 +358,56 @@ class VlmHttpParser:
         self.image_format = image_format.lower()
         self.max_side = int(max_side)
         self.instructions = instructions.strip() or DEFAULT_INSTRUCTIONS
+        self.ocr_boxes = bool(ocr_boxes)
+        self.mode = mode
+        self.offline_parser = str(offline_parser)
+        self._offline: Any = None
         #: What the last `parse` did: samples asked/valid, requests sent, cache hit.
         self.last: dict[str, Any] = {}
 
     def __repr__(self) -> str:
         return f"VlmHttpParser(samples={self.samples}, client={self.client!r})"
 
-    def prompt_for(self, texts: list[TextBox], context: Mapping[str, Any]) -> str:
-        """The prompt `parse` would send for this sign."""
-        lines = _reading_order(texts) if self.include_ocr else []
-        cands = candidate_labels(context.get("labels"), lines, self.max_labels)
-        return build_prompt(lines, cands, self.instructions)
+    def prompt_for(self, texts: list[TextBox], context: Mapping[str, Any], draft: list[Cue] | None = None,
+                   crop_size: tuple[int, int] | None = None) -> str:
+        """The prompt `parse` would send for this sign (`crop_size`: (width, height) of the
+        crop, for the OCR boxes; `draft`: the offline cues to check, hybrid mode)."""
+        scale = size = None
+        if self.ocr_boxes and crop_size is not None and min(crop_size) > 0:
+            scale = min(1.0, self.max_side / max(crop_size))
+            size = (max(1, round(crop_size[0] * scale)), max(1, round(crop_size[1] * scale)))
+        lines = _reading_order(texts, scale) if self.include_ocr else []
+        plain = _reading_order(texts) if self.include_ocr else []
+        cands = candidate_labels(context.get("labels"), plain, self.max_labels)
+        return build_prompt(lines, cands, self.instructions, draft=draft, size=size if lines else None)
+
+    def _draft(self, crop: np.ndarray, texts: list[TextBox], context: dict[str, Any]) -> list[Cue]:
+        """The offline parser's cues (hybrid mode); the parser is created once, by name."""
+        if self._offline is None:
+            from signloc.registry import get_registry
+
+            self._offline = get_registry().create("sign_parser", self.offline_parser)
+        return list(self._offline.parse(crop, texts, context))
 
     def parse(self, crop: np.ndarray, texts: list[TextBox], context: dict[str, Any]) -> list[Cue]:
         """Cues of one sign. Raises `signloc.vlm.VlmError` when the server cannot be
         used or none of its answers holds a cue list."""
         context = context or {}
-        prompt = self.prompt_for(texts, context)
+        draft = self._draft(crop, texts, context) if self.mode == "hybrid" else None
+        size = (int(crop.shape[1]), int(crop.shape[0])) if isinstance(crop, np.ndarray) and crop.ndim >= 2 else None
+        prompt = self.prompt_for(texts, context, draft=draft, crop_size=size)
+        try:
+            return self._ask(prompt, crop, context)
+        except VlmError as exc:
+            if draft is None:
+                raise
+            log.warning("VLM check of %s failed (%s); using the offline cues",
+                        context.get("image_name", "a sign"), exc.problem)
+            self.last = {"image": context.get("image_name"), "fallback": "offline", "error": str(exc)}
+            return draft
+
+    def _ask(self, prompt: str, crop: np.ndarray, context: dict[str, Any]) -> list[Cue]:
+        """Sample the VLM and turn its answers into cues (raises `VlmError`)."""
         try:
             result = self.client.complete(
                 prompt, image=crop, image_format=self.image_format, max_side=self.max_side,
