@@ -241,8 +241,8 @@ def evaluate_folders(pipe: Any, sets: list[tuple[Any, Any]], label_threshold: fl
 
     truth: dict[str, list[tuple[str, str]]] = {}
     jobs = []
-    for folder, annotations in sets:
-        for name, cues in read_annotations(annotations).items():
+    for folder, ann_file in sets:
+        for name, cues in read_annotations(ann_file).items():
             truth[name] = cues
             jobs.append(Path(folder) / name)
     runs = {}
