@@ -381,6 +381,8 @@ def text_arrows(texts: Sequence[TextBox], confidence: float = 0.6) -> list[Arrow
         t = b.text.strip()
         if not t:
             continue
+        if sum(c in ARROW_CHARS for c in t) > 2:
+            continue  # "←←→": a row of arrows read as one box, positions unknown
         ends = {0, len(t) - 1}
         hits = [k for k in sorted(ends) if t[k] in ARROW_CHARS]
         if not hits:
@@ -404,14 +406,15 @@ def text_arrows(texts: Sequence[TextBox], confidence: float = 0.6) -> list[Arrow
 
 
 def merge_arrows(glyphs: list[Arrow], read: list[Arrow]) -> list[Arrow]:
-    """Glyph arrows plus OCR-read ones; a glyph whose centre lies in a read arrow's box is
-    the same arrow and the read character wins (the glyph of a chevron or a small arrow is
-    where the shape analysis is least sure)."""
-    def inside(a: Arrow, b: Arrow) -> bool:
-        x0, y0, x1, y1 = b.box
-        return x0 <= a.center[0] <= x1 and y0 <= a.center[1] <= y1
+    """Glyph arrows plus OCR-read ones where no glyph was found: the recogniser writes
+    "←" for many an arrow whatever its direction, so where the shape analysis found the
+    glyph (a read arrow's box overlaps it) the glyph's direction wins; the characters
+    fill in chevrons and arrows too small or too stylised for the shape tests."""
+    def overlap(a: Arrow, b: Arrow) -> bool:
+        return (min(a.box[2], b.box[2]) > max(a.box[0], b.box[0])
+                and min(a.box[3], b.box[3]) > max(a.box[1], b.box[1]))
 
-    return [g for g in glyphs if not any(inside(g, r) for r in read)] + read
+    return glyphs + [r for r in read if not any(overlap(r, g) for g in glyphs)]
 
 
 def _end_taper(heights: np.ndarray, start: int, step: int, full: float,
