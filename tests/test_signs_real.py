@@ -54,10 +54,10 @@ def test_real_photos_without_a_map_regression_floor(photos):
     sign accuracy 0.05 on these 22 photos; the floor sits a little under today's figures."""
     ev, runs = photos
     assert len(ev.scores) == 22 and not ev.failed
-    assert ev.cue_precision >= 0.34, ev.table()
+    assert ev.cue_precision >= 0.38, ev.table()
     assert ev.cue_recall >= 0.34, ev.table()
     assert ev.sign_accuracy >= 0.2, ev.table()
-    assert ev.error_kinds["spurious"] <= 18, ev.table()
+    assert ev.error_kinds["spurious"] <= 12, ev.table()
     assert all(r.timings.get("total", 0) > 0 for r in runs.values())
 
 
@@ -81,5 +81,5 @@ def test_real_photos_keep_no_duplicates_or_notices(photos):
     for name, r in runs.items():
         labels = [c.label.lower() for c in r.cues]
         assert len(labels) == len(set(labels)), (name, labels)
-    assert not any(c.label in ("ROUTE 7", "SEASON OFF", "30% 0FF", "07-05", "1F", "Twinned with")
+    assert not any(c.label in ("ROUTE 7", "ROUTE7", "SEASON OFF", "30% 0FF", "07-05", "1F", "Twinned with")
                    for r in runs.values() for c in r.cues)

@@ -35,7 +35,7 @@ def test_distances_and_times_are_cut_and_kept():
 
 def test_what_is_not_a_destination():
     for text in ("30% 0FF", "07-05", "1F", "50 40", "SEASON OFF", "TAKE OUT", "SPEED LIMIT", "Twinned with",
-                 "You are here", "€ 4,50", "AD", "ROUTE 7", "Level 2"):
+                 "You are here", "€ 4,50", "AD", "ROUTE 7", "ROUTE7", "Level 2"):
         assert not_a_destination(text), text
     for text in ("Central Library", "Hall A", "WC", "gare SNCF", "COM 3", "Gallery BIEN", "Stair 5",
                  "Open Space Lab"):

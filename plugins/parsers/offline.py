@@ -198,14 +198,16 @@ class OfflineParser:
     (angular spread of a clear arrow's distribution), ``locational_prob`` (mass on
     LOCATIONAL for lines of a sign without arrows), ``vertical_prob`` (mass on UP/DOWN when
     a line says "Up"/"Down"), ``min_chars`` (shorter lines are noise), ``min_text_height``
-    (crops whose OCR text boxes are lower, in pixels, are enlarged before the glyph analysis).
+    (crops whose OCR text boxes are lower, in pixels, are enlarged before the glyph analysis),
+    ``min_line_score`` (without a graph, lines the OCR recognised with a lower mean score
+    are dropped: misreads of logos and blurred text; with a graph the label match decides).
     """
 
     def __init__(self, label_threshold: float = 0.6, max_arrow_gap: float = 3.0, sigma_deg: float = 13.0,
                  locational_prob: float = 0.8, vertical_prob: float = 0.9, min_chars: int = 2,
-                 min_text_height: float = 44.0) -> None:
+                 min_text_height: float = 44.0, min_line_score: float = 0.6) -> None:
         for name, v in (("label_threshold", label_threshold), ("locational_prob", locational_prob),
-                        ("vertical_prob", vertical_prob)):
+                        ("vertical_prob", vertical_prob), ("min_line_score", min_line_score)):
             if not 0.0 <= float(v) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {v}")
         if float(max_arrow_gap) <= 0 or float(sigma_deg) <= 0:
@@ -217,6 +219,7 @@ class OfflineParser:
         self.vertical_prob = float(vertical_prob)
         self.min_chars = int(min_chars)
         self.min_text_height = float(min_text_height)
+        self.min_line_score = float(min_line_score)
         self._index_key: Any = None
         self._index: LabelIndex | None = None
 
@@ -307,6 +310,8 @@ class OfflineParser:
         for raw, box, members in build_lines([b for b in texts if is_word(b, min_alnum=1)]):
             text = latin_part(raw)
             if is_here_marker(text):
+                continue
+            if index is None and float(np.mean([b.score for b in members])) < self.min_line_score:
                 continue
             text, measures = strip_measures(text)
             if measures and not any(c.isalpha() for c in text):

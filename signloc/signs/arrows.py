@@ -295,12 +295,15 @@ def _hole_fraction(sub: np.ndarray) -> float:
 
 def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentation | None = None,
                 min_size: float | None = None, max_size: float | None = None,
-                min_confidence: float = 0.18, max_ink_offset: float = 0.6) -> list[Arrow]:
+                min_confidence: float = 0.18, max_ink_offset: float = 0.6,
+                min_head: float = 0.25) -> list[Arrow]:
     """Arrows in a sign crop (BGR). Text boxes are masked out first and set the scale:
     an arrow is between 0.5 and 5 text heights long unless `min_size`/`max_size` say so.
     A sign prints its arrows in the ink of its text: a glyph whose mean colour is farther
     from the text's ink than `max_ink_offset` × the ink-to-panel contrast (a red emblem on
-    a town sign, a coloured logo) is not taken as an arrow."""
+    a town sign, a coloured logo) is not taken as an arrow. Nor is a glyph narrower across its axis than
+    `min_head` OCR box heights: sign arrows have heads at least about half as wide as letters are high
+    (thin strokes of a picture, rules and edges pass the shape tests by chance)."""
     import cv2
 
     texts = word_boxes(texts)
@@ -334,6 +337,9 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
         angle, conf = res
         if conf < min_confidence:
             continue  # barely an arrow: pictograms (stairs, walking figures) end up here
+        across = xs * math.sin(angle) + ys * math.cos(angle)  # image y points down
+        if texts and float(across.max() - across.min()) + 1.0 < min_head * th:
+            continue
         rel = float(math.remainder(angle - math.pi / 2, 2 * math.pi))
         out.append(Arrow((float(x), float(y), float(x + w), float(y + h)),
                          (float(xs.mean() + x), float(ys.mean() + y)), angle, rel, conf))

@@ -143,7 +143,8 @@ def not_a_destination(text: str) -> str | None:
         return "a 'you are here' marker"
     if folded in _NOT_DESTINATION_LINES:
         return "a notice"
-    words = [w for w in re.split(r"[\s/-]+", folded) if w]
+    # "ROUTE7", "Level2": letters and digits glued by the OCR are two words
+    words = [w for w in re.split(r"[\s/-]+|(?<=[a-z])(?=\d)|(?<=\d)(?=[a-z])", folded) if w]
     if words and all(w in _NOT_DESTINATION or w.isdigit() or w in _CONNECTORS for w in words):
         return "a notice or advert"
     if letters < 3 and folded.replace(" ", "") not in SHORT_DESTINATIONS:
