@@ -67,9 +67,10 @@ def test_created_from_config(ann_file, tmp_path):
     parser = load_config(cfg).create("sign_parser")
     assert isinstance(parser, MockParser) and parser.spread == 0.1
     assert len(parser.parse(CROP, [], {"image_name": "0001.jpg"})) == 2
-    # the default configuration names the mock parser, without a file: no cues
-    default = load_config(None).create("sign_parser")
-    assert isinstance(default, MockParser) and default.parse(CROP, [], {"image_name": "0001.jpg"}) == []
+    # the default configuration reads signs (offline); mock only when named, and without a file: no cues
+    assert not isinstance(load_config(None).create("sign_parser"), MockParser)
+    named = get_registry().create("sign_parser", "mock")
+    assert named.parse(CROP, [], {"image_name": "0001.jpg"}) == []
 
 
 def test_bad_annotation_file_is_reported_with_line(tmp_path):

@@ -83,3 +83,29 @@ def test_real_photos_keep_no_duplicates_or_notices(photos):
         assert len(labels) == len(set(labels)), (name, labels)
     assert not any(c.label in ("ROUTE 7", "ROUTE7", "SEASON OFF", "30% 0FF", "07-05", "1F", "Twinned with")
                    for r in runs.values() for c in r.cues)
+
+
+def test_rendered_finger_posts_with_distances_and_adverts():
+    """The renderer's finger-posts (pointed blades and no arrow glyph, distances and times
+    on the blades, a notice beside the post): read with no map, the blades' points give
+    the directions, the distances stay out of the labels and the notice is no cue."""
+    import numpy as np
+
+    from signloc.signs.render import ADVERTS, render_fingerpost
+
+    cfg = load_config(None)
+    cfg.set("text_spotter.threads", 1)
+    pipe = SignPipeline(cfg, None).prepare()
+    labels = ["Gare SNCF", "Port Ostreicole", "Centre Ville", "Plage du Nord", "Mairie", "Bordeaux",
+              "Musee Gallo-Romain", "Office de Tourisme"]
+    correct = total = 0
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        cues = [(str(lab), str(rng.choice(["LEFT", "RIGHT"]))) for lab in rng.choice(labels, 3, replace=False)]
+        sign = render_fingerpost(cues, rng, distances=1.0, advert=1.0)
+        r = pipe.process_array(sign.image, f"post_{seed}.png")
+        s = score_image(r.image, r.cues, sign.cues)
+        correct, total = correct + s.correct, total + s.annotated
+        assert not any(ch in c.label for c in r.cues for ch in ("km", "min")), [c.label for c in r.cues]
+        assert not any(c.label.upper() in ADVERTS for c in r.cues)
+    assert correct >= 0.75 * total, (correct, total)

@@ -498,7 +498,7 @@ def blade_direction(crop: np.ndarray, seg: Segmentation, box: tuple[float, float
     if span.size == 0:
         return None
     full = float(np.median(span))
-    if not 1.1 * line_height <= full <= 4.0 * line_height:
+    if not 0.8 * line_height <= full <= 4.0 * line_height:
         return None  # a big panel (or none): its ends are not a pointer
     if (comp[0].any() or comp[-1].any()) and full >= 0.9 * (band1 - band0):
         return None  # the panel fills the band: not a blade

@@ -641,3 +641,70 @@ def render_sequence_images(sequence_events: Iterable[dict[str, Any]], graph: Nav
         result.append(new)
         k += 1
     return result
+
+
+#: Adverts and notices put beside a sign in photo-like scenes: text that is not a cue.
+ADVERTS: tuple[str, ...] = ("SEASON OFF", "30% OFF", "TAKE OUT", "SALE", "OPEN", "NO SMOKING", "SPEED LIMIT")
+
+
+def render_fingerpost(cues: Sequence[tuple[str, str]], rng: np.random.Generator,
+                      size: tuple[int, int] = (640, 480), distances: float = 0.6, advert: float = 0.5,
+                      effects: bool = True) -> RenderedSign:
+    """A finger-post: one blade per cue on a pole, each blade pointed at one end (its
+    direction, LEFT or RIGHT as seen) and drawn with no arrow glyph, as on French and
+    hiking signposts. With probability `distances` a blade also carries a distance or a
+    walking time ("0.2 km", "15 min": not part of the label), and with probability
+    `advert` a poster with a notice ("SEASON OFF") hangs beside the post (not a cue)."""
+    import cv2
+
+    if not cues or any(d not in ("LEFT", "RIGHT") for _, d in cues):
+        raise ValueError("finger-post blades point LEFT or RIGHT")
+    W, H = size
+    img = _background(H, W, rng)
+    scheme = int(rng.integers(len(SCHEMES)))
+    bg, fg = SCHEMES[scheme]
+    th = int(rng.integers(18, 28))
+    font = _Font(list(TTF_FONTS)[int(rng.integers(len(TTF_FONTS)))], th)
+    pole_x = int(rng.uniform(0.35, 0.6) * W)
+    cv2.rectangle(img, (pole_x - 6, int(0.1 * H)), (pole_x + 6, H), (70, 70, 70), -1)
+    y = int(rng.uniform(0.12, 0.25) * H)
+    blade_h = int(th * 1.9)
+    point = int(blade_h * 0.6)
+    boxes = []
+    for label, d in cues:
+        text = label
+        if rng.random() < distances:
+            text = f"{label}  {rng.choice(['0.2 km', '1.5 km', '300 m', '15 min', '5 min'])}"
+        tw = font.size(text)[0]
+        length = tw + 2 * th + point
+        x0 = pole_x - length + th if d == "LEFT" else pole_x - th
+        x0 = int(np.clip(x0, 4, W - length - 4))
+        x1 = x0 + length
+        y0, y1, ym = y, y + blade_h, y + blade_h // 2
+        if d == "LEFT":
+            poly = [(x0, ym), (x0 + point, y0), (x1, y0), (x1, y1), (x0 + point, y1)]
+            tx = x0 + point + th // 2
+        else:
+            poly = [(x0, y0), (x1 - point, y0), (x1, ym), (x1 - point, y1), (x0, y1)]
+            tx = x0 + th
+        cv2.fillPoly(img, [np.array(poly, np.int32)], bg, cv2.LINE_AA)
+        cv2.polylines(img, [np.array(poly, np.int32)], True, fg, max(1, th // 12), cv2.LINE_AA)
+        img = font.draw(img, text, tx, y0 + (blade_h - th) // 2, fg)
+        boxes.append((x0, y0, x1, y1))
+        y = y1 + int(th * rng.uniform(0.5, 1.2))
+        if y + blade_h > H - 4:
+            break
+    n = len(boxes)
+    if rng.random() < advert:
+        notice = str(rng.choice(ADVERTS))
+        ax = 10 if pole_x > W / 2 else W - 10 - font.size(notice)[0] - 2 * th
+        ay = int(rng.uniform(0.55, 0.8) * H)
+        cv2.rectangle(img, (ax, ay), (ax + font.size(notice)[0] + 2 * th, ay + 2 * th), (40, 40, 200), -1)
+        img = font.draw(img, notice, ax + th, ay + th // 2, (255, 255, 255))
+    if effects:
+        img = degrade(img, rng)
+    xs = [b[0] for b in boxes] + [b[2] for b in boxes]
+    ys = [b[1] for b in boxes] + [b[3] for b in boxes]
+    box = (min(xs), min(ys), max(xs), max(ys))
+    return RenderedSign(img, [(lab, d) for lab, d in cues[:n]], box, "fingerpost",
+                        {"layout": "fingerpost", "scheme": scheme, "text_height": th})
