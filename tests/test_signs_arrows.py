@@ -213,3 +213,23 @@ def test_finger_post_blade_points_by_its_shape():
     cv2.putText(img, "BORDEAUX", (110, 93), cv2.FONT_HERSHEY_SIMPLEX, 0.9, (40, 40, 40), 2)
     seg = segment(img, [_box(105, 65, 300, 97, "BORDEAUX")])
     assert blade_direction(img, seg, (105, 65, 300, 97), 32.0) is None
+
+
+@pytest.mark.parametrize("angle, want", [(math.pi, "LEFT"), (0.0, "RIGHT"), (math.pi / 2, "STRAIGHT")])
+def test_chevrons_are_arrows(angle, want):
+    """A chevron ("‹", "›", "^") drawn as two strokes: it points towards its apex."""
+    import cv2
+
+    img = np.full((200, 400, 3), (40, 40, 40), np.uint8)
+    c = np.array([60.0, 100.0])
+    u = np.array([math.cos(angle), -math.sin(angle)])  # image coordinates, y down
+    v = np.array([-u[1], u[0]])
+    apex = c + 18 * u
+    for side in (1, -1):
+        end = c - 18 * u + side * 24 * v
+        cv2.line(img, tuple(int(p) for p in apex), tuple(int(p) for p in end), (255, 255, 255), 7)
+    texts = [_box(110, 85, 330, 115, "Starfield Library")]
+    cv2.putText(img, "Starfield Library", (112, 110), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (255, 255, 255), 2)
+    arrows = find_arrows(img, texts)
+    assert [a.direction for a in arrows] == [want]
+    assert find_arrows(img, texts, chevrons=False) == []

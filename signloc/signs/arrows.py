@@ -282,6 +282,55 @@ def _arrow_along(major: np.ndarray, t: np.ndarray, s: np.ndarray) -> tuple[float
     return angle, max(0.05, min(1.0, conf))
 
 
+def analyze_chevron(xs: np.ndarray, ys: np.ndarray) -> tuple[float, float] | None:
+    """(image angle, confidence) if the pixel set is a chevron ("‹", "›", "^"): two
+    strokes meeting at an apex, mirror-symmetric about the axis through the apex, the
+    extent across the axis growing steadily from the apex to the open end, where the
+    strokes are apart. It points towards the apex."""
+    import cv2
+
+    n = xs.size
+    if n < 30:
+        return None
+    pts = np.stack([xs, ys], axis=1).astype(np.float64)
+    hull = cv2.convexHull(pts.astype(np.float32))
+    solidity = n / max(float(cv2.contourArea(hull)) + 0.5 * float(cv2.arcLength(hull, True)), 1.0)
+    if not 0.2 <= solidity <= 0.65:
+        return None
+    d = pts - pts.mean(axis=0)
+    nb = 8
+    for a in np.radians(np.arange(0.0, 360.0, 7.5)):
+        major = np.array([math.cos(a), math.sin(a)])  # candidate pointing direction (image x, y down)
+        t = d @ major
+        s = d @ np.array([-major[1], major[0]])
+        length = t.max() - t.min()
+        if length < 6:
+            continue
+        edges = np.linspace(t.min(), t.max() + 1e-6, nb + 1)
+        idx = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, nb - 1)
+        counts = np.bincount(idx, minlength=nb)
+        if np.any(counts == 0):
+            continue
+        lo = np.full(nb, np.inf)
+        hi = np.full(nb, -np.inf)
+        np.minimum.at(lo, idx, s)
+        np.maximum.at(hi, idx, s)
+        ext = hi - lo
+        mid = (hi + lo) / 2
+        e_max = float(ext.max())
+        if e_max < 0.6 * length or e_max > 2.5 * length:
+            continue
+        grows = ext[::-1]  # from the apex (high t, where `major` points) to the open end
+        if grows[0] > 0.35 * e_max or grows[-1] < 0.75 * e_max:
+            continue
+        if np.mean(np.diff(grows) >= -0.08 * e_max) < 0.85 or np.abs(mid).max() > 0.15 * e_max:
+            continue  # not steadily opening, or not symmetric about this axis
+        if np.mean(np.abs(s[idx == 0]) < 0.15 * e_max) > 0.1:
+            continue  # the open end is filled: a triangle, not two strokes
+        return math.atan2(-major[1], major[0]), 0.5
+    return None
+
+
 def _hole_fraction(sub: np.ndarray) -> float:
     """Share of a component's outline-enclosed area that is background (its holes)."""
     import cv2
@@ -296,14 +345,16 @@ def _hole_fraction(sub: np.ndarray) -> float:
 def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentation | None = None,
                 min_size: float | None = None, max_size: float | None = None,
                 min_confidence: float = 0.18, max_ink_offset: float = 0.6,
-                min_head: float = 0.25) -> list[Arrow]:
+                min_head: float = 0.25, chevrons: bool = True) -> list[Arrow]:
     """Arrows in a sign crop (BGR). Text boxes are masked out first and set the scale:
     an arrow is between 0.5 and 5 text heights long unless `min_size`/`max_size` say so.
     A sign prints its arrows in the ink of its text: a glyph whose mean colour is farther
     from the text's ink than `max_ink_offset` × the ink-to-panel contrast (a red emblem on
-    a town sign, a coloured logo) is not taken as an arrow. Nor is a glyph narrower across its axis than
-    `min_head` OCR box heights: sign arrows have heads at least about half as wide as letters are high
-    (thin strokes of a picture, rules and edges pass the shape tests by chance)."""
+    a town sign, a coloured logo) is not taken as an arrow. Nor is a glyph narrower across
+    its axis than `min_head` OCR box heights: sign arrows have heads at least about half as
+    wide as letters are high (thin strokes of a picture, rules and edges pass the shape
+    tests by chance). With `chevrons`, glyphs that are no arrow but a chevron
+    (`analyze_chevron`) count too."""
     import cv2
 
     texts = word_boxes(texts)
@@ -332,6 +383,8 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
             if float(np.linalg.norm(colour - ink)) > max_ink_offset * contrast:
                 continue
         res = analyze_shape(xs + x, ys + y)
+        if res is None and chevrons:
+            res = analyze_chevron(xs + x, ys + y)
         if res is None:
             continue
         angle, conf = res
