@@ -9,7 +9,7 @@ api_key_env = "OPENAI_API_KEY"   # secrets come from the environment, never from
 [filter]
 sigma = 0.6
 ```
-Defaults need nothing (mock parser, topological motion). Settings tables are checked
+Defaults need nothing (offline sign parser, topological motion). Settings tables are checked
 against `DEFAULTS`: an unknown key or a value of the wrong type is reported with the key
 and the file. Slot tables pass their keys to the plugin, which reports unknown ones.
 """
