@@ -56,7 +56,9 @@ class SignParser(Protocol):
     """Turns one sign (the crop and the text inside it) into navigational cues.
 
     ``context`` carries at least ``image_name`` (str) and ``labels`` (the graph's place
-    labels, for prompts and snapping); parsers ignore keys they do not use.
+    labels, for prompts and snapping; empty without a graph); the pipeline also passes
+    ``graph``, ``frame`` (the whole image) and ``crop_origin`` ((x, y) of the crop in it).
+    Parsers ignore keys they do not use.
     """
 
     def parse(self, crop: np.ndarray, texts: list[TextBox], context: dict[str, Any]) -> list[Cue]: ...
