@@ -233,3 +233,22 @@ def test_chevrons_are_arrows(angle, want):
     arrows = find_arrows(img, texts)
     assert [a.direction for a in arrows] == [want]
     assert find_arrows(img, texts, chevrons=False) == []
+
+
+@pytest.mark.parametrize("angle, want", [(math.pi, "LEFT"), (math.pi / 2, "STRAIGHT"), (-math.pi / 4, "BACK-RIGHT")])
+def test_circled_arrow_cut_out_of_a_disk(angle, want):
+    """White arrow inside a dark disk on a light panel (the arrow is panel-coloured: a hole
+    in the disk) gives the arrow's direction; an empty ring gives none."""
+    import cv2
+
+    img = np.full((200, 400, 3), (235, 235, 235), np.uint8)
+    cv2.circle(img, (60, 100), 34, (30, 30, 30), -1)
+    pts = arrow_polygon((60, 100), 44, angle, "standard")
+    cv2.fillPoly(img, [np.round(pts).astype(np.int32)], (235, 235, 235))
+    texts = [_box(110, 85, 330, 115, "Central Library")]
+    cv2.putText(img, "Central Library", (112, 110), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (30, 30, 30), 2)
+    assert [a.direction for a in find_arrows(img, texts)] == [want]
+    ring = np.full((200, 400, 3), (235, 235, 235), np.uint8)
+    cv2.circle(ring, (60, 100), 34, (30, 30, 30), 6)
+    cv2.putText(ring, "Central Library", (112, 110), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (30, 30, 30), 2)
+    assert find_arrows(ring, texts) == []

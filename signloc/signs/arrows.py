@@ -331,6 +331,33 @@ def analyze_chevron(xs: np.ndarray, ys: np.ndarray) -> tuple[float, float] | Non
     return None
 
 
+def _cut_out_arrow(sub: np.ndarray) -> tuple[float, float] | None:
+    """(image angle, confidence) of an arrow cut out of a filled disk or square: the
+    component is compact (about as wide as high, its outline convex) and its largest
+    hole, a good share of its area, is an arrow."""
+    import cv2
+
+    h, w = sub.shape
+    if not 0.6 <= w / max(h, 1) <= 1.6:
+        return None
+    padded = np.pad(sub, 1)
+    filled = np.zeros_like(padded)
+    cnts, _ = cv2.findContours(padded, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    cv2.drawContours(filled, cnts, -1, 1, thickness=-1)
+    hull = cv2.convexHull(np.concatenate(cnts)) if cnts else None
+    if hull is None or float(filled.sum()) < 0.85 * max(float(cv2.contourArea(hull)), 1.0):
+        return None  # not a disk or a square
+    holes = (filled > 0) & (padded == 0)
+    num, lab, stats, _ = cv2.connectedComponentsWithStats(holes.astype(np.uint8), connectivity=4)
+    if num < 2:
+        return None
+    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    if stats[k, cv2.CC_STAT_AREA] < 0.15 * float(filled.sum()):
+        return None
+    ys, xs = np.nonzero(lab == k)
+    return analyze_shape(xs, ys)
+
+
 def _hole_fraction(sub: np.ndarray) -> float:
     """Share of a component's outline-enclosed area that is background (its holes)."""
     import cv2
@@ -376,7 +403,15 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
             continue
         sub = (labels[y:y + h, x:x + w] == i).astype(np.uint8)
         if _hole_fraction(sub) > 0.08:
-            continue  # rings, outlined boxes, icons with counters: arrows are solid
+            # rings, outlined boxes, icons with counters: arrows are solid; but a disk or
+            # square with an arrow cut out of it (a circled arrow) is the arrow
+            cut = _cut_out_arrow(sub)
+            if cut is not None:
+                angle, conf = cut
+                rel = float(math.remainder(angle - math.pi / 2, 2 * math.pi))
+                out.append(Arrow((float(x), float(y), float(x + w), float(y + h)),
+                                 (x + w / 2.0, y + h / 2.0), angle, rel, conf))
+            continue
         ys, xs = np.nonzero(sub)
         if contrast > 0 and max_ink_offset > 0:
             colour = crop[ys + y, xs + x].reshape(-1, 3).astype(np.float32).mean(axis=0)
