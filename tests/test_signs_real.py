@@ -109,3 +109,25 @@ def test_rendered_finger_posts_with_distances_and_adverts():
         assert not any(ch in c.label for c in r.cues for ch in ("km", "min")), [c.label for c in r.cues]
         assert not any(c.label.upper() in ADVERTS for c in r.cues)
     assert correct >= 0.75 * total, (correct, total)
+
+
+def test_rendered_circled_arrows(campus):
+    """Signs whose arrows are cut out of filled disks, read with the campus graph."""
+    import numpy as np
+
+    from signloc.signs.render import random_sign_cues, render_sign, sign_labels
+
+    cfg = load_config(None)
+    cfg.set("text_spotter.threads", 1)
+    pipe = SignPipeline(cfg, campus).prepare()
+    labels = sign_labels(campus)
+    correct = total = 0
+    for seed in range(5):
+        rng = np.random.default_rng(100 + seed)
+        cues, layout = random_sign_cues(labels, rng, layout=["arrow-left", "arrow-right"][seed % 2])
+        sign = render_sign(cues, rng, layout=layout, circled=1.0)
+        assert sign.style["arrow_style"] == "circled"
+        r = pipe.process_array(sign.image, f"circled_{seed}.png")
+        s = score_image(r.image, r.cues, sign.cues)
+        correct, total = correct + s.correct, total + s.annotated
+    assert correct >= 0.8 * total, (correct, total)

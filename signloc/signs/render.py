@@ -264,9 +264,11 @@ def _wrap(label: str, wrap_chars: int) -> list[str]:
 
 def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layout: str | None = None,
                  scheme: int | None = None, font: str | int | None = None,
-                 text_height: int = 30, wrap_chars: int = 24) -> tuple[np.ndarray, dict[str, Any]]:
+                 text_height: int = 30, wrap_chars: int = 24, circled: float = 0.0,
+                 ) -> tuple[np.ndarray, dict[str, Any]]:
     """Draw a sign panel (BGR) for `cues`; returns it and the style used. Labels longer
-    than `wrap_chars` are written on two rows (as real signs do), sharing one arrow."""
+    than `wrap_chars` are written on two rows (as real signs do), sharing one arrow.
+    With probability `circled` the arrows are cut out of filled disks (circled arrows)."""
     import cv2
 
     if not cues:
@@ -290,6 +292,8 @@ def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layo
     H = int(text_height)
     f = _Font(font, H)
     arrow_style = str(rng.choice(list(ARROW_STYLES) + ["glyph"]))
+    if circled > 0 and rng.random() < circled:
+        arrow_style = "circled"
     pad = int(H * 0.9)
     pitch = int(H * 2.1)
     gap = int(H * 0.9)
@@ -353,6 +357,10 @@ def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layo
                 cy = (tops[0] + bottom) / 2
                 if arrow_style == "glyph":
                     panel = draw_arrow_glyph(panel, (arrow_cx, cy), length, d, fg)
+                elif arrow_style == "circled":
+                    cv2.circle(panel, (int(arrow_cx), int(cy)), int(length * 0.5), fg, -1, cv2.LINE_AA)
+                    _fill_poly(panel, arrow_polygon((arrow_cx, cy), length * 0.7, direction_image_angle(d),
+                                                    "standard"), bg)
                 else:
                     _fill_poly(panel, arrow_polygon((arrow_cx, cy), length, direction_image_angle(d), arrow_style), fg)
         if gi < len(groups) - 1:
@@ -501,12 +509,13 @@ def degrade(img: np.ndarray, rng: np.random.Generator, blur: float = 1.0, noise:
 
 def render_sign(cues: Sequence[tuple[str, str]], rng: np.random.Generator, size: tuple[int, int] = (640, 480),
                 layout: str | None = None, width_frac: tuple[float, float] = (0.55, 0.9),
-                effects: bool = True) -> RenderedSign:
-    """A scene (BGR, `size` = (w, h)) with one sign showing `cues`."""
+                effects: bool = True, circled: float = 0.0) -> RenderedSign:
+    """A scene (BGR, `size` = (w, h)) with one sign showing `cues` (`circled`: the
+    probability of circled arrows, see `render_panel`)."""
     import cv2
 
     text_height = int(rng.integers(26, 36))
-    panel, style = render_panel(cues, rng, layout=layout, text_height=text_height)
+    panel, style = render_panel(cues, rng, layout=layout, text_height=text_height, circled=circled)
     img, Hm, quad = place_in_scene(panel, rng, size=size, width_frac=width_frac,
                                    perspective=0.18 if effects else 0.0,
                                    distractor=0.3 if effects else 0.0, text_height=text_height,
