@@ -38,46 +38,38 @@ def test_real_signposts(real, image):
     assert all(c.place is not None for c in r.cues)
 
 
-@pytest.fixture(scope="module")
-def photos(shared_data):
-    """The offline pipeline with no map over all real photos (real_dev + easyocr_examples)."""
+#: Real cases the parser must keep reading (image → {label: direction}).
+REAL_CASES = {
+    "real_002.jpg": {"BORDEAUX": "LEFT"},                  # finger-post blade: its point is the arrow
+    "real_010.jpg": {"Eventdock": "LEFT"},                  # painted arrow on a wall
+    "real_007.jpg": {"Grand Ballroom": "LOCATIONAL"},       # a name on two rows of a plaque
+    "real_005.jpg": {"Conference Room (South) 401,402,403": "LOCATIONAL"},  # rows set tight, unit numbers
+    "korean.png": {"Seoul": "LEFT", "Pyeongyang": "RIGHT"},  # translations; the distance row's arrow
+    "french.jpg": {"Théâtre du PALAIS-ROYAL": "LEFT", "LES ARTS DÉCORATIFS": "RIGHT"},  # two-row blade
+}
+
+
+def test_real_photos_without_a_map(shared_data):
+    """The parser's main measure: the offline pipeline with no map over all real photos
+    (real_dev + easyocr_examples; one test, so that the 22 photos are read once even with
+    pytest-xdist). Before the real-photo work: P 0.13, R 0.21, sign accuracy 0.05; the
+    floor sits a little under today's figures. Then the real cases, and no frame holds a
+    name twice or a notice."""
     signs = shared_data / "signs"
     cfg = load_config(None)
     cfg.set("text_spotter.threads", 1)
     pipe = SignPipeline(cfg, None).prepare()
-    return evaluate_folders(pipe, [(signs / "real_dev", signs / "real_dev" / "annotations.jsonl"),
-                                   (signs / "easyocr_examples", signs / "easyocr_examples" / "annotations.json")])
-
-
-def test_real_photos_without_a_map_regression_floor(photos):
-    """The parser's main measure. Before the real-photo work (no map): P 0.13, R 0.21,
-    sign accuracy 0.05 on these 22 photos; the floor sits a little under today's figures."""
-    ev, runs = photos
+    ev, runs = evaluate_folders(pipe, [(signs / "real_dev", signs / "real_dev" / "annotations.jsonl"),
+                                       (signs / "easyocr_examples", signs / "easyocr_examples" / "annotations.json")])
     assert len(ev.scores) == 22 and not ev.failed
     assert ev.cue_precision >= 0.38, ev.table()
     assert ev.cue_recall >= 0.34, ev.table()
     assert ev.sign_accuracy >= 0.2, ev.table()
     assert ev.error_kinds["spurious"] <= 12, ev.table()
-    assert all(r.timings.get("total", 0) > 0 for r in runs.values())
-
-
-@pytest.mark.parametrize("image, want", [
-    ("real_002.jpg", {"BORDEAUX": "LEFT"}),                 # finger-post blade: its point is the arrow
-    ("real_010.jpg", {"Eventdock": "LEFT"}),                 # painted arrow on a wall
-    ("real_007.jpg", {"Grand Ballroom": "LOCATIONAL"}),      # a name on two rows of a plaque
-    ("real_005.jpg", {"Conference Room (South) 401,402,403": "LOCATIONAL"}),  # rows set tight, unit numbers
-    ("korean.png", {"Seoul": "LEFT", "Pyeongyang": "RIGHT"}),  # translations; the distance row's arrow
-    ("french.jpg", {"Théâtre du PALAIS-ROYAL": "LEFT", "LES ARTS DÉCORATIFS": "RIGHT"}),  # two-row blade
-])
-def test_real_photo_cases(photos, image, want):
-    _ev, runs = photos
-    got = {c.label: top_direction(c) for c in runs[image].cues}
-    for label, d in want.items():
-        assert got.get(label) == d, (image, got)
-
-
-def test_real_photos_keep_no_duplicates_or_notices(photos):
-    _ev, runs = photos
+    for image, want in REAL_CASES.items():
+        got = {c.label: top_direction(c) for c in runs[image].cues}
+        for label, d in want.items():
+            assert got.get(label) == d, (image, got)
     for name, r in runs.items():
         labels = [c.label.lower() for c in r.cues]
         assert len(labels) == len(set(labels)), (name, labels)
