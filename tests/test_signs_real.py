@@ -8,7 +8,7 @@ import pytest
 
 from signloc.config import load_config
 from signloc.graph.model import NavGraph
-from signloc.signs.evaluation import score_image
+from signloc.signs.evaluation import evaluate_folders, score_image, top_direction
 from signloc.signs.pipeline import SignPipeline
 
 
@@ -36,3 +36,90 @@ def test_real_signposts(real, image):
     s = score_image(image, r.cues, truth)
     assert s.exact, (s.errors, [(c.raw, c.directions) for c in r.cues])
     assert all(c.place is not None for c in r.cues)
+
+
+#: Real cases the parser must keep reading (image → {label: direction}).
+REAL_CASES = {
+    "real_002.jpg": {"BORDEAUX": "LEFT"},                  # finger-post blade: its point is the arrow
+    "real_010.jpg": {"Eventdock": "LEFT"},                  # painted arrow on a wall
+    "real_007.jpg": {"Grand Ballroom": "LOCATIONAL"},       # a name on two rows of a plaque
+    "real_005.jpg": {"Conference Room (South) 401,402,403": "LOCATIONAL"},  # rows set tight, unit numbers
+    "korean.png": {"Seoul": "LEFT", "Pyeongyang": "RIGHT"},  # translations; the distance row's arrow
+    "french.jpg": {"Théâtre du PALAIS-ROYAL": "LEFT", "LES ARTS DÉCORATIFS": "RIGHT"},  # two-row blade
+}
+
+
+def test_real_photos_without_a_map(shared_data):
+    """The parser's main measure: the offline pipeline with no map over all real photos
+    (real_dev + easyocr_examples; one test, so that the 22 photos are read once even with
+    pytest-xdist). Before the real-photo work: P 0.13, R 0.21, sign accuracy 0.05; the
+    floor sits a little under today's figures. Then the real cases, and no frame holds a
+    name twice or a notice."""
+    signs = shared_data / "signs"
+    cfg = load_config(None)
+    cfg.set("text_spotter.threads", 1)
+    pipe = SignPipeline(cfg, None).prepare()
+    ev, runs = evaluate_folders(pipe, [(signs / "real_dev", signs / "real_dev" / "annotations.jsonl"),
+                                       (signs / "easyocr_examples", signs / "easyocr_examples" / "annotations.json")])
+    assert len(ev.scores) == 22 and not ev.failed
+    assert ev.cue_precision >= 0.38, ev.table()
+    assert ev.cue_recall >= 0.34, ev.table()
+    assert ev.sign_accuracy >= 0.2, ev.table()
+    assert ev.error_kinds["spurious"] <= 12, ev.table()
+    for image, want in REAL_CASES.items():
+        got = {c.label: top_direction(c) for c in runs[image].cues}
+        for label, d in want.items():
+            assert got.get(label) == d, (image, got)
+    for name, r in runs.items():
+        labels = [c.label.lower() for c in r.cues]
+        assert len(labels) == len(set(labels)), (name, labels)
+    assert not any(c.label in ("ROUTE 7", "ROUTE7", "SEASON OFF", "30% 0FF", "07-05", "1F", "Twinned with")
+                   for r in runs.values() for c in r.cues)
+
+
+def test_rendered_finger_posts_with_distances_and_adverts():
+    """The renderer's finger-posts (pointed blades and no arrow glyph, distances and times
+    on the blades, a notice beside the post): read with no map, the blades' points give
+    the directions, the distances stay out of the labels and the notice is no cue."""
+    import numpy as np
+
+    from signloc.signs.render import ADVERTS, render_fingerpost
+
+    cfg = load_config(None)
+    cfg.set("text_spotter.threads", 1)
+    pipe = SignPipeline(cfg, None).prepare()
+    labels = ["Gare SNCF", "Port Ostreicole", "Centre Ville", "Plage du Nord", "Mairie", "Bordeaux",
+              "Musee Gallo-Romain", "Office de Tourisme"]
+    correct = total = 0
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        cues = [(str(lab), str(rng.choice(["LEFT", "RIGHT"]))) for lab in rng.choice(labels, 3, replace=False)]
+        sign = render_fingerpost(cues, rng, distances=1.0, advert=1.0)
+        r = pipe.process_array(sign.image, f"post_{seed}.png")
+        s = score_image(r.image, r.cues, sign.cues)
+        correct, total = correct + s.correct, total + s.annotated
+        assert not any(ch in c.label for c in r.cues for ch in ("km", "min")), [c.label for c in r.cues]
+        assert not any(c.label.upper() in ADVERTS for c in r.cues)
+    assert correct >= 0.75 * total, (correct, total)
+
+
+def test_rendered_circled_arrows(campus):
+    """Signs whose arrows are cut out of filled disks, read with the campus graph."""
+    import numpy as np
+
+    from signloc.signs.render import random_sign_cues, render_sign, sign_labels
+
+    cfg = load_config(None)
+    cfg.set("text_spotter.threads", 1)
+    pipe = SignPipeline(cfg, campus).prepare()
+    labels = sign_labels(campus)
+    correct = total = 0
+    for seed in range(5):
+        rng = np.random.default_rng(100 + seed)
+        cues, layout = random_sign_cues(labels, rng, layout=["arrow-left", "arrow-right"][seed % 2])
+        sign = render_sign(cues, rng, layout=layout, circled=1.0)
+        assert sign.style["arrow_style"] == "circled"
+        r = pipe.process_array(sign.image, f"circled_{seed}.png")
+        s = score_image(r.image, r.cues, sign.cues)
+        correct, total = correct + s.correct, total + s.annotated
+    assert correct >= 0.8 * total, (correct, total)

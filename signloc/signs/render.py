@@ -264,9 +264,11 @@ def _wrap(label: str, wrap_chars: int) -> list[str]:
 
 def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layout: str | None = None,
                  scheme: int | None = None, font: str | int | None = None,
-                 text_height: int = 30, wrap_chars: int = 24) -> tuple[np.ndarray, dict[str, Any]]:
+                 text_height: int = 30, wrap_chars: int = 24, circled: float = 0.0,
+                 ) -> tuple[np.ndarray, dict[str, Any]]:
     """Draw a sign panel (BGR) for `cues`; returns it and the style used. Labels longer
-    than `wrap_chars` are written on two rows (as real signs do), sharing one arrow."""
+    than `wrap_chars` are written on two rows (as real signs do), sharing one arrow.
+    With probability `circled` the arrows are cut out of filled disks (circled arrows)."""
     import cv2
 
     if not cues:
@@ -290,6 +292,8 @@ def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layo
     H = int(text_height)
     f = _Font(font, H)
     arrow_style = str(rng.choice(list(ARROW_STYLES) + ["glyph"]))
+    if circled > 0 and rng.random() < circled:
+        arrow_style = "circled"
     pad = int(H * 0.9)
     pitch = int(H * 2.1)
     gap = int(H * 0.9)
@@ -353,6 +357,10 @@ def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layo
                 cy = (tops[0] + bottom) / 2
                 if arrow_style == "glyph":
                     panel = draw_arrow_glyph(panel, (arrow_cx, cy), length, d, fg)
+                elif arrow_style == "circled":
+                    cv2.circle(panel, (int(arrow_cx), int(cy)), int(length * 0.5), fg, -1, cv2.LINE_AA)
+                    _fill_poly(panel, arrow_polygon((arrow_cx, cy), length * 0.7, direction_image_angle(d),
+                                                    "standard"), bg)
                 else:
                     _fill_poly(panel, arrow_polygon((arrow_cx, cy), length, direction_image_angle(d), arrow_style), fg)
         if gi < len(groups) - 1:
@@ -501,12 +509,13 @@ def degrade(img: np.ndarray, rng: np.random.Generator, blur: float = 1.0, noise:
 
 def render_sign(cues: Sequence[tuple[str, str]], rng: np.random.Generator, size: tuple[int, int] = (640, 480),
                 layout: str | None = None, width_frac: tuple[float, float] = (0.55, 0.9),
-                effects: bool = True) -> RenderedSign:
-    """A scene (BGR, `size` = (w, h)) with one sign showing `cues`."""
+                effects: bool = True, circled: float = 0.0) -> RenderedSign:
+    """A scene (BGR, `size` = (w, h)) with one sign showing `cues` (`circled`: the
+    probability of circled arrows, see `render_panel`)."""
     import cv2
 
     text_height = int(rng.integers(26, 36))
-    panel, style = render_panel(cues, rng, layout=layout, text_height=text_height)
+    panel, style = render_panel(cues, rng, layout=layout, text_height=text_height, circled=circled)
     img, Hm, quad = place_in_scene(panel, rng, size=size, width_frac=width_frac,
                                    perspective=0.18 if effects else 0.0,
                                    distractor=0.3 if effects else 0.0, text_height=text_height,
@@ -641,3 +650,70 @@ def render_sequence_images(sequence_events: Iterable[dict[str, Any]], graph: Nav
         result.append(new)
         k += 1
     return result
+
+
+#: Adverts and notices put beside a sign in photo-like scenes: text that is not a cue.
+ADVERTS: tuple[str, ...] = ("SEASON OFF", "30% OFF", "TAKE OUT", "SALE", "OPEN", "NO SMOKING", "SPEED LIMIT")
+
+
+def render_fingerpost(cues: Sequence[tuple[str, str]], rng: np.random.Generator,
+                      size: tuple[int, int] = (640, 480), distances: float = 0.6, advert: float = 0.5,
+                      effects: bool = True) -> RenderedSign:
+    """A finger-post: one blade per cue on a pole, each blade pointed at one end (its
+    direction, LEFT or RIGHT as seen) and drawn with no arrow glyph, as on French and
+    hiking signposts. With probability `distances` a blade also carries a distance or a
+    walking time ("0.2 km", "15 min": not part of the label), and with probability
+    `advert` a poster with a notice ("SEASON OFF") hangs beside the post (not a cue)."""
+    import cv2
+
+    if not cues or any(d not in ("LEFT", "RIGHT") for _, d in cues):
+        raise ValueError("finger-post blades point LEFT or RIGHT")
+    W, H = size
+    img = _background(H, W, rng)
+    scheme = int(rng.integers(len(SCHEMES)))
+    bg, fg = SCHEMES[scheme]
+    th = int(rng.integers(18, 28))
+    font = _Font(list(TTF_FONTS)[int(rng.integers(len(TTF_FONTS)))], th)
+    pole_x = int(rng.uniform(0.35, 0.6) * W)
+    cv2.rectangle(img, (pole_x - 6, int(0.1 * H)), (pole_x + 6, H), (70, 70, 70), -1)
+    y = int(rng.uniform(0.12, 0.25) * H)
+    blade_h = int(th * 1.9)
+    point = int(blade_h * 0.6)
+    boxes = []
+    for label, d in cues:
+        text = label
+        if rng.random() < distances:
+            text = f"{label}  {rng.choice(['0.2 km', '1.5 km', '300 m', '15 min', '5 min'])}"
+        tw = font.size(text)[0]
+        length = tw + 2 * th + point
+        x0 = pole_x - length + th if d == "LEFT" else pole_x - th
+        x0 = int(np.clip(x0, 4, W - length - 4))
+        x1 = x0 + length
+        y0, y1, ym = y, y + blade_h, y + blade_h // 2
+        if d == "LEFT":
+            poly = [(x0, ym), (x0 + point, y0), (x1, y0), (x1, y1), (x0 + point, y1)]
+            tx = x0 + point + th // 2
+        else:
+            poly = [(x0, y0), (x1 - point, y0), (x1, ym), (x1 - point, y1), (x0, y1)]
+            tx = x0 + th
+        cv2.fillPoly(img, [np.array(poly, np.int32)], bg, cv2.LINE_AA)
+        cv2.polylines(img, [np.array(poly, np.int32)], True, fg, max(1, th // 12), cv2.LINE_AA)
+        img = font.draw(img, text, tx, y0 + (blade_h - th) // 2, fg)
+        boxes.append((x0, y0, x1, y1))
+        y = y1 + int(th * rng.uniform(0.5, 1.2))
+        if y + blade_h > H - 4:
+            break
+    n = len(boxes)
+    if rng.random() < advert:
+        notice = str(rng.choice(ADVERTS))
+        ax = 10 if pole_x > W / 2 else W - 10 - font.size(notice)[0] - 2 * th
+        ay = int(rng.uniform(0.55, 0.8) * H)
+        cv2.rectangle(img, (ax, ay), (ax + font.size(notice)[0] + 2 * th, ay + 2 * th), (40, 40, 200), -1)
+        img = font.draw(img, notice, ax + th, ay + th // 2, (255, 255, 255))
+    if effects:
+        img = degrade(img, rng)
+    xs = [b[0] for b in boxes] + [b[2] for b in boxes]
+    ys = [b[1] for b in boxes] + [b[3] for b in boxes]
+    box = (min(xs), min(ys), max(xs), max(ys))
+    return RenderedSign(img, [(lab, d) for lab, d in cues[:n]], box, "fingerpost",
+                        {"layout": "fingerpost", "scheme": scheme, "text_height": th})
