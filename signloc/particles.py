@@ -11,16 +11,31 @@ import numpy as np
 class Particles:
     """N particles. ``node`` holds graph array indices (`NavGraph.arrays().index`),
     ``heading`` radians in [-pi, pi), ``weight`` normalized weights; ``xyz`` (N×3) is set
-    in topometric mode (odometry motion) and None otherwise."""
+    in topometric mode (odometry motion) and None otherwise.
+
+    Topometric particles also carry their place on the walkable graph
+    (`signloc.localization.topometric`): ``edge`` (a walkable CSR edge index), ``frac``
+    (the fraction travelled along it) and ``resid`` (N×2: sideways and unexplained
+    motion, metres, accumulated on the current edge by the odometry model)."""
 
     node: np.ndarray
     heading: np.ndarray
     weight: np.ndarray
     xyz: np.ndarray | None = None
+    edge: np.ndarray | None = None
+    frac: np.ndarray | None = None
+    resid: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.node.shape[0])
 
     def copy(self) -> Particles:
-        return Particles(self.node.copy(), self.heading.copy(), self.weight.copy(),
-                         None if self.xyz is None else self.xyz.copy())
+        return self.take(slice(None))
+
+    def take(self, idx: np.ndarray | slice) -> Particles:
+        """The particles at `idx` (indices or a slice), every array copied."""
+        def pick(a: np.ndarray | None) -> np.ndarray | None:
+            return None if a is None else np.array(a[idx], copy=True)
+
+        return Particles(pick(self.node), pick(self.heading), pick(self.weight), pick(self.xyz),
+                         pick(self.edge), pick(self.frac), pick(self.resid))

@@ -81,6 +81,32 @@ def draw_graph(ax, graph: NavGraph, nodes: list[Any] | None = None, labels: bool
     ax.autoscale_view()
 
 
+#: image formats a figure may be written in (matplotlib's raster and vector backends)
+FIGURE_FORMATS: tuple[str, ...] = ("png", "jpg", "jpeg", "pdf", "svg", "eps", "ps", "webp",
+                                   "tif", "tiff")
+
+
+def save_figure(fig: Any, out: str | Path, dpi: int = 130) -> Path:
+    """Write a matplotlib figure atomically and close it; an unknown file extension or a
+    path that cannot be written is a `SignlocError` (exit 2)."""
+    import matplotlib.pyplot as plt
+
+    from signloc.atomic import atomic_path
+    from signloc.errors import SignlocError
+
+    p = Path(out)
+    fmt = p.suffix.lower().lstrip(".")
+    try:
+        if fmt not in FIGURE_FORMATS:
+            raise SignlocError(f"cannot write a figure as {p.suffix or 'a file without extension'!r} "
+                               f"(use one of .{', .'.join(FIGURE_FORMATS)})", path=p)
+        with atomic_path(p, what="figure") as tmp:
+            fig.savefig(tmp, dpi=dpi, format=fmt)
+    finally:
+        plt.close(fig)
+    return p
+
+
 def plot_graph(graph: NavGraph, out: str | Path, title: str = "") -> None:
     """Write a PNG with one panel per floor (and one for outdoor nodes)."""
     groups = floor_groups(graph)
@@ -93,7 +119,4 @@ def plot_graph(graph: NavGraph, out: str | Path, title: str = "") -> None:
         axes[0].legend(loc="upper left", fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(out, dpi=130)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
+    save_figure(fig, out, dpi=130)

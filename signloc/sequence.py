@@ -208,9 +208,9 @@ def _jsonable(obj: Any) -> Any:
 
 def write_jsonl(path: str | os.PathLike[str], records: Iterable[dict[str, Any]]) -> None:
     """Write dicts as JSON Lines (numpy scalars converted)."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    with p.open("w", encoding="utf-8") as fh:
+    from signloc.atomic import atomic_open
+
+    with atomic_open(path, what="JSON Lines file") as fh:
         for rec in records:
             fh.write(json.dumps(_jsonable(rec), separators=(", ", ": ")) + "\n")
 
@@ -221,28 +221,40 @@ def write_sequence(path: str | os.PathLike[str], events: Iterable[dict[str, Any]
 
 
 class ResultWriter:
-    """Writes the result file of DESIGN.md §6 line by line (flushes per line)."""
+    """Writes the result file of DESIGN.md §6 line by line, atomically: the lines go to a
+    temporary file beside `path` that replaces `path` when the writer closes without an
+    error (an existing file survives a failed run). A path that cannot be written is a
+    `SignlocError` at construction, before any work."""
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
+        from signloc.atomic import atomic_open
+
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        try:
-            self._fh = self.path.open("w", encoding="utf-8")
-        except OSError as exc:
-            raise SignlocError(f"cannot write results: {exc.strerror}", path=self.path) from None
+        self._ctx = atomic_open(self.path, what="results")
+        self._fh = self._ctx.__enter__()
 
     def write(self, record: dict[str, Any]) -> None:
         self._fh.write(json.dumps(_jsonable(record)) + "\n")
         self._fh.flush()
 
-    def close(self) -> None:
+    def close(self, failed: bool = False) -> None:
+        """Commit the file; with `failed`, discard it and keep the old one."""
+        if self._ctx is None:
+            return
+        ctx, self._ctx = self._ctx, None
         self._fh.close()
+        err = RuntimeError("discarded") if failed else None
+        try:
+            ctx.__exit__(type(err) if err else None, err, None)
+        except RuntimeError:
+            if not failed:
+                raise
 
     def __enter__(self) -> ResultWriter:
         return self
 
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
+    def __exit__(self, et: Any, exc: BaseException | None, tb: Any) -> None:
+        self.close(failed=et is not None)
 
 
 def read_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:

@@ -399,10 +399,10 @@ def simulate_to_dir(graph: NavGraph, out: str | os.PathLike[str], n: int = 10, s
                     noise: str = "realistic", motion: str = "actions", seed: int = 0,
                     stops: str = "any", spread_directions: bool = True) -> list[Path]:
     """Write `n` sequences as ``seq_000.jsonl``, ... into `out`; returns the paths."""
+    from signloc.atomic import ensure_dir
     from signloc.sequence import write_sequence
 
-    outdir = Path(out)
-    outdir.mkdir(parents=True, exist_ok=True)
+    outdir = ensure_dir(out, what="sequence folder")
     paths = []
     for i, seq in enumerate(simulate(graph, n, signs, noise, motion, seed, stops,
                                      spread_directions)):

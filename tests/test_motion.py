@@ -74,19 +74,10 @@ def test_topological_up_on_campus(campus):
     assert np.all(q.node == a.index[317])
 
 
-def test_odometry_along_an_edge_attaches_to_the_end_node():
+def test_odometry_walks_along_the_graph_and_pays_for_motion_it_cannot_explain():
     g = plus_graph()
     a = g.arrays()
     m = get_registry().create("motion_model", "odometry", {}, graph=g)
-    kd = get_registry().create("motion_model", "odometry", {"grid_cell": 0.0}, graph=g)
-    assert m.grid is not None and kd.grid is None
-    pts = np.random.default_rng(3).uniform(-15, 15, (500, 3)) * [1, 1, 0]
-    # the voxel grid finds the nearest sample to within about two cells (1 m each)
-    seg_d = []
-    for model in (m, kd):
-        k = model.nearest_sample(pts)
-        seg_d.append(np.linalg.norm(pts - model.tree.data[k] * [1, 1, 1 / model.z_scale], axis=1))
-    assert np.all(seg_d[0] <= seg_d[1] + 2.0) and np.median(seg_d[0] - seg_d[1]) < 0.1
     rng = np.random.default_rng(0)
     p = _particles(g, "C", math.pi / 2, xyz=True)
     q = p
@@ -95,14 +86,34 @@ def test_odometry_along_an_edge_attaches_to_the_end_node():
     ids = np.array(a.ids, dtype=object)[q.node]
     assert np.mean(ids == "N") > 0.8
     assert np.all(np.isfinite(q.xyz)) and abs(np.median(q.xyz[:, 1]) - 10.0) < 1.5
-    # walking off the graph (east from N) costs weight and snaps back onto the graph
+    # every particle stays on the graph: on the N arm, x = 0
+    assert np.all(np.abs(q.xyz[:, 0]) < 1e-9)
+    # walking east from N, where no edge goes, costs weight; the particles stay on the graph
     w0 = q.weight.sum()
     r = m.move(q, {"type": "odometry", "delta": [0.0, 0.0, 0.0, -math.pi / 2]}, rng)
     r = m.move(r, {"type": "odometry", "delta": [6.0, 0.0, 0.0, 0.0]}, rng)
     assert r.weight.sum() < 0.5 * w0
-    # snapped back onto the N arm / door (particles that odometry noise left short of N,
-    # e.g. at y = 4, are nearer to the E arm after 6 m east and snap there)
-    assert np.mean(np.abs(r.xyz[:, 0]) < 1e-6) > 0.85
+    assert np.all(np.abs(r.xyz[:, 0]) < 1e-9)
+    # sideways drift is not motion along the edge: 3 m left while facing north stays put
+    s = m.move(q, {"type": "odometry", "delta": [0.0, 3.0, 0.0, 0.0]}, rng)
+    assert abs(np.median(s.xyz[:, 1]) - np.median(q.xyz[:, 1])) < 0.5
+
+
+def test_odometry_turns_at_a_junction_whatever_the_rate():
+    """Turning right at C and walking 8 m east ends on the E arm however the motion is cut."""
+    g = plus_graph()
+    a = g.arrays()
+    m = get_registry().create("motion_model", "odometry", {}, graph=g)
+    for parts in (1, 4, 400):
+        rng = np.random.default_rng(parts)
+        q = _particles(g, "S", math.pi / 2, xyz=True)  # 10 m south of C, facing north
+        steps = [[10.0 / parts, 0.0, 0.0, 0.0]] * parts + [[0.0, 0.0, 0.0, -math.pi / 2]]
+        steps += [[8.0 / parts, 0.0, 0.0, 0.0]] * parts
+        for d in steps:
+            q = m.move(q, {"type": "odometry", "delta": d}, rng)
+        ids = np.array(a.ids, dtype=object)[q.node]
+        assert np.mean(ids == "E") > 0.8, parts
+        assert abs(np.median(q.xyz[:, 0]) - 8.0) < 1.0 and np.mean(np.abs(q.xyz[:, 1]) < 1e-9) > 0.8
 
 
 @pytest.mark.parametrize("up", [True, False])

@@ -1,193 +1,277 @@
-"""Odometry (topometric) motion model: particles carry x, y, z and heading.
+"""Graph-constrained topometric odometry: particles walk along the walkable graph.
 
-For each ``odometry`` event ``delta = [forward, sideways, up, rotation]`` (robot frame at
-the start of the increment; the rotation applies after the translation) every particle
-samples its own increment, with noise proportional to the increment's size:
+A particle stands on a directed walkable edge at a fraction of its length
+(`signloc.localization.topometric`). For an ``odometry`` event ``delta = [forward,
+sideways, up, rotation]`` (robot frame at the start of the increment; the rotation applies
+after the translation) every particle samples its own increment and then
 
-* forward/sideways: σ = ``trans_noise`` · |forward, sideways| (+ ``min_trans_noise``),
-* up: σ = ``trans_noise`` · |up|,
-* rotation: σ = ``rot_noise`` · |rotation| + ``rot_per_m`` · distance (+ ``min_rot_noise``).
+1. **orients** itself: its travel direction (heading + the increment's direction in the
+   robot frame) is compared with its edge. When it is more than ``switch_angle`` off, the
+   particle may turn onto the reverse edge or, within ``branch_reach`` metres of a node,
+   onto any edge leaving that node (so a turn at a junction is recognized whether the
+   rotation came before, with or after the few centimetres that crossed the node);
+2. **walks** the travelled distance along the graph: the distance along its edge is the
+   translation projected on the edge, the rest is sideways drift; at each node it takes
+   the out-edge nearest to its travel direction (within ``max_branch_turn``), or a vertical
+   edge (stairs, lift, escalator) going the way of the ``up`` component while there is
+   height left to climb. Vertical edges are climbed by height, planar ones by distance;
+3. is **weighed** by how much of the motion the graph cannot explain: sideways drift and
+   motion past a dead end (or a climb where there are no stairs), accumulated per edge in
+   metres r, weight factor g(r) = max(exp(-(r/``graph_sigma``)²), ``offgraph_weight``),
+   applied as g(r_new)/g(r_old) so that the product does not depend on how the motion was
+   split into increments;
+4. **pulls its heading** toward the direction of its edge, by a share 1 − (1 −
+   ``heading_snap``)^(distance/``snap_length``) when within ``snap_angle``; after a vertical
+   edge a share ``vertical_heading_spread`` of the particles gets a uniform heading
+   (switchback stairs, lifts with doors on two sides), so the next moves and signs decide.
 
-Each particle is then attached to the graph: its nearest walkable edge (a KD-tree over
-points sampled every ``step`` metres along the edges, heights scaled by ``z_scale`` so
-that floors stay apart) and the nearer end node of that edge, which is the node the sign
-observation sees. The particle's weight is multiplied by exp(-(d/``graph_sigma``)²),
-at least ``offgraph_weight``, where d is its distance from the graph; a particle that left
-the graph (always, when ``snap``) is re-drawn onto its nearest edge, near valid nodes.
-While moving along an edge the heading is pulled toward the edge's direction by
-``heading_snap`` (0 disables) when within ``snap_angle`` of it.
-
-The nearest sample is looked up in a voxel grid (``grid_cell`` metres; a distance
-transform of the rasterized samples, built once per graph) when the grid has at most
-``grid_max_cells`` cells, else found with the KD-tree.
+Noise: translation σ = hypot(``trans_noise``·d, ``min_trans_noise``·√d), up σ =
+``trans_noise``·|up|, rotation σ = hypot(``rot_noise``·|r|, ``rot_per_m``·√d,
+``min_rot_noise``·√|r|); the √ terms add up to the same variance however the motion is
+split. Every step is vectorized over the particles; a walk loops over edges crossed (a
+handful of rounds), never over particles.
 """
 
 from __future__ import annotations
 
+import logging
 import math
-import weakref
 from typing import Any
 
 import numpy as np
 
 from signloc import hookimpl
+from signloc.directions import wrap_angle
 from signloc.graph.model import NavGraph
-from signloc.localization.actions import MIN_PLANAR
+from signloc.localization.topometric import EdgeGeometry
 from signloc.particles import Particles
 
-#: voxel grids per graph (built once per process and graph: ~1 s on the campus graph)
-_GRIDS: dict[tuple, tuple[weakref.ref, Any]] = {}
+log = logging.getLogger(__name__)
+
+#: parameters of the former snap-to-nearest-edge model, accepted and ignored
+LEGACY_KEYS = ("snap", "step", "z_scale", "grid_cell", "grid_max_cells")
+_EPS = 1e-6
+
+
+def _check(name: str, value: float, lo: float, hi: float = math.inf, lo_open: bool = False) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi):
+        raise ValueError(f"motion_model.{name} must be in {'(' if lo_open else '['}{lo:g}, "
+                         f"{hi:g}], got {value!r}")
+    return v
 
 
 class OdometryMotion:
-    """Odometry increments with proportional noise, attached to the nearest walkable edge."""
+    """Odometry increments walked along the walkable graph (see the module docstring)."""
 
     events = ("odometry",)
 
     def __init__(self, graph: NavGraph, trans_noise: float = 0.08, rot_noise: float = 0.08,
                  rot_per_m: float = 0.01, min_trans_noise: float = 0.02,
                  min_rot_noise: float = 0.01, graph_sigma: float = 1.5,
-                 offgraph_weight: float = 0.05, snap: bool = True, heading_snap: float = 0.5,
-                 snap_angle: float = 0.6, step: float = 0.5, z_scale: float = 5.0,
-                 grid_cell: float = 1.0, grid_max_cells: int = 6_000_000) -> None:
-        from scipy.spatial import cKDTree
-
-        for name, v in (("trans_noise", trans_noise), ("rot_noise", rot_noise),
-                        ("rot_per_m", rot_per_m), ("graph_sigma", graph_sigma), ("step", step),
-                        ("z_scale", z_scale)):
-            if not float(v) >= 0 or (name in ("graph_sigma", "step", "z_scale") and float(v) <= 0):
-                raise ValueError(f"{name} must be positive, got {v}")
+                 offgraph_weight: float = 0.05, heading_snap: float = 0.5,
+                 snap_angle: float = 0.6, snap_length: float = 2.0, switch_angle: float = 0.6,
+                 branch_reach: float = 3.0, max_branch_turn: float = 1.2,
+                 vertical_min: float = 0.01, vertical_heading_spread: float = 0.5,
+                 max_edges: int = 256, **legacy: Any) -> None:
+        unknown = set(legacy) - set(LEGACY_KEYS)
+        if unknown:
+            raise TypeError(f"unexpected keyword argument(s): {', '.join(sorted(unknown))}")
+        if legacy:
+            log.info("odometry: ignoring parameters of the former model: %s", ", ".join(legacy))
+        self.trans_noise = _check("trans_noise", trans_noise, 0, 10)
+        self.rot_noise = _check("rot_noise", rot_noise, 0, 10)
+        self.rot_per_m = _check("rot_per_m", rot_per_m, 0, 10)
+        self.min_trans_noise = _check("min_trans_noise", min_trans_noise, 0, 10)
+        self.min_rot_noise = _check("min_rot_noise", min_rot_noise, 0, 10)
+        self.graph_sigma = _check("graph_sigma", graph_sigma, 0, 1e4, lo_open=True)
+        self.offgraph_weight = _check("offgraph_weight", offgraph_weight, 0, 1, lo_open=True)
+        self.heading_snap = _check("heading_snap", heading_snap, 0, 1)
+        self.snap_angle = _check("snap_angle", snap_angle, 0, math.pi)
+        self.snap_length = _check("snap_length", snap_length, 0, 1e4, lo_open=True)
+        self.switch_angle = _check("switch_angle", switch_angle, 0, math.pi)
+        self.branch_reach = _check("branch_reach", branch_reach, 0, 1e4)
+        self.max_branch_turn = _check("max_branch_turn", max_branch_turn, 0, math.pi)
+        self.vertical_min = _check("vertical_min", vertical_min, 0, 100, lo_open=True)
+        self.vertical_heading_spread = _check("vertical_heading_spread", vertical_heading_spread, 0, 1)
+        self.max_edges = int(_check("max_edges", max_edges, 1, 1e6))
         self.graph = graph
-        a = graph.arrays()
-        self.arrays = a
-        self.trans_noise, self.rot_noise, self.rot_per_m = float(trans_noise), float(rot_noise), float(rot_per_m)
-        self.min_trans_noise, self.min_rot_noise = float(min_trans_noise), float(min_rot_noise)
-        self.graph_sigma, self.offgraph_weight = float(graph_sigma), float(offgraph_weight)
-        self.snap, self.heading_snap, self.snap_angle = bool(snap), float(heading_snap), float(snap_angle)
-        self.z_scale = float(z_scale)
-        # one segment per undirected walkable edge
-        src, dst = a.walk_src.astype(np.int64), a.walk_dst.astype(np.int64)
-        keep = src < dst
-        if not keep.any():
-            keep = np.ones_like(src, dtype=bool)
-        self.seg_a, self.seg_b = src[keep], dst[keep]
-        pa, pb = a.pos[self.seg_a], a.pos[self.seg_b]
-        self.seg_pa, self.seg_ab = pa, pb - pa
-        self.seg_inv_den = 1.0 / np.maximum((self.seg_ab ** 2).sum(axis=1), 1e-12)
-        self.seg_angle = np.arctan2(self.seg_ab[:, 1], self.seg_ab[:, 0])
-        self.seg_planar = np.hypot(self.seg_ab[:, 0], self.seg_ab[:, 1]) > MIN_PLANAR
-        length = np.linalg.norm(pb - pa, axis=1)
-        counts = np.maximum(np.ceil(length / float(step)).astype(np.int64), 1) + 1
-        seg = np.repeat(np.arange(self.seg_a.size), counts)
-        start = np.repeat(np.cumsum(counts) - counts, counts)
-        t = (np.arange(seg.size) - start) / np.repeat(counts - 1, counts)
-        pts = pa[seg] + (pb - pa)[seg] * t[:, None]
-        self.sample_seg = seg
-        self._grid_seg: np.ndarray | None = None
-        self.tree = cKDTree(self._scaled(pts))
-        key = (id(a), float(step), self.z_scale, float(grid_cell), int(grid_max_cells))
-        hit = _GRIDS.get(key)
-        if hit is not None and hit[0]() is a:
-            self.grid = hit[1]
-        else:
-            self.grid = self._build_grid(pts, float(grid_cell), int(grid_max_cells))
-            _GRIDS[key] = (weakref.ref(a), self.grid)
+        self.geo = EdgeGeometry.for_graph(graph)
 
-    def _build_grid(self, pts: np.ndarray, cell: float, max_cells: int):
-        """A voxel grid holding each cell's nearest sample point (a distance transform of
-        the rasterized samples, heights weighted by z_scale), so that attaching a particle
-        is one lookup instead of a KD-tree query. None when disabled or too large."""
-        if cell <= 0 or pts.shape[0] == 0:
-            return None
-        from scipy.ndimage import distance_transform_edt
+    # ----- costs -------------------------------------------------------------------------
+    def _cost(self, e: np.ndarray, phi: np.ndarray, up: np.ndarray, moving: np.ndarray) -> np.ndarray:
+        """How badly edge(s) `e` explain travel direction `phi` and climb `up` (radians;
+        inf for a missing edge). Broadcasts: e may be (M, K) with phi (M, 1)."""
+        geo = self.geo
+        ec = np.where(e >= 0, e, 0)
+        climb = np.abs(up) >= self.vertical_min
+        vert = geo.vertical[ec]
+        raw = np.abs(wrap_angle(geo.angle[ec] - phi))
+        ang = np.where(geo.sets_heading[ec], raw, self.max_branch_turn)  # zero-length: last resort
+        planar = np.where(moving, ang, 0.0) + np.where(climb, 1.0, 0.0)
+        good_way = np.sign(geo.dz[ec]) == np.sign(up)
+        tie = np.where(moving, 0.1 * raw / math.pi, 0.0)  # two ways up: the one ahead
+        vcost = np.where(climb, np.where(good_way, tie, math.pi), np.where(moving, math.pi, 0.0))
+        return np.where(e >= 0, np.where(vert, vcost, planar), np.inf)
 
-        size = np.array([cell, cell, cell])
-        lo = pts.min(axis=0) - np.array([10.0, 10.0, 2.0])
-        hi = pts.max(axis=0) + np.array([10.0, 10.0, 2.0])
-        shape = (np.ceil((hi - lo) / size).astype(np.int64) + 1)
-        if int(np.prod(shape)) > max_cells:
-            return None
-        idx = np.floor((pts - lo) / size).astype(np.int64)
-        empty = np.ones(tuple(shape), dtype=bool)
-        empty[idx[:, 0], idx[:, 1], idx[:, 2]] = False
-        owner = np.full(tuple(shape), -1, dtype=np.int64)
-        owner[idx[:, 0], idx[:, 1], idx[:, 2]] = np.arange(pts.shape[0])
-        ind = distance_transform_edt(empty, sampling=(cell, cell, cell * self.z_scale),
-                                     return_distances=False, return_indices=True)
-        nearest = owner[ind[0], ind[1], ind[2]].astype(np.int32).reshape(-1)
-        return lo, size, shape, nearest
-
-    def nearest_sample(self, xyz: np.ndarray) -> np.ndarray:
-        """Index of the nearest sample point (with the grid: to within about two cells)."""
-        if self.grid is None:
-            return self.tree.query(self._scaled(xyz), k=1)[1]
-        lo, size, shape, nearest = self.grid
-        i = np.floor((xyz - lo) / size).astype(np.int64)
-        np.clip(i, 0, shape - 1, out=i)
-        flat = (i[:, 0] * shape[1] + i[:, 1]) * shape[2] + i[:, 2]
-        return nearest[flat]
-
-    def nearest_segment(self, xyz: np.ndarray) -> np.ndarray:
-        """Index of the walkable segment whose sample point is nearest to each position."""
-        if self.grid is None:
-            return self.sample_seg[self.nearest_sample(xyz)]
-        if self._grid_seg is None:
-            self._grid_seg = self.sample_seg[self.grid[3]]  # the grid's owner → its segment
-        lo, size, shape, _ = self.grid
-        i = ((xyz - lo) / size).astype(np.int64)  # positions lie above lo: truncation = floor
-        np.clip(i, 0, shape - 1, out=i)
-        return self._grid_seg[(i[:, 0] * shape[1] + i[:, 1]) * shape[2] + i[:, 2]]
-
-    def _scaled(self, xyz: np.ndarray) -> np.ndarray:
-        out = np.array(xyz, dtype=float, copy=True)
-        out[:, 2] *= self.z_scale
-        return out
-
+    # ----- the model ---------------------------------------------------------------------
     def move(self, particles: Particles, event: dict[str, Any], rng: np.random.Generator) -> Particles:
-        a = self.arrays
+        geo = self.geo
         n = len(particles)
         f, s, u, r = (float(v) for v in event["delta"])
-        xyz = a.pos[particles.node].copy() if particles.xyz is None else particles.xyz.astype(float, copy=True)
-        heading = particles.heading.astype(float, copy=True)
-        weight = particles.weight.astype(float, copy=True)
-        dist = math.hypot(f, s)
-        st = self.trans_noise * dist + self.min_trans_noise
-        sr = self.rot_noise * abs(r) + self.rot_per_m * dist + self.min_rot_noise
-        z = rng.standard_normal((4, n), dtype=np.float32)
-        fn = f + st * z[0]
-        sn = s + st * z[1]
-        c, si = np.cos(heading), np.sin(heading)
-        xyz[:, 0] += c * fn - si * sn
-        xyz[:, 1] += si * fn + c * sn
-        xyz[:, 2] += u + (self.trans_noise * abs(u)) * z[2]
-        # attach to the graph: exact projection onto the nearest sample's segment
-        seg = self.nearest_segment(xyz)
-        pa, ab = np.take(self.seg_pa, seg, axis=0), np.take(self.seg_ab, seg, axis=0)
-        rel = xyz - pa
-        t = np.einsum("ij,ij->i", rel, ab) * self.seg_inv_den.take(seg)
-        np.clip(t, 0.0, 1.0, out=t)
-        proj = pa + ab * t[:, None]
-        diff = xyz - proj
-        diff[:, 2] *= self.z_scale
-        d2 = np.einsum("ij,ij->i", diff, diff)
-        weight *= np.maximum(np.exp(-d2 / (self.graph_sigma ** 2)), self.offgraph_weight)
-        if self.snap:
-            xyz = proj
+        if particles.edge is None or particles.frac is None:
+            edge, frac = geo.at_node(particles.node)
         else:
-            far = d2 > (3.0 * self.graph_sigma) ** 2
-            xyz[far] = proj[far]
-        node = np.where(t < 0.5, self.seg_a[seg], self.seg_b[seg])
-        if self.heading_snap > 0 and dist > 0.1:
-            # the edge direction (either way) nearest to the particle's travel direction
-            travel = heading + math.atan2(s, f)
-            dd = (self.seg_angle[seg] - travel + math.pi / 2) % math.pi - math.pi / 2
-            pull = self.seg_planar[seg] & (np.abs(dd) < self.snap_angle)
-            heading = heading + np.where(pull, self.heading_snap * dd, 0.0)
-        heading = heading + (r + sr * z[3])
-        heading += math.pi
-        np.remainder(heading, 2 * math.pi, out=heading)
-        heading -= math.pi
-        return Particles(node.astype(np.int64), heading, weight, xyz)
+            edge, frac = particles.edge.astype(np.int64, copy=True), particles.frac.astype(float, copy=True)
+        resid = (np.zeros((n, 2)) if particles.resid is None
+                 else particles.resid.astype(float, copy=True))
+        heading = particles.heading.astype(float, copy=True)
+        d0 = math.hypot(f, s)
+        z = rng.standard_normal((4, n))
+        st = math.hypot(self.trans_noise * d0, self.min_trans_noise * math.sqrt(d0))
+        fn, sn = f + st * z[0], s + st * z[1]
+        un = u + self.trans_noise * abs(u) * z[2]
+        sr = math.sqrt((self.rot_noise * r) ** 2 + self.rot_per_m ** 2 * d0
+                       + self.min_rot_noise ** 2 * abs(r))
+        dist = np.hypot(fn, sn)
+        phi = heading + np.arctan2(sn, fn)
+        moving = dist > _EPS
+        fac = np.ones(n)
+        g_old = self._g(resid)
+
+        edge, frac, flipped, switched = self._orient(edge, frac, phi, un, moving)
+        reset = switched
+        fac[reset] *= self._g(resid[reset]) / g_old[reset]
+        g_old[reset] = 1.0
+        resid[reset] = 0.0
+        resid[flipped, 0] *= -1.0
+        # along / across the (possibly new) edge; vertical edges take the planar part as is
+        off = wrap_angle(phi - geo.angle[edge])
+        vert0 = geo.vertical[edge] | ~geo.sets_heading[edge]
+        along = np.where(vert0, dist, dist * np.cos(off))
+        resid[:, 0] += np.where(vert0 | ~moving, 0.0, dist * np.sin(off))
+        walked, spread = self._walk(edge, frac, np.maximum(along, 0.0), un.copy(), phi,
+                                    moving, resid, fac, g_old)
+        fac *= self._g(resid) / g_old
+        heading = self._snap(heading, phi, edge, walked)
+        if spread.any() and self.vertical_heading_spread > 0:
+            pick = spread & (rng.random(n) < self.vertical_heading_spread)
+            heading[pick] = rng.uniform(-math.pi, math.pi, int(pick.sum()))
+        heading = wrap_angle(heading + r + sr * z[3])
+        node = geo.nearer_node(edge, frac)
+        xyz = geo.position(edge, frac)
+        weight = particles.weight * fac
+        return Particles(node.astype(np.int64), heading, weight, xyz, edge, frac, resid)
+
+    def _g(self, resid: np.ndarray) -> np.ndarray:
+        r2 = (resid ** 2).sum(axis=-1)
+        return np.maximum(np.exp(-r2 / self.graph_sigma ** 2), self.offgraph_weight)
+
+    def _orient(self, edge: np.ndarray, frac: np.ndarray, phi: np.ndarray, up: np.ndarray,
+                moving: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Turn particles whose edge does not fit the travel direction onto the reverse edge
+        or (near a node) any edge leaving it. Returns (edge, frac, flipped, switched)."""
+        geo = self.geo
+        n = edge.shape[0]
+        flipped = np.zeros(n, dtype=bool)
+        switched = np.zeros(n, dtype=bool)
+        cur = self._cost(edge, phi, up, moving)
+        idx = np.nonzero(cur > self.switch_angle)[0]
+        if idx.size == 0:
+            return edge, frac, flipped, switched
+        e, fr, ph, uu, mv = edge[idx], frac[idx], phi[idx][:, None], up[idx][:, None], moving[idx][:, None]
+        near_src = fr < 0.5
+        node = np.where(near_src, geo.src[e], geo.dst[e])
+        dnode = np.where(near_src, fr, 1.0 - fr) * geo.planar[e]
+        rev = geo.rev[e]
+        outs = geo.nbr[node]
+        outs = np.where((dnode <= self.branch_reach)[:, None], outs, -1)
+        cand = np.concatenate([e[:, None], rev[:, None], outs], axis=1)
+        cost = self._cost(cand, ph, uu, mv)
+        j = np.argmin(cost, axis=1)
+        rows = np.arange(idx.size)
+        best = cand[rows, j]
+        planar_best = np.maximum(geo.planar[np.where(best >= 0, best, 0)], _EPS)
+        frac_out = np.clip(dnode / planar_best, 0.0, 1.0)
+        frac_out = np.where(geo.sets_heading[np.where(best >= 0, best, 0)], frac_out, 0.0)
+        new_frac = np.select([j == 0, j == 1], [fr, 1.0 - fr], frac_out)
+        edge = edge.copy()
+        frac = frac.copy()
+        edge[idx] = best
+        frac[idx] = new_frac
+        flipped[idx] = j == 1
+        switched[idx] = j >= 2
+        return edge, frac, flipped, switched
+
+    def _walk(self, edge: np.ndarray, frac: np.ndarray, dist: np.ndarray, up: np.ndarray,
+              phi: np.ndarray, moving: np.ndarray, resid: np.ndarray, fac: np.ndarray,
+              g_old: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Walk `dist` metres (and climb `up`) along the graph, in place on edge/frac/resid.
+        Returns (planar metres walked, bool: crossed a vertical edge)."""
+        geo = self.geo
+        n = edge.shape[0]
+        walked = np.zeros(n)
+        spread = np.zeros(n, dtype=bool)
+        act = np.nonzero((dist > _EPS) | (np.abs(up) >= self.vertical_min))[0]
+        for _ in range(self.max_edges):
+            if act.size == 0:
+                break
+            e, fr, P, U = edge[act], frac[act], dist[act], up[act]
+            vert = geo.vertical[e]
+            plen, dz = geo.planar[e], geo.dz[e]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                need_v = np.where(np.sign(dz) == np.sign(U), np.abs(U) / np.abs(dz), 0.0)
+                need_p = np.where(plen > _EPS, P / plen, np.where(P > _EPS, np.inf, 0.0))
+            need = np.where(vert, need_v, need_p)
+            dfr = np.minimum(need, 1.0 - fr)
+            fr = fr + dfr
+            P = np.maximum(P - plen * dfr, 0.0)
+            U = U - dz * dfr
+            walked[act] += plen * dfr
+            frac[act] = fr
+            left = (P > _EPS) | (np.abs(U) >= self.vertical_min)
+            at_end = fr >= 1.0 - 1e-9
+            spread[act[at_end & vert & (dfr > 0)]] = True
+            # motion left mid-edge cannot be explained (walking flat on stairs, climbing on a corridor)
+            stuck = left & ~at_end
+            go = left & at_end
+            nxt = np.full(act.size, -1, dtype=np.int64)
+            if go.any():
+                gi = np.nonzero(go)[0]
+                cand = geo.nbr[geo.dst[e[gi]]]
+                cost = self._cost(cand, phi[act[gi]][:, None], U[gi][:, None], (P[gi] > _EPS)[:, None])
+                j = np.argmin(cost, axis=1)
+                c = cost[np.arange(gi.size), j]
+                ok = c <= self.max_branch_turn
+                nxt[gi[ok]] = cand[np.arange(gi.size), j][ok]
+                stuck[gi[~ok]] = True
+            si = act[stuck]
+            resid[si, 1] += P[stuck] + np.abs(U[stuck])
+            moved = nxt >= 0
+            mi = act[moved]
+            if mi.size:
+                fac[mi] *= self._g(resid[mi]) / g_old[mi]
+                g_old[mi] = 1.0
+                resid[mi] = 0.0
+                edge[mi] = nxt[moved]
+                frac[mi] = 0.0
+            dist[act] = np.where(moved, P, 0.0)
+            up[act] = np.where(moved, U, 0.0)
+            act = mi
+        if act.size:  # more edges than max_edges in one increment: the rest is unexplained
+            resid[act, 1] += dist[act] + np.abs(up[act])
+        return walked, spread
+
+    def _snap(self, heading: np.ndarray, phi: np.ndarray, edge: np.ndarray,
+              walked: np.ndarray) -> np.ndarray:
+        """Pull the heading toward the direction of the edge walked along."""
+        if self.heading_snap <= 0:
+            return heading
+        geo = self.geo
+        err = wrap_angle(geo.angle[edge] - phi)
+        share = 1.0 - (1.0 - self.heading_snap) ** (walked / self.snap_length)
+        pull = geo.sets_heading[edge] & (np.abs(err) < self.snap_angle) & (walked > 0)
+        return heading + np.where(pull, share * err, 0.0)
 
 
 @hookimpl

@@ -32,11 +32,17 @@ def _fmt_counts(c: dict) -> str:
 
 
 def cmd_build_map(args: argparse.Namespace) -> int:
+    from signloc.atomic import check_writable, ensure_dir, write_text
     from signloc.graph.load import output_format, save_graph
     from signloc.mapping.venue import build_venue, load_venue
 
     out = Path(args.out)
-    output_format(out)  # refuse an unknown extension before building
+    output_format(out)  # refuse an unknown extension or an unwritable path before building
+    check_writable(out, what="graph")
+    if args.summary:
+        check_writable(args.summary, what="summary")
+    if args.plot:
+        ensure_dir(args.plot, what="plot folder")
     venue = load_venue(args.venue)
     progress = not args.no_progress and sys.stderr.isatty()
     result = build_venue(venue, progress=progress)
@@ -47,10 +53,9 @@ def cmd_build_map(args: argparse.Namespace) -> int:
     if result.graph is None or (requested and not built):
         raise SignlocError(f"nothing could be built ({requested} floor(s) requested, none "
                            "built; see the summary above)", path=venue.path)
-    out.parent.mkdir(parents=True, exist_ok=True)
     save_graph(result.graph, out)
     if args.summary:
-        Path(args.summary).write_text(json.dumps(summary, indent=2, default=str) + "\n")
+        write_text(args.summary, json.dumps(summary, indent=2, default=str) + "\n", what="summary")
     if args.plot:
         from signloc.mapping.plots import plot_build
 

@@ -41,7 +41,7 @@ def _floor_of(graph, node: Any) -> str:
 
 def plot_sequence(graph, snapshots: list[dict[str, Any]], out: Path, title: str) -> None:
     """Small multiples: one panel per sign (particles, estimate, ground truth)."""
-    from signloc.plot import draw_graph, floor_groups, new_figure
+    from signloc.plot import draw_graph, floor_groups, new_figure, save_figure
 
     groups = floor_groups(graph)
     fig, axes = new_figure(max(len(snapshots), 1), panel_size=4.5)
@@ -98,15 +98,13 @@ def plot_sequence(graph, snapshots: list[dict[str, Any]], out: Path, title: str)
         axes[0].legend(list(keep.values()), list(keep.keys()), loc="upper left", fontsize=6)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
+    save_figure(fig, out, dpi=110)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from signloc.atomic import ensure_dir, write_text
     from signloc.cli.common import config_from_args
     from signloc.evaluation import format_table, heading_ok, score_sequence, scores_json
     from signloc.graph.load import load_graph
@@ -117,7 +115,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     seq_dir, res_dir, fig_dir = out / "sequences", out / "results", out / "figures"
     for d in (seq_dir, res_dir, fig_dir):
-        d.mkdir(parents=True, exist_ok=True)
+        ensure_dir(d, what="demo folder")
     graph = load_graph(args.graph)
     config = config_from_args(args)
     print(f"simulating {args.n} {args.noise} sequences of {args.signs} signs "
@@ -150,6 +148,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
             plot_sequence(graph, snaps, fig_dir / f"{path.stem}.png",
                           f"{path.stem}: localized at {sc.label}")
     print(format_table(scores))
-    (out / "metrics.json").write_text(json.dumps(scores_json(scores), indent=2))
+    write_text(out / "metrics.json", json.dumps(scores_json(scores), indent=2), what="metrics")
     print(f"sequences, results, figures and metrics.json in {out}")
     return 0

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
 
 def add_parser(sub) -> None:
@@ -16,12 +15,13 @@ def add_parser(sub) -> None:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
+    from signloc.atomic import check_writable, write_text
     from signloc.evaluation import evaluate_dirs, format_table, scores_json
 
+    if args.json:
+        check_writable(args.json, what="metrics")
     scores = evaluate_dirs(args.sequences, args.results)
     print(format_table(scores))
     if args.json:
-        out = Path(args.json)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(scores_json(scores), indent=2))
+        write_text(args.json, json.dumps(scores_json(scores), indent=2), what="metrics")
     return 0

@@ -27,9 +27,14 @@ def add_parser(sub) -> None:
 
 
 def cmd_eval_signs(args: argparse.Namespace) -> int:
+    from signloc.atomic import check_writable, write_text
     from signloc.cli.parse_sign_cmd import make_pipeline
     from signloc.signs.evaluation import evaluate, read_annotations
 
+    if not 0.0 <= args.label_threshold <= 1.0:
+        raise SignlocError(f"--label-threshold must be in [0, 1], got {args.label_threshold}")
+    if args.json_out:
+        check_writable(args.json_out, what="metrics")
     images = Path(args.images)
     if not images.is_dir():
         raise SignlocError("not a folder", path=images)
@@ -48,8 +53,6 @@ def cmd_eval_signs(args: argparse.Namespace) -> int:
             if not s.exact and s.annotated:
                 print(f"{s.image}: " + "; ".join(s.errors))
     if args.json_out:
-        out = Path(args.json_out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(ev.summary(), indent=2) + "\n", encoding="utf-8")
-        print(f"wrote {out}")
+        write_text(args.json_out, json.dumps(ev.summary(), indent=2) + "\n", what="metrics")
+        print(f"wrote {args.json_out}")
     return 0

@@ -74,7 +74,6 @@ def to_geojson(graph: NavGraph) -> dict[str, Any]:
 
 
 def write_geojson(graph: NavGraph, path: str | Path) -> None:
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(to_geojson(graph)), encoding="utf-8")
-    tmp.replace(path)
+    from signloc.atomic import write_text
+
+    write_text(path, json.dumps(to_geojson(graph)), what="graph")

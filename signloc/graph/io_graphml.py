@@ -47,7 +47,10 @@ def write_graphml(graph: NavGraph, path: str | Path) -> None:
     out.graph["signloc_meta"] = json.dumps(doc["meta"])
     out.graph["signloc_id_type"] = id_type
     out.graph["signloc_json_keys"] = json.dumps(sorted(json_keys))
-    nx.write_graphml(out, str(path))
+    from signloc.atomic import atomic_path
+
+    with atomic_path(path, what="graph") as tmp:
+        nx.write_graphml(out, str(tmp))
 
 
 def read_graphml(path: str | Path) -> NavGraph:

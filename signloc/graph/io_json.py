@@ -57,15 +57,15 @@ def write_json(graph: NavGraph, path: str | Path) -> None:
     """Write the native JSON file (gzip if the name ends in .gz); one item per line."""
     path = Path(path)
     doc = to_dict(graph)
-    tmp = path.with_name(path.name + ".tmp")
-    with _open_text(tmp, "w", gz=path.name.endswith(".gz")) as f:
+    from signloc.atomic import atomic_path
+
+    with atomic_path(path, what="graph") as tmp, _open_text(tmp, "w", gz=path.name.endswith(".gz")) as f:
         meta = json.dumps(doc["meta"], sort_keys=True)
         f.write(f'{{"signloc_format": {FORMAT_VERSION},\n "meta": {meta},\n "nodes": [\n')
         f.write(",\n".join("  " + json.dumps(n, separators=(", ", ": ")) for n in doc["nodes"]))
         f.write('\n ],\n "edges": [\n')
         f.write(",\n".join("  " + json.dumps(e, separators=(", ", ": ")) for e in doc["edges"]))
         f.write("\n ]\n}\n")
-    tmp.replace(path)  # never leave a half-written graph behind
 
 
 def read_json(path: str | Path) -> NavGraph:

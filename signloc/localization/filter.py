@@ -31,6 +31,7 @@ from signloc.localization.resample import (
     reciprocal_draw,
     reciprocal_share,
 )
+from signloc.localization.topometric import EdgeGeometry
 from signloc.particles import Particles
 from signloc.types import Cue
 
@@ -79,6 +80,7 @@ class ParticleFilter:
         self.particles: Particles | None = None
         self.lost = False
         self.topometric = False
+        self._geo: EdgeGeometry | None = None
 
     # ----- initialization ----------------------------------------------------------------
     def _state(self, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -88,9 +90,23 @@ class ParticleFilter:
     def _set(self, node: np.ndarray, heading: np.ndarray, weight: np.ndarray | None = None) -> None:
         n = node.shape[0]
         w = np.full(n, 1.0 / n) if weight is None else weight / weight.sum()
-        xyz = self.arrays.pos[node].copy() if self.topometric else None
-        self.particles = Particles(node.astype(np.int64), wrap_angle(heading.astype(float)), w, xyz)
+        self.particles = Particles(node.astype(np.int64), wrap_angle(heading.astype(float)), w)
+        if self.topometric:
+            self._place_on_graph(self.particles)
         self.lost = False
+
+    @property
+    def geometry(self) -> EdgeGeometry:
+        """Per-edge arrays for topometric particles (built on first use)."""
+        if self._geo is None:
+            self._geo = EdgeGeometry.for_graph(self.graph)
+        return self._geo
+
+    def _place_on_graph(self, p: Particles) -> None:
+        """Give particles that only know their node an edge, a fraction and a position."""
+        p.edge, p.frac = self.geometry.at_node(p.node)
+        p.resid = np.zeros((len(p), 2))
+        p.xyz = self.arrays.pos[p.node].copy()
 
     def init_global(self, n: int | None = None, topometric: bool | None = None) -> None:
         """Uniform over traversable nodes × headings: one particle per state when n is 0 or
@@ -219,6 +235,7 @@ class ParticleFilter:
         heading = np.empty(n)
         np.take(p.heading, keep, out=heading[:k])
         heading[k:] = chead[rec]
+        topo = self._resample_topometric(p, keep, cnode[rec]) if p.edge is not None else None
         if rec.size and self.state_headings.size > 1:
             # spread reciprocal headings over their sector
             half = math.pi / self.state_headings.size
@@ -230,13 +247,38 @@ class ParticleFilter:
         heading += math.pi
         np.remainder(heading, 2 * math.pi, out=heading)
         heading -= math.pi
+        w = np.full(n, 1.0 / n)
+        if topo is not None:
+            edge, frac, resid = topo
+            geo = self.geometry
+            self.particles = Particles(geo.nearer_node(edge, frac), heading, w,
+                                       geo.position(edge, frac), edge, frac, resid)
+            return
         xyz = None
         if p.xyz is not None:
             xyz = np.concatenate([p.xyz[keep], self.arrays.pos[cnode[rec]]])
             xj = float(self.p["xyz_jitter"])
             if xj > 0:
                 xyz[:, :2] += self.rng.normal(0.0, xj, (n, 2))
-        self.particles = Particles(node, heading, np.full(n, 1.0 / n), xyz)
+        self.particles = Particles(node, heading, w, xyz)
+
+    def _resample_topometric(self, p: Particles, keep: np.ndarray,
+                             new_nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(edge, frac, resid) of the resampled particles: kept ones jittered by
+        ``xyz_jitter`` metres along their edge, reciprocal ones at their node."""
+        geo = self.geometry
+        assert p.edge is not None and p.frac is not None
+        e_new, f_new = geo.at_node(new_nodes)
+        edge = np.concatenate([p.edge[keep], e_new])
+        frac = np.concatenate([p.frac[keep], f_new])
+        resid = np.zeros((edge.size, 2))
+        if p.resid is not None:
+            resid[:keep.size] = p.resid[keep]
+        xj = float(self.p["xyz_jitter"])
+        if xj > 0 and keep.size:
+            step = self.rng.normal(0.0, xj, keep.size)
+            frac[:keep.size] = geo.along(edge[:keep.size], frac[:keep.size], step)
+        return edge, frac, resid
 
     # ----- motion ------------------------------------------------------------------------
     def move(self, event: dict[str, Any]) -> None:
@@ -245,10 +287,12 @@ class ParticleFilter:
         model = self.motion.get(event["type"])
         if model is None:
             raise ValueError(f"no motion model handles {event['type']!r} events")
-        if event["type"] == "odometry" and p.xyz is None:
-            p.xyz = self.arrays.pos[p.node].copy()
+        if event["type"] == "odometry" and p.edge is None:
+            self._place_on_graph(p)
             self.topometric = True
         q = model.move(p, event, self.rng)
+        if self.topometric and q.edge is None:  # a topological move: back onto the graph
+            self._place_on_graph(q)
         w = np.asarray(q.weight, dtype=float)
         tot = float(w.sum())
         if not math.isfinite(tot) or tot <= 0:

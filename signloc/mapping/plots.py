@@ -64,11 +64,11 @@ def _draw_exterior(ax, wkt_text: str | None, **style: Any) -> None:
 
 def plot_build(result, out_dir: Path) -> list[Path]:
     """Write the overlay PNGs of a `BuildResult` into `out_dir`; returns the files."""
-    from signloc.plot import draw_graph, new_figure
+    from signloc.atomic import ensure_dir
+    from signloc.plot import draw_graph, new_figure, save_figure
 
-    out_dir.mkdir(parents=True, exist_ok=True)
+    ensure_dir(out_dir, what="plot folder")
     written: list[Path] = []
-    import matplotlib.pyplot as plt
 
     for fr in result.floors:
         if fr.graph is None:
@@ -107,8 +107,7 @@ def plot_build(result, out_dir: Path) -> list[Path]:
         ax.set_title(f"{fr.building}/{fr.floor}{iou}{status}"[:120], fontsize=9)
         path = out_dir / f"floor_{_safe(fr.building)}_{_safe(fr.floor)}.png"
         fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        save_figure(fig, path, dpi=110)
         written.append(path)
 
     g = result.graph
@@ -135,7 +134,6 @@ def plot_build(result, out_dir: Path) -> list[Path]:
                      f"{len(g)} nodes, {len(floors)} floors", fontsize=9)
         path = out_dir / "stitched.png"
         fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        save_figure(fig, path, dpi=110)
         written.append(path)
     return written

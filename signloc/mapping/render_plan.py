@@ -383,21 +383,22 @@ def write_plan(out_dir: str | Path, seed: int, style: str = "lines", layout: str
 
     from PIL import Image
 
+    from signloc.atomic import atomic_path, ensure_dir, write_text
     from signloc.graph.load import save_graph
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = ensure_dir(out_dir, what="plan folder")
     plan = generate_plan(seed, layout)
     img, params = render(plan, style, px_per_m, scale_bar=scale_bar)
     graph = plan_graph(plan, floor=floor)
     stem = f"plan_{seed}_{style}"
     png = out / f"{stem}.png"
-    Image.fromarray(img).save(png)
+    with atomic_path(png, what="plan image") as tmp:
+        Image.fromarray(img).save(tmp, format="PNG")
     gpath = out / f"{stem}.graph.json"
     save_graph(graph, gpath)
     params = {**params, "floor": floor}
     ppath = out / f"{stem}.params.json"
-    ppath.write_text(json.dumps(params, indent=1) + "\n")
+    write_text(ppath, json.dumps(params, indent=1) + "\n", what="plan parameters")
     c = graph.counts()["nodes"]
     return {"image": str(png), "graph": str(gpath), "params": str(ppath), "layout": plan.layout,
             "style": style, "nodes": dict(c)}

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -188,19 +187,9 @@ def write_annotations(
         seen.add(image)
         record = {"image": image, "cues": _cues_for_write(image, cues, p)}
         lines.append(json.dumps(record, ensure_ascii=False))
-    data = "".join(line + "\n" for line in lines)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(data)
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    from signloc.atomic import write_text
+
+    write_text(p, "".join(line + "\n" for line in lines), what="annotations")
     return p
 
 

@@ -561,7 +561,6 @@ def render_dataset(out_dir: str | Path, n: int, seed: int = 0, graph: NavGraph |
                    no_sign: int = 0, width_frac: tuple[float, float] = (0.55, 0.9)) -> Path:
     """Write `n` sign images (JPEG) and ``annotations.jsonl`` under `out_dir`; plus `no_sign`
     frames without any sign (annotated with no cues). Returns the annotation file."""
-    import cv2
 
     from signloc.graph.load import load_graph
 
@@ -569,15 +568,16 @@ def render_dataset(out_dir: str | Path, n: int, seed: int = 0, graph: NavGraph |
     labels = sign_labels(graph)
     if len(labels) < 5:
         raise ValueError("the graph has too few sign-like place labels to render signs")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    from signloc.atomic import ensure_dir, write_bytes, write_text
+
+    out = ensure_dir(out_dir, what="image folder")
     rng = np.random.default_rng(seed)
     lines = []
     for i in range(n):
         cues, layout = random_sign_cues(labels, rng)
         sign = render_sign(cues, rng, size=size, layout=layout, width_frac=width_frac)
         name = f"{prefix}_{i:04d}.jpg"
-        cv2.imwrite(str(out / name), sign.image, [cv2.IMWRITE_JPEG_QUALITY, quality])
+        write_bytes(out / name, _jpeg(sign.image, quality), what="sign image")
         lines.append(sign.annotation(name))
     for j in range(no_sign):
         img = _background(size[1], size[0], rng)
@@ -589,13 +589,21 @@ def render_dataset(out_dir: str | Path, n: int, seed: int = 0, graph: NavGraph |
             img = f.draw(img, text, tx, ty, (20, 20, 160))
         img = degrade(img, rng)
         name = f"{prefix}_nosign_{j:04d}.jpg"
-        cv2.imwrite(str(out / name), img, [cv2.IMWRITE_JPEG_QUALITY, quality])
+        write_bytes(out / name, _jpeg(img, quality), what="sign image")
         lines.append({"image": name, "cues": [], "layout": "none", "panel": None})
     ann = out / "annotations.jsonl"
-    with ann.open("w", encoding="utf-8") as fh:
-        for rec in lines:
-            fh.write(json.dumps(rec) + "\n")
+    write_text(ann, "".join(json.dumps(rec) + "\n" for rec in lines), what="annotations")
     return ann
+
+
+def _jpeg(img: np.ndarray, quality: int) -> bytes:
+    """JPEG bytes of a BGR image."""
+    import cv2
+
+    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, quality])
+    if not ok:
+        raise ValueError("could not encode a JPEG image")
+    return buf.tobytes()
 
 
 def render_sequence_images(sequence_events: Iterable[dict[str, Any]], graph: NavGraph | None,
@@ -608,12 +616,11 @@ def render_sequence_images(sequence_events: Iterable[dict[str, Any]], graph: Nav
     ``truth`` (what the picture shows, for checking). Other events pass through unchanged.
     Write the returned events next to `out_dir` (paths are relative to it).
     """
-    import cv2
 
+    from signloc.atomic import ensure_dir, write_bytes
     from signloc.directions import ALL, distribution_vector
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = ensure_dir(out_dir, what="image folder")
     rng = np.random.default_rng(seed)
     result: list[dict[str, Any]] = []
     k = 0
@@ -635,7 +642,7 @@ def render_sequence_images(sequence_events: Iterable[dict[str, Any]], graph: Nav
         else:
             img = degrade(_background(size[1], size[0], rng), rng)
         name = f"{k:06d}.jpg"
-        cv2.imwrite(str(out / name), img, [cv2.IMWRITE_JPEG_QUALITY, quality])
+        write_bytes(out / name, _jpeg(img, quality), what="sign image")
         new["path"] = f"{out.name}/{name}"
         new["truth"] = [{"label": lab, "direction": d} for lab, d in cues]
         result.append(new)

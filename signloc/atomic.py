@@ -1,0 +1,123 @@
+"""Atomic output files: every command writes through these helpers.
+
+A file is written to a temporary name next to its destination and renamed over it only
+when complete, so that an existing good file is never replaced by a partial one (an
+error half-way leaves the old file as it was). A path that cannot be written (its parent
+is a file, it is a folder, no permission) is bad input: `SignlocError`, exit status 2.
+
+Usage::
+
+    with atomic_open("out.jsonl") as fh:        # text; "wb" for bytes
+        fh.write(...)
+    with atomic_path("fig.png") as tmp:         # for writers that want a file name
+        fig.savefig(tmp)                        # (the temporary name keeps the suffix)
+    write_text("metrics.json", text)
+    out_dir = ensure_dir("seqs", what="sequence folder")
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO, Any
+
+from signloc.errors import SignlocError
+
+
+def _fail(path: Path, what: str, exc: OSError) -> SignlocError:
+    reason = exc.strerror or str(exc)
+    if isinstance(exc, IsADirectoryError) or path.is_dir():
+        reason = "it is a folder"
+    elif isinstance(exc, NotADirectoryError | FileExistsError):
+        reason = "a parent of it is a file, not a folder"
+    return SignlocError(f"cannot write {what}: {reason}", path=path)
+
+
+def ensure_dir(path: str | os.PathLike[str], what: str = "output folder") -> Path:
+    """Create the folder `path` (and its parents); SignlocError when that is impossible
+    (a file stands where a folder is needed, no permission)."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise SignlocError(f"cannot write {what}: a file exists where a folder is needed", path=p)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _fail(p, what, exc) from None
+    return p
+
+
+def check_writable(path: str | os.PathLike[str], what: str = "output") -> Path:
+    """Fail early (SignlocError) when `path` cannot become a file: it is a folder, or a
+    parent is a file or cannot be created. Creates missing parent folders."""
+    p = Path(path)
+    if p.is_dir():
+        raise SignlocError(f"cannot write {what}: it is a folder", path=p)
+    ensure_dir(p.parent if str(p.parent) else ".", what=f"{what} (its folder)")
+    if not os.access(p.parent if str(p.parent) else ".", os.W_OK):
+        raise SignlocError(f"cannot write {what}: permission denied", path=p)
+    return p
+
+
+_MODE: list[int] = []
+
+
+def _file_mode() -> int:
+    """0666 less the process umask: the mode `open` would have given a new file."""
+    if not _MODE:
+        mask = os.umask(0o022)
+        os.umask(mask)
+        _MODE.append(0o666 & ~mask)
+    return _MODE[0]
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike[str], what: str = "output") -> Iterator[Path]:
+    """A temporary file name beside `path` (same suffix); renamed to `path` when the
+    block ends without an exception, removed otherwise."""
+    p = check_writable(path, what)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=f".tmp{''.join(p.suffixes[-1:])}",
+                                   dir=p.parent if str(p.parent) else ".")
+    except OSError as exc:
+        raise _fail(p, what, exc) from None
+    os.close(fd)
+    tmp_path = Path(tmp)
+    os.chmod(tmp_path, _file_mode())  # mkstemp's 0600 would stick to the result
+    try:
+        yield tmp_path
+        try:
+            os.replace(tmp_path, p)
+        except OSError as exc:
+            raise _fail(p, what, exc) from None
+    finally:
+        with contextlib.suppress(OSError):
+            tmp_path.unlink()
+
+
+@contextlib.contextmanager
+def atomic_open(path: str | os.PathLike[str], mode: str = "w", what: str = "output",
+                encoding: str | None = "utf-8", **kwargs: Any) -> Iterator[IO[Any]]:
+    """`open` for writing, atomically (see the module docstring). Mode "w" or "wb"."""
+    if mode not in ("w", "wb", "wt"):
+        raise ValueError(f"atomic_open writes whole files: mode 'w' or 'wb', got {mode!r}")
+    with atomic_path(path, what) as tmp:
+        enc = None if "b" in mode else encoding
+        with open(tmp, mode, encoding=enc, **kwargs) as fh:
+            yield fh
+
+
+def write_text(path: str | os.PathLike[str], text: str, what: str = "output") -> Path:
+    """Write a whole text file atomically."""
+    with atomic_open(path, "w", what=what) as fh:
+        fh.write(text)
+    return Path(path)
+
+
+def write_bytes(path: str | os.PathLike[str], data: bytes, what: str = "output") -> Path:
+    """Write a whole binary file atomically."""
+    with atomic_open(path, "wb", what=what) as fh:
+        fh.write(data)
+    return Path(path)
