@@ -15,8 +15,9 @@ class Particles:
 
     Topometric particles also carry their place on the walkable graph
     (`signloc.localization.topometric`): ``edge`` (a walkable CSR edge index), ``frac``
-    (the fraction travelled along it) and ``resid`` (N×2: sideways and unexplained
-    motion, metres, accumulated on the current edge by the odometry model)."""
+    (the fraction travelled along it) and ``resid`` (N×3, metres: sideways drift and
+    unexplained motion on the current edge, distance walked since the last turn; kept by
+    the odometry model)."""
 
     node: np.ndarray
     heading: np.ndarray

@@ -25,6 +25,11 @@ if TYPE_CHECKING:
     from signloc.graph.model import NavGraph
 
 EVENT_TYPES: tuple[str, ...] = ("sign", "action", "odometry", "image")
+#: Largest odometry translation (m, per component) and rotation (rad) one increment may
+#: carry: more is not a robot's motion but a corrupt log (an increment per corridor is
+#: tens of metres, a street block a few hundred).
+MAX_ODOMETRY_STEP = 1000.0
+MAX_ODOMETRY_TURN = 100.0
 #: Direction names an `action` move may use (planar ones, UP and DOWN).
 MOVE_NAMES: tuple[str, ...] = tuple(n for n in ALL if n != LOCATIONAL)
 
@@ -133,6 +138,12 @@ def parse_event(obj: Any, graph: NavGraph | None = None) -> tuple[str, dict[str,
         if not isinstance(delta, list) or len(delta) != 4:
             raise ValueError("odometry delta must be [forward, sideways, up, rotation]")
         data["delta"] = [_num(v, "odometry delta") for v in delta]
+        if max(abs(v) for v in data["delta"][:3]) > MAX_ODOMETRY_STEP:
+            raise ValueError(f"odometry delta {delta!r}: a translation over "
+                             f"{MAX_ODOMETRY_STEP:g} m in one increment is not plausible")
+        if abs(data["delta"][3]) > MAX_ODOMETRY_TURN:
+            raise ValueError(f"odometry delta {delta!r}: a rotation over "
+                             f"{MAX_ODOMETRY_TURN:g} rad in one increment is not plausible")
     else:  # image
         path = obj.get("path")
         if not isinstance(path, str) or not path:

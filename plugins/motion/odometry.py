@@ -123,23 +123,26 @@ class OdometryMotion:
             edge, frac = geo.at_node(particles.node)
         else:
             edge, frac = particles.edge.astype(np.int64, copy=True), particles.frac.astype(float, copy=True)
-        resid = (np.zeros((n, 2)) if particles.resid is None
+        resid = (np.zeros((n, 3)) if particles.resid is None
                  else particles.resid.astype(float, copy=True))
         heading = particles.heading.astype(float, copy=True)
         d0 = math.hypot(f, s)
         z = rng.standard_normal((4, n))
-        st = math.hypot(self.trans_noise * d0, self.min_trans_noise * math.sqrt(d0))
-        fn, sn = f + st * z[0], s + st * z[1]
+        # scale noise on the travelled distance plus a random walk; the sideways part of
+        # the increment is the robot's own measurement (its noise would be rate-dependent
+        # sideways drift)
+        scale = 1.0 + self.trans_noise * z[0]
+        dist = np.maximum(d0 * scale + self.min_trans_noise * math.sqrt(d0) * z[1], 0.0)
         un = u + self.trans_noise * abs(u) * z[2]
         sr = math.sqrt((self.rot_noise * r) ** 2 + self.rot_per_m ** 2 * d0
                        + self.min_rot_noise ** 2 * abs(r))
-        dist = np.hypot(fn, sn)
-        phi = heading + np.arctan2(sn, fn)
+        phi = heading + math.atan2(s, f)
         moving = dist > _EPS
         fac = np.ones(n)
         g_old = self._g(resid)
 
-        edge, frac, flipped, switched = self._orient(edge, frac, phi, un, moving)
+        edge, frac, flipped, switched, snap_w = self._orient(edge, frac, phi, un, moving, resid)
+        fac *= snap_w
         reset = switched
         fac[reset] *= self._g(resid[reset]) / g_old[reset]
         g_old[reset] = 1.0
@@ -149,7 +152,8 @@ class OdometryMotion:
         off = wrap_angle(phi - geo.angle[edge])
         vert0 = geo.vertical[edge] | ~geo.sets_heading[edge]
         along = np.where(vert0, dist, dist * np.cos(off))
-        resid[:, 0] += np.where(vert0 | ~moving, 0.0, dist * np.sin(off))
+        resid[:, 0] += np.where(vert0 | ~moving, 0.0, self._drift(off, dist))
+        resid[:, 2] += dist
         walked, spread = self._walk(edge, frac, np.maximum(along, 0.0), un.copy(), phi,
                                     moving, resid, fac, g_old)
         fac *= self._g(resid) / g_old
@@ -163,45 +167,65 @@ class OdometryMotion:
         weight = particles.weight * fac
         return Particles(node.astype(np.int64), heading, weight, xyz, edge, frac, resid)
 
+    def _drift(self, off: np.ndarray, dist: np.ndarray) -> np.ndarray:
+        """Sideways drift over `dist` metres walked with heading error `off` that the heading
+        pull shrinks by (1 − heading_snap) every snap_length metres: the integral, so that
+        it is the same however the walk is split."""
+        q = 1.0 - self.heading_snap
+        pulled = np.abs(off) < self.snap_angle
+        if 0.0 < q < 1.0:
+            lam = self.snap_length / math.log(1.0 / q)
+            eff = lam * (1.0 - q ** (dist / self.snap_length))
+        elif q <= 0.0:
+            eff = np.zeros_like(dist)
+        else:
+            eff = dist
+        return np.sin(off) * np.where(pulled, eff, dist)
+
     def _g(self, resid: np.ndarray) -> np.ndarray:
-        r2 = (resid ** 2).sum(axis=-1)
+        r2 = (resid[..., :2] ** 2).sum(axis=-1)
         return np.maximum(np.exp(-r2 / self.graph_sigma ** 2), self.offgraph_weight)
 
     def _orient(self, edge: np.ndarray, frac: np.ndarray, phi: np.ndarray, up: np.ndarray,
-                moving: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                moving: np.ndarray, resid: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Turn particles whose edge does not fit the travel direction onto the reverse edge
-        or (near a node) any edge leaving it. Returns (edge, frac, flipped, switched)."""
+        or onto an edge leaving one of its end nodes. A turn happens at a node: the node may
+        be as far as the distance walked since the last turn is uncertain (``branch_reach``
+        + 3 σ, σ = ``trans_noise`` × distance), and the particle pays exp(-(d/σ')²/2) for a
+        node d metres away. Returns (edge, frac, flipped, switched, weight factor)."""
         geo = self.geo
         n = edge.shape[0]
         flipped = np.zeros(n, dtype=bool)
         switched = np.zeros(n, dtype=bool)
+        wfac = np.ones(n)
         cur = self._cost(edge, phi, up, moving)
         idx = np.nonzero(cur > self.switch_angle)[0]
         if idx.size == 0:
-            return edge, frac, flipped, switched
+            return edge, frac, flipped, switched, wfac
         e, fr, ph, uu, mv = edge[idx], frac[idx], phi[idx][:, None], up[idx][:, None], moving[idx][:, None]
-        near_src = fr < 0.5
-        node = np.where(near_src, geo.src[e], geo.dst[e])
-        dnode = np.where(near_src, fr, 1.0 - fr) * geo.planar[e]
-        rev = geo.rev[e]
-        outs = geo.nbr[node]
-        outs = np.where((dnode <= self.branch_reach)[:, None], outs, -1)
-        cand = np.concatenate([e[:, None], rev[:, None], outs], axis=1)
-        cost = self._cost(cand, ph, uu, mv)
+        sig = self.branch_reach + self.trans_noise * resid[idx, 2]
+        reach = self.branch_reach + 3.0 * self.trans_noise * resid[idx, 2]
+        plen = geo.reach_len[e]
+        parts, dists = [e[:, None], geo.rev[e][:, None]], [np.zeros((idx.size, 2))]
+        for node, dn in ((geo.src[e], fr * plen), (geo.dst[e], (1.0 - fr) * plen)):
+            outs = np.where((dn <= reach)[:, None], geo.nbr[node], -1)
+            parts.append(outs)
+            dists.append(np.broadcast_to(dn[:, None], outs.shape))
+        cand = np.concatenate(parts, axis=1)
+        dist = np.concatenate(dists, axis=1)
+        cost = self._cost(cand, ph, uu, mv) + 0.1 * (dist / sig[:, None]) ** 2
         j = np.argmin(cost, axis=1)
         rows = np.arange(idx.size)
         best = cand[rows, j]
-        planar_best = np.maximum(geo.planar[np.where(best >= 0, best, 0)], _EPS)
-        frac_out = np.clip(dnode / planar_best, 0.0, 1.0)
-        frac_out = np.where(geo.sets_heading[np.where(best >= 0, best, 0)], frac_out, 0.0)
-        new_frac = np.select([j == 0, j == 1], [fr, 1.0 - fr], frac_out)
         edge = edge.copy()
         frac = frac.copy()
         edge[idx] = best
-        frac[idx] = new_frac
+        frac[idx] = np.select([j == 0, j == 1], [fr, 1.0 - fr], 0.0)
         flipped[idx] = j == 1
         switched[idx] = j >= 2
-        return edge, frac, flipped, switched
+        wfac[idx] = np.exp(-0.5 * (dist[rows, j] / sig) ** 2)
+        return edge, frac, flipped, switched, wfac
 
     def _walk(self, edge: np.ndarray, frac: np.ndarray, dist: np.ndarray, up: np.ndarray,
               phi: np.ndarray, moving: np.ndarray, resid: np.ndarray, fac: np.ndarray,
@@ -252,7 +276,7 @@ class OdometryMotion:
             if mi.size:
                 fac[mi] *= self._g(resid[mi]) / g_old[mi]
                 g_old[mi] = 1.0
-                resid[mi] = 0.0
+                resid[mi, :2] = 0.0  # the distance since the last turn (index 2) goes on
                 edge[mi] = nxt[moved]
                 frac[mi] = 0.0
             dist[act] = np.where(moved, P, 0.0)

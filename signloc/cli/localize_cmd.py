@@ -27,6 +27,7 @@ def localize_file(graph, config, sequence, out, particles=None, seed=0, registry
 
     events = read_sequence(sequence, graph)
     loc = Localizer(graph, config, particles=particles, seed=seed, registry=registry)
+    loc.prepare(events, sequence)  # every plugin the sequence needs, before any output
     records = []
     with ResultWriter(out) as w:
         for rec in loc.run(events, sequence):

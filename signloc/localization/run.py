@@ -36,6 +36,7 @@ class Localizer:
     filter: ParticleFilter = field(init=False)
     _motion: dict[str, Any] = field(default_factory=dict, init=False)
     _pipeline: Any = field(default=None, init=False)
+    _places: dict[Any, dict[str, Any]] = field(default_factory=dict, init=False)
 
     def __post_init__(self) -> None:
         params = self.config.section("filter")
@@ -43,6 +44,13 @@ class Localizer:
             self.filter = ParticleFilter(self.graph, params=params, seed=self.seed)
         except ValueError as exc:
             raise SignlocError(str(exc), path=self.config.source, key="filter") from None
+
+    def _where(self, node: Any) -> dict[str, Any]:
+        """floor/building of a node, cached (result lines)."""
+        hit = self._places.get(node)
+        if hit is None:
+            hit = self._places[node] = node_floor_building(self.graph, node)
+        return hit
 
     def motion_for(self, etype: str) -> Any:
         if etype in self._motion:
@@ -61,6 +69,20 @@ class Localizer:
         self._motion[etype] = model
         self.filter.motion[etype] = model
         return model
+
+    def prepare(self, events: Iterable[Event], seq_path: str | Path) -> None:
+        """Create everything the events will need (the motion model of every motion event
+        type, the sign pipeline for image events) so that a bad plugin name or parameter
+        is reported before any output is written."""
+        seen: set[str] = set()
+        for ev in events:
+            if ev.type in seen:
+                continue
+            seen.add(ev.type)
+            if ev.type in ("action", "odometry"):
+                self.motion_for(ev.type)
+            elif ev.type == "image":
+                self._sign_pipeline(ev, Path(seq_path))
 
     def _sign_pipeline(self, ev: Event, seq_path: Path) -> Any:
         if self._pipeline is None:
@@ -103,6 +125,7 @@ class Localizer:
         """Feed the events to the filter; yields one result record per sign/image event."""
         seq_path = Path(seq_path)
         events = list(events)
+        self.prepare(events, seq_path)
         topometric = any(e.type == "odometry" for e in events)
         self.filter.topometric = topometric
         self._init(topometric)
@@ -145,9 +168,37 @@ class Localizer:
             rec["confidence"] = round(rec["confidence"], 5)
             for k in ("x", "y", "z"):
                 rec[k] = round(rec[k], 3)
+            if not all(math.isfinite(rec[k]) for k in ("x", "y", "z", "heading", "confidence")):
+                raise SignlocError("the estimate is not finite (a motion event the filter "
+                                   "could not follow?)", path=seq_path, line=ev.line)
+            rec.update(self._where(est.node))
             if self.on_sign is not None:
                 self.on_sign(ev, rec, self.filter)
             yield rec
+
+
+def node_floor_building(graph: NavGraph, node: Any) -> dict[str, Any]:
+    """``floor`` and ``building`` of a node for result lines (DESIGN.md §6, optional fields):
+    its own attributes, else those of the floor node that contains it; keys without a
+    value are left out."""
+    d = graph.node(node)
+    out: dict[str, Any] = {}
+    floor, building = d.get("floor"), d.get("building")
+    if floor is None or building is None:
+        for u, _, e in graph.g.in_edges(node, data=True):
+            if e.get("kind") != "contains":
+                continue
+            du = graph.node(u)
+            if du["kind"] == "floor":
+                floor = floor if floor is not None else du.get("floor", du.get("label"))
+                building = building if building is not None else du.get("building")
+            elif du["kind"] == "building" and building is None:
+                building = du.get("label", u)
+    if floor is not None:
+        out["floor"] = floor if isinstance(floor, int | float | str) else str(floor)
+    if building is not None:
+        out["building"] = building if isinstance(building, int | float | str) else str(building)
+    return out
 
 
 def particles_snapshot(pf: ParticleFilter) -> dict[str, np.ndarray]:

@@ -34,6 +34,9 @@ class EdgeGeometry:
         self.delta = d
         self.planar = np.hypot(d[:, 0], d[:, 1])
         self.dz = d[:, 2].copy()
+        #: metres for "how far is the particle from the end node": a floor's height counts
+        #: five times, so that a lift's end on another floor is never "near"
+        self.reach_len = np.hypot(self.planar, 5.0 * self.dz)
         self.angle = a.walk_angle.astype(float)
         self.vertical = vertical_edges(graph)
         #: edges whose direction means something for the heading (not a lift shaft)

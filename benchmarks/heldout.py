@@ -1,0 +1,279 @@
+"""Held-out sequences: an independent generator, *not* `signloc.simulate`.
+
+Routing is its own (networkx Dijkstra on the walkable edges, directions from its own
+shortest-path trees), and so are the noise models, so that the localizer is not measured
+on the semantics of the simulator it was developed with. Motion is written four ways
+from the same walk:
+
+* ``edge``: one odometry increment per graph edge, as a robot that logs between turns:
+  rotate in place, then up to 60 m forward (longer edges in pieces), 5 % noise;
+* ``small``: the same noisy motion cut into increments of at most 2 m;
+* ``hz50``: the same motion at 50 Hz (1.4 m/s walking, 1 rad/s turning);
+* ``actions``: action events (moves quantized to the 8 directions, UP/DOWN).
+
+After a vertical edge (stairs, lift) the robot leaves in a random direction (switchback
+stairs, lift doors on either side). ``kidnap=(a, b)`` gives a signs at one place, then
+carries the robot (no motion reported) to a node at least 60 m away for b signs.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import networkx as nx
+import numpy as np
+
+NAMES8 = ("STRAIGHT", "STRAIGHT-LEFT", "LEFT", "BACK-LEFT", "BACK", "BACK-RIGHT", "RIGHT",
+          "STRAIGHT-RIGHT")
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def _name8(rel: float) -> str:
+    return NAMES8[int(round(_wrap(rel) / (math.pi / 4))) % 8]
+
+
+class HeldOut:
+    """Independent sequence generator on a `NavGraph` (see the module docstring)."""
+
+    def __init__(self, graph, seed: int = 0, noise: str = "realistic") -> None:
+        self.graph = graph
+        self.rng = np.random.default_rng(seed)
+        self.noise = noise
+        g = nx.DiGraph()
+        for u, v, d in graph.g.edges(data=True):
+            if graph.is_walkable_edge(u, v, d):
+                g.add_edge(u, v, w=max(float(d.get("length", 0.0)), 1e-3))
+        big = max(nx.strongly_connected_components(g), key=len)
+        self.g = g.subgraph(big).copy()
+        self.stops = [n for n in self.g if graph.node(n)["kind"] in ("intersection", "terminal")]
+        self.places = []
+        for n in graph.labelled_nodes():
+            d = graph.node(n)
+            if d["kind"] != "place":
+                continue
+            acc = [a for a in graph.access_nodes(n) if a in self.g]
+            if acc:
+                self.places.append((d["label"], acc))
+        self._trees: dict[Any, tuple[dict, dict]] = {}
+
+    # ----- geometry ----------------------------------------------------------------------
+    def pos(self, n) -> np.ndarray:
+        return np.asarray(self.graph.node(n)["pos"], dtype=float)
+
+    def angle(self, u, v) -> float:
+        d = self.pos(v) - self.pos(u)
+        return math.atan2(d[1], d[0])
+
+    def vertical(self, u, v) -> bool:
+        return bool(abs(self.pos(v)[2] - self.pos(u)[2]) > 0.5)
+
+    def _tree(self, target):
+        """Distances and next hops toward `target` (Dijkstra on the reversed graph)."""
+        if target not in self._trees:
+            dist, paths = nx.single_source_dijkstra(self.g.reverse(copy=False), target, weight="w")
+            nxt = {n: p[-2] for n, p in paths.items() if len(p) > 1}
+            self._trees[target] = (dist, nxt)
+        return self._trees[target]
+
+    # ----- signs -------------------------------------------------------------------------
+    def _cue_direction(self, v, heading: float, acc: list) -> tuple[str, float] | None:
+        best = None
+        for a in acc:
+            dist, nxt = self._tree(a)
+            if v in dist and (best is None or dist[v] < best[0]):
+                best = (dist[v], a)
+        if best is None:
+            return None
+        d, a = best
+        if d < 1e-6:
+            return "LOCATIONAL", 0.0
+        # UP/DOWN when the first floor change on the way is within 25 m
+        walked, x = 0.0, v
+        while x != a:
+            y = self._tree(a)[1][x]
+            if self.vertical(x, y):
+                if walked <= 25.0:
+                    return ("UP" if self.pos(y)[2] > self.pos(x)[2] else "DOWN"), d
+                break
+            walked += self.g.edges[x, y]["w"]
+            x = y
+        first = self._tree(a)[1][v]
+        return _name8(self.angle(v, first) - heading), d
+
+    def sign(self, v, heading: float) -> list[dict[str, Any]]:
+        rng = self.rng
+        cands = []
+        for label, acc in self.places:
+            r = self._cue_direction(v, heading, acc)
+            if r is not None and r[1] < 250:
+                cands.append((label, r[0], r[1]))
+        if not cands:
+            return []
+        w = np.array([math.exp(-c[2] / 80.0) for c in cands])
+        order = rng.choice(len(cands), size=len(cands), replace=False, p=w / w.sum())
+        k = int(rng.integers(2, 5))
+        chosen, used = [], set()
+        for i in order:  # one place per direction first, as signs list destinations per branch
+            if cands[i][1] not in used:
+                chosen.append(cands[i])
+                used.add(cands[i][1])
+            if len(chosen) == k:
+                break
+        cues = [self._noisy(label, d) for label, d, _ in chosen]
+        if self.noise == "realistic":
+            if len(cues) > 1 and rng.random() < 0.1:
+                cues.pop(int(rng.integers(len(cues))))
+            if rng.random() < 0.3:
+                cues.append({"label": str(rng.choice(["Toilets", "Exit", "Fire Assembly Point",
+                                                       "Staff Only"])),
+                             "directions": {str(rng.choice(NAMES8)): 1.0}})
+        return cues
+
+    def _noisy(self, label: str, d: str) -> dict[str, Any]:
+        rng = self.rng
+        if self.noise != "realistic":
+            return {"label": label, "directions": {d: 1.0}}
+        if d in NAMES8 and rng.random() < 0.1:
+            j = NAMES8.index(d) + int(rng.choice([-1, 1]))
+            d = NAMES8[j % 8]
+        if rng.random() < 0.2 and len(label) > 4:
+            i = int(rng.integers(len(label)))
+            label = label[:i] + label[i + 1:]
+        if rng.random() < 0.3:
+            label = label.upper()
+        dirs = {d: 1.0}
+        if d in NAMES8 and rng.random() < 0.5:
+            p = float(rng.uniform(0.65, 0.9))
+            j = NAMES8.index(d)
+            dirs = {d: p, NAMES8[(j + 1) % 8]: (1 - p) / 2, NAMES8[(j - 1) % 8]: (1 - p) / 2}
+        return {"label": label, "directions": dirs}
+
+    # ----- walks -------------------------------------------------------------------------
+    def _route(self, v, hops: int) -> list:
+        """A shortest path from v toward a random destination, cut after `hops` stops."""
+        for _ in range(50):
+            dest = self.stops[int(self.rng.integers(len(self.stops)))]
+            if dest == v:
+                continue
+            path = nx.shortest_path(self.g, v, dest, weight="w")
+            out, stops = [v], 0
+            for x in path[1:]:
+                out.append(x)
+                if x in self.stops:
+                    stops += 1
+                    if stops >= hops:
+                        break
+            if out[-1] in self.stops and len(out) > 1:
+                return out
+        return [v]
+
+    def sequence(self, n_signs: int = 5, kidnap: tuple[int, int] | None = None) -> dict[str, list]:
+        """One walk as events in every motion form: {"edge": [...], "small": [...],
+        "hz50": [...], "actions": [...]} (identical signs and ground truth)."""
+        rng = self.rng
+        v = self.stops[int(rng.integers(len(self.stops)))]
+        heading = float(rng.uniform(-math.pi, math.pi))
+        forms: dict[str, list] = {k: [] for k in ("edge", "small", "hz50", "actions")}
+        total = n_signs if kidnap is None else kidnap[0] + kidnap[1]
+        act_heading = heading
+        for i in range(total):
+            if kidnap is not None and i == kidnap[0]:
+                far = [s for s in self.stops
+                       if np.linalg.norm(self.pos(s) - self.pos(v)) >= 60.0]
+                v = far[int(rng.integers(len(far)))]
+                heading = act_heading = float(rng.uniform(-math.pi, math.pi))
+            elif i > 0:
+                path = self._route(v, int(rng.integers(2, 6)))
+                moves = []
+                for a, b in zip(path[:-1], path[1:], strict=True):
+                    heading, act_heading = self._edge_motion(a, b, heading, act_heading, forms,
+                                                             moves)
+                v = path[-1]
+                turn = float(rng.choice([0.0, math.pi / 4, -math.pi / 4, math.pi / 2,
+                                         -math.pi / 2, math.pi]))
+                turn += float(rng.normal(0.0, 0.1))
+                heading = _wrap(heading + turn)
+                act_heading = _wrap(act_heading + turn)
+                self._emit_turn(turn, forms)
+                forms["actions"].append({"type": "action", "moves": moves,
+                                         "turn": round(turn + (rng.normal(0, 0.03)
+                                                       if self.noise == "realistic" else 0.0), 4)})
+            cues = self.sign(v, heading)
+            ev = {"type": "sign", "cues": cues, "gt": {"node": v, "heading": round(heading, 4)}}
+            for f in forms.values():
+                f.append(ev)
+        return forms
+
+    def _emit_turn(self, r: float, forms: dict[str, list]) -> None:
+        rn = r * (1 + 0.05 * self.rng.standard_normal())
+        forms["edge"].append({"type": "odometry", "delta": [0.0, 0.0, 0.0, rn]})
+        forms["small"].append({"type": "odometry", "delta": [0.0, 0.0, 0.0, rn]})
+        k = max(1, int(math.ceil(abs(rn) / (1.0 / 50))))
+        forms["hz50"].extend({"type": "odometry", "delta": [0.0, 0.0, 0.0, rn / k]} for _ in range(k))
+
+    def _edge_motion(self, a, b, heading: float, act_heading: float, forms: dict[str, list],
+                     moves: list[str]) -> tuple[float, float]:
+        rng = self.rng
+        pa, pb = self.pos(a), self.pos(b)
+        planar = float(np.hypot(*(pb - pa)[:2]))
+        dz = float(pb[2] - pa[2])
+        vert = self.vertical(a, b)
+        ang = self.angle(a, b) if planar >= 0.3 else heading
+        # actions: the move relative to the action semantics' heading
+        if vert:
+            moves.append("UP" if dz > 0 else "DOWN")
+            act_heading = ang if planar >= 0.3 else act_heading
+        else:
+            moves.append(_name8(ang - act_heading))
+            act_heading = ang
+        # odometry: rotate in place toward the edge, then forward (pieces of <= 60 m)
+        rot = _wrap(ang - heading) if planar >= 0.3 else 0.0
+        if abs(rot) > 1e-9:
+            self._emit_turn(rot, forms)
+        heading = _wrap(heading + rot)
+        pieces = max(1, int(math.ceil(planar / 60.0))) if planar > 0 else 1
+        for _ in range(pieces):
+            f = planar / pieces * (1 + 0.05 * rng.standard_normal())
+            u = dz / pieces * (1 + 0.05 * rng.standard_normal())
+            s = 0.02 * f * rng.standard_normal()
+            forms["edge"].append({"type": "odometry", "delta": [f, s, u, 0.0]})
+            k = max(1, int(math.ceil(max(abs(f), abs(u)) / 2.0)))
+            forms["small"].extend({"type": "odometry", "delta": [f / k, s / k, u / k, 0.0]}
+                                  for _ in range(k))
+            k = max(1, int(math.ceil(max(abs(f), abs(u)) / (1.4 / 50))))
+            forms["hz50"].extend({"type": "odometry", "delta": [f / k, s / k, u / k, 0.0]}
+                                 for _ in range(k))
+        if vert:  # leaves the stairs or lift facing any way
+            heading = float(rng.uniform(-math.pi, math.pi))
+        return heading, act_heading
+
+
+def run_sequence(graph, config, events: list[dict], seed: int = 0) -> list[dict[str, Any]]:
+    """Localize one in-memory sequence; returns the result records."""
+    from signloc.localization.run import Localizer
+    from signloc.sequence import Event, parse_event
+
+    evs = []
+    for i, obj in enumerate(events):
+        etype, data, gt, t, cues = parse_event(obj, graph)
+        evs.append(Event(index=i, line=i + 1, type=etype, data=data, gt=gt, t=t, cues=cues))
+    loc = Localizer(graph, config, seed=seed)
+    return list(loc.run(evs, "heldout.jsonl"))
+
+
+def score(graph, events: list[dict], records: list[dict]) -> list[bool]:
+    """Per-sign correctness (node and heading within π/4)."""
+    from signloc.evaluation import heading_ok
+
+    gts = [e["gt"] for e in events if e["type"] == "sign"]
+    return [r["node"] == g["node"] and heading_ok(r["heading"], g["heading"])
+            for r, g in zip(records, gts, strict=True)]
+
+
+def first_localized(correct: list[bool]) -> int | None:
+    last_wrong = max((i for i, c in enumerate(correct) if not c), default=-1)
+    return last_wrong + 2 if last_wrong + 1 < len(correct) else None
