@@ -109,7 +109,7 @@ class HeldOut:
         cands = []
         for label, acc in self.places:
             r = self._cue_direction(v, heading, acc)
-            if r is not None and r[1] < 250:
+            if r is not None:
                 cands.append((label, r[0], r[1]))
         if not cands:
             return []

@@ -45,6 +45,7 @@ FILTER_DEFAULTS: dict[str, Any] = {
     "reciprocal_candidates": 20000,  # states scored for reciprocal sampling (all if fewer)
     "reciprocal_relative": 0.5,  # states within this fraction of the best likelihood qualify
     "lost_fit": 0.1,  # belief fit below this: lost flag, re-spread with the max share
+    "contradiction_fit": 0.3,  # a converged belief with a fit below this is lost too
     "heading_jitter": 0.03,  # rad: noise on headings of resampled particles
     "xyz_jitter": 0.3,  # m: noise on positions of resampled particles (topometric mode)
     # --- estimate
@@ -81,6 +82,7 @@ FILTER_RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "reciprocal_candidates": (1, 1e8, False, False),
     "reciprocal_relative": (0, 1, False, False),
     "lost_fit": (0, 1, False, False),
+    "contradiction_fit": (0, 1, False, False),
     "heading_jitter": (0, 10, False, False),
     "xyz_jitter": (0, 100, False, False),
     "converged_mass": (0, 1, True, False),

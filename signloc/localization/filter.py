@@ -195,6 +195,9 @@ class ParticleFilter:
         clik = self.obs.likelihood(sign, cnode, chead)
         best = float(clik.max()) if clik.size else 0.0
         fit = min(fit_num / best, 1.0) if best > 0 else 0.0
+        # a converged belief that explains the sign much worse than the best state does
+        # is contradicted: report lost rather than a confident pose
+        contradicted = fit < float(self.p["contradiction_fit"]) and self.estimate().converged
         w = p.weight * lik
         tot = float(w.sum())
         n = len(p)
@@ -207,7 +210,7 @@ class ParticleFilter:
         p.weight = w
         info.fit = fit
         info.ess = effective_sample_size(w)
-        lost = fit < float(self.p["lost_fit"])
+        lost = fit < float(self.p["lost_fit"]) or contradicted
         if info.ess < float(self.p["resample_ess"]) * n or fit < float(self.p["resample_fit"]) or lost:
             share = reciprocal_share(fit, float(self.p["reciprocal_share"]),
                                      float(self.p["reciprocal_max_share"]), float(self.p["resample_fit"]))
@@ -305,4 +308,8 @@ class ParticleFilter:
 
     # ----- estimate ----------------------------------------------------------------------
     def estimate(self) -> Estimate:
-        return estimate(self._require(), self.arrays, float(self.p["converged_mass"]))
+        """The current estimate; never converged right after a sign that made it lost."""
+        est = estimate(self._require(), self.arrays, float(self.p["converged_mass"]))
+        if self.lost:
+            est.converged = False
+        return est
