@@ -3,7 +3,10 @@
 At each sign with ground truth the estimate is correct if its node equals the ground-truth
 node and its heading is within π/4. A sequence is localized at sign i of n if the estimates
 are correct from sign i through the last; it fails if no such i exists. Reported: the i/n
-of every sequence, the share localized by sign 1 and by sign 2, and the success rate.
+of every sequence, the share localized by sign 1 and by sign 2, the success rate, and the
+false-confidence rate: the share of signs whose estimate is wrong but ``converged: true``.
+Sequences without ground truth are listed but left out of the rates; sign events without
+a result line and result lines that belong to no sign event are counted and reported.
 """
 
 from __future__ import annotations
@@ -26,9 +29,19 @@ class SequenceScore:
     n: int  # signs with ground truth
     first: int | None  # 1-based sign from which every estimate is correct; None: failed
     correct: list[bool] = field(default_factory=list)
+    confident: list[bool] = field(default_factory=list)  # the estimate said converged: true
+    missing: int = 0  # sign events with ground truth but no result line
+    extra: int = 0  # result lines for no sign event of the sequence
+
+    @property
+    def false_confident(self) -> int:
+        """Signs whose estimate is wrong and converged."""
+        return sum(1 for c, k in zip(self.correct, self.confident, strict=True) if k and not c)
 
     @property
     def label(self) -> str:
+        if self.n == 0:
+            return "no gt"
         return f"{self.first}/{self.n}" if self.first is not None else f"-/{self.n}"
 
 
@@ -46,6 +59,7 @@ def heading_ok(est: float, gt: float | None, tol: float = HEADING_TOL) -> bool:
 def score_sequence(name: str, gts: list[tuple[Any, float | None]], estimates: list[dict[str, Any] | None]) -> SequenceScore:
     """Score one sequence: ground truth (node, heading) and estimates per sign, in order."""
     correct = []
+    confident = [bool(e is not None and e.get("converged")) for e in estimates]
     for (node, heading), est in zip(gts, estimates, strict=True):
         ok = est is not None and _same_node(est.get("node"), node)
         if ok and heading is not None:
@@ -55,20 +69,29 @@ def score_sequence(name: str, gts: list[tuple[Any, float | None]], estimates: li
     # the sign after the last wrong one, if that sign exists
     last_wrong = max((i for i, c in enumerate(correct) if not c), default=-1)
     first = last_wrong + 2 if last_wrong + 1 < len(correct) else None
-    return SequenceScore(name, len(correct), first, correct)
+    return SequenceScore(name, len(correct), first, correct, confident,
+                         missing=sum(1 for e in estimates if e is None))
 
 
 def summarize(scores: list[SequenceScore]) -> dict[str, Any]:
-    """Share localized by sign 1 and 2, success rate, and per-sequence i/n."""
-    m = len(scores)
-    by = lambda k: sum(1 for s in scores if s.first is not None and s.first <= k) / m if m else 0.0  # noqa: E731
+    """Share localized by sign 1 and 2, success rate, false-confidence rate and per-sequence
+    i/n; sequences without ground truth (n = 0) are left out of the rates."""
+    rated = [s for s in scores if s.n > 0]
+    m = len(rated)
+    by = lambda k: sum(1 for s in rated if s.first is not None and s.first <= k) / m if m else 0.0  # noqa: E731
+    signs = sum(s.n for s in rated)
     return {
         "sequences": m,
         "localized_by_sign_1": by(1),
         "localized_by_sign_2": by(2),
-        "success_rate": sum(1 for s in scores if s.first is not None) / m if m else 0.0,
-        "per_sequence": {s.name: s.label for s in scores},
-        "correct": {s.name: s.correct for s in scores},
+        "success_rate": sum(1 for s in rated if s.first is not None) / m if m else 0.0,
+        "signs": signs,
+        "false_confidence_rate": sum(s.false_confident for s in rated) / signs if signs else 0.0,
+        "without_ground_truth": [s.name for s in scores if s.n == 0],
+        "missing_results": {s.name: s.missing for s in scores if s.missing},
+        "extra_results": {s.name: s.extra for s in scores if s.extra},
+        "per_sequence": {s.name: s.label for s in rated},
+        "correct": {s.name: s.correct for s in rated},
     }
 
 
@@ -91,11 +114,14 @@ def evaluate_dirs(sequences: str | os.PathLike[str], results: str | os.PathLike[
             raise SignlocError(f"no result file for sequence {f.name}", path=rpath)
         by_event = {r["event"]: r for r in read_results(rpath)}
         gts, ests = [], []
+        signs = {ev.index for ev in events if ev.type in ("sign", "image")}
         for ev in events:
             if ev.type in ("sign", "image") and ev.gt is not None:
                 gts.append((ev.gt.node, ev.gt.heading))
                 ests.append(by_event.get(ev.index))
-        scores.append(score_sequence(f.stem, gts, ests))
+        sc = score_sequence(f.stem, gts, ests)
+        sc.extra = sum(1 for k in by_event if k not in signs)
+        scores.append(sc)
     return scores
 
 
@@ -110,7 +136,15 @@ def format_table(scores: list[SequenceScore], per_row: int = 10) -> str:
         lines.append("")
     s = summarize(scores)
     lines.append(f"sequences: {s['sequences']}   localized by sign 1: {s['localized_by_sign_1']:.0%}   "
-                 f"by sign 2: {s['localized_by_sign_2']:.0%}   success: {s['success_rate']:.0%}")
+                 f"by sign 2: {s['localized_by_sign_2']:.0%}   success: {s['success_rate']:.0%}   "
+                 f"false confidence: {s['false_confidence_rate']:.0%} of {s['signs']} signs "
+                 "(wrong and converged)")
+    if s["without_ground_truth"]:
+        lines.append(f"left out (no ground truth): {', '.join(s['without_ground_truth'])}")
+    for key, what in (("missing_results", "sign event(s) without a result line"),
+                      ("extra_results", "result line(s) for no sign event")):
+        if s[key]:
+            lines.append(f"warning: {what}: " + ", ".join(f"{k} {v}" for k, v in s[key].items()))
     return "\n".join(lines)
 
 

@@ -62,3 +62,45 @@ def test_demo_writes_table_results_and_figures(tmp_path, capsys):
     assert len(list((out / "results").glob("*.jsonl"))) == 2
     m = json.loads((out / "metrics.json").read_text())
     assert m["sequences"] == 2
+
+
+def test_false_confidence_and_sequences_without_ground_truth():
+    conf = lambda node, c: {"node": node, "heading": 0.0, "converged": c}  # noqa: E731
+    good = score_sequence("good", [(1, 0.0)] * 2, [conf(2, True), conf(1, True)])
+    shy = score_sequence("shy", [(1, 0.0)] * 2, [conf(2, False), conf(1, False)])
+    nogt = score_sequence("nogt", [], [])
+    m = summarize([good, shy, nogt])
+    assert m["sequences"] == 2 and m["success_rate"] == pytest.approx(1.0)
+    assert m["false_confidence_rate"] == pytest.approx(1 / 4)  # good's first sign
+    assert m["without_ground_truth"] == ["nogt"] and "nogt" not in m["per_sequence"]
+    table = format_table([good, shy, nogt])
+    assert "false confidence: 25% of 4 signs" in table and "no ground truth): nogt" in table
+
+
+def test_eval_reports_missing_and_extra_result_lines(tmp_path, capsys):
+    seq, res = tmp_path / "seq", tmp_path / "res"
+    seq.mkdir()
+    res.mkdir()
+    sign = {"type": "sign", "cues": [{"label": "A", "directions": {"LEFT": 1}}], "gt": {"node": 1}}
+    (seq / "a.jsonl").write_text("\n".join(json.dumps(sign) for _ in range(3)) + "\n")
+    (seq / "b.jsonl").write_text(json.dumps({**sign, "gt": None}) + "\n")  # no ground truth
+    lines = [{"event": 0, "node": 1, "heading": 0.0, "converged": True},
+             {"event": 7, "node": 1, "heading": 0.0, "converged": True}]
+    (res / "a.jsonl").write_text("\n".join(json.dumps(r) for r in lines) + "\n")
+    (res / "b.jsonl").write_text(json.dumps(lines[0]) + "\n")
+    out = tmp_path / "m.json"
+    assert main(["eval", "--sequences", str(seq), "--results", str(res), "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "sign event(s) without a result line: a 2" in text
+    assert "result line(s) for no sign event: a 1" in text
+    assert "no ground truth): b" in text
+    m = json.loads(out.read_text())
+    assert m["sequences"] == 1 and m["missing_results"] == {"a": 2} and m["extra_results"] == {"a": 1}
+
+
+def test_eval_json_to_an_unwritable_path_is_bad_input(tmp_path, capsys):
+    (tmp_path / "file").write_text("x")
+    assert main(["eval", "--sequences", str(tmp_path), "--results", str(tmp_path),
+                 "--json", str(tmp_path / "file" / "m.json")]) == 2
+    err = capsys.readouterr().err
+    assert "cannot write metrics" in err and err.count("\n") == 1
