@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # benchmarks.heldout: the independent sequence generator
+    sys.path.insert(0, str(ROOT))
 SHARED = ROOT.parent / "shared" / "data"
 CAMPUS_PICKLE = SHARED / "campus" / "NUS_navgraph.pickle"
 

@@ -73,7 +73,7 @@ class OdometryMotion:
                  snap_angle: float = 0.6, snap_length: float = 2.0, switch_angle: float = 0.6,
                  branch_reach: float = 3.0, max_branch_turn: float = 1.2,
                  vertical_min: float = 0.01, vertical_heading_spread: float = 0.5,
-                 max_edges: int = 256, **legacy: Any) -> None:
+                 max_edges: int = 64, **legacy: Any) -> None:
         unknown = set(legacy) - set(LEGACY_KEYS)
         if unknown:
             raise TypeError(f"unexpected keyword argument(s): {', '.join(sorted(unknown))}")
@@ -263,6 +263,7 @@ class OdometryMotion:
             if go.any():
                 gi = np.nonzero(go)[0]
                 cand = geo.nbr[geo.dst[e[gi]]]
+                cand = np.where(cand == geo.rev[e[gi]][:, None], -1, cand)  # no U-turn mid-walk
                 cost = self._cost(cand, phi[act[gi]][:, None], U[gi][:, None], (P[gi] > _EPS)[:, None])
                 j = np.argmin(cost, axis=1)
                 c = cost[np.arange(gi.size), j]
