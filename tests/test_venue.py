@@ -321,3 +321,24 @@ def test_links_between_buildings(venue_dir):
     res = build_venue(load_venue(_write(venue_dir, far, "farlink.toml")))
     assert res.stitch["links"] == []  # Fisk and Norris are far apart: reported, not linked
     assert any("link Fisk/L0 - Norris/G" in w and "not linked" in w for w in res.warnings)
+
+
+@pytest.mark.parametrize("value, key", [("origin = [nan, 0.0]", "origin"),
+                                        ("origin = [0.0, 0.0]\nrotation = inf", "rotation")])
+def test_non_finite_numbers_fail_at_load(venue_dir, tmp_path, value, key):
+    text = f"""
+[venue]
+[[building]]
+name = "Lab"
+[[building.floor]]
+name = "L0"
+graph = "fisk_l0.json"
+register = false
+{value}
+"""
+    p = _write(venue_dir, text, f"nan_{key}.toml")
+    with pytest.raises(SignlocError, match=f"floor\\[0\\].{key}.*finite"):
+        load_venue(p)
+    out = tmp_path / "g.json"
+    assert main(["build-map", str(p), "--out", str(out), "--no-progress"]) == 2
+    assert not out.exists()

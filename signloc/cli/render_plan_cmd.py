@@ -7,6 +7,9 @@ import json
 
 from signloc.errors import SignlocError
 
+#: finest drawing scale (pixels per metre): 200 px/m is 5 mm per pixel
+MAX_PX_PER_M = 200.0
+
 
 def add_parser(sub) -> None:
     from signloc.mapping.render_plan import LAYOUTS, STYLES
@@ -36,9 +39,14 @@ def cmd_render_plan(args: argparse.Namespace) -> int:
                            key="--layout")
     if args.n < 1 or not args.px_per_m > 0:
         raise SignlocError("--n must be >= 1 and --px-per-m > 0")
+    if args.px_per_m > MAX_PX_PER_M:
+        raise SignlocError(f"--px-per-m must be at most {MAX_PX_PER_M:g}, got {args.px_per_m:g}")
     for seed in range(args.seed, args.seed + args.n):
         for s in styles:
-            r = write_plan(args.out, seed, s, args.layout, args.px_per_m, args.floor,
-                           scale_bar=args.scale_bar)
+            try:
+                r = write_plan(args.out, seed, s, args.layout, args.px_per_m, args.floor,
+                               scale_bar=args.scale_bar)
+            except ValueError as exc:  # a plan too large to draw
+                raise SignlocError(str(exc), key="--px-per-m") from None
             print(json.dumps(r))
     return 0

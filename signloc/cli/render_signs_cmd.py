@@ -6,6 +6,9 @@ import argparse
 
 from signloc.errors import SignlocError
 
+#: largest sign image side (pixels): an 8K camera frame
+MAX_SIDE = 8192
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("render-signs", help="render synthetic wayfinding signs with exact annotations")
@@ -29,6 +32,10 @@ def cmd_render_signs(args: argparse.Namespace) -> int:
         raise SignlocError(f"--size must be WxH like 640x480, got {args.size!r}") from None
     if w < 160 or h < 120 or args.n < 0 or args.no_sign < 0:
         raise SignlocError("--size must be at least 160x120 and --n, --no-sign >= 0")
+    if w > MAX_SIDE or h > MAX_SIDE:
+        raise SignlocError(f"--size must be at most {MAX_SIDE}x{MAX_SIDE}, got {w}x{h}")
+    if not 1 <= args.quality <= 100:
+        raise SignlocError(f"--quality must be in 1..100, got {args.quality}")
     graph = load_graph(args.graph)
     try:
         ann = render_dataset(args.out, args.n, seed=args.seed, graph=graph, size=(w, h),

@@ -242,6 +242,10 @@ def exterior(plan: Plan):
 
 
 # ----- drawing -------------------------------------------------------------------------
+#: largest plan image drawn (pixels): 100 Mpx is 300 MB of RGB
+MAX_PLAN_PIXELS = 100_000_000
+
+
 def render(plan: Plan, style: str = "lines", px_per_m: float = 20.0, margin_m: float = 4.0,
            rng_seed: int | None = None, scale_bar: bool = False) -> tuple[np.ndarray, dict[str, Any]]:
     """Draw a plan; returns (RGB uint8 image, the parameters that map it to the graph).
@@ -261,6 +265,9 @@ def render(plan: Plan, style: str = "lines", px_per_m: float = 20.0, margin_m: f
     ox, oy = x0 - margin_m, y1 + margin_m  # world coords of the image's top-left corner
     W = int(math.ceil((x1 - x0 + 2 * margin_m) * px_per_m))
     H = int(math.ceil((y1 - y0 + 2 * margin_m) * px_per_m))
+    if W * H > MAX_PLAN_PIXELS:
+        raise ValueError(f"a {W}x{H} px plan at {px_per_m:g} px/m is too large (at most "
+                         f"{MAX_PLAN_PIXELS // 1_000_000} Mpx): use a smaller --px-per-m")
     img = np.full((H, W, 3), 255, np.uint8)
 
     def P(xy):

@@ -102,6 +102,8 @@ def _check(table: dict, allowed: dict, where: str, path: Path) -> None:
             names = typ.__name__ if isinstance(typ, type) else "/".join(t.__name__ for t in typ)
             raise SignlocError(f"must be {names}, got {type(v).__name__} {v!r}", path=path,
                                key=f"{where}.{k}")
+        if isinstance(v, float) and not math.isfinite(v):  # TOML allows nan and inf
+            raise SignlocError(f"must be a finite number, got {v!r}", path=path, key=f"{where}.{k}")
 
 
 def load_venue(path: str | Path) -> Venue:
@@ -187,8 +189,11 @@ def load_venue(path: str | Path) -> Venue:
             z = float(ft["elevation"]) if "elevation" in ft else level * height
             origin = ft.get("origin")
             if origin is not None and (len(origin) != 2 or not all(
-                    isinstance(v, (int, float)) and not isinstance(v, bool) for v in origin)):
-                raise SignlocError("must be [x, y] metres", path=path, key=f"{fkey}.origin")
+                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                    for v in origin)):
+                raise SignlocError("must be [x, y] metres (finite numbers)", path=path,
+                                   key=f"{fkey}.origin")
+
             register = bool(ft.get("register", True))
             if not register and origin is None:
                 raise SignlocError("register = false needs 'origin' (and optionally 'rotation')",

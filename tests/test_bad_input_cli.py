@@ -1,0 +1,124 @@
+"""Bad input found by trying the commands as a new user would (issue 11): unwritable
+output paths, absurd odometry, out-of-range settings, bad plugin names. Each is exit 2
+with one line, never a traceback, and never replaces a good output file."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from signloc.cli import main
+
+SIGN = {"type": "sign", "cues": [{"label": "Seminar Room 14", "directions": {"LEFT": 1.0}}]}
+
+
+def _one_line_error(capsys, *needles: str) -> str:
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err and "internal error" not in err, err
+    for n in needles:
+        assert n in err, err
+    return err
+
+
+@pytest.fixture
+def blocker(tmp_path):
+    """A plain file that output paths try to use as a folder."""
+    f = tmp_path / "afile"
+    f.write_text("not a folder")
+    return f
+
+
+@pytest.fixture
+def seq(tmp_path):
+    p = tmp_path / "seq.jsonl"
+    p.write_text(json.dumps(SIGN) + "\n" + json.dumps({"type": "action", "moves": ["STRAIGHT"]})
+                 + "\n" + json.dumps(SIGN) + "\n")
+    return p
+
+
+def test_unwritable_outputs_are_bad_input(tmp_path, blocker, seq, capsys):
+    bad = str(blocker / "out")
+    cases = [
+        ["localize", "--sequence", str(seq), "--out", f"{bad}/r.jsonl"],
+        ["localize", "--sequence", str(seq), "--out", str(tmp_path)],  # a folder
+        ["simulate", "--out", bad, "--n", "1", "--signs", "1"],
+        ["simulate", "--out", str(blocker), "--n", "1", "--signs", "1"],  # a file, not a folder
+        ["eval", "--sequences", str(tmp_path), "--results", str(tmp_path), "--json", f"{bad}/m.json"],
+        ["eval-signs", "--images", str(tmp_path), "--annotations", str(seq), "--json", f"{bad}/m.json"],
+        ["graph", "plot", "campus", "--out", f"{bad}/g.png"],
+        ["graph", "plot", "campus", "--out", str(tmp_path / "g.txt")],
+        ["demo", "--out", str(blocker), "--n", "1", "--signs", "1", "--no-plots"],
+        ["build-map", str(tmp_path / "venue.toml"), "--out", f"{bad}/g.json"],
+        ["render-plan", "--out", str(blocker)],
+        ["render-signs", "--out", str(blocker), "--n", "1"],
+    ]
+    for argv in cases:
+        assert main(argv) == 2, argv
+        _one_line_error(capsys)
+    assert blocker.read_text() == "not a folder"
+
+
+def test_a_bad_plugin_name_is_found_before_the_old_results_are_touched(tmp_path, seq, capsys):
+    out = tmp_path / "res.jsonl"
+    assert main(["localize", "--sequence", str(seq), "--out", str(out)]) == 0
+    good = out.read_text()
+    capsys.readouterr()
+    assert main(["localize", "--sequence", str(seq), "--out", str(out),
+                 "--set", "motion_model.plugin=nosuch"]) == 2
+    _one_line_error(capsys, "nosuch", "topological")  # names the available ones
+    assert out.read_text() == good
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".res.jsonl")]  # no temp left
+
+
+@pytest.mark.parametrize("delta", [[1e200, 0, 0, 0], [0, 0, 0, 1e9], [0, 5000, 0, 0]])
+def test_absurd_odometry_names_file_and_line(tmp_path, delta, capsys):
+    p = tmp_path / "odo.jsonl"
+    p.write_text(json.dumps(SIGN) + "\n" + json.dumps({"type": "odometry", "delta": delta}) + "\n")
+    out = tmp_path / "r.jsonl"
+    assert main(["localize", "--sequence", str(p), "--out", str(out)]) == 2
+    _one_line_error(capsys, f"{p}:2", "not plausible")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("setting", ["filter.converged_mass=2", "filter.likelihood_floor=1.5",
+                                     "filter.match_threshold=1.1", "filter.particles=-5",
+                                     "filter.top_k=0", "filter.resample_ess=inf",
+                                     "filter.angle_bins=1000", "motion_model.plugin=\"odometry\"",
+                                     ])
+def test_out_of_range_settings_are_refused_before_output(tmp_path, seq, setting, capsys):
+    out = tmp_path / "r.jsonl"
+    argv = ["localize", "--sequence", str(seq), "--out", str(out), "--set", setting]
+    if setting.startswith("motion_model"):  # a good plugin with a bad parameter
+        argv += ["--set", "motion_model.graph_sigma=-1"]
+    assert main(argv) == 2
+    _one_line_error(capsys)
+    assert not out.exists()
+
+
+def test_render_sizes_are_capped(tmp_path, capsys):
+    assert main(["render-signs", "--out", str(tmp_path / "s"), "--size", "100000x100000"]) == 2
+    _one_line_error(capsys, "at most")
+    assert main(["render-plan", "--out", str(tmp_path / "p"), "--px-per-m", "5000"]) == 2
+    _one_line_error(capsys, "at most")
+    assert main(["eval-signs", "--images", str(tmp_path), "--annotations", "x.jsonl",
+                 "--label-threshold", "5"]) == 2
+    _one_line_error(capsys, "[0, 1]")
+
+
+def test_result_lines_carry_floor_and_building(tmp_path, capsys):
+    p = tmp_path / "s.jsonl"
+    cue = {"label": "Seminar Room 14", "directions": {"LEFT": 1.0}}
+    p.write_text("\n".join(json.dumps({"type": "sign", "cues": [cue]}) for _ in range(2)) + "\n")
+    out = tmp_path / "r.jsonl"
+    assert main(["localize", "--sequence", str(p), "--out", str(out)]) == 0
+    recs = [json.loads(x) for x in out.read_text().splitlines()]
+    assert all("floor" in r and "building" in r for r in recs)  # indoor rooms
+    from signloc.graph.load import load_graph
+
+    g = load_graph("campus")
+    for r in recs:
+        d = g.node(r["node"] if r["node"] in g else int(r["node"]))
+        if d.get("floor"):
+            assert r["floor"] == d["floor"]
+        assert all(isinstance(r[k], float) for k in ("x", "y", "z", "heading"))
