@@ -75,9 +75,11 @@ def test_geojson_has_points_polygons_lines(campus, tmp_path):
     doc = to_geojson(campus)
     types = {}
     for f in doc["features"]:
-        types.setdefault(f["properties"]["feature"], set()).add(f["geometry"]["type"])
+        key = "worldless" if f["geometry"] is None else f["properties"]["feature"]
+        types.setdefault(key, set()).add(None if f["geometry"] is None else f["geometry"]["type"])
     assert types["node"] == {"Point"}
     assert types["polygon"] <= {"Polygon", "MultiPolygon"}
+    assert types["worldless"] == {None}  # the world root: no place, no stray point off Africa
     assert types["edge"] == {"LineString"}
     lon, lat = next(f for f in doc["features"] if f["properties"].get("node_id") == 35)["geometry"]["coordinates"]
     # UTM 48N (Singapore) → about 103.77 E, 1.29 N
@@ -86,6 +88,29 @@ def test_geojson_has_points_polygons_lines(campus, tmp_path):
     loaded = json.loads((tmp_path / "c.geojson").read_text())
     assert loaded["type"] == "FeatureCollection"
     assert sum(f["properties"]["feature"] == "node" for f in loaded["features"]) == 604
+
+
+def test_geojson_is_valid_rfc7946(campus):
+    from shapely.geometry import shape
+
+    doc = to_geojson(campus)
+    assert any(u == v for u, v in campus.g.edges())  # the campus graph has a self-loop
+    polys = 0
+    for f in doc["features"]:
+        g = f["geometry"]
+        if g is None:
+            assert f["properties"]["kind"] == "world"
+            continue
+        geom = shape(g)
+        assert geom.is_valid, f["properties"]
+        if g["type"] == "LineString":
+            assert geom.length > 0, f["properties"]
+        if g["type"] == "Point":
+            assert 103.7 < g["coordinates"][0] < 103.8  # nothing at UTM (0, 0)
+        for p in getattr(geom, "geoms", [geom]) if g["type"].endswith("Polygon") else []:
+            polys += 1
+            assert p.exterior.is_ccw and all(not r.is_ccw for r in p.interiors)
+    assert polys >= 199
 
 
 def _graph_doc():

@@ -3,6 +3,10 @@ walkable and access edges as LineStrings, each with its attributes as properties
 
 Graphs with a known projected CRS (``meta["crs"]``, e.g. UTM) are written in WGS84
 longitude/latitude as RFC 7946 asks; others keep their coordinates and carry no CRS.
+Nodes without a place in the world (the ``world`` root and hierarchy nodes at the origin)
+carry no geometry (a null-geometry Feature, which RFC 7946 allows), self-loops are left
+out of the lines, and polygon rings are oriented as RFC 7946 asks (exteriors
+counter-clockwise, holes clockwise).
 """
 
 from __future__ import annotations
@@ -32,6 +36,13 @@ def _transformer(crs: str | None):
     return lambda xy: np.column_stack(t.transform(np.asarray(xy)[:, 0], np.asarray(xy)[:, 1]))
 
 
+def _placeless(graph: NavGraph) -> set[Any]:
+    """Hierarchy nodes (world, building, floor) that stand at the origin only because they
+    have no position of their own."""
+    return {n for n, d in graph.g.nodes(data=True)
+            if d["kind"] in ("world", "building", "floor") and not any(d["pos"][:2])}
+
+
 def to_geojson(graph: NavGraph) -> dict[str, Any]:
     import shapely
     from shapely import wkt
@@ -41,13 +52,14 @@ def to_geojson(graph: NavGraph) -> dict[str, Any]:
     arr = graph.arrays()
     xy = arr.pos[:, :2] if tf is None else tf(arr.pos[:, :2])
     feats: list[dict[str, Any]] = []
+    placeless = _placeless(graph)
     for i, n in enumerate(arr.ids):
         d = graph.g.nodes[n]
         props = {"feature": "node", "node_id": n, "z": float(d["pos"][2])}
         props.update({k: _jsonable(v) for k, v in d.items() if k not in ("pos", "polygon")})
-        feats.append({"type": "Feature", "id": f"n{n}",
-                      "geometry": {"type": "Point", "coordinates": [float(xy[i, 0]), float(xy[i, 1])]},
-                      "properties": props})
+        point = None if n in placeless else {
+            "type": "Point", "coordinates": [float(xy[i, 0]), float(xy[i, 1])]}
+        feats.append({"type": "Feature", "id": f"n{n}", "geometry": point, "properties": props})
         if d.get("polygon"):
             try:
                 geom = wkt.loads(d["polygon"])
@@ -55,12 +67,13 @@ def to_geojson(graph: NavGraph) -> dict[str, Any]:
                 continue
             if tf is not None:
                 geom = shapely.transform(geom, tf)
+            geom = shapely.orient_polygons(geom, exterior_cw=False)
             feats.append({"type": "Feature", "id": f"p{n}", "geometry": mapping(geom),
                           "properties": {"feature": "polygon", "node_id": n, "kind": d["kind"],
                                          "label": d.get("label"), "category": d.get("category"),
                                          "floor": d.get("floor")}})
     for u, v, d in graph.g.edges(data=True):
-        if d["kind"] == "contains":
+        if d["kind"] == "contains" or u == v:  # a self-loop is no line
             continue
         a, b = arr.index[u], arr.index[v]
         props = {"feature": "edge", "source": u, "target": v,
