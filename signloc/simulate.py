@@ -7,7 +7,11 @@ shortest travel relative to the robot's heading (quantized to the 8 names; UP/DO
 the shortest way starts with a floor change: its first vertical edge within
 ``vertical_reach`` = 25 m of walking), sometimes a LOCATIONAL cue for a place within a few
 metres. Motion between signs is an ``action`` event (the moves the robot made, with the
-semantics of `signloc.localization.actions`) or a series of ``odometry`` events.
+semantics of `signloc.localization.actions`) or a series of ``odometry`` events: at most
+4 m each with the rotation riding on the last one of an edge (``odometry``), or one per
+graph edge, as a robot that logs between turns: rotate in place, then up to 60 m forward
+(``odometry-edge``). ``kidnap=k`` carries the robot, without any motion event, to a stop
+at least 60 m away just before sign k (a kidnapped robot).
 
 Noise models (``noise``):
 
@@ -35,7 +39,11 @@ if TYPE_CHECKING:
     from signloc.graph.model import NavGraph
 
 NOISE_MODELS = ("clean", "realistic")
-MOTIONS = ("actions", "odometry")
+MOTIONS = ("actions", "odometry", "odometry-edge")
+#: the longest single odometry increment of ``odometry-edge`` (longer edges in pieces)
+EDGE_PIECE = 60.0
+#: the least distance of a kidnapping jump (m)
+KIDNAP_DISTANCE = 60.0
 #: Where signs stand: any traversable node, or junctions only (degree >= 3: decision points).
 STOPS = ("any", "junctions")
 
@@ -327,6 +335,8 @@ class Simulator:
         return float(choices[k] + self.rng.normal(0.0, 0.1))
 
     def _odometry(self, v: int, heading: float, edges: list[int], turn: float) -> list[dict]:
+        if self.motion == "odometry-edge":
+            return self._odometry_per_edge(heading, edges, turn)
         a, act, nz, rng = self.a, self.actions, self.noise, self.rng
         events = []
         h = heading
@@ -363,15 +373,56 @@ class Simulator:
             emit(0.0, 0.0, turn)
         return events
 
-    def sequence(self, n_signs: int) -> list[dict[str, Any]]:
-        """One sequence of `n_signs` signs with the motion in between (event dicts)."""
+    def _odometry_per_edge(self, heading: float, edges: list[int], turn: float) -> list[dict]:
+        """One increment per edge: rotate in place toward it, then forward along it (in
+        pieces of at most EDGE_PIECE m), noise per increment; the final turn in place."""
+        a, act, nz, rng = self.a, self.actions, self.noise, self.rng
+        events: list[dict] = []
+
+        def emit(f: float, up: float, r: float) -> None:
+            fn = f * (1 + rng.normal(0.0, nz.odo_scale)) if nz.odo_scale else f
+            sn = rng.normal(0.0, nz.odo_scale * abs(f)) if nz.odo_scale else 0.0
+            rn = r * (1 + rng.normal(0.0, nz.odo_rot)) if nz.odo_rot else r
+            events.append({"type": "odometry",
+                           "delta": [round(fn, 4), round(sn, 4), round(up, 4), round(rn, 5)]})
+
+        h = heading
+        for e in edges:
+            newh = float(act.heading_after(np.array([e]), np.array([h]))[0])
+            rot = wrap_angle(newh - h)
+            if abs(rot) > 1e-9:
+                emit(0.0, 0.0, rot)
+            h = newh
+            d = a.pos[a.walk_dst[e]] - a.pos[a.walk_src[e]]
+            length = float(math.hypot(d[0], d[1]))
+            pieces = max(1, int(math.ceil(length / EDGE_PIECE)))
+            for _ in range(pieces):
+                emit(length / pieces, float(d[2]) / pieces, 0.0)
+        if abs(turn) > 1e-9:
+            emit(0.0, 0.0, turn)
+        return events
+
+    def _kidnap(self, v: int) -> int:
+        """A stop at least KIDNAP_DISTANCE m from v (the farthest of a few random ones)."""
+        a = self.a
+        far = self.stops[np.linalg.norm(a.pos[self.stops] - a.pos[v], axis=1) >= KIDNAP_DISTANCE]
+        pool = far if far.size else self.stops
+        return int(pool[int(self.rng.integers(0, pool.size))])
+
+    def sequence(self, n_signs: int, kidnap: int = 0) -> list[dict[str, Any]]:
+        """One sequence of `n_signs` signs with the motion in between (event dicts); with
+        `kidnap` = k > 0 the robot is carried elsewhere, unreported, before sign k."""
         a, rng = self.a, self.rng
         v = int(self.stops[int(rng.integers(0, self.stops.size))])
         heading = float(rng.uniform(-math.pi, math.pi))
         dest = self._new_dest(v)
         events: list[dict[str, Any]] = []
         for s in range(n_signs):
-            if s > 0:
+            if kidnap and s == kidnap:
+                v = self._kidnap(v)
+                heading = float(rng.uniform(-math.pi, math.pi))
+                dest = self._new_dest(v)
+            elif s > 0:
                 edges, moves, x, h, dest = self._walk(v, heading, dest)
                 turn = self._turn()
                 true_h = wrap_angle(h + turn)
@@ -388,16 +439,19 @@ class Simulator:
 
 def simulate(graph: NavGraph, n: int = 10, signs: int = 5, noise: str = "realistic",
              motion: str = "actions", seed: int = 0, stops: str = "any",
-             spread_directions: bool = True) -> list[list[dict[str, Any]]]:
+             spread_directions: bool = True, kidnap: int = 0) -> list[list[dict[str, Any]]]:
     """`n` simulated sequences of `signs` signs each (lists of event dicts)."""
+    if kidnap < 0 or (kidnap and kidnap >= signs):
+        raise ValueError(f"kidnap must be 0 (off) or a sign index 1..{signs - 1}, got {kidnap}")
     sim = Simulator(graph, noise=noise, motion=motion, seed=seed, stops=stops,
                     spread_directions=spread_directions)
-    return [sim.sequence(signs) for _ in range(n)]
+    return [sim.sequence(signs, kidnap=kidnap) for _ in range(n)]
 
 
 def simulate_to_dir(graph: NavGraph, out: str | os.PathLike[str], n: int = 10, signs: int = 5,
                     noise: str = "realistic", motion: str = "actions", seed: int = 0,
-                    stops: str = "any", spread_directions: bool = True) -> list[Path]:
+                    stops: str = "any", spread_directions: bool = True,
+                    kidnap: int = 0) -> list[Path]:
     """Write `n` sequences as ``seq_000.jsonl``, ... into `out`; returns the paths."""
     from signloc.atomic import ensure_dir
     from signloc.sequence import write_sequence
@@ -405,7 +459,7 @@ def simulate_to_dir(graph: NavGraph, out: str | os.PathLike[str], n: int = 10, s
     outdir = ensure_dir(out, what="sequence folder")
     paths = []
     for i, seq in enumerate(simulate(graph, n, signs, noise, motion, seed, stops,
-                                     spread_directions)):
+                                     spread_directions, kidnap)):
         p = outdir / f"seq_{i:03d}.jsonl"
         write_sequence(p, seq)
         paths.append(p)

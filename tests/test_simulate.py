@@ -97,3 +97,41 @@ def test_cli_writes_valid_files(tmp_path, campus, capsys):
         assert sum(e.type == "sign" for e in events) == 3
     assert simulate_to_dir(campus, tmp_path / "again", n=2, signs=3, noise="clean",
                            motion="odometry", seed=4)[0].read_text() == files[0].read_text()
+
+
+def test_per_edge_odometry_and_kidnapping(campus):
+    from signloc.simulate import simulate
+
+    a = campus.arrays()
+    seqs = simulate(campus, n=3, signs=4, noise="clean", motion="odometry-edge", seed=2, kidnap=2)
+    for seq in seqs:
+        odo = [e["delta"] for e in seq if e["type"] == "odometry"]
+        # rotations in place, translations without rotation, no piece over 60 m
+        assert all(d[3] == 0.0 or (d[0] == 0.0 and d[2] == 0.0) for d in odo)
+        assert all(d[0] <= 60.0 + 1e-6 for d in odo) and any(d[0] > 4.0 for d in odo)
+        kinds = [e["type"] for e in seq]
+        signs = [i for i, k in enumerate(kinds) if k == "sign"]
+        assert len(signs) == 4
+        # nothing reported between the 2nd and 3rd sign, and the robot is far away
+        assert signs[2] == signs[1] + 1
+        p1, p2 = (a.pos[a.index[seq[signs[i]]["gt"]["node"]]] for i in (1, 2))
+        assert ((p1 - p2) ** 2).sum() ** 0.5 >= 60.0
+        assert signs[1] > signs[0] + 1 and signs[3] > signs[2] + 1  # motion elsewhere
+
+
+def test_clean_per_edge_odometry_localizes_with_the_filter(campus):
+    from signloc.config import Config
+    from signloc.evaluation import heading_ok
+    from signloc.localization.run import Localizer
+    from signloc.sequence import Event, parse_event
+    from signloc.simulate import simulate
+
+    ok = 0
+    for i, seq in enumerate(simulate(campus, n=4, signs=4, noise="clean", motion="odometry-edge",
+                                     seed=7)):
+        evs = [Event(index=j, line=j + 1, type=t, data=d, gt=g, t=tt, cues=c)
+               for j, (t, d, g, tt, c) in enumerate(parse_event(e, campus) for e in seq)]
+        recs = list(Localizer(campus, Config(), seed=i).run(evs, "x.jsonl"))
+        last, gt = recs[-1], evs[-1].gt
+        ok += last["node"] == gt.node and heading_ok(last["heading"], gt.heading)
+    assert ok >= 3

@@ -15,7 +15,12 @@ def add_parser(sub) -> None:
     p.add_argument("--n", type=int, default=10, help="number of sequences (default 10)")
     p.add_argument("--signs", type=int, default=5, help="signs per sequence (default 5)")
     p.add_argument("--noise", choices=("clean", "realistic"), default="realistic")
-    p.add_argument("--motion", choices=("actions", "odometry"), default="actions")
+    p.add_argument("--motion", choices=("actions", "odometry", "odometry-edge"), default="actions",
+                   help="action events, odometry in <= 4 m increments, or one odometry "
+                        "increment per graph edge (rotate in place, then forward)")
+    p.add_argument("--kidnap", type=int, default=0, metavar="K",
+                   help="carry the robot, unreported, at least 60 m away before sign K "
+                        "(1-based count of signs seen before; 0: off)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--same-direction-cues", action="store_true",
                    help="draw a sign's places by distance only (default: one place per direction "
@@ -29,11 +34,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     if args.n < 1 or args.signs < 1:
         raise SignlocError("--n and --signs must be at least 1")
+    if args.kidnap < 0 or (args.kidnap and args.kidnap >= args.signs):
+        raise SignlocError(f"--kidnap must be 0 (off) or 1..{args.signs - 1} (a later sign)")
     graph = load_graph(args.graph)
     try:
         paths = simulate_to_dir(graph, args.out, n=args.n, signs=args.signs, noise=args.noise,
                                 motion=args.motion, seed=args.seed,
-                                spread_directions=not args.same_direction_cues)
+                                spread_directions=not args.same_direction_cues,
+                                kidnap=args.kidnap)
     except ValueError as exc:
         raise SignlocError(str(exc), path=args.graph) from None
     print(f"wrote {len(paths)} sequences of {args.signs} signs to {args.out} "
