@@ -96,12 +96,23 @@ class OdometryMotion:
         self.vertical_heading_spread = _check("vertical_heading_spread", vertical_heading_spread, 0, 1)
         self.max_edges = int(_check("max_edges", max_edges, 1, 1e6))
         self.graph = graph
-        self.geo = EdgeGeometry.for_graph(graph)
+        self.geo = geo = EdgeGeometry.for_graph(graph)
+        # per edge, with a sentinel at index -1 for "no edge": direction cosines and the
+        # cost of walking it on the flat when its direction does not count
+        m = geo.angle.size
+        self._cos = np.append(np.cos(geo.angle), 0.0)
+        self._sin = np.append(np.sin(geo.angle), 0.0)
+        self._directed = np.append(geo.sets_heading, False)
+        flat = np.where(geo.vertical, math.pi, self.max_branch_turn)  # lift / zero-length
+        self._flat_cost = np.append(flat, np.inf)
+        self._sentinel = m
 
     # ----- costs -------------------------------------------------------------------------
     def _cost(self, e: np.ndarray, phi: np.ndarray, up: np.ndarray, moving: np.ndarray) -> np.ndarray:
         """How badly edge(s) `e` explain travel direction `phi` and climb `up` (radians;
         inf for a missing edge). Broadcasts: e may be (M, K) with phi (M, 1)."""
+        if not np.any(np.abs(up) >= self.vertical_min) and np.all(moving):
+            return self._flat_walk_cost(e, phi)
         geo = self.geo
         ec = np.where(e >= 0, e, 0)
         climb = np.abs(up) >= self.vertical_min
@@ -113,6 +124,14 @@ class OdometryMotion:
         tie = np.where(moving, 0.1 * raw / math.pi, 0.0)  # two ways up: the one ahead
         vcost = np.where(climb, np.where(good_way, tie, math.pi), np.where(moving, math.pi, 0.0))
         return np.where(e >= 0, np.where(vert, vcost, planar), np.inf)
+
+    def _flat_walk_cost(self, e: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """`_cost` for the common case, walking without climbing: the angle between travel
+        and edge direction, a constant for edges whose direction does not count."""
+        ec = np.where(e >= 0, e, self._sentinel)
+        c = self._cos[ec] * np.cos(phi) + self._sin[ec] * np.sin(phi)
+        np.clip(c, -1.0, 1.0, out=c)
+        return np.where(self._directed[ec], np.arccos(c), self._flat_cost[ec])
 
     # ----- the model ---------------------------------------------------------------------
     def move(self, particles: Particles, event: dict[str, Any], rng: np.random.Generator) -> Particles:

@@ -26,6 +26,7 @@ from signloc.localization.config import filter_params
 from signloc.localization.estimate import Estimate, estimate
 from signloc.localization.observation import SignObservation
 from signloc.localization.resample import (
+    NormalPool,
     effective_sample_size,
     low_variance,
     reciprocal_draw,
@@ -54,6 +55,17 @@ class SignUpdate:
     matches: list[dict[str, Any]] = field(default_factory=list)
 
 
+def _wrap_near(heading: np.ndarray) -> None:
+    """Wrap headings that are less than 2π out of [-π, π) back into it, in place (a float
+    modulo over every particle costs more than the resampling itself)."""
+    out = heading >= math.pi
+    if out.any():
+        heading[out] -= 2 * math.pi
+    out = heading < -math.pi
+    if out.any():
+        heading[out] += 2 * math.pi
+
+
 class ParticleFilter:
     """Monte Carlo localization on a `NavGraph` with sign observations."""
 
@@ -79,8 +91,11 @@ class ParticleFilter:
         self.n_states = trav.size * h
         self.particles: Particles | None = None
         self.lost = False
+        self.converged = False  # the last estimate() was converged
         self.topometric = False
         self._geo: EdgeGeometry | None = None
+        self._noise = NormalPool(self.rng)
+        self._all_states: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     # ----- initialization ----------------------------------------------------------------
     def _state(self, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -94,6 +109,7 @@ class ParticleFilter:
         if self.topometric:
             self._place_on_graph(self.particles)
         self.lost = False
+        self.converged = False
 
     @property
     def geometry(self) -> EdgeGeometry:
@@ -175,8 +191,10 @@ class ParticleFilter:
         are at most ``reciprocal_candidates``, else that many drawn uniformly."""
         m = int(self.p["reciprocal_candidates"])
         if self.n_states <= m:
-            k = np.arange(self.n_states)
-            return self._state(k)
+            if self._all_states is None:
+                node, heading = self._state(np.arange(self.n_states))
+                self._all_states = (node, heading, self.obs.heading_bins(heading))
+            return self._all_states[0], self._all_states[1]
         node = self.state_nodes[self.rng.integers(0, self.state_nodes.size, m)]
         return node, self.rng.uniform(-math.pi, math.pi, m)
 
@@ -192,12 +210,13 @@ class ParticleFilter:
         lik = self.obs.likelihood(sign, p.node, p.heading)
         fit_num = float(np.dot(p.weight, lik))
         cnode, chead = self.candidate_states()
-        clik = self.obs.likelihood(sign, cnode, chead)
+        chb = self._all_states[2] if self._all_states is not None and cnode is self._all_states[0] else None
+        clik = self.obs.likelihood(sign, cnode, chead, chb)
         best = float(clik.max()) if clik.size else 0.0
         fit = min(fit_num / best, 1.0) if best > 0 else 0.0
-        # a converged belief that explains the sign much worse than the best state does
-        # is contradicted: report lost rather than a confident pose
-        contradicted = fit < float(self.p["contradiction_fit"]) and self.estimate().converged
+        # a sign that the last reported (converged) estimate explains much worse than the
+        # best state does contradicts it: report lost rather than a confident pose
+        contradicted = fit < float(self.p["contradiction_fit"]) and self.converged
         w = p.weight * lik
         tot = float(w.sum())
         n = len(p)
@@ -226,40 +245,37 @@ class ParticleFilter:
         return info
 
     def _resample(self, rec: np.ndarray, cnode: np.ndarray, chead: np.ndarray) -> None:
+        """Low-variance resampling of the posterior plus the reciprocal draws `rec` (indices
+        into the candidate states), with heading (and position) jitter."""
         p = self.particles
         assert p is not None
         n = len(p)
-        k = n - rec.size
-        keep = low_variance(p.weight, k, self.rng)
-        jit = float(self.p["heading_jitter"])
-        node = np.empty(n, dtype=p.node.dtype)
-        np.take(p.node, keep, out=node[:k])
-        node[k:] = cnode[rec]
-        heading = np.empty(n)
-        np.take(p.heading, keep, out=heading[:k])
-        heading[k:] = chead[rec]
-        topo = self._resample_topometric(p, keep, cnode[rec]) if p.edge is not None else None
+        keep = low_variance(p.weight, n - rec.size, self.rng)
+        rnode = cnode[rec]
+        node = np.concatenate((p.node[keep], rnode))
+        rhead = chead[rec]
         if rec.size and self.state_headings.size > 1:
             # spread reciprocal headings over their sector
             half = math.pi / self.state_headings.size
-            heading[n - rec.size:] += self.rng.uniform(-half, half, rec.size)
+            rhead = rhead + self.rng.uniform(-half, half, rec.size)
+        heading = np.concatenate((p.heading[keep], rhead))
+        jit = float(self.p["heading_jitter"])
         if jit > 0:
-            noise = self.rng.standard_normal(n, dtype=np.float32)
-            noise *= jit
-            heading += noise
-        heading += math.pi
-        np.remainder(heading, 2 * math.pi, out=heading)
-        heading -= math.pi
+            heading += jit * self._noise.normal(n)
+        if jit > 1.0 or self.state_headings.size < 4:  # may land more than 2π out
+            heading[:] = wrap_angle(heading)
+        else:
+            _wrap_near(heading)
         w = np.full(n, 1.0 / n)
-        if topo is not None:
-            edge, frac, resid = topo
+        if p.edge is not None:
+            edge, frac, resid = self._resample_topometric(p, keep, rnode)
             geo = self.geometry
             self.particles = Particles(geo.nearer_node(edge, frac), heading, w,
                                        geo.position(edge, frac), edge, frac, resid)
             return
         xyz = None
         if p.xyz is not None:
-            xyz = np.concatenate([p.xyz[keep], self.arrays.pos[cnode[rec]]])
+            xyz = np.concatenate([p.xyz[keep], self.arrays.pos[rnode]])
             xj = float(self.p["xyz_jitter"])
             if xj > 0:
                 xyz[:, :2] += self.rng.normal(0.0, xj, (n, 2))
@@ -312,4 +328,5 @@ class ParticleFilter:
         est = estimate(self._require(), self.arrays, float(self.p["converged_mass"]))
         if self.lost:
             est.converged = False
+        self.converged = est.converged
         return est

@@ -315,14 +315,17 @@ class SignObservation:
             total = like * w if total is None else total + like * w
         return total if total is not None else np.zeros(node.shape[0])
 
-    def likelihood(self, sign: PreparedSign, node: np.ndarray, heading: np.ndarray) -> np.ndarray:
-        """The sign's likelihood for every state (in [floor^J or floor, ~1]; never zero)."""
+    def likelihood(self, sign: PreparedSign, node: np.ndarray, heading: np.ndarray,
+                   hb: np.ndarray | None = None) -> np.ndarray:
+        """The sign's likelihood for every state (in [floor^J or floor, ~1]; never zero);
+        `hb`: the headings' bins when known (`heading_bins`)."""
         n = node.shape[0]
         if sign.empty:
             return np.ones(n)
         floor = float(self.p["likelihood_floor"])
         prod = None
-        hb = self.heading_bins(heading)
+        if hb is None:
+            hb = self.heading_bins(heading)
         for cue in sign.cues:
             lc = self.cue_likelihood(cue, node, heading, hb)
             np.clip(lc, 0.0, 1.0, out=lc)

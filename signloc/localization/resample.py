@@ -20,18 +20,56 @@ def effective_sample_size(weight: np.ndarray) -> float:
     return 1.0 / s if s > 0 else 0.0
 
 
+_INDEX: dict[int, np.ndarray] = {}
+
+
+def _index(n: int) -> np.ndarray:
+    """0, 1, ..., n-1 (cached: the same particle counts come back every sign)."""
+    s = _INDEX.get(n)
+    if s is None:
+        if len(_INDEX) > 16:
+            _INDEX.clear()
+        s = _INDEX[n] = np.arange(n, dtype=np.int64)
+    return s
+
+
 def low_variance(weight: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarray:
-    """Indices of `m` draws by systematic (low-variance) resampling of normalized weights."""
+    """Indices (sorted) of `m` draws by systematic (low-variance) resampling of weights:
+    one random offset r, draws at (r + j)/m of the total, j = 0..m-1."""
     if m <= 0:
         return np.zeros(0, dtype=np.int64)
     c = np.cumsum(weight)
     c *= m / c[-1]
-    # draws u_j = (r + j): particle i is drawn once per integer step its cumsum crosses
-    k = np.floor(c - rng.random()).astype(np.int64) + 1
-    k = np.clip(k, 0, m)
+    # particle i is drawn once per draw below its cumulative weight: k_i = floor(c_i - r) + 1
+    # draws up to it (c_i - r + 1 > 0, so truncation is the floor)
+    c += 1.0 - rng.random()
+    k = c.astype(np.int64)
+    np.minimum(k, m, out=k)
     k[-1] = m
-    counts = np.diff(k, prepend=0)
-    return np.repeat(np.arange(weight.shape[0]), np.maximum(counts, 0))
+    counts = np.empty_like(k)
+    counts[0] = k[0]
+    np.subtract(k[1:], k[:-1], out=counts[1:])
+    return np.repeat(_index(weight.shape[0]), counts)
+
+
+class NormalPool:
+    """Standard normal numbers for jitter, drawn in bulk: each call returns a window at a
+    random offset into a pool that is redrawn after `reuse` calls (drawing 4448 normals
+    costs more than the rest of a resampling)."""
+
+    def __init__(self, rng: np.random.Generator, reuse: int = 32) -> None:
+        self.rng = rng
+        self.reuse = reuse
+        self._pool = np.zeros(0)
+        self._uses = 0
+
+    def normal(self, n: int) -> np.ndarray:
+        if self._pool.size < 4 * n or self._uses >= self.reuse:
+            self._pool = self.rng.standard_normal(max(4 * n, 1 << 16))
+            self._uses = 0
+        self._uses += 1
+        o = int(self.rng.integers(0, self._pool.size - n + 1))
+        return self._pool[o:o + n]
 
 
 def reciprocal_draw(likelihood: np.ndarray, m: int, relative: float,
