@@ -247,8 +247,8 @@ class HeldOut:
             k = max(1, int(math.ceil(max(abs(f), abs(u)) / (1.4 / 50))))
             forms["hz50"].extend({"type": "odometry", "delta": [f / k, s / k, u / k, 0.0]}
                                  for _ in range(k))
-        if vert:  # leaves the stairs or lift facing any way
-            heading = float(rng.uniform(-math.pi, math.pi))
+        if vert:  # leaves the stairs or lift facing any way; its moves count from there
+            heading = act_heading = float(rng.uniform(-math.pi, math.pi))
         return heading, act_heading
 
 

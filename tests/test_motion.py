@@ -74,6 +74,26 @@ def test_topological_up_on_campus(campus):
     assert np.all(q.node == a.index[317])
 
 
+@pytest.mark.parametrize("model, event", [
+    ("topological", {"type": "action", "moves": ["UP"], "turn": 0.0}),
+    ("odometry", {"type": "odometry", "delta": [0.8, 0.0, 3.0, 0.0]})])
+def test_heading_is_spread_after_a_vertical_move(campus, model, event):
+    """A robot leaves stairs or a lift facing a way the connector does not tell: about half
+    the particles keep the predicted heading, the rest spread over every direction."""
+    m = get_registry().create("motion_model", model, {}, graph=campus)
+    p = _particles(campus, 317, 0.0, xyz=model == "odometry")
+    q = m.move(p, event, np.random.default_rng(2))
+    assert np.mean(campus.arrays().pos[q.node, 2] > 2.5) > 0.9  # went up
+    kept = np.abs(q.heading - np.median(q.heading)) < 0.2
+    assert 0.35 < kept.mean() < 0.8
+    sectors = np.bincount(((q.heading[~kept] + np.pi) // (np.pi / 4)).astype(int), minlength=8)
+    assert (sectors > 0).all()
+    plain = get_registry().create("motion_model", model, {"vertical_heading_spread": 0.0},
+                                  graph=campus)
+    r = plain.move(p, event, np.random.default_rng(2))
+    assert np.std(r.heading) < 0.2
+
+
 def test_odometry_walks_along_the_graph_and_pays_for_motion_it_cannot_explain():
     g = plus_graph()
     a = g.arrays()

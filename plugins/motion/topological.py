@@ -8,7 +8,10 @@ probability ``slip`` it takes the next-best edge instead (a neighbouring edge wi
 direction and only the 8-way quantization of the move separates it from the edge; or no
 vertical edge for UP/DOWN) stays and its weight is multiplied by ``stuck_weight``: the
 action contradicts that hypothesis. After the moves the heading turns by ``turn`` plus
-Gaussian noise of ``heading_noise`` radians.
+Gaussian noise of ``heading_noise`` radians. After an UP or DOWN move a share
+``vertical_heading_spread`` of the particles gets a uniform heading: a robot leaves
+switchback stairs or a lift with doors on two sides facing a way the connector's geometry
+does not tell, so the following moves and signs decide.
 """
 
 from __future__ import annotations
@@ -32,8 +35,10 @@ class TopologicalMotion:
 
     def __init__(self, graph: NavGraph, slip: float = 0.05, max_turn: float = 0.7,
                  stuck_weight: float = 0.05, heading_noise: float = 0.03,
-                 move_sigma: float = 0.0, max_turn_next: float = 0.45) -> None:
-        for name, v in (("slip", slip), ("stuck_weight", stuck_weight)):
+                 move_sigma: float = 0.0, max_turn_next: float = 0.45,
+                 vertical_heading_spread: float = 0.5) -> None:
+        for name, v in (("slip", slip), ("stuck_weight", stuck_weight),
+                        ("vertical_heading_spread", vertical_heading_spread)):
             if not 0.0 <= float(v) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {v}")
         if max_turn <= 0 or heading_noise < 0:
@@ -47,6 +52,7 @@ class TopologicalMotion:
         self.stuck_weight = float(stuck_weight)
         self.heading_noise = float(heading_noise)
         self.move_sigma = float(move_sigma)
+        self.vertical_heading_spread = float(vertical_heading_spread)
 
     def _weigh(self, weight: np.ndarray, ok: np.ndarray, cost: np.ndarray) -> np.ndarray:
         """Stuck particles lose weight; with move_sigma, also a soft fit beyond the sector."""
@@ -104,6 +110,9 @@ class TopologicalMotion:
             heading = act.heading_after(edge, heading)
             weight = self._weigh(weight, ok, c1) if move in PLANAR else np.where(
                 ok, weight, weight * self.stuck_weight)
+            if move not in PLANAR and self.vertical_heading_spread > 0:
+                pick = ok & (rng.random(n) < self.vertical_heading_spread)
+                heading = np.where(pick, rng.uniform(-math.pi, math.pi, n), heading)
         turn = float(event.get("turn", 0.0))
         noise = rng.normal(0.0, self.heading_noise, n) if self.heading_noise > 0 else 0.0
         heading = (heading + turn + noise + math.pi) % (2 * math.pi) - math.pi
