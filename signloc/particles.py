@@ -15,9 +15,9 @@ class Particles:
 
     Topometric particles also carry their place on the walkable graph
     (`signloc.localization.topometric`): ``edge`` (a walkable CSR edge index), ``frac``
-    (the fraction travelled along it) and ``resid`` (N×3, metres: sideways drift and
-    unexplained motion on the current edge, distance walked since the last turn; kept by
-    the odometry model)."""
+    (the fraction travelled along it) and ``resid`` (N×4: sideways drift and
+    unexplained motion on the current edge and distance walked since the last turn, in
+    metres, and the rotation since the last translation; kept by the odometry model)."""
 
     node: np.ndarray
     heading: np.ndarray

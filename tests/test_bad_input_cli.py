@@ -122,3 +122,14 @@ def test_result_lines_carry_floor_and_building(tmp_path, capsys):
         if d.get("floor"):
             assert r["floor"] == d["floor"]
         assert all(isinstance(r[k], float) for k in ("x", "y", "z", "heading"))
+
+
+def test_the_odometry_plugin_named_in_config_runs(tmp_path, capsys):
+    p = tmp_path / "odo.jsonl"
+    p.write_text(json.dumps(SIGN) + "\n" + json.dumps({"type": "odometry", "delta": [2, 0, 0, 0.5]})
+                 + "\n" + json.dumps(SIGN) + "\n")
+    out = tmp_path / "r.jsonl"
+    assert main(["localize", "--sequence", str(p), "--out", str(out), "--set",
+                 "motion_model.plugin=\"odometry\"", "--set", "motion_model.trans_noise=0.05",
+                 "--set", "motion_model.step=0.5"]) == 0  # a parameter of the former model
+    assert len(out.read_text().splitlines()) == 2

@@ -73,10 +73,11 @@ class OdometryMotion:
                  snap_angle: float = 0.6, snap_length: float = 2.0, switch_angle: float = 0.6,
                  branch_reach: float = 3.0, max_branch_turn: float = 1.2,
                  vertical_min: float = 0.01, vertical_heading_spread: float = 0.5,
-                 max_edges: int = 64, **legacy: Any) -> None:
-        unknown = set(legacy) - set(LEGACY_KEYS)
-        if unknown:
-            raise TypeError(f"unexpected keyword argument(s): {', '.join(sorted(unknown))}")
+                 max_edges: int = 64, snap: Any = None, step: Any = None, z_scale: Any = None,
+                 grid_cell: Any = None, grid_max_cells: Any = None) -> None:
+        given = dict(snap=snap, step=step, z_scale=z_scale, grid_cell=grid_cell,
+                     grid_max_cells=grid_max_cells)
+        legacy = [k for k in LEGACY_KEYS if given[k] is not None]
         if legacy:
             log.info("odometry: ignoring parameters of the former model: %s", ", ".join(legacy))
         self.trans_noise = _check("trans_noise", trans_noise, 0, 10)
@@ -142,7 +143,7 @@ class OdometryMotion:
             edge, frac = geo.at_node(particles.node)
         else:
             edge, frac = particles.edge.astype(np.int64, copy=True), particles.frac.astype(float, copy=True)
-        resid = (np.zeros((n, 3)) if particles.resid is None
+        resid = (np.zeros((n, 4)) if particles.resid is None
                  else particles.resid.astype(float, copy=True))
         heading = particles.heading.astype(float, copy=True)
         d0 = math.hypot(f, s)
@@ -180,7 +181,11 @@ class OdometryMotion:
         if spread.any() and self.vertical_heading_spread > 0:
             pick = spread & (rng.random(n) < self.vertical_heading_spread)
             heading[pick] = rng.uniform(-math.pi, math.pi, int(pick.sum()))
-        heading = wrap_angle(heading + r + sr * z[3])
+        rn = r + sr * z[3]
+        heading = wrap_angle(heading + rn)
+        resid[:, 3] = np.where(moving, rn, resid[:, 3] + rn)
+        if abs(r) > 0:
+            self._turn_at_node(edge, frac, resid, fac)
         node = geo.nearer_node(edge, frac)
         xyz = geo.position(edge, frac)
         weight = particles.weight * fac
@@ -245,6 +250,24 @@ class OdometryMotion:
         switched[idx] = j >= 2
         wfac[idx] = np.exp(-0.5 * (dist[rows, j] / sig) ** 2)
         return edge, frac, flipped, switched, wfac
+
+    def _turn_at_node(self, edge: np.ndarray, frac: np.ndarray, resid: np.ndarray,
+                      fac: np.ndarray) -> None:
+        """A robot that turns by more than ``switch_angle`` since it last moved is at a node
+        (a junction, a sign's decision point): particles within reach of an end of their
+        edge move to it, paying for the distance as in `_orient`; in place."""
+        geo = self.geo
+        idx = np.nonzero(np.abs(resid[:, 3]) >= self.switch_angle)[0]
+        if idx.size == 0:
+            return
+        e, fr = edge[idx], frac[idx]
+        d = np.minimum(fr, 1.0 - fr) * geo.reach_len[e]
+        sig = self.branch_reach + self.trans_noise * resid[idx, 2]
+        ok = (d > 0) & (d <= self.branch_reach + 3.0 * self.trans_noise * resid[idx, 2])
+        i = idx[ok]
+        frac[i] = np.round(fr[ok])
+        fac[i] *= np.exp(-0.5 * (d[ok] / sig[ok]) ** 2)
+        resid[i, 2] = 0.0
 
     def _walk(self, edge: np.ndarray, frac: np.ndarray, dist: np.ndarray, up: np.ndarray,
               phi: np.ndarray, moving: np.ndarray, resid: np.ndarray, fac: np.ndarray,

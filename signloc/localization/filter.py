@@ -121,7 +121,7 @@ class ParticleFilter:
     def _place_on_graph(self, p: Particles) -> None:
         """Give particles that only know their node an edge, a fraction and a position."""
         p.edge, p.frac = self.geometry.at_node(p.node)
-        p.resid = np.zeros((len(p), 3))
+        p.resid = np.zeros((len(p), 4))
         p.xyz = self.arrays.pos[p.node].copy()
 
     def init_global(self, n: int | None = None, topometric: bool | None = None) -> None:
@@ -290,7 +290,7 @@ class ParticleFilter:
         e_new, f_new = geo.at_node(new_nodes)
         edge = np.concatenate([p.edge[keep], e_new])
         frac = np.concatenate([p.frac[keep], f_new])
-        resid = np.zeros((edge.size, 3))
+        resid = np.zeros((edge.size, 4))
         if p.resid is not None:
             resid[:keep.size] = p.resid[keep]
         xj = float(self.p["xyz_jitter"])
