@@ -8,6 +8,12 @@ Targets (issue 3): realistic/actions ≥ 90% localized by sign 2 and ≥ 97% suc
 clean ≥ 100% success; odometry ≥ 85% by sign 2; sign update with 3 cues ≤ 1 ms warm and
 ≤ 20 ms cold; motion ≤ 1 ms; resampling ≤ 1 ms; 100k nodes × 1M particles: one 3-cue
 update ≤ 300 ms including cold routing, peak memory ≤ 2 GB.
+
+Issue 11: per-edge odometry (one increment per graph edge) by sign 2 ≥ 85%, success
+≥ 97%, on held-out sequences from an independent generator (`benchmarks.heldout`: its own
+routing and noise) as well as the simulator; kidnapping: a confident wrong pose at the jump
+in ≤ 1 of 10 runs, correct again within 2 signs in 10 of 10; resampling ≤ 0.1 ms and the
+warm sign update all-in ≤ 0.5 ms (4448 particles, one core).
 """
 
 from __future__ import annotations
@@ -75,6 +81,62 @@ def accuracy(graph, n: int, noise: str, motion: str, seed: int = 100, stops: str
             "by_sign_1": s["localized_by_sign_1"], "by_sign_2": s["localized_by_sign_2"],
             "success": s["success_rate"], "i_over_n": dict(sorted(hist.items())),
             "seconds": round(elapsed, 2)}
+
+
+def kidnapping(graph, n: int = 10, motion: str = "actions", seed: int = 300,
+               jump: int = 3, signs: int = 9) -> dict[str, Any]:
+    """The simulator's kidnapped robot: `jump` signs at one place, then the rest at a
+    stop >= 60 m away. Counts runs with a converged wrong pose at the jump sign, and runs
+    correct from the second sign after the jump on."""
+    from signloc.config import load_config
+    from signloc.simulate import simulate
+
+    seqs = simulate(graph, n, signs, "realistic", motion, seed=seed, kidnap=jump)
+    return _kidnap_scores(graph, seqs, load_config(None), jump,
+                          {"source": "simulator", "motion": motion})
+
+
+def _kidnap_scores(graph, seqs, cfg, jump: int, info: dict[str, Any]) -> dict[str, Any]:
+    from benchmarks.heldout import run_sequence, score
+
+    false_conf = recovered = lost = 0
+    for i, seq in enumerate(seqs):
+        recs = run_sequence(graph, cfg, seq, seed=i)
+        ok = score(graph, seq, recs)
+        false_conf += bool(recs[jump]["converged"] and not ok[jump])
+        lost += bool(recs[jump].get("lost"))
+        recovered += all(ok[jump + 2:])
+    return {**info, "runs": len(seqs), "false_confident_at_jump": false_conf,
+            "lost_at_jump": lost, "correct_from_jump_plus_2": recovered}
+
+
+def heldout(graph, n: int = 30, seeds: tuple[int, ...] = (1, 2)) -> dict[str, Any]:
+    """Accuracy on sequences of the independent generator (`benchmarks.heldout`), per
+    motion form of the same walks, over several generator seeds; plus kidnapping."""
+    from benchmarks.heldout import HeldOut, first_localized, run_sequence, score
+    from signloc.config import load_config
+
+    cfg = load_config(None)
+    out: dict[str, Any] = {}
+    for noise, forms in (("realistic", ("edge", "small", "actions")), ("clean", ("actions",))):
+        for form in forms:
+            firsts: list[int | None] = []
+            for seed in seeds:
+                ho = HeldOut(graph, seed=seed, noise=noise)
+                for i in range(n):
+                    seq = ho.sequence(5)[form]
+                    firsts.append(first_localized(score(graph, seq, run_sequence(graph, cfg, seq, seed=i))))
+            m = len(firsts)
+            out[f"{noise}/{form}"] = {
+                "sequences": m,
+                "by_sign_2": sum(f is not None and f <= 2 for f in firsts) / m,
+                "success": sum(f is not None for f in firsts) / m}
+    for form in ("actions", "edge"):
+        ho = HeldOut(graph, seed=7, noise="realistic")
+        seqs = [ho.sequence(kidnap=(3, 6))[form] for _ in range(10)]
+        out[f"kidnap/{form}"] = _kidnap_scores(graph, seqs, cfg, 3,
+                                               {"source": "heldout", "motion": form})
+    return out
 
 
 # ----- speed --------------------------------------------------------------------------------
@@ -155,6 +217,11 @@ def speed(graph, reps: int = 200) -> dict[str, float]:
     pxyz.xyz = a.pos[pxyz.node].copy()
     odo_ev = {"type": "odometry", "delta": [2.0, 0.0, 0.0, 0.1]}
     out["motion_odometry_ms"] = _median_ms(lambda: odo.move(pxyz, odo_ev, rng), reps, name="motion_odometry_ms")
+    # tracking: particles that already stand on edges and face along them
+    tracked = odo.move(pxyz, {"type": "odometry", "delta": [1.0, 0.0, 0.0, 0.0]}, rng)
+    small = {"type": "odometry", "delta": [0.03, 0.0, 0.0, 0.0]}
+    out["motion_odometry_50hz_ms"] = _median_ms(lambda: odo.move(tracked, small, rng), reps,
+                                                name="motion_odometry_50hz_ms")
     out.update({f"{k2}_cpu": v for k2, v in _CPU.items()})
     return {k2: (round(v, 3) if isinstance(v, float) else v) for k2, v in out.items()}
 
@@ -253,12 +320,21 @@ def main(out_dir: str | os.PathLike[str] = "bench-out", quick: bool = False) -> 
     graph = load_graph("campus")
     n = 20 if quick else 50
     res: dict[str, Any] = {"accuracy": [], "targets": {}}
-    for noise, motion in (("realistic", "actions"), ("clean", "actions"), ("realistic", "odometry")):
+    for noise, motion in (("realistic", "actions"), ("clean", "actions"), ("realistic", "odometry"),
+                          ("realistic", "odometry-edge")):
         r = accuracy(graph, n, noise, motion)
         res["accuracy"].append(r)
         print(f"accuracy {noise:9s} {motion:8s}: by sign 1 {r['by_sign_1']:.0%}  by sign 2 "
               f"{r['by_sign_2']:.0%}  success {r['success']:.0%}  ({n} sequences, {r['seconds']} s)  "
               f"i/n {r['i_over_n']}")
+    res["kidnapping"] = kid = [kidnapping(graph, motion=m) for m in ("actions", "odometry-edge")]
+    for k in kid:
+        print(f"kidnapping ({k['source']}, {k['motion']}): confident and wrong at the jump "
+              f"{k['false_confident_at_jump']}/{k['runs']}, lost {k['lost_at_jump']}/{k['runs']}, "
+              f"correct from 2 signs later {k['correct_from_jump_plus_2']}/{k['runs']}")
+    res["heldout"] = ho = heldout(graph, n=10 if quick else 30)
+    for k, v in ho.items():
+        print(f"held-out {k}: {v}")
     res["speed"] = sp = speed(graph)
     print(f"speed (campus, {sp['particles']} particles, medians): "
           + ", ".join(f"{k} {v}" for k, v in sp.items() if k != "particles"))
@@ -270,6 +346,16 @@ def main(out_dir: str | os.PathLike[str] = "bench-out", quick: bool = False) -> 
     t["realistic_success>=0.97"] = acc[("realistic", "actions")]["success"] >= 0.97
     t["clean_success==1"] = acc[("clean", "actions")]["success"] >= 1.0
     t["odometry_by2>=0.85"] = acc[("realistic", "odometry")]["by_sign_2"] >= 0.85
+    t["odometry_edge_by2>=0.85"] = acc[("realistic", "odometry-edge")]["by_sign_2"] >= 0.85
+    t["odometry_edge_success>=0.97"] = acc[("realistic", "odometry-edge")]["success"] >= 0.97
+    for k in kid:
+        t[f"kidnap_{k['motion']}_false_confident<=1/10"] = k["false_confident_at_jump"] <= 1
+        t[f"kidnap_{k['motion']}_recovered_10/10"] = k["correct_from_jump_plus_2"] == k["runs"]
+    t["heldout_edge_by2>=0.85"] = ho["realistic/edge"]["by_sign_2"] >= 0.85
+    t["heldout_edge_success>=0.97"] = ho["realistic/edge"]["success"] >= 0.97
+    t["heldout_actions_by2>=0.90"] = ho["realistic/actions"]["by_sign_2"] >= 0.90
+    t["resample<=0.1ms"] = sp["resample_ms_cpu"] <= 0.1
+    t["update_warm_cpu<=0.5ms"] = sp["sign_update_warm_ms_cpu"] <= 0.5
     t["update_warm<=1ms"] = sp["sign_update_warm_ms"] <= 1.0
     t["update_warm_cpu<=1ms"] = sp["sign_update_warm_ms_cpu"] <= 1.0
     t["motion_odometry_cpu<=1ms"] = sp["motion_odometry_ms_cpu"] <= 1.0
