@@ -45,7 +45,7 @@ FILTER_DEFAULTS: dict[str, Any] = {
     "reciprocal_candidates": 20000,  # states scored for reciprocal sampling (all if fewer)
     "reciprocal_relative": 0.5,  # states within this fraction of the best likelihood qualify
     "lost_fit": 0.1,  # belief fit below this: lost flag, re-spread with the max share
-    "contradiction_fit": 0.3,  # a converged belief with a fit below this is lost too
+    "contradiction_fit": 0.35,  # a converged estimate whose belief fits a sign below this is lost
     "heading_jitter": 0.03,  # rad: noise on headings of resampled particles
     "xyz_jitter": 0.3,  # m: noise on positions of resampled particles (topometric mode)
     # --- estimate
