@@ -33,6 +33,8 @@ def _fail(path: Path, what: str, exc: OSError) -> SignlocError:
         reason = "it is a folder"
     elif isinstance(exc, NotADirectoryError | FileExistsError):
         reason = "a parent of it is a file, not a folder"
+    elif isinstance(exc, PermissionError):
+        reason = "permission denied"
     return SignlocError(f"cannot write {what}: {reason}", path=path)
 
 
@@ -50,13 +52,17 @@ def ensure_dir(path: str | os.PathLike[str], what: str = "output folder") -> Pat
 
 
 def check_writable(path: str | os.PathLike[str], what: str = "output") -> Path:
-    """Fail early (SignlocError) when `path` cannot become a file: it is a folder, or a
-    parent is a file or cannot be created. Creates missing parent folders."""
+    """Fail early (SignlocError naming `path`) when it cannot become a file: it is a
+    folder, a parent is a file, or the folder is not writable. Creates missing parents."""
     p = Path(path)
     if p.is_dir():
         raise SignlocError(f"cannot write {what}: it is a folder", path=p)
-    ensure_dir(p.parent if str(p.parent) else ".", what=f"{what} (its folder)")
-    if not os.access(p.parent if str(p.parent) else ".", os.W_OK):
+    parent = p.parent if str(p.parent) else Path(".")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _fail(p, what, exc) from None
+    if not os.access(parent, os.W_OK):
         raise SignlocError(f"cannot write {what}: permission denied", path=p)
     return p
 

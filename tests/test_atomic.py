@@ -1,0 +1,53 @@
+"""The one atomic-write helper (signloc.atomic) every command writes through."""
+
+from __future__ import annotations
+
+import os
+import stat
+
+import pytest
+
+from signloc.atomic import atomic_open, atomic_path, check_writable, ensure_dir, write_text
+from signloc.errors import SignlocError
+from signloc.sequence import ResultWriter
+
+
+def test_a_failed_write_keeps_the_old_file_and_leaves_no_temp(tmp_path):
+    p = tmp_path / "out.jsonl"
+    write_text(p, "good\n")
+    with pytest.raises(RuntimeError), atomic_open(p) as fh:
+        fh.write("partial")
+        raise RuntimeError("crash half-way")
+    assert p.read_text() == "good\n"
+    assert os.listdir(tmp_path) == ["out.jsonl"]
+    with ResultWriter(p) as w:  # the result writer commits on a clean close only
+        w.write({"event": 0, "node": 1})
+    assert p.read_text() == '{"event": 0, "node": 1}\n'
+    with pytest.raises(KeyError), ResultWriter(p) as w:
+        w.write({"event": 5, "node": 2})
+        raise KeyError("boom")
+    assert p.read_text() == '{"event": 0, "node": 1}\n'
+    assert os.listdir(tmp_path) == ["out.jsonl"]
+
+
+def test_new_files_get_the_usual_permissions_and_keep_their_suffix(tmp_path):
+    with atomic_path(tmp_path / "sub" / "fig.png") as tmp:
+        assert tmp.suffix == ".png" and tmp.parent == tmp_path / "sub"
+        tmp.write_bytes(b"png")
+    mode = stat.S_IMODE((tmp_path / "sub" / "fig.png").stat().st_mode)
+    umask = os.umask(0)
+    os.umask(umask)
+    assert mode == 0o666 & ~umask
+
+
+def test_unwritable_paths_are_bad_input(tmp_path):
+    f = tmp_path / "file"
+    f.write_text("x")
+    for bad, why in ((f / "out.json", "a parent of it is a file"), (tmp_path, "it is a folder")):
+        with pytest.raises(SignlocError, match=why):
+            check_writable(bad, what="metrics")
+    with pytest.raises(SignlocError, match="a file exists where a folder is needed"):
+        ensure_dir(f)
+    with pytest.raises(SignlocError, match="cannot write results"):
+        ResultWriter(f / "r.jsonl")
+    assert f.read_text() == "x"
