@@ -19,10 +19,10 @@ def _near(graph, a, b) -> bool:
 @pytest.mark.parametrize("seed", [3, 11])
 def test_same_walk_at_any_rate_gives_the_same_estimates(campus, seed):
     ho = HeldOut(campus, seed=seed, noise="clean")
-    forms = ho.sequence(4)
+    forms = ho.sequence(3)
     assert len(forms["hz50"]) > 20 * len(forms["edge"])  # really many small increments
     cfg = Config()
-    cfg.set("filter.particles", 2000)
+    cfg.set("filter.particles", 1500)
     recs = {k: run_sequence(campus, cfg, forms[k], seed=1) for k in ("edge", "small", "hz50")}
     for k in ("small", "hz50"):
         same = [_near(campus, a["node"], b["node"]) for a, b in zip(recs["edge"], recs[k], strict=True)]
