@@ -133,3 +133,11 @@ def test_the_odometry_plugin_named_in_config_runs(tmp_path, capsys):
                  "motion_model.plugin=\"odometry\"", "--set", "motion_model.trans_noise=0.05",
                  "--set", "motion_model.step=0.5"]) == 0  # a parameter of the former model
     assert len(out.read_text().splitlines()) == 2
+
+
+def test_a_misspelt_plugin_for_an_unused_slot_is_reported_too(tmp_path, capsys):
+    p = tmp_path / "signs.jsonl"
+    p.write_text(json.dumps(SIGN) + "\n")
+    assert main(["localize", "--sequence", str(p), "--out", str(tmp_path / "r.jsonl"),
+                 "--set", "sign_parser.plugin=mokc"]) == 2
+    _one_line_error(capsys, "sign_parser.plugin", "mokc", "mock")

@@ -73,7 +73,18 @@ class Localizer:
     def prepare(self, events: Iterable[Event], seq_path: str | Path) -> None:
         """Create everything the events will need (the motion model of every motion event
         type, the sign pipeline for image events) so that a bad plugin name or parameter
-        is reported before any output is written."""
+        is reported before any output is written; a plugin the config names for a slot the
+        sequence does not use must exist too (a typo would otherwise pass unnoticed)."""
+        from signloc.registry import get_registry
+
+        reg = self.registry or get_registry()
+        for slot in self.config.slots:
+            name, _ = self.config.plugin(slot)
+            try:
+                reg.info(slot, name)
+            except SignlocError as exc:
+                raise SignlocError(exc.problem, path=self.config.source,
+                                   key=f"{slot}.plugin") from None
         seen: set[str] = set()
         for ev in events:
             if ev.type in seen:
