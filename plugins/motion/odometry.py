@@ -207,8 +207,10 @@ class OdometryMotion:
         return np.sin(off) * np.where(pulled, eff, dist)
 
     def _g(self, resid: np.ndarray) -> np.ndarray:
-        r2 = (resid[..., :2] ** 2).sum(axis=-1)
-        return np.maximum(np.exp(-r2 / self.graph_sigma ** 2), self.offgraph_weight)
+        r2 = resid[..., 0] * resid[..., 0]
+        r2 += resid[..., 1] * resid[..., 1]
+        r2 *= -1.0 / self.graph_sigma ** 2
+        return np.maximum(np.exp(r2), self.offgraph_weight)
 
     def _orient(self, edge: np.ndarray, frac: np.ndarray, phi: np.ndarray, up: np.ndarray,
                 moving: np.ndarray, resid: np.ndarray
@@ -284,18 +286,26 @@ class OdometryMotion:
                 break
             e, fr, P, U = edge[act], frac[act], dist[act], up[act]
             vert = geo.vertical[e]
-            plen, dz = geo.planar[e], geo.dz[e]
+            plen = geo.planar[e]
+            climbing = bool(np.any(np.abs(U) >= self.vertical_min))
             with np.errstate(divide="ignore", invalid="ignore"):
-                need_v = np.where(np.sign(dz) == np.sign(U), np.abs(U) / np.abs(dz), 0.0)
-                need_p = np.where(plen > _EPS, P / plen, np.where(P > _EPS, np.inf, 0.0))
-            need = np.where(vert, need_v, need_p)
+                need = np.where(plen > _EPS, P / plen, np.inf)  # zero-length: crossed at once
+                if climbing:
+                    dz = geo.dz[e]
+                    need_v = np.where(np.sign(dz) == np.sign(U), np.abs(U) / np.abs(dz), 0.0)
+                    need = np.where(vert, need_v, need)
+                else:  # walking on the flat does not climb stairs
+                    need[vert] = 0.0
             dfr = np.minimum(need, 1.0 - fr)
             fr = fr + dfr
             P = np.maximum(P - plen * dfr, 0.0)
-            U = U - dz * dfr
             walked[act] += plen * dfr
             frac[act] = fr
-            left = (P > _EPS) | (np.abs(U) >= self.vertical_min)
+            if climbing:
+                U = U - dz * dfr
+                left = (P > _EPS) | (np.abs(U) >= self.vertical_min)
+            else:
+                left = P > _EPS
             at_end = fr >= 1.0 - 1e-9
             spread[act[at_end & vert & (dfr > 0)]] = True
             # motion left mid-edge cannot be explained (walking flat on stairs, climbing on a corridor)
