@@ -152,3 +152,35 @@ def test_actions_move_mass_along_the_right_edges():
     # back to C (facing south), left = east, then turn left: facing north at E
     assert _mass(pf, "E", math.pi / 2) > 0.99
     _check(pf)
+
+
+def test_state_round_trip_continues_exactly_in_topometric_mode(campus):
+    """get_state/set_state (the service's snapshots) carry every particle array, the flags,
+    the generator and the jitter pool: a restored filter goes on exactly as the original."""
+    import json
+
+    from benchmarks.heldout import HeldOut
+    from signloc.config import Config
+    from signloc.localization.run import Localizer
+    from signloc.sequence import Event, parse_event
+
+    seq = HeldOut(campus, seed=4, noise="realistic").sequence(4)["edge"]
+    evs = [Event(i, i + 1, *parse_event(o, campus)) for i, o in enumerate(seq)]
+    half = len(evs) // 2
+
+    def feed(loc, part):
+        return [loc.observe(e, e.cues) if e.type == "sign" else loc.move(e, "x") for e in part]
+
+    ref = Localizer(campus, Config(), seed=3)
+    ref.start(True)
+    out_ref = feed(ref, evs)
+    a = Localizer(campus, Config(), seed=3)
+    a.start(True)
+    feed(a, evs[:half])
+    meta, arrays = a.filter.get_state()
+    assert {"edge", "frac", "resid", "xyz"} <= set(arrays)
+    b = Localizer(campus, Config(), seed=99)
+    b.start(True)
+    b.filter.set_state(json.loads(json.dumps(meta)), {k: v.copy() for k, v in arrays.items()})
+    out_b = feed(b, evs[half:])
+    assert [r for r in out_ref[half:] if r] == [r for r in out_b if r]

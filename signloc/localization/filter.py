@@ -322,6 +322,31 @@ class ParticleFilter:
         q.heading = wrap_angle(np.asarray(q.heading, dtype=float))
         self.particles = q
 
+    # ----- state (snapshots) -------------------------------------------------------------
+    PARTICLE_ARRAYS = ("node", "heading", "weight", "xyz", "edge", "frac", "resid")
+
+    def get_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """(meta, arrays) from which `set_state` continues exactly: the particles (every
+        array they carry), the flags, the random generator and the jitter pool."""
+        p = self._require()
+        arrays = {k: getattr(p, k) for k in self.PARTICLE_ARRAYS if getattr(p, k) is not None}
+        meta = {"lost": bool(self.lost), "converged": bool(self.converged),
+                "topometric": bool(self.topometric), "rng": self.rng.bit_generator.state,
+                "noise": self._noise.get_state()}
+        return meta, arrays
+
+    def set_state(self, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+        """Restore `get_state` (older snapshots without edges, flags or pool also load)."""
+        self.topometric = bool(meta.get("topometric", False))
+        self.particles = Particles(*(arrays.get(k) for k in self.PARTICLE_ARRAYS))
+        if self.topometric and self.particles.edge is None:
+            self._place_on_graph(self.particles)
+        self.lost = bool(meta.get("lost", False))
+        self.converged = bool(meta.get("converged", False))
+        if meta.get("rng") is not None:
+            self.rng.bit_generator.state = meta["rng"]
+        self._noise.set_state(meta.get("noise") or {})
+
     # ----- estimate ----------------------------------------------------------------------
     def estimate(self) -> Estimate:
         """The current estimate; never converged right after a sign that made it lost."""

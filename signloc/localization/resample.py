@@ -62,14 +62,30 @@ class NormalPool:
         self.reuse = reuse
         self._pool = np.zeros(0)
         self._uses = 0
+        self._drawn_at: dict | None = None  # the generator's state when the pool was drawn
 
     def normal(self, n: int) -> np.ndarray:
         if self._pool.size < 4 * n or self._uses >= self.reuse:
+            self._drawn_at = self.rng.bit_generator.state
             self._pool = self.rng.standard_normal(max(4 * n, 1 << 16))
             self._uses = 0
         self._uses += 1
         o = int(self.rng.integers(0, self._pool.size - n + 1))
         return self._pool[o:o + n]
+
+    def get_state(self) -> dict:
+        """What `set_state` needs to continue exactly (small: no pool numbers)."""
+        return {"drawn_at": self._drawn_at, "size": int(self._pool.size), "uses": self._uses}
+
+    def set_state(self, state: dict) -> None:
+        """Continue from `get_state`: the pool is drawn again from the saved generator state."""
+        self._drawn_at, self._uses = state.get("drawn_at"), int(state.get("uses", 0))
+        if self._drawn_at is None or not state.get("size"):
+            self._pool, self._uses = np.zeros(0), 0
+            return
+        g = np.random.Generator(type(self.rng.bit_generator)())
+        g.bit_generator.state = self._drawn_at
+        self._pool = g.standard_normal(int(state["size"]))
 
 
 def reciprocal_draw(likelihood: np.ndarray, m: int, relative: float,

@@ -21,7 +21,6 @@ import numpy as np
 
 from signloc.errors import SignlocError
 from signloc.localization.run import Localizer, frame_cues
-from signloc.particles import Particles
 from signloc.sequence import Event, parse_event
 from signloc.service.pose import current_pose, pose_record
 from signloc.types import Cue
@@ -140,27 +139,17 @@ class Session:
     def state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         """(meta, arrays) of a snapshot."""
         pf = self.loc.filter
-        p = pf.particles
-        assert p is not None
-        arrays = {"node": p.node, "heading": p.heading, "weight": p.weight}
-        if p.xyz is not None:
-            arrays["xyz"] = p.xyz
+        fmeta, arrays = pf.get_state()
         meta = {"format": 1, "spec": self.spec, "next_index": self.next_index,
                 "applied": self.applied, "applied_t": None if self.applied_t == -math.inf else self.applied_t,
                 "last_t": self.last_t, "last": self.last, "counts": self.counts,
-                "filter": {"lost": bool(pf.lost), "topometric": bool(pf.topometric),
-                           "rng": pf.rng.bit_generator.state}}
+                "filter": fmeta}
         return meta, arrays
 
     def restore(self, meta: dict[str, Any], arrays: dict[str, np.ndarray],
                 journal: list[dict[str, Any]]) -> int:
         """Load a snapshot and re-apply its journal; returns the number of events replayed."""
-        pf = self.loc.filter
-        f = meta["filter"]
-        pf.topometric = bool(f["topometric"])
-        pf.particles = Particles(arrays["node"], arrays["heading"], arrays["weight"], arrays.get("xyz"))
-        pf.lost = bool(f["lost"])
-        pf.rng.bit_generator.state = f["rng"]
+        self.loc.filter.set_state(meta["filter"], arrays)
         self.next_index, self.applied = int(meta["next_index"]), int(meta["applied"])
         self.applied_t = -math.inf if meta["applied_t"] is None else float(meta["applied_t"])
         self.last_t, self.last = meta["last_t"], meta["last"]
