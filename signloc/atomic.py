@@ -105,14 +105,19 @@ def atomic_path(path: str | os.PathLike[str], what: str = "output") -> Iterator[
 
 @contextlib.contextmanager
 def atomic_open(path: str | os.PathLike[str], mode: str = "w", what: str = "output",
-                encoding: str | None = "utf-8", **kwargs: Any) -> Iterator[IO[Any]]:
-    """`open` for writing, atomically (see the module docstring). Mode "w" or "wb"."""
+                encoding: str | None = "utf-8", fsync: bool = False,
+                **kwargs: Any) -> Iterator[IO[Any]]:
+    """`open` for writing, atomically (see the module docstring). Mode "w" or "wb";
+    `fsync`: flush the data to disk before the rename (state that must survive a crash)."""
     if mode not in ("w", "wb", "wt"):
         raise ValueError(f"atomic_open writes whole files: mode 'w' or 'wb', got {mode!r}")
     with atomic_path(path, what) as tmp:
         enc = None if "b" in mode else encoding
         with open(tmp, mode, encoding=enc, **kwargs) as fh:
             yield fh
+            if fsync:
+                fh.flush()
+                os.fsync(fh.fileno())
 
 
 def write_text(path: str | os.PathLike[str], text: str, what: str = "output") -> Path:

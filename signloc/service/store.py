@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -40,16 +39,10 @@ class Store:
 
     def save(self, sid: str, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
         """Write the snapshot atomically (temp file, fsync, rename), then start an empty journal."""
-        fd, tmp = tempfile.mkstemp(dir=self.root, prefix=f".{sid}.", suffix=".npz.tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, self.snapshot_path(sid))
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        from signloc.atomic import atomic_open
+
+        with atomic_open(self.snapshot_path(sid), "wb", what="session snapshot", fsync=True) as fh:
+            np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
         self._reopen_journal(sid)
 
     def _reopen_journal(self, sid: str) -> None:
