@@ -183,7 +183,6 @@ def place_labels(ax, items: list[tuple[str, tuple[float, float]]], fontsize: flo
 def finish_figure(fig, out: str | Path, title: str = "", dpi: int = 130,
                   legend: list | None = None, close: bool = True) -> None:
     """Title, legend, final layout, then pending labels and scale bars; writes `out`."""
-    import matplotlib.pyplot as plt
 
     top = 1.0
     if title:
@@ -208,9 +207,34 @@ def finish_figure(fig, out: str | Path, title: str = "", dpi: int = 130,
             place_labels(ax, items)
         if "_signloc_scale" in ax.__dict__:
             add_scale_bar(ax, ax.__dict__["_signloc_scale"])
-    fig.savefig(out, dpi=dpi)
-    if close:
-        plt.close(fig)
+    save_figure(fig, out, dpi=dpi, close=close)
+
+
+#: image formats a figure may be written in (matplotlib's raster and vector backends)
+FIGURE_FORMATS: tuple[str, ...] = ("png", "jpg", "jpeg", "pdf", "svg", "eps", "ps", "webp",
+                                   "tif", "tiff")
+
+
+def save_figure(fig: Any, out: str | Path, dpi: int = 130, close: bool = True) -> Path:
+    """Write a matplotlib figure atomically (and close it unless `close` is false); an
+    unknown file extension or a path that cannot be written is a `SignlocError` (exit 2)."""
+    import matplotlib.pyplot as plt
+
+    from signloc.atomic import atomic_path
+    from signloc.errors import SignlocError
+
+    p = Path(out)
+    fmt = p.suffix.lower().lstrip(".")
+    try:
+        if fmt not in FIGURE_FORMATS:
+            raise SignlocError(f"cannot write a figure as {p.suffix or 'a file without extension'!r} "
+                               f"(use one of .{', .'.join(FIGURE_FORMATS)})", path=p)
+        with atomic_path(p, what="figure") as tmp:
+            fig.savefig(tmp, dpi=dpi, format=fmt)
+    finally:
+        if close:
+            plt.close(fig)
+    return p
 
 
 def plot_graph(graph: NavGraph, out: str | Path, title: str = "") -> None:

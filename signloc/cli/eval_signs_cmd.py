@@ -36,9 +36,14 @@ def add_parser(sub) -> None:
 def cmd_eval_signs(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from signloc.atomic import check_writable, write_text
     from signloc.cli.parse_sign_cmd import make_pipeline
     from signloc.signs.evaluation import evaluate, read_annotations
 
+    if not 0.0 <= args.label_threshold <= 1.0:
+        raise SignlocError(f"--label-threshold must be in [0, 1], got {args.label_threshold}")
+    if args.json_out:
+        check_writable(args.json_out, what="metrics")
     images = Path(args.images)
     if not images.is_dir():
         raise SignlocError("not a folder", path=images)
@@ -57,12 +62,10 @@ def cmd_eval_signs(args: argparse.Namespace) -> int:
         for line in ev.details():
             print(line)
     if args.json_out:
-        out = Path(args.json_out)
         summary = ev.summary()
         if args.details:
             summary["per_image"] = {s.image: {"correct": s.correct, "parsed": s.parsed, "annotated": s.annotated,
                                               "errors": s.errors} for s in ev.scores}
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(summary, indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
-        print(f"wrote {out}")
+        write_text(args.json_out, json.dumps(summary, indent=2, ensure_ascii=False) + "\n", what="metrics")
+        print(f"wrote {args.json_out}")
     return 0

@@ -49,6 +49,7 @@ def localize_file(graph, config, sequence, out, particles=None, seed=0, registry
 
         loc = Localizer(graph, config, particles=particles, seed=seed, registry=registry,
                         on_sign=on_sign)
+        loc.prepare(events, sequence)  # every plugin the sequence needs, before any output
         records = []
         w = stack.enter_context(ResultWriter(out))
         for rec in loc.run(events, sequence):
