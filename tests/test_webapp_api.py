@@ -213,8 +213,13 @@ def test_export_geojson(campus_app):
     assert r.status_code == 200 and "attachment" in r.headers["content-disposition"]
     doc = r.json()
     assert doc["type"] == "FeatureCollection"
-    points = [f for f in doc["features"] if f["geometry"]["type"] == "Point"]
-    assert len(points) == 604
+    nodes = [f for f in doc["features"] if f["properties"]["feature"] == "node"]
+    points = [f for f in nodes if f["geometry"] is not None]
+    assert len(nodes) == 604
+    # only hierarchy nodes without a position of their own carry no geometry (not a point at 0, 0)
+    assert all(f["properties"]["kind"] in ("world", "building", "floor")
+               for f in nodes if f["geometry"] is None)
+    assert all(f["geometry"]["type"] == "Point" for f in points) and len(points) >= 600
     lon, lat = points[0]["geometry"]["coordinates"]
     assert 103 < lon < 104.5 and 1 < lat < 1.6  # Singapore, in WGS84
 
