@@ -70,7 +70,7 @@ class FloorplanParams:
     building: str | None = None
     work_px_per_m: float = 20.0
     max_pixels: int = 12_000_000
-    ink_threshold: int = 128
+    ink_threshold: int | None = None
     walkable_color: Any = "auto"
     color_tol: float = 40.0
     wall_min_thickness_m: float = 0.15
@@ -125,8 +125,11 @@ class FloorplanParams:
             if (isinstance(f.default, (int, float)) and not isinstance(f.default, bool)
                     and (isinstance(v, bool) or not isinstance(v, numbers.Real) or v != v)):
                 bad(f.name, f"must be a number, got {v!r}")
-        if not 0 < int(self.ink_threshold) < 256:
-            bad("ink_threshold", "must be in 1..255")
+        if self.ink_threshold is not None and (
+                isinstance(self.ink_threshold, bool) or not isinstance(self.ink_threshold, numbers.Real)
+                or not 0 < self.ink_threshold < 256):
+            bad("ink_threshold", f"must be in 1..255 (or unset: chosen from the image), "
+                                 f"got {self.ink_threshold!r}")
         if isinstance(self.walkable_color, str) and self.walkable_color.lower() in ("auto", "none"):
             pass
         elif self.walkable_color is not None:
@@ -349,6 +352,7 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
         "scale_bar": bar, "north_deg": float(p.north_deg),
         "work_px_per_m": q, "walkable_color": list(color) if color else None,
         "image": str(path) if path else None, "image_shape": list(raster.original_shape),
+        "ink_threshold": raster.ink_threshold,
     })
     if scale_source == "assumed":
         graph.meta.setdefault("warnings", []).append(

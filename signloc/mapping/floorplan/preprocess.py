@@ -30,6 +30,7 @@ class Raster:
     scale: float
     px_per_m: float
     original_shape: tuple[int, int]
+    ink_threshold: int = 128
 
 
 def load_rgb(path: str | Path) -> np.ndarray:
@@ -81,14 +82,43 @@ def ink_score(rgb: np.ndarray) -> np.ndarray:
     return (255 - rgb.min(axis=2)).astype(np.uint8)
 
 
+def otsu_ink_threshold(score: np.ndarray, lo: int = 48, hi: int = 128) -> int:
+    """The ink threshold of a plan from its ink-score histogram (Otsu), within [lo, hi].
+
+    White paper and near-white (score < 16) are left out of the histogram, so the split
+    falls between the light fills and the strokes; plans drawn in grey (RGB 153: score
+    102) get a threshold under their walls, black plans keep `hi` (the former default).
+    """
+    step = max(1, int(np.sqrt(score.size / 2_000_000)))
+    hist = np.bincount(score[::step, ::step].ravel(), minlength=256).astype(np.float64)
+    hist[:16] = 0
+    if hist.sum() == 0:
+        return hi
+    levels = np.arange(256, dtype=np.float64)
+    w0 = np.cumsum(hist)
+    m0 = np.cumsum(hist * levels)
+    total, mtot = w0[-1], m0[-1]
+    w1 = total - w0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        between = (mtot * w0 / total - m0) ** 2 / (w0 * w1)
+    between[~np.isfinite(between)] = 0
+    t = int(np.argmax(between)) + 1
+    return int(min(hi, max(lo, t)))
+
+
 def working_raster(rgb: np.ndarray, px_per_m: float, work_px_per_m: float,
-                   max_pixels: int, ink_threshold: int) -> Raster:
-    """Downscale to the working resolution; the ink mask is taken at full resolution first."""
+                   max_pixels: int, ink_threshold: int | None = None) -> Raster:
+    """Downscale to the working resolution; the ink mask is taken at full resolution first
+    (`ink_threshold` None: chosen from the image, `otsu_ink_threshold`)."""
     import cv2
 
     h, w = rgb.shape[:2]
     scale = min(1.0, work_px_per_m / px_per_m, float(np.sqrt(max_pixels / (h * w))))
-    ink_full = (ink_score(rgb) >= ink_threshold).astype(np.uint8) * 255
+    score = ink_score(rgb)
+    if ink_threshold is None:
+        ink_threshold = otsu_ink_threshold(score)
+    ink_full = (score >= ink_threshold).astype(np.uint8) * 255
+    del score
     if scale < 0.999:
         size = (max(8, round(w * scale)), max(8, round(h * scale)))
         small = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
@@ -96,7 +126,7 @@ def working_raster(rgb: np.ndarray, px_per_m: float, work_px_per_m: float,
         scale = size[0] / w
     else:
         small, ink, scale = rgb, ink_full.astype(np.float32) / 255.0, 1.0
-    return Raster(small, ink, scale, px_per_m * scale, (h, w))
+    return Raster(small, ink, scale, px_per_m * scale, (h, w), int(ink_threshold))
 
 
 def check_not_blank(raster: Raster, path: str | Path | None) -> None:
@@ -149,7 +179,12 @@ def detect_walkable_color(rgb: np.ndarray, ink: np.ndarray, px_per_m: float, tol
     hsv_max = rgb.max(axis=2).astype(np.int32)
     hsv_min = rgb.min(axis=2).astype(np.int32)
     sat = (hsv_max - hsv_min) / np.maximum(hsv_max, 1)
-    cand = (sat > 0.18) & (hsv_max > 110) & (ink < 0.5)
+    # walkable fills are light (lines and labels must read on them): luma ≥ 140
+    luma = rgb @ np.array([0.299, 0.587, 0.114], np.float32)
+    cand = (sat > 0.18) & (hsv_max > 110) & (luma >= 140)
+    # fills, not strokes: a saturated *line* colour (CAD layers) is thin, a fill is wide;
+    # a bright saturated fill (pure yellow) scores as ink, so ink alone cannot tell them
+    cand &= (ink < 0.5) | _wide(cand, 0.25 * px_per_m)
     if cand.mean() < 0.003:
         return None
     q = (rgb[cand] // 16).astype(np.int32)
@@ -183,6 +218,14 @@ def detect_walkable_color(rgb: np.ndarray, ink: np.ndarray, px_per_m: float, tol
         if score > best_score:
             best, best_score = tuple(int(round(v)) for v in mean), score
     return best  # type: ignore[return-value]
+
+
+def _wide(mask: np.ndarray, radius_px: float) -> np.ndarray:
+    """Pixels of `mask` that survive an opening with a disc of `radius_px` (fills, not lines)."""
+    import cv2
+
+    k = disk(max(1.0, radius_px)).astype(np.uint8)
+    return cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, k).astype(bool)
 
 
 def erase_boxes(mask: np.ndarray, quads: list[np.ndarray], grow_px: float = 1.0) -> np.ndarray:

@@ -1,0 +1,145 @@
+"""Floor-plan extraction on real plans, against their ground-truth graphs.
+
+Every plan of ``../shared/data/floorplans`` with a ``*.gt.json`` is extracted as a new user
+would: its known scale (``px_per_m``), ``ocr = true`` when the ``ppocr`` spotter is
+installed, defaults otherwise. The truth graph comes from
+`signloc.mapping.floorplan.truth.truth_graph` (``python -m benchmarks.bench_real_plans
+--write-truth DIR`` writes them as graph JSON). Per plan: room recall/precision, door
+recall, corridor coverage, edge recall, label accuracy, connectivity, edges through walls,
+longest link, wall-clock seconds; a plan that fails gives its one-line reason.
+Targets (issue 9): room recall ≥ 0.85, door recall ≥ 0.60, corridor coverage ≥ 0.70, zero
+edges through walls, ≤ 30 s per ~5000 px plan on one core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared" / "data" / "floorplans"
+
+#: plans whose drawn text is the GT name (label accuracy is measured only there)
+LABELS_DRAWN = {"heidelberg_L1"}
+
+
+def plans(shared: Path = SHARED) -> list[dict]:
+    """[{name, image, gt, labels_drawn}] for every image that has ground truth."""
+    out = []
+    for gt_path in sorted(shared.glob("*/*.gt.json")):
+        gt = json.loads(gt_path.read_text())
+        images = gt["image"] if isinstance(gt["image"], list) else [gt["image"]]
+        stem = gt_path.name.removesuffix(".gt.json")
+        for img in images:
+            out.append({"name": Path(img).stem, "image": gt_path.parent / img, "gt": gt_path,
+                        "labels_drawn": stem in LABELS_DRAWN})
+    return out
+
+
+def run_plan(plan: dict, ocr: bool, extra: dict | None = None) -> dict:
+    """Extract one plan and score it (a failure is reported, not raised)."""
+    from signloc.errors import SignlocError
+    from signloc.mapping.floorplan import extract_floor
+    from signloc.mapping.floorplan.preprocess import load_rgb
+    from signloc.mapping.floorplan.truth import read_gt, truth_graph
+    from signloc.mapping.real_plan_eval import evaluate_plan
+
+    gt = read_gt(plan["gt"])
+    truth = truth_graph(gt, labels_drawn=plan["labels_drawn"])
+    params = {"px_per_m": float(gt["scale_px_per_m"]), "ocr": ocr, **(extra or {})}
+    row: dict = {"plan": plan["name"]}
+    t = time.perf_counter()
+    try:
+        ex = extract_floor(plan["image"], params)
+    except SignlocError as exc:
+        row.update(seconds=time.perf_counter() - t, failed=str(exc))
+        return row
+    row["seconds"] = time.perf_counter() - t
+    row.update(evaluate_plan(ex.graph, truth, load_rgb(plan["image"])))
+    row["warnings"] = ex.graph.meta.get("warnings", [])
+    return row
+
+
+KEYS = ("room_recall", "room_precision", "door_recall", "corridor_coverage", "edge_recall",
+        "label_accuracy", "connectivity", "edges_through_walls", "longest_link_m", "seconds")
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "  -  "
+    return f"{v:5.2f}" if isinstance(v, float) else f"{v:5d}"
+
+
+def summarize(rows: list[dict]) -> dict:
+    out: dict = {"plans": len(rows), "failed": sum(1 for r in rows if "failed" in r)}
+    for k in KEYS:
+        vals = [r[k] for r in rows if r.get(k) is not None]
+        out[k] = statistics.median(vals) if vals else None
+    # pooled over plans (each truth item counts once)
+    for num, den, key in (("rooms_matched", "rooms_truth", "room_recall_pooled"),
+                          ("rooms_matched", "rooms_extracted", "room_precision_pooled")):
+        d = sum(r.get(den, 0) for r in rows)
+        out[key] = sum(r.get(num, 0) for r in rows) / d if d else None
+    out["edges_through_walls_total"] = sum(r.get("edges_through_walls", 0) for r in rows)
+    return out
+
+
+def main(out_dir: str | Path = "bench-out/real_plans", extra: dict | None = None) -> dict:
+    from signloc.registry import get_registry
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    try:
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    except (AttributeError, OSError):
+        pass
+    ocr = "ppocr" in get_registry().names("text_spotter")
+    rows = [run_plan(p, ocr, extra) for p in plans()]
+    print(f"real plans (ocr={ocr}): " + " ".join(f"{k[:10]:>10}" for k in KEYS))
+    for r in rows:
+        if "failed" in r:
+            print(f"  {r['plan'][:28]:28} FAILED: {r['failed']}")
+        else:
+            print(f"  {r['plan'][:28]:28} " + " ".join(f"{_fmt(r.get(k)):>10}" for k in KEYS))
+    s = summarize(rows)
+    print("  median                       " + " ".join(f"{_fmt(s.get(k)):>10}" for k in KEYS))
+    print(f"  pooled room recall {s['room_recall_pooled']:.3f}, precision "
+          f"{s['room_precision_pooled']:.3f}; edges through walls {s['edges_through_walls_total']}"
+          f"; failed {s['failed']}/{s['plans']}")
+    res = {"ocr": ocr, "summary": s, "plans": rows}
+    (out_dir / "real_plans.json").write_text(json.dumps(res, indent=1, default=str))
+    return res
+
+
+def write_truth(out: Path) -> list[Path]:
+    """Write every plan's truth graph as graph JSON (``<plan>.truth.json``)."""
+    from signloc.graph.load import save_graph
+    from signloc.mapping.floorplan.truth import read_gt, truth_graph
+
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for gt_path in sorted(SHARED.glob("*/*.gt.json")):
+        stem = gt_path.name.removesuffix(".gt.json")
+        g = truth_graph(read_gt(gt_path), labels_drawn=stem in LABELS_DRAWN)
+        save_graph(g, out / f"{stem}.truth.json")
+        written.append(out / f"{stem}.truth.json")
+    return written
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.bench_real_plans")
+    ap.add_argument("--out", default="bench-out/real_plans")
+    ap.add_argument("--write-truth", type=Path, help="write the truth graphs here and stop")
+    ap.add_argument("--set", action="append", default=[], help="extra parameter KEY=JSON")
+    a = ap.parse_args()
+    if a.write_truth:
+        for p in write_truth(a.write_truth):
+            print(p)
+        sys.exit(0)
+    main(a.out, {k: json.loads(v) for k, v in (s.split("=", 1) for s in a.set)})

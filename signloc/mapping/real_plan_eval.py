@@ -1,0 +1,215 @@
+"""Quality of a floor-plan extraction against the ground truth of a *real* plan.
+
+The truth is a graph made by `signloc.mapping.floorplan.truth.truth_graph` (rooms, doors,
+corridor centre lines or corridor points, in the extraction's frame). Metrics:
+
+* room recall / precision: truth rooms (stairs and lifts included) matched one-to-one
+  (Hungarian) to extracted places that are not corridors: a truth point inside an
+  extracted room's outline costs nothing, else the distance up to `room_tol` m;
+* door recall: truth doors matched one-to-one to extracted portals within `door_tol` m;
+* corridor coverage: the share of truth centre-line samples (every metre) or corridor
+  points within `cover_m` m of an extracted centre line;
+* edge recall (`extraction_eval.evaluate`), label accuracy of the matched, labelled rooms;
+* connectivity: the share of truth rooms whose matched place lies in the largest walkable
+  component of the extraction;
+* edges crossing walls: walkable edges whose straight segment runs over at least
+  `wall_run_m` of dark ink in the image (Otsu threshold of the ink score), i.e. through a
+  drawn wall; and the longest access/path edge that touches a place or a portal.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import networkx as nx
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+from shapely import wkt as shapely_wkt
+from shapely.geometry import LineString, MultiLineString, Point
+
+from signloc.graph.model import NavGraph
+from signloc.labels import normalize, similarity
+
+_CORRIDOR_CATS = {"corridor", "hall"}
+
+
+def _match(cost: np.ndarray) -> list[tuple[int, int]]:
+    if cost.size == 0:
+        return []
+    big = 1e6
+    rows, cols = linear_sum_assignment(np.where(np.isfinite(cost), cost, big))
+    return [(r, c) for r, c in zip(rows, cols, strict=True) if np.isfinite(cost[r, c])]
+
+
+def _pos(g: NavGraph, ids: list[Any]) -> np.ndarray:
+    return np.array([g.node(n)["pos"][:2] for n in ids], np.float64).reshape(-1, 2)
+
+
+def room_matches(extracted: NavGraph, truth: NavGraph, tol: float = 1.5) -> list[tuple[Any, Any]]:
+    """[(truth room id, extracted place id)] one-to-one (see the module docstring)."""
+    t_ids = [n for n in truth.nodes("place") if truth.node(n).get("category") not in _CORRIDOR_CATS]
+    e_ids = [n for n in extracted.nodes("place")
+             if extracted.node(n).get("category") not in _CORRIDOR_CATS]
+    if not t_ids or not e_ids:
+        return []
+    tp, ep = _pos(truth, t_ids), _pos(extracted, e_ids)
+    d = np.hypot(tp[:, None, 0] - ep[None, :, 0], tp[:, None, 1] - ep[None, :, 1])
+    cost = np.where(d <= tol, d, np.inf)
+    for j, e in enumerate(e_ids):
+        w = extracted.node(e).get("polygon")
+        if not w:
+            continue
+        poly = shapely_wkt.loads(w)
+        x0, y0, x1, y1 = poly.bounds
+        near = np.flatnonzero((tp[:, 0] >= x0) & (tp[:, 0] <= x1) & (tp[:, 1] >= y0) & (tp[:, 1] <= y1))
+        for i in near:
+            if poly.buffer(0.2).contains(Point(tp[i])):
+                cost[i, j] = 0.01 * d[i, j]
+    return [(t_ids[r], e_ids[c]) for r, c in _match(cost)]
+
+
+def _centrelines(g: NavGraph) -> MultiLineString | None:
+    cl = {"intersection", "terminal"}
+    segs, seen = [], set()
+    for u, v, d in g.g.edges(data=True):
+        if d["kind"] != "path" or g.node(u)["kind"] not in cl or g.node(v)["kind"] not in cl:
+            continue
+        if frozenset((u, v)) in seen:
+            continue
+        seen.add(frozenset((u, v)))
+        segs.append([g.node(u)["pos"][:2], g.node(v)["pos"][:2]])
+    return MultiLineString(segs) if segs else None
+
+
+def corridor_coverage(extracted: NavGraph, samples: np.ndarray, cover_m: float = 3.0) -> float | None:
+    """Share of `samples` (truth centre-line points, metres) within `cover_m` of a centre line."""
+    if len(samples) == 0:
+        return None
+    lines = _centrelines(extracted)
+    if lines is None:
+        return 0.0
+    from shapely.prepared import prep
+
+    zone = prep(lines.buffer(cover_m))
+    return float(np.mean([zone.contains(Point(p)) for p in samples]))
+
+
+def wall_ink(rgb: np.ndarray, px_per_m: float, min_extent_m: float = 1.0) -> np.ndarray:
+    """Drawn strokes of a plan image that can be walls: ink (score 255 − min(RGB) at or
+    above the image's Otsu threshold) in pieces at least `min_extent_m` across (text and
+    small symbols are not walls)."""
+    from signloc.mapping.floorplan.preprocess import (
+        ink_score,
+        otsu_ink_threshold,
+        remove_small_components,
+    )
+
+    score = ink_score(rgb)
+    return remove_small_components(score >= otsu_ink_threshold(score), min_extent_m * px_per_m)
+
+
+def walkable_segments(g: NavGraph) -> list[tuple[Any, Any, np.ndarray, np.ndarray]]:
+    """Each undirected path/access edge once: (u, v, pos u, pos v) in metres."""
+    out, seen = [], set()
+    for u, v, d in g.g.edges(data=True):
+        if d["kind"] not in ("path", "access") or frozenset((u, v)) in seen:
+            continue
+        seen.add(frozenset((u, v)))
+        out.append((u, v, np.asarray(g.node(u)["pos"][:2]), np.asarray(g.node(v)["pos"][:2])))
+    return out
+
+
+def edges_through_walls(g: NavGraph, ink: np.ndarray, px_per_m: float,
+                        wall_run_m: float = 0.2) -> list[tuple[Any, Any]]:
+    """Walkable edges whose straight segment crosses ≥ `wall_run_m` of ink in one run
+    (`ink`: bool image mask, pixels at `px_per_m`; graph frame x = col/ppm, y = −row/ppm)."""
+    h, w = ink.shape
+    run_px = max(2.0, wall_run_m * px_per_m)
+    bad = []
+    for u, v, a, b in walkable_segments(g):
+        pa, pb = a * (px_per_m, -px_per_m), b * (px_per_m, -px_per_m)
+        n = int(np.ceil(np.hypot(*(pb - pa)) * 2)) + 1
+        t = np.linspace(0.0, 1.0, n)
+        pts = pa[None] + t[:, None] * (pb - pa)[None]
+        c = np.clip(np.round(pts[:, 0]).astype(int), 0, w - 1)
+        r = np.clip(np.round(pts[:, 1]).astype(int), 0, h - 1)
+        on = ink[r, c].astype(np.int8)
+        if not on.any():
+            continue
+        # longest run of consecutive ink samples (samples are 0.5 px apart)
+        edges = np.diff(np.r_[0, on, 0])
+        starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+        if ((ends - starts).max() * 0.5) >= run_px:
+            bad.append((u, v))
+    return bad
+
+
+def evaluate_plan(extracted: NavGraph, truth: NavGraph, image_rgb: np.ndarray | None = None,
+                  room_tol: float = 1.5, door_tol: float = 1.0, cover_m: float = 3.0,
+                  node_tol: float = 1.5) -> dict[str, Any]:
+    """All metrics of the module docstring as a dict (None where the truth has no such items)."""
+    from signloc.mapping.extraction_eval import evaluate
+
+    res: dict[str, Any] = {}
+    rooms = room_matches(extracted, truth, room_tol)
+    n_truth = sum(1 for n in truth.nodes("place")
+                  if truth.node(n).get("category") not in _CORRIDOR_CATS)
+    n_ext = sum(1 for n in extracted.nodes("place")
+                if extracted.node(n).get("category") not in _CORRIDOR_CATS)
+    res["rooms_truth"], res["rooms_extracted"], res["rooms_matched"] = n_truth, n_ext, len(rooms)
+    res["room_recall"] = len(rooms) / n_truth if n_truth else None
+    res["room_precision"] = len(rooms) / n_ext if n_ext else (None if not n_truth else 0.0)
+    labelled = [(t, e) for t, e in rooms if truth.node(t).get("label")]
+    n_lab = sum(1 for n in truth.nodes("place") if truth.node(n).get("label"))
+    ok = sum(1 for t, e in labelled if _label_ok(extracted.node(e).get("label"),
+                                                   truth.node(t)["label"]))
+    res["label_accuracy"] = ok / len(labelled) if labelled else None
+    res["labelled_rooms"] = n_lab
+    # doors
+    t_doors = list(truth.nodes("portal"))
+    e_doors = list(extracted.nodes("portal"))
+    if t_doors and e_doors:
+        tp, ep = _pos(truth, t_doors), _pos(extracted, e_doors)
+        d = np.hypot(tp[:, None, 0] - ep[None, :, 0], tp[:, None, 1] - ep[None, :, 1])
+        res["door_recall"] = len(_match(np.where(d <= door_tol, d, np.inf))) / len(t_doors)
+    else:
+        res["door_recall"] = None if not t_doors else 0.0
+    samples = np.asarray(truth.meta.get("centreline_samples") or [], np.float64).reshape(-1, 2)
+    res["corridor_coverage"] = corridor_coverage(extracted, samples, cover_m)
+    has_edges = any(d["kind"] in ("path", "access") for _, _, d in truth.g.edges(data=True))
+    res["edge_recall"] = evaluate(extracted, truth, tol=node_tol)["edge_recall"] if has_edges else None
+    res["connectivity"] = _connectivity(extracted, [e for _, e in rooms], n_truth)
+    if image_rgb is not None:
+        ppm = float(truth.meta["px_per_m"])
+        ink = wall_ink(image_rgb, ppm)
+        res["edges_through_walls"] = len(edges_through_walls(extracted, ink, ppm))
+        res["truth_edges_through_walls"] = len(edges_through_walls(truth, ink, ppm))
+    res["longest_link_m"] = _longest_link(extracted)
+    return res
+
+
+def _label_ok(got: str | None, want: str) -> bool:
+    got = got or ""
+    return normalize(got) == normalize(want) or similarity(got, want) >= 0.8
+
+
+def _connectivity(g: NavGraph, places: list[Any], n_truth: int) -> float | None:
+    if not n_truth:
+        return None
+    walk = nx.Graph()
+    for u, v, d in g.g.edges(data=True):
+        if d["kind"] in ("path", "access"):
+            walk.add_edge(u, v)
+    if walk.number_of_nodes() == 0:
+        return 0.0
+    main = max(nx.connected_components(walk), key=len)
+    return sum(1 for p in places if p in main) / n_truth
+
+
+def _longest_link(g: NavGraph) -> float:
+    """The longest walkable edge that ends at a place or a portal (metres)."""
+    best = 0.0
+    for u, v, a, b in walkable_segments(g):
+        if {g.node(u)["kind"], g.node(v)["kind"]} & {"place", "portal"}:
+            best = max(best, float(LineString([a, b]).length))
+    return best
