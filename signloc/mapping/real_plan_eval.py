@@ -94,18 +94,17 @@ def corridor_coverage(extracted: NavGraph, samples: np.ndarray, cover_m: float =
     return float(np.mean([zone.contains(Point(p)) for p in samples]))
 
 
-def wall_ink(rgb: np.ndarray, px_per_m: float, min_extent_m: float = 1.0) -> np.ndarray:
-    """Drawn strokes of a plan image that can be walls: ink (score 255 − min(RGB) at or
-    above the image's Otsu threshold) in pieces at least `min_extent_m` across (text and
-    small symbols are not walls)."""
-    from signloc.mapping.floorplan.preprocess import (
-        ink_score,
-        otsu_ink_threshold,
-        remove_small_components,
-    )
+def wall_ink(rgb: np.ndarray, px_per_m: float, min_extent_m: float = 1.0,
+             max_wall_m: float = 0.8) -> np.ndarray:
+    """Drawn strokes of a plan image that can be walls: ink (`working_raster`'s rule:
+    the image's own threshold for grey, 128 for coloured pixels) in pieces at least
+    `min_extent_m` across (not text or small symbols), without fills wider than
+    `max_wall_m` (a saturated corridor fill is not a wall)."""
+    from signloc.mapping.floorplan.preprocess import _wide, remove_small_components, working_raster
 
-    score = ink_score(rgb)
-    return remove_small_components(score >= otsu_ink_threshold(score), min_extent_m * px_per_m)
+    ink = working_raster(rgb, px_per_m, px_per_m, rgb.shape[0] * rgb.shape[1], None).ink >= 0.5
+    ink &= ~_wide(ink, 0.5 * max_wall_m * px_per_m)
+    return remove_small_components(ink, min_extent_m * px_per_m)
 
 
 def walkable_segments(g: NavGraph) -> list[tuple[Any, Any, np.ndarray, np.ndarray]]:

@@ -177,6 +177,7 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
             next_id += 1
     room_lab = remap[lab]
     if walkable is None:
+        room_lab, next_id = _narrow_cores(room_lab, walls, footprint, seal_r, core_min, next_id)
         room_lab = _grow(room_lab, ~walls & footprint, 1.5 * seal_r + 2.0)
         # pixels where two areas meet (across a sealed opening) are the gaps between them
         big = np.int32(2**30)
@@ -194,6 +195,32 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
     seg = Segmentation(labels, gaps, areas, footprint)
     _neighbours(seg)
     return seg
+
+
+def _narrow_cores(cores: np.ndarray, walls: np.ndarray, footprint: np.ndarray, seal_r: float,
+                  core_min: float, next_id: int,
+                  factors: tuple[float, ...] = (0.6, 0.35)) -> tuple[np.ndarray, int]:
+    """Cores of spaces narrower than a door (corridors of 1.2 m, which the door seal closes
+    whole): found again with smaller seal radii, where the cores found so far do not reach
+    (each core, dilated by its seal radius, is its space seen through a door)."""
+    reach = _cv_morph(cores > 0, "dilate", seal_r)
+    for f in factors:
+        r = max(2.0, f * seal_r)
+        cand = ~_cv_morph(walls, "dilate", r) & footprint & ~_cv_morph(reach, "dilate", r)
+        lab, n = ndi.label(cand)
+        if n == 0:
+            continue
+        sizes = np.bincount(lab.ravel())
+        border = set(np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]])).tolist())
+        remap = np.zeros(n + 1, np.int32)
+        for i in range(1, n + 1):
+            if sizes[i] >= core_min and i not in border:
+                remap[i] = next_id
+                next_id += 1
+        new = remap[lab]
+        cores = np.where(cores > 0, cores, new)
+        reach |= _cv_morph(new > 0, "dilate", r)
+    return cores, next_id
 
 
 def _grow(labels: np.ndarray, allowed: np.ndarray, max_dist: float) -> np.ndarray:

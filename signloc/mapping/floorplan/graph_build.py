@@ -59,13 +59,38 @@ class Frame:
                                              self.origin[0], self.origin[1]])
 
 
-class FloorGraph:
-    """Builds a floor's NavGraph: centre-line graph, places, portals, hierarchy."""
+def segment_clear(walls: np.ndarray, a: np.ndarray, b: np.ndarray, end_px: float = 1.5) -> bool:
+    """Whether the straight segment a → b (working pixels, x/y) crosses no wall pixel,
+    apart from the first and last `end_px` (an end may sit in a door opening's jamb)."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    length = float(np.hypot(*(b - a)))
+    if length <= 2 * end_px:
+        return True
+    n = int(np.ceil(length * 2)) + 1
+    t = np.linspace(end_px / length, 1.0 - end_px / length, n)
+    pts = a[None] + t[:, None] * (b - a)[None]
+    h, w = walls.shape
+    c = np.clip(np.round(pts[:, 0]).astype(int), 0, w - 1)
+    r = np.clip(np.round(pts[:, 1]).astype(int), 0, h - 1)
+    return not bool(walls[r, c].any())
 
-    def __init__(self, frame: Frame, floor: str, building: str | None = None) -> None:
+
+class FloorGraph:
+    """Builds a floor's NavGraph: centre-line graph, places, portals, hierarchy.
+
+    With `walls` (bool mask in working pixels) no edge is drawn through a wall: centre-line
+    edges whose chord cuts a wall are split at their polyline's vertices, and a portal or an
+    open stairs place is linked only to a centre line it can reach in a straight, wall-free
+    line no longer than `link_max_m`.
+    """
+
+    def __init__(self, frame: Frame, floor: str, building: str | None = None,
+                 walls: np.ndarray | None = None, link_max_m: float = 15.0) -> None:
         self.frame = frame
         self.floor = floor
         self.building = building
+        self.walls = walls
+        self.link_max_m = link_max_m
         self.graph = NavGraph(meta={"source": "floorplan", "floor": floor})
         self._lines: dict[tuple[Any, Any], LineString] = {}
         self._tree: STRtree | None = None
@@ -105,9 +130,32 @@ class FloorGraph:
             pu = np.asarray(sk.nodes[u]["xy"])
             if np.hypot(*(line[0] - pu)) > np.hypot(*(line[-1] - pu)):
                 line = line[::-1]
-            world = LineString(self.frame.xy(line))
-            self._add_path(ids[u], ids[v], world)
+            self._add_chain(ids[u], ids[v], np.asarray(line, np.float64))
         return ids
+
+    def clear(self, a_xy: tuple[float, float], b_xy: tuple[float, float]) -> bool:
+        """Whether the straight world segment a → b crosses no wall (always, without walls)."""
+        if self.walls is None:
+            return True
+        pa, pb = self.frame.px(np.array([a_xy, b_xy]))
+        return segment_clear(self.walls, pa, pb)
+
+    def _add_chain(self, a: Any, b: Any, line: np.ndarray, depth: int = 0) -> None:
+        """A centre-line edge a → b along `line` (pixels); split at the vertex farthest from
+        the chord while the chord crosses a wall (the polyline itself never does)."""
+        if (self.walls is not None and len(line) > 2 and depth < 12
+                and not segment_clear(self.walls, line[0], line[-1], 0.5)):
+            d = line[-1] - line[0]
+            nrm = np.hypot(*d)
+            off = (np.abs(np.cross(d, line[1:-1] - line[0])) / nrm if nrm > 1e-9
+                   else np.hypot(*(line[1:-1] - line[0]).T))
+            k = int(np.argmax(off)) + 1
+            xy = self.frame.xy(line[k:k + 1])[0]
+            mid = self.add_node(self.new_id("n"), "intersection", (float(xy[0]), float(xy[1])))
+            self._add_chain(a, mid, line[:k + 1], depth + 1)
+            self._add_chain(mid, b, line[k:], depth + 1)
+            return
+        self._add_path(a, b, LineString(self.frame.xy(line)))
 
     def _add_path(self, a: Any, b: Any, line: LineString) -> None:
         if a == b:
@@ -125,31 +173,45 @@ class FloorGraph:
         self._tree = None
 
     def attach(self, xy: tuple[float, float], snap_m: float) -> Any | None:
-        """The centre-line node nearest to world point `xy`, splitting an edge at the
-        projection unless an existing node lies within `snap_m` of it."""
+        """The centre-line node nearest to world point `xy` that it reaches in a straight
+        wall-free line of at most `link_max_m` (None if there is none), splitting an edge
+        at the projection unless an existing node lies within `snap_m` of it."""
         if not self._lines:
             return None
         if self._tree is None:
             self._tree_keys = list(self._lines)
             self._tree = STRtree([self._lines[k] for k in self._tree_keys])
         p = Point(xy)
-        i = int(self._tree.nearest(p))
-        a, b = self._tree_keys[i]
-        line = self._lines[(a, b)]
-        t = line.project(p)
-        q = line.interpolate(t)
-        pa = self.graph.node(a)["pos"]
-        pb = self.graph.node(b)["pos"]
-        da = math.dist((q.x, q.y), pa[:2])
-        db = math.dist((q.x, q.y), pb[:2])
-        if min(da, db) <= snap_m or t <= snap_m or line.length - t <= snap_m:
-            return a if da <= db else b
-        new = self.add_node(self.new_id("n"), "intersection", (q.x, q.y))
-        first, second = substring(line, 0, t), substring(line, t, line.length)
-        self._remove_path(a, b)
-        self._add_path(a, new, first)
-        self._add_path(new, b, second)
-        return new
+        cand = self._tree.query(p.buffer(self.link_max_m))
+        order = sorted((float(self._lines[self._tree_keys[int(i)]].distance(p)), int(i))
+                       for i in np.atleast_1d(cand))
+        for dist, i in order:
+            if dist > self.link_max_m:
+                break
+            a, b = self._tree_keys[i]
+            line = self._lines[(a, b)]
+            t = line.project(p)
+            q = line.interpolate(t)
+            pa = self.graph.node(a)["pos"]
+            pb = self.graph.node(b)["pos"]
+            da = math.dist((q.x, q.y), pa[:2])
+            db = math.dist((q.x, q.y), pb[:2])
+            if min(da, db) <= snap_m or t <= snap_m or line.length - t <= snap_m:
+                hub = a if da <= db else b
+                hp = self.graph.node(hub)["pos"]
+                if math.dist(xy, hp[:2]) <= self.link_max_m and self.clear(xy, (hp[0], hp[1])):
+                    return hub
+                if not self.clear(xy, (q.x, q.y)):
+                    continue
+            elif not self.clear(xy, (q.x, q.y)):
+                continue
+            new = self.add_node(self.new_id("n"), "intersection", (q.x, q.y))
+            first, second = substring(line, 0, t), substring(line, t, line.length)
+            self._remove_path(a, b)
+            self._add_path(a, new, first)
+            self._add_path(new, b, second)
+            return new
+        return None
 
     # ----- places and portals ---------------------------------------------------------
     def add_place(self, xy: tuple[float, float], polygon: BaseGeometry | None, label: str | None,
@@ -168,6 +230,11 @@ class FloorGraph:
         if hub is not None:
             self.graph.add_path(pid, hub)
         return pid
+
+    def remove_node(self, n: Any) -> None:
+        """Drop a node and its edges."""
+        self.graph.g.remove_node(n)
+        self.graph.invalidate()
 
     def add_floor(self, exterior: BaseGeometry | None) -> Any:
         """The floor node (label = floor name, polygon = exterior) containing every place."""

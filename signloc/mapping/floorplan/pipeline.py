@@ -48,7 +48,9 @@ class FloorplanParams:
     (openings up to this are closed to separate rooms), ``min_area_m2`` (smallest area),
     ``hole_fill_m2`` (obstacles in corridors smaller than this are ignored), ``clutter_m``
     (strokes with a smaller extent are clutter), ``spur_m``, ``simplify_m``, ``turn_deg``,
-    ``snap_m`` (a door joins an existing centre-line node this close), ``exterior_simplify_m``.
+    ``snap_m`` (a door joins an existing centre-line node this close), ``link_max_m`` (the
+    longest straight, wall-free link from a door or a stairs place to a centre line),
+    ``exterior_simplify_m``.
     ``outline_walls`` (fill wall outlines left open — for wall-only CAD renderings; on full
     CAD sheets it also fills furniture channels and cuts corridors: false by default;
     "auto" = when the plan is downscaled more than 2×).
@@ -83,6 +85,7 @@ class FloorplanParams:
     simplify_m: float = 0.4
     turn_deg: float = 35.0
     snap_m: float = 1.0
+    link_max_m: float = 15.0
     exterior_simplify_m: float = 0.5
     outline_walls: Any = False
     stairs: bool = True
@@ -113,7 +116,7 @@ class FloorplanParams:
             raise SignlocError(why, key=f"map_source.{key}")
 
         for k in ("default_px_per_m", "work_px_per_m", "wall_max_thickness_m", "door_width_m",
-                  "color_tol", "min_area_m2"):
+                  "color_tol", "min_area_m2", "link_max_m"):
             v = getattr(self, k)
             if not isinstance(v, (int, float)) or not v > 0:
                 bad(k, f"must be a positive number, got {v!r}")
@@ -300,7 +303,7 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
 
     t0 = time.perf_counter()
     frame = Frame(q, float(p.north_deg), (float(p.origin[0]), float(p.origin[1])), float(p.z))
-    fg = FloorGraph(frame, str(p.floor), p.building)
+    fg = FloorGraph(frame, str(p.floor), p.building, walls=walls, link_max_m=p.link_max_m)
     fg.add_centrelines(sk)
     labels = _labels_in_areas(seg, texts)
     stair_of_area = _stairs_in_areas(seg, stairs)
@@ -324,16 +327,25 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
         xy = frame.xy(np.array([[rp.x, rp.y]]))[0]
         place_of[i] = fg.add_place((float(xy[0]), float(xy[1])), wpoly.simplify(0.1), label, cat,
                                    area_m2=round(a.area_px / q / q, 2))
+    dropped_links = 0
+    # a plan that names its rooms: most rooms hold a label (street and building names
+    # around an unlabelled room-finder map do not make it one)
+    rooms = [i for i, a in seg.areas.items() if not a.traversable]
+    rooms_labelled = bool(rooms) and sum(1 for i in rooms if labels.get(i)) >= 0.3 * len(rooms)
     for d in doors:
         if d.room not in place_of:
             continue
         cat = fg.graph.node(place_of[d.room]).get("category")
         if d.assumed and (p.assume_doors == "none" or (
-                p.assume_doors == "labelled" and labels and not labels.get(d.room)
+                p.assume_doors == "labelled" and rooms_labelled and not labels.get(d.room)
                 and cat not in ("stairs", "lift", "escalator"))):
             continue
         xy = frame.xy(np.array([d.xy]))[0]
         pcat = cat if cat in ("stairs", "lift", "escalator") else "door"
+        ppos = fg.graph.node(place_of[d.room])["pos"]
+        if not d.assumed and not fg.clear((ppos[0], ppos[1]), (float(xy[0]), float(xy[1]))):
+            dropped_links += 1  # the room's centre does not see this door: no edge through a wall
+            continue
         fg.add_portal(place_of[d.room], (float(xy[0]), float(xy[1])), pcat, p.snap_m,
                       assumed=True if d.assumed else None)
     # stairs drawn inside traversable space (venue maps): places of their own
@@ -352,7 +364,7 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
         "scale_bar": bar, "north_deg": float(p.north_deg),
         "work_px_per_m": q, "walkable_color": list(color) if color else None,
         "image": str(path) if path else None, "image_shape": list(raster.original_shape),
-        "ink_threshold": raster.ink_threshold,
+        "ink_threshold": raster.ink_threshold, "doors_unreachable": dropped_links,
     })
     if scale_source == "assumed":
         graph.meta.setdefault("warnings", []).append(

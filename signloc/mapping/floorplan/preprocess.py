@@ -83,14 +83,15 @@ def ink_score(rgb: np.ndarray) -> np.ndarray:
 
 
 def otsu_ink_threshold(score: np.ndarray, lo: int = 48, hi: int = 128) -> int:
-    """The ink threshold of a plan from its ink-score histogram (Otsu), within [lo, hi].
+    """The ink threshold from an ink-score histogram (Otsu; any shape of array), in [lo, hi].
 
     White paper and near-white (score < 16) are left out of the histogram, so the split
     falls between the light fills and the strokes; plans drawn in grey (RGB 153: score
     102) get a threshold under their walls, black plans keep `hi` (the former default).
     """
-    step = max(1, int(np.sqrt(score.size / 2_000_000)))
-    hist = np.bincount(score[::step, ::step].ravel(), minlength=256).astype(np.float64)
+    flat = score.ravel()
+    step = max(1, flat.size // 4_000_000)
+    hist = np.bincount(flat[::step], minlength=256).astype(np.float64)
     hist[:16] = 0
     if hist.sum() == 0:
         return hi
@@ -116,8 +117,14 @@ def working_raster(rgb: np.ndarray, px_per_m: float, work_px_per_m: float,
     scale = min(1.0, work_px_per_m / px_per_m, float(np.sqrt(max_pixels / (h * w))))
     score = ink_score(rgb)
     if ink_threshold is None:
-        ink_threshold = otsu_ink_threshold(score)
-    ink_full = (score >= ink_threshold).astype(np.uint8) * 255
+        # grey strokes (walls in RGB 153) are found by the threshold of the grey pixels;
+        # coloured pixels keep the fixed one (a pale corridor fill is not a line)
+        grey = (rgb.max(axis=2).astype(np.int16) - rgb.min(axis=2)) < 40
+        ink_threshold = otsu_ink_threshold(score[grey]) if grey.any() else 128
+        ink_full = np.where(grey, score >= ink_threshold, score >= 128).astype(np.uint8) * 255
+        del grey
+    else:
+        ink_full = (score >= ink_threshold).astype(np.uint8) * 255
     del score
     if scale < 0.999:
         size = (max(8, round(w * scale)), max(8, round(h * scale)))
@@ -170,8 +177,9 @@ def detect_walkable_color(rgb: np.ndarray, ink: np.ndarray, px_per_m: float, tol
     """The walkable colour of a venue map, or None for a plain line plan.
 
     Candidates are the frequent *saturated* fill colours (quantized RGB bins). The walkable
-    one is the colour whose largest connected region is big and most elongated/branched
-    (corridor networks: large perimeter for their area), rather than compact room fills.
+    one is the colour whose largest connected region is big, most elongated/branched
+    (corridor networks: large perimeter for their area) and bounded by drawn lines (walls),
+    rather than compact room fills or open ground (lawns, courtyards) outside.
     """
     step = max(1, int(px_per_m // 4))  # ~4 px/m is plenty to pick a fill colour
     if step > 1:
@@ -179,9 +187,9 @@ def detect_walkable_color(rgb: np.ndarray, ink: np.ndarray, px_per_m: float, tol
     hsv_max = rgb.max(axis=2).astype(np.int32)
     hsv_min = rgb.min(axis=2).astype(np.int32)
     sat = (hsv_max - hsv_min) / np.maximum(hsv_max, 1)
-    # walkable fills are light (lines and labels must read on them): luma ≥ 140
+    # walkable fills are light (lines and labels must read on them): luma ≥ 170
     luma = rgb @ np.array([0.299, 0.587, 0.114], np.float32)
-    cand = (sat > 0.18) & (hsv_max > 110) & (luma >= 140)
+    cand = (sat > 0.18) & (hsv_max > 110) & (luma >= 170)
     # fills, not strokes: a saturated *line* colour (CAD layers) is thin, a fill is wide;
     # a bright saturated fill (pure yellow) scores as ink, so ink alone cannot tell them
     cand &= (ink < 0.5) | _wide(cand, 0.25 * px_per_m)
@@ -195,6 +203,7 @@ def detect_walkable_color(rgb: np.ndarray, ink: np.ndarray, px_per_m: float, tol
     best, best_score = None, 0.0
     tried: list[np.ndarray] = []
     pix = rgb[cand]
+    near_ink = ndi.binary_dilation(ink >= 0.5, iterations=2)
     for b in bins[order[:8]]:
         if counts[bins == b][0] < min_px * 0.5:
             break
@@ -212,9 +221,14 @@ def detect_walkable_color(rgb: np.ndarray, ink: np.ndarray, px_per_m: float, tol
         if area < min_px:
             continue
         comp = lab == k
-        perim = float((comp ^ ndi.binary_erosion(comp)).sum())
+        edge = comp ^ ndi.binary_erosion(comp)
+        perim = float(edge.sum())
         branching = perim / (2.0 * np.sqrt(np.pi * area))  # 1 for a disc, large for networks
-        score = area * branching
+        # corridors are bounded by drawn walls; lawns, courtyards and streets are not
+        walled = float(near_ink[edge].mean()) if perim else 0.0
+        score = area * branching * walled ** 2
+        if comp[0].any() or comp[-1].any() or comp[:, 0].any() or comp[:, -1].any():
+            score *= 0.5  # open ground runs off the map; a corridor only where it is cropped
         if score > best_score:
             best, best_score = tuple(int(round(v)) for v in mean), score
     return best  # type: ignore[return-value]
