@@ -119,16 +119,22 @@ def walkable_segments(g: NavGraph) -> list[tuple[Any, Any, np.ndarray, np.ndarra
 
 
 def edges_through_walls(g: NavGraph, ink: np.ndarray, px_per_m: float,
-                        wall_run_m: float = 0.2) -> list[tuple[Any, Any]]:
+                        wall_run_m: float = 0.2, door_m: float = 0.5) -> list[tuple[Any, Any]]:
     """Walkable edges whose straight segment crosses ≥ `wall_run_m` of ink in one run
-    (`ink`: bool image mask, pixels at `px_per_m`; graph frame x = col/ppm, y = −row/ppm)."""
+    (`ink`: bool image mask, pixels at `px_per_m`; graph frame x = col/ppm, y = −row/ppm),
+    away from a door: the `door_m` next to a portal end (its jambs) is not looked at."""
     h, w = ink.shape
     run_px = max(2.0, wall_run_m * px_per_m)
     bad = []
     for u, v, a, b in walkable_segments(g):
         pa, pb = a * (px_per_m, -px_per_m), b * (px_per_m, -px_per_m)
-        n = int(np.ceil(np.hypot(*(pb - pa)) * 2)) + 1
-        t = np.linspace(0.0, 1.0, n)
+        length = float(np.hypot(*(pb - pa)))
+        n = int(np.ceil(length * 2)) + 1
+        t0 = door_m * px_per_m / length if g.node(u)["kind"] == "portal" and length else 0.0
+        t1 = 1.0 - (door_m * px_per_m / length if g.node(v)["kind"] == "portal" and length else 0.0)
+        if t1 <= t0:
+            continue
+        t = np.linspace(t0, t1, n)
         pts = pa[None] + t[:, None] * (pb - pa)[None]
         c = np.clip(np.round(pts[:, 0]).astype(int), 0, w - 1)
         r = np.clip(np.round(pts[:, 1]).astype(int), 0, h - 1)

@@ -78,19 +78,23 @@ def segment_clear(walls: np.ndarray, a: np.ndarray, b: np.ndarray, end_px: float
 class FloorGraph:
     """Builds a floor's NavGraph: centre-line graph, places, portals, hierarchy.
 
-    With `walls` (bool mask in working pixels) no edge is drawn through a wall: centre-line
+    With `walls` (bool mask of barriers — walls and drawn strokes — in working pixels) no
+    edge is drawn through a wall: centre-line
     edges whose chord cuts a wall are split at their polyline's vertices, and a portal or an
     open stairs place is linked only to a centre line it can reach in a straight, wall-free
-    line no longer than `link_max_m`.
+    line no longer than `link_max_m` (the `door_end_m` next to a door — its jambs and
+    swing — is not looked at).
     """
 
     def __init__(self, frame: Frame, floor: str, building: str | None = None,
-                 walls: np.ndarray | None = None, link_max_m: float = 15.0) -> None:
+                 walls: np.ndarray | None = None, link_max_m: float = 15.0,
+                 door_end_m: float = 0.5) -> None:
         self.frame = frame
         self.floor = floor
         self.building = building
         self.walls = walls
         self.link_max_m = link_max_m
+        self.door_end_m = door_end_m
         self.graph = NavGraph(meta={"source": "floorplan", "floor": floor})
         self._lines: dict[tuple[Any, Any], LineString] = {}
         self._tree: STRtree | None = None
@@ -133,11 +137,19 @@ class FloorGraph:
             self._add_chain(ids[u], ids[v], np.asarray(line, np.float64))
         return ids
 
-    def clear(self, a_xy: tuple[float, float], b_xy: tuple[float, float]) -> bool:
-        """Whether the straight world segment a → b crosses no wall (always, without walls)."""
+    def clear(self, a_xy: tuple[float, float], b_xy: tuple[float, float],
+              door_end_m: float = 0.0) -> bool:
+        """Whether the straight world segment a → b crosses no wall (always, without walls);
+        the last `door_end_m` before b (a door: its jambs and swing) is not looked at."""
         if self.walls is None:
             return True
         pa, pb = self.frame.px(np.array([a_xy, b_xy]))
+        skip = door_end_m * self.frame.px_per_m
+        length = float(np.hypot(*(pb - pa)))
+        if skip > 0:
+            if length <= skip + 1.5:
+                return True
+            pb = pa + (pb - pa) * (1.0 - skip / length)
         return segment_clear(self.walls, pa, pb)
 
     def _add_chain(self, a: Any, b: Any, line: np.ndarray, depth: int = 0) -> None:
@@ -199,11 +211,12 @@ class FloorGraph:
             if min(da, db) <= snap_m or t <= snap_m or line.length - t <= snap_m:
                 hub = a if da <= db else b
                 hp = self.graph.node(hub)["pos"]
-                if math.dist(xy, hp[:2]) <= self.link_max_m and self.clear(xy, (hp[0], hp[1])):
+                if (math.dist(xy, hp[:2]) <= self.link_max_m
+                        and self.clear((hp[0], hp[1]), xy, self.door_end_m)):
                     return hub
-                if not self.clear(xy, (q.x, q.y)):
+                if not self.clear((q.x, q.y), xy, self.door_end_m):
                     continue
-            elif not self.clear(xy, (q.x, q.y)):
+            elif not self.clear((q.x, q.y), xy, self.door_end_m):
                 continue
             new = self.add_node(self.new_id("n"), "intersection", (q.x, q.y))
             first, second = substring(line, 0, t), substring(line, t, line.length)

@@ -225,7 +225,7 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
         color = pre.detect_walkable_color(raster.rgb, raster.ink, q, p.color_tol)
     elif not (wc is None or (isinstance(wc, str) and wc.lower() == "none")):
         color = pre.parse_color(wc, key="map_source.walkable_color")
-    walkable = pre.color_mask(raster.rgb, color, p.color_tol) if color is not None else None
+    walkable = _walkable_mask(raster, color, p.color_tol)
     t["colour"] = time.perf_counter() - t0
 
     # text (and, without a given scale, a scale bar read from it)
@@ -249,7 +249,7 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
             q = raster.px_per_m
             scale_source = "scale bar"
             if color is not None:
-                walkable = pre.color_mask(raster.rgb, color, p.color_tol)
+                walkable = _walkable_mask(raster, color, p.color_tol)
     rgb = None
     quads = [np.asarray(tb.quad, np.float64) for tb in texts]
     t["ocr"] = time.perf_counter() - t0
@@ -303,7 +303,9 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
 
     t0 = time.perf_counter()
     frame = Frame(q, float(p.north_deg), (float(p.origin[0]), float(p.origin[1])), float(p.z))
-    fg = FloorGraph(frame, str(p.floor), p.building, walls=walls, link_max_m=p.link_max_m)
+    # barriers: walls and every drawn stroke (thin walls, glazing, partitions included)
+    fg = FloorGraph(frame, str(p.floor), p.building, walls=walls | lines,
+                    link_max_m=p.link_max_m, door_end_m=0.5)
     fg.add_centrelines(sk)
     labels = _labels_in_areas(seg, texts)
     stair_of_area = _stairs_in_areas(seg, stairs)
@@ -343,7 +345,8 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
         xy = frame.xy(np.array([d.xy]))[0]
         pcat = cat if cat in ("stairs", "lift", "escalator") else "door"
         ppos = fg.graph.node(place_of[d.room])["pos"]
-        if not d.assumed and not fg.clear((ppos[0], ppos[1]), (float(xy[0]), float(xy[1]))):
+        if not d.assumed and not fg.clear((ppos[0], ppos[1]), (float(xy[0]), float(xy[1])),
+                                          fg.door_end_m):
             dropped_links += 1  # the room's centre does not see this door: no edge through a wall
             continue
         fg.add_portal(place_of[d.room], (float(xy[0]), float(xy[1])), pcat, p.snap_m,
@@ -372,6 +375,16 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
     t["graph"] = time.perf_counter() - t0
     return Extraction(graph, raster, walls, lines, walkable, color, seg, trav_s, stairs, texts,
                       frame, t)
+
+
+def _walkable_mask(raster: pre.Raster, color, tol: float, bridge_m: float = 0.25):
+    """The walkable-colour mask, closed over thin strokes drawn across it (fire doors,
+    door swings, segment lines: at room-finder scales every stroke is wall-thick)."""
+    if color is None:
+        return None
+    m = pre.color_mask(raster.rgb, color, tol)
+    r = max(1.5, bridge_m * raster.px_per_m)
+    return m | (A._cv_morph(m, "close", r) & (raster.ink > 0))
 
 
 def _labels_in_areas(seg: A.Segmentation, texts: list) -> dict[int, str]:

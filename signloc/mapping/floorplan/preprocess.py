@@ -133,7 +133,21 @@ def working_raster(rgb: np.ndarray, px_per_m: float, work_px_per_m: float,
         scale = size[0] / w
     else:
         small, ink, scale = rgb, ink_full.astype(np.float32) / 255.0, 1.0
+    ink[light_fill(small, px_per_m * scale)] = 0.0
     return Raster(small, ink, scale, px_per_m * scale, (h, w), int(ink_threshold))
+
+
+def light_fill(rgb: np.ndarray, px_per_m: float, min_width_m: float = 0.6) -> np.ndarray:
+    """Light, saturated fill (a yellow corridor, a pastel shop) wider than `min_width_m`:
+    it scores as ink (pure yellow: 255 − min(RGB) ≈ 180) but is no line; thin strokes of a
+    light colour (cyan CAD layers) are kept as ink."""
+    mx = rgb.max(axis=2).astype(np.int16)
+    mn = rgb.min(axis=2).astype(np.int16)
+    luma = rgb @ np.array([0.299, 0.587, 0.114], np.float32)
+    cand = ((mx - mn) > 0.18 * np.maximum(mx, 1)) & (luma >= 170)
+    if not cand.any():
+        return cand
+    return _wide(cand, 0.5 * min_width_m * px_per_m)
 
 
 def check_not_blank(raster: Raster, path: str | Path | None) -> None:
