@@ -21,6 +21,12 @@ def add_parser(sub) -> None:
     conv.add_argument("input")
     conv.add_argument("output", help="a .json, .json.gz, .graphml or .geojson file")
     conv.add_argument("--crs", help="CRS of the input coordinates, e.g. EPSG:32648 (stored in meta)")
+    conv.add_argument("--px-per-m", type=float, metavar="P",
+                      help="scale of a floor-plan image (pixels per metre)")
+    conv.add_argument("--set", dest="source_params", action="append", default=[],
+                      metavar="[map_source.]KEY=VALUE",
+                      help="a map-source parameter, e.g. floor=\"EG\" or ocr=true (TOML value); "
+                           "repeatable")
     conv.set_defaults(func=cmd_convert)
 
     plot = gs.add_parser("plot", help="draw the graph to a PNG, a panel per floor")
@@ -54,10 +60,31 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def source_params(args: argparse.Namespace) -> dict | None:
+    """Map-source parameters from ``--px-per-m`` and ``--set [map_source.]KEY=VALUE``."""
+    from signloc.cli.common import parse_override
+    from signloc.errors import SignlocError
+
+    params: dict = {}
+    for text in getattr(args, "source_params", None) or []:
+        key, sep, _ = text.partition("=")
+        if not sep or not key.strip():
+            raise SignlocError(f"--set {text!r}: expected KEY=VALUE")
+        key, value = parse_override(text if "." in key else f"map_source.{text}")
+        table, _, name = key.partition(".")
+        if table != "map_source" or not name:
+            raise SignlocError(f"--set {text!r}: graph convert takes map-source parameters "
+                               f"(KEY=VALUE or map_source.KEY=VALUE)")
+        params[name] = value
+    if getattr(args, "px_per_m", None) is not None:
+        params["px_per_m"] = args.px_per_m
+    return params or None
+
+
 def cmd_convert(args: argparse.Namespace) -> int:
     from signloc.graph.load import load_graph, save_graph
 
-    graph = load_graph(args.input)
+    graph = load_graph(args.input, params=source_params(args))
     if args.crs:
         graph.meta["crs"] = args.crs
     save_graph(graph, args.output)

@@ -81,6 +81,18 @@ def floor_polygon(graph: NavGraph):
     return floor_polygon_of(graph, _floor_node(graph))
 
 
+def namespaced(prefix: str, node_id: Any) -> str:
+    """``prefix:id``, unless the id already carries that namespace (the floor-plan source
+    names its nodes ``building/floor:…`` itself, or ``floor:…``): never ``P:P:id``."""
+    s = str(node_id)
+    if s == prefix or s.startswith(f"{prefix}:"):
+        return s
+    name = prefix.rsplit("/", 1)[-1]
+    if s == name or s.startswith(f"{name}:"):
+        return f"{prefix.rsplit('/', 1)[0]}/{s}" if "/" in prefix else s
+    return f"{prefix}:{s}"
+
+
 def place_floor(piece: FloorPiece) -> NavGraph:
     """The floor graph in world coordinates with namespaced ids and floor attributes."""
     from shapely import wkt
@@ -89,7 +101,7 @@ def place_floor(piece: FloorPiece) -> NavGraph:
     T = piece.transform or Similarity()
     prefix = piece.key
     out = NavGraph(meta={})
-    ids = {n: f"{prefix}:{n}" for n in src.g.nodes}
+    ids = {n: namespaced(prefix, n) for n in src.g.nodes}
     pos = np.array([src.node(n)["pos"] for n in src.g.nodes], dtype=float).reshape(-1, 3)
     world = T.apply(pos) if len(pos) else pos
     for (n, d), p in zip(src.g.nodes(data=True), world, strict=True):

@@ -159,8 +159,9 @@ class FloorGraph:
                 and not segment_clear(self.walls, line[0], line[-1], 0.5)):
             d = line[-1] - line[0]
             nrm = np.hypot(*d)
-            off = (np.abs(np.cross(d, line[1:-1] - line[0])) / nrm if nrm > 1e-9
-                   else np.hypot(*(line[1:-1] - line[0]).T))
+            rel = line[1:-1] - line[0]
+            off = (np.abs(d[0] * rel[:, 1] - d[1] * rel[:, 0]) / nrm if nrm > 1e-9
+                   else np.hypot(rel[:, 0], rel[:, 1]))
             k = int(np.argmax(off)) + 1
             xy = self.frame.xy(line[k:k + 1])[0]
             mid = self.add_node(self.new_id("n"), "intersection", (float(xy[0]), float(xy[1])))

@@ -281,15 +281,21 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
     A.classify(seg, q)
     trav = A.traversable_mask(seg, max_gap_px=(2 * p.door_width_m * q) ** 2)
     if not trav.any():
-        raise SignlocError("no walkable area found (no corridor colour and no area with several "
-                           "openings); set walkable_color or check px_per_m", path=path)
+        raise SignlocError(
+            f"no walkable area found (no corridor colour, no area with several openings) at "
+            f"{_scale_note(p, ppm)}: check px_per_m, set walkable_color = \"#rrggbb\" for a "
+            f"venue map, or lower door_width_m (now {p.door_width_m:g} m) if openings are "
+            f"narrower", path=path)
     t["areas"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     trav_s = A.fill_small_holes(trav, p.hole_fill_m2 * q * q)
     sk = centreline_graph(trav_s, q, p.spur_m, p.simplify_m, p.turn_deg)
     if sk.number_of_edges() == 0:
-        raise SignlocError("walkable area too small for a centre line", path=path)
+        raise SignlocError(
+            f"walkable area ({trav_s.sum() / q / q:.0f} m²) too small for a centre line at "
+            f"{_scale_note(p, ppm)}: check px_per_m, or set walkable_color / lower door_width_m "
+            f"(now {p.door_width_m:g} m) so that corridors are not sealed", path=path)
     t["skeleton"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -303,13 +309,16 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
 
     t0 = time.perf_counter()
     frame = Frame(q, float(p.north_deg), (float(p.origin[0]), float(p.origin[1])), float(p.z))
-    # barriers: walls and every drawn stroke (thin walls, glazing, partitions included)
-    fg = FloorGraph(frame, str(p.floor), p.building, walls=walls | lines,
+    # barriers of links through walkable space: walls and the strokes outside it (thin
+    # walls, glazing, partitions); strokes drawn on walkable space (door swings, fire
+    # doors, labels) are not
+    fg = FloorGraph(frame, str(p.floor), p.building, walls=walls | (lines & ~trav_s),
                     link_max_m=p.link_max_m, door_end_m=0.5)
     fg.add_centrelines(sk)
     labels = _labels_in_areas(seg, texts)
     stair_of_area = _stairs_in_areas(seg, stairs)
     place_of: dict[int, Any] = {}
+    rooms_px: dict[int, tuple[float, float]] = {}
     for i, a in sorted(seg.areas.items()):
         label = labels.get(i)
         cat = P.category_from_label(label)
@@ -327,6 +336,7 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
         wpoly = frame.geom(a.polygon)
         rp = _room_point(a.polygon)
         xy = frame.xy(np.array([[rp.x, rp.y]]))[0]
+        rooms_px[i] = (rp.x, rp.y)
         place_of[i] = fg.add_place((float(xy[0]), float(xy[1])), wpoly.simplify(0.1), label, cat,
                                    area_m2=round(a.area_px / q / q, 2))
     dropped_links = 0
@@ -344,9 +354,7 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
             continue
         xy = frame.xy(np.array([d.xy]))[0]
         pcat = cat if cat in ("stairs", "lift", "escalator") else "door"
-        ppos = fg.graph.node(place_of[d.room])["pos"]
-        if not d.assumed and not fg.clear((ppos[0], ppos[1]), (float(xy[0]), float(xy[1])),
-                                          fg.door_end_m):
+        if not d.assumed and not _inside_room(seg.areas[d.room].polygon, rooms_px[d.room], d.xy, q):
             dropped_links += 1  # the room's centre does not see this door: no edge through a wall
             continue
         fg.add_portal(place_of[d.room], (float(xy[0]), float(xy[1])), pcat, p.snap_m,
@@ -375,6 +383,20 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
     t["graph"] = time.perf_counter() - t0
     return Extraction(graph, raster, walls, lines, walkable, color, seg, trav_s, stairs, texts,
                       frame, t)
+
+
+def _inside_room(poly: Polygon, centre: tuple[float, float], door: tuple[float, float],
+                 px_per_m: float, door_m: float = 0.5) -> bool:
+    """Whether the straight access edge from a room's centre to its door stays in the room
+    (its outline, symbols and labels ignored; the door's own wall, `door_m`, allowed)."""
+    from shapely.geometry import LineString
+
+    shell = Polygon(poly.exterior).buffer(door_m * px_per_m)
+    return shell.contains(LineString([centre, door]))
+
+
+def _scale_note(p: FloorplanParams, ppm: float) -> str:
+    return f"{ppm:g} px/m" + ("" if p.px_per_m else " (assumed: px_per_m not given)")
 
 
 def _walkable_mask(raster: pre.Raster, color, tol: float, bridge_m: float = 0.25):

@@ -82,12 +82,15 @@ def ink_score(rgb: np.ndarray) -> np.ndarray:
     return (255 - rgb.min(axis=2)).astype(np.uint8)
 
 
-def otsu_ink_threshold(score: np.ndarray, lo: int = 48, hi: int = 128) -> int:
-    """The ink threshold from an ink-score histogram (Otsu; any shape of array), in [lo, hi].
+def otsu_ink_threshold(score: np.ndarray, lo: int = 48, hi: int = 128,
+                       min_layer: float = 0.25) -> int:
+    """The ink threshold from an ink-score histogram (any shape of array), in [lo, hi].
 
-    White paper and near-white (score < 16) are left out of the histogram, so the split
-    falls between the light fills and the strokes; plans drawn in grey (RGB 153: score
-    102) get a threshold under their walls, black plans keep `hi` (the former default).
+    Otsu's split `t` of the non-white pixels (score ≥ 16) falls between the light fills
+    and the strokes. It is used when the strokes lighter than `hi` are a drawn layer of
+    their own — at least `min_layer` times as many pixels as the darker ones (walls or
+    partitions drawn in grey, RGB 153: score 102) — and not just the anti-aliased rims of
+    dark lines; otherwise `hi` (the former fixed default) is kept.
     """
     flat = score.ravel()
     step = max(1, flat.size // 4_000_000)
@@ -103,8 +106,10 @@ def otsu_ink_threshold(score: np.ndarray, lo: int = 48, hi: int = 128) -> int:
     with np.errstate(divide="ignore", invalid="ignore"):
         between = (mtot * w0 / total - m0) ** 2 / (w0 * w1)
     between[~np.isfinite(between)] = 0
-    t = int(np.argmax(between)) + 1
-    return int(min(hi, max(lo, t)))
+    t = int(min(hi, max(lo, int(np.argmax(between)) + 1)))
+    if hist[t:hi].sum() >= min_layer * hist[hi:].sum():
+        return t
+    return hi
 
 
 def working_raster(rgb: np.ndarray, px_per_m: float, work_px_per_m: float,
