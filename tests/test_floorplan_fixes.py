@@ -1,0 +1,164 @@
+"""One test per failure mode of issue 9 that is fixed in the floor-plan extraction."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from signloc.errors import SignlocError
+
+
+def _rendered(tmp_path, seed=11, style="lines"):
+    from signloc.mapping.render_plan import write_plan
+
+    r = write_plan(tmp_path, seed, style)
+    return r, json.loads(open(r["params"]).read())
+
+
+def _score(ex, r):
+    from signloc.graph.load import load_graph
+    from signloc.mapping.extraction_eval import evaluate
+
+    return evaluate(ex.graph, load_graph(r["graph"]), tol=1.5)
+
+
+def test_otsu_threshold_follows_grey_strokes_and_keeps_the_default_for_black():
+    from signloc.mapping.floorplan.preprocess import otsu_ink_threshold
+
+    score = np.zeros((200, 200), np.uint8)
+    score[50:150, 50:150] = 40  # a light room fill
+    score[::10, :] = 102  # walls drawn in RGB 153
+    t = otsu_ink_threshold(score)
+    assert 40 < t <= 102
+    score[::10, :] = 255  # the same walls in black: the fixed default stays
+    assert otsu_ink_threshold(score) == 128
+
+
+def test_grey_walls_are_walls(tmp_path):
+    """A plan drawn in grey (RGB 153, ink score 102 < the old fixed 128) extracts as the
+    black one does; forcing the old threshold loses the walls."""
+    from signloc.mapping.floorplan import extract_floor
+
+    r, params = _rendered(tmp_path)
+    img = np.asarray(Image.open(r["image"]).convert("RGB")).copy()
+    dark = img.min(axis=2) < 128
+    img[dark] = 153
+    grey = tmp_path / "grey.png"
+    Image.fromarray(img).save(grey)
+    ex = extract_floor(grey, params)
+    assert ex.graph.meta["ink_threshold"] < 102
+    assert _score(ex, r)["node_recall"] >= 0.9
+    try:
+        old = _score(extract_floor(grey, {**params, "ink_threshold": 128}), r)["node_recall"]
+    except SignlocError:
+        old = 0.0
+    assert old < 0.5
+
+
+def test_links_never_cross_a_wall_and_stay_short():
+    """A door behind a wall is not joined to the corridor's centre line through it, nor to
+    one farther than link_max_m; a visible one is, at its projection."""
+    from shapely.geometry import LineString
+
+    from signloc.mapping.floorplan.graph_build import FloorGraph, Frame
+
+    walls = np.zeros((200, 400), bool)
+    walls[95:100, :] = True  # a wall along row 97 (pixels; 10 px/m)
+    fg = FloorGraph(Frame(10.0), "F0", walls=walls, link_max_m=5.0)
+    a = fg.add_node("a", "terminal", (0.0, -5.0))
+    b = fg.add_node("b", "terminal", (40.0, -5.0))
+    fg._add_path(a, b, LineString([(0.0, -5.0), (40.0, -5.0)]))  # a corridor at row 50
+    assert fg.attach((20.0, -12.0), 1.0) is None  # below the wall (row 120)
+    assert fg.attach((20.0, -5.0 + 7.0), 1.0) is None  # open, but 7 m away > link_max_m
+    hub = fg.attach((20.0, -7.0), 1.0)
+    assert hub is not None and np.allclose(fg.graph.node(hub)["pos"][:2], (20.0, -5.0))
+
+
+def test_centre_line_chord_through_a_wall_is_split():
+    from signloc.mapping.floorplan.graph_build import FloorGraph, Frame
+
+    walls = np.zeros((100, 100), bool)
+    walls[40:60, 40:60] = True  # a pillar inside the bend
+    fg = FloorGraph(Frame(10.0), "F0", walls=walls)
+    a = fg.add_node("a", "terminal", (3.0, -3.0))
+    b = fg.add_node("b", "terminal", (7.0, -7.0))
+    line = np.array([[30.0, 30.0], [70.0, 30.0], [70.0, 70.0]])  # around the pillar
+    fg._add_chain(a, b, line)
+    assert fg.graph.g.number_of_nodes() == 3  # a turn node at (70, 30)
+    assert not fg.graph.g.has_edge(a, b)
+
+
+def test_corridor_narrower_than_a_door_is_found():
+    """A 1.2 m corridor with rooms on one side: the 1.4 m door seal closes it whole; the
+    narrower seals find it again (a traversable area along the corridor)."""
+    from signloc.mapping.floorplan import areas as A
+
+    ppm = 20.0
+    walls = np.zeros((200, 600), bool)
+    walls[40:45, 20:580] = True
+    walls[69:74, 20:580] = True  # corridor rows 45..68 (1.2 m)
+    walls[40:160, 20:25] = True
+    walls[40:160, 575:580] = True
+    walls[155:160, 20:580] = True
+    for c in range(120, 575, 100):  # rooms below, each with a 0.9 m door
+        walls[74:155, c:c + 5] = True
+    for c in range(40, 560, 100):
+        walls[69:74, c:c + 18] = False
+    fp = A.footprint_mask(walls, None, ppm)
+    seg = A.segment(walls, fp, None, ppm, 1.4, 1.5, 25.0)
+    A.classify(seg, ppm)
+    corridor = [a for a in seg.areas.values() if a.traversable]
+    assert corridor and max(a.polygon.bounds[2] - a.polygon.bounds[0] for a in corridor) > 400
+
+
+def test_stitched_ids_are_not_double_prefixed():
+    from signloc.mapping.stitch import namespaced
+
+    assert namespaced("CMUQ/WW", "CMUQ/WW:n1") == "CMUQ/WW:n1"
+    assert namespaced("CMUQ/WW", "WW:n1") == "CMUQ/WW:n1"
+    assert namespaced("CMUQ/WW", "CMUQ/WW") == "CMUQ/WW"
+    assert namespaced("CMUQ/WW", "n1") == "CMUQ/WW:n1"
+
+
+def test_stitch_of_a_floorplan_graph_keeps_single_prefix(tmp_path):
+    from signloc.mapping.floorplan import extract_floor
+    from signloc.mapping.stitch import FloorPiece, place_floor
+
+    r, params = _rendered(tmp_path)
+    g = extract_floor(r["image"], {**params, "floor": "WW", "building": "CMUQ"}).graph
+    out = place_floor(FloorPiece(g, building="CMUQ", name="WW"))
+    assert all(str(n).count("CMUQ/WW") == 1 for n in out.g.nodes)
+
+
+def test_graph_convert_takes_the_scale_and_parameters(tmp_path):
+    from signloc.cli import main
+    from signloc.graph.io_json import read_json
+
+    r, params = _rendered(tmp_path)
+    out = tmp_path / "g.json"
+    rc = main(["graph", "convert", str(r["image"]), str(out), "--px-per-m",
+               str(params["px_per_m"]), "--set", "floor=\"EG\"", "--set",
+               "map_source.walkable_color=\"none\""])
+    assert rc == 0
+    g = read_json(out)
+    assert g.meta["px_per_m"] == pytest.approx(params["px_per_m"])
+    assert not g.meta["scale_assumed"]
+    assert all(d.get("floor") == "EG" for _, d in g.g.nodes(data=True) if d["kind"] != "floor")
+    assert main(["graph", "convert", str(r["image"]), str(out), "--set", "nonsense=1"]) == 2
+
+
+def test_failure_says_what_to_set(tmp_path):
+    from signloc.mapping.floorplan import extract_floor
+
+    img = np.full((300, 400, 3), 255, np.uint8)
+    img[100:104, 50:350] = 0
+    p = tmp_path / "wall.png"
+    Image.fromarray(img).save(p)
+    with pytest.raises(SignlocError) as e:
+        extract_floor(p, {"walkable_color": "none"})
+    msg = str(e.value)
+    assert "px_per_m" in msg and "assumed" in msg and "walkable_color" in msg
+    assert "door_width_m" in msg

@@ -1,0 +1,118 @@
+"""Floor-plan extraction on real plans against their ground-truth graphs (issue 9).
+
+Regression floors: each plan must extract (no failure) and keep at least the scores it
+reached when these tests were written (docs/floorplans.md lists the figures), with no
+extracted edge through a drawn wall. The truth graphs come from the plans' ``*.gt.json``
+by `signloc.mapping.floorplan.truth.truth_graph` (Heidelberg's is also committed).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks.bench_real_plans import plans, run_plan
+
+DATA = Path(__file__).parent / "data" / "floorplans"
+
+#: plan → floors (metric: minimum; edges_through_walls: maximum)
+FLOORS = {
+    "heidelberg_L1_lineart": {"room_recall": 0.95, "room_precision": 0.85, "door_recall": 0.6,
+                              "corridor_coverage": 0.9, "edge_recall": 0.55,
+                              "label_accuracy": 0.9, "edges_through_walls": 0},
+    "heidelberg_L1_filled": {"room_recall": 0.95, "room_precision": 0.9, "door_recall": 0.7,
+                             "corridor_coverage": 0.9, "edge_recall": 0.6, "label_accuracy": 0.9,
+                             "edges_through_walls": 3},
+    "rf211_zentralgebaeude2_UG": {"room_recall": 0.6, "room_precision": 0.8,
+                                  "corridor_coverage": 0.85, "edges_through_walls": 20},
+    "rf183_parkring35-39_3OG": {"room_recall": 0.85, "room_precision": 0.6,
+                                "edges_through_walls": 2},
+}
+
+
+@pytest.fixture(scope="module")
+def results(shared_data):
+    from signloc.registry import get_registry
+
+    ocr = "ppocr" in get_registry().names("text_spotter")
+    want = {p["name"]: p for p in plans(shared_data / "floorplans")}
+    return {name: run_plan(want[name], ocr) for name in FLOORS}
+
+
+@pytest.mark.parametrize("name", sorted(FLOORS))
+def test_real_plan_regression_floor(results, name):
+    r = results[name]
+    assert "failed" not in r, r.get("failed")
+    for key, floor in FLOORS[name].items():
+        if key == "edges_through_walls":
+            assert r[key] <= floor, (key, r[key])
+        else:
+            assert r[key] is not None and r[key] >= floor, (key, r[key], r)
+
+
+def test_committed_truth_graph_is_reproducible(shared_data):
+    from signloc.graph.io_json import read_json
+    from signloc.mapping.floorplan.truth import read_gt, truth_graph
+
+    gt = read_gt(shared_data / "floorplans" / "indoorgml_heidelberg_osm" / "heidelberg_L1.gt.json")
+    fresh = truth_graph(gt, labels_drawn=True)
+    committed = read_json(DATA / "heidelberg_L1.truth.json")
+    assert fresh.counts() == committed.counts()
+    for n in committed.g.nodes:
+        assert np.allclose(fresh.node(n)["pos"], committed.node(n)["pos"], atol=1e-6)
+
+
+def test_truth_graph_content(shared_data):
+    """Rooms with names, 31 doors joined to their two spaces, one connected centre-line
+    network that reaches every corridor door, and no truth edge through a wall (bar the
+    two stair-hatching crossings and one door the metric cannot tell from a jamb)."""
+    import networkx as nx
+
+    from signloc.graph.io_json import read_json
+    from signloc.mapping.floorplan.preprocess import load_rgb
+    from signloc.mapping.real_plan_eval import edges_through_walls, wall_ink
+
+    g = read_json(DATA / "heidelberg_L1.truth.json")
+    places = list(g.nodes("place"))
+    assert sum(1 for n in places if g.node(n).get("label")) == 26
+    assert len(list(g.nodes("portal"))) == 31
+    deg = [g.g.out_degree(d) for d in g.nodes("portal")]
+    assert min(deg) >= 1 and sum(k == 2 for k in deg) >= 30  # the corridor–corridor door: 1
+    cl = nx.Graph((u, v) for u, v, e in g.g.edges(data=True) if e["kind"] == "path")
+    assert nx.number_connected_components(cl) == 1
+    img = load_rgb(shared_data / "floorplans" / "indoorgml_heidelberg_osm" / "heidelberg_L1_lineart.png")
+    assert len(edges_through_walls(g, wall_ink(img, 20.0), 20.0)) <= 3
+
+
+def test_metrics_of_truth_against_itself(shared_data):
+    from signloc.graph.io_json import read_json
+    from signloc.mapping.real_plan_eval import evaluate_plan
+
+    g = read_json(DATA / "heidelberg_L1.truth.json")
+    r = evaluate_plan(g, g)
+    for k in ("room_recall", "room_precision", "door_recall", "corridor_coverage", "edge_recall",
+              "label_accuracy", "connectivity"):
+        assert r[k] == pytest.approx(1.0), k
+
+
+def test_walkable_colour_is_the_yellow_corridor_not_the_blue_neighbours(shared_data):
+    """rf211 draws neighbouring buildings in saturated blue and corridors in pure yellow
+    (which scores as ink): the corridor colour must be the yellow."""
+    from signloc.mapping.floorplan import preprocess as pre
+
+    rgb = pre.load_rgb(shared_data / "floorplans" / "navigatum_roomfinder" / "rf211_zentralgebaeude2_UG.png")
+    r = pre.working_raster(rgb, 7.2, 20.0, 12_000_000, None)
+    c = pre.detect_walkable_color(r.rgb, r.ink, r.px_per_m, 40.0)
+    assert c is not None and np.linalg.norm(np.subtract(c, (254, 254, 77))) < 25
+
+
+def test_bench_writes_truth_graphs(tmp_path, shared_data):
+    from benchmarks.bench_real_plans import write_truth
+
+    out = write_truth(tmp_path)
+    assert len(out) == len(list((shared_data / "floorplans").glob("*/*.gt.json")))
+    doc = json.loads(out[0].read_text())
+    assert doc["nodes"] and "centreline_samples" in doc["meta"]
