@@ -98,11 +98,14 @@ def wall_ink(rgb: np.ndarray, px_per_m: float, min_extent_m: float = 1.0,
              max_wall_m: float = 0.8) -> np.ndarray:
     """Drawn strokes of a plan image that can be walls: ink (`working_raster`'s rule:
     the image's own threshold for grey, 128 for coloured pixels) in pieces at least
-    `min_extent_m` across (not text or small symbols), without fills wider than
-    `max_wall_m` (a saturated corridor fill is not a wall)."""
+    `min_extent_m` across (not text or small symbols), without light coloured pixels
+    (corridor and room fills) and dark areas wider than `max_wall_m` (solid blocks)."""
     from signloc.mapping.floorplan.preprocess import _wide, remove_small_components, working_raster
 
     ink = working_raster(rgb, px_per_m, px_per_m, rgb.shape[0] * rgb.shape[1], None).ink >= 0.5
+    mx, mn = rgb.max(axis=2).astype(np.int16), rgb.min(axis=2).astype(np.int16)
+    luma = rgb @ np.array([0.299, 0.587, 0.114], np.float32)
+    ink &= ~(((mx - mn) > 0.18 * np.maximum(mx, 1)) & (luma >= 170))  # light colour: a fill
     ink &= ~_wide(ink, 0.5 * max_wall_m * px_per_m)
     return remove_small_components(ink, min_extent_m * px_per_m)
 

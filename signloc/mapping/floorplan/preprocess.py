@@ -143,13 +143,14 @@ def working_raster(rgb: np.ndarray, px_per_m: float, work_px_per_m: float,
 
 
 def light_fill(rgb: np.ndarray, px_per_m: float, min_width_m: float = 0.6) -> np.ndarray:
-    """Light, saturated fill (a yellow corridor, a pastel shop) wider than `min_width_m`:
-    it scores as ink (pure yellow: 255 − min(RGB) ≈ 180) but is no line; thin strokes of a
-    light colour (cyan CAD layers) are kept as ink."""
+    """Bright, strongly saturated fill (a pure-yellow corridor) wider than `min_width_m`:
+    it scores as ink by the fixed rule (255 − min(RGB) ≥ 128: yellow ≈ 180) but is no
+    line; thin strokes of such colours (cyan CAD layers) are kept as ink. (Pastel fills
+    score under 128 and are left to the threshold.)"""
     mx = rgb.max(axis=2).astype(np.int16)
     mn = rgb.min(axis=2).astype(np.int16)
     luma = rgb @ np.array([0.299, 0.587, 0.114], np.float32)
-    cand = ((mx - mn) > 0.18 * np.maximum(mx, 1)) & (luma >= 170)
+    cand = ((mx - mn) > 0.18 * np.maximum(mx, 1)) & (luma >= 170) & (mn < 128)
     if not cand.any():
         return cand
     return _wide(cand, 0.5 * min_width_m * px_per_m)
