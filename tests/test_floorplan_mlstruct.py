@@ -75,15 +75,21 @@ def test_corridor_graph_with_stair_core_portal(extracted):
     xs = [g.node(n)["pos"][0] for n in trav]
     ys = [g.node(n)["pos"][1] for n in trav]
     assert len(trav) >= 6
-    assert max(xs) - min(xs) >= 30.0  # the double-loaded corridor runs most of the block
-    assert max(ys) - min(ys) <= 4.0  # and is straight (east-west)
+    # the double-loaded corridor runs most of the block, straight (east-west); the narrow
+    # entrance halls of the flats that open onto it join it (they are walkable too)
+    mid = float(np.median(ys))
+    band = [x for x, y in zip(xs, ys, strict=True) if abs(y - mid) <= 2.0]
+    assert max(band) - min(band) >= 30.0
+    assert len(band) >= 0.6 * len(trav)
     stairs = [n for n in g.nodes("place") if g.node(n).get("category") == "stairs"]
     core = [n for n in stairs if 17 <= g.node(n)["pos"][0] <= 26
             and -26 <= g.node(n)["pos"][1] <= -18]
     assert core, [g.node(n)["pos"] for n in stairs]
+    # the core opens onto the corridor or onto the lift lobby that does (a room-to-room door)
+    reach = nx.Graph([(u, v) for u, v, d in g.g.edges(data=True) if d["kind"] in ("path", "access")])
+    main = next(c for c in nx.connected_components(reach) if comp <= c)
     for n in core:
-        portals = [v for _, v, d in g.g.out_edges(n, data=True) if d["kind"] == "access"]
-        assert any(p in comp for p in portals)
+        assert n in main
         assert g.is_vertical_place(n)  # its access edges are walkable (floor change)
     # rooms along the corridor reach it through doors
     doors = [n for n in g.nodes("portal") if n in comp and g.node(n).get("category") == "door"]

@@ -218,6 +218,11 @@ class FloorGraph:
                 if not self.clear((q.x, q.y), xy, self.door_end_m):
                     continue
             elif not self.clear((q.x, q.y), xy, self.door_end_m):
+                ends = sorted((math.dist(xy, self.graph.node(n)["pos"][:2]), n) for n in (a, b))
+                for dn, n in ends:
+                    hp = self.graph.node(n)["pos"]
+                    if dn <= self.link_max_m and self.clear((hp[0], hp[1]), xy, self.door_end_m):
+                        return n
                 continue
             new = self.add_node(self.new_id("n"), "intersection", (q.x, q.y))
             first, second = substring(line, 0, t), substring(line, t, line.length)
@@ -226,6 +231,18 @@ class FloorGraph:
             self._add_path(new, b, second)
             return new
         return None
+
+    def nearest_point(self, xy: tuple[float, float]) -> tuple[float, float] | None:
+        """The nearest point of any centre line to world point `xy` (walls not looked at)."""
+        if not self._lines:
+            return None
+        if self._tree is None:
+            self._tree_keys = list(self._lines)
+            self._tree = STRtree([self._lines[k] for k in self._tree_keys])
+        p = Point(xy)
+        line = self._lines[self._tree_keys[int(self._tree.nearest(p))]]
+        q = line.interpolate(line.project(p))
+        return (q.x, q.y)
 
     # ----- places and portals ---------------------------------------------------------
     def add_place(self, xy: tuple[float, float], polygon: BaseGeometry | None, label: str | None,

@@ -316,7 +316,8 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
                     link_max_m=p.link_max_m, door_end_m=0.5)
     fg.add_centrelines(sk)
     labels = _labels_in_areas(seg, texts)
-    stair_of_area = _stairs_in_areas(seg, stairs)
+    stair_of_area = {i: s for i, s in _stairs_in_areas(seg, stairs).items()
+                     if P._flight_sized(seg.areas[i].polygon, q, 0.8, 1.5)}
     place_of: dict[int, Any] = {}
     rooms_px: dict[int, tuple[float, float]] = {}
     for i, a in sorted(seg.areas.items()):
@@ -359,12 +360,13 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
             continue
         fg.add_portal(place_of[d.room], (float(xy[0]), float(xy[1])), pcat, p.snap_m,
                       assumed=True if d.assumed else None)
+    _add_room_doors(fg, seg, place_of, rooms_px, frame, q)
     # stairs drawn inside traversable space (venue maps): places of their own
     for poly in stairs:
         if any(poly.intersection(seg.areas[i].polygon).area > 0.3 * poly.area
                for i in stair_of_area.keys()):
             continue
-        _add_open_stairs(fg, frame, poly, p)
+        _add_open_stairs(fg, frame, poly, p, seg, place_of)
     exterior = _exterior(seg, walls, frame, p.exterior_simplify_m)
     fg.add_floor(exterior)
     graph = fg.graph
@@ -383,6 +385,31 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
     t["graph"] = time.perf_counter() - t0
     return Extraction(graph, raster, walls, lines, walkable, color, seg, trav_s, stairs, texts,
                       frame, t)
+
+
+def _add_room_doors(fg: FloorGraph, seg: A.Segmentation, place_of: dict[int, Any],
+                    rooms_px: dict[int, tuple[float, float]], frame: Frame, q: float,
+                    min_opening_m: float = 0.4) -> int:
+    """Doors between two rooms (an office reached through another, a stair core off a
+    lobby): the gap joining exactly two rooms and no traversable area becomes a portal
+    with access edges to both (each straight and inside its room). Returns how many."""
+    n = 0
+    for touched, (rr, cc) in A.gap_contacts(seg):
+        ids = sorted({int(t) for t in touched if int(t) in seg.areas})
+        if (len(ids) != 2 or any(seg.areas[i].traversable for i in ids)
+                or any(i not in place_of for i in ids) or len(rr) < min_opening_m * q):
+            continue
+        door = (float(cc.mean()), float(rr.mean()))
+        if not all(_inside_room(seg.areas[i].polygon, rooms_px[i], door, q) for i in ids):
+            continue
+        xy = frame.xy(np.array([door]))[0]
+        pid = fg.add_node(fg.new_id("d"), "portal", (float(xy[0]), float(xy[1])), category="door",
+                          between="rooms")
+        for i in ids:
+            fg.graph.add_edge(place_of[i], pid, "access")
+            fg.graph.add_edge(pid, place_of[i], "access")
+        n += 1
+    return n
 
 
 def _inside_room(poly: Polygon, centre: tuple[float, float], door: tuple[float, float],
@@ -470,26 +497,60 @@ def _stairs_in_areas(seg: A.Segmentation, stairs: list[Polygon]) -> dict[int, Po
     return out
 
 
-def _add_open_stairs(fg: FloorGraph, frame: Frame, poly: Polygon, p: FloorplanParams) -> None:
-    """A stair flight drawn in open traversable space: a stairs place and its portal."""
+def _add_open_stairs(fg: FloorGraph, frame: Frame, poly: Polygon, p: FloorplanParams,
+                     seg: A.Segmentation | None = None,
+                     place_of: dict[int, Any] | None = None) -> None:
+    """A stair flight drawn in open space: a stairs place and its portal, linked to the
+    centre line it sees, else through the room it opens onto (a lift lobby)."""
     from shapely.ops import nearest_points
 
     wpoly = frame.geom(poly)
     c = wpoly.centroid
     place = fg.add_place((c.x, c.y), wpoly.simplify(0.1), "Stairs", "stairs", detected="hatching")
-    hub = fg.attach((c.x, c.y), p.snap_m)
+    if _stairs_via_room(fg, frame, poly, place, seg, place_of):
+        return
+    near = fg.nearest_point((c.x, c.y))
+    if near is None:
+        return
+    # the portal on the flight's edge facing the centre line (the treads are no wall to
+    # the stairs' own access edge), then a wall-free link from there
+    near_pt = Point(near)
+    q = near_pt if wpoly.contains(near_pt) else nearest_points(wpoly.exterior, near_pt)[0]
+    hub = fg.attach((q.x, q.y), p.snap_m)
     if hub is None:
         return
-    hp = fg.graph.node(hub)["pos"]
-    hub_pt = Point(hp[0], hp[1])
-    if wpoly.contains(hub_pt):
-        q = hub_pt
-    else:
-        q = nearest_points(wpoly.exterior, hub_pt)[0]
     pid = fg.add_node(fg.new_id("d"), "portal", (q.x, q.y), category="stairs")
     fg.graph.add_edge(place, pid, "access")
     fg.graph.add_edge(pid, place, "access")
     fg.graph.add_path(pid, hub)
+
+
+def _stairs_via_room(fg: FloorGraph, frame: Frame, poly: Polygon, place: Any,
+                     seg: A.Segmentation | None, place_of: dict[int, Any] | None,
+                     reach_m: float = 0.5) -> bool:
+    """Join a stairs place to the room (not a corridor) it adjoins most, when that room is
+    reachable itself: a portal on their common edge with access edges to both."""
+    from shapely.ops import nearest_points
+
+    if seg is None or not place_of:
+        return False
+    grown = poly.buffer(reach_m * frame.px_per_m)
+    cands = sorted(((grown.intersection(seg.areas[i].polygon).area, i) for i in place_of
+                    if not seg.areas[i].traversable and seg.areas[i].polygon.intersects(grown)),
+                   reverse=True)
+    # the room must be reached itself (it has a door); else try the centre line
+    best = next((i for area, i in cands if area > 0 and any(
+        d["kind"] == "access" for _, _, d in fg.graph.g.out_edges(place_of[i], data=True))), None)
+    if best is None:
+        return False
+    room = place_of[best]
+    a, b = nearest_points(poly, seg.areas[best].polygon)
+    xy = frame.xy(np.array([[(a.x + b.x) / 2, (a.y + b.y) / 2]]))[0]
+    pid = fg.add_node(fg.new_id("d"), "portal", (float(xy[0]), float(xy[1])), category="stairs")
+    for n in (place, room):
+        fg.graph.add_edge(n, pid, "access")
+        fg.graph.add_edge(pid, n, "access")
+    return True
 
 
 def _exterior(seg: A.Segmentation, walls: np.ndarray, frame: Frame, tol_m: float):

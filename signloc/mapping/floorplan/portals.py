@@ -102,12 +102,14 @@ def _bbox(rr, cc, shape, pad):
 
 def find_stairs(lines: np.ndarray, px_per_m: float, min_lines: int = 4, window_m: float = 1.5,
                 stroke_m: float = 0.6, min_area_m2: float = 1.0,
-                allowed: np.ndarray | None = None, max_area_m2: float = 60.0) -> list[Polygon]:
+                allowed: np.ndarray | None = None, max_area_m2: float = 60.0,
+                min_width_m: float = 0.8, min_run_m: float = 1.5) -> list[Polygon]:
     """Regions of stair hatching, as polygons in working pixels.
 
     Strokes at least `stroke_m` long in one axis are kept (opening with a line kernel), and
     their rising edges counted across that axis in a `window_m` window: `min_lines` or more
-    parallel strokes per window (treads are ~0.3 m apart) mark stairs. Rotations up to ~10°
+    parallel strokes per window (treads are ~0.3 m apart) mark stairs, where the region is
+    flight-sized (`min_width_m` × `min_run_m`). Rotations up to ~10°
     survive because the strokes are thickened by a pixel before the opening.
     """
     import cv2
@@ -141,9 +143,19 @@ def find_stairs(lines: np.ndarray, px_per_m: float, min_lines: int = 4, window_m
         rr, cc = np.nonzero(lab[sl] == i)
         pts = np.c_[cc + sl[1].start, rr + sl[0].start]
         hull = MultiPoint(pts[:: max(1, len(pts) // 400)].tolist()).convex_hull
-        if isinstance(hull, Polygon) and hull.area >= 0.5 * min_area_m2 * p * p:
+        if (isinstance(hull, Polygon) and hull.area >= 0.5 * min_area_m2 * p * p
+                and _flight_sized(hull, p, min_width_m, min_run_m)):
             out.append(hull)
     return out
+
+
+def _flight_sized(hull: Polygon, px_per_m: float, min_width_m: float, min_run_m: float) -> bool:
+    """A stair flight is at least `min_width_m` wide (a person) and `min_run_m` long (five
+    treads or more); benches, mullions and short repeated strokes are smaller."""
+    rect = hull.minimum_rotated_rectangle
+    xy = np.asarray(rect.exterior.coords)[:4]
+    sides = sorted(np.hypot(*(np.roll(xy, -1, axis=0) - xy).T))
+    return sides[0] >= min_width_m * px_per_m and sides[-1] >= min_run_m * px_per_m
 
 
 def mixed_walkable_mask(rgb: np.ndarray, color: tuple[int, int, int], tol: float = 25.0,
