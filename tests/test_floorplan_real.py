@@ -20,11 +20,12 @@ DATA = Path(__file__).parent / "data" / "floorplans"
 
 #: plan → floors (metric: minimum; edges_through_walls: maximum)
 FLOORS = {
-    "heidelberg_L1_lineart": {"room_recall": 0.95, "room_precision": 0.85, "door_recall": 0.6,
-                              "corridor_coverage": 0.9, "edge_recall": 0.55,
+    "heidelberg_L1_lineart": {"room_recall": 0.95, "room_precision": 0.85, "door_recall": 0.85,
+                              "corridor_coverage": 0.9, "edge_recall": 0.65, "connectivity": 0.9,
                               "label_accuracy": 0.9, "edges_through_walls": 0},
-    "heidelberg_L1_filled": {"room_recall": 0.95, "room_precision": 0.9, "door_recall": 0.7,
-                             "corridor_coverage": 0.9, "edge_recall": 0.6, "label_accuracy": 0.9,
+    "heidelberg_L1_filled": {"room_recall": 0.95, "room_precision": 0.9, "door_recall": 0.8,
+                             "corridor_coverage": 0.9, "edge_recall": 0.7, "label_accuracy": 0.9,
+                             "connectivity": 0.9,
                              "edges_through_walls": 3},
     "rf211_zentralgebaeude2_UG": {"room_recall": 0.6, "room_precision": 0.8,
                                   "corridor_coverage": 0.85, "edges_through_walls": 20},
@@ -67,8 +68,8 @@ def test_committed_truth_graph_is_reproducible(shared_data):
 
 def test_truth_graph_content(shared_data):
     """Rooms with names, 31 doors joined to their two spaces, one connected centre-line
-    network that reaches every corridor door, and no truth edge through a wall (bar the
-    two stair-hatching crossings and one door the metric cannot tell from a jamb)."""
+    network that reaches every corridor door, and no truth edge through a wall (bar one
+    door the metric cannot tell from a jamb)."""
     import networkx as nx
 
     from signloc.graph.io_json import read_json
@@ -84,7 +85,7 @@ def test_truth_graph_content(shared_data):
     cl = nx.Graph((u, v) for u, v, e in g.g.edges(data=True) if e["kind"] == "path")
     assert nx.number_connected_components(cl) == 1
     img = load_rgb(shared_data / "floorplans" / "indoorgml_heidelberg_osm" / "heidelberg_L1_lineart.png")
-    assert len(edges_through_walls(g, wall_ink(img, 20.0), 20.0)) <= 3
+    assert len(edges_through_walls(g, wall_ink(img, 20.0), 20.0)) <= 1
 
 
 def test_metrics_of_truth_against_itself(shared_data):

@@ -13,8 +13,8 @@ corridor centre lines or corridor points, in the extraction's frame). Metrics:
 * connectivity: the share of truth rooms whose matched place lies in the largest walkable
   component of the extraction;
 * edges crossing walls: walkable edges whose straight segment runs over at least
-  `wall_run_m` of dark ink in the image (Otsu threshold of the ink score), i.e. through a
-  drawn wall; and the longest access/path edge that touches a place or a portal.
+  `wall_run_m` of wall ink in the image (`wall_ink`), i.e. through a drawn wall, away
+  from doors; and the longest access/path edge that touches a place or a portal.
 """
 
 from __future__ import annotations
@@ -125,11 +125,15 @@ def edges_through_walls(g: NavGraph, ink: np.ndarray, px_per_m: float,
                         wall_run_m: float = 0.2, door_m: float = 0.5) -> list[tuple[Any, Any]]:
     """Walkable edges whose straight segment crosses ≥ `wall_run_m` of ink in one run
     (`ink`: bool image mask, pixels at `px_per_m`; graph frame x = col/ppm, y = −row/ppm),
-    away from a door: the `door_m` next to a portal end (its jambs) is not looked at."""
+    away from a door: the `door_m` next to a portal end (its jambs) is not looked at, nor
+    a stairs place's access edge (it runs over the treads drawn in its own space)."""
     h, w = ink.shape
     run_px = max(2.0, wall_run_m * px_per_m)
     bad = []
     for u, v, a, b in walkable_segments(g):
+        if "stairs" in (g.node(u).get("category"), g.node(v).get("category")) and {
+                g.node(u)["kind"], g.node(v)["kind"]} == {"place", "portal"}:
+            continue  # a stairs place's own access edge runs over its treads
         pa, pb = a * (px_per_m, -px_per_m), b * (px_per_m, -px_per_m)
         length = float(np.hypot(*(pb - pa)))
         n = int(np.ceil(length * 2)) + 1
