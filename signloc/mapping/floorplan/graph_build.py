@@ -185,19 +185,40 @@ class FloorGraph:
         self.graph.invalidate()
         self._tree = None
 
-    def attach(self, xy: tuple[float, float], snap_m: float) -> Any | None:
-        """The centre-line node nearest to world point `xy` that it reaches in a straight
-        wall-free line of at most `link_max_m` (None if there is none), splitting an edge
-        at the projection unless an existing node lies within `snap_m` of it."""
-        if not self._lines:
-            return None
+    def _index(self) -> STRtree:
         if self._tree is None:
             self._tree_keys = list(self._lines)
             self._tree = STRtree([self._lines[k] for k in self._tree_keys])
+        return self._tree
+
+    def _sees(self, node: Any, xy: tuple[float, float]) -> bool:
+        """Whether `xy` reaches centre-line node `node` in a short, wall-free line."""
+        hp = self.graph.node(node)["pos"]
+        return (math.dist(xy, hp[:2]) <= self.link_max_m
+                and self.clear((hp[0], hp[1]), xy, self.door_end_m))
+
+    def _split(self, a: Any, b: Any, t: float) -> Any:
+        """Split the centre line a → b at distance `t` with a new node."""
+        line = self._lines[(a, b)]
+        q = line.interpolate(t)
+        new = self.add_node(self.new_id("n"), "intersection", (q.x, q.y))
+        first, second = substring(line, 0, t), substring(line, t, line.length)
+        self._remove_path(a, b)
+        self._add_path(a, new, first)
+        self._add_path(new, b, second)
+        return new
+
+    def attach(self, xy: tuple[float, float], snap_m: float) -> Any | None:
+        """The centre-line node nearest to world point `xy` that it reaches in a straight
+        wall-free line of at most `link_max_m` (None if there is none), splitting an edge
+        at the projection unless an existing node lies within `snap_m` of it; when the
+        projection is hidden, an end of that line that `xy` sees."""
+        if not self._lines:
+            return None
+        tree = self._index()
         p = Point(xy)
-        cand = self._tree.query(p.buffer(self.link_max_m))
         order = sorted((float(self._lines[self._tree_keys[int(i)]].distance(p)), int(i))
-                       for i in np.atleast_1d(cand))
+                       for i in np.atleast_1d(tree.query(p.buffer(self.link_max_m))))
         for dist, i in order:
             if dist > self.link_max_m:
                 break
@@ -205,42 +226,24 @@ class FloorGraph:
             line = self._lines[(a, b)]
             t = line.project(p)
             q = line.interpolate(t)
-            pa = self.graph.node(a)["pos"]
-            pb = self.graph.node(b)["pos"]
-            da = math.dist((q.x, q.y), pa[:2])
-            db = math.dist((q.x, q.y), pb[:2])
-            if min(da, db) <= snap_m or t <= snap_m or line.length - t <= snap_m:
-                hub = a if da <= db else b
-                hp = self.graph.node(hub)["pos"]
-                if (math.dist(xy, hp[:2]) <= self.link_max_m
-                        and self.clear((hp[0], hp[1]), xy, self.door_end_m)):
-                    return hub
-                if not self.clear((q.x, q.y), xy, self.door_end_m):
-                    continue
-            elif not self.clear((q.x, q.y), xy, self.door_end_m):
-                ends = sorted((math.dist(xy, self.graph.node(n)["pos"][:2]), n) for n in (a, b))
-                for dn, n in ends:
-                    hp = self.graph.node(n)["pos"]
-                    if dn <= self.link_max_m and self.clear((hp[0], hp[1]), xy, self.door_end_m):
-                        return n
-                continue
-            new = self.add_node(self.new_id("n"), "intersection", (q.x, q.y))
-            first, second = substring(line, 0, t), substring(line, t, line.length)
-            self._remove_path(a, b)
-            self._add_path(a, new, first)
-            self._add_path(new, b, second)
-            return new
+            da = math.dist((q.x, q.y), self.graph.node(a)["pos"][:2])
+            db = math.dist((q.x, q.y), self.graph.node(b)["pos"][:2])
+            near_end = min(da, db) <= snap_m or t <= snap_m or line.length - t <= snap_m
+            if near_end and self._sees(a if da <= db else b, xy):
+                return a if da <= db else b
+            if self.clear((q.x, q.y), xy, self.door_end_m):
+                return self._split(a, b, t)
+            for n in sorted((a, b), key=lambda n: math.dist(xy, self.graph.node(n)["pos"][:2])):
+                if self._sees(n, xy):
+                    return n
         return None
 
     def nearest_point(self, xy: tuple[float, float]) -> tuple[float, float] | None:
         """The nearest point of any centre line to world point `xy` (walls not looked at)."""
         if not self._lines:
             return None
-        if self._tree is None:
-            self._tree_keys = list(self._lines)
-            self._tree = STRtree([self._lines[k] for k in self._tree_keys])
         p = Point(xy)
-        line = self._lines[self._tree_keys[int(self._tree.nearest(p))]]
+        line = self._lines[self._tree_keys[int(self._index().nearest(p))]]
         q = line.interpolate(line.project(p))
         return (q.x, q.y)
 
