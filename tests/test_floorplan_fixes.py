@@ -162,3 +162,23 @@ def test_failure_says_what_to_set(tmp_path):
     msg = str(e.value)
     assert "px_per_m" in msg and "assumed" in msg and "walkable_color" in msg
     assert "door_width_m" in msg
+
+
+def test_curved_corridor_gets_nodes_along_the_bend_straight_one_none():
+    """A 286° bend (radius 20 m, 2.5 m wide): nodes every few metres so that no edge's
+    chord leaves the corridor — not one chord across the inside (3 nodes before) nor one
+    node per skeleton wiggle; a straight corridor keeps its two ends only."""
+    from signloc.mapping.floorplan.skeleton import centreline_graph
+
+    y, x = np.mgrid[0:1200, 0:1200]
+    r, ang = np.hypot(x - 600, y - 600), np.arctan2(y - 600, x - 600)
+    mask = (np.abs(r - 400) < 25) & (np.abs(ang) < 2.5)
+    g = centreline_graph(mask, 20.0, 1.0, 0.4, 35.0)
+    assert 8 <= g.number_of_nodes() <= 25
+    for u, v in g.edges():
+        a, b = np.array(g.nodes[u]["xy"]), np.array(g.nodes[v]["xy"])
+        pts = a + np.linspace(0, 1, 50)[:, None] * (b - a)
+        assert mask[np.round(pts[:, 1]).astype(int), np.round(pts[:, 0]).astype(int)].all()
+    straight = np.zeros((400, 1200), bool)
+    straight[180:230, 50:1150] = True
+    assert centreline_graph(straight, 20.0, 1.0, 0.4, 35.0).number_of_nodes() == 2

@@ -210,9 +210,39 @@ def _contract(g: nx.MultiGraph, u, v, k) -> None:
     g.remove_node(v)
 
 
-def simplify_and_split(g: nx.MultiGraph, tol_px: float, turn_deg: float) -> nx.Graph:
-    """Simplify polylines; turning vertices become nodes. Returns a simple nx.Graph whose
-    nodes have ``xy`` and ``turn`` (bool) and edges ``line`` and ``length``."""
+def _deviation_cuts(line: np.ndarray, cuts: list[int], max_dev_px: float) -> list[int]:
+    """Add cuts (vertex indices) until every piece's chord stays within `max_dev_px` of its
+    polyline: a curved corridor gets a node every few metres, never a chord across the
+    inside of the bend (junctions and turn nodes are kept)."""
+    if not np.isfinite(max_dev_px):
+        return cuts
+    out = [cuts[0]]
+    for a, b in zip(cuts, cuts[1:], strict=False):
+        stack, piece = [(a, b)], []
+        while stack:
+            i, j = stack.pop()
+            if j - i < 2:
+                piece.append(j)
+                continue
+            d = line[j] - line[i]
+            rel = line[i + 1:j] - line[i]
+            nrm = float(np.hypot(*d))
+            dev = (np.abs(d[0] * rel[:, 1] - d[1] * rel[:, 0]) / nrm if nrm > 1e-9
+                   else np.hypot(rel[:, 0], rel[:, 1]))
+            k = int(np.argmax(dev))
+            if dev[k] <= max_dev_px:
+                piece.append(j)
+                continue
+            stack += [(i + 1 + k, j), (i, i + 1 + k)]
+        out += sorted(piece)
+    return out
+
+
+def simplify_and_split(g: nx.MultiGraph, tol_px: float, turn_deg: float,
+                       max_dev_px: float = float("inf")) -> nx.Graph:
+    """Simplify polylines; turning vertices become nodes, and so do the vertices needed to
+    keep each edge's chord within `max_dev_px` of its polyline (curves). Returns a simple
+    nx.Graph whose nodes have ``xy`` and ``turn`` (bool) and edges ``line`` and ``length``."""
     from shapely.geometry import LineString
 
     out = nx.Graph()
@@ -237,6 +267,7 @@ def simplify_and_split(g: nx.MultiGraph, tol_px: float, turn_deg: float) -> nx.G
             if float(a @ b) / (na * nb) < cos_t:
                 cuts.append(i)
         cuts.append(len(simp) - 1)
+        cuts = _deviation_cuts(simp, cuts, max_dev_px)
         ids = [u]
         for i in cuts[1:-1]:
             out.add_node(nid, xy=tuple(simp[i].tolist()), r=0.0, turn=True)
@@ -259,11 +290,12 @@ def simplify_and_split(g: nx.MultiGraph, tol_px: float, turn_deg: float) -> nx.G
 
 def centreline_graph(mask: np.ndarray, px_per_m: float, spur_m: float, simplify_m: float,
                      turn_deg: float, min_component_m: float = 3.0,
-                     skeleton_px_per_m: float = 8.0) -> nx.Graph:
+                     skeleton_px_per_m: float = 8.0, max_dev_m: float = 1.0) -> nx.Graph:
     """The pruned, simplified centre-line graph of a traversable mask (working pixels).
 
     The skeleton is computed at `skeleton_px_per_m` (thinning costs pixels × half-width);
-    coordinates are scaled back to working pixels.
+    coordinates are scaled back to working pixels. Edges are straight to within
+    `max_dev_m` of the traced centre line (curves get nodes, straight runs none).
     """
     import cv2
 
@@ -290,4 +322,4 @@ def centreline_graph(mask: np.ndarray, px_per_m: float, spur_m: float, simplify_
     prune(mg, spur_m * px_per_m, min_component_px=min_component_m * px_per_m)
     merge_junctions(mg, factor=1.0, min_px=0.5 * px_per_m)
     prune(mg, spur_m * px_per_m, min_component_px=min_component_m * px_per_m)
-    return simplify_and_split(mg, simplify_m * px_per_m, turn_deg)
+    return simplify_and_split(mg, simplify_m * px_per_m, turn_deg, max_dev_m * px_per_m)
