@@ -182,3 +182,15 @@ def test_curved_corridor_gets_nodes_along_the_bend_straight_one_none():
     straight = np.zeros((400, 1200), bool)
     straight[180:230, 50:1150] = True
     assert centreline_graph(straight, 20.0, 1.0, 0.4, 35.0).number_of_nodes() == 2
+
+
+def test_nearest_point_before_any_attach():
+    from shapely.geometry import LineString
+
+    from signloc.mapping.floorplan.graph_build import FloorGraph, Frame
+
+    fg = FloorGraph(Frame(10.0), "F0")
+    a = fg.add_node("a", "terminal", (0.0, 0.0))
+    b = fg.add_node("b", "terminal", (10.0, 0.0))
+    fg._add_path(a, b, LineString([(0.0, 0.0), (10.0, 0.0)]))
+    assert fg.nearest_point((4.0, 3.0)) == pytest.approx((4.0, 0.0))

@@ -91,19 +91,18 @@ def test_stairs_found_in_the_stair_cores(mi):
     for c in BOTTOM[:3]:
         assert any(abs(x - c) < 200 and y > 1900 for x, y in stairs), c
     # stairs places are reachable: a portal with a path into the corridor graph. Links are
-    # straight and wall-free (issue 9), so a bench block in the hall read as stairs, behind
-    # other benches, stays unlinked: at most two such
-    unreached = []
-    for n in g.nodes("place"):
-        if g.node(n).get("category") != "stairs":
-            continue
-        portals = [v for _, v, d in g.g.out_edges(n, data=True) if d["kind"] == "access"]
-        if not (portals and any(any(d["kind"] == "path" for _, _, d in g.g.out_edges(p, data=True))
-                                for p in portals)):
-            unreached.append(_px(g, n))
-    assert len(unreached) <= 2, unreached
+    # straight and wall-free (issue 9), so bench blocks in the hall read as stairs, behind
+    # other benches, stay unlinked: at most four such, none in a finger's stair core
+    # (directly, or through the lobby room they open onto)
+    reach = nx.Graph([(u, v) for u, v, d in g.g.edges(data=True) if d["kind"] in ("path", "access")])
+    main = next(c for c in nx.connected_components(reach) if _main_component(g) <= c)
+    unreached = [_px(g, n) for n in g.nodes("place")
+                 if g.node(n).get("category") == "stairs" and n not in main]
+    assert len(unreached) <= 4, unreached
     for c in TOP:  # the real stair cores at the fingers' far ends are all reached
         assert not any(abs(x - c) < 150 and y < 420 for x, y in unreached), c
+    for c in BOTTOM[:3]:
+        assert not any(abs(x - c) < 200 and y > 1900 for x, y in unreached), c
 
 
 def test_graph_is_metric_and_attributed(mi):

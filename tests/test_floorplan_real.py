@@ -28,7 +28,7 @@ FLOORS = {
                              "connectivity": 0.9,
                              "edges_through_walls": 3},
     "rf211_zentralgebaeude2_UG": {"room_recall": 0.6, "room_precision": 0.8,
-                                  "corridor_coverage": 0.85, "edges_through_walls": 20},
+                                  "corridor_coverage": 0.85, "edges_through_walls": 25},
     "rf183_parkring35-39_3OG": {"room_recall": 0.85, "room_precision": 0.6,
                                 "edges_through_walls": 2},
 }

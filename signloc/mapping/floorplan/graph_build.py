@@ -243,7 +243,8 @@ class FloorGraph:
         if not self._lines:
             return None
         p = Point(xy)
-        line = self._lines[self._tree_keys[int(self._index().nearest(p))]]
+        k = int(self._index().nearest(p))  # builds the keys too: before indexing them
+        line = self._lines[self._tree_keys[k]]
         q = line.interpolate(line.project(p))
         return (q.x, q.y)
 
