@@ -30,6 +30,7 @@ class Raster:
     scale: float
     px_per_m: float
     original_shape: tuple[int, int]
+    ink_threshold: int = 128
 
 
 def load_rgb(path: str | Path) -> np.ndarray:
@@ -81,14 +82,55 @@ def ink_score(rgb: np.ndarray) -> np.ndarray:
     return (255 - rgb.min(axis=2)).astype(np.uint8)
 
 
+def otsu_ink_threshold(score: np.ndarray, lo: int = 48, hi: int = 128,
+                       min_layer: float = 0.25) -> int:
+    """The ink threshold from an ink-score histogram (any shape of array), in [lo, hi].
+
+    Otsu's split `t` of the non-white pixels (score ≥ 16) falls between the light fills
+    and the strokes. It is used when the strokes lighter than `hi` are a drawn layer of
+    their own — at least `min_layer` times as many pixels as the darker ones (walls or
+    partitions drawn in grey, RGB 153: score 102) — and not just the anti-aliased rims of
+    dark lines; otherwise `hi` (the former fixed default) is kept.
+    """
+    flat = score.ravel()
+    step = max(1, flat.size // 4_000_000)
+    hist = np.bincount(flat[::step], minlength=256).astype(np.float64)
+    hist[:16] = 0
+    if hist.sum() == 0:
+        return hi
+    levels = np.arange(256, dtype=np.float64)
+    w0 = np.cumsum(hist)
+    m0 = np.cumsum(hist * levels)
+    total, mtot = w0[-1], m0[-1]
+    w1 = total - w0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        between = (mtot * w0 / total - m0) ** 2 / (w0 * w1)
+    between[~np.isfinite(between)] = 0
+    t = int(min(hi, max(lo, int(np.argmax(between)) + 1)))
+    if hist[t:hi].sum() >= min_layer * hist[hi:].sum():
+        return t
+    return hi
+
+
 def working_raster(rgb: np.ndarray, px_per_m: float, work_px_per_m: float,
-                   max_pixels: int, ink_threshold: int) -> Raster:
-    """Downscale to the working resolution; the ink mask is taken at full resolution first."""
+                   max_pixels: int, ink_threshold: int | None = None) -> Raster:
+    """Downscale to the working resolution; the ink mask is taken at full resolution first
+    (`ink_threshold` None: chosen from the image, `otsu_ink_threshold`)."""
     import cv2
 
     h, w = rgb.shape[:2]
     scale = min(1.0, work_px_per_m / px_per_m, float(np.sqrt(max_pixels / (h * w))))
-    ink_full = (ink_score(rgb) >= ink_threshold).astype(np.uint8) * 255
+    score = ink_score(rgb)
+    if ink_threshold is None:
+        # grey strokes (walls in RGB 153) are found by the threshold of the grey pixels;
+        # coloured pixels keep the fixed one (a pale corridor fill is not a line)
+        grey = (rgb.max(axis=2).astype(np.int16) - rgb.min(axis=2)) < 40
+        ink_threshold = otsu_ink_threshold(score[grey]) if grey.any() else 128
+        ink_full = np.where(grey, score >= ink_threshold, score >= 128).astype(np.uint8) * 255
+        del grey
+    else:
+        ink_full = (score >= ink_threshold).astype(np.uint8) * 255
+    del score
     if scale < 0.999:
         size = (max(8, round(w * scale)), max(8, round(h * scale)))
         small = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
@@ -96,7 +138,22 @@ def working_raster(rgb: np.ndarray, px_per_m: float, work_px_per_m: float,
         scale = size[0] / w
     else:
         small, ink, scale = rgb, ink_full.astype(np.float32) / 255.0, 1.0
-    return Raster(small, ink, scale, px_per_m * scale, (h, w))
+    ink[light_fill(small, px_per_m * scale)] = 0.0
+    return Raster(small, ink, scale, px_per_m * scale, (h, w), int(ink_threshold))
+
+
+def light_fill(rgb: np.ndarray, px_per_m: float, min_width_m: float = 0.6) -> np.ndarray:
+    """Bright, strongly saturated fill (a pure-yellow corridor) wider than `min_width_m`:
+    it scores as ink by the fixed rule (255 − min(RGB) ≥ 128: yellow ≈ 180) but is no
+    line; thin strokes of such colours (cyan CAD layers) are kept as ink. (Pastel fills
+    score under 128 and are left to the threshold.)"""
+    mx = rgb.max(axis=2).astype(np.int16)
+    mn = rgb.min(axis=2).astype(np.int16)
+    luma = rgb @ np.array([0.299, 0.587, 0.114], np.float32)
+    cand = ((mx - mn) > 0.18 * np.maximum(mx, 1)) & (luma >= 170) & (mn < 128)
+    if not cand.any():
+        return cand
+    return _wide(cand, 0.5 * min_width_m * px_per_m)
 
 
 def check_not_blank(raster: Raster, path: str | Path | None) -> None:
@@ -140,8 +197,9 @@ def detect_walkable_color(rgb: np.ndarray, ink: np.ndarray, px_per_m: float, tol
     """The walkable colour of a venue map, or None for a plain line plan.
 
     Candidates are the frequent *saturated* fill colours (quantized RGB bins). The walkable
-    one is the colour whose largest connected region is big and most elongated/branched
-    (corridor networks: large perimeter for their area), rather than compact room fills.
+    one is the colour whose largest connected region is big, most elongated/branched
+    (corridor networks: large perimeter for their area) and bounded by drawn lines (walls),
+    rather than compact room fills or open ground (lawns, courtyards) outside.
     """
     step = max(1, int(px_per_m // 4))  # ~4 px/m is plenty to pick a fill colour
     if step > 1:
@@ -149,7 +207,12 @@ def detect_walkable_color(rgb: np.ndarray, ink: np.ndarray, px_per_m: float, tol
     hsv_max = rgb.max(axis=2).astype(np.int32)
     hsv_min = rgb.min(axis=2).astype(np.int32)
     sat = (hsv_max - hsv_min) / np.maximum(hsv_max, 1)
-    cand = (sat > 0.18) & (hsv_max > 110) & (ink < 0.5)
+    # walkable fills are light (lines and labels must read on them): luma ≥ 170
+    luma = rgb @ np.array([0.299, 0.587, 0.114], np.float32)
+    cand = (sat > 0.18) & (hsv_max > 110) & (luma >= 170)
+    # fills, not strokes: a saturated *line* colour (CAD layers) is thin, a fill is wide;
+    # a bright saturated fill (pure yellow) scores as ink, so ink alone cannot tell them
+    cand &= (ink < 0.5) | _wide(cand, 0.25 * px_per_m)
     if cand.mean() < 0.003:
         return None
     q = (rgb[cand] // 16).astype(np.int32)
@@ -160,6 +223,7 @@ def detect_walkable_color(rgb: np.ndarray, ink: np.ndarray, px_per_m: float, tol
     best, best_score = None, 0.0
     tried: list[np.ndarray] = []
     pix = rgb[cand]
+    near_ink = ndi.binary_dilation(ink >= 0.5, iterations=2)
     for b in bins[order[:8]]:
         if counts[bins == b][0] < min_px * 0.5:
             break
@@ -177,12 +241,25 @@ def detect_walkable_color(rgb: np.ndarray, ink: np.ndarray, px_per_m: float, tol
         if area < min_px:
             continue
         comp = lab == k
-        perim = float((comp ^ ndi.binary_erosion(comp)).sum())
+        edge = comp ^ ndi.binary_erosion(comp)
+        perim = float(edge.sum())
         branching = perim / (2.0 * np.sqrt(np.pi * area))  # 1 for a disc, large for networks
-        score = area * branching
+        # corridors are bounded by drawn walls; lawns, courtyards and streets are not
+        walled = float(near_ink[edge].mean()) if perim else 0.0
+        score = area * branching * walled ** 2
+        if comp[0].any() or comp[-1].any() or comp[:, 0].any() or comp[:, -1].any():
+            score *= 0.5  # open ground runs off the map; a corridor only where it is cropped
         if score > best_score:
             best, best_score = tuple(int(round(v)) for v in mean), score
     return best  # type: ignore[return-value]
+
+
+def _wide(mask: np.ndarray, radius_px: float) -> np.ndarray:
+    """Pixels of `mask` that survive an opening with a disc of `radius_px` (fills, not lines)."""
+    import cv2
+
+    k = disk(max(1.0, radius_px)).astype(np.uint8)
+    return cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, k).astype(bool)
 
 
 def erase_boxes(mask: np.ndarray, quads: list[np.ndarray], grow_px: float = 1.0) -> np.ndarray:
