@@ -70,6 +70,7 @@ class Plan:
             if color is not None:
                 walkable = pre.color_mask(raster.rgb, color, p.color_tol)
                 walls &= ~ndi.binary_erosion(walkable)
+            walls &= ~_fill_rims(raster.rgb, raster.px_per_m)
             self._walls = walls & ~_thick(walls, p.wall_max_thickness_m * raster.px_per_m)
             self._wall_scale = raster.scale
         return self._walls
@@ -85,6 +86,19 @@ class Plan:
         hit = np.zeros(len(px), bool)
         hit[inside] = walls[r[inside], c[inside]]
         return hit
+
+
+def _fill_rims(rgb: np.ndarray, px_per_m: float, px: int = 3) -> np.ndarray:
+    """Chromatic pixels at the rim of a bright fill (the darker anti-aliased edge and
+    lettering of a yellow corridor): the fill itself is not ink, so its rim would otherwise
+    read as a thin wall along every corridor."""
+    from scipy import ndimage as ndi
+
+    from signloc.mapping.floorplan import preprocess as pre
+
+    mx = rgb.max(axis=2).astype(np.int16)
+    chroma = (mx - rgb.min(axis=2)) > 0.18 * np.maximum(mx, 1)
+    return ndi.binary_dilation(pre.light_fill(rgb, px_per_m), iterations=px) & chroma
 
 
 def _thick(mask: np.ndarray, max_width_px: float) -> np.ndarray:
