@@ -12,7 +12,7 @@ import httpx
 import pytest
 
 from signloc.graph.io_json import read_json
-from tests.webapp_helpers import campus_json, campus_run, edit_state, running
+from tests.webapp_helpers import campus_json, campus_run, edit_state, image_run, running
 
 
 @pytest.fixture()
@@ -445,6 +445,70 @@ def test_viewer_shows_the_image_of_an_image_event(tmp_path, campus):
         img = c.get("/" + f["image"])
         assert img.status_code == 200 and img.headers["content-type"] == "image/png"
         assert c.get("/api/run/image/1").status_code == 404
+
+
+def test_viewer_shows_the_cues_the_pipeline_read_from_an_image(tmp_path, campus):
+    """Rendered sign images read by the real pipeline inside `localize`: the particle file
+    records each frame's cues, and the viewer serves them (recorded, re-run, or re-read)."""
+    from signloc.config import load_config
+    from signloc.webapp.replay import load_replay
+    from signloc.webapp.server import AppState
+    from signloc.webapp.session import EditSession
+
+    run = image_run(tmp_path)
+    lines = [json.loads(s) for s in run["particles"].read_text().splitlines()]
+    assert [ln["event"] for ln in lines] == sorted(run["truth"])
+    for ln in lines:
+        cues = ln["cues"]
+        assert cues and all(c["place"] in campus for c in cues)
+        read = " ".join(f"{c['raw']} {c['label']}".lower() for c in cues)
+        shown = [t["label"].lower() for t in run["truth"][ln["event"]]]
+        assert sum(t in read for t in shown) >= len(shown) / 2, (shown, read)
+        assert all(sum(c["directions"].values()) == pytest.approx(1.0, abs=1e-3) for c in cues)
+    recorded = {ln["event"]: ln["cues"] for ln in lines}
+
+    replay = load_replay(campus, run["sequence"], run["results"], run["particles"])
+    assert not replay.warnings
+    state = AppState(EditSession(campus, None, readonly=True), replay=replay)
+    with running(state) as url:
+        c = httpx.Client(base_url=url, headers={"X-Signloc-Token": state.token})
+        frames = c.get("/api/run").json()["frames"]
+    assert [f["type"] for f in frames] == ["image", "image"]
+    assert {f["event"]: f["cues"] for f in frames} == recorded
+    assert all(f["cues_from"] == "file" for f in frames)
+
+    # the viewer's re-run (same config and seed) reads the same cues and keeps them
+    cfg = load_config(None)
+    cfg.set("sign_parser.plugin", "offline")
+    again = load_replay(campus, run["sequence"], run["results"], config=cfg)
+    assert again.source == "rerun" and not again.warnings
+    assert {f["event"]: f["cues"] for f in again.frames} == recorded
+    assert all(f["cues_from"] == "rerun" for f in again.frames)
+
+    # an older particle file without cues: the sign pipeline reads the images again
+    old = tmp_path / "old_particles.jsonl"
+    old.write_text("".join(json.dumps({k: v for k, v in ln.items() if k != "cues"}) + "\n"
+                           for ln in lines))
+    reread = load_replay(campus, run["sequence"], run["results"], old, config=cfg)
+    assert {f["event"]: f["cues"] for f in reread.frames} == recorded
+    assert all(f["cues_from"] == "pipeline" for f in reread.frames)
+    assert "does not record the cues of 2 image events" in reread.warnings[0]
+
+
+def test_recorded_cues_that_are_malformed_name_file_and_line(tmp_path, campus):
+    from signloc.errors import SignlocError
+    from signloc.webapp.replay import load_replay
+
+    (tmp_path / "seq.jsonl").write_text('{"type": "image", "path": "sign.png"}\n')
+    (tmp_path / "res.jsonl").write_text(
+        '{"event": 0, "node": 0, "x": 1.0, "y": 2.0, "z": 0.0, "heading": 0.5, '
+        '"confidence": 0.3, "converged": false}\n')
+    (tmp_path / "parts.jsonl").write_text(
+        '{"event": 0, "nodes": [0], "mass": [1.0], "heading": [0.1], "concentration": [1.0], '
+        '"cues": [{"label": "Canteen"}]}\n')
+    with pytest.raises(SignlocError, match="needs a label and directions") as exc:
+        load_replay(campus, tmp_path / "seq.jsonl", tmp_path / "res.jsonl", tmp_path / "parts.jsonl")
+    assert "parts.jsonl:1:" in str(exc.value)
 
 
 def test_view_command_serves_a_run(tmp_path):

@@ -82,6 +82,31 @@ def campus_run(tmp: Path, signs: int = 5, seed: int = 3) -> dict[str, Path]:
     return {"sequence": seq, "results": res, "particles": parts}
 
 
+OFFLINE = 'sign_parser.plugin="offline"'
+
+
+def image_run(tmp: Path, signs: int = 2, seed: int = 11) -> dict:
+    """A campus run whose signs are rendered images read by the real sign pipeline (PP-OCR,
+    text-cluster, the offline parser), localized with particle summaries; also returns the
+    cues each image shows (``truth``, by event index)."""
+    from signloc.cli import main
+    from signloc.graph.load import load_graph
+    from signloc.sequence import write_sequence
+    from signloc.signs.render import render_sequence_images
+    from signloc.simulate import simulate
+
+    graph = load_graph("campus")
+    seq = simulate(graph, n=1, signs=signs, noise="clean", seed=seed)[0]
+    events = render_sequence_images(seq, graph, tmp / "frames", seed=3)
+    truth = {i: e["truth"] for i, e in enumerate(events) if "truth" in e}
+    seq_path = tmp / "img_seq.jsonl"
+    write_sequence(seq_path, [{k: v for k, v in e.items() if k != "truth"} for e in events])
+    res, parts = tmp / "img_res.jsonl", tmp / "img_particles.jsonl"
+    assert main(["localize", "--sequence", str(seq_path), "--out", str(res),
+                 "--particles-out", str(parts), "--set", OFFLINE]) == 0
+    return {"sequence": seq_path, "results": res, "particles": parts, "truth": truth}
+
+
 @contextlib.contextmanager
 def chromium_page(width: int = 1400, height: int = 850):
     """A page of Debian's Chromium (headless, fresh profile) driven by Playwright."""

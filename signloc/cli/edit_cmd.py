@@ -131,7 +131,7 @@ def open_for_view(args: argparse.Namespace):
     if args.particles is not None and args.particles < 1:
         raise SignlocError("--particles must be at least 1")
     graph = load_graph(args.graph)
-    config = None if args.particle_summaries else config_from_args(args)
+    config = config_from_args(args)  # the re-run's, or the sign pipeline's for image cues
     replay = load_replay(graph, args.sequence, args.results, args.particle_summaries,
                          config=config, seed=args.seed, n_particles=args.particles)
     session = EditSession(graph, None, readonly=True)

@@ -44,8 +44,9 @@ def localize_file(graph, config, sequence, out, particles=None, seed=0, registry
 
             pw = stack.enter_context(ResultWriter(particles_out))
 
-            def on_sign(ev, rec, pf):
-                pw.write(particle_summary(pf, ev.index))
+            def on_sign(ev, rec, pf):  # an image event's cues too: the results lack them
+                pw.write(particle_summary(pf, ev.index,
+                                          loc.last_cues if ev.type == "image" else None))
 
         loc = Localizer(graph, config, particles=particles, seed=seed, registry=registry,
                         on_sign=on_sign)

@@ -34,6 +34,8 @@ class Localizer:
     registry: Any = None
     on_sign: Callable[[Event, dict[str, Any], ParticleFilter], None] | None = None
     filter: ParticleFilter = field(init=False)
+    #: The cues of the last observed sign or frame (an image event's, as its pipeline read them).
+    last_cues: list[Any] = field(default_factory=list, init=False)
     _motion: dict[str, Any] = field(default_factory=dict, init=False)
     _pipeline: Any = field(default=None, init=False)
 
@@ -137,6 +139,7 @@ class Localizer:
         if info.lost:
             rec["lost"] = True
         rec.update(extra or {})
+        self.last_cues = list(cues)
         rec["heading"] = round(rec["heading"], 5)
         rec["confidence"] = round(rec["confidence"], 5)
         for k in ("x", "y", "z"):

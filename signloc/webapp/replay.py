@@ -4,6 +4,10 @@ Particles come from ``localize --particles-out`` when given (exactly what the ru
 otherwise the viewer re-runs the filter with the same configuration and seed, which is
 deterministic, and says whether the re-run reproduced every estimate of the result file
 (a different config, seed or particle count shows as a mismatch, never silently).
+
+The cues of an image event (read from the image by the sign pipeline; the result file does
+not hold them) come from the particle file (``cues``), from the re-run, or, for a particle
+file that lacks them, from running the configured sign pipeline on the image again.
 """
 
 from __future__ import annotations
@@ -63,14 +67,18 @@ def _frames(graph: NavGraph, seq: Path, results: list[dict[str, Any]]):
             img = Path(ev.data["path"])
             images[k] = img if img.is_absolute() else seq.parent / img
             frame["image"] = f"api/run/image/{k}"
+            frame["cues_from"] = None  # "file", "rerun" or "pipeline" once known
         frames.append(frame)
     return events, frames, images
 
 
 def load_replay(graph: NavGraph, sequence: str | Path, results: str | Path,
                 particles: str | Path | None = None, config=None, seed: int = 0,
-                n_particles: int | None = None, rerun: bool = True) -> Replay:
-    """Read a run; particle summaries from `particles`, else by re-running the filter."""
+                n_particles: int | None = None, rerun: bool = True,
+                read_images: bool = True) -> Replay:
+    """Read a run; particle summaries from `particles`, else by re-running the filter.
+
+    `read_images`: read the cues of image events nothing recorded with the sign pipeline."""
     seq = Path(sequence)
     recs = read_results(results)
     events, frames, images = _frames(graph, seq, recs)
@@ -85,26 +93,72 @@ def load_replay(graph: NavGraph, sequence: str | Path, results: str | Path,
             k = event_to_frame.get(obj["event"])
             if k is not None:
                 rp.particles[k] = obj
+                if frames[k]["type"] == "image" and isinstance(obj.get("cues"), list):
+                    frames[k]["cues"] = _checked_cues(obj["cues"], Path(particles), i + 1)
+                    frames[k]["cues_from"] = "file"
         rp.source = "file"
         if len(rp.particles) < len(frames):
             rp.warnings.append(f"the particle file has summaries for {len(rp.particles)} of "
                                f"{len(frames)} events")
     elif rerun:
         _rerun(graph, seq, events, recs, rp, config, seed, n_particles)
+    if read_images:
+        _read_image_cues(graph, seq, events, rp, config)
     return rp
+
+
+def _checked_cues(cues: list[Any], path: Path, line: int) -> list[dict[str, Any]]:
+    for c in cues:
+        if not isinstance(c, dict) or not isinstance(c.get("label"), str) \
+                or not isinstance(c.get("directions"), dict):
+            raise SignlocError("a recorded cue needs a label and directions", path=path,
+                               line=line)
+    return cues
+
+
+def _read_image_cues(graph, seq, events, rp: Replay, config) -> None:
+    """Cues of the image frames nothing recorded, read by the configured sign pipeline."""
+    todo = [f for f in rp.frames if f["type"] == "image" and f["cues_from"] is None]
+    if not todo:
+        return
+    from signloc.config import load_config
+    from signloc.localization.run import Localizer
+    from signloc.localization.summary import cue_json
+
+    loc = Localizer(graph, config if config is not None else load_config(None))
+    by_index = {e.index: e for e in events}
+    failed = 0
+    for f in todo:
+        try:
+            cues, _ = loc.read_frame(by_index[f["event"]], seq)
+        except SignlocError as exc:
+            log.warning("cannot read the cues of event %s: %s", f["event"], exc)
+            failed += 1
+            continue
+        f["cues"], f["cues_from"] = [cue_json(c) for c in cues], "pipeline"
+    rp.warnings.append(
+        f"the particle file does not record the cues of {len(todo)} image event"
+        f"{'s' if len(todo) > 1 else ''}: they were read again by the sign pipeline"
+        + (f" ({failed} could not be read)" if failed else "")
+        + "; a new `signloc localize --particles-out` records them")
 
 
 def _rerun(graph, seq, events, recs, rp: Replay, config, seed, n_particles) -> None:
     from signloc.config import load_config
     from signloc.localization.run import Localizer
-    from signloc.localization.summary import particle_summary
+    from signloc.localization.summary import cue_json, particle_summary
 
     cfg = config if config is not None else load_config(None)
     got: dict[int, dict[str, Any]] = {}
 
+    frame_of = {f["event"]: f for f in rp.frames}
+
     def on_sign(ev, rec, pf):
         got[ev.index] = rec
         rp.particles[len(got) - 1] = particle_summary(pf, ev.index)
+        f = frame_of.get(ev.index)
+        if ev.type == "image" and f is not None:
+            f["cues"], f["cues_from"] = [cue_json(c) for c in loc.last_cues], "rerun"
 
     loc = Localizer(graph, cfg, particles=n_particles, seed=seed, on_sign=on_sign)
     for _ in loc.run(events, seq):
