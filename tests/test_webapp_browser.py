@@ -18,6 +18,7 @@ from tests.webapp_helpers import (
     campus_run,
     chromium_page,
     edit_state,
+    image_run,
     not_blank,
     running,
 )
@@ -255,6 +256,40 @@ def test_viewer_steps_through_a_run(tmp_path, campus):
         assert f"node {last['estimate']['node']}" in text
         assert ("converged" in text) == last["converged"]
         _shot(page, tmp_path, "viewer_last")
+        assert page.errors == []
+
+
+def test_viewer_shows_an_image_events_cues(tmp_path, campus):
+    """Sign images read by the real pipeline during `localize`: the panel shows the image
+    and the cues read from it, and a cue's place is a click away."""
+    from signloc.webapp.replay import load_replay
+    from signloc.webapp.server import AppState
+    from signloc.webapp.session import EditSession
+
+    run = image_run(tmp_path)
+    replay = load_replay(campus, run["sequence"], run["results"], run["particles"])
+    state = AppState(EditSession(campus, None, readonly=True), replay=replay)
+    with running(state) as url, chromium_page() as page:
+        _open(page, url, state.token)
+        for k, f in enumerate(replay.frames):
+            if k:
+                page.click("#next")
+                page.wait_for_function(f"document.getElementById('frame-label').textContent === '{k + 1} / 2'")
+            text = page.inner_text("#frame")
+            assert "(image)" in text and "read from the image by the sign pipeline" in text
+            assert f["cues"] and all(c["label"] in text for c in f["cues"])
+            raw = next(c["raw"] for c in f["cues"] if c["raw"] != c["label"])
+            assert f"read “{raw}”" in text
+            page.wait_for_function("() => { const i = document.querySelector('#frame img');"
+                                   " return i && i.complete && i.naturalWidth > 0; }")
+        _shot(page, tmp_path, "viewer_image_cues")
+        # a click on a cue shows the place its label snapped to
+        place = replay.frames[-1]["cues"][0]["place"]
+        page.click("#frame .cue[data-place='0']")
+        assert page.evaluate("[...app.sel]") == [("i" if isinstance(place, int) else "s") + str(place)]
+        sx, sy = page.evaluate("(id) => app.screenOf(id)", place)
+        box = page.locator("#map").bounding_box()
+        assert abs(sx - (box["x"] + box["width"] / 2)) < 2 and abs(sy - (box["y"] + box["height"] / 2)) < 2
         assert page.errors == []
 
 

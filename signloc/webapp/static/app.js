@@ -751,6 +751,31 @@ function drawRun() {
 
 function nodeName(id) { const n = app.nodes.get(key(id)); return n && n.label ? `${id} (${n.label})` : String(id); }
 
+const CUES_FROM = { file: "read from the image by the sign pipeline during the run",
+  rerun: "read from the image by the sign pipeline (re-run)",
+  pipeline: "read from the image again by the sign pipeline (the particle file does not record them)" };
+
+// A frame's cues: label, directions (most probable first); for an image, the text as read
+// and the place it snapped to (a click jumps there).
+function cueList(f) {
+  const from = f.type === "image" ? `<p class="hint">${CUES_FROM[f.cues_from] || "the image's cues are unknown"}</p>` : "";
+  if (!f.cues.length) return from + `<p class="hint">no cues${f.type === "image" && f.cues_from ? " found in the image" : ""}</p>`;
+  return from + f.cues.map((c, i) => {
+    const dirs = Object.entries(c.directions).sort((a, b) => b[1] - a[1]).map(([d, p]) => `${esc(d)} ${(+p).toFixed(2)}`).join(", ");
+    const raw = c.raw && c.raw !== c.label ? ` <span class="hint">read “${esc(c.raw)}”</span>` : "";
+    const place = c.place !== null && c.place !== undefined && app.nodes.has(key(c.place)) ? ` data-place="${i}"` : "";
+    return `<div class="cue"${place}><b>${esc(c.label)}</b>${raw}: ${dirs}</div>`;
+  }).join("");
+}
+
+function bindCues(f) {
+  for (const el of document.querySelectorAll("#frame .cue[data-place]")) {
+    const n = app.nodes.get(key(f.cues[+el.dataset.place].place));
+    el.title = `place ${n.id}: click to show it`;
+    el.onclick = () => { jumpTo(n.layer, n.pos[0], n.pos[1], [n.id]); };
+  }
+}
+
 async function seek(k) {
   if (!app.frames.length) return;
   app.frame = Math.max(0, Math.min(app.frames.length - 1, k));
@@ -764,14 +789,14 @@ async function seek(k) {
   const right = f.gt ? String(f.gt.node) === String(f.estimate.node) : null;
   const badges = [f.converged ? "<span class='badge conv'>converged</span>" : "", f.lost ? "<span class='badge lost'>lost</span>" : "",
     f.ignored ? "<span class='badge ign'>no usable cue</span>" : "", right === null ? "" : right ? "<span class='badge ok'>at ground truth</span>" : "<span class='badge bad'>not at ground truth</span>"].join("");
-  const cues = f.cues.length ? f.cues.map((c) => `<div class="cue"><b>${esc(c.label)}</b>: ${Object.entries(c.directions).map(([d, p]) => `${esc(d)} ${(+p).toFixed(2)}`).join(", ")}</div>`).join("")
-    : `<p class="hint">${f.type === "image" ? "cues are read from the image by the sign pipeline" : "no cues"}</p>`;
+  const cues = cueList(f);
   const moves = f.moves.length ? `<p class="hint">${f.moves.length} motion event${f.moves.length > 1 ? "s" : ""} since the last sign</p>` : "";
   $("frame").innerHTML = `<p>sign ${app.frame + 1} of ${app.frames.length} · event ${f.event} (${esc(f.type)})${f.t !== null && f.t !== undefined ? ` · t ${(+f.t).toFixed(1)} s` : ""}</p>${badges}
     <p>estimate: node ${esc(nodeName(f.estimate.node))}, confidence ${(+f.estimate.confidence).toFixed(2)}<br>
     ${f.gt ? `ground truth: node ${esc(nodeName(f.gt.node))}` : "no ground truth"}</p>
     <h4>cues</h4>${cues}${f.unmatched.length ? `<p class="hint">unmatched: ${esc(f.unmatched.join(", "))}</p>` : ""}
     ${f.error ? `<p class="hint">${esc(f.error)}</p>` : ""}${moves}${f.image ? `<img alt="sign image" src="${f.image}">` : ""}`;
+  bindCues(f);
   $("frame-label").textContent = `${app.frame + 1} / ${app.frames.length}`;
   drawChart(); redraw();
 }
