@@ -12,7 +12,15 @@ import httpx
 import pytest
 
 from signloc.graph.io_json import read_json
-from tests.webapp_helpers import campus_json, campus_run, edit_state, image_run, running
+from tests.webapp_helpers import (
+    campus_json,
+    campus_run,
+    edit_state,
+    image_run,
+    plan_run,
+    running,
+    view_state,
+)
 
 
 @pytest.fixture()
@@ -509,6 +517,47 @@ def test_recorded_cues_that_are_malformed_name_file_and_line(tmp_path, campus):
     with pytest.raises(SignlocError, match="needs a label and directions") as exc:
         load_replay(campus, tmp_path / "seq.jsonl", tmp_path / "res.jsonl", tmp_path / "parts.jsonl")
     assert "parts.jsonl:1:" in str(exc.value)
+
+
+def test_viewer_shows_a_plan_behind_the_run(tmp_path):
+    run = plan_run(tmp_path)
+    state = view_state(["--graph", str(run["graph"]), "--sequence", str(run["sequence"]),
+                        "--results", str(run["results"]),
+                        "--particle-summaries", str(run["particles"]),
+                        "--plan", str(run["plan"]), "--px-per-m", "10"])
+    with running(state) as url:
+        c = httpx.Client(base_url=url, headers={"X-Signloc-Token": state.token})
+        g = _graph(c)
+        assert g["readonly"] and g["replay"]
+        (plan,) = g["plans"]
+        assert plan["layer"] is None and (plan["width"], plan["height"]) == (1200, 1300)
+        assert plan["affine"] == [[0.1, 0.0, 0.0], [0.0, -0.1, 0.0]]
+        img = c.get("/" + plan["url"])
+        assert img.status_code == 200 and img.content == run["plan"].read_bytes()
+        assert len(c.get("/api/run").json()["frames"]) == 4
+        # the plan's walls are known, so the validation checks edges against them
+        assert c.get("/api/validate").json()["walls_checked"]
+
+
+@pytest.mark.parametrize("extra, problem", [
+    (["--plan", "{tmp}/plan.png"], "--plan needs --px-per-m"),
+    (["--px-per-m", "10"], "--px-per-m goes with --plan"),
+    (["--plan", "{tmp}/nope.png", "--px-per-m", "10"], "file not found"),
+    (["--plan", "{tmp}/bad.png", "--px-per-m", "10"], "not a readable image"),
+    (["--plan", "{tmp}/plan.png", "--px-per-m", "-3"], "--px-per-m must be a positive"),
+    (["--venue", "{tmp}/none.toml"], "none.toml"),
+])
+def test_view_refuses_a_bad_plan_before_replaying(tmp_path, extra, problem):
+    from PIL import Image
+
+    Image.new("RGB", (20, 20)).save(tmp_path / "plan.png")
+    (tmp_path / "bad.png").write_bytes(b"not an image")
+    cmd = ["view", "--sequence", "{tmp}/none.jsonl", "--results", "{tmp}/none.jsonl", *extra]
+    r = subprocess.run([sys.executable, "-m", "signloc",
+                        *[a.replace("{tmp}", str(tmp_path)) for a in cmd]],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and problem in r.stderr, r.stderr
+    assert "none.jsonl" not in r.stderr  # the plan is checked first
 
 
 def test_view_command_serves_a_run(tmp_path):

@@ -20,7 +20,9 @@ from tests.webapp_helpers import (
     edit_state,
     image_run,
     not_blank,
+    plan_run,
     running,
+    view_state,
 )
 
 
@@ -290,6 +292,47 @@ def test_viewer_shows_an_image_events_cues(tmp_path, campus):
         sx, sy = page.evaluate("(id) => app.screenOf(id)", place)
         box = page.locator("#map").bounding_box()
         assert abs(sx - (box["x"] + box["width"] / 2)) < 2 and abs(sy - (box["y"] + box["height"] / 2)) < 2
+        assert page.errors == []
+
+
+def _pixel(png: bytes, x: float, y: float) -> tuple[int, int, int]:
+    import io
+
+    from PIL import Image
+
+    return Image.open(io.BytesIO(png)).convert("RGB").getpixel((round(x), round(y)))
+
+
+def test_viewer_draws_the_plan_behind_the_run(tmp_path):
+    from tests.webapp_helpers import PLAN_MARK
+
+    run = plan_run(tmp_path)
+    state = view_state(["--graph", str(run["graph"]), "--sequence", str(run["sequence"]),
+                        "--results", str(run["results"]),
+                        "--particle-summaries", str(run["particles"]),
+                        "--plan", str(run["plan"]), "--px-per-m", "10"])
+    with running(state) as url, chromium_page() as page:
+        _open(page, url, state.token)
+        page.wait_for_function("app.plans.length === 1 && app.plans[0].img.complete")
+        page.evaluate("() => { app.view.s = 6; redraw(); }")
+        page.wait_for_timeout(100)
+        png = _shot(page, tmp_path, "viewer_plan")
+        # the plan's magenta block shows where its pixels say it lies, under the run
+        mx0, mx1, my0, my1 = PLAN_MARK
+        centre = page.evaluate("([x, y]) => { app.view.cx = x; app.view.cy = y; redraw(); "
+                               "const r = document.getElementById('map').getBoundingClientRect();"
+                               " return [r.left + app.cw / 2, r.top + app.ch / 2]; }",
+                               [(mx0 + mx1) / 2, (my0 + my1) / 2])
+        page.wait_for_timeout(100)
+        png = page.screenshot()
+        r, g, b = _pixel(png, *centre)
+        assert r > 230 and g < 90 and b > 230, (r, g, b)
+        off = _pixel(png, centre[0] + 6 * 6, centre[1])  # 6 m east: the plan's background
+        assert off[1] > 200, off
+        # the estimate is drawn over the plan
+        page.click("#next")
+        page.wait_for_function("document.getElementById('frame-label').textContent === '2 / 4'")
+        _shot(page, tmp_path, "viewer_plan_frame2")
         assert page.errors == []
 
 

@@ -82,6 +82,53 @@ def campus_run(tmp: Path, signs: int = 5, seed: int = 3) -> dict[str, Path]:
     return {"sequence": seq, "results": res, "particles": parts}
 
 
+def view_state(argv: list[str]):
+    """The AppState `signloc view ARGV...` would serve (parsed by the real command line)."""
+    from signloc.cli import build_parser
+    from signloc.cli.edit_cmd import open_for_view
+
+    return open_for_view(build_parser().parse_args(["view", *argv]))
+
+
+#: Where the marker block of `plan_run`'s plan lies, in graph metres (x0, x1, y0, y1).
+PLAN_MARK = (112.0, 118.0, -8.0, -2.0)
+PLAN_PX_PER_M = 10.0
+
+
+def plan_run(tmp: Path) -> dict[str, Path]:
+    """A street grid drawn on a 120 m × 130 m plan image (10 px/m, pixel (0, 0) at the
+    origin, y north: the graph lies at y < 0), a simulated run on it with particle
+    summaries. The plan is pale with the streets drawn and a magenta block at `PLAN_MARK`."""
+    from PIL import Image, ImageDraw
+
+    from signloc.cli import main
+    from signloc.graph.generate import street_grid
+    from signloc.graph.io_json import write_json
+    from signloc.simulate import simulate_to_dir
+
+    g = street_grid(6, 6, places=10, seed=0)
+    for _, d in g.g.nodes(data=True):
+        x, y, z = d["pos"]
+        d["pos"] = [x, y - 115.0, z]
+    graph = tmp / "grid.json"
+    write_json(g, graph)
+    k = PLAN_PX_PER_M
+    im = Image.new("RGB", (1200, 1300), (250, 246, 225))
+    draw = ImageDraw.Draw(im)
+    for u, v in g.g.edges():
+        (x0, y0, _), (x1, y1, _) = g.node(u)["pos"], g.node(v)["pos"]
+        draw.line([(x0 * k, -y0 * k), (x1 * k, -y1 * k)], fill=(150, 150, 150), width=30)
+    mx0, mx1, my0, my1 = PLAN_MARK
+    draw.rectangle([mx0 * k, -my1 * k, mx1 * k, -my0 * k], fill=(255, 0, 255))
+    plan = tmp / "plan.png"
+    im.save(plan)
+    seq = simulate_to_dir(g, tmp / "seqs", n=1, signs=4, seed=2)[0]
+    res, parts = tmp / "grid_res.jsonl", tmp / "grid_particles.jsonl"
+    assert main(["localize", "--graph", str(graph), "--sequence", str(seq), "--out", str(res),
+                 "--particles-out", str(parts)]) == 0
+    return {"graph": graph, "plan": plan, "sequence": seq, "results": res, "particles": parts}
+
+
 OFFLINE = 'sign_parser.plugin="offline"'
 
 

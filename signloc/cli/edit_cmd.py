@@ -17,16 +17,20 @@ def _server_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--open", action="store_true", help="open the page in a browser")
 
 
+def _plan_options(p: argparse.ArgumentParser) -> None:
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--venue", metavar="VENUE.toml",
+                     help="show the venue's floor plans where its map build registers them")
+    src.add_argument("--plan", metavar="IMAGE", help="a floor-plan image under the graph")
+    p.add_argument("--px-per-m", type=float, help="scale of --plan (pixels per metre)")
+    p.add_argument("--floor", help="floor (layer) --plan belongs to, e.g. L1 (default: all layers)")
+
+
 def add_parser(sub) -> None:
     e = sub.add_parser("edit", help="edit a navigation graph in the browser (NavGraphApp)")
     e.add_argument("graph", help="graph to edit (a .json file, any readable graph with --out, or "
                    "a new .json file to draw from scratch over --plan)")
-    src = e.add_mutually_exclusive_group()
-    src.add_argument("--venue", metavar="VENUE.toml",
-                     help="show the venue's floor plans where its map build registers them")
-    src.add_argument("--plan", metavar="IMAGE", help="a floor-plan image under the graph")
-    e.add_argument("--px-per-m", type=float, help="scale of --plan (pixels per metre)")
-    e.add_argument("--floor", help="floor (layer) --plan belongs to, e.g. L1 (default: all layers)")
+    _plan_options(e)
     e.add_argument("--out", metavar="OUT.json", help="save here instead of over GRAPH")
     _server_options(e)
     e.set_defaults(func=cmd_edit)
@@ -38,6 +42,7 @@ def add_parser(sub) -> None:
     v.add_argument("--particle-summaries", metavar="FILE.jsonl",
                    help="particle summaries written by `localize --particles-out` (else the "
                    "filter is re-run with --config/--seed/--particles)")
+    _plan_options(v)
     add_config_options(v)
     v.add_argument("--particles", type=int, help="particles of the re-run (as for localize)")
     v.add_argument("--seed", type=int, default=0, help="seed of the re-run (default 0)")
@@ -54,21 +59,37 @@ def _check_port(args) -> None:
         raise SignlocError(f"--port must be 0..65535, got {args.port}")
 
 
+def _check_plan_args(args) -> None:
+    if args.plan and not args.px_per_m:
+        raise SignlocError("--plan needs --px-per-m (the plan's pixels per metre)")
+    if args.px_per_m and not args.plan:
+        raise SignlocError("--px-per-m goes with --plan")
+
+
+def open_plans(args: argparse.Namespace) -> tuple[list, list[str]]:
+    """The plans of ``--plan IMAGE --px-per-m P [--floor F]`` or ``--venue VENUE.toml``, and
+    notes (the venue's floors that could not be placed)."""
+    from signloc.webapp.plans import lone_plan, venue_plans
+
+    _check_plan_args(args)
+    if args.plan:
+        return [lone_plan(Path(args.plan), args.px_per_m, args.floor)], []
+    if args.venue:
+        return venue_plans(Path(args.venue))
+    return [], []
+
+
 def open_for_edit(args: argparse.Namespace):
     """The `AppState` for `signloc edit` (graph, save target, plans)."""
     from signloc.graph.load import BUNDLED, load_graph
     from signloc.graph.model import NavGraph
-    from signloc.webapp.plans import lone_plan, venue_plans
     from signloc.webapp.server import AppState
     from signloc.webapp.session import EditSession
 
     path = Path(args.graph)
     if args.out and not _is_json(Path(args.out)):
         raise SignlocError("--out must be a .json or .json.gz file", path=Path(args.out))
-    if args.plan and not args.px_per_m:
-        raise SignlocError("--plan needs --px-per-m (the plan's pixels per metre)")
-    if args.px_per_m and not args.plan:
-        raise SignlocError("--px-per-m goes with --plan")
+    _check_plan_args(args)
     notes: list[str] = []
     if path.exists() or (args.graph in BUNDLED):
         graph = load_graph(args.graph)
@@ -83,13 +104,10 @@ def open_for_edit(args: argparse.Namespace):
     else:
         raise SignlocError("file not found (to draw a new graph, give --plan IMAGE --px-per-m P "
                            "or --venue)", path=path)
-    plans = []
+    plans, notes_p = open_plans(args)
+    notes.extend(notes_p)
     if args.plan:
-        plans.append(lone_plan(Path(args.plan), args.px_per_m, args.floor))
         graph.meta.setdefault("plan", {"image": Path(args.plan).name, "px_per_m": args.px_per_m})
-    elif args.venue:
-        plans, notes_v = venue_plans(Path(args.venue))
-        notes.extend(notes_v)
     if args.out:
         target = Path(args.out)
     elif _is_json(path) and (path.exists() or source is None) and not (
@@ -130,13 +148,15 @@ def open_for_view(args: argparse.Namespace):
 
     if args.particles is not None and args.particles < 1:
         raise SignlocError("--particles must be at least 1")
+    plans, notes = open_plans(args)  # a bad plan fails before the (slow) replay
     graph = load_graph(args.graph)
     config = config_from_args(args)  # the re-run's, or the sign pipeline's for image cues
     replay = load_replay(graph, args.sequence, args.results, args.particle_summaries,
                          config=config, seed=args.seed, n_particles=args.particles)
     session = EditSession(graph, None, readonly=True)
-    return AppState(session, replay=replay, title=f"NavGraphApp — {Path(args.results).name}",
-                    notes=list(replay.warnings))
+    return AppState(session, plans, replay=replay,
+                    title=f"NavGraphApp — {Path(args.results).name}",
+                    notes=list(replay.warnings) + notes)
 
 
 def cmd_view(args: argparse.Namespace) -> int:
