@@ -295,6 +295,49 @@ def test_viewer_shows_an_image_events_cues(tmp_path, campus):
         assert page.errors == []
 
 
+def test_dragging_draws_only_the_dragged_nodes(tmp_path):
+    """A drag draws the rest of the graph once, then per frame only the dragged nodes and
+    their edges over it; what it shows equals a full drawing of the same state."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    state = edit_state(campus_json(tmp_path))
+    with running(state) as url, chromium_page() as page:
+        _open(page, url, state.token)
+        a = _lonely_node(page)
+        b = _lonely_node(page, exclude=[a])
+        sx, sy = page.evaluate("(id) => app.screenOf(id)", a)
+        page.mouse.click(sx, sy)
+        bx, by = page.evaluate("(id) => app.screenOf(id)", b)
+        page.keyboard.down("Shift")
+        page.mouse.click(bx, by)
+        page.keyboard.up("Shift")
+        assert page.evaluate("app.sel.size") == 2
+        page.mouse.move(sx, sy)
+        page.mouse.down()
+        page.evaluate("() => new Promise((ok) => requestAnimationFrame(() => requestAnimationFrame(ok)))")
+        before = page.evaluate("app.staticDraws")
+        for i in range(1, 21):
+            page.mouse.move(sx + 4 * i, sy + 2 * i)
+            page.evaluate("() => new Promise(requestAnimationFrame)")
+        frames = page.evaluate("app.drawCount")
+        assert page.evaluate("app.staticDraws") - before <= 1, "a drag frame redrew everything"
+        assert page.evaluate("(id) => app.screenOf(id)", a) == pytest.approx([sx + 80, sy + 40], abs=0.5)
+        cheap = page.screenshot()
+        page.evaluate("() => { const d = app.drag; app.drag = null; draw(); app.drag = d; }")
+        full = page.screenshot()
+        assert page.evaluate("app.drawCount") > frames
+        page.mouse.up()
+        _wait_rev(page, 1)
+        assert page.errors == []
+    a1, a2 = (np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int) for png in (cheap, full))
+    differ = np.abs(a1 - a2).max(axis=2) > 40
+    assert differ.mean() < 0.002, f"{differ.sum()} pixels differ from a full drawing"
+    (tmp_path / "drag.png").write_bytes(cheap)
+
+
 def _pixel(png: bytes, x: float, y: float) -> tuple[int, int, int]:
     import io
 

@@ -50,6 +50,7 @@ class GNode {
     this.label = r.label ?? null; this.aliases = r.aliases ?? null; this.category = r.category ?? null;
     this.floor = r.floor ?? null; this.building = r.building ?? null;
     this.rings = r.rings ?? null; this.has_polygon = !!r.has_polygon;
+    this.hide = false; // being dragged: left out of the drag's background bitmap
   }
 }
 
@@ -246,9 +247,9 @@ function drawPolygons(nodes, alpha) {
 }
 
 // The edges touching the current layer, or (others) those that do not.
-function drawSegments(others, alpha) {
-  const groups = {}, layer = app.layer;
-  for (const sg of app.segs) {
+function drawSegments(others, alpha, segments) {
+  const groups = {}, layer = app.layer, hiding = app.hiding;
+  for (const sg of segments || app.segs) {
     const on = sg.a.layer === layer || sg.b.layer === layer;
     if (others === on) continue;
     const g = sg.vertical ? "vertical" : sg.kind;
@@ -258,6 +259,7 @@ function drawSegments(others, alpha) {
     ctx.beginPath();
     const v = app.view, W2 = app.cw / 2, H2 = app.ch / 2;
     for (const sg of segs) { // toScreen inlined: this loop runs over every edge
+      if (hiding && (sg.a.hide || sg.b.hide)) continue;
       const p = sg.a.pos, q = sg.b.pos;
       const x0 = (p[0] - v.cx) * v.s + W2, y0 = (v.cy - p[1]) * v.s + H2;
       const x1 = (q[0] - v.cx) * v.s + W2, y1 = (v.cy - q[1]) * v.s + H2;
@@ -278,7 +280,7 @@ function nodeRadius(n) { return n.kind === "place" || n.kind === "portal" ? 4 : 
 function drawNodes(nodes, alpha) {
   const byKind = {}, v = app.view, W = app.cw, H = app.ch;
   for (const n of nodes) {
-    if (n.kind === "floor" || n.kind === "world") continue;
+    if (n.kind === "floor" || n.kind === "world" || (app.hiding && n.hide)) continue;
     const x = (n.pos[0] - v.cx) * v.s + W / 2, y = (v.cy - n.pos[1]) * v.s + H / 2;
     if (x < -10 || y < -10 || x > W + 10 || y > H + 10) continue;
     (byKind[n.kind] = byKind[n.kind] || []).push(n);
@@ -304,7 +306,7 @@ function drawLabels(nodes) {
   ctx.font = "11px system-ui, sans-serif"; ctx.textBaseline = "middle";
   const taken = []; // placed label boxes: skip labels that would overlap
   for (const n of nodes) {
-    if (!n.label || n.kind === "floor" || n.kind === "world" || !visible(n, 0)) continue;
+    if (!n.label || n.kind === "floor" || n.kind === "world" || (app.hiding && n.hide) || !visible(n, 0)) continue;
     const [x, y] = toScreen(n.pos[0], n.pos[1]);
     const text = n.label.length > 28 ? n.label.slice(0, 27) + "…" : n.label;
     const w = ctx.measureText(text).width, bx = x + 6, by = y - 7;
@@ -376,7 +378,9 @@ function draw() {
   const dpr = window.devicePixelRatio || 1;
   ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
   ctx.clearRect(0, 0, app.cw, app.ch);
-  if (moving() && cache.valid && app.lastFullMs > FAST_ABOVE_MS) {
+  if (app.drag && app.drag.moved) {
+    drawDragFrame(dpr);
+  } else if (moving() && cache.valid && app.lastFullMs > FAST_ABOVE_MS) {
     blitCache(dpr);
   } else {
     drawStatic(dpr);
@@ -392,7 +396,52 @@ function draw() {
   app.lastDrawMs = performance.now() - t0; app.drawCount += 1;
 }
 
+// While nodes are dragged, everything else is drawn once into a bitmap (at the drag's first
+// frame, again only if the view changes); each frame copies it and draws the dragged nodes,
+// their edges and labels on top: the cost follows the selection, not the graph.
+const dragBase = { canvas: document.createElement("canvas"), view: null };
+
+function sameView(a) {
+  const v = app.view;
+  return a && a.cx === v.cx && a.cy === v.cy && a.s === v.s && a.cw === app.cw && a.ch === app.ch
+    && a.layer === app.layer && a.others === $("others").checked;
+}
+
+function drawDragFrame(dpr) {
+  const d = app.drag;
+  if (!d.nodes) {
+    d.nodes = [...d.orig.keys()].map((k) => app.nodes.get(k)).filter(Boolean);
+    for (const n of d.nodes) n.hide = true;
+    d.segs = app.segs.filter((sg) => sg.a.hide || sg.b.hide);
+  }
+  if (!sameView(dragBase.view)) {
+    app.hiding = true;
+    try { drawStatic(dpr); } finally { app.hiding = false; }
+    dragBase.canvas.width = canvas.width; dragBase.canvas.height = canvas.height;
+    dragBase.canvas.getContext("2d").drawImage(canvas, 0, 0);
+    dragBase.view = { ...app.view, cw: app.cw, ch: app.ch, layer: app.layer, others: $("others").checked };
+  } else {
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+    ctx.drawImage(dragBase.canvas, 0, 0);
+    ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+  }
+  const here = d.nodes.filter((n) => n.layer === app.layer);
+  if ($("others").checked) {
+    drawSegments(true, 0.12, d.segs);
+    drawNodes(d.nodes.filter((n) => n.layer !== app.layer), 0.15);
+  }
+  drawSegments(false, 0.9, d.segs);
+  drawNodes(here, 1);
+  drawLabels(here);
+}
+
+function endDrag(d) {
+  for (const n of d.nodes || []) n.hide = false;
+  dragBase.view = null;
+}
+
 function drawStatic(dpr) {
+  app.staticDraws = (app.staticDraws || 0) + 1;
   drawPlans(dpr);
   const here = app.byLayer ? app.byLayer.get(app.layer) || [] : [];
   if ($("others").checked && app.byLayer) {
@@ -516,6 +565,7 @@ canvas.addEventListener("mousemove", (ev) => {
 window.addEventListener("mouseup", async () => {
   if (app.drag) {
     const d = app.drag; app.drag = null;
+    endDrag(d);
     if (d.moved) {
       const nodes = [...d.orig.keys()].map((k) => { const n = app.nodes.get(k); return { id: n.id, pos: n.pos.slice(0, 2) }; });
       const p = await edit([{ op: "move", nodes }], `moved ${nodes.length} node${nodes.length > 1 ? "s" : ""}`);
