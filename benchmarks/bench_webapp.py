@@ -1,5 +1,6 @@
 """NavGraphApp in Debian's Chromium: load time of the campus graph and of a generated
-10k-node street grid (page open → graph drawn), and frame times while panning.
+10k-node street grid (page open → graph drawn), and frame times while panning and while
+dragging a node.
 
 Targets (issue 10): campus ≤ 1 s, 10k nodes ≤ 3 s, panning without stalls.
 """
@@ -47,6 +48,30 @@ def _pan(page, steps: int = 120) -> dict:
             "draw_ms_max": max(draws), "frame_interval_ms_median": statistics.median(gaps)}
 
 
+def _drag(page, steps: int = 60) -> dict:
+    """Drag one node (near the canvas centre) across the map; per-frame draw times."""
+    node = page.evaluate("""() => { const r = document.getElementById('map').getBoundingClientRect();
+      const c = [r.left + r.width / 2, r.top + r.height / 2]; let best = null, bd = Infinity;
+      for (const n of app.byLayer.get(app.layer) || []) { if (n.kind !== 'intersection') continue;
+        const p = app.screenOf(n.id), d = Math.hypot(p[0] - c[0], p[1] - c[1]);
+        if (d < bd) { bd = d; best = n.id; } } return best; }""")
+    x, y = page.evaluate("(id) => app.screenOf(id)", node)
+    page.mouse.move(x, y)
+    page.mouse.down()
+    page.evaluate("() => new Promise((ok) => requestAnimationFrame(() => requestAnimationFrame(ok)))")
+    draws = []
+    for i in range(1, steps + 1):
+        page.mouse.move(x + 2 * i, y + i)
+        draws.append(page.evaluate("() => new Promise((ok) => requestAnimationFrame(() => "
+                                   "requestAnimationFrame(() => ok(app.lastDrawMs))))"))
+    page.mouse.up()
+    page.evaluate("() => new Promise((ok) => setTimeout(ok, 300))")  # the move's edit
+    later = draws[1:]  # the first frame also draws the background once
+    return {"frames": len(draws), "first_frame_ms": draws[0],
+            "draw_ms_median": statistics.median(later),
+            "draw_ms_p95": sorted(later)[int(0.95 * (len(later) - 1))], "draw_ms_max": max(later)}
+
+
 def _bench_graph(path: Path) -> dict:
     state = edit_state(path)
     with running(state) as base, chromium_page() as page:
@@ -55,6 +80,7 @@ def _bench_graph(path: Path) -> dict:
         loads = [_load_s(page, url) for _ in range(REPEAT)]
         in_page = page.evaluate("app.loadMs")
         pan = _pan(page)
+        drag = _drag(page)
         full = page.evaluate("""() => { const t = [];
           for (let i = 0; i < 10; i++) { const t0 = performance.now(); drawStatic(1);
             ctx.getImageData(0, 0, 1, 1); t.push(performance.now() - t0); }
@@ -62,7 +88,8 @@ def _bench_graph(path: Path) -> dict:
         assert not page.errors, page.errors
     return {"nodes": len(state.session.graph), "edges": state.session.graph.g.number_of_edges(),
             "load_s_median": statistics.median(loads), "load_s_max": max(loads),
-            "in_page_ms_last": in_page, "full_draw_ms_median": full, "pan": pan}
+            "in_page_ms_last": in_page, "full_draw_ms_median": full, "pan": pan,
+            "drag": drag}
 
 
 def main(out_dir: Path) -> dict:
