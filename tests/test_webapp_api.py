@@ -175,6 +175,9 @@ def test_stale_revision_is_refused(campus_app):
     ([{"op": "set", "ids": [0], "attrs": {"kind": "castle"}}], "unknown kind"),
     ([{"op": "set", "ids": [0], "attrs": {"pos": [0, 0]}}], "cannot set pos"),
     ([{"op": "set", "ids": [0], "attrs": {"aliases": "x"}}], "aliases"),
+    ([{"op": "set", "ids": [0], "attrs": {"polygon": "POLYGON ((0 0, 1 1"}}], "not valid WKT"),
+    ([{"op": "set", "ids": [0], "attrs": {"polygon": "POLYGON ((0 0, 2 2, 2 0, 0 2, 0 0))"}}],
+     "not a valid area (Self-intersection"),
     ([{"op": "connect", "connector": 0, "nodes": [1]}], "not a vertical connector"),
     ([{"op": "teleport"}], "unknown op"),
     # a good edit before a bad one is rolled back too

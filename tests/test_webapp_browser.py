@@ -338,6 +338,73 @@ def test_dragging_draws_only_the_dragged_nodes(tmp_path):
     (tmp_path / "drag.png").write_bytes(cheap)
 
 
+def test_draw_and_replace_a_places_polygon(tmp_path):
+    from shapely import wkt
+    from shapely.geometry import Point
+
+    path = campus_json(tmp_path)
+    state = edit_state(path)
+    graph = state.session.graph
+    with running(state) as url, chromium_page() as page:
+        _open(page, url, state.token)
+        a = next(n for n, d in graph.g.nodes(data=True)
+                 if d["kind"] == "place" and d.get("floor") == "COM3_L1" and d.get("polygon"))
+        old = graph.node(a)["polygon"]
+        x, y, _ = graph.node(a)["pos"]
+        page.evaluate("([id, x, y]) => { jumpTo('COM 3/COM3_L1', x, y, [id]); app.view.s = 8; redraw(); }",
+                      [a, x, y])
+        sx, sy = page.evaluate("(id) => app.screenOf(id)", a)
+        assert page.inner_text("#draw-poly") == "Redraw polygon"
+        page.click("#draw-poly")
+        corners = [(-40, -30), (40, -30), (40, 30)]
+        for dx, dy in corners:
+            page.mouse.click(sx + dx, sy + dy)
+        page.mouse.dblclick(sx - 40, sy + 30)  # the last vertex; closes the polygon
+        _wait_rev(page, 1)
+        poly = wkt.loads(graph.node(a)["polygon"])
+        scale = page.evaluate("app.view.s")
+        assert len(poly.exterior.coords) == 5  # 4 vertices, closed
+        assert poly.area == pytest.approx(80 * 60 / scale ** 2, rel=0.02)
+        assert poly.contains(Point(graph.node(a)["pos"][:2]))
+        assert page.evaluate("(id) => app.nodes.get('i' + id).rings[0].length", a) == 5
+        _shot(page, tmp_path, "editor_polygon")
+
+        # undo brings the old polygon back, redo the drawn one
+        page.keyboard.press("Control+z")
+        _wait_rev(page, 2)
+        assert graph.node(a).get("polygon") == old
+        page.keyboard.press("Control+y")
+        _wait_rev(page, 3)
+        assert wkt.loads(graph.node(a)["polygon"]).equals(poly)
+
+        # P starts drawing again; Escape cancels without an edit; a polygon needs 3 vertices
+        page.keyboard.press("p")
+        page.mouse.click(sx - 10, sy - 10)
+        page.mouse.dblclick(sx + 10, sy - 10)
+        assert "at least 3 vertices" in page.inner_text("#status")
+        page.keyboard.press("Escape")
+        assert page.evaluate("app.poly") is None and page.evaluate("app.rev") == 3
+
+        # a polygon whose edges cross is refused by the server, the graph keeps its polygon
+        page.click("#draw-poly")
+        for dx, dy in [(-30, -30), (30, 30), (30, -30)]:
+            page.mouse.click(sx + dx, sy + dy)
+        page.mouse.dblclick(sx - 30, sy + 30)
+        page.wait_for_function("document.getElementById('status').textContent.includes('Self-intersection')")
+        assert wkt.loads(graph.node(a)["polygon"]).equals(poly)
+
+        # remove it, undo that, save
+        page.click("#del-poly")
+        _wait_rev(page, 4)
+        assert "polygon" not in graph.node(a)
+        page.keyboard.press("Control+z")
+        _wait_rev(page, 5)
+        page.keyboard.press("Control+s")
+        page.wait_for_function("document.getElementById('status').textContent.startsWith('saved')")
+        assert page.errors == []
+    assert wkt.loads(read_json(path).node(a)["polygon"]).equals(poly)
+
+
 def _pixel(png: bytes, x: float, y: float) -> tuple[int, int, int]:
     import io
 

@@ -284,9 +284,13 @@ class EditSession:
             from shapely import wkt
 
             try:
-                wkt.loads(attrs["polygon"])
+                geom = wkt.loads(attrs["polygon"])
             except Exception as exc:
                 raise EditError(f"polygon is not valid WKT: {exc}") from None
+            if geom.geom_type in ("Polygon", "MultiPolygon") and not geom.is_valid:
+                from shapely.validation import explain_validity
+
+                raise EditError(f"polygon is not a valid area ({explain_validity(geom)})")
         return attrs
 
     def _set_attrs(self, n: Any, attrs: dict[str, Any]) -> None:

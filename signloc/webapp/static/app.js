@@ -392,6 +392,7 @@ function draw() {
   }
   if (app.readonly) drawRun();
   drawSelection();
+  drawPolygonDraft();
   drawScaleBar();
   app.lastDrawMs = performance.now() - t0; app.drawCount += 1;
 }
@@ -513,12 +514,63 @@ async function addNodeAt(wx, wy) {
   return added || null;
 }
 
+// ----- drawing a place's polygon: click the vertices, double-click (or click the first
+// vertex) to close; the polygon replaces the node's (one undoable edit). Escape cancels.
+function startPolygon(n) {
+  if (!n || app.readonly) return;
+  setTool("select");
+  app.poly = { node: key(n.id), pts: [] };
+  canvas.style.cursor = "crosshair";
+  status(`polygon of ${n.label || n.id}: click the vertices, double-click to close (Escape cancels)`);
+  redraw();
+}
+
+function cancelPolygon() { if (app.poly) { app.poly = null; canvas.style.cursor = "default"; status("polygon cancelled"); redraw(); } }
+
+function polygonWkt(pts) {
+  const ring = [...pts, pts[0]].map(([x, y]) => `${x.toFixed(3)} ${y.toFixed(3)}`).join(", ");
+  return `POLYGON ((${ring}))`;
+}
+
+async function closePolygon() {
+  const pl = app.poly, n = pl && app.nodes.get(pl.node);
+  if (!pl) return;
+  // a double-click also clicked twice: drop vertices within a few pixels of the one before
+  const pts = pl.pts.filter((p, i) => i === 0 || Math.hypot(...sub(toScreen(...p), toScreen(...pl.pts[i - 1]))) > 3);
+  if (pts.length < 3) { status("a polygon needs at least 3 vertices", "error"); return; }
+  app.poly = null; canvas.style.cursor = "default";
+  if (n) await edit([{ op: "set", ids: [n.id], attrs: { polygon: polygonWkt(pts) } }], `polygon of ${n.label || n.id} set (${pts.length} vertices)`);
+  redraw();
+}
+
+function sub(a, b) { return [a[0] - b[0], a[1] - b[1]]; }
+
+function polygonClick(px, py) {
+  const pl = app.poly;
+  if (pl.pts.length >= 3 && Math.hypot(...sub(toScreen(...pl.pts[0]), [px, py])) <= HIT_PX) { closePolygon(); return; }
+  pl.pts.push(toWorld(px, py)); redraw();
+}
+
+function drawPolygonDraft() {
+  const pl = app.poly; if (!pl) return;
+  const pts = pl.pts.map((p) => toScreen(...p));
+  ctx.strokeStyle = "#2b6cb0"; ctx.fillStyle = "rgba(43,108,176,0.15)"; ctx.lineWidth = 2;
+  ctx.beginPath();
+  pts.forEach(([x, y], i) => (i ? ctx.lineTo(x, y) : ctx.moveTo(x, y)));
+  if (app.mouse && pts.length) ctx.lineTo(app.mouse[0], app.mouse[1]);
+  if (pts.length >= 2) { ctx.closePath(); ctx.fill(); }
+  ctx.setLineDash([5, 4]); ctx.stroke(); ctx.setLineDash([]);
+  ctx.fillStyle = "#2b6cb0";
+  for (const [x, y] of pts) ctx.fillRect(x - 3, y - 3, 6, 6);
+}
+
 function selectOnly(n) { app.sel = new Set(n ? [key(n.id)] : []); app.selEdge = null; showProps(); redraw(); }
 
 canvas.addEventListener("mousedown", async (ev) => {
   const r = canvas.getBoundingClientRect(), px = ev.clientX - r.left, py = ev.clientY - r.top;
-  const hit = nodeAt(px, py);
   if (ev.button !== 0) return;
+  if (app.poly) { polygonClick(px, py); return; }
+  const hit = nodeAt(px, py);
   if (!app.readonly && app.tool === "node" && !hit) { const [wx, wy] = toWorld(px, py); await addNodeAt(wx, wy); return; }
   if (!app.readonly && app.tool === "edge") {
     let target = hit;
@@ -559,8 +611,10 @@ canvas.addEventListener("mousemove", (ev) => {
     app.view.cy = app.pan.cy + (py - app.pan.y) / app.view.s;
     app.pan.moved = true; redraw();
   } else if (app.box) { app.box[2] = px; app.box[3] = py; redraw(); }
-  else if (app.chain) redraw();
+  else if (app.chain || app.poly) redraw();
 });
+
+canvas.addEventListener("dblclick", (ev) => { if (app.poly) { ev.preventDefault(); closePolygon(); } });
 
 window.addEventListener("mouseup", async () => {
   if (app.drag) {
@@ -610,7 +664,7 @@ function deleteSelection() {
 }
 
 function setTool(t) {
-  app.tool = t; app.chain = null;
+  app.tool = t; app.chain = null; app.poly = null;
   for (const b of document.querySelectorAll("button.tool")) b.classList.toggle("active", b.dataset.tool === t);
   canvas.style.cursor = t === "select" ? "default" : "crosshair";
   redraw();
@@ -632,7 +686,9 @@ document.addEventListener("keydown", (ev) => {
   if (mod && ev.key.toLowerCase() === "z") { ev.preventDefault(); undoRedo(ev.shiftKey ? "redo" : "undo"); }
   else if (mod && ev.key.toLowerCase() === "y") { ev.preventDefault(); undoRedo("redo"); }
   else if (ev.key === "Delete" || ev.key === "Backspace") { ev.preventDefault(); deleteSelection(); }
+  else if (ev.key === "Escape" && app.poly) cancelPolygon();
   else if (ev.key === "Escape") { app.chain = null; selectOnly(null); }
+  else if (!app.readonly && ev.key === "p" && app.sel.size === 1) startPolygon(app.nodes.get([...app.sel][0]));
   else if (!app.readonly && ev.key === "s") setTool("select");
   else if (!app.readonly && ev.key === "n") setTool("node");
   else if (!app.readonly && ev.key === "e") setTool("edge");
@@ -676,8 +732,14 @@ function showProps() {
   }
   html += `</form>`;
   if (one && one.has_polygon) html += `<p class="hint">has a polygon (${(one.rings || []).length} ring${(one.rings || []).length === 1 ? "" : "s"})</p>`;
+  if (one && !app.readonly) {
+    html += `<p><button type="button" id="draw-poly" title="click the vertices on the map, double-click to close (P; Escape cancels)">${one.has_polygon ? "Redraw polygon" : "Draw polygon"}</button>`
+      + (one.has_polygon ? ` <button type="button" id="del-poly">Remove polygon</button>` : "") + `</p>`;
+  }
   box.innerHTML = html;
   if (app.readonly) return;
+  if ($("draw-poly")) $("draw-poly").onclick = () => startPolygon(one);
+  if ($("del-poly")) $("del-poly").onclick = () => edit([{ op: "set", ids: [one.id], attrs: { polygon: null } }], "polygon removed");
   const form = $("props-form");
   form.onsubmit = (ev) => { ev.preventDefault(); applyProps(form, sel, one); };
   $("del-nodes").onclick = deleteSelection;
