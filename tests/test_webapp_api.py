@@ -17,9 +17,8 @@ from tests.webapp_helpers import (
     campus_run,
     edit_state,
     image_run,
-    plan_run,
+    plan_view,
     running,
-    view_state,
 )
 
 
@@ -523,11 +522,7 @@ def test_recorded_cues_that_are_malformed_name_file_and_line(tmp_path, campus):
 
 
 def test_viewer_shows_a_plan_behind_the_run(tmp_path):
-    run = plan_run(tmp_path)
-    state = view_state(["--graph", str(run["graph"]), "--sequence", str(run["sequence"]),
-                        "--results", str(run["results"]),
-                        "--particle-summaries", str(run["particles"]),
-                        "--plan", str(run["plan"]), "--px-per-m", "10"])
+    run, state = plan_view(tmp_path)
     with running(state) as url:
         c = httpx.Client(base_url=url, headers={"X-Signloc-Token": state.token})
         g = _graph(c)

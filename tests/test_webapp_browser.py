@@ -20,9 +20,8 @@ from tests.webapp_helpers import (
     edit_state,
     image_run,
     not_blank,
-    plan_run,
+    plan_view,
     running,
-    view_state,
 )
 
 
@@ -416,11 +415,7 @@ def _pixel(png: bytes, x: float, y: float) -> tuple[int, int, int]:
 def test_viewer_draws_the_plan_behind_the_run(tmp_path):
     from tests.webapp_helpers import PLAN_MARK
 
-    run = plan_run(tmp_path)
-    state = view_state(["--graph", str(run["graph"]), "--sequence", str(run["sequence"]),
-                        "--results", str(run["results"]),
-                        "--particle-summaries", str(run["particles"]),
-                        "--plan", str(run["plan"]), "--px-per-m", "10"])
+    run, state = plan_view(tmp_path)
     with running(state) as url, chromium_page() as page:
         _open(page, url, state.token)
         page.wait_for_function("app.plans.length === 1 && app.plans[0].img.complete")

@@ -129,6 +129,15 @@ def plan_run(tmp: Path) -> dict[str, Path]:
     return {"graph": graph, "plan": plan, "sequence": seq, "results": res, "particles": parts}
 
 
+def plan_view(tmp: Path):
+    """`plan_run`'s run and the AppState of `signloc view` over it with its plan."""
+    run = plan_run(tmp)
+    return run, view_state(["--graph", str(run["graph"]), "--sequence", str(run["sequence"]),
+                            "--results", str(run["results"]),
+                            "--particle-summaries", str(run["particles"]),
+                            "--plan", str(run["plan"]), "--px-per-m", str(PLAN_PX_PER_M)])
+
+
 OFFLINE = 'sign_parser.plugin="offline"'
 
 
