@@ -136,8 +136,9 @@ def _read_image_cues(graph, seq, events, rp: Replay, config) -> None:
             failed += 1
             continue
         f["cues"], f["cues_from"] = [cue_json(c) for c in cues], "pipeline"
+    where = "the particle file does not record" if rp.source == "file" else "nothing recorded"
     rp.warnings.append(
-        f"the particle file does not record the cues of {len(todo)} image event"
+        f"{where} the cues of {len(todo)} image event"
         f"{'s' if len(todo) > 1 else ''}: they were read again by the sign pipeline"
         + (f" ({failed} could not be read)" if failed else "")
         + "; a new `signloc localize --particles-out` records them")
