@@ -129,6 +129,7 @@ def _print_cues(ax, cues: list[tuple[str, dict[str, float]]], limit: int = 6) ->
 def cmd_demo(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from signloc.atomic import ensure_dir, write_text
     from signloc.cli.common import config_from_args
     from signloc.evaluation import format_table, heading_ok, score_sequence, scores_json
     from signloc.graph.load import load_graph
@@ -139,7 +140,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     seq_dir, res_dir, fig_dir = out / "sequences", out / "results", out / "figures"
     for d in (seq_dir, res_dir, fig_dir):
-        d.mkdir(parents=True, exist_ok=True)
+        ensure_dir(d, what="demo folder")
     graph = load_graph(args.graph)
     config = config_from_args(args)
     print(f"simulating {args.n} {args.noise} sequences of {args.signs} signs "
@@ -173,6 +174,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
             plot_sequence(graph, snaps, fig_dir / f"{path.stem}.png",
                           f"{path.stem}: localized at {sc.label}")
     print(format_table(scores))
-    (out / "metrics.json").write_text(json.dumps(scores_json(scores), indent=2))
+    write_text(out / "metrics.json", json.dumps(scores_json(scores), indent=2), what="metrics")
     print(f"sequences, results, figures and metrics.json in {out}")
     return 0

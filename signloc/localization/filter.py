@@ -26,11 +26,13 @@ from signloc.localization.config import filter_params
 from signloc.localization.estimate import Estimate, estimate
 from signloc.localization.observation import SignObservation
 from signloc.localization.resample import (
+    NormalPool,
     effective_sample_size,
     low_variance,
     reciprocal_draw,
     reciprocal_share,
 )
+from signloc.localization.topometric import EdgeGeometry
 from signloc.particles import Particles
 from signloc.types import Cue
 
@@ -51,6 +53,17 @@ class SignUpdate:
     fit: float = 1.0  # how well the prior belief explains the sign vs. the best state (0..1)
     reciprocal: int = 0  # particles drawn from the best states
     matches: list[dict[str, Any]] = field(default_factory=list)
+
+
+def _wrap_near(heading: np.ndarray) -> None:
+    """Wrap headings that are less than 2π out of [-π, π) back into it, in place (a float
+    modulo over every particle costs more than the resampling itself)."""
+    out = heading >= math.pi
+    if out.any():
+        heading[out] -= 2 * math.pi
+    out = heading < -math.pi
+    if out.any():
+        heading[out] += 2 * math.pi
 
 
 class ParticleFilter:
@@ -78,7 +91,11 @@ class ParticleFilter:
         self.n_states = trav.size * h
         self.particles: Particles | None = None
         self.lost = False
+        self.converged = False  # the last estimate() was converged
         self.topometric = False
+        self._geo: EdgeGeometry | None = None
+        self._noise = NormalPool(self.rng)
+        self._all_states: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     # ----- initialization ----------------------------------------------------------------
     def _state(self, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -88,9 +105,24 @@ class ParticleFilter:
     def _set(self, node: np.ndarray, heading: np.ndarray, weight: np.ndarray | None = None) -> None:
         n = node.shape[0]
         w = np.full(n, 1.0 / n) if weight is None else weight / weight.sum()
-        xyz = self.arrays.pos[node].copy() if self.topometric else None
-        self.particles = Particles(node.astype(np.int64), wrap_angle(heading.astype(float)), w, xyz)
+        self.particles = Particles(node.astype(np.int64), wrap_angle(heading.astype(float)), w)
+        if self.topometric:
+            self._place_on_graph(self.particles)
         self.lost = False
+        self.converged = False
+
+    @property
+    def geometry(self) -> EdgeGeometry:
+        """Per-edge arrays for topometric particles (built on first use)."""
+        if self._geo is None:
+            self._geo = EdgeGeometry.for_graph(self.graph)
+        return self._geo
+
+    def _place_on_graph(self, p: Particles) -> None:
+        """Give particles that only know their node an edge, a fraction and a position."""
+        p.edge, p.frac = self.geometry.at_node(p.node)
+        p.resid = np.zeros((len(p), 4))
+        p.xyz = self.arrays.pos[p.node].copy()
 
     def init_global(self, n: int | None = None, topometric: bool | None = None) -> None:
         """Uniform over traversable nodes × headings: one particle per state when n is 0 or
@@ -159,8 +191,10 @@ class ParticleFilter:
         are at most ``reciprocal_candidates``, else that many drawn uniformly."""
         m = int(self.p["reciprocal_candidates"])
         if self.n_states <= m:
-            k = np.arange(self.n_states)
-            return self._state(k)
+            if self._all_states is None:
+                node, heading = self._state(np.arange(self.n_states))
+                self._all_states = (node, heading, self.obs.heading_bins(heading))
+            return self._all_states[0], self._all_states[1]
         node = self.state_nodes[self.rng.integers(0, self.state_nodes.size, m)]
         return node, self.rng.uniform(-math.pi, math.pi, m)
 
@@ -176,9 +210,13 @@ class ParticleFilter:
         lik = self.obs.likelihood(sign, p.node, p.heading)
         fit_num = float(np.dot(p.weight, lik))
         cnode, chead = self.candidate_states()
-        clik = self.obs.likelihood(sign, cnode, chead)
+        chb = self._all_states[2] if self._all_states is not None and cnode is self._all_states[0] else None
+        clik = self.obs.likelihood(sign, cnode, chead, chb)
         best = float(clik.max()) if clik.size else 0.0
         fit = min(fit_num / best, 1.0) if best > 0 else 0.0
+        # a sign that the last reported (converged) estimate explains much worse than the
+        # best state does contradicts it: report lost rather than a confident pose
+        contradicted = fit < float(self.p["contradiction_fit"]) and self.converged
         w = p.weight * lik
         tot = float(w.sum())
         n = len(p)
@@ -191,7 +229,7 @@ class ParticleFilter:
         p.weight = w
         info.fit = fit
         info.ess = effective_sample_size(w)
-        lost = fit < float(self.p["lost_fit"])
+        lost = fit < float(self.p["lost_fit"]) or contradicted
         if info.ess < float(self.p["resample_ess"]) * n or fit < float(self.p["resample_fit"]) or lost:
             share = reciprocal_share(fit, float(self.p["reciprocal_share"]),
                                      float(self.p["reciprocal_max_share"]), float(self.p["resample_fit"]))
@@ -207,36 +245,59 @@ class ParticleFilter:
         return info
 
     def _resample(self, rec: np.ndarray, cnode: np.ndarray, chead: np.ndarray) -> None:
+        """Low-variance resampling of the posterior plus the reciprocal draws `rec` (indices
+        into the candidate states), with heading (and position) jitter."""
         p = self.particles
         assert p is not None
         n = len(p)
-        k = n - rec.size
-        keep = low_variance(p.weight, k, self.rng)
-        jit = float(self.p["heading_jitter"])
-        node = np.empty(n, dtype=p.node.dtype)
-        np.take(p.node, keep, out=node[:k])
-        node[k:] = cnode[rec]
-        heading = np.empty(n)
-        np.take(p.heading, keep, out=heading[:k])
-        heading[k:] = chead[rec]
+        keep = low_variance(p.weight, n - rec.size, self.rng)
+        rnode = cnode[rec]
+        node = np.concatenate((p.node[keep], rnode))
+        rhead = chead[rec]
         if rec.size and self.state_headings.size > 1:
             # spread reciprocal headings over their sector
             half = math.pi / self.state_headings.size
-            heading[n - rec.size:] += self.rng.uniform(-half, half, rec.size)
+            rhead = rhead + self.rng.uniform(-half, half, rec.size)
+        heading = np.concatenate((p.heading[keep], rhead))
+        jit = float(self.p["heading_jitter"])
         if jit > 0:
-            noise = self.rng.standard_normal(n, dtype=np.float32)
-            noise *= jit
-            heading += noise
-        heading += math.pi
-        np.remainder(heading, 2 * math.pi, out=heading)
-        heading -= math.pi
+            heading += jit * self._noise.normal(n)
+        if jit > 1.0 or self.state_headings.size < 4:  # may land more than 2π out
+            heading[:] = wrap_angle(heading)
+        else:
+            _wrap_near(heading)
+        w = np.full(n, 1.0 / n)
+        if p.edge is not None:
+            edge, frac, resid = self._resample_topometric(p, keep, rnode)
+            geo = self.geometry
+            self.particles = Particles(geo.nearer_node(edge, frac), heading, w,
+                                       geo.position(edge, frac), edge, frac, resid)
+            return
         xyz = None
         if p.xyz is not None:
-            xyz = np.concatenate([p.xyz[keep], self.arrays.pos[cnode[rec]]])
+            xyz = np.concatenate([p.xyz[keep], self.arrays.pos[rnode]])
             xj = float(self.p["xyz_jitter"])
             if xj > 0:
                 xyz[:, :2] += self.rng.normal(0.0, xj, (n, 2))
-        self.particles = Particles(node, heading, np.full(n, 1.0 / n), xyz)
+        self.particles = Particles(node, heading, w, xyz)
+
+    def _resample_topometric(self, p: Particles, keep: np.ndarray,
+                             new_nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(edge, frac, resid) of the resampled particles: kept ones jittered by
+        ``xyz_jitter`` metres along their edge, reciprocal ones at their node."""
+        geo = self.geometry
+        assert p.edge is not None and p.frac is not None
+        e_new, f_new = geo.at_node(new_nodes)
+        edge = np.concatenate([p.edge[keep], e_new])
+        frac = np.concatenate([p.frac[keep], f_new])
+        resid = np.zeros((edge.size, 4))
+        if p.resid is not None:
+            resid[:keep.size] = p.resid[keep]
+        xj = float(self.p["xyz_jitter"])
+        if xj > 0 and keep.size:
+            step = self.rng.normal(0.0, xj, keep.size)
+            frac[:keep.size] = geo.along(edge[:keep.size], frac[:keep.size], step)
+        return edge, frac, resid
 
     # ----- motion ------------------------------------------------------------------------
     def move(self, event: dict[str, Any]) -> None:
@@ -245,10 +306,12 @@ class ParticleFilter:
         model = self.motion.get(event["type"])
         if model is None:
             raise ValueError(f"no motion model handles {event['type']!r} events")
-        if event["type"] == "odometry" and p.xyz is None:
-            p.xyz = self.arrays.pos[p.node].copy()
+        if event["type"] == "odometry" and p.edge is None:
+            self._place_on_graph(p)
             self.topometric = True
         q = model.move(p, event, self.rng)
+        if self.topometric and q.edge is None:  # a topological move: back onto the graph
+            self._place_on_graph(q)
         w = np.asarray(q.weight, dtype=float)
         tot = float(w.sum())
         if not math.isfinite(tot) or tot <= 0:
@@ -259,6 +322,36 @@ class ParticleFilter:
         q.heading = wrap_angle(np.asarray(q.heading, dtype=float))
         self.particles = q
 
+    # ----- state (snapshots) -------------------------------------------------------------
+    PARTICLE_ARRAYS = ("node", "heading", "weight", "xyz", "edge", "frac", "resid")
+
+    def get_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """(meta, arrays) from which `set_state` continues exactly: the particles (every
+        array they carry), the flags, the random generator and the jitter pool."""
+        p = self._require()
+        arrays = {k: getattr(p, k) for k in self.PARTICLE_ARRAYS if getattr(p, k) is not None}
+        meta = {"lost": bool(self.lost), "converged": bool(self.converged),
+                "topometric": bool(self.topometric), "rng": self.rng.bit_generator.state,
+                "noise": self._noise.get_state()}
+        return meta, arrays
+
+    def set_state(self, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+        """Restore `get_state` (older snapshots without edges, flags or pool also load)."""
+        self.topometric = bool(meta.get("topometric", False))
+        self.particles = Particles(*(arrays.get(k) for k in self.PARTICLE_ARRAYS))
+        if self.topometric and self.particles.edge is None:
+            self._place_on_graph(self.particles)
+        self.lost = bool(meta.get("lost", False))
+        self.converged = bool(meta.get("converged", False))
+        if meta.get("rng") is not None:
+            self.rng.bit_generator.state = meta["rng"]
+        self._noise.set_state(meta.get("noise") or {})
+
     # ----- estimate ----------------------------------------------------------------------
     def estimate(self) -> Estimate:
-        return estimate(self._require(), self.arrays, float(self.p["converged_mass"]))
+        """The current estimate; never converged right after a sign that made it lost."""
+        est = estimate(self._require(), self.arrays, float(self.p["converged_mass"]))
+        if self.lost:
+            est.converged = False
+        self.converged = est.converged
+        return est

@@ -66,9 +66,10 @@ def plot_build(result, out_dir: Path) -> list[Path]:
     """Write the overlay PNGs of a `BuildResult` into `out_dir`; returns the files."""
     from matplotlib.lines import Line2D
 
+    from signloc.atomic import ensure_dir
     from signloc.plot import draw_graph, finish_figure, legend_handles, new_figure, style_axes
 
-    out_dir.mkdir(parents=True, exist_ok=True)
+    ensure_dir(out_dir, what="plot folder")
     written: list[Path] = []
 
     for fr in result.floors:

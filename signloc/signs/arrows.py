@@ -282,6 +282,82 @@ def _arrow_along(major: np.ndarray, t: np.ndarray, s: np.ndarray) -> tuple[float
     return angle, max(0.05, min(1.0, conf))
 
 
+def analyze_chevron(xs: np.ndarray, ys: np.ndarray) -> tuple[float, float] | None:
+    """(image angle, confidence) if the pixel set is a chevron ("‹", "›", "^"): two
+    strokes meeting at an apex, mirror-symmetric about the axis through the apex, the
+    extent across the axis growing steadily from the apex to the open end, where the
+    strokes are apart. It points towards the apex."""
+    import cv2
+
+    n = xs.size
+    if n < 30:
+        return None
+    pts = np.stack([xs, ys], axis=1).astype(np.float64)
+    hull = cv2.convexHull(pts.astype(np.float32))
+    solidity = n / max(float(cv2.contourArea(hull)) + 0.5 * float(cv2.arcLength(hull, True)), 1.0)
+    if not 0.2 <= solidity <= 0.65:
+        return None
+    d = pts - pts.mean(axis=0)
+    nb = 8
+    for a in np.radians(np.arange(0.0, 360.0, 7.5)):
+        major = np.array([math.cos(a), math.sin(a)])  # candidate pointing direction (image x, y down)
+        t = d @ major
+        s = d @ np.array([-major[1], major[0]])
+        length = t.max() - t.min()
+        if length < 6:
+            continue
+        edges = np.linspace(t.min(), t.max() + 1e-6, nb + 1)
+        idx = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, nb - 1)
+        counts = np.bincount(idx, minlength=nb)
+        if np.any(counts == 0):
+            continue
+        lo = np.full(nb, np.inf)
+        hi = np.full(nb, -np.inf)
+        np.minimum.at(lo, idx, s)
+        np.maximum.at(hi, idx, s)
+        ext = hi - lo
+        mid = (hi + lo) / 2
+        e_max = float(ext.max())
+        if e_max < 0.6 * length or e_max > 2.5 * length:
+            continue
+        grows = ext[::-1]  # from the apex (high t, where `major` points) to the open end
+        if grows[0] > 0.35 * e_max or grows[-1] < 0.75 * e_max:
+            continue
+        if np.mean(np.diff(grows) >= -0.08 * e_max) < 0.85 or np.abs(mid).max() > 0.15 * e_max:
+            continue  # not steadily opening, or not symmetric about this axis
+        if np.mean(np.abs(s[idx == 0]) < 0.15 * e_max) > 0.1:
+            continue  # the open end is filled: a triangle, not two strokes
+        return math.atan2(-major[1], major[0]), 0.5
+    return None
+
+
+def _cut_out_arrow(sub: np.ndarray) -> tuple[float, float] | None:
+    """(image angle, confidence) of an arrow cut out of a filled disk or square: the
+    component is compact (about as wide as high, its outline convex) and its largest
+    hole, a good share of its area, is an arrow."""
+    import cv2
+
+    h, w = sub.shape
+    if not 0.6 <= w / max(h, 1) <= 1.6:
+        return None
+    padded = np.pad(sub, 1)
+    filled = np.zeros_like(padded)
+    cnts, _ = cv2.findContours(padded, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    cv2.drawContours(filled, cnts, -1, 1, thickness=-1)
+    hull = cv2.convexHull(np.concatenate(cnts)) if cnts else None
+    if hull is None or float(filled.sum()) < 0.85 * max(float(cv2.contourArea(hull)), 1.0):
+        return None  # not a disk or a square
+    holes = (filled > 0) & (padded == 0)
+    num, lab, stats, _ = cv2.connectedComponentsWithStats(holes.astype(np.uint8), connectivity=4)
+    if num < 2:
+        return None
+    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    if stats[k, cv2.CC_STAT_AREA] < 0.15 * float(filled.sum()):
+        return None
+    ys, xs = np.nonzero(lab == k)
+    return analyze_shape(xs, ys)
+
+
 def _hole_fraction(sub: np.ndarray) -> float:
     """Share of a component's outline-enclosed area that is background (its holes)."""
     import cv2
@@ -295,9 +371,17 @@ def _hole_fraction(sub: np.ndarray) -> float:
 
 def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentation | None = None,
                 min_size: float | None = None, max_size: float | None = None,
-                min_confidence: float = 0.18) -> list[Arrow]:
+                min_confidence: float = 0.18, max_ink_offset: float = 0.6,
+                min_head: float = 0.25, chevrons: bool = True) -> list[Arrow]:
     """Arrows in a sign crop (BGR). Text boxes are masked out first and set the scale:
-    an arrow is between 0.5 and 5 text heights long unless `min_size`/`max_size` say so."""
+    an arrow is between 0.5 and 5 text heights long unless `min_size`/`max_size` say so.
+    A sign prints its arrows in the ink of its text: a glyph whose mean colour is farther
+    from the text's ink than `max_ink_offset` × the ink-to-panel contrast (a red emblem on
+    a town sign, a coloured logo) is not taken as an arrow. Nor is a glyph narrower across
+    its axis than `min_head` OCR box heights: sign arrows have heads at least about half as
+    wide as letters are high (thin strokes of a picture, rules and edges pass the shape
+    tests by chance). With `chevrons`, glyphs that are no arrow but a chevron
+    (`analyze_chevron`) count too."""
     import cv2
 
     texts = word_boxes(texts)
@@ -307,6 +391,8 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
     lo = min_size if min_size is not None else 0.5 * th
     hi = max_size if max_size is not None else 5.0 * th
     num, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    ink = seg.foreground if texts else None
+    contrast = float(np.linalg.norm(ink - seg.background)) if ink is not None else 0.0
     out: list[Arrow] = []
     for i in range(1, num):
         x, y, w, h, area = (int(v) for v in stats[i])
@@ -317,14 +403,31 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
             continue
         sub = (labels[y:y + h, x:x + w] == i).astype(np.uint8)
         if _hole_fraction(sub) > 0.08:
-            continue  # rings, outlined boxes, icons with counters: arrows are solid
+            # rings, outlined boxes, icons with counters: arrows are solid; but a disk or
+            # square with an arrow cut out of it (a circled arrow) is the arrow
+            cut = _cut_out_arrow(sub)
+            if cut is not None:
+                angle, conf = cut
+                rel = float(math.remainder(angle - math.pi / 2, 2 * math.pi))
+                out.append(Arrow((float(x), float(y), float(x + w), float(y + h)),
+                                 (x + w / 2.0, y + h / 2.0), angle, rel, conf))
+            continue
         ys, xs = np.nonzero(sub)
+        if contrast > 0 and max_ink_offset > 0:
+            colour = crop[ys + y, xs + x].reshape(-1, 3).astype(np.float32).mean(axis=0)
+            if float(np.linalg.norm(colour - ink)) > max_ink_offset * contrast:
+                continue
         res = analyze_shape(xs + x, ys + y)
+        if res is None and chevrons:
+            res = analyze_chevron(xs + x, ys + y)
         if res is None:
             continue
         angle, conf = res
         if conf < min_confidence:
             continue  # barely an arrow: pictograms (stairs, walking figures) end up here
+        across = xs * math.sin(angle) + ys * math.cos(angle)  # image y points down
+        if texts and float(across.max() - across.min()) + 1.0 < min_head * th:
+            continue
         rel = float(math.remainder(angle - math.pi / 2, 2 * math.pi))
         out.append(Arrow((float(x), float(y), float(x + w), float(y + h)),
                          (float(xs.mean() + x), float(ys.mean() + y)), angle, rel, conf))
@@ -351,3 +454,150 @@ def find_dividers(seg: Segmentation, texts: Sequence[TextBox] = (), min_frac: fl
             if resid <= max(2.0, 0.2 * th):  # thin and straight: a rule, not a blob
                 out.append((float(b0), float(b1)))
     return sorted(out, key=lambda d: d[0] + d[1] * W / 2)
+
+
+#: Arrow and chevron characters the OCR reads in place of an arrow glyph, and the image
+#: angle each points to (radians, counter-clockwise from +x, y up).
+ARROW_CHARS: dict[str, float] = {
+    **dict.fromkeys("←⟵⬅◀◄‹«<", math.pi), **dict.fromkeys("→⟶➡➔➜▶►›»>", 0.0),
+    **dict.fromkeys("↑⬆▲", math.pi / 2), **dict.fromkeys("↓⬇▼", -math.pi / 2),
+    **dict.fromkeys("↖⬉", 3 * math.pi / 4), **dict.fromkeys("↗⬈", math.pi / 4),
+    **dict.fromkeys("↙⬋", -3 * math.pi / 4), **dict.fromkeys("↘⬊", -math.pi / 4),
+}
+
+
+def text_arrows(texts: Sequence[TextBox], confidence: float = 0.6) -> list[Arrow]:
+    """Arrows the OCR read as characters ("← Hall A", "‹ 1F", a lone "→"): one `Arrow` per
+    arrow or chevron character at either end of a text box (or making up the whole box),
+    placed where the character sits along the box."""
+    out: list[Arrow] = []
+    for b in texts:
+        t = b.text.strip()
+        if not t:
+            continue
+        if sum(c in ARROW_CHARS for c in t) > 2:
+            continue  # "←←→": a row of arrows read as one box, positions unknown
+        ends = {0, len(t) - 1}
+        hits = [k for k in sorted(ends) if t[k] in ARROW_CHARS]
+        if not hits:
+            continue
+        weights = np.array([_char_weight(c) for c in t])
+        total = float(weights.sum())
+        q = np.asarray(b.quad, dtype=np.float32)  # top-left, top-right, bottom-right, bottom-left
+        for k in hits:
+            a0 = float(weights[:k].sum()) / total
+            a1 = float(weights[:k + 1].sum()) / total
+            top0, top1 = q[0] + a0 * (q[1] - q[0]), q[0] + a1 * (q[1] - q[0])
+            bot0, bot1 = q[3] + a0 * (q[2] - q[3]), q[3] + a1 * (q[2] - q[3])
+            pts = np.array([top0, top1, bot1, bot0])
+            x0, y0 = pts.min(axis=0)
+            x1, y1 = pts.max(axis=0)
+            angle = ARROW_CHARS[t[k]]
+            rel = float(math.remainder(angle - math.pi / 2, 2 * math.pi))
+            out.append(Arrow((float(x0), float(y0), float(x1), float(y1)),
+                             (float((x0 + x1) / 2), float((y0 + y1) / 2)), angle, rel, confidence))
+    return out
+
+
+def merge_arrows(glyphs: list[Arrow], read: list[Arrow]) -> list[Arrow]:
+    """Glyph arrows plus OCR-read ones where no glyph was found: the recogniser writes
+    "←" for many an arrow whatever its direction, so where the shape analysis found the
+    glyph (a read arrow's box overlaps it) the glyph's direction wins; the characters
+    fill in chevrons and arrows too small or too stylised for the shape tests."""
+    def overlap(a: Arrow, b: Arrow) -> bool:
+        return (min(a.box[2], b.box[2]) > max(a.box[0], b.box[0])
+                and min(a.box[3], b.box[3]) > max(a.box[1], b.box[1]))
+
+    return glyphs + [r for r in read if not any(overlap(r, g) for g in glyphs)]
+
+
+def _end_taper(heights: np.ndarray, start: int, step: int, full: float,
+               centres: np.ndarray | None = None) -> tuple[float, bool] | None:
+    """Walking from `start` (inside the text span) in direction `step` along the column
+    heights of a panel: (length over which the panel narrows from 85 % to 10 % of its
+    height `full`, whether the walk hit the crop's edge first); None if it never narrows.
+    With the columns' vertical `centres`, a narrowing that is not a point (not steadily
+    narrower, or drifting off the panel's middle line: a slanted edge, clutter) counts
+    as a square end (length 0)."""
+    n = heights.size
+    i = start
+    last_full = None
+    while 0 <= i < n:
+        if heights[i] >= 0.85 * full:
+            last_full = i
+        if heights[i] < 0.1 * full:
+            if last_full is None:
+                return 0.0, False
+            length = abs(i - last_full)
+            if centres is not None and length >= 2:
+                lo, hi = sorted((last_full, i - step))
+                h = heights[lo:hi + 1]
+                steady = np.mean(np.diff(h if step > 0 else h[::-1]) <= 0.05 * full) >= 0.8
+                c = centres[lo:hi + 1]
+                centred = np.nanmax(np.abs(c - centres[last_full])) <= 0.2 * full
+                if not (steady and centred and length <= 1.5 * full):
+                    return 0.0, False
+            return float(length), False
+        i += step
+    return None if last_full is None else (abs((n - 1 if step > 0 else 0) - last_full), True)
+
+
+def blade_direction(crop: np.ndarray, seg: Segmentation, box: tuple[float, float, float, float],
+                    line_height: float) -> tuple[float, float] | None:
+    """(image angle, confidence) of a finger-post blade: a panel hardly taller than its
+    line of text whose one end is pointed (it narrows over a length of a quarter of its
+    height or more) while the other is cut square. The pointed end is the direction
+    (LEFT or RIGHT as seen). None for rectangular panels, rounded plaques and when the
+    panel's colour cannot be told from its surroundings."""
+    import cv2
+
+    if seg.foreground is None or line_height <= 0:
+        return None
+    x0, y0, x1, y1 = box
+    # look only at the line's surroundings: its blade, not the rest of the post
+    wx0, wx1 = max(0, int(x0 - 8 * line_height)), min(crop.shape[1], int(x1 + 8 * line_height) + 1)
+    wy0, wy1 = max(0, int(y0 - 3 * line_height)), min(crop.shape[0], int(y1 + 3 * line_height) + 1)
+    crop = crop[wy0:wy1, wx0:wx1]
+    box = (x0 - wx0, y0 - wy0, x1 - wx0, y1 - wy0)
+    img = crop.astype(np.float32)
+    contrast = float(np.linalg.norm(seg.foreground - seg.background))
+    if contrast < 30:
+        return None
+    # the panel: its own colour (a uniform paint), with the text line itself filled in
+    panel = (np.linalg.norm(img - seg.background, axis=2) < min(0.5 * contrast, 45.0)).astype(np.uint8)
+    x0, y0, x1, y1 = box
+    panel[max(0, int(y0)):int(np.ceil(y1)) + 1, max(0, int(x0)):int(np.ceil(x1)) + 1] = 1
+    panel = cv2.morphologyEx(panel, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+    cx, cy = int(round((x0 + x1) / 2)), int(round((y0 + y1) / 2))
+    H, W = panel.shape
+    if not (0 <= cx < W and 0 <= cy < H):
+        return None
+    _, labels = cv2.connectedComponents(panel, connectivity=4)
+    lab = labels[cy, cx]
+    if lab == 0:
+        return None
+    band0, band1 = max(0, int(cy - 2.5 * line_height)), min(H, int(cy + 2.5 * line_height) + 1)
+    comp = labels[band0:band1] == lab
+    heights = comp.sum(axis=0).astype(float)
+    rows = np.arange(comp.shape[0], dtype=float)[:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        centres = (comp * rows).sum(axis=0) / heights
+    span = heights[max(0, int(x0)):min(W, int(x1) + 1)]
+    if span.size == 0:
+        return None
+    full = float(np.median(span))
+    if not 0.8 * line_height <= full <= 4.0 * line_height:
+        return None  # a big panel (or none): its ends are not a pointer
+    if (comp[0].any() or comp[-1].any()) and full >= 0.9 * (band1 - band0):
+        return None  # the panel fills the band: not a blade
+    right = _end_taper(heights, min(W - 1, int(x1)), 1, full, centres)
+    left = _end_taper(heights, max(0, int(x0)), -1, full, centres)
+    if right is None or left is None:
+        return None
+    pointed = [(t >= 0.35 * full and not edge) for t, edge in (left, right)]
+    square = [(t <= 0.12 * full and not edge) for t, edge in (left, right)]
+    if pointed[1] and (square[0] or left[1]) and not pointed[0]:
+        return 0.0, 0.75 if square[0] else 0.5
+    if pointed[0] and (square[1] or right[1]) and not pointed[1]:
+        return math.pi, 0.75 if square[1] else 0.5
+    return None
