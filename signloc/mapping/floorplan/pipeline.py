@@ -48,7 +48,9 @@ class FloorplanParams:
     (openings up to this are closed to separate rooms), ``min_area_m2`` (smallest area),
     ``hole_fill_m2`` (obstacles in corridors smaller than this are ignored), ``clutter_m``
     (strokes with a smaller extent are clutter), ``spur_m``, ``simplify_m``, ``turn_deg``,
-    ``snap_m`` (a door joins an existing centre-line node this close), ``exterior_simplify_m``.
+    ``snap_m`` (a door joins an existing centre-line node this close), ``link_max_m`` (the
+    longest straight, wall-free link from a door or a stairs place to a centre line),
+    ``exterior_simplify_m``.
     ``outline_walls`` (fill wall outlines left open — for wall-only CAD renderings; on full
     CAD sheets it also fills furniture channels and cuts corridors: false by default;
     "auto" = when the plan is downscaled more than 2×).
@@ -70,7 +72,7 @@ class FloorplanParams:
     building: str | None = None
     work_px_per_m: float = 20.0
     max_pixels: int = 12_000_000
-    ink_threshold: int = 128
+    ink_threshold: int | None = None
     walkable_color: Any = "auto"
     color_tol: float = 40.0
     wall_min_thickness_m: float = 0.15
@@ -83,6 +85,7 @@ class FloorplanParams:
     simplify_m: float = 0.4
     turn_deg: float = 35.0
     snap_m: float = 1.0
+    link_max_m: float = 15.0
     exterior_simplify_m: float = 0.5
     outline_walls: Any = False
     stairs: bool = True
@@ -113,7 +116,7 @@ class FloorplanParams:
             raise SignlocError(why, key=f"map_source.{key}")
 
         for k in ("default_px_per_m", "work_px_per_m", "wall_max_thickness_m", "door_width_m",
-                  "color_tol", "min_area_m2"):
+                  "color_tol", "min_area_m2", "link_max_m"):
             v = getattr(self, k)
             if not isinstance(v, (int, float)) or not v > 0:
                 bad(k, f"must be a positive number, got {v!r}")
@@ -125,8 +128,11 @@ class FloorplanParams:
             if (isinstance(f.default, (int, float)) and not isinstance(f.default, bool)
                     and (isinstance(v, bool) or not isinstance(v, numbers.Real) or v != v)):
                 bad(f.name, f"must be a number, got {v!r}")
-        if not 0 < int(self.ink_threshold) < 256:
-            bad("ink_threshold", "must be in 1..255")
+        if self.ink_threshold is not None and (
+                isinstance(self.ink_threshold, bool) or not isinstance(self.ink_threshold, numbers.Real)
+                or not 0 < self.ink_threshold < 256):
+            bad("ink_threshold", f"must be in 1..255 (or unset: chosen from the image), "
+                                 f"got {self.ink_threshold!r}")
         if isinstance(self.walkable_color, str) and self.walkable_color.lower() in ("auto", "none"):
             pass
         elif self.walkable_color is not None:
@@ -219,7 +225,7 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
         color = pre.detect_walkable_color(raster.rgb, raster.ink, q, p.color_tol)
     elif not (wc is None or (isinstance(wc, str) and wc.lower() == "none")):
         color = pre.parse_color(wc, key="map_source.walkable_color")
-    walkable = pre.color_mask(raster.rgb, color, p.color_tol) if color is not None else None
+    walkable = _walkable_mask(raster, color, p.color_tol)
     t["colour"] = time.perf_counter() - t0
 
     # text (and, without a given scale, a scale bar read from it)
@@ -243,7 +249,7 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
             q = raster.px_per_m
             scale_source = "scale bar"
             if color is not None:
-                walkable = pre.color_mask(raster.rgb, color, p.color_tol)
+                walkable = _walkable_mask(raster, color, p.color_tol)
     rgb = None
     quads = [np.asarray(tb.quad, np.float64) for tb in texts]
     t["ocr"] = time.perf_counter() - t0
@@ -275,15 +281,21 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
     A.classify(seg, q)
     trav = A.traversable_mask(seg, max_gap_px=(2 * p.door_width_m * q) ** 2)
     if not trav.any():
-        raise SignlocError("no walkable area found (no corridor colour and no area with several "
-                           "openings); set walkable_color or check px_per_m", path=path)
+        raise SignlocError(
+            f"no walkable area found (no corridor colour, no area with several openings) at "
+            f"{_scale_note(p, ppm)}: check px_per_m, set walkable_color = \"#rrggbb\" for a "
+            f"venue map, or lower door_width_m (now {p.door_width_m:g} m) if openings are "
+            f"narrower", path=path)
     t["areas"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     trav_s = A.fill_small_holes(trav, p.hole_fill_m2 * q * q)
     sk = centreline_graph(trav_s, q, p.spur_m, p.simplify_m, p.turn_deg)
     if sk.number_of_edges() == 0:
-        raise SignlocError("walkable area too small for a centre line", path=path)
+        raise SignlocError(
+            f"walkable area ({trav_s.sum() / q / q:.0f} m²) too small for a centre line at "
+            f"{_scale_note(p, ppm)}: check px_per_m, or set walkable_color / lower door_width_m "
+            f"(now {p.door_width_m:g} m) so that corridors are not sealed", path=path)
     t["skeleton"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -297,11 +309,17 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
 
     t0 = time.perf_counter()
     frame = Frame(q, float(p.north_deg), (float(p.origin[0]), float(p.origin[1])), float(p.z))
-    fg = FloorGraph(frame, str(p.floor), p.building)
+    # barriers of links through walkable space: walls and the strokes outside it (thin
+    # walls, glazing, partitions); strokes drawn on walkable space (door swings, fire
+    # doors, labels) are not
+    fg = FloorGraph(frame, str(p.floor), p.building, walls=walls | (lines & ~trav_s),
+                    link_max_m=p.link_max_m, door_end_m=0.5)
     fg.add_centrelines(sk)
     labels = _labels_in_areas(seg, texts)
-    stair_of_area = _stairs_in_areas(seg, stairs)
+    stair_of_area = {i: s for i, s in _stairs_in_areas(seg, stairs).items()
+                     if P._flight_sized(seg.areas[i].polygon, q, 0.8, 1.5)}
     place_of: dict[int, Any] = {}
+    rooms_px: dict[int, tuple[float, float]] = {}
     for i, a in sorted(seg.areas.items()):
         label = labels.get(i)
         cat = P.category_from_label(label)
@@ -319,26 +337,36 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
         wpoly = frame.geom(a.polygon)
         rp = _room_point(a.polygon)
         xy = frame.xy(np.array([[rp.x, rp.y]]))[0]
+        rooms_px[i] = (rp.x, rp.y)
         place_of[i] = fg.add_place((float(xy[0]), float(xy[1])), wpoly.simplify(0.1), label, cat,
                                    area_m2=round(a.area_px / q / q, 2))
+    dropped_links = 0
+    # a plan that names its rooms: most rooms hold a label (street and building names
+    # around an unlabelled room-finder map do not make it one)
+    rooms = [i for i, a in seg.areas.items() if not a.traversable]
+    rooms_labelled = bool(rooms) and sum(1 for i in rooms if labels.get(i)) >= 0.3 * len(rooms)
     for d in doors:
         if d.room not in place_of:
             continue
         cat = fg.graph.node(place_of[d.room]).get("category")
         if d.assumed and (p.assume_doors == "none" or (
-                p.assume_doors == "labelled" and labels and not labels.get(d.room)
+                p.assume_doors == "labelled" and rooms_labelled and not labels.get(d.room)
                 and cat not in ("stairs", "lift", "escalator"))):
             continue
         xy = frame.xy(np.array([d.xy]))[0]
         pcat = cat if cat in ("stairs", "lift", "escalator") else "door"
+        if not d.assumed and not _inside_room(seg.areas[d.room].polygon, rooms_px[d.room], d.xy, q):
+            dropped_links += 1  # the room's centre does not see this door: no edge through a wall
+            continue
         fg.add_portal(place_of[d.room], (float(xy[0]), float(xy[1])), pcat, p.snap_m,
                       assumed=True if d.assumed else None)
+    _add_room_doors(fg, seg, place_of, rooms_px, frame, q)
     # stairs drawn inside traversable space (venue maps): places of their own
     for poly in stairs:
         if any(poly.intersection(seg.areas[i].polygon).area > 0.3 * poly.area
                for i in stair_of_area.keys()):
             continue
-        _add_open_stairs(fg, frame, poly, p)
+        _add_open_stairs(fg, frame, poly, p, seg, place_of)
     exterior = _exterior(seg, walls, frame, p.exterior_simplify_m)
     fg.add_floor(exterior)
     graph = fg.graph
@@ -349,6 +377,7 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
         "scale_bar": bar, "north_deg": float(p.north_deg),
         "work_px_per_m": q, "walkable_color": list(color) if color else None,
         "image": str(path) if path else None, "image_shape": list(raster.original_shape),
+        "ink_threshold": raster.ink_threshold, "doors_unreachable": dropped_links,
     })
     if scale_source == "assumed":
         graph.meta.setdefault("warnings", []).append(
@@ -356,6 +385,55 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
     t["graph"] = time.perf_counter() - t0
     return Extraction(graph, raster, walls, lines, walkable, color, seg, trav_s, stairs, texts,
                       frame, t)
+
+
+def _add_room_doors(fg: FloorGraph, seg: A.Segmentation, place_of: dict[int, Any],
+                    rooms_px: dict[int, tuple[float, float]], frame: Frame, q: float,
+                    min_opening_m: float = 0.4) -> int:
+    """Doors between two rooms (an office reached through another, a stair core off a
+    lobby): the gap joining exactly two rooms and no traversable area becomes a portal
+    with access edges to both (each straight and inside its room). Returns how many."""
+    n = 0
+    for touched, (rr, cc) in A.gap_contacts(seg):
+        ids = sorted({int(t) for t in touched if int(t) in seg.areas})
+        if (len(ids) != 2 or any(seg.areas[i].traversable for i in ids)
+                or any(i not in place_of for i in ids) or len(rr) < min_opening_m * q):
+            continue
+        door = (float(cc.mean()), float(rr.mean()))
+        if not all(_inside_room(seg.areas[i].polygon, rooms_px[i], door, q) for i in ids):
+            continue
+        xy = frame.xy(np.array([door]))[0]
+        pid = fg.add_node(fg.new_id("d"), "portal", (float(xy[0]), float(xy[1])), category="door",
+                          between="rooms")
+        for i in ids:
+            fg.graph.add_edge(place_of[i], pid, "access")
+            fg.graph.add_edge(pid, place_of[i], "access")
+        n += 1
+    return n
+
+
+def _inside_room(poly: Polygon, centre: tuple[float, float], door: tuple[float, float],
+                 px_per_m: float, door_m: float = 0.5) -> bool:
+    """Whether the straight access edge from a room's centre to its door stays in the room
+    (its outline, symbols and labels ignored; the door's own wall, `door_m`, allowed)."""
+    from shapely.geometry import LineString
+
+    shell = Polygon(poly.exterior).buffer(door_m * px_per_m)
+    return shell.contains(LineString([centre, door]))
+
+
+def _scale_note(p: FloorplanParams, ppm: float) -> str:
+    return f"{ppm:g} px/m" + ("" if p.px_per_m else " (assumed: px_per_m not given)")
+
+
+def _walkable_mask(raster: pre.Raster, color, tol: float, bridge_m: float = 0.25):
+    """The walkable-colour mask, closed over thin strokes drawn across it (fire doors,
+    door swings, segment lines: at room-finder scales every stroke is wall-thick)."""
+    if color is None:
+        return None
+    m = pre.color_mask(raster.rgb, color, tol)
+    r = max(1.5, bridge_m * raster.px_per_m)
+    return m | (A._cv_morph(m, "close", r) & (raster.ink > 0))
 
 
 def _labels_in_areas(seg: A.Segmentation, texts: list) -> dict[int, str]:
@@ -419,26 +497,60 @@ def _stairs_in_areas(seg: A.Segmentation, stairs: list[Polygon]) -> dict[int, Po
     return out
 
 
-def _add_open_stairs(fg: FloorGraph, frame: Frame, poly: Polygon, p: FloorplanParams) -> None:
-    """A stair flight drawn in open traversable space: a stairs place and its portal."""
+def _add_open_stairs(fg: FloorGraph, frame: Frame, poly: Polygon, p: FloorplanParams,
+                     seg: A.Segmentation | None = None,
+                     place_of: dict[int, Any] | None = None) -> None:
+    """A stair flight drawn in open space: a stairs place and its portal, linked to the
+    centre line it sees, else through the room it opens onto (a lift lobby)."""
     from shapely.ops import nearest_points
 
     wpoly = frame.geom(poly)
     c = wpoly.centroid
     place = fg.add_place((c.x, c.y), wpoly.simplify(0.1), "Stairs", "stairs", detected="hatching")
-    hub = fg.attach((c.x, c.y), p.snap_m)
+    if _stairs_via_room(fg, frame, poly, place, seg, place_of):
+        return
+    near = fg.nearest_point((c.x, c.y))
+    if near is None:
+        return
+    # the portal on the flight's edge facing the centre line (the treads are no wall to
+    # the stairs' own access edge), then a wall-free link from there
+    near_pt = Point(near)
+    q = near_pt if wpoly.contains(near_pt) else nearest_points(wpoly.exterior, near_pt)[0]
+    hub = fg.attach((q.x, q.y), p.snap_m)
     if hub is None:
         return
-    hp = fg.graph.node(hub)["pos"]
-    hub_pt = Point(hp[0], hp[1])
-    if wpoly.contains(hub_pt):
-        q = hub_pt
-    else:
-        q = nearest_points(wpoly.exterior, hub_pt)[0]
     pid = fg.add_node(fg.new_id("d"), "portal", (q.x, q.y), category="stairs")
     fg.graph.add_edge(place, pid, "access")
     fg.graph.add_edge(pid, place, "access")
     fg.graph.add_path(pid, hub)
+
+
+def _stairs_via_room(fg: FloorGraph, frame: Frame, poly: Polygon, place: Any,
+                     seg: A.Segmentation | None, place_of: dict[int, Any] | None,
+                     reach_m: float = 0.5) -> bool:
+    """Join a stairs place to the room (not a corridor) it adjoins most, when that room is
+    reachable itself: a portal on their common edge with access edges to both."""
+    from shapely.ops import nearest_points
+
+    if seg is None or not place_of:
+        return False
+    grown = poly.buffer(reach_m * frame.px_per_m)
+    cands = sorted(((grown.intersection(seg.areas[i].polygon).area, i) for i in place_of
+                    if not seg.areas[i].traversable and seg.areas[i].polygon.intersects(grown)),
+                   reverse=True)
+    # the room must be reached itself (it has a door); else try the centre line
+    best = next((i for area, i in cands if area > 0 and any(
+        d["kind"] == "access" for _, _, d in fg.graph.g.out_edges(place_of[i], data=True))), None)
+    if best is None:
+        return False
+    room = place_of[best]
+    a, b = nearest_points(poly, seg.areas[best].polygon)
+    xy = frame.xy(np.array([[(a.x + b.x) / 2, (a.y + b.y) / 2]]))[0]
+    pid = fg.add_node(fg.new_id("d"), "portal", (float(xy[0]), float(xy[1])), category="stairs")
+    for n in (place, room):
+        fg.graph.add_edge(n, pid, "access")
+        fg.graph.add_edge(pid, n, "access")
+    return True
 
 
 def _exterior(seg: A.Segmentation, walls: np.ndarray, frame: Frame, tol_m: float):
