@@ -12,7 +12,14 @@ import httpx
 import pytest
 
 from signloc.graph.io_json import read_json
-from tests.webapp_helpers import campus_json, campus_run, edit_state, running
+from tests.webapp_helpers import (
+    campus_json,
+    campus_run,
+    edit_state,
+    image_run,
+    plan_view,
+    running,
+)
 
 
 @pytest.fixture()
@@ -167,6 +174,9 @@ def test_stale_revision_is_refused(campus_app):
     ([{"op": "set", "ids": [0], "attrs": {"kind": "castle"}}], "unknown kind"),
     ([{"op": "set", "ids": [0], "attrs": {"pos": [0, 0]}}], "cannot set pos"),
     ([{"op": "set", "ids": [0], "attrs": {"aliases": "x"}}], "aliases"),
+    ([{"op": "set", "ids": [0], "attrs": {"polygon": "POLYGON ((0 0, 1 1"}}], "not valid WKT"),
+    ([{"op": "set", "ids": [0], "attrs": {"polygon": "POLYGON ((0 0, 2 2, 2 0, 0 2, 0 0))"}}],
+     "not a valid area (Self-intersection"),
     ([{"op": "connect", "connector": 0, "nodes": [1]}], "not a vertical connector"),
     ([{"op": "teleport"}], "unknown op"),
     # a good edit before a bad one is rolled back too
@@ -450,6 +460,107 @@ def test_viewer_shows_the_image_of_an_image_event(tmp_path, campus):
         img = c.get("/" + f["image"])
         assert img.status_code == 200 and img.headers["content-type"] == "image/png"
         assert c.get("/api/run/image/1").status_code == 404
+
+
+def test_viewer_shows_the_cues_the_pipeline_read_from_an_image(tmp_path, campus):
+    """Rendered sign images read by the real pipeline inside `localize`: the particle file
+    records each frame's cues, and the viewer serves them (recorded, re-run, or re-read)."""
+    from signloc.config import load_config
+    from signloc.webapp.replay import load_replay
+    from signloc.webapp.server import AppState
+    from signloc.webapp.session import EditSession
+
+    run = image_run(tmp_path)
+    lines = [json.loads(s) for s in run["particles"].read_text().splitlines()]
+    assert [ln["event"] for ln in lines] == sorted(run["truth"])
+    for ln in lines:
+        cues = ln["cues"]
+        assert cues and all(c["place"] in campus for c in cues)
+        read = " ".join(f"{c['raw']} {c['label']}".lower() for c in cues)
+        shown = [t["label"].lower() for t in run["truth"][ln["event"]]]
+        assert sum(t in read for t in shown) >= len(shown) / 2, (shown, read)
+        assert all(sum(c["directions"].values()) == pytest.approx(1.0, abs=1e-3) for c in cues)
+    recorded = {ln["event"]: ln["cues"] for ln in lines}
+
+    replay = load_replay(campus, run["sequence"], run["results"], run["particles"])
+    assert not replay.warnings
+    state = AppState(EditSession(campus, None, readonly=True), replay=replay)
+    with running(state) as url:
+        c = httpx.Client(base_url=url, headers={"X-Signloc-Token": state.token})
+        frames = c.get("/api/run").json()["frames"]
+    assert [f["type"] for f in frames] == ["image", "image"]
+    assert {f["event"]: f["cues"] for f in frames} == recorded
+    assert all(f["cues_from"] == "file" for f in frames)
+
+    # the viewer's re-run (same config and seed) reads the same cues and keeps them
+    cfg = load_config(None)
+    cfg.set("sign_parser.plugin", "offline")
+    again = load_replay(campus, run["sequence"], run["results"], config=cfg)
+    assert again.source == "rerun" and not again.warnings
+    assert {f["event"]: f["cues"] for f in again.frames} == recorded
+    assert all(f["cues_from"] == "rerun" for f in again.frames)
+
+    # an older particle file without cues: the sign pipeline reads the images again
+    old = tmp_path / "old_particles.jsonl"
+    old.write_text("".join(json.dumps({k: v for k, v in ln.items() if k != "cues"}) + "\n"
+                           for ln in lines))
+    reread = load_replay(campus, run["sequence"], run["results"], old, config=cfg)
+    assert {f["event"]: f["cues"] for f in reread.frames} == recorded
+    assert all(f["cues_from"] == "pipeline" for f in reread.frames)
+    assert "does not record the cues of 2 image events" in reread.warnings[0]
+
+
+def test_recorded_cues_that_are_malformed_name_file_and_line(tmp_path, campus):
+    from signloc.errors import SignlocError
+    from signloc.webapp.replay import load_replay
+
+    (tmp_path / "seq.jsonl").write_text('{"type": "image", "path": "sign.png"}\n')
+    (tmp_path / "res.jsonl").write_text(
+        '{"event": 0, "node": 0, "x": 1.0, "y": 2.0, "z": 0.0, "heading": 0.5, '
+        '"confidence": 0.3, "converged": false}\n')
+    (tmp_path / "parts.jsonl").write_text(
+        '{"event": 0, "nodes": [0], "mass": [1.0], "heading": [0.1], "concentration": [1.0], '
+        '"cues": [{"label": "Canteen"}]}\n')
+    with pytest.raises(SignlocError, match="needs a label and directions") as exc:
+        load_replay(campus, tmp_path / "seq.jsonl", tmp_path / "res.jsonl", tmp_path / "parts.jsonl")
+    assert "parts.jsonl:1:" in str(exc.value)
+
+
+def test_viewer_shows_a_plan_behind_the_run(tmp_path):
+    run, state = plan_view(tmp_path)
+    with running(state) as url:
+        c = httpx.Client(base_url=url, headers={"X-Signloc-Token": state.token})
+        g = _graph(c)
+        assert g["readonly"] and g["replay"]
+        (plan,) = g["plans"]
+        assert plan["layer"] is None and (plan["width"], plan["height"]) == (1200, 1300)
+        assert plan["affine"] == [[0.1, 0.0, 0.0], [0.0, -0.1, 0.0]]
+        img = c.get("/" + plan["url"])
+        assert img.status_code == 200 and img.content == run["plan"].read_bytes()
+        assert len(c.get("/api/run").json()["frames"]) == 4
+        # the plan's walls are known, so the validation checks edges against them
+        assert c.get("/api/validate").json()["walls_checked"]
+
+
+@pytest.mark.parametrize("extra, problem", [
+    (["--plan", "{tmp}/plan.png"], "--plan needs --px-per-m"),
+    (["--px-per-m", "10"], "--px-per-m goes with --plan"),
+    (["--plan", "{tmp}/nope.png", "--px-per-m", "10"], "file not found"),
+    (["--plan", "{tmp}/bad.png", "--px-per-m", "10"], "not a readable image"),
+    (["--plan", "{tmp}/plan.png", "--px-per-m", "-3"], "--px-per-m must be a positive"),
+    (["--venue", "{tmp}/none.toml"], "none.toml"),
+])
+def test_view_refuses_a_bad_plan_before_replaying(tmp_path, extra, problem):
+    from PIL import Image
+
+    Image.new("RGB", (20, 20)).save(tmp_path / "plan.png")
+    (tmp_path / "bad.png").write_bytes(b"not an image")
+    cmd = ["view", "--sequence", "{tmp}/none.jsonl", "--results", "{tmp}/none.jsonl", *extra]
+    r = subprocess.run([sys.executable, "-m", "signloc",
+                        *[a.replace("{tmp}", str(tmp_path)) for a in cmd]],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and problem in r.stderr, r.stderr
+    assert "none.jsonl" not in r.stderr  # the plan is checked first
 
 
 def test_view_command_serves_a_run(tmp_path):

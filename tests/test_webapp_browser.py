@@ -18,7 +18,9 @@ from tests.webapp_helpers import (
     campus_run,
     chromium_page,
     edit_state,
+    image_run,
     not_blank,
+    plan_view,
     running,
 )
 
@@ -255,6 +257,187 @@ def test_viewer_steps_through_a_run(tmp_path, campus):
         assert f"node {last['estimate']['node']}" in text
         assert ("converged" in text) == last["converged"]
         _shot(page, tmp_path, "viewer_last")
+        assert page.errors == []
+
+
+def test_viewer_shows_an_image_events_cues(tmp_path, campus):
+    """Sign images read by the real pipeline during `localize`: the panel shows the image
+    and the cues read from it, and a cue's place is a click away."""
+    from signloc.webapp.replay import load_replay
+    from signloc.webapp.server import AppState
+    from signloc.webapp.session import EditSession
+
+    run = image_run(tmp_path)
+    replay = load_replay(campus, run["sequence"], run["results"], run["particles"])
+    state = AppState(EditSession(campus, None, readonly=True), replay=replay)
+    with running(state) as url, chromium_page() as page:
+        _open(page, url, state.token)
+        for k, f in enumerate(replay.frames):
+            if k:
+                page.click("#next")
+                page.wait_for_function(f"document.getElementById('frame-label').textContent === '{k + 1} / 2'")
+            text = page.inner_text("#frame")
+            assert "(image)" in text and "read from the image by the sign pipeline" in text
+            assert f["cues"] and all(c["label"] in text for c in f["cues"])
+            raw = next(c["raw"] for c in f["cues"] if c["raw"] != c["label"])
+            assert f"read “{raw}”" in text
+            page.wait_for_function("() => { const i = document.querySelector('#frame img');"
+                                   " return i && i.complete && i.naturalWidth > 0; }")
+        _shot(page, tmp_path, "viewer_image_cues")
+        # a click on a cue shows the place its label snapped to
+        place = replay.frames[-1]["cues"][0]["place"]
+        page.click("#frame .cue[data-place='0']")
+        assert page.evaluate("[...app.sel]") == [("i" if isinstance(place, int) else "s") + str(place)]
+        sx, sy = page.evaluate("(id) => app.screenOf(id)", place)
+        box = page.locator("#map").bounding_box()
+        assert abs(sx - (box["x"] + box["width"] / 2)) < 2 and abs(sy - (box["y"] + box["height"] / 2)) < 2
+        assert page.errors == []
+
+
+def test_dragging_draws_only_the_dragged_nodes(tmp_path):
+    """A drag draws the rest of the graph once, then per frame only the dragged nodes and
+    their edges over it; what it shows equals a full drawing of the same state."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    state = edit_state(campus_json(tmp_path))
+    with running(state) as url, chromium_page() as page:
+        _open(page, url, state.token)
+        a = _lonely_node(page)
+        b = _lonely_node(page, exclude=[a])
+        sx, sy = page.evaluate("(id) => app.screenOf(id)", a)
+        page.mouse.click(sx, sy)
+        bx, by = page.evaluate("(id) => app.screenOf(id)", b)
+        page.keyboard.down("Shift")
+        page.mouse.click(bx, by)
+        page.keyboard.up("Shift")
+        assert page.evaluate("app.sel.size") == 2
+        page.mouse.move(sx, sy)
+        page.mouse.down()
+        page.evaluate("() => new Promise((ok) => requestAnimationFrame(() => requestAnimationFrame(ok)))")
+        before = page.evaluate("app.staticDraws")
+        for i in range(1, 21):
+            page.mouse.move(sx + 4 * i, sy + 2 * i)
+            page.evaluate("() => new Promise(requestAnimationFrame)")
+        frames = page.evaluate("app.drawCount")
+        assert page.evaluate("app.staticDraws") - before <= 1, "a drag frame redrew everything"
+        assert page.evaluate("(id) => app.screenOf(id)", a) == pytest.approx([sx + 80, sy + 40], abs=0.5)
+        cheap = page.screenshot()
+        page.evaluate("() => { const d = app.drag; app.drag = null; draw(); app.drag = d; }")
+        full = page.screenshot()
+        assert page.evaluate("app.drawCount") > frames
+        page.mouse.up()
+        _wait_rev(page, 1)
+        assert page.errors == []
+    a1, a2 = (np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int) for png in (cheap, full))
+    differ = np.abs(a1 - a2).max(axis=2) > 40
+    assert differ.mean() < 0.002, f"{differ.sum()} pixels differ from a full drawing"
+    (tmp_path / "drag.png").write_bytes(cheap)
+
+
+def test_draw_and_replace_a_places_polygon(tmp_path):
+    from shapely import wkt
+    from shapely.geometry import Point
+
+    path = campus_json(tmp_path)
+    state = edit_state(path)
+    graph = state.session.graph
+    with running(state) as url, chromium_page() as page:
+        _open(page, url, state.token)
+        a = next(n for n, d in graph.g.nodes(data=True)
+                 if d["kind"] == "place" and d.get("floor") == "COM3_L1" and d.get("polygon"))
+        old = graph.node(a)["polygon"]
+        x, y, _ = graph.node(a)["pos"]
+        page.evaluate("([id, x, y]) => { jumpTo('COM 3/COM3_L1', x, y, [id]); app.view.s = 8; redraw(); }",
+                      [a, x, y])
+        sx, sy = page.evaluate("(id) => app.screenOf(id)", a)
+        assert page.inner_text("#draw-poly") == "Redraw polygon"
+        page.click("#draw-poly")
+        corners = [(-40, -30), (40, -30), (40, 30)]
+        for dx, dy in corners:
+            page.mouse.click(sx + dx, sy + dy)
+        page.mouse.dblclick(sx - 40, sy + 30)  # the last vertex; closes the polygon
+        _wait_rev(page, 1)
+        poly = wkt.loads(graph.node(a)["polygon"])
+        scale = page.evaluate("app.view.s")
+        assert len(poly.exterior.coords) == 5  # 4 vertices, closed
+        assert poly.area == pytest.approx(80 * 60 / scale ** 2, rel=0.02)
+        assert poly.contains(Point(graph.node(a)["pos"][:2]))
+        assert page.evaluate("(id) => app.nodes.get('i' + id).rings[0].length", a) == 5
+        _shot(page, tmp_path, "editor_polygon")
+
+        # undo brings the old polygon back, redo the drawn one
+        page.keyboard.press("Control+z")
+        _wait_rev(page, 2)
+        assert graph.node(a).get("polygon") == old
+        page.keyboard.press("Control+y")
+        _wait_rev(page, 3)
+        assert wkt.loads(graph.node(a)["polygon"]).equals(poly)
+
+        # P starts drawing again; Escape cancels without an edit; a polygon needs 3 vertices
+        page.keyboard.press("p")
+        page.mouse.click(sx - 10, sy - 10)
+        page.mouse.dblclick(sx + 10, sy - 10)
+        assert "at least 3 vertices" in page.inner_text("#status")
+        page.keyboard.press("Escape")
+        assert page.evaluate("app.poly") is None and page.evaluate("app.rev") == 3
+
+        # a polygon whose edges cross is refused by the server, the graph keeps its polygon
+        page.click("#draw-poly")
+        for dx, dy in [(-30, -30), (30, 30), (30, -30)]:
+            page.mouse.click(sx + dx, sy + dy)
+        page.mouse.dblclick(sx - 30, sy + 30)
+        page.wait_for_function("document.getElementById('status').textContent.includes('Self-intersection')")
+        assert wkt.loads(graph.node(a)["polygon"]).equals(poly)
+
+        # remove it, undo that, save
+        page.click("#del-poly")
+        _wait_rev(page, 4)
+        assert "polygon" not in graph.node(a)
+        page.keyboard.press("Control+z")
+        _wait_rev(page, 5)
+        page.keyboard.press("Control+s")
+        page.wait_for_function("document.getElementById('status').textContent.startsWith('saved')")
+        assert page.errors == []
+    assert wkt.loads(read_json(path).node(a)["polygon"]).equals(poly)
+
+
+def _pixel(png: bytes, x: float, y: float) -> tuple[int, int, int]:
+    import io
+
+    from PIL import Image
+
+    return Image.open(io.BytesIO(png)).convert("RGB").getpixel((round(x), round(y)))
+
+
+def test_viewer_draws_the_plan_behind_the_run(tmp_path):
+    from tests.webapp_helpers import PLAN_MARK
+
+    run, state = plan_view(tmp_path)
+    with running(state) as url, chromium_page() as page:
+        _open(page, url, state.token)
+        page.wait_for_function("app.plans.length === 1 && app.plans[0].img.complete")
+        page.evaluate("() => { app.view.s = 6; redraw(); }")
+        page.wait_for_timeout(100)
+        png = _shot(page, tmp_path, "viewer_plan")
+        # the plan's magenta block shows where its pixels say it lies, under the run
+        mx0, mx1, my0, my1 = PLAN_MARK
+        centre = page.evaluate("([x, y]) => { app.view.cx = x; app.view.cy = y; redraw(); "
+                               "const r = document.getElementById('map').getBoundingClientRect();"
+                               " return [r.left + app.cw / 2, r.top + app.ch / 2]; }",
+                               [(mx0 + mx1) / 2, (my0 + my1) / 2])
+        page.wait_for_timeout(100)
+        png = page.screenshot()
+        r, g, b = _pixel(png, *centre)
+        assert r > 230 and g < 90 and b > 230, (r, g, b)
+        off = _pixel(png, centre[0] + 6 * 6, centre[1])  # 6 m east: the plan's background
+        assert off[1] > 200, off
+        # the estimate is drawn over the plan
+        page.click("#next")
+        page.wait_for_function("document.getElementById('frame-label').textContent === '2 / 4'")
+        _shot(page, tmp_path, "viewer_plan_frame2")
         assert page.errors == []
 
 

@@ -50,6 +50,7 @@ class GNode {
     this.label = r.label ?? null; this.aliases = r.aliases ?? null; this.category = r.category ?? null;
     this.floor = r.floor ?? null; this.building = r.building ?? null;
     this.rings = r.rings ?? null; this.has_polygon = !!r.has_polygon;
+    this.hide = false; // being dragged: left out of the drag's background bitmap
   }
 }
 
@@ -246,9 +247,9 @@ function drawPolygons(nodes, alpha) {
 }
 
 // The edges touching the current layer, or (others) those that do not.
-function drawSegments(others, alpha) {
-  const groups = {}, layer = app.layer;
-  for (const sg of app.segs) {
+function drawSegments(others, alpha, segments) {
+  const groups = {}, layer = app.layer, hiding = app.hiding;
+  for (const sg of segments || app.segs) {
     const on = sg.a.layer === layer || sg.b.layer === layer;
     if (others === on) continue;
     const g = sg.vertical ? "vertical" : sg.kind;
@@ -258,6 +259,7 @@ function drawSegments(others, alpha) {
     ctx.beginPath();
     const v = app.view, W2 = app.cw / 2, H2 = app.ch / 2;
     for (const sg of segs) { // toScreen inlined: this loop runs over every edge
+      if (hiding && (sg.a.hide || sg.b.hide)) continue;
       const p = sg.a.pos, q = sg.b.pos;
       const x0 = (p[0] - v.cx) * v.s + W2, y0 = (v.cy - p[1]) * v.s + H2;
       const x1 = (q[0] - v.cx) * v.s + W2, y1 = (v.cy - q[1]) * v.s + H2;
@@ -278,7 +280,7 @@ function nodeRadius(n) { return n.kind === "place" || n.kind === "portal" ? 4 : 
 function drawNodes(nodes, alpha) {
   const byKind = {}, v = app.view, W = app.cw, H = app.ch;
   for (const n of nodes) {
-    if (n.kind === "floor" || n.kind === "world") continue;
+    if (n.kind === "floor" || n.kind === "world" || (app.hiding && n.hide)) continue;
     const x = (n.pos[0] - v.cx) * v.s + W / 2, y = (v.cy - n.pos[1]) * v.s + H / 2;
     if (x < -10 || y < -10 || x > W + 10 || y > H + 10) continue;
     (byKind[n.kind] = byKind[n.kind] || []).push(n);
@@ -304,7 +306,7 @@ function drawLabels(nodes) {
   ctx.font = "11px system-ui, sans-serif"; ctx.textBaseline = "middle";
   const taken = []; // placed label boxes: skip labels that would overlap
   for (const n of nodes) {
-    if (!n.label || n.kind === "floor" || n.kind === "world" || !visible(n, 0)) continue;
+    if (!n.label || n.kind === "floor" || n.kind === "world" || (app.hiding && n.hide) || !visible(n, 0)) continue;
     const [x, y] = toScreen(n.pos[0], n.pos[1]);
     const text = n.label.length > 28 ? n.label.slice(0, 27) + "…" : n.label;
     const w = ctx.measureText(text).width, bx = x + 6, by = y - 7;
@@ -376,7 +378,9 @@ function draw() {
   const dpr = window.devicePixelRatio || 1;
   ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
   ctx.clearRect(0, 0, app.cw, app.ch);
-  if (moving() && cache.valid && app.lastFullMs > FAST_ABOVE_MS) {
+  if (app.drag && app.drag.moved) {
+    drawDragFrame(dpr);
+  } else if (moving() && cache.valid && app.lastFullMs > FAST_ABOVE_MS) {
     blitCache(dpr);
   } else {
     drawStatic(dpr);
@@ -388,11 +392,57 @@ function draw() {
   }
   if (app.readonly) drawRun();
   drawSelection();
+  drawPolygonDraft();
   drawScaleBar();
   app.lastDrawMs = performance.now() - t0; app.drawCount += 1;
 }
 
+// While nodes are dragged, everything else is drawn once into a bitmap (at the drag's first
+// frame, again only if the view changes); each frame copies it and draws the dragged nodes,
+// their edges and labels on top: the cost follows the selection, not the graph.
+const dragBase = { canvas: document.createElement("canvas"), view: null };
+
+function sameView(a) {
+  const v = app.view;
+  return a && a.cx === v.cx && a.cy === v.cy && a.s === v.s && a.cw === app.cw && a.ch === app.ch
+    && a.layer === app.layer && a.others === $("others").checked;
+}
+
+function drawDragFrame(dpr) {
+  const d = app.drag;
+  if (!d.nodes) {
+    d.nodes = [...d.orig.keys()].map((k) => app.nodes.get(k)).filter(Boolean);
+    for (const n of d.nodes) n.hide = true;
+    d.segs = app.segs.filter((sg) => sg.a.hide || sg.b.hide);
+  }
+  if (!sameView(dragBase.view)) {
+    app.hiding = true;
+    try { drawStatic(dpr); } finally { app.hiding = false; }
+    dragBase.canvas.width = canvas.width; dragBase.canvas.height = canvas.height;
+    dragBase.canvas.getContext("2d").drawImage(canvas, 0, 0);
+    dragBase.view = { ...app.view, cw: app.cw, ch: app.ch, layer: app.layer, others: $("others").checked };
+  } else {
+    ctx.setTransform(1, 0, 0, 1, 0, 0);
+    ctx.drawImage(dragBase.canvas, 0, 0);
+    ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
+  }
+  const here = d.nodes.filter((n) => n.layer === app.layer);
+  if ($("others").checked) {
+    drawSegments(true, 0.12, d.segs);
+    drawNodes(d.nodes.filter((n) => n.layer !== app.layer), 0.15);
+  }
+  drawSegments(false, 0.9, d.segs);
+  drawNodes(here, 1);
+  drawLabels(here);
+}
+
+function endDrag(d) {
+  for (const n of d.nodes || []) n.hide = false;
+  dragBase.view = null;
+}
+
 function drawStatic(dpr) {
+  app.staticDraws = (app.staticDraws || 0) + 1;
   drawPlans(dpr);
   const here = app.byLayer ? app.byLayer.get(app.layer) || [] : [];
   if ($("others").checked && app.byLayer) {
@@ -464,12 +514,63 @@ async function addNodeAt(wx, wy) {
   return added || null;
 }
 
+// ----- drawing a place's polygon: click the vertices, double-click (or click the first
+// vertex) to close; the polygon replaces the node's (one undoable edit). Escape cancels.
+function startPolygon(n) {
+  if (!n || app.readonly) return;
+  setTool("select");
+  app.poly = { node: key(n.id), pts: [] };
+  canvas.style.cursor = "crosshair";
+  status(`polygon of ${n.label || n.id}: click the vertices, double-click to close (Escape cancels)`);
+  redraw();
+}
+
+function cancelPolygon() { if (app.poly) { app.poly = null; canvas.style.cursor = "default"; status("polygon cancelled"); redraw(); } }
+
+function polygonWkt(pts) {
+  const ring = [...pts, pts[0]].map(([x, y]) => `${x.toFixed(3)} ${y.toFixed(3)}`).join(", ");
+  return `POLYGON ((${ring}))`;
+}
+
+async function closePolygon() {
+  const pl = app.poly, n = pl && app.nodes.get(pl.node);
+  if (!pl) return;
+  // a double-click also clicked twice: drop vertices within a few pixels of the one before
+  const pts = pl.pts.filter((p, i) => i === 0 || Math.hypot(...sub(toScreen(...p), toScreen(...pl.pts[i - 1]))) > 3);
+  if (pts.length < 3) { status("a polygon needs at least 3 vertices", "error"); return; }
+  app.poly = null; canvas.style.cursor = "default";
+  if (n) await edit([{ op: "set", ids: [n.id], attrs: { polygon: polygonWkt(pts) } }], `polygon of ${n.label || n.id} set (${pts.length} vertices)`);
+  redraw();
+}
+
+function sub(a, b) { return [a[0] - b[0], a[1] - b[1]]; }
+
+function polygonClick(px, py) {
+  const pl = app.poly;
+  if (pl.pts.length >= 3 && Math.hypot(...sub(toScreen(...pl.pts[0]), [px, py])) <= HIT_PX) { closePolygon(); return; }
+  pl.pts.push(toWorld(px, py)); redraw();
+}
+
+function drawPolygonDraft() {
+  const pl = app.poly; if (!pl) return;
+  const pts = pl.pts.map((p) => toScreen(...p));
+  ctx.strokeStyle = "#2b6cb0"; ctx.fillStyle = "rgba(43,108,176,0.15)"; ctx.lineWidth = 2;
+  ctx.beginPath();
+  pts.forEach(([x, y], i) => (i ? ctx.lineTo(x, y) : ctx.moveTo(x, y)));
+  if (app.mouse && pts.length) ctx.lineTo(app.mouse[0], app.mouse[1]);
+  if (pts.length >= 2) { ctx.closePath(); ctx.fill(); }
+  ctx.setLineDash([5, 4]); ctx.stroke(); ctx.setLineDash([]);
+  ctx.fillStyle = "#2b6cb0";
+  for (const [x, y] of pts) ctx.fillRect(x - 3, y - 3, 6, 6);
+}
+
 function selectOnly(n) { app.sel = new Set(n ? [key(n.id)] : []); app.selEdge = null; showProps(); redraw(); }
 
 canvas.addEventListener("mousedown", async (ev) => {
   const r = canvas.getBoundingClientRect(), px = ev.clientX - r.left, py = ev.clientY - r.top;
-  const hit = nodeAt(px, py);
   if (ev.button !== 0) return;
+  if (app.poly) { polygonClick(px, py); return; }
+  const hit = nodeAt(px, py);
   if (!app.readonly && app.tool === "node" && !hit) { const [wx, wy] = toWorld(px, py); await addNodeAt(wx, wy); return; }
   if (!app.readonly && app.tool === "edge") {
     let target = hit;
@@ -510,12 +611,15 @@ canvas.addEventListener("mousemove", (ev) => {
     app.view.cy = app.pan.cy + (py - app.pan.y) / app.view.s;
     app.pan.moved = true; redraw();
   } else if (app.box) { app.box[2] = px; app.box[3] = py; redraw(); }
-  else if (app.chain) redraw();
+  else if (app.chain || app.poly) redraw();
 });
+
+canvas.addEventListener("dblclick", (ev) => { if (app.poly) { ev.preventDefault(); closePolygon(); } });
 
 window.addEventListener("mouseup", async () => {
   if (app.drag) {
     const d = app.drag; app.drag = null;
+    endDrag(d);
     if (d.moved) {
       const nodes = [...d.orig.keys()].map((k) => { const n = app.nodes.get(k); return { id: n.id, pos: n.pos.slice(0, 2) }; });
       const p = await edit([{ op: "move", nodes }], `moved ${nodes.length} node${nodes.length > 1 ? "s" : ""}`);
@@ -560,7 +664,7 @@ function deleteSelection() {
 }
 
 function setTool(t) {
-  app.tool = t; app.chain = null;
+  app.tool = t; app.chain = null; app.poly = null;
   for (const b of document.querySelectorAll("button.tool")) b.classList.toggle("active", b.dataset.tool === t);
   canvas.style.cursor = t === "select" ? "default" : "crosshair";
   redraw();
@@ -582,7 +686,9 @@ document.addEventListener("keydown", (ev) => {
   if (mod && ev.key.toLowerCase() === "z") { ev.preventDefault(); undoRedo(ev.shiftKey ? "redo" : "undo"); }
   else if (mod && ev.key.toLowerCase() === "y") { ev.preventDefault(); undoRedo("redo"); }
   else if (ev.key === "Delete" || ev.key === "Backspace") { ev.preventDefault(); deleteSelection(); }
+  else if (ev.key === "Escape" && app.poly) cancelPolygon();
   else if (ev.key === "Escape") { app.chain = null; selectOnly(null); }
+  else if (!app.readonly && ev.key === "p" && app.sel.size === 1) startPolygon(app.nodes.get([...app.sel][0]));
   else if (!app.readonly && ev.key === "s") setTool("select");
   else if (!app.readonly && ev.key === "n") setTool("node");
   else if (!app.readonly && ev.key === "e") setTool("edge");
@@ -626,8 +732,14 @@ function showProps() {
   }
   html += `</form>`;
   if (one && one.has_polygon) html += `<p class="hint">has a polygon (${(one.rings || []).length} ring${(one.rings || []).length === 1 ? "" : "s"})</p>`;
+  if (one && !app.readonly) {
+    html += `<p><button type="button" id="draw-poly" title="click the vertices on the map, double-click to close (P; Escape cancels)">${one.has_polygon ? "Redraw polygon" : "Draw polygon"}</button>`
+      + (one.has_polygon ? ` <button type="button" id="del-poly">Remove polygon</button>` : "") + `</p>`;
+  }
   box.innerHTML = html;
   if (app.readonly) return;
+  if ($("draw-poly")) $("draw-poly").onclick = () => startPolygon(one);
+  if ($("del-poly")) $("del-poly").onclick = () => edit([{ op: "set", ids: [one.id], attrs: { polygon: null } }], "polygon removed");
   const form = $("props-form");
   form.onsubmit = (ev) => { ev.preventDefault(); applyProps(form, sel, one); };
   $("del-nodes").onclick = deleteSelection;
@@ -751,6 +863,31 @@ function drawRun() {
 
 function nodeName(id) { const n = app.nodes.get(key(id)); return n && n.label ? `${id} (${n.label})` : String(id); }
 
+const CUES_FROM = { file: "read from the image by the sign pipeline during the run",
+  rerun: "read from the image by the sign pipeline (re-run)",
+  pipeline: "read from the image again by the sign pipeline (the particle file does not record them)" };
+
+// A frame's cues: label, directions (most probable first); for an image, the text as read
+// and the place it snapped to (a click jumps there).
+function cueList(f) {
+  const from = f.type === "image" ? `<p class="hint">${CUES_FROM[f.cues_from] || "the image's cues are unknown"}</p>` : "";
+  if (!f.cues.length) return from + `<p class="hint">no cues${f.type === "image" && f.cues_from ? " found in the image" : ""}</p>`;
+  return from + f.cues.map((c, i) => {
+    const dirs = Object.entries(c.directions).sort((a, b) => b[1] - a[1]).map(([d, p]) => `${esc(d)} ${(+p).toFixed(2)}`).join(", ");
+    const raw = c.raw && c.raw !== c.label ? ` <span class="hint">read “${esc(c.raw)}”</span>` : "";
+    const place = c.place !== null && c.place !== undefined && app.nodes.has(key(c.place)) ? ` data-place="${i}"` : "";
+    return `<div class="cue"${place}><b>${esc(c.label)}</b>${raw}: ${dirs}</div>`;
+  }).join("");
+}
+
+function bindCues(f) {
+  for (const el of document.querySelectorAll("#frame .cue[data-place]")) {
+    const n = app.nodes.get(key(f.cues[+el.dataset.place].place));
+    el.title = `place ${n.id}: click to show it`;
+    el.onclick = () => { jumpTo(n.layer, n.pos[0], n.pos[1], [n.id]); };
+  }
+}
+
 async function seek(k) {
   if (!app.frames.length) return;
   app.frame = Math.max(0, Math.min(app.frames.length - 1, k));
@@ -764,14 +901,14 @@ async function seek(k) {
   const right = f.gt ? String(f.gt.node) === String(f.estimate.node) : null;
   const badges = [f.converged ? "<span class='badge conv'>converged</span>" : "", f.lost ? "<span class='badge lost'>lost</span>" : "",
     f.ignored ? "<span class='badge ign'>no usable cue</span>" : "", right === null ? "" : right ? "<span class='badge ok'>at ground truth</span>" : "<span class='badge bad'>not at ground truth</span>"].join("");
-  const cues = f.cues.length ? f.cues.map((c) => `<div class="cue"><b>${esc(c.label)}</b>: ${Object.entries(c.directions).map(([d, p]) => `${esc(d)} ${(+p).toFixed(2)}`).join(", ")}</div>`).join("")
-    : `<p class="hint">${f.type === "image" ? "cues are read from the image by the sign pipeline" : "no cues"}</p>`;
+  const cues = cueList(f);
   const moves = f.moves.length ? `<p class="hint">${f.moves.length} motion event${f.moves.length > 1 ? "s" : ""} since the last sign</p>` : "";
   $("frame").innerHTML = `<p>sign ${app.frame + 1} of ${app.frames.length} · event ${f.event} (${esc(f.type)})${f.t !== null && f.t !== undefined ? ` · t ${(+f.t).toFixed(1)} s` : ""}</p>${badges}
     <p>estimate: node ${esc(nodeName(f.estimate.node))}, confidence ${(+f.estimate.confidence).toFixed(2)}<br>
     ${f.gt ? `ground truth: node ${esc(nodeName(f.gt.node))}` : "no ground truth"}</p>
     <h4>cues</h4>${cues}${f.unmatched.length ? `<p class="hint">unmatched: ${esc(f.unmatched.join(", "))}</p>` : ""}
     ${f.error ? `<p class="hint">${esc(f.error)}</p>` : ""}${moves}${f.image ? `<img alt="sign image" src="${f.image}">` : ""}`;
+  bindCues(f);
   $("frame-label").textContent = `${app.frame + 1} / ${app.frames.length}`;
   drawChart(); redraw();
 }
