@@ -35,6 +35,7 @@ from signloc.directions import DOWN, LOCATIONAL, PLANAR, UP
 from signloc.labels import LabelIndex, normalize
 from signloc.signs.arrows import (
     Arrow,
+    PanelColours,
     angle_distribution,
     blade_direction,
     find_arrows,
@@ -260,8 +261,14 @@ class OfflineParser:
         seg = segment(crop, texts)
         arrows = merge_arrows(find_arrows(crop, texts, seg=seg), text_arrows(texts))
         dividers = find_dividers(seg, texts) if arrows else []
+        panels = PanelColours(crop, seg) if arrows else None
+        own: dict[int, list[Arrow]] = {}
         for ln in lines:
-            ln.arrow, ln.gap = (None, float("inf")) if ln.here else self._associate(_Line(ln.members), arrows, dividers)
+            # only arrows on the line's own panel (not the scene or a neighbouring sign)
+            colour = panels.line(ln.members) if panels is not None else None
+            mine = [a for a in arrows if panels is None or panels.same_panel(colour, a)]
+            own[id(ln)] = mine
+            ln.arrow, ln.gap = (None, float("inf")) if ln.here else self._associate(_Line(ln.members), mine, dividers)
             if ln.arrow is None and not ln.here and ln.vertical is None and not ln.distance:
                 ln.arrow = self._blade(ln, crop, seg, context or {}, f)
                 if ln.arrow is not None:
@@ -274,7 +281,7 @@ class OfflineParser:
                      if ln.here or not_a_destination(ln.label) is None]
         cues: list[Cue] = []
         for ln in lines:
-            dist = self._distribution(ln, arrows)
+            dist = self._distribution(ln, own.get(id(ln), arrows))
             if dist is None:
                 continue  # arrows on the sign but none near this line: not a cue we can read
             total = sum(dist.values())

@@ -69,6 +69,18 @@ class Segmentation:
     foreground: np.ndarray | None
 
 
+def to_lab(colours: np.ndarray) -> np.ndarray:
+    """BGR colour(s) (…, 3), any float or uint8 values in 0..255, as CIELAB (L in 0..100,
+    a and b around 0): distances there follow perceived colour differences (in BGR a
+    saturated red is closer to black than a grey is)."""
+    import cv2
+
+    c = np.clip(np.asarray(colours, dtype=np.float32), 0, 255) / 255.0
+    shape = c.shape
+    lab = cv2.cvtColor(c.reshape(-1, 1, 3), cv2.COLOR_BGR2LAB)
+    return lab.reshape(shape)
+
+
 def is_word(box: TextBox, min_alnum: int = 2) -> bool:
     """Whether a text box holds real text (OCR also "reads" arrows as symbols like ←, 个)."""
     return sum(c.isascii() and c.isalnum() for c in box.text) >= min_alnum
@@ -376,7 +388,8 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
     """Arrows in a sign crop (BGR). Text boxes are masked out first and set the scale:
     an arrow is between 0.5 and 5 text heights long unless `min_size`/`max_size` say so.
     A sign prints its arrows in the ink of its text: a glyph whose mean colour is farther
-    from the text's ink than `max_ink_offset` × the ink-to-panel contrast (a red emblem on
+    (in CIELAB, where a red and a black differ as much as they look) from the text's ink
+    than `max_ink_offset` × the ink-to-panel contrast (a red emblem on
     a town sign, a coloured logo) is not taken as an arrow. Nor is a glyph narrower across
     its axis than `min_head` OCR box heights: sign arrows have heads at least about half as
     wide as letters are high (thin strokes of a picture, rules and edges pass the shape
@@ -391,8 +404,8 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
     lo = min_size if min_size is not None else 0.5 * th
     hi = max_size if max_size is not None else 5.0 * th
     num, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    ink = seg.foreground if texts else None
-    contrast = float(np.linalg.norm(ink - seg.background)) if ink is not None else 0.0
+    ink = to_lab(seg.foreground) if texts and seg.foreground is not None else None
+    contrast = float(np.linalg.norm(ink - to_lab(seg.background))) if ink is not None else 0.0
     out: list[Arrow] = []
     for i in range(1, num):
         x, y, w, h, area = (int(v) for v in stats[i])
@@ -414,7 +427,7 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
             continue
         ys, xs = np.nonzero(sub)
         if contrast > 0 and max_ink_offset > 0:
-            colour = crop[ys + y, xs + x].reshape(-1, 3).astype(np.float32).mean(axis=0)
+            colour = to_lab(crop[ys + y, xs + x].reshape(-1, 3).astype(np.float32).mean(axis=0))
             if float(np.linalg.norm(colour - ink)) > max_ink_offset * contrast:
                 continue
         res = analyze_shape(xs + x, ys + y)
@@ -601,3 +614,52 @@ def blade_direction(crop: np.ndarray, seg: Segmentation, box: tuple[float, float
     if pointed[0] and (square[1] or right[1]) and not pointed[1]:
         return math.pi, 0.75 if square[1] else 0.5
     return None
+
+
+class PanelColours:
+    """Panel colour around text lines and arrows of one crop (CIELAB), to tell whether an
+    arrow sits on the same panel as a line: a glyph on another surface (a building's frame
+    behind a pylon, a neighbouring sign, a poster) is no arrow of that line."""
+
+    def __init__(self, crop: np.ndarray, seg: Segmentation, max_offset: float = 0.5) -> None:
+        self.lab = to_lab(crop.astype(np.float32))
+        self.background = seg.mask == 0
+        self.max_offset = float(max_offset)
+
+    def _median(self, x0: float, y0: float, x1: float, y1: float, which: np.ndarray) -> np.ndarray | None:
+        H, W = which.shape
+        a0, b0 = max(0, int(math.floor(x0))), max(0, int(math.floor(y0)))
+        a1, b1 = min(W, int(math.ceil(x1))), min(H, int(math.ceil(y1)))
+        if a1 <= a0 or b1 <= b0:
+            return None
+        sel = which[b0:b1, a0:a1]
+        if sel.sum() < 4:
+            return None
+        return np.median(self.lab[b0:b1, a0:a1][sel], axis=0)
+
+    def line(self, boxes: Sequence[TextBox]) -> tuple[np.ndarray, float] | None:
+        """(panel colour, ink-to-panel contrast) inside a line's text boxes."""
+        bgs, fgs = [], []
+        for b in boxes:
+            x0, y0, x1, y1 = b.bbox
+            bg = self._median(x0, y0, x1, y1, self.background)
+            fg = self._median(x0, y0, x1, y1, ~self.background)
+            if bg is not None:
+                bgs.append(bg)
+            if fg is not None:
+                fgs.append(fg)
+        if not bgs:
+            return None
+        bg = np.median(np.array(bgs), axis=0)
+        contrast = float(np.linalg.norm(np.median(np.array(fgs), axis=0) - bg)) if fgs else 0.0
+        return bg, contrast
+
+    def same_panel(self, line: tuple[np.ndarray, float] | None, arrow: Arrow) -> bool:
+        """Whether the background right around `arrow` (a margin of a quarter of its size)
+        has the colour of the line's panel (within `max_offset` × the line's contrast)."""
+        if line is None or line[1] <= 0:
+            return True
+        x0, y0, x1, y1 = arrow.box
+        m = 0.25 * max(x1 - x0, y1 - y0, 1.0)
+        around = self._median(x0 - m, y0 - m, x1 + m, y1 + m, self.background)
+        return around is None or float(np.linalg.norm(around - line[0])) <= self.max_offset * line[1]
