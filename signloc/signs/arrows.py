@@ -407,6 +407,7 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
     ink = to_lab(seg.foreground) if texts and seg.foreground is not None else None
     contrast = float(np.linalg.norm(ink - to_lab(seg.background))) if ink is not None else 0.0
     out: list[Arrow] = []
+    edges: _EdgeSharpness | None = None
     for i in range(1, num):
         x, y, w, h, area = (int(v) for v in stats[i])
         size = math.hypot(w, h)
@@ -438,13 +439,88 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
         angle, conf = res
         if conf < min_confidence:
             continue  # barely an arrow: pictograms (stairs, walking figures) end up here
+        if edges is None:
+            edges = _EdgeSharpness(crop, seg.mask, texts)
+        if not edges.sharp(sub, x, y):
+            continue  # a soft blob: glare or a reflection on a glossy panel, not print
         across = xs * math.sin(angle) + ys * math.cos(angle)  # image y points down
         if texts and float(across.max() - across.min()) + 1.0 < min_head * th:
             continue
         rel = float(math.remainder(angle - math.pi / 2, 2 * math.pi))
         out.append(Arrow((float(x), float(y), float(x + w), float(y + h)),
                          (float(xs.mean() + x), float(ys.mean() + y)), angle, rel, conf))
-    return out
+    return drop_glyph_runs(out)
+
+
+class _EdgeSharpness:
+    """Edge sharpness of glyphs against the printed text of the same crop: printed arrows
+    have edges as crisp as the letters' (both are in focus on one panel); glare and
+    reflections on glossy panels have soft edges."""
+
+    def __init__(self, crop: np.ndarray, mask: np.ndarray, texts: Sequence[TextBox], min_ratio: float = 0.45) -> None:
+        import cv2
+
+        grey = cv2.cvtColor(crop, cv2.COLOR_BGR2GRAY).astype(np.float32)
+        self.grad = cv2.magnitude(cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3))
+        self.min_ratio = float(min_ratio)
+        self.reference = 0.0
+        inside = np.zeros(mask.shape, np.uint8)
+        for b in texts:
+            cv2.fillPoly(inside, [np.round(np.asarray(b.quad)).astype(np.int32)], 1)
+        text_ink = ((mask > 0) & (inside > 0)).astype(np.uint8)
+        if text_ink.sum() >= 20:
+            self.reference = self._boundary_mean(text_ink, 0, 0)
+
+    def _boundary_mean(self, sub: np.ndarray, x: int, y: int) -> float:
+        import cv2
+
+        k = np.ones((3, 3), np.uint8)
+        ring = cv2.dilate(sub, k) > cv2.erode(sub, k)
+        h, w = sub.shape
+        g = self.grad[y:y + h, x:x + w][ring]
+        return float(g.mean()) if g.size else 0.0
+
+    def sharp(self, sub: np.ndarray, x: int, y: int) -> bool:
+        """Whether the component `sub` (its box at x, y) is about as crisp as the text."""
+        if self.reference <= 0:
+            return True
+        return self._boundary_mean(sub, x, y) >= self.min_ratio * self.reference
+
+
+def drop_glyph_runs(arrows: list[Arrow], min_run: int = 3) -> list[Arrow]:
+    """Arrows less runs of `min_run` or more glyphs set side by side like letters (similar
+    height, one row, gaps under half their height) that do not all point the same way:
+    text the OCR did not read (another script, a small line) whose letters pass the shape
+    tests one by one. A row of like arrows ("<<<") stays."""
+    n = len(arrows)
+    if n < min_run:
+        return arrows
+    parent = list(range(n))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i in range(n):
+        ax0, ay0, ax1, ay1 = arrows[i].box
+        for j in range(i + 1, n):
+            bx0, by0, bx1, by1 = arrows[j].box
+            ha, hb = ay1 - ay0, by1 - by0
+            h = max(ha, hb, 1.0)
+            if min(ha, hb) < h / 1.6:
+                continue
+            if min(ay1, by1) - max(ay0, by0) < 0.5 * min(ha, hb):
+                continue
+            if max(ax0, bx0) - min(ax1, bx1) < 0.5 * h:
+                parent[root(i)] = root(j)
+    groups: dict[int, list[int]] = {}
+    for i in range(n):
+        groups.setdefault(root(i), []).append(i)
+    drop = {i for g in groups.values() if len(g) >= min_run
+            and len({arrows[i].direction for i in g}) > 1 for i in g}
+    return [a for i, a in enumerate(arrows) if i not in drop]
 
 
 def find_dividers(seg: Segmentation, texts: Sequence[TextBox] = (), min_frac: float = 0.5) -> list[tuple[float, float]]:
