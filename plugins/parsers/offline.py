@@ -277,7 +277,7 @@ class OfflineParser:
         lines = self._attach_distances(lines)
         if index is None:
             # numbers and notices may still be the second row of a name ("Hall" / "C2")
-            lines = [ln for ln in self._join_rows(lines, plaque=not arrows)
+            lines = [ln for ln in self._join_rows(self._join_codes(lines), plaque=not arrows)
                      if ln.here or not_a_destination(ln.label) is None]
         cues: list[Cue] = []
         for ln in lines:
@@ -395,6 +395,32 @@ class OfflineParser:
                     del out[j]
                     continue
             i += 1
+        return out
+
+    @staticmethod
+    def _join_codes(lines: list[_Text]) -> list[_Text]:
+        """Without a graph: a code ("C2", "401", "B12") set right after a name on the same
+        row but in another size (a small "Hall" beside a big "C2") is part of that name:
+        "Hall C2". Same-size codes are already on the name's line."""
+        out = list(lines)
+        for b in sorted(lines, key=lambda ln: ln.box[0]):
+            if b not in out or b.here or b.distance or not_a_destination(b.label) != "a number, not a name":
+                continue
+            bh = b.box[3] - b.box[1]
+            for a in out:
+                if a is b or a.here or a.distance or a.arrow is not b.arrow or not_a_destination(a.label) is not None:
+                    continue
+                ah = a.box[3] - a.box[1]
+                small = min(ah, bh)
+                overlap_y = min(a.box[3], b.box[3]) - max(a.box[1], b.box[1])
+                gap = b.box[0] - a.box[2]
+                starts_after = b.box[0] > a.box[0] + 0.5 * (a.box[2] - a.box[0])
+                if overlap_y >= 0.5 * small and gap <= 0.5 * small and starts_after:
+                    box = (a.box[0], min(a.box[1], b.box[1]), max(a.box[2], b.box[2]), max(a.box[3], b.box[3]))
+                    out[out.index(a)] = _Text(f"{a.raw} {b.raw}", f"{a.label} {b.label}", a.vertical or b.vertical,
+                                              box, a.members + b.members, arrow=a.arrow, gap=min(a.gap, b.gap))
+                    out.remove(b)
+                    break
         return out
 
     @staticmethod

@@ -265,7 +265,8 @@ class SignPipeline:
     def _new_cues(cues: list[Cue], seen: list[Cue]) -> list[Cue]:
         """A region's cues less those already read in the frame (the same name on a shop
         front and its poster, on two faces of a cube sign, or part of it read again in a
-        second region with the same direction): one cue per destination."""
+        second region with the same direction, or a name of several words read again in
+        a second copy of the sign): one cue per destination."""
         from signloc.labels import normalize
         from signloc.signs.evaluation import top_direction
 
@@ -275,7 +276,9 @@ class SignPipeline:
         for c in cues:
             key = normalize(c.label)
             words, d = set(key.split()), top_direction(c)
-            if key and (key in known or any(words <= w and d == wd for w, wd in earlier)):
+            # a name of two or more words all inside an earlier one is that name read again
+            # (a second, smaller copy of the sign), whatever arrow it got there
+            if key and (key in known or any(words <= w and (d == wd or len(words) >= 2) for w, wd in earlier)):
                 continue
             known.add(key)
             out.append(c)
