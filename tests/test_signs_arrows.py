@@ -252,3 +252,77 @@ def test_circled_arrow_cut_out_of_a_disk(angle, want):
     cv2.circle(ring, (60, 100), 34, (30, 30, 30), 6)
     cv2.putText(ring, "Central Library", (112, 110), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (30, 30, 30), 2)
     assert find_arrows(ring, texts) == []
+
+
+def _text_panel(size, bg, fg, texts):
+    import cv2
+
+    img = np.empty((size[1], size[0], 3), np.uint8)
+    img[:] = bg
+    for t in texts:
+        x0, y0, x1, y1 = (int(v) for v in t.bbox)
+        cv2.putText(img, t.text, (x0, y1 - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.8, fg, 2)
+    return img
+
+
+def test_an_arrow_on_another_surface_is_not_the_lines():
+    """A white-on-green pylon header beside a grey building whose frame holds an
+    arrow-like glyph (real_014: PARKRING took a LEFT from the canopy): the arrow is not on
+    the line's panel, so the header is a plaque (LOCATIONAL). The same arrow drawn on the
+    green panel is the line's."""
+    import cv2
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    texts = [_box(20, 40, 200, 75, "PARKRING")]
+    for on_panel, want in ((False, "LOCATIONAL"), (True, "LEFT")):
+        img = _text_panel((400, 120), (40, 170, 30), (255, 255, 255), texts)
+        if not on_panel:
+            img[:, 250:] = (120, 120, 120)  # the building beside the pylon
+        pts = arrow_polygon((310, 58), 50, math.pi, "standard")
+        cv2.fillPoly(img, [np.round(pts).astype(np.int32)], (255, 255, 255))
+        assert _top(OfflineParser(label_threshold=0).parse(img, texts, {})) == {"PARKRING": want}
+
+
+def test_glare_is_not_an_arrow():
+    """A soft bright blob of arrow shape (glare on a glossy panel, real_004) is no arrow;
+    the same shape printed crisply is."""
+    import cv2
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    texts = [_box(120, 40, 330, 75, "Information")]
+    for blurred, want in ((True, "LOCATIONAL"), (False, "LEFT")):
+        img = _text_panel((400, 120), (60, 20, 20), (255, 255, 255), texts)
+        blob = np.zeros_like(img)
+        pts = arrow_polygon((60, 58), 60, math.pi, "standard")
+        cv2.fillPoly(blob, [np.round(pts).astype(np.int32)], (255, 255, 255))
+        if blurred:
+            blob = cv2.GaussianBlur(blob, (0, 0), 4)  # still arrow-shaped once thresholded
+            blob = np.clip(blob.astype(np.float32) * 1.5, 0, 255).astype(np.uint8)
+        img = np.maximum(img, blob)
+        assert _top(OfflineParser(label_threshold=0).parse(img, texts, {})) == {"Information": want}
+
+
+def test_a_run_of_unlike_glyphs_is_unread_text():
+    """Glyphs set side by side like letters that point different ways (text the OCR did
+    not read, real_004) are not arrows; a row of like chevrons stays."""
+    from signloc.signs.arrows import Arrow, drop_glyph_runs
+
+    def arrow(x, angle):
+        return Arrow((x, 10.0, x + 20.0, 32.0), (x + 10.0, 21.0), angle, angle - math.pi / 2, 0.6)
+
+    unlike = [arrow(0, 0.0), arrow(24, math.pi / 2), arrow(48, math.pi / 4), arrow(150, math.pi)]
+    assert [a.box[0] for a in drop_glyph_runs(unlike)] == [150]
+    like = [arrow(0, math.pi), arrow(24, math.pi), arrow(48, math.pi)]
+    assert len(drop_glyph_runs(like)) == 3
+
+
+def test_a_code_beside_a_name_in_another_size_joins_it():
+    """A small "Hall" set beside a big "C2" (real_006) is one name; a code on a row of
+    its own is not joined to the name above it."""
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    img = np.full((200, 330, 3), 235, np.uint8)
+    texts = [_box(172, 145, 212, 171, "Hall"), _box(197, 114, 280, 185, "C2")]
+    assert _top(OfflineParser().parse(img, texts, {})) == {"Hall C2": "LOCATIONAL"}
+    texts = [_box(20, 20, 200, 55, "Grand Ballroom"), _box(20, 120, 80, 155, "401")]
+    assert "Grand Ballroom 401" not in _top(OfflineParser().parse(img, texts, {}))

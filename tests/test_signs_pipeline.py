@@ -148,3 +148,15 @@ def test_shortlist_two_row_label():
     r = shortlist([box(10, "Shaw Foundation"), box(50, "Alumni House")], idx)
     assert r.keep and r.matches[0][1].node == 1
     assert not shortlist([box(10, "Shaw Foundation"), box(150, "Alumni House")], idx).keep
+
+
+def test_a_name_read_again_in_a_second_copy_is_one_cue():
+    """real_012: "Fachschaft Bau Geo Umwelt" on the door sign and "Geo Umwelt" again on a
+    small copy elsewhere (with a stray arrow) are one destination; a one-word name inside
+    a longer one ("Hall" / "Hall A") with another arrow is another destination."""
+    from signloc.types import Cue
+
+    seen = [Cue(label="Fachschaft Bau Geo Umwelt", directions={"LOCATIONAL": 1.0}),
+            Cue(label="Hall A", directions={"LEFT": 1.0})]
+    new = [Cue(label="Geo Umwelt", directions={"STRAIGHT-LEFT": 1.0}), Cue(label="Hall", directions={"RIGHT": 1.0})]
+    assert [c.label for c in SignPipeline._new_cues(new, seen)] == ["Hall"]

@@ -45,6 +45,9 @@ REAL_CASES = {
     "real_007.jpg": {"Grand Ballroom": "LOCATIONAL"},       # a name on two rows of a plaque
     "real_005.jpg": {"Conference Room (South) 401,402,403": "LOCATIONAL"},  # rows set tight, unit numbers
     "korean.png": {"Seoul": "LEFT", "Pyeongyang": "RIGHT"},  # translations; the distance row's arrow
+    "real_004.jpg": {"Information": "LOCATIONAL"},           # glare on a glossy panel is no arrow
+    "real_006.jpg": {"Hall C2": "LOCATIONAL"},               # a small word beside a big code
+    "real_014.jpg": {"PARKRING": "LOCATIONAL"},              # the building behind the pylon holds no arrow of it
     "french.jpg": {"Théâtre du PALAIS-ROYAL": "LEFT", "LES ARTS DÉCORATIFS": "RIGHT"},  # two-row blade
 }
 
