@@ -326,3 +326,33 @@ def test_a_code_beside_a_name_in_another_size_joins_it():
     assert _top(OfflineParser().parse(img, texts, {})) == {"Hall C2": "LOCATIONAL"}
     texts = [_box(20, 20, 200, 55, "Grand Ballroom"), _box(20, 120, 80, 155, "401")]
     assert "Grand Ballroom 401" not in _top(OfflineParser().parse(img, texts, {}))
+
+
+def test_the_bands_of_a_crest_are_not_an_arrow():
+    """real_011: the bands of a town's crest stacked tightly above the name, one of them
+    arrow-shaped, are a picture (the sign is a plaque); the same arrow alone is one."""
+    import cv2
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    texts = [_box(120, 130, 330, 165, "EPPING")]
+    for crest, want in ((True, "LOCATIONAL"), (False, "LEFT")):
+        img = _text_panel((400, 180), (235, 235, 235), (20, 20, 20), texts)
+        pts = arrow_polygon((200, 102), 50, math.pi, "standard")
+        cv2.fillPoly(img, [np.round(pts).astype(np.int32)], (20, 20, 20))
+        top, height = int(pts[:, 1].min()), int(np.ptp(pts[:, 1]))
+        if crest:  # two bands of the arrow's height right above it
+            for k in (1, 2):
+                y = top - k * (height + 3)
+                cv2.rectangle(img, (172, y), (228, y + height), (20, 20, 20), -1)
+        assert _top(OfflineParser(label_threshold=0).parse(img, texts, {})) == {"EPPING": want}
+
+
+def test_a_notice_goes_on_in_the_row_below():
+    """"Twinned with" / "Eppingen, Germany" under a town's name: the second row is part of
+    the notice, not a destination."""
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    img = np.full((200, 330, 3), 235, np.uint8)
+    texts = [_box(20, 10, 300, 60, "EPPING"), _box(50, 120, 260, 145, "Twinned with"),
+             _box(20, 146, 300, 172, "Eppingen, Germany")]
+    assert _top(OfflineParser().parse(img, texts, {})) == {"EPPING": "LOCATIONAL"}

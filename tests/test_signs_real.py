@@ -47,7 +47,8 @@ REAL_CASES = {
     "korean.png": {"Seoul": "LEFT", "Pyeongyang": "RIGHT"},  # translations; the distance row's arrow
     "real_004.jpg": {"Information": "LOCATIONAL"},           # glare on a glossy panel is no arrow
     "real_006.jpg": {"Hall C2": "LOCATIONAL"},               # a small word beside a big code
-    "real_014.jpg": {"PARKRING": "LOCATIONAL"},              # the building behind the pylon holds no arrow of it
+    "real_014.jpg": {"PARKRING 37": "LOCATIONAL"},           # no arrow from the building behind; the big code
+    "real_011.jpg": {"EPPING": "LOCATIONAL"},                # the crest's bands are no arrow
     "french.jpg": {"Théâtre du PALAIS-ROYAL": "LEFT", "LES ARTS DÉCORATIFS": "RIGHT"},  # two-row blade
 }
 

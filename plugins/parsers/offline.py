@@ -169,6 +169,17 @@ class _Line:
         return self.cy + self.slope * (x - self.cx)
 
 
+#: Words a notice's row may end with when its phrase goes on in the row below.
+_DANGLING = frozenset({"with", "to", "from", "by", "for", "of", "and", "avec", "mit", "à", "de"})
+
+
+def _dangling_notice(ln: _Text) -> bool:
+    """Whether a line is a notice whose phrase is cut at the line's end ("Twinned with")."""
+    words = ln.label.lower().split()
+    return bool(words) and words[-1] in _DANGLING and (ln.notice or not_a_destination(ln.label) in (
+        "a notice", "a notice or advert"))
+
+
 #: What a lower row may be and still continue the name above it (not a notice or advert).
 _CONTINUATIONS = (None, "a number, not a name", "too short")
 
@@ -186,6 +197,7 @@ class _Text:
     members: list[TextBox]
     here: bool = False
     distance: bool = False
+    notice: bool = False
     arrow: Arrow | None = None
     gap: float = field(default=float("inf"))
 
@@ -278,7 +290,7 @@ class OfflineParser:
         if index is None:
             # numbers and notices may still be the second row of a name ("Hall" / "C2")
             lines = [ln for ln in self._join_rows(self._join_codes(lines), plaque=not arrows)
-                     if ln.here or not_a_destination(ln.label) is None]
+                     if ln.here or (not ln.notice and not_a_destination(ln.label) is None)]
         cues: list[Cue] = []
         for ln in lines:
             dist = self._distribution(ln, own.get(id(ln), arrows))
@@ -382,6 +394,13 @@ class OfflineParser:
         while i < len(out) - 1:
             a = out[i]
             j = next((k for k in range(i + 1, len(out)) if self._stacked(a, out[k])), None)
+            if j is not None and _dangling_notice(a):
+                # "Twinned with" / "Eppingen, Germany": the notice goes on in the row below
+                b = out[j]
+                out[i] = _Text(f"{a.raw} {b.raw}", f"{a.label} {b.label}", None, a.box, a.members + b.members,
+                               notice=True)
+                del out[j]
+                continue
             if j is not None:
                 b = out[j]
                 same_arrow = a.arrow is b.arrow

@@ -408,6 +408,7 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
     contrast = float(np.linalg.norm(ink - to_lab(seg.background))) if ink is not None else 0.0
     out: list[Arrow] = []
     edges: _EdgeSharpness | None = None
+    glyphs: list[tuple[float, float, float, float]] = []  # every glyph of an arrow's size
     for i in range(1, num):
         x, y, w, h, area = (int(v) for v in stats[i])
         size = math.hypot(w, h)
@@ -416,6 +417,7 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
         if size < lo or max(w, h) > hi or area < 0.08 * lo * lo:
             continue
         sub = (labels[y:y + h, x:x + w] == i).astype(np.uint8)
+        glyphs.append((float(x), float(y), float(x + w), float(y + h)))
         if _hole_fraction(sub) > 0.08:
             # rings, outlined boxes, icons with counters: arrows are solid; but a disk or
             # square with an arrow cut out of it (a circled arrow) is the arrow
@@ -449,7 +451,7 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
         rel = float(math.remainder(angle - math.pi / 2, 2 * math.pi))
         out.append(Arrow((float(x), float(y), float(x + w), float(y + h)),
                          (float(xs.mean() + x), float(ys.mean() + y)), angle, rel, conf))
-    return drop_glyph_runs(out)
+    return drop_glyph_runs(out, others=[g for g in glyphs if g not in {a.box for a in out}])
 
 
 class _EdgeSharpness:
@@ -487,13 +489,17 @@ class _EdgeSharpness:
         return self._boundary_mean(sub, x, y) >= self.min_ratio * self.reference
 
 
-def drop_glyph_runs(arrows: list[Arrow], min_run: int = 3) -> list[Arrow]:
-    """Arrows less runs of `min_run` or more glyphs set side by side like letters (similar
-    height, one row, gaps under half their height) that do not all point the same way:
-    text the OCR did not read (another script, a small line) whose letters pass the shape
-    tests one by one. A row of like arrows ("<<<") stays."""
-    n = len(arrows)
-    if n < min_run:
+def drop_glyph_runs(arrows: list[Arrow], min_run: int = 3,
+                    others: Sequence[tuple[float, float, float, float]] = ()) -> list[Arrow]:
+    """Arrows less those in a run of `min_run` or more glyphs (the arrows and the other
+    glyph boxes `others`) packed like letters or the parts of a picture: similar height in
+    one row with gaps under half their height (text the OCR did not read, another script,
+    whose letters pass the shape tests one by one), or bands of similar height stacked
+    with gaps under a third of their height (the parts of an emblem or crest). A run made only of
+    arrows pointing the same way ("<<<") stays."""
+    boxes = [a.box for a in arrows] + [tuple(map(float, b)) for b in others]
+    n = len(boxes)
+    if len(arrows) == 0 or n < min_run:
         return arrows
     parent = list(range(n))
 
@@ -504,22 +510,28 @@ def drop_glyph_runs(arrows: list[Arrow], min_run: int = 3) -> list[Arrow]:
         return i
 
     for i in range(n):
-        ax0, ay0, ax1, ay1 = arrows[i].box
+        ax0, ay0, ax1, ay1 = boxes[i]
         for j in range(i + 1, n):
-            bx0, by0, bx1, by1 = arrows[j].box
+            bx0, by0, bx1, by1 = boxes[j]
             ha, hb = ay1 - ay0, by1 - by0
+            wa, wb = ax1 - ax0, bx1 - bx0
             h = max(ha, hb, 1.0)
-            if min(ha, hb) < h / 1.6:
-                continue
-            if min(ay1, by1) - max(ay0, by0) < 0.5 * min(ha, hb):
-                continue
-            if max(ax0, bx0) - min(ax1, bx1) < 0.5 * h:
+            row = (min(ha, hb) >= h / 1.6 and min(ay1, by1) - max(ay0, by0) >= 0.5 * min(ha, hb)
+                   and max(ax0, bx0) - min(ax1, bx1) < 0.5 * h)
+            column = (min(ha, hb) >= h / 1.6 and min(ax1, bx1) - max(ax0, bx0) >= 0.5 * min(wa, wb)
+                      and max(ay0, by0) - min(ay1, by1) < 0.3 * min(ha, hb))
+            if row or column:
                 parent[root(i)] = root(j)
     groups: dict[int, list[int]] = {}
     for i in range(n):
         groups.setdefault(root(i), []).append(i)
-    drop = {i for g in groups.values() if len(g) >= min_run
-            and len({arrows[i].direction for i in g}) > 1 for i in g}
+    drop: set[int] = set()
+    for g in groups.values():
+        if len(g) < min_run:
+            continue
+        like = all(i < len(arrows) for i in g) and len({arrows[i].direction for i in g}) == 1
+        if not like:
+            drop.update(i for i in g if i < len(arrows))
     return [a for i, a in enumerate(arrows) if i not in drop]
 
 
