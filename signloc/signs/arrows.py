@@ -489,19 +489,9 @@ class _EdgeSharpness:
         return self._boundary_mean(sub, x, y) >= self.min_ratio * self.reference
 
 
-def drop_glyph_runs(arrows: list[Arrow], min_run: int = 3,
-                    others: Sequence[tuple[float, float, float, float]] = ()) -> list[Arrow]:
-    """Arrows less those in a run of `min_run` or more glyphs (the arrows and the other
-    glyph boxes `others`) packed like letters or the parts of a picture: similar height in
-    one row with gaps under half their height (text the OCR did not read, another script,
-    whose letters pass the shape tests one by one), or bands of similar height stacked
-    with gaps under a third of their height (the parts of an emblem or crest). A run made only of
-    arrows pointing the same way ("<<<") stays."""
-    boxes = [a.box for a in arrows] + [tuple(map(float, b)) for b in others]
-    n = len(boxes)
-    if len(arrows) == 0 or n < min_run:
-        return arrows
-    parent = list(range(n))
+def _runs(boxes: list[tuple[float, float, float, float]], linked) -> list[list[int]]:
+    """Groups of boxes chained by the pairwise test `linked(a, b)` (union-find)."""
+    parent = list(range(len(boxes)))
 
     def root(i: int) -> int:
         while parent[i] != i:
@@ -509,29 +499,52 @@ def drop_glyph_runs(arrows: list[Arrow], min_run: int = 3,
             i = parent[i]
         return i
 
-    for i in range(n):
-        ax0, ay0, ax1, ay1 = boxes[i]
-        for j in range(i + 1, n):
-            bx0, by0, bx1, by1 = boxes[j]
-            ha, hb = ay1 - ay0, by1 - by0
-            wa, wb = ax1 - ax0, bx1 - bx0
-            h = max(ha, hb, 1.0)
-            row = (min(ha, hb) >= h / 1.6 and min(ay1, by1) - max(ay0, by0) >= 0.5 * min(ha, hb)
-                   and max(ax0, bx0) - min(ax1, bx1) < 0.5 * h)
-            column = (min(ha, hb) >= h / 1.6 and min(ax1, bx1) - max(ax0, bx0) >= 0.5 * min(wa, wb)
-                      and max(ay0, by0) - min(ay1, by1) < 0.3 * min(ha, hb))
-            if row or column:
+    for i in range(len(boxes)):
+        for j in range(i + 1, len(boxes)):
+            if linked(boxes[i], boxes[j]):
                 parent[root(i)] = root(j)
     groups: dict[int, list[int]] = {}
-    for i in range(n):
+    for i in range(len(boxes)):
         groups.setdefault(root(i), []).append(i)
+    return list(groups.values())
+
+
+def _in_row(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+    """Similar height, one row, a gap under half their height: letters of a word."""
+    ha, hb = a[3] - a[1], b[3] - b[1]
+    h = max(ha, hb, 1.0)
+    return (min(ha, hb) >= h / 1.6 and min(a[3], b[3]) - max(a[1], b[1]) >= 0.5 * min(ha, hb)
+            and max(a[0], b[0]) - min(a[2], b[2]) < 0.5 * h)
+
+
+def _in_stack(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+    """Bands of similar height, one above the other, a gap under a third of their height."""
+    ha, hb = a[3] - a[1], b[3] - b[1]
+    wa, wb = a[2] - a[0], b[2] - b[0]
+    return (min(ha, hb) >= max(ha, hb, 1.0) / 1.6 and min(a[2], b[2]) - max(a[0], b[0]) >= 0.5 * min(wa, wb)
+            and max(a[1], b[1]) - min(a[3], b[3]) < 0.3 * min(ha, hb))
+
+
+def drop_glyph_runs(arrows: list[Arrow], min_run: int = 3,
+                    others: Sequence[tuple[float, float, float, float]] = ()) -> list[Arrow]:
+    """Arrows less those in a run of `min_run` or more glyphs (the arrows and the other
+    glyph boxes `others`) packed like letters or the parts of a picture: of similar height
+    in one row with gaps under half their height (text the OCR did not read, another
+    script, whose letters pass the shape tests one by one) unless they are all arrows
+    pointing the same way ("<<<"); or bands of similar height stacked with gaps under a
+    third of their height that are not all arrows (the parts of an emblem or crest; a
+    column of circled arrows stays)."""
+    boxes = [a.box for a in arrows] + [tuple(map(float, b)) for b in others]
+    if not arrows or len(boxes) < min_run:
+        return arrows
+    n = len(arrows)
     drop: set[int] = set()
-    for g in groups.values():
-        if len(g) < min_run:
-            continue
-        like = all(i < len(arrows) for i in g) and len({arrows[i].direction for i in g}) == 1
-        if not like:
-            drop.update(i for i in g if i < len(arrows))
+    for g in _runs(boxes, _in_row):
+        if len(g) >= min_run and not (max(g) < n and len({arrows[i].direction for i in g}) == 1):
+            drop.update(i for i in g if i < n)
+    for g in _runs(boxes, _in_stack):
+        if len(g) >= min_run and max(g) >= n:
+            drop.update(i for i in g if i < n)
     return [a for i, a in enumerate(arrows) if i not in drop]
 
 
