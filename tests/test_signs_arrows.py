@@ -356,3 +356,20 @@ def test_a_notice_goes_on_in_the_row_below():
     texts = [_box(20, 10, 300, 60, "EPPING"), _box(50, 120, 260, 145, "Twinned with"),
              _box(20, 146, 300, 172, "Eppingen, Germany")]
     assert _top(OfflineParser().parse(img, texts, {})) == {"EPPING": "LOCATIONAL"}
+
+
+def test_blade_tip_touching_clutter_still_points():
+    """real_002: the last pixels of a small blade's tip run into something of the blade's
+    colour off its middle line (a wire, a sign behind); the tip still counts as a point."""
+    import cv2
+
+    from signloc.signs.arrows import blade_direction, segment
+
+    img = np.full((160, 420, 3), (200, 160, 90), np.uint8)  # sky
+    cv2.fillPoly(img, [np.array([(60, 50), (360, 50), (390, 80), (360, 110), (60, 110)], np.int32)],
+                 (245, 245, 245))
+    cv2.line(img, (384, 80), (398, 50), (245, 245, 245), 2)  # a pale wire leaving the tip
+    cv2.putText(img, "gare SNCF", (110, 93), cv2.FONT_HERSHEY_SIMPLEX, 0.9, (40, 40, 40), 2)
+    box = (105, 65, 300, 97)
+    found = blade_direction(img, segment(img, [_box(*box, "gare SNCF")]), box, 32.0)
+    assert found is not None and abs(found[0]) < 1e-6, found

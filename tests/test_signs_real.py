@@ -40,7 +40,7 @@ def test_real_signposts(real, image):
 
 #: Real cases the parser must keep reading (image → {label: direction}).
 REAL_CASES = {
-    "real_002.jpg": {"BORDEAUX": "LEFT"},                  # finger-post blade: its point is the arrow
+    "real_002.jpg": {"BORDEAUX": "LEFT", "gare SNCF": "RIGHT"},  # finger-post blades: the point is the arrow
     "real_010.jpg": {"Eventdock": "LEFT"},                  # painted arrow on a wall
     "real_007.jpg": {"Grand Ballroom": "LOCATIONAL"},       # a name on two rows of a plaque
     "real_005.jpg": {"Conference Room (South) 401,402,403": "LOCATIONAL"},  # rows set tight, unit numbers

@@ -647,8 +647,9 @@ def _end_taper(heights: np.ndarray, start: int, step: int, full: float,
                 lo, hi = sorted((last_full, i - step))
                 h = heights[lo:hi + 1]
                 steady = np.mean(np.diff(h if step > 0 else h[::-1]) <= 0.05 * full) >= 0.8
-                c = centres[lo:hi + 1]
-                centred = np.nanmax(np.abs(c - centres[last_full])) <= 0.2 * full
+                # the last columns of a tip are a few pixels tall: their centres are noise
+                c = centres[lo:hi + 1][h >= 0.25 * full]
+                centred = c.size == 0 or np.nanmax(np.abs(c - centres[last_full])) <= 0.2 * full
                 if not (steady and centred and length <= 1.5 * full):
                     return 0.0, False
             return float(length), False
