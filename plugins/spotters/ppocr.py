@@ -31,13 +31,17 @@ class PPOCRSpotter:
     relative path is taken relative to the config file), ``upscale_below`` (images whose
     longer side is shorter are enlarged, at most ``max_upscale`` times, towards
     ``max_side`` before detection: crops and low-resolution frames carry text of a few
-    pixels that the detector misses at native size; 0 turns this off).
+    pixels that the detector misses at native size; 0 turns this off), ``vertical``
+    (text running up or down a tall narrow panel — "Mensa" up a pillar — is read both
+    ways: PP-OCR turns a tall box a quarter turn one way only, so text running the other
+    way comes out upside down; the better-scored read is kept. Costs one recognition per
+    tall box).
     """
 
     def __init__(self, threads: int = 1, max_side: int = 960, min_score: float = 0.5,
                  box_thresh: float = 0.5, unclip_ratio: float = 1.6, use_cls: bool = False,
                  log_level: str = "critical", model_dir: str | None = None,
-                 upscale_below: int = 640, max_upscale: float = 4.0, *,
+                 upscale_below: int = 640, max_upscale: float = 4.0, vertical: bool = True, *,
                  base_dir: str | Path | None = None) -> None:
         if int(threads) < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
@@ -47,6 +51,7 @@ class PPOCRSpotter:
             raise ValueError(f"min_score must be in [0, 1], got {min_score}")
         if int(upscale_below) < 0 or float(max_upscale) < 1.0:
             raise ValueError(f"upscale_below must be >= 0 and max_upscale >= 1, got {upscale_below}, {max_upscale}")
+        self.vertical = bool(vertical)
         self.upscale_below = int(upscale_below)
         self.max_upscale = float(max_upscale)
         self.threads = int(threads)
@@ -88,7 +93,8 @@ class PPOCRSpotter:
         params = {
             "Global.log_level": self.log_level,
             "Global.use_cls": self.use_cls,
-            "Global.text_score": self.min_score,
+            # tall boxes may read better turned the other way: filter after that (spot)
+            "Global.text_score": min(self.min_score, 0.3) if self.vertical else self.min_score,
             "Global.model_root_dir": str(root),
             "Global.max_side_len": max(2000, self.max_side),
             "Det.limit_type": "max",
@@ -138,6 +144,8 @@ class PPOCRSpotter:
             return []
         boxes: list[TextBox] = []
         for quad, text, score in zip(out.boxes, out.txts, out.scores, strict=False):
+            if self.vertical:
+                text, score = self._read_vertical(img, np.asarray(quad, dtype=np.float32).reshape(4, 2), text, score)
             text = str(text).strip()
             if not text or float(score) < self.min_score:
                 continue
@@ -145,6 +153,22 @@ class PPOCRSpotter:
             boxes.append(TextBox(quad, text, float(score)))
         boxes.sort(key=lambda b: (round(b.bbox[1] / 8), b.bbox[0]))
         return boxes
+
+    def _read_vertical(self, img: np.ndarray, quad: np.ndarray, text: str, score: float) -> tuple[str, float]:
+        """A tall box's text read turned the other way too (see ``vertical``): the
+        better-scored of the two reads."""
+        from rapidocr.utils.process_img import get_rotate_crop_image
+
+        w = max(np.linalg.norm(quad[0] - quad[1]), np.linalg.norm(quad[2] - quad[3]))
+        h = max(np.linalg.norm(quad[0] - quad[3]), np.linalg.norm(quad[1] - quad[2]))
+        if h < 1.5 * w:  # rapidocr turns crops at 1.5 and more
+            return text, score
+        crop = get_rotate_crop_image(img, quad.astype(np.float32))
+        res = self.engine.recognize_txt([np.ascontiguousarray(np.rot90(crop, 2))])  # recognition only
+        txts, scores = getattr(res, "txts", None), getattr(res, "scores", None)
+        if txts and scores and float(scores[0]) > float(score):
+            return str(txts[0]), float(scores[0])
+        return text, score
 
 
 @hookimpl
