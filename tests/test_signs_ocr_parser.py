@@ -86,3 +86,25 @@ def test_parse_sign_json_matches_design(pipeline, truth):
     assert out["signs"] and len(out["signs"][0]["box"]) == 4
     cue = out["signs"][0]["cues"][0]
     assert set(cue) >= {"label", "raw", "place", "directions"}
+
+
+@pytest.mark.parametrize("turn", [1, 3])
+def test_ppocr_reads_text_running_up_or_down(turn):
+    """Lettering up or down a pillar (real_013: "Mensa" running upwards): the spotter reads
+    it either way; with ``vertical`` off, text running one of the two ways is misread."""
+    import cv2
+
+    from signloc_plugins.spotters.ppocr import PPOCRSpotter
+
+    img = np.full((90, 420, 3), (60, 170, 40), np.uint8)
+    cv2.putText(img, "Mensa", (40, 68), cv2.FONT_HERSHEY_DUPLEX, 2.0, (255, 255, 255), 4)
+    img = np.ascontiguousarray(np.rot90(img, turn))  # turn 1: runs upwards, 3: downwards
+    scene = np.full((520, 300, 3), (90, 90, 90), np.uint8)
+    scene[50:50 + img.shape[0], 100:100 + img.shape[1]] = img
+
+    def best(spotter):
+        return max((similarity(b.text, "Mensa") for b in spotter.spot(scene)), default=0.0)
+
+    assert best(PPOCRSpotter()) >= 0.8
+    if turn == 1:  # rapidocr's own quarter turn suits text running downwards only
+        assert best(PPOCRSpotter(vertical=False)) < 0.8

@@ -56,8 +56,9 @@ REAL_CASES = {
 def test_real_photos_without_a_map(shared_data):
     """The parser's main measure: the offline pipeline with no map over all real photos
     (real_dev + easyocr_examples; one test, so that the 22 photos are read once even with
-    pytest-xdist). Before the real-photo work: P 0.13, R 0.21, sign accuracy 0.05; the
-    floor sits a little under today's figures. Then the real cases, and no frame holds a
+    pytest-xdist). Before the real-photo work: P 0.13, R 0.21, sign accuracy 0.05; after
+    the first round 0.42 / 0.38 / 0.23; now 0.58 / 0.52 / 0.45. The floor sits a little
+    under today's figures. Then the real cases, and no frame holds a
     name twice or a notice."""
     signs = shared_data / "signs"
     cfg = load_config(None)
@@ -66,10 +67,10 @@ def test_real_photos_without_a_map(shared_data):
     ev, runs = evaluate_folders(pipe, [(signs / "real_dev", signs / "real_dev" / "annotations.jsonl"),
                                        (signs / "easyocr_examples", signs / "easyocr_examples" / "annotations.json")])
     assert len(ev.scores) == 22 and not ev.failed
-    assert ev.cue_precision >= 0.38, ev.table()
-    assert ev.cue_recall >= 0.34, ev.table()
-    assert ev.sign_accuracy >= 0.2, ev.table()
-    assert ev.error_kinds["spurious"] <= 12, ev.table()
+    assert ev.cue_precision >= 0.54, ev.table()
+    assert ev.cue_recall >= 0.48, ev.table()
+    assert ev.sign_accuracy >= 0.4, ev.table()
+    assert ev.error_kinds["spurious"] <= 9, ev.table()
     for image, want in REAL_CASES.items():
         got = {c.label: top_direction(c) for c in runs[image].cues}
         for label, d in want.items():
