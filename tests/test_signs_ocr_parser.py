@@ -93,7 +93,6 @@ def test_ppocr_reads_text_running_up_or_down(turn):
     """Lettering up or down a pillar (real_013: "Mensa" running upwards): the spotter reads
     it either way; with ``vertical`` off, text running one of the two ways is misread."""
     import cv2
-
     from signloc_plugins.spotters.ppocr import PPOCRSpotter
 
     img = np.full((90, 420, 3), (60, 170, 40), np.uint8)
