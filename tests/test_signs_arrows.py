@@ -326,6 +326,8 @@ def test_a_code_beside_a_name_in_another_size_joins_it():
     assert _top(OfflineParser().parse(img, texts, {})) == {"Hall C2": "LOCATIONAL"}
     texts = [_box(20, 20, 200, 55, "Grand Ballroom"), _box(20, 120, 80, 155, "401")]
     assert "Grand Ballroom 401" not in _top(OfflineParser().parse(img, texts, {}))
+    texts = [_box(172, 145, 232, 171, "Toilets"), _box(237, 114, 290, 185, "1F")]  # a floor mark
+    assert _top(OfflineParser().parse(img, texts, {})) == {"Toilets": "LOCATIONAL"}
 
 
 def test_the_bands_of_a_crest_are_not_an_arrow():

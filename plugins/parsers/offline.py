@@ -169,6 +169,9 @@ class _Line:
         return self.cy + self.slope * (x - self.cx)
 
 
+#: Floor marks ("1F", "B2", "L3", "2nd"): never part of a name beside them.
+_FLOOR_MARK = re.compile(r"(?i)\d{1,2}F|B\d{1,2}|L\d{1,2}|\d{1,2}(?:st|nd|rd|th)")
+
 #: Words a notice's row may end with when its phrase goes on in the row below.
 _DANGLING = frozenset({"with", "to", "from", "by", "for", "of", "and", "avec", "mit", "à", "de"})
 
@@ -420,11 +423,14 @@ class OfflineParser:
     def _join_codes(lines: list[_Text]) -> list[_Text]:
         """Without a graph: a code ("C2", "401", "B12") set right after a name on the same
         row but in another size (a small "Hall" beside a big "C2") is part of that name:
-        "Hall C2". Same-size codes are already on the name's line."""
+        "Hall C2". Same-size codes are already on the name's line; floor marks ("1F") are
+        not part of a name."""
         out = list(lines)
         for b in sorted(lines, key=lambda ln: ln.box[0]):
             if b not in out or b.here or b.distance or not_a_destination(b.label) != "a number, not a name":
                 continue
+            if _FLOOR_MARK.fullmatch(b.label.strip()):
+                continue  # "Toilets" beside a big "1F": the floor, not part of the name
             bh = b.box[3] - b.box[1]
             for a in out:
                 if a is b or a.here or a.distance or a.arrow is not b.arrow or not_a_destination(a.label) is not None:
