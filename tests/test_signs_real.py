@@ -8,6 +8,7 @@ import pytest
 
 from signloc.config import load_config
 from signloc.graph.model import NavGraph
+from signloc.labels import similarity
 from signloc.signs.evaluation import evaluate_folders, score_image, top_direction
 from signloc.signs.pipeline import SignPipeline
 
@@ -75,6 +76,8 @@ def test_real_photos_without_a_map(shared_data):
         got = {c.label: top_direction(c) for c in runs[image].cues}
         for label, d in want.items():
             assert got.get(label) == d, (image, got)
+    # lettering up a pillar, read turned the other way ("Mensa" read as "ensa": the "M" is a box of its own)
+    assert any(similarity(c.label, "Mensa") >= 0.8 for c in runs["real_013.jpg"].cues), runs["real_013.jpg"].cues
     for name, r in runs.items():
         labels = [c.label.lower() for c in r.cues]
         assert len(labels) == len(set(labels)), (name, labels)
