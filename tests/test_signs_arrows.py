@@ -252,3 +252,126 @@ def test_circled_arrow_cut_out_of_a_disk(angle, want):
     cv2.circle(ring, (60, 100), 34, (30, 30, 30), 6)
     cv2.putText(ring, "Central Library", (112, 110), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (30, 30, 30), 2)
     assert find_arrows(ring, texts) == []
+
+
+def _text_panel(size, bg, fg, texts):
+    import cv2
+
+    img = np.empty((size[1], size[0], 3), np.uint8)
+    img[:] = bg
+    for t in texts:
+        x0, y0, x1, y1 = (int(v) for v in t.bbox)
+        cv2.putText(img, t.text, (x0, y1 - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.8, fg, 2)
+    return img
+
+
+def test_an_arrow_on_another_surface_is_not_the_lines():
+    """A white-on-green pylon header beside a grey building whose frame holds an
+    arrow-like glyph (real_014: PARKRING took a LEFT from the canopy): the arrow is not on
+    the line's panel, so the header is a plaque (LOCATIONAL). The same arrow drawn on the
+    green panel is the line's."""
+    import cv2
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    texts = [_box(20, 40, 200, 75, "PARKRING")]
+    for on_panel, want in ((False, "LOCATIONAL"), (True, "LEFT")):
+        img = _text_panel((400, 120), (40, 170, 30), (255, 255, 255), texts)
+        if not on_panel:
+            img[:, 250:] = (120, 120, 120)  # the building beside the pylon
+        pts = arrow_polygon((310, 58), 50, math.pi, "standard")
+        cv2.fillPoly(img, [np.round(pts).astype(np.int32)], (255, 255, 255))
+        assert _top(OfflineParser(label_threshold=0).parse(img, texts, {})) == {"PARKRING": want}
+
+
+def test_glare_is_not_an_arrow():
+    """A soft bright blob of arrow shape (glare on a glossy panel, real_004) is no arrow;
+    the same shape printed crisply is."""
+    import cv2
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    texts = [_box(120, 40, 330, 75, "Information")]
+    for blurred, want in ((True, "LOCATIONAL"), (False, "LEFT")):
+        img = _text_panel((400, 120), (60, 20, 20), (255, 255, 255), texts)
+        blob = np.zeros_like(img)
+        pts = arrow_polygon((60, 58), 60, math.pi, "standard")
+        cv2.fillPoly(blob, [np.round(pts).astype(np.int32)], (255, 255, 255))
+        if blurred:
+            blob = cv2.GaussianBlur(blob, (0, 0), 4)  # still arrow-shaped once thresholded
+            blob = np.clip(blob.astype(np.float32) * 1.5, 0, 255).astype(np.uint8)
+        img = np.maximum(img, blob)
+        assert _top(OfflineParser(label_threshold=0).parse(img, texts, {})) == {"Information": want}
+
+
+def test_a_run_of_unlike_glyphs_is_unread_text():
+    """Glyphs set side by side like letters that point different ways (text the OCR did
+    not read, real_004) are not arrows; a row of like chevrons stays."""
+    from signloc.signs.arrows import Arrow, drop_glyph_runs
+
+    def arrow(x, angle):
+        return Arrow((x, 10.0, x + 20.0, 32.0), (x + 10.0, 21.0), angle, angle - math.pi / 2, 0.6)
+
+    unlike = [arrow(0, 0.0), arrow(24, math.pi / 2), arrow(48, math.pi / 4), arrow(150, math.pi)]
+    assert [a.box[0] for a in drop_glyph_runs(unlike)] == [150]
+    like = [arrow(0, math.pi), arrow(24, math.pi), arrow(48, math.pi)]
+    assert len(drop_glyph_runs(like)) == 3
+
+
+def test_a_code_beside_a_name_in_another_size_joins_it():
+    """A small "Hall" set beside a big "C2" (real_006) is one name; a code on a row of
+    its own is not joined to the name above it."""
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    img = np.full((200, 330, 3), 235, np.uint8)
+    texts = [_box(172, 145, 212, 171, "Hall"), _box(197, 114, 280, 185, "C2")]
+    assert _top(OfflineParser().parse(img, texts, {})) == {"Hall C2": "LOCATIONAL"}
+    texts = [_box(20, 20, 200, 55, "Grand Ballroom"), _box(20, 120, 80, 155, "401")]
+    assert "Grand Ballroom 401" not in _top(OfflineParser().parse(img, texts, {}))
+    texts = [_box(172, 145, 232, 171, "Toilets"), _box(237, 114, 290, 185, "1F")]  # a floor mark
+    assert _top(OfflineParser().parse(img, texts, {})) == {"Toilets": "LOCATIONAL"}
+
+
+def test_the_bands_of_a_crest_are_not_an_arrow():
+    """real_011: the bands of a town's crest stacked tightly above the name, one of them
+    arrow-shaped, are a picture (the sign is a plaque); the same arrow alone is one."""
+    import cv2
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    texts = [_box(120, 130, 330, 165, "EPPING")]
+    for crest, want in ((True, "LOCATIONAL"), (False, "LEFT")):
+        img = _text_panel((400, 180), (235, 235, 235), (20, 20, 20), texts)
+        pts = arrow_polygon((200, 102), 50, math.pi, "standard")
+        cv2.fillPoly(img, [np.round(pts).astype(np.int32)], (20, 20, 20))
+        top, height = int(pts[:, 1].min()), int(np.ptp(pts[:, 1]))
+        if crest:  # two bands of the arrow's height right above it
+            for k in (1, 2):
+                y = top - k * (height + 3)
+                cv2.rectangle(img, (172, y), (228, y + height), (20, 20, 20), -1)
+        assert _top(OfflineParser(label_threshold=0).parse(img, texts, {})) == {"EPPING": want}
+
+
+def test_a_notice_goes_on_in_the_row_below():
+    """"Twinned with" / "Eppingen, Germany" under a town's name: the second row is part of
+    the notice, not a destination."""
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    img = np.full((200, 330, 3), 235, np.uint8)
+    texts = [_box(20, 10, 300, 60, "EPPING"), _box(50, 120, 260, 145, "Twinned with"),
+             _box(20, 146, 300, 172, "Eppingen, Germany")]
+    assert _top(OfflineParser().parse(img, texts, {})) == {"EPPING": "LOCATIONAL"}
+
+
+def test_blade_tip_touching_clutter_still_points():
+    """real_002: the last pixels of a small blade's tip run into something of the blade's
+    colour off its middle line (a wire, a sign behind); the tip still counts as a point."""
+    import cv2
+
+    from signloc.signs.arrows import blade_direction, segment
+
+    img = np.full((160, 420, 3), (200, 160, 90), np.uint8)  # sky
+    cv2.fillPoly(img, [np.array([(60, 50), (360, 50), (390, 80), (360, 110), (60, 110)], np.int32)],
+                 (245, 245, 245))
+    cv2.line(img, (384, 80), (398, 50), (245, 245, 245), 2)  # a pale wire leaving the tip
+    cv2.putText(img, "gare SNCF", (110, 93), cv2.FONT_HERSHEY_SIMPLEX, 0.9, (40, 40, 40), 2)
+    box = (105, 65, 300, 97)
+    found = blade_direction(img, segment(img, [_box(*box, "gare SNCF")]), box, 32.0)
+    assert found is not None and abs(found[0]) < 1e-6, found

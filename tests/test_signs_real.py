@@ -8,6 +8,7 @@ import pytest
 
 from signloc.config import load_config
 from signloc.graph.model import NavGraph
+from signloc.labels import similarity
 from signloc.signs.evaluation import evaluate_folders, score_image, top_direction
 from signloc.signs.pipeline import SignPipeline
 
@@ -40,11 +41,15 @@ def test_real_signposts(real, image):
 
 #: Real cases the parser must keep reading (image → {label: direction}).
 REAL_CASES = {
-    "real_002.jpg": {"BORDEAUX": "LEFT"},                  # finger-post blade: its point is the arrow
+    "real_002.jpg": {"BORDEAUX": "LEFT", "gare SNCF": "RIGHT"},  # finger-post blades: the point is the arrow
     "real_010.jpg": {"Eventdock": "LEFT"},                  # painted arrow on a wall
     "real_007.jpg": {"Grand Ballroom": "LOCATIONAL"},       # a name on two rows of a plaque
     "real_005.jpg": {"Conference Room (South) 401,402,403": "LOCATIONAL"},  # rows set tight, unit numbers
     "korean.png": {"Seoul": "LEFT", "Pyeongyang": "RIGHT"},  # translations; the distance row's arrow
+    "real_004.jpg": {"Information": "LOCATIONAL"},           # glare on a glossy panel is no arrow
+    "real_006.jpg": {"Hall C2": "LOCATIONAL"},               # a small word beside a big code
+    "real_014.jpg": {"PARKRING 37": "LOCATIONAL"},           # no arrow from the building behind; the big code
+    "real_011.jpg": {"EPPING": "LOCATIONAL"},                # the crest's bands are no arrow
     "french.jpg": {"Théâtre du PALAIS-ROYAL": "LEFT", "LES ARTS DÉCORATIFS": "RIGHT"},  # two-row blade
 }
 
@@ -52,8 +57,9 @@ REAL_CASES = {
 def test_real_photos_without_a_map(shared_data):
     """The parser's main measure: the offline pipeline with no map over all real photos
     (real_dev + easyocr_examples; one test, so that the 22 photos are read once even with
-    pytest-xdist). Before the real-photo work: P 0.13, R 0.21, sign accuracy 0.05; the
-    floor sits a little under today's figures. Then the real cases, and no frame holds a
+    pytest-xdist). Before the real-photo work: P 0.13, R 0.21, sign accuracy 0.05; after
+    the first round 0.42 / 0.38 / 0.23; now 0.58 / 0.52 / 0.45. The floor sits a little
+    under today's figures. Then the real cases, and no frame holds a
     name twice or a notice."""
     signs = shared_data / "signs"
     cfg = load_config(None)
@@ -62,14 +68,16 @@ def test_real_photos_without_a_map(shared_data):
     ev, runs = evaluate_folders(pipe, [(signs / "real_dev", signs / "real_dev" / "annotations.jsonl"),
                                        (signs / "easyocr_examples", signs / "easyocr_examples" / "annotations.json")])
     assert len(ev.scores) == 22 and not ev.failed
-    assert ev.cue_precision >= 0.38, ev.table()
-    assert ev.cue_recall >= 0.34, ev.table()
-    assert ev.sign_accuracy >= 0.2, ev.table()
-    assert ev.error_kinds["spurious"] <= 12, ev.table()
+    assert ev.cue_precision >= 0.54, ev.table()
+    assert ev.cue_recall >= 0.48, ev.table()
+    assert ev.sign_accuracy >= 0.4, ev.table()
+    assert ev.error_kinds["spurious"] <= 9, ev.table()
     for image, want in REAL_CASES.items():
         got = {c.label: top_direction(c) for c in runs[image].cues}
         for label, d in want.items():
             assert got.get(label) == d, (image, got)
+    # lettering up a pillar, read turned the other way ("Mensa" read as "ensa": the "M" is a box of its own)
+    assert any(similarity(c.label, "Mensa") >= 0.8 for c in runs["real_013.jpg"].cues), runs["real_013.jpg"].cues
     for name, r in runs.items():
         labels = [c.label.lower() for c in r.cues]
         assert len(labels) == len(set(labels)), (name, labels)

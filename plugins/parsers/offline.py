@@ -35,6 +35,7 @@ from signloc.directions import DOWN, LOCATIONAL, PLANAR, UP
 from signloc.labels import LabelIndex, normalize
 from signloc.signs.arrows import (
     Arrow,
+    PanelColours,
     angle_distribution,
     blade_direction,
     find_arrows,
@@ -168,6 +169,20 @@ class _Line:
         return self.cy + self.slope * (x - self.cx)
 
 
+#: Floor marks ("1F", "B2", "L3", "2nd"): never part of a name beside them.
+_FLOOR_MARK = re.compile(r"(?i)\d{1,2}F|B\d{1,2}|L\d{1,2}|\d{1,2}(?:st|nd|rd|th)")
+
+#: Words a notice's row may end with when its phrase goes on in the row below.
+_DANGLING = frozenset({"with", "to", "from", "by", "for", "of", "and", "avec", "mit", "à", "de"})
+
+
+def _dangling_notice(ln: _Text) -> bool:
+    """Whether a line is a notice whose phrase is cut at the line's end ("Twinned with")."""
+    words = ln.label.lower().split()
+    return bool(words) and words[-1] in _DANGLING and (ln.notice or not_a_destination(ln.label) in (
+        "a notice", "a notice or advert"))
+
+
 #: What a lower row may be and still continue the name above it (not a notice or advert).
 _CONTINUATIONS = (None, "a number, not a name", "too short")
 
@@ -185,6 +200,7 @@ class _Text:
     members: list[TextBox]
     here: bool = False
     distance: bool = False
+    notice: bool = False
     arrow: Arrow | None = None
     gap: float = field(default=float("inf"))
 
@@ -260,8 +276,14 @@ class OfflineParser:
         seg = segment(crop, texts)
         arrows = merge_arrows(find_arrows(crop, texts, seg=seg), text_arrows(texts))
         dividers = find_dividers(seg, texts) if arrows else []
+        panels = PanelColours(crop, seg) if arrows else None
+        own: dict[int, list[Arrow]] = {}
         for ln in lines:
-            ln.arrow, ln.gap = (None, float("inf")) if ln.here else self._associate(_Line(ln.members), arrows, dividers)
+            # only arrows on the line's own panel (not the scene or a neighbouring sign)
+            colour = panels.line(ln.members) if panels is not None else None
+            mine = [a for a in arrows if panels is None or panels.same_panel(colour, a)]
+            own[id(ln)] = mine
+            ln.arrow, ln.gap = (None, float("inf")) if ln.here else self._associate(_Line(ln.members), mine, dividers)
             if ln.arrow is None and not ln.here and ln.vertical is None and not ln.distance:
                 ln.arrow = self._blade(ln, crop, seg, context or {}, f)
                 if ln.arrow is not None:
@@ -270,11 +292,11 @@ class OfflineParser:
         lines = self._attach_distances(lines)
         if index is None:
             # numbers and notices may still be the second row of a name ("Hall" / "C2")
-            lines = [ln for ln in self._join_rows(lines, plaque=not arrows)
-                     if ln.here or not_a_destination(ln.label) is None]
+            lines = [ln for ln in self._join_rows(self._join_codes(lines), plaque=not arrows)
+                     if ln.here or (not ln.notice and not_a_destination(ln.label) is None)]
         cues: list[Cue] = []
         for ln in lines:
-            dist = self._distribution(ln, arrows)
+            dist = self._distribution(ln, own.get(id(ln), arrows))
             if dist is None:
                 continue  # arrows on the sign but none near this line: not a cue we can read
             total = sum(dist.values())
@@ -375,6 +397,13 @@ class OfflineParser:
         while i < len(out) - 1:
             a = out[i]
             j = next((k for k in range(i + 1, len(out)) if self._stacked(a, out[k])), None)
+            if j is not None and _dangling_notice(a):
+                # "Twinned with" / "Eppingen, Germany": the notice goes on in the row below
+                b = out[j]
+                out[i] = _Text(f"{a.raw} {b.raw}", f"{a.label} {b.label}", None, a.box, a.members + b.members,
+                               notice=True)
+                del out[j]
+                continue
             if j is not None:
                 b = out[j]
                 same_arrow = a.arrow is b.arrow
@@ -388,6 +417,35 @@ class OfflineParser:
                     del out[j]
                     continue
             i += 1
+        return out
+
+    @staticmethod
+    def _join_codes(lines: list[_Text]) -> list[_Text]:
+        """Without a graph: a code ("C2", "401", "B12") set right after a name on the same
+        row but in another size (a small "Hall" beside a big "C2") is part of that name:
+        "Hall C2". Same-size codes are already on the name's line; floor marks ("1F") are
+        not part of a name."""
+        out = list(lines)
+        for b in sorted(lines, key=lambda ln: ln.box[0]):
+            if b not in out or b.here or b.distance or not_a_destination(b.label) != "a number, not a name":
+                continue
+            if _FLOOR_MARK.fullmatch(b.label.strip()):
+                continue  # "Toilets" beside a big "1F": the floor, not part of the name
+            bh = b.box[3] - b.box[1]
+            for a in out:
+                if a is b or a.here or a.distance or a.arrow is not b.arrow or not_a_destination(a.label) is not None:
+                    continue
+                ah = a.box[3] - a.box[1]
+                small = min(ah, bh)
+                overlap_y = min(a.box[3], b.box[3]) - max(a.box[1], b.box[1])
+                gap = b.box[0] - a.box[2]
+                starts_after = b.box[0] > a.box[0] + 0.5 * (a.box[2] - a.box[0])
+                if overlap_y >= 0.5 * small and gap <= 0.5 * small and starts_after:
+                    box = (a.box[0], min(a.box[1], b.box[1]), max(a.box[2], b.box[2]), max(a.box[3], b.box[3]))
+                    out[out.index(a)] = _Text(f"{a.raw} {b.raw}", f"{a.label} {b.label}", a.vertical or b.vertical,
+                                              box, a.members + b.members, arrow=a.arrow, gap=min(a.gap, b.gap))
+                    out.remove(b)
+                    break
         return out
 
     @staticmethod

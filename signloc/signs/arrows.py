@@ -69,6 +69,18 @@ class Segmentation:
     foreground: np.ndarray | None
 
 
+def to_lab(colours: np.ndarray) -> np.ndarray:
+    """BGR colour(s) (…, 3), any float or uint8 values in 0..255, as CIELAB (L in 0..100,
+    a and b around 0): distances there follow perceived colour differences (in BGR a
+    saturated red is closer to black than a grey is)."""
+    import cv2
+
+    c = np.clip(np.asarray(colours, dtype=np.float32), 0, 255) / 255.0
+    shape = c.shape
+    lab = cv2.cvtColor(c.reshape(-1, 1, 3), cv2.COLOR_BGR2LAB)
+    return lab.reshape(shape)
+
+
 def is_word(box: TextBox, min_alnum: int = 2) -> bool:
     """Whether a text box holds real text (OCR also "reads" arrows as symbols like ←, 个)."""
     return sum(c.isascii() and c.isalnum() for c in box.text) >= min_alnum
@@ -376,7 +388,8 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
     """Arrows in a sign crop (BGR). Text boxes are masked out first and set the scale:
     an arrow is between 0.5 and 5 text heights long unless `min_size`/`max_size` say so.
     A sign prints its arrows in the ink of its text: a glyph whose mean colour is farther
-    from the text's ink than `max_ink_offset` × the ink-to-panel contrast (a red emblem on
+    (in CIELAB, where a red and a black differ as much as they look) from the text's ink
+    than `max_ink_offset` × the ink-to-panel contrast (a red emblem on
     a town sign, a coloured logo) is not taken as an arrow. Nor is a glyph narrower across
     its axis than `min_head` OCR box heights: sign arrows have heads at least about half as
     wide as letters are high (thin strokes of a picture, rules and edges pass the shape
@@ -391,9 +404,11 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
     lo = min_size if min_size is not None else 0.5 * th
     hi = max_size if max_size is not None else 5.0 * th
     num, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    ink = seg.foreground if texts else None
-    contrast = float(np.linalg.norm(ink - seg.background)) if ink is not None else 0.0
+    ink = to_lab(seg.foreground) if texts and seg.foreground is not None else None
+    contrast = float(np.linalg.norm(ink - to_lab(seg.background))) if ink is not None else 0.0
     out: list[Arrow] = []
+    edges: _EdgeSharpness | None = None
+    glyphs: list[tuple[float, float, float, float]] = []  # every glyph of an arrow's size
     for i in range(1, num):
         x, y, w, h, area = (int(v) for v in stats[i])
         size = math.hypot(w, h)
@@ -402,6 +417,7 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
         if size < lo or max(w, h) > hi or area < 0.08 * lo * lo:
             continue
         sub = (labels[y:y + h, x:x + w] == i).astype(np.uint8)
+        glyphs.append((float(x), float(y), float(x + w), float(y + h)))
         if _hole_fraction(sub) > 0.08:
             # rings, outlined boxes, icons with counters: arrows are solid; but a disk or
             # square with an arrow cut out of it (a circled arrow) is the arrow
@@ -414,7 +430,7 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
             continue
         ys, xs = np.nonzero(sub)
         if contrast > 0 and max_ink_offset > 0:
-            colour = crop[ys + y, xs + x].reshape(-1, 3).astype(np.float32).mean(axis=0)
+            colour = to_lab(crop[ys + y, xs + x].reshape(-1, 3).astype(np.float32).mean(axis=0))
             if float(np.linalg.norm(colour - ink)) > max_ink_offset * contrast:
                 continue
         res = analyze_shape(xs + x, ys + y)
@@ -425,13 +441,111 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
         angle, conf = res
         if conf < min_confidence:
             continue  # barely an arrow: pictograms (stairs, walking figures) end up here
+        if edges is None:
+            edges = _EdgeSharpness(crop, seg.mask, texts)
+        if not edges.sharp(sub, x, y):
+            continue  # a soft blob: glare or a reflection on a glossy panel, not print
         across = xs * math.sin(angle) + ys * math.cos(angle)  # image y points down
         if texts and float(across.max() - across.min()) + 1.0 < min_head * th:
             continue
         rel = float(math.remainder(angle - math.pi / 2, 2 * math.pi))
         out.append(Arrow((float(x), float(y), float(x + w), float(y + h)),
                          (float(xs.mean() + x), float(ys.mean() + y)), angle, rel, conf))
-    return out
+    return drop_glyph_runs(out, others=[g for g in glyphs if g not in {a.box for a in out}])
+
+
+class _EdgeSharpness:
+    """Edge sharpness of glyphs against the printed text of the same crop: printed arrows
+    have edges as crisp as the letters' (both are in focus on one panel); glare and
+    reflections on glossy panels have soft edges."""
+
+    def __init__(self, crop: np.ndarray, mask: np.ndarray, texts: Sequence[TextBox], min_ratio: float = 0.45) -> None:
+        import cv2
+
+        grey = cv2.cvtColor(crop, cv2.COLOR_BGR2GRAY).astype(np.float32)
+        self.grad = cv2.magnitude(cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3))
+        self.min_ratio = float(min_ratio)
+        self.reference = 0.0
+        inside = np.zeros(mask.shape, np.uint8)
+        for b in texts:
+            cv2.fillPoly(inside, [np.round(np.asarray(b.quad)).astype(np.int32)], 1)
+        text_ink = ((mask > 0) & (inside > 0)).astype(np.uint8)
+        if text_ink.sum() >= 20:
+            self.reference = self._boundary_mean(text_ink, 0, 0)
+
+    def _boundary_mean(self, sub: np.ndarray, x: int, y: int) -> float:
+        import cv2
+
+        k = np.ones((3, 3), np.uint8)
+        ring = cv2.dilate(sub, k) > cv2.erode(sub, k)
+        h, w = sub.shape
+        g = self.grad[y:y + h, x:x + w][ring]
+        return float(g.mean()) if g.size else 0.0
+
+    def sharp(self, sub: np.ndarray, x: int, y: int) -> bool:
+        """Whether the component `sub` (its box at x, y) is about as crisp as the text."""
+        if self.reference <= 0:
+            return True
+        return self._boundary_mean(sub, x, y) >= self.min_ratio * self.reference
+
+
+def _runs(boxes: list[tuple[float, float, float, float]], linked) -> list[list[int]]:
+    """Groups of boxes chained by the pairwise test `linked(a, b)` (union-find)."""
+    parent = list(range(len(boxes)))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i in range(len(boxes)):
+        for j in range(i + 1, len(boxes)):
+            if linked(boxes[i], boxes[j]):
+                parent[root(i)] = root(j)
+    groups: dict[int, list[int]] = {}
+    for i in range(len(boxes)):
+        groups.setdefault(root(i), []).append(i)
+    return list(groups.values())
+
+
+def _in_row(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+    """Similar height, one row, a gap under half their height: letters of a word."""
+    ha, hb = a[3] - a[1], b[3] - b[1]
+    h = max(ha, hb, 1.0)
+    return (min(ha, hb) >= h / 1.6 and min(a[3], b[3]) - max(a[1], b[1]) >= 0.5 * min(ha, hb)
+            and max(a[0], b[0]) - min(a[2], b[2]) < 0.5 * h)
+
+
+def _in_stack(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+    """Bands of similar height, one above the other, a gap under a third of their height."""
+    ha, hb = a[3] - a[1], b[3] - b[1]
+    wa, wb = a[2] - a[0], b[2] - b[0]
+    return (min(ha, hb) >= max(ha, hb, 1.0) / 1.6 and min(a[2], b[2]) - max(a[0], b[0]) >= 0.5 * min(wa, wb)
+            and max(a[1], b[1]) - min(a[3], b[3]) < 0.3 * min(ha, hb))
+
+
+def drop_glyph_runs(arrows: list[Arrow], min_run: int = 3,
+                    others: Sequence[tuple[float, float, float, float]] = ()) -> list[Arrow]:
+    """Arrows less those in a run of `min_run` or more glyphs (the arrows and the other
+    glyph boxes `others`) packed like letters or the parts of a picture: of similar height
+    in one row with gaps under half their height (text the OCR did not read, another
+    script, whose letters pass the shape tests one by one) unless they are all arrows
+    pointing the same way ("<<<"); or bands of similar height stacked with gaps under a
+    third of their height that are not all arrows (the parts of an emblem or crest; a
+    column of circled arrows stays)."""
+    boxes = [a.box for a in arrows] + [tuple(map(float, b)) for b in others]
+    if not arrows or len(boxes) < min_run:
+        return arrows
+    n = len(arrows)
+    drop: set[int] = set()
+    for g in _runs(boxes, _in_row):
+        if len(g) >= min_run and not (max(g) < n and len({arrows[i].direction for i in g}) == 1):
+            drop.update(i for i in g if i < n)
+    for g in _runs(boxes, _in_stack):
+        if len(g) >= min_run and max(g) >= n:
+            drop.update(i for i in g if i < n)
+    return [a for i, a in enumerate(arrows) if i not in drop]
 
 
 def find_dividers(seg: Segmentation, texts: Sequence[TextBox] = (), min_frac: float = 0.5) -> list[tuple[float, float]]:
@@ -533,8 +647,9 @@ def _end_taper(heights: np.ndarray, start: int, step: int, full: float,
                 lo, hi = sorted((last_full, i - step))
                 h = heights[lo:hi + 1]
                 steady = np.mean(np.diff(h if step > 0 else h[::-1]) <= 0.05 * full) >= 0.8
-                c = centres[lo:hi + 1]
-                centred = np.nanmax(np.abs(c - centres[last_full])) <= 0.2 * full
+                # the last columns of a tip are a few pixels tall: their centres are noise
+                c = centres[lo:hi + 1][h >= 0.25 * full]
+                centred = c.size == 0 or np.nanmax(np.abs(c - centres[last_full])) <= 0.2 * full
                 if not (steady and centred and length <= 1.5 * full):
                     return 0.0, False
             return float(length), False
@@ -601,3 +716,52 @@ def blade_direction(crop: np.ndarray, seg: Segmentation, box: tuple[float, float
     if pointed[0] and (square[1] or right[1]) and not pointed[1]:
         return math.pi, 0.75 if square[1] else 0.5
     return None
+
+
+class PanelColours:
+    """Panel colour around text lines and arrows of one crop (CIELAB), to tell whether an
+    arrow sits on the same panel as a line: a glyph on another surface (a building's frame
+    behind a pylon, a neighbouring sign, a poster) is no arrow of that line."""
+
+    def __init__(self, crop: np.ndarray, seg: Segmentation, max_offset: float = 0.5) -> None:
+        self.lab = to_lab(crop.astype(np.float32))
+        self.background = seg.mask == 0
+        self.max_offset = float(max_offset)
+
+    def _median(self, x0: float, y0: float, x1: float, y1: float, which: np.ndarray) -> np.ndarray | None:
+        H, W = which.shape
+        a0, b0 = max(0, int(math.floor(x0))), max(0, int(math.floor(y0)))
+        a1, b1 = min(W, int(math.ceil(x1))), min(H, int(math.ceil(y1)))
+        if a1 <= a0 or b1 <= b0:
+            return None
+        sel = which[b0:b1, a0:a1]
+        if sel.sum() < 4:
+            return None
+        return np.median(self.lab[b0:b1, a0:a1][sel], axis=0)
+
+    def line(self, boxes: Sequence[TextBox]) -> tuple[np.ndarray, float] | None:
+        """(panel colour, ink-to-panel contrast) inside a line's text boxes."""
+        bgs, fgs = [], []
+        for b in boxes:
+            x0, y0, x1, y1 = b.bbox
+            bg = self._median(x0, y0, x1, y1, self.background)
+            fg = self._median(x0, y0, x1, y1, ~self.background)
+            if bg is not None:
+                bgs.append(bg)
+            if fg is not None:
+                fgs.append(fg)
+        if not bgs:
+            return None
+        bg = np.median(np.array(bgs), axis=0)
+        contrast = float(np.linalg.norm(np.median(np.array(fgs), axis=0) - bg)) if fgs else 0.0
+        return bg, contrast
+
+    def same_panel(self, line: tuple[np.ndarray, float] | None, arrow: Arrow) -> bool:
+        """Whether the background right around `arrow` (a margin of a quarter of its size)
+        has the colour of the line's panel (within `max_offset` × the line's contrast)."""
+        if line is None or line[1] <= 0:
+            return True
+        x0, y0, x1, y1 = arrow.box
+        m = 0.25 * max(x1 - x0, y1 - y0, 1.0)
+        around = self._median(x0 - m, y0 - m, x1 + m, y1 + m, self.background)
+        return around is None or float(np.linalg.norm(around - line[0])) <= self.max_offset * line[1]
