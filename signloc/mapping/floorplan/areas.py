@@ -70,22 +70,90 @@ def fill_small_holes(mask: np.ndarray, max_area_px: float) -> np.ndarray:
 
 
 def footprint_mask(walls: np.ndarray, walkable: np.ndarray | None, px_per_m: float,
-                   gap_m: float = 2.0) -> np.ndarray:
-    """The building outline, filled: walls (and walkable fills) closed over openings up to
-    `gap_m`, holes filled; small separate pieces (legends, scale bars) dropped."""
+                   gap_m: float = 2.0, outside_gap_m: float = 8.0, crop_span_m: float = 15.0,
+                   polygon_px: np.ndarray | None = None) -> np.ndarray:
+    """The building outline, filled, from the drawing's outer contour.
+
+    Walls (and walkable fills) are closed over openings up to `gap_m` and their holes
+    filled; small separate pieces (legends, scale bars) are dropped. Openings up to
+    `outside_gap_m` in the outer contour (double doors, arcades, open walkways) do not let
+    the outside in: a pocket the wider closing adds counts as inside when the building
+    encloses most of its boundary. Where the drawing is cropped (walls run into the image
+    edge), the crop edge closes the outline (a corridor cut by the crop stays inside).
+    `polygon_px` (x/y working pixels: a user polygon, a registered OSM footprint) replaces
+    all of this.
+    """
+    if polygon_px is not None:
+        return polygon_mask(walls.shape, polygon_px)
     drawn = walls.copy()
     if walkable is not None:
         drawn |= walkable
-    drawn = _cv_morph(drawn, "close", 0.5 * gap_m * px_per_m)
-    filled = ndi.binary_fill_holes(drawn)
+    drawn |= crop_edges(walls, crop_span_m * px_per_m)
+    strict = _keep_large(ndi.binary_fill_holes(_cv_morph(drawn, "close", 0.5 * gap_m * px_per_m)))
+    if outside_gap_m <= gap_m:
+        return strict
+    return strict | enclosed_pockets(strict, drawn, 0.5 * outside_gap_m * px_per_m)
+
+
+def _keep_large(filled: np.ndarray, frac: float = 0.02) -> np.ndarray:
     lab, n = ndi.label(filled)
     if n == 0:
         return filled
     sizes = np.bincount(lab.ravel())
     sizes[0] = 0
-    keep = sizes >= 0.02 * sizes.max()
+    keep = sizes >= frac * sizes.max()
     keep[0] = False
     return keep[lab]
+
+
+def polygon_mask(shape: tuple[int, ...], polygon_px: np.ndarray) -> np.ndarray:
+    """Bool mask of a polygon given as x/y pixel vertices."""
+    import cv2
+
+    m = np.zeros(shape[:2], np.uint8)
+    cv2.fillPoly(m, [np.round(np.asarray(polygon_px, np.float64)).astype(np.int32)], 1)
+    return m.astype(bool)
+
+
+def crop_edges(walls: np.ndarray, max_span_px: float) -> np.ndarray:
+    """Image-edge pixels between two walls that run into the edge no more than
+    `max_span_px` apart: where a plan is cropped through the building, the crop edge
+    is part of its outline."""
+    out = np.zeros(walls.shape, bool)
+    sides = [(walls[:2].any(axis=0), (0, slice(None))), (walls[-2:].any(axis=0), (-1, slice(None))),
+             (walls[:, :2].any(axis=1), (slice(None), 0)),
+             (walls[:, -2:].any(axis=1), (slice(None), -1))]
+    for hit, (r, c) in sides:
+        idx = np.flatnonzero(hit)
+        if len(idx) < 2:
+            continue
+        line = np.zeros(len(hit), bool)
+        for a, b in zip(idx[:-1], idx[1:], strict=True):
+            if b - a <= max_span_px:
+                line[a:b + 1] = True
+        out[r, c] = line
+    return out
+
+
+def enclosed_pockets(strict: np.ndarray, drawn: np.ndarray, radius_px: float,
+                     min_enclosed: float = 0.8) -> np.ndarray:
+    """Pockets that a closing of the drawing by `radius_px` adds to the outline `strict`
+    and whose boundary lies mostly (≥ `min_enclosed`) on the building: corridors that open
+    onto the outside through a wide entrance, not the space between a building and its
+    legend."""
+    wide = ndi.binary_fill_holes(_cv_morph(strict | drawn, "close", radius_px))
+    pockets = wide & ~strict
+    lab, n = ndi.label(pockets)
+    if n == 0:
+        return pockets
+    ring = _cv_morph(pockets, "dilate", 1.5) & ~pockets
+    owner = ndi.grey_dilation(lab, size=(3, 3))
+    on_ring = ring & (owner > 0)
+    tot = np.bincount(owner[on_ring], minlength=n + 1)
+    inside = np.bincount(owner[on_ring & strict], minlength=n + 1)
+    ok = inside >= min_enclosed * np.maximum(tot, 1)
+    ok[0] = False
+    return ok[lab]
 
 
 def mask_polygon(mask: np.ndarray, offset: tuple[int, int] = (0, 0),
@@ -132,8 +200,9 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
             hole_fill_m2: float, room_fill: np.ndarray | None = None) -> Segmentation:
     """Label the enclosed areas.
 
-    Line plans: free space of the walls closed over door openings (`door_width_m`), minus
-    what touches the image border (outside). Venue maps: the walkable-colour regions are
+    Line plans: free space of the walls closed over door openings (`door_width_m`), inside
+    the footprint (which alone decides what is outside: free space that reaches the image
+    edge is not outside by itself). Venue maps: the walkable-colour regions are
     areas of their own (traversable); rooms are the remaining free space inside the outline.
     """
     closed = _cv_morph(walls, "close", 0.5 * door_width_m * px_per_m)
@@ -167,12 +236,11 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
         # seal a gap in a thin wall), the cores labelled, then grown back to the walls
         free = ~_cv_morph(walls, "dilate", seal_r) & footprint
     lab, n = ndi.label(free)
-    border = set(np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]])).tolist())
     sizes = np.bincount(lab.ravel())
     remap = np.zeros(n + 1, np.int32)
     core_min = min_px if walkable is not None else 0.25 * min_px
     for i in range(1, n + 1):
-        if i not in border and sizes[i] >= core_min:
+        if sizes[i] >= core_min:
             remap[i] = next_id
             next_id += 1
     room_lab = remap[lab]
@@ -211,10 +279,9 @@ def _narrow_cores(cores: np.ndarray, walls: np.ndarray, footprint: np.ndarray, s
         if n == 0:
             continue
         sizes = np.bincount(lab.ravel())
-        border = set(np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]])).tolist())
         remap = np.zeros(n + 1, np.int32)
         for i in range(1, n + 1):
-            if sizes[i] >= core_min and i not in border:
+            if sizes[i] >= core_min:
                 remap[i] = next_id
                 next_id += 1
         new = remap[lab]

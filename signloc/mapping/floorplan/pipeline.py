@@ -51,6 +51,13 @@ class FloorplanParams:
     ``snap_m`` (a door joins an existing centre-line node this close), ``link_max_m`` (the
     longest straight, wall-free link from a door or a stairs place to a centre line),
     ``exterior_simplify_m``.
+    Outside: ``outside_gap_m`` (openings of the outer contour up to this width — double
+    doors, arcades, open walkways — do not let the outside in), ``crop_span_m`` (where walls
+    run into the image edge no more than this apart, the plan is cropped there: the edge
+    closes the outline and a corridor cut by it stays walkable), ``footprint_px`` (the
+    building's outline as [[x, y], ...] pixels of the image — a user polygon, or the
+    registered OSM footprint drawn into the image: replaces the outline found in the
+    drawing).
     ``outline_walls`` (fill wall outlines left open — for wall-only CAD renderings; on full
     CAD sheets it also fills furniture channels and cuts corridors: false by default;
     "auto" = when the plan is downscaled more than 2×).
@@ -87,6 +94,9 @@ class FloorplanParams:
     snap_m: float = 1.0
     link_max_m: float = 15.0
     exterior_simplify_m: float = 0.5
+    outside_gap_m: float = 8.0
+    crop_span_m: float = 15.0
+    footprint_px: Any = None
     outline_walls: Any = False
     stairs: bool = True
     lifts: bool = True
@@ -139,6 +149,14 @@ class FloorplanParams:
             pre.parse_color(self.walkable_color, key="map_source.walkable_color")
         if self.assume_doors not in ("labelled", "all", "none"):
             bad("assume_doors", f"must be \"labelled\", \"all\" or \"none\", got {self.assume_doors!r}")
+        if self.footprint_px is not None:
+            try:
+                fp = np.asarray(self.footprint_px, np.float64)
+                if fp.ndim != 2 or fp.shape[1] != 2 or len(fp) < 3 or not np.isfinite(fp).all():
+                    raise ValueError
+            except (TypeError, ValueError):
+                bad("footprint_px", "must be a polygon [[x, y], ...] of at least 3 image "
+                                    f"pixels, got {self.footprint_px!r}")
         if self.outline_walls not in (True, False, "auto"):
             bad("outline_walls", f"must be true, false or \"auto\", got {self.outline_walls!r}")
         if not (isinstance(self.origin, (list, tuple)) and len(self.origin) == 2
@@ -274,8 +292,10 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
             touch[0] = True
             strokes = ~touch[slab]
         room_fill = room_fill | (strokes & on_room)
-    footprint = A.footprint_mask(walls | room_fill if room_fill is not None else walls,
-                                 walkable, q, max(2.0, p.door_width_m))
+    footprint = A.footprint_mask(
+        walls | room_fill if room_fill is not None else walls, walkable, q,
+        max(2.0, p.door_width_m), p.outside_gap_m, p.crop_span_m,
+        None if p.footprint_px is None else np.asarray(p.footprint_px, np.float64) * raster.scale)
     seg = A.segment(walls, footprint, walkable, q, p.door_width_m, p.min_area_m2, p.hole_fill_m2,
                     room_fill)
     A.classify(seg, q)
