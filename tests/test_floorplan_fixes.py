@@ -194,3 +194,103 @@ def test_nearest_point_before_any_attach():
     b = fg.add_node("b", "terminal", (10.0, 0.0))
     fg._add_path(a, b, LineString([(0.0, 0.0), (10.0, 0.0)]))
     assert fg.nearest_point((4.0, 3.0)) == pytest.approx((4.0, 0.0))
+
+
+def _line_plan(tmp_path, seed=11):
+    """A rendered one-corridor plan, its parameters, truth graph and drawn geometry."""
+    from signloc.graph.load import load_graph
+    from signloc.mapping.render_plan import generate_plan, write_plan
+
+    r = write_plan(tmp_path, seed, "lines", layout="line")
+    params = json.loads(open(r["params"]).read())
+    img = np.asarray(Image.open(r["image"]).convert("RGB")).copy()
+    return img, params, load_graph(r["graph"]), generate_plan(seed, "line")
+
+
+def _covered(ex, truth, keep, tol=1.5) -> float:
+    """Share of the truth's centre-line nodes where `keep(x, y)` that have an extracted
+    centre-line node within `tol` metres."""
+    got = np.array([ex.graph.node(n)["pos"][:2] for n in ex.graph.nodes(("intersection", "terminal"))])
+    want = [truth.node(n)["pos"][:2] for n in truth.nodes(("intersection", "terminal"))]
+    want = np.array([w for w in want if keep(*w)])
+    assert len(want) >= 3
+    if len(got) == 0:
+        return 0.0
+    d = np.linalg.norm(want[:, None, :] - got[None, :, :], axis=2).min(axis=1)
+    return float((d <= tol).mean())
+
+
+def _corridor_lost(path, params) -> bool:
+    from signloc.mapping.floorplan import extract_floor
+
+    try:
+        ex = extract_floor(path, params)
+    except SignlocError:
+        return True
+    return sum(1 for _ in ex.graph.nodes(("intersection", "terminal"))) < 3
+
+
+def test_plan_cropped_through_its_corridor_keeps_the_corridor(tmp_path):
+    """A crop through the corridor: the crop edge is open corridor, not outside (the old
+    rule — free space that touches the image edge is outside — lost the whole corridor)."""
+    from signloc.mapping.floorplan import extract_floor
+
+    img, params, truth, plan = _line_plan(tmp_path)
+    ppm, (ox, _) = params["px_per_m"], params["origin"]
+    x_cut = 0.5 * (plan.segments[0][0][0] + plan.segments[0][1][0])
+    crop = tmp_path / "crop.png"
+    Image.fromarray(img[:, : int((x_cut - ox) * ppm)]).save(crop)
+    ex = extract_floor(crop, params)
+    assert _covered(ex, truth, lambda x, y: x < x_cut - 1.5) >= 0.9
+    assert ex.graph.meta["doors_unreachable"] == 0
+    assert _corridor_lost(crop, {**params, "crop_span_m": 0, "outside_gap_m": 0})
+
+
+def test_wide_entrance_does_not_make_the_corridor_outside(tmp_path):
+    """The corridor's end wall removed (an entrance as wide as the corridor, 2–3 m): the
+    building still encloses the corridor, so it stays walkable; with openings of the
+    outline no longer bridged it is lost, as before the fix."""
+    from signloc.mapping.floorplan import extract_floor
+
+    img, params, truth, plan = _line_plan(tmp_path)
+    ppm, (ox, oy) = params["px_per_m"], params["origin"]
+    x1, w = plan.segments[0][1][0], plan.width
+    col = int(round((x1 + w / 2 - ox) * ppm))
+    r0, r1 = int(round((oy - w / 2) * ppm)), int(round((oy + w / 2) * ppm))
+    img[r0 + 3: r1 - 2, col - 8: col + 8] = 255
+    opened = tmp_path / "open.png"
+    Image.fromarray(img).save(opened)
+    ex = extract_floor(opened, params)
+    assert _covered(ex, truth, lambda x, y: True) >= 0.9
+    assert _corridor_lost(opened, {**params, "outside_gap_m": 0})
+
+
+def test_pockets_count_as_inside_only_when_the_building_encloses_them():
+    from signloc.mapping.floorplan import areas as A
+
+    walls = np.zeros((200, 300), bool)
+    walls[40:44, 40:260] = walls[100:104, 40:260] = True  # a 3 m corridor, open at its end
+    walls[40:104, 40:44] = True
+    walls[170:174, 40:140] = True  # a legend bar 3 m below the building
+    fp = A.footprint_mask(walls, None, 20.0, gap_m=2.0, outside_gap_m=8.0, crop_span_m=15.0)
+    assert fp[72, 150] and fp[72, 235]  # the corridor, almost to its open end
+    assert not fp[140, 90]  # the space between the building and the legend
+    assert not A.footprint_mask(walls, None, 20.0, outside_gap_m=0.0)[72, 150]
+
+
+def test_user_footprint_polygon_replaces_the_drawn_outline(tmp_path):
+    from signloc.mapping.floorplan import extract_floor
+
+    img, params, truth, plan = _line_plan(tmp_path)
+    h, w = img.shape[:2]
+    ppm, (ox, oy) = params["px_per_m"], params["origin"]
+    x1, cw = plan.segments[0][1][0], plan.width
+    col = int(round((x1 + cw / 2 - ox) * ppm))
+    img[:, col - 8:] = 255  # the corridor's end and everything beyond: no wall at all
+    opened = tmp_path / "open.png"
+    Image.fromarray(img).save(opened)
+    poly = [[0, 0], [col + 40, 0], [col + 40, h - 1], [0, h - 1]]
+    ex = extract_floor(opened, {**params, "footprint_px": poly})
+    assert _covered(ex, truth, lambda x, y: x < x1 - 1.5) >= 0.9
+    with pytest.raises(SignlocError, match="footprint_px"):
+        extract_floor(opened, {**params, "footprint_px": [[0, 0], [1, 1]]})

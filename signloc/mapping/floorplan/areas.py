@@ -89,10 +89,17 @@ def footprint_mask(walls: np.ndarray, walkable: np.ndarray | None, px_per_m: flo
     if walkable is not None:
         drawn |= walkable
     drawn |= crop_edges(walls, crop_span_m * px_per_m)
-    strict = _keep_large(ndi.binary_fill_holes(_cv_morph(drawn, "close", 0.5 * gap_m * px_per_m)))
+    strict = _keep_large(ndi.binary_fill_holes(_close_padded(drawn, 0.5 * gap_m * px_per_m)))
     if outside_gap_m <= gap_m:
         return strict
     return strict | enclosed_pockets(strict, drawn, 0.5 * outside_gap_m * px_per_m)
+
+
+def _close_padded(mask: np.ndarray, radius_px: float) -> np.ndarray:
+    """A closing that treats the image's surroundings as empty (cv2 erodes nothing at the
+    image edge, so a plain closing fills everything within its radius of the edge)."""
+    r = int(np.ceil(radius_px)) + 1
+    return _cv_morph(np.pad(mask, r), "close", radius_px)[r:-r, r:-r]
 
 
 def _keep_large(filled: np.ndarray, frac: float = 0.02) -> np.ndarray:
@@ -141,7 +148,7 @@ def enclosed_pockets(strict: np.ndarray, drawn: np.ndarray, radius_px: float,
     and whose boundary lies mostly (≥ `min_enclosed`) on the building: corridors that open
     onto the outside through a wide entrance, not the space between a building and its
     legend."""
-    wide = ndi.binary_fill_holes(_cv_morph(strict | drawn, "close", radius_px))
+    wide = ndi.binary_fill_holes(_close_padded(strict | drawn, radius_px))
     pockets = wide & ~strict
     lab, n = ndi.label(pockets)
     if n == 0:
