@@ -282,8 +282,8 @@ def test_user_footprint_polygon_replaces_the_drawn_outline(tmp_path):
     from signloc.mapping.floorplan import extract_floor
 
     img, params, truth, plan = _line_plan(tmp_path)
-    h, w = img.shape[:2]
-    ppm, (ox, oy) = params["px_per_m"], params["origin"]
+    h = img.shape[0]
+    ppm, ox = params["px_per_m"], params["origin"][0]
     x1, cw = plan.segments[0][1][0], plan.width
     col = int(round((x1 + cw / 2 - ox) * ppm))
     img[:, col - 8:] = 255  # the corridor's end and everything beyond: no wall at all

@@ -143,24 +143,36 @@ def crop_edges(walls: np.ndarray, max_span_px: float) -> np.ndarray:
 
 
 def enclosed_pockets(strict: np.ndarray, drawn: np.ndarray, radius_px: float,
-                     min_enclosed: float = 0.8) -> np.ndarray:
+                     min_enclosed: float = 0.8, coarse_radius_px: float = 12.0) -> np.ndarray:
     """Pockets that a closing of the drawing by `radius_px` adds to the outline `strict`
     and whose boundary lies mostly (≥ `min_enclosed`) on the building: corridors that open
     onto the outside through a wide entrance, not the space between a building and its
-    legend."""
-    wide = ndi.binary_fill_holes(_close_padded(strict | drawn, radius_px))
-    pockets = wide & ~strict
+    legend. Worked out on a raster coarsened so that the radius is `coarse_radius_px`
+    (a large closing at full resolution costs seconds)."""
+    import cv2
+
+    f = max(1.0, radius_px / coarse_radius_px)
+    h, w = strict.shape
+    size = (max(8, round(w / f)), max(8, round(h / f)))
+    ink = cv2.resize((strict | drawn).astype(np.uint8) * 255, size,
+                     interpolation=cv2.INTER_AREA) > 0
+    inside = cv2.resize(strict.astype(np.uint8) * 255, size, interpolation=cv2.INTER_AREA) > 127
+    wide = ndi.binary_fill_holes(_close_padded(ink, radius_px / f))
+    pockets = wide & ~inside
     lab, n = ndi.label(pockets)
     if n == 0:
-        return pockets
+        return np.zeros_like(strict)
     ring = _cv_morph(pockets, "dilate", 1.5) & ~pockets
     owner = ndi.grey_dilation(lab, size=(3, 3))
     on_ring = ring & (owner > 0)
     tot = np.bincount(owner[on_ring], minlength=n + 1)
-    inside = np.bincount(owner[on_ring & strict], minlength=n + 1)
-    ok = inside >= min_enclosed * np.maximum(tot, 1)
+    enclosed = np.bincount(owner[on_ring & inside], minlength=n + 1)
+    ok = enclosed >= min_enclosed * np.maximum(tot, 1)
     ok[0] = False
-    return ok[lab]
+    if not ok[1:].any():
+        return np.zeros_like(strict)
+    keep = cv2.resize(ok[lab].astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST)
+    return keep.astype(bool) & ~strict
 
 
 def mask_polygon(mask: np.ndarray, offset: tuple[int, int] = (0, 0),
