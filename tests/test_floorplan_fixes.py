@@ -294,3 +294,27 @@ def test_user_footprint_polygon_replaces_the_drawn_outline(tmp_path):
     assert _covered(ex, truth, lambda x, y: x < x1 - 1.5) >= 0.9
     with pytest.raises(SignlocError, match="footprint_px"):
         extract_floor(opened, {**params, "footprint_px": [[0, 0], [1, 1]]})
+
+
+def test_real_plan_cropped_through_corridors_keeps_them(shared_data, tmp_path):
+    """The Heidelberg storey cut at 60 % of its width (the crop runs through corridors):
+    the truth's centre line inside the crop stays covered (0.96; 0.77 when the crop edge
+    counts as outside, as before the fix)."""
+    from signloc.mapping.floorplan import extract_floor
+    from signloc.mapping.floorplan.truth import read_gt, truth_graph
+    from signloc.mapping.real_plan_eval import corridor_coverage
+
+    d = shared_data / "floorplans" / "indoorgml_heidelberg_osm"
+    gt = read_gt(d / "heidelberg_L1.gt.json")
+    ppm = float(gt["scale_px_per_m"])
+    img = np.asarray(Image.open(d / "heidelberg_L1_lineart.png").convert("RGB"))
+    cut = int(0.6 * img.shape[1])
+    crop = tmp_path / "crop.png"
+    Image.fromarray(img[:, :cut]).save(crop)
+    samples = np.asarray(truth_graph(gt).meta["centreline_samples"], float).reshape(-1, 2)
+    samples = samples[samples[:, 0] < cut / ppm - 1.0]
+    new = corridor_coverage(extract_floor(crop, {"px_per_m": ppm}).graph, samples)
+    old = corridor_coverage(extract_floor(crop, {"px_per_m": ppm, "crop_span_m": 0,
+                                                 "outside_gap_m": 0}).graph, samples)
+    assert new >= 0.9
+    assert new >= old + 0.1
