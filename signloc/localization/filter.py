@@ -210,8 +210,9 @@ class ParticleFilter:
         lik = self.obs.likelihood(sign, p.node, p.heading)
         fit_num = float(np.dot(p.weight, lik))
         cnode, chead = self.candidate_states()
-        chb = self._all_states[2] if self._all_states is not None and cnode is self._all_states[0] else None
-        clik = self.obs.likelihood(sign, cnode, chead, chb)
+        fixed = self._all_states is not None and cnode is self._all_states[0]
+        chb = self._all_states[2] if fixed else None
+        clik = self.obs.likelihood(sign, cnode, chead, chb, fixed_states=fixed)
         best = float(clik.max()) if clik.size else 0.0
         fit = min(fit_num / best, 1.0) if best > 0 else 0.0
         # a sign that the last reported (converged) estimate explains much worse than the

@@ -28,6 +28,7 @@ the particle arrays; per-target arrays are cached next to the router's routes.
 from __future__ import annotations
 
 import math
+import weakref
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -163,6 +164,8 @@ class SignObservation:
         self._targets: OrderedDict[tuple[int, ...], Target] = OrderedDict()
         self._text_targets: dict[str, Target] = {}
         self._table_cache: dict[tuple[float, ...], np.ndarray] = {}
+        # per-cue likelihood over a fixed state table (the filter's candidate states)
+        self._state_cache: OrderedDict[tuple[Any, ...], tuple[Any, ...]] = OrderedDict()
         # per target ~38 bytes per node: keep the cache within ~512 MB on large graphs
         self.cache_size = max(16, min(cache_size, int(512e6 // (38 * max(self.arrays.n, 1)))))
         bins = int(params["angle_bins"])
@@ -301,40 +304,84 @@ class SignObservation:
         for tgt, w in cue.targets:
             if cue.planar > 0:
                 # bin of (edge angle - heading), plus the block for at-target / unreachable
-                c = tgt.comb[node]
-                like = cue.table[(c & hi) | ((c - hb) & lo)]
+                # (ndarray.take: a third of the cost of fancy indexing)
+                c = tgt.comb.take(node)
+                idx = c - hb
+                idx &= lo
+                c &= hi
+                idx |= c
+                like = cue.table.take(idx)
             else:
                 like = np.zeros(node.shape[0])
             if cue.up > 0 or cue.down > 0:
                 v = tgt.vertical(self._walk_dz, self._vertical_edge,
-                                 float(self.p["vertical_reach"]))[node]
+                                 float(self.p["vertical_reach"])).take(node)
                 miss = float(self.p["vertical_miss"])
                 like = like + cue.up * np.where(v > 0, 1.0, miss) + cue.down * np.where(v < 0, 1.0, miss)
             if cue.loc > 0:
-                like = like + cue.loc * np.exp(-tgt.dist[node] / float(self.p["locational_scale"]))
-            total = like * w if total is None else total + like * w
+                like = like + cue.loc * np.exp(-tgt.dist.take(node) / float(self.p["locational_scale"]))
+            if total is None:
+                total = like if w == 1.0 else like * w
+            else:
+                total += like * w
         return total if total is not None else np.zeros(node.shape[0])
 
+    def _cue_factor(self, cue: PreparedCue, node: np.ndarray, heading: np.ndarray,
+                    hb: np.ndarray) -> np.ndarray:
+        """One cue's factor of the sign likelihood: clipped, confidence-weighted, floored."""
+        floor = float(self.p["likelihood_floor"])
+        lc = self.cue_likelihood(cue, node, heading, hb)
+        np.minimum(lc, 1.0, out=lc)  # every term is >= 0
+        if cue.confidence < 1.0:  # a doubtful match moves the cue toward "no information"
+            lc *= cue.confidence
+            lc += 1.0 - cue.confidence
+        lc *= 1.0 - floor
+        lc += floor
+        return lc
+
+    def _cached_factor(self, cue: PreparedCue, node: np.ndarray, heading: np.ndarray,
+                       hb: np.ndarray) -> np.ndarray:
+        """`_cue_factor` over a fixed state table (`node` the same array object every call),
+        cached per cue: a sign read again (the next video frame, the next pass) scores the
+        states once. Entries are checked against the cue's current targets (weakly held)."""
+        key = (cue.label, cue.vector.tobytes(), cue.confidence)
+        ent = self._state_cache.get(key)
+        if ent is not None:
+            ref_node, refs, lc = ent
+            if (ref_node() is node and len(refs) == len(cue.targets)
+                    and all(r() is t and rw == w for (r, rw), (t, w) in zip(refs, cue.targets, strict=True))):
+                self._state_cache.move_to_end(key)
+                return lc
+        lc = self._cue_factor(cue, node, heading, hb)
+        lc.flags.writeable = False
+        try:
+            ref_node = weakref.ref(node)
+        except TypeError:
+            return lc
+        self._state_cache[key] = (ref_node, [(weakref.ref(t), w) for t, w in cue.targets], lc)
+        limit = max(16, int(64e6 // (8 * max(node.shape[0], 1))))  # ~64 MB of tables
+        while len(self._state_cache) > limit:
+            self._state_cache.popitem(last=False)
+        return lc
+
     def likelihood(self, sign: PreparedSign, node: np.ndarray, heading: np.ndarray,
-                   hb: np.ndarray | None = None) -> np.ndarray:
+                   hb: np.ndarray | None = None, fixed_states: bool = False) -> np.ndarray:
         """The sign's likelihood for every state (in [floor^J or floor, ~1]; never zero);
-        `hb`: the headings' bins when known (`heading_bins`)."""
+        `hb`: the headings' bins when known (`heading_bins`). `fixed_states`: `node`,
+        `heading` are a state table passed again as the same arrays (cue factors cached)."""
         n = node.shape[0]
         if sign.empty:
             return np.ones(n)
-        floor = float(self.p["likelihood_floor"])
-        prod = None
         if hb is None:
             hb = self.heading_bins(heading)
+        factor = self._cached_factor if fixed_states else self._cue_factor
+        prod = None
         for cue in sign.cues:
-            lc = self.cue_likelihood(cue, node, heading, hb)
-            np.clip(lc, 0.0, 1.0, out=lc)
-            if cue.confidence < 1.0:  # a doubtful match moves the cue toward "no information"
-                lc *= cue.confidence
-                lc += 1.0 - cue.confidence
-            lc *= 1.0 - floor
-            lc += floor
-            prod = lc if prod is None else prod * lc
+            lc = factor(cue, node, heading, hb)
+            if prod is None:
+                prod = lc.copy() if fixed_states else lc
+            else:
+                prod *= lc
         assert prod is not None
         if self.p["combine"] == "geometric" and len(sign.cues) > 1:
             np.power(prod, 1.0 / len(sign.cues), out=prod)
