@@ -129,10 +129,14 @@ class OdometryMotion:
     def _flat_walk_cost(self, e: np.ndarray, phi: np.ndarray) -> np.ndarray:
         """`_cost` for the common case, walking without climbing: the angle between travel
         and edge direction, a constant for edges whose direction does not count."""
-        ec = np.where(e >= 0, e, self._sentinel)
-        c = self._cos[ec] * np.cos(phi) + self._sin[ec] * np.sin(phi)
+        # e = -1 takes the sentinel at the end of each per-edge array
+        c = self._cos.take(e)
+        c *= np.cos(phi)
+        c += self._sin.take(e) * np.sin(phi)
         np.clip(c, -1.0, 1.0, out=c)
-        return np.where(self._directed[ec], np.arccos(c), self._flat_cost[ec])
+        out = self._flat_cost.take(e)
+        np.arccos(c, out=out, where=self._directed.take(e))
+        return out
 
     # ----- the model ---------------------------------------------------------------------
     def move(self, particles: Particles, event: dict[str, Any], rng: np.random.Generator) -> Particles:
@@ -233,14 +237,21 @@ class OdometryMotion:
         sig = self.branch_reach + self.trans_noise * resid[idx, 2]
         reach = self.branch_reach + 3.0 * self.trans_noise * resid[idx, 2]
         plen = geo.reach_len[e]
-        parts, dists = [e[:, None], geo.rev[e][:, None]], [np.zeros((idx.size, 2))]
-        for node, dn in ((geo.src[e], fr * plen), (geo.dst[e], (1.0 - fr) * plen)):
-            outs = np.where((dn <= reach)[:, None], geo.nbr[node], -1)
-            parts.append(outs)
-            dists.append(np.broadcast_to(dn[:, None], outs.shape))
-        cand = np.concatenate(parts, axis=1)
-        dist = np.concatenate(dists, axis=1)
-        cost = self._cost(cand, ph, uu, mv) + 0.1 * (dist / sig[:, None]) ** 2
+        d_src, d_dst = fr * plen, (1.0 - fr) * plen
+        k = geo.nbr.shape[1]
+        cand = np.empty((idx.size, 2 + 2 * k), dtype=np.int64)
+        cand[:, 0] = e
+        cand[:, 1] = geo.rev.take(e)
+        for col, node, dn in ((2, geo.src.take(e), d_src), (2 + k, geo.dst.take(e), d_dst)):
+            block = cand[:, col:col + k]
+            np.take(geo.nbr, node, axis=0, out=block)
+            block[~(dn <= reach)] = -1
+        cost = self._cost(cand, ph, uu, mv)
+        # the distance to the node where a branch is taken (0 for the edge and its reverse)
+        pen_src = 0.1 * (d_src / sig) ** 2
+        pen_dst = 0.1 * (d_dst / sig) ** 2
+        cost[:, 2:2 + k] += pen_src[:, None]
+        cost[:, 2 + k:] += pen_dst[:, None]
         j = np.argmin(cost, axis=1)
         rows = np.arange(idx.size)
         best = cand[rows, j]
@@ -248,9 +259,10 @@ class OdometryMotion:
         frac = frac.copy()
         edge[idx] = best
         frac[idx] = np.select([j == 0, j == 1], [fr, 1.0 - fr], 0.0)
+        dist = np.select([j < 2, j < 2 + k], [0.0, d_src], d_dst)
         flipped[idx] = j == 1
         switched[idx] = j >= 2
-        wfac[idx] = np.exp(-0.5 * (dist[rows, j] / sig) ** 2)
+        wfac[idx] = np.exp(-0.5 * (dist / sig) ** 2)
         return edge, frac, flipped, switched, wfac
 
     def _turn_at_node(self, edge: np.ndarray, frac: np.ndarray, resid: np.ndarray,
