@@ -107,6 +107,16 @@ class OdometryMotion:
         flat = np.where(geo.vertical, math.pi, self.max_branch_turn)  # lift / zero-length
         self._flat_cost = np.append(flat, np.inf)
         self._sentinel = m
+        # per edge, the candidates of a turn (`_orient`): the edge, its reverse and the
+        # out-edges of its two end nodes (-1: none), with their cost terms, gathered by row
+        k = geo.nbr.shape[1]
+        self._cand = np.concatenate([np.arange(m)[:, None], geo.rev[:, None],
+                                     geo.nbr[geo.src], geo.nbr[geo.dst]], axis=1)
+        self._cand_cos = self._cos.take(self._cand)
+        self._cand_sin = self._sin.take(self._cand)
+        self._cand_directed = self._directed.take(self._cand)
+        self._cand_flat = self._flat_cost.take(self._cand)
+        self._k = k
 
     # ----- costs -------------------------------------------------------------------------
     def _cost(self, e: np.ndarray, phi: np.ndarray, up: np.ndarray, moving: np.ndarray) -> np.ndarray:
@@ -134,9 +144,7 @@ class OdometryMotion:
         c *= np.cos(phi)
         c += self._sin.take(e) * np.sin(phi)
         np.clip(c, -1.0, 1.0, out=c)
-        out = self._flat_cost.take(e)
-        np.arccos(c, out=out, where=self._directed.take(e))
-        return out
+        return np.where(self._directed.take(e), np.arccos(c), self._flat_cost.take(e))
 
     # ----- the model ---------------------------------------------------------------------
     def move(self, particles: Particles, event: dict[str, Any], rng: np.random.Generator) -> Particles:
@@ -238,15 +246,23 @@ class OdometryMotion:
         reach = self.branch_reach + 3.0 * self.trans_noise * resid[idx, 2]
         plen = geo.reach_len[e]
         d_src, d_dst = fr * plen, (1.0 - fr) * plen
-        k = geo.nbr.shape[1]
-        cand = np.empty((idx.size, 2 + 2 * k), dtype=np.int64)
-        cand[:, 0] = e
-        cand[:, 1] = geo.rev.take(e)
-        for col, node, dn in ((2, geo.src.take(e), d_src), (2 + k, geo.dst.take(e), d_dst)):
-            block = cand[:, col:col + k]
-            np.take(geo.nbr, node, axis=0, out=block)
-            block[~(dn <= reach)] = -1
-        cost = self._cost(cand, ph, uu, mv)
+        k = self._k
+        cand = np.take(self._cand, e, axis=0)
+        far_src, far_dst = ~(d_src <= reach), ~(d_dst <= reach)
+        if not np.any(np.abs(uu) >= self.vertical_min) and np.all(mv):
+            # `_flat_walk_cost` from the per-edge candidate tables (row gathers)
+            c = np.take(self._cand_cos, e, axis=0)
+            c *= np.cos(ph)
+            c += np.take(self._cand_sin, e, axis=0) * np.sin(ph)
+            np.clip(c, -1.0, 1.0, out=c)
+            cost = np.where(np.take(self._cand_directed, e, axis=0), np.arccos(c),
+                            np.take(self._cand_flat, e, axis=0))
+            cost[:, 2:2 + k][far_src] = np.inf
+            cost[:, 2 + k:][far_dst] = np.inf
+        else:
+            cand[:, 2:2 + k][far_src] = -1
+            cand[:, 2 + k:][far_dst] = -1
+            cost = self._cost(cand, ph, uu, mv)
         # the distance to the node where a branch is taken (0 for the edge and its reverse)
         pen_src = 0.1 * (d_src / sig) ** 2
         pen_dst = 0.1 * (d_dst / sig) ** 2
