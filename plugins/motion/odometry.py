@@ -127,11 +127,11 @@ class OdometryMotion:
         geo = self.geo
         ec = np.where(e >= 0, e, 0)
         climb = np.abs(up) >= self.vertical_min
-        vert = geo.vertical[ec]
-        raw = np.abs(wrap_angle(geo.angle[ec] - phi))
-        ang = np.where(geo.sets_heading[ec], raw, self.max_branch_turn)  # zero-length: last resort
+        vert = geo.vertical.take(ec)
+        raw = np.abs(wrap_angle(geo.angle.take(ec) - phi))
+        ang = np.where(geo.sets_heading.take(ec), raw, self.max_branch_turn)  # zero-length: last resort
         planar = np.where(moving, ang, 0.0) + np.where(climb, 1.0, 0.0)
-        good_way = np.sign(geo.dz[ec]) == np.sign(up)
+        good_way = np.sign(geo.dz.take(ec)) == np.sign(up)
         tie = np.where(moving, 0.1 * raw / math.pi, 0.0)  # two ways up: the one ahead
         vcost = np.where(climb, np.where(good_way, tie, math.pi), np.where(moving, math.pi, 0.0))
         return np.where(e >= 0, np.where(vert, vcost, planar), np.inf)
@@ -181,8 +181,8 @@ class OdometryMotion:
         resid[reset] = 0.0
         resid[flipped, 0] *= -1.0
         # along / across the (possibly new) edge; vertical edges take the planar part as is
-        off = wrap_angle(phi - geo.angle[edge])
-        vert0 = geo.vertical[edge] | ~geo.sets_heading[edge]
+        off = wrap_angle(phi - geo.angle.take(edge))
+        vert0 = geo.vertical.take(edge) | ~geo.sets_heading.take(edge)
         along = np.where(vert0, dist, dist * np.cos(off))
         resid[:, 0] += np.where(vert0 | ~moving, 0.0, self._drift(off, dist))
         resid[:, 2] += dist
@@ -244,7 +244,7 @@ class OdometryMotion:
         e, fr, ph, uu, mv = edge[idx], frac[idx], phi[idx][:, None], up[idx][:, None], moving[idx][:, None]
         sig = self.branch_reach + self.trans_noise * resid[idx, 2]
         reach = self.branch_reach + 3.0 * self.trans_noise * resid[idx, 2]
-        plen = geo.reach_len[e]
+        plen = geo.reach_len.take(e)
         d_src, d_dst = fr * plen, (1.0 - fr) * plen
         k = self._k
         cand = np.take(self._cand, e, axis=0)
@@ -291,7 +291,7 @@ class OdometryMotion:
         if idx.size == 0:
             return
         e, fr = edge[idx], frac[idx]
-        d = np.minimum(fr, 1.0 - fr) * geo.reach_len[e]
+        d = np.minimum(fr, 1.0 - fr) * geo.reach_len.take(e)
         sig = self.branch_reach + self.trans_noise * resid[idx, 2]
         ok = (d > 0) & (d <= self.branch_reach + 3.0 * self.trans_noise * resid[idx, 2])
         i = idx[ok]
@@ -313,13 +313,13 @@ class OdometryMotion:
             if act.size == 0:
                 break
             e, fr, P, U = edge[act], frac[act], dist[act], up[act]
-            vert = geo.vertical[e]
-            plen = geo.planar[e]
+            vert = geo.vertical.take(e)
+            plen = geo.planar.take(e)
             climbing = bool(np.any(np.abs(U) >= self.vertical_min))
             with np.errstate(divide="ignore", invalid="ignore"):
                 need = np.where(plen > _EPS, P / plen, np.inf)  # zero-length: crossed at once
                 if climbing:
-                    dz = geo.dz[e]
+                    dz = geo.dz.take(e)
                     need_v = np.where(np.sign(dz) == np.sign(U), np.abs(U) / np.abs(dz), 0.0)
                     need = np.where(vert, need_v, need)
                 else:  # walking on the flat does not climb stairs
@@ -342,8 +342,8 @@ class OdometryMotion:
             nxt = np.full(act.size, -1, dtype=np.int64)
             if go.any():
                 gi = np.nonzero(go)[0]
-                cand = geo.nbr[geo.dst[e[gi]]]
-                cand = np.where(cand == geo.rev[e[gi]][:, None], -1, cand)  # no U-turn mid-walk
+                cand = np.take(geo.nbr, geo.dst.take(e[gi]), axis=0)
+                cand = np.where(cand == geo.rev.take(e[gi])[:, None], -1, cand)  # no U-turn mid-walk
                 cost = self._cost(cand, phi[act[gi]][:, None], U[gi][:, None], (P[gi] > _EPS)[:, None])
                 j = np.argmin(cost, axis=1)
                 c = cost[np.arange(gi.size), j]
@@ -373,9 +373,9 @@ class OdometryMotion:
         if self.heading_snap <= 0:
             return heading
         geo = self.geo
-        err = wrap_angle(geo.angle[edge] - phi)
+        err = wrap_angle(geo.angle.take(edge) - phi)
         share = 1.0 - (1.0 - self.heading_snap) ** (walked / self.snap_length)
-        pull = geo.sets_heading[edge] & (np.abs(err) < self.snap_angle) & (walked > 0)
+        pull = geo.sets_heading.take(edge) & (np.abs(err) < self.snap_angle) & (walked > 0)
         return heading + np.where(pull, share * err, 0.0)
 
 

@@ -89,11 +89,11 @@ class EdgeGeometry:
     def position(self, edge: np.ndarray, frac: np.ndarray) -> np.ndarray:
         """(N, 3) positions along the edges."""
         pos = self.arrays.pos
-        return pos[self.src[edge]] + self.delta[edge] * frac[:, None]
+        return np.take(pos, self.src.take(edge), axis=0) + np.take(self.delta, edge, axis=0) * frac[:, None]
 
     def nearer_node(self, edge: np.ndarray, frac: np.ndarray) -> np.ndarray:
         """The end node of each edge nearer to the particle."""
-        return np.where(frac < 0.5, self.src[edge], self.dst[edge])
+        return np.where(frac < 0.5, self.src.take(edge), self.dst.take(edge))
 
     def along(self, edge: np.ndarray, frac: np.ndarray, dist: np.ndarray) -> np.ndarray:
         """Fractions moved by `dist` metres along the edges (clipped to [0, 1])."""
