@@ -274,8 +274,8 @@ class OdometryMotion:
         edge = edge.copy()
         frac = frac.copy()
         edge[idx] = best
-        frac[idx] = np.select([j == 0, j == 1], [fr, 1.0 - fr], 0.0)
-        dist = np.select([j < 2, j < 2 + k], [0.0, d_src], d_dst)
+        frac[idx] = np.where(j == 0, fr, np.where(j == 1, 1.0 - fr, 0.0))
+        dist = np.where(j < 2, 0.0, np.where(j < 2 + k, d_src, d_dst))
         flipped[idx] = j == 1
         switched[idx] = j >= 2
         wfac[idx] = np.exp(-0.5 * (dist / sig) ** 2)
