@@ -184,3 +184,33 @@ def test_state_round_trip_continues_exactly_in_topometric_mode(campus):
     b.filter.set_state(json.loads(json.dumps(meta)), {k: v.copy() for k, v in arrays.items()})
     out_b = feed(b, evs[half:])
     assert [r for r in out_ref[half:] if r] == [r for r in out_b if r]
+
+
+def test_cached_state_likelihood_matches_and_follows_new_routes():
+    """The per-cue cache over the candidate-state table gives exactly the uncached values,
+    and is not used once the cue's targets were recomputed (a new route)."""
+    pf = ParticleFilter(plus_graph(), seed=0)
+    pf.init_global()
+    cues = [Cue("Archive", {"LEFT": 1.0}), Cue("Bookshop", {"STRAIGHT": 0.7, "UP": 0.3}),
+            Cue("Cafe", {"LOCATIONAL": 1.0})]
+    node, heading = pf.candidate_states()
+    hb = pf._all_states[2]
+    sign = pf.obs.prepare(cues)
+    plain = pf.obs.likelihood(sign, node, heading)
+    first = pf.obs.likelihood(sign, node, heading, hb, fixed_states=True)
+    again = pf.obs.likelihood(sign, node, heading, hb, fixed_states=True)
+    assert np.array_equal(plain, first) and np.array_equal(plain, again)
+    again *= 0.5  # the caller's array, not the cache's
+    assert np.array_equal(plain, pf.obs.likelihood(sign, node, heading, hb, fixed_states=True))
+    # other arrays with the same values are not the cached table
+    other = pf.obs.likelihood(sign, node.copy(), heading.copy(), fixed_states=True)
+    assert np.array_equal(plain, other)
+    # new targets (route cache cleared, a route changed): the cache must not answer
+    pf.obs._targets.clear()
+    pf.obs._text_targets.clear()
+    sign2 = pf.obs.prepare(cues)
+    archive = sign2.cues[0].targets[0][0]
+    archive.comb = np.roll(archive.comb, 1)
+    changed = pf.obs.likelihood(sign2, node, heading, hb, fixed_states=True)
+    assert np.array_equal(changed, pf.obs.likelihood(sign2, node, heading))
+    assert not np.array_equal(changed, plain)
