@@ -359,7 +359,7 @@ class SignObservation:
         except TypeError:
             return lc
         self._state_cache[key] = (ref_node, [(weakref.ref(t), w) for t, w in cue.targets], lc)
-        limit = max(16, int(64e6 // (8 * max(node.shape[0], 1))))  # ~64 MB of tables
+        limit = max(16, int(16e6 // (8 * max(node.shape[0], 1))))  # ~16 MB of tables
         while len(self._state_cache) > limit:
             self._state_cache.popitem(last=False)
         return lc
