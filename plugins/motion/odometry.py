@@ -107,6 +107,16 @@ class OdometryMotion:
         flat = np.where(geo.vertical, math.pi, self.max_branch_turn)  # lift / zero-length
         self._flat_cost = np.append(flat, np.inf)
         self._sentinel = m
+        # per edge, the candidates of a turn (`_orient`): the edge, its reverse and the
+        # out-edges of its two end nodes (-1: none), with their cost terms, gathered by row
+        k = geo.nbr.shape[1]
+        self._cand = np.concatenate([np.arange(m)[:, None], geo.rev[:, None],
+                                     geo.nbr[geo.src], geo.nbr[geo.dst]], axis=1)
+        self._cand_cos = self._cos.take(self._cand)
+        self._cand_sin = self._sin.take(self._cand)
+        self._cand_directed = self._directed.take(self._cand)
+        self._cand_flat = self._flat_cost.take(self._cand)
+        self._k = k
 
     # ----- costs -------------------------------------------------------------------------
     def _cost(self, e: np.ndarray, phi: np.ndarray, up: np.ndarray, moving: np.ndarray) -> np.ndarray:
@@ -117,11 +127,11 @@ class OdometryMotion:
         geo = self.geo
         ec = np.where(e >= 0, e, 0)
         climb = np.abs(up) >= self.vertical_min
-        vert = geo.vertical[ec]
-        raw = np.abs(wrap_angle(geo.angle[ec] - phi))
-        ang = np.where(geo.sets_heading[ec], raw, self.max_branch_turn)  # zero-length: last resort
+        vert = geo.vertical.take(ec)
+        raw = np.abs(wrap_angle(geo.angle.take(ec) - phi))
+        ang = np.where(geo.sets_heading.take(ec), raw, self.max_branch_turn)  # zero-length: last resort
         planar = np.where(moving, ang, 0.0) + np.where(climb, 1.0, 0.0)
-        good_way = np.sign(geo.dz[ec]) == np.sign(up)
+        good_way = np.sign(geo.dz.take(ec)) == np.sign(up)
         tie = np.where(moving, 0.1 * raw / math.pi, 0.0)  # two ways up: the one ahead
         vcost = np.where(climb, np.where(good_way, tie, math.pi), np.where(moving, math.pi, 0.0))
         return np.where(e >= 0, np.where(vert, vcost, planar), np.inf)
@@ -129,10 +139,12 @@ class OdometryMotion:
     def _flat_walk_cost(self, e: np.ndarray, phi: np.ndarray) -> np.ndarray:
         """`_cost` for the common case, walking without climbing: the angle between travel
         and edge direction, a constant for edges whose direction does not count."""
-        ec = np.where(e >= 0, e, self._sentinel)
-        c = self._cos[ec] * np.cos(phi) + self._sin[ec] * np.sin(phi)
+        # e = -1 takes the sentinel at the end of each per-edge array
+        c = self._cos.take(e)
+        c *= np.cos(phi)
+        c += self._sin.take(e) * np.sin(phi)
         np.clip(c, -1.0, 1.0, out=c)
-        return np.where(self._directed[ec], np.arccos(c), self._flat_cost[ec])
+        return np.where(self._directed.take(e), np.arccos(c), self._flat_cost.take(e))
 
     # ----- the model ---------------------------------------------------------------------
     def move(self, particles: Particles, event: dict[str, Any], rng: np.random.Generator) -> Particles:
@@ -169,8 +181,8 @@ class OdometryMotion:
         resid[reset] = 0.0
         resid[flipped, 0] *= -1.0
         # along / across the (possibly new) edge; vertical edges take the planar part as is
-        off = wrap_angle(phi - geo.angle[edge])
-        vert0 = geo.vertical[edge] | ~geo.sets_heading[edge]
+        off = wrap_angle(phi - geo.angle.take(edge))
+        vert0 = geo.vertical.take(edge) | ~geo.sets_heading.take(edge)
         along = np.where(vert0, dist, dist * np.cos(off))
         resid[:, 0] += np.where(vert0 | ~moving, 0.0, self._drift(off, dist))
         resid[:, 2] += dist
@@ -232,25 +244,41 @@ class OdometryMotion:
         e, fr, ph, uu, mv = edge[idx], frac[idx], phi[idx][:, None], up[idx][:, None], moving[idx][:, None]
         sig = self.branch_reach + self.trans_noise * resid[idx, 2]
         reach = self.branch_reach + 3.0 * self.trans_noise * resid[idx, 2]
-        plen = geo.reach_len[e]
-        parts, dists = [e[:, None], geo.rev[e][:, None]], [np.zeros((idx.size, 2))]
-        for node, dn in ((geo.src[e], fr * plen), (geo.dst[e], (1.0 - fr) * plen)):
-            outs = np.where((dn <= reach)[:, None], geo.nbr[node], -1)
-            parts.append(outs)
-            dists.append(np.broadcast_to(dn[:, None], outs.shape))
-        cand = np.concatenate(parts, axis=1)
-        dist = np.concatenate(dists, axis=1)
-        cost = self._cost(cand, ph, uu, mv) + 0.1 * (dist / sig[:, None]) ** 2
+        plen = geo.reach_len.take(e)
+        d_src, d_dst = fr * plen, (1.0 - fr) * plen
+        k = self._k
+        cand = np.take(self._cand, e, axis=0)
+        far_src, far_dst = ~(d_src <= reach), ~(d_dst <= reach)
+        if not np.any(np.abs(uu) >= self.vertical_min) and np.all(mv):
+            # `_flat_walk_cost` from the per-edge candidate tables (row gathers)
+            c = np.take(self._cand_cos, e, axis=0)
+            c *= np.cos(ph)
+            c += np.take(self._cand_sin, e, axis=0) * np.sin(ph)
+            np.clip(c, -1.0, 1.0, out=c)
+            cost = np.where(np.take(self._cand_directed, e, axis=0), np.arccos(c),
+                            np.take(self._cand_flat, e, axis=0))
+            cost[:, 2:2 + k][far_src] = np.inf
+            cost[:, 2 + k:][far_dst] = np.inf
+        else:
+            cand[:, 2:2 + k][far_src] = -1
+            cand[:, 2 + k:][far_dst] = -1
+            cost = self._cost(cand, ph, uu, mv)
+        # the distance to the node where a branch is taken (0 for the edge and its reverse)
+        pen_src = 0.1 * (d_src / sig) ** 2
+        pen_dst = 0.1 * (d_dst / sig) ** 2
+        cost[:, 2:2 + k] += pen_src[:, None]
+        cost[:, 2 + k:] += pen_dst[:, None]
         j = np.argmin(cost, axis=1)
         rows = np.arange(idx.size)
         best = cand[rows, j]
         edge = edge.copy()
         frac = frac.copy()
         edge[idx] = best
-        frac[idx] = np.select([j == 0, j == 1], [fr, 1.0 - fr], 0.0)
+        frac[idx] = np.where(j == 0, fr, np.where(j == 1, 1.0 - fr, 0.0))
+        dist = np.where(j < 2, 0.0, np.where(j < 2 + k, d_src, d_dst))
         flipped[idx] = j == 1
         switched[idx] = j >= 2
-        wfac[idx] = np.exp(-0.5 * (dist[rows, j] / sig) ** 2)
+        wfac[idx] = np.exp(-0.5 * (dist / sig) ** 2)
         return edge, frac, flipped, switched, wfac
 
     def _turn_at_node(self, edge: np.ndarray, frac: np.ndarray, resid: np.ndarray,
@@ -263,7 +291,7 @@ class OdometryMotion:
         if idx.size == 0:
             return
         e, fr = edge[idx], frac[idx]
-        d = np.minimum(fr, 1.0 - fr) * geo.reach_len[e]
+        d = np.minimum(fr, 1.0 - fr) * geo.reach_len.take(e)
         sig = self.branch_reach + self.trans_noise * resid[idx, 2]
         ok = (d > 0) & (d <= self.branch_reach + 3.0 * self.trans_noise * resid[idx, 2])
         i = idx[ok]
@@ -285,13 +313,13 @@ class OdometryMotion:
             if act.size == 0:
                 break
             e, fr, P, U = edge[act], frac[act], dist[act], up[act]
-            vert = geo.vertical[e]
-            plen = geo.planar[e]
+            vert = geo.vertical.take(e)
+            plen = geo.planar.take(e)
             climbing = bool(np.any(np.abs(U) >= self.vertical_min))
             with np.errstate(divide="ignore", invalid="ignore"):
                 need = np.where(plen > _EPS, P / plen, np.inf)  # zero-length: crossed at once
                 if climbing:
-                    dz = geo.dz[e]
+                    dz = geo.dz.take(e)
                     need_v = np.where(np.sign(dz) == np.sign(U), np.abs(U) / np.abs(dz), 0.0)
                     need = np.where(vert, need_v, need)
                 else:  # walking on the flat does not climb stairs
@@ -314,8 +342,8 @@ class OdometryMotion:
             nxt = np.full(act.size, -1, dtype=np.int64)
             if go.any():
                 gi = np.nonzero(go)[0]
-                cand = geo.nbr[geo.dst[e[gi]]]
-                cand = np.where(cand == geo.rev[e[gi]][:, None], -1, cand)  # no U-turn mid-walk
+                cand = np.take(geo.nbr, geo.dst.take(e[gi]), axis=0)
+                cand = np.where(cand == geo.rev.take(e[gi])[:, None], -1, cand)  # no U-turn mid-walk
                 cost = self._cost(cand, phi[act[gi]][:, None], U[gi][:, None], (P[gi] > _EPS)[:, None])
                 j = np.argmin(cost, axis=1)
                 c = cost[np.arange(gi.size), j]
@@ -345,9 +373,9 @@ class OdometryMotion:
         if self.heading_snap <= 0:
             return heading
         geo = self.geo
-        err = wrap_angle(geo.angle[edge] - phi)
+        err = wrap_angle(geo.angle.take(edge) - phi)
         share = 1.0 - (1.0 - self.heading_snap) ** (walked / self.snap_length)
-        pull = geo.sets_heading[edge] & (np.abs(err) < self.snap_angle) & (walked > 0)
+        pull = geo.sets_heading.take(edge) & (np.abs(err) < self.snap_angle) & (walked > 0)
         return heading + np.where(pull, share * err, 0.0)
 
 
