@@ -64,7 +64,9 @@ VERTICAL_WORDS: dict[str, str] = {
     "level down": DOWN,
 }
 _GLUED = re.compile(r"([^A-Za-z\s])(UP|Up|DOWN|D0WN|Down|D0wn|UPSTAIRS|Upstairs|DOWNSTAIRS|Downstairs)$")
-_EDGE_JUNK = re.compile(r"^[^0-9A-Za-z(@]+|[^0-9A-Za-z)]+$")
+#: symbols at the ends of a line (arrows, bullets, dashes); letters of any script stay
+#: ("église", "Ärztehaus", "서울" keep their first and last letters)
+_EDGE_JUNK = re.compile(r"^(?:[^\w(@]|_)+|(?:[^\w)]|_)+$")
 
 
 def clean_line(text: str) -> tuple[str, str | None]:
