@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import ast
 import base64
-import contextlib
 import hashlib
 import json
 import logging
@@ -342,7 +341,7 @@ def parse_retry_after(headers: Any, now: float | None = None) -> float | None:
         return max(0.0, v) if math.isfinite(v) else None
     except ValueError:
         pass
-    import email.utils  # lazy, like tempfile and concurrent.futures: only some calls need them
+    import email.utils  # lazy, like concurrent.futures: only some calls need them
 
     try:
         when = email.utils.parsedate_to_datetime(ra)
@@ -707,21 +706,13 @@ class VlmClient:
                   "created": datetime.now(UTC).isoformat(timespec="seconds"),
                   "prompt_sha256": hashlib.sha256(prompt.encode("utf-8")).hexdigest(),
                   "answers": texts}
-        import tempfile
+        from signloc.atomic import atomic_open
 
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=path.parent)
-            try:
-                with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                    json.dump(record, fh, ensure_ascii=False)
-                os.replace(tmp, path)
-            except BaseException:
-                with contextlib.suppress(OSError):
-                    os.unlink(tmp)
-                raise
+            with atomic_open(path, "w", what="VLM cache file") as fh:
+                json.dump(record, fh, ensure_ascii=False)
             self.stats.cache_writes += 1
-        except OSError as exc:
+        except (OSError, SignlocError) as exc:
             log.warning("could not write VLM cache file %s: %s", path, exc)
 
     # ----- sampling -----------------------------------------------------------------
