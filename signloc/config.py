@@ -21,19 +21,16 @@ import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from signloc.errors import SignlocError
-from signloc.interfaces import SLOTS
+from signloc.interfaces import SLOT_TABLE, SLOTS
 
-#: The plugin each slot uses when the config does not name one.
-DEFAULT_PLUGINS: dict[str, str] = {
-    "map_source": "auto",
-    "text_spotter": "ppocr",
-    "sign_detector": "text-cluster",
-    "sign_parser": "offline",  # mock (ground truth from an annotation file) only when named
-    "motion_model": "topological",
-}
+if TYPE_CHECKING:
+    from signloc.registry import Registry
+
+#: The plugin each slot uses when the config does not name one (from `SLOT_TABLE`).
+DEFAULT_PLUGINS: dict[str, str] = {s.name: s.default for s in SLOT_TABLE}
 
 #: Settings tables with every key and its default (the type of a default is the type expected).
 DEFAULTS: dict[str, dict[str, Any]] = {
@@ -108,19 +105,46 @@ class Config:
             _check_value(table, key, value, self.source)
             self.sections.setdefault(table, {})[key] = value
 
-    def create(self, slot: str, registry=None, **context: Any) -> Any:
-        """Instantiate the plugin configured for `slot`."""
+    def create(self, slot: str, registry: Registry | None = None, **context: Any) -> Any:
+        """Instantiate the plugin configured for `slot`; a bad parameter names this file,
+        the line of the key in it and the key (``slot.param``)."""
         from signloc.registry import get_registry
 
         name, params = self.plugin(slot)
         reg = registry or get_registry()
         context.setdefault("base_dir", self.base_dir)  # for paths relative to the config file
+        context.setdefault("config", self)  # ConfigPath parameters resolve through resolve_path
         try:
             return reg.create(slot, name, params, **context)
         except SignlocError as exc:
             if exc.path is None and self.source is not None:
-                raise SignlocError(exc.problem, path=self.source, key=exc.key) from exc
+                line = _key_line(self.source, exc.key) if exc.key else None
+                raise SignlocError(exc.problem, path=self.source, line=line, key=exc.key) from exc
             raise
+
+
+def _key_line(source: Path, dotted: str) -> int | None:
+    """The line of ``table.key`` (or of ``[table]``) in a TOML file, where it is written there."""
+    import re
+
+    table, _, key = dotted.partition(".")
+    key = key.split(".")[0]
+    try:
+        lines = source.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError):
+        return None
+    header = re.compile(r"\s*\[\s*([^\]\s]+)\s*\]")
+    assign = re.compile(rf"\s*[\"']?{re.escape(key)}[\"']?\s*=") if key else None
+    current, table_line = None, None
+    for i, text in enumerate(lines, 1):
+        m = header.match(text)
+        if m:
+            current = m.group(1)
+            if current == table and table_line is None:
+                table_line = i
+        elif current == table and assign is not None and assign.match(text):
+            return i
+    return table_line
 
 
 def secret(env_name: str | None) -> str | None:

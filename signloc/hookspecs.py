@@ -1,27 +1,50 @@
 """pluggy hook specifications: how plugins register implementations for the slots.
 
-Each hook receives a ``register(name, factory, description="")`` callable. A module
-listed under the ``signloc`` entry-point group implements any of them::
+Each hook receives a ``register`` callable (`Register`). A module listed under the
+``signloc`` entry-point group implements any of them, marked with `signloc.hookimpl`
+(an unmarked function of the same name is not a hook and is never called)::
 
     from signloc import hookimpl
+    from signloc.plugin_params import PluginParams
+
+    class MyFormatParams(PluginParams):
+        scale: float = 1.0
 
     @hookimpl
     def register_map_sources(register):
-        register("myformat", MyFormatSource, description="My made-up map format")
+        register("myformat", MyFormatSource, description="My made-up map format",
+                 params=MyFormatParams)
+
+The hook of each slot is named in `signloc.interfaces.SLOT_TABLE`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import pluggy
+
+if TYPE_CHECKING:
+    from signloc.plugin_params import PluginParams
 
 PROJECT = "signloc"
 hookspec = pluggy.HookspecMarker(PROJECT)
 hookimpl = pluggy.HookimplMarker(PROJECT)
 
-Register = Callable[..., Any]
+
+class Register(Protocol):
+    """The callable a registration hook receives.
+
+    ``name``: the plugin's name in config files (unique per slot); ``factory``: a class or
+    function making the slot's object; ``description``: one line for ``signloc plugins``
+    (default: the first line of the factory's docstring); ``params``: the plugin's
+    parameter model, a `PluginParams` subclass (without one, the factory's signature is
+    used, untyped).
+    """
+
+    def __call__(self, name: str, factory: Callable[..., Any], description: str = "",
+                 params: type[PluginParams] | None = None) -> None: ...
 
 
 @hookspec
@@ -47,13 +70,3 @@ def register_sign_parsers(register: Register) -> None:
 @hookspec
 def register_motion_models(register: Register) -> None:
     """Register `signloc.interfaces.MotionModel` factories."""
-
-
-#: slot name → hook name
-SLOT_HOOKS: dict[str, str] = {
-    "map_source": "register_map_sources",
-    "text_spotter": "register_text_spotters",
-    "sign_detector": "register_sign_detectors",
-    "sign_parser": "register_sign_parsers",
-    "motion_model": "register_motion_models",
-}

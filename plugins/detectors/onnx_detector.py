@@ -21,6 +21,7 @@ import numpy as np
 
 from signloc import hookimpl
 from signloc.errors import SignlocError
+from signloc.plugin_params import ConfigPath, Field, PluginParams
 from signloc.types import SignRegion, TextBox
 
 LAYOUTS = ("xywh-score", "xywh-classes")
@@ -51,14 +52,14 @@ class OnnxDetector:
     empty = all), ``score_threshold``, ``nms_threshold``, ``max_detections``, ``rgb`` (feed
     RGB, default true), ``normalize`` (scale pixels to [0, 1], default true), ``threads``,
     ``channels_first`` (output is (1, C, N); default: true for "xywh-classes" when C < N).
-    A relative ``model`` path is taken relative to the config file (context ``base_dir``).
+    A relative ``model`` path is taken relative to the config file (`ConfigPath`).
     """
 
     def __init__(self, model: str | None = None, input_size: int | list[int] | None = None,
                  layout: str = "xywh-score", classes: list[int] | None = None,
                  score_threshold: float = 0.25, nms_threshold: float = 0.45, max_detections: int = 20,
                  rgb: bool = True, normalize: bool = True, threads: int = 1,
-                 channels_first: bool | None = None, *, base_dir: str | Path | None = None) -> None:
+                 channels_first: bool | None = None) -> None:
         if not model:
             raise ValueError("the onnx detector needs 'model', the path of an .onnx file")
         if layout not in LAYOUTS:
@@ -66,8 +67,6 @@ class OnnxDetector:
         if not 0 <= float(score_threshold) <= 1 or not 0 <= float(nms_threshold) <= 1:
             raise ValueError("score_threshold and nms_threshold must be in [0, 1]")
         self.model_path = Path(model).expanduser()
-        if not self.model_path.is_absolute() and base_dir is not None:
-            self.model_path = Path(base_dir) / self.model_path  # relative to the config file
         if not self.model_path.is_file():
             raise SignlocError("ONNX detector model not found", path=self.model_path)
         if input_size is None:
@@ -188,6 +187,23 @@ class OnnxDetector:
         return regions
 
 
+class OnnxParams(PluginParams):
+    model: ConfigPath | None = Field(None, description="the .onnx file (required; relative to "
+                                     "the config file)")
+    input_size: int | list[int] | None = Field(None, description="[w, h] or one int (default: "
+                                               "from the model, else 640)")
+    layout: str = Field("xywh-score", description="output layout: 'xywh-score' or 'xywh-classes'")
+    classes: list[int] | None = Field(None, description="class indices that are signs (empty: all)")
+    score_threshold: float = Field(0.25, ge=0, le=1, description="drop weaker detections")
+    nms_threshold: float = Field(0.45, ge=0, le=1, description="IoU of non-maximum suppression")
+    max_detections: int = Field(20, ge=1, description="most regions per image")
+    rgb: bool = Field(True, description="feed RGB (false: BGR)")
+    normalize: bool = Field(True, description="scale pixels to [0, 1]")
+    threads: int = Field(1, ge=1, description="onnxruntime intra-op threads")
+    channels_first: bool | None = Field(None, description="output is (1, C, N) (default: true for "
+                                        "'xywh-classes' when C < N)")
+
+
 @hookimpl
 def register_sign_detectors(register):
-    register("onnx", OnnxDetector, description="generic YOLO-style ONNX detector (user model)")
+    register("onnx", OnnxDetector, params=OnnxParams, description="generic YOLO-style ONNX detector (user model)")

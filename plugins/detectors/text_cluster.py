@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from signloc import hookimpl
+from signloc.plugin_params import Field, PluginParams
 from signloc.types import SignRegion, TextBox
 
 
@@ -208,7 +209,22 @@ def _merge(regions: list[SignRegion]) -> list[SignRegion]:
     return regions
 
 
+class TextClusterParams(PluginParams):
+    max_line_gap: float = Field(1.8, ge=0, description="vertical gap between lines of one sign, "
+                                "in line heights")
+    align_tol: float = Field(2.0, ge=0, description="edge alignment tolerance, in line heights")
+    height_ratio: float = Field(1.9, ge=1, description="largest ratio of line heights in one sign")
+    expand_x: float = Field(4.0, ge=0, description="how far the panel may extend beyond its text "
+                            "sideways, in line heights")
+    expand_y: float = Field(1.5, ge=0, description="the same, up and down")
+    color_tol: float = Field(0.4, ge=0, description="colour distance still 'panel background', "
+                             "as a share of the text contrast")
+    min_score: float = Field(0.3, description="drop regions whose background is less uniform")
+    min_chars: int = Field(2, description="ignore text boxes with fewer alphanumerics")
+    max_color_dist: float = Field(60.0, description="cap of color_tol in BGR units")
+
+
 @hookimpl
 def register_sign_detectors(register):
-    register("text-cluster", TextClusterDetector,
+    register("text-cluster", TextClusterDetector, params=TextClusterParams,
              description="groups text lines and arrows into sign panels (no model)")

@@ -7,6 +7,7 @@ from pathlib import Path
 from signloc import hookimpl
 from signloc.graph import NavGraph
 from signloc.graph.io_graphml import read_graphml
+from signloc.plugin_params import PluginParams
 
 
 class GraphMLSource:
@@ -21,6 +22,10 @@ class GraphMLSource:
         return read_graphml(path)
 
 
+class GraphMLParams(PluginParams):
+    """No parameters."""
+
+
 @hookimpl
 def register_map_sources(register):
-    register("graphml", GraphMLSource)
+    register("graphml", GraphMLSource, params=GraphMLParams)

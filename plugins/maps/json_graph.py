@@ -7,6 +7,7 @@ from pathlib import Path
 from signloc import hookimpl
 from signloc.graph import NavGraph
 from signloc.graph.io_json import read_json
+from signloc.plugin_params import PluginParams
 
 
 class JsonGraphSource:
@@ -21,6 +22,10 @@ class JsonGraphSource:
         return read_json(path)
 
 
+class JsonGraphParams(PluginParams):
+    """No parameters."""
+
+
 @hookimpl
 def register_map_sources(register):
-    register("json", JsonGraphSource)
+    register("json", JsonGraphSource, params=JsonGraphParams)

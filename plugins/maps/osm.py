@@ -36,6 +36,7 @@ from xml.etree.ElementTree import ParseError
 from signloc import hookimpl
 from signloc.errors import SignlocError
 from signloc.graph import NavGraph
+from signloc.plugin_params import Field, PluginParams
 
 log = logging.getLogger(__name__)
 
@@ -556,6 +557,20 @@ class OsmSource:
         graph.invalidate()
 
 
+class OsmParams(PluginParams):
+    highways: list[str] | None = Field(
+        None, description="highway=* values that are walkable (default: the rule of docs/mapping.md)")
+    turn_tolerance: float = Field(1.0, ge=0, description="metres a contracted way may deviate "
+                                  "from its kept vertices (Douglas-Peucker)")
+    buildings: bool = Field(True, description="read building footprints and entrances")
+    entrance_radius: float = Field(25.0, ge=0, description="metres from a mapped entrance to the "
+                                   "walking network it is linked to")
+    inferred_entrance_radius: float = Field(30.0, ge=0, description="metres to the nearest walkable "
+                                            "node for a building without a mapped entrance")
+    retain_all: bool = Field(True, description="keep every connected component (false: the largest)")
+    crs: str | None = Field(None, description="projected CRS of the graph (default: the UTM zone)")
+
+
 @hookimpl
 def register_map_sources(register):
-    register("osm", OsmSource)
+    register("osm", OsmSource, params=OsmParams)

@@ -19,6 +19,7 @@ from signloc import hookimpl
 from signloc.errors import SignlocError
 from signloc.graph import NavGraph
 from signloc.graph.model import dir8_between
+from signloc.plugin_params import Field, PluginParams
 
 _ALLOWED: dict[tuple[str, str], str] = {
     ("networkx.classes.digraph", "DiGraph"): "networkx.classes.digraph",
@@ -248,6 +249,11 @@ class ReferencePickleSource:
         return graph
 
 
+class ReferencePickleParams(PluginParams):
+    crs: str | None = Field(None, description="CRS of the graph's coordinates (e.g. 'EPSG:32633'), "
+                                              "when the pickle does not say")
+
+
 @hookimpl
 def register_map_sources(register):
-    register("reference_pickle", ReferencePickleSource)
+    register("reference_pickle", ReferencePickleSource, params=ReferencePickleParams)

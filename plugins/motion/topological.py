@@ -26,6 +26,7 @@ from signloc.directions import ANGLE, PLANAR
 from signloc.graph.model import NavGraph
 from signloc.localization.actions import ActionGraph
 from signloc.particles import Particles
+from signloc.plugin_params import Field, PluginParams
 
 
 class TopologicalMotion:
@@ -120,6 +121,21 @@ class TopologicalMotion:
         return Particles(node, heading, weight, xyz)
 
 
+class TopologicalParams(PluginParams):
+    slip: float = Field(0.05, ge=0, le=1, description="probability of taking the next-best edge")
+    max_turn: float = Field(0.7, gt=0, description="radians an edge may be off the wanted "
+                            "direction on the first move")
+    stuck_weight: float = Field(0.05, ge=0, le=1, description="weight factor of a particle that "
+                                "finds no edge for the action")
+    heading_noise: float = Field(0.03, ge=0, description="radians of Gaussian heading noise after a move")
+    move_sigma: float = Field(0.0, ge=0, description="radians of a soft fit beyond the direction's "
+                              "sector (0: hard sector)")
+    max_turn_next: float = Field(0.45, description="max_turn for the moves after the first "
+                                 "(<= 0: max_turn)")
+    vertical_heading_spread: float = Field(0.5, ge=0, le=1, description="share of particles given "
+                                           "a uniform heading after UP/DOWN")
+
+
 @hookimpl
 def register_motion_models(register):
-    register("topological", TopologicalMotion)
+    register("topological", TopologicalMotion, params=TopologicalParams)

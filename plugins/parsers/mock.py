@@ -6,7 +6,7 @@ a unique path tail). ``spread`` moves that share of each cue's probability to th
 neighbouring directions, to mimic a parser that is sure of the label but not quite of
 the arrow. Without annotations (no file configured) or for an image not in the file,
 it returns no cues. A relative ``annotations`` path is taken relative to the config
-file (context ``base_dir``). The annotations are per image, so with ``once_per_frame`` (default)
+file (`ConfigPath`). The annotations are per image, so with ``once_per_frame`` (default)
 the cues are given once per frame: further regions parsed with the same context dict
 (the pipeline shares one per frame) get none, and a frame's cues are not duplicated.
 """
@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from signloc import hookimpl
+from signloc.plugin_params import ConfigPath, Field, PluginParams
 from signloc.signs.annotations import lookup, read_annotations
 from signloc.signs.cues import one_hot_cues
 from signloc.types import Cue, TextBox
@@ -32,7 +33,7 @@ class MockParser:
     """Cues from an annotation file keyed by image name (ground-truth parsing)."""
 
     def __init__(self, annotations: str | os.PathLike[str] | None = None, spread: float = 0.0,
-                 once_per_frame: bool = True, *, base_dir: str | os.PathLike[str] | None = None) -> None:
+                 once_per_frame: bool = True) -> None:
         if isinstance(spread, bool) or not isinstance(spread, int | float) or not 0.0 <= spread < 1.0:
             raise ValueError(f"spread must be a number in [0, 1), got {spread!r}")
         self.spread = float(spread)
@@ -40,10 +41,7 @@ class MockParser:
         self._last: tuple[Any, str] | None = None  # (context of the frame, image name) last answered
         self.path = None
         if annotations:
-            p = Path(annotations).expanduser()
-            if not p.is_absolute() and base_dir is not None:
-                p = Path(base_dir) / p  # relative to the config file's folder
-            self.path = os.fspath(p)
+            self.path = os.fspath(Path(annotations).expanduser())
         self.annotations = read_annotations(self.path) if self.path else {}
         if not self.path:
             log.debug("mock sign parser without an annotation file: it will return no cues")
@@ -71,6 +69,14 @@ class MockParser:
         return one_hot_cues(pairs, self.spread)
 
 
+class MockParams(PluginParams):
+    annotations: ConfigPath | None = Field(None, description="sign annotation file (JSONL; relative "
+                                           "to the config file); none: no cues")
+    spread: float = Field(0.0, description="share of each cue's probability moved to the two "
+                          "neighbouring directions, in [0, 1)")
+    once_per_frame: bool = Field(True, description="give a frame's cues once, not per sign region")
+
+
 @hookimpl
 def register_sign_parsers(register):
-    register("mock", MockParser, description="cues from a sign annotation file (ground truth)")
+    register("mock", MockParser, params=MockParams, description="cues from a sign annotation file (ground truth)")

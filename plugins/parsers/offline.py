@@ -33,6 +33,7 @@ import numpy as np
 from signloc import hookimpl
 from signloc.directions import DOWN, LOCATIONAL, PLANAR, UP
 from signloc.labels import LabelIndex, normalize
+from signloc.plugin_params import Field, PluginParams
 from signloc.signs.arrows import (
     Arrow,
     PanelColours,
@@ -533,6 +534,23 @@ class OfflineParser:
         return best, best_gap
 
 
+class OfflineParams(PluginParams):
+    label_threshold: float = Field(0.6, ge=0, le=1, description="keep a line that matches a place "
+                                   "label at least this well (0: every line)")
+    max_arrow_gap: float = Field(3.0, gt=0, description="farther arrows are not associated, in "
+                                 "line heights")
+    sigma_deg: float = Field(13.0, gt=0, description="angular spread of a clear arrow's distribution")
+    locational_prob: float = Field(0.8, ge=0, le=1, description="mass on LOCATIONAL for lines of a "
+                                   "sign without arrows")
+    vertical_prob: float = Field(0.9, ge=0, le=1, description="mass on UP/DOWN when a line says "
+                                 "'Up'/'Down'")
+    min_chars: int = Field(2, description="shorter lines are noise")
+    min_text_height: float = Field(44.0, description="crops with lower text boxes (pixels) are "
+                                   "enlarged before the glyph analysis")
+    min_line_score: float = Field(0.6, ge=0, le=1, description="without a graph, drop lines read "
+                                  "with a lower mean OCR score")
+
+
 @hookimpl
 def register_sign_parsers(register):
-    register("offline", OfflineParser, description="offline sign parser: OCR lines + arrow glyphs (no VLM)")
+    register("offline", OfflineParser, params=OfflineParams, description="offline sign parser: OCR lines + arrow glyphs (no VLM)")

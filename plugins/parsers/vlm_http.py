@@ -24,8 +24,7 @@ import math
 import os
 import re
 from collections.abc import Callable, Iterable, Mapping
-from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -33,6 +32,7 @@ from signloc import hookimpl
 from signloc.directions import ALL
 from signloc.errors import SignlocError
 from signloc.labels import normalize
+from signloc.plugin_params import ConfigPath, Field, PluginParams
 from signloc.signs.cues import SampleCues, direction_name, empirical_cues
 from signloc.types import Cue, TextBox
 from signloc.vlm import VlmClient, VlmError, iter_json
@@ -302,7 +302,7 @@ class VlmHttpParser:
         max_retries: int = 4,
         backoff: float = 1.0,
         max_backoff: float = 30.0,
-        cache_dir: str | None = None,
+        cache_dir: str | os.PathLike[str] | None = None,
         response_format: str = "json_schema",
         use_n: bool = True,
         max_tokens: int = 512,
@@ -322,10 +322,7 @@ class VlmHttpParser:
         offline_parser: str = "offline",
         *,
         sleep: Callable[[float], None] | None = None,
-        base_dir: str | os.PathLike[str] | None = None,
     ) -> None:
-        if cache_dir and base_dir is not None and not Path(cache_dir).expanduser().is_absolute():
-            cache_dir = str(Path(base_dir) / cache_dir)  # relative to the config file's folder
         if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
             raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
         if not isinstance(min_support, int | float) or not 0.0 <= min_support <= 1.0:
@@ -441,7 +438,50 @@ class VlmHttpParser:
         self.client.close()
 
 
+class VlmHttpParams(PluginParams):
+    """The ``[sign_parser]`` table of ``vlm-http`` (docs/vlm.md has the details)."""
+
+    base_url: str = Field("http://127.0.0.1:8000/v1", description="API root (a URL ending in "
+                          "/chat/completions is used as is)")
+    model: str = Field("", description="model name sent in every request (required)")
+    api_key_env: str = Field("", description="environment variable with the API key (never logged)")
+    temperature: float = Field(0.7, ge=0, description="sampling temperature")
+    samples: int = Field(5, ge=1, description="answers per sign (iterative prompting)")
+    timeout: float = Field(60.0, description="seconds per HTTP request")
+    deadline: float | None = Field(30.0, description="seconds for one sign, all attempts and waits")
+    concurrency: int = Field(4, description="parallel requests when samples are fetched one by one")
+    max_retries: int = Field(4, ge=0, description="retries after the first attempt")
+    backoff: float = Field(1.0, ge=0, description="base of the exponential backoff, seconds")
+    max_backoff: float = Field(30.0, ge=0, description="cap of one wait; a longer Retry-After fails at once")
+    cache_dir: Literal[""] | ConfigPath | None = Field(
+        None, union_mode="left_to_right", description="response cache folder (relative to the config "
+        "file; default ~/.cache/signloc/vlm; \"\" disables it)")
+    response_format: str = Field("json_schema", description="'json_schema', 'json_object' or 'none': "
+                                 "the most constrained mode to try")
+    use_n: bool = Field(True, description="try n first (false: one request per sample)")
+    max_tokens: int = Field(512, ge=1, description="answer length limit")
+    top_p: float | None = Field(None, description="passed through")
+    seed: int | None = Field(None, description="passed through; repeated requests use seed + i")
+    min_support: float = Field(0.5, ge=0, le=1, description="a label found in fewer than this "
+                               "share of the samples is dropped")
+    label_merge: float = Field(0.85, gt=0, le=1, description="similarity at which two spellings "
+                               "are the same label")
+    spread: float = Field(0.0, ge=0, lt=1, description="share of each direction's probability "
+                          "moved to its two planar neighbours")
+    max_labels: int = Field(40, ge=0, description="at most this many place labels in the prompt")
+    include_ocr: bool = Field(True, description="put the OCR lines of the sign in the prompt")
+    image_format: str = Field("png", description="'png' or 'jpeg'")
+    max_side: int = Field(1024, ge=1, description="larger crops are downscaled before sending")
+    instructions: str = Field("", description="replaces the prompt's instruction text")
+    extra_body: dict[str, Any] | None = Field(None, description="extra request fields, e.g. "
+                                              "{top_k = 20} for vLLM")
+    ocr_boxes: bool = Field(True, description="give each OCR line's box in the prompt")
+    mode: Literal["vlm", "hybrid"] = Field("vlm", description="'hybrid': the offline parser reads "
+                                           "the sign first, the VLM checks and completes its cues")
+    offline_parser: str = Field("offline", description="the parser plugin of hybrid mode")
+
+
 @hookimpl
 def register_sign_parsers(register):
-    register("vlm-http", VlmHttpParser,
+    register("vlm-http", VlmHttpParser, params=VlmHttpParams,
              description="VLM over HTTP (OpenAI-compatible chat completions), sampled into distributions")

@@ -8,6 +8,7 @@ model files exist before building the engine and refuses to run otherwise.
 from __future__ import annotations
 
 import logging
+import os
 import threading
 from pathlib import Path
 from typing import Any
@@ -15,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from signloc import hookimpl
+from signloc.plugin_params import ConfigPath, Field, PluginParams
 from signloc.types import TextBox
 
 
@@ -40,9 +42,8 @@ class PPOCRSpotter:
 
     def __init__(self, threads: int = 1, max_side: int = 960, min_score: float = 0.5,
                  box_thresh: float = 0.5, unclip_ratio: float = 1.6, use_cls: bool = False,
-                 log_level: str = "critical", model_dir: str | None = None,
-                 upscale_below: int = 640, max_upscale: float = 4.0, vertical: bool = True, *,
-                 base_dir: str | Path | None = None) -> None:
+                 log_level: str = "critical", model_dir: str | os.PathLike[str] | None = None,
+                 upscale_below: int = 640, max_upscale: float = 4.0, vertical: bool = True) -> None:
         if int(threads) < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         if int(max_side) < 64:
@@ -61,9 +62,7 @@ class PPOCRSpotter:
         self.unclip_ratio = float(unclip_ratio)
         self.use_cls = bool(use_cls)
         self.log_level = str(log_level)
-        self.model_dir = model_dir
-        if model_dir and base_dir is not None and not Path(model_dir).expanduser().is_absolute():
-            self.model_dir = str(Path(base_dir) / model_dir)  # relative to the config file's folder
+        self.model_dir = None if model_dir is None else str(model_dir)
         self._engine: Any = None
         self._lock = threading.Lock()
 
@@ -171,6 +170,22 @@ class PPOCRSpotter:
         return text, score
 
 
+class PPOCRParams(PluginParams):
+    threads: int = Field(1, ge=1, description="onnxruntime intra-op threads")
+    max_side: int = Field(960, ge=64, description="the detector input's longer side, pixels")
+    min_score: float = Field(0.5, ge=0, le=1, description="drop lines recognised with a lower score")
+    box_thresh: float = Field(0.5, description="DB detector box threshold")
+    unclip_ratio: float = Field(1.6, description="DB detector unclip ratio")
+    use_cls: bool = Field(False, description="run the 180° text-direction classifier")
+    log_level: str = Field("critical", description="rapidocr's own log level")
+    model_dir: ConfigPath | None = Field(None, description="a folder with other PP-OCR ONNX models "
+                                         "of the same file names (relative to the config file)")
+    upscale_below: int = Field(640, ge=0, description="enlarge images whose longer side is shorter "
+                               "(0: never)")
+    max_upscale: float = Field(4.0, ge=1, description="at most this many times")
+    vertical: bool = Field(True, description="read tall narrow text boxes both ways up")
+
+
 @hookimpl
 def register_text_spotters(register):
-    register("ppocr", PPOCRSpotter, description="PP-OCR text spotting (rapidocr ONNX models, offline)")
+    register("ppocr", PPOCRSpotter, params=PPOCRParams, description="PP-OCR text spotting (rapidocr ONNX models, offline)")

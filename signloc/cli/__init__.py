@@ -46,16 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(f"signloc.cli.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"signloc.cli.{name}":
-                raise
-            from signloc.cli import stubs
-
-            stubs.add_stub(sub, name)
-            continue
-        module.add_parser(sub)
+        importlib.import_module(f"signloc.cli.{name}").add_parser(sub)
     return parser
 
 
