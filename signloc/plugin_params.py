@@ -132,7 +132,22 @@ def _row(name: str, f: FieldInfo) -> dict[str, Any]:
         default = f.default
     if isinstance(default, Path):
         default = str(default)
-    return {"name": name, "type": kind, "default": default, "description": f.description or ""}
+    return {"name": name, "type": kind, "range": _range(f), "default": default,
+            "description": f.description or ""}
+
+
+_BOUNDS = (("ge", "≥"), ("gt", ">"), ("le", "≤"), ("lt", "<"))
+
+
+def _range(f: FieldInfo) -> str:
+    """The numeric bounds of a field, e.g. "≥ 0, ≤ 1" ("" when unbounded)."""
+    out = []
+    for m in f.metadata:
+        for attr, sign in _BOUNDS:
+            v = getattr(m, attr, None)
+            if v is not None:
+                out.append(f"{sign} {v:g}")
+    return ", ".join(out)
 
 
 def _type_text(annotation: Any) -> str:
