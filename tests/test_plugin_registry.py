@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import inspect
 import json
+import os
+import subprocess
+import sys
 import types
 from pathlib import Path
 
@@ -17,6 +20,7 @@ from signloc.errors import SignlocError
 from signloc.interfaces import CONTEXT, SLOT_TABLE, TextSpotter
 from signloc.plugin_params import PluginParams
 from signloc.registry import Registry, get_registry, reset_registry
+from tests.test_plugins import _run, installed_example  # noqa: F401 (a fixture)
 
 
 class _Spotter:
@@ -232,3 +236,19 @@ def test_hooks_are_called_through_pluggy():
     assert reg.info("text_spotter", "marked").description == "marked spotter"
     assert not reg.register_module(mod, dist="tests")  # the same module twice: refused, reported
     assert "already registered" in reg.load_errors[-1]
+
+
+def test_a_third_party_distribution_declares_its_parameters(installed_example, tmp_path):  # noqa: F811
+    res = _run(installed_example, "plugins", "--params", "textgraph")
+    assert res.returncode == 0, res.stderr
+    assert "signloc-textgraph 0.2.0" in res.stdout
+    line = next(x for x in res.stdout.splitlines() if x.strip().startswith("default_z"))
+    assert "float" in line and "0.0" in line and "without z" in line
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[map_source]\nplugin = "textgraph"\ndefault_z = "ground"\n')
+    code = ("import sys; from signloc.config import load_config\n"
+            "try:\n    load_config(sys.argv[1]).create('map_source')\n"
+            "except Exception as e:\n    print(e)\n")
+    res = subprocess.run([sys.executable, "-c", code, str(cfg)], capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": str(installed_example)})
+    assert f"{cfg}:3: map_source.default_z:" in res.stdout, res.stdout + res.stderr

@@ -14,6 +14,13 @@ from pathlib import Path
 from signloc import hookimpl
 from signloc.errors import SignlocError
 from signloc.graph import NavGraph
+from signloc.plugin_params import Field, PluginParams
+
+
+class TextGraphParams(PluginParams):
+    """The ``[map_source]`` parameters of ``textgraph``."""
+
+    default_z: float = Field(0.0, description="height (metres) of nodes written without z")
 
 
 class TextGraphSource:
@@ -55,4 +62,4 @@ class TextGraphSource:
 
 @hookimpl
 def register_map_sources(register):
-    register("textgraph", TextGraphSource)
+    register("textgraph", TextGraphSource, params=TextGraphParams)
