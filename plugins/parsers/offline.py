@@ -218,12 +218,14 @@ class OfflineParser:
     a line says "Up"/"Down"), ``min_chars`` (shorter lines are noise), ``min_text_height``
     (crops whose OCR text boxes are lower, in pixels, are enlarged before the glyph analysis),
     ``min_line_score`` (without a graph, lines the OCR recognised with a lower mean score
-    are dropped: misreads of logos and blurred text; with a graph the label match decides).
+    are dropped: misreads of logos, blurred and unsupported scripts — no map can confirm or
+    correct such a read; with a graph the label match decides. On the real photos every
+    correct read scored ≥ 0.9 and none of the five lines read at 0.6–0.8 was a correct cue).
     """
 
     def __init__(self, label_threshold: float = 0.6, max_arrow_gap: float = 3.0, sigma_deg: float = 13.0,
                  locational_prob: float = 0.8, vertical_prob: float = 0.9, min_chars: int = 2,
-                 min_text_height: float = 44.0, min_line_score: float = 0.6) -> None:
+                 min_text_height: float = 44.0, min_line_score: float = 0.8) -> None:
         for name, v in (("label_threshold", label_threshold), ("locational_prob", locational_prob),
                         ("vertical_prob", vertical_prob), ("min_line_score", min_line_score)):
             if not 0.0 <= float(v) <= 1.0:
