@@ -58,9 +58,9 @@ def test_real_photos_without_a_map(shared_data):
     """The parser's main measure: the offline pipeline with no map over all real photos
     (real_dev + easyocr_examples; one test, so that the 22 photos are read once even with
     pytest-xdist). Before the real-photo work: P 0.13, R 0.21, sign accuracy 0.05; after
-    the first round 0.42 / 0.38 / 0.23; now 0.58 / 0.52 / 0.45. The floor sits a little
-    under today's figures. Then the real cases, and no frame holds a
-    name twice or a notice."""
+    the first round 0.42 / 0.38 / 0.23; then 0.58 / 0.52 / 0.45; now (doubtful reads
+    dropped) 0.67 / 0.52 / 0.50. The floor sits a little under today's figures. Then the
+    real cases, and no frame holds a name twice, a notice or a doubtful read."""
     signs = shared_data / "signs"
     cfg = load_config(None)
     cfg.set("text_spotter.threads", 1)
@@ -68,10 +68,10 @@ def test_real_photos_without_a_map(shared_data):
     ev, runs = evaluate_folders(pipe, [(signs / "real_dev", signs / "real_dev" / "annotations.jsonl"),
                                        (signs / "easyocr_examples", signs / "easyocr_examples" / "annotations.json")])
     assert len(ev.scores) == 22 and not ev.failed
-    assert ev.cue_precision >= 0.54, ev.table()
-    assert ev.cue_recall >= 0.48, ev.table()
-    assert ev.sign_accuracy >= 0.4, ev.table()
-    assert ev.error_kinds["spurious"] <= 9, ev.table()
+    assert ev.cue_precision >= 0.63, ev.table()
+    assert ev.cue_recall >= 0.5, ev.table()
+    assert ev.sign_accuracy >= 0.45, ev.table()
+    assert ev.error_kinds["spurious"] <= 5, ev.table()
     for image, want in REAL_CASES.items():
         got = {c.label: top_direction(c) for c in runs[image].cues}
         for label, d in want.items():
@@ -83,6 +83,11 @@ def test_real_photos_without_a_map(shared_data):
         assert len(labels) == len(set(labels)), (name, labels)
     assert not any(c.label in ("ROUTE 7", "ROUTE7", "SEASON OFF", "30% 0FF", "07-05", "1F", "Twinned with")
                    for r in runs.values() for c in r.cues)
+    # reads the OCR itself doubts (mean score < 0.8), with no map to confirm them: a
+    # stylised logo read as 'SS KICHEN' / 'UKE ONL', Thai read as Latin ('launnvan')
+    assert all(similarity(c.label, "california PIZZA KITCHEN") >= 0.8 for c in runs["real_017.jpg"].cues), \
+        runs["real_017.jpg"].cues
+    assert not any(c.label.lower() == "launnvan" for c in runs["thai.jpg"].cues), runs["thai.jpg"].cues
 
 
 def test_rendered_finger_posts_with_distances_and_adverts():
