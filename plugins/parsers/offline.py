@@ -549,7 +549,7 @@ class OfflineParams(PluginParams):
     min_chars: int = Field(2, description="shorter lines are noise")
     min_text_height: float = Field(44.0, description="crops with lower text boxes (pixels) are "
                                    "enlarged before the glyph analysis")
-    min_line_score: float = Field(0.6, ge=0, le=1, description="without a graph, drop lines read "
+    min_line_score: float = Field(0.8, ge=0, le=1, description="without a graph, drop lines read "
                                   "with a lower mean OCR score")
 
 
