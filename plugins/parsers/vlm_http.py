@@ -24,10 +24,10 @@ import math
 import os
 import re
 from collections.abc import Callable, Iterable, Mapping
-from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
+from pydantic import Field, field_validator
 
 from signloc import hookimpl
 from signloc.directions import ALL
@@ -35,7 +35,8 @@ from signloc.errors import SignlocError
 from signloc.labels import normalize
 from signloc.signs.cues import SampleCues, direction_name, empirical_cues
 from signloc.types import Cue, TextBox
-from signloc.vlm import VlmClient, VlmError, iter_json
+from signloc.vlm import VlmClient, VlmError, VlmSettings, iter_json
+from signloc.vlm.settings import model_signature
 
 log = logging.getLogger(__name__)
 
@@ -285,85 +286,57 @@ def _reading_order(texts: list[TextBox], scale: float | None = None) -> list[str
     return list(dict.fromkeys(b[2] for b in boxes))
 
 
+class VlmParserSettings(VlmSettings):
+    """The ``[sign_parser]`` keys of ``vlm-http``: the client's (`signloc.vlm.VlmSettings`)
+    with a local default server, and how signs are sampled and prompted."""
+
+    base_url: str = "http://127.0.0.1:8000/v1"
+    model: str = Field("", validate_default=True)
+    samples: int = Field(5, ge=1, description="answers per sign (iterative prompting)")
+    min_support: float = Field(0.5, ge=0.0, le=1.0, description="share of samples a label needs")
+    label_merge: float = Field(0.85, gt=0.0, le=1.0, description="similarity at which labels are one")
+    spread: float = Field(0.0, ge=0.0, lt=1.0, description="probability spread to the other directions")
+    max_labels: int = Field(40, ge=0, description="map labels listed in the prompt")
+    include_ocr: bool = Field(True, description="put the OCR lines into the prompt")
+    image_format: Literal["png", "jpg", "jpeg"] = "png"
+    max_side: int = Field(1024, ge=0, description="longest side of the image sent (pixels; 0: as is)")
+    instructions: str = Field("", description="replaces the default instructions")
+    ocr_boxes: bool = Field(True, description="give each OCR line its box")
+    mode: Literal["vlm", "hybrid"] = Field("vlm", description="hybrid: check the offline parser's cues")
+    offline_parser: str = Field("offline", description="the sign parser hybrid mode checks")
+
+    @field_validator("image_format", mode="before")
+    @classmethod
+    def _lower(cls, value: Any) -> Any:
+        return value.lower() if isinstance(value, str) else value
+
+
 class VlmHttpParser:
     """Parse a sign with a VLM over HTTP (OpenAI-compatible chat completions), sampled
-    several times into direction distributions."""
+    several times into direction distributions.
 
-    def __init__(
-        self,
-        base_url: str = "http://127.0.0.1:8000/v1",
-        model: str = "",
-        api_key_env: str = "",
-        temperature: float = 0.7,
-        samples: int = 5,
-        timeout: float = 60.0,
-        deadline: float | None = 30.0,
-        concurrency: int = 4,
-        max_retries: int = 4,
-        backoff: float = 1.0,
-        max_backoff: float = 30.0,
-        cache_dir: str | None = None,
-        response_format: str = "json_schema",
-        use_n: bool = True,
-        max_tokens: int = 512,
-        top_p: float | None = None,
-        seed: int | None = None,
-        min_support: float = 0.5,
-        label_merge: float = 0.85,
-        spread: float = 0.0,
-        max_labels: int = 40,
-        include_ocr: bool = True,
-        image_format: str = "png",
-        max_side: int = 1024,
-        instructions: str = "",
-        extra_body: dict[str, Any] | None = None,
-        ocr_boxes: bool = True,
-        mode: str = "vlm",
-        offline_parser: str = "offline",
-        *,
-        sleep: Callable[[float], None] | None = None,
-        base_dir: str | os.PathLike[str] | None = None,
-    ) -> None:
-        if cache_dir and base_dir is not None and not Path(cache_dir).expanduser().is_absolute():
-            cache_dir = str(Path(base_dir) / cache_dir)  # relative to the config file's folder
-        if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-            raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
-        if not isinstance(min_support, int | float) or not 0.0 <= min_support <= 1.0:
-            raise ValueError(f"min_support must be in [0, 1], got {min_support!r}")
-        if not isinstance(label_merge, int | float) or not 0.0 < label_merge <= 1.0:
-            raise ValueError(f"label_merge must be in (0, 1], got {label_merge!r}")
-        if not isinstance(spread, int | float) or not 0.0 <= spread < 1.0:
-            raise ValueError(f"spread must be in [0, 1), got {spread!r}")
-        if isinstance(max_labels, bool) or not isinstance(max_labels, int) or max_labels < 0:
-            raise ValueError(f"max_labels must be an integer >= 0, got {max_labels!r}")
-        if not isinstance(image_format, str) or image_format.lower() not in ("png", "jpg", "jpeg"):
-            raise ValueError(f"image_format must be png or jpeg, got {image_format!r}")
-        if not isinstance(instructions, str):
-            raise ValueError(f"instructions must be a string, got {instructions!r}")
-        if mode not in ("vlm", "hybrid"):
-            raise ValueError(f"mode must be 'vlm' or 'hybrid', got {mode!r}")
-        self.client = VlmClient(
-            base_url, model, api_key_env=api_key_env or None, temperature=temperature,
-            max_tokens=max_tokens, top_p=top_p, seed=seed, timeout=timeout,
-            deadline=deadline, concurrency=concurrency, max_retries=max_retries, backoff=backoff,
-            max_backoff=max_backoff, response_format=response_format, use_n=use_n,
-            cache_dir=cache_dir, extra_body=extra_body, sleep=sleep,
-        )
-        self.samples = samples
-        self.min_support = float(min_support)
-        self.label_merge = float(label_merge)
-        self.spread = float(spread)
-        self.max_labels = max_labels
-        self.include_ocr = bool(include_ocr)
-        self.image_format = image_format.lower()
-        self.max_side = int(max_side)
-        self.instructions = instructions.strip() or DEFAULT_INSTRUCTIONS
-        self.ocr_boxes = bool(ocr_boxes)
-        self.mode = mode
-        self.offline_parser = str(offline_parser)
+    Give it `VlmParserSettings`, or its keys as keywords (as the registry does from the
+    config table); ``base_dir`` is the config file's folder (a relative ``cache_dir``
+    is taken from there), ``sleep`` is for tests.
+    """
+
+    def __init__(self, settings: VlmParserSettings | None = None, /, *,
+                 sleep: Callable[[float], None] | None = None,
+                 base_dir: str | os.PathLike[str] | None = None, **params: Any) -> None:
+        if settings is None:
+            settings = VlmParserSettings.parse(params)
+        elif params:
+            raise TypeError("give either VlmParserSettings or keywords, not both")
+        self.settings = s = settings.resolved(base_dir)
+        self.client = VlmClient(s, sleep=sleep)
+        self.instructions = s.instructions.strip() or DEFAULT_INSTRUCTIONS
         self._offline: Any = None
         #: What the last `parse` did: samples asked/valid, requests sent, cache hit.
         self.last: dict[str, Any] = {}
+
+    @property
+    def samples(self) -> int:
+        return self.settings.samples
 
     def __repr__(self) -> str:
         return f"VlmHttpParser(samples={self.samples}, client={self.client!r})"
@@ -373,12 +346,13 @@ class VlmHttpParser:
         """The prompt `parse` would send for this sign (`crop_size`: (width, height) of the
         crop, for the OCR boxes; `draft`: the offline cues to check, hybrid mode)."""
         scale = size = None
-        if self.ocr_boxes and crop_size is not None and min(crop_size) > 0:
-            scale = min(1.0, self.max_side / max(crop_size))
+        s = self.settings
+        if s.ocr_boxes and crop_size is not None and min(crop_size) > 0:
+            scale = min(1.0, s.max_side / max(crop_size)) if s.max_side else 1.0
             size = (max(1, round(crop_size[0] * scale)), max(1, round(crop_size[1] * scale)))
-        lines = _reading_order(texts, scale) if self.include_ocr else []
-        plain = _reading_order(texts) if self.include_ocr else []
-        cands = candidate_labels(context.get("labels"), plain, self.max_labels)
+        lines = _reading_order(texts, scale) if s.include_ocr else []
+        plain = _reading_order(texts) if s.include_ocr else []
+        cands = candidate_labels(context.get("labels"), plain, s.max_labels)
         return build_prompt(lines, cands, self.instructions, draft=draft, size=size if lines else None)
 
     def _draft(self, crop: np.ndarray, texts: list[TextBox], context: dict[str, Any]) -> list[Cue]:
@@ -386,14 +360,14 @@ class VlmHttpParser:
         if self._offline is None:
             from signloc.registry import get_registry
 
-            self._offline = get_registry().create("sign_parser", self.offline_parser)
+            self._offline = get_registry().create("sign_parser", self.settings.offline_parser)
         return list(self._offline.parse(crop, texts, context))
 
     def parse(self, crop: np.ndarray, texts: list[TextBox], context: dict[str, Any]) -> list[Cue]:
         """Cues of one sign. Raises `signloc.vlm.VlmError` when the server cannot be
         used or none of its answers holds a cue list."""
         context = context or {}
-        draft = self._draft(crop, texts, context) if self.mode == "hybrid" else None
+        draft = self._draft(crop, texts, context) if self.settings.mode == "hybrid" else None
         size = (int(crop.shape[1]), int(crop.shape[0])) if isinstance(crop, np.ndarray) and crop.ndim >= 2 else None
         prompt = self.prompt_for(texts, context, draft=draft, crop_size=size)
         try:
@@ -408,11 +382,10 @@ class VlmHttpParser:
 
     def _ask(self, prompt: str, crop: np.ndarray, context: dict[str, Any]) -> list[Cue]:
         """Sample the VLM and turn its answers into cues (raises `VlmError`)."""
+        s = self.settings
         try:
-            result = self.client.complete(
-                prompt, image=crop, image_format=self.image_format, max_side=self.max_side,
-                samples=self.samples, schema=CUE_SCHEMA, schema_name="sign_cues",
-            )
+            result = self.client.complete(prompt, image=crop, image_format=s.image_format, max_side=s.max_side,
+                                          samples=s.samples, schema=CUE_SCHEMA, schema_name="sign_cues")
         except ValueError as exc:  # the crop is not an image (empty, wrong type)
             raise SignlocError(f"cannot send the sign crop of {context.get('image_name') or 'an image'} "
                                f"to the VLM: {exc}", key="sign_parser") from None
@@ -431,14 +404,18 @@ class VlmHttpParser:
         if valid < len(readings):
             log.info("%d of %d VLM answers for %s held no cue list; using the other %d",
                      len(readings) - valid, len(readings), context.get("image_name", "a sign"), valid)
-        cues = empirical_cues(readings, min_support=self.min_support,
-                              merge_threshold=self.label_merge, smoothing=self.spread)
+        cues = empirical_cues(readings, min_support=s.min_support, merge_threshold=s.label_merge,
+                              smoothing=s.spread)
         log.debug("VLM cues for %s: %s", context.get("image_name", "a sign"),
                   [(c.label, c.directions) for c in cues])
         return cues
 
     def close(self) -> None:
         self.client.close()
+
+
+#: The registry reads the config keys (and their defaults) from here.
+VlmHttpParser.__signature__ = model_signature(VlmParserSettings, sleep=None, base_dir=None)  # type: ignore[attr-defined]
 
 
 @hookimpl
