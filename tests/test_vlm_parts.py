@@ -128,3 +128,13 @@ def test_a_wait_past_the_deadline_fails_at_once(server):
         with pytest.raises(VlmError, match=r"deadline of 1 s per call exceeded; last: .*overloaded") as err:
             client.complete("q")
     assert sleeps == [] and err.value.status == 503 and len(server.requests) == 1
+
+
+def test_importing_the_client_and_plugin_loads_no_http_retry_or_repair_library():
+    import subprocess
+    import sys
+
+    code = ("import sys, signloc.vlm, signloc_plugins.parsers.vlm_http; "
+            "print(','.join(m for m in ('httpx', 'tenacity', 'json_repair', 'cv2') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""

@@ -19,7 +19,7 @@ _THINK = re.compile(r"<think>.*?</think>", re.S | re.I)
 _FENCE = re.compile(r"```[ \t]*[A-Za-z0-9_-]*[^\n]*\n(.*?)(?:```|\Z)", re.S)
 _OPEN = re.compile(r"[{\[]")
 _MAX_TEXT = 200_000  # strict parsing
-_MAX_REPAIR = 50_000  # json_repair reads ~3 µs a character: bound the work on huge answers
+_MAX_REPAIR = 32_000  # json_repair reads ~3 µs a character: bound the work on huge answers
 _MAX_STARTS = 8  # brackets to start a repair from, per text
 _MAX_DEPTH = 64  # deeper nesting is no answer (and json_repair recurses)
 
