@@ -92,6 +92,7 @@ def test_parser_from_a_settings_object(server, tmp_path):
     server.set_contents(['{"cues": [{"label": "Hall", "direction": "RIGHT"}]}'])
     settings = VlmParserSettings(base_url=server.url, model="m", samples=2, cache_dir="vlm-cache")
     p = VlmHttpParser(settings, base_dir=tmp_path, sleep=lambda s: None)
+    assert VlmClient(server.url, "m", cache_dir=tmp_path).cache_dir == tmp_path  # a Path is a folder too
     assert p.client.cache_dir == tmp_path / "vlm-cache"  # relative to the config's folder
     cues = p.parse(np.zeros((20, 20, 3), np.uint8), [], {})
     assert [(c.label, c.directions) for c in cues] == [("Hall", {"RIGHT": 1.0})]

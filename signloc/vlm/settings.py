@@ -87,6 +87,11 @@ class VlmSettings(BaseModel):
             raise ValueError("model is required (the name the server serves, e.g. 'Qwen/Qwen2.5-VL-7B-Instruct')")
         return value.strip()
 
+    @field_validator("cache_dir", mode="before")
+    @classmethod
+    def _folder(cls, value: Any) -> Any:
+        return os.fspath(value) if isinstance(value, os.PathLike) else value
+
     @field_validator("api_key_env", mode="before")
     @classmethod
     def _key_env(cls, value: Any) -> Any:
