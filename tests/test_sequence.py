@@ -75,20 +75,6 @@ def test_missing_sequence_file_exits_2(tmp_path, capsys):
     assert rc == 2 and "not found" in capsys.readouterr().err
 
 
-def test_image_event_without_pipeline_is_a_clear_error(tmp_path, capsys):
-    try:
-        import signloc.signs.pipeline  # noqa: F401
-    except ImportError:
-        pass
-    else:
-        pytest.skip("the sign pipeline is installed in this build")
-    p = tmp_path / "img.jsonl"
-    p.write_text(json.dumps({"type": "image", "path": "x.jpg"}) + "\n")
-    rc = main(["localize", "--sequence", str(p), "--out", str(tmp_path / "r.jsonl")])
-    err = capsys.readouterr().err
-    assert rc == 2 and f"{p}:1:" in err and "sign pipeline" in err
-
-
 def test_result_writer_and_reader(tmp_path):
     p = tmp_path / "r.jsonl"
     with ResultWriter(p) as w:

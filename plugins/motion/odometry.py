@@ -65,6 +65,8 @@ class OdometryMotion:
     """Odometry increments walked along the walkable graph (see the module docstring)."""
 
     events = ("odometry",)
+    #: particles walk along edges (edge, fraction): the filter places them on the graph
+    topometric = True
 
     def __init__(self, graph: NavGraph, trans_noise: float = 0.08, rot_noise: float = 0.08,
                  rot_per_m: float = 0.01, min_trans_noise: float = 0.02,

@@ -2,7 +2,7 @@
 
 Usage::
 
-    pf = ParticleFilter(graph, params=cfg.section("filter"), motion={"action": model}, seed=0)
+    pf = ParticleFilter(graph, params=cfg.section("filter"), motion=[model], seed=0)
     pf.init_global()
     info = pf.update_sign(cues)   # reweight, maybe resample; info.ignored / info.lost
     pf.move(event)                # an action or odometry event dict (DESIGN.md §5)
@@ -16,6 +16,7 @@ motion takes them through.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -70,14 +71,20 @@ class ParticleFilter:
     """Monte Carlo localization on a `NavGraph` with sign observations."""
 
     def __init__(self, graph: NavGraph, params: dict[str, Any] | None = None,
-                 motion: dict[str, Any] | None = None, seed: int | None = None,
+                 motion: Mapping[str, Any] | Iterable[Any] | None = None, seed: int | None = None,
                  rng: np.random.Generator | None = None, labels: LabelIndex | None = None) -> None:
         self.graph = graph
         self.arrays = graph.arrays()
         self.p = filter_params(params)
         self.rng = rng if rng is not None else np.random.default_rng(seed)
         self.obs = SignObservation(graph, self.p, labels=labels)
-        self.motion: dict[str, Any] = dict(motion or {})
+        #: event type → the motion model that handles it (see `add_motion`)
+        self.motion: dict[str, Any] = {}
+        if isinstance(motion, Mapping):
+            self.motion.update(motion)
+        else:
+            for model in motion or ():
+                self.add_motion(model)
         h = int(self.p["headings"])
         if h < 1:
             raise ValueError("filter.headings must be >= 1")
@@ -301,13 +308,20 @@ class ParticleFilter:
         return edge, frac, resid
 
     # ----- motion ------------------------------------------------------------------------
+    def add_motion(self, model: Any, types: Iterable[str] | None = None) -> None:
+        """Dispatch events of `types` (default: the model's ``events``) to `model`."""
+        for etype in (model.events if types is None else types):
+            self.motion[etype] = model
+
     def move(self, event: dict[str, Any]) -> None:
-        """Apply a motion event with the motion model registered for its type."""
+        """Apply a motion event with the motion model registered for its type. A model
+        whose ``topometric`` attribute is true walks particles along edges: particles that
+        only know their node are placed on the graph first."""
         p = self._require()
         model = self.motion.get(event["type"])
         if model is None:
             raise ValueError(f"no motion model handles {event['type']!r} events")
-        if event["type"] == "odometry" and p.edge is None:
+        if getattr(model, "topometric", False) and p.edge is None:
             self._place_on_graph(p)
             self.topometric = True
         q = model.move(p, event, self.rng)

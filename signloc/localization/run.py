@@ -21,6 +21,9 @@ if TYPE_CHECKING:
 
 #: The built-in motion plugin used for an event type the configured one does not handle.
 FALLBACK_MOTION = {"action": "topological", "odometry": "odometry"}
+#: Event types that observe (sign cues, a camera frame); every other type is motion and
+#: goes to the motion model that handles it.
+OBSERVATION_EVENTS = ("sign", "image")
 
 
 @dataclass
@@ -69,7 +72,7 @@ class Localizer:
                                    f"and no built-in one is installed")
             model = reg.create("motion_model", fallback, {}, graph=self.graph)
         self._motion[etype] = model
-        self.filter.motion[etype] = model
+        self.filter.add_motion(model, (etype,))
         return model
 
     def prepare(self, events: Iterable[Event], seq_path: str | Path) -> None:
@@ -92,19 +95,15 @@ class Localizer:
             if ev.type in seen:
                 continue
             seen.add(ev.type)
-            if ev.type in ("action", "odometry"):
+            if ev.type not in OBSERVATION_EVENTS:
                 self.motion_for(ev.type)
             elif ev.type == "image":
                 self._sign_pipeline(ev, Path(seq_path))
 
     def _sign_pipeline(self, ev: Event, seq_path: Path) -> Any:
         if self._pipeline is None:
-            try:
-                from signloc.signs.pipeline import SignPipeline
-            except ImportError as exc:
-                raise SignlocError(
-                    f"image events need the sign pipeline (signloc.signs.pipeline), which is not "
-                    f"available in this build: {exc}", path=seq_path, line=ev.line) from None
+            from signloc.signs.pipeline import SignPipeline
+
             pipe = SignPipeline(self.config, self.graph, registry=self.registry)
             prepare = getattr(pipe, "prepare", None)
             if callable(prepare):  # report a bad plugin name or parameter once, up front
@@ -141,7 +140,7 @@ class Localizer:
         self._init(topometric)
 
     def move(self, ev: Event, seq_path: str | Path) -> None:
-        """Apply an action or odometry event."""
+        """Apply a motion event (action, odometry) with the model that handles its type."""
         self.motion_for(ev.type)
         try:
             self.filter.move(ev.data)
@@ -189,9 +188,9 @@ class Localizer:
         """Feed the events to the filter; yields one result record per sign/image event."""
         events = list(events)
         self.prepare(events, seq_path)
-        self.start(any(e.type == "odometry" for e in events))
+        self.start(any(getattr(self._motion.get(e.type), "topometric", False) for e in events))
         for ev in events:
-            if ev.type in ("action", "odometry"):
+            if ev.type not in OBSERVATION_EVENTS:
                 self.move(ev, seq_path)
             elif ev.type == "image":
                 yield self.observe(ev, *self.read_frame(ev, seq_path))
