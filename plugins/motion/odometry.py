@@ -17,13 +17,17 @@ after the translation) every particle samples its own increment and then
    height left to climb. Vertical edges are climbed by height, planar ones by distance;
 3. is **weighed** by how much of the motion the graph cannot explain: sideways drift and
    motion past a dead end (or a climb where there are no stairs), accumulated per edge in
-   metres r, weight factor g(r) = max(exp(-(r/``graph_sigma``)²), ``offgraph_weight``),
-   applied as g(r_new)/g(r_old) so that the product does not depend on how the motion was
-   split into increments;
+   metres r, weight factor g(r) = exp(-(r/``graph_sigma``)²) down to ``offgraph_weight``
+   and a log-linear tail from there (`_log_g`: one bad increment costs little, walking on
+   into a wall keeps costing), applied as g(r_new)/g(r_old) so that the product does not
+   depend on how the motion was split into increments;
 4. **pulls its heading** toward the direction of its edge, by a share 1 − (1 −
-   ``heading_snap``)^(distance/``snap_length``) when within ``snap_angle``; after a vertical
-   edge a share ``vertical_heading_spread`` of the particles gets a uniform heading
-   (switchback stairs, lifts with doors on two sides), so the next moves and signs decide.
+   ``heading_snap``)^(distance/``snap_length``) when within ``snap_angle``. Off stairs or a
+   lift the heading says little (switchback stairs, lifts with doors on two sides): a share
+   ``vertical_heading_spread`` of the particles gets a uniform heading on arrival (for a
+   sign read there), and the same share of those that walk off a vertical edge leaves by
+   an exit drawn uniformly from the landing's planar edges, facing along it, so the walk
+   rather than a guessed heading decides.
 
 Noise: translation σ = hypot(``trans_noise``·d, ``min_trans_noise``·√d), up σ =
 ``trans_noise``·|up|, rotation σ = hypot(``rot_noise``·|r|, ``rot_per_m``·√d,
@@ -98,6 +102,7 @@ class OdometryMotion:
         self.vertical_min = _check("vertical_min", vertical_min, 0, 100, lo_open=True)
         self.vertical_heading_spread = _check("vertical_heading_spread", vertical_heading_spread, 0, 1)
         self.max_edges = int(_check("max_edges", max_edges, 1, 1e6))
+        self._tail_c2 = math.log(1.0 / self.offgraph_weight)
         self.graph = graph
         self.geo = geo = EdgeGeometry.for_graph(graph)
         # per edge, with a sentinel at index -1 for "no edge": direction cosines and the
@@ -170,16 +175,18 @@ class OdometryMotion:
         un = u + self.trans_noise * abs(u) * z[2]
         sr = math.sqrt((self.rot_noise * r) ** 2 + self.rot_per_m ** 2 * d0
                        + self.min_rot_noise ** 2 * abs(r))
-        phi = heading + math.atan2(s, f)
         moving = dist > _EPS
+        if self.vertical_heading_spread > 0 and abs(u) < self.vertical_min and d0 > _EPS:
+            self._depart_vertical(edge, frac, heading, resid, moving, math.atan2(s, f), rng)
+        phi = heading + math.atan2(s, f)
         fac = np.ones(n)
-        g_old = self._g(resid)
+        lg_old = self._log_g(resid)
 
         edge, frac, flipped, switched, snap_w = self._orient(edge, frac, phi, un, moving, resid)
         fac *= snap_w
         reset = switched
-        fac[reset] *= self._g(resid[reset]) / g_old[reset]
-        g_old[reset] = 1.0
+        fac[reset] *= np.exp(self._log_g(resid[reset]) - lg_old[reset])
+        lg_old[reset] = 0.0
         resid[reset] = 0.0
         resid[flipped, 0] *= -1.0
         # along / across the (possibly new) edge; vertical edges take the planar part as is
@@ -189,8 +196,8 @@ class OdometryMotion:
         resid[:, 0] += np.where(vert0 | ~moving, 0.0, self._drift(off, dist))
         resid[:, 2] += dist
         walked, spread = self._walk(edge, frac, np.maximum(along, 0.0), un.copy(), phi,
-                                    moving, resid, fac, g_old)
-        fac *= self._g(resid) / g_old
+                                    moving, resid, fac, lg_old)
+        fac *= np.exp(self._log_g(resid) - lg_old)
         heading = self._snap(heading, phi, edge, walked)
         if spread.any() and self.vertical_heading_spread > 0:
             pick = spread & (rng.random(n) < self.vertical_heading_spread)
@@ -204,6 +211,35 @@ class OdometryMotion:
         xyz = geo.position(edge, frac)
         weight = particles.weight * fac
         return Particles(node.astype(np.int64), heading, weight, xyz, edge, frac, resid)
+
+    def _depart_vertical(self, edge: np.ndarray, frac: np.ndarray, heading: np.ndarray,
+                         resid: np.ndarray, moving: np.ndarray, travel: float,
+                         rng: np.random.Generator) -> None:
+        """Walking off stairs or a lift: the robot's heading there says little (switchback
+        stairs, lift doors on two sides), so a share ``vertical_heading_spread`` of the
+        particles on a vertical edge leaves by an exit drawn uniformly from the planar
+        edges at its end, facing along it (in place). The other particles trust their
+        heading and choose the exit by it (`_orient`)."""
+        geo = self.geo
+        idx = np.nonzero(geo.vertical.take(edge) & moving)[0]
+        if idx.size == 0:
+            return
+        idx = idx[rng.random(idx.size) < self.vertical_heading_spread]
+        if idx.size == 0:
+            return
+        e, fr = edge[idx], frac[idx]
+        at = np.where(fr >= 0.5, geo.dst.take(e), geo.src.take(e))
+        cand = np.take(geo.nbr, at, axis=0)
+        ok = (cand >= 0) & self._directed.take(cand)
+        key = np.where(ok, rng.random(cand.shape), -1.0)
+        j = np.argmax(key, axis=1)
+        rows = np.arange(idx.size)
+        has = ok[rows, j]
+        i, new = idx[has], cand[rows, j][has]
+        edge[i] = new
+        frac[i] = 0.0
+        resid[i] = 0.0
+        heading[i] = geo.angle.take(new) - travel
 
     def _drift(self, off: np.ndarray, dist: np.ndarray) -> np.ndarray:
         """Sideways drift over `dist` metres walked with heading error `off` that the heading
@@ -220,11 +256,20 @@ class OdometryMotion:
             eff = dist
         return np.sin(off) * np.where(pulled, eff, dist)
 
-    def _g(self, resid: np.ndarray) -> np.ndarray:
+    def _log_g(self, resid: np.ndarray) -> np.ndarray:
+        """Log weight of r metres of unexplained motion: exp(-(r/σ)²) down to
+        ``offgraph_weight``, from there on exp(-(2·c·r - c²)/σ²) (the Gaussian's tangent
+        in log space, c where the two meet): heavy-tailed, so that one bad increment does
+        not kill a hypothesis, but never flat, so that walking on into a wall keeps
+        costing (as every stuck action does in the topological model)."""
         r2 = resid[..., 0] * resid[..., 0]
         r2 += resid[..., 1] * resid[..., 1]
-        r2 *= -1.0 / self.graph_sigma ** 2
-        return np.maximum(np.exp(r2), self.offgraph_weight)
+        r2 *= 1.0 / self.graph_sigma ** 2
+        c2 = self._tail_c2
+        tail = r2 > c2
+        if tail.any():
+            r2[tail] = 2.0 * np.sqrt(c2 * r2[tail]) - c2
+        return np.negative(r2, out=r2)
 
     def _orient(self, edge: np.ndarray, frac: np.ndarray, phi: np.ndarray, up: np.ndarray,
                 moving: np.ndarray, resid: np.ndarray
@@ -303,7 +348,7 @@ class OdometryMotion:
 
     def _walk(self, edge: np.ndarray, frac: np.ndarray, dist: np.ndarray, up: np.ndarray,
               phi: np.ndarray, moving: np.ndarray, resid: np.ndarray, fac: np.ndarray,
-              g_old: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+              lg_old: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Walk `dist` metres (and climb `up`) along the graph, in place on edge/frac/resid.
         Returns (planar metres walked, bool: crossed a vertical edge)."""
         geo = self.geo
@@ -357,8 +402,8 @@ class OdometryMotion:
             moved = nxt >= 0
             mi = act[moved]
             if mi.size:
-                fac[mi] *= self._g(resid[mi]) / g_old[mi]
-                g_old[mi] = 1.0
+                fac[mi] *= np.exp(self._log_g(resid[mi]) - lg_old[mi])
+                lg_old[mi] = 0.0
                 resid[mi, :2] = 0.0  # the distance since the last turn (index 2) goes on
                 edge[mi] = nxt[moved]
                 frac[mi] = 0.0

@@ -72,8 +72,33 @@ def estimate(particles: Particles, arrays: GraphArrays, converged_mass: float = 
     else:
         heading = (s + 0.5) * (2 * math.pi / SECTORS) - math.pi
         xyz = arrays.pos[idx]
+    if tot > 0 and particles.edge is not None and particles.xyz is not None:
+        idx, xyz = _metric_node(particles, arrays, idx, np.abs(dsec) <= 1)
     conf = float(win.flat[flat])
     heading = wrap_angle(heading)
     return Estimate(node=arrays.ids[idx], index=idx, heading=float(heading), x=float(xyz[0]),
                     y=float(xyz[1]), z=float(xyz[2]), confidence=min(conf, 1.0),
                     converged=bool(conf >= converged_mass))
+
+
+def _metric_node(particles: Particles, arrays: GraphArrays, idx: int,
+                 window: np.ndarray) -> tuple[int, np.ndarray]:
+    """For topometric particles: the weighted mean position of the particles (in the
+    heading window) on the edges at node `idx`, and the node among `idx` and its
+    neighbours nearest to it. A node's share of particles grows with the length of its
+    edges (a particle counts for the nearer end), so the most massive node can be a
+    metre or two off the belief's centre where nodes are close together."""
+    assert particles.edge is not None and particles.xyz is not None
+    e = particles.edge
+    sel = window & ((arrays.walk_src[e] == idx) | (arrays.walk_dst[e] == idx))
+    ws = particles.weight[sel]
+    tot = float(ws.sum())
+    if tot <= 0:
+        return idx, arrays.pos[idx]
+    centre = (particles.xyz[sel] * ws[:, None]).sum(axis=0) / tot
+    lo, hi = arrays.walk_ptr[idx], arrays.walk_ptr[idx + 1]
+    cand = np.concatenate(([idx], arrays.walk_dst[lo:hi])).astype(np.int64)
+    d = arrays.pos[cand] - centre
+    d[:, 2] *= 5.0  # another floor is never "near"
+    best = int(cand[int(np.argmin((d * d).sum(axis=1)))])
+    return best, centre
