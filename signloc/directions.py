@@ -70,6 +70,18 @@ def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     )
 
 
+def wrap_near(a: np.ndarray) -> np.ndarray:
+    """Wrap angles in (-3π, 3π) to [-π, π), in place (two masked passes: cheaper than
+    the float modulo of `wrap_angle` on large arrays); returns `a`."""
+    out = a >= math.pi
+    if out.any():
+        a[out] -= 2 * math.pi
+    out = a < -math.pi
+    if out.any():
+        a[out] += 2 * math.pi
+    return a
+
+
 def quantize8(angle: np.ndarray | float) -> np.ndarray | int:
     """Index 0..7 of the nearest multiple of pi/4 (0 = +x/east or STRAIGHT, 2 = north or LEFT)."""
     k = np.rint(np.asarray(angle, dtype=float) / (np.pi / 4)).astype(np.int64) % 8

@@ -43,9 +43,10 @@ import math
 from typing import Any
 
 import numpy as np
+from signloc_plugins.motion.branches import BranchTable
 
 from signloc import hookimpl
-from signloc.directions import wrap_angle
+from signloc.directions import wrap_angle, wrap_near
 from signloc.graph.model import NavGraph
 from signloc.localization.topometric import EdgeGeometry
 from signloc.particles import Particles
@@ -124,6 +125,7 @@ class OdometryMotion:
         self._cand_directed = self._directed.take(self._cand)
         self._cand_flat = self._flat_cost.take(self._cand)
         self._k = k
+        self._branches = BranchTable.build(geo, self._directed, self._flat_cost)
 
     # ----- costs -------------------------------------------------------------------------
     def _cost(self, e: np.ndarray, phi: np.ndarray, up: np.ndarray, moving: np.ndarray) -> np.ndarray:
@@ -166,15 +168,19 @@ class OdometryMotion:
                  else particles.resid.astype(float, copy=True))
         heading = particles.heading.astype(float, copy=True)
         d0 = math.hypot(f, s)
-        z = rng.standard_normal((4, n))
-        # scale noise on the travelled distance plus a random walk; the sideways part of
-        # the increment is the robot's own measurement (its noise would be rate-dependent
-        # sideways drift)
-        scale = 1.0 + self.trans_noise * z[0]
-        dist = np.maximum(d0 * scale + self.min_trans_noise * math.sqrt(d0) * z[1], 0.0)
-        un = u + self.trans_noise * abs(u) * z[2]
         sr = math.sqrt((self.rot_noise * r) ** 2 + self.rot_per_m ** 2 * d0
                        + self.min_rot_noise ** 2 * abs(r))
+        # scale noise on the travelled distance plus a random walk; the sideways part of
+        # the increment is the robot's own measurement (its noise would be rate-dependent
+        # sideways drift). Only the noise terms that are not zero are drawn.
+        z = self._noise(rng, n, (self.trans_noise * d0, self.min_trans_noise * math.sqrt(d0),
+                                 self.trans_noise * abs(u), sr))
+        dist = np.full(n, d0)
+        for k, sd in ((0, self.trans_noise * d0), (1, self.min_trans_noise * math.sqrt(d0))):
+            if z[k] is not None:
+                dist += sd * z[k]
+        np.maximum(dist, 0.0, out=dist)
+        un = u + self.trans_noise * abs(u) * z[2] if z[2] is not None else np.full(n, u)
         moving = dist > _EPS
         if self.vertical_heading_spread > 0 and abs(u) < self.vertical_min and d0 > _EPS:
             self._depart_vertical(edge, frac, heading, resid, moving, math.atan2(s, f), rng)
@@ -190,7 +196,7 @@ class OdometryMotion:
         resid[reset] = 0.0
         resid[flipped, 0] *= -1.0
         # along / across the (possibly new) edge; vertical edges take the planar part as is
-        off = wrap_angle(phi - geo.angle.take(edge))
+        off = wrap_near(phi - geo.angle.take(edge))
         vert0 = geo.vertical.take(edge) | ~geo.sets_heading.take(edge)
         along = np.where(vert0, dist, dist * np.cos(off))
         resid[:, 0] += np.where(vert0 | ~moving, 0.0, self._drift(off, dist))
@@ -202,8 +208,12 @@ class OdometryMotion:
         if spread.any() and self.vertical_heading_spread > 0:
             pick = spread & (rng.random(n) < self.vertical_heading_spread)
             heading[pick] = rng.uniform(-math.pi, math.pi, int(pick.sum()))
-        rn = r + sr * z[3]
-        heading = wrap_angle(heading + rn)
+        rn = r + sr * z[3] if z[3] is not None else np.full(n, r)
+        heading += rn
+        if abs(r) + 6.0 * sr < 2.0 * math.pi:
+            wrap_near(heading)  # heading + rn is within 3π of 0
+        if heading.min() < -math.pi or heading.max() >= math.pi:
+            heading = wrap_angle(heading)
         resid[:, 3] = np.where(moving, rn, resid[:, 3] + rn)
         if abs(r) > 0:
             self._turn_at_node(edge, frac, resid, fac)
@@ -240,6 +250,13 @@ class OdometryMotion:
         frac[i] = 0.0
         resid[i] = 0.0
         heading[i] = geo.angle.take(new) - travel
+
+    @staticmethod
+    def _noise(rng: np.random.Generator, n: int, sds: tuple[float, ...]) -> list[np.ndarray | None]:
+        """Standard normal rows for the noise terms whose σ is not zero (None for the rest)."""
+        need = [sd > 0 for sd in sds]
+        z = iter(rng.standard_normal((sum(need), n)))
+        return [next(z) if k else None for k in need]
 
     def _drift(self, off: np.ndarray, dist: np.ndarray) -> np.ndarray:
         """Sideways drift over `dist` metres walked with heading error `off` that the heading
@@ -294,9 +311,14 @@ class OdometryMotion:
         plen = geo.reach_len.take(e)
         d_src, d_dst = fr * plen, (1.0 - fr) * plen
         k = self._k
-        cand = np.take(self._cand, e, axis=0)
         far_src, far_dst = ~(d_src <= reach), ~(d_dst <= reach)
-        if not np.any(np.abs(uu) >= self.vertical_min) and np.all(mv):
+        flat = not np.any(np.abs(uu) >= self.vertical_min) and np.all(mv)
+        if flat and self._branches is not None:
+            best, j = self._orient_table(e, ph[:, 0], cur[idx], d_src / sig, d_dst / sig,
+                                         far_src, far_dst)
+            return self._turned(edge, frac, idx, best, j, fr, d_src, d_dst, sig)
+        cand = np.take(self._cand, e, axis=0)
+        if flat:
             # `_flat_walk_cost` from the per-edge candidate tables (row gathers)
             c = np.take(self._cand_cos, e, axis=0)
             c *= np.cos(ph)
@@ -316,13 +338,46 @@ class OdometryMotion:
         cost[:, 2:2 + k] += pen_src[:, None]
         cost[:, 2 + k:] += pen_dst[:, None]
         j = np.argmin(cost, axis=1)
-        rows = np.arange(idx.size)
-        best = cand[rows, j]
+        best = cand[np.arange(idx.size), j]
+        # candidate columns: 0 the edge, 1 its reverse, then k at the source, k at the end
+        j = np.where(j < 2, j, np.where(j < 2 + k, 2, 3))
+        return self._turned(edge, frac, idx, best, j, fr, d_src, d_dst, sig)
+
+    def _orient_table(self, e: np.ndarray, phi: np.ndarray, cur: np.ndarray,
+                      q_src: np.ndarray, q_dst: np.ndarray, far_src: np.ndarray,
+                      far_dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`_orient`'s choice on the flat from the branch table: the edge (cost `cur`), its
+        reverse, the best out-edge of its source and of its end node (with the distance
+        penalty 0.1·q² of reaching them). Returns (edge, which: 0..3)."""
+        geo, tab = self.geo, self._branches
+        assert tab is not None
+        rev = geo.rev.take(e)
+        ks, kd = tab.key(geo.src.take(e), phi), tab.key(geo.dst.take(e), phi)
+        es, ed = tab.e1.take(ks), tab.e1.take(kd)
+        cost = np.empty((e.size, 4))
+        cost[:, 0] = cur
+        cost[:, 1] = self._flat_walk_cost(rev, phi)
+        cost[:, 2] = np.where(far_src, np.inf, tab.c1.take(ks) + 0.1 * q_src * q_src)
+        cost[:, 3] = np.where(far_dst, np.inf, tab.c1.take(kd) + 0.1 * q_dst * q_dst)
+        j = np.argmin(cost, axis=1)
+        best = np.where(j == 0, e, np.where(j == 1, rev, np.where(j == 2, es, ed)))
+        return best, j
+
+    @staticmethod
+    def _turned(edge: np.ndarray, frac: np.ndarray, idx: np.ndarray, best: np.ndarray,
+                j: np.ndarray, fr: np.ndarray, d_src: np.ndarray, d_dst: np.ndarray,
+                sig: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Apply `_orient`'s choice `j` (0 stay, 1 reverse, 2 a branch at the source, 3 at
+        the end node) to the particles `idx`."""
+        n = edge.shape[0]
         edge = edge.copy()
         frac = frac.copy()
         edge[idx] = best
         frac[idx] = np.where(j == 0, fr, np.where(j == 1, 1.0 - fr, 0.0))
-        dist = np.where(j < 2, 0.0, np.where(j < 2 + k, d_src, d_dst))
+        dist = np.where(j < 2, 0.0, np.where(j == 2, d_src, d_dst))
+        flipped = np.zeros(n, dtype=bool)
+        switched = np.zeros(n, dtype=bool)
+        wfac = np.ones(n)
         flipped[idx] = j == 1
         switched[idx] = j >= 2
         wfac[idx] = np.exp(-0.5 * (dist / sig) ** 2)
@@ -389,13 +444,9 @@ class OdometryMotion:
             nxt = np.full(act.size, -1, dtype=np.int64)
             if go.any():
                 gi = np.nonzero(go)[0]
-                cand = np.take(geo.nbr, geo.dst.take(e[gi]), axis=0)
-                cand = np.where(cand == geo.rev.take(e[gi])[:, None], -1, cand)  # no U-turn mid-walk
-                cost = self._cost(cand, phi[act[gi]][:, None], U[gi][:, None], (P[gi] > _EPS)[:, None])
-                j = np.argmin(cost, axis=1)
-                c = cost[np.arange(gi.size), j]
+                best, c = self._next_edge(e[gi], phi[act[gi]], U[gi], P[gi] > _EPS, climbing)
                 ok = c <= self.max_branch_turn
-                nxt[gi[ok]] = cand[np.arange(gi.size), j][ok]
+                nxt[gi[ok]] = best[ok]
                 stuck[gi[~ok]] = True
             si = act[stuck]
             resid[si, 1] += P[stuck] + np.abs(U[stuck])
@@ -414,13 +465,32 @@ class OdometryMotion:
             resid[act, 1] += dist[act] + np.abs(up[act])
         return walked, spread
 
+    def _next_edge(self, e: np.ndarray, phi: np.ndarray, up: np.ndarray, moving: np.ndarray,
+                   climbing: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The out-edge of each edge's end node that best continues a walk in direction
+        `phi` (climbing `up`), never the way back, and its cost."""
+        geo = self.geo
+        rev = geo.rev.take(e)
+        tab = self._branches
+        if tab is not None and not climbing and moving.all():
+            k = tab.key(geo.dst.take(e), phi)
+            e1 = tab.e1.take(k)
+            best = np.where(e1 == rev, tab.e2.take(k), e1)
+            return best, self._flat_walk_cost(best, phi)
+        cand = np.take(geo.nbr, geo.dst.take(e), axis=0)
+        cand = np.where(cand == rev[:, None], -1, cand)  # no U-turn mid-walk
+        cost = self._cost(cand, phi[:, None], up[:, None], moving[:, None])
+        j = np.argmin(cost, axis=1)
+        rows = np.arange(e.size)
+        return cand[rows, j], cost[rows, j]
+
     def _snap(self, heading: np.ndarray, phi: np.ndarray, edge: np.ndarray,
               walked: np.ndarray) -> np.ndarray:
         """Pull the heading toward the direction of the edge walked along."""
         if self.heading_snap <= 0:
             return heading
         geo = self.geo
-        err = wrap_angle(geo.angle.take(edge) - phi)
+        err = wrap_near(geo.angle.take(edge) - phi)  # phi is within 2π of 0
         share = 1.0 - (1.0 - self.heading_snap) ** (walked / self.snap_length)
         pull = geo.sets_heading.take(edge) & (np.abs(err) < self.snap_angle) & (walked > 0)
         return heading + np.where(pull, share * err, 0.0)

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from signloc.directions import wrap_angle
+from signloc.directions import wrap_angle, wrap_near
 from signloc.localization.config import filter_params
 from signloc.localization.estimate import Estimate, estimate
 from signloc.localization.observation import SignObservation
@@ -54,17 +54,6 @@ class SignUpdate:
     fit: float = 1.0  # how well the prior belief explains the sign vs. the best state (0..1)
     reciprocal: int = 0  # particles drawn from the best states
     matches: list[dict[str, Any]] = field(default_factory=list)
-
-
-def _wrap_near(heading: np.ndarray) -> None:
-    """Wrap headings that are less than 2π out of [-π, π) back into it, in place (a float
-    modulo over every particle costs more than the resampling itself)."""
-    out = heading >= math.pi
-    if out.any():
-        heading[out] -= 2 * math.pi
-    out = heading < -math.pi
-    if out.any():
-        heading[out] += 2 * math.pi
 
 
 class ParticleFilter:
@@ -273,7 +262,7 @@ class ParticleFilter:
         if jit > 1.0 or self.state_headings.size < 4:  # may land more than 2π out
             heading[:] = wrap_angle(heading)
         else:
-            _wrap_near(heading)
+            wrap_near(heading)
         w = np.full(n, 1.0 / n)
         if p.edge is not None:
             edge, frac, resid = self._resample_topometric(p, keep, rnode)
@@ -334,7 +323,10 @@ class ParticleFilter:
         else:
             w = w / tot
         q.weight = w
-        q.heading = wrap_angle(np.asarray(q.heading, dtype=float))
+        h = np.asarray(q.heading, dtype=float)
+        if h.size and (h.min() < -math.pi or h.max() >= math.pi):
+            h = wrap_angle(h)
+        q.heading = h
         self.particles = q
 
     # ----- state (snapshots) -------------------------------------------------------------
