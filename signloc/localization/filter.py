@@ -248,14 +248,19 @@ class ParticleFilter:
         assert p is not None
         n = len(p)
         keep = low_variance(p.weight, n - rec.size, self.rng)
+        k = keep.size
         rnode = cnode[rec]
-        node = np.concatenate((p.node[keep], rnode))
-        rhead = chead[rec]
+        # gathered straight into the new arrays (no concatenation of temporaries)
+        node = np.empty(n, dtype=np.int64)
+        np.take(p.node, keep, out=node[:k])
+        node[k:] = rnode
+        heading = np.empty(n)
+        np.take(p.heading, keep, out=heading[:k])
+        np.take(chead, rec, out=heading[k:])
         if rec.size and self.state_headings.size > 1:
             # spread reciprocal headings over their sector
             half = math.pi / self.state_headings.size
-            rhead = rhead + self.rng.uniform(-half, half, rec.size)
-        heading = np.concatenate((p.heading[keep], rhead))
+            heading[k:] += self.rng.uniform(-half, half, rec.size)
         jit = float(self.p["heading_jitter"])
         if jit > 0:
             heading += jit * self._noise.normal(n)
