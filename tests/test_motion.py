@@ -152,3 +152,89 @@ def test_odometry_changes_floor_on_campus(campus, up):
     target_floor = campus.node(dst)["floor"]
     assert np.mean(np.abs(z - a.pos[j, 2]) < 0.5) > 0.9
     assert np.mean([f == target_floor for f in floors]) > 0.9
+
+
+def _climb_317_to_42(campus, m, rng):
+    a = campus.arrays()
+    i, j = a.index[317], a.index[42]
+    d = a.pos[j] - a.pos[i]
+    p = _particles(campus, 317, math.atan2(d[1], d[0]), xyz=True)
+    return m.move(p, {"type": "odometry", "delta": [float(math.hypot(d[0], d[1])), 0.0,
+                                                    float(d[2]), 0.0]}, rng)
+
+
+@pytest.mark.parametrize("spread", [0.5, 0.0])
+def test_odometry_leaves_switchback_stairs_by_the_landing_exit(campus, spread):
+    """Up the stairs 317 → 42, then 3 m on: the only way off the landing (to 21) points
+    back 156° from the stairs' direction. Particles that trust the heading cannot take it;
+    a share `vertical_heading_spread` leaves by a drawn exit, facing along it, and
+    carries the weight."""
+    a = campus.arrays()
+    m = get_registry().create("motion_model", "odometry", {"vertical_heading_spread": spread},
+                              graph=campus)
+    rng = np.random.default_rng(4)
+    q = _climb_317_to_42(campus, m, rng)
+    q.heading[:] = q.heading[0]  # every particle trusts the stairs' direction
+    r = m.move(q, {"type": "odometry", "delta": [3.0, 0.0, 0.0, 0.0]}, rng)
+    geo = m.geo
+    exit_angle = math.atan2(*(a.pos[a.index[21]] - a.pos[a.index[42]])[1::-1])
+    facing = np.abs(np.angle(np.exp(1j * (r.heading - exit_angle)))) < 0.2
+    left = (geo.src[r.edge] == a.index[42]) & (geo.dst[r.edge] == a.index[21]) & facing
+    if spread == 0.0:
+        assert not left.any()
+        return
+    assert 0.35 < left.mean() < 0.65
+    assert np.median(r.frac[left]) * geo.planar[r.edge[left]].mean() > 2.0  # walked on
+    w = r.weight / r.weight.sum()
+    assert w[left].sum() > 0.9  # the others paid for 3 m of motion the graph cannot explain
+
+
+def test_odometry_walking_into_a_wall_keeps_costing():
+    """Past the end of a dead end the weight keeps falling with the distance (no floor
+    after which more unexplained motion is free), however the walk is cut."""
+    g = plus_graph()
+    m = get_registry().create("motion_model", "odometry", {}, graph=g)
+    ratios = []
+    for metres in (4.0, 12.0, 30.0):
+        for parts in (1, 10):
+            rng = np.random.default_rng(3)
+            good = _particles(g, "C", math.pi / 2, n=200, xyz=True)  # north along C→N
+            bad = _particles(g, "N", math.pi / 2, n=200, xyz=True)  # north from the end of N
+            both = Particles(np.concatenate([good.node, bad.node]),
+                             np.concatenate([good.heading, bad.heading]),
+                             np.full(400, 1.0 / 400), np.concatenate([good.xyz, bad.xyz]))
+            q = both
+            for _ in range(parts):
+                q = m.move(q, {"type": "odometry", "delta": [min(metres, 8.0) / parts, 0, 0, 0]}, rng)
+            for _ in range(parts):  # the good ones are at N now: both walk on into the wall
+                q = m.move(q, {"type": "odometry", "delta": [(metres - min(metres, 8.0)) / parts, 0, 0, 0]}, rng)
+            ratios.append((metres, parts, q.weight[200:].sum() / q.weight[:200].sum()))
+    by_m = {}
+    for metres, parts, r in ratios:
+        by_m.setdefault(metres, []).append(r)
+    r4, r12, r30 = (float(np.median(by_m[k])) for k in (4.0, 12.0, 30.0))
+    assert r4 > r12 > r30 and r30 < 1e-6, ratios
+    for rs in by_m.values():  # the same however the walk is cut (within noise)
+        assert abs(math.log(max(rs[0], 1e-300)) - math.log(max(rs[1], 1e-300))) < 0.3 * abs(math.log(min(rs))) + 0.5, ratios
+
+
+def test_odometry_branch_table_matches_scoring_every_candidate(campus):
+    """The per-(node, direction) branch table makes the same turn and walk choices as
+    scoring every candidate edge (up to the table's 0.7° direction bins)."""
+    import copy
+
+    a = campus.arrays()
+    m = get_registry().create("motion_model", "odometry", {}, graph=campus)
+    assert m._branches is not None
+    exact = copy.copy(m)
+    exact._branches = None
+    rng = np.random.default_rng(0)
+    n = 4000
+    node = rng.choice(np.nonzero(a.traversable)[0], n)
+    p = Particles(node, rng.uniform(-math.pi, math.pi, n), np.full(n, 1.0 / n), a.pos[node].copy())
+    for delta in ([2.0, 0.0, 0.0, 0.1], [6.0, 0.3, 0.0, 1.2], [0.03, 0.0, 0.0, 0.0]):
+        ev = {"type": "odometry", "delta": delta}
+        q1 = m.move(p, ev, np.random.default_rng(5))
+        q2 = exact.move(p, ev, np.random.default_rng(5))
+        assert np.mean(q1.edge == q2.edge) > 0.99
+        assert np.allclose(q1.weight, q2.weight, atol=1e-3)

@@ -200,6 +200,9 @@ class OdometryMotion:
         vert0 = geo.vertical.take(edge) | ~geo.sets_heading.take(edge)
         along = np.where(vert0, dist, dist * np.cos(off))
         resid[:, 0] += np.where(vert0 | ~moving, 0.0, self._drift(off, dist))
+        # walking backwards along an edge that `_orient` kept (no better edge was in
+        # reach) goes nowhere on the graph: unexplained motion like a dead end's
+        resid[:, 1] -= np.minimum(along, 0.0)
         resid[:, 2] += dist
         walked, spread = self._walk(edge, frac, np.maximum(along, 0.0), un.copy(), phi,
                                     moving, resid, fac, lg_old)
