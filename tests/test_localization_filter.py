@@ -154,6 +154,39 @@ def test_actions_move_mass_along_the_right_edges():
     _check(pf)
 
 
+def test_motion_events_go_to_the_model_that_handles_their_type():
+    """Models register for the event types they name; one that walks particles along edges
+    (``topometric``) gets them placed on the graph, a topological one does not."""
+    g = plus_graph()
+    reg = get_registry()
+    topo = reg.create("motion_model", "topological", {"slip": 0.0}, graph=g)
+    odo = reg.create("motion_model", "odometry", {}, graph=g)
+    pf = ParticleFilter(g, motion=[topo, odo], seed=0)
+    assert pf.motion == {"action": topo, "odometry": odo}
+    pf.init_prior(node="C", sigma=0.1, heading=math.pi / 2, heading_sigma=0.05, n=400)
+    pf.move({"type": "action", "moves": ["STRAIGHT"], "turn": 0.0})
+    assert pf.particles.edge is None and not pf.topometric
+    pf.move({"type": "odometry", "delta": [0.0, 0.0, 0.0, math.pi]})
+    assert pf.particles.edge is not None and pf.topometric
+    pf.move({"type": "odometry", "delta": [10.0, 0.0, 0.0, 0.0]})  # back south to C
+    assert _mass(pf, "C", -math.pi / 2) > 0.8
+
+    class Wheel:
+        events = ("wheel",)
+
+        def move(self, particles, event, rng):
+            return particles
+
+    pf.add_motion(Wheel())
+    pf.move({"type": "wheel"})
+    try:
+        ParticleFilter(g, motion=[topo], seed=0).move({"type": "odometry", "delta": [1, 0, 0, 0]})
+    except ValueError as exc:
+        assert "odometry" in str(exc)
+    else:
+        raise AssertionError("an event type no model handles must be refused")
+
+
 def test_state_round_trip_continues_exactly_in_topometric_mode(campus):
     """get_state/set_state (the service's snapshots) carry every particle array, the flags,
     the generator and the jitter pool: a restored filter goes on exactly as the original."""

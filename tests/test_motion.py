@@ -210,7 +210,7 @@ def test_odometry_walking_into_a_wall_keeps_costing():
                 q = m.move(q, {"type": "odometry", "delta": [(metres - min(metres, 8.0)) / parts, 0, 0, 0]}, rng)
             ratios.append((metres, parts, q.weight[200:].sum() / q.weight[:200].sum()))
     by_m = {}
-    for metres, parts, r in ratios:
+    for metres, _parts, r in ratios:
         by_m.setdefault(metres, []).append(r)
     r4, r12, r30 = (float(np.median(by_m[k])) for k in (4.0, 12.0, 30.0))
     assert r4 > r12 > r30 and r30 < 1e-6, ratios
