@@ -304,8 +304,7 @@ class OdometryMotion:
         flipped = np.zeros(n, dtype=bool)
         switched = np.zeros(n, dtype=bool)
         wfac = np.ones(n)
-        cur = self._cost(edge, phi, up, moving)
-        idx = np.nonzero(cur > self.switch_angle)[0]
+        idx, cur_idx = self._misfits(edge, phi, up, moving)
         if idx.size == 0:
             return edge, frac, flipped, switched, wfac
         e, fr, ph, uu, mv = edge[idx], frac[idx], phi[idx][:, None], up[idx][:, None], moving[idx][:, None]
@@ -317,7 +316,7 @@ class OdometryMotion:
         far_src, far_dst = ~(d_src <= reach), ~(d_dst <= reach)
         flat = not np.any(np.abs(uu) >= self.vertical_min) and np.all(mv)
         if flat and self._branches is not None:
-            best, j = self._orient_table(e, ph[:, 0], cur[idx], d_src / sig, d_dst / sig,
+            best, j = self._orient_table(e, ph[:, 0], cur_idx, d_src / sig, d_dst / sig,
                                          far_src, far_dst)
             return self._turned(edge, frac, idx, best, j, fr, d_src, d_dst, sig)
         cand = np.take(self._cand, e, axis=0)
@@ -345,6 +344,24 @@ class OdometryMotion:
         # candidate columns: 0 the edge, 1 its reverse, then k at the source, k at the end
         j = np.where(j < 2, j, np.where(j < 2 + k, 2, 3))
         return self._turned(edge, frac, idx, best, j, fr, d_src, d_dst, sig)
+
+    def _misfits(self, edge: np.ndarray, phi: np.ndarray, up: np.ndarray,
+                 moving: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The particles whose edge is more than ``switch_angle`` off their travel
+        direction, and that cost (on the flat from the cosine, arccos only for them)."""
+        if np.any(np.abs(up) >= self.vertical_min) or not np.all(moving):
+            cur = self._cost(edge, phi, up, moving)
+            idx = np.nonzero(cur > self.switch_angle)[0]
+            return idx, cur[idx]
+        c = self._cos.take(edge)
+        c *= np.cos(phi)
+        c += self._sin.take(edge) * np.sin(phi)
+        directed = self._directed.take(edge)
+        flat = self._flat_cost.take(edge)
+        bad = np.where(directed, c < math.cos(self.switch_angle), flat > self.switch_angle)
+        idx = np.nonzero(bad)[0]
+        ci = np.clip(c[idx], -1.0, 1.0)
+        return idx, np.where(directed[idx], np.arccos(ci), flat[idx])
 
     def _orient_table(self, e: np.ndarray, phi: np.ndarray, cur: np.ndarray,
                       q_src: np.ndarray, q_dst: np.ndarray, far_src: np.ndarray,
