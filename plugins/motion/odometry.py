@@ -430,7 +430,16 @@ class OdometryMotion:
         n = edge.shape[0]
         walked = np.zeros(n)
         spread = np.zeros(n, dtype=bool)
-        act = np.nonzero((dist > _EPS) | (np.abs(up) >= self.vertical_min))[0]
+        active = (dist > _EPS) | (np.abs(up) >= self.vertical_min)
+        if not np.any(np.abs(up) >= self.vertical_min):
+            # most walks on the flat end on the edge they start on: advance those at once
+            plen = geo.planar.take(edge)
+            inside = active & (dist < (1.0 - frac) * plen) & ~geo.vertical.take(edge)
+            i = np.nonzero(inside)[0]
+            frac[i] += dist[i] / plen[i]
+            walked[i] = dist[i]
+            active &= ~inside
+        act = np.nonzero(active)[0]
         for _ in range(self.max_edges):
             if act.size == 0:
                 break
