@@ -121,16 +121,22 @@ def heldout(graph, n: int = 30, seeds: tuple[int, ...] = (1, 2)) -> dict[str, An
     for noise, forms in (("realistic", ("edge", "small", "actions")), ("clean", ("actions",))):
         for form in forms:
             firsts: list[int | None] = []
+            wrong_converged = signs = 0
             for seed in seeds:
                 ho = HeldOut(graph, seed=seed, noise=noise)
                 for i in range(n):
                     seq = ho.sequence(5)[form]
-                    firsts.append(first_localized(score(graph, seq, run_sequence(graph, cfg, seq, seed=i))))
+                    recs = run_sequence(graph, cfg, seq, seed=i)
+                    ok = score(graph, seq, recs)
+                    firsts.append(first_localized(ok))
+                    wrong_converged += sum(r["converged"] and not c for r, c in zip(recs, ok, strict=True))
+                    signs += len(ok)
             m = len(firsts)
             out[f"{noise}/{form}"] = {
                 "sequences": m,
                 "by_sign_2": sum(f is not None and f <= 2 for f in firsts) / m,
-                "success": sum(f is not None for f in firsts) / m}
+                "success": sum(f is not None for f in firsts) / m,
+                "false_confidence": wrong_converged / signs if signs else 0.0}
     for form in ("actions", "edge"):
         ho = HeldOut(graph, seed=7, noise="realistic")
         seqs = [ho.sequence(kidnap=(3, 6))[form] for _ in range(10)]
