@@ -1,0 +1,300 @@
+"""The graph stage of `extract_floor`: the pieces found in a plan → the floor's NavGraph.
+
+Centre lines, one place per area (rooms, stairs, lifts, named corridors), portals at the
+doors (to a corridor, between two rooms, of open stairs), the floor node; then every
+walkable edge is checked against the plan's barriers (`FloorGraph.drop_wall_crossings`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import networkx as nx
+import numpy as np
+from shapely.geometry import LineString, Point, Polygon
+from shapely.ops import nearest_points, unary_union
+
+from signloc.graph.model import NavGraph
+from signloc.mapping.floorplan import areas as A
+from signloc.mapping.floorplan import portals as P
+from signloc.mapping.floorplan.graph_build import FloorGraph, Frame
+
+if TYPE_CHECKING:
+    from signloc.mapping.floorplan.pipeline import FloorplanParams
+
+
+@dataclass
+class FloorPieces:
+    """What the earlier stages found, in working pixels."""
+
+    seg: A.Segmentation
+    centrelines: nx.Graph
+    lines: np.ndarray
+    walls: np.ndarray
+    traversable: np.ndarray  # small holes filled: the space the centre lines run in
+    texts: list
+    stairs: list[Polygon]
+    doors: list[P.Door]
+
+
+@dataclass
+class _Places:
+    place_of: dict[int, Any]  # area id → place node
+    rooms_px: dict[int, tuple[float, float]]  # area id → place position (pixels)
+    labels: dict[int, str]
+    stair_areas: dict[int, Polygon]  # rooms that are stair flights
+
+
+def build_graph(pieces: FloorPieces, frame: Frame, p: FloorplanParams) -> tuple[NavGraph, int]:
+    """The floor's NavGraph and the number of drawn doors left out (their room's centre
+    does not see them)."""
+    # barriers of links through walkable space: walls and the strokes outside it (thin
+    # walls, glazing, partitions); strokes drawn on walkable space (door swings, fire
+    # doors, labels) are not
+    fg = FloorGraph(frame, str(p.floor), p.building,
+                    walls=pieces.walls | (pieces.lines & ~pieces.traversable),
+                    link_max_m=p.link_max_m, door_end_m=0.5)
+    fg.add_centrelines(pieces.centrelines)
+    places = _add_places(fg, pieces, p)
+    dropped = _add_doors(fg, pieces, places, p)
+    _add_room_doors(fg, pieces.seg, places.place_of, places.rooms_px, frame, frame.px_per_m)
+    # stairs drawn inside traversable space (venue maps): places of their own
+    for poly in pieces.stairs:
+        if any(poly.intersection(pieces.seg.areas[i].polygon).area > 0.3 * poly.area
+               for i in places.stair_areas):
+            continue
+        _add_open_stairs(fg, frame, poly, p, pieces.seg, places.place_of)
+    fg.add_floor(_exterior(pieces.seg, frame, p.exterior_simplify_m))
+    return fg.graph, dropped
+
+
+def _stair_areas(seg: A.Segmentation, stairs: list[Polygon], q: float) -> dict[int, Polygon]:
+    """Rooms that are mostly stair hatching and sized like a flight."""
+    return {i: s for i, s in _stairs_in_areas(seg, stairs).items()
+            if P._flight_sized(seg.areas[i].polygon, q, 0.8, 1.5)}
+
+
+def _area_category(pieces: FloorPieces, i: int, label: str | None, stair_areas: dict,
+                   p: FloorplanParams, q: float) -> str | None:
+    """An area's place category (None: a corridor without a name, no place)."""
+    a = pieces.seg.areas[i]
+    cat = P.category_from_label(label)
+    if a.traversable:
+        return (cat or "corridor") if label else None
+    if cat is not None:
+        return cat
+    if i in stair_areas:
+        return "stairs"
+    if p.lifts and P.has_lift_symbol(pieces.lines, a.polygon, q):
+        return "lift"
+    return "room"
+
+
+def _add_places(fg: FloorGraph, pieces: FloorPieces, p: FloorplanParams) -> _Places:
+    """One place per room (and per named corridor) at its `_room_point`."""
+    seg, frame, q = pieces.seg, fg.frame, fg.frame.px_per_m
+    labels = _labels_in_areas(seg, pieces.texts)
+    stair_areas = _stair_areas(seg, pieces.stairs, q)
+    out = _Places({}, {}, labels, stair_areas)
+    for i, a in sorted(seg.areas.items()):
+        label = labels.get(i)
+        cat = _area_category(pieces, i, label, stair_areas, p, q)
+        if cat is None:
+            continue
+        rp = _room_point(a.polygon)
+        xy = frame.xy(np.array([[rp.x, rp.y]]))[0]
+        out.rooms_px[i] = (rp.x, rp.y)
+        out.place_of[i] = fg.add_place((float(xy[0]), float(xy[1])),
+                                       frame.geom(a.polygon).simplify(0.1), label, cat,
+                                       area_m2=round(a.area_px / q / q, 2))
+    return out
+
+
+def _rooms_labelled(seg: A.Segmentation, labels: dict[int, str]) -> bool:
+    """A plan that names its rooms: most rooms hold a label (street and building names
+    around an unlabelled room-finder map do not make it one)."""
+    rooms = [i for i, a in seg.areas.items() if not a.traversable]
+    return bool(rooms) and sum(1 for i in rooms if labels.get(i)) >= 0.3 * len(rooms)
+
+
+def _add_doors(fg: FloorGraph, pieces: FloorPieces, places: _Places,
+               p: FloorplanParams) -> int:
+    """A portal per door of a room onto a corridor (`P.find_doors`); assumed doors as
+    `p.assume_doors` says. Returns the drawn doors left out (not seen from the room)."""
+    seg, frame, q = pieces.seg, fg.frame, fg.frame.px_per_m
+    labelled = _rooms_labelled(seg, places.labels)
+    dropped = 0
+    for d in pieces.doors:
+        if d.room not in places.place_of:
+            continue
+        place = places.place_of[d.room]
+        cat = fg.graph.node(place).get("category")
+        if d.assumed and (p.assume_doors == "none" or (
+                p.assume_doors == "labelled" and labelled and not places.labels.get(d.room)
+                and cat not in ("stairs", "lift", "escalator"))):
+            continue
+        if not d.assumed and not _inside_room(seg.areas[d.room].polygon,
+                                              places.rooms_px[d.room], d.xy, q):
+            dropped += 1  # the room's centre does not see this door: no edge through a wall
+            continue
+        xy = frame.xy(np.array([d.xy]))[0]
+        pcat = cat if cat in ("stairs", "lift", "escalator") else "door"
+        fg.add_portal(place, (float(xy[0]), float(xy[1])), pcat, p.snap_m,
+                      assumed=True if d.assumed else None)
+    return dropped
+
+
+def _add_room_doors(fg: FloorGraph, seg: A.Segmentation, place_of: dict[int, Any],
+                    rooms_px: dict[int, tuple[float, float]], frame: Frame, q: float,
+                    min_opening_m: float = 0.4) -> int:
+    """Doors between two rooms (an office reached through another, a stair core off a
+    lobby): the gap joining exactly two rooms and no traversable area becomes a portal
+    with access edges to both (each straight and inside its room). Returns how many."""
+    n = 0
+    for touched, (rr, cc) in A.gap_contacts(seg):
+        ids = sorted({int(t) for t in touched if int(t) in seg.areas})
+        if (len(ids) != 2 or any(seg.areas[i].traversable for i in ids)
+                or any(i not in place_of for i in ids) or len(rr) < min_opening_m * q):
+            continue
+        door = (float(cc.mean()), float(rr.mean()))
+        if not all(_inside_room(seg.areas[i].polygon, rooms_px[i], door, q) for i in ids):
+            continue
+        xy = frame.xy(np.array([door]))[0]
+        pid = fg.add_node(fg.new_id("d"), "portal", (float(xy[0]), float(xy[1])), category="door",
+                          between="rooms")
+        for i in ids:
+            fg.graph.add_edge(place_of[i], pid, "access")
+            fg.graph.add_edge(pid, place_of[i], "access")
+        n += 1
+    return n
+
+
+def _inside_room(poly: Polygon, centre: tuple[float, float], door: tuple[float, float],
+                 px_per_m: float, door_m: float = 0.5) -> bool:
+    """Whether the straight access edge from a room's centre to its door stays in the room
+    (its outline, symbols and labels ignored; the door's own wall, `door_m`, allowed)."""
+    shell = Polygon(poly.exterior).buffer(door_m * px_per_m)
+    return shell.contains(LineString([centre, door]))
+
+
+def _labels_in_areas(seg: A.Segmentation, texts: list) -> dict[int, str]:
+    """Join the OCR strings whose box centre falls in each area (reading order)."""
+    out: dict[int, list[tuple[float, float, str]]] = {}
+    h, w = seg.labels.shape
+    for tb in texts:
+        q = np.asarray(tb.quad, np.float64)
+        cx, cy = q.mean(axis=0)
+        r, c = int(round(cy)), int(round(cx))
+        if not (0 <= r < h and 0 <= c < w):
+            continue
+        i = int(seg.labels[r, c])
+        if i == 0:  # on a letter, or in the hole the erased text left: the area around it
+            pt = Point(cx, cy)
+            shells = [(a.area_px, k) for k, a in seg.areas.items()
+                      if Polygon(a.polygon.exterior).contains(pt)]
+            if shells:
+                i = min(shells)[1]
+            else:
+                near = [(a.polygon.distance(pt), k) for k, a in seg.areas.items()]
+                if not near:
+                    continue
+                d, i = min(near)
+                if d > 3:
+                    continue
+        text = str(tb.text).strip()
+        if text:
+            out.setdefault(i, []).append((cy, cx, text))
+    return {i: " ".join(s for _, _, s in sorted(v)) for i, v in out.items()}
+
+
+def _room_point(poly: Polygon) -> Point:
+    """Where a room's place node goes: the centre of its outline (labels and symbols punch
+    holes, and a hole reaching the wall makes a notch: both are ignored), else the nearest
+    point of the room to that centre."""
+    shell = Polygon(poly.exterior)
+    c = shell.centroid
+    if shell.contains(c):
+        return c
+    hull = poly.convex_hull
+    if hull.area <= 1.25 * shell.area:  # nearly convex, notched by a label: its box centre
+        c = poly.minimum_rotated_rectangle.centroid
+        if hull.contains(c):
+            return c
+    return nearest_points(poly, c)[0]
+
+
+def _stairs_in_areas(seg: A.Segmentation, stairs: list[Polygon]) -> dict[int, Polygon]:
+    """Rooms (non-traversable areas) that are mostly stair hatching."""
+    out: dict[int, Polygon] = {}
+    for poly in stairs:
+        for i, a in seg.areas.items():
+            if a.traversable or not a.polygon.intersects(poly):
+                continue
+            inter = a.polygon.intersection(poly).area
+            if inter > 0.3 * min(a.polygon.area, poly.area):
+                out[i] = poly
+    return out
+
+
+def _add_open_stairs(fg: FloorGraph, frame: Frame, poly: Polygon, p: FloorplanParams,
+                     seg: A.Segmentation | None = None,
+                     place_of: dict[int, Any] | None = None) -> None:
+    """A stair flight drawn in open space: a stairs place and its portal, linked to the
+    centre line it sees, else through the room it opens onto (a lift lobby)."""
+    wpoly = frame.geom(poly)
+    c = wpoly.centroid
+    place = fg.add_place((c.x, c.y), wpoly.simplify(0.1), "Stairs", "stairs", detected="hatching")
+    if _stairs_via_room(fg, frame, poly, place, seg, place_of):
+        return
+    near = fg.nearest_point((c.x, c.y))
+    if near is None:
+        return
+    # the portal on the flight's edge facing the centre line (the treads are no wall to
+    # the stairs' own access edge), then a wall-free link from there
+    near_pt = Point(near)
+    q = near_pt if wpoly.contains(near_pt) else nearest_points(wpoly.exterior, near_pt)[0]
+    hub = fg.attach((q.x, q.y), p.snap_m)
+    if hub is None:
+        return
+    pid = fg.add_node(fg.new_id("d"), "portal", (q.x, q.y), category="stairs")
+    fg.graph.add_edge(place, pid, "access")
+    fg.graph.add_edge(pid, place, "access")
+    fg.graph.add_path(pid, hub)
+
+
+def _stairs_via_room(fg: FloorGraph, frame: Frame, poly: Polygon, place: Any,
+                     seg: A.Segmentation | None, place_of: dict[int, Any] | None,
+                     reach_m: float = 0.5) -> bool:
+    """Join a stairs place to the room (not a corridor) it adjoins most, when that room is
+    reachable itself: a portal on their common edge with access edges to both."""
+    if seg is None or not place_of:
+        return False
+    grown = poly.buffer(reach_m * frame.px_per_m)
+    cands = sorted(((grown.intersection(seg.areas[i].polygon).area, i) for i in place_of
+                    if not seg.areas[i].traversable and seg.areas[i].polygon.intersects(grown)),
+                   reverse=True)
+    # the room must be reached itself (it has a door); else try the centre line
+    best = next((i for area, i in cands if area > 0 and any(
+        d["kind"] == "access" for _, _, d in fg.graph.g.out_edges(place_of[i], data=True))), None)
+    if best is None:
+        return False
+    room = place_of[best]
+    a, b = nearest_points(poly, seg.areas[best].polygon)
+    xy = frame.xy(np.array([[(a.x + b.x) / 2, (a.y + b.y) / 2]]))[0]
+    pid = fg.add_node(fg.new_id("d"), "portal", (float(xy[0]), float(xy[1])), category="stairs")
+    for n in (place, room):
+        fg.graph.add_edge(n, pid, "access")
+        fg.graph.add_edge(pid, n, "access")
+    return True
+
+
+def _exterior(seg: A.Segmentation, frame: Frame, tol_m: float):
+    """The floor's outline (largest footprint component), simplified, in world metres."""
+    poly = A.mask_polygon(seg.footprint, simplify_px=0)
+    if poly is None:
+        return None
+    poly = A._largest(poly)
+    poly = Polygon(poly.exterior)
+    world = frame.geom(poly).simplify(tol_m)
+    return unary_union([world]) if not world.is_valid else world
