@@ -56,23 +56,15 @@ class Plan:
         fill corridors with a saturated colour that would otherwise count as ink); None when
         the scale is unknown."""
         if self._walls is None and self.px_per_m:
-            from scipy import ndimage as ndi
-
-            from signloc.mapping.floorplan import preprocess as pre
-            from signloc.mapping.floorplan.pipeline import FloorplanParams
+            from signloc.mapping.floorplan import FloorplanParams
+            from signloc.mapping.floorplan.walls import wall_mask
 
             p = FloorplanParams()
-            raster = pre.working_raster(pre.load_rgb(self.path), self.px_per_m, p.work_px_per_m,
-                                        p.max_pixels, p.ink_threshold)
-            _, walls = pre.walls_from_ink(raster.ink, raster.px_per_m, p.wall_min_thickness_m,
-                                          p.wall_max_thickness_m, p.clutter_m, scale=raster.scale)
-            color = pre.detect_walkable_color(raster.rgb, raster.ink, raster.px_per_m, p.color_tol)
-            if color is not None:
-                walkable = pre.color_mask(raster.rgb, color, p.color_tol)
-                walls &= ~ndi.binary_erosion(walkable)
-            walls &= ~_fill_rims(raster.rgb, raster.px_per_m)
-            self._walls = walls & ~_thick(walls, p.wall_max_thickness_m * raster.px_per_m)
-            self._wall_scale = raster.scale
+            wm = wall_mask(self.path, self.px_per_m, p)
+            q = wm.raster.px_per_m
+            walls = wm.walls & ~_fill_rims(wm.raster.rgb, q)
+            self._walls = walls & ~_thick(walls, p.wall_max_thickness_m * q)
+            self._wall_scale = wm.raster.scale
         return self._walls
 
     def on_wall(self, xy: np.ndarray) -> np.ndarray | None:
