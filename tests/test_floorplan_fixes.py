@@ -91,6 +91,34 @@ def test_centre_line_chord_through_a_wall_is_split():
     assert not fg.graph.g.has_edge(a, b)
 
 
+def test_final_check_drops_access_edges_through_walls_and_splits_chords():
+    """Every walkable edge is checked at the end: an access edge through a wall is dropped
+    (both ways), a centre-line edge whose chord cuts a wall is split along its line, and
+    an edge that only crosses a thin stroke on walkable space stays."""
+    from shapely.geometry import LineString
+
+    from signloc.mapping.floorplan.graph_build import FloorGraph, Frame
+
+    walls = np.zeros((100, 200), bool)
+    walls[40:60, 60:80] = True  # a wall block
+    strokes = walls.copy()
+    strokes[:, 150] = True  # a thin stroke (a fire door) across the open space
+    fg = FloorGraph(Frame(10.0), "F0", walls=walls, strokes=strokes)
+    room = fg.add_place((2.0, -5.0), None, "A", "room")
+    door = fg.add_node("d", "portal", (10.0, -5.0), category="door")
+    for a, b in ((room, door), (door, room)):
+        fg.graph.add_edge(a, b, "access")
+    a = fg.add_node("a", "terminal", (5.0, -2.0))
+    b = fg.add_node("b", "terminal", (9.0, -8.0))
+    fg._add_path(a, b, LineString([(5.0, -2.0), (9.0, -2.0), (9.0, -8.0)]))  # around it
+    c = fg.add_node("c", "terminal", (19.0, -2.0))
+    fg._add_path(a, c, LineString([(5.0, -2.0), (19.0, -2.0)]))  # over the thin stroke
+    assert fg.drop_wall_crossings() == {"split": 1, "dropped": 1}
+    assert not fg.graph.g.has_edge(room, door) and not fg.graph.g.has_edge(door, room)
+    assert not fg.graph.g.has_edge(a, b) and fg.graph.g.has_edge(a, c)
+    assert fg.graph.g.number_of_nodes() == 6  # a turn node at (9, -2)
+
+
 def test_corridor_narrower_than_a_door_is_found():
     """A 1.2 m corridor with rooms on one side: the 1.4 m door seal closes it whole; the
     narrower seals find it again (a traversable area along the corridor)."""

@@ -28,7 +28,9 @@ FLOORS = {
                              "connectivity": 0.9,
                              "edges_through_walls": 3},
     "rf211_zentralgebaeude2_UG": {"room_recall": 0.6, "room_precision": 0.8,
-                                  "corridor_coverage": 0.85, "edges_through_walls": 25},
+                                  "corridor_coverage": 0.85, "edges_through_walls": 10},
+    "rf228_zentralgebaeude7_EG": {"room_recall": 0.55, "room_precision": 0.85,
+                                  "corridor_coverage": 0.85, "edges_through_walls": 1},
     "rf183_parkring35-39_3OG": {"room_recall": 0.85, "room_precision": 0.6,
                                 "edges_through_walls": 2},
 }
@@ -117,3 +119,25 @@ def test_bench_writes_truth_graphs(tmp_path, shared_data):
     assert len(out) == len(list((shared_data / "floorplans").glob("*/*.gt.json")))
     doc = json.loads(out[0].read_text())
     assert doc["nodes"] and "centreline_samples" in doc["meta"]
+
+
+def test_no_door_link_or_access_edge_through_a_wall_on_a_real_plan(shared_data):
+    """TUM Zentralgebäude 7 (room-finder map): the access edges of rooms whose centre does
+    not see a door, and door links over drawn strokes, used to cross walls (9 of them);
+    the final check of the graph (`FloorGraph.drop_wall_crossings`) drops them, measured
+    against the image's own ink, not the pipeline's masks."""
+    from signloc.mapping.floorplan import extract_floor
+    from signloc.mapping.floorplan.preprocess import load_rgb
+    from signloc.mapping.real_plan_eval import edges_through_walls, wall_ink
+
+    path = shared_data / "floorplans" / "navigatum_roomfinder" / "rf228_zentralgebaeude7_EG.png"
+    ppm = json.loads(path.with_name(path.stem + ".gt.json").read_text())["scale_px_per_m"]
+    g = extract_floor(path, {"px_per_m": ppm}).graph
+    centre = {"intersection", "terminal"}
+    bad = [(u, v) for u, v in edges_through_walls(g, wall_ink(load_rgb(path), ppm), ppm)
+           if not {g.node(u)["kind"], g.node(v)["kind"]} <= centre]
+    assert bad == []
+    assert g.meta["edges_dropped_at_walls"] > 0  # there were some to drop
+    rooms = [n for n in g.nodes("place") if g.node(n).get("category") == "room"]
+    reached = [n for n in rooms if any(d["kind"] == "access" for _, _, d in g.g.out_edges(n, data=True))]
+    assert len(reached) >= 0.5 * len(rooms)  # dropping stays the exception

@@ -49,12 +49,13 @@ class _Places:
 def build_graph(pieces: FloorPieces, frame: Frame, p: FloorplanParams) -> tuple[NavGraph, int]:
     """The floor's NavGraph and the number of drawn doors left out (their room's centre
     does not see them)."""
-    # barriers of links through walkable space: walls and the strokes outside it (thin
-    # walls, glazing, partitions); strokes drawn on walkable space (door swings, fire
-    # doors, labels) are not
-    fg = FloorGraph(frame, str(p.floor), p.building,
-                    walls=pieces.walls | (pieces.lines & ~pieces.traversable),
-                    link_max_m=p.link_max_m, door_end_m=0.5)
+    # barriers: whatever is drawn outside walkable space (walls, thin walls, glazing,
+    # partitions); strokes drawn on walkable space (door swings, fire doors, stair treads,
+    # furniture) only where an edge runs over one for more than stroke_run_m
+    drawn = pieces.walls | pieces.lines
+    fg = FloorGraph(frame, str(p.floor), p.building, walls=drawn & ~pieces.traversable,
+                    link_max_m=p.link_max_m, door_end_m=0.5,
+                    strokes=drawn, stroke_run_m=p.stroke_run_m)
     fg.add_centrelines(pieces.centrelines)
     places = _add_places(fg, pieces, p)
     dropped = _add_doors(fg, pieces, places, p)
@@ -66,6 +67,9 @@ def build_graph(pieces: FloorPieces, frame: Frame, p: FloorplanParams) -> tuple[
             continue
         _add_open_stairs(fg, frame, poly, p, pieces.seg, places.place_of)
     fg.add_floor(_exterior(pieces.seg, frame, p.exterior_simplify_m))
+    checked = fg.drop_wall_crossings()
+    fg.graph.meta.update({"edges_split_at_walls": checked["split"],
+                          "edges_dropped_at_walls": checked["dropped"]})
     return fg.graph, dropped
 
 

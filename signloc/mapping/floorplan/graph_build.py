@@ -59,20 +59,42 @@ class Frame:
                                              self.origin[0], self.origin[1]])
 
 
-def segment_clear(walls: np.ndarray, a: np.ndarray, b: np.ndarray, end_px: float = 1.5) -> bool:
-    """Whether the straight segment a → b (working pixels, x/y) crosses no wall pixel,
-    apart from the first and last `end_px` (an end may sit in a door opening's jamb)."""
-    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+def _samples(mask: np.ndarray, a: np.ndarray, b: np.ndarray, t0: float, t1: float) -> np.ndarray:
+    """`mask` at points 0.5 px apart along a → b (pixels, x/y), from fraction t0 to t1."""
     length = float(np.hypot(*(b - a)))
-    if length <= 2 * end_px:
-        return True
-    n = int(np.ceil(length * 2)) + 1
-    t = np.linspace(end_px / length, 1.0 - end_px / length, n)
+    n = int(np.ceil(length * (t1 - t0) * 2)) + 1
+    t = np.linspace(t0, t1, max(n, 2))
     pts = a[None] + t[:, None] * (b - a)[None]
-    h, w = walls.shape
+    h, w = mask.shape
     c = np.clip(np.round(pts[:, 0]).astype(int), 0, w - 1)
     r = np.clip(np.round(pts[:, 1]).astype(int), 0, h - 1)
-    return not bool(walls[r, c].any())
+    return mask[r, c]
+
+
+def longest_run(on: np.ndarray) -> int:
+    """The longest run of True in a bool vector."""
+    if not on.any():
+        return 0
+    edges = np.diff(np.r_[0, on.astype(np.int8), 0])
+    return int((np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)).max())
+
+
+def segment_clear(walls: np.ndarray | None, a: np.ndarray, b: np.ndarray, end_px: float = 1.5,
+                  strokes: np.ndarray | None = None, run_px: float = float("inf"),
+                  end_a_px: float | None = None) -> bool:
+    """Whether the straight segment a → b (working pixels, x/y) crosses no wall pixel and
+    runs over no more than `run_px` of `strokes` in one go (a thin stroke crossed is no
+    wall; one followed, or a wall-thick one, is), apart from the last `end_px` and the
+    first `end_a_px` (default `end_px`: an end may sit in a door opening's jamb)."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    length = float(np.hypot(*(b - a)))
+    ea = end_px if end_a_px is None else end_a_px
+    if length <= ea + end_px:
+        return True
+    t0, t1 = ea / length, 1.0 - end_px / length
+    if walls is not None and _samples(walls, a, b, t0, t1).any():
+        return False
+    return strokes is None or longest_run(_samples(strokes, a, b, t0, t1)) * 0.5 < run_px
 
 
 class FloorGraph:
@@ -83,18 +105,23 @@ class FloorGraph:
     edges whose chord cuts a wall are split at their polyline's vertices, and a portal or an
     open stairs place is linked only to a centre line it can reach in a straight, wall-free
     line no longer than `link_max_m` (the `door_end_m` next to a door — its jambs and
-    swing — is not looked at).
+    swing — is not looked at). `strokes` (every drawn line, also those on walkable space:
+    stair treads, furniture, thin partitions) block a segment that runs over one for more
+    than `stroke_run_m`. `drop_wall_crossings` checks every walkable edge at the end.
     """
 
     def __init__(self, frame: Frame, floor: str, building: str | None = None,
                  walls: np.ndarray | None = None, link_max_m: float = 15.0,
-                 door_end_m: float = 0.5) -> None:
+                 door_end_m: float = 0.5, strokes: np.ndarray | None = None,
+                 stroke_run_m: float = 0.2) -> None:
         self.frame = frame
         self.floor = floor
         self.building = building
         self.walls = walls
         self.link_max_m = link_max_m
         self.door_end_m = door_end_m
+        self.strokes = strokes
+        self.stroke_run_px = max(2.0, stroke_run_m * frame.px_per_m)
         self.graph = NavGraph(meta={"source": "floorplan", "floor": floor})
         self._lines: dict[tuple[Any, Any], LineString] = {}
         self._tree: STRtree | None = None
@@ -150,13 +177,18 @@ class FloorGraph:
             if length <= skip + 1.5:
                 return True
             pb = pa + (pb - pa) * (1.0 - skip / length)
-        return segment_clear(self.walls, pa, pb)
+        return self._clear_px(pa, pb)
+
+    def _clear_px(self, a: np.ndarray, b: np.ndarray, end_px: float = 1.5,
+                  end_a_px: float | None = None, hard: bool = True, soft: bool = True) -> bool:
+        return segment_clear(self.walls if hard else None, a, b, end_px,
+                             self.strokes if soft else None, self.stroke_run_px, end_a_px)
 
     def _add_chain(self, a: Any, b: Any, line: np.ndarray, depth: int = 0) -> None:
         """A centre-line edge a → b along `line` (pixels); split at the vertex farthest from
         the chord while the chord crosses a wall (the polyline itself never does)."""
         if (self.walls is not None and len(line) > 2 and depth < 12
-                and not segment_clear(self.walls, line[0], line[-1], 0.5)):
+                and not self._clear_px(line[0], line[-1], 0.5)):
             d = line[-1] - line[0]
             nrm = np.hypot(*d)
             rel = line[1:-1] - line[0]
@@ -288,3 +320,63 @@ class FloorGraph:
         for n in list(g.nodes("place")):
             g.add_edge(fid, n, "contains")
         return fid
+
+    # ----- the final check ------------------------------------------------------------
+    def _edge_ok(self, u: Any, v: Any) -> bool:
+        """Whether the straight walkable edge u — v crosses no wall (`_clear_px`); the
+        `door_end_m` next to a portal end is not looked at. An access edge (a place and its
+        door) lies in its room, on no walkable space: it is held to the strokes only (it
+        may cross a thin one, not run along it), a stairs place's not at all (its own
+        treads)."""
+        nu, nv = self.graph.node(u), self.graph.node(v)
+        access = {nu["kind"], nv["kind"]} == {"place", "portal"}
+        if access and "stairs" in (nu.get("category"), nv.get("category")):
+            return True
+        pa, pb = self.frame.px(np.array([nu["pos"][:2], nv["pos"][:2]]))
+        door = self.door_end_m * self.frame.px_per_m
+        return self._clear_px(pa, pb, door if nv["kind"] == "portal" else 0.5,
+                              door if nu["kind"] == "portal" else 0.5, hard=not access)
+
+    def drop_wall_crossings(self) -> dict[str, int]:
+        """No walkable edge through a wall: every path and access edge is tested against
+        the barriers; a centre-line edge that fails is split along its drawn line (never
+        dropped: the line runs in walkable space, and a corridor cut at each fire door
+        would fall apart), any other (a door's link or access edge) is dropped, both ways.
+        Returns the counts."""
+        if self.walls is None:
+            return {"split": 0, "dropped": 0}
+        split = dropped = 0
+        seen: set[frozenset] = set()
+        for u, v, d in list(self.graph.g.edges(data=True)):
+            key = frozenset((u, v))
+            if d["kind"] not in ("path", "access") or key in seen:
+                continue
+            seen.add(key)
+            if self._edge_ok(u, v):
+                continue
+            line = self._lines.get((u, v)) or self._lines.get((v, u))
+            if line is not None:
+                split += self._reroute(u, v, line) if len(line.coords) > 2 else 0
+                continue
+            self._drop(u, v)
+            dropped += 1
+        return {"split": split, "dropped": dropped}
+
+    def _reroute(self, u: Any, v: Any, line: LineString) -> bool:
+        """Replace the centre-line edge u — v by its drawn line's pieces (`_add_chain`).
+        Whether it was split."""
+        px = self.frame.px(np.asarray(line.coords))
+        if (u, v) not in self._lines:
+            px = px[::-1]
+        before = len(self._lines)
+        self._remove_path(u, v)
+        self._add_chain(u, v, px)
+        return len(self._lines) > before
+
+    def _drop(self, u: Any, v: Any) -> None:
+        for a, b in ((u, v), (v, u)):
+            if self.graph.g.has_edge(a, b):
+                self.graph.g.remove_edge(a, b)
+            self._lines.pop((a, b), None)
+        self.graph.invalidate()
+        self._tree = None

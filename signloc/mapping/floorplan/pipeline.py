@@ -55,6 +55,8 @@ class FloorplanParams:
     (strokes with a smaller extent are clutter), ``spur_m``, ``simplify_m``, ``turn_deg``,
     ``snap_m`` (a door joins an existing centre-line node this close), ``link_max_m`` (the
     longest straight, wall-free link from a door or a stairs place to a centre line),
+    ``stroke_run_m`` (an edge may cross a stroke drawn on walkable space — a door swing, a
+    fire door, a stair tread — but not run over one for longer than this),
     ``exterior_simplify_m``.
     Outside: ``outside_gap_m`` (openings of the outer contour up to this width — double
     doors, arcades, open walkways — do not let the outside in), ``crop_span_m`` (where walls
@@ -98,6 +100,7 @@ class FloorplanParams:
     turn_deg: float = 35.0
     snap_m: float = 1.0
     link_max_m: float = 15.0
+    stroke_run_m: float = 0.2
     exterior_simplify_m: float = 0.5
     outside_gap_m: float = 8.0
     crop_span_m: float = 15.0
