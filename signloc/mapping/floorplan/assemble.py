@@ -55,7 +55,7 @@ def build_graph(pieces: FloorPieces, frame: Frame, p: FloorplanParams) -> tuple[
     drawn = pieces.walls | pieces.lines
     fg = FloorGraph(frame, str(p.floor), p.building, walls=drawn & ~pieces.traversable,
                     link_max_m=p.link_max_m, door_end_m=0.5,
-                    strokes=drawn, stroke_run_m=p.stroke_run_m)
+                    strokes=drawn, stroke_run_m=p.stroke_run_m, room_walls=pieces.walls)
     fg.add_centrelines(pieces.centrelines)
     places = _add_places(fg, pieces, p)
     dropped = _add_doors(fg, pieces, places, p)

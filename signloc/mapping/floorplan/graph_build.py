@@ -107,13 +107,14 @@ class FloorGraph:
     line no longer than `link_max_m` (the `door_end_m` next to a door — its jambs and
     swing — is not looked at). `strokes` (every drawn line, also those on walkable space:
     stair treads, furniture, thin partitions) block a segment that runs over one for more
-    than `stroke_run_m`. `drop_wall_crossings` checks every walkable edge at the end.
+    than `stroke_run_m`; `room_walls` (default `strokes`) does so for access edges inside a
+    room. `drop_wall_crossings` checks every walkable edge at the end.
     """
 
     def __init__(self, frame: Frame, floor: str, building: str | None = None,
                  walls: np.ndarray | None = None, link_max_m: float = 15.0,
                  door_end_m: float = 0.5, strokes: np.ndarray | None = None,
-                 stroke_run_m: float = 0.2) -> None:
+                 stroke_run_m: float = 0.2, room_walls: np.ndarray | None = None) -> None:
         self.frame = frame
         self.floor = floor
         self.building = building
@@ -121,6 +122,7 @@ class FloorGraph:
         self.link_max_m = link_max_m
         self.door_end_m = door_end_m
         self.strokes = strokes
+        self.room_walls = room_walls if room_walls is not None else strokes
         self.stroke_run_px = max(2.0, stroke_run_m * frame.px_per_m)
         self.graph = NavGraph(meta={"source": "floorplan", "floor": floor})
         self._lines: dict[tuple[Any, Any], LineString] = {}
@@ -325,17 +327,20 @@ class FloorGraph:
     def _edge_ok(self, u: Any, v: Any) -> bool:
         """Whether the straight walkable edge u — v crosses no wall (`_clear_px`); the
         `door_end_m` next to a portal end is not looked at. An access edge (a place and its
-        door) lies in its room, on no walkable space: it is held to the strokes only (it
-        may cross a thin one, not run along it), a stairs place's not at all (its own
-        treads)."""
+        door) lies in its room, on no walkable space: it is held to `room_walls` only (it
+        may cross a thin one, not run through it; furniture, handrails and symbols drawn
+        in the room are no walls), a stairs place's not at all (its own treads)."""
         nu, nv = self.graph.node(u), self.graph.node(v)
         access = {nu["kind"], nv["kind"]} == {"place", "portal"}
         if access and "stairs" in (nu.get("category"), nv.get("category")):
             return True
         pa, pb = self.frame.px(np.array([nu["pos"][:2], nv["pos"][:2]]))
         door = self.door_end_m * self.frame.px_per_m
-        return self._clear_px(pa, pb, door if nv["kind"] == "portal" else 0.5,
-                              door if nu["kind"] == "portal" else 0.5, hard=not access)
+        ends = (door if nv["kind"] == "portal" else 0.5, door if nu["kind"] == "portal" else 0.5)
+        if access:
+            return segment_clear(None, pa, pb, ends[0], self.room_walls, self.stroke_run_px,
+                                 ends[1])
+        return self._clear_px(pa, pb, *ends)
 
     def drop_wall_crossings(self) -> dict[str, int]:
         """No walkable edge through a wall: every path and access edge is tested against
