@@ -141,3 +141,18 @@ def test_no_door_link_or_access_edge_through_a_wall_on_a_real_plan(shared_data):
     rooms = [n for n in g.nodes("place") if g.node(n).get("category") == "room"]
     reached = [n for n in rooms if any(d["kind"] == "access" for _, _, d in g.g.out_edges(n, data=True))]
     assert len(reached) >= 0.5 * len(rooms)  # dropping stays the exception
+
+
+def test_wall_mask_is_the_pipelines(shared_data):
+    """`wall_mask` (what the web editor checks edges against) gives the walls and walkable
+    colour that `extract_floor` works with (no OCR), on a real venue map."""
+    from signloc.mapping.floorplan import extract_floor
+    from signloc.mapping.floorplan.walls import wall_mask
+
+    path = shared_data / "floorplans" / "navigatum_roomfinder" / "rf228_zentralgebaeude7_EG.png"
+    ppm = json.loads(path.with_name(path.stem + ".gt.json").read_text())["scale_px_per_m"]
+    ex = extract_floor(path, {"px_per_m": ppm})
+    wm = wall_mask(path, ppm)
+    assert wm.walkable.color == ex.walkable_color is not None
+    assert wm.walls.any() and np.array_equal(wm.walls, ex.walls)
+    assert np.array_equal(wm.lines, ex.lines)
