@@ -180,6 +180,17 @@ class ParticleFilter:
         self._set(pick, hd)
 
     # ----- observation -------------------------------------------------------------------
+    def share_caches(self, other: ParticleFilter) -> None:
+        """Use `other`'s sign observation model and candidate state table (their caches of
+        matches, routes and per-cue likelihoods), e.g. for many filters on one graph. Both
+        must have the same graph and parameters; the estimates do not change."""
+        if other.graph is not self.graph or other.p != self.p:
+            raise ValueError("share_caches needs a filter on the same graph with the same parameters")
+        self.obs = other.obs
+        if other.n_states <= int(other.p["reciprocal_candidates"]):
+            other.candidate_states()  # the fixed state table (no random draw)
+        self._all_states = other._all_states
+
     def _require(self) -> Particles:
         if self.particles is None:
             self.init_global()

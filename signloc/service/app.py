@@ -33,7 +33,7 @@ from signloc import __version__
 from signloc.sequence import _jsonable
 from signloc.service.core import Service
 from signloc.service.metrics import CONTENT_TYPE
-from signloc.service.session import Refused
+from signloc.service.refused import Refused
 from signloc.signs.image_bytes import safe_name
 
 IMAGE_TYPES = ("image/jpeg", "image/png", "application/octet-stream")

@@ -10,13 +10,18 @@ from typing import TYPE_CHECKING, Any
 from signloc.errors import SignlocError
 from signloc.service.frames import FramePool
 from signloc.service.metrics import Metrics
-from signloc.service.session import Refused, Session, new_spec
+from signloc.service.persist import restore, snapshot
+from signloc.service.refused import Refused
+from signloc.service.session import Session
 from signloc.service.settings import service_settings
+from signloc.service.spec import new_spec
 from signloc.service.store import ID_RE, Store
+from signloc.service.warm import template, warm
 
 if TYPE_CHECKING:
     from signloc.config import Config
     from signloc.graph.model import NavGraph
+    from signloc.localization.run import Localizer
 
 log = logging.getLogger(__name__)
 
@@ -38,6 +43,7 @@ class Service:
             folder = str(config.resolve_path(folder))
         self.store = Store(folder) if folder else None
         self.sessions: dict[str, Session] = {}
+        self._template: Localizer | None = None
         self.pool = FramePool(int(self.settings["workers"]), self._make_pipeline)
         self.metrics = Metrics(lambda: len(self.sessions), lambda: self.pool.busy,
                                lambda: self.pool.waiting)
@@ -57,6 +63,12 @@ class Service:
         for slot in ("sign_detector", "sign_parser", "motion_model"):
             self.config.create(slot, graph=self.graph)
 
+    def template(self) -> Localizer:
+        """The localizer whose filter caches every session shares (`signloc.service.warm`)."""
+        if self._template is None:
+            self._template = template(self.graph, self.config)
+        return self._template
+
     def _make_pipeline(self) -> Any:
         from signloc.signs.pipeline import SignPipeline
 
@@ -64,20 +76,27 @@ class Service:
 
     # ----- lifecycle -------------------------------------------------------------------
     def start(self) -> None:
+        """Warm the shared caches, start the frame pool, restore the saved sessions."""
+        done = warm(self.template(), float(self.settings["warm_s"]))
+        log.info("warmed up: routes toward %(routed)d of %(labels)d labels in %(seconds)s s", done)
         self.pool.start(asyncio.get_running_loop())
         if self.store is not None:
             for sid in self.store.saved():
-                try:
-                    meta, arrays, journal = self.store.load(sid)
-                    s = Session(self, meta["spec"])
-                    n = s.restore(meta, arrays, journal)
-                except (SignlocError, KeyError, ValueError, TypeError, Refused) as exc:
-                    log.error("session %s not restored: %s", sid, exc)
-                    continue
-                self.sessions[sid] = s
-                if n:
-                    self.save(s)
-                log.info("restored session %s (%d events, %d from the journal)", sid, s.applied, n)
+                self._restore(sid)
+
+    def _restore(self, sid: str) -> None:
+        assert self.store is not None
+        try:
+            meta, arrays, journal = self.store.load(sid)
+            s = Session(self, meta["spec"])
+            n = restore(s, meta, arrays, journal)
+        except (SignlocError, KeyError, ValueError, TypeError, Refused) as exc:
+            log.error("session %s not restored: %s", sid, exc)
+            return
+        self.sessions[sid] = s
+        if n:
+            self.save(s)
+        log.info("restored session %s (%d events, %d from the journal)", sid, s.applied, n)
 
     def stop(self) -> None:
         """Save every session and stop the pool (graceful shutdown)."""
@@ -91,7 +110,7 @@ class Service:
 
     def save(self, s: Session) -> None:
         if self.store is not None:
-            meta, arrays = s.state()
+            meta, arrays = snapshot(s)
             self.store.save(s.id, meta, arrays)
 
     # ----- sessions --------------------------------------------------------------------

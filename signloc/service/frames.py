@@ -28,7 +28,7 @@ class FramePool:
         self.workers = int(workers)
         self.make_pipeline = make_pipeline
         self._jobs: queue.SimpleQueue[Any] = queue.SimpleQueue()
-        self._ready: deque[Any] = deque()  # sessions with a waiting frame, oldest first
+        self._ready: deque[Any] = deque()  # frame slots (`FrameSlot`) with a waiting frame, oldest first
         self._idle = self.workers
         self._loop: asyncio.AbstractEventLoop | None = None
         self._threads: list[threading.Thread] = []
@@ -54,24 +54,24 @@ class FramePool:
             self._jobs.put(None)
         self._ready.clear()
 
-    def offer(self, session: Any) -> None:
-        """`session` has a waiting frame: read it when a thread is free."""
-        if session not in self._ready:
-            self._ready.append(session)
+    def offer(self, slot: Any) -> None:
+        """`slot` (a session's `FrameSlot`) has a waiting frame: read it when a thread is free."""
+        if slot not in self._ready:
+            self._ready.append(slot)
         self._dispatch()
 
-    def withdraw(self, session: Any) -> None:
-        if session in self._ready:
-            self._ready.remove(session)
+    def withdraw(self, slot: Any) -> None:
+        if slot in self._ready:
+            self._ready.remove(slot)
 
     def _dispatch(self) -> None:
         while self._idle > 0 and self._ready:
-            session = self._ready.popleft()
-            item = session.take_frame()
+            slot = self._ready.popleft()
+            item = slot.take_frame()
             if item is None:
                 continue
             self._idle -= 1
-            self._jobs.put((session, item))
+            self._jobs.put((slot, item))
 
     def _work(self) -> None:
         pipeline = None
@@ -79,7 +79,7 @@ class FramePool:
             job = self._jobs.get()
             if job is None:
                 return
-            session, item = job
+            slot, item = job
             try:
                 if pipeline is None:
                     pipeline = self.make_pipeline()
@@ -89,11 +89,11 @@ class FramePool:
                 result = exc
             assert self._loop is not None
             try:
-                self._loop.call_soon_threadsafe(self._done, session, item, result)
+                self._loop.call_soon_threadsafe(self._done, slot, item, result)
             except RuntimeError:  # the loop is closed: shutting down
                 return
 
-    def _done(self, session: Any, item: Any, result: Any) -> None:
+    def _done(self, slot: Any, item: Any, result: Any) -> None:
         self._idle += 1
-        session.frame_done(item, result)
+        slot.frame_done(item, result)
         self._dispatch()

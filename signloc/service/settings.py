@@ -17,11 +17,13 @@ SERVICE_DEFAULTS: dict[str, Any] = {
     "state_dir": "",  # where sessions are saved ("" : not saved); relative to the config
     "snapshot_every": 500,  # applied events between two snapshots of a session
     "stream_queue": 64,  # estimates buffered per WebSocket client (oldest dropped)
+    "warm_s": 10.0,  # s at most, at start, routing toward the graph's labels (0: none)
 }
 register_section("service", SERVICE_DEFAULTS)
 
 _MIN = {"workers": 1, "frame_timeout": 0.01, "max_image_bytes": 1024, "max_event_bytes": 1024,
-        "max_sessions": 1, "max_pending": 1, "snapshot_every": 1, "stream_queue": 1}
+        "max_sessions": 1, "max_pending": 1, "snapshot_every": 1, "stream_queue": 1,
+        "warm_s": 0}
 
 
 def service_settings(config: Config) -> dict[str, Any]:
