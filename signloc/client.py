@@ -8,8 +8,10 @@
         for pose in c.stream(sid):   # every new estimate
             ...
 
-Connection failures are retried (httpx's transport retries, with backoff); a refused
-request raises `ServiceError` with the service's one-line reason.
+Connection failures are retried with backoff (urllib3's `Retry`: only failures to
+connect, never a request that may have reached the service); a refused request raises
+`ServiceError` with the service's one-line reason. urllib3, not httpx: a robot posts many
+small events, and urllib3 spends about half of httpx's CPU time on each.
 """
 
 from __future__ import annotations
@@ -18,8 +20,9 @@ import json
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlencode, urlsplit
 
-import httpx
+import urllib3
 
 from signloc.errors import SignlocError
 
@@ -34,13 +37,19 @@ class ServiceError(SignlocError):
 
 
 class Client:
-    """Blocking client; one per thread (it holds a connection pool)."""
+    """Blocking client; one per thread (it keeps one connection open)."""
 
     def __init__(self, base_url: str = "http://127.0.0.1:8765", timeout: float = 60.0,
                  retries: int = 3) -> None:
         self.base_url = base_url.rstrip("/")
-        self.http = httpx.Client(base_url=self.base_url, timeout=timeout,
-                                 transport=httpx.HTTPTransport(retries=retries))
+        u = urlsplit(self.base_url)
+        if u.scheme not in ("http", "https") or not u.hostname:
+            raise SignlocError(f"not an http(s) URL of the service: {base_url!r}")
+        self._prefix = u.path
+        retry = urllib3.Retry(total=retries, connect=retries, read=0, redirect=0, status=0,
+                              other=0, backoff_factor=0.2, raise_on_status=False)
+        self.http = urllib3.connection_from_url(self.base_url, maxsize=1, retries=retry,
+                                                timeout=urllib3.Timeout(total=timeout))
 
     def close(self) -> None:
         self.http.close()
@@ -51,25 +60,31 @@ class Client:
     def __exit__(self, *exc: Any) -> None:
         self.close()
 
-    def _call(self, method: str, path: str, **kw: Any) -> Any:
+    def request(self, method: str, path: str, body: bytes | None = None,
+                headers: dict[str, str] | None = None,
+                params: dict[str, Any] | None = None) -> urllib3.BaseHTTPResponse:
+        """The raw answer to one request (any status); SignlocError when unreachable."""
+        url = self._prefix + path + (f"?{urlencode(params)}" if params else "")
         try:
-            r = self.http.request(method, path, **kw)
-        except httpx.TransportError as exc:
+            return self.http.urlopen(method, url, body=body, headers=headers or {})
+        except urllib3.exceptions.HTTPError as exc:
             raise SignlocError(f"cannot reach the service at {self.base_url}: {exc}") from None
-        if r.status_code >= 400:
-            try:
-                reason = r.json().get("error", r.text)
-            except ValueError:
-                reason = r.text.strip() or r.reason_phrase
-            raise ServiceError(r.status_code, reason)
-        return None if r.status_code == 204 else r.json()
+
+    def _call(self, method: str, path: str, json_body: Any = None, body: bytes | None = None,
+              content_type: str | None = None, params: dict[str, Any] | None = None) -> Any:
+        if json_body is not None:
+            body, content_type = json.dumps(json_body).encode(), "application/json"
+        r = self.request(method, path, body, {"content-type": content_type} if content_type else None, params)
+        if r.status >= 400:
+            raise ServiceError(r.status, _reason(r))
+        return None if r.status == 204 else json.loads(r.data)
 
     # ----- service and sessions ----------------------------------------------------------
     def health(self) -> dict[str, Any]:
         return self._call("GET", "/v1/health")
 
     def metrics(self) -> str:
-        return self.http.get("/metrics").text
+        return self.request("GET", "/metrics").data.decode("utf-8")
 
     def sessions(self) -> list[dict[str, Any]]:
         return self._call("GET", "/v1/sessions")["sessions"]
@@ -82,7 +97,7 @@ class Client:
         for k, v in (("id", id), ("prior", prior), ("particles", particles), ("seed", seed)):
             if v is not None:
                 body[k] = v
-        return self._call("POST", "/v1/sessions", json=body)
+        return self._call("POST", "/v1/sessions", body)
 
     def session(self, sid: str) -> dict[str, Any]:
         return self._call("GET", f"/v1/sessions/{sid}")
@@ -96,7 +111,7 @@ class Client:
     # ----- events --------------------------------------------------------------------------
     def event(self, sid: str, event: dict[str, Any]) -> dict[str, Any]:
         """Post a sign, action or odometry event (a sequence line); a sign answers the estimate."""
-        return self._call("POST", f"/v1/sessions/{sid}/events", json=event)
+        return self._call("POST", f"/v1/sessions/{sid}/events", event)
 
     def sign(self, sid: str, cues: list[dict[str, Any]], t: float | None = None) -> dict[str, Any]:
         return self.event(sid, _with_t({"type": "sign", "cues": cues}, t))
@@ -117,8 +132,8 @@ class Client:
             params["t"] = repr(float(t))
         if name:
             params["name"] = name
-        return self._call("POST", f"/v1/sessions/{sid}/images", params=params, content=data,
-                          headers={"content-type": content_type})
+        return self._call("POST", f"/v1/sessions/{sid}/images", body=data,
+                          content_type=content_type, params=params)
 
     def stream(self, sid: str, open_timeout: float = 10.0) -> Iterator[dict[str, Any]]:
         """Every new estimate of a session, as it comes (a WebSocket)."""
@@ -154,3 +169,13 @@ def _with_t(event: dict[str, Any], t: float | None) -> dict[str, Any]:
     if t is not None:
         event["t"] = t
     return event
+
+
+def _reason(r: urllib3.BaseHTTPResponse) -> str:
+    """The one-line reason of a refusal (``{"error": ...}``, else the body or status text)."""
+    text = r.data.decode("utf-8", "replace")
+    try:
+        doc = json.loads(text)
+    except ValueError:
+        return text.strip() or (r.reason or str(r.status))
+    return doc.get("error", text) if isinstance(doc, dict) else text

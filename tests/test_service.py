@@ -131,12 +131,12 @@ def test_bad_input_is_refused_with_one_line_and_the_session_is_unharmed(runs, tm
                 c.event(sid, obj)
             assert e.value.status == status, obj
             assert "\n" not in e.value.reason and (words is None or words in e.value.reason), e.value.reason
-        r = c.http.post(f"/v1/sessions/{sid}/events", content=b"{not json")
-        assert r.status_code == 400 and r.json()["error"].startswith("not JSON")
-        r = c.http.post(f"/v1/sessions/{sid}/images", content=b"x", headers={"content-type": "text/plain"})
-        assert r.status_code == 415
-        r = c.http.post(f"/v1/sessions/{sid}/images?t=nan", content=b"x", headers={"content-type": "image/jpeg"})
-        assert r.status_code == 400
+        r = c.request("POST", f"/v1/sessions/{sid}/events", b"{not json")
+        assert r.status == 400 and json.loads(r.data)["error"].startswith("not JSON")
+        r = c.request("POST", f"/v1/sessions/{sid}/images", b"x", {"content-type": "text/plain"})
+        assert r.status == 415
+        r = c.request("POST", f"/v1/sessions/{sid}/images?t=nan", b"x", {"content-type": "image/jpeg"})
+        assert r.status == 400
         with pytest.raises(ServiceError) as e:
             c.create_session(prior={"floor": "no such floor"})
         assert e.value.status == 400 and "no traversable node" in e.value.reason

@@ -8,8 +8,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from signloc.directions import wrap_angle
-
 if TYPE_CHECKING:
     from signloc.graph.model import NavGraph
     from signloc.localization.filter import ParticleFilter
@@ -27,17 +25,25 @@ def covariance(pf: ParticleFilter) -> list[list[float]]:
     p = pf.particles
     if p is None:
         return [[0.0] * 3 for _ in range(3)]
-    xy = (p.xyz if p.xyz is not None else pf.arrays.pos[p.node])[:, :2]
     w = p.weight / p.weight.sum()
-    mean = w @ xy
-    mh = math.atan2(float(w @ np.sin(p.heading)), float(w @ np.cos(p.heading)))
-    d = np.column_stack([xy - mean, wrap_angle(p.heading - mh)])
-    cov = (d * w[:, None]).T @ d
+    h = p.heading
+    if p.xyz is not None:
+        x, y = p.xyz[:, 0], p.xyz[:, 1]
+    else:  # one column at a time: a third of the cost of gathering (N, 3) rows
+        x, y = pf.arrays.pos[:, 0].take(p.node), pf.arrays.pos[:, 1].take(p.node)
+    mh = math.atan2(float(w @ np.sin(h)), float(w @ np.cos(h)))
+    d = np.empty((3, h.shape[0]))
+    np.subtract(x, float(w @ x), out=d[0])
+    np.subtract(y, float(w @ y), out=d[1])
+    np.subtract(h, mh - math.pi, out=d[2])  # wrap(h - mh) to [-pi, pi), in place
+    np.remainder(d[2], 2 * math.pi, out=d[2])
+    d[2] -= math.pi
+    cov = (d * w) @ d.T
     return [[round(float(v), 6) for v in row] for row in cov]
 
 
 def pose_record(pf: ParticleFilter, graph: NavGraph, rec: dict[str, Any]) -> dict[str, Any]:
-    """A result record (DESIGN.md §6) with the place and covariance added."""
+    """A result record (docs/architecture.md §6) with the place and covariance added."""
     out = dict(rec)
     out.update(place_of(graph, rec["node"]))
     out["covariance"] = covariance(pf)
