@@ -1,6 +1,7 @@
 """The live service over HTTP on loopback (a real `signloc serve` process):
 
-- one session, sequential: latency of sign, action and odometry events (target p99 ≤ 5 ms);
+- one session, sequential: latency of sign, action and odometry events (target p99 ≤ 5 ms)
+  and the service's CPU time per event;
 - load: 20 sessions × 200 events at once, one client thread each (p50/p99 per event type,
   throughput, errors);
 - image events: latency minus the sign pipeline's own time on the same frame (target ≤ 10 ms);
@@ -55,17 +56,24 @@ def _drive(url: str, sid: str, events: list[dict], lat: dict[str, list[float]], 
             lat.setdefault(ev["type"], []).append((time.perf_counter() - t0) * 1e3)
 
 
-def _single(url: str, graph) -> dict:
+def _single(svc: ServiceProcess, graph) -> dict:
+    """Sequential events of one session at a time; latency per type, and the service's CPU
+    time per event (its work, steadier than latency on a loaded machine)."""
     evs = _events(graph, 2, 400, seed=100)
     lat: dict[str, list[float]] = {}
     errors: list[str] = []
-    with Client(url) as c:
+    cpu = 0.0
+    with Client(svc.url) as c:
         for k, seq in enumerate(evs):
             sid = c.create_session(id=f"single-{k}", odometry=bool(k % 2))["id"]
-            _drive(url, sid, seq[:20], {}, errors)  # warm up
-            _drive(url, sid, seq[20:], lat, errors)
+            _drive(svc.url, sid, seq[:20], {}, errors)  # warm up
+            c0 = svc.cpu_s()
+            _drive(svc.url, sid, seq[20:], lat, errors)
+            cpu += svc.cpu_s() - c0
             c.delete_session(sid)
-    return {"errors": len(errors), **{t: _stats(v) for t, v in sorted(lat.items())}}
+    n = sum(len(v) for v in lat.values())
+    return {"errors": len(errors), "service_cpu_ms_per_event": round(cpu * 1e3 / max(n, 1), 3),
+            **{t: _stats(v) for t, v in sorted(lat.items())}}
 
 
 def _load(url: str, graph, sessions: int = 20, per_session: int = 200) -> dict:
@@ -154,7 +162,7 @@ def main(out_dir: Path) -> dict:
     soak_s = float(os.environ.get("SIGNLOC_BENCH_SOAK_S", "20"))
     with tempfile.TemporaryDirectory() as tmp, ServiceProcess("--set", 'sign_parser.plugin="offline"',
                                                               "--state-dir", str(Path(tmp) / "state")) as svc:
-        res = {"single_session": _single(svc.url, graph)}
+        res = {"single_session": _single(svc, graph)}
         print(f"single session: {res['single_session']}", flush=True)
         res["load_20x200"] = _load(svc.url, graph)
         print(f"load: {res['load_20x200']}", flush=True)

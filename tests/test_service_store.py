@@ -18,11 +18,12 @@ from signloc.service.store import Store
 from signloc.simulate import simulate
 
 
-def _feed(service: Service, sid: str, events: list[dict]) -> list[dict]:
+async def _feed(service: Service, sid: str, events: list[dict]) -> list[dict]:
     s = service.sessions[sid]
     out = []
     for obj in events:
-        res = s.accept(dict(obj)).future.result()  # sign/action events are applied at once
+        res = await s.accept(dict(obj)).future  # snapshots are written once the answer went
+        await asyncio.sleep(0)
         if obj["type"] == "sign":
             out.append(res)
     return out
@@ -49,7 +50,7 @@ def test_restore_from_snapshot_and_journal_goes_on_exactly(campus, tmp_path):
         svc = Service(campus, cfg, state_dir=str(tmp_path))
         svc.start()
         svc.create({"id": "r"})
-        got = _feed(svc, "r", events[:half])
+        got = await _feed(svc, "r", events[:half])
         svc.store.close()  # a crash: no stop(), no final snapshot
         return got
 
@@ -57,7 +58,7 @@ def test_restore_from_snapshot_and_journal_goes_on_exactly(campus, tmp_path):
         svc = Service(campus, cfg, state_dir=str(tmp_path))
         svc.start()
         applied = svc.sessions["r"].applied
-        got = _feed(svc, "r", events[half:])
+        got = await _feed(svc, "r", events[half:])
         svc.stop()
         return got, applied
 

@@ -65,6 +65,13 @@ class ServiceProcess:
                 return int(line.split()[1]) / 1024
         return float("nan")
 
+    def cpu_s(self) -> float:
+        """CPU seconds the service has used so far, all threads (Linux): under load a steadier
+        measure of its work per event than wall-clock latency."""
+        assert self.proc is not None
+        fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
     def kill(self) -> None:
         """SIGKILL: no chance to save anything."""
         if self.proc is not None and self.proc.poll() is None:

@@ -142,8 +142,13 @@ class Session:
         if journal and self.service.store is not None:
             self.service.store.append(self.id, journal_entry(self.applied - 1, ev, obj, cues, extra))
             if self.applied % int(self.service.settings["snapshot_every"]) == 0:
-                self.service.save(self)
+                # after the answer (its task runs first): the journal already holds the event
+                asyncio.get_running_loop().call_soon(self._snapshot)
         return result
+
+    def _snapshot(self) -> None:
+        if not self.closed:
+            self.service.save(self)
 
     def _observe(self, ev: Event, cues: list[Cue], extra: dict[str, Any]) -> dict[str, Any]:
         rec = self.loc.observe(ev, cues, extra)
