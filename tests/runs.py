@@ -35,6 +35,25 @@ def campus_run(graph: Any, out: Path, motion: str = "odometry", signs: int = 4, 
     return events, path
 
 
+def localize_in_process(graph: Any, config: Any, events: list[dict[str, Any]],
+                        odometry: bool = False) -> list[dict[str, Any]]:
+    """The result records of one fresh `Localizer` (seed 0) fed sign/action/odometry events."""
+    from signloc.localization.run import Localizer
+    from signloc.sequence import Event, parse_event
+
+    loc = Localizer(graph, config, seed=0)
+    loc.start(odometry)
+    out = []
+    for i, obj in enumerate(events):
+        etype, data, gt, t, cues = parse_event(obj, graph)
+        ev = Event(i, i + 1, etype, data, gt, t, cues)
+        if etype == "sign":
+            out.append(loc.observe(ev, cues))
+        else:
+            loc.move(ev, "<events>")
+    return out
+
+
 def localize_reference(seq: Path, config: Path, out: Path) -> list[dict[str, Any]]:
     """What `signloc localize` writes for a sequence."""
     from signloc.cli import main

@@ -11,31 +11,15 @@ import socket
 
 import numpy as np
 import pytest
-from runs import same
+from runs import localize_in_process, same
 
 from signloc.client import Client
 from signloc.config import load_config
 from signloc.errors import SignlocError
 from signloc.localization.filter import ParticleFilter
-from signloc.localization.run import Localizer
-from signloc.sequence import Event, parse_event
 from signloc.service.core import Service
 from signloc.service.pose import covariance
 from signloc.simulate import simulate
-
-
-def _reference(graph, cfg, events: list[dict], odometry: bool) -> list[dict]:
-    loc = Localizer(graph, cfg, seed=0)
-    loc.start(odometry)
-    out = []
-    for i, obj in enumerate(events):
-        etype, data, gt, t, cues = parse_event(obj, graph)
-        ev = Event(i, i + 1, etype, data, gt, t, cues)
-        if etype == "sign":
-            out.append(loc.observe(ev, cues))
-        else:
-            loc.move(ev, "x")
-    return out
 
 
 def test_sessions_sharing_the_warmed_caches_give_the_estimates_of_independent_filters(campus):
@@ -63,7 +47,7 @@ def test_sessions_sharing_the_warmed_caches_give_the_estimates_of_independent_fi
     assert all(s.loc.filter.obs is shared for s in svc.sessions.values())
     assert len(shared.group_texts) > 0 and shared.target(shared.group_texts[0]) is shared.target(shared.group_texts[0])
     for m, events in runs.items():
-        ref = _reference(campus, cfg, events, m == "odometry")
+        ref = localize_in_process(campus, cfg, events, m == "odometry")
         assert len(got[m]) == len(ref) > 0
         for a, b in zip(got[m], ref, strict=True):
             assert not same(a, b), (m, same(a, b))

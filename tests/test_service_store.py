@@ -7,12 +7,10 @@ import asyncio
 import json
 
 import pytest
-from runs import same
+from runs import localize_in_process, same
 
 from signloc.config import load_config
 from signloc.errors import SignlocError
-from signloc.localization.run import Localizer
-from signloc.sequence import Event, parse_event
 from signloc.service.core import Service
 from signloc.service.store import Store
 from signloc.simulate import simulate
@@ -34,15 +32,7 @@ def test_restore_from_snapshot_and_journal_goes_on_exactly(campus, tmp_path):
     events = [{**e, "t": float(i)} for i, e in enumerate(events)]
     cfg = load_config(None)
     cfg.set("service.snapshot_every", 3)
-    loc = Localizer(campus, cfg, seed=0)
-    ref = []
-    for i, obj in enumerate(events):
-        etype, data, gt, t, cues = parse_event(obj, campus)
-        ev = Event(i, i + 1, etype, data, gt, t, cues)
-        if etype == "sign":
-            ref.append(loc.observe(ev, cues))
-        else:
-            loc.move(ev, "x")
+    ref = localize_in_process(campus, cfg, events)
     half = len(events) // 2
     half += 1 if half % 3 == 0 else 0  # stop between two snapshots
 
