@@ -1,8 +1,7 @@
-"""Sign parsing of image bytes (uploads, bag messages): the same checked reader as files."""
+"""Sign parsing of image bytes (uploads, bag messages): the same checks as image files."""
 
 from __future__ import annotations
 
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -15,10 +14,6 @@ def safe_name(name: str | None, default: str = "frame.jpg") -> str:
 
 
 def parse_bytes(pipeline: Any, data: bytes, name: str) -> Any:
-    """Run a `SignPipeline` on encoded image bytes (JPEG, PNG): they go through the same
-    checked reader as image files (size and pixel limits), under `name` (the mock parser
-    keys on it)."""
-    with tempfile.TemporaryDirectory(prefix="signloc-frame-") as tmp:
-        path = Path(tmp) / safe_name(name)
-        path.write_bytes(data)
-        return pipeline.process(path)
+    """Run a `SignPipeline` on encoded image bytes (JPEG, PNG) in memory, with the same
+    checks and limits as image files, under `name` (the mock parser keys on it)."""
+    return pipeline.process_bytes(data, safe_name(name))

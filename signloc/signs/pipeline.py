@@ -10,6 +10,7 @@ a run: `SignResult.skipped` / `SignResult.error` say why and the frame has no cu
 
 from __future__ import annotations
 
+import io
 import logging
 import os
 import time
@@ -69,8 +70,6 @@ def read_image(path: str | os.PathLike[str], max_pixels: int = 100_000_000, max_
     header first: images over `max_pixels` are refused before decoding (decompression
     bombs). Raises SignlocError (naming the file) for missing, empty, non-image files.
     """
-    import cv2
-
     p = Path(path)
     try:
         size = p.stat().st_size
@@ -84,6 +83,20 @@ def read_image(path: str | os.PathLike[str], max_pixels: int = 100_000_000, max_
         raise SignlocError("image file is empty", path=p)
     if size > max_bytes:
         raise SignlocError(f"image file too large ({size} bytes > {max_bytes})", path=p)
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise SignlocError(f"cannot read image: {exc.strerror}", path=p) from None
+    return decode_image(data, p, max_pixels=max_pixels, max_side=max_side)
+
+
+def decode_image(data: bytes, p: str | os.PathLike[str], max_pixels: int = 100_000_000,
+                 max_side: int = 1920) -> tuple[np.ndarray, float]:
+    """`read_image` of encoded bytes already in memory (`p` names them in messages)."""
+    import cv2
+
+    if not data:
+        raise SignlocError("image file is empty", path=p)
     w = h = None
     try:
         import warnings
@@ -92,7 +105,7 @@ def read_image(path: str | os.PathLike[str], max_pixels: int = 100_000_000, max_
 
         with warnings.catch_warnings():  # only the header is read; we check the size below
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
-            with Image.open(p) as im:
+            with Image.open(io.BytesIO(data)) as im:
                 w, h = im.size
     except ImportError:  # pragma: no cover - PIL comes with matplotlib
         pass
@@ -109,10 +122,6 @@ def read_image(path: str | os.PathLike[str], max_pixels: int = 100_000_000, max_
         if w * h > max_pixels:
             raise SignlocError(f"image too large: {w}x{h} = {w * h} pixels exceeds the limit of "
                                f"{max_pixels} (decompression bomb?)", path=p)
-    try:
-        data = np.fromfile(str(p), dtype=np.uint8)
-    except OSError as exc:
-        raise SignlocError(f"cannot read image: {exc.strerror}", path=p) from None
     flag = cv2.IMREAD_COLOR
     if w is not None and h is not None:
         longest = max(w, h)
@@ -123,7 +132,7 @@ def read_image(path: str | os.PathLike[str], max_pixels: int = 100_000_000, max_
                 flag = f
                 break
     try:
-        img = cv2.imdecode(data, flag)
+        img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), flag)
     except cv2.error as exc:
         raise SignlocError(f"cannot decode image: {str(exc).strip().splitlines()[-1]}", path=p) from None
     if img is None:
@@ -176,13 +185,28 @@ class SignPipeline:
 
     def process(self, image_path: str | os.PathLike[str]) -> SignResult:
         """Cues found in one image file; never raises for a bad image (see SignResult)."""
-        name = Path(image_path).name
+        s = self.settings
+        return self._decode_and_run(Path(image_path).name, lambda: read_image(
+            image_path, max_pixels=int(s["max_pixels"]), max_side=int(s["max_side"]),
+            max_bytes=int(s["max_bytes"])))
+
+    def process_bytes(self, data: bytes, name: str) -> SignResult:
+        """Like `process` for an encoded image in memory (an upload, a bag message): the
+        same checks and limits, no temporary file."""
+        s = self.settings
+
+        def decode() -> tuple[np.ndarray, float]:
+            if len(data) > int(s["max_bytes"]):
+                raise SignlocError(f"image file too large ({len(data)} bytes > {s['max_bytes']})", path=name)
+            return decode_image(data, name, max_pixels=int(s["max_pixels"]), max_side=int(s["max_side"]))
+
+        return self._decode_and_run(name, decode)
+
+    def _decode_and_run(self, name: str, decode: Any) -> SignResult:
         res = SignResult(image=name)
         t0 = time.perf_counter()
-        s = self.settings
         try:
-            image, scale = read_image(image_path, max_pixels=int(s["max_pixels"]), max_side=int(s["max_side"]),
-                                      max_bytes=int(s["max_bytes"]))
+            image, scale = decode()
         except SignlocError as exc:
             res.error = res.skipped = exc.format()
             return res
