@@ -3,7 +3,8 @@
 Each session has at most one frame being read and one waiting; a newer frame replaces the
 waiting one (keep the newest, count the dropped), so nothing queues without bound however
 fast frames arrive. Bookkeeping happens on the event loop; only `parse` runs in a thread.
-Threads are daemons: a hung VLM never blocks shutdown.
+Each thread makes its pipeline (loads the OCR models) when the pool starts, so the first
+frame does not wait for it. Threads are daemons: a hung VLM never blocks shutdown.
 """
 
 from __future__ import annotations
@@ -74,7 +75,7 @@ class FramePool:
             self._jobs.put((slot, item))
 
     def _work(self) -> None:
-        pipeline = None
+        pipeline = self._pipeline()  # models load at start, not on the first frame
         while True:
             job = self._jobs.get()
             if job is None:
@@ -92,6 +93,15 @@ class FramePool:
                 self._loop.call_soon_threadsafe(self._done, slot, item, result)
             except RuntimeError:  # the loop is closed: shutting down
                 return
+
+    def _pipeline(self) -> Any:
+        """A new sign pipeline, or None when it cannot be made now (each frame retries and
+        reports why)."""
+        try:
+            return self.make_pipeline()
+        except Exception as exc:  # reported again, per frame, by the first frame's failure
+            log.warning("sign pipeline not ready at start: %s", exc)
+            return None
 
     def _done(self, slot: Any, item: Any, result: Any) -> None:
         self._idle += 1
