@@ -7,22 +7,21 @@ import asyncio
 import json
 
 import pytest
-from runs import same
+from runs import localize_in_process, same
 
 from signloc.config import load_config
 from signloc.errors import SignlocError
-from signloc.localization.run import Localizer
-from signloc.sequence import Event, parse_event
 from signloc.service.core import Service
 from signloc.service.store import Store
 from signloc.simulate import simulate
 
 
-def _feed(service: Service, sid: str, events: list[dict]) -> list[dict]:
+async def _feed(service: Service, sid: str, events: list[dict]) -> list[dict]:
     s = service.sessions[sid]
     out = []
     for obj in events:
-        res = s.accept(dict(obj)).future.result()  # sign/action events are applied at once
+        res = await s.accept(dict(obj)).future  # snapshots are written once the answer went
+        await asyncio.sleep(0)
         if obj["type"] == "sign":
             out.append(res)
     return out
@@ -33,15 +32,7 @@ def test_restore_from_snapshot_and_journal_goes_on_exactly(campus, tmp_path):
     events = [{**e, "t": float(i)} for i, e in enumerate(events)]
     cfg = load_config(None)
     cfg.set("service.snapshot_every", 3)
-    loc = Localizer(campus, cfg, seed=0)
-    ref = []
-    for i, obj in enumerate(events):
-        etype, data, gt, t, cues = parse_event(obj, campus)
-        ev = Event(i, i + 1, etype, data, gt, t, cues)
-        if etype == "sign":
-            ref.append(loc.observe(ev, cues))
-        else:
-            loc.move(ev, "x")
+    ref = localize_in_process(campus, cfg, events)
     half = len(events) // 2
     half += 1 if half % 3 == 0 else 0  # stop between two snapshots
 
@@ -49,7 +40,7 @@ def test_restore_from_snapshot_and_journal_goes_on_exactly(campus, tmp_path):
         svc = Service(campus, cfg, state_dir=str(tmp_path))
         svc.start()
         svc.create({"id": "r"})
-        got = _feed(svc, "r", events[:half])
+        got = await _feed(svc, "r", events[:half])
         svc.store.close()  # a crash: no stop(), no final snapshot
         return got
 
@@ -57,7 +48,7 @@ def test_restore_from_snapshot_and_journal_goes_on_exactly(campus, tmp_path):
         svc = Service(campus, cfg, state_dir=str(tmp_path))
         svc.start()
         applied = svc.sessions["r"].applied
-        got = _feed(svc, "r", events[half:])
+        got = await _feed(svc, "r", events[half:])
         svc.stop()
         return got, applied
 

@@ -3,7 +3,8 @@
 Each session has at most one frame being read and one waiting; a newer frame replaces the
 waiting one (keep the newest, count the dropped), so nothing queues without bound however
 fast frames arrive. Bookkeeping happens on the event loop; only `parse` runs in a thread.
-Threads are daemons: a hung VLM never blocks shutdown.
+Each thread makes its pipeline (loads the OCR models) when the pool starts, so the first
+frame does not wait for it. Threads are daemons: a hung VLM never blocks shutdown.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ class FramePool:
         self.workers = int(workers)
         self.make_pipeline = make_pipeline
         self._jobs: queue.SimpleQueue[Any] = queue.SimpleQueue()
-        self._ready: deque[Any] = deque()  # sessions with a waiting frame, oldest first
+        self._ready: deque[Any] = deque()  # frame slots (`FrameSlot`) with a waiting frame, oldest first
         self._idle = self.workers
         self._loop: asyncio.AbstractEventLoop | None = None
         self._threads: list[threading.Thread] = []
@@ -54,32 +55,32 @@ class FramePool:
             self._jobs.put(None)
         self._ready.clear()
 
-    def offer(self, session: Any) -> None:
-        """`session` has a waiting frame: read it when a thread is free."""
-        if session not in self._ready:
-            self._ready.append(session)
+    def offer(self, slot: Any) -> None:
+        """`slot` (a session's `FrameSlot`) has a waiting frame: read it when a thread is free."""
+        if slot not in self._ready:
+            self._ready.append(slot)
         self._dispatch()
 
-    def withdraw(self, session: Any) -> None:
-        if session in self._ready:
-            self._ready.remove(session)
+    def withdraw(self, slot: Any) -> None:
+        if slot in self._ready:
+            self._ready.remove(slot)
 
     def _dispatch(self) -> None:
         while self._idle > 0 and self._ready:
-            session = self._ready.popleft()
-            item = session.take_frame()
+            slot = self._ready.popleft()
+            item = slot.take_frame()
             if item is None:
                 continue
             self._idle -= 1
-            self._jobs.put((session, item))
+            self._jobs.put((slot, item))
 
     def _work(self) -> None:
-        pipeline = None
+        pipeline = self._pipeline()  # models load at start, not on the first frame
         while True:
             job = self._jobs.get()
             if job is None:
                 return
-            session, item = job
+            slot, item = job
             try:
                 if pipeline is None:
                     pipeline = self.make_pipeline()
@@ -89,11 +90,20 @@ class FramePool:
                 result = exc
             assert self._loop is not None
             try:
-                self._loop.call_soon_threadsafe(self._done, session, item, result)
+                self._loop.call_soon_threadsafe(self._done, slot, item, result)
             except RuntimeError:  # the loop is closed: shutting down
                 return
 
-    def _done(self, session: Any, item: Any, result: Any) -> None:
+    def _pipeline(self) -> Any:
+        """A new sign pipeline, or None when it cannot be made now (each frame retries and
+        reports why)."""
+        try:
+            return self.make_pipeline()
+        except Exception as exc:  # reported again, per frame, by the first frame's failure
+            log.warning("sign pipeline not ready at start: %s", exc)
+            return None
+
+    def _done(self, slot: Any, item: Any, result: Any) -> None:
         self._idle += 1
-        session.frame_done(item, result)
+        slot.frame_done(item, result)
         self._dispatch()
