@@ -28,7 +28,8 @@ import bz2
 import logging
 import math
 import xml.sax
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 from xml.etree.ElementTree import ParseError
@@ -117,34 +118,23 @@ def is_walkable_way(tags: Mapping[str, Any], highways: Iterable[str] | None = No
 
 
 def _rdp_keep(xy: list[tuple[float, float]], tol: float) -> list[int]:
-    """Indices of the vertices Douglas-Peucker keeps (first and last always)."""
+    """Indices of the vertices Douglas-Peucker (`shapely.simplify`) keeps; first and last always."""
+    import shapely
+
     n = len(xy)
     if n <= 2:
         return list(range(n))
-    keep = [False] * n
-    keep[0] = keep[-1] = True
-    stack = [(0, n - 1)]
-    while stack:
-        a, b = stack.pop()
-        if b <= a + 1:
-            continue
-        (ax, ay), (bx, by) = xy[a], xy[b]
-        dx, dy = bx - ax, by - ay
-        seg = math.hypot(dx, dy)
-        best, at = -1.0, -1
-        for i in range(a + 1, b):
-            px, py = xy[i]
-            if seg < 1e-9:
-                d = math.hypot(px - ax, py - ay)
-            else:
-                d = abs(dy * (px - ax) - dx * (py - ay)) / seg
-            if d > best:
-                best, at = d, i
-        if best > tol:
-            keep[at] = True
-            stack.append((a, at))
-            stack.append((at, b))
-    return [i for i in range(n) if keep[i]]
+    kept = shapely.get_coordinates(shapely.simplify(shapely.linestrings(xy), tol,
+                                                    preserve_topology=False))
+    # the simplified line is a subsequence of the input vertices: walk both in step
+    out, j = [], 0
+    for i, p in enumerate(xy):
+        if j < len(kept) and p[0] == kept[j][0] and p[1] == kept[j][1]:
+            out.append(i)
+            j += 1
+    if not out or out[-1] != n - 1:  # a ring collapsed onto its start: keep both ends
+        out = (out or [0]) + [n - 1]
+    return out
 
 
 def _open_check(path: Path) -> None:
@@ -201,6 +191,125 @@ def _missing_ref_message(path: Path) -> str:
     w, r = missing[0]
     return (f"{len(missing)} node reference(s) of ways point to nodes missing from the file, "
             f"e.g. way {w} references node {r} (incomplete extract: export complete ways)")
+
+
+@dataclass
+class WalkNetwork:
+    """The walking network with its degree-2 chains contracted (OSM node ids, UTM metres)."""
+
+    xy: dict[Any, tuple[float, float]]  # every node of the projected OSM graph
+    entrances: dict[Any, dict]  # OSM nodes tagged entrance=*: their tags
+    kept: list[Any]  # OSM nodes that stay graph nodes (chain ends and turns), in order
+    edges: list[tuple[Any, Any, float, dict]]  # (u, v, length along the chain, way attrs)
+    components: int  # connected components of the walkable ways
+
+
+def _undirected_ways(G):
+    """The walkable ways as an undirected simple graph with the attributes that split chains."""
+    import networkx as nx
+
+    U = nx.Graph()
+    for u, v, d in G.edges(data=True):
+        if U.has_edge(u, v):
+            continue
+        hw = _tag(d.get("highway"))
+        U.add_edge(u, v, highway=hw, name=d.get("name"), steps=hw == "steps")
+    return U
+
+
+def _chain_breaks(U, entrances) -> tuple[set, list]:
+    """Nodes where chains end: degree != 2, entrances, way-type changes; one node per ring."""
+    import networkx as nx
+
+    def key(n, m) -> tuple:
+        e = U.edges[n, m]
+        return (e["highway"], e["steps"])
+
+    def is_break(n) -> bool:
+        if U.degree(n) != 2 or n in entrances:
+            return True
+        a, b = list(U.neighbors(n))
+        return key(n, a) != key(n, b)
+
+    breaks = {n for n in U.nodes if is_break(n)}
+    starts = list(breaks)
+    for comp in nx.connected_components(U):  # a closed loop without any break point
+        if not comp & breaks:
+            n0 = min(comp)
+            breaks.add(n0)
+            starts.append(n0)
+    return breaks, starts
+
+
+def _chains(U, breaks: set, starts: list) -> Iterator[list]:
+    """Every chain of the network once, as the list of its nodes from break to break."""
+    visited: set[frozenset] = set()
+    for s in starts:
+        for m in U.neighbors(s):
+            if frozenset((s, m)) in visited:
+                continue
+            chain = [s, m]
+            while chain[-1] not in breaks and chain[-1] != s:
+                a, b = list(U.neighbors(chain[-1]))
+                chain.append(b if a == chain[-2] else a)
+            visited.update(frozenset(e) for e in zip(chain, chain[1:], strict=False))
+            yield chain
+
+
+def contract_network(G, turn_tolerance: float) -> WalkNetwork:
+    """Contract chains of degree-2 nodes, keeping the turns (Douglas-Peucker, `turn_tolerance`)."""
+    import networkx as nx
+
+    xy = {n: (float(d["x"]), float(d["y"])) for n, d in G.nodes(data=True)}
+    entrances = {n: d for n, d in G.nodes(data=True) if _tag(d.get("entrance"))}
+    U = _undirected_ways(G)
+    breaks, starts = _chain_breaks(U, entrances)
+    kept: dict[Any, None] = {}
+    edges: list[tuple[Any, Any, float, dict]] = []
+    for chain in _chains(U, breaks, starts):
+        idx = _rdp_keep([xy[n] for n in chain], turn_tolerance)
+        attrs = U.edges[chain[0], chain[1]]
+        for i, j in zip(idx, idx[1:], strict=False):
+            seg = chain[i:j + 1]
+            length = float(sum(math.dist(xy[p], xy[q]) for p, q in zip(seg, seg[1:], strict=False)))
+            edges.append((chain[i], chain[j], length, attrs))
+        kept.update((chain[i], None) for i in idx)
+    comps = nx.number_connected_components(U) if U.number_of_nodes() else 0
+    return WalkNetwork(xy, entrances, list(kept), edges, comps)
+
+
+def _add_network(graph: NavGraph, G, net: WalkNetwork) -> list[str]:
+    """The contracted network as nodes and path edges; the walkable (non-entrance) node ids."""
+    nid = {n: f"osm:node/{n}" for n in net.kept}
+    for n in net.kept:
+        attrs: dict[str, Any] = {"osm_id": int(n)}
+        kind = "intersection"  # terminal or not: set later from the final degree
+        if n in net.entrances:
+            kind = "portal"
+            attrs.update(category="entrance", entrance=_tag(G.nodes[n].get("entrance")))
+            if G.nodes[n].get("name"):
+                attrs["label"] = str(G.nodes[n]["name"])
+        graph.add_node(nid[n], kind, (*net.xy[n], 0.0), **attrs)
+    for u, v, length, attrs in net.edges:
+        if u == v:
+            continue
+        extra: dict[str, Any] = {"highway": attrs["highway"]}
+        if attrs["steps"]:
+            extra["steps"] = True
+        if attrs.get("name") and isinstance(attrs["name"], str):
+            extra["name"] = attrs["name"]
+        a, b = nid[u], nid[v]
+        if graph.g.has_edge(a, b) and graph.g.edges[a, b]["length"] <= length:
+            continue  # parallel ways between the same nodes: keep the shorter
+        graph.add_path(a, b, length, **extra)
+    return [nid[n] for n in net.kept if n not in net.entrances]
+
+
+def _kinds_by_degree(graph: NavGraph, walk_ids: list[str]) -> None:
+    """``terminal`` where a walkable node has one path neighbour (entrance links included)."""
+    for n in walk_ids:
+        nbrs = {v for _, v, d in graph.g.out_edges(n, data=True) if d["kind"] == "path"}
+        graph.update_node(n, kind="terminal" if len(nbrs) == 1 else "intersection")
 
 
 class OsmSource:
@@ -323,18 +432,35 @@ class OsmSource:
             log.info("%s: no building/entrance features (%s)", path, exc)
             return None
 
-    # ----- graph construction -----------------------------------------------------------
+    # ----- graph construction: project → walking network → world → buildings → kinds -----
     def _build(self, path: Path, G, feats) -> NavGraph:
-        import networkx as nx
-        import numpy as np
+        dropped_ways = dict(G.graph.get("signloc_dropped_ways", {}))
+        G, feats, crs_name = self._project(path, G, feats)
+        graph = NavGraph(meta={"crs": crs_name, "source": path.name, "source_format": "osm"})
+        net = contract_network(G, self.turn_tolerance)
+        walk_ids = _add_network(graph, G, net)
+        graph.add_node("osm:world", "world", (*self._centre(net.xy, feats), 0.0), label=None)
+        for n in walk_ids:
+            graph.add_contains("osm:world", n)
+        stats = {"buildings": 0, "entrances": 0, "inferred_entrances": 0}
+        if feats is not None and len(feats) and "building" in feats.columns:
+            stats = self._add_buildings(graph, feats, walk_ids)
+        _kinds_by_degree(graph, walk_ids)
+        graph.meta["osm"] = {
+            "walkable_ways_rule": "docs/mapping.md#walkable-ways", **stats,
+            "components": net.components, "dropped_ways": dropped_ways,
+            "nodes": dict(graph.counts()["nodes"]),
+        }
+        if not self.retain_all and net.components:
+            self._largest_component(graph)
+        return graph
+
+    def _project(self, path: Path, G, feats):
+        """The network and features in UTM (or `crs`), and the CRS's name."""
         import osmnx as ox
         import pyproj
-        import shapely
-        from shapely.strtree import STRtree
 
-        has_net = G.number_of_edges() > 0
-        dropped_ways = dict(G.graph.get("signloc_dropped_ways", {}))
-        if has_net:
+        if G.number_of_edges() > 0:
             G = ox.project_graph(G, to_crs=self.crs)
             crs = pyproj.CRS(G.graph["crs"])
         elif feats is not None and len(feats):
@@ -344,183 +470,109 @@ class OsmSource:
         if feats is not None and len(feats):
             feats = feats.to_crs(crs)
         epsg = crs.to_epsg()
-        crs_name = f"EPSG:{epsg}" if epsg else crs.to_string()
+        return G, feats, f"EPSG:{epsg}" if epsg else crs.to_string()
 
-        graph = NavGraph(meta={"crs": crs_name, "source": path.name, "source_format": "osm"})
-        xy = {n: (float(d["x"]), float(d["y"])) for n, d in G.nodes(data=True)}
-        entrance_tags = {n: d for n, d in G.nodes(data=True) if _tag(d.get("entrance"))}
+    def _add_buildings(self, graph: NavGraph, feats, walk_ids: list[str]) -> dict[str, int]:
+        """Building nodes, entrance portals and (where none is mapped) inferred entrances."""
+        import numpy as np
+        import shapely
+        from shapely.strtree import STRtree
 
-        # --- walking network: undirected view of the walkable ways, chains contracted
-        U = nx.Graph()
-        for u, v, d in G.edges(data=True):
-            if U.has_edge(u, v):
+        bids, polys, n_buildings = self._add_footprints(graph, feats)
+        tree = STRtree(polys) if polys else None
+        walk_pts = np.array([graph.node(n)["pos"][:2] for n in walk_ids]).reshape(-1, 2)
+        walk_tree = STRtree(shapely.points(walk_pts)) if len(walk_pts) else None
+        ent = feats[feats["entrance"].notna()] if "entrance" in feats.columns else feats.iloc[:0]
+        has_entrance: set[str] = set()
+        n_entrances = 0
+        for (etype, oid), row in ent.iterrows():
+            if etype != "node" or row.geometry is None or row.geometry.geom_type != "Point":
                 continue
-            hw = _tag(d.get("highway"))
-            U.add_edge(u, v, highway=hw, name=d.get("name"), steps=hw == "steps")
-        deg = dict(U.degree())
+            self._add_entrance(graph, oid, row, walk_tree, walk_ids)
+            if tree is not None:
+                bid = self._attach_entrance(graph, f"osm:node/{oid}", row.geometry, tree, bids)
+                if bid is not None:
+                    has_entrance.add(bid)
+            n_entrances += 1
+        n_inferred = 0
+        if walk_tree is not None:
+            n_inferred = self._infer_entrances(graph, bids, polys, has_entrance, walk_tree, walk_ids)
+        return {"buildings": n_buildings, "entrances": n_entrances,
+                "inferred_entrances": n_inferred}
 
-        def key(n, m) -> tuple:
-            e = U.edges[n, m]
-            return (e["highway"], e["steps"])
+    def _add_footprints(self, graph: NavGraph, feats) -> tuple[list[str], list, int]:
+        """A ``building`` node per footprint (polygon) or point: the polygons' ids and shapes,
+        and how many building nodes were added."""
+        import shapely
 
-        def is_break(n) -> bool:
-            if deg[n] != 2 or n in entrance_tags:
-                return True
-            a, b = list(U.neighbors(n))
-            return key(n, a) != key(n, b)
-
-        breaks = {n for n in U.nodes if is_break(n)}
-        kept: dict[Any, str] = {}
-        edges_out: list[tuple[Any, Any, float, dict]] = []
-        visited: set[frozenset] = set()
-
-        def walk_chain(start, nxt) -> list:
-            chain = [start, nxt]
-            while chain[-1] not in breaks and chain[-1] != start:
-                a, b = list(U.neighbors(chain[-1]))
-                chain.append(b if a == chain[-2] else a)
-            return chain
-
-        starts = list(breaks)
-        # rings without any break point (a closed footway loop): break at one node
-        for comp in nx.connected_components(U):
-            if not comp & breaks:
-                n0 = min(comp)
-                breaks.add(n0)
-                starts.append(n0)
-        for s in starts:
-            for m in U.neighbors(s):
-                if frozenset((s, m)) in visited:
-                    continue
-                chain = walk_chain(s, m)
-                for a, b in zip(chain, chain[1:], strict=False):
-                    visited.add(frozenset((a, b)))
-                pts = [xy[n] for n in chain]
-                idx = _rdp_keep(pts, self.turn_tolerance)
-                attrs = U.edges[chain[0], chain[1]]
-                for i, j in zip(idx, idx[1:], strict=False):
-                    seg = chain[i:j + 1]
-                    length = float(sum(math.dist(xy[p], xy[q]) for p, q in zip(seg, seg[1:], strict=False)))
-                    edges_out.append((chain[i], chain[j], length, attrs))
-                for i in idx:
-                    kept[chain[i]] = ""
-        nid = {n: f"osm:node/{n}" for n in kept}
-        for n in kept:
-            d = G.nodes[n]
-            attrs: dict[str, Any] = {"osm_id": int(n)}
-            if n in entrance_tags:
-                kind = "portal"
-                attrs["category"] = "entrance"
-                attrs["entrance"] = _tag(d.get("entrance"))
-                if d.get("name"):
-                    attrs["label"] = str(d["name"])
+        bmask = feats["building"].notna() & (feats["building"].astype(str).str.lower() != "no")
+        bids: list[str] = []
+        polys = []
+        n = 0
+        for (etype, oid), row in feats[bmask].iterrows():
+            geom = row.geometry
+            if geom is None or geom.is_empty:
+                continue
+            bid = f"osm:{etype}/{oid}"
+            label, aliases = self._names(row)
+            attrs = {"osm_id": int(oid), "osm_type": etype, "label": label,
+                     "aliases": aliases or None, "building_type": _tag(row.get("building"))}
+            if geom.geom_type in ("Polygon", "MultiPolygon"):
+                geom = shapely.make_valid(geom) if not geom.is_valid else geom
+                attrs["polygon"] = geom.wkt
+                attrs["area"] = round(float(geom.area), 2)
+                p = geom.representative_point()
+                polys.append(geom)
+                bids.append(bid)
             else:
-                kind = "intersection"  # terminal or not: set below from the final degree
-            graph.add_node(nid[n], kind, (*xy[n], 0.0), **attrs)
-        for u, v, length, attrs in edges_out:
-            if u == v:
-                continue
-            extra: dict[str, Any] = {"highway": attrs["highway"]}
-            if attrs["steps"]:
-                extra["steps"] = True
-            if attrs.get("name") and isinstance(attrs["name"], str):
-                extra["name"] = attrs["name"]
-            a, b = nid[u], nid[v]
-            if graph.g.has_edge(a, b) and graph.g.edges[a, b]["length"] <= length:
-                continue  # parallel ways between the same nodes: keep the shorter
-            graph.add_path(a, b, length, **extra)
+                p = geom.centroid
+            graph.add_node(bid, "building", (p.x, p.y, 0.0), **attrs)
+            graph.add_contains("osm:world", bid)
+            n += 1
+        return bids, polys, n
 
-        # --- world and buildings
-        graph.add_node("osm:world", "world", (*self._centre(xy, feats), 0.0), label=None)
-        walk_ids = [nid[n] for n in kept if n not in entrance_tags]
-        for n in walk_ids:
-            graph.g.add_edge("osm:world", n, kind="contains", length=0.0)
-        n_buildings = n_entrances = n_inferred = 0
-        if feats is not None and len(feats) and "building" in feats.columns:
-            bmask = feats["building"].notna() & (feats["building"].astype(str).str.lower() != "no")
-            bfeats = feats[bmask]
-            bids: list[str] = []
-            polys = []
-            for (etype, oid), row in bfeats.iterrows():
-                geom = row.geometry
-                if geom is None or geom.is_empty:
-                    continue
-                bid = f"osm:{etype}/{oid}"
-                label, aliases = self._names(row)
-                attrs = {"osm_id": int(oid), "osm_type": etype, "label": label,
-                         "aliases": aliases or None, "building_type": _tag(row.get("building"))}
-                if geom.geom_type in ("Polygon", "MultiPolygon"):
-                    geom = shapely.make_valid(geom) if not geom.is_valid else geom
-                    attrs["polygon"] = geom.wkt
-                    attrs["area"] = round(float(geom.area), 2)
-                    p = geom.representative_point()
-                    polys.append(geom)
-                    bids.append(bid)
-                else:
-                    p = geom.centroid
-                graph.add_node(bid, "building", (p.x, p.y, 0.0), **attrs)
-                graph.g.add_edge("osm:world", bid, kind="contains", length=0.0)
-                n_buildings += 1
-            tree = STRtree(polys) if polys else None
-            # entrances: nodes tagged entrance=*, on the network or beside it
-            ent = feats[feats["entrance"].notna()] if "entrance" in feats.columns else feats.iloc[:0]
-            walk_pts = np.array([graph.node(n)["pos"][:2] for n in walk_ids]).reshape(-1, 2)
-            walk_tree = STRtree(shapely.points(walk_pts)) if len(walk_pts) else None
-            has_entrance: set[str] = set()
-            for (etype, oid), row in ent.iterrows():
-                if etype != "node" or row.geometry is None or row.geometry.geom_type != "Point":
-                    continue
-                pid = f"osm:node/{oid}"
-                pt = row.geometry
-                if pid not in graph:
-                    label, _ = self._names(row)
-                    graph.add_node(pid, "portal", (pt.x, pt.y, 0.0), osm_id=int(oid),
-                                   category="entrance", entrance=_tag(row.get("entrance")),
-                                   label=label)
-                    if walk_tree is not None:
-                        j = walk_tree.query_nearest(pt, max_distance=self.entrance_radius)
-                        if len(j):
-                            graph.add_path(pid, walk_ids[int(j[0])], link="entrance")
-                if tree is not None:
-                    j = tree.query_nearest(pt, max_distance=1.0)
-                    if len(j):
-                        bid = bids[int(j[0])]
-                        graph.add_edge(bid, pid, "access")
-                        graph.add_edge(pid, bid, "access")
-                        has_entrance.add(bid)
-                        bname = graph.node(bid).get("label")
-                        if bname and not graph.node(pid).get("label"):
-                            graph.node(pid)["building"] = bname
-                n_entrances += 1
-            # buildings without a mapped entrance: nearest walkable node, inferred
-            if walk_tree is not None:
-                for bid, poly in zip(bids, polys, strict=True):
-                    if bid in has_entrance:
-                        continue
-                    j = walk_tree.query_nearest(poly, max_distance=self.inferred_entrance_radius)
-                    if len(j):
-                        w = walk_ids[int(j[0])]
-                        graph.add_edge(bid, w, "access", inferred=True)
-                        graph.add_edge(w, bid, "access", inferred=True)
-                        n_inferred += 1
-        # kinds by the final walkable degree (entrance links included)
-        for n in walk_ids:
-            nbrs = {v for _, v, d in graph.g.out_edges(n, data=True) if d["kind"] == "path"}
-            graph.node(n)["kind"] = "terminal" if len(nbrs) == 1 else "intersection"
-        graph.invalidate()
-        c = graph.counts()
-        graph.meta["osm"] = {
-            "walkable_ways_rule": "docs/mapping.md#walkable-ways",
-            "buildings": n_buildings,
-            "entrances": n_entrances,
-            "inferred_entrances": n_inferred,
-            "components": nx.number_connected_components(U) if U.number_of_nodes() else 0,
-            "dropped_ways": dropped_ways,
-            "nodes": dict(c["nodes"]),
-        }
-        if not self.retain_all and U.number_of_nodes():
-            self._largest_component(graph)
-        return graph
+    def _add_entrance(self, graph: NavGraph, oid, row, walk_tree, walk_ids: list[str]) -> None:
+        """An entrance beside the network: a portal with a path to the nearest walkable node."""
+        pid = f"osm:node/{oid}"
+        if pid in graph:
+            return  # a node of a footway: already on the network
+        pt = row.geometry
+        label, _ = self._names(row)
+        graph.add_node(pid, "portal", (pt.x, pt.y, 0.0), osm_id=int(oid),
+                       category="entrance", entrance=_tag(row.get("entrance")), label=label)
+        if walk_tree is not None:
+            j = walk_tree.query_nearest(pt, max_distance=self.entrance_radius)
+            if len(j):
+                graph.add_path(pid, walk_ids[int(j[0])], link="entrance")
+
+    @staticmethod
+    def _attach_entrance(graph: NavGraph, pid: str, pt, tree, bids: list[str]) -> str | None:
+        """Access edges between an entrance and the building whose outline it lies on."""
+        j = tree.query_nearest(pt, max_distance=1.0)
+        if not len(j):
+            return None
+        bid = bids[int(j[0])]
+        graph.add_edge(bid, pid, "access")
+        graph.add_edge(pid, bid, "access")
+        bname = graph.node(bid).get("label")
+        if bname and not graph.node(pid).get("label"):
+            graph.update_node(pid, building=bname)
+        return bid
+
+    def _infer_entrances(self, graph: NavGraph, bids, polys, has_entrance: set[str], walk_tree,
+                         walk_ids: list[str]) -> int:
+        """Buildings without a mapped entrance: access to the nearest walkable node."""
+        n = 0
+        for bid, poly in zip(bids, polys, strict=True):
+            if bid in has_entrance:
+                continue
+            j = walk_tree.query_nearest(poly, max_distance=self.inferred_entrance_radius)
+            if len(j):
+                w = walk_ids[int(j[0])]
+                graph.add_edge(bid, w, "access", inferred=True)
+                graph.add_edge(w, bid, "access", inferred=True)
+                n += 1
+        return n
 
     @staticmethod
     def _names(row) -> tuple[str | None, list[str]]:
@@ -552,8 +604,7 @@ class OsmSource:
         comps = sorted(nx.connected_components(walk), key=len, reverse=True)
         drop = [n for comp in comps[1:] for n in comp
                 if graph.node(n)["kind"] in ("intersection", "terminal")]
-        graph.g.remove_nodes_from(drop)
-        graph.invalidate()
+        graph.remove_nodes(drop)
 
 
 @hookimpl

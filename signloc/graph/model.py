@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -123,8 +124,61 @@ class NavGraph:
         self.add_edge(u, v, "path", length, **attrs)
         self.add_edge(v, u, "path", length, **attrs)
 
+    def add_contains(self, parent: Any, child: Any, **attrs: Any) -> None:
+        """A hierarchy edge parent → child (``contains``, length 0)."""
+        self.add_edge(parent, child, "contains", 0.0, **attrs)
+
+    def update_node(self, node_id: Any, **attrs: Any) -> None:
+        """Set attributes of an existing node (``kind``/``pos``/``category`` recompile views)."""
+        if node_id not in self.g:
+            raise ValueError(f"unknown node {node_id!r}")
+        if "kind" in attrs and attrs["kind"] not in NODE_KINDS:
+            raise ValueError(f"unknown node kind {attrs['kind']!r} (expected one of {', '.join(NODE_KINDS)})")
+        self.g.nodes[node_id].update(attrs)
+        if attrs.keys() & {"kind", "pos", "category"}:
+            self.invalidate()
+
+    def remove_nodes(self, nodes: Iterable[Any]) -> None:
+        """Remove nodes (and their edges); unknown ids are ignored."""
+        self.g.remove_nodes_from(list(nodes))
+        self.invalidate()
+
+    def remove_edges(self, edges: Iterable[tuple[Any, Any]]) -> None:
+        """Remove directed edges (u, v); absent ones are ignored."""
+        self.g.remove_edges_from(list(edges))
+        self.invalidate()
+
+    def remove_path(self, u: Any, v: Any) -> None:
+        """Remove a path both ways (absent directions are ignored)."""
+        self.remove_edges([(u, v), (v, u)])
+
+    def merge(self, other: NavGraph) -> None:
+        """Add the nodes and edges of `other` (attributes as they are; same ids are updated)."""
+        self.g.update(other.g)
+        self.invalidate()
+
+    def relabel(self, mapping: Mapping[Any, Any]) -> None:
+        """Rename nodes in place (ids not in `mapping` stay)."""
+        nx.relabel_nodes(self.g, dict(mapping), copy=False)
+        self.invalidate()
+
+    def copy(self) -> NavGraph:
+        """An independent copy (graph structure and attribute dicts; meta shallow-copied)."""
+        return NavGraph(self.g.copy(), meta=dict(self.meta))
+
+    @contextmanager
+    def edit(self) -> Iterator[nx.DiGraph]:
+        """Edit the underlying `networkx.DiGraph` in bulk; the views are recompiled after.
+
+        For editors that snapshot and restore raw attribute dicts (the web editor's undo).
+        """
+        try:
+            yield self.g
+        finally:
+            self.invalidate()
+
     def invalidate(self) -> None:
-        """Drop cached array views and routes (call after editing `g` directly)."""
+        """Drop cached array views and routes (NavGraph's edit methods call it)."""
         self._arrays = None
         self._router = None
 
