@@ -16,30 +16,191 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal, get_args
+
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
 
 from signloc.errors import SignlocError
 from signloc.graph.model import NavGraph
 
 log = logging.getLogger(__name__)
 
-VENUE_KEYS = {
-    "name": str, "osm": str, "crs": str, "buildings": str, "connector_radius": (int, float),
-    "entrance_radius": (int, float), "min_iou": (int, float), "floor_height": (int, float),
-    "exterior_tolerance": (int, float),
-}
-TOP_KEYS = {"venue", "osm_params", "building", "link"}
-LINK_KEYS = {"from": str, "to": str, "max_distance": (int, float)}
-BUILDING_KEYS = {
-    "name": str, "osm_name": str, "osm_id": (str, int), "floor_height": (int, float),
-    "floor": list,
-}
-FLOOR_KEYS = {
-    "name": str, "image": str, "graph": str, "level": int, "elevation": (int, float),
-    "height": (int, float), "scale": (int, float), "north": (int, float), "mirror": bool,
-    "register": bool, "origin": list, "rotation": (int, float), "scale_factor": (int, float),
-    "fix_scale": bool, "source": str, "params": dict, "ground": bool, "min_iou": (int, float),
-}
+Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+Positive = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0)]
+Fraction = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=1)]
+
+
+def _str_or_int(v: Any) -> str:
+    if isinstance(v, bool) or not isinstance(v, (str, int)):
+        raise ValueError(f"must be str/int, got {type(v).__name__} {v!r}")
+    return str(v)
+
+
+def _building_name(v: str) -> str:
+    v = v.strip()
+    if not v or "/" in v or ":" in v:
+        raise ValueError("building names must be non-empty and contain no '/' or ':'")
+    return v
+
+
+def _xy(v: list[Any]) -> tuple[float, float]:
+    if len(v) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                              and math.isfinite(x) for x in v):
+        raise ValueError("must be [x, y] metres (finite numbers)")
+    return float(v[0]), float(v[1])
+
+
+class _Table(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, populate_by_name=True)
+
+
+class VenueTable(_Table):
+    """``[venue]``."""
+
+    name: str | None = None
+    osm: str | None = None
+    crs: str | None = None
+    buildings: Literal["all", "listed"] = "all"
+    connector_radius: Number = 8.0
+    entrance_radius: Number = 30.0
+    min_iou: Fraction = 0.8
+    floor_height: Number = 3.5
+    exterior_tolerance: Number = 2.0
+
+
+class FloorTable(_Table):
+    """``[[building.floor]]``: a floor-plan image or a floor graph file, with hints."""
+
+    name: str | None = None
+    image: str | None = None
+    graph: str | None = None
+    level: int | None = None
+    elevation: Number | None = None
+    height: Number | None = None
+    scale: Positive | None = None
+    north: Number | None = None
+    mirror: bool = False
+    register_: bool = Field(True, alias="register")
+    origin: Annotated[tuple[float, float] | None, BeforeValidator(
+        lambda v: v if v is None else _xy(v) if isinstance(v, list) else v)] = None
+    rotation: Number = 0.0
+    scale_factor: Positive = 1.0
+    fix_scale: bool = False
+    source: str | None = None
+    params: dict[str, Any] = Field(default_factory=dict)
+    ground: bool | None = None
+    min_iou: Fraction | None = None
+
+
+class BuildingTable(_Table):
+    """``[[building]]``."""
+
+    name: Annotated[str, AfterValidator(_building_name)]
+    osm_name: str | None = None
+    osm_id: Annotated[str | None, BeforeValidator(lambda v: v if v is None else _str_or_int(v))] = None
+    floor_height: Number | None = None
+    floor: list[FloorTable] = Field(default_factory=list)
+
+
+class LinkTable(_Table):
+    """``[[link]]``: floors of different buildings joined at their closest walkable nodes."""
+
+    from_: str = Field(alias="from")
+    to: str
+    max_distance: Positive = 20.0
+
+
+class Manifest(_Table):
+    """A venue manifest (docs/mapping.md): the tables and their keys, typed."""
+
+    venue: VenueTable = Field(default_factory=VenueTable)
+    osm_params: dict[str, Any] = Field(default_factory=dict)
+    building: list[BuildingTable] = Field(default_factory=list)
+    link: list[LinkTable] = Field(default_factory=list)
+
+
+#: What an array element or table at a manifest key must be (for type errors).
+_SHAPES = {"building": "an array of tables ([[building]])", "link": "an array of tables ([[link]])",
+           "building[]": "a table ([[building]])", "link[]": "a table ([[link]])",
+           "floor[]": "a table ([[building.floor]])", "floor": "an array of tables ([[building.floor]])"}
+_MISSING_HINT = {"from": ' ("<building>/<floor>")', "to": ' ("<building>/<floor>")'}
+_TYPE_NAMES = {"int_type": "int", "string_type": "str", "bool_type": "bool", "list_type": "list",
+               "tuple_type": "list", "dict_type": "dict"}
+
+
+def _key(loc: tuple) -> str:
+    """``building[0].floor[1].scale`` from a pydantic error location."""
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _model_at(loc: tuple) -> type[BaseModel] | None:
+    """The manifest table model at a location (None inside free-form tables)."""
+    model: Any = Manifest
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        field = next((f for n, f in model.model_fields.items() if (f.alias or n) == part), None)
+        if field is None:
+            return None
+        inner = [t for t in _walk_types(field.annotation) if isinstance(t, type) and issubclass(t, BaseModel)]
+        if not inner:
+            return None
+        model = inner[0]
+    return model
+
+
+def _walk_types(t: Any) -> list[Any]:
+    args = get_args(t)
+    return [t] if not args else [x for a in args for x in _walk_types(a)]
+
+
+def _problem(err: dict[str, Any]) -> tuple[str, str]:
+    """(key, problem) in the manifest's words for one pydantic error."""
+    loc, typ, v = tuple(err["loc"]), err["type"], err.get("input")
+    if typ == "extra_forbidden":
+        model = _model_at(loc[:-1])
+        known = sorted((f.alias or n) for n, f in model.model_fields.items()) if model else []
+        what = "table" if len(loc) == 1 else "key"
+        return _key(loc), f"unknown {what} (known: {', '.join(known)})"
+    if typ == "missing":
+        return _key(loc), f"missing key {loc[-1]!r}{_MISSING_HINT.get(loc[-1], '')}"
+    if typ in ("list_type", "dict_type", "model_type") and loc:
+        shape = _SHAPES.get(f"{loc[-2]}[]" if isinstance(loc[-1], int) else str(loc[-1]))
+        if shape or typ == "model_type" or len(loc) == 1:
+            return _key(loc), f"must be {shape or 'a table'}"
+    if typ == "float_type":
+        return _key(loc), (f"must be a number, got {v!r}" if isinstance(v, bool) else
+                           f"must be int/float, got {type(v).__name__} {v!r}")
+    if typ == "finite_number":
+        return _key(loc), f"must be a finite number, got {v!r}"
+    if typ == "greater_than":
+        return _key(loc), f"must be > {err['ctx']['gt']:g}"
+    if typ in ("greater_than_equal", "less_than_equal"):
+        return _key(loc), "must be in [0, 1]"
+    if typ == "literal_error":
+        return _key(loc), f"must be {err['ctx']['expected']}, got {v!r}"
+    if typ == "value_error":
+        return _key(loc), str(err["ctx"]["error"])
+    if typ in _TYPE_NAMES:
+        return _key(loc), f"must be {_TYPE_NAMES[typ]}, got {type(v).__name__} {v!r}"
+    return _key(loc), err["msg"]
+
+
+def parse_manifest(doc: dict[str, Any], path: Path) -> Manifest:
+    """The manifest's tables typed and checked; the first problem raises SignlocError (file, key)."""
+    try:
+        return Manifest.model_validate(doc)
+    except ValidationError as exc:
+        errors = exc.errors()  # an unknown table first, as a reader scans the file
+        first = next((e for e in errors if e["type"] == "extra_forbidden" and len(e["loc"]) == 1),
+                     errors[0])
+        key, problem = _problem(first)
+        raise SignlocError(problem, path=path, key=key) from None
+
+
 #: Manifest hints → parameters of the ``floorplan`` map source.
 FLOORPLAN_PARAM_NAMES = {"scale": "px_per_m", "north": "north_deg"}
 
@@ -90,27 +251,33 @@ class Venue:
     links: list[tuple[str, str, float]] = field(default_factory=list)
 
 
-def _check(table: dict, allowed: dict, where: str, path: Path) -> None:
-    for k, v in table.items():
-        if k not in allowed:
-            raise SignlocError(f"unknown key (known: {', '.join(sorted(allowed))})", path=path,
-                               key=f"{where}.{k}" if where else k)
-        typ = allowed[k]
-        if isinstance(v, bool) and typ in ((int, float), int):
-            raise SignlocError(f"must be a number, got {v!r}", path=path, key=f"{where}.{k}")
-        if not isinstance(v, typ):
-            names = typ.__name__ if isinstance(typ, type) else "/".join(t.__name__ for t in typ)
-            raise SignlocError(f"must be {names}, got {type(v).__name__} {v!r}", path=path,
-                               key=f"{where}.{k}")
-        if isinstance(v, float) and not math.isfinite(v):  # TOML allows nan and inf
-            raise SignlocError(f"must be a finite number, got {v!r}", path=path, key=f"{where}.{k}")
-
-
 def load_venue(path: str | Path) -> Venue:
     """Read and validate a venue manifest; relative file names are relative to it."""
     path = Path(path)
+    m = parse_manifest(_read_toml(path), path)
+    base = path.parent
+    osm = None
+    if m.venue.osm is not None:
+        osm = (base / m.venue.osm).resolve()
+        if not osm.is_file():
+            raise SignlocError(f"OSM file not found: {osm}", path=path, key="venue.osm")
+    buildings = [_building(bt, i, m.venue.floor_height, base, path, osm is not None)
+                 for i, bt in enumerate(m.building)]
+    names = [b.name for b in buildings]
+    for i, n in enumerate(names):
+        if n in names[:i]:
+            raise SignlocError(f"duplicate building name {n!r}", path=path, key=f"building[{i}].name")
+    v = m.venue
+    return Venue(path=path, name=v.name if v.name is not None else path.stem, osm=osm,
+                 osm_params=m.osm_params, buildings=buildings, keep_buildings=v.buildings,
+                 connector_radius=v.connector_radius, entrance_radius=v.entrance_radius,
+                 exterior_tolerance=v.exterior_tolerance, min_iou=v.min_iou, crs=v.crs,
+                 links=_links(m.link, buildings, path))
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
     try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise SignlocError("venue file not found", path=path) from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -118,136 +285,65 @@ def load_venue(path: str | Path) -> Venue:
     except tomllib.TOMLDecodeError as exc:
         line = getattr(exc, "lineno", None)
         raise SignlocError(f"invalid TOML: {exc}", path=path, line=line) from None
-    base = path.parent
-    for k in doc:
-        if k not in TOP_KEYS:
-            raise SignlocError(f"unknown table (known: {', '.join(sorted(TOP_KEYS))})",
-                               path=path, key=k)
-    vt = doc.get("venue", {})
-    if not isinstance(vt, dict):
-        raise SignlocError("must be a table", path=path, key="venue")
-    _check(vt, VENUE_KEYS, "venue", path)
-    osm = None
-    if "osm" in vt:
-        osm = (base / vt["osm"]).resolve()
-        if not osm.is_file():
-            raise SignlocError(f"OSM file not found: {osm}", path=path, key="venue.osm")
-    keep = vt.get("buildings", "all")
-    if keep not in ("all", "listed"):
-        raise SignlocError(f"must be 'all' or 'listed', got {keep!r}", path=path, key="venue.buildings")
-    osm_params = doc.get("osm_params", {})
-    if not isinstance(osm_params, dict):
-        raise SignlocError("must be a table", path=path, key="osm_params")
-    floor_height = float(vt.get("floor_height", 3.5))
-    blds = doc.get("building", [])
-    if not isinstance(blds, list):
-        raise SignlocError("must be an array of tables ([[building]])", path=path, key="building")
-    buildings: list[BuildingSpec] = []
-    seen_b: set[str] = set()
-    for i, bt in enumerate(blds):
-        bkey = f"building[{i}]"
-        if not isinstance(bt, dict):
-            raise SignlocError("must be a table ([[building]])", path=path, key=bkey)
-        _check(bt, BUILDING_KEYS, bkey, path)
-        if "name" not in bt:
-            raise SignlocError("missing key 'name'", path=path, key=f"{bkey}.name")
-        bname = bt["name"].strip()
-        if not bname or "/" in bname or ":" in bname:
-            raise SignlocError("building names must be non-empty and contain no '/' or ':'",
-                               path=path, key=f"{bkey}.name")
-        if bname in seen_b:
-            raise SignlocError(f"duplicate building name {bname!r}", path=path, key=f"{bkey}.name")
-        seen_b.add(bname)
-        if ("osm_name" in bt or "osm_id" in bt) and osm is None:
-            raise SignlocError("osm_name/osm_id need venue.osm", path=path, key=bkey)
-        b = BuildingSpec(bname, bkey, bt.get("osm_name"),
-                         None if "osm_id" not in bt else str(bt["osm_id"]))
-        bh = float(bt.get("floor_height", floor_height))
-        seen_f: set[str] = set()
-        for j, ft in enumerate(bt.get("floor", [])):
-            fkey = f"{bkey}.floor[{j}]"
-            if not isinstance(ft, dict):
-                raise SignlocError("must be a table ([[building.floor]])", path=path, key=fkey)
-            _check(ft, FLOOR_KEYS, fkey, path)
-            has = [k for k in ("image", "graph") if k in ft]
-            if len(has) != 1:
-                raise SignlocError("give exactly one of 'image' (a floor plan) or 'graph' "
-                                   "(a floor graph file)", path=path, key=fkey)
-            f = (base / ft[has[0]]).resolve()
-            if not f.is_file():
-                raise SignlocError(f"file not found: {f}", path=path, key=f"{fkey}.{has[0]}")
-            level = int(ft.get("level", j))
-            name = str(ft.get("name", f"L{level}"))
-            if not name or "/" in name or ":" in name:
-                raise SignlocError("floor names must be non-empty and contain no '/' or ':'",
-                                   path=path, key=f"{fkey}.name")
-            if name in seen_f:
-                raise SignlocError(f"duplicate floor name {name!r} in building {bname!r}",
-                                   path=path, key=f"{fkey}.name")
-            seen_f.add(name)
-            height = float(ft.get("height", bh))
-            z = float(ft["elevation"]) if "elevation" in ft else level * height
-            origin = ft.get("origin")
-            if origin is not None and (len(origin) != 2 or not all(
-                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                    for v in origin)):
-                raise SignlocError("must be [x, y] metres (finite numbers)", path=path,
-                                   key=f"{fkey}.origin")
 
-            register = bool(ft.get("register", True))
-            if not register and origin is None:
-                raise SignlocError("register = false needs 'origin' (and optionally 'rotation')",
-                                   path=path, key=f"{fkey}.origin")
-            if register and b.osm_name is None and b.osm_id is None and origin is None:
-                raise SignlocError("a registered floor needs the building's osm_name/osm_id "
-                                   "(or set register = false and origin)", path=path, key=fkey)
-            for k in ("scale", "scale_factor"):
-                if k in ft and not ft[k] > 0:
-                    raise SignlocError("must be > 0", path=path, key=f"{fkey}.{k}")
-            if "min_iou" in ft and not 0 <= ft["min_iou"] <= 1:
-                raise SignlocError("must be in [0, 1]", path=path, key=f"{fkey}.min_iou")
-            hints = {k: ft[k] for k in ("scale", "north") if k in ft}
-            b.floors.append(FloorSpec(
-                name=name, level=level, z=z, file=f, kind=has[0], key=fkey, hints=hints,
-                source=ft.get("source"), params=dict(ft.get("params", {})),
-                register=register, mirror=bool(ft.get("mirror", False)),
-                fix_scale=bool(ft.get("fix_scale", False)),
-                origin=tuple(float(v) for v in origin) if origin else None,
-                rotation=float(ft.get("rotation", 0.0)),
-                scale_factor=float(ft.get("scale_factor", 1.0)),
-                ground=ft.get("ground"), min_iou=ft.get("min_iou")))
-        buildings.append(b)
-    min_iou = float(vt.get("min_iou", 0.8))
-    if not 0 <= min_iou <= 1:
-        raise SignlocError("must be in [0, 1]", path=path, key="venue.min_iou")
-    known_floors = {f"{b.name}/{f.name}" for b in buildings for f in b.floors}
-    links: list[tuple[str, str, float]] = []
-    raw_links = doc.get("link", [])
-    if not isinstance(raw_links, list):
-        raise SignlocError("must be an array of tables ([[link]])", path=path, key="link")
-    for i, lt in enumerate(raw_links):
-        lkey = f"link[{i}]"
-        if not isinstance(lt, dict):
-            raise SignlocError("must be a table ([[link]])", path=path, key=lkey)
-        _check(lt, LINK_KEYS, lkey, path)
-        for end in ("from", "to"):
-            if end not in lt:
-                raise SignlocError(f"missing key {end!r} (\"<building>/<floor>\")", path=path,
-                                   key=f"{lkey}.{end}")
-            if lt[end] not in known_floors:
-                raise SignlocError(f"no floor {lt[end]!r} in the manifest (floors: "
-                                   f"{', '.join(sorted(known_floors)) or 'none'})", path=path,
-                                   key=f"{lkey}.{end}")
-        dmax = float(lt.get("max_distance", 20.0))
-        if not dmax > 0:
-            raise SignlocError("must be > 0", path=path, key=f"{lkey}.max_distance")
-        links.append((lt["from"], lt["to"], dmax))
-    return Venue(path=path, name=str(vt.get("name", path.stem)), osm=osm, osm_params=osm_params,
-                 buildings=buildings, keep_buildings=keep,
-                 connector_radius=float(vt.get("connector_radius", 8.0)),
-                 entrance_radius=float(vt.get("entrance_radius", 30.0)),
-                 exterior_tolerance=float(vt.get("exterior_tolerance", 2.0)),
-                 min_iou=min_iou, crs=vt.get("crs"), links=links)
+
+def _building(bt: BuildingTable, i: int, floor_height: float, base: Path, path: Path,
+              has_osm: bool) -> BuildingSpec:
+    bkey = f"building[{i}]"
+    if (bt.osm_name is not None or bt.osm_id is not None) and not has_osm:
+        raise SignlocError("osm_name/osm_id need venue.osm", path=path, key=bkey)
+    b = BuildingSpec(bt.name, bkey, bt.osm_name, bt.osm_id)
+    height = bt.floor_height if bt.floor_height is not None else floor_height
+    for j, ft in enumerate(bt.floor):
+        f = _floor(ft, f"{bkey}.floor[{j}]", j, height, base, path,
+                   has_footprint=b.osm_name is not None or b.osm_id is not None)
+        if any(g.name == f.name for g in b.floors):
+            raise SignlocError(f"duplicate floor name {f.name!r} in building {b.name!r}",
+                               path=path, key=f"{f.key}.name")
+        b.floors.append(f)
+    return b
+
+
+def _floor(ft: FloorTable, fkey: str, j: int, height: float, base: Path, path: Path,
+           has_footprint: bool) -> FloorSpec:
+    has = [k for k in ("image", "graph") if getattr(ft, k) is not None]
+    if len(has) != 1:
+        raise SignlocError("give exactly one of 'image' (a floor plan) or 'graph' "
+                           "(a floor graph file)", path=path, key=fkey)
+    f = (base / getattr(ft, has[0])).resolve()
+    if not f.is_file():
+        raise SignlocError(f"file not found: {f}", path=path, key=f"{fkey}.{has[0]}")
+    level = ft.level if ft.level is not None else j
+    name = ft.name if ft.name is not None else f"L{level}"
+    if not name or "/" in name or ":" in name:
+        raise SignlocError("floor names must be non-empty and contain no '/' or ':'",
+                           path=path, key=f"{fkey}.name")
+    if not ft.register_ and ft.origin is None:
+        raise SignlocError("register = false needs 'origin' (and optionally 'rotation')",
+                           path=path, key=f"{fkey}.origin")
+    if ft.register_ and not has_footprint and ft.origin is None:
+        raise SignlocError("a registered floor needs the building's osm_name/osm_id "
+                           "(or set register = false and origin)", path=path, key=fkey)
+    z = ft.elevation if ft.elevation is not None else level * (ft.height if ft.height is not None
+                                                               else height)
+    return FloorSpec(
+        name=name, level=level, z=float(z), file=f, kind=has[0], key=fkey,
+        hints={k: getattr(ft, k) for k in ("scale", "north") if getattr(ft, k) is not None},
+        source=ft.source, params=dict(ft.params), register=ft.register_, mirror=ft.mirror,
+        fix_scale=ft.fix_scale, origin=ft.origin, rotation=ft.rotation,
+        scale_factor=ft.scale_factor, ground=ft.ground, min_iou=ft.min_iou)
+
+
+def _links(tables: list[LinkTable], buildings: list[BuildingSpec],
+           path: Path) -> list[tuple[str, str, float]]:
+    known = {f"{b.name}/{f.name}" for b in buildings for f in b.floors}
+    for i, lt in enumerate(tables):
+        for end, value in (("from", lt.from_), ("to", lt.to)):
+            if value not in known:
+                raise SignlocError(f"no floor {value!r} in the manifest (floors: "
+                                   f"{', '.join(sorted(known)) or 'none'})", path=path,
+                                   key=f"link[{i}].{end}")
+    return [(lt.from_, lt.to, lt.max_distance) for lt in tables]
 
 
 # ----- building -----------------------------------------------------------------------------
