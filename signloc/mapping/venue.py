@@ -11,9 +11,11 @@ The format is documented in docs/mapping.md.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import tomllib
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal, get_args
@@ -440,67 +442,119 @@ def _load_floor(spec: FloorSpec, bname: str, registry) -> tuple[NavGraph, Any]:
     return src.load(spec.file), src
 
 
-_OSM_CACHE: dict[tuple, NavGraph] = {}
-
-
 def _load_osm(path: Path, registry, params: dict[str, Any]) -> NavGraph:
     """The OSM graph of `path`, parsed once per process for the same file and parameters
     (repeated builds in one session reuse it); callers get a copy they may edit."""
     import copy
     import json
 
-    from signloc.graph.load import load_graph
-
     st = path.stat()
-    key = (str(path.resolve()), st.st_size, st.st_mtime_ns,
-           json.dumps(params, sort_keys=True, default=str), id(registry))
-    if key not in _OSM_CACHE:
-        graph = load_graph(path, registry=registry, source="osm", params=params)
-        while len(_OSM_CACHE) >= 2:
-            _OSM_CACHE.pop(next(iter(_OSM_CACHE)))
-        _OSM_CACHE[key] = graph
-    cached = _OSM_CACHE[key]
+    cached = _parsed_osm(str(path.resolve()), st.st_size, st.st_mtime_ns,
+                         json.dumps(params, sort_keys=True, default=str), registry)
     return NavGraph(cached.g.copy(), meta=copy.deepcopy(cached.meta))
 
 
-def build_venue(venue: Venue, *, progress: bool = False, registry=None) -> BuildResult:
-    """Build the venue's graph: OSM, floors, registration, stitching (see module doc)."""
+@functools.lru_cache(maxsize=2)
+def _parsed_osm(path: str, size: int, mtime_ns: int, params_json: str, registry) -> NavGraph:
+    """One parse per (file version, parameters, registry); the two most recent are kept."""
+    import json
+
+    from signloc.graph.load import load_graph
+
+    return load_graph(Path(path), registry=registry, source="osm", params=json.loads(params_json))
+
+
+@dataclass(frozen=True)
+class FloorJob:
+    """One floor's inputs to `build_floor`: its manifest entries and its OSM footprint."""
+
+    building: BuildingSpec
+    floor: FloorSpec
+    osm_building: Any | None = None  # the matched OSM building node id
+    osm_label: str | None = None
+    footprint: str | None = None  # its polygon (WKT, world metres)
+    min_iou: float = 0.8  # the venue's default
+
+
+@dataclass
+class FloorOutcome:
+    """What `build_floor` made of one floor: its result, the piece to stitch (if any)."""
+
+    result: FloorResult
+    piece: Any | None = None  # FloorPiece, when the floor is built and registered
+    warnings: list[str] = field(default_factory=list)
+    seconds: dict[str, float] = field(default_factory=dict)
+
+
+def build_venue(venue: Venue, *, progress: bool = False, registry=None,
+                map_fn: Callable[..., Iterable[FloorOutcome]] = map) -> BuildResult:
+    """Build the venue's graph: load OSM → match buildings → floors (extract + register,
+    one `build_floor` call per floor through `map_fn`, e.g. an executor's ``map``) → stitch."""
     import time
 
-    from shapely import wkt
     from tqdm import tqdm
 
-    from signloc.mapping.registration import Similarity, register_polygons
-    from signloc.mapping.stitch import FloorPiece, floor_polygon, stitch
     from signloc.registry import get_registry
 
     reg = registry or get_registry()
     timings: dict[str, float] = {}
-    dropped: list[str] = []
-    warnings: list[str] = []
-    osm = None
-    osm_stats: dict[str, Any] = {}
     t0 = time.perf_counter()
-    if venue.osm is not None:
-        params = dict(venue.osm_params)
-        if venue.crs:
-            params.setdefault("crs", venue.crs)
-        with tqdm(total=1, desc="OSM", disable=not progress, leave=False) as bar:
-            try:
-                osm = _load_osm(venue.osm, reg, params)
-            except SignlocError as exc:
-                if exc.key and exc.key.startswith("map_source"):  # a bad [osm_params] key
-                    raise SignlocError(exc.problem, path=venue.path,
-                                       key="osm_params" + exc.key[len("map_source"):]) from None
-                raise
-            bar.update()
-        osm_stats = dict(osm.meta.get("osm", {}))
-        osm_stats["file"] = str(venue.osm)
-        osm_stats["crs"] = osm.meta.get("crs")
+    osm, osm_stats = _osm_stage(venue, reg, progress)
     timings["osm"] = time.perf_counter() - t0
+    dropped: list[str] = []
+    osm_ids, warnings = match_buildings(venue, osm, dropped)
+    jobs = [_floor_job(venue, b, f, osm, osm_ids) for b in venue.buildings for f in b.floors]
+    outcomes = list(tqdm(map_fn(functools.partial(build_floor, registry=reg), jobs),
+                         total=len(jobs), desc="floors", disable=not progress, leave=False))
+    for stage in ("floors", "registration"):
+        timings[stage] = sum(o.seconds.get(stage, 0.0) for o in outcomes)
+    results = [o.result for o in outcomes]
+    registered = [o.piece for o in outcomes if o.piece is not None]
+    for o in outcomes:
+        warnings.extend(o.warnings)
+    t3 = time.perf_counter()
+    graph, stitch_info = _stitch_stage(venue, registered, osm, osm_ids, results, dropped,
+                                       warnings, progress)
+    timings["stitch"] = time.perf_counter() - t3
+    for fr in results:
+        if not fr.ok:
+            dropped.append(f"{fr.building}/{fr.floor} ({venue.path.name}: {fr.key}, "
+                           f"{Path(fr.file).name}): {fr.problem}")
+    if graph is not None and not registered and any(b.floors for b in venue.buildings):
+        warnings.append("no floor could be built; the graph holds the OSM data only")
+    return BuildResult(graph, results, osm_stats, dropped, warnings, stitch_info, timings)
 
-    # match buildings
+
+def _osm_stage(venue: Venue, reg, progress: bool) -> tuple[NavGraph | None, dict[str, Any]]:
+    """Load the venue's OSM file (an [osm_params] problem is named by its manifest key)."""
+    from tqdm import tqdm
+
+    if venue.osm is None:
+        return None, {}
+    params = dict(venue.osm_params)
+    if venue.crs:
+        params.setdefault("crs", venue.crs)
+    with tqdm(total=1, desc="OSM", disable=not progress, leave=False) as bar:
+        try:
+            osm = _load_osm(venue.osm, reg, params)
+        except SignlocError as exc:
+            if exc.key and exc.key.startswith("map_source"):  # a bad [osm_params] key
+                raise SignlocError(exc.problem, path=venue.path,
+                                   key="osm_params" + exc.key[len("map_source"):]) from None
+            raise
+        bar.update()
+    stats = dict(osm.meta.get("osm", {}))
+    stats["file"] = str(venue.osm)
+    stats["crs"] = osm.meta.get("crs")
+    return osm, stats
+
+
+def match_buildings(venue: Venue, osm: NavGraph | None,
+                    dropped: list[str]) -> tuple[dict[str, Any], list[str]]:
+    """The OSM building node of each manifest building (and warnings for those not found);
+    with ``buildings = "listed"`` the other OSM buildings are removed from `osm`."""
     osm_ids: dict[str, Any] = {}
+    warnings: list[str] = []
     for b in venue.buildings:
         if osm is None or (b.osm_name is None and b.osm_id is None):
             continue
@@ -513,128 +567,161 @@ def build_venue(venue: Venue, *, progress: bool = False, registry=None) -> Build
     if osm is not None and venue.keep_buildings == "listed":
         keep = set(osm_ids.values())
         drop = [n for n in list(osm.nodes("building")) if n not in keep]
-        osm.g.remove_nodes_from(drop)
-        osm.invalidate()
+        osm.remove_nodes(drop)
         if drop:
             dropped.append(f"{len(drop)} OSM buildings not listed in the manifest (buildings = 'listed')")
+    return osm_ids, warnings
 
-    # floors
-    results: list[FloorResult] = []
-    pieces: list[FloorPiece] = []
-    all_floors = [(b, f) for b in venue.buildings for f in b.floors]
-    t1 = time.perf_counter()
-    for b, f in tqdm(all_floors, desc="floors", disable=not progress, leave=False):
-        fr = FloorResult(b.name, f.name, ok=False, file=str(f.file), key=f.key)
-        results.append(fr)
-        try:
-            fg, src = _load_floor(f, b.name, reg)
-        except SignlocError as exc:
-            fr.problem = f"cannot read the floor: {exc}"
-            continue
-        except Exception as exc:  # a map source failing on one plan must not stop the build
-            log.debug("floor %s/%s failed", b.name, f.name, exc_info=True)
-            fr.problem = (f"the map source failed on {f.file}: {type(exc).__name__}: {exc} "
-                          "(run with SIGNLOC_DEBUG=1 -v -v for details)")
-            continue
-        fr.graph, fr.source_obj = fg, src
-        c = fg.counts()
-        fr.nodes, fr.edges = dict(c["nodes"]), dict(c["edges"])
-        walkable = c["summary"]["walkable_edges"]
-        if c["summary"]["traversable"] == 0 or walkable == 0:
-            fr.problem = "no walkable area found (no traversable nodes or walkable edges)"
-            continue
-        pieces.append(FloorPiece(fg, b.name, f.name, f.level, f.z, None, f.ground))
-        fr.ok = True
-    timings["floors"] = time.perf_counter() - t1
 
-    # registration
-    t2 = time.perf_counter()
-    spec_of = {(b.name, f.name): (b, f) for b, f in all_floors}
-    res_of = {(r.building, r.floor): r for r in results}
-    registered: list[FloorPiece] = []
-    for piece in tqdm(pieces, desc="registration", disable=not progress, leave=False):
-        b, f = spec_of[(piece.building, piece.name)]
-        fr = res_of[(piece.building, piece.name)]
-        manual = Similarity(math.radians(f.rotation), f.scale_factor,
-                            *(f.origin or (0.0, 0.0)))
-        if not f.register:
+def _floor_job(venue: Venue, b: BuildingSpec, f: FloorSpec, osm: NavGraph | None,
+               osm_ids: dict[str, Any]) -> FloorJob:
+    bid = osm_ids.get(b.name)
+    d = osm.node(bid) if bid is not None and osm is not None else {}
+    return FloorJob(b, f, bid, d.get("label"), d.get("polygon"), venue.min_iou)
+
+
+def build_floor(job: FloorJob, registry=None) -> FloorOutcome:
+    """Extract one floor (map source or graph file) and register it to its OSM footprint.
+
+    A function of the floor's own inputs only, so that floors can be built in parallel
+    (`build_venue`'s ``map_fn``). Failures are reported in the result, never raised.
+    """
+    import time
+
+    from signloc.registry import get_registry
+
+    b, f = job.building, job.floor
+    out = FloorOutcome(FloorResult(b.name, f.name, ok=False, file=str(f.file), key=f.key))
+    t = time.perf_counter()
+    fg = _extract_floor(job, registry or get_registry(), out.result)
+    out.seconds["floors"] = time.perf_counter() - t
+    if fg is None:
+        return out
+    t = time.perf_counter()
+    out.piece = _register_floor(job, fg, out)
+    out.seconds["registration"] = time.perf_counter() - t
+    out.result.ok = out.piece is not None
+    return out
+
+
+def _extract_floor(job: FloorJob, reg, fr: FloorResult) -> NavGraph | None:
+    """The floor graph in local coordinates, or None with `fr.problem` set."""
+    b, f = job.building, job.floor
+    try:
+        fg, src = _load_floor(f, b.name, reg)
+    except SignlocError as exc:
+        fr.problem = f"cannot read the floor: {exc}"
+        return None
+    except Exception as exc:  # a map source failing on one plan must not stop the build
+        log.debug("floor %s/%s failed", b.name, f.name, exc_info=True)
+        fr.problem = (f"the map source failed on {f.file}: {type(exc).__name__}: {exc} "
+                      "(run with SIGNLOC_DEBUG=1 -v -v for details)")
+        return None
+    fr.graph, fr.source_obj = fg, src
+    c = fg.counts()
+    fr.nodes, fr.edges = dict(c["nodes"]), dict(c["edges"])
+    if c["summary"]["traversable"] == 0 or c["summary"]["walkable_edges"] == 0:
+        fr.problem = "no walkable area found (no traversable nodes or walkable edges)"
+        return None
+    return fg
+
+
+def _register_floor(job: FloorJob, fg: NavGraph, out: FloorOutcome):
+    """The floor as a `FloorPiece` in world metres (manual origin or IoU registration to the
+    OSM footprint), or None with the result's problem set."""
+    from shapely import wkt
+
+    from signloc.mapping.registration import Similarity
+    from signloc.mapping.stitch import FloorPiece
+
+    b, f, fr = job.building, job.floor, out.result
+    piece = FloorPiece(fg, b.name, f.name, f.level, f.z, None, f.ground)
+    manual = Similarity(math.radians(f.rotation), f.scale_factor, *(f.origin or (0.0, 0.0)))
+    if not f.register:
+        piece.transform = manual
+        fr.registration = {"method": "manual", **manual.as_dict()}
+        return piece
+    if job.footprint is None:
+        if f.origin is not None:
             piece.transform = manual
-            fr.registration = {"method": "manual", **manual.as_dict()}
-            registered.append(piece)
-            continue
-        bid = osm_ids.get(b.name)
-        poly = floor_polygon(piece.graph)
-        footprint = None
-        if bid is not None and osm.node(bid).get("polygon"):
-            footprint = wkt.loads(osm.node(bid)["polygon"])
-        if footprint is None:
-            if f.origin is not None:
-                piece.transform = manual
-                fr.registration = {"method": "manual (no OSM footprint)", **manual.as_dict()}
-                registered.append(piece)
-                continue
-            fr.ok = False
-            fr.problem = "no OSM footprint to register to (building not found in the OSM file)"
-            continue
-        if poly is None:
-            fr.ok = False
-            fr.problem = "the floor graph has no floor node with an exterior polygon"
-            continue
-        # only a north given in the manifest is a prior (the source's default 0 is not)
-        north_known = "north" in f.hints or "north_deg" in f.params
-        try:
-            r = register_polygons(poly, footprint, allow_mirror=f.mirror,
-                                  allow_scale=not f.fix_scale,
-                                  prior_rotation=0.0 if north_known else None)
-        except Exception as exc:  # degenerate polygons (shapely/scipy errors): this floor only
-            log.debug("registration of %s failed", piece.key, exc_info=True)
-            fr.ok = False
-            fr.problem = f"registration failed: {type(exc).__name__}: {exc}"
-            continue
-        fr.iou = round(r.iou, 4)
-        fr.registration = {"method": "iou", "osm_building": bid, **r.as_dict()}
-        need = f.min_iou if f.min_iou is not None else venue.min_iou
-        if r.iou < need:
-            fr.ok = False
-            fr.problem = (f"registration IoU {r.iou:.3f} below min_iou {need} against "
-                          f"OSM building {bid} ({osm.node(bid).get('label')})")
-            continue
-        piece.transform = r.transform
-        registered.append(piece)
-        # hints that disagree with the registration are worth a look
-        if "scale" in f.hints and abs(math.log(r.transform.scale)) > math.log(1.3):
-            warnings.append(f"{piece.key}: registration scales the plan by "
-                            f"{r.transform.scale:.2f}; check its scale hint ({f.hints['scale']} px/m)")
-        if north_known:
-            rot = math.degrees(math.atan2(math.sin(r.transform.theta), math.cos(r.transform.theta)))
-            if abs(rot) > 30:
-                warnings.append(f"{piece.key}: registration turns the plan by {rot:.0f} degrees "
-                                "although its north is given; check the north hint")
-    timings["registration"] = time.perf_counter() - t2
+            fr.registration = {"method": "manual (no OSM footprint)", **manual.as_dict()}
+            return piece
+        fr.problem = "no OSM footprint to register to (building not found in the OSM file)"
+        return None
+    r = _iou_registration(job, piece, wkt.loads(job.footprint), fr)
+    if r is None:
+        return None
+    piece.transform = r.transform
+    out.warnings.extend(_hint_warnings(piece.key, f, r.transform))
+    return piece
 
-    t3 = time.perf_counter()
-    graph = None
-    stitch_info: dict[str, Any] = {}
-    if registered or osm is not None:
-        with tqdm(total=1, desc="stitching", disable=not progress, leave=False) as bar:
-            graph, rep = stitch(registered, osm, osm_ids, connector_radius=venue.connector_radius,
-                                entrance_radius=venue.entrance_radius,
-                                exterior_tolerance=venue.exterior_tolerance,
-                                links=venue.links)
-            bar.update()
-        dropped.extend(rep.dropped)
-        warnings.extend(rep.warnings)
-        stitch_info = {"vertical": rep.vertical, "entrances": rep.entrances, "links": rep.links}
-        for key, info in rep.floors.items():
-            bname, fname = key.split("/", 1)
-            fr = res_of[(bname, fname)]
-            fr.nodes, fr.edges = info["nodes"], info["edges"]
-        graph.meta["venue"] = venue.name
-    timings["stitch"] = time.perf_counter() - t3
-    for fr in results:
-        if not fr.ok:
-            dropped.append(f"{fr.building}/{fr.floor} ({venue.path.name}: {fr.key}, "
-                           f"{Path(fr.file).name}): {fr.problem}")
-    if graph is not None and not registered and venue.buildings and any(b.floors for b in venue.buildings):
-        warnings.append("no floor could be built; the graph holds the OSM data only")
-    return BuildResult(graph, results, osm_stats, dropped, warnings, stitch_info, timings)
+
+def _iou_registration(job: FloorJob, piece, footprint, fr: FloorResult):
+    """`register_polygons` of the floor's exterior to the footprint, if good enough."""
+    from signloc.mapping.registration import register_polygons
+    from signloc.mapping.stitch import floor_polygon
+
+    f = job.floor
+    poly = floor_polygon(piece.graph)
+    if poly is None:
+        fr.problem = "the floor graph has no floor node with an exterior polygon"
+        return None
+    try:
+        r = register_polygons(poly, footprint, allow_mirror=f.mirror, allow_scale=not f.fix_scale,
+                              prior_rotation=0.0 if _north_known(f) else None)
+    except Exception as exc:  # degenerate polygons (shapely/scipy errors): this floor only
+        log.debug("registration of %s failed", piece.key, exc_info=True)
+        fr.problem = f"registration failed: {type(exc).__name__}: {exc}"
+        return None
+    fr.iou = round(r.iou, 4)
+    fr.registration = {"method": "iou", "osm_building": job.osm_building, **r.as_dict()}
+    need = f.min_iou if f.min_iou is not None else job.min_iou
+    if r.iou < need:
+        fr.problem = (f"registration IoU {r.iou:.3f} below min_iou {need} against "
+                      f"OSM building {job.osm_building} ({job.osm_label})")
+        return None
+    return r
+
+
+def _north_known(f: FloorSpec) -> bool:
+    """Only a north given in the manifest is a prior (the source's default 0 is not)."""
+    return "north" in f.hints or "north_deg" in f.params
+
+
+def _hint_warnings(key: str, f: FloorSpec, T) -> list[str]:
+    """Hints that disagree with the registration are worth a look."""
+    out = []
+    if "scale" in f.hints and abs(math.log(T.scale)) > math.log(1.3):
+        out.append(f"{key}: registration scales the plan by "
+                   f"{T.scale:.2f}; check its scale hint ({f.hints['scale']} px/m)")
+    if _north_known(f):
+        rot = math.degrees(math.atan2(math.sin(T.theta), math.cos(T.theta)))
+        if abs(rot) > 30:
+            out.append(f"{key}: registration turns the plan by {rot:.0f} degrees "
+                       "although its north is given; check the north hint")
+    return out
+
+
+def _stitch_stage(venue: Venue, registered: list, osm: NavGraph | None, osm_ids: dict[str, Any],
+                  results: list[FloorResult], dropped: list[str], warnings: list[str],
+                  progress: bool) -> tuple[NavGraph | None, dict[str, Any]]:
+    """Stitch the registered floors and OSM; per-floor counts go back into `results`."""
+    from tqdm import tqdm
+
+    from signloc.mapping.stitch import stitch
+
+    if not registered and osm is None:
+        return None, {}
+    with tqdm(total=1, desc="stitching", disable=not progress, leave=False) as bar:
+        graph, rep = stitch(registered, osm, osm_ids, connector_radius=venue.connector_radius,
+                            entrance_radius=venue.entrance_radius,
+                            exterior_tolerance=venue.exterior_tolerance, links=venue.links)
+        bar.update()
+    dropped.extend(rep.dropped)
+    warnings.extend(rep.warnings)
+    res_of = {(r.building, r.floor): r for r in results}
+    for key, info in rep.floors.items():
+        fr = res_of[tuple(key.split("/", 1))]
+        fr.nodes, fr.edges = info["nodes"], info["edges"]
+    graph.meta["venue"] = venue.name
+    return graph, {"vertical": rep.vertical, "entrances": rep.entrances, "links": rep.links}
