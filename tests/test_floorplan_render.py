@@ -66,10 +66,9 @@ def test_match_nodes_is_one_to_one_and_respects_tolerance():
     truth = plan_graph(generate_plan(3, "L"))
     ext = plan_graph(generate_plan(3, "L"))
     rng = np.random.default_rng(0)
-    for n in ext.g.nodes:
-        ext.g.nodes[n]["pos"] = [v + float(rng.normal(0, 0.3)) if k < 2 else v
-                                 for k, v in enumerate(ext.g.nodes[n]["pos"])]
-    ext.invalidate()
+    for n in list(ext.g.nodes):
+        ext.update_node(n, pos=[v + float(rng.normal(0, 0.3)) if k < 2 else v
+                                for k, v in enumerate(ext.node(n)["pos"])])
     m = match_nodes(ext, truth, tol=1.5)
     assert len(set(m.values())) == len(m)
     assert len(m) >= 0.95 * sum(1 for n in truth.g.nodes if truth.node(n)["kind"] != "floor")

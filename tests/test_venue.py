@@ -342,3 +342,29 @@ register = false
     out = tmp_path / "g.json"
     assert main(["build-map", str(p), "--out", str(out), "--no-progress"]) == 2
     assert not out.exists()
+
+
+def test_floors_build_through_an_executor(venue_dir):
+    """build_floor is a function of one floor's inputs: an executor's map gives the same build."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from signloc.mapping.venue import FloorJob
+
+    v = load_venue(_write(venue_dir, GOOD))
+    seen: list[FloorJob] = []
+
+    with ThreadPoolExecutor(2) as ex:
+        def pool_map(fn, jobs):
+            jobs = list(jobs)
+            seen.extend(jobs)
+            return ex.map(fn, jobs)
+
+        par = build_venue(v, map_fn=pool_map)
+    serial = build_venue(v)
+    assert [(j.building.name, j.floor.name) for j in seen] == [("Fisk", "L0"), ("Fisk", "L1"),
+                                                               ("Norris", "G")]
+    assert seen[0].footprint and seen[0].osm_building  # the OSM footprint travels with the job
+    assert sorted(map(str, par.graph.g.nodes)) == sorted(map(str, serial.graph.g.nodes))
+    assert par.graph.g.number_of_edges() == serial.graph.g.number_of_edges()
+    assert [f.iou for f in par.floors] == [f.iou for f in serial.floors]
+    assert par.warnings == serial.warnings

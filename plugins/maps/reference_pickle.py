@@ -18,7 +18,6 @@ from typing import Any
 from signloc import hookimpl
 from signloc.errors import SignlocError
 from signloc.graph import NavGraph
-from signloc.graph.model import dir8_between
 
 _ALLOWED: dict[tuple[str, str], str] = {
     ("networkx.classes.digraph", "DiGraph"): "networkx.classes.digraph",
@@ -170,7 +169,7 @@ def convert(raw: Any, path: Path) -> NavGraph:
         poly = _wkt(d.get("polygon"))
         if poly and poly.startswith(("POLYGON", "MULTIPOLYGON")):
             attrs["polygon"] = poly
-        graph.g.add_node(n, kind=KIND_MAP[typ], pos=_pos(d.get("pos"), n, path), **attrs)
+        graph.add_node(n, KIND_MAP[typ], _pos(d.get("pos"), n, path), **attrs)
     for u, v, d in raw.edges(data=True):
         typ = d.get("type")
         if typ not in EDGE_MAP:
@@ -181,15 +180,10 @@ def convert(raw: Any, path: Path) -> NavGraph:
             rv = _RANK.get(graph.g.nodes[v]["kind"], 4)
             if ru > rv:
                 continue  # keep containment parent → child only
-        pu, pv = graph.g.nodes[u]["pos"], graph.g.nodes[v]["pos"]
         attrs = {"source_type": typ}
         if "weight" in d:
             attrs["weight"] = float(d["weight"])
-        if kind == "contains":
-            graph.g.add_edge(u, v, kind=kind, length=0.0, **attrs)
-        else:
-            graph.g.add_edge(u, v, kind=kind, length=math.dist(pu, pv),
-                             dir8=dir8_between(pu, pv), **attrs)
+        graph.add_edge(u, v, kind, 0.0 if kind == "contains" else None, **attrs)
     _assign_floors(graph)
     return graph
 

@@ -211,7 +211,7 @@ def plan_graph(plan: Plan, floor: str = "F0", z: float = 0.0, snap_m: float = 1.
     # terminal: degree-1 centre-line nodes
     for n in list(g.nodes("intersection")):
         if g.g.out_degree(n) == 1:
-            g.g.nodes[n]["kind"] = "terminal"
+            g.update_node(n, kind="terminal")
     # rooms, doors
     for r, hub in zip(plan.rooms, hubs, strict=True):
         c = r.rect.centroid
@@ -226,7 +226,6 @@ def plan_graph(plan: Plan, floor: str = "F0", z: float = 0.0, snap_m: float = 1.
     fl = node((ext.centroid.x, ext.centroid.y), "floor", label=floor, polygon=ext.wkt)
     for n in list(g.nodes("place")):
         g.add_edge(fl, n, "contains")
-    g.invalidate()
     return g
 
 

@@ -122,26 +122,25 @@ class EditSession:
 
     def _restore(self, state: _Txn) -> None:
         """Put nodes and edges back into the given states (None: removed)."""
-        g = self.graph.g
-        for (u, v), d in state.edges.items():
-            if d is None and g.has_edge(u, v):
-                g.remove_edge(u, v)
-        for n, d in state.nodes.items():
-            if d is None and n in g:
-                g.remove_node(n)
-        for n, d in state.nodes.items():
-            if d is not None:
-                if n in g:
-                    g.nodes[n].clear()
-                    g.nodes[n].update(copy.deepcopy(d))
-                else:
-                    g.add_node(n, **copy.deepcopy(d))
-        for (u, v), d in state.edges.items():
-            if d is not None:
-                g.add_edge(u, v)
-                g.edges[u, v].clear()
-                g.edges[u, v].update(copy.deepcopy(d))
-        self.graph.invalidate()
+        with self.graph.edit() as g:  # raw snapshots back in; views recompiled after
+            for (u, v), d in state.edges.items():
+                if d is None and g.has_edge(u, v):
+                    g.remove_edge(u, v)
+            for n, d in state.nodes.items():
+                if d is None and n in g:
+                    g.remove_node(n)
+            for n, d in state.nodes.items():
+                if d is not None:
+                    if n in g:
+                        g.nodes[n].clear()
+                        g.nodes[n].update(copy.deepcopy(d))
+                    else:
+                        g.add_node(n, **copy.deepcopy(d))
+            for (u, v), d in state.edges.items():
+                if d is not None:
+                    g.add_edge(u, v)
+                    g.edges[u, v].clear()
+                    g.edges[u, v].update(copy.deepcopy(d))
 
     def _after(self, t: _Txn) -> _Txn:
         return _Txn({n: self._snap_node(n) for n in t.nodes},
@@ -159,17 +158,18 @@ class EditSession:
             raise EditError("expected a non-empty list of operations")
         t = _Txn()
         try:
-            for i, op in enumerate(ops):
-                if not isinstance(op, dict) or not isinstance(op.get("op"), str):
-                    raise EditError(f"operation #{i} must be an object with an 'op' name")
-                handler = getattr(self, "_op_" + op["op"], None)
-                if handler is None:
-                    raise EditError(f"operation #{i}: unknown op {op['op']!r} (known: "
-                                    f"{', '.join(sorted(OPS))})")
-                try:
-                    handler(t, op)
-                except EditError as exc:
-                    raise EditError(f"operation #{i} ({op['op']}): {exc}") from None
+            with self.graph.edit():  # the ops edit the raw graph; views recompiled after
+                for i, op in enumerate(ops):
+                    if not isinstance(op, dict) or not isinstance(op.get("op"), str):
+                        raise EditError(f"operation #{i} must be an object with an 'op' name")
+                    handler = getattr(self, "_op_" + op["op"], None)
+                    if handler is None:
+                        raise EditError(f"operation #{i}: unknown op {op['op']!r} (known: "
+                                        f"{', '.join(sorted(OPS))})")
+                    try:
+                        handler(t, op)
+                    except EditError as exc:
+                        raise EditError(f"operation #{i} ({op['op']}): {exc}") from None
         except Exception:
             self._restore(t)
             raise
@@ -178,7 +178,6 @@ class EditSession:
         del self._undo[:-MAX_UNDO]
         self._redo.clear()
         self.rev += 1
-        self.graph.invalidate()
         return self.patch(after)
 
     def undo(self) -> dict[str, Any]:
@@ -347,12 +346,12 @@ class EditSession:
         attrs = self._check_attrs({k: v for k, v in op.items() if k not in ("op", "id", "pos")}
                                   | {"kind": kind})
         self._touch_node(t, nid)
-        self.graph.g.add_node(nid, kind=kind, pos=pos + [0.0] * (3 - len(pos)))
+        self.graph.add_node(nid, kind, pos + [0.0] * (3 - len(pos)))
         self._set_attrs(nid, {k: v for k, v in attrs.items() if k != "kind"})
         parent = self._floor_node(self.graph.g.nodes[nid])
         if parent is not None:
             self._touch_edge(t, parent, nid)
-            self.graph.g.add_edge(parent, nid, kind="contains", length=0.0)
+            self.graph.add_contains(parent, nid)
         op["id"] = nid
 
     def _floor_node(self, d: dict[str, Any]) -> Any | None:

@@ -178,11 +178,9 @@ class FloorGraph:
         self._tree = None
 
     def _remove_path(self, a: Any, b: Any) -> None:
-        self.graph.g.remove_edge(a, b)
-        self.graph.g.remove_edge(b, a)
+        self.graph.remove_path(a, b)
         self._lines.pop((a, b), None)
         self._lines.pop((b, a), None)
-        self.graph.invalidate()
         self._tree = None
 
     def _index(self) -> STRtree:
@@ -268,8 +266,7 @@ class FloorGraph:
 
     def remove_node(self, n: Any) -> None:
         """Drop a node and its edges."""
-        self.graph.g.remove_node(n)
-        self.graph.invalidate()
+        self.graph.remove_nodes([n])
 
     def add_floor(self, exterior: BaseGeometry | None) -> Any:
         """The floor node (label = floor name, polygon = exterior) containing every place."""
