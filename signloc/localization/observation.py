@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from cachetools import LRUCache
 
 from signloc.directions import ALL, ANGLE, DOWN, LOCATIONAL, PLANAR, UP, distribution_vector
 from signloc.labels import LabelIndex
@@ -45,6 +46,8 @@ if TYPE_CHECKING:
 
 _I_UP, _I_DOWN, _I_LOC = ALL.index(UP), ALL.index(DOWN), ALL.index(LOCATIONAL)
 TWO_PI = 2.0 * math.pi
+MATCH_CACHE_SIZE = 100_000  # labels (a few hundred bytes each)
+TABLE_CACHE_SIZE = 10_000  # direction tables (3 x angle_bins floats each)
 
 
 @dataclass
@@ -159,11 +162,13 @@ class SignObservation:
         for i, t in enumerate(self.labels.texts):
             first.setdefault(t, i)
         self._first = np.array([first[t] for t in self.group_texts], dtype=np.int64)
-        self._match_cache: dict[str, list[tuple[str, float]]] = {}
-        self._match_best: dict[str, float] = {}
+        # bounded LRU caches (cachetools): labels read by OCR are open-ended.
+        # label -> (candidates, best score; 1.0 when the graph has no labels)
+        self._match_cache: LRUCache[str, tuple[list[tuple[str, float]], float]] = \
+            LRUCache(MATCH_CACHE_SIZE)
         self._targets: OrderedDict[tuple[int, ...], Target] = OrderedDict()
         self._text_targets: dict[str, Target] = {}
-        self._table_cache: dict[tuple[float, ...], np.ndarray] = {}
+        self._table_cache: LRUCache[tuple[float, ...], np.ndarray] = LRUCache(TABLE_CACHE_SIZE)
         # per-cue likelihood over a fixed state table (the filter's candidate states)
         self._state_cache: OrderedDict[tuple[Any, ...], tuple[Any, ...]] = OrderedDict()
         # per target ~38 bytes per node: keep the cache within ~512 MB on large graphs
@@ -180,16 +185,16 @@ class SignObservation:
         """(normalized label, weight p(u | label)) of the kept candidates, best first."""
         hit = self._match_cache.get(label)
         if hit is not None:
-            return hit
+            return hit[0]
         p = self.p
         out: list[tuple[str, float]] = []
+        best = 1.0
         if self.group_texts:
             s = self.labels.scores(label)[self._first]
             k = min(int(p["top_k"]), s.size)
             top = np.argpartition(-s, k - 1)[:k] if k < s.size else np.arange(s.size)
             top = top[np.argsort(-s[top], kind="stable")]
             best = float(s[top[0]]) if top.size else 0.0
-            self._match_best[label] = best
             keep = [int(i) for i in top
                     if s[i] >= p["match_threshold"] and s[i] >= best - p["match_margin"]]
             if keep:
@@ -202,10 +207,7 @@ class SignObservation:
                 keep = [i for i, s_ in zip(keep, sel, strict=True) if s_]
                 w = w[sel] / w[sel].sum()
                 out = [(self.group_texts[i], float(wi)) for i, wi in zip(keep, w, strict=True)]
-        if len(self._match_cache) > 100000:
-            self._match_cache.clear()
-            self._match_best.clear()
-        self._match_cache[label] = out
+        self._match_cache[label] = (out, best)
         return out
 
     def match_confidence(self, best: float) -> float:
@@ -263,8 +265,6 @@ class SignObservation:
                 table += vec[k] * np.exp(-((d / sigma) ** 2))
         at_value = float(self.p["at_target"]) * float(vec[: len(PLANAR)].sum())
         table = np.concatenate([table, np.full(bins, at_value), np.zeros(bins)])
-        if len(self._table_cache) > 10000:
-            self._table_cache.clear()
         self._table_cache[key] = table
         return table
 
@@ -283,7 +283,7 @@ class SignObservation:
                 label=cue.label, vector=vec, table=self._table(vec), planar=planar,
                 up=float(vec[_I_UP]), down=float(vec[_I_DOWN]), loc=float(vec[_I_LOC]),
                 targets=targets, matches=[(t, w) for t, w in matches],
-                confidence=self.match_confidence(self._match_best.get(cue.label, 1.0)),
+                confidence=self.match_confidence(self._match_cache[cue.label][1]),
             ))
         return out
 
