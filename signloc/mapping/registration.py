@@ -188,105 +188,137 @@ def register_polygons(
     start and to break near-ties between symmetric solutions. `allow_scale=False` fixes
     the scale at `prior_scale` (or 1); `scale_bounds` (lo, hi) keeps it in a range (a
     plan with a known scale that may cover only part of the footprint). Polygons are
-    shapely geometries.
+    shapely geometries. Stages: normalize (`_IouProblem`), rotation starts from the
+    polygons' axes (`_starts`), Nelder-Mead refinement of the best starts (`_refine`),
+    the prior breaking near-ties (`_choose`).
     """
-    from scipy.optimize import minimize
-    from shapely import affinity
-
-    P = _clean(floor_poly)
-    Q = _clean(osm_poly)
+    P_full, Q_full = _clean(floor_poly), _clean(osm_poly)
     # IoU hardly changes under a fine simplification, the cost of each evaluation does
-    P_full, Q_full = P, Q
-    P = _simplified(P)
-    Q = _simplified(Q)
-    cp, cq = P.centroid, Q.centroid
-    # normalized frame: both centred, unit length = sqrt(area of Q)
-    L = math.sqrt(Q.area)
-    Pn = affinity.affine_transform(P, [1, 0, 0, 1, -cp.x, -cp.y])
-    Qn = affinity.affine_transform(Q, [1 / L, 0, 0, 1 / L, -cq.x / L, -cq.y / L])
-    s_area = math.sqrt(Q.area / P.area)
-    s0 = (prior_scale if prior_scale else s_area) if allow_scale else (prior_scale or 1.0)
-    if allow_scale and scale_bounds:
-        s0 = min(max(s0, scale_bounds[0]), scale_bounds[1])
-    ap, aq = _axis_angles(P), _axis_angles(Q)
-    rng = np.random.default_rng(seed)
-    evals = 0
+    prob = _IouProblem.build(_simplified(P_full), _simplified(Q_full), allow_scale,
+                             prior_scale, scale_bounds)
+    starts = _starts(prob, allow_mirror, prior_rotation, extra_starts, seed)
+    results = sorted(((prob.cost(x0, m), x0, m) for x0, m in
+                      ((np.array([th, math.log(prob.s0), 0.0, 0.0]), m) for th, m in starts)),
+                     key=lambda r: r[0])
+    refined = _refine(prob, results[:refine_top], max_evals)
+    chosen = _choose(refined, prior_rotation)
+    T = prob.to_world(chosen[1], chosen[2])
+    cands = [(1.0 - c, prob.to_world(x, m)) for c, x, m in refined[:6]]
+    return Registration(T, iou(T.apply_geom(P_full), Q_full), starts=len(starts),
+                        evaluations=prob.evals, candidates=cands)
 
-    def make(x: np.ndarray, mirror: bool) -> Similarity:
+
+@dataclass
+class _IouProblem:
+    """1 - IoU of the moved floor polygon and the footprint, in a normalized frame:
+    both centred, unit length = sqrt(area of the footprint). x = (theta, log s, tx, ty)."""
+
+    Pn: Any
+    Qn: Any
+    cp: Any
+    cq: Any
+    L: float
+    s0: float
+    allow_scale: bool
+    log_lo: float
+    log_hi: float
+    ap: list[float]
+    aq: list[float]
+    evals: int = 0
+
+    @classmethod
+    def build(cls, P, Q, allow_scale: bool, prior_scale: float | None,
+              scale_bounds: tuple[float, float] | None) -> _IouProblem:
+        from shapely import affinity
+
+        cp, cq = P.centroid, Q.centroid
+        L = math.sqrt(Q.area)
+        Pn = affinity.affine_transform(P, [1, 0, 0, 1, -cp.x, -cp.y])
+        Qn = affinity.affine_transform(Q, [1 / L, 0, 0, 1 / L, -cq.x / L, -cq.y / L])
+        s_area = math.sqrt(Q.area / P.area)
+        s0 = (prior_scale if prior_scale else s_area) if allow_scale else (prior_scale or 1.0)
+        if allow_scale and scale_bounds:
+            s0 = min(max(s0, scale_bounds[0]), scale_bounds[1])
+        lo, hi = (math.log(scale_bounds[0]), math.log(scale_bounds[1])) if scale_bounds \
+            else (-math.inf, math.inf)
+        return cls(Pn, Qn, cp, cq, L, s0, allow_scale, lo, hi, _axis_angles(P), _axis_angles(Q))
+
+    def make(self, x: np.ndarray, mirror: bool) -> Similarity:
         theta, logs, tx, ty = x
-        s = math.exp(logs) if allow_scale else s0
-        return Similarity(theta, s / L, tx, ty, mirror)  # in the normalized frame
+        s = math.exp(logs) if self.allow_scale else self.s0
+        return Similarity(theta, s / self.L, tx, ty, mirror)  # in the normalized frame
 
-    log_lo, log_hi = (math.log(scale_bounds[0]), math.log(scale_bounds[1])) if scale_bounds \
-        else (-math.inf, math.inf)
+    def cost(self, x: np.ndarray, mirror: bool) -> float:
+        self.evals += 1
+        if self.allow_scale and not self.log_lo <= x[1] <= self.log_hi:  # outside the allowed scales
+            return 1.0 + min(abs(x[1] - self.log_lo), abs(x[1] - self.log_hi))
+        return 1.0 - iou(self.make(x, mirror).apply_geom(self.Pn), self.Qn)
 
-    def cost(x: np.ndarray, mirror: bool) -> float:
-        nonlocal evals
-        evals += 1
-        if allow_scale and not log_lo <= x[1] <= log_hi:  # outside the allowed scales
-            return 1.0 + min(abs(x[1] - log_lo), abs(x[1] - log_hi))
-        return 1.0 - iou(make(x, mirror).apply_geom(Pn), Qn)
+    def to_world(self, x: np.ndarray, mirror: bool) -> Similarity:
+        """Back to world units: x_world = L * (M_n (x - cp)) + cq."""
+        norm_in = Similarity(0.0, 1.0, -self.cp.x, -self.cp.y)
+        out = Similarity(0.0, self.L, self.cq.x, self.cq.y)
+        return out.compose(self.make(x, mirror).compose(norm_in))
 
+
+def _starts(prob: _IouProblem, allow_mirror: bool, prior_rotation: float | None,
+            extra_starts: int, seed: int) -> list[tuple[float, bool]]:
+    """Start rotations: axis pairs of the two polygons (x 4 quarter turns), the prior and
+    random ones, per mirroring; starts closer than 3 degrees merged."""
+    rng = np.random.default_rng(seed)
     starts: list[tuple[float, bool]] = []
     for mirror in ([False, True] if allow_mirror else [False]):
         sgn = -1.0 if mirror else 1.0
-        for a in ap:
-            for b in aq:
+        for a in prob.ap:
+            for b in prob.aq:
                 for k in range(4):
                     starts.append((b - sgn * a + k * math.pi / 2, mirror))
         if prior_rotation is not None:
             starts.append((prior_rotation, mirror))
         for _ in range(extra_starts):
             starts.append((float(rng.uniform(-math.pi, math.pi)), mirror))
-    # dedupe starts closer than 3 degrees
     uniq: list[tuple[float, bool]] = []
     for th, m in starts:
         th = math.atan2(math.sin(th), math.cos(th))
         if not any(m == m2 and abs(math.atan2(math.sin(th - t2), math.cos(th - t2))) < math.radians(3)
                    for t2, m2 in uniq):
             uniq.append((th, m))
+    return uniq
 
-    results: list[tuple[float, np.ndarray, bool]] = []
-    for th, mirror in uniq:
-        x0 = np.array([th, math.log(s0), 0.0, 0.0])
-        c0 = cost(x0, mirror)
-        results.append((c0, x0, mirror))
-    # refine the most promising starts (all of them when few)
-    results.sort(key=lambda r: r[0])
+
+def _refine(prob: _IouProblem, starts: list[tuple[float, np.ndarray, bool]],
+            max_evals: int) -> list[tuple[float, np.ndarray, bool]]:
+    """Nelder-Mead from each start (and a smaller restart); (cost, x, mirror), best first."""
+    from scipy.optimize import minimize
+
     refined: list[tuple[float, np.ndarray, bool]] = []
-    for _c0, x0, mirror in results[:refine_top]:
+    for _c0, x0, mirror in starts:
         simplex = np.array([x0, x0 + [0.15, 0, 0, 0], x0 + [0, 0.1, 0, 0],
                             x0 + [0, 0, 0.08, 0], x0 + [0, 0, 0, 0.08]])
-        if not allow_scale:
+        if not prob.allow_scale:
             simplex[2, 1] = x0[1]
             simplex[2, 2] += 0.04
-        res = minimize(cost, x0, args=(mirror,), method="Nelder-Mead",
+        res = minimize(prob.cost, x0, args=(mirror,), method="Nelder-Mead",
                        options={"initial_simplex": simplex, "maxfev": max_evals,
                                 "xatol": 1e-4, "fatol": 1e-5})
         # a second, smaller restart escapes a collapsed simplex
-        res2 = minimize(cost, res.x, args=(mirror,), method="Nelder-Mead",
+        res2 = minimize(prob.cost, res.x, args=(mirror,), method="Nelder-Mead",
                         options={"maxfev": max_evals // 2, "xatol": 1e-5, "fatol": 1e-6})
         best = res2 if res2.fun <= res.fun else res
         refined.append((float(best.fun), best.x, mirror))
     refined.sort(key=lambda r: r[0])
-    best_cost = refined[0][0]
-    ties = [r for r in refined if r[0] <= best_cost + TIE_IOU]
-    if prior_rotation is not None and len(ties) > 1:
-        def dist(r):
-            d = r[1][0] - prior_rotation
-            return abs(math.atan2(math.sin(d), math.cos(d))) + (0.5 if r[2] else 0.0)
+    return refined
 
-        chosen = min(ties, key=dist)
-    else:
-        chosen = refined[0]
-    # back to world units: x_world = L * (M_n (x - cp)) + cq
-    def to_world(x: np.ndarray, mirror: bool) -> Similarity:
-        mn = make(x, mirror)
-        norm_in = Similarity(0.0, 1.0, -cp.x, -cp.y)
-        out = Similarity(0.0, L, cq.x, cq.y)
-        return out.compose(mn.compose(norm_in))
 
-    T = to_world(chosen[1], chosen[2])
-    cands = [(1.0 - c, to_world(x, m)) for c, x, m in refined[:6]]
-    return Registration(T, iou(T.apply_geom(P_full), Q_full), starts=len(uniq), evaluations=evals,
-                        candidates=cands)
+def _choose(refined: list[tuple[float, np.ndarray, bool]],
+            prior_rotation: float | None) -> tuple[float, np.ndarray, bool]:
+    """The best solution; among near-ties (symmetric shapes) the one nearest the prior."""
+    ties = [r for r in refined if r[0] <= refined[0][0] + TIE_IOU]
+    if prior_rotation is None or len(ties) < 2:
+        return refined[0]
+
+    def dist(r):
+        d = r[1][0] - prior_rotation
+        return abs(math.atan2(math.sin(d), math.cos(d))) + (0.5 if r[2] else 0.0)
+
+    return min(ties, key=dist)
