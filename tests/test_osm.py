@@ -227,3 +227,18 @@ def test_largest_component_only_and_parameters():
         get_registry().create("map_source", "osm", {"turn_tolerance": -1})
     with pytest.raises(SignlocError, match="accepts"):
         get_registry().create("map_source", "osm", {"bogus": 1})
+
+
+def test_turn_vertices_kept_by_distance_to_the_chord_segment():
+    """Douglas-Peucker (shapely) measures to the chord *segment*: a hairpin that runs past
+    the chord's end keeps its turning vertex (a distance to the infinite line would not)."""
+    from signloc_plugins.maps.osm import _rdp_keep
+
+    hairpin = [(0.0, 0.0), (10.0, 0.0), (5.0, 0.1)]  # out 10 m, back 5 m, 0.1 m off the line
+    assert _rdp_keep(hairpin, 1.0) == [0, 1, 2]
+    straight = [(0.0, 0.0), (5.0, 0.3), (10.0, 0.0)]
+    assert _rdp_keep(straight, 1.0) == [0, 2]
+    assert _rdp_keep(straight, 0.1) == [0, 1, 2]
+    ring = [(0.0, 0.0), (0.2, 0.1), (0.0, 0.2), (0.0, 0.0)]  # a loop within the tolerance
+    assert _rdp_keep(ring, 1.0) == [0, 3]
+    assert _rdp_keep([(0.0, 0.0), (1.0, 1.0)], 1.0) == [0, 1]

@@ -281,3 +281,21 @@ def test_connected_buildings_joined_by_an_explicit_link(campus):
     apart, _ = stitch(pieces, None)
     route = apart.router().route_to_places([lift])
     assert not np.isfinite(route.dist[[apart.arrays().index[graph.arrays().ids[i]] for i in com3]]).any()
+
+
+def test_prefixed_ids_not_prefixed_twice_and_bad_polygons_logged(caplog):
+    """A floor source that names its nodes "<building>/<floor>:<id>" itself keeps those ids
+    (never "B/F:B/F:id"); a polygon that cannot be read is dropped with a warning, not silently."""
+    osm, bid, Q = _building(NAME)
+    fg = make_floor(_local(Q), name="L0")
+    r = register_polygons(wkt.loads(fg.node(0)["polygon"]), Q, prior_rotation=None)
+    fg.relabel({n: f"{NAME}/L0:n{n}" for n in fg.g.nodes})
+    place = next(n for n in fg.nodes("place"))
+    fg.update_node(place, polygon="POLYGON ((0 0, 1")
+    with caplog.at_level("WARNING", logger="signloc.mapping.stitch"):
+        graph, _ = stitch([FloorPiece(fg, NAME, "L0", 0, 0.0, r.transform)], osm, {NAME: bid})
+    floor_ids = [str(n) for n in graph.g.nodes if not str(n).startswith("osm:")]
+    assert f"{NAME}/L0:n0" in floor_ids
+    assert not any(n.count(f"{NAME}/L0:") > 1 for n in floor_ids)
+    assert "polygon" not in graph.node(f"{place}")
+    assert any("polygon dropped" in m and str(place) in m for m in caplog.messages)

@@ -6,7 +6,7 @@ building footprints and entrances) and turned into a signloc `NavGraph` in UTM m
 * the **walking network**: only ways whose ``highway`` tag is walkable (rule in
   `is_walkable_way`, documented in docs/mapping.md), every edge both ways; chains of
   degree-2 OSM nodes are contracted, keeping the vertices where the path turns
-  (Douglas-Peucker, ``turn_tolerance`` metres) and where the way type changes, so edge
+  (Douglas-Peucker by ``shapely.simplify``, ``turn_tolerance`` metres) and where the way type changes, so edge
   directions stay faithful to the drawn path. Nodes of degree 1 are ``terminal``, the
   others ``intersection``. Edges along ``highway=steps`` carry ``steps: true``;
 * **buildings** (``building=*``): nodes of kind ``building`` with ``label`` (the name),
