@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import logging
 import re
 from pathlib import Path
 from typing import Any
@@ -16,6 +17,8 @@ from typing import Any
 import numpy as np
 
 from signloc.graph.model import NavGraph
+
+log = logging.getLogger(__name__)
 
 
 def _safe(name: str) -> str:
@@ -34,15 +37,19 @@ def _to_pixels(graph: NavGraph) -> NavGraph | None:
         return None
     ox, oy = graph.meta.get("origin") or (0.0, 0.0)
     frame = Frame(float(ppm), float(graph.meta.get("north_deg") or 0.0), (float(ox), float(oy)))
+    from shapely.errors import GEOSException
+
     out = NavGraph(graph.g.copy(), meta={})
-    for _, d in out.g.nodes(data=True):
+    for n, d in list(out.g.nodes(data=True)):
         X, Y = frame.px(np.asarray([d["pos"][:2]]))[0]
-        d["pos"] = [float(X), float(Y), d["pos"][2]]
+        attrs: dict[str, Any] = {"pos": [float(X), float(Y), d["pos"][2]]}
         if d.get("polygon"):
             try:
-                d["polygon"] = shapely.transform(wkt.loads(d["polygon"]), frame.px).wkt
-            except Exception:
-                d.pop("polygon")
+                attrs["polygon"] = shapely.transform(wkt.loads(d["polygon"]), frame.px).wkt
+            except (GEOSException, ValueError, TypeError) as exc:
+                log.warning("node %r: polygon not drawn, cannot read it (%s)", n, exc)
+                attrs["polygon"] = None
+        out.update_node(n, **attrs)
     return out
 
 
