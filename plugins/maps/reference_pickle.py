@@ -18,6 +18,7 @@ from typing import Any
 from signloc import hookimpl
 from signloc.errors import SignlocError
 from signloc.graph import NavGraph
+from signloc.plugin_params import Field, PluginParams
 
 _ALLOWED: dict[tuple[str, str], str] = {
     ("networkx.classes.digraph", "DiGraph"): "networkx.classes.digraph",
@@ -242,6 +243,11 @@ class ReferencePickleSource:
         return graph
 
 
+class ReferencePickleParams(PluginParams):
+    crs: str | None = Field(None, description="CRS of the graph's coordinates (e.g. 'EPSG:32633'), "
+                                              "when the pickle does not say")
+
+
 @hookimpl
 def register_map_sources(register):
-    register("reference_pickle", ReferencePickleSource)
+    register("reference_pickle", ReferencePickleSource, params=ReferencePickleParams)
