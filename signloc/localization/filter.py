@@ -2,7 +2,7 @@
 
 Usage::
 
-    pf = ParticleFilter(graph, params=cfg.section("filter"), motion={"action": model}, seed=0)
+    pf = ParticleFilter(graph, params=cfg.section("filter"), motion=[model], seed=0)
     pf.init_global()
     info = pf.update_sign(cues)   # reweight, maybe resample; info.ignored / info.lost
     pf.move(event)                # an action or odometry event dict (DESIGN.md §5)
@@ -16,12 +16,13 @@ motion takes them through.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from signloc.directions import wrap_angle
+from signloc.directions import wrap_angle, wrap_near
 from signloc.localization.config import filter_params
 from signloc.localization.estimate import Estimate, estimate
 from signloc.localization.observation import SignObservation
@@ -55,29 +56,24 @@ class SignUpdate:
     matches: list[dict[str, Any]] = field(default_factory=list)
 
 
-def _wrap_near(heading: np.ndarray) -> None:
-    """Wrap headings that are less than 2π out of [-π, π) back into it, in place (a float
-    modulo over every particle costs more than the resampling itself)."""
-    out = heading >= math.pi
-    if out.any():
-        heading[out] -= 2 * math.pi
-    out = heading < -math.pi
-    if out.any():
-        heading[out] += 2 * math.pi
-
-
 class ParticleFilter:
     """Monte Carlo localization on a `NavGraph` with sign observations."""
 
     def __init__(self, graph: NavGraph, params: dict[str, Any] | None = None,
-                 motion: dict[str, Any] | None = None, seed: int | None = None,
+                 motion: Mapping[str, Any] | Iterable[Any] | None = None, seed: int | None = None,
                  rng: np.random.Generator | None = None, labels: LabelIndex | None = None) -> None:
         self.graph = graph
         self.arrays = graph.arrays()
         self.p = filter_params(params)
         self.rng = rng if rng is not None else np.random.default_rng(seed)
         self.obs = SignObservation(graph, self.p, labels=labels)
-        self.motion: dict[str, Any] = dict(motion or {})
+        #: event type → the motion model that handles it (see `add_motion`)
+        self.motion: dict[str, Any] = {}
+        if isinstance(motion, Mapping):
+            self.motion.update(motion)
+        else:
+            for model in motion or ():
+                self.add_motion(model)
         h = int(self.p["headings"])
         if h < 1:
             raise ValueError("filter.headings must be >= 1")
@@ -252,21 +248,26 @@ class ParticleFilter:
         assert p is not None
         n = len(p)
         keep = low_variance(p.weight, n - rec.size, self.rng)
+        k = keep.size
         rnode = cnode[rec]
-        node = np.concatenate((p.node[keep], rnode))
-        rhead = chead[rec]
+        # gathered straight into the new arrays (no concatenation of temporaries)
+        node = np.empty(n, dtype=np.int64)
+        np.take(p.node, keep, out=node[:k])
+        node[k:] = rnode
+        heading = np.empty(n)
+        np.take(p.heading, keep, out=heading[:k])
+        np.take(chead, rec, out=heading[k:])
         if rec.size and self.state_headings.size > 1:
             # spread reciprocal headings over their sector
             half = math.pi / self.state_headings.size
-            rhead = rhead + self.rng.uniform(-half, half, rec.size)
-        heading = np.concatenate((p.heading[keep], rhead))
+            heading[k:] += self.rng.uniform(-half, half, rec.size)
         jit = float(self.p["heading_jitter"])
         if jit > 0:
             heading += jit * self._noise.normal(n)
         if jit > 1.0 or self.state_headings.size < 4:  # may land more than 2π out
             heading[:] = wrap_angle(heading)
         else:
-            _wrap_near(heading)
+            wrap_near(heading)
         w = np.full(n, 1.0 / n)
         if p.edge is not None:
             edge, frac, resid = self._resample_topometric(p, keep, rnode)
@@ -301,13 +302,20 @@ class ParticleFilter:
         return edge, frac, resid
 
     # ----- motion ------------------------------------------------------------------------
+    def add_motion(self, model: Any, types: Iterable[str] | None = None) -> None:
+        """Dispatch events of `types` (default: the model's ``events``) to `model`."""
+        for etype in (model.events if types is None else types):
+            self.motion[etype] = model
+
     def move(self, event: dict[str, Any]) -> None:
-        """Apply a motion event with the motion model registered for its type."""
+        """Apply a motion event with the motion model registered for its type. A model
+        whose ``topometric`` attribute is true walks particles along edges: particles that
+        only know their node are placed on the graph first."""
         p = self._require()
         model = self.motion.get(event["type"])
         if model is None:
             raise ValueError(f"no motion model handles {event['type']!r} events")
-        if event["type"] == "odometry" and p.edge is None:
+        if getattr(model, "topometric", False) and p.edge is None:
             self._place_on_graph(p)
             self.topometric = True
         q = model.move(p, event, self.rng)
@@ -320,7 +328,10 @@ class ParticleFilter:
         else:
             w = w / tot
         q.weight = w
-        q.heading = wrap_angle(np.asarray(q.heading, dtype=float))
+        h = np.asarray(q.heading, dtype=float)
+        if h.size and (h.min() < -math.pi or h.max() >= math.pi):
+            h = wrap_angle(h)
+        q.heading = h
         self.particles = q
 
     # ----- state (snapshots) -------------------------------------------------------------
