@@ -376,9 +376,7 @@ class FloorGraph:
         return len(self._lines) > before
 
     def _drop(self, u: Any, v: Any) -> None:
+        self.graph.remove_path(u, v)  # absent directions are ignored
         for a, b in ((u, v), (v, u)):
-            if self.graph.g.has_edge(a, b):
-                self.graph.g.remove_edge(a, b)
             self._lines.pop((a, b), None)
-        self.graph.invalidate()
         self._tree = None
