@@ -212,11 +212,9 @@ class FloorGraph:
         self._tree = None
 
     def _remove_path(self, a: Any, b: Any) -> None:
-        self.graph.g.remove_edge(a, b)
-        self.graph.g.remove_edge(b, a)
+        self.graph.remove_path(a, b)
         self._lines.pop((a, b), None)
         self._lines.pop((b, a), None)
-        self.graph.invalidate()
         self._tree = None
 
     def _index(self) -> STRtree:
@@ -302,8 +300,7 @@ class FloorGraph:
 
     def remove_node(self, n: Any) -> None:
         """Drop a node and its edges."""
-        self.graph.g.remove_node(n)
-        self.graph.invalidate()
+        self.graph.remove_nodes([n])
 
     def add_floor(self, exterior: BaseGeometry | None) -> Any:
         """The floor node (label = floor name, polygon = exterior) containing every place."""
@@ -379,9 +376,7 @@ class FloorGraph:
         return len(self._lines) > before
 
     def _drop(self, u: Any, v: Any) -> None:
+        self.graph.remove_path(u, v)  # absent directions are ignored
         for a, b in ((u, v), (v, u)):
-            if self.graph.g.has_edge(a, b):
-                self.graph.g.remove_edge(a, b)
             self._lines.pop((a, b), None)
-        self.graph.invalidate()
         self._tree = None
