@@ -9,22 +9,28 @@ api_key_env = "OPENAI_API_KEY"   # secrets come from the environment, never from
 [filter]
 sigma = 0.6
 ```
-Defaults need nothing (offline sign parser, topological motion). Settings tables are checked
-against `DEFAULTS`: an unknown key or a value of the wrong type is reported with the key
-and the file. Slot tables pass their keys to the plugin, which reports unknown ones.
+Defaults need nothing (offline sign parser, topological motion). Every settings table is a
+pydantic model (`register_section` takes one, or a dict of defaults whose types are the
+types expected): an unknown key, a value of the wrong type or out of its range is reported
+with the key and the file (`signloc.validation`). Slot tables pass their keys to the plugin,
+which reports unknown ones.
 """
 
 from __future__ import annotations
 
 import copy
+import functools
 import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 from signloc.errors import SignlocError
 from signloc.interfaces import SLOTS
+
+if TYPE_CHECKING:  # pydantic is imported only when a table is validated (fast `import signloc`)
+    from pydantic import BaseModel
 
 #: The plugin each slot uses when the config does not name one.
 DEFAULT_PLUGINS: dict[str, str] = {
@@ -39,6 +45,9 @@ DEFAULT_PLUGINS: dict[str, str] = {
 DEFAULTS: dict[str, dict[str, Any]] = {
     "graph": {"default": "campus"},
 }
+#: Settings tables declared by a pydantic model (the others get one built from DEFAULTS).
+_MODELS: dict[str, type[BaseModel]] = {}
+_BUILT: set[str] = set()  # tables whose model was built from DEFAULTS
 
 
 #: Settings tables declared by modules of their own: table → module that registers it.
@@ -62,9 +71,31 @@ def _known_section(name: str) -> bool:
     return name in DEFAULTS
 
 
-def register_section(name: str, defaults: dict[str, Any]) -> None:
-    """Declare a settings table (used by modules that own settings)."""
-    DEFAULTS.setdefault(name, {}).update(defaults)
+def register_section(name: str, defaults: dict[str, Any] | type[BaseModel]) -> None:
+    """Declare a settings table (used by modules that own settings): a pydantic model, or a
+    dict of defaults (merged into the table's; their types are the types expected)."""
+    if isinstance(defaults, dict):
+        DEFAULTS.setdefault(name, {}).update(defaults)
+        if name in _BUILT:
+            _BUILT.discard(name)
+            del _MODELS[name]  # rebuilt from the new defaults on next use
+        return
+    _MODELS[name] = defaults
+    DEFAULTS[name] = {k: f.get_default(call_default_factory=True)
+                      for k, f in defaults.model_fields.items()}
+
+
+def section_model(name: str) -> type[BaseModel]:
+    """The pydantic model of a settings table (built from its defaults when it has none)."""
+    if name not in _MODELS:
+        from pydantic import ConfigDict, create_model
+
+        fields: dict[str, Any] = {k: (Any if v is None else type(v), v)
+                                  for k, v in DEFAULTS[name].items()}
+        model = create_model(f"{name}_settings", __config__=ConfigDict(extra="forbid"), **fields)
+        _MODELS[name] = model
+        _BUILT.add(name)
+    return _MODELS[name]
 
 
 @dataclass
@@ -91,6 +122,10 @@ class Config:
         out = copy.deepcopy(DEFAULTS.get(name, {}))
         out.update(self.sections.get(name, {}))
         return out
+
+    def settings(self, name: str) -> BaseModel:
+        """A settings table as its validated model (defaults filled in)."""
+        return _validate_table(name, self.sections.get(name, {}), self.source)
 
     def resolve_path(self, value: str | os.PathLike[str]) -> Path:
         """A path from the config, relative to the config file's folder."""
@@ -130,29 +165,66 @@ def secret(env_name: str | None) -> str | None:
     return os.environ.get(env_name)
 
 
-def _check_value(table: str, key: str, value: Any, source: Path | None) -> None:
+def _check_table_name(table: str, source: Path | None) -> None:
     if not _known_section(table):
         known = ", ".join(sorted(set(SLOTS) | set(DEFAULTS)))
         raise SignlocError(f"unknown table [{table}] (known: {known})", path=source, key=table)
-    defaults = DEFAULTS[table]
-    if key not in defaults:
-        raise SignlocError(
-            f"unknown key (known in [{table}]: {', '.join(sorted(defaults))})",
-            path=source, key=f"{table}.{key}",
-        )
-    expected = defaults[key]
-    if expected is None:
-        return
-    ok = isinstance(value, type(expected)) or (
-        isinstance(expected, float) and isinstance(value, int) and not isinstance(value, bool)
-    )
-    if isinstance(expected, int) and not isinstance(expected, bool) and isinstance(value, bool):
-        ok = False
-    if not ok:
-        raise SignlocError(
-            f"expected {type(expected).__name__}, got {type(value).__name__} {value!r}",
-            path=source, key=f"{table}.{key}",
-        )
+
+
+def _validate_table(table: str, values: dict[str, Any], source: Path | None,
+                    strict: bool = True) -> BaseModel:
+    """`values` of a settings table validated by its model; SignlocError naming the key."""
+    from pydantic import ValidationError
+
+    _check_table_name(table, source)
+    model = section_model(table)
+    try:
+        return model.model_validate(values, strict=strict)
+    except ValidationError as exc:
+        raise _table_error(table, model, exc, source) from None
+
+
+def _table_error(table: str, model: type[BaseModel], exc: Any, source: Path | None) -> SignlocError:
+    from signloc.validation import first_error, where
+
+    loc, problem = first_error(exc)
+    if problem == "unknown key":
+        problem = _unknown_key(table, model)
+    key = f"{table}.{where(loc)}" if loc else table
+    return SignlocError(problem, path=source, key=key)
+
+
+def _unknown_key(table: str, model: type[BaseModel]) -> str:
+    return f"unknown key (known in [{table}]: {', '.join(sorted(model.model_fields))})"
+
+
+def _check_value(table: str, key: str, value: Any, source: Path | None) -> None:
+    """One value of a settings table (a `Config.set` override) against its field's type and
+    range; checks across fields run when the whole table is validated."""
+    from pydantic import ValidationError
+
+    from signloc.validation import first_error
+
+    _check_table_name(table, source)
+    model = section_model(table)
+    if key not in model.model_fields:
+        raise SignlocError(_unknown_key(table, model), path=source, key=f"{table}.{key}")
+    try:
+        _field_adapter(model, key).validate_python(value, strict=True)
+    except ValidationError as exc:
+        loc, problem = first_error(exc)
+        raise SignlocError(problem, path=source, key=f"{table}.{key}") from None
+
+
+@functools.cache
+def _field_adapter(model: type[BaseModel], key: str) -> Any:
+    """A validator of one field of `model` alone (its type, constraints and validators)."""
+    from pydantic import TypeAdapter
+
+    info = model.model_fields[key]
+    allow = model.model_config.get("allow_inf_nan", True)
+    kind = Annotated[(info.annotation, *info.metadata)] if info.metadata else info.annotation
+    return TypeAdapter(kind, config={"allow_inf_nan": allow})
 
 
 def load_config(path: str | os.PathLike[str] | None = None) -> Config:
@@ -181,8 +253,7 @@ def load_config(path: str | os.PathLike[str] | None = None) -> Config:
                 raise SignlocError("plugin must be a string", path=p, key=f"{table}.plugin")
             cfg.slots[table] = dict(values)
             continue
-        for key, value in values.items():
-            _check_value(table, key, value, p)
+        _validate_table(table, values, p)
         cfg.sections[table] = dict(values)
     return cfg
 

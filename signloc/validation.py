@@ -1,0 +1,77 @@
+"""One way to validate input: pydantic models, their errors turned into one-line problems.
+
+Every file format and settings table is a pydantic model (config tables, ``[filter]``,
+floor-plan parameters, sequence events, graph files). `problem` and `where` turn the first
+error of a `pydantic.ValidationError` into the ``key: problem`` text that `SignlocError`
+prints, so that messages read the same whatever the model: ``expected int, got str 'x'``,
+``must be <= 1, got 2``, ``unknown key``, or the text a model's own validator raised.
+
+pydantic is imported by the modules that define models, never by ``import signloc``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from pydantic import ValidationError
+
+#: pydantic error type → the type name a user reads in "expected T, got ...".
+_TYPE_NAMES = {
+    "int_type": "int", "int_parsing": "int", "int_from_float": "int",
+    "float_type": "float", "float_parsing": "float",
+    "bool_type": "bool", "bool_parsing": "bool",
+    "string_type": "str", "dict_type": "table", "list_type": "list", "tuple_type": "list",
+    "model_type": "table", "model_attributes_type": "table",
+}
+_BOUNDS = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<",
+           "less_than_equal": "<="}
+
+
+def problem(err: dict[str, Any]) -> str:
+    """The problem of one pydantic error (an item of ``ValidationError.errors()``)."""
+    kind, value, ctx = err["type"], err.get("input"), err.get("ctx") or {}
+    if kind == "extra_forbidden":
+        return "unknown key"
+    if kind == "missing":
+        return "missing"
+    if kind in _TYPE_NAMES:
+        return f"expected {_TYPE_NAMES[kind]}, got {type(value).__name__} {value!r}"
+    if kind in _BOUNDS:
+        bound = next(iter(ctx.values()))
+        return f"must be {_BOUNDS[kind]} {bound:g}, got {value!r}"
+    if kind == "finite_number":
+        return f"must be a finite number, got {value!r}"
+    if kind == "literal_error":
+        return f"must be {ctx['expected']}, got {value!r}"
+    if kind in ("value_error", "assertion_error") and "error" in ctx:
+        return str(ctx["error"])
+    if kind in ("too_short", "too_long"):
+        return f"must have {_length_text(ctx)} items, got {value!r}"
+    msg = err["msg"]
+    return f"{msg[:1].lower()}{msg[1:]}, got {value!r}"
+
+
+def _length_text(ctx: dict[str, Any]) -> str:
+    lo, hi = ctx.get("min_length"), ctx.get("max_length")
+    if lo is not None and hi is not None:
+        return f"{lo}" if lo == hi else f"{lo} to {hi}"
+    return f"at least {lo}" if lo is not None else f"at most {hi}"
+
+
+def where(loc: Sequence[int | str]) -> str:
+    """A location as a user writes it: ``("cues", 0, "directions")`` → ``cues[0].directions``."""
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += f".{part}" if out else str(part)
+    return out
+
+
+def first_error(exc: ValidationError) -> tuple[tuple[int | str, ...], str]:
+    """(location, problem) of the first error of `exc`."""
+    err = exc.errors(include_url=False)[0]
+    return tuple(err["loc"]), problem(err)
