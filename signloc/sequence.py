@@ -1,30 +1,45 @@
-"""Sequence files (the localizer's input, DESIGN.md §5) and result files (§6), JSON Lines.
+"""Sequence files (the localizer's input, docs/architecture.md §5) and result
+files (§6), JSON Lines.
 
-`read_sequence` validates every line and raises `SignlocError(path=, line=)` on bad
-input: a line that is not JSON, an unknown event type, unknown direction names,
-probabilities that are negative or all zero, a ``gt`` node that is not in the graph.
-Events come back as `Event` objects holding a canonical dict (``data``) that the motion
-plugins receive as their ``event`` argument.
+Every line is one of the typed event models (`SignEvent`, `ActionEvent`, `OdometryEvent`,
+`ImageEvent`: a pydantic union told apart by ``type``). `read_sequence` validates every
+line and raises `SignlocError(path=, line=)` on bad input: a line that is not JSON, an
+unknown event type, unknown direction names, probabilities that are negative or all zero,
+non-finite or implausible odometry, a ``gt`` node that is not in the graph. Events come
+back as `Event` objects holding the typed model (``typed``) and a canonical dict
+(``data``) that the motion plugins receive as their ``event`` argument.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import os
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Annotated, Any, Literal
+
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    Field,
+    Strict,
+    StrictInt,
+    StrictStr,
+    TypeAdapter,
+    ValidationError,
+    ValidationInfo,
+    model_validator,
+)
 
 from signloc.directions import ALL, LOCATIONAL, distribution_vector, normalize_name
 from signloc.errors import SignlocError
 from signloc.types import Cue
+from signloc.validation import problem, where
 
 if TYPE_CHECKING:
     from signloc.graph.model import NavGraph
 
-EVENT_TYPES: tuple[str, ...] = ("sign", "action", "odometry", "image")
 #: Largest odometry translation (m, per component) and rotation (rad) one increment may
 #: carry: more is not a robot's motion but a corrupt log (an increment per corridor is
 #: tens of metres, a street block a few hundred).
@@ -32,6 +47,9 @@ MAX_ODOMETRY_STEP = 1000.0
 MAX_ODOMETRY_TURN = 100.0
 #: Direction names an `action` move may use (planar ones, UP and DOWN).
 MOVE_NAMES: tuple[str, ...] = tuple(n for n in ALL if n != LOCATIONAL)
+
+#: A finite JSON number (an int is taken as a float; a bool or a string is refused).
+Finite = Annotated[float, Strict(), Field(allow_inf_nan=False)]
 
 
 @dataclass(frozen=True)
@@ -42,51 +60,8 @@ class GroundTruth:
     heading: float | None = None
 
 
-@dataclass
-class Event:
-    """One validated line of a sequence file.
-
-    ``index`` is the 0-based line number (the ``event`` field of results), ``line`` the
-    1-based one (for messages). ``data`` is the canonical event dict: direction names
-    normalized, numbers as floats. ``cues`` is filled for sign events.
-    """
-
-    index: int
-    line: int
-    type: str
-    data: dict[str, Any]
-    gt: GroundTruth | None = None
-    t: float | None = None
-    cues: list[Cue] = field(default_factory=list)
-
-
-def _num(value: Any, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ValueError(f"{what} must be a finite number, got {value!r}")
-    return float(value)
-
-
-def _parse_cue(raw: Any, j: int) -> Cue:
-    if not isinstance(raw, dict):
-        raise ValueError(f"cue {j} must be an object with label and directions")
-    label = raw.get("label")
-    if not isinstance(label, str) or not label.strip():
-        raise ValueError(f"cue {j}: label must be a non-empty string")
-    dirs = raw.get("directions")
-    if dirs is None and isinstance(raw.get("direction"), str):
-        dirs = {raw["direction"]: 1.0}  # the annotation form of §6b
-    if not isinstance(dirs, dict) or not dirs:
-        raise ValueError(f"cue {j} ({label!r}): directions must be a non-empty object")
-    try:
-        vec = distribution_vector(dirs)
-    except ValueError as exc:
-        raise ValueError(f"cue {j} ({label!r}): {exc}") from None
-    canon = {ALL[i]: float(p) for i, p in enumerate(vec) if p > 0}
-    place = raw.get("place")
-    return Cue(label=label, directions=canon, raw=raw.get("raw"), place=place)
-
-
 def _resolve_node(node: Any, graph: NavGraph) -> Any:
+    """`node` as the graph spells it (``"224"`` for 224 and back); ValueError if absent."""
     if node in graph:
         return node
     alt = str(node)
@@ -97,70 +72,181 @@ def _resolve_node(node: Any, graph: NavGraph) -> Any:
     raise ValueError(f"gt node {node!r} is not in the graph")
 
 
-def parse_event(obj: Any, graph: NavGraph | None = None) -> tuple[str, dict[str, Any],
-                                                                    GroundTruth | None,
-                                                                    float | None, list[Cue]]:
-    """Validate one decoded line; returns (type, canonical data, gt, t, cues).
+def _gt_node(node: Any, info: ValidationInfo) -> Any:
+    graph = (info.context or {}).get("graph")
+    return node if graph is None else _resolve_node(node, graph)
+
+
+class GroundTruthField(BaseModel):
+    """``gt``: the node the robot stands at (checked against the graph when one is given)."""
+
+    node: Annotated[StrictInt | StrictStr, AfterValidator(_gt_node)]
+    heading: Finite | None = None
+
+
+def _non_blank(label: str) -> str:
+    if not label.strip():
+        raise ValueError("must be a non-empty string")
+    return label
+
+
+def _canonical_directions(dirs: dict[str, Any]) -> dict[str, float]:
+    if not dirs:
+        raise ValueError("must be a non-empty object")
+    vec = distribution_vector(dirs)
+    return {ALL[i]: float(p) for i, p in enumerate(vec) if p > 0}
+
+
+class CueField(BaseModel):
+    """One cue of a sign event: a label and its direction probabilities (normalized, names
+    canonical); ``{"direction": NAME}`` (the annotation form) means probability 1."""
+
+    label: Annotated[str, Strict(), AfterValidator(_non_blank)]
+    directions: Annotated[dict[str, Any], AfterValidator(_canonical_directions)]
+    raw: Any = Field(None, exclude=True)
+    place: Any = Field(None, exclude=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _single_direction(cls, raw: Any) -> Any:
+        if isinstance(raw, dict) and raw.get("directions") is None and isinstance(raw.get("direction"), str):
+            return {**raw, "directions": {raw["direction"]: 1.0}}
+        return raw
+
+    def cue(self) -> Cue:
+        return Cue(label=self.label, directions=self.directions, raw=self.raw, place=self.place)
+
+
+def _move(name: str) -> str:
+    canon = normalize_name(name)
+    if canon is None or canon not in MOVE_NAMES:
+        raise ValueError(f"unknown move {name!r} (expected one of {', '.join(MOVE_NAMES)})")
+    return canon
+
+
+def _plausible(delta: list[float]) -> list[float]:
+    if len(delta) != 4:
+        raise ValueError(f"must be [forward, sideways, up, rotation], got {delta!r}")
+    if max(abs(v) for v in delta[:3]) > MAX_ODOMETRY_STEP:
+        raise ValueError(f"{delta!r}: a translation over {MAX_ODOMETRY_STEP:g} m in one "
+                         "increment is not plausible")
+    if abs(delta[3]) > MAX_ODOMETRY_TURN:
+        raise ValueError(f"{delta!r}: a rotation over {MAX_ODOMETRY_TURN:g} rad in one "
+                         "increment is not plausible")
+    return delta
+
+
+class _EventFields(BaseModel):
+    """Fields every event may carry: time stamp and ground truth. Unknown fields are ignored."""
+
+    type: str
+    t: Finite | None = None
+    gt: GroundTruthField | None = None
+
+
+class SignEvent(_EventFields):
+    """A sign seen by the robot: its cues (docs/architecture.md §5)."""
+
+    type: Literal["sign"]
+    cues: list[CueField]
+
+
+class ActionEvent(_EventFields):
+    """Topological motion: direction names walked (STRAIGHT, LEFT, UP, ...) and a turn (rad)."""
+
+    type: Literal["action"]
+    moves: list[Annotated[str, Strict(), AfterValidator(_move)]] = []
+    turn: Finite = 0.0
+
+
+class OdometryEvent(_EventFields):
+    """A metric odometry increment [forward, sideways, up (m), rotation (rad)]."""
+
+    type: Literal["odometry"]
+    delta: Annotated[list[Finite], AfterValidator(_plausible)]
+
+
+class ImageEvent(_EventFields):
+    """A camera frame to read signs from (a path relative to the sequence file)."""
+
+    type: Literal["image"]
+    path: Annotated[str, Strict(), Field(min_length=1)]
+
+
+#: One line of a sequence file: an event of one of the types, told apart by ``type``.
+TypedEvent = SignEvent | ActionEvent | OdometryEvent | ImageEvent
+EVENT_TYPES: tuple[str, ...] = ("sign", "action", "odometry", "image")
+_EVENTS: TypeAdapter[TypedEvent] = TypeAdapter(Annotated[TypedEvent, Field(discriminator="type")])
+
+
+@dataclass
+class Event:
+    """One validated line of a sequence file.
+
+    ``index`` is the 0-based line number (the ``event`` field of results), ``line`` the
+    1-based one (for messages). ``data`` is the canonical event dict: direction names
+    normalized, numbers as floats. ``cues`` is filled for sign events. ``typed`` is the
+    event as its model (`SignEvent`, `ActionEvent`, `OdometryEvent`, `ImageEvent`).
+    """
+
+    index: int
+    line: int
+    type: str
+    data: dict[str, Any]
+    gt: GroundTruth | None = None
+    t: float | None = None
+    cues: list[Cue] = field(default_factory=list)
+    model: TypedEvent | None = field(
+        default=None, repr=False, compare=False)
+
+    @property
+    def typed(self) -> TypedEvent:
+        """The event as its typed model (validated from ``data`` when built without one)."""
+        if self.model is None:
+            self.model = _EVENTS.validate_python(self.data)
+        return self.model
+
+
+def parse_typed(obj: Any, graph: NavGraph | None = None) -> TypedEvent:
+    """Validate one decoded line into its event model (``gt`` nodes resolved in `graph`).
 
     Raises ValueError with the problem (the reader adds file and line).
     """
-    if not isinstance(obj, dict):
-        raise ValueError("an event must be a JSON object")
-    etype = obj.get("type")
-    if etype not in EVENT_TYPES:
-        raise ValueError(f"unknown event type {etype!r} (expected one of {', '.join(EVENT_TYPES)})")
-    data: dict[str, Any] = {"type": etype}
-    cues: list[Cue] = []
-    t = None
-    if "t" in obj and obj["t"] is not None:
-        t = _num(obj["t"], "t")
-        data["t"] = t
-    if etype == "sign":
-        raw = obj.get("cues")
-        if not isinstance(raw, list):
-            raise ValueError("a sign event needs a list of cues")
-        cues = [_parse_cue(c, j) for j, c in enumerate(raw)]
-        data["cues"] = [{"label": c.label, "directions": c.directions} for c in cues]
-    elif etype == "action":
-        moves = obj.get("moves", [])
-        if not isinstance(moves, list):
-            raise ValueError("moves must be a list of direction names")
-        canon = []
-        for m in moves:
-            name = normalize_name(m) if isinstance(m, str) else None
-            if name is None or name not in MOVE_NAMES:
-                raise ValueError(f"unknown move {m!r} (expected one of {', '.join(MOVE_NAMES)})")
-            canon.append(name)
-        data["moves"] = canon
-        data["turn"] = _num(obj.get("turn", 0.0), "turn")
-    elif etype == "odometry":
-        delta = obj.get("delta")
-        if not isinstance(delta, list) or len(delta) != 4:
-            raise ValueError("odometry delta must be [forward, sideways, up, rotation]")
-        data["delta"] = [_num(v, "odometry delta") for v in delta]
-        if max(abs(v) for v in data["delta"][:3]) > MAX_ODOMETRY_STEP:
-            raise ValueError(f"odometry delta {delta!r}: a translation over "
-                             f"{MAX_ODOMETRY_STEP:g} m in one increment is not plausible")
-        if abs(data["delta"][3]) > MAX_ODOMETRY_TURN:
-            raise ValueError(f"odometry delta {delta!r}: a rotation over "
-                             f"{MAX_ODOMETRY_TURN:g} rad in one increment is not plausible")
-    else:  # image
-        path = obj.get("path")
-        if not isinstance(path, str) or not path:
-            raise ValueError("an image event needs a path")
-        data["path"] = path
+    try:
+        return _EVENTS.validate_python(obj, context={"graph": graph})
+    except ValidationError as exc:
+        raise ValueError(_event_problem(exc)) from None
+
+
+def _event_problem(exc: ValidationError) -> str:
+    err = exc.errors(include_url=False)[0]
+    kind, loc = err["type"], err["loc"]
+    if kind in ("union_tag_invalid", "union_tag_not_found"):
+        tag = (err.get("ctx") or {}).get("tag")
+        return f"unknown event type {tag!r} (expected one of {', '.join(EVENT_TYPES)})"
+    if not loc:
+        return "an event must be a JSON object"
+    what = " ".join(p for p in (loc[0], where(loc[1:])) if p)
+    return f"{what}: {problem(err)}"
+
+
+def event_parts(ev: TypedEvent) -> tuple[str, dict[str, Any], GroundTruth | None, float | None, list[Cue]]:
+    """(type, canonical data, gt, t, cues) of a typed event (the fields of `Event`)."""
+    data = ev.model_dump(exclude_none=True)
     gt = None
-    if obj.get("gt") is not None:
-        g = obj["gt"]
-        if not isinstance(g, dict) or "node" not in g:
-            raise ValueError("gt must be an object with a node")
-        node = g["node"]
-        if graph is not None:
-            node = _resolve_node(node, graph)
-        heading = g.get("heading")
-        gt = GroundTruth(node, None if heading is None else _num(heading, "gt heading"))
-        data["gt"] = {"node": node, "heading": gt.heading}
-    return etype, data, gt, t, cues
+    if ev.gt is not None:
+        gt = GroundTruth(ev.gt.node, ev.gt.heading)
+        data["gt"] = {"node": gt.node, "heading": gt.heading}
+    cues = [c.cue() for c in ev.cues] if isinstance(ev, SignEvent) else []
+    return ev.type, data, gt, ev.t, cues
+
+
+def parse_event(obj: Any, graph: NavGraph | None = None) -> tuple[str, dict[str, Any],
+                                                                    GroundTruth | None,
+                                                                    float | None, list[Cue]]:
+    """Validate one decoded line; returns (type, canonical data, gt, t, cues) (see
+    `parse_typed`, `event_parts`). Raises ValueError with the problem."""
+    return event_parts(parse_typed(obj, graph))
 
 
 def iter_json_lines(path: str | os.PathLike[str], what: str) -> Iterator[tuple[int, Any]]:
@@ -190,10 +276,10 @@ def iter_sequence(path: str | os.PathLike[str], graph: NavGraph | None = None) -
     """Events of a sequence file, validated one line at a time (blank lines skipped)."""
     for i, obj in iter_json_lines(path, "sequence"):
         try:
-            etype, data, gt, t, cues = parse_event(obj, graph)
+            model = parse_typed(obj, graph)
         except ValueError as exc:
             raise SignlocError(str(exc), path=Path(path), line=i + 1) from None
-        yield Event(index=i, line=i + 1, type=etype, data=data, gt=gt, t=t, cues=cues)
+        yield Event(i, i + 1, *event_parts(model), model=model)
 
 
 def read_sequence(path: str | os.PathLike[str], graph: NavGraph | None = None) -> list[Event]:
