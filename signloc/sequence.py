@@ -35,7 +35,7 @@ from pydantic import (
 from signloc.directions import ALL, LOCATIONAL, distribution_vector, normalize_name
 from signloc.errors import SignlocError
 from signloc.types import Cue
-from signloc.validation import problem, where
+from signloc.validation import first_error, where
 
 if TYPE_CHECKING:
     from signloc.graph.model import NavGraph
@@ -226,8 +226,9 @@ def _event_problem(exc: ValidationError) -> str:
         return f"unknown event type {tag!r} (expected one of {', '.join(EVENT_TYPES)})"
     if not loc:
         return "an event must be a JSON object"
-    what = " ".join(p for p in (loc[0], where(loc[1:])) if p)
-    return f"{what}: {problem(err)}"
+    loc, text = first_error(exc)
+    what = " ".join(p for p in (str(loc[0]), where(loc[1:])) if p)
+    return f"{what}: {text}"
 
 
 def event_parts(ev: TypedEvent) -> tuple[str, dict[str, Any], GroundTruth | None, float | None, list[Cue]]:

@@ -71,7 +71,23 @@ def where(loc: Sequence[int | str]) -> str:
     return out
 
 
+def _is_member_tag(part: int | str) -> bool:
+    """Whether a location part names a member of a union (``int``, ``literal['auto']``)."""
+    return isinstance(part, str) and ("[" in part or part in _MEMBER_TAGS)
+
+
+_MEMBER_TAGS = {"int", "float", "str", "bool", "list", "dict", "tuple", "none"}
+
+
 def first_error(exc: ValidationError) -> tuple[tuple[int | str, ...], str]:
-    """(location, problem) of the first error of `exc`."""
-    err = exc.errors(include_url=False)[0]
-    return tuple(err["loc"]), problem(err)
+    """(location, problem) of the first error of `exc`; the errors of the members of a
+    union at the same place read as one ``expected int or str, got ...``."""
+    errors = exc.errors(include_url=False)
+    loc = tuple(p for p in errors[0]["loc"] if not _is_member_tag(p))
+    alike = [e for e in errors
+             if tuple(p for p in e["loc"] if not _is_member_tag(p)) == loc and e["type"] in _TYPE_NAMES]
+    if len(alike) > 1 and alike[0] is errors[0]:
+        names = " or ".join(dict.fromkeys(_TYPE_NAMES[e["type"]] for e in alike))
+        value = errors[0].get("input")
+        return loc, f"expected {names}, got {type(value).__name__} {value!r}"
+    return loc, problem(errors[0])

@@ -8,15 +8,14 @@ stairs, lifts → metric graph with place, portal and floor nodes.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
-import numbers
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
 from scipy import ndimage as ndi
 from shapely.geometry import Point, Polygon
 from shapely.ops import unary_union
@@ -32,8 +31,38 @@ from signloc.mapping.floorplan.skeleton import centreline_graph
 log = logging.getLogger(__name__)
 
 
-@dataclass
-class FloorplanParams:
+def _not_nan(v: float) -> float:
+    if v != v:
+        raise ValueError("must be a number, got nan")
+    return v
+
+
+#: A number (an int is taken as a float; nan is refused, inf allowed: "no limit").
+Number = Annotated[float, Field(strict=True), AfterValidator(_not_nan)]
+Positive = Annotated[float, Field(strict=True, gt=0)]
+
+
+def _walkable_color(value: Any) -> Any:
+    if value is None or (isinstance(value, str) and value.lower() in ("auto", "none")):
+        return value
+    pre.parse_color(value, key="map_source.walkable_color")  # SignlocError naming the key
+    return value
+
+
+def _footprint(value: Any) -> Any:
+    if value is None:
+        return None
+    try:
+        fp = np.asarray(value, np.float64)
+        ok = fp.ndim == 2 and fp.shape[1] == 2 and len(fp) >= 3 and np.isfinite(fp).all()
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"must be a polygon [[x, y], ...] of at least 3 image pixels, got {value!r}")
+    return value
+
+
+class FloorplanParams(BaseModel):
     """Parameters of the extraction (the ``[map_source]`` table of the ``floorplan`` plugin).
 
     Scale/frame: ``px_per_m`` (pixels per metre of the image; None: `default_px_per_m` is
@@ -70,99 +99,61 @@ class FloorplanParams:
     and text removal), ``vlm`` (a VLM review through ``signloc.vlm``; off by default).
     """
 
-    px_per_m: float | None = None
-    default_px_per_m: float = 10.0
-    north_deg: float = 0.0
-    origin: tuple[float, float] = (0.0, 0.0)
-    z: float = 0.0
+    model_config = ConfigDict(extra="forbid", strict=True, validate_assignment=True)
+
+    px_per_m: Positive | None = None
+    default_px_per_m: Positive = 10.0
+    north_deg: Number = 0.0
+    origin: Annotated[tuple[Number, Number], Field(strict=False)] = (0.0, 0.0)
+    z: Number = 0.0
     floor: str = "F0"
     building: str | None = None
-    work_px_per_m: float = 20.0
+    work_px_per_m: Positive = 20.0
     max_pixels: int = 12_000_000
-    ink_threshold: int | None = None
-    walkable_color: Any = "auto"
-    color_tol: float = 40.0
-    wall_min_thickness_m: float = 0.15
-    wall_max_thickness_m: float = 0.6
-    door_width_m: float = 1.4
-    min_area_m2: float = 1.5
-    hole_fill_m2: float = 25.0
-    clutter_m: float = 0.8
-    spur_m: float = 1.0
-    simplify_m: float = 0.4
-    turn_deg: float = 35.0
-    snap_m: float = 1.0
-    link_max_m: float = 15.0
-    exterior_simplify_m: float = 0.5
-    outside_gap_m: float = 8.0
-    crop_span_m: float = 15.0
-    footprint_px: Any = None
-    outline_walls: Any = False
+    ink_threshold: Annotated[int, Field(ge=1, le=255)] | None = None
+    walkable_color: Annotated[Any, AfterValidator(_walkable_color)] = "auto"
+    color_tol: Positive = 40.0
+    wall_min_thickness_m: Number = 0.15
+    wall_max_thickness_m: Positive = 0.6
+    door_width_m: Positive = 1.4
+    min_area_m2: Positive = 1.5
+    hole_fill_m2: Number = 25.0
+    clutter_m: Number = 0.8
+    spur_m: Number = 1.0
+    simplify_m: Number = 0.4
+    turn_deg: Number = 35.0
+    snap_m: Number = 1.0
+    link_max_m: Positive = 15.0
+    exterior_simplify_m: Number = 0.5
+    outside_gap_m: Number = 8.0
+    crop_span_m: Number = 15.0
+    footprint_px: Annotated[Any, AfterValidator(_footprint)] = None
+    outline_walls: Literal[True, False, "auto"] = False
     stairs: bool = True
     lifts: bool = True
     stair_min_lines: int = 4
-    assume_doors: str = "labelled"
+    assume_doors: Literal["labelled", "all", "none"] = "labelled"
     ocr: bool = False
     ocr_plugin: str = "ppocr"
-    ocr_params: dict[str, Any] = field(default_factory=dict)
+    ocr_params: dict[str, Any] = Field(default_factory=dict)
     vlm: bool = False
-    vlm_params: dict[str, Any] = field(default_factory=dict)
+    vlm_params: dict[str, Any] = Field(default_factory=dict)
 
     @classmethod
     def from_dict(cls, params: dict[str, Any] | None) -> FloorplanParams:
         """Validate a parameter table (unknown keys and bad values name the key)."""
+        from signloc.validation import first_error, where
+
         params = dict(params or {})
-        names = {f.name: f for f in dataclasses.fields(cls)}
-        unknown = [k for k in params if k not in names]
+        unknown = [k for k in params if k not in cls.model_fields]
         if unknown:
             raise SignlocError(f"unknown floor-plan parameter {unknown[0]!r}; known: "
-                               f"{', '.join(sorted(names))}", key=f"map_source.{unknown[0]}")
-        p = cls(**params)
-        p.validate()
-        return p
-
-    def validate(self) -> None:
-        def bad(key: str, why: str):
-            raise SignlocError(why, key=f"map_source.{key}")
-
-        for k in ("default_px_per_m", "work_px_per_m", "wall_max_thickness_m", "door_width_m",
-                  "color_tol", "min_area_m2", "link_max_m"):
-            v = getattr(self, k)
-            if not isinstance(v, (int, float)) or not v > 0:
-                bad(k, f"must be a positive number, got {v!r}")
-        if self.px_per_m is not None and (not isinstance(self.px_per_m, (int, float))
-                                          or not self.px_per_m > 0):
-            bad("px_per_m", f"must be a positive number, got {self.px_per_m!r}")
-        for f in dataclasses.fields(self):  # every other numeric parameter: a number
-            v = getattr(self, f.name)
-            if (isinstance(f.default, (int, float)) and not isinstance(f.default, bool)
-                    and (isinstance(v, bool) or not isinstance(v, numbers.Real) or v != v)):
-                bad(f.name, f"must be a number, got {v!r}")
-        if self.ink_threshold is not None and (
-                isinstance(self.ink_threshold, bool) or not isinstance(self.ink_threshold, numbers.Real)
-                or not 0 < self.ink_threshold < 256):
-            bad("ink_threshold", f"must be in 1..255 (or unset: chosen from the image), "
-                                 f"got {self.ink_threshold!r}")
-        if isinstance(self.walkable_color, str) and self.walkable_color.lower() in ("auto", "none"):
-            pass
-        elif self.walkable_color is not None:
-            pre.parse_color(self.walkable_color, key="map_source.walkable_color")
-        if self.assume_doors not in ("labelled", "all", "none"):
-            bad("assume_doors", f"must be \"labelled\", \"all\" or \"none\", got {self.assume_doors!r}")
-        if self.footprint_px is not None:
-            try:
-                fp = np.asarray(self.footprint_px, np.float64)
-                if fp.ndim != 2 or fp.shape[1] != 2 or len(fp) < 3 or not np.isfinite(fp).all():
-                    raise ValueError
-            except (TypeError, ValueError):
-                bad("footprint_px", "must be a polygon [[x, y], ...] of at least 3 image "
-                                    f"pixels, got {self.footprint_px!r}")
-        if self.outline_walls not in (True, False, "auto"):
-            bad("outline_walls", f"must be true, false or \"auto\", got {self.outline_walls!r}")
-        if not (isinstance(self.origin, (list, tuple)) and len(self.origin) == 2
-                and all(isinstance(v, numbers.Real) and not isinstance(v, bool)
-                        for v in self.origin)):
-            bad("origin", f"must be [x, y], got {self.origin!r}")
+                               f"{', '.join(sorted(cls.model_fields))}", key=f"map_source.{unknown[0]}")
+        try:
+            return cls.model_validate(params)
+        except ValidationError as exc:
+            loc, problem = first_error(exc)
+            raise SignlocError(problem, key=f"map_source.{where(loc)}") from None
 
 
 def _spot_text(raster: pre.Raster, p: FloorplanParams, spotter) -> list:
