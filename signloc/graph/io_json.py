@@ -14,14 +14,24 @@ import gzip
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal, Required
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    StrictInt,
+    StrictStr,
+    TypeAdapter,
+    ValidationError,
+    with_config,
+)
+from typing_extensions import TypedDict
 
 from signloc.errors import SignlocError
 from signloc.graph.model import EDGE_KINDS, NODE_KINDS, NavGraph, dir8_between
 
 FORMAT_VERSION = 1
-_NODE_CORE = ("id", "kind", "pos")
-_EDGE_CORE = ("source", "target", "kind")
 
 
 def _open_text(path: Path, mode: str, gz: bool | None = None):
@@ -85,6 +95,47 @@ def read_json(path: str | Path) -> NavGraph:
     return from_dict(doc, path=path, text=text)
 
 
+Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+
+
+@with_config(ConfigDict(extra="allow"))
+class NodeItem(TypedDict, total=False):
+    """One node of the file: id, kind, position (2 or 3 numbers) and any attributes."""
+
+    id: Required[StrictInt | StrictStr]
+    kind: Required[Literal[NODE_KINDS]]
+    pos: Required[Annotated[list[Finite], Field(min_length=2, max_length=3)]]
+    category: StrictStr | None
+    aliases: list[StrictStr] | None
+
+
+@with_config(ConfigDict(extra="allow"))
+class EdgeItem(TypedDict, total=False):
+    """One edge of the file: its two node ids, kind, optional length (m) and attributes."""
+
+    source: Required[Any]
+    target: Required[Any]
+    kind: Required[Literal[EDGE_KINDS]]
+    length: Annotated[Finite, Field(ge=0)] | None
+
+
+class GraphDoc(BaseModel):
+    """The document: format version, meta, and the node and edge arrays (checked per item)."""
+
+    signloc_format: Annotated[StrictInt, Field(ge=1, le=FORMAT_VERSION)]
+    meta: dict[str, Any] | None = None
+    nodes: list[Any]
+    edges: list[Any]
+
+
+_NODES = TypeAdapter(list[NodeItem])
+_EDGES = TypeAdapter(list[EdgeItem])
+#: What a bad field must be, as the messages say it.
+_EXPECTED = {"id": "an integer or a string", "pos": "2 or 3 finite numbers",
+             "category": "a string", "aliases": "a list of strings",
+             "length": "a finite number >= 0"}
+
+
 def from_dict(doc: Any, path: Path | None = None, text: str | None = None) -> NavGraph:
     """Build a graph from the JSON document, validating every node and edge."""
 
@@ -92,72 +143,67 @@ def from_dict(doc: Any, path: Path | None = None, text: str | None = None) -> Na
         line = _line_of(text, array, i) if (text and array is not None) else None
         raise SignlocError(problem, path=path, line=line)
 
-    if not isinstance(doc, dict) or "signloc_format" not in doc:
-        fail("not a signloc graph (no 'signloc_format' field)")
-    version = doc["signloc_format"]
-    if not isinstance(version, int) or version > FORMAT_VERSION or version < 1:
-        fail(f"unsupported signloc_format {version!r} (this version reads 1..{FORMAT_VERSION})")
-    for key in ("nodes", "edges"):
-        if not isinstance(doc.get(key), list):
-            fail(f"missing or non-list field {key!r}")
-    meta = doc.get("meta") or {}
-    if not isinstance(meta, dict):
-        fail("'meta' must be an object")
-    graph = NavGraph(meta=meta)
+    head = _document(doc, fail)
+    nodes = _items(_NODES, head.nodes, "node", fail)
+    edges = _items(_EDGES, head.edges, "edge", fail)
+    graph = NavGraph(meta=head.meta or {})
     g = graph.g
-    for i, item in enumerate(doc["nodes"]):
-        if not isinstance(item, dict):
-            fail(f"node #{i} is not an object", "nodes", i)
-        missing = [k for k in _NODE_CORE if k not in item]
-        if missing:
-            fail(f"node #{i} is missing {', '.join(missing)}", "nodes", i)
-        nid = item["id"]
-        if not isinstance(nid, (int, str)) or isinstance(nid, bool):
-            fail(f"node #{i}: id must be an integer or a string, got {nid!r}", "nodes", i)
+    for i, item in enumerate(nodes):
+        nid, kind, pos = item.pop("id"), item.pop("kind"), item.pop("pos")
         if nid in g:
             fail(f"duplicate node id {nid!r}", "nodes", i)
-        if item["kind"] not in NODE_KINDS:
-            fail(f"node {nid!r}: unknown kind {item['kind']!r} (expected one of "
-                 f"{', '.join(NODE_KINDS)})", "nodes", i)
-        pos = item["pos"]
-        if (not isinstance(pos, list) or len(pos) not in (2, 3)
-                or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                           and math.isfinite(v) for v in pos)):
-            fail(f"node {nid!r}: pos must be 2 or 3 finite numbers, got {pos!r}", "nodes", i)
-        attrs = {k: v for k, v in item.items() if k not in _NODE_CORE}
-        cat = attrs.get("category")
-        if cat is not None and not isinstance(cat, str):
-            fail(f"node {nid!r}: category must be a string, got {cat!r}", "nodes", i)
-        aliases = attrs.get("aliases")
-        if aliases is not None and not (isinstance(aliases, list)
-                                        and all(isinstance(a, str) for a in aliases)):
-            fail(f"node {nid!r}: aliases must be a list of strings, got {aliases!r}", "nodes", i)
-        p = [float(v) for v in pos] + ([0.0] if len(pos) == 2 else [])
-        g.add_node(nid, kind=item["kind"], pos=p, **attrs)
-    for i, item in enumerate(doc["edges"]):
-        if not isinstance(item, dict):
-            fail(f"edge #{i} is not an object", "edges", i)
-        missing = [k for k in _EDGE_CORE if k not in item]
-        if missing:
-            fail(f"edge #{i} is missing {', '.join(missing)}", "edges", i)
-        u, v = item["source"], item["target"]
+        g.add_node(nid, kind=kind, pos=pos + [0.0] * (3 - len(pos)), **item)
+    for i, item in enumerate(edges):
+        u, v, kind = item.pop("source"), item.pop("target"), item.pop("kind")
         for end in (u, v):
             if end not in g:
                 fail(f"edge #{i} ({u!r} -> {v!r}) refers to unknown node {end!r}", "edges", i)
-        if item["kind"] not in EDGE_KINDS:
-            fail(f"edge #{i}: unknown kind {item['kind']!r} (expected one of "
-                 f"{', '.join(EDGE_KINDS)})", "edges", i)
-        attrs = {k: x for k, x in item.items() if k not in _EDGE_CORE}
-        length = attrs.get("length")
-        if length is None:
-            attrs["length"] = math.dist(g.nodes[u]["pos"], g.nodes[v]["pos"])
-        elif not isinstance(length, (int, float)) or isinstance(length, bool) or not (
-                math.isfinite(length) and length >= 0):
-            fail(f"edge #{i}: length must be a finite number >= 0, got {length!r}", "edges", i)
-        if "dir8" not in attrs and item["kind"] != "contains":
-            attrs["dir8"] = dir8_between(g.nodes[u]["pos"], g.nodes[v]["pos"])
-        g.add_edge(u, v, kind=item["kind"], **attrs)
+        if item.get("length") is None:
+            item["length"] = math.dist(g.nodes[u]["pos"], g.nodes[v]["pos"])
+        if "dir8" not in item and kind != "contains":
+            item["dir8"] = dir8_between(g.nodes[u]["pos"], g.nodes[v]["pos"])
+        g.add_edge(u, v, kind=kind, **item)
     return graph
+
+
+def _document(doc: Any, fail) -> GraphDoc:
+    if not isinstance(doc, dict) or "signloc_format" not in doc:
+        fail("not a signloc graph (no 'signloc_format' field)")
+    try:
+        return GraphDoc.model_validate(doc)
+    except ValidationError as exc:
+        key = exc.errors()[0]["loc"][0]
+        if key == "signloc_format":
+            fail(f"unsupported signloc_format {doc[key]!r} (this version reads 1..{FORMAT_VERSION})")
+        if key == "meta":
+            fail("'meta' must be an object")
+        fail(f"missing or non-list field {key!r}")
+    raise AssertionError  # fail() raised
+
+
+def _items(adapter: TypeAdapter, items: list[Any], what: str, fail) -> list[dict[str, Any]]:
+    """`items` validated by `adapter`; the first bad one fails naming its index and field."""
+    try:
+        return adapter.validate_python(items)
+    except ValidationError as exc:
+        err = exc.errors(include_url=False)[0]
+        i, field = err["loc"][0], (err["loc"][1:] or [None])[0]
+        fail(_item_problem(what, i, items[i], field, err["type"]), f"{what}s", i)
+    raise AssertionError
+
+
+def _item_problem(what: str, i: int, item: Any, field: Any, kind: str) -> str:
+    if not isinstance(item, dict):
+        return f"{what} #{i} is not an object"
+    if kind == "missing":
+        core = ("id", "kind", "pos") if what == "node" else ("source", "target", "kind")
+        return f"{what} #{i} is missing {', '.join(k for k in core if k not in item)}"
+    nid = item.get("id")
+    name = f"node {nid!r}" if what == "node" and field != "id" else f"{what} #{i}"
+    if field == "kind":
+        expected = NODE_KINDS if what == "node" else EDGE_KINDS
+        return f"{name}: unknown kind {item['kind']!r} (expected one of {', '.join(expected)})"
+    return f"{name}: {field} must be {_EXPECTED.get(field, 'valid')}, got {item.get(field)!r}"
 
 
 def _line_of(text: str, array: str, index: int) -> int | None:
