@@ -1,13 +1,13 @@
 """Sequence files (the localizer's input, docs/architecture.md §5) and result
 files (§6), JSON Lines.
 
-Every line is one of the typed event models (`SignEvent`, `ActionEvent`, `OdometryEvent`,
-`ImageEvent`: a pydantic union told apart by ``type``). `read_sequence` validates every
+Every line is one of the typed events (`SignEvent`, `ActionEvent`, `OdometryEvent`,
+`ImageEvent`: TypedDicts in a pydantic union told apart by ``type``). `read_sequence` validates every
 line and raises `SignlocError(path=, line=)` on bad input: a line that is not JSON, an
 unknown event type, unknown direction names, probabilities that are negative or all zero,
 non-finite or implausible odometry, a ``gt`` node that is not in the graph. Events come
-back as `Event` objects holding the typed model (``typed``) and a canonical dict
-(``data``) that the motion plugins receive as their ``event`` argument.
+back as `Event` objects holding the validated dict (``data``, typed as ``typed``) that the
+motion plugins receive as their ``event`` argument.
 """
 
 from __future__ import annotations
@@ -17,11 +17,11 @@ import os
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal, NotRequired
 
 from pydantic import (
     AfterValidator,
-    BaseModel,
+    BeforeValidator,
     Field,
     Strict,
     StrictInt,
@@ -29,8 +29,8 @@ from pydantic import (
     TypeAdapter,
     ValidationError,
     ValidationInfo,
-    model_validator,
 )
+from typing_extensions import TypedDict
 
 from signloc.directions import ALL, LOCATIONAL, distribution_vector, normalize_name
 from signloc.errors import SignlocError
@@ -77,11 +77,17 @@ def _gt_node(node: Any, info: ValidationInfo) -> Any:
     return node if graph is None else _resolve_node(node, graph)
 
 
-class GroundTruthField(BaseModel):
-    """``gt``: the node the robot stands at (checked against the graph when one is given)."""
+class GroundTruthItem(TypedDict):
+    """``gt``: the node the robot stands at (checked against the graph when one is given)
+    and its heading (rad, None when unknown)."""
 
     node: Annotated[StrictInt | StrictStr, AfterValidator(_gt_node)]
-    heading: Finite | None = None
+    heading: NotRequired[Finite | None]
+
+
+def _with_heading(gt: GroundTruthItem) -> GroundTruthItem:
+    gt.setdefault("heading", None)
+    return gt
 
 
 def _non_blank(label: str) -> str:
@@ -97,24 +103,21 @@ def _canonical_directions(dirs: dict[str, Any]) -> dict[str, float]:
     return {ALL[i]: float(p) for i, p in enumerate(vec) if p > 0}
 
 
-class CueField(BaseModel):
-    """One cue of a sign event: a label and its direction probabilities (normalized, names
-    canonical); ``{"direction": NAME}`` (the annotation form) means probability 1."""
+def _single_direction(raw: Any) -> Any:
+    """``{"direction": NAME}`` (the annotation form) means probability 1 for NAME."""
+    if isinstance(raw, dict) and raw.get("directions") is None and isinstance(raw.get("direction"), str):
+        return {**raw, "directions": {raw["direction"]: 1.0}}
+    return raw
 
-    label: Annotated[str, Strict(), AfterValidator(_non_blank)]
+
+class CueItem(TypedDict):
+    """One cue of a sign event: a label and its direction probabilities (normalized to sum
+    1, names canonical); ``raw`` (the text as read) and ``place`` (a node id) are optional."""
+
+    label: Annotated[StrictStr, AfterValidator(_non_blank)]
     directions: Annotated[dict[str, Any], AfterValidator(_canonical_directions)]
-    raw: Any = Field(None, exclude=True)
-    place: Any = Field(None, exclude=True)
-
-    @model_validator(mode="before")
-    @classmethod
-    def _single_direction(cls, raw: Any) -> Any:
-        if isinstance(raw, dict) and raw.get("directions") is None and isinstance(raw.get("direction"), str):
-            return {**raw, "directions": {raw["direction"]: 1.0}}
-        return raw
-
-    def cue(self) -> Cue:
-        return Cue(label=self.label, directions=self.directions, raw=self.raw, place=self.place)
+    raw: NotRequired[Any]
+    place: NotRequired[Any]
 
 
 def _move(name: str) -> str:
@@ -136,47 +139,68 @@ def _plausible(delta: list[float]) -> list[float]:
     return delta
 
 
-class _EventFields(BaseModel):
-    """Fields every event may carry: time stamp and ground truth. Unknown fields are ignored."""
-
-    type: str
-    t: Finite | None = None
-    gt: GroundTruthField | None = None
+Gt = Annotated[GroundTruthItem, AfterValidator(_with_heading)]
 
 
-class SignEvent(_EventFields):
-    """A sign seen by the robot: its cues (docs/architecture.md §5)."""
+class SignEvent(TypedDict):
+    """A sign seen by the robot: its cues (docs/architecture.md §5). Every event may carry
+    ``t`` (s) and ``gt``; unknown fields are dropped."""
 
     type: Literal["sign"]
-    cues: list[CueField]
+    cues: list[Annotated[CueItem, BeforeValidator(_single_direction)]]
+    t: NotRequired[Finite]
+    gt: NotRequired[Gt]
 
 
-class ActionEvent(_EventFields):
+class ActionEvent(TypedDict):
     """Topological motion: direction names walked (STRAIGHT, LEFT, UP, ...) and a turn (rad)."""
 
     type: Literal["action"]
-    moves: list[Annotated[str, Strict(), AfterValidator(_move)]] = []
-    turn: Finite = 0.0
+    moves: NotRequired[list[Annotated[StrictStr, AfterValidator(_move)]]]
+    turn: NotRequired[Finite]
+    t: NotRequired[Finite]
+    gt: NotRequired[Gt]
 
 
-class OdometryEvent(_EventFields):
+class OdometryEvent(TypedDict):
     """A metric odometry increment [forward, sideways, up (m), rotation (rad)]."""
 
     type: Literal["odometry"]
     delta: Annotated[list[Finite], AfterValidator(_plausible)]
+    t: NotRequired[Finite]
+    gt: NotRequired[Gt]
 
 
-class ImageEvent(_EventFields):
+class ImageEvent(TypedDict):
     """A camera frame to read signs from (a path relative to the sequence file)."""
 
     type: Literal["image"]
-    path: Annotated[str, Strict(), Field(min_length=1)]
+    path: Annotated[StrictStr, Field(min_length=1)]
+    t: NotRequired[Finite]
+    gt: NotRequired[Gt]
 
 
-#: One line of a sequence file: an event of one of the types, told apart by ``type``.
+def _action_defaults(ev: Any) -> Any:
+    if ev.get("type") == "action":
+        ev.setdefault("moves", [])
+        ev.setdefault("turn", 0.0)
+    return ev
+
+
+def _drop_null_t(obj: Any) -> Any:
+    """``"t": null`` and ``"gt": null`` mean no time stamp and no ground truth."""
+    if isinstance(obj, dict) and (obj.get("t", 0) is None or obj.get("gt", 0) is None):
+        return {k: v for k, v in obj.items() if not (k in ("t", "gt") and v is None)}
+    return obj
+
+
+#: One line of a sequence file: an event of one of the types, told apart by ``type``; the
+#: validated event is a plain dict (what motion models receive as ``event``).
 TypedEvent = SignEvent | ActionEvent | OdometryEvent | ImageEvent
 EVENT_TYPES: tuple[str, ...] = ("sign", "action", "odometry", "image")
-_EVENTS: TypeAdapter[TypedEvent] = TypeAdapter(Annotated[TypedEvent, Field(discriminator="type")])
+_EVENTS: TypeAdapter[TypedEvent] = TypeAdapter(
+    Annotated[TypedEvent, Field(discriminator="type"), BeforeValidator(_drop_null_t),
+              AfterValidator(_action_defaults)])
 
 
 @dataclass
@@ -184,9 +208,8 @@ class Event:
     """One validated line of a sequence file.
 
     ``index`` is the 0-based line number (the ``event`` field of results), ``line`` the
-    1-based one (for messages). ``data`` is the canonical event dict: direction names
-    normalized, numbers as floats. ``cues`` is filled for sign events. ``typed`` is the
-    event as its model (`SignEvent`, `ActionEvent`, `OdometryEvent`, `ImageEvent`).
+    1-based one (for messages). ``data`` is the canonical event dict (a `TypedEvent`:
+    direction names normalized, numbers as floats). ``cues`` is filled for sign events.
     """
 
     index: int
@@ -196,24 +219,20 @@ class Event:
     gt: GroundTruth | None = None
     t: float | None = None
     cues: list[Cue] = field(default_factory=list)
-    model: TypedEvent | None = field(
-        default=None, repr=False, compare=False)
 
     @property
     def typed(self) -> TypedEvent:
-        """The event as its typed model (validated from ``data`` when built without one)."""
-        if self.model is None:
-            self.model = _EVENTS.validate_python(self.data)
-        return self.model
+        """``data`` with its type: `SignEvent`, `ActionEvent`, `OdometryEvent` or `ImageEvent`."""
+        return self.data  # type: ignore[return-value]
 
 
 def parse_typed(obj: Any, graph: NavGraph | None = None) -> TypedEvent:
-    """Validate one decoded line into its event model (``gt`` nodes resolved in `graph`).
+    """Validate one decoded line into its event dict (``gt`` nodes resolved in `graph`).
 
     Raises ValueError with the problem (the reader adds file and line).
     """
     try:
-        return _EVENTS.validate_python(obj, context={"graph": graph})
+        return _EVENTS.validator.validate_python(obj, context={"graph": graph})
     except ValidationError as exc:
         raise ValueError(_event_problem(exc)) from None
 
@@ -231,15 +250,14 @@ def _event_problem(exc: ValidationError) -> str:
     return f"{what}: {text}"
 
 
-def event_parts(ev: TypedEvent) -> tuple[str, dict[str, Any], GroundTruth | None, float | None, list[Cue]]:
-    """(type, canonical data, gt, t, cues) of a typed event (the fields of `Event`)."""
-    data = ev.model_dump(exclude_none=True)
-    gt = None
-    if ev.gt is not None:
-        gt = GroundTruth(ev.gt.node, ev.gt.heading)
-        data["gt"] = {"node": gt.node, "heading": gt.heading}
-    cues = [c.cue() for c in ev.cues] if isinstance(ev, SignEvent) else []
-    return ev.type, data, gt, ev.t, cues
+def event_parts(ev: TypedEvent) -> tuple[str, dict[str, Any], GroundTruth | None, float | None,
+                                         list[Cue]]:
+    """(type, canonical data, gt, t, cues) of a validated event (the fields of `Event`)."""
+    g = ev.get("gt")
+    gt = None if g is None else GroundTruth(g["node"], g["heading"])
+    cues = [Cue(label=c["label"], directions=c["directions"], raw=c.get("raw"), place=c.get("place"))
+            for c in ev["cues"]] if ev["type"] == "sign" else []
+    return ev["type"], ev, gt, ev.get("t"), cues  # type: ignore[return-value]
 
 
 def parse_event(obj: Any, graph: NavGraph | None = None) -> tuple[str, dict[str, Any],
@@ -280,7 +298,7 @@ def iter_sequence(path: str | os.PathLike[str], graph: NavGraph | None = None) -
             model = parse_typed(obj, graph)
         except ValueError as exc:
             raise SignlocError(str(exc), path=Path(path), line=i + 1) from None
-        yield Event(i, i + 1, *event_parts(model), model=model)
+        yield Event(i, i + 1, *event_parts(model))
 
 
 def read_sequence(path: str | os.PathLike[str], graph: NavGraph | None = None) -> list[Event]:
