@@ -126,3 +126,40 @@ def test_tables_of_library_modules_are_known_in_a_fresh_process(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "0.4"
+
+
+def test_settings_tables_are_models_with_ranges(tmp_path):
+    """[filter] ranges and choices are checked when the file is loaded and by --set, naming
+    file and key; a table declared by a dict of defaults gets a model too."""
+    p = tmp_path / "f.toml"
+    for text, key, problem in [("[filter]\nconverged_mass = 2\n", "filter.converged_mass", "<= 1"),
+                               ("[filter]\ncombine = 'sum'\n", "filter.combine", "'geometric' or 'product'"),
+                               ("[filter]\nangle_bins = 1000\n", "filter.angle_bins", "power of two"),
+                               ("[filter]\nparticles = 2.0\n", "filter.particles", "expected int")]:
+        p.write_text(text)
+        with pytest.raises(SignlocError) as exc:
+            load_config(p)
+        assert f"{p}: {key}: " in str(exc.value) and problem in str(exc.value), str(exc.value)
+    cfg = load_config(None)
+    with pytest.raises(SignlocError, match=r"filter\.sigma: must be > 0, got -1"):
+        cfg.set("filter.sigma", -1)
+    cfg.set("filter.match_threshold", 0.9)  # cross-field checks wait for the whole table
+    cfg.set("filter.match_full_score", 0.95)
+    assert cfg.settings("filter").match_full_score == 0.95
+    assert cfg.settings("testsec").k == 3
+
+
+def test_filter_params_validate_like_the_config():
+    from signloc.localization.config import FILTER_DEFAULTS, filter_params
+
+    p = filter_params({"particles": 500, "sigma": 1})
+    assert p["particles"] == 500 and p["sigma"] == 1.0 and set(p) == set(FILTER_DEFAULTS)
+    assert p["prior_heading"] != p["prior_heading"]  # nan: unknown
+    for bad, words in [({"resample_ess": float("inf")}, "filter.resample_ess: must be a finite"),
+                       ({"prior_heading": float("-inf")}, "filter.prior_heading: must be finite"),
+                       ({"top_k": 0}, "filter.top_k: must be >= 1"),
+                       ({"nosuch": 1}, "filter.nosuch: unknown key"),
+                       ({"match_threshold": 0.9}, "filter: match_full_score (0.8) must be 0")]:
+        with pytest.raises(ValueError) as exc:
+            filter_params(bad)
+        assert words in str(exc.value), str(exc.value)

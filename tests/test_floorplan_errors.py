@@ -124,3 +124,21 @@ def test_graph_info_warns_when_the_scale_is_assumed(tmp_path, capsys):
     assert main(["graph", "info", r["image"]]) == 0
     err = capsys.readouterr().err
     assert "warning: scale assumed (10 px/m)" in err
+
+
+@pytest.mark.parametrize("params, words", [
+    ({"z": float("nan")}, "map_source.z: must be a number, got nan"),
+    ({"north_deg": True}, "map_source.north_deg: expected float, got bool"),
+    ({"ink_threshold": 300}, "map_source.ink_threshold: must be <= 255"),
+    ({"assume_doors": "some"}, "map_source.assume_doors: must be 'labelled', 'all' or 'none'"),
+    ({"outline_walls": "yes"}, "map_source.outline_walls: must be True, False or 'auto'"),
+    ({"origin": [1, "a"]}, "map_source.origin[1]: expected float"),
+    ({"footprint_px": [[0, 0], [1, 0]]}, "map_source.footprint_px: must be a polygon"),
+])
+def test_parameter_messages_name_the_key(params, words):
+    from signloc.mapping.floorplan import FloorplanParams
+
+    with pytest.raises(SignlocError) as exc:
+        FloorplanParams.from_dict(params)
+    assert words in str(exc.value), str(exc.value)
+    assert FloorplanParams.from_dict({"crop_span_m": float("inf"), "origin": [1, 2]}).origin == (1.0, 2.0)

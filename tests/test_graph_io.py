@@ -209,3 +209,34 @@ def test_geojson_opens_with_gdal(campus, tmp_path):
     assert df.crs is not None and df.crs.to_epsg() == 4326
     points = df[df["feature"] == "node"]
     assert len(points) == 604 and "label" in df.columns
+
+
+@pytest.mark.parametrize("mutate, message, line", [
+    (lambda d: d["nodes"][0].update(id=True), "node #0: id must be an integer or a string", 5),
+    (lambda d: d["nodes"][1].update(pos=[0, float("inf")]), "node 2: pos must be 2 or 3 finite numbers", 6),
+    (lambda d: d["nodes"][1].update(aliases=["a", 1]), "node 2: aliases must be a list of strings", 6),
+    (lambda d: d["edges"][0].update(length=-1), "edge #0: length must be a finite number >= 0", 9),
+    (lambda d: d["edges"][0].pop("source"), "edge #0 is missing source", 9),
+    (lambda d: d.update(meta=[1]), "'meta' must be an object", None),
+])
+def test_graph_items_are_validated_by_their_models(tmp_path, mutate, message, line):
+    doc = _graph_doc()
+    mutate(doc)
+    path = tmp_path / "bad.json"
+    _write(path, doc)
+    with pytest.raises(SignlocError) as exc:
+        load_graph(path)
+    assert message in exc.value.problem, exc.value.problem
+    assert exc.value.line == line
+
+
+def test_graph_attributes_survive_validation(tmp_path):
+    doc = _graph_doc()
+    doc["nodes"][0].update(category="room", aliases=["Lib"], level={"n": 2})
+    doc["edges"][0]["length"] = 3
+    path = tmp_path / "g.json"
+    _write(path, doc)
+    g = load_graph(path)
+    assert g.node(1)["aliases"] == ["Lib"] and g.node(1)["level"] == {"n": 2}
+    assert g.node(2)["pos"] == [1.0, 0.0, 0.0]
+    assert g.g.edges[1, 2]["length"] == 3 and "dir8" in g.g.edges[1, 2]

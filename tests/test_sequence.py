@@ -99,3 +99,33 @@ def test_result_writer_and_reader(tmp_path):
     p.write_text('{"node": 1}\n')
     with pytest.raises(SignlocError, match="integer event"):
         read_results(p)
+
+
+def test_events_are_typed_dicts_of_a_discriminated_union():
+    from signloc.sequence import EVENT_TYPES, parse_typed
+
+    ev = parse_typed({"type": "action", "moves": ["left"], "frame": 7})
+    assert ev == {"type": "action", "moves": ["LEFT"], "turn": 0.0}  # unknown fields dropped
+    ev = parse_typed({"type": "odometry", "delta": [1, 0, 0, 0], "t": None})
+    assert ev == {"type": "odometry", "delta": [1.0, 0.0, 0.0, 0.0]}
+    cue = parse_typed({"type": "sign", "cues": [{"label": "Lib", "direction": "left"}]})["cues"][0]
+    assert cue["directions"] == {"LEFT": 1.0}
+    assert EVENT_TYPES == ("sign", "action", "odometry", "image")
+
+
+@pytest.mark.parametrize("obj, message", [
+    ({"type": "odometry", "delta": [0, float("nan"), 0, 0]}, "odometry delta[1]: must be a finite number"),
+    ({"type": "odometry", "delta": ["1", 0, 0, 0]}, "odometry delta[0]: expected float, got str"),
+    ({"type": "odometry", "delta": [0, 0, 0, 1e9]}, "not plausible"),
+    ({"type": "action", "turn": True}, "action turn: expected float, got bool"),
+    ({"type": "sign", "cues": [{"label": " ", "directions": {"LEFT": 1}}]}, "cues[0].label: must be a non-empty"),
+    ({"type": "sign", "cues": [], "gt": {"node": 1.5}}, "gt.node: expected int or str, got float"),
+    ({"type": "image", "path": 3}, "image path: expected str"),
+    ([1], "an event must be a JSON object"),
+])
+def test_bad_events_name_the_field(obj, message):
+    from signloc.sequence import parse_event
+
+    with pytest.raises(ValueError) as exc:
+        parse_event(obj)
+    assert message in str(exc.value), str(exc.value)
