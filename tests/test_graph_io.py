@@ -126,6 +126,17 @@ def _write(path, doc):
                     for k, v in doc.items()) + "\n}\n")
 
 
+def _load_bad(tmp_path, mutate):
+    """(path, pytest ExceptionInfo) of loading the small graph changed by `mutate`."""
+    doc = _graph_doc()
+    mutate(doc)
+    path = tmp_path / "bad.json"
+    _write(path, doc)
+    with pytest.raises(SignlocError) as exc:
+        load_graph(path)
+    return path, exc
+
+
 @pytest.mark.parametrize("mutate, message, line", [
     (lambda d: d["nodes"][1].pop("pos"), "node #1 is missing pos", 6),
     (lambda d: d["nodes"][1].update(pos=["a", 0]), "pos must be 2 or 3 finite numbers", 6),
@@ -137,12 +148,7 @@ def _write(path, doc):
     (lambda d: d.pop("edges"), "missing or non-list field 'edges'", None),
 ])
 def test_corrupt_json_graphs_name_file_line_problem(tmp_path, capsys, mutate, message, line):
-    doc = _graph_doc()
-    mutate(doc)
-    path = tmp_path / "bad.json"
-    _write(path, doc)
-    with pytest.raises(SignlocError) as exc:
-        load_graph(path)
+    path, exc = _load_bad(tmp_path, mutate)
     assert message in exc.value.problem
     assert exc.value.path == str(path)
     if line is not None:
@@ -220,12 +226,7 @@ def test_geojson_opens_with_gdal(campus, tmp_path):
     (lambda d: d.update(meta=[1]), "'meta' must be an object", None),
 ])
 def test_graph_items_are_validated_by_their_models(tmp_path, mutate, message, line):
-    doc = _graph_doc()
-    mutate(doc)
-    path = tmp_path / "bad.json"
-    _write(path, doc)
-    with pytest.raises(SignlocError) as exc:
-        load_graph(path)
+    _, exc = _load_bad(tmp_path, mutate)
     assert message in exc.value.problem, exc.value.problem
     assert exc.value.line == line
 
