@@ -103,7 +103,7 @@ class NodeItem(TypedDict, total=False):
     """One node of the file: id, kind, position (2 or 3 numbers) and any attributes."""
 
     id: Required[StrictInt | StrictStr]
-    kind: Required[Literal[NODE_KINDS]]
+    kind: Required[Literal[NODE_KINDS]]  # type: ignore[valid-type]
     pos: Required[Annotated[list[Finite], Field(min_length=2, max_length=3)]]
     category: StrictStr | None
     aliases: list[StrictStr] | None
@@ -115,7 +115,7 @@ class EdgeItem(TypedDict, total=False):
 
     source: Required[Any]
     target: Required[Any]
-    kind: Required[Literal[EDGE_KINDS]]
+    kind: Required[Literal[EDGE_KINDS]]  # type: ignore[valid-type]
     length: Annotated[Finite, Field(ge=0)] | None
 
 
