@@ -148,12 +148,14 @@ def from_dict(doc: Any, path: Path | None = None, text: str | None = None) -> Na
     edges = _items(_EDGES, head.edges, "edge", fail)
     graph = NavGraph(meta=head.meta or {})
     g = graph.g
-    for i, item in enumerate(nodes):
+    for i, (raw, item) in enumerate(zip(head.nodes, nodes, strict=True)):
+        item = {k: item[k] for k in raw}  # the file's order of attributes (byte-stable saves)
         nid, kind, pos = item.pop("id"), item.pop("kind"), item.pop("pos")
         if nid in g:
             fail(f"duplicate node id {nid!r}", "nodes", i)
         g.add_node(nid, kind=kind, pos=pos + [0.0] * (3 - len(pos)), **item)
-    for i, item in enumerate(edges):
+    for i, (raw, item) in enumerate(zip(head.edges, edges, strict=True)):
+        item = {k: item[k] for k in raw}
         u, v, kind = item.pop("source"), item.pop("target"), item.pop("kind")
         for end in (u, v):
             if end not in g:
