@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 PYTEST_WORKERS ?= 2
 
-.PHONY: venv demo test bench lint campus clean browser
+.PHONY: venv demo test test-fast bench lint campus clean browser
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -32,6 +32,11 @@ browser:
 
 test: $(STAMP) browser
 	$(PY) -m pytest -q -n $(PYTEST_WORKERS) --durations=10
+
+# The quick loop while developing: everything but the tests marked slow (real plans, real
+# photos, the browser, the service, bags, held-out runs), under a minute on 2 cores.
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -n $(PYTEST_WORKERS) -m "not slow"
 
 bench: $(STAMP)
 	$(PY) -m benchmarks --out bench-out

@@ -37,6 +37,7 @@ def seq(tmp_path):
     return p
 
 
+@pytest.mark.slow
 def test_unwritable_outputs_are_bad_input(tmp_path, blocker, seq, capsys):
     bad = str(blocker / "out")
     cases = [
@@ -59,6 +60,7 @@ def test_unwritable_outputs_are_bad_input(tmp_path, blocker, seq, capsys):
     assert blocker.read_text() == "not a folder"
 
 
+@pytest.mark.slow
 def test_a_bad_plugin_name_is_found_before_the_old_results_are_touched(tmp_path, seq, capsys):
     out = tmp_path / "res.jsonl"
     assert main(["localize", "--sequence", str(seq), "--out", str(out)]) == 0

@@ -115,6 +115,7 @@ def test_plugin_paths_resolve_against_the_config_folder(tmp_path):
     assert parser.client.cache_dir == cfgdir / "vlm-cache"
 
 
+@pytest.mark.slow
 def test_tables_of_library_modules_are_known_in_a_fresh_process(tmp_path):
     import subprocess
     import sys

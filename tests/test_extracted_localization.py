@@ -11,6 +11,8 @@ from signloc.graph.load import load_graph
 from signloc.mapping.extracted_localization import compare
 from signloc.mapping.extraction_eval import match_nodes
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.mark.parametrize("seed, style", [(101, "venue"), (102, "lines")])
 def test_extracted_graph_localizes_like_the_truth(tmp_path, seed, style):

@@ -53,6 +53,7 @@ def test_bad_parameters():
         _src(px_per_m=-3)
 
 
+@pytest.mark.slow
 def test_optional_steps_fail_clearly_when_missing(tmp_path, monkeypatch):
     from signloc.mapping.render_plan import write_plan
 
@@ -65,6 +66,7 @@ def test_optional_steps_fail_clearly_when_missing(tmp_path, monkeypatch):
         _src(px_per_m=20, vlm=True).load(r["image"])
 
 
+@pytest.mark.slow
 def test_injected_spotter_gives_labels_and_erases_text(tmp_path):
     """Any object with spot() can be injected; its boxes label the rooms they fall in."""
     import json
@@ -100,6 +102,7 @@ def test_injected_spotter_gives_labels_and_erases_text(tmp_path):
     assert {"stairs", "lift"} <= cats
 
 
+@pytest.mark.slow
 def test_ppocr_labels_rendered_plan(tmp_path):
     pytest.importorskip("signloc_plugins.spotters.ppocr")
     import json
@@ -116,6 +119,7 @@ def test_ppocr_labels_rendered_plan(tmp_path):
     assert res["label_accuracy"] >= 0.8, res
 
 
+@pytest.mark.slow
 def test_graph_info_warns_when_the_scale_is_assumed(tmp_path, capsys):
     from signloc.cli import main
     from signloc.mapping.render_plan import write_plan

@@ -151,6 +151,7 @@ def test_stitched_ids_are_not_double_prefixed():
     assert namespaced("CMUQ/WW", "n1") == "CMUQ/WW:n1"
 
 
+@pytest.mark.slow
 def test_stitch_of_a_floorplan_graph_keeps_single_prefix(tmp_path):
     from signloc.mapping.floorplan import extract_floor
     from signloc.mapping.stitch import FloorPiece, place_floor
@@ -161,6 +162,7 @@ def test_stitch_of_a_floorplan_graph_keeps_single_prefix(tmp_path):
     assert all(str(n).count("CMUQ/WW") == 1 for n in out.g.nodes)
 
 
+@pytest.mark.slow
 def test_graph_convert_takes_the_scale_and_parameters(tmp_path):
     from signloc.cli import main
     from signloc.graph.io_json import read_json
@@ -324,6 +326,7 @@ def test_user_footprint_polygon_replaces_the_drawn_outline(tmp_path):
         extract_floor(opened, {**params, "footprint_px": [[0, 0], [1, 1]]})
 
 
+@pytest.mark.slow
 def test_real_plan_cropped_through_corridors_keeps_them(shared_data, tmp_path):
     """The Heidelberg storey cut at 60 % of its width (the crop runs through corridors):
     the truth's centre line inside the crop stays covered (0.96; 0.77 when the crop edge

@@ -6,6 +6,8 @@ import networkx as nx
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow
+
 PPM = 12.0  # pixels per metre assumed for the plan (finger corridors ~2.5 m wide)
 
 #: Wing regions in image pixels (col0, row0, col1, row1): ten fingers, library, audimax, hall.

@@ -11,6 +11,8 @@ import pytest
 from signloc.mapping.extraction_eval import wall_iou
 from signloc.mapping.floorplan import extract_floor
 
+pytestmark = pytest.mark.slow
+
 PLANS = {  # floor id in fp.json -> (image, px per metre from SOURCE.txt)
     302: ("f23ccf42b9c42bfe7c37a1fb7a1ea100e3d34596.png", 188.445),
     1058: ("2cb0cff60c42d1df4f4607b2ccb7570b0464f29e.png", 150.877),

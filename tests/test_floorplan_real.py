@@ -46,6 +46,7 @@ def results(shared_data):
 
 
 @pytest.mark.parametrize("name", sorted(FLOORS))
+@pytest.mark.slow
 def test_real_plan_regression_floor(results, name):
     r = results[name]
     assert "failed" not in r, r.get("failed")
@@ -121,6 +122,7 @@ def test_bench_writes_truth_graphs(tmp_path, shared_data):
     assert doc["nodes"] and "centreline_samples" in doc["meta"]
 
 
+@pytest.mark.slow
 def test_no_door_link_or_access_edge_through_a_wall_on_a_real_plan(shared_data):
     """TUM Zentralgebäude 7 (room-finder map): the access edges of rooms whose centre does
     not see a door, and door links over drawn strokes, used to cross walls (9 of them);
@@ -143,6 +145,7 @@ def test_no_door_link_or_access_edge_through_a_wall_on_a_real_plan(shared_data):
     assert len(reached) >= 0.5 * len(rooms)  # dropping stays the exception
 
 
+@pytest.mark.slow
 def test_wall_mask_is_the_pipelines(shared_data):
     """`wall_mask` (what the web editor checks edges against) gives the walls and walkable
     colour that `extract_floor` works with (no OCR), on a real venue map."""

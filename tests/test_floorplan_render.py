@@ -33,6 +33,7 @@ def test_ground_truth_graph_is_consistent(plans):
 
 
 @pytest.mark.parametrize("i", range(4))
+@pytest.mark.slow
 def test_rendered_plan_nodes_recovered(plans, i):
     r = plans[i]
     params = json.loads(open(r["params"]).read())
@@ -53,6 +54,7 @@ def test_rendered_plan_nodes_recovered(plans, i):
     assert np.allclose(back, pos)
 
 
+@pytest.mark.slow
 def test_overlay_drawn(plans, tmp_path):
     from signloc.mapping.floorplan.overlay import draw_overlay
 
@@ -108,6 +110,7 @@ def test_frame_flips_y_and_applies_north():
     assert np.allclose(f.geom(Point(0, -20)).coords[0], f.xy(np.array([[0.0, -20.0]]))[0])
 
 
+@pytest.mark.slow
 def test_jpeg_compressed_venue_map(plans, tmp_path):
     """JPEG noise and ringing must not split rooms or lose the corridor colour."""
     from PIL import Image
@@ -129,6 +132,7 @@ def test_scale_bar_label_values():
     assert scale_bar_value("Room 10") is None and scale_bar_value("10 min") is None
 
 
+@pytest.mark.slow
 def test_scale_read_from_a_scale_bar(tmp_path):
     """Without px_per_m, a "10 m" label beside a bar gives the scale (OCR injected)."""
     from signloc.types import TextBox

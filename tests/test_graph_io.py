@@ -24,6 +24,7 @@ def _same(a: NavGraph, b: NavGraph) -> None:
         assert b.g.edges[u, v] == d
 
 
+@pytest.mark.slow
 def test_json_graphml_json_round_trip_is_lossless(campus, tmp_path):
     save_graph(campus, tmp_path / "a.json")
     save_graph(load_graph(tmp_path / "a.json"), tmp_path / "b.graphml")
@@ -184,6 +185,7 @@ def test_missing_unknown_and_garbage_files(tmp_path, capsys):
     assert "unknown output format" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_convert_and_plot_commands(tmp_path, capsys):
     out = tmp_path / "campus.graphml"
     assert main(["graph", "convert", "campus", str(out)]) == 0
@@ -205,6 +207,7 @@ def test_written_json_is_gzip_when_asked(campus, tmp_path):
     assert not list(tmp_path.glob("*.tmp"))
 
 
+@pytest.mark.slow
 def test_geojson_opens_with_gdal(campus, tmp_path):
     """QGIS reads vector files through GDAL/OGR; so does pyogrio (via geopandas)."""
     gpd = pytest.importorskip("geopandas")

@@ -38,6 +38,8 @@ def test_bad_bytes_are_no_sign_named_by_the_upload(pipeline, tmp_path, monkeypat
     r = parse_bytes(pipeline, enc.tobytes(), "grey.png")
     assert ok and r.error is None and r.skipped == "shortlisted out: no text found"
 
+@pytest.mark.slow
+
 def test_bytes_and_file_give_the_same_result(campus, tmp_path):
     cfg = load_config(None)
     cfg.set("sign_parser.plugin", "offline")

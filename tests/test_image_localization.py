@@ -12,6 +12,8 @@ from signloc.graph.load import load_graph
 from signloc.sequence import write_sequence
 from signloc.simulate import simulate
 
+pytestmark = pytest.mark.slow
+
 
 def test_localize_image_events_with_the_offline_parser(tmp_path):
     pytest.importorskip("signloc_plugins.spotters.ppocr")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from signloc.cli import main
 from signloc.config import load_config
 from signloc.evaluation import evaluate_dirs, summarize
@@ -32,6 +34,7 @@ def test_realistic_action_sequences_converge(campus, tmp_path):
     assert sum(f is not None and f <= 3 for f in firsts) >= 7, firsts
 
 
+@pytest.mark.slow
 def test_odometry_sequences_converge(campus, tmp_path):
     paths = simulate_to_dir(campus, tmp_path, n=4, signs=5, noise="realistic", motion="odometry", seed=5)
     firsts = _run(campus, paths)
@@ -146,6 +149,7 @@ def test_image_events_use_the_sign_pipeline(campus, tmp_path, monkeypatch):
     assert main(["localize", "--sequence", str(seq), "--out", str(out)]) == 2
 
 
+@pytest.mark.slow
 def test_filter_table_is_known_in_a_fresh_process(tmp_path):
     """[filter] is registered by the localizer's module: `signloc localize --config` must
     import it before reading the config (a fresh interpreter has not imported it yet)."""

@@ -53,6 +53,7 @@ def test_eval_bad_input(tmp_path, capsys):
     assert "a.jsonl:1" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_demo_writes_table_results_and_figures(tmp_path, capsys):
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out), "--n", "2", "--signs", "3", "--seed", "3"]) == 0

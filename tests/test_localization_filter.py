@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from loc_graphs import plus_graph, two_floor_graph
 
 from signloc.localization import ParticleFilter
@@ -187,6 +188,7 @@ def test_motion_events_go_to_the_model_that_handles_their_type():
         raise AssertionError("an event type no model handles must be refused")
 
 
+@pytest.mark.slow
 def test_state_round_trip_continues_exactly_in_topometric_mode(campus):
     """get_state/set_state (the service's snapshots) carry every particle array, the flags,
     the generator and the jitter pool: a restored filter goes on exactly as the original."""

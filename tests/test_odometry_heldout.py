@@ -11,6 +11,8 @@ import pytest
 from benchmarks.heldout import HeldOut, first_localized, run_sequence, score
 from signloc.config import Config
 
+pytestmark = pytest.mark.slow
+
 
 def _near(graph, a, b) -> bool:
     return a == b or graph.g.has_edge(a, b) or graph.g.has_edge(b, a)

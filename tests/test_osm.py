@@ -44,6 +44,7 @@ def test_registered_and_picked_by_suffix():
     assert {".osm", ".osm.bz2", ".osm.gz", ".osm.xml"} <= set(reg.info("map_source", "osm").factory.suffixes)
 
 
+@pytest.mark.slow
 def test_campus_walking_graph_and_buildings():
     g = nu_graph()
     assert g.meta["crs"] == "EPSG:32616"  # UTM 16N: Evanston, IL
@@ -65,6 +66,9 @@ def test_campus_walking_graph_and_buildings():
         x, y, z = g.node(n)["pos"]
         assert 440_000 < x < 447_000 and 4_652_000 < y < 4_660_000 and z == 0.0
         assert isinstance(n, str) and n.startswith("osm:")
+
+
+@pytest.mark.slow
 
 
 def test_paths_bidirectional_walkable_and_kinds_by_degree():
@@ -128,6 +132,7 @@ def test_json_round_trip(tmp_path):
     assert h.meta["crs"] == "EPSG:32616"
 
 
+@pytest.mark.slow
 def test_monaco_downtown():
     g = load_graph(MONACO)
     assert g.meta["crs"] == "EPSG:32632"
@@ -203,6 +208,7 @@ def test_compressed_missing_node_and_garbage(tmp_path):
         load_graph(empty)
 
 
+@pytest.mark.slow
 def test_cli_reports_bad_osm_file(tmp_path):
     bad = tmp_path / "cut.osm"
     bad.write_bytes(NU_OSM.read_bytes()[:300_000])

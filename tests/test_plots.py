@@ -4,6 +4,7 @@ neither overlap nor leave their panel, the sign's cues on its panel."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from signloc.plot import draw_graph, finish_figure, floor_groups, new_figure, style_axes
 
@@ -21,6 +22,7 @@ def _check_axes(ax, renderer):
     return len(labels)
 
 
+@pytest.mark.slow
 def test_graph_figure_is_readable(campus, tmp_path):
     import matplotlib.pyplot as plt
 
@@ -58,6 +60,7 @@ def test_long_titles_wrap_inside_the_figure(campus, tmp_path):
     plt.close(fig)
 
 
+@pytest.mark.slow
 def test_demo_panels_print_the_cues_and_name_faded_floors(campus, tmp_path):
     import matplotlib.pyplot as plt
 

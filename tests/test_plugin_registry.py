@@ -238,6 +238,7 @@ def test_hooks_are_called_through_pluggy():
     assert "already registered" in reg.load_errors[-1]
 
 
+@pytest.mark.slow
 def test_a_third_party_distribution_declares_its_parameters(installed_example, tmp_path):  # noqa: F811
     res = _run(installed_example, "plugins", "--params", "textgraph")
     assert res.returncode == 0, res.stderr

@@ -114,6 +114,7 @@ def _run(site: Path, *args: str, env_extra: dict | None = None) -> subprocess.Co
                           env=env, cwd=site.parent)
 
 
+@pytest.mark.slow
 def test_third_party_map_source_without_core_change(installed_example, tmp_path):
     f = tmp_path / "tiny.tgraph"
     f.write_text(
@@ -138,6 +139,7 @@ def test_third_party_map_source_without_core_change(installed_example, tmp_path)
     assert f"{bad}:2:" in res.stderr and "Traceback" not in res.stderr
 
 
+@pytest.mark.slow
 def test_load_env_restricts_distributions(installed_example, tmp_path):
     f = tmp_path / "tiny.tgraph"
     f.write_text("node a intersection 0 0\n")

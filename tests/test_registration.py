@@ -52,6 +52,7 @@ def test_similarity_algebra():
     assert np.allclose(np.asarray(a.apply_geom(poly).exterior.coords)[:3], a.apply(pts[:3]))
 
 
+@pytest.mark.slow
 def test_osm_footprints_recovered_under_random_similarity_and_noise():
     rng = np.random.default_rng(11)
     ious = []
@@ -66,6 +67,7 @@ def test_osm_footprints_recovered_under_random_similarity_and_noise():
     assert float(np.median(ious)) >= 0.97
 
 
+@pytest.mark.slow
 def test_mirrored_plans_need_mirroring():
     rng = np.random.default_rng(5)
     g = nu_graph()
@@ -80,6 +82,7 @@ def test_mirrored_plans_need_mirroring():
     assert plain.iou < r.iou - 0.05  # without mirroring the shape cannot be matched
 
 
+@pytest.mark.slow
 def test_campus_floor_polygons_recovered(campus):
     rng = np.random.default_rng(2)
     floors = [wkt.loads(campus.node(f)["polygon"]) for f in campus.nodes("floor")]
@@ -120,6 +123,7 @@ def test_bad_polygons():
         register_polygons(shapely.LineString([(0, 0), (1, 1)]), shapely.box(0, 0, 1, 1))
 
 
+@pytest.mark.slow
 def test_partial_plan_needs_a_fixed_scale():
     """A plan covering 80 % of a building: with free scale a blown-up fit can beat the true
     placement on IoU; with the plan's scale fixed the placement is right (docs/mapping.md)."""

@@ -13,6 +13,8 @@ from runs import OFFLINE_CONFIG, campus_run, localize_reference, same
 
 from signloc.cli import main
 
+pytestmark = pytest.mark.slow
+
 pytest.importorskip("rosbags")
 
 

@@ -43,6 +43,7 @@ def _check_route(graph: NavGraph, w_rev: nx.DiGraph, targets: list) -> int:
     return int(reach.sum())
 
 
+@pytest.mark.slow
 def test_campus_routes_match_networkx_for_every_traversable_target(campus):
     w_rev = _walk_nx(campus).reverse(copy=True)
     targets = [n for n in campus.nodes(("intersection", "terminal"))]

@@ -14,7 +14,7 @@ from runs import OFFLINE_CONFIG, campus_run, localize_reference, same
 from signloc.client import Client, ServiceError
 from signloc.service.process import MAIN, ServiceProcess
 
-pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+pytestmark = [pytest.mark.slow, pytest.mark.filterwarnings("ignore::DeprecationWarning")]
 
 
 @pytest.fixture(scope="module")

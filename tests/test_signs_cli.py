@@ -6,11 +6,14 @@ import json
 import shutil
 from pathlib import Path
 
+import pytest
+
 from signloc.cli import main
 
 DATA = Path(__file__).resolve().parent / "data" / "signs"
 
 
+@pytest.mark.slow
 def test_eval_signs_cli_table_json_and_failures(tmp_path, capsys):
     lines = (DATA / "annotations.jsonl").read_text().splitlines()[:3]
     images = tmp_path / "imgs"
@@ -48,6 +51,7 @@ def test_eval_signs_bad_annotations(tmp_path, capsys):
     assert rc == 2 and "a.jsonl:2" in err
 
 
+@pytest.mark.slow
 def test_parse_sign_needs_no_graph(tmp_path, capsys, monkeypatch):
     """With no --graph (and no [graph] default in a config) no map is loaded: labels stay
     as read, nothing is shortlisted out; --graph snaps them to places; --no-graph wins
@@ -76,6 +80,7 @@ def test_parse_sign_needs_no_graph(tmp_path, capsys, monkeypatch):
     assert loaded == ["campus", "campus"]
 
 
+@pytest.mark.slow
 def test_parse_sign_cli(tmp_path, capsys):
     name = json.loads((DATA / "annotations.jsonl").read_text().splitlines()[0])["image"]
     assert main(["parse-sign", str(DATA / name)]) == 0

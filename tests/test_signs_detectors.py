@@ -44,6 +44,7 @@ def test_text_cluster_finds_panels_and_separates_signs():
     assert [t.text for t in small.texts] == ["NO SMOKING"]
 
 
+@pytest.mark.slow
 def test_text_cluster_on_rendered_scene():
     """Real OCR boxes of a committed image: the region covers the annotated panel."""
     import json
@@ -85,6 +86,7 @@ def _yolo_model(path: Path, rows: np.ndarray, size: int = 64) -> None:
     onnx.save(model, str(path))
 
 
+@pytest.mark.slow
 def test_onnx_detector_letterbox_scores_nms(tmp_path):
     from signloc_plugins.detectors.onnx_detector import OnnxDetector
 
@@ -137,6 +139,7 @@ def test_detector_plugins_registered():
     assert "ppocr" in reg.names("text_spotter") and "offline" in reg.names("sign_parser")
 
 
+@pytest.mark.slow
 def test_onnx_detector_from_config_relative_model(tmp_path, campus):
     """The onnx plugin through the config and the pipeline: model path relative to the
     config file; the pipeline parses the region it returns."""

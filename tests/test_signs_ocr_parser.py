@@ -40,6 +40,7 @@ def test_committed_set_is_small_and_annotated(truth):
         assert cues, name
 
 
+@pytest.mark.slow
 def test_ppocr_reads_rendered_signs_without_network(truth, monkeypatch):
     """Real det+rec models from the rapidocr wheel; any network connection would fail."""
     import cv2
@@ -62,6 +63,7 @@ def test_ppocr_reads_rendered_signs_without_network(truth, monkeypatch):
     assert spotter.spot(np.zeros((4, 4, 3), np.uint8)) == []
 
 
+@pytest.mark.slow
 def test_offline_parser_on_committed_signs(pipeline, truth):
     names = sorted(truth)[::3]  # 10 of the 30 (the benchmark runs them all)
     results = {}
@@ -89,6 +91,7 @@ def test_parse_sign_json_matches_design(pipeline, truth):
 
 
 @pytest.mark.parametrize("turn", [1, 3])
+@pytest.mark.slow
 def test_ppocr_reads_text_running_up_or_down(turn):
     """Lettering up or down a pillar (real_013: "Mensa" running upwards): the spotter reads
     it either way; with ``vertical`` off, text running one of the two ways is misread."""

@@ -59,6 +59,7 @@ def test_huge_image_is_downscaled(tmp_path):
     assert read_image(gray)[0].shape == (40, 50, 3)
 
 
+@pytest.mark.slow
 def test_pipeline_counts_bad_frames_as_no_sign(pipeline, tmp_path):
     import cv2
 

@@ -12,6 +12,8 @@ from signloc.labels import similarity
 from signloc.signs.evaluation import evaluate_folders, score_image, top_direction
 from signloc.signs.pipeline import SignPipeline
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def real(shared_data):

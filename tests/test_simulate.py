@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from loc_graphs import two_floor_graph
 
 from signloc.cli import main
@@ -119,6 +120,7 @@ def test_per_edge_odometry_and_kidnapping(campus):
         assert signs[1] > signs[0] + 1 and signs[3] > signs[2] + 1  # motion elsewhere
 
 
+@pytest.mark.slow
 def test_clean_per_edge_odometry_localizes_with_the_filter(campus):
     from signloc.config import Config
     from signloc.evaluation import heading_ok

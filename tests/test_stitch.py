@@ -56,6 +56,7 @@ def stitched():
     return osm, bid, graph, report
 
 
+@pytest.mark.slow
 def test_ids_namespaced_and_sources_kept(stitched):
     osm, bid, graph, report = stitched
     assert set(osm.g.nodes) <= set(graph.g.nodes)  # OSM ids kept as they were
@@ -137,6 +138,7 @@ def test_routing_from_outdoors_to_an_upper_floor_room(stitched):
     assert (dz >= -1e-9).all() and dz.max() == pytest.approx(4.0)
 
 
+@pytest.mark.slow
 def test_round_trip_and_plain_localizer_arrays(stitched, tmp_path):
     _, _, graph, _ = stitched
     out = tmp_path / "venue.json"
@@ -148,6 +150,7 @@ def test_round_trip_and_plain_localizer_arrays(stitched, tmp_path):
     assert (arr.walk_dz != 0).sum() >= 6  # the three vertical links, both ways
 
 
+@pytest.mark.slow
 def test_floor_without_entrance_uses_exterior_terminals_and_no_osm():
     _, _, Q = _building("Fisk Hall")
     P = _local(Q, theta=-0.4)
@@ -215,6 +218,7 @@ def _floor_subgraph(campus, floor: str, T: Similarity):
     return g
 
 
+@pytest.mark.slow
 def test_reference_campus_floors_restitched(campus):
     """COM3's two floors, scrambled into local frames, registered back onto their own
     exteriors and stitched: the stairs matched are the reference graph's own vertical links."""
@@ -252,6 +256,7 @@ def test_reference_campus_floors_restitched(campus):
     assert np.isfinite(route.dist[l1]).mean() > 0.9
 
 
+@pytest.mark.slow
 def test_connected_buildings_joined_by_an_explicit_link(campus):
     """COM2 and COM3 (separate floor plans, one level) are joined as in the reference."""
     rng = np.random.default_rng(8)

@@ -118,6 +118,7 @@ def test_manifest_syntax_error_names_line(venue_dir):
     assert e.value.path == str(p) and "TOML" in e.value.problem
 
 
+@pytest.mark.slow
 def test_build_venue_registers_and_stitches(venue_dir):
     res = build_venue(load_venue(_write(venue_dir, GOOD)))
     assert not res.failures
@@ -139,6 +140,7 @@ def test_build_venue_registers_and_stitches(venue_dir):
     assert s["floors"][0]["iou"] >= 0.95 and s["osm"]["crs"] == "EPSG:32616"
 
 
+@pytest.mark.slow
 def test_failed_floors_are_reported_and_the_rest_is_built(venue_dir, tmp_path, capsys):
     text = GOOD + """
 [[building.floor]]
@@ -193,6 +195,7 @@ origin = [0.0, 0.0]
     assert rc == 2 and not out.exists() and "nothing could be built" in err
 
 
+@pytest.mark.slow
 def test_invalid_manifest_exits_2_via_cli(venue_dir, tmp_path):
     p = _write(venue_dir, GOOD.replace("[venue]", "[venue]\nbogus = true"), "cli_bad.toml")
     r = subprocess.run([sys.executable, "-m", "signloc", "build-map", str(p), "--out",
@@ -222,6 +225,7 @@ rotation = 90.0
     assert g.node("building:Lab")["label"] == "Lab"
 
 
+@pytest.mark.slow
 def test_floor_plan_images_through_the_floorplan_plugin(venue_dir, tmp_path):
     pytest.importorskip("signloc_plugins.maps.floorplan")
     from signloc.registry import get_registry
@@ -259,6 +263,9 @@ def test_bad_osm_params_name_the_manifest_key(venue_dir):
     assert "turn_tolerance" in e.value.problem  # lists the accepted parameters
 
 
+@pytest.mark.slow
+
+
 def test_osm_only_venue(venue_dir, tmp_path, capsys):
     p = _write(venue_dir, '[venue]\nosm = "@OSM@"\nbuildings = "all"\n'
                '[osm_params]\nturn_tolerance = 1.0\n', "osm_only.toml")
@@ -291,6 +298,7 @@ level = 3
     assert sum(f.ok for f in res.floors) == 3 and res.graph is not None
 
 
+@pytest.mark.slow
 def test_registration_contradicting_hints_is_reported(venue_dir):
     half = Similarity(0.0, 0.5, 0, 0).apply_geom(_local(_footprint("Fisk Hall"), 0.8))
     save_graph(make_floor(half, name="L0"), venue_dir / "fisk_half.json")
@@ -342,6 +350,9 @@ register = false
     out = tmp_path / "g.json"
     assert main(["build-map", str(p), "--out", str(out), "--no-progress"]) == 2
     assert not out.exists()
+
+
+@pytest.mark.slow
 
 
 def test_floors_build_through_an_executor(venue_dir):

@@ -325,6 +325,7 @@ def test_server_ignoring_n_is_topped_up(server, make, crop):
     assert len(server.requests) == 10 and all("n" not in b for b in server.bodies()[5:])
 
 
+@pytest.mark.slow
 def test_repeated_requests_run_in_parallel_bounded(server, make, crop):
     server.refuse_n = Reply(400, {"error": {"message": "only one completion choice is allowed"}})
     server.delay = 0.3
@@ -368,6 +369,7 @@ def test_other_400_is_an_error(server, make, crop):
 
 # ----- cache ------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_cache_makes_reruns_free(server, make, crop, tmp_path, texts):
     server.set_contents([answer(("Mairie du Ier", "LEFT"))] * 2 + [answer(("Mairie du Ier", "STRAIGHT-LEFT"))])
     ctx = {"image_name": "french.jpg", "labels": LABELS}
@@ -643,6 +645,7 @@ def test_ocr_lines_go_into_the_prompt_with_their_boxes(server, make, crop, texts
     assert "- Mairie du Ier" in _prompt(server) and "[5, 10" not in _prompt(server)
 
 
+@pytest.mark.slow
 def test_hybrid_mode_checks_the_offline_cues_and_falls_back_to_them(server, make, shared_data, caplog):
     """Hybrid: the offline parser reads the real Paris finger-post first; the VLM sees its
     cues in the prompt and its answer is the result. A VLM that fails leaves the frame

@@ -354,6 +354,7 @@ def test_edit_command_prints_url_and_serves(tmp_path):
     (["edit", "{tmp}/new.json", "--plan", "{tmp}/bad.png", "--px-per-m", "10"], "not a readable image"),
     (["view", "--sequence", "{tmp}/none.jsonl", "--results", "{tmp}/none.jsonl"], "not found"),
 ])
+@pytest.mark.slow
 def test_bad_command_lines_exit_2(tmp_path, args, problem):
     (tmp_path / "bad.png").write_bytes(b"not an image")
     cmd = [a.replace("{tmp}", str(tmp_path)) for a in args]
@@ -362,6 +363,7 @@ def test_bad_command_lines_exit_2(tmp_path, args, problem):
     assert r.returncode == 2 and problem in r.stderr, r.stderr
 
 
+@pytest.mark.slow
 def test_venue_plans_lie_where_the_map_build_puts_the_floor(tmp_path):
     import numpy as np
     from PIL import Image
@@ -462,6 +464,7 @@ def test_viewer_shows_the_image_of_an_image_event(tmp_path, campus):
         assert c.get("/api/run/image/1").status_code == 404
 
 
+@pytest.mark.slow
 def test_viewer_shows_the_cues_the_pipeline_read_from_an_image(tmp_path, campus):
     """Rendered sign images read by the real pipeline inside `localize`: the particle file
     records each frame's cues, and the viewer serves them (recorded, re-run, or re-read)."""
@@ -526,6 +529,7 @@ def test_recorded_cues_that_are_malformed_name_file_and_line(tmp_path, campus):
     assert "parts.jsonl:1:" in str(exc.value)
 
 
+@pytest.mark.slow
 def test_viewer_shows_a_plan_behind_the_run(tmp_path):
     run, state = plan_view(tmp_path)
     with running(state) as url:
@@ -550,6 +554,7 @@ def test_viewer_shows_a_plan_behind_the_run(tmp_path):
     (["--plan", "{tmp}/plan.png", "--px-per-m", "-3"], "--px-per-m must be a positive"),
     (["--venue", "{tmp}/none.toml"], "none.toml"),
 ])
+@pytest.mark.slow
 def test_view_refuses_a_bad_plan_before_replaying(tmp_path, extra, problem):
     from PIL import Image
 
@@ -563,6 +568,7 @@ def test_view_refuses_a_bad_plan_before_replaying(tmp_path, extra, problem):
     assert "none.jsonl" not in r.stderr  # the plan is checked first
 
 
+@pytest.mark.slow
 def test_view_command_serves_a_run(tmp_path):
     run = campus_run(tmp_path, signs=3)
     proc = subprocess.Popen([sys.executable, "-m", "signloc", "view", "--sequence",
@@ -629,6 +635,7 @@ def test_wall_check_on_a_real_venue_plan(shared_data):
     assert (0, 1) not in flagged  # along the yellow corridor, past its lettering and rims
 
 
+@pytest.mark.slow
 def test_edit_refuses_a_port_in_use(tmp_path):
     import socket
 

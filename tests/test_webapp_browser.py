@@ -24,6 +24,8 @@ from tests.webapp_helpers import (
     running,
 )
 
+pytestmark = pytest.mark.slow
+
 
 def _shot(page, tmp_path: Path, name: str) -> bytes:
     png = page.screenshot()
