@@ -14,10 +14,10 @@ from typing import Any
 
 
 def main(out_dir: str | os.PathLike[str] = "bench-out", seeds=range(100, 106), n: int = 20) -> dict[str, Any]:
+    from signloc.eval.extracted_localization import compare
     from signloc.graph.load import load_graph
-    from signloc.mapping.extracted_localization import compare
     from signloc.mapping.floorplan import extract_floor
-    from signloc.mapping.render_plan import write_plan
+    from signloc.sim.render_plan import write_plan
 
     out = Path(out_dir) / "extracted_localization"
     out.mkdir(parents=True, exist_ok=True)

@@ -53,10 +53,10 @@ def _child(path: Path, params: dict) -> dict:
 
 
 def bench_rendered(out_dir: Path, seeds=range(100, 108), ocr: bool = False) -> dict:
+    from signloc.eval.extraction import evaluate, match_nodes
     from signloc.graph.load import load_graph
-    from signloc.mapping.extraction_eval import evaluate, match_nodes
     from signloc.mapping.floorplan import extract_floor
-    from signloc.mapping.render_plan import write_plan
+    from signloc.sim.render_plan import write_plan
 
     rows = []
     for seed in seeds:

@@ -17,12 +17,12 @@ from typing import Any
 
 def run(out_dir: Path, n: int = 20, signs: int = 5, noise: str = "realistic", seed: int = 7) -> dict[str, Any]:
     from signloc.config import load_config
-    from signloc.evaluation import score_sequence, summarize
+    from signloc.eval.localization import score_sequence, summarize
     from signloc.graph.load import load_graph
     from signloc.localization.run import Localizer
     from signloc.sequence import read_sequence, write_sequence
-    from signloc.signs.render import render_sequence_images
-    from signloc.simulate import simulate
+    from signloc.sim.render_signs import render_sequence_images
+    from signloc.sim.simulate import simulate
 
     graph = load_graph("campus")
     cfg = load_config(None)

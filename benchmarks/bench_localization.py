@@ -56,10 +56,10 @@ def _median_ms(fn, reps: int, setup=None, name: str | None = None) -> float:
 # ----- accuracy -----------------------------------------------------------------------------
 def accuracy(graph, n: int, noise: str, motion: str, seed: int = 100, stops: str = "any") -> dict[str, Any]:
     from signloc.config import load_config
-    from signloc.evaluation import score_sequence, summarize
+    from signloc.eval.localization import score_sequence, summarize
     from signloc.localization.run import Localizer
     from signloc.sequence import read_sequence
-    from signloc.simulate import simulate_to_dir
+    from signloc.sim.simulate import simulate_to_dir
 
     with tempfile.TemporaryDirectory() as tmp:
         paths = simulate_to_dir(graph, tmp, n=n, signs=5, noise=noise, motion=motion, seed=seed,
@@ -89,7 +89,7 @@ def kidnapping(graph, n: int = 10, motion: str = "actions", seed: int = 300,
     stop >= 60 m away. Counts runs with a converged wrong pose at the jump sign, and runs
     correct from the second sign after the jump on."""
     from signloc.config import load_config
-    from signloc.simulate import simulate
+    from signloc.sim.simulate import simulate
 
     seqs = simulate(graph, n, signs, "realistic", motion, seed=seed, kidnap=jump)
     return _kidnap_scores(graph, seqs, load_config(None), jump,
@@ -149,7 +149,7 @@ def heldout(graph, n: int = 30, seeds: tuple[int, ...] = (1, 2)) -> dict[str, An
 def speed(graph, reps: int = 200) -> dict[str, float]:
     from signloc.localization import ParticleFilter
     from signloc.registry import get_registry
-    from signloc.simulate import Simulator
+    from signloc.sim.simulate import Simulator
     from signloc.types import Cue
 
     sim = Simulator(graph, noise="clean", seed=5)

@@ -7,10 +7,10 @@ import tempfile
 from pathlib import Path
 
 from benchmarks.common import median_ms
-from signloc.graph.generate import street_grid
 from signloc.graph.io_json import read_json, write_json
 from signloc.graph.load import load_graph
 from signloc.sequence import read_sequence, write_sequence
+from signloc.sim.generate import street_grid
 
 N_EVENTS = 5000
 

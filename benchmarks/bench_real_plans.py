@@ -3,7 +3,7 @@
 Every plan of ``../shared/data/floorplans`` with a ``*.gt.json`` is extracted as a new user
 would: its known scale (``px_per_m``), ``ocr = true`` when the ``ppocr`` spotter is
 installed, defaults otherwise. The truth graph comes from
-`signloc.mapping.floorplan.truth.truth_graph` (``python -m benchmarks.bench_real_plans
+`signloc.eval.floorplan_truth.truth_graph` (``python -m benchmarks.bench_real_plans
 --write-truth DIR`` writes them as graph JSON). Per plan: room recall/precision, door
 recall, corridor coverage, edge recall, label accuracy, connectivity, edges through walls,
 longest link, wall-clock seconds; a plan that fails gives its one-line reason.
@@ -44,10 +44,10 @@ def plans(shared: Path = SHARED) -> list[dict]:
 def run_plan(plan: dict, ocr: bool, extra: dict | None = None) -> dict:
     """Extract one plan and score it (a failure is reported, not raised)."""
     from signloc.errors import SignlocError
+    from signloc.eval.floorplan_truth import read_gt, truth_graph
+    from signloc.eval.real_plans import evaluate_plan
     from signloc.mapping.floorplan import extract_floor
     from signloc.mapping.floorplan.preprocess import load_rgb
-    from signloc.mapping.floorplan.truth import read_gt, truth_graph
-    from signloc.mapping.real_plan_eval import evaluate_plan
 
     gt = read_gt(plan["gt"])
     truth = truth_graph(gt, labels_drawn=plan["labels_drawn"])
@@ -119,8 +119,8 @@ def main(out_dir: str | Path = "bench-out/real_plans", extra: dict | None = None
 
 def write_truth(out: Path) -> list[Path]:
     """Write every plan's truth graph as graph JSON (``<plan>.truth.json``)."""
+    from signloc.eval.floorplan_truth import read_gt, truth_graph
     from signloc.graph.load import save_graph
-    from signloc.mapping.floorplan.truth import read_gt, truth_graph
 
     out.mkdir(parents=True, exist_ok=True)
     written = []

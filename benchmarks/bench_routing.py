@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.common import TracedPeak, median_ms, peak_rss_mb
-from signloc.graph.generate import street_grid
 from signloc.graph.load import load_graph
+from signloc.sim.generate import street_grid
 
 
 def _per_target(graph, targets) -> dict:

@@ -22,7 +22,7 @@ import numpy as np
 from signloc.client import Client
 from signloc.graph.load import load_graph
 from signloc.service.process import ServiceProcess
-from signloc.simulate import simulate
+from signloc.sim.simulate import simulate
 
 
 def _stats(ms: list[float]) -> dict:
@@ -99,7 +99,7 @@ def _load(url: str, graph, sessions: int = 20, per_session: int = 200) -> dict:
 
 
 def _images(url: str, graph, tmp: Path) -> dict:
-    from signloc.signs.render import render_sequence_images
+    from signloc.sim.render_signs import render_sequence_images
 
     seq = simulate(graph, n=1, signs=8, motion="actions", seed=7)[0]
     frames = [e for e in render_sequence_images(seq, graph, tmp / "frames", seed=1) if e["type"] == "image"]

@@ -38,7 +38,7 @@ def _pipeline(graph: Any) -> Any:
 
 
 def _accuracy(pipe: Any, folder: Path) -> dict[str, Any]:
-    from signloc.signs.evaluation import evaluate, read_annotations
+    from signloc.eval.signs import evaluate, read_annotations
 
     truth = read_annotations(folder / "annotations.jsonl")
     results = {}
@@ -55,7 +55,7 @@ def _real_photos() -> dict[str, Any] | None:
     label filter) on the real photos of ../shared/data/signs (real_dev + easyocr_examples,
     22 photos). Targets (issue 8): cue precision ≥ 0.70, recall ≥ 0.70, sign accuracy ≥ 0.35."""
     from signloc.config import load_config
-    from signloc.signs.evaluation import evaluate_folders
+    from signloc.eval.signs import evaluate_folders
     from signloc.signs.pipeline import SignPipeline
 
     signs = ROOT.parent / "shared" / "data" / "signs"
@@ -81,8 +81,8 @@ def _sequence_images(pipe: Any, graph: Any, out: Path, n: int = 12) -> dict[str,
     """Round trip of `render_sequence_images`: sign events with cues on any campus label
     (as a simulator emits them) → 1280×720 images → the pipeline → the same cues?"""
     from signloc.directions import ALL
-    from signloc.signs.evaluation import evaluate
-    from signloc.signs.render import pick_labels, random_direction, render_sequence_images
+    from signloc.eval.signs import evaluate
+    from signloc.sim.render_signs import pick_labels, random_direction, render_sequence_images
 
     rng = np.random.default_rng(99)
     labels = sorted({str(graph.node(v)["label"]) for v in graph.labelled_nodes()})
@@ -119,7 +119,7 @@ def main(out_dir: str | os.PathLike[str], fresh: int = 60, frames: int = 12) -> 
     import cv2
 
     from signloc.graph.load import load_graph
-    from signloc.signs.render import render_dataset
+    from signloc.sim.render_signs import render_dataset
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -12,8 +12,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from signloc.graph.generate import street_grid
 from signloc.graph.io_json import write_json
+from signloc.sim.generate import street_grid
 from tests.webapp_helpers import campus_json, chromium_page, edit_state, running
 
 REPEAT = 5

@@ -1,4 +1,4 @@
-"""Held-out sequences: an independent generator, *not* `signloc.simulate`.
+"""Held-out sequences: an independent generator, *not* `signloc.sim.simulate`.
 
 Routing is its own (networkx Dijkstra on the walkable edges, directions from its own
 shortest-path trees), and so are the noise models, so that the localizer is not measured
@@ -267,7 +267,7 @@ def run_sequence(graph, config, events: list[dict], seed: int = 0) -> list[dict[
 
 def score(graph, events: list[dict], records: list[dict]) -> list[bool]:
     """Per-sign correctness (node and heading within π/4)."""
-    from signloc.evaluation import heading_ok
+    from signloc.eval.localization import heading_ok
 
     gts = [e["gt"] for e in events if e["type"] == "sign"]
     return [r["node"] == g["node"] and heading_ok(r["heading"], g["heading"])

@@ -7,8 +7,12 @@ wrapped to [-pi, pi). Sign directions are relative to the reader's heading.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from signloc.types import Cue
 
 #: The eight planar directions, in the order of increasing relative angle (index k -> k*pi/4).
 PLANAR: tuple[str, ...] = (
@@ -114,3 +118,8 @@ def distribution_vector(directions: dict[str, float]) -> np.ndarray:
     if total <= 0:
         raise ValueError("direction probabilities are all zero")
     return vec / total
+
+
+def top_direction(cue: Cue) -> str:
+    """The most probable direction of a cue."""
+    return ALL[int(np.argmax(distribution_vector(cue.directions)))]

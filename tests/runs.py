@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from signloc.sequence import write_sequence
-from signloc.simulate import simulate
+from signloc.sim.simulate import simulate
 
 #: The fields of a result record that must agree between two runs of the same events.
 SAME = ("event", "node", "heading", "x", "y", "z", "confidence", "converged")
@@ -19,7 +19,7 @@ def campus_run(graph: Any, out: Path, motion: str = "odometry", signs: int = 4, 
                dt: float = 0.5, photos: int = 2, t0: float = 0.0) -> tuple[list[dict[str, Any]], Path]:
     """A simulated run where every `photos`-th sign is a rendered photo (an image event), every
     event carries a timestamp ``t`` (``t0`` + ``dt`` apart); returns the events and the file."""
-    from signloc.signs.render import render_sequence_images
+    from signloc.sim.render_signs import render_sequence_images
 
     out.mkdir(parents=True, exist_ok=True)
     seq = simulate(graph, n=1, signs=signs, noise="realistic", motion=motion, seed=seed)[0]

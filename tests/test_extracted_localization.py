@@ -7,16 +7,16 @@ from pathlib import Path
 
 import pytest
 
+from signloc.eval.extracted_localization import compare
+from signloc.eval.extraction import match_nodes
 from signloc.graph.load import load_graph
-from signloc.mapping.extracted_localization import compare
-from signloc.mapping.extraction_eval import match_nodes
 
 
 @pytest.mark.parametrize("seed, style", [(101, "venue"), (102, "lines")])
 def test_extracted_graph_localizes_like_the_truth(tmp_path, seed, style):
     pytest.importorskip("signloc_plugins.spotters.ppocr")
     from signloc.mapping.floorplan import extract_floor
-    from signloc.mapping.render_plan import write_plan
+    from signloc.sim.render_plan import write_plan
 
     r = write_plan(tmp_path, seed, style)
     params = json.loads(Path(r["params"]).read_text())

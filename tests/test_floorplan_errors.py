@@ -54,7 +54,7 @@ def test_bad_parameters():
 
 
 def test_optional_steps_fail_clearly_when_missing(tmp_path, monkeypatch):
-    from signloc.mapping.render_plan import write_plan
+    from signloc.sim.render_plan import write_plan
 
     r = write_plan(tmp_path, 1, "lines")
     reg = get_registry()
@@ -71,7 +71,7 @@ def test_injected_spotter_gives_labels_and_erases_text(tmp_path):
 
     from signloc.graph.load import load_graph
     from signloc.mapping.floorplan import extract_floor
-    from signloc.mapping.render_plan import write_plan
+    from signloc.sim.render_plan import write_plan
     from signloc.types import TextBox
 
     r = write_plan(tmp_path, 2, "venue")
@@ -92,7 +92,7 @@ def test_injected_spotter_gives_labels_and_erases_text(tmp_path):
             return out
 
     ex = extract_floor(r["image"], params, spotter=Oracle())
-    from signloc.mapping.extraction_eval import evaluate
+    from signloc.eval.extraction import evaluate
 
     res = evaluate(ex.graph, truth)
     assert res["label_accuracy"] >= 0.85
@@ -104,10 +104,10 @@ def test_ppocr_labels_rendered_plan(tmp_path):
     pytest.importorskip("signloc_plugins.spotters.ppocr")
     import json
 
+    from signloc.eval.extraction import evaluate
     from signloc.graph.load import load_graph
-    from signloc.mapping.extraction_eval import evaluate
     from signloc.mapping.floorplan import extract_floor
-    from signloc.mapping.render_plan import write_plan
+    from signloc.sim.render_plan import write_plan
 
     r = write_plan(tmp_path, 3, "lines")
     params = json.loads(open(r["params"]).read())
@@ -118,7 +118,7 @@ def test_ppocr_labels_rendered_plan(tmp_path):
 
 def test_graph_info_warns_when_the_scale_is_assumed(tmp_path, capsys):
     from signloc.cli import main
-    from signloc.mapping.render_plan import write_plan
+    from signloc.sim.render_plan import write_plan
 
     r = write_plan(tmp_path, 102, "lines")
     assert main(["graph", "info", r["image"]]) == 0

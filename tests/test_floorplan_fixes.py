@@ -12,15 +12,15 @@ from signloc.errors import SignlocError
 
 
 def _rendered(tmp_path, seed=11, style="lines"):
-    from signloc.mapping.render_plan import write_plan
+    from signloc.sim.render_plan import write_plan
 
     r = write_plan(tmp_path, seed, style)
     return r, json.loads(open(r["params"]).read())
 
 
 def _score(ex, r):
+    from signloc.eval.extraction import evaluate
     from signloc.graph.load import load_graph
-    from signloc.mapping.extraction_eval import evaluate
 
     return evaluate(ex.graph, load_graph(r["graph"]), tol=1.5)
 
@@ -227,7 +227,7 @@ def test_nearest_point_before_any_attach():
 def _line_plan(tmp_path, seed=11):
     """A rendered one-corridor plan, its parameters, truth graph and drawn geometry."""
     from signloc.graph.load import load_graph
-    from signloc.mapping.render_plan import generate_plan, write_plan
+    from signloc.sim.render_plan import generate_plan, write_plan
 
     r = write_plan(tmp_path, seed, "lines", layout="line")
     params = json.loads(open(r["params"]).read())
@@ -328,9 +328,9 @@ def test_real_plan_cropped_through_corridors_keeps_them(shared_data, tmp_path):
     """The Heidelberg storey cut at 60 % of its width (the crop runs through corridors):
     the truth's centre line inside the crop stays covered (0.96; 0.77 when the crop edge
     counts as outside, as before the fix)."""
+    from signloc.eval.floorplan_truth import read_gt, truth_graph
+    from signloc.eval.real_plans import corridor_coverage
     from signloc.mapping.floorplan import extract_floor
-    from signloc.mapping.floorplan.truth import read_gt, truth_graph
-    from signloc.mapping.real_plan_eval import corridor_coverage
 
     d = shared_data / "floorplans" / "indoorgml_heidelberg_osm"
     gt = read_gt(d / "heidelberg_L1.gt.json")

@@ -8,7 +8,7 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from signloc.mapping.extraction_eval import wall_iou
+from signloc.eval.extraction import wall_iou
 from signloc.mapping.floorplan import extract_floor
 
 PLANS = {  # floor id in fp.json -> (image, px per metre from SOURCE.txt)

@@ -3,7 +3,7 @@
 Regression floors: each plan must extract (no failure) and keep at least the scores it
 reached when these tests were written (docs/floorplans.md lists the figures), with no
 extracted edge through a drawn wall. The truth graphs come from the plans' ``*.gt.json``
-by `signloc.mapping.floorplan.truth.truth_graph` (Heidelberg's is also committed).
+by `signloc.eval.floorplan_truth.truth_graph` (Heidelberg's is also committed).
 """
 
 from __future__ import annotations
@@ -57,8 +57,8 @@ def test_real_plan_regression_floor(results, name):
 
 
 def test_committed_truth_graph_is_reproducible(shared_data):
+    from signloc.eval.floorplan_truth import read_gt, truth_graph
     from signloc.graph.io_json import read_json
-    from signloc.mapping.floorplan.truth import read_gt, truth_graph
 
     gt = read_gt(shared_data / "floorplans" / "indoorgml_heidelberg_osm" / "heidelberg_L1.gt.json")
     fresh = truth_graph(gt, labels_drawn=True)
@@ -74,9 +74,9 @@ def test_truth_graph_content(shared_data):
     door the metric cannot tell from a jamb)."""
     import networkx as nx
 
+    from signloc.eval.real_plans import edges_through_walls, wall_ink
     from signloc.graph.io_json import read_json
     from signloc.mapping.floorplan.preprocess import load_rgb
-    from signloc.mapping.real_plan_eval import edges_through_walls, wall_ink
 
     g = read_json(DATA / "heidelberg_L1.truth.json")
     places = list(g.nodes("place"))
@@ -91,8 +91,8 @@ def test_truth_graph_content(shared_data):
 
 
 def test_metrics_of_truth_against_itself(shared_data):
+    from signloc.eval.real_plans import evaluate_plan
     from signloc.graph.io_json import read_json
-    from signloc.mapping.real_plan_eval import evaluate_plan
 
     g = read_json(DATA / "heidelberg_L1.truth.json")
     r = evaluate_plan(g, g)
@@ -126,9 +126,9 @@ def test_no_door_link_or_access_edge_through_a_wall_on_a_real_plan(shared_data):
     not see a door, and door links over drawn strokes, used to cross walls (9 of them);
     the final check of the graph (`FloorGraph.drop_wall_crossings`) drops them, measured
     against the image's own ink, not the pipeline's masks."""
+    from signloc.eval.real_plans import edges_through_walls, wall_ink
     from signloc.mapping.floorplan import extract_floor
     from signloc.mapping.floorplan.preprocess import load_rgb
-    from signloc.mapping.real_plan_eval import edges_through_walls, wall_ink
 
     path = shared_data / "floorplans" / "navigatum_roomfinder" / "rf228_zentralgebaeude7_EG.png"
     ppm = json.loads(path.with_name(path.stem + ".gt.json").read_text())["scale_px_per_m"]

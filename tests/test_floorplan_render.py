@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
+from signloc.eval.extraction import evaluate, match_nodes
 from signloc.graph.load import load_graph
-from signloc.mapping.extraction_eval import evaluate, match_nodes
 from signloc.mapping.floorplan import extract_floor
-from signloc.mapping.render_plan import generate_plan, plan_graph, write_plan
+from signloc.sim.render_plan import generate_plan, plan_graph, write_plan
 
 
 @pytest.fixture(scope="module")

@@ -10,12 +10,12 @@ import pytest
 from signloc.cli import main
 from signloc.graph.load import load_graph
 from signloc.sequence import write_sequence
-from signloc.simulate import simulate
+from signloc.sim.simulate import simulate
 
 
 def test_localize_image_events_with_the_offline_parser(tmp_path):
     pytest.importorskip("signloc_plugins.spotters.ppocr")
-    from signloc.signs.render import render_sequence_images
+    from signloc.sim.render_signs import render_sequence_images
 
     graph = load_graph("campus")
     seq = simulate(graph, n=1, signs=4, noise="clean", seed=11)[0]

@@ -6,10 +6,10 @@ import json
 
 from signloc.cli import main
 from signloc.config import load_config
-from signloc.evaluation import evaluate_dirs, summarize
-from signloc.localization.run import Localizer, heading_ok
+from signloc.eval.localization import evaluate_dirs, heading_ok, summarize
+from signloc.localization.run import Localizer
 from signloc.sequence import read_results, read_sequence
-from signloc.simulate import simulate_to_dir
+from signloc.sim.simulate import simulate_to_dir
 
 
 def _run(campus, paths):

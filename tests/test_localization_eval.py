@@ -8,7 +8,7 @@ import math
 import pytest
 
 from signloc.cli import main
-from signloc.evaluation import format_table, score_sequence, summarize
+from signloc.eval.localization import format_table, score_sequence, summarize
 
 
 def _est(node, heading):

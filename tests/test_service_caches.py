@@ -19,7 +19,7 @@ from signloc.errors import SignlocError
 from signloc.localization.filter import ParticleFilter
 from signloc.service.core import Service
 from signloc.service.pose import covariance
-from signloc.simulate import simulate
+from signloc.sim.simulate import simulate
 
 
 def test_sessions_sharing_the_warmed_caches_give_the_estimates_of_independent_filters(campus):

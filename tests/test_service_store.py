@@ -13,7 +13,7 @@ from signloc.config import load_config
 from signloc.errors import SignlocError
 from signloc.service.core import Service
 from signloc.service.store import Store
-from signloc.simulate import simulate
+from signloc.sim.simulate import simulate
 
 
 async def _feed(service: Service, sid: str, events: list[dict]) -> list[dict]:

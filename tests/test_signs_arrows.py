@@ -9,7 +9,7 @@ import pytest
 
 from signloc.directions import PLANAR
 from signloc.signs.arrows import angle_distribution, find_arrows
-from signloc.signs.render import arrow_polygon, direction_image_angle, draw_icon
+from signloc.sim.render_signs import arrow_polygon, direction_image_angle, draw_icon
 from signloc.types import TextBox
 
 

@@ -89,8 +89,8 @@ def test_parse_sign_cli(tmp_path, capsys):
 
 
 def test_render_signs_cli_and_sequence_images(tmp_path, campus, capsys):
-    from signloc.signs.evaluation import read_annotations
-    from signloc.signs.render import render_sequence_images
+    from signloc.eval.signs import read_annotations
+    from signloc.sim.render_signs import render_sequence_images
 
     assert main(["render-signs", "--out", str(tmp_path / "r"), "--n", "3", "--seed", "5", "--no-sign", "1"]) == 0
     truth = read_annotations(tmp_path / "r" / "annotations.jsonl")
@@ -113,7 +113,7 @@ def test_render_signs_cli_and_sequence_images(tmp_path, campus, capsys):
 def test_renderer_wraps_long_labels_and_annotates_exactly():
     import numpy as np
 
-    from signloc.signs.render import _wrap, render_panel, render_sign
+    from signloc.sim.render_signs import _wrap, render_panel, render_sign
 
     assert _wrap("Executive Education Room (Alpha) B1-27", 24) == ["Executive Education", "Room (Alpha) B1-27"]
     assert _wrap("COM 3", 24) == ["COM 3"]

@@ -52,7 +52,7 @@ def test_text_cluster_on_rendered_scene():
     from signloc_plugins.detectors.text_cluster import TextClusterDetector
     from signloc_plugins.spotters.ppocr import PPOCRSpotter
 
-    from signloc.signs.evaluation import read_annotations
+    from signloc.eval.signs import read_annotations
 
     lines = [json.loads(x) for x in (DATA / "annotations.jsonl").read_text().splitlines()]
     rec = next(r for r in lines if r["layout"] == "arrow-right")

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from signloc.config import load_config
+from signloc.eval.signs import evaluate, read_annotations
 from signloc.labels import similarity
-from signloc.signs.evaluation import evaluate, read_annotations
 
 DATA = Path(__file__).resolve().parent / "data" / "signs"
 

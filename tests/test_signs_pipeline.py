@@ -83,7 +83,7 @@ def test_pipeline_boxes_in_original_pixels(campus, tmp_path):
     """A frame larger than max_side is parsed downscaled; boxes come back in its pixels."""
     import cv2
 
-    from signloc.signs.evaluation import read_annotations
+    from signloc.eval.signs import read_annotations
 
     name = sorted(read_annotations(DATA / "annotations.jsonl"))[0]
     img = cv2.imread(str(DATA / name))

@@ -7,9 +7,9 @@ import json
 import pytest
 
 from signloc.config import load_config
+from signloc.eval.signs import evaluate_folders, score_image, top_direction
 from signloc.graph.model import NavGraph
 from signloc.labels import similarity
-from signloc.signs.evaluation import evaluate_folders, score_image, top_direction
 from signloc.signs.pipeline import SignPipeline
 
 
@@ -96,7 +96,7 @@ def test_rendered_finger_posts_with_distances_and_adverts():
     the directions, the distances stay out of the labels and the notice is no cue."""
     import numpy as np
 
-    from signloc.signs.render import ADVERTS, render_fingerpost
+    from signloc.sim.render_signs import ADVERTS, render_fingerpost
 
     cfg = load_config(None)
     cfg.set("text_spotter.threads", 1)
@@ -120,7 +120,7 @@ def test_rendered_circled_arrows(campus):
     """Signs whose arrows are cut out of filled disks, read with the campus graph."""
     import numpy as np
 
-    from signloc.signs.render import random_sign_cues, render_sign, sign_labels
+    from signloc.sim.render_signs import random_sign_cues, render_sign, sign_labels
 
     cfg = load_config(None)
     cfg.set("text_spotter.threads", 1)

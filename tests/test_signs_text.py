@@ -3,7 +3,7 @@ two-row names; and the error kinds of the sign evaluation."""
 
 from __future__ import annotations
 
-from signloc.signs.evaluation import score_image
+from signloc.eval.signs import score_image
 from signloc.signs.text import (
     continues,
     is_here_marker,

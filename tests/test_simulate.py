@@ -11,7 +11,7 @@ from signloc.cli import main
 from signloc.directions import ANGLE, DOWN, UP
 from signloc.localization.actions import ActionGraph
 from signloc.sequence import read_sequence
-from signloc.simulate import simulate, simulate_to_dir
+from signloc.sim.simulate import simulate, simulate_to_dir
 
 
 def test_reproducible_and_seeded(campus):
@@ -100,7 +100,7 @@ def test_cli_writes_valid_files(tmp_path, campus, capsys):
 
 
 def test_per_edge_odometry_and_kidnapping(campus):
-    from signloc.simulate import simulate
+    from signloc.sim.simulate import simulate
 
     a = campus.arrays()
     seqs = simulate(campus, n=3, signs=4, noise="clean", motion="odometry-edge", seed=2, kidnap=2)
@@ -121,10 +121,10 @@ def test_per_edge_odometry_and_kidnapping(campus):
 
 def test_clean_per_edge_odometry_localizes_with_the_filter(campus):
     from signloc.config import Config
-    from signloc.evaluation import heading_ok
+    from signloc.eval.localization import heading_ok
     from signloc.localization.run import Localizer
     from signloc.sequence import Event, parse_event
-    from signloc.simulate import simulate
+    from signloc.sim.simulate import simulate
 
     ok = 0
     for i, seq in enumerate(simulate(campus, n=4, signs=4, noise="clean", motion="odometry-edge",

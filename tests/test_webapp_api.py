@@ -367,8 +367,8 @@ def test_venue_plans_lie_where_the_map_build_puts_the_floor(tmp_path):
     from PIL import Image
     from shapely import wkt
 
-    from signloc.mapping.render_plan import write_plan
     from signloc.mapping.venue import build_venue, load_venue
+    from signloc.sim.render_plan import write_plan
     from signloc.webapp.plans import venue_plans
 
     r = write_plan(tmp_path, 101, "lines", px_per_m=20.0)

@@ -73,7 +73,7 @@ def campus_run(tmp: Path, signs: int = 5, seed: int = 3) -> dict[str, Path]:
     """Simulate one campus sequence and localize it, recording particle summaries."""
     from signloc.cli import main
     from signloc.graph.load import load_graph
-    from signloc.simulate import simulate_to_dir
+    from signloc.sim.simulate import simulate_to_dir
 
     seq = simulate_to_dir(load_graph("campus"), tmp / "seqs", n=1, signs=signs, seed=seed)[0]
     res, parts = tmp / "res.jsonl", tmp / "particles.jsonl"
@@ -102,9 +102,9 @@ def plan_run(tmp: Path) -> dict[str, Path]:
     from PIL import Image, ImageDraw
 
     from signloc.cli import main
-    from signloc.graph.generate import street_grid
     from signloc.graph.io_json import write_json
-    from signloc.simulate import simulate_to_dir
+    from signloc.sim.generate import street_grid
+    from signloc.sim.simulate import simulate_to_dir
 
     g = street_grid(6, 6, places=10, seed=0)
     for _, d in g.g.nodes(data=True):
@@ -148,8 +148,8 @@ def image_run(tmp: Path, signs: int = 2, seed: int = 11) -> dict:
     from signloc.cli import main
     from signloc.graph.load import load_graph
     from signloc.sequence import write_sequence
-    from signloc.signs.render import render_sequence_images
-    from signloc.simulate import simulate
+    from signloc.sim.render_signs import render_sequence_images
+    from signloc.sim.simulate import simulate
 
     graph = load_graph("campus")
     seq = simulate(graph, n=1, signs=signs, noise="clean", seed=seed)[0]

@@ -131,11 +131,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     from signloc.atomic import ensure_dir, write_text
     from signloc.cli.common import config_from_args
-    from signloc.evaluation import format_table, heading_ok, score_sequence, scores_json
+    from signloc.eval.localization import format_table, heading_ok, score_sequence, scores_json
     from signloc.graph.load import load_graph
     from signloc.localization.run import Localizer, particles_snapshot
     from signloc.sequence import ResultWriter, read_sequence
-    from signloc.simulate import simulate_to_dir
+    from signloc.sim.simulate import simulate_to_dir
 
     out = Path(args.out)
     seq_dir, res_dir, fig_dir = out / "sequences", out / "results", out / "figures"

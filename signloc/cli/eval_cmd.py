@@ -16,7 +16,7 @@ def add_parser(sub) -> None:
 
 def cmd_eval(args: argparse.Namespace) -> int:
     from signloc.atomic import check_writable, write_text
-    from signloc.evaluation import evaluate_dirs, format_table, scores_json
+    from signloc.eval.localization import evaluate_dirs, format_table, scores_json
 
     if args.json:
         check_writable(args.json, what="metrics")

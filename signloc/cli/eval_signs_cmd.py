@@ -38,7 +38,7 @@ def cmd_eval_signs(args: argparse.Namespace) -> int:
 
     from signloc.atomic import check_writable, write_text
     from signloc.cli.parse_sign_cmd import make_pipeline
-    from signloc.signs.evaluation import evaluate, read_annotations
+    from signloc.eval.signs import evaluate, read_annotations
 
     if not 0.0 <= args.label_threshold <= 1.0:
         raise SignlocError(f"--label-threshold must be in [0, 1], got {args.label_threshold}")

@@ -12,7 +12,7 @@ MAX_PX_PER_M = 200.0
 
 
 def add_parser(sub) -> None:
-    from signloc.mapping.render_plan import LAYOUTS, STYLES
+    from signloc.sim.render_plan import LAYOUTS, STYLES
 
     p = sub.add_parser("render-plan", help="draw synthetic floor plans with ground-truth graphs")
     p.add_argument("--out", required=True, help="folder to write plan_<seed>_<style>.png/.graph.json")
@@ -27,7 +27,7 @@ def add_parser(sub) -> None:
 
 
 def cmd_render_plan(args: argparse.Namespace) -> int:
-    from signloc.mapping.render_plan import LAYOUTS, STYLES, write_plan
+    from signloc.sim.render_plan import LAYOUTS, STYLES, write_plan
 
     styles = list(STYLES) if args.style == "all" else [args.style]
     for s in styles:

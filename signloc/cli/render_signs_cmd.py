@@ -24,7 +24,7 @@ def add_parser(sub) -> None:
 
 def cmd_render_signs(args: argparse.Namespace) -> int:
     from signloc.graph.load import load_graph
-    from signloc.signs.render import render_dataset
+    from signloc.sim.render_signs import render_dataset
 
     try:
         w, h = (int(v) for v in args.size.lower().split("x"))

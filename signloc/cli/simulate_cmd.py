@@ -30,7 +30,7 @@ def add_parser(sub) -> None:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     from signloc.graph.load import load_graph
-    from signloc.simulate import simulate_to_dir
+    from signloc.sim.simulate import simulate_to_dir
 
     if args.n < 1 or args.signs < 1:
         raise SignlocError("--n and --signs must be at least 1")

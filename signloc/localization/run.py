@@ -11,7 +11,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from signloc.errors import SignlocError
-from signloc.evaluation import heading_ok  # noqa: F401  (re-exported: tests and scripts use it)
 from signloc.localization.filter import ParticleFilter
 from signloc.sequence import Event
 

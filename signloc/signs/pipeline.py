@@ -291,8 +291,8 @@ class SignPipeline:
         front and its poster, on two faces of a cube sign, or part of it read again in a
         second region with the same direction, or a name of several words read again in
         a second copy of the sign): one cue per destination."""
+        from signloc.directions import top_direction
         from signloc.labels import normalize
-        from signloc.signs.evaluation import top_direction
 
         known = {normalize(c.label) for c in seen}
         earlier = [(set(normalize(c.label).split()), top_direction(c)) for c in seen]

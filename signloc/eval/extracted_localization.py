@@ -21,7 +21,7 @@ def localize_sequences(graph: NavGraph, paths: list[Path], truth: NavGraph,
     """Localize each sequence on `graph`; score against the ground truth in the files
     (node ids of `truth`). `to_truth` maps estimate nodes of `graph` to `truth` ids."""
     from signloc.config import load_config
-    from signloc.evaluation import score_sequence
+    from signloc.eval.localization import score_sequence
     from signloc.localization.run import Localizer
     from signloc.sequence import read_sequence
 
@@ -41,9 +41,9 @@ def compare(truth: NavGraph, extracted: NavGraph, n: int = 20, signs: int = 5,
             noise: str = "realistic", motion: str = "actions", seed: int = 0,
             tol: float = 1.5) -> dict[str, Any]:
     """Localization on the truth graph vs on the extracted graph for the same sequences."""
-    from signloc.evaluation import summarize
-    from signloc.mapping.extraction_eval import match_nodes
-    from signloc.simulate import simulate_to_dir
+    from signloc.eval.extraction import match_nodes
+    from signloc.eval.localization import summarize
+    from signloc.sim.simulate import simulate_to_dir
 
     to_truth = match_nodes(extracted, truth, tol)
     with tempfile.TemporaryDirectory() as tmp:

@@ -20,9 +20,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
-from signloc.directions import ALL, distribution_vector
+from signloc.directions import top_direction as top_direction  # re-exported
 from signloc.labels import normalize, similarity
 from signloc.signs.annotations import read_annotations as read_annotations  # re-exported
 from signloc.signs.text import label_forms
@@ -33,11 +31,6 @@ ERROR_KINDS: tuple[str, ...] = ("label not read", "direction wrong", "label wron
                                 "spurious")
 #: A parsed label this similar to an annotated one (but below the match threshold) is a misread.
 MISREAD_SIMILARITY = 0.5
-
-
-def top_direction(cue: Cue) -> str:
-    """The most probable direction of a parsed cue."""
-    return ALL[int(np.argmax(distribution_vector(cue.directions)))]
 
 
 @dataclass

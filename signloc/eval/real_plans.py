@@ -1,6 +1,6 @@
 """Quality of a floor-plan extraction against the ground truth of a *real* plan.
 
-The truth is a graph made by `signloc.mapping.floorplan.truth.truth_graph` (rooms, doors,
+The truth is a graph made by `signloc.eval.floorplan_truth.truth_graph` (rooms, doors,
 corridor centre lines or corridor points, in the extraction's frame). Metrics:
 
 * room recall / precision: truth rooms (stairs and lifts included) matched one-to-one
@@ -9,7 +9,7 @@ corridor centre lines or corridor points, in the extraction's frame). Metrics:
 * door recall: truth doors matched one-to-one to extracted portals within `door_tol` m;
 * corridor coverage: the share of truth centre-line samples (every metre) or corridor
   points within `cover_m` m of an extracted centre line;
-* edge recall (`extraction_eval.evaluate`), label accuracy of the matched, labelled rooms;
+* edge recall (`signloc.eval.extraction.evaluate`), label accuracy of the matched, labelled rooms;
 * connectivity: the share of truth rooms whose matched place lies in the largest walkable
   component of the extraction;
 * edges crossing walls: walkable edges whose straight segment runs over at least
@@ -160,7 +160,7 @@ def evaluate_plan(extracted: NavGraph, truth: NavGraph, image_rgb: np.ndarray | 
                   room_tol: float = 1.5, door_tol: float = 1.0, cover_m: float = 3.0,
                   node_tol: float = 1.5) -> dict[str, Any]:
     """All metrics of the module docstring as a dict (None where the truth has no such items)."""
-    from signloc.mapping.extraction_eval import evaluate
+    from signloc.eval.extraction import evaluate
 
     res: dict[str, Any] = {}
     rooms = room_matches(extracted, truth, room_tol)
