@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 import pytest
+from signloc_plugins.parsers.offline.arrows import angle_distribution, find_arrows
 
 from signloc.directions import PLANAR
-from signloc.signs.arrows import angle_distribution, find_arrows
 from signloc.sim.render_signs import arrow_polygon, direction_image_angle, draw_icon
 from signloc.types import TextBox
 
@@ -199,8 +199,7 @@ def test_finger_post_blade_points_by_its_shape():
     """A white blade with a pointed end and no arrow glyph: the point gives the direction;
     a rectangular plaque has none."""
     import cv2
-
-    from signloc.signs.arrows import blade_direction, segment
+    from signloc_plugins.parsers.offline.arrows import blade_direction, segment
 
     for pointing, want in (("left", math.pi), ("right", 0.0)):
         img = np.full((160, 420, 3), (200, 160, 90), np.uint8)  # sky
@@ -310,7 +309,7 @@ def test_glare_is_not_an_arrow():
 def test_a_run_of_unlike_glyphs_is_unread_text():
     """Glyphs set side by side like letters that point different ways (text the OCR did
     not read, real_004) are not arrows; a row of like chevrons stays."""
-    from signloc.signs.arrows import Arrow, drop_glyph_runs
+    from signloc_plugins.parsers.offline.arrows import Arrow, drop_glyph_runs
 
     def arrow(x, angle):
         return Arrow((x, 10.0, x + 20.0, 32.0), (x + 10.0, 21.0), angle, angle - math.pi / 2, 0.6)
@@ -369,8 +368,7 @@ def test_blade_tip_touching_clutter_still_points():
     """real_002: the last pixels of a small blade's tip run into something of the blade's
     colour off its middle line (a wire, a sign behind); the tip still counts as a point."""
     import cv2
-
-    from signloc.signs.arrows import blade_direction, segment
+    from signloc_plugins.parsers.offline.arrows import blade_direction, segment
 
     img = np.full((160, 420, 3), (200, 160, 90), np.uint8)  # sky
     cv2.fillPoly(img, [np.array([(60, 50), (360, 50), (390, 80), (360, 110), (60, 110)], np.int32)],

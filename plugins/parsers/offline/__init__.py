@@ -8,7 +8,7 @@ For one sign crop and the text lines spotted in it:
    labels in the context, only lines that fuzzy-match one are kept; without a graph,
    lines that are not destinations (numbers, prices, notices, adverts: `signloc.signs.text`)
    are dropped. "You are in ZONE F" gives a LOCATIONAL cue for "ZONE F";
-3. arrows: `signloc.signs.arrows.find_arrows` (shape analysis of the glyphs that are not
+3. arrows: `signloc_plugins.parsers.offline.arrows.find_arrows` (shape analysis of the glyphs that are not
    text) plus arrow and chevron characters the OCR read ("←", "‹", ">");
 4. association: each line takes the arrow nearest to its row (vertical gap first,
    horizontal distance as tie-break) not separated from it by a divider rule, so one
@@ -29,12 +29,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
-from signloc import hookimpl
-from signloc.directions import DOWN, LOCATIONAL, PLANAR, UP
-from signloc.labels import LabelIndex, normalize
-from signloc.plugin_params import Field, PluginParams
-from signloc.signs.arrows import (
+from signloc_plugins.parsers.offline.arrows import (
     Arrow,
     PanelColours,
     angle_distribution,
@@ -47,6 +42,11 @@ from signloc.signs.arrows import (
     text_arrows,
     text_height,
 )
+
+from signloc import hookimpl
+from signloc.directions import DOWN, LOCATIONAL, PLANAR, UP
+from signloc.labels import LabelIndex, normalize
+from signloc.plugin_params import Field, PluginParams
 from signloc.signs.text import (
     continues,
     is_here_marker,
@@ -310,7 +310,7 @@ class OfflineParser:
 
     @staticmethod
     def _blade(ln: _Text, crop: np.ndarray, seg: Any, context: dict[str, Any], f: float) -> Arrow | None:
-        """The line's finger-post blade as an arrow (`signloc.signs.arrows.blade_direction`),
+        """The line's finger-post blade as an arrow (`signloc_plugins.parsers.offline.arrows.blade_direction`),
         looked for in the whole frame when the pipeline gives it (a sign region's crop often
         cuts the blade's ends off)."""
         h = 2.0 * _Line(ln.members).half_height
