@@ -60,4 +60,4 @@ def test_the_scan_sees_offline_imports():
               "def f():\n    from ..sim import generate\n    from signloc import eval\n"
               "from signloc.signs import text\nimport signloc.simple\n")
     assert [line for line, _ in (x.split(": ") for x in _offending(source, "signloc.signs"))] == \
-        ["1", "2", "2", "4", "5"]
+        ["1", "2", "2", "4", "4", "5"]

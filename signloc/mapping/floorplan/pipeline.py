@@ -67,6 +67,13 @@ def _footprint(value: Any) -> Any:
     return value
 
 
+def _no_vlm(value: bool) -> bool:
+    if value:
+        raise ValueError("the floor-plan VLM review does not exist (vlm is kept only so older "
+                         "configs with vlm = false load); set vlm = false or leave it out")
+    return value
+
+
 class FloorplanParams(BaseModel):
     """Parameters of the extraction (the ``[map_source]`` table of the ``floorplan`` plugin).
 
@@ -102,8 +109,9 @@ class FloorplanParams(BaseModel):
     wall with a corridor get an assumed door: ``"labelled"`` (default: named rooms,
     stairs and lifts; when no text was read at all, every room), ``"all"`` or ``"none"`` —
     an unnamed closed box is more often a shaft or a void than a room with an undrawn door.
-    Optional steps: ``ocr`` (run the text spotter ``ocr_plugin`` with ``ocr_params``: labels
-    and text removal), ``vlm`` (a VLM review through ``signloc.vlm``; off by default).
+    Optional step: ``ocr`` (run the text spotter ``ocr_plugin`` with ``ocr_params``: labels
+    and text removal). ``vlm`` and ``vlm_params`` only load older configs: the VLM review
+    was never built, so ``vlm`` must be false.
     """
 
     model_config = ConfigDict(extra="forbid", strict=True, validate_assignment=True)
@@ -144,7 +152,7 @@ class FloorplanParams(BaseModel):
     ocr: bool = False
     ocr_plugin: str = "ppocr"
     ocr_params: dict[str, Any] = Field(default_factory=dict)
-    vlm: bool = False
+    vlm: Annotated[bool, AfterValidator(_no_vlm)] = False
     vlm_params: dict[str, Any] = Field(default_factory=dict)
 
     @classmethod
@@ -179,21 +187,6 @@ def _spot_text(raster: pre.Raster, p: FloorplanParams, spotter) -> list:
                 key="map_source.ocr") from None
     bgr = np.ascontiguousarray(raster.rgb[..., ::-1])
     return list(spotter.spot(bgr))
-
-
-def _vlm_review(graph: NavGraph, raster: pre.Raster, p: FloorplanParams) -> None:
-    """Hook for the optional VLM step (labelling symbols, removing clutter).
-
-    Needs the shared client `signloc.vlm`; this branch only provides the hook, so asking
-    for it without that module is refused with a clear message.
-    """
-    try:
-        import signloc.vlm  # noqa: F401
-    except ImportError:
-        raise SignlocError("vlm = true needs the shared VLM client (signloc.vlm), which is not "
-                           "installed; set vlm = false", key="map_source.vlm") from None
-    raise SignlocError("the floor-plan VLM review is not implemented yet (only its hook); "
-                       "set vlm = false", key="map_source.vlm")
 
 
 @dataclass
@@ -286,8 +279,6 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
         frame = Frame(q, float(p.north_deg), (float(p.origin[0]), float(p.origin[1])), float(p.z))
         graph, dropped = build_graph(
             FloorPieces(areas.seg, sk, lines, walls, trav, texts, stairs, doors), frame, p)
-        if p.vlm:
-            _vlm_review(graph, raster, p)
         _add_meta(graph, scale, walk, p, path, dropped)
     return Extraction(graph, raster, walls, lines, walk.mask, walk.color, areas.seg, trav, stairs,
                       texts, frame, clock.t)

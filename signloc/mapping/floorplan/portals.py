@@ -94,12 +94,6 @@ def find_doors(seg: Segmentation, px_per_m: float, wall_max_thickness_m: float,
     return doors
 
 
-def _bbox(rr, cc, shape, pad):
-    r0, r1 = max(0, rr.min() - pad), min(shape[0], rr.max() + pad + 1)
-    c0, c1 = max(0, cc.min() - pad), min(shape[1], cc.max() + pad + 1)
-    return (slice(r0, r1), slice(c0, c1))
-
-
 def find_stairs(lines: np.ndarray, px_per_m: float, min_lines: int = 4, window_m: float = 1.5,
                 stroke_m: float = 0.6, min_area_m2: float = 1.0,
                 allowed: np.ndarray | None = None, max_area_m2: float = 60.0,

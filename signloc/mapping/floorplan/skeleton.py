@@ -11,21 +11,12 @@ Coordinates are working pixels as (x = column, y = row).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import networkx as nx
 import numpy as np
 from scipy import ndimage as ndi
 
 _NB8 = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
-
-
-@dataclass
-class SkeletonGraph:
-    """`graph`: nx.MultiGraph; node attr ``xy`` (x, y), ``r`` (half-width, px); edge attr
-    ``line`` ((k, 2) float array of x/y from u to v) and ``length`` (px)."""
-
-    graph: nx.MultiGraph
 
 
 def skeletonize_mask(mask: np.ndarray) -> np.ndarray:
