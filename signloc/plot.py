@@ -8,6 +8,7 @@ with `finish_figure`, which places the pending labels once the layout is final.
 
 from __future__ import annotations
 
+import logging
 import math
 from pathlib import Path
 from typing import Any
@@ -15,6 +16,8 @@ from typing import Any
 import numpy as np
 
 from signloc.graph.model import NavGraph
+
+log = logging.getLogger(__name__)
 
 KIND_STYLE = {
     "intersection": dict(c="#1f77b4", s=6, marker="o", zorder=3),
@@ -64,15 +67,16 @@ def draw_graph(ax, graph: NavGraph, nodes: list[Any] | None = None, labels: bool
     for n in keep:
         d = graph.g.nodes[n]
         if d.get("polygon") and d["kind"] == "place":
-            try:
-                from shapely import wkt
+            from shapely import wkt
+            from shapely.errors import GEOSException
 
+            try:
                 geom = wkt.loads(d["polygon"])
                 for poly in getattr(geom, "geoms", [geom]):
                     x, y = poly.exterior.xy
                     ax.fill(x, y, color=POLYGON_COLOR, ec="#aaaaaa", lw=0.4, alpha=0.6 * alpha, zorder=1)
-            except Exception:
-                pass
+            except (GEOSException, TypeError, AttributeError) as exc:
+                log.warning("node %r: polygon not drawn, not a valid WKT area (%s)", n, exc)
     segs, vsegs = [], []
     for u, v, d in graph.g.edges(data=True):
         if u in keep and v in keep and graph.is_walkable_edge(u, v, d):

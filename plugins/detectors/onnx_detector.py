@@ -43,6 +43,15 @@ def letterbox(image: np.ndarray, size: tuple[int, int], color: int = 114) -> tup
     return out, scale, (float(px), float(py))
 
 
+
+def _ort_errors() -> tuple[type[BaseException], ...]:
+    """What onnxruntime raises: its own exception types (none shares a base but Exception)
+    and the standard ones its bindings translate to."""
+    from onnxruntime.capi import onnxruntime_pybind11_state as st
+
+    own = tuple(v for v in vars(st).values() if isinstance(v, type) and issubclass(v, Exception))
+    return own + (RuntimeError, OSError, ValueError, TypeError)
+
 class OnnxDetector:
     """Generic YOLO-style ONNX sign detector (user-supplied model).
 
@@ -105,7 +114,7 @@ class OnnxDetector:
                     try:
                         sess = ort.InferenceSession(str(self.model_path), sess_options=opts,
                                                     providers=["CPUExecutionProvider"])
-                    except Exception as exc:  # onnxruntime raises its own exception types
+                    except _ort_errors() as exc:
                         raise SignlocError(f"cannot load ONNX model: {exc}", path=self.model_path) from None
                     shape = sess.get_inputs()[0].shape
                     if self.input_size is None:
@@ -159,7 +168,7 @@ class OnnxDetector:
         x = np.ascontiguousarray(x.transpose(2, 0, 1)[None])
         try:
             out = sess.run(None, {sess.get_inputs()[0].name: x})[0]
-        except Exception as exc:
+        except _ort_errors() as exc:
             raise SignlocError(f"ONNX detector failed to run: {exc}", path=self.model_path) from None
         rows = self._rows(out)
         scores = self._scores(rows)

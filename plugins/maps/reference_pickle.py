@@ -9,6 +9,7 @@ model is documented in docs/formats.md ("The reference pickle").
 from __future__ import annotations
 
 import ast
+import logging
 import math
 import pickle
 import re
@@ -19,6 +20,8 @@ from signloc import hookimpl
 from signloc.errors import SignlocError
 from signloc.graph import NavGraph
 from signloc.plugin_params import Field, PluginParams
+
+log = logging.getLogger(__name__)
 
 _ALLOWED: dict[tuple[str, str], str] = {
     ("networkx.classes.digraph", "DiGraph"): "networkx.classes.digraph",
@@ -130,10 +133,12 @@ def _wkt(value: Any) -> str | None:
     if not s or s.upper().endswith("EMPTY"):
         return None
     from shapely import wkt
+    from shapely.errors import GEOSException
 
     try:
         return None if wkt.loads(s).is_empty else s
-    except Exception:
+    except GEOSException as exc:
+        log.warning("reference graph: polygon dropped, not valid WKT (%s)", exc)
         return None
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import struct
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -92,7 +93,7 @@ def image_bytes(msg: Any, msgtype: str) -> bytes:
 @contextlib.contextmanager
 def open_bag(path: str | Path) -> Iterator[Any]:
     """An open `rosbags` AnyReader (ROS 1 .bag, ROS 2 folder, bare .mcap or .db3)."""
-    from rosbags.highlevel import AnyReader
+    from rosbags.highlevel import AnyReader, AnyReaderError
 
     p = Path(path)
     if not p.exists():
@@ -100,7 +101,7 @@ def open_bag(path: str | Path) -> Iterator[Any]:
     try:
         reader = AnyReader([p], default_typestore=_typestore())
         reader.open()
-    except Exception as exc:  # rosbags raises several error types for unreadable bags
+    except (AnyReaderError, OSError) as exc:
         raise SignlocError(f"cannot read the bag: {exc}", path=p) from None
     try:
         yield reader
@@ -130,6 +131,8 @@ def _connections(reader: Any, topic: str | None, types: tuple[str, ...], what: s
 
 def bag_events(path: str | Path, image_topic: str | None, odom_topic: str | None) -> Iterator[BagEvent]:
     """Odometry increments and frames of a bag, in the bag's order."""
+    from rosbags.highlevel import AnyReaderError
+
     p = Path(path)
     with open_bag(p) as reader:
         odom = _connections(reader, odom_topic, (ODOMETRY,), "odometry", p)
@@ -142,7 +145,7 @@ def bag_events(path: str | Path, image_topic: str | None, odom_topic: str | None
         for conn, logtime, raw in reader.messages(connections=odom + cams):
             try:
                 msg = reader.deserialize(raw, conn.msgtype)
-            except Exception as exc:
+            except (AnyReaderError, struct.error, IndexError, KeyError, ValueError) as exc:
                 raise SignlocError(f"cannot decode a {conn.msgtype} message on {conn.topic}: {exc}",
                                    path=p) from None
             t = _stamp(msg, logtime)

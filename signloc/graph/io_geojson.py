@@ -12,6 +12,7 @@ counter-clockwise, holes clockwise).
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +21,8 @@ import numpy as np
 from signloc.errors import SignlocError
 from signloc.graph.io_json import _jsonable
 from signloc.graph.model import NavGraph
+
+log = logging.getLogger(__name__)
 
 
 def _transformer(crs: str | None):
@@ -46,6 +49,7 @@ def _placeless(graph: NavGraph) -> set[Any]:
 def to_geojson(graph: NavGraph) -> dict[str, Any]:
     import shapely
     from shapely import wkt
+    from shapely.errors import GEOSException
     from shapely.geometry import mapping
 
     tf = _transformer(graph.meta.get("crs"))
@@ -63,7 +67,8 @@ def to_geojson(graph: NavGraph) -> dict[str, Any]:
         if d.get("polygon"):
             try:
                 geom = wkt.loads(d["polygon"])
-            except Exception:
+            except (GEOSException, TypeError) as exc:
+                log.warning("node %r: polygon left out of the GeoJSON, not valid WKT (%s)", n, exc)
                 continue
             if tf is not None:
                 geom = shapely.transform(geom, tf)

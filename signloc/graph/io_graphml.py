@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from xml.etree import ElementTree
 
 import networkx as nx
 
@@ -59,7 +60,8 @@ def read_graphml(path: str | Path) -> NavGraph:
         g = nx.read_graphml(str(path))
     except FileNotFoundError:
         raise SignlocError("file not found", path=path) from None
-    except Exception as exc:  # ElementTree / networkx raise many kinds
+    except (ElementTree.ParseError, nx.NetworkXError, KeyError, ValueError, TypeError,
+            OSError) as exc:
         raise SignlocError(f"invalid GraphML: {exc}", path=path) from None
     try:
         json_keys = set(json.loads(g.graph.get("signloc_json_keys", "[]")))

@@ -53,14 +53,37 @@ def _to_pixels(graph: NavGraph) -> NavGraph | None:
     return out
 
 
+def _plan_image(image: Path) -> np.ndarray | None:
+    """The plan as 8-bit BGR for drawing under its graph, or None when OpenCV cannot read it."""
+    import cv2
+
+    try:
+        img = cv2.imread(str(image), cv2.IMREAD_UNCHANGED)
+        if img is not None and img.ndim == 2:
+            img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+        elif img is not None and img.shape[2] == 4:  # transparent plan: on white
+            a = img[:, :, 3:4].astype(np.float32) / 255.0
+            img = (img[:, :, :3] * a + 255.0 * (1 - a)).astype(np.uint8)
+        if img is not None and img.dtype != np.uint8:
+            img = cv2.convertScaleAbs(img, alpha=255.0 / max(float(img.max()), 1.0))
+    except cv2.error as exc:
+        log.warning("%s: plan not drawn under its graph, OpenCV cannot convert it (%s)", image, exc)
+        return None
+    if img is None:
+        log.warning("%s: plan not drawn under its graph, OpenCV cannot read it", image)
+    return img
+
+
 def _draw_exterior(ax, wkt_text: str | None, **style: Any) -> None:
     if not wkt_text:
         return
     from shapely import wkt
+    from shapely.errors import GEOSException
 
     try:
         geom = wkt.loads(wkt_text)
-    except Exception:
+    except (GEOSException, TypeError) as exc:
+        log.warning("floor outline not drawn, not valid WKT (%s)", exc)
         return
     for poly in getattr(geom, "geoms", [geom]):
         if poly.geom_type != "Polygon":
@@ -88,19 +111,7 @@ def plot_build(result, out_dir: Path) -> list[Path]:
             (".json", ".json.gz", ".graphml")) else None)
         pix = _to_pixels(fr.graph) if image else None
         if pix is not None:
-            try:
-                import cv2
-
-                img = cv2.imread(str(image), cv2.IMREAD_UNCHANGED)
-                if img is not None and img.ndim == 2:
-                    img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
-                elif img is not None and img.shape[2] == 4:  # transparent plan: on white
-                    a = img[:, :, 3:4].astype(np.float32) / 255.0
-                    img = (img[:, :, :3] * a + 255.0 * (1 - a)).astype(np.uint8)
-                if img is not None and img.dtype != np.uint8:
-                    img = cv2.convertScaleAbs(img, alpha=255.0 / max(float(img.max()), 1.0))
-            except Exception:
-                img = None
+            img = _plan_image(image)
         legend = legend_handles(vertical=False)
         if img is not None and pix is not None:
             ax.imshow(img[:, :, ::-1], zorder=0)

@@ -612,8 +612,10 @@ def _extract_floor(job: FloorJob, reg, fr: FloorResult) -> NavGraph | None:
     except SignlocError as exc:
         fr.problem = f"cannot read the floor: {exc}"
         return None
-    except Exception as exc:  # a map source failing on one plan must not stop the build
-        log.debug("floor %s/%s failed", b.name, f.name, exc_info=True)
+    except Exception as exc:
+        log.warning("floor %s/%s: the map source failed on %s (%s: %s); the build goes on "
+                    "without this floor", b.name, f.name, f.file, type(exc).__name__, exc)
+        log.debug("map source failure on %s", f.file, exc_info=True)
         fr.problem = (f"the map source failed on {f.file}: {type(exc).__name__}: {exc} "
                       "(run with SIGNLOC_DEBUG=1 -v -v for details)")
         return None
@@ -658,6 +660,8 @@ def _register_floor(job: FloorJob, fg: NavGraph, out: FloorOutcome):
 
 def _iou_registration(job: FloorJob, piece, footprint, fr: FloorResult):
     """`register_polygons` of the floor's exterior to the footprint, if good enough."""
+    from shapely.errors import GEOSException
+
     from signloc.mapping.registration import register_polygons
     from signloc.mapping.stitch import floor_polygon
 
@@ -669,8 +673,9 @@ def _iou_registration(job: FloorJob, piece, footprint, fr: FloorResult):
     try:
         r = register_polygons(poly, footprint, allow_mirror=f.mirror, allow_scale=not f.fix_scale,
                               prior_rotation=0.0 if _north_known(f) else None)
-    except Exception as exc:  # degenerate polygons (shapely/scipy errors): this floor only
-        log.debug("registration of %s failed", piece.key, exc_info=True)
+    except (GEOSException, ValueError, ArithmeticError) as exc:
+        log.warning("floor %s: registration failed on degenerate polygons (%s: %s); this floor "
+                    "is not placed", piece.key, type(exc).__name__, exc)
         fr.problem = f"registration failed: {type(exc).__name__}: {exc}"
         return None
     fr.iou = round(r.iou, 4)

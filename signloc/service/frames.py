@@ -85,8 +85,9 @@ class FramePool:
                 if pipeline is None:
                     pipeline = self.make_pipeline()
                 result: Any = parse_bytes(pipeline, item.data, item.name)
-            except Exception as exc:  # a broken plugin must not kill the thread
-                log.warning("frame %s failed: %s", item.name, exc)
+            except Exception as exc:
+                log.warning("frame %s failed (%s: %s); the worker goes on with the next frame",
+                            item.name, type(exc).__name__, exc)
                 result = exc
             assert self._loop is not None
             try:
@@ -99,8 +100,9 @@ class FramePool:
         reports why)."""
         try:
             return self.make_pipeline()
-        except Exception as exc:  # reported again, per frame, by the first frame's failure
-            log.warning("sign pipeline not ready at start: %s", exc)
+        except Exception as exc:
+            log.warning("sign pipeline not ready at start (%s: %s); each frame tries again and "
+                        "reports why", type(exc).__name__, exc)
             return None
 
     def _done(self, slot: Any, item: Any, result: Any) -> None:

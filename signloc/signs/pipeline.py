@@ -114,7 +114,7 @@ def decode_image(data: bytes, p: str | os.PathLike[str], max_pixels: int = 100_0
             raise SignlocError(f"image too large: more than {max_pixels} pixels "
                                "(decompression bomb?)", path=p) from None
         w = h = None  # the configured limit is higher than PIL's: OpenCV's applies
-    except Exception:
+    except (OSError, ValueError):  # PIL's UnidentifiedImageError is an OSError
         w = h = None  # not a format PIL knows: let OpenCV try
     if w is not None and h is not None:
         if w <= 0 or h <= 0:
@@ -228,8 +228,10 @@ class SignPipeline:
         except SignlocError as exc:  # a plugin's bad config or a failing service
             res.error = res.skipped = f"{res.image}: {exc.format()}"
             res.signs, res.cues = [], []
-        except Exception as exc:  # a plugin bug must not end a long run: count the frame
-            log.debug("sign pipeline failed on %s", res.image, exc_info=True)
+        except Exception as exc:
+            log.warning("sign pipeline failed on %s (%s: %s); a plugin error ends only this "
+                        "frame, which gives no cues", res.image, type(exc).__name__, exc)
+            log.debug("sign pipeline failure on %s", res.image, exc_info=True)
             res.error = res.skipped = f"{res.image}: sign pipeline failed: {type(exc).__name__}: {exc}"
             res.signs, res.cues = [], []
 

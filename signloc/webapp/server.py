@@ -8,6 +8,7 @@ run images) or fixed (the opened graph, ``--out``): no request carries a path.
 from __future__ import annotations
 
 import asyncio
+import logging
 import secrets
 import threading
 from dataclasses import dataclass, field
@@ -24,6 +25,8 @@ from starlette.staticfiles import StaticFiles
 from signloc.webapp.plans import Plan
 from signloc.webapp.replay import Replay
 from signloc.webapp.session import EditError, EditSession, SaveConflict, layer_of
+
+log = logging.getLogger(__name__)
 
 TOKEN_HEADER = "x-signloc-token"
 COOKIE = "signloc_token"
@@ -74,10 +77,12 @@ def _rings(wkt_text: Any) -> list[list[list[float]]] | None:
     if not isinstance(wkt_text, str) or not wkt_text:
         return None
     from shapely import wkt
+    from shapely.errors import GEOSException
 
     try:
         geom = wkt.loads(wkt_text)
-    except Exception:
+    except GEOSException as exc:
+        log.warning("polygon not shown, not valid WKT (%s)", exc)
         return None
     out = []
     for g in getattr(geom, "geoms", [geom]):
@@ -140,7 +145,7 @@ def _error(exc: Exception, status: int) -> JSONResponse:
 async def _body(request: Request) -> dict[str, Any]:
     try:
         body = await request.json()
-    except Exception:
+    except ValueError:  # json.JSONDecodeError and UnicodeDecodeError
         raise EditError("the request body must be JSON") from None
     if not isinstance(body, dict):
         raise EditError("the request body must be a JSON object")

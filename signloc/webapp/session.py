@@ -281,10 +281,11 @@ class EditSession:
             raise EditError(f"aliases must be a list of strings or null, got {al!r}")
         if attrs.get("polygon"):
             from shapely import wkt
+            from shapely.errors import GEOSException
 
             try:
                 geom = wkt.loads(attrs["polygon"])
-            except Exception as exc:
+            except (GEOSException, TypeError) as exc:
                 raise EditError(f"polygon is not valid WKT: {exc}") from None
             if geom.geom_type in ("Polygon", "MultiPolygon") and not geom.is_valid:
                 from shapely.validation import explain_validity

@@ -154,6 +154,7 @@ def parse_answer(text: str) -> SampleCues | None:
                 return cues
         cues = _cues_from_lines(text) if isinstance(text, str) else []
         return cues or None
-    except Exception as exc:  # belt and braces: a model's answer must never crash a run
-        log.debug("could not parse a VLM answer (%s: %s)", type(exc).__name__, exc)
+    except Exception as exc:
+        log.warning("could not parse a VLM answer (%s: %s); the sign gives no cues, the run "
+                    "goes on", type(exc).__name__, exc)
         return None

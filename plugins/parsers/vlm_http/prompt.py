@@ -4,6 +4,7 @@ and the offline parser's draft cues in hybrid mode."""
 from __future__ import annotations
 
 import json
+import logging
 from collections.abc import Iterable, Mapping
 from typing import Any
 
@@ -11,6 +12,8 @@ import numpy as np
 
 from signloc.labels import normalize
 from signloc.types import Cue, TextBox
+
+log = logging.getLogger(__name__)
 
 DEFAULT_INSTRUCTIONS = """\
 The image shows a navigational (wayfinding) sign. List every destination named on the \
@@ -107,7 +110,8 @@ def reading_order(texts: list[TextBox], scale: float | None = None) -> list[str]
             continue
         try:
             x0, y0, x1, y1 = (float(v) for v in t.bbox)
-        except Exception:
+        except (TypeError, ValueError, AttributeError) as exc:
+            log.warning("OCR line %r has no usable box (%s); listed without its place", s, exc)
             x0 = y0 = x1 = y1 = 0.0
         text = " ".join(s.split())
         if scale is not None:
