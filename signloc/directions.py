@@ -1,6 +1,6 @@
 """The direction vocabulary of signs and the 8-way quantization of angles.
 
-Conventions (DESIGN.md §3): heading 0 faces +x (east), counter-clockwise positive,
+Conventions (docs/architecture.md §3): heading 0 faces +x (east), counter-clockwise positive,
 wrapped to [-pi, pi). Sign directions are relative to the reader's heading.
 """
 

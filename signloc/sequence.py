@@ -332,12 +332,12 @@ def write_jsonl(path: str | os.PathLike[str], records: Iterable[dict[str, Any]])
 
 
 def write_sequence(path: str | os.PathLike[str], events: Iterable[dict[str, Any]]) -> None:
-    """Write a sequence file: one event dict per line (the format of DESIGN.md §5)."""
+    """Write a sequence file: one event dict per line (the format of docs/architecture.md §5)."""
     write_jsonl(path, events)
 
 
 class ResultWriter:
-    """Writes the result file of DESIGN.md §6 line by line, atomically: the lines go to a
+    """Writes the result file of docs/architecture.md §6 line by line, atomically: the lines go to a
     temporary file beside `path` that replaces `path` when the writer closes without an
     error (an existing file survives a failed run). A path that cannot be written is a
     `SignlocError` at construction, before any work."""

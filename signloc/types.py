@@ -34,7 +34,7 @@ class SignRegion:
 
 @dataclass
 class Cue:
-    """A navigational cue: a place label and a probability over directions (DESIGN.md §3).
+    """A navigational cue: a place label and a probability over directions (docs/architecture.md §3).
 
     ``directions`` maps names of `signloc.directions.ALL` to probabilities summing to 1.
     ``raw`` is the text as read; ``place`` the node id the label snapped to (if any).

@@ -1,4 +1,4 @@
-"""Sign annotation files (DESIGN.md §6b): reading, validation with file and line, writing."""
+"""Sign annotation files (docs/architecture.md §6b): reading, validation with file and line, writing."""
 
 from __future__ import annotations
 

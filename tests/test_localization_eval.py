@@ -1,4 +1,4 @@
-"""Evaluation metrics (DESIGN.md §7) and the demo command."""
+"""Evaluation metrics (docs/architecture.md §7) and the demo command."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Sign parser ``mock``: cues read from a sign annotation file (DESIGN.md §6b).
+"""Sign parser ``mock``: cues read from a sign annotation file (docs/architecture.md §6b).
 
 For tests, and for evaluating the localizer with ground-truth sign parsing: the cues of
 an image are looked up by ``context["image_name"]`` (exact name, then file name, then

@@ -1,4 +1,4 @@
-"""The ``signloc`` command line (DESIGN.md §9).
+"""The ``signloc`` command line (docs/architecture.md §9).
 
 Exit status: 0 success, 2 bad input (one line naming file, line and problem),
 1 internal error. Set ``SIGNLOC_DEBUG=1`` to see tracebacks of internal errors.

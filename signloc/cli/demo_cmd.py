@@ -1,7 +1,7 @@
 """``signloc demo [--out DIR]``: the main job on the bundled campus graph.
 
 Simulates a handful of realistic sign sequences, localizes them, prints the evaluation
-table of DESIGN.md §7 and writes one PNG per sequence: a panel per sign showing the graph
+table of docs/architecture.md §7 and writes one PNG per sequence: a panel per sign showing the graph
 (the ground truth's floor in front), the particles after that sign (dot size ∝ mass), the
 estimate and the ground truth.
 """

@@ -1,4 +1,4 @@
-"""``signloc eval --sequences DIR --results DIR [--json OUT]``: the table of DESIGN.md §7."""
+"""``signloc eval --sequences DIR --results DIR [--json OUT]``: the table of docs/architecture.md §7."""
 
 from __future__ import annotations
 

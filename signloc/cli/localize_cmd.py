@@ -1,5 +1,5 @@
 """``signloc localize --graph GRAPH --sequence SEQ.jsonl --out RESULT.jsonl [--config C.toml]
-[--particles N] [--seed S]``: run the particle filter over a sequence (DESIGN.md §5, §6)."""
+[--particles N] [--seed S]``: run the particle filter over a sequence (docs/architecture.md §5, §6)."""
 
 from __future__ import annotations
 

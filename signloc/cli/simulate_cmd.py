@@ -1,5 +1,5 @@
 """``signloc simulate --graph GRAPH --out DIR [--n N] [--signs K] [--noise clean|realistic]
-[--motion actions|odometry] [--seed S]``: simulated sign sequences (DESIGN.md §5)."""
+[--motion actions|odometry] [--seed S]``: simulated sign sequences (docs/architecture.md §5)."""
 
 from __future__ import annotations
 

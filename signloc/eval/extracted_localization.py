@@ -4,7 +4,7 @@ Sign sequences are simulated on the ground-truth graph of a rendered plan and lo
 twice with the same filter settings: on the ground-truth graph, and on the graph the
 floor-plan extraction produced from the plan's image. Estimates on the extracted graph are
 carried back to ground-truth nodes with `match_nodes` (one-to-one within a tolerance), so
-both runs are scored against the same ground truth (DESIGN.md §7).
+both runs are scored against the same ground truth (docs/architecture.md §7).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Localization metrics (DESIGN.md §7), as in the paper's table.
+"""Localization metrics (docs/architecture.md §7), as in the paper's table.
 
 At each sign with ground truth the estimate is correct if its node equals the ground-truth
 node and its heading is within π/4. A sequence is localized at sign i of n if the estimates

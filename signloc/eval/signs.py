@@ -1,4 +1,4 @@
-"""Sign-understanding metrics (DESIGN.md §7, the paper's Table I).
+"""Sign-understanding metrics (docs/architecture.md §7, the paper's Table I).
 
 cue precision = correct parsed cues / parsed cues; cue recall = correct parsed cues /
 annotated cues; sign accuracy = images whose parsed cue set equals the annotated set.

@@ -1,7 +1,7 @@
-"""The navigation graph model (DESIGN.md §4).
+"""The navigation graph model (docs/architecture.md §4).
 
 `NavGraph` wraps a `networkx.DiGraph` whose nodes and edges carry the attributes of
-DESIGN.md §4, and compiles array views (`arrays()`) for the vectorized hot paths:
+docs/architecture.md §4, and compiles array views (`arrays()`) for the vectorized hot paths:
 node positions, kinds and the walkable adjacency as CSR. Node ids are kept as given
 (ints for the reference graph) so ground truth in datasets keeps referring to them.
 """
@@ -240,7 +240,7 @@ class NavGraph:
         ]
 
     def access_nodes(self, node_id: Any) -> list[Any]:
-        """The walkable nodes through which a place is reached (DESIGN.md §3).
+        """The walkable nodes through which a place is reached (docs/architecture.md §3).
 
         Its portals (access edges), the traversable nodes it contains, or the node itself
         when it lies on the walkable graph (a stair room joined by path edges). Empty for

@@ -1,7 +1,7 @@
 """Sign-centric Monte Carlo localization (the paper's Sec. "Sign-Centric Localization").
 
 `ParticleFilter` (filter.py) over (node, heading) states; `SignObservation`
-(observation.py) the sign likelihood of DESIGN.md §8; resample.py the ESS-triggered
+(observation.py) the sign likelihood of docs/architecture.md §8; resample.py the ESS-triggered
 low-variance + reciprocal resampling; estimate.py the pose estimate. Parameters live in
 the ``[filter]`` config table (config.py, documented in docs/localization.md).
 """

@@ -1,4 +1,4 @@
-"""The semantics of topological actions (DESIGN.md §5), shared by the motion model and the
+"""The semantics of topological actions (docs/architecture.md §5), shared by the motion model and the
 simulator so that both mean the same thing by a move.
 
 At node v with heading θ, a planar move d takes the non-vertical walkable edge whose world

@@ -5,7 +5,7 @@ Usage::
     pf = ParticleFilter(graph, params=cfg.section("filter"), motion=[model], seed=0)
     pf.init_global()
     info = pf.update_sign(cues)   # reweight, maybe resample; info.ignored / info.lost
-    pf.move(event)                # an action or odometry event dict (DESIGN.md §5)
+    pf.move(event)                # an action or odometry event dict (docs/architecture.md §5)
     est = pf.estimate()
 
 States: the traversable nodes × ``headings`` evenly spaced headings (278 × 16 = 4448 on

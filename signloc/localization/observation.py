@@ -1,4 +1,4 @@
-"""The sign observation model (DESIGN.md §8, the paper's Sec. "Sign-Centric Localization").
+"""The sign observation model (docs/architecture.md §8, the paper's Sec. "Sign-Centric Localization").
 
 For a state (node v, heading θ) and a sign with cues (label_j, D_j):
 

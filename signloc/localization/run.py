@@ -210,7 +210,7 @@ def frame_cues(res: Any) -> tuple[list[Any], dict[str, Any]]:
 
 
 def node_floor_building(graph: NavGraph, node: Any) -> dict[str, Any]:
-    """``floor`` and ``building`` of a node for result lines (DESIGN.md §6, optional fields):
+    """``floor`` and ``building`` of a node for result lines (docs/architecture.md §6, optional fields):
     its own attributes, else those of the floor node that contains it; keys without a
     value are left out."""
     d = graph.node(node)

@@ -1,4 +1,4 @@
-"""Sign annotations: the ground truth of what each image's signs say (DESIGN.md §6b).
+"""Sign annotations: the ground truth of what each image's signs say (docs/architecture.md §6b).
 
 JSON Lines, one image per line::
 

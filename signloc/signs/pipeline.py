@@ -35,7 +35,7 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class SignResult:
-    """What the pipeline found in one image (DESIGN.md §6b).
+    """What the pipeline found in one image (docs/architecture.md §6b).
 
     ``signs``: one entry per parsed sign, ``{"box": [x0, y0, x1, y1], "cues": [Cue]}`` (box in
     the pixels of the original image); ``cues``: all signs' cues; ``skipped``: why the frame

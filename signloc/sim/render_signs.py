@@ -72,7 +72,7 @@ class RenderedSign:
     style: dict[str, Any] = field(default_factory=dict)
 
     def annotation(self, name: str) -> dict[str, Any]:
-        """The DESIGN.md §6b annotation line (plus optional ``layout`` and ``panel``)."""
+        """The docs/architecture.md §6b annotation line (plus optional ``layout`` and ``panel``)."""
         return {"image": name, "cues": [{"label": lab, "direction": d} for lab, d in self.cues],
                 "layout": self.layout, "panel": list(self.panel_box) if self.panel_box else None}
 

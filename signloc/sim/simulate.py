@@ -1,4 +1,4 @@
-"""Simulated sign sequences on any graph (DESIGN.md §5 format), seeded and reproducible.
+"""Simulated sign sequences on any graph (docs/architecture.md §5 format), seeded and reproducible.
 
 A robot walks along walkable edges toward random destinations (so it takes stairs when
 the destination is on another floor), stops at traversable nodes, turns to face a sign and

@@ -7,7 +7,7 @@ the head. Letters, pictograms (stairs, lifts, info rings), triangles, borders an
 dividers fail at least one of these tests.
 
 Image angles are counter-clockwise from the image's +x with y up (pi/2 = towards the top
-of the image). On a sign read head-on an arrow pointing up means STRAIGHT (DESIGN.md §3;
+of the image). On a sign read head-on an arrow pointing up means STRAIGHT (docs/architecture.md §3;
 docs/signs.md): relative angle = image angle − pi/2.
 """
 
