@@ -178,8 +178,8 @@ async def stream(ws: WebSocket) -> None:
     finally:
         s.subscribers.discard(q)
         receiver.cancel()
-        with contextlib.suppress(Exception):
-            await ws.close()
+        with contextlib.suppress(RuntimeError, OSError, WebSocketDisconnect):
+            await ws.close()  # already closed (RuntimeError) or the client is gone (OSError)
 
 
 async def _forward(ws: WebSocket, s: Session, q: asyncio.Queue, receiver: asyncio.Task) -> None:
