@@ -1,4 +1,4 @@
-"""Evaluation metrics (DESIGN.md §7) and the demo command."""
+"""Evaluation metrics (docs/architecture.md §7) and the demo command."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import math
 import pytest
 
 from signloc.cli import main
-from signloc.evaluation import format_table, score_sequence, summarize
+from signloc.eval.localization import format_table, score_sequence, summarize
 
 
 def _est(node, heading):

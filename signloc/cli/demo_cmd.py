@@ -1,7 +1,7 @@
 """``signloc demo [--out DIR]``: the main job on the bundled campus graph.
 
 Simulates a handful of realistic sign sequences, localizes them, prints the evaluation
-table of DESIGN.md §7 and writes one PNG per sequence: a panel per sign showing the graph
+table of docs/architecture.md §7 and writes one PNG per sequence: a panel per sign showing the graph
 (the ground truth's floor in front), the particles after that sign (dot size ∝ mass), the
 estimate and the ground truth.
 """
@@ -131,11 +131,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     from signloc.atomic import ensure_dir, write_text
     from signloc.cli.common import config_from_args
-    from signloc.evaluation import format_table, heading_ok, score_sequence, scores_json
+    from signloc.eval.localization import format_table, heading_ok, score_sequence, scores_json
     from signloc.graph.load import load_graph
     from signloc.localization.run import Localizer, particles_snapshot
     from signloc.sequence import ResultWriter, read_sequence
-    from signloc.simulate import simulate_to_dir
+    from signloc.sim.simulate import simulate_to_dir
 
     out = Path(args.out)
     seq_dir, res_dir, fig_dir = out / "sequences", out / "results", out / "figures"

@@ -1,5 +1,5 @@
 """``signloc simulate --graph GRAPH --out DIR [--n N] [--signs K] [--noise clean|realistic]
-[--motion actions|odometry] [--seed S]``: simulated sign sequences (DESIGN.md §5)."""
+[--motion actions|odometry] [--seed S]``: simulated sign sequences (docs/architecture.md §5)."""
 
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ def add_parser(sub) -> None:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     from signloc.graph.load import load_graph
-    from signloc.simulate import simulate_to_dir
+    from signloc.sim.simulate import simulate_to_dir
 
     if args.n < 1 or args.signs < 1:
         raise SignlocError("--n and --signs must be at least 1")

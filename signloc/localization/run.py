@@ -11,7 +11,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from signloc.errors import SignlocError
-from signloc.evaluation import heading_ok  # noqa: F401  (re-exported: tests and scripts use it)
 from signloc.localization.filter import ParticleFilter
 from signloc.sequence import Event
 
@@ -211,7 +210,7 @@ def frame_cues(res: Any) -> tuple[list[Any], dict[str, Any]]:
 
 
 def node_floor_building(graph: NavGraph, node: Any) -> dict[str, Any]:
-    """``floor`` and ``building`` of a node for result lines (DESIGN.md §6, optional fields):
+    """``floor`` and ``building`` of a node for result lines (docs/architecture.md §6, optional fields):
     its own attributes, else those of the floor node that contains it; keys without a
     value are left out."""
     d = graph.node(node)
