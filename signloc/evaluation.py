@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Collection
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -95,15 +96,17 @@ def summarize(scores: list[SequenceScore]) -> dict[str, Any]:
     }
 
 
-def evaluate_dirs(sequences: str | os.PathLike[str], results: str | os.PathLike[str]) -> list[SequenceScore]:
-    """Score every ``*.jsonl`` sequence in `sequences` against the same-named file in `results`."""
+def evaluate_dirs(sequences: str | os.PathLike[str], results: str | os.PathLike[str],
+                  skip: Collection[str] = ()) -> list[SequenceScore]:
+    """Score every ``*.jsonl`` sequence in `sequences` against the same-named file in
+    `results` (but the file names in `skip`: sequences that could not be localized)."""
     from signloc.sequence import read_results, read_sequence
 
     sdir, rdir = Path(sequences), Path(results)
     for d, what in ((sdir, "sequences"), (rdir, "results")):
         if not d.is_dir():
             raise SignlocError(f"{what} folder not found", path=d)
-    files = sorted(sdir.glob("*.jsonl"))
+    files = sorted(f for f in sdir.glob("*.jsonl") if f.name not in skip)
     if not files:
         raise SignlocError("no .jsonl sequence files", path=sdir)
     scores = []

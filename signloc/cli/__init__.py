@@ -25,6 +25,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "simulate_cmd",
     "build_map_cmd",
     "parse_sign_cmd",
+    "parse_signs_cmd",
     "eval_signs_cmd",
     "render_signs_cmd",
     "demo_cmd",

@@ -23,7 +23,9 @@ def add_parser(sub) -> None:
     p.add_argument("--plot", metavar="DIR", help="write overlay PNGs (floor graphs on their plans, "
                    "the stitched graph on the OSM footprints) into DIR")
     p.add_argument("--summary", metavar="FILE", help="also write the summary as JSON")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    from signloc.batch.options import add_batch_options
+
+    add_batch_options(p)
     p.set_defaults(func=cmd_build_map)
 
 
@@ -33,6 +35,7 @@ def _fmt_counts(c: dict) -> str:
 
 def cmd_build_map(args: argparse.Namespace) -> int:
     from signloc.atomic import check_writable, ensure_dir, write_text
+    from signloc.batch.options import batch_from_args
     from signloc.graph.load import output_format, save_graph
     from signloc.mapping.venue import build_venue, load_venue
 
@@ -45,7 +48,9 @@ def cmd_build_map(args: argparse.Namespace) -> int:
         ensure_dir(args.plot, what="plot folder")
     venue = load_venue(args.venue)
     progress = not args.no_progress and sys.stderr.isatty()
-    result = build_venue(venue, progress=progress)
+    with batch_from_args(args) as batch:  # floors one unit each (docs/batch.md)
+        result = build_venue(venue, progress=progress,
+                             map_fn=map if batch.in_process else batch.map)
     summary = result.summary()
     requested = sum(len(b.floors) for b in venue.buildings)
     built = sum(1 for f in result.floors if f.ok)

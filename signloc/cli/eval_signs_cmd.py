@@ -6,9 +6,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
+from signloc.batch.options import report_failures
+from signloc.batch.runner import Unit
 from signloc.cli.common import add_config_options
 from signloc.errors import SignlocError
 
@@ -28,14 +29,13 @@ def add_parser(sub) -> None:
                    help="fuzzy score for a parsed label to count as the annotated one (default 0.8)")
     p.add_argument("--name", default=None, help="method name in the table (default: the parser)")
     p.add_argument("--details", action="store_true", help="list the errors of every imperfect image")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar (it goes to stderr, "
-                   "and only when stderr is a terminal)")
+    from signloc.batch.options import add_batch_options
+
+    add_batch_options(p)
     p.set_defaults(func=cmd_eval_signs)
 
 
 def cmd_eval_signs(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from signloc.atomic import check_writable, write_text
     from signloc.cli.parse_sign_cmd import make_pipeline
     from signloc.signs.evaluation import evaluate, read_annotations
@@ -51,11 +51,7 @@ def cmd_eval_signs(args: argparse.Namespace) -> int:
     if not truth:
         raise SignlocError("no annotated images", path=args.annotations)
     pipe = make_pipeline(args)
-    results = {}
-    quiet = args.no_progress or not sys.stderr.isatty()
-    for name in tqdm(truth, desc="eval-signs", unit="image", disable=quiet, file=sys.stderr):
-        r = pipe.process(images / name)
-        results[name] = (r.cues, r.skipped, r.error)
+    results = read_all(args, pipe, [Unit(name, str(images / name)) for name in truth])
     ev = evaluate(results, truth, label_threshold=args.label_threshold)
     print(ev.table(args.name or pipe.config.plugin("sign_parser")[0]))
     if args.details:
@@ -68,4 +64,19 @@ def cmd_eval_signs(args: argparse.Namespace) -> int:
                                               "errors": s.errors} for s in ev.scores}
         write_text(args.json_out, json.dumps(summary, indent=2, ensure_ascii=False) + "\n", what="metrics")
         print(f"wrote {args.json_out}")
-    return 0
+    failed = [(name, r[2]) for name, r in results.items() if r[2]]
+    return report_failures(failed, len(results), "images")
+
+
+def read_all(args: argparse.Namespace, pipe, units: list) -> dict:
+    """(cues, skipped, error) of every image unit, in the units' order."""
+    from signloc.batch.options import batch_from_args
+    from signloc.batch.runner import run_units
+    from signloc.batch.tasks import read_cues, share_signs
+
+    results = {}
+    with batch_from_args(args) as batch:
+        shared = share_signs(batch, pipe)
+        for o in run_units(units, read_cues, batch=batch, shared=shared, desc="eval-signs"):
+            results[o.key] = o.value if o.ok else ([], o.error, o.error)
+    return results

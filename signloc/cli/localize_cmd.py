@@ -15,15 +15,20 @@ def add_parser(sub) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--sequence", help="sequence file (JSON Lines)")
     src.add_argument("--bag", help="a ROS bag instead: .bag, a ROS 2 folder (.db3/.mcap) or .mcap")
-    p.add_argument("--out", required=True, help="result file to write (JSON Lines)")
+    src.add_argument("--sequences", metavar="DIR", help="every *.jsonl sequence of a folder, "
+                     "one result file each in the --out folder (docs/batch.md)")
+    p.add_argument("--out", required=True, help="result file to write (JSON Lines); with "
+                   "--sequences a folder (resumed: sequences with a result there are skipped)")
     add_config_options(p)
     p.add_argument("--particles", type=int, help="number of particles (default: one per state)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--particles-out", metavar="FILE.jsonl",
                    help="also write per-event particle summaries (for `signloc view`)")
     from signloc.bags.options import add_bag_options
+    from signloc.batch.options import add_batch_options
 
     add_bag_options(p)
+    add_batch_options(p)
     p.set_defaults(func=cmd_localize)
 
 
@@ -59,6 +64,21 @@ def localize_file(graph, config, sequence, out, particles=None, seed=0, registry
     return records
 
 
+def localize_sequences_args(args: argparse.Namespace, graph, config) -> int:
+    """``--sequences DIR --out DIR``: one unit per sequence (serial or on Dask)."""
+    from signloc.batch.options import batch_from_args, report_failures
+    from signloc.batch.sequences import localize_folder
+
+    if args.particles_out:
+        raise SignlocError("--particles-out is for one --sequence, not --sequences")
+    with batch_from_args(args) as batch:
+        res = localize_folder(batch, graph, config, args.sequences, args.out,
+                              particles=args.particles, seed=args.seed)
+    print(f"wrote {len(res.localized)} result files to {args.out}"
+          + (f"; {len(res.skipped)} sequences already had one" if res.skipped else ""))
+    return report_failures(res.failed, len(res.files), "sequences")
+
+
 def cmd_localize(args: argparse.Namespace) -> int:
     from signloc.graph.load import load_graph
 
@@ -70,6 +90,8 @@ def cmd_localize(args: argparse.Namespace) -> int:
         from signloc.bags.options import localize_bag_args
 
         return localize_bag_args(args, graph, config)
+    if args.sequences:
+        return localize_sequences_args(args, graph, config)
     recs = localize_file(graph, config, args.sequence, args.out, args.particles, args.seed,
                          particles_out=args.particles_out)
     last = recs[-1] if recs else None

@@ -11,9 +11,11 @@ The format is documented in docs/mapping.md.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import tomllib
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -367,8 +369,28 @@ def _load_osm(path: Path, registry, params: dict[str, Any]) -> NavGraph:
     return NavGraph(cached.g.copy(), meta=copy.deepcopy(cached.meta))
 
 
-def build_venue(venue: Venue, *, progress: bool = False, registry=None) -> BuildResult:
-    """Build the venue's graph: OSM, floors, registration, stitching (see module doc)."""
+def extract_floor(item: tuple[FloorSpec, str], registry=None) -> tuple[NavGraph | None, Any, str | None]:
+    """One floor's graph and map source object, or (None, None, why not): `build_venue`'s
+    per-floor step (a function of the floor alone, so that floors can be read in parallel)."""
+    from signloc.registry import get_registry
+
+    spec, bname = item
+    try:
+        fg, src = _load_floor(spec, bname, registry or get_registry())
+    except SignlocError as exc:
+        return None, None, f"cannot read the floor: {exc}"
+    except Exception as exc:  # a map source failing on one plan must not stop the build
+        log.debug("floor %s/%s failed", bname, spec.name, exc_info=True)
+        return None, None, (f"the map source failed on {spec.file}: {type(exc).__name__}: "
+                            f"{exc} (run with SIGNLOC_DEBUG=1 -v -v for details)")
+    return fg, src, None
+
+
+def build_venue(venue: Venue, *, progress: bool = False, registry=None,
+                map_fn: Callable[..., Iterable[Any]] = map) -> BuildResult:
+    """Build the venue's graph: OSM, floors, registration, stitching (see module doc).
+    `map_fn` runs `extract_floor` over the floors (``map``; an executor's map to read
+    them in parallel); results in the floors' order."""
     import time
 
     from shapely import wkt
@@ -427,18 +449,15 @@ def build_venue(venue: Venue, *, progress: bool = False, registry=None) -> Build
     pieces: list[FloorPiece] = []
     all_floors = [(b, f) for b in venue.buildings for f in b.floors]
     t1 = time.perf_counter()
-    for b, f in tqdm(all_floors, desc="floors", disable=not progress, leave=False):
+    extracted = map_fn(functools.partial(extract_floor, registry=registry),
+                       [(f, b.name) for b, f in all_floors])
+    for (b, f), (fg, src, problem) in tqdm(zip(all_floors, extracted, strict=True),
+                                           total=len(all_floors), desc="floors",
+                                           disable=not progress, leave=False):
         fr = FloorResult(b.name, f.name, ok=False, file=str(f.file), key=f.key)
         results.append(fr)
-        try:
-            fg, src = _load_floor(f, b.name, reg)
-        except SignlocError as exc:
-            fr.problem = f"cannot read the floor: {exc}"
-            continue
-        except Exception as exc:  # a map source failing on one plan must not stop the build
-            log.debug("floor %s/%s failed", b.name, f.name, exc_info=True)
-            fr.problem = (f"the map source failed on {f.file}: {type(exc).__name__}: {exc} "
-                          "(run with SIGNLOC_DEBUG=1 -v -v for details)")
+        if problem is not None:
+            fr.problem = problem
             continue
         fr.graph, fr.source_obj = fg, src
         c = fg.counts()

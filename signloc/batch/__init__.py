@@ -1,0 +1,1 @@
+"""Batch work on Dask (docs/batch.md)."""

@@ -1,0 +1,226 @@
+"""Run independent units of work in-process or on a Dask cluster (docs/batch.md).
+
+`Batch` is where the work runs: in this process (one worker, no scheduler: exactly the
+serial loop), a `LocalCluster` of worker processes it starts, or a running cluster it
+connects to. `run_units` submits one task per unit and yields the outcomes **in input
+order** as they arrive (out-of-order ones are held back), so a caller can write them
+straight to disk. A unit that raises is an outcome with an error, never an exception; a
+worker that dies mid-task has the task rescheduled on another one by the scheduler.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import os
+import sys
+import uuid
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from signloc.errors import SignlocError
+
+log = logging.getLogger(__name__)
+
+#: Environment variable naming a running Dask scheduler (like ``--scheduler``).
+SCHEDULER_ENV = "SIGNLOC_SCHEDULER"
+
+_LOCAL_KEYS = itertools.count()
+
+
+@dataclass(frozen=True)
+class Unit:
+    """One independent piece of work: `key` names it (in reports, in the output, for resume)
+    and `arg` is what the unit function gets (picklable)."""
+
+    key: str
+    arg: Any
+
+
+@dataclass
+class Outcome:
+    """A finished unit: its value, or `error` (one line: why it failed)."""
+
+    key: str
+    value: Any = None
+    error: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+@dataclass(frozen=True)
+class Shared:
+    """A heavy input sent to every worker once (`Batch.share`). Unit functions get the
+    value; `key` identifies it, for per-worker caches of objects built from it."""
+
+    value: Any
+    key: str
+
+
+def default_workers() -> int:
+    """The cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+class Batch:
+    """Where units run. ``Batch(workers=1)`` with no scheduler: in this process.
+    ``workers=N`` (N > 1; 0 or None = the cores): a local cluster of N single-threaded
+    worker processes. ``scheduler=ADDRESS`` (or ``$SIGNLOC_SCHEDULER``): a running cluster.
+    Use as a context manager; the local cluster is shut down on exit."""
+
+    def __init__(self, workers: int | None = 1, scheduler: str | None = None, *,
+                 progress: bool = False, retries: int = 1, quiet: bool = False) -> None:
+        self.scheduler = scheduler or os.environ.get(SCHEDULER_ENV) or None
+        if workers is not None and workers < 0:
+            raise SignlocError(f"--workers must be at least 1, got {workers}")
+        self.workers = workers or default_workers()
+        self.progress = progress
+        self.retries = retries
+        self.quiet = quiet
+        self.client: Any = None
+        self._cluster: Any = None
+
+    @property
+    def in_process(self) -> bool:
+        return self.scheduler is None and self.workers == 1
+
+    def __enter__(self) -> Batch:
+        if self.in_process:
+            return self
+        from distributed import Client, LocalCluster
+
+        if self.scheduler:
+            try:
+                self.client = Client(self.scheduler, timeout="20s")
+            except (OSError, TimeoutError) as exc:
+                raise SignlocError(f"cannot reach the Dask scheduler at {self.scheduler}: "
+                                   f"{exc}") from None
+            self._say(f"dask: connected to {self.scheduler} "
+                      f"({len(self.client.scheduler_info()['workers'])} workers)")
+        else:
+            self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
+                                         processes=True, dashboard_address="127.0.0.1:0",
+                                         host="127.0.0.1")
+            self.client = Client(self._cluster)
+            self._say(f"dask: local cluster of {self.workers} worker processes; dashboard "
+                      f"{self.client.dashboard_link}")
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        for thing in (self.client, self._cluster):
+            if thing is not None:
+                try:
+                    thing.close()
+                except Exception:  # a cluster that is going away anyway
+                    log.debug("closing %s failed", thing, exc_info=True)
+        self.client = self._cluster = None
+
+    def _say(self, text: str) -> None:
+        if not self.quiet:
+            print(text, file=sys.stderr, flush=True)
+
+    def share(self, value: Any) -> Shared | Any:
+        """Send `value` to every worker once; pass the handle to `run_units` as `shared`."""
+        if self.client is None:
+            return Shared(value, f"local-{next(_LOCAL_KEYS)}")
+        return self.client.scatter(value, broadcast=True, hash=True)
+
+    def map(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Any]:
+        """``map(fn, items)`` on the cluster, results in order (exceptions raised). For
+        library hooks that take an executor-style ``map_fn`` (build_venue)."""
+        items = list(items)
+        units = [Unit(str(i), x) for i, x in enumerate(items)]
+        for out in run_units(units, _apply, batch=self, shared=fn, desc="map", progress=False):
+            if out.error is not None:
+                raise SignlocError(f"item {out.key} failed: {out.error}")
+            yield out.value
+
+
+def _apply(arg: Any, fn: Shared) -> Any:
+    return fn.value(arg)
+
+
+def _run_one(fn: Callable[..., Any], arg: Any, shared: Any, key: str | None) -> tuple[bool, Any]:
+    """A unit on a worker: (True, value) or (False, reason). Exceptions are returned, not
+    raised, so that a deterministic failure is not retried."""
+    try:
+        if key is None:
+            return True, fn(arg)
+        return True, fn(arg, Shared(shared, key))
+    except SignlocError as exc:
+        return False, exc.format()
+    except Exception as exc:  # one unit's bug must not end the batch
+        log.debug("unit failed", exc_info=True)
+        return False, f"{type(exc).__name__}: {exc}"
+
+
+def _outcome(key: str, ok: bool, value: Any) -> Outcome:
+    return Outcome(key, value=value) if ok else Outcome(key, error=str(value))
+
+
+def run_units(units: Sequence[Unit], fn: Callable[..., Any], *, batch: Batch,
+              shared: Any = None, desc: str = "units", total: int | None = None,
+              done: int = 0, progress: bool | None = None) -> Iterator[Outcome]:
+    """Run ``fn(unit.arg[, shared])`` for every unit and yield the outcomes in input order.
+
+    `shared`: a `Batch.share` handle (the function gets a `Shared` with the value) or None.
+    `total`/`done`: for the progress bar when some units were done before (resume);
+    `progress`: show it (default: the batch's setting).
+    """
+    from tqdm import tqdm
+
+    bar = tqdm(total=total if total is not None else len(units), initial=done, desc=desc,
+               unit="unit", file=sys.stderr, leave=False,
+               disable=not (batch.progress if progress is None else progress))
+    with bar:
+        stream = _local(units, fn, shared) if batch.client is None else _remote(
+            units, fn, shared, batch, desc)
+        for out in stream:
+            bar.update()
+            if out.error:
+                bar.write(f"signloc: {desc}: {out.key} failed: {out.error}", file=sys.stderr)
+            yield out
+
+
+def _local(units: Sequence[Unit], fn: Callable[..., Any], shared: Any) -> Iterator[Outcome]:
+    value, key = (shared.value, shared.key) if isinstance(shared, Shared) else (shared, None)
+    if shared is not None and not isinstance(shared, Shared):
+        key = "local"
+    for u in units:
+        yield _outcome(u.key, *_run_one(fn, u.arg, value, key))
+
+
+def _remote(units: Sequence[Unit], fn: Callable[..., Any], shared: Any,
+            batch: Batch, desc: str) -> Iterator[Outcome]:
+    from distributed import Future, as_completed
+
+    client = batch.client
+    if shared is not None and not isinstance(shared, Future):
+        shared = batch.share(shared)
+    key = shared.key if shared is not None else None
+    run = uuid.uuid4().hex[:12]
+    futures = [client.submit(_run_one, fn, u.arg, shared, key, key=f"{desc}-{run}-{i}",
+                             retries=batch.retries, pure=False) for i, u in enumerate(units)]
+    index = {f.key: i for i, f in enumerate(futures)}
+    held: dict[int, Outcome] = {}
+    nxt = 0
+    try:
+        for fut in as_completed(futures):
+            i = index[fut.key]
+            try:
+                held[i] = _outcome(units[i].key, *fut.result())
+            except Exception as exc:  # KilledWorker after repeated worker deaths, a lost scheduler
+                held[i] = Outcome(units[i].key, error=f"{type(exc).__name__}: {exc}")
+            fut.release()
+            while nxt in held:
+                yield held.pop(nxt)
+                nxt += 1
+    finally:
+        for f in futures[nxt:]:
+            f.cancel()

@@ -1,0 +1,253 @@
+"""Batch commands, serial and on a real Dask cluster (docs/batch.md): parse-signs, eval-signs,
+localize --sequences, eval --localize and build-map give the serial run's output on a
+LocalCluster of 2 worker processes; failed units are named and counted (exit 2); a
+worker dying mid-task does not lose its unit; an interrupted run resumes to the same file."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from signloc.batch.output import JsonlOutput
+from signloc.batch.runner import Batch, Unit, run_units
+from signloc.cli import main
+
+SIGNS = Path(__file__).resolve().parent / "data" / "signs"
+N_IMAGES = 4
+
+
+@pytest.fixture(scope="module")
+def images(tmp_path_factory) -> Path:
+    """4 rendered sign photos, one file that is not an image, and their annotations."""
+    d = tmp_path_factory.mktemp("batch_images")
+    lines = (SIGNS / "annotations.jsonl").read_text().splitlines()[:N_IMAGES]
+    for rec in map(json.loads, lines):
+        shutil.copy(SIGNS / rec["image"], d / rec["image"])
+    (d / "broken.jpg").write_text("no image here")
+    lines.append(json.dumps({"image": "broken.jpg", "cues": [{"label": "COM 3", "direction": "LEFT"}]}))
+    (d / "notes.txt").write_text("not listed: not an image suffix")
+    (tmp_path_factory.getbasetemp() / "batch_annotations.jsonl").write_text("\n".join(lines) + "\n")
+    return d
+
+
+@pytest.fixture(scope="module")
+def serial_parse(images, tmp_path_factory) -> tuple[Path, int]:
+    out = tmp_path_factory.mktemp("serial") / "parsed.jsonl"
+    return out, main(["parse-signs", str(images), "--out", str(out), "--graph", "campus"])
+
+
+@pytest.fixture(scope="module")
+def sequences(tmp_path_factory, campus) -> Path:
+    """3 simulated campus sequences with ground truth and one malformed sequence."""
+    from signloc.simulate import simulate_to_dir
+
+    d = tmp_path_factory.mktemp("batch_seqs")
+    simulate_to_dir(campus, d, n=3, signs=4, seed=11)
+    (d / "seq_bad.jsonl").write_text('{"type": "sign", "cues": [{"label": "X"}]}\n{oops\n')
+    return d
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A real LocalCluster of 2 single-threaded worker processes."""
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=":0") as c:
+        yield c.scheduler_address
+
+
+def _lines(p: Path) -> list[dict]:
+    return [json.loads(x) for x in p.read_text().splitlines()]
+
+
+# ----- in-process (serial) --------------------------------------------------------------------
+def test_parse_signs_names_and_counts_a_bad_image(serial_parse, capsys):
+    out, rc = serial_parse
+    recs = _lines(out)
+    assert rc == 2
+    assert [r["image"] for r in recs] == ["broken.jpg"] + [f"sign_000{i}.jpg" for i in range(N_IMAGES)]
+    assert "not an image" in recs[0]["error"] and not any(r.get("error") for r in recs[1:])
+    assert all(r["signs"] for r in recs[1:])  # the others were read
+
+
+def test_parse_signs_lines_are_parse_sign_objects(serial_parse, images, capsys):
+    out, _ = serial_parse
+    assert main(["parse-sign", str(images / "sign_0001.jpg"), "--graph", "campus"]) == 0
+    single = json.loads(capsys.readouterr().out)
+    assert _lines(out)[2] == single
+
+
+def test_output_drops_a_torn_line_and_redoes_failures(tmp_path):
+    p = tmp_path / "o.jsonl"
+    p.write_text('{"k": "b", "v": 2}\n{"k": "a", "error": "boom"}\n{"k": "c", "v"')
+    out = JsonlOutput(p, key_field="k")
+    assert out.done() == {"b"}
+    out.append({"k": "a", "v": 1})
+    out.append({"k": "c", "v": 3})
+    out.finish(["a", "b", "c"])
+    assert _lines(p) == [{"k": "a", "v": 1}, {"k": "b", "v": 2}, {"k": "c", "v": 3}]
+    p.write_text("not json\n")
+    with pytest.raises(Exception, match="o.jsonl:1"):
+        JsonlOutput(p, key_field="k")
+
+
+def test_localize_sequences_serial_matches_single_runs_and_counts_the_bad_one(sequences, tmp_path, capsys):
+    out = tmp_path / "res"
+    assert main(["localize", "--sequences", str(sequences), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "1 of 4 sequences failed" in err and "seq_bad.jsonl" in err and "seq_bad.jsonl:2" in err
+    assert sorted(p.name for p in out.iterdir()) == ["seq_000.jsonl", "seq_001.jsonl", "seq_002.jsonl"]
+    single = tmp_path / "one.jsonl"
+    assert main(["localize", "--sequence", str(sequences / "seq_001.jsonl"), "--out", str(single)]) == 0
+    assert single.read_text() == (out / "seq_001.jsonl").read_text()
+    # rerun with the same --out: the done ones are skipped, the bad one is tried again
+    assert main(["localize", "--sequences", str(sequences), "--out", str(out)]) == 2
+    assert "3 sequences already had one" in capsys.readouterr().out
+
+
+def test_run_units_in_process_reports_failures_in_order():
+    def fn(x):
+        if x == 2:
+            raise ValueError("two is bad")
+        return x * 10
+
+    with Batch(1) as b:
+        outs = list(run_units([Unit(f"u{i}", i) for i in range(4)], fn, batch=b))
+    assert [o.key for o in outs] == ["u0", "u1", "u2", "u3"]
+    assert [o.value for o in outs if o.ok] == [0, 10, 30]
+    assert outs[2].error == "ValueError: two is bad"
+
+
+# ----- on a real cluster ----------------------------------------------------------------------
+@pytest.mark.slow
+def test_parse_signs_on_cluster_same_as_serial(serial_parse, images, cluster, tmp_path, monkeypatch, capsys):
+    out = tmp_path / "p.jsonl"
+    monkeypatch.setenv("SIGNLOC_SCHEDULER", cluster)  # the environment variable names the cluster
+    assert main(["parse-signs", str(images), "--out", str(out), "--graph", "campus"]) == 2
+    err = capsys.readouterr().err
+    assert f"connected to {cluster}" in err and "1 of 5 images failed" in err and "broken.jpg" in err
+    assert out.read_text() == serial_parse[0].read_text()
+
+
+@pytest.mark.slow
+def test_eval_signs_on_cluster_same_as_serial(images, cluster, tmp_path, capsys):
+    ann = images.parent / "batch_annotations.jsonl"
+    runs = {}
+    for mode, extra in (("serial", []), ("cluster", ["--scheduler", cluster])):
+        js = tmp_path / f"{mode}.json"
+        rc = main(["eval-signs", "--images", str(images), "--annotations", str(ann), "--graph",
+                   "campus", "--json", str(js), "--details", *extra])
+        cap = capsys.readouterr()
+        runs[mode] = (rc, cap.out.replace(str(js), "J"), js.read_text())
+        assert "broken.jpg" in cap.err
+    assert runs["serial"] == runs["cluster"]
+    assert runs["serial"][0] == 2 and "failed frames: 1" in runs["serial"][1]
+
+
+@pytest.mark.slow
+def test_localize_and_eval_on_cluster_same_as_serial(sequences, cluster, tmp_path, capsys):
+    ser, par = tmp_path / "ser", tmp_path / "par"
+    assert main(["localize", "--sequences", str(sequences), "--out", str(ser)]) == 2
+    assert main(["localize", "--sequences", str(sequences), "--out", str(par),
+                 "--scheduler", cluster]) == 2
+    names = sorted(p.name for p in ser.iterdir())
+    assert names == sorted(p.name for p in par.iterdir()) and len(names) == 3
+    assert all((ser / n).read_text() == (par / n).read_text() for n in names)
+    capsys.readouterr()
+    # eval --localize: localizes what has no result yet (nothing here), scores the rest
+    tables = []
+    for d, extra in ((ser, []), (tmp_path / "fresh", ["--scheduler", cluster])):
+        assert main(["eval", "--sequences", str(sequences), "--results", str(d), "--localize",
+                     *extra]) == 2
+        cap = capsys.readouterr()
+        assert "seq_bad.jsonl" in cap.err
+        tables.append(cap.out)
+    assert tables[0] == tables[1] and "seq_000" in tables[0]
+
+
+@pytest.mark.slow
+def test_build_map_on_cluster_same_as_serial(cluster, tmp_path, capsys):
+    from test_venue import GOOD, NU_OSM  # the manifest of the venue tests
+
+    if not NU_OSM.exists():
+        pytest.skip("shared OSM data not present")
+    from mapping_helpers import make_floor, nu_graph
+    from shapely import wkt
+
+    from signloc.graph.load import save_graph
+
+    g = nu_graph()
+    fisk = next(n for n in g.nodes("building") if g.node(n).get("label") == "Fisk Hall")
+    poly = wkt.loads(g.node(fisk)["polygon"])
+    save_graph(make_floor(poly, name="L0"), tmp_path / "fisk_l0.json")
+    save_graph(make_floor(poly, entrance=False, name="L1"), tmp_path / "fisk_l1.json")
+    save_graph(make_floor(poly, name="G"), tmp_path / "norris_g.json")
+    (tmp_path / "norris_g.json").write_text("{broken")  # one floor fails, the rest is built
+    venue = tmp_path / "venue.toml"
+    venue.write_text(GOOD.replace("@OSM@", str(NU_OSM)))
+    outs = []
+    for name, extra in (("s", []), ("c", ["--scheduler", cluster])):
+        out = tmp_path / f"{name}.json"
+        assert main(["build-map", str(venue), "--out", str(out), "--summary", str(tmp_path / f"{name}.sum"),
+                     "--no-progress", *extra]) == 0
+        summary = json.loads((tmp_path / f"{name}.sum").read_text())
+        summary.pop("timings_s")
+        outs.append((out.read_text(), summary))
+    assert outs[0] == outs[1]
+    assert [f["ok"] for f in outs[0][1]["floors"]] == [True, True, False]
+
+
+def _die_once(arg, shared):
+    """A unit that kills its worker process the first time it runs (a marker file)."""
+    marker, i = arg
+    if i == 3 and not Path(marker).exists():
+        Path(marker).write_text("died")
+        os._exit(1)
+    time.sleep(0.05)
+    return i * i + len(shared.value)
+
+
+@pytest.mark.slow
+def test_worker_killed_mid_task_is_retried_elsewhere(cluster, tmp_path):
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers cannot import tests
+    marker = tmp_path / "marker"
+    units = [Unit(f"u{i}", (str(marker), i)) for i in range(8)]
+    with Batch(scheduler=cluster, quiet=True) as b:
+        outs = list(run_units(units, _die_once, batch=b, shared=b.share("abc")))
+    assert marker.exists()  # a worker did die
+    assert [o.error for o in outs] == [None] * 8
+    assert [o.value for o in outs] == [i * i + 3 for i in range(8)]
+
+
+@pytest.mark.slow
+def test_interrupted_run_resumes_to_the_same_file(serial_parse, images, tmp_path):
+    out = tmp_path / "r.jsonl"
+    cmd = [sys.executable, "-m", "signloc", "parse-signs", str(images), "--out", str(out),
+           "--graph", "campus"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if out.exists() and out.read_text().count("\n") >= 2:
+            proc.send_signal(signal.SIGINT)
+            break
+        time.sleep(0.05)
+    proc.wait(60)
+    assert proc.returncode == 130, proc.stderr.read()
+    kept = out.read_text().count("\n")
+    assert 2 <= kept < N_IMAGES + 1
+    r = subprocess.run(cmd + ["--workers", "2"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2, r.stderr
+    assert "dashboard http://127.0.0.1:" in r.stderr  # --workers starts a local cluster
+    assert "already there" in r.stdout
+    assert out.read_text() == serial_parse[0].read_text()
