@@ -51,7 +51,8 @@ def sequences(tmp_path_factory, campus) -> Path:
 
     d = tmp_path_factory.mktemp("batch_seqs")
     simulate_to_dir(campus, d, n=3, signs=4, seed=11)
-    (d / "seq_bad.jsonl").write_text('{"type": "sign", "cues": [{"label": "X"}]}\n{oops\n')
+    first = (d / "seq_000.jsonl").read_text().splitlines()[0]
+    (d / "seq_bad.jsonl").write_text(first + "\n{oops\n")  # line 2 is not JSON
     return d
 
 
