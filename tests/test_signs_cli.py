@@ -25,8 +25,10 @@ def test_eval_signs_cli_table_json_and_failures(tmp_path, capsys):
     out = tmp_path / "m.json"
     rc = main(["eval-signs", "--images", str(images), "--annotations", str(ann), "--json", str(out),
                "--graph", "campus", "--details"])
-    text = capsys.readouterr().out
-    assert rc == 0
+    cap = capsys.readouterr()
+    text = cap.out
+    assert rc == 2  # the table is printed and written, then the 2 failed images counted
+    assert "2 of 5 images failed" in cap.err and "broken.jpg" in cap.err
     assert "Cue precision" in text and "Sign accuracy" in text and "failed frames: 2" in text
     assert "not an image" in text and "not found" in text
     m = json.loads(out.read_text())
