@@ -4,7 +4,10 @@ process, as the serial command) and with a local cluster of 2 worker processes (
 cluster, from no-op units (target ≤ 20 ms).
 
 Both the whole command (cluster start included) and the units alone (cluster already up,
-workers warm) are timed; the speed-up target is about the units.
+workers warm) are timed; the speed-up target is about the units. The CPU seconds of the
+thread that ran each frame are reported too: on a machine shared with other work (Linux
+autogroup gives each session one share, however many processes it runs) wall times say
+little, while equal task CPU on the workers and in-process shows the work is not slower there.
 
 Run: ``python -m benchmarks.bench_batch OUT_DIR [--frames N] [--noop N]``.
 """
@@ -25,7 +28,17 @@ def _noop(arg: Any, shared: Any) -> Any:
     return arg
 
 
-def _units_s(batch: Any, units: list, fn: Any, shared: Any) -> float:
+def _timed_read(arg: Any, shared: Any) -> float:
+    """`read_cues` of one frame; returns the CPU seconds of the thread that ran it."""
+    from signloc.batch.tasks import read_cues
+
+    t = time.thread_time()
+    read_cues(arg, shared)
+    return time.thread_time() - t
+
+
+def _units_s(batch: Any, units: list, fn: Any, shared: Any) -> tuple[float, list[Any]]:
+    """Wall seconds of running `units` and their values."""
     from signloc.batch.runner import run_units
 
     t0 = time.perf_counter()
@@ -34,11 +47,12 @@ def _units_s(batch: Any, units: list, fn: Any, shared: Any) -> float:
     bad = [o for o in outs if not o.ok]
     if bad:
         raise RuntimeError(f"{len(bad)} units failed, e.g. {bad[0].key}: {bad[0].error}")
-    return dt
+    return dt, [o.value for o in outs]
 
 
-def _frames_s(folder: Path, workers: int) -> tuple[float, float]:
-    """(whole-run s, units-only s) of reading every frame with `workers` workers."""
+def _frames_s(folder: Path, workers: int) -> tuple[float, float, float]:
+    """(whole-run s, units-only s, median task CPU s) of reading every frame with `workers`
+    workers."""
     from signloc.batch.runner import Batch, Unit
     from signloc.batch.tasks import read_cues, share_signs
     from signloc.config import load_config
@@ -52,8 +66,8 @@ def _frames_s(folder: Path, workers: int) -> tuple[float, float]:
         shared = share_signs(b, SignPipeline(cfg, None).prepare())
         # warm every worker (its OCR engine), then time the units alone
         _units_s(b, units[: 2 * workers], read_cues, shared)
-        units_s = _units_s(b, units, read_cues, shared)
-    return time.perf_counter() - t0, units_s
+        units_s, cpu = _units_s(b, units, _timed_read, shared)
+    return time.perf_counter() - t0, units_s, statistics.median(cpu)
 
 
 def _command_s(folder: Path, workers: int) -> float:
@@ -74,22 +88,27 @@ def _overhead_ms(n: int, repeat: int = 3) -> dict[str, float]:
         with Batch(workers, quiet=True) as b:
             shared = b.share(b"x" * 1000)
             _units_s(b, units[:50], _noop, shared)
-            times = [_units_s(b, units, _noop, shared) / n * 1e3 for _ in range(repeat)]
+            times = [_units_s(b, units, _noop, shared)[0] / n * 1e3 for _ in range(repeat)]
         out[f"{name}_ms_per_task_median"] = round(statistics.median(times), 3)
     return out
 
 
 def main(out_dir: Path, frames: int = 200, noop: int = 1000) -> dict[str, Any]:
+    import cloudpickle
+
     from signloc.signs.render import render_dataset
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers need not import benchmarks
 
     folder = Path(out_dir) / "batch_frames"
     if not (folder / "annotations.jsonl").exists() or len(list(folder.glob("*.jpg"))) != frames:
         render_dataset(folder, frames, seed=14)
     res: dict[str, Any] = {"frames": frames}
     for w in (1, 2):
-        whole, units = _frames_s(folder, w)
+        whole, units, cpu = _frames_s(folder, w)
         res[f"workers_{w}"] = {"units_s": round(units, 2), "with_start_s": round(whole, 2),
-                               "s_per_frame": round(units / frames, 3)}
+                               "s_per_frame": round(units / frames, 3),
+                               "task_cpu_s_median": round(cpu, 3)}
         print(f"workers {w}: {res[f'workers_{w}']}", flush=True)
     res["speedup_units"] = round(res["workers_1"]["units_s"] / res["workers_2"]["units_s"], 2)
     res["command_s"] = {f"workers_{w}": round(_command_s(folder, w), 2) for w in (1, 2)}
