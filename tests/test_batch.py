@@ -218,9 +218,13 @@ def _die_once(arg, shared):
 
 
 @pytest.mark.slow
-def test_worker_killed_mid_task_is_retried_elsewhere(cluster, tmp_path):
+def test_worker_killed_mid_task_is_retried_elsewhere(cluster, tmp_path, monkeypatch):
     import cloudpickle
 
+    import signloc.batch.runner as runner
+
+    monkeypatch.setattr(runner, "WINDOW_MIN", 3)  # 3 tasks in flight: the window slides
+    monkeypatch.setattr(runner, "WINDOW_PER_THREAD", 1)
     cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers cannot import tests
     marker = tmp_path / "marker"
     units = [Unit(f"u{i}", (str(marker), i)) for i in range(8)]

@@ -27,6 +27,9 @@ log = logging.getLogger(__name__)
 SCHEDULER_ENV = "SIGNLOC_SCHEDULER"
 
 _LOCAL_KEYS = itertools.count()
+#: Tasks in flight on a cluster: this many per worker thread (at least WINDOW_MIN).
+WINDOW_PER_THREAD = 8
+WINDOW_MIN = 64
 
 
 @dataclass(frozen=True)
@@ -198,6 +201,8 @@ def _local(units: Sequence[Unit], fn: Callable[..., Any], shared: Any) -> Iterat
 
 def _remote(units: Sequence[Unit], fn: Callable[..., Any], shared: Any,
             batch: Batch, desc: str) -> Iterator[Outcome]:
+    """Units on the cluster: a window of tasks in flight (the scheduler never holds a
+    100k-frame batch at once), outcomes yielded in input order as they complete."""
     from distributed import Future, as_completed
 
     client = batch.client
@@ -205,22 +210,35 @@ def _remote(units: Sequence[Unit], fn: Callable[..., Any], shared: Any,
         shared = batch.share(shared)
     key = shared.key if shared is not None else None
     run = uuid.uuid4().hex[:12]
-    futures = [client.submit(_run_one, fn, u.arg, shared, key, key=f"{desc}-{run}-{i}",
-                             retries=batch.retries, pure=False) for i, u in enumerate(units)]
-    index = {f.key: i for i, f in enumerate(futures)}
+    threads = sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values())
+    window = max(WINDOW_MIN, WINDOW_PER_THREAD * threads)
+    live: dict[str, tuple[int, Future]] = {}
+    pending = iter(enumerate(units))
+    done = as_completed()
+
+    def submit_next() -> None:
+        for i, u in itertools.islice(pending, 1):
+            f = client.submit(_run_one, fn, u.arg, shared, key, key=f"{desc}-{run}-{i}",
+                              retries=batch.retries, pure=False)
+            live[f.key] = (i, f)
+            done.add(f)
+
+    for _ in range(window):
+        submit_next()
     held: dict[int, Outcome] = {}
     nxt = 0
     try:
-        for fut in as_completed(futures):
-            i = index[fut.key]
+        for fut in done:
+            i, _ = live.pop(fut.key)
             try:
                 held[i] = _outcome(units[i].key, *fut.result())
             except Exception as exc:  # KilledWorker after repeated worker deaths, a lost scheduler
                 held[i] = Outcome(units[i].key, error=f"{type(exc).__name__}: {exc}")
             fut.release()
+            submit_next()
             while nxt in held:
                 yield held.pop(nxt)
                 nxt += 1
     finally:
-        for f in futures[nxt:]:
+        for _, f in live.values():
             f.cancel()
