@@ -216,15 +216,23 @@ def _remote(units: Sequence[Unit], fn: Callable[..., Any], shared: Any,
     pending = iter(enumerate(units))
     done = as_completed()
 
-    def submit_next() -> None:
-        for i, u in itertools.islice(pending, 1):
-            f = client.submit(_run_one, fn, u.arg, shared, key, key=f"{desc}-{run}-{i}",
-                              retries=batch.retries, pure=False)
+    def refill() -> None:
+        """Top the window up in one message to the scheduler (`Client.map`), once half of
+        it has completed."""
+        if len(live) > window // 2:
+            return
+        chunk = list(itertools.islice(pending, window - len(live)))
+        if not chunk:
+            return
+        futs = client.map(_run_one, [fn] * len(chunk), [u.arg for _, u in chunk],
+                          [shared] * len(chunk), [key] * len(chunk),
+                          key=[f"{desc}-{run}-{i}" for i, _ in chunk],
+                          retries=batch.retries, pure=False)
+        for (i, _), f in zip(chunk, futs, strict=True):
             live[f.key] = (i, f)
-            done.add(f)
+        done.update(futs)
 
-    for _ in range(window):
-        submit_next()
+    refill()
     held: dict[int, Outcome] = {}
     nxt = 0
     try:
@@ -235,7 +243,7 @@ def _remote(units: Sequence[Unit], fn: Callable[..., Any], shared: Any,
             except Exception as exc:  # KilledWorker after repeated worker deaths, a lost scheduler
                 held[i] = Outcome(units[i].key, error=f"{type(exc).__name__}: {exc}")
             fut.release()
-            submit_next()
+            refill()
             while nxt in held:
                 yield held.pop(nxt)
                 nxt += 1
