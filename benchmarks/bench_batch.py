@@ -9,7 +9,13 @@ thread that ran each frame are reported too: on a machine shared with other work
 autogroup gives each session one share, however many processes it runs) wall times say
 little, while equal task CPU on the workers and in-process shows the work is not slower there.
 
-Run: ``python -m benchmarks.bench_batch OUT_DIR [--frames N] [--noop N]``.
+Run: ``python -m benchmarks.bench_batch OUT_DIR [--frames N] [--noop N] [--commands]``.
+
+Measured 2026-12-15 on the 2-vCPU KVM development machine shared with other sessions
+(load 4-10), 20 frames: 1 worker 2.81 s/frame, 2 workers 2.05 s/frame (1.37x; target 1.8x
+not met there); the CPU seconds of one frame's thread rose from 0.74 to 1.05 s when two
+workers ran at once, so the two vCPUs do not give two cores' worth of work there. No-op
+tasks: 8.0 ms each on the 2-worker cluster (target <= 20 ms), 0.001 ms in-process.
 """
 
 from __future__ import annotations
@@ -93,7 +99,7 @@ def _overhead_ms(n: int, repeat: int = 3) -> dict[str, float]:
     return out
 
 
-def main(out_dir: Path, frames: int = 200, noop: int = 1000) -> dict[str, Any]:
+def main(out_dir: Path, frames: int = 200, noop: int = 1000, commands: bool = False) -> dict[str, Any]:
     import cloudpickle
 
     from signloc.signs.render import render_dataset
@@ -111,8 +117,9 @@ def main(out_dir: Path, frames: int = 200, noop: int = 1000) -> dict[str, Any]:
                                "task_cpu_s_median": round(cpu, 3)}
         print(f"workers {w}: {res[f'workers_{w}']}", flush=True)
     res["speedup_units"] = round(res["workers_1"]["units_s"] / res["workers_2"]["units_s"], 2)
-    res["command_s"] = {f"workers_{w}": round(_command_s(folder, w), 2) for w in (1, 2)}
-    res["speedup_command"] = round(res["command_s"]["workers_1"] / res["command_s"]["workers_2"], 2)
+    if commands:  # the whole `signloc eval-signs` process too (doubles the bench's time)
+        res["command_s"] = {f"workers_{w}": round(_command_s(folder, w), 2) for w in (1, 2)}
+        res["speedup_command"] = round(res["command_s"]["workers_1"] / res["command_s"]["workers_2"], 2)
     res["overhead"] = _overhead_ms(noop)
     res["targets"] = {"speedup_units >= 1.8": res["speedup_units"] >= 1.8,
                       "cluster overhead <= 20 ms": res["overhead"]["cluster_2_ms_per_task_median"] <= 20}
@@ -125,5 +132,6 @@ if __name__ == "__main__":
     ap.add_argument("out", type=Path)
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--noop", type=int, default=1000)
+    ap.add_argument("--commands", action="store_true", help="also time the eval-signs command")
     a = ap.parse_args()
-    main(a.out, a.frames, a.noop)
+    main(a.out, a.frames, a.noop, a.commands)
