@@ -17,13 +17,17 @@ after the translation) every particle samples its own increment and then
    height left to climb. Vertical edges are climbed by height, planar ones by distance;
 3. is **weighed** by how much of the motion the graph cannot explain: sideways drift and
    motion past a dead end (or a climb where there are no stairs), accumulated per edge in
-   metres r, weight factor g(r) = max(exp(-(r/``graph_sigma``)²), ``offgraph_weight``),
-   applied as g(r_new)/g(r_old) so that the product does not depend on how the motion was
-   split into increments;
+   metres r, weight factor g(r) = exp(-(r/``graph_sigma``)²) down to ``offgraph_weight``
+   and a log-linear tail from there (`_log_g`: one bad increment costs little, walking on
+   into a wall keeps costing), applied as g(r_new)/g(r_old) so that the product does not
+   depend on how the motion was split into increments;
 4. **pulls its heading** toward the direction of its edge, by a share 1 − (1 −
-   ``heading_snap``)^(distance/``snap_length``) when within ``snap_angle``; after a vertical
-   edge a share ``vertical_heading_spread`` of the particles gets a uniform heading
-   (switchback stairs, lifts with doors on two sides), so the next moves and signs decide.
+   ``heading_snap``)^(distance/``snap_length``) when within ``snap_angle``. Off stairs or a
+   lift the heading says little (switchback stairs, lifts with doors on two sides): a share
+   ``vertical_heading_spread`` of the particles gets a uniform heading on arrival (for a
+   sign read there), and the same share of those that walk off a vertical edge leaves by
+   an exit drawn uniformly from the landing's planar edges, facing along it, so the walk
+   rather than a guessed heading decides.
 
 Noise: translation σ = hypot(``trans_noise``·d, ``min_trans_noise``·√d), up σ =
 ``trans_noise``·|up|, rotation σ = hypot(``rot_noise``·|r|, ``rot_per_m``·√d,
@@ -39,9 +43,10 @@ import math
 from typing import Any
 
 import numpy as np
+from signloc_plugins.motion.branches import BranchTable
 
 from signloc import hookimpl
-from signloc.directions import wrap_angle
+from signloc.directions import wrap_angle, wrap_near
 from signloc.graph.model import NavGraph
 from signloc.localization.topometric import EdgeGeometry
 from signloc.particles import Particles
@@ -66,6 +71,8 @@ class OdometryMotion:
     """Odometry increments walked along the walkable graph (see the module docstring)."""
 
     events = ("odometry",)
+    #: particles walk along edges (edge, fraction): the filter places them on the graph
+    topometric = True
 
     def __init__(self, graph: NavGraph, trans_noise: float = 0.08, rot_noise: float = 0.08,
                  rot_per_m: float = 0.01, min_trans_noise: float = 0.02,
@@ -97,6 +104,7 @@ class OdometryMotion:
         self.vertical_min = _check("vertical_min", vertical_min, 0, 100, lo_open=True)
         self.vertical_heading_spread = _check("vertical_heading_spread", vertical_heading_spread, 0, 1)
         self.max_edges = int(_check("max_edges", max_edges, 1, 1e6))
+        self._tail_c2 = math.log(1.0 / self.offgraph_weight)
         self.graph = graph
         self.geo = geo = EdgeGeometry.for_graph(graph)
         # per edge, with a sentinel at index -1 for "no edge": direction cosines and the
@@ -118,6 +126,7 @@ class OdometryMotion:
         self._cand_directed = self._directed.take(self._cand)
         self._cand_flat = self._flat_cost.take(self._cand)
         self._k = k
+        self._branches = BranchTable.build(geo, self._directed, self._flat_cost)
 
     # ----- costs -------------------------------------------------------------------------
     def _cost(self, e: np.ndarray, phi: np.ndarray, up: np.ndarray, moving: np.ndarray) -> np.ndarray:
@@ -160,42 +169,55 @@ class OdometryMotion:
                  else particles.resid.astype(float, copy=True))
         heading = particles.heading.astype(float, copy=True)
         d0 = math.hypot(f, s)
-        z = rng.standard_normal((4, n))
-        # scale noise on the travelled distance plus a random walk; the sideways part of
-        # the increment is the robot's own measurement (its noise would be rate-dependent
-        # sideways drift)
-        scale = 1.0 + self.trans_noise * z[0]
-        dist = np.maximum(d0 * scale + self.min_trans_noise * math.sqrt(d0) * z[1], 0.0)
-        un = u + self.trans_noise * abs(u) * z[2]
         sr = math.sqrt((self.rot_noise * r) ** 2 + self.rot_per_m ** 2 * d0
                        + self.min_rot_noise ** 2 * abs(r))
-        phi = heading + math.atan2(s, f)
+        # scale noise on the travelled distance plus a random walk; the sideways part of
+        # the increment is the robot's own measurement (its noise would be rate-dependent
+        # sideways drift). Only the noise terms that are not zero are drawn.
+        z = self._noise(rng, n, (self.trans_noise * d0, self.min_trans_noise * math.sqrt(d0),
+                                 self.trans_noise * abs(u), sr))
+        dist = np.full(n, d0)
+        for k, sd in ((0, self.trans_noise * d0), (1, self.min_trans_noise * math.sqrt(d0))):
+            if z[k] is not None:
+                dist += sd * z[k]
+        np.maximum(dist, 0.0, out=dist)
+        un = u + self.trans_noise * abs(u) * z[2] if z[2] is not None else np.full(n, u)
         moving = dist > _EPS
+        if self.vertical_heading_spread > 0 and abs(u) < self.vertical_min and d0 > _EPS:
+            self._depart_vertical(edge, frac, heading, resid, moving, math.atan2(s, f), rng)
+        phi = heading + math.atan2(s, f)
         fac = np.ones(n)
-        g_old = self._g(resid)
+        lg_old = self._log_g(resid)
 
         edge, frac, flipped, switched, snap_w = self._orient(edge, frac, phi, un, moving, resid)
         fac *= snap_w
         reset = switched
-        fac[reset] *= self._g(resid[reset]) / g_old[reset]
-        g_old[reset] = 1.0
+        fac[reset] *= np.exp(self._log_g(resid[reset]) - lg_old[reset])
+        lg_old[reset] = 0.0
         resid[reset] = 0.0
         resid[flipped, 0] *= -1.0
         # along / across the (possibly new) edge; vertical edges take the planar part as is
-        off = wrap_angle(phi - geo.angle.take(edge))
+        off = wrap_near(phi - geo.angle.take(edge))
         vert0 = geo.vertical.take(edge) | ~geo.sets_heading.take(edge)
         along = np.where(vert0, dist, dist * np.cos(off))
         resid[:, 0] += np.where(vert0 | ~moving, 0.0, self._drift(off, dist))
+        # walking backwards along an edge that `_orient` kept (no better edge was in
+        # reach) goes nowhere on the graph: unexplained motion like a dead end's
+        resid[:, 1] -= np.minimum(along, 0.0)
         resid[:, 2] += dist
         walked, spread = self._walk(edge, frac, np.maximum(along, 0.0), un.copy(), phi,
-                                    moving, resid, fac, g_old)
-        fac *= self._g(resid) / g_old
+                                    moving, resid, fac, lg_old)
+        fac *= np.exp(self._log_g(resid) - lg_old)
         heading = self._snap(heading, phi, edge, walked)
         if spread.any() and self.vertical_heading_spread > 0:
             pick = spread & (rng.random(n) < self.vertical_heading_spread)
             heading[pick] = rng.uniform(-math.pi, math.pi, int(pick.sum()))
-        rn = r + sr * z[3]
-        heading = wrap_angle(heading + rn)
+        rn = r + sr * z[3] if z[3] is not None else np.full(n, r)
+        heading += rn
+        if abs(r) + 6.0 * sr < 2.0 * math.pi:
+            wrap_near(heading)  # heading + rn is within 3π of 0
+        if heading.min() < -math.pi or heading.max() >= math.pi:
+            heading = wrap_angle(heading)
         resid[:, 3] = np.where(moving, rn, resid[:, 3] + rn)
         if abs(r) > 0:
             self._turn_at_node(edge, frac, resid, fac)
@@ -203,6 +225,42 @@ class OdometryMotion:
         xyz = geo.position(edge, frac)
         weight = particles.weight * fac
         return Particles(node.astype(np.int64), heading, weight, xyz, edge, frac, resid)
+
+    def _depart_vertical(self, edge: np.ndarray, frac: np.ndarray, heading: np.ndarray,
+                         resid: np.ndarray, moving: np.ndarray, travel: float,
+                         rng: np.random.Generator) -> None:
+        """Walking off stairs or a lift: the robot's heading there says little (switchback
+        stairs, lift doors on two sides), so a share ``vertical_heading_spread`` of the
+        particles on a vertical edge leaves by an exit drawn uniformly from the planar
+        edges at its end, facing along it (in place). The other particles trust their
+        heading and choose the exit by it (`_orient`)."""
+        geo = self.geo
+        idx = np.nonzero(geo.vertical.take(edge) & moving)[0]
+        if idx.size == 0:
+            return
+        idx = idx[rng.random(idx.size) < self.vertical_heading_spread]
+        if idx.size == 0:
+            return
+        e, fr = edge[idx], frac[idx]
+        at = np.where(fr >= 0.5, geo.dst.take(e), geo.src.take(e))
+        cand = np.take(geo.nbr, at, axis=0)
+        ok = (cand >= 0) & self._directed.take(cand)
+        key = np.where(ok, rng.random(cand.shape), -1.0)
+        j = np.argmax(key, axis=1)
+        rows = np.arange(idx.size)
+        has = ok[rows, j]
+        i, new = idx[has], cand[rows, j][has]
+        edge[i] = new
+        frac[i] = 0.0
+        resid[i] = 0.0
+        heading[i] = geo.angle.take(new) - travel
+
+    @staticmethod
+    def _noise(rng: np.random.Generator, n: int, sds: tuple[float, ...]) -> list[np.ndarray | None]:
+        """Standard normal rows for the noise terms whose σ is not zero (None for the rest)."""
+        need = [sd > 0 for sd in sds]
+        z = iter(rng.standard_normal((sum(need), n)))
+        return [next(z) if k else None for k in need]
 
     def _drift(self, off: np.ndarray, dist: np.ndarray) -> np.ndarray:
         """Sideways drift over `dist` metres walked with heading error `off` that the heading
@@ -219,11 +277,20 @@ class OdometryMotion:
             eff = dist
         return np.sin(off) * np.where(pulled, eff, dist)
 
-    def _g(self, resid: np.ndarray) -> np.ndarray:
+    def _log_g(self, resid: np.ndarray) -> np.ndarray:
+        """Log weight of r metres of unexplained motion: exp(-(r/σ)²) down to
+        ``offgraph_weight``, from there on exp(-(2·c·r - c²)/σ²) (the Gaussian's tangent
+        in log space, c where the two meet): heavy-tailed, so that one bad increment does
+        not kill a hypothesis, but never flat, so that walking on into a wall keeps
+        costing (as every stuck action does in the topological model)."""
         r2 = resid[..., 0] * resid[..., 0]
         r2 += resid[..., 1] * resid[..., 1]
-        r2 *= -1.0 / self.graph_sigma ** 2
-        return np.maximum(np.exp(r2), self.offgraph_weight)
+        r2 *= 1.0 / self.graph_sigma ** 2
+        c2 = self._tail_c2
+        tail = r2 > c2
+        if tail.any():
+            r2[tail] = 2.0 * np.sqrt(c2 * r2[tail]) - c2
+        return np.negative(r2, out=r2)
 
     def _orient(self, edge: np.ndarray, frac: np.ndarray, phi: np.ndarray, up: np.ndarray,
                 moving: np.ndarray, resid: np.ndarray
@@ -238,8 +305,7 @@ class OdometryMotion:
         flipped = np.zeros(n, dtype=bool)
         switched = np.zeros(n, dtype=bool)
         wfac = np.ones(n)
-        cur = self._cost(edge, phi, up, moving)
-        idx = np.nonzero(cur > self.switch_angle)[0]
+        idx, cur_idx = self._misfits(edge, phi, up, moving)
         if idx.size == 0:
             return edge, frac, flipped, switched, wfac
         e, fr, ph, uu, mv = edge[idx], frac[idx], phi[idx][:, None], up[idx][:, None], moving[idx][:, None]
@@ -248,9 +314,14 @@ class OdometryMotion:
         plen = geo.reach_len.take(e)
         d_src, d_dst = fr * plen, (1.0 - fr) * plen
         k = self._k
-        cand = np.take(self._cand, e, axis=0)
         far_src, far_dst = ~(d_src <= reach), ~(d_dst <= reach)
-        if not np.any(np.abs(uu) >= self.vertical_min) and np.all(mv):
+        flat = not np.any(np.abs(uu) >= self.vertical_min) and np.all(mv)
+        if flat and self._branches is not None:
+            best, j = self._orient_table(e, ph[:, 0], cur_idx, d_src / sig, d_dst / sig,
+                                         far_src, far_dst)
+            return self._turned(edge, frac, idx, best, j, fr, d_src, d_dst, sig)
+        cand = np.take(self._cand, e, axis=0)
+        if flat:
             # `_flat_walk_cost` from the per-edge candidate tables (row gathers)
             c = np.take(self._cand_cos, e, axis=0)
             c *= np.cos(ph)
@@ -270,13 +341,64 @@ class OdometryMotion:
         cost[:, 2:2 + k] += pen_src[:, None]
         cost[:, 2 + k:] += pen_dst[:, None]
         j = np.argmin(cost, axis=1)
-        rows = np.arange(idx.size)
-        best = cand[rows, j]
+        best = cand[np.arange(idx.size), j]
+        # candidate columns: 0 the edge, 1 its reverse, then k at the source, k at the end
+        j = np.where(j < 2, j, np.where(j < 2 + k, 2, 3))
+        return self._turned(edge, frac, idx, best, j, fr, d_src, d_dst, sig)
+
+    def _misfits(self, edge: np.ndarray, phi: np.ndarray, up: np.ndarray,
+                 moving: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The particles whose edge is more than ``switch_angle`` off their travel
+        direction, and that cost (on the flat from the cosine, arccos only for them)."""
+        if np.any(np.abs(up) >= self.vertical_min) or not np.all(moving):
+            cur = self._cost(edge, phi, up, moving)
+            idx = np.nonzero(cur > self.switch_angle)[0]
+            return idx, cur[idx]
+        c = self._cos.take(edge)
+        c *= np.cos(phi)
+        c += self._sin.take(edge) * np.sin(phi)
+        directed = self._directed.take(edge)
+        flat = self._flat_cost.take(edge)
+        bad = np.where(directed, c < math.cos(self.switch_angle), flat > self.switch_angle)
+        idx = np.nonzero(bad)[0]
+        ci = np.clip(c[idx], -1.0, 1.0)
+        return idx, np.where(directed[idx], np.arccos(ci), flat[idx])
+
+    def _orient_table(self, e: np.ndarray, phi: np.ndarray, cur: np.ndarray,
+                      q_src: np.ndarray, q_dst: np.ndarray, far_src: np.ndarray,
+                      far_dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`_orient`'s choice on the flat from the branch table: the edge (cost `cur`), its
+        reverse, the best out-edge of its source and of its end node (with the distance
+        penalty 0.1·q² of reaching them). Returns (edge, which: 0..3)."""
+        geo, tab = self.geo, self._branches
+        assert tab is not None
+        rev = geo.rev.take(e)
+        ks, kd = tab.key(geo.src.take(e), phi), tab.key(geo.dst.take(e), phi)
+        es, ed = tab.e1.take(ks), tab.e1.take(kd)
+        cost = np.empty((e.size, 4))
+        cost[:, 0] = cur
+        cost[:, 1] = self._flat_walk_cost(rev, phi)
+        cost[:, 2] = np.where(far_src, np.inf, tab.c1.take(ks) + 0.1 * q_src * q_src)
+        cost[:, 3] = np.where(far_dst, np.inf, tab.c1.take(kd) + 0.1 * q_dst * q_dst)
+        j = np.argmin(cost, axis=1)
+        best = np.where(j == 0, e, np.where(j == 1, rev, np.where(j == 2, es, ed)))
+        return best, j
+
+    @staticmethod
+    def _turned(edge: np.ndarray, frac: np.ndarray, idx: np.ndarray, best: np.ndarray,
+                j: np.ndarray, fr: np.ndarray, d_src: np.ndarray, d_dst: np.ndarray,
+                sig: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Apply `_orient`'s choice `j` (0 stay, 1 reverse, 2 a branch at the source, 3 at
+        the end node) to the particles `idx`."""
+        n = edge.shape[0]
         edge = edge.copy()
         frac = frac.copy()
         edge[idx] = best
         frac[idx] = np.where(j == 0, fr, np.where(j == 1, 1.0 - fr, 0.0))
-        dist = np.where(j < 2, 0.0, np.where(j < 2 + k, d_src, d_dst))
+        dist = np.where(j < 2, 0.0, np.where(j == 2, d_src, d_dst))
+        flipped = np.zeros(n, dtype=bool)
+        switched = np.zeros(n, dtype=bool)
+        wfac = np.ones(n)
         flipped[idx] = j == 1
         switched[idx] = j >= 2
         wfac[idx] = np.exp(-0.5 * (dist / sig) ** 2)
@@ -302,14 +424,23 @@ class OdometryMotion:
 
     def _walk(self, edge: np.ndarray, frac: np.ndarray, dist: np.ndarray, up: np.ndarray,
               phi: np.ndarray, moving: np.ndarray, resid: np.ndarray, fac: np.ndarray,
-              g_old: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+              lg_old: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Walk `dist` metres (and climb `up`) along the graph, in place on edge/frac/resid.
         Returns (planar metres walked, bool: crossed a vertical edge)."""
         geo = self.geo
         n = edge.shape[0]
         walked = np.zeros(n)
         spread = np.zeros(n, dtype=bool)
-        act = np.nonzero((dist > _EPS) | (np.abs(up) >= self.vertical_min))[0]
+        active = (dist > _EPS) | (np.abs(up) >= self.vertical_min)
+        if not np.any(np.abs(up) >= self.vertical_min):
+            # most walks on the flat end on the edge they start on: advance those at once
+            plen = geo.planar.take(edge)
+            inside = active & (dist < (1.0 - frac) * plen) & ~geo.vertical.take(edge)
+            i = np.nonzero(inside)[0]
+            frac[i] += dist[i] / plen[i]
+            walked[i] = dist[i]
+            active &= ~inside
+        act = np.nonzero(active)[0]
         for _ in range(self.max_edges):
             if act.size == 0:
                 break
@@ -343,21 +474,17 @@ class OdometryMotion:
             nxt = np.full(act.size, -1, dtype=np.int64)
             if go.any():
                 gi = np.nonzero(go)[0]
-                cand = np.take(geo.nbr, geo.dst.take(e[gi]), axis=0)
-                cand = np.where(cand == geo.rev.take(e[gi])[:, None], -1, cand)  # no U-turn mid-walk
-                cost = self._cost(cand, phi[act[gi]][:, None], U[gi][:, None], (P[gi] > _EPS)[:, None])
-                j = np.argmin(cost, axis=1)
-                c = cost[np.arange(gi.size), j]
+                best, c = self._next_edge(e[gi], phi[act[gi]], U[gi], P[gi] > _EPS, climbing)
                 ok = c <= self.max_branch_turn
-                nxt[gi[ok]] = cand[np.arange(gi.size), j][ok]
+                nxt[gi[ok]] = best[ok]
                 stuck[gi[~ok]] = True
             si = act[stuck]
             resid[si, 1] += P[stuck] + np.abs(U[stuck])
             moved = nxt >= 0
             mi = act[moved]
             if mi.size:
-                fac[mi] *= self._g(resid[mi]) / g_old[mi]
-                g_old[mi] = 1.0
+                fac[mi] *= np.exp(self._log_g(resid[mi]) - lg_old[mi])
+                lg_old[mi] = 0.0
                 resid[mi, :2] = 0.0  # the distance since the last turn (index 2) goes on
                 edge[mi] = nxt[moved]
                 frac[mi] = 0.0
@@ -368,13 +495,32 @@ class OdometryMotion:
             resid[act, 1] += dist[act] + np.abs(up[act])
         return walked, spread
 
+    def _next_edge(self, e: np.ndarray, phi: np.ndarray, up: np.ndarray, moving: np.ndarray,
+                   climbing: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The out-edge of each edge's end node that best continues a walk in direction
+        `phi` (climbing `up`), never the way back, and its cost."""
+        geo = self.geo
+        rev = geo.rev.take(e)
+        tab = self._branches
+        if tab is not None and not climbing and moving.all():
+            k = tab.key(geo.dst.take(e), phi)
+            e1 = tab.e1.take(k)
+            best = np.where(e1 == rev, tab.e2.take(k), e1)
+            return best, self._flat_walk_cost(best, phi)
+        cand = np.take(geo.nbr, geo.dst.take(e), axis=0)
+        cand = np.where(cand == rev[:, None], -1, cand)  # no U-turn mid-walk
+        cost = self._cost(cand, phi[:, None], up[:, None], moving[:, None])
+        j = np.argmin(cost, axis=1)
+        rows = np.arange(e.size)
+        return cand[rows, j], cost[rows, j]
+
     def _snap(self, heading: np.ndarray, phi: np.ndarray, edge: np.ndarray,
               walked: np.ndarray) -> np.ndarray:
         """Pull the heading toward the direction of the edge walked along."""
         if self.heading_snap <= 0:
             return heading
         geo = self.geo
-        err = wrap_angle(geo.angle.take(edge) - phi)
+        err = wrap_near(geo.angle.take(edge) - phi)  # phi is within 2π of 0
         share = 1.0 - (1.0 - self.heading_snap) ** (walked / self.snap_length)
         pull = geo.sets_heading.take(edge) & (np.abs(err) < self.snap_angle) & (walked > 0)
         return heading + np.where(pull, share * err, 0.0)

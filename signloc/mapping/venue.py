@@ -18,30 +18,191 @@ import tomllib
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal, get_args
+
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
 
 from signloc.errors import SignlocError
 from signloc.graph.model import NavGraph
 
 log = logging.getLogger(__name__)
 
-VENUE_KEYS = {
-    "name": str, "osm": str, "crs": str, "buildings": str, "connector_radius": (int, float),
-    "entrance_radius": (int, float), "min_iou": (int, float), "floor_height": (int, float),
-    "exterior_tolerance": (int, float),
-}
-TOP_KEYS = {"venue", "osm_params", "building", "link"}
-LINK_KEYS = {"from": str, "to": str, "max_distance": (int, float)}
-BUILDING_KEYS = {
-    "name": str, "osm_name": str, "osm_id": (str, int), "floor_height": (int, float),
-    "floor": list,
-}
-FLOOR_KEYS = {
-    "name": str, "image": str, "graph": str, "level": int, "elevation": (int, float),
-    "height": (int, float), "scale": (int, float), "north": (int, float), "mirror": bool,
-    "register": bool, "origin": list, "rotation": (int, float), "scale_factor": (int, float),
-    "fix_scale": bool, "source": str, "params": dict, "ground": bool, "min_iou": (int, float),
-}
+Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+Positive = Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0)]
+Fraction = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=0, le=1)]
+
+
+def _str_or_int(v: Any) -> str:
+    if isinstance(v, bool) or not isinstance(v, (str, int)):
+        raise ValueError(f"must be str/int, got {type(v).__name__} {v!r}")
+    return str(v)
+
+
+def _building_name(v: str) -> str:
+    v = v.strip()
+    if not v or "/" in v or ":" in v:
+        raise ValueError("building names must be non-empty and contain no '/' or ':'")
+    return v
+
+
+def _xy(v: list[Any]) -> tuple[float, float]:
+    if len(v) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                              and math.isfinite(x) for x in v):
+        raise ValueError("must be [x, y] metres (finite numbers)")
+    return float(v[0]), float(v[1])
+
+
+class _Table(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, populate_by_name=True)
+
+
+class VenueTable(_Table):
+    """``[venue]``."""
+
+    name: str | None = None
+    osm: str | None = None
+    crs: str | None = None
+    buildings: Literal["all", "listed"] = "all"
+    connector_radius: Number = 8.0
+    entrance_radius: Number = 30.0
+    min_iou: Fraction = 0.8
+    floor_height: Number = 3.5
+    exterior_tolerance: Number = 2.0
+
+
+class FloorTable(_Table):
+    """``[[building.floor]]``: a floor-plan image or a floor graph file, with hints."""
+
+    name: str | None = None
+    image: str | None = None
+    graph: str | None = None
+    level: int | None = None
+    elevation: Number | None = None
+    height: Number | None = None
+    scale: Positive | None = None
+    north: Number | None = None
+    mirror: bool = False
+    register_: bool = Field(True, alias="register")
+    origin: Annotated[tuple[float, float] | None, BeforeValidator(
+        lambda v: v if v is None else _xy(v) if isinstance(v, list) else v)] = None
+    rotation: Number = 0.0
+    scale_factor: Positive = 1.0
+    fix_scale: bool = False
+    source: str | None = None
+    params: dict[str, Any] = Field(default_factory=dict)
+    ground: bool | None = None
+    min_iou: Fraction | None = None
+
+
+class BuildingTable(_Table):
+    """``[[building]]``."""
+
+    name: Annotated[str, AfterValidator(_building_name)]
+    osm_name: str | None = None
+    osm_id: Annotated[str | None, BeforeValidator(lambda v: v if v is None else _str_or_int(v))] = None
+    floor_height: Number | None = None
+    floor: list[FloorTable] = Field(default_factory=list)
+
+
+class LinkTable(_Table):
+    """``[[link]]``: floors of different buildings joined at their closest walkable nodes."""
+
+    from_: str = Field(alias="from")
+    to: str
+    max_distance: Positive = 20.0
+
+
+class Manifest(_Table):
+    """A venue manifest (docs/mapping.md): the tables and their keys, typed."""
+
+    venue: VenueTable = Field(default_factory=VenueTable)
+    osm_params: dict[str, Any] = Field(default_factory=dict)
+    building: list[BuildingTable] = Field(default_factory=list)
+    link: list[LinkTable] = Field(default_factory=list)
+
+
+#: What an array element or table at a manifest key must be (for type errors).
+_SHAPES = {"building": "an array of tables ([[building]])", "link": "an array of tables ([[link]])",
+           "building[]": "a table ([[building]])", "link[]": "a table ([[link]])",
+           "floor[]": "a table ([[building.floor]])", "floor": "an array of tables ([[building.floor]])"}
+_MISSING_HINT = {"from": ' ("<building>/<floor>")', "to": ' ("<building>/<floor>")'}
+_TYPE_NAMES = {"int_type": "int", "string_type": "str", "bool_type": "bool", "list_type": "list",
+               "tuple_type": "list", "dict_type": "dict"}
+
+
+def _key(loc: tuple) -> str:
+    """``building[0].floor[1].scale`` from a pydantic error location."""
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _model_at(loc: tuple) -> type[BaseModel] | None:
+    """The manifest table model at a location (None inside free-form tables)."""
+    model: Any = Manifest
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        field = next((f for n, f in model.model_fields.items() if (f.alias or n) == part), None)
+        if field is None:
+            return None
+        inner = [t for t in _walk_types(field.annotation) if isinstance(t, type) and issubclass(t, BaseModel)]
+        if not inner:
+            return None
+        model = inner[0]
+    return model
+
+
+def _walk_types(t: Any) -> list[Any]:
+    args = get_args(t)
+    return [t] if not args else [x for a in args for x in _walk_types(a)]
+
+
+def _problem(err: dict[str, Any]) -> tuple[str, str]:
+    """(key, problem) in the manifest's words for one pydantic error."""
+    loc, typ, v = tuple(err["loc"]), err["type"], err.get("input")
+    if typ == "extra_forbidden":
+        model = _model_at(loc[:-1])
+        known = sorted((f.alias or n) for n, f in model.model_fields.items()) if model else []
+        what = "table" if len(loc) == 1 else "key"
+        return _key(loc), f"unknown {what} (known: {', '.join(known)})"
+    if typ == "missing":
+        return _key(loc), f"missing key {loc[-1]!r}{_MISSING_HINT.get(loc[-1], '')}"
+    if typ in ("list_type", "dict_type", "model_type") and loc:
+        shape = _SHAPES.get(f"{loc[-2]}[]" if isinstance(loc[-1], int) else str(loc[-1]))
+        if shape or typ == "model_type" or len(loc) == 1:
+            return _key(loc), f"must be {shape or 'a table'}"
+    if typ == "float_type":
+        return _key(loc), (f"must be a number, got {v!r}" if isinstance(v, bool) else
+                           f"must be int/float, got {type(v).__name__} {v!r}")
+    if typ == "finite_number":
+        return _key(loc), f"must be a finite number, got {v!r}"
+    if typ == "greater_than":
+        return _key(loc), f"must be > {err['ctx']['gt']:g}"
+    if typ in ("greater_than_equal", "less_than_equal"):
+        return _key(loc), "must be in [0, 1]"
+    if typ == "literal_error":
+        return _key(loc), f"must be {err['ctx']['expected']}, got {v!r}"
+    if typ == "value_error":
+        return _key(loc), str(err["ctx"]["error"])
+    if typ in _TYPE_NAMES:
+        return _key(loc), f"must be {_TYPE_NAMES[typ]}, got {type(v).__name__} {v!r}"
+    return _key(loc), err["msg"]
+
+
+def parse_manifest(doc: dict[str, Any], path: Path) -> Manifest:
+    """The manifest's tables typed and checked; the first problem raises SignlocError (file, key)."""
+    try:
+        return Manifest.model_validate(doc)
+    except ValidationError as exc:
+        errors = exc.errors()  # an unknown table first, as a reader scans the file
+        first = next((e for e in errors if e["type"] == "extra_forbidden" and len(e["loc"]) == 1),
+                     errors[0])
+        key, problem = _problem(first)
+        raise SignlocError(problem, path=path, key=key) from None
+
+
 #: Manifest hints → parameters of the ``floorplan`` map source.
 FLOORPLAN_PARAM_NAMES = {"scale": "px_per_m", "north": "north_deg"}
 
@@ -92,27 +253,33 @@ class Venue:
     links: list[tuple[str, str, float]] = field(default_factory=list)
 
 
-def _check(table: dict, allowed: dict, where: str, path: Path) -> None:
-    for k, v in table.items():
-        if k not in allowed:
-            raise SignlocError(f"unknown key (known: {', '.join(sorted(allowed))})", path=path,
-                               key=f"{where}.{k}" if where else k)
-        typ = allowed[k]
-        if isinstance(v, bool) and typ in ((int, float), int):
-            raise SignlocError(f"must be a number, got {v!r}", path=path, key=f"{where}.{k}")
-        if not isinstance(v, typ):
-            names = typ.__name__ if isinstance(typ, type) else "/".join(t.__name__ for t in typ)
-            raise SignlocError(f"must be {names}, got {type(v).__name__} {v!r}", path=path,
-                               key=f"{where}.{k}")
-        if isinstance(v, float) and not math.isfinite(v):  # TOML allows nan and inf
-            raise SignlocError(f"must be a finite number, got {v!r}", path=path, key=f"{where}.{k}")
-
-
 def load_venue(path: str | Path) -> Venue:
     """Read and validate a venue manifest; relative file names are relative to it."""
     path = Path(path)
+    m = parse_manifest(_read_toml(path), path)
+    base = path.parent
+    osm = None
+    if m.venue.osm is not None:
+        osm = (base / m.venue.osm).resolve()
+        if not osm.is_file():
+            raise SignlocError(f"OSM file not found: {osm}", path=path, key="venue.osm")
+    buildings = [_building(bt, i, m.venue.floor_height, base, path, osm is not None)
+                 for i, bt in enumerate(m.building)]
+    names = [b.name for b in buildings]
+    for i, n in enumerate(names):
+        if n in names[:i]:
+            raise SignlocError(f"duplicate building name {n!r}", path=path, key=f"building[{i}].name")
+    v = m.venue
+    return Venue(path=path, name=v.name if v.name is not None else path.stem, osm=osm,
+                 osm_params=m.osm_params, buildings=buildings, keep_buildings=v.buildings,
+                 connector_radius=v.connector_radius, entrance_radius=v.entrance_radius,
+                 exterior_tolerance=v.exterior_tolerance, min_iou=v.min_iou, crs=v.crs,
+                 links=_links(m.link, buildings, path))
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
     try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise SignlocError("venue file not found", path=path) from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -120,136 +287,65 @@ def load_venue(path: str | Path) -> Venue:
     except tomllib.TOMLDecodeError as exc:
         line = getattr(exc, "lineno", None)
         raise SignlocError(f"invalid TOML: {exc}", path=path, line=line) from None
-    base = path.parent
-    for k in doc:
-        if k not in TOP_KEYS:
-            raise SignlocError(f"unknown table (known: {', '.join(sorted(TOP_KEYS))})",
-                               path=path, key=k)
-    vt = doc.get("venue", {})
-    if not isinstance(vt, dict):
-        raise SignlocError("must be a table", path=path, key="venue")
-    _check(vt, VENUE_KEYS, "venue", path)
-    osm = None
-    if "osm" in vt:
-        osm = (base / vt["osm"]).resolve()
-        if not osm.is_file():
-            raise SignlocError(f"OSM file not found: {osm}", path=path, key="venue.osm")
-    keep = vt.get("buildings", "all")
-    if keep not in ("all", "listed"):
-        raise SignlocError(f"must be 'all' or 'listed', got {keep!r}", path=path, key="venue.buildings")
-    osm_params = doc.get("osm_params", {})
-    if not isinstance(osm_params, dict):
-        raise SignlocError("must be a table", path=path, key="osm_params")
-    floor_height = float(vt.get("floor_height", 3.5))
-    blds = doc.get("building", [])
-    if not isinstance(blds, list):
-        raise SignlocError("must be an array of tables ([[building]])", path=path, key="building")
-    buildings: list[BuildingSpec] = []
-    seen_b: set[str] = set()
-    for i, bt in enumerate(blds):
-        bkey = f"building[{i}]"
-        if not isinstance(bt, dict):
-            raise SignlocError("must be a table ([[building]])", path=path, key=bkey)
-        _check(bt, BUILDING_KEYS, bkey, path)
-        if "name" not in bt:
-            raise SignlocError("missing key 'name'", path=path, key=f"{bkey}.name")
-        bname = bt["name"].strip()
-        if not bname or "/" in bname or ":" in bname:
-            raise SignlocError("building names must be non-empty and contain no '/' or ':'",
-                               path=path, key=f"{bkey}.name")
-        if bname in seen_b:
-            raise SignlocError(f"duplicate building name {bname!r}", path=path, key=f"{bkey}.name")
-        seen_b.add(bname)
-        if ("osm_name" in bt or "osm_id" in bt) and osm is None:
-            raise SignlocError("osm_name/osm_id need venue.osm", path=path, key=bkey)
-        b = BuildingSpec(bname, bkey, bt.get("osm_name"),
-                         None if "osm_id" not in bt else str(bt["osm_id"]))
-        bh = float(bt.get("floor_height", floor_height))
-        seen_f: set[str] = set()
-        for j, ft in enumerate(bt.get("floor", [])):
-            fkey = f"{bkey}.floor[{j}]"
-            if not isinstance(ft, dict):
-                raise SignlocError("must be a table ([[building.floor]])", path=path, key=fkey)
-            _check(ft, FLOOR_KEYS, fkey, path)
-            has = [k for k in ("image", "graph") if k in ft]
-            if len(has) != 1:
-                raise SignlocError("give exactly one of 'image' (a floor plan) or 'graph' "
-                                   "(a floor graph file)", path=path, key=fkey)
-            f = (base / ft[has[0]]).resolve()
-            if not f.is_file():
-                raise SignlocError(f"file not found: {f}", path=path, key=f"{fkey}.{has[0]}")
-            level = int(ft.get("level", j))
-            name = str(ft.get("name", f"L{level}"))
-            if not name or "/" in name or ":" in name:
-                raise SignlocError("floor names must be non-empty and contain no '/' or ':'",
-                                   path=path, key=f"{fkey}.name")
-            if name in seen_f:
-                raise SignlocError(f"duplicate floor name {name!r} in building {bname!r}",
-                                   path=path, key=f"{fkey}.name")
-            seen_f.add(name)
-            height = float(ft.get("height", bh))
-            z = float(ft["elevation"]) if "elevation" in ft else level * height
-            origin = ft.get("origin")
-            if origin is not None and (len(origin) != 2 or not all(
-                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                    for v in origin)):
-                raise SignlocError("must be [x, y] metres (finite numbers)", path=path,
-                                   key=f"{fkey}.origin")
 
-            register = bool(ft.get("register", True))
-            if not register and origin is None:
-                raise SignlocError("register = false needs 'origin' (and optionally 'rotation')",
-                                   path=path, key=f"{fkey}.origin")
-            if register and b.osm_name is None and b.osm_id is None and origin is None:
-                raise SignlocError("a registered floor needs the building's osm_name/osm_id "
-                                   "(or set register = false and origin)", path=path, key=fkey)
-            for k in ("scale", "scale_factor"):
-                if k in ft and not ft[k] > 0:
-                    raise SignlocError("must be > 0", path=path, key=f"{fkey}.{k}")
-            if "min_iou" in ft and not 0 <= ft["min_iou"] <= 1:
-                raise SignlocError("must be in [0, 1]", path=path, key=f"{fkey}.min_iou")
-            hints = {k: ft[k] for k in ("scale", "north") if k in ft}
-            b.floors.append(FloorSpec(
-                name=name, level=level, z=z, file=f, kind=has[0], key=fkey, hints=hints,
-                source=ft.get("source"), params=dict(ft.get("params", {})),
-                register=register, mirror=bool(ft.get("mirror", False)),
-                fix_scale=bool(ft.get("fix_scale", False)),
-                origin=tuple(float(v) for v in origin) if origin else None,
-                rotation=float(ft.get("rotation", 0.0)),
-                scale_factor=float(ft.get("scale_factor", 1.0)),
-                ground=ft.get("ground"), min_iou=ft.get("min_iou")))
-        buildings.append(b)
-    min_iou = float(vt.get("min_iou", 0.8))
-    if not 0 <= min_iou <= 1:
-        raise SignlocError("must be in [0, 1]", path=path, key="venue.min_iou")
-    known_floors = {f"{b.name}/{f.name}" for b in buildings for f in b.floors}
-    links: list[tuple[str, str, float]] = []
-    raw_links = doc.get("link", [])
-    if not isinstance(raw_links, list):
-        raise SignlocError("must be an array of tables ([[link]])", path=path, key="link")
-    for i, lt in enumerate(raw_links):
-        lkey = f"link[{i}]"
-        if not isinstance(lt, dict):
-            raise SignlocError("must be a table ([[link]])", path=path, key=lkey)
-        _check(lt, LINK_KEYS, lkey, path)
-        for end in ("from", "to"):
-            if end not in lt:
-                raise SignlocError(f"missing key {end!r} (\"<building>/<floor>\")", path=path,
-                                   key=f"{lkey}.{end}")
-            if lt[end] not in known_floors:
-                raise SignlocError(f"no floor {lt[end]!r} in the manifest (floors: "
-                                   f"{', '.join(sorted(known_floors)) or 'none'})", path=path,
-                                   key=f"{lkey}.{end}")
-        dmax = float(lt.get("max_distance", 20.0))
-        if not dmax > 0:
-            raise SignlocError("must be > 0", path=path, key=f"{lkey}.max_distance")
-        links.append((lt["from"], lt["to"], dmax))
-    return Venue(path=path, name=str(vt.get("name", path.stem)), osm=osm, osm_params=osm_params,
-                 buildings=buildings, keep_buildings=keep,
-                 connector_radius=float(vt.get("connector_radius", 8.0)),
-                 entrance_radius=float(vt.get("entrance_radius", 30.0)),
-                 exterior_tolerance=float(vt.get("exterior_tolerance", 2.0)),
-                 min_iou=min_iou, crs=vt.get("crs"), links=links)
+
+def _building(bt: BuildingTable, i: int, floor_height: float, base: Path, path: Path,
+              has_osm: bool) -> BuildingSpec:
+    bkey = f"building[{i}]"
+    if (bt.osm_name is not None or bt.osm_id is not None) and not has_osm:
+        raise SignlocError("osm_name/osm_id need venue.osm", path=path, key=bkey)
+    b = BuildingSpec(bt.name, bkey, bt.osm_name, bt.osm_id)
+    height = bt.floor_height if bt.floor_height is not None else floor_height
+    for j, ft in enumerate(bt.floor):
+        f = _floor(ft, f"{bkey}.floor[{j}]", j, height, base, path,
+                   has_footprint=b.osm_name is not None or b.osm_id is not None)
+        if any(g.name == f.name for g in b.floors):
+            raise SignlocError(f"duplicate floor name {f.name!r} in building {b.name!r}",
+                               path=path, key=f"{f.key}.name")
+        b.floors.append(f)
+    return b
+
+
+def _floor(ft: FloorTable, fkey: str, j: int, height: float, base: Path, path: Path,
+           has_footprint: bool) -> FloorSpec:
+    has = [k for k in ("image", "graph") if getattr(ft, k) is not None]
+    if len(has) != 1:
+        raise SignlocError("give exactly one of 'image' (a floor plan) or 'graph' "
+                           "(a floor graph file)", path=path, key=fkey)
+    f = (base / getattr(ft, has[0])).resolve()
+    if not f.is_file():
+        raise SignlocError(f"file not found: {f}", path=path, key=f"{fkey}.{has[0]}")
+    level = ft.level if ft.level is not None else j
+    name = ft.name if ft.name is not None else f"L{level}"
+    if not name or "/" in name or ":" in name:
+        raise SignlocError("floor names must be non-empty and contain no '/' or ':'",
+                           path=path, key=f"{fkey}.name")
+    if not ft.register_ and ft.origin is None:
+        raise SignlocError("register = false needs 'origin' (and optionally 'rotation')",
+                           path=path, key=f"{fkey}.origin")
+    if ft.register_ and not has_footprint and ft.origin is None:
+        raise SignlocError("a registered floor needs the building's osm_name/osm_id "
+                           "(or set register = false and origin)", path=path, key=fkey)
+    z = ft.elevation if ft.elevation is not None else level * (ft.height if ft.height is not None
+                                                               else height)
+    return FloorSpec(
+        name=name, level=level, z=float(z), file=f, kind=has[0], key=fkey,
+        hints={k: getattr(ft, k) for k in ("scale", "north") if getattr(ft, k) is not None},
+        source=ft.source, params=dict(ft.params), register=ft.register_, mirror=ft.mirror,
+        fix_scale=ft.fix_scale, origin=ft.origin, rotation=ft.rotation,
+        scale_factor=ft.scale_factor, ground=ft.ground, min_iou=ft.min_iou)
+
+
+def _links(tables: list[LinkTable], buildings: list[BuildingSpec],
+           path: Path) -> list[tuple[str, str, float]]:
+    known = {f"{b.name}/{f.name}" for b in buildings for f in b.floors}
+    for i, lt in enumerate(tables):
+        for end, value in (("from", lt.from_), ("to", lt.to)):
+            if value not in known:
+                raise SignlocError(f"no floor {value!r} in the manifest (floors: "
+                                   f"{', '.join(sorted(known)) or 'none'})", path=path,
+                                   key=f"link[{i}].{end}")
+    return [(lt.from_, lt.to, lt.max_distance) for lt in tables]
 
 
 # ----- building -----------------------------------------------------------------------------
@@ -346,87 +442,119 @@ def _load_floor(spec: FloorSpec, bname: str, registry) -> tuple[NavGraph, Any]:
     return src.load(spec.file), src
 
 
-_OSM_CACHE: dict[tuple, NavGraph] = {}
-
-
 def _load_osm(path: Path, registry, params: dict[str, Any]) -> NavGraph:
     """The OSM graph of `path`, parsed once per process for the same file and parameters
     (repeated builds in one session reuse it); callers get a copy they may edit."""
     import copy
     import json
 
-    from signloc.graph.load import load_graph
-
     st = path.stat()
-    key = (str(path.resolve()), st.st_size, st.st_mtime_ns,
-           json.dumps(params, sort_keys=True, default=str), id(registry))
-    if key not in _OSM_CACHE:
-        graph = load_graph(path, registry=registry, source="osm", params=params)
-        while len(_OSM_CACHE) >= 2:
-            _OSM_CACHE.pop(next(iter(_OSM_CACHE)))
-        _OSM_CACHE[key] = graph
-    cached = _OSM_CACHE[key]
+    cached = _parsed_osm(str(path.resolve()), st.st_size, st.st_mtime_ns,
+                         json.dumps(params, sort_keys=True, default=str), registry)
     return NavGraph(cached.g.copy(), meta=copy.deepcopy(cached.meta))
 
 
-def extract_floor(item: tuple[FloorSpec, str], registry=None) -> tuple[NavGraph | None, Any, str | None]:
-    """One floor's graph and map source object, or (None, None, why not): `build_venue`'s
-    per-floor step (a function of the floor alone, so that floors can be read in parallel)."""
-    from signloc.registry import get_registry
+@functools.lru_cache(maxsize=2)
+def _parsed_osm(path: str, size: int, mtime_ns: int, params_json: str, registry) -> NavGraph:
+    """One parse per (file version, parameters, registry); the two most recent are kept."""
+    import json
 
-    spec, bname = item
-    try:
-        fg, src = _load_floor(spec, bname, registry or get_registry())
-    except SignlocError as exc:
-        return None, None, f"cannot read the floor: {exc}"
-    except Exception as exc:  # a map source failing on one plan must not stop the build
-        log.debug("floor %s/%s failed", bname, spec.name, exc_info=True)
-        return None, None, (f"the map source failed on {spec.file}: {type(exc).__name__}: "
-                            f"{exc} (run with SIGNLOC_DEBUG=1 -v -v for details)")
-    return fg, src, None
+    from signloc.graph.load import load_graph
+
+    return load_graph(Path(path), registry=registry, source="osm", params=json.loads(params_json))
+
+
+@dataclass(frozen=True)
+class FloorJob:
+    """One floor's inputs to `build_floor`: its manifest entries and its OSM footprint."""
+
+    building: BuildingSpec
+    floor: FloorSpec
+    osm_building: Any | None = None  # the matched OSM building node id
+    osm_label: str | None = None
+    footprint: str | None = None  # its polygon (WKT, world metres)
+    min_iou: float = 0.8  # the venue's default
+
+
+@dataclass
+class FloorOutcome:
+    """What `build_floor` made of one floor: its result, the piece to stitch (if any)."""
+
+    result: FloorResult
+    piece: Any | None = None  # FloorPiece, when the floor is built and registered
+    warnings: list[str] = field(default_factory=list)
+    seconds: dict[str, float] = field(default_factory=dict)
 
 
 def build_venue(venue: Venue, *, progress: bool = False, registry=None,
-                map_fn: Callable[..., Iterable[Any]] = map) -> BuildResult:
-    """Build the venue's graph: OSM, floors, registration, stitching (see module doc).
-    `map_fn` runs `extract_floor` over the floors (``map``; an executor's map to read
-    them in parallel); results in the floors' order."""
+                map_fn: Callable[..., Iterable[FloorOutcome]] = map) -> BuildResult:
+    """Build the venue's graph: load OSM → match buildings → floors (extract + register,
+    one `build_floor` call per floor through `map_fn`, e.g. an executor's ``map``) → stitch."""
     import time
 
-    from shapely import wkt
     from tqdm import tqdm
 
-    from signloc.mapping.registration import Similarity, register_polygons
-    from signloc.mapping.stitch import FloorPiece, floor_polygon, stitch
     from signloc.registry import get_registry
 
     reg = registry or get_registry()
     timings: dict[str, float] = {}
-    dropped: list[str] = []
-    warnings: list[str] = []
-    osm = None
-    osm_stats: dict[str, Any] = {}
     t0 = time.perf_counter()
-    if venue.osm is not None:
-        params = dict(venue.osm_params)
-        if venue.crs:
-            params.setdefault("crs", venue.crs)
-        with tqdm(total=1, desc="OSM", disable=not progress, leave=False) as bar:
-            try:
-                osm = _load_osm(venue.osm, reg, params)
-            except SignlocError as exc:
-                if exc.key and exc.key.startswith("map_source"):  # a bad [osm_params] key
-                    raise SignlocError(exc.problem, path=venue.path,
-                                       key="osm_params" + exc.key[len("map_source"):]) from None
-                raise
-            bar.update()
-        osm_stats = dict(osm.meta.get("osm", {}))
-        osm_stats["file"] = str(venue.osm)
-        osm_stats["crs"] = osm.meta.get("crs")
+    osm, osm_stats = _osm_stage(venue, reg, progress)
     timings["osm"] = time.perf_counter() - t0
+    dropped: list[str] = []
+    osm_ids, warnings = match_buildings(venue, osm, dropped)
+    jobs = [_floor_job(venue, b, f, osm, osm_ids) for b in venue.buildings for f in b.floors]
+    outcomes = list(tqdm(map_fn(functools.partial(build_floor, registry=reg), jobs),
+                         total=len(jobs), desc="floors", disable=not progress, leave=False))
+    for stage in ("floors", "registration"):
+        timings[stage] = sum(o.seconds.get(stage, 0.0) for o in outcomes)
+    results = [o.result for o in outcomes]
+    registered = [o.piece for o in outcomes if o.piece is not None]
+    for o in outcomes:
+        warnings.extend(o.warnings)
+    t3 = time.perf_counter()
+    graph, stitch_info = _stitch_stage(venue, registered, osm, osm_ids, results, dropped,
+                                       warnings, progress)
+    timings["stitch"] = time.perf_counter() - t3
+    for fr in results:
+        if not fr.ok:
+            dropped.append(f"{fr.building}/{fr.floor} ({venue.path.name}: {fr.key}, "
+                           f"{Path(fr.file).name}): {fr.problem}")
+    if graph is not None and not registered and any(b.floors for b in venue.buildings):
+        warnings.append("no floor could be built; the graph holds the OSM data only")
+    return BuildResult(graph, results, osm_stats, dropped, warnings, stitch_info, timings)
 
-    # match buildings
+
+def _osm_stage(venue: Venue, reg, progress: bool) -> tuple[NavGraph | None, dict[str, Any]]:
+    """Load the venue's OSM file (an [osm_params] problem is named by its manifest key)."""
+    from tqdm import tqdm
+
+    if venue.osm is None:
+        return None, {}
+    params = dict(venue.osm_params)
+    if venue.crs:
+        params.setdefault("crs", venue.crs)
+    with tqdm(total=1, desc="OSM", disable=not progress, leave=False) as bar:
+        try:
+            osm = _load_osm(venue.osm, reg, params)
+        except SignlocError as exc:
+            if exc.key and exc.key.startswith("map_source"):  # a bad [osm_params] key
+                raise SignlocError(exc.problem, path=venue.path,
+                                   key="osm_params" + exc.key[len("map_source"):]) from None
+            raise
+        bar.update()
+    stats = dict(osm.meta.get("osm", {}))
+    stats["file"] = str(venue.osm)
+    stats["crs"] = osm.meta.get("crs")
+    return osm, stats
+
+
+def match_buildings(venue: Venue, osm: NavGraph | None,
+                    dropped: list[str]) -> tuple[dict[str, Any], list[str]]:
+    """The OSM building node of each manifest building (and warnings for those not found);
+    with ``buildings = "listed"`` the other OSM buildings are removed from `osm`."""
     osm_ids: dict[str, Any] = {}
+    warnings: list[str] = []
     for b in venue.buildings:
         if osm is None or (b.osm_name is None and b.osm_id is None):
             continue
@@ -439,125 +567,161 @@ def build_venue(venue: Venue, *, progress: bool = False, registry=None,
     if osm is not None and venue.keep_buildings == "listed":
         keep = set(osm_ids.values())
         drop = [n for n in list(osm.nodes("building")) if n not in keep]
-        osm.g.remove_nodes_from(drop)
-        osm.invalidate()
+        osm.remove_nodes(drop)
         if drop:
             dropped.append(f"{len(drop)} OSM buildings not listed in the manifest (buildings = 'listed')")
+    return osm_ids, warnings
 
-    # floors
-    results: list[FloorResult] = []
-    pieces: list[FloorPiece] = []
-    all_floors = [(b, f) for b in venue.buildings for f in b.floors]
-    t1 = time.perf_counter()
-    extracted = map_fn(functools.partial(extract_floor, registry=registry),
-                       [(f, b.name) for b, f in all_floors])
-    for (b, f), (fg, src, problem) in tqdm(zip(all_floors, extracted, strict=True),
-                                           total=len(all_floors), desc="floors",
-                                           disable=not progress, leave=False):
-        fr = FloorResult(b.name, f.name, ok=False, file=str(f.file), key=f.key)
-        results.append(fr)
-        if problem is not None:
-            fr.problem = problem
-            continue
-        fr.graph, fr.source_obj = fg, src
-        c = fg.counts()
-        fr.nodes, fr.edges = dict(c["nodes"]), dict(c["edges"])
-        walkable = c["summary"]["walkable_edges"]
-        if c["summary"]["traversable"] == 0 or walkable == 0:
-            fr.problem = "no walkable area found (no traversable nodes or walkable edges)"
-            continue
-        pieces.append(FloorPiece(fg, b.name, f.name, f.level, f.z, None, f.ground))
-        fr.ok = True
-    timings["floors"] = time.perf_counter() - t1
 
-    # registration
-    t2 = time.perf_counter()
-    spec_of = {(b.name, f.name): (b, f) for b, f in all_floors}
-    res_of = {(r.building, r.floor): r for r in results}
-    registered: list[FloorPiece] = []
-    for piece in tqdm(pieces, desc="registration", disable=not progress, leave=False):
-        b, f = spec_of[(piece.building, piece.name)]
-        fr = res_of[(piece.building, piece.name)]
-        manual = Similarity(math.radians(f.rotation), f.scale_factor,
-                            *(f.origin or (0.0, 0.0)))
-        if not f.register:
+def _floor_job(venue: Venue, b: BuildingSpec, f: FloorSpec, osm: NavGraph | None,
+               osm_ids: dict[str, Any]) -> FloorJob:
+    bid = osm_ids.get(b.name)
+    d = osm.node(bid) if bid is not None and osm is not None else {}
+    return FloorJob(b, f, bid, d.get("label"), d.get("polygon"), venue.min_iou)
+
+
+def build_floor(job: FloorJob, registry=None) -> FloorOutcome:
+    """Extract one floor (map source or graph file) and register it to its OSM footprint.
+
+    A function of the floor's own inputs only, so that floors can be built in parallel
+    (`build_venue`'s ``map_fn``). Failures are reported in the result, never raised.
+    """
+    import time
+
+    from signloc.registry import get_registry
+
+    b, f = job.building, job.floor
+    out = FloorOutcome(FloorResult(b.name, f.name, ok=False, file=str(f.file), key=f.key))
+    t = time.perf_counter()
+    fg = _extract_floor(job, registry or get_registry(), out.result)
+    out.seconds["floors"] = time.perf_counter() - t
+    if fg is None:
+        return out
+    t = time.perf_counter()
+    out.piece = _register_floor(job, fg, out)
+    out.seconds["registration"] = time.perf_counter() - t
+    out.result.ok = out.piece is not None
+    return out
+
+
+def _extract_floor(job: FloorJob, reg, fr: FloorResult) -> NavGraph | None:
+    """The floor graph in local coordinates, or None with `fr.problem` set."""
+    b, f = job.building, job.floor
+    try:
+        fg, src = _load_floor(f, b.name, reg)
+    except SignlocError as exc:
+        fr.problem = f"cannot read the floor: {exc}"
+        return None
+    except Exception as exc:  # a map source failing on one plan must not stop the build
+        log.debug("floor %s/%s failed", b.name, f.name, exc_info=True)
+        fr.problem = (f"the map source failed on {f.file}: {type(exc).__name__}: {exc} "
+                      "(run with SIGNLOC_DEBUG=1 -v -v for details)")
+        return None
+    fr.graph, fr.source_obj = fg, src
+    c = fg.counts()
+    fr.nodes, fr.edges = dict(c["nodes"]), dict(c["edges"])
+    if c["summary"]["traversable"] == 0 or c["summary"]["walkable_edges"] == 0:
+        fr.problem = "no walkable area found (no traversable nodes or walkable edges)"
+        return None
+    return fg
+
+
+def _register_floor(job: FloorJob, fg: NavGraph, out: FloorOutcome):
+    """The floor as a `FloorPiece` in world metres (manual origin or IoU registration to the
+    OSM footprint), or None with the result's problem set."""
+    from shapely import wkt
+
+    from signloc.mapping.registration import Similarity
+    from signloc.mapping.stitch import FloorPiece
+
+    b, f, fr = job.building, job.floor, out.result
+    piece = FloorPiece(fg, b.name, f.name, f.level, f.z, None, f.ground)
+    manual = Similarity(math.radians(f.rotation), f.scale_factor, *(f.origin or (0.0, 0.0)))
+    if not f.register:
+        piece.transform = manual
+        fr.registration = {"method": "manual", **manual.as_dict()}
+        return piece
+    if job.footprint is None:
+        if f.origin is not None:
             piece.transform = manual
-            fr.registration = {"method": "manual", **manual.as_dict()}
-            registered.append(piece)
-            continue
-        bid = osm_ids.get(b.name)
-        poly = floor_polygon(piece.graph)
-        footprint = None
-        if bid is not None and osm.node(bid).get("polygon"):
-            footprint = wkt.loads(osm.node(bid)["polygon"])
-        if footprint is None:
-            if f.origin is not None:
-                piece.transform = manual
-                fr.registration = {"method": "manual (no OSM footprint)", **manual.as_dict()}
-                registered.append(piece)
-                continue
-            fr.ok = False
-            fr.problem = "no OSM footprint to register to (building not found in the OSM file)"
-            continue
-        if poly is None:
-            fr.ok = False
-            fr.problem = "the floor graph has no floor node with an exterior polygon"
-            continue
-        # only a north given in the manifest is a prior (the source's default 0 is not)
-        north_known = "north" in f.hints or "north_deg" in f.params
-        try:
-            r = register_polygons(poly, footprint, allow_mirror=f.mirror,
-                                  allow_scale=not f.fix_scale,
-                                  prior_rotation=0.0 if north_known else None)
-        except Exception as exc:  # degenerate polygons (shapely/scipy errors): this floor only
-            log.debug("registration of %s failed", piece.key, exc_info=True)
-            fr.ok = False
-            fr.problem = f"registration failed: {type(exc).__name__}: {exc}"
-            continue
-        fr.iou = round(r.iou, 4)
-        fr.registration = {"method": "iou", "osm_building": bid, **r.as_dict()}
-        need = f.min_iou if f.min_iou is not None else venue.min_iou
-        if r.iou < need:
-            fr.ok = False
-            fr.problem = (f"registration IoU {r.iou:.3f} below min_iou {need} against "
-                          f"OSM building {bid} ({osm.node(bid).get('label')})")
-            continue
-        piece.transform = r.transform
-        registered.append(piece)
-        # hints that disagree with the registration are worth a look
-        if "scale" in f.hints and abs(math.log(r.transform.scale)) > math.log(1.3):
-            warnings.append(f"{piece.key}: registration scales the plan by "
-                            f"{r.transform.scale:.2f}; check its scale hint ({f.hints['scale']} px/m)")
-        if north_known:
-            rot = math.degrees(math.atan2(math.sin(r.transform.theta), math.cos(r.transform.theta)))
-            if abs(rot) > 30:
-                warnings.append(f"{piece.key}: registration turns the plan by {rot:.0f} degrees "
-                                "although its north is given; check the north hint")
-    timings["registration"] = time.perf_counter() - t2
+            fr.registration = {"method": "manual (no OSM footprint)", **manual.as_dict()}
+            return piece
+        fr.problem = "no OSM footprint to register to (building not found in the OSM file)"
+        return None
+    r = _iou_registration(job, piece, wkt.loads(job.footprint), fr)
+    if r is None:
+        return None
+    piece.transform = r.transform
+    out.warnings.extend(_hint_warnings(piece.key, f, r.transform))
+    return piece
 
-    t3 = time.perf_counter()
-    graph = None
-    stitch_info: dict[str, Any] = {}
-    if registered or osm is not None:
-        with tqdm(total=1, desc="stitching", disable=not progress, leave=False) as bar:
-            graph, rep = stitch(registered, osm, osm_ids, connector_radius=venue.connector_radius,
-                                entrance_radius=venue.entrance_radius,
-                                exterior_tolerance=venue.exterior_tolerance,
-                                links=venue.links)
-            bar.update()
-        dropped.extend(rep.dropped)
-        warnings.extend(rep.warnings)
-        stitch_info = {"vertical": rep.vertical, "entrances": rep.entrances, "links": rep.links}
-        for key, info in rep.floors.items():
-            bname, fname = key.split("/", 1)
-            fr = res_of[(bname, fname)]
-            fr.nodes, fr.edges = info["nodes"], info["edges"]
-        graph.meta["venue"] = venue.name
-    timings["stitch"] = time.perf_counter() - t3
-    for fr in results:
-        if not fr.ok:
-            dropped.append(f"{fr.building}/{fr.floor} ({venue.path.name}: {fr.key}, "
-                           f"{Path(fr.file).name}): {fr.problem}")
-    if graph is not None and not registered and venue.buildings and any(b.floors for b in venue.buildings):
-        warnings.append("no floor could be built; the graph holds the OSM data only")
-    return BuildResult(graph, results, osm_stats, dropped, warnings, stitch_info, timings)
+
+def _iou_registration(job: FloorJob, piece, footprint, fr: FloorResult):
+    """`register_polygons` of the floor's exterior to the footprint, if good enough."""
+    from signloc.mapping.registration import register_polygons
+    from signloc.mapping.stitch import floor_polygon
+
+    f = job.floor
+    poly = floor_polygon(piece.graph)
+    if poly is None:
+        fr.problem = "the floor graph has no floor node with an exterior polygon"
+        return None
+    try:
+        r = register_polygons(poly, footprint, allow_mirror=f.mirror, allow_scale=not f.fix_scale,
+                              prior_rotation=0.0 if _north_known(f) else None)
+    except Exception as exc:  # degenerate polygons (shapely/scipy errors): this floor only
+        log.debug("registration of %s failed", piece.key, exc_info=True)
+        fr.problem = f"registration failed: {type(exc).__name__}: {exc}"
+        return None
+    fr.iou = round(r.iou, 4)
+    fr.registration = {"method": "iou", "osm_building": job.osm_building, **r.as_dict()}
+    need = f.min_iou if f.min_iou is not None else job.min_iou
+    if r.iou < need:
+        fr.problem = (f"registration IoU {r.iou:.3f} below min_iou {need} against "
+                      f"OSM building {job.osm_building} ({job.osm_label})")
+        return None
+    return r
+
+
+def _north_known(f: FloorSpec) -> bool:
+    """Only a north given in the manifest is a prior (the source's default 0 is not)."""
+    return "north" in f.hints or "north_deg" in f.params
+
+
+def _hint_warnings(key: str, f: FloorSpec, T) -> list[str]:
+    """Hints that disagree with the registration are worth a look."""
+    out = []
+    if "scale" in f.hints and abs(math.log(T.scale)) > math.log(1.3):
+        out.append(f"{key}: registration scales the plan by "
+                   f"{T.scale:.2f}; check its scale hint ({f.hints['scale']} px/m)")
+    if _north_known(f):
+        rot = math.degrees(math.atan2(math.sin(T.theta), math.cos(T.theta)))
+        if abs(rot) > 30:
+            out.append(f"{key}: registration turns the plan by {rot:.0f} degrees "
+                       "although its north is given; check the north hint")
+    return out
+
+
+def _stitch_stage(venue: Venue, registered: list, osm: NavGraph | None, osm_ids: dict[str, Any],
+                  results: list[FloorResult], dropped: list[str], warnings: list[str],
+                  progress: bool) -> tuple[NavGraph | None, dict[str, Any]]:
+    """Stitch the registered floors and OSM; per-floor counts go back into `results`."""
+    from tqdm import tqdm
+
+    from signloc.mapping.stitch import stitch
+
+    if not registered and osm is None:
+        return None, {}
+    with tqdm(total=1, desc="stitching", disable=not progress, leave=False) as bar:
+        graph, rep = stitch(registered, osm, osm_ids, connector_radius=venue.connector_radius,
+                            entrance_radius=venue.entrance_radius,
+                            exterior_tolerance=venue.exterior_tolerance, links=venue.links)
+        bar.update()
+    dropped.extend(rep.dropped)
+    warnings.extend(rep.warnings)
+    res_of = {(r.building, r.floor): r for r in results}
+    for key, info in rep.floors.items():
+        fr = res_of[tuple(key.split("/", 1))]
+        fr.nodes, fr.edges = info["nodes"], info["edges"]
+    graph.meta["venue"] = venue.name
+    return graph, {"vertical": rep.vertical, "entrances": rep.entrances, "links": rep.links}
