@@ -70,8 +70,8 @@ def localize_sequence(path: str, shared: Shared) -> list[dict[str, Any]]:
 
     inp: LocalizeInputs = shared.value
     events = read_sequence(path, inp.graph)
-    loc = Localizer(inp.graph, inp.config, particles=inp.particles, seed=inp.seed)
-    if any(ev.type == "image" for ev in events):  # the worker's OCR engine, built once
-        loc._pipeline = sign_pipeline(Shared(SignInputs(inp.config, inp.graph), shared.key))
+    pipe = (sign_pipeline(Shared(SignInputs(inp.config, inp.graph), shared.key))
+            if any(ev.type == "image" for ev in events) else None)  # the worker's, built once
+    loc = Localizer(inp.graph, inp.config, particles=inp.particles, seed=inp.seed, pipeline=pipe)
     loc.prepare(events, path)
     return list(loc.run(events, Path(path)))

@@ -35,11 +35,13 @@ class Localizer:
     seed: int | None = None
     registry: Any = None
     on_sign: Callable[[Event, dict[str, Any], ParticleFilter], None] | None = None
+    #: The sign pipeline of image events; built from the config at the first image when
+    #: None (a batch worker passes the one it keeps, so its OCR engine is built once).
+    pipeline: Any = None
     filter: ParticleFilter = field(init=False)
     #: The cues of the last observed sign or frame (an image event's, as its pipeline read them).
     last_cues: list[Any] = field(default_factory=list, init=False)
     _motion: dict[str, Any] = field(default_factory=dict, init=False)
-    _pipeline: Any = field(default=None, init=False)
     _places: dict[Any, dict[str, Any]] = field(default_factory=dict, init=False)
 
     def __post_init__(self) -> None:
@@ -100,15 +102,15 @@ class Localizer:
                 self._sign_pipeline(ev, Path(seq_path))
 
     def _sign_pipeline(self, ev: Event, seq_path: Path) -> Any:
-        if self._pipeline is None:
+        if self.pipeline is None:
             from signloc.signs.pipeline import SignPipeline
 
             pipe = SignPipeline(self.config, self.graph, registry=self.registry)
             prepare = getattr(pipe, "prepare", None)
             if callable(prepare):  # report a bad plugin name or parameter once, up front
                 prepare()
-            self._pipeline = pipe
-        return self._pipeline
+            self.pipeline = pipe
+        return self.pipeline
 
     def _init(self, topometric: bool) -> None:
         """Global initialization, or from the prior of the ``[filter]`` table."""
