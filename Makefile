@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 PYTEST_WORKERS ?= 2
 
-.PHONY: venv demo test bench lint campus clean browser
+.PHONY: venv demo test bench lint typecheck campus clean browser
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -36,12 +36,18 @@ test: $(STAMP) browser
 bench: $(STAMP)
 	$(PY) -m benchmarks --out bench-out
 
-lint: $(STAMP)
+lint: $(STAMP) typecheck
 	$(VENV)/bin/ruff check .
+
+# mypy over signloc and the plugins (config in pyproject [tool.mypy]); the link lets mypy see
+# plugins/ under its installed name signloc_plugins.
+typecheck: $(STAMP)
+	@mkdir -p build/mypy && ln -sfn ../../plugins build/mypy/signloc_plugins
+	$(VENV)/bin/mypy
 
 # Rebuild the bundled campus graph from the reference pickle (reproducible conversion).
 campus: $(STAMP)
 	$(VENV)/bin/signloc graph convert ../shared/data/campus/NUS_navgraph.pickle signloc/data/campus.json.gz --crs EPSG:32648
 
 clean:
-	rm -rf $(VENV) out bench-out .pytest_cache
+	rm -rf $(VENV) out bench-out .pytest_cache .mypy_cache build/mypy
