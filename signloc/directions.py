@@ -7,6 +7,7 @@ wrapped to [-pi, pi). Sign directions are relative to the reader's heading.
 from __future__ import annotations
 
 import math
+from typing import overload
 
 import numpy as np
 
@@ -63,6 +64,10 @@ def normalize_name(name: str) -> str | None:
     return _ALIASES.get(key) or _ALIASES.get(key.replace("-", " "))
 
 
+@overload
+def wrap_angle(a: np.ndarray) -> np.ndarray: ...
+@overload
+def wrap_angle(a: float) -> float: ...
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     """Wrap angles to [-pi, pi)."""
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi if isinstance(a, np.ndarray) else (
@@ -82,6 +87,10 @@ def wrap_near(a: np.ndarray) -> np.ndarray:
     return a
 
 
+@overload
+def quantize8(angle: np.ndarray) -> np.ndarray: ...
+@overload
+def quantize8(angle: float) -> int: ...
 def quantize8(angle: np.ndarray | float) -> np.ndarray | int:
     """Index 0..7 of the nearest multiple of pi/4 (0 = +x/east or STRAIGHT, 2 = north or LEFT)."""
     k = np.rint(np.asarray(angle, dtype=float) / (np.pi / 4)).astype(np.int64) % 8

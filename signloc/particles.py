@@ -38,5 +38,8 @@ class Particles:
         def pick(a: np.ndarray | None) -> np.ndarray | None:
             return None if a is None else np.array(a[idx], copy=True)
 
-        return Particles(pick(self.node), pick(self.heading), pick(self.weight), pick(self.xyz),
+        def need(a: np.ndarray) -> np.ndarray:
+            return np.array(a[idx], copy=True)
+
+        return Particles(need(self.node), need(self.heading), need(self.weight), pick(self.xyz),
                          pick(self.edge), pick(self.frac), pick(self.resid))

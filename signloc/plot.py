@@ -73,7 +73,8 @@ def draw_graph(ax, graph: NavGraph, nodes: list[Any] | None = None, labels: bool
                     ax.fill(x, y, color=POLYGON_COLOR, ec="#aaaaaa", lw=0.4, alpha=0.6 * alpha, zorder=1)
             except Exception:
                 pass
-    segs, vsegs = [], []
+    segs: list[list[tuple[float, float]]] = []
+    vsegs: list[list[tuple[float, float]]] = []
     for u, v, d in graph.g.edges(data=True):
         if u in keep and v in keep and graph.is_walkable_edge(u, v, d):
             seg = [graph.g.nodes[u]["pos"][:2], graph.g.nodes[v]["pos"][:2]]
@@ -102,12 +103,12 @@ def _note(ax, what: str) -> None:
     ax.__dict__.setdefault("_signloc_drawn", set()).add(what)
 
 
-def legend_handles(faded: bool = False, vertical: bool = True) -> list:
+def legend_handles(faded: bool = False, vertical: bool = True) -> list[Artist]:
     """Legend entries of `draw_graph`'s symbols (and of the faded other floors)."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    h = [Line2D([], [], ls="", marker=s["marker"], color=s["c"], markersize=5, label=k)
+    h: list[Artist] = [Line2D([], [], ls="", marker=s["marker"], color=s["c"], markersize=5, label=k)
          for k, s in KIND_STYLE.items()]
     h.append(Line2D([], [], color=EDGE_COLOR, lw=1, label="walkable edge"))
     if vertical:
@@ -163,7 +164,7 @@ def place_labels(ax, items: list[tuple[str, tuple[float, float]]], fontsize: flo
     fig = ax.figure
     renderer = fig.canvas.get_renderer()
     box = ax.get_window_extent(renderer)
-    taken = []
+    taken: list[Any] = []
     placed = 0
     for text, xy in items:
         label = text if len(text) <= max_chars else text[: max_chars - 1] + "…"

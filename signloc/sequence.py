@@ -15,9 +15,10 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Iterable, Iterator
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, Literal, NotRequired
+from typing import IO, TYPE_CHECKING, Annotated, Any, Literal, NotRequired
 
 from pydantic import (
     AfterValidator,
@@ -346,7 +347,7 @@ class ResultWriter:
         from signloc.atomic import atomic_open
 
         self.path = Path(path)
-        self._ctx = atomic_open(self.path, what="results")
+        self._ctx: AbstractContextManager[IO[Any]] | None = atomic_open(self.path, what="results")
         self._fh = self._ctx.__enter__()
 
     def write(self, record: dict[str, Any]) -> None:

@@ -272,7 +272,9 @@ class Simulator:
         order = np.argsort(-keys)[: max(4 * k, 16)]
         named = [(cand[int(i)], self._direction(self._target(cand[int(i)]), v, heading))
                  for i in order]
-        first, rest, seen = [], [], set()
+        first: list[Any] = []
+        rest: list[Any] = []
+        seen: set[Any] = set()
         for text, name in named:
             (rest if name in seen else first).append((text, name))
             seen.add(name)

@@ -11,7 +11,7 @@ pydantic is imported by the modules that define models, never by ``import signlo
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -29,7 +29,7 @@ _BOUNDS = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<",
            "less_than_equal": "<="}
 
 
-def problem(err: dict[str, Any]) -> str:
+def problem(err: Mapping[str, Any]) -> str:
     """The problem of one pydantic error (an item of ``ValidationError.errors()``)."""
     kind, value, ctx = err["type"], err.get("input"), err.get("ctx") or {}
     if kind == "extra_forbidden":

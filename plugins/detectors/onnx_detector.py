@@ -170,10 +170,10 @@ class OnnxDetector:
         s = scores[keep]
         boxes = [[float(cx - w / 2), float(cy - h / 2), float(w), float(h)] for cx, cy, w, h in r[:, :4]]
         idx = cv2.dnn.NMSBoxes(boxes, [float(v) for v in s], self.score_threshold, self.nms_threshold)
-        idx = np.asarray(idx, dtype=int).reshape(-1)[: self.max_detections]
+        keep_idx = np.asarray(idx, dtype=int).reshape(-1)[: self.max_detections]
         H, W = image.shape[:2]
         regions = []
-        for i in idx:
+        for i in keep_idx:
             bx, by, bw, bh = boxes[i]
             x0 = float(np.clip((bx - px) / scale, 0, W))
             y0 = float(np.clip((by - py) / scale, 0, H))

@@ -209,7 +209,7 @@ def _undirected_ways(G):
     """The walkable ways as an undirected simple graph with the attributes that split chains."""
     import networkx as nx
 
-    U = nx.Graph()
+    U: nx.Graph = nx.Graph()
     for u, v, d in G.edges(data=True):
         if U.has_edge(u, v):
             continue

@@ -79,7 +79,7 @@ def image_bytes(msg: Any, msgtype: str) -> bytes:
     buf = np.frombuffer(bytes(msg.data), dtype=np.uint8)
     if buf.size < msg.height * msg.step:
         raise SignlocError(f"image message has {buf.size} bytes, expected {msg.height * msg.step}")
-    img = buf[: msg.height * msg.step].reshape(msg.height, msg.step)[:, : msg.width * k]
+    img: np.ndarray = buf[: msg.height * msg.step].reshape(msg.height, msg.step)[:, : msg.width * k]
     img = img.reshape(msg.height, msg.width, k) if k > 1 else img.reshape(msg.height, msg.width)
     if enc.startswith("rgb"):
         img = cv2.cvtColor(img, cv2.COLOR_RGB2BGR if k == 3 else cv2.COLOR_RGBA2BGRA)

@@ -27,7 +27,7 @@ def street_grid(rows: int, cols: int, spacing: float = 20.0, drop: float = 0.1,
     dst = np.concatenate([right + 1, up + cols])
     keep = rng.random(src.size) >= drop
     src, dst = src[keep], dst[keep]
-    g = nx.DiGraph()
+    g: nx.DiGraph = nx.DiGraph()
     kinds = np.full(n, "intersection", dtype=object)
     deg = np.bincount(np.concatenate([src, dst]), minlength=n)
     kinds[deg <= 1] = "terminal"

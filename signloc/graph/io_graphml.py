@@ -19,7 +19,7 @@ from signloc.graph.model import NavGraph
 
 def write_graphml(graph: NavGraph, path: str | Path) -> None:
     doc = to_dict(graph)
-    out = nx.DiGraph()
+    out: nx.DiGraph = nx.DiGraph()
     json_keys: set[str] = set()
     ids = [n["id"] for n in doc["nodes"]]
     id_type = "int" if all(isinstance(i, int) for i in ids) else "str"

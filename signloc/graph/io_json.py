@@ -140,7 +140,7 @@ def from_dict(doc: Any, path: Path | None = None, text: str | None = None) -> Na
     """Build a graph from the JSON document, validating every node and edge."""
 
     def fail(problem: str, array: str | None = None, i: int | None = None):
-        line = _line_of(text, array, i) if (text and array is not None) else None
+        line = _line_of(text, array, i) if (text and array is not None and i is not None) else None
         raise SignlocError(problem, path=path, line=line)
 
     head = _document(doc, fail)
@@ -189,7 +189,7 @@ def _items(adapter: TypeAdapter, items: list[Any], what: str, fail) -> list[dict
         return adapter.validate_python(items)
     except ValidationError as exc:
         err = exc.errors(include_url=False)[0]
-        i, field = err["loc"][0], (err["loc"][1:] or [None])[0]
+        i, field = int(err["loc"][0]), (err["loc"][1:] or [None])[0]  # loc[0]: the list index
         fail(_item_problem(what, i, items[i], field, err["type"]), f"{what}s", i)
     raise AssertionError
 

@@ -13,12 +13,15 @@ from collections import Counter
 from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import networkx as nx
 import numpy as np
 
 from signloc.directions import quantize8
+
+if TYPE_CHECKING:
+    from signloc.graph.routing import Router
 
 NODE_KINDS: tuple[str, ...] = (
     "intersection",
@@ -87,7 +90,7 @@ class NavGraph:
         self.g: nx.DiGraph = g if g is not None else nx.DiGraph()
         self.meta: dict[str, Any] = dict(meta or {})
         self._arrays: GraphArrays | None = None
-        self._router = None
+        self._router: Router | None = None
 
     # ----- construction -------------------------------------------------------------
     def add_node(self, node_id: Any, kind: str, pos: Iterable[float], **attrs: Any) -> None:
@@ -343,7 +346,7 @@ class NavGraph:
             walk_src=src_a,
         )
 
-    def router(self):
+    def router(self) -> Router:
         """The shared `Router` of this graph (routes cached per target)."""
         if self._router is None:
             from signloc.graph.routing import Router

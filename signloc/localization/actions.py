@@ -77,9 +77,10 @@ class ActionGraph:
             # in blocks of nodes, so that the (nodes, bins, D) cost array stays small
             step = max(1, self.LUT_BLOCK // (bins * self.nbr.shape[1]))
             parts = [self._lut_rows(s, min(s + step, a.n)) for s in range(0, a.n, step)]
-            self._lut = tuple(np.concatenate([p[i] for p in parts]) if parts
+            a0, a1, a2, a3 = (np.concatenate([p[i] for p in parts]) if parts
                               else np.zeros(0, dtype=dt)
                               for i, dt in enumerate((np.int64, np.float32, np.int64, np.float32)))
+            self._lut = (a0, a1, a2, a3)
         return self._lut
 
     #: (nodes × bins × max degree) entries of the cost array built at once for the table

@@ -158,7 +158,7 @@ class SignObservation:
         self.p = params
         self.labels = labels if labels is not None else LabelIndex.from_graph(graph)
         self.group_texts = list(self.labels.groups)
-        first = {}
+        first: dict[Any, Any] = {}
         for i, t in enumerate(self.labels.texts):
             first.setdefault(t, i)
         self._first = np.array([first[t] for t in self.group_texts], dtype=np.int64)

@@ -11,6 +11,9 @@ convergence can recover. The share grows from ``reciprocal_share`` toward
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import numpy as np
 
 
@@ -62,7 +65,7 @@ class NormalPool:
         self.reuse = reuse
         self._pool = np.zeros(0)
         self._uses = 0
-        self._drawn_at: dict | None = None  # the generator's state when the pool was drawn
+        self._drawn_at: Mapping[str, Any] | None = None  # the generator's state when the pool was drawn
 
     def normal(self, n: int) -> np.ndarray:
         if self._pool.size < 4 * n or self._uses >= self.reuse:

@@ -167,7 +167,7 @@ def wall_iou(pred: np.ndarray, walls_m: list[np.ndarray], px_per_m: float,
         corr = fftconvolve(pred.astype(np.float32), truth[::-1, ::-1].astype(np.float32),
                            mode="full")
         r, c = np.unravel_index(int(np.argmax(corr)), corr.shape)
-        dy, dx = r - truth.shape[0] + 1, c - truth.shape[1] + 1
+        dy, dx = int(r) - truth.shape[0] + 1, int(c) - truth.shape[1] + 1
         placed = np.zeros(pred.shape, bool)
         ys, xs = max(0, dy), max(0, dx)
         ye, xe = min(pred.shape[0], dy + truth.shape[0]), min(pred.shape[1], dx + truth.shape[1])

@@ -38,7 +38,7 @@ def _match(cost: np.ndarray) -> list[tuple[int, int]]:
         return []
     big = 1e6
     rows, cols = linear_sum_assignment(np.where(np.isfinite(cost), cost, big))
-    return [(r, c) for r, c in zip(rows, cols, strict=True) if np.isfinite(cost[r, c])]
+    return [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if np.isfinite(cost[r, c])]
 
 
 def _pos(g: NavGraph, ids: list[Any]) -> np.ndarray:
@@ -208,7 +208,7 @@ def _label_ok(got: str | None, want: str) -> bool:
 def _connectivity(g: NavGraph, places: list[Any], n_truth: int) -> float | None:
     if not n_truth:
         return None
-    walk = nx.Graph()
+    walk: nx.Graph = nx.Graph()
     for u, v, d in g.g.edges(data=True):
         if d["kind"] in ("path", "access"):
             walk.add_edge(u, v)

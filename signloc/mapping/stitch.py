@@ -241,7 +241,7 @@ def join_links(graph: NavGraph, floors: dict[str, list[Any]],
         pb = np.array([graph.node(n)["pos"] for n in nb], dtype=float)
         dd, jj = cKDTree(pb).query(pa)  # 3D: a bridge joins nodes at the same height
         i = int(np.argmin(dd))
-        d, j = float(dd[i]), int(jj[i])
+        d, j = float(np.asarray(dd)[i]), int(np.asarray(jj)[i])
         if d > max_d:
             report.warnings.append(f"link {a} - {b}: the closest walkable nodes are "
                                    f"{d:.1f} m apart (max_distance {max_d} m); not linked")
@@ -258,7 +258,7 @@ def floor_entrances(graph: NavGraph, nodes: list[Any], exterior=None,
     doors of places so named or categorized); else the
     terminal nodes within `edge_tol` metres of the floor's exterior (`exterior`, world).
     """
-    ent = []
+    ent: list[Any] = []
     for n in nodes:
         d = graph.node(n)
         if d["kind"] not in ("portal", "terminal", "intersection", "place"):

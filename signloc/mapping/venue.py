@@ -15,7 +15,7 @@ import functools
 import logging
 import math
 import tomllib
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal, get_args
@@ -159,7 +159,7 @@ def _walk_types(t: Any) -> list[Any]:
     return [t] if not args else [x for a in args for x in _walk_types(a)]
 
 
-def _problem(err: dict[str, Any]) -> tuple[str, str]:
+def _problem(err: Mapping[str, Any]) -> tuple[str, str]:
     """(key, problem) in the manifest's words for one pydantic error."""
     loc, typ, v = tuple(err["loc"]), err["type"], err.get("input")
     if typ == "extra_forbidden":

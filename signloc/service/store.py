@@ -42,7 +42,7 @@ class Store:
         from signloc.atomic import atomic_open
 
         with atomic_open(self.snapshot_path(sid), "wb", what="session snapshot", fsync=True) as fh:
-            np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
+            np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)  # type: ignore[arg-type]  # numpy stub: **arrays read as allow_pickle
         self._reopen_journal(sid)
 
     def _reopen_journal(self, sid: str) -> None:

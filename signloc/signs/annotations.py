@@ -102,8 +102,8 @@ def read_annotations(path: str | os.PathLike[str]) -> Annotations:
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        line = raw[: exc.start].count(b"\n") + 1
-        raise SignlocError("not UTF-8 text", path=p, line=line) from None
+        bad = raw[: exc.start].count(b"\n") + 1
+        raise SignlocError("not UTF-8 text", path=p, line=bad) from None
 
     if text.lstrip().startswith("{"):
         # one JSON object for the whole file: the Sign-Understanding layout?
@@ -144,6 +144,8 @@ def _cues_for_write(image: str, cues: Any, path: Path) -> list[dict[str, str]]:
     out = []
     for i, c in enumerate(cues):
         where = f"image {image!r}, cue {i + 1}"
+        label: object
+        direction: object
         if isinstance(c, Cue):
             if not c.directions:
                 raise SignlocError(f"{where}: cue {c.label!r} has no directions", path=path)

@@ -160,7 +160,7 @@ def segment(crop: np.ndarray, texts: Sequence[TextBox] = ()) -> Segmentation:
     _, m = cv2.threshold(gray, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     if (m > 0).mean() > 0.5:
         m = 255 - m
-    bg = np.median(img[m == 0], axis=0) if (m == 0).any() else np.zeros(3)
+    bg: np.ndarray = np.median(img[m == 0], axis=0) if (m == 0).any() else np.zeros(3)
     fg = np.median(img[m > 0], axis=0) if (m > 0).any() else None
     return Segmentation(m, bg, fg)
 
@@ -534,7 +534,8 @@ def drop_glyph_runs(arrows: list[Arrow], min_run: int = 3,
     pointing the same way ("<<<"); or bands of similar height stacked with gaps under a
     third of their height that are not all arrows (the parts of an emblem or crest; a
     column of circled arrows stays)."""
-    boxes = [a.box for a in arrows] + [tuple(map(float, b)) for b in others]
+    boxes = [a.box for a in arrows] + [(float(x0), float(y0), float(x1), float(y1))
+                                       for x0, y0, x1, y1 in others]
     if not arrows or len(boxes) < min_run:
         return arrows
     n = len(arrows)

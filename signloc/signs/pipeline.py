@@ -257,7 +257,7 @@ class SignPipeline:
             res.skipped = "no sign panel found around the text"
             return
         parser = self.plugin("sign_parser")
-        context = {"image_name": res.image, "labels": self.labels, "graph": self.graph, "frame": image}
+        context: dict[str, Any] = {"image_name": res.image, "labels": self.labels, "graph": self.graph, "frame": image}
         t = time.perf_counter()
         H, W = image.shape[:2]
         margin = float(s["region_margin"])
@@ -271,7 +271,7 @@ class SignPipeline:
             crop = image[cy0:cy1, cx0:cx1]
             inside = region.texts or [b for b in texts if cx0 <= b.quad[:, 0].mean() <= cx1
                                       and cy0 <= b.quad[:, 1].mean() <= cy1]
-            local = [TextBox(np.asarray(b.quad, dtype=np.float32) - np.float32([cx0, cy0]), b.text, b.score)
+            local = [TextBox(np.asarray(b.quad, dtype=np.float32) - np.array([cx0, cy0], np.float32), b.text, b.score)
                      for b in inside]
             context["crop_origin"] = (cx0, cy0)  # where the crop sits in context["frame"]
             cues = self._new_cues(parser.parse(crop, local, context), res.cues)
@@ -310,7 +310,7 @@ class SignPipeline:
 
     def _snap(self, cue: Cue) -> None:
         """Fill ``cue.place`` (and the canonical label) from the best-matching place."""
-        if self.index is None or cue.place is not None:
+        if self.index is None or self.graph is None or cue.place is not None:
             return
         m = self.index.best(cue.label, threshold=float(self.settings["snap_threshold"]))
         if m is None:

@@ -230,7 +230,7 @@ class _Font:
     def size(self, text: str) -> tuple[int, int]:
         if isinstance(self.spec, str):
             x0, y0, x1, y1 = self.font.getbbox(text)
-            return x1 - x0, self.height
+            return int(x1 - x0), self.height
         import cv2
 
         (w, _), _ = cv2.getTextSize(text, self.spec, self.scale, self.thick)
@@ -408,7 +408,7 @@ def _occlude(img: np.ndarray, quad: np.ndarray, keep: list[np.ndarray], rng: np.
     import cv2
 
     h, w = img.shape[:2]
-    keep_mask = np.zeros((h, w), np.uint8)
+    keep_mask: np.ndarray = np.zeros((h, w), np.uint8)
     for k in keep:
         cv2.fillPoly(keep_mask, [np.round(k).astype(np.int32)], 255)
     keep_mask = cv2.dilate(keep_mask, np.ones((9, 9), np.uint8))
@@ -457,7 +457,7 @@ def place_in_scene(panel: np.ndarray, rng: np.random.Generator, size: tuple[int,
     else:
         dst[0, 1] -= yaw * th
         dst[3, 1] += yaw * th
-    dst += rng.uniform(-0.02, 0.02, size=(4, 2)).astype(np.float32) * np.float32([tw, th])
+    dst += rng.uniform(-0.02, 0.02, size=(4, 2)).astype(np.float32) * np.array([tw, th], np.float32)
     # camera roll: a few degrees
     roll = math.radians(float(rng.uniform(-roll_deg, roll_deg)))
     c0 = dst.mean(axis=0)
@@ -488,7 +488,7 @@ def degrade(img: np.ndarray, rng: np.random.Generator, blur: float = 1.0, noise:
     """Camera effects: defocus or motion blur, brightness/contrast, sensor noise."""
     import cv2
 
-    out = img.astype(np.float32)
+    out: np.ndarray = img.astype(np.float32)
     gain, bias = float(rng.uniform(0.8, 1.15)), float(rng.uniform(-20, 20))
     out = out * gain + bias
     if blur > 0:
@@ -538,9 +538,9 @@ def render_sign(cues: Sequence[tuple[str, str]], rng: np.random.Generator, size:
         img = degrade(img, rng)
     x0, y0 = np.floor(quad.min(axis=0)).astype(int)
     x1, y1 = np.ceil(quad.max(axis=0)).astype(int)
-    box = (max(0, int(x0)), max(0, int(y0)), min(size[0], int(x1)), min(size[1], int(y1)))
+    bbox = (max(0, int(x0)), max(0, int(y0)), min(size[0], int(x1)), min(size[1], int(y1)))
     ordered = [(lab, d) for lab, d in cues]  # as tuples, in the order given
-    return RenderedSign(img, ordered, box, style["layout"], style)
+    return RenderedSign(img, ordered, bbox, style["layout"], style)
 
 
 def random_sign_cues(labels: Sequence[str], rng: np.random.Generator, layout: str | None = None,

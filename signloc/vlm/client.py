@@ -303,7 +303,7 @@ class VlmClient:
                 sent_mode = body["response_format"]["type"]
                 if self.format_mode != sent_mode:  # another thread has downgraded meanwhile
                     return
-                self.format_mode = FORMAT_MODES[FORMAT_MODES.index(sent_mode) + 1]
+                self.format_mode = FORMAT_MODES[FORMAT_MODES.index(sent_mode) + 1]  # type: ignore[assignment]  # FORMAT_MODES lists the Literal's values
                 done = f"falling back to {self.format_mode}"
                 exc.feature = f"response_format:{self.format_mode}"
             self.stats.fallbacks.append(exc.feature)

@@ -180,7 +180,7 @@ class Transport:
                  rng: random.Random | None = None, transport: Any = None) -> None:
         self.settings = s = settings
         parts = urlsplit(s.base_url)
-        self.host = parts.hostname + (f":{parts.port}" if parts.port else "")
+        self.host = (parts.hostname or "") + (f":{parts.port}" if parts.port else "")
         path = parts.path.rstrip("/")
         if not path.endswith("/chat/completions"):
             path += "/chat/completions"

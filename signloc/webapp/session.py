@@ -99,7 +99,7 @@ class EditSession:
                        key=lambda t: (self._norder.get(t[1][0], big), t[0]))
         edges = sorted(enumerate(g.edges(data=True)),
                        key=lambda t: (self._eorder.get(t[1][:2], big), t[0]))
-        out = nx.DiGraph()
+        out: nx.DiGraph = nx.DiGraph()
         out.add_nodes_from(nd for _, nd in nodes)
         out.add_edges_from(ed for _, ed in edges)
         return NavGraph(out, meta=self.graph.meta)

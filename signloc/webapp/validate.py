@@ -45,7 +45,7 @@ def unreachable_places(graph: NavGraph) -> list[dict[str, Any]]:
     from scipy.sparse.csgraph import connected_components
 
     arr = graph.arrays()
-    out = []
+    out: list[dict[str, Any]] = []
     if arr.n == 0:
         return out
     k, comp = connected_components(arr.walk_csr(), directed=True, connection="strong")

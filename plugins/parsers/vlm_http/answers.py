@@ -64,8 +64,7 @@ def _direction_weights(value: Any) -> dict[str, float] | None:
         d = direction_name(value)
         return {d: 1.0} if d else None
     if isinstance(value, list | tuple):
-        names = [direction_name(v) for v in value if isinstance(v, str)]
-        names = [n for n in names if n]
+        names = [n for v in value if isinstance(v, str) and (n := direction_name(v))]
         if not names:
             return None
         return {n: names.count(n) / len(names) for n in dict.fromkeys(names)}
@@ -120,8 +119,8 @@ def _cues_from_value(value: Any) -> SampleCues | None:
     if single:
         return [single]
     # {"Central Library": "LEFT", "Lift Lobby": "UP"}
-    pairs = [(_clean_label(k), _direction_weights(v)) for k, v in value.items()]
-    pairs = [(lab, d) for lab, d in pairs if lab and d]
+    raw = [(_clean_label(k), _direction_weights(v)) for k, v in value.items()]
+    pairs = [(lab, d) for lab, d in raw if lab and d]
     return pairs or None
 
 

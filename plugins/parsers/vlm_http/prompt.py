@@ -89,7 +89,7 @@ def build_prompt(texts: list[str], candidates: list[str], instructions: str = DE
         parts.append("Place names on the map (the sign may name some of them, or others; "
                      "copy what the sign says):\n" + lines)
     if draft is not None:
-        found = "\n".join(f"- {c.label}: {max(c.directions, key=c.directions.get)}" for c in draft) or "- (none)"
+        found = "\n".join(f"- {c.label}: {max(c.directions, key=lambda d: c.directions[d])}" for c in draft) or "- (none)"
         parts.append("An offline reader (OCR and arrow shapes) found these cues; it often misses "
                      "arrows, misreads small text and takes adverts for destinations. Check each "
                      "against the image: fix its label and direction, drop it if it is not a "

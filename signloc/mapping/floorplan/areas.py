@@ -43,7 +43,7 @@ class Segmentation:
     gaps: np.ndarray  # bool: free pixels closed off from every area (door openings, corners)
     areas: dict[int, Area]
     footprint: np.ndarray  # bool: the building's outline, filled
-    contacts: list | None = None  # cache of gap_contacts
+    contacts: list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] | None = None  # gap_contacts
 
 
 def _cv_morph(mask: np.ndarray, op: str, radius_px: float) -> np.ndarray:
@@ -127,14 +127,14 @@ def crop_edges(walls: np.ndarray, max_span_px: float) -> np.ndarray:
     `max_span_px` apart: where a plan is cropped through the building, the crop edge
     is part of its outline."""
     out = np.zeros(walls.shape, bool)
-    sides = [(walls[:2].any(axis=0), (0, slice(None))), (walls[-2:].any(axis=0), (-1, slice(None))),
+    sides: list[tuple[np.ndarray, tuple[int | slice, int | slice]]] = [(walls[:2].any(axis=0), (0, slice(None))), (walls[-2:].any(axis=0), (-1, slice(None))),
              (walls[:, :2].any(axis=1), (slice(None), 0)),
              (walls[:, -2:].any(axis=1), (slice(None), -1))]
     for hit, (r, c) in sides:
         idx = np.flatnonzero(hit)
         if len(idx) < 2:
             continue
-        line = np.zeros(len(hit), bool)
+        line = np.zeros(hit.shape[0], dtype=np.bool_)
         for a, b in zip(idx[:-1], idx[1:], strict=True):
             if b - a <= max_span_px:
                 line[a:b + 1] = True
@@ -349,7 +349,8 @@ def _areas_from_labels(labels: np.ndarray, px_per_m: float) -> dict[int, Area]:
     return out
 
 
-def gap_contacts(seg: Segmentation, reach_px: float = 2.5) -> list[tuple[int, np.ndarray]]:
+def gap_contacts(seg: Segmentation, reach_px: float = 2.5
+                 ) -> list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]]:
     """Gap components with the labels they touch: [(labels, (rows, cols))].
 
     Returned as a list of (labels array, (rows, cols)) pairs, one per gap component that

@@ -116,7 +116,7 @@ def find_stairs(lines: np.ndarray, px_per_m: float, min_lines: int = 4, window_m
 
     p = px_per_m
     L = max(3, int(round(stroke_m * p)))
-    m = lines.astype(np.uint8)
+    m: np.ndarray = lines.astype(np.uint8)
     if p >= 8:
         m = cv2.dilate(m, np.ones((3, 3), np.uint8))
     vert = cv2.morphologyEx(m, cv2.MORPH_OPEN, np.ones((L, 1), np.uint8)).astype(bool)

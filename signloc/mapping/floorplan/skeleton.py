@@ -41,13 +41,13 @@ def trace(skel: np.ndarray, dt: np.ndarray) -> nx.MultiGraph:
     nb = np.where(sk, nb, 0)
     is_node = sk & (nb != 2)
     nlab, n_nodes = ndi.label(is_node, structure=np.ones((3, 3)))
-    g = nx.MultiGraph()
+    g: nx.MultiGraph = nx.MultiGraph()
     if n_nodes:
         coms = ndi.center_of_mass(is_node, nlab, range(1, n_nodes + 1))
         for i, (r, c) in enumerate(coms, start=1):
-            rr, cc = int(round(r)), int(round(c))
-            g.add_node(i, xy=(float(c), float(r)), r=float(dt[min(max(rr, 0), dt.shape[0] - 1),
-                                                                  min(max(cc, 0), dt.shape[1] - 1)]))
+            ir, ic = int(round(r)), int(round(c))
+            g.add_node(i, xy=(float(c), float(r)), r=float(dt[min(max(ir, 0), dt.shape[0] - 1),
+                                                                  min(max(ic, 0), dt.shape[1] - 1)]))
     h, w = sk.shape
     # chains: skeleton pixels of degree 2, traced between node clusters
     chain = sk & ~is_node
@@ -63,10 +63,9 @@ def trace(skel: np.ndarray, dt: np.ndarray) -> nx.MultiGraph:
         def chain_nbs(p, pix=pix):
             return [(p[0] + dr, p[1] + dc) for dr, dc in _NB8 if (p[0] + dr, p[1] + dc) in pix]
 
-        start = next((p for p in pix if len(chain_nbs(p)) <= 1), None)
-        loop = start is None
-        if loop:
-            start = next(iter(pix))
+        end = next((p for p in pix if len(chain_nbs(p)) <= 1), None)
+        loop = end is None
+        start = next(iter(pix)) if end is None else end
         order = [start]
         seen = {start}
         cur = start
@@ -245,7 +244,7 @@ def simplify_and_split(g: nx.MultiGraph, tol_px: float, turn_deg: float,
     nx.Graph whose nodes have ``xy`` and ``turn`` (bool) and edges ``line`` and ``length``."""
     from shapely.geometry import LineString
 
-    out = nx.Graph()
+    out: nx.Graph = nx.Graph()
     for n, d in g.nodes(data=True):
         out.add_node(n, xy=tuple(d["xy"]), r=d["r"], turn=False)
     nid = max([n for n in g.nodes if isinstance(n, int)], default=0) + 1
