@@ -246,7 +246,7 @@ def _field_adapter(model: type[BaseModel], key: str) -> Any:
 
     info = model.model_fields[key]
     allow = model.model_config.get("allow_inf_nan", True)
-    kind = Annotated[(info.annotation, *info.metadata)] if info.metadata else info.annotation
+    kind: Any = Annotated[(info.annotation, *info.metadata)] if info.metadata else info.annotation
     return TypeAdapter(kind, config={"allow_inf_nan": allow})
 
 

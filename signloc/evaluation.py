@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -56,13 +57,14 @@ def heading_ok(est: float, gt: float | None, tol: float = HEADING_TOL) -> bool:
     return bool(abs(wrap_angle(est - gt)) <= tol + 1e-9)
 
 
-def score_sequence(name: str, gts: list[tuple[Any, float | None]], estimates: list[dict[str, Any] | None]) -> SequenceScore:
+def score_sequence(name: str, gts: Sequence[tuple[Any, float | None]],
+                   estimates: Sequence[dict[str, Any] | None]) -> SequenceScore:
     """Score one sequence: ground truth (node, heading) and estimates per sign, in order."""
     correct = []
     confident = [bool(e is not None and e.get("converged")) for e in estimates]
     for (node, heading), est in zip(gts, estimates, strict=True):
         ok = est is not None and _same_node(est.get("node"), node)
-        if ok and heading is not None:
+        if est is not None and ok and heading is not None:
             h = est.get("heading")
             ok = h is not None and heading_ok(float(h), heading)
         correct.append(bool(ok))

@@ -16,7 +16,7 @@ import numpy as np
 
 from signloc.graph.model import NavGraph
 
-KIND_STYLE = {
+KIND_STYLE: dict[str, dict[str, Any]] = {
     "intersection": dict(c="#1f77b4", s=6, marker="o", zorder=3),
     "terminal": dict(c="#17becf", s=10, marker="s", zorder=3),
     "place": dict(c="#2ca02c", s=14, marker="^", zorder=4),
@@ -103,12 +103,12 @@ def _note(ax, what: str) -> None:
     ax.__dict__.setdefault("_signloc_drawn", set()).add(what)
 
 
-def legend_handles(faded: bool = False, vertical: bool = True) -> list[Artist]:
+def legend_handles(faded: bool = False, vertical: bool = True) -> list[Any]:
     """Legend entries of `draw_graph`'s symbols (and of the faded other floors)."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    h: list[Artist] = [Line2D([], [], ls="", marker=s["marker"], color=s["c"], markersize=5, label=k)
+    h: list[Any] = [Line2D([], [], ls="", marker=s["marker"], color=s["c"], markersize=5, label=k)
          for k, s in KIND_STYLE.items()]
     h.append(Line2D([], [], color=EDGE_COLOR, lw=1, label="walkable edge"))
     if vertical:

@@ -8,10 +8,13 @@ A thin plugin over `signloc.mapping.floorplan`; its parameters are those of
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from signloc import hookimpl
 from signloc.graph import NavGraph
+
+if TYPE_CHECKING:
+    from signloc.mapping.floorplan.pipeline import Extraction
 
 
 class FloorplanSource:
@@ -25,7 +28,7 @@ class FloorplanSource:
 
         self.params = FloorplanParams.from_dict(params)
         self.spotter = spotter
-        self.last = None  # the last Extraction (masks, polygons, timings) for plots
+        self.last: Extraction | None = None  # the last Extraction (masks, polygons, timings) for plots
 
     def sniff(self, path: Path) -> bool:
         with open(path, "rb") as f:

@@ -482,7 +482,7 @@ class OsmSource:
         bids, polys, n_buildings = self._add_footprints(graph, feats)
         tree = STRtree(polys) if polys else None
         walk_pts = np.array([graph.node(n)["pos"][:2] for n in walk_ids]).reshape(-1, 2)
-        walk_tree = STRtree(shapely.points(walk_pts)) if len(walk_pts) else None
+        walk_tree = STRtree(np.asarray(shapely.points(walk_pts))) if len(walk_pts) else None
         ent = feats[feats["entrance"].notna()] if "entrance" in feats.columns else feats.iloc[:0]
         has_entrance: set[str] = set()
         n_entrances = 0

@@ -178,8 +178,9 @@ class OdometryMotion:
                                  self.trans_noise * abs(u), sr))
         dist = np.full(n, d0)
         for k, sd in ((0, self.trans_noise * d0), (1, self.min_trans_noise * math.sqrt(d0))):
-            if z[k] is not None:
-                dist += sd * z[k]
+            zk = z[k]
+            if zk is not None:
+                dist += sd * zk
         np.maximum(dist, 0.0, out=dist)
         un = u + self.trans_noise * abs(u) * z[2] if z[2] is not None else np.full(n, u)
         moving = dist > _EPS

@@ -199,7 +199,7 @@ class _Text:
     raw: str
     label: str
     vertical: str | None
-    box: tuple[float, ...]
+    box: tuple[float, float, float, float]
     members: list[TextBox]
     here: bool = False
     distance: bool = False
@@ -276,7 +276,8 @@ class OfflineParser:
             crop = cv2.resize(crop, None, fx=f, fy=f, interpolation=cv2.INTER_CUBIC)
             texts = scaled(texts)
             for ln in lines:
-                ln.box = tuple(x * f for x in ln.box)
+                bx0, by0, bx1, by1 = ln.box
+                ln.box = (bx0 * f, by0 * f, bx1 * f, by1 * f)
                 ln.members = scaled(ln.members)
         seg = segment(crop, texts)
         arrows = merge_arrows(find_arrows(crop, texts, seg=seg), text_arrows(texts))

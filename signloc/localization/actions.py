@@ -59,7 +59,7 @@ class ActionGraph:
         self.angle = np.append(a.walk_angle, 0.0)
         self.dz = np.append(a.walk_dz, 0.0)
         self.vert = np.append(self.vertical, False)
-        self._lut: tuple[np.ndarray, ...] | None = None
+        self._lut: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
     #: resolution of the planar move lookup table (bins over 2π)
     LUT_BINS = 256

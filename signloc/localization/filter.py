@@ -217,8 +217,9 @@ class ParticleFilter:
         lik = self.obs.likelihood(sign, p.node, p.heading)
         fit_num = float(np.dot(p.weight, lik))
         cnode, chead = self.candidate_states()
-        fixed = self._all_states is not None and cnode is self._all_states[0]
-        chb = self._all_states[2] if fixed else None
+        states = self._all_states
+        fixed = states is not None and cnode is states[0]
+        chb = states[2] if states is not None and fixed else None
         clik = self.obs.likelihood(sign, cnode, chead, chb, fixed_states=fixed)
         best = float(clik.max()) if clik.size else 0.0
         fit = min(fit_num / best, 1.0) if best > 0 else 0.0
@@ -361,7 +362,8 @@ class ParticleFilter:
     def set_state(self, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
         """Restore `get_state` (older snapshots without edges, flags or pool also load)."""
         self.topometric = bool(meta.get("topometric", False))
-        self.particles = Particles(*(arrays.get(k) for k in self.PARTICLE_ARRAYS))
+        self.particles = Particles(arrays["node"], arrays["heading"], arrays["weight"],
+                                   *(arrays.get(k) for k in self.PARTICLE_ARRAYS[3:]))
         if self.topometric and self.particles.edge is None:
             self._place_on_graph(self.particles)
         self.lost = bool(meta.get("lost", False))

@@ -29,7 +29,9 @@ def localize_sequences(graph: NavGraph, paths: list[Path], truth: NavGraph,
     scores = []
     for p in paths:
         events = read_sequence(p, truth)
-        gts = [(e.gt.node, e.gt.heading) for e in events if e.type == "sign"]
+        # a sign without ground truth counts as not localized
+        gts = [(e.gt.node, e.gt.heading) if e.gt is not None else (None, None)
+               for e in events if e.type == "sign"]
         recs = list(Localizer(graph, cfg, seed=seed).run(events, p))
         if to_truth is not None:
             recs = [None if r is None else {**r, "node": to_truth.get(r.get("node"))} for r in recs]

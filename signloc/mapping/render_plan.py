@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 from shapely.geometry import LineString, Point, box
+from shapely.geometry.base import BaseGeometry
 from shapely.ops import unary_union
 
 from signloc.graph.model import NavGraph
@@ -101,10 +102,10 @@ def generate_plan(seed: int, layout: str | None = None) -> Plan:
         raise ValueError(f"unknown layout {layout!r} (layouts: {', '.join(LAYOUTS)})")
     segs = _layout_segments(rng, layout)
     w = float(rng.uniform(2.0, 3.0))
-    rects = [LineString([a, b]).buffer(w / 2, cap_style=3, join_style=2) for a, b in segs]
+    rects = [LineString([a, b]).buffer(w / 2, cap_style="square", join_style="mitre") for a, b in segs]
     corridor = unary_union(rects)
     plan = Plan(segs, w, corridor, seed=seed, layout=layout)
-    occupied = corridor.buffer(-0.01)
+    occupied: BaseGeometry = corridor.buffer(-0.01)
     names = list(_NAMES)
     rng.shuffle(names)
     counter = 1
@@ -181,9 +182,9 @@ def plan_graph(plan: Plan, floor: str = "F0", z: float = 0.0, snap_m: float = 1.
     lines = [LineString([a, b]) for a, b in plan.segments]
     door_hub: list[tuple[int, float]] = []
     for r in plan.rooms:
-        p = Point(r.door)
-        j = int(np.argmin([ln.distance(p) for ln in lines]))
-        t = lines[j].project(p)
+        door = Point(r.door)
+        j = int(np.argmin([ln.distance(door) for ln in lines]))
+        t = float(lines[j].project(door))
         door_hub.append((j, t))
     # nodes at segment ends
     for key in pts:
@@ -232,7 +233,7 @@ def plan_graph(plan: Plan, floor: str = "F0", z: float = 0.0, snap_m: float = 1.
 def exterior(plan: Plan):
     """The building outline: corridors and rooms, outer walls included."""
     shapes = [plan.corridor] + [r.rect for r in plan.rooms]
-    u = unary_union(shapes).buffer(0.1, join_style=2)
+    u = unary_union(shapes).buffer(0.1, join_style="mitre")
     if u.geom_type == "MultiPolygon":
         u = max(u.geoms, key=lambda p: p.area)
     from shapely.geometry import Polygon

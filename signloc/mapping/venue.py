@@ -519,7 +519,7 @@ def build_venue(venue: Venue, *, progress: bool = False, registry=None,
     for fr in results:
         if not fr.ok:
             dropped.append(f"{fr.building}/{fr.floor} ({venue.path.name}: {fr.key}, "
-                           f"{Path(fr.file).name}): {fr.problem}")
+                           f"{Path(fr.file).name if fr.file else 'no file'}): {fr.problem}")
     if graph is not None and not registered and any(b.floors for b in venue.buildings):
         warnings.append("no floor could be built; the graph holds the OSM data only")
     return BuildResult(graph, results, osm_stats, dropped, warnings, stitch_info, timings)
@@ -721,7 +721,8 @@ def _stitch_stage(venue: Venue, registered: list, osm: NavGraph | None, osm_ids:
     warnings.extend(rep.warnings)
     res_of = {(r.building, r.floor): r for r in results}
     for key, info in rep.floors.items():
-        fr = res_of[tuple(key.split("/", 1))]
+        building, floor = key.split("/", 1)
+        fr = res_of[(building, floor)]
         fr.nodes, fr.edges = info["nodes"], info["edges"]
     graph.meta["venue"] = venue.name
     return graph, {"vertical": rep.vertical, "entrances": rep.entrances, "links": rep.links}

@@ -61,7 +61,7 @@ def _exercise(tpl: Localizer, label: str | None) -> None:
     g = tpl.graph
     sign = _event({"type": "sign", "cues": [{"label": label, "directions": {"STRAIGHT": 1.0}}]}
                   if label else {"type": "sign", "cues": []}, g)
-    moves = {"action": {"type": "action", "moves": ["STRAIGHT"], "turn": 0.0},
+    moves: dict[str, dict[str, Any]] = {"action": {"type": "action", "moves": ["STRAIGHT"], "turn": 0.0},
              "odometry": {"type": "odometry", "delta": [0.5, 0.0, 0.0, 0.1]}}
     for etype, obj in moves.items():
         loc = Localizer(g, tpl.config, seed=0)

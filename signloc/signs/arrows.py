@@ -147,7 +147,7 @@ def segment(crop: np.ndarray, texts: Sequence[TextBox] = ()) -> Segmentation:
             samples.append(img[y0:y1, x0:x1].reshape(-1, 3))
     if samples:
         px = np.concatenate(samples)
-        bg = np.median(px, axis=0)
+        bg: np.ndarray = np.median(px, axis=0)
         d = np.linalg.norm(px - bg, axis=1)
         far = d >= np.percentile(d, 92)
         fg = px[far].mean(axis=0) if far.any() else None
@@ -160,7 +160,7 @@ def segment(crop: np.ndarray, texts: Sequence[TextBox] = ()) -> Segmentation:
     _, m = cv2.threshold(gray, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     if (m > 0).mean() > 0.5:
         m = 255 - m
-    bg: np.ndarray = np.median(img[m == 0], axis=0) if (m == 0).any() else np.zeros(3)
+    bg = np.median(img[m == 0], axis=0) if (m == 0).any() else np.zeros(3)
     fg = np.median(img[m > 0], axis=0) if (m > 0).any() else None
     return Segmentation(m, bg, fg)
 

@@ -420,7 +420,7 @@ def _occlude(img: np.ndarray, quad: np.ndarray, keep: list[np.ndarray], rng: np.
         rh = float(rng.uniform(0.15, 0.5)) * (y1 - y0)
         cx = corner[0] + rng.uniform(-0.5, 0.5) * rw
         cy = corner[1] + rng.uniform(-0.5, 0.5) * rh
-        m = np.zeros((h, w), np.uint8)
+        m: np.ndarray = np.zeros((h, w), np.uint8)
         cv2.ellipse(m, (int(cx), int(cy)), (int(rw / 2), int(rh / 2)), float(rng.uniform(0, 180)), 0, 360, 255, -1)
         if not (m & keep_mask).any() and m.any():
             color = np.array(rng.integers(10, 120, size=3), np.uint8)
@@ -494,11 +494,11 @@ def degrade(img: np.ndarray, rng: np.random.Generator, blur: float = 1.0, noise:
     if blur > 0:
         if rng.random() < 0.3:
             k = int(rng.integers(3, 6))
-            kern = np.zeros((k, k), np.float32)
+            kern: np.ndarray = np.zeros((k, k), np.float32)
             kern[k // 2, :] = 1.0 / k
             M = cv2.getRotationMatrix2D((k / 2 - 0.5, k / 2 - 0.5), float(rng.uniform(0, 180)), 1.0)
             kern = cv2.warpAffine(kern, M, (k, k))
-            kern /= max(kern.sum(), 1e-6)
+            kern = kern / max(float(kern.sum()), 1e-6)
             out = cv2.filter2D(out, -1, kern)
         else:
             out = cv2.GaussianBlur(out, (0, 0), float(rng.uniform(0.3, blur)))

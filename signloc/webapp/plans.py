@@ -143,6 +143,8 @@ def venue_plans(venue_path: Path) -> tuple[list[Plan], list[str]]:
     result = build_venue(venue)
     plans, notes = [], []
     for fr in result.floors:
+        if fr.file is None:
+            continue
         f = Path(fr.file)
         if f.suffix.lower() not in IMAGE_TYPES:
             continue

@@ -147,7 +147,7 @@ async def _body(request: Request) -> dict[str, Any]:
     return body
 
 
-def create_app(state: AppState) -> Starlette:
+def create_app(state: AppState) -> TokenGuard:
     """The ASGI app (wrapped in the token guard)."""
     s = state.session
 

@@ -147,7 +147,7 @@ class EditSession:
                     {e: self._snap_edge(*e) for e in t.edges})
 
     # ----- edits ------------------------------------------------------------------
-    def apply(self, ops: list[dict[str, Any]], base_rev: int | None = None) -> dict[str, Any]:
+    def apply(self, ops: Any, base_rev: int | None = None) -> dict[str, Any]:
         """Apply a list of operations as one undo step; returns the change (`patch`)."""
         if self.readonly:
             raise EditError("this graph is open read-only (signloc view)")

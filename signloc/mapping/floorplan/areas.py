@@ -9,6 +9,7 @@ Coordinates here are working pixels: x = column, y = row.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any, cast
 
 import numpy as np
 from scipy import ndimage as ndi
@@ -127,7 +128,7 @@ def crop_edges(walls: np.ndarray, max_span_px: float) -> np.ndarray:
     `max_span_px` apart: where a plan is cropped through the building, the crop edge
     is part of its outline."""
     out = np.zeros(walls.shape, bool)
-    sides: list[tuple[np.ndarray, tuple[int | slice, int | slice]]] = [(walls[:2].any(axis=0), (0, slice(None))), (walls[-2:].any(axis=0), (-1, slice(None))),
+    sides: list[tuple[Any, tuple[int | slice, int | slice]]] = [(walls[:2].any(axis=0), (0, slice(None))), (walls[-2:].any(axis=0), (-1, slice(None))),
              (walls[:, :2].any(axis=1), (slice(None), 0)),
              (walls[:, -2:].any(axis=1), (slice(None), -1))]
     for hit, (r, c) in sides:
@@ -205,7 +206,8 @@ def mask_polygon(mask: np.ndarray, offset: tuple[int, int] = (0, 0),
         return None
     geom = polys[0] if len(polys) == 1 else MultiPolygon(
         [g for p in polys for g in (p.geoms if hasattr(p, "geoms") else [p])])
-    return geom.simplify(simplify_px) if simplify_px > 0 else geom
+    # simplify keeps the topology, so a (multi)polygon stays one (shapely's stub says BaseGeometry)
+    return cast(Polygon | MultiPolygon, geom.simplify(simplify_px)) if simplify_px > 0 else geom
 
 
 def _largest(geom) -> Polygon:
@@ -367,7 +369,7 @@ def gap_contacts(seg: Segmentation, reach_px: float = 2.5
     # pairs (gap component, area label) where a gap component's dilation covers an area pixel
     sel = (grown > 0) & (seg.labels > 0)
     pairs = np.unique(np.stack([grown[sel], seg.labels[sel]], axis=1), axis=0)
-    out = []
+    out: list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] = []
     if len(pairs) == 0:
         return out
     comps = ndi.find_objects(lab)

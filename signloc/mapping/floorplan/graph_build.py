@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar, cast
 
 import networkx as nx
 import numpy as np
@@ -20,6 +20,14 @@ from shapely.ops import substring
 from shapely.strtree import STRtree
 
 from signloc.graph.model import NavGraph
+
+G = TypeVar("G", bound=BaseGeometry)
+
+
+def _piece(line: LineString, start: float, end: float) -> LineString:
+    """``substring`` of `line` from `start` to `end` (> `start`): a line (shapely's stub
+    also allows the point that ``start == end`` gives)."""
+    return cast(LineString, substring(line, start, end))
 
 
 @dataclass(frozen=True)
@@ -49,7 +57,7 @@ class Frame:
         Y = p[:, 0] * s + p[:, 1] * c
         return np.c_[X * self.px_per_m, -Y * self.px_per_m]
 
-    def geom(self, g: BaseGeometry) -> BaseGeometry:
+    def geom(self, g: G) -> G:
         """A shapely geometry in pixels → world."""
         t = math.radians(self.north_deg)
         c, s = math.cos(t), math.sin(t)
@@ -234,7 +242,7 @@ class FloorGraph:
         line = self._lines[(a, b)]
         q = line.interpolate(t)
         new = self.add_node(self.new_id("n"), "intersection", (q.x, q.y))
-        first, second = substring(line, 0, t), substring(line, t, line.length)
+        first, second = _piece(line, 0, t), _piece(line, t, line.length)
         self._remove_path(a, b)
         self._add_path(a, new, first)
         self._add_path(new, b, second)

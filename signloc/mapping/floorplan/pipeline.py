@@ -258,18 +258,20 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
     clock = _Clock()
     ocr = p.ocr or spotter is not None
     with clock("preprocess"):
-        rgb = pre.load_rgb(path) if path is not None else np.ascontiguousarray(source[..., :3])
-        scale = Scale(W.working_raster(rgb, float(p.px_per_m or p.default_px_per_m), p),
+        full = (np.ascontiguousarray(source[..., :3]) if isinstance(source, np.ndarray)
+                else pre.load_rgb(Path(source)))
+        scale = Scale(W.working_raster(full, float(p.px_per_m or p.default_px_per_m), p),
                       float(p.px_per_m or p.default_px_per_m),
                       "param" if p.px_per_m else "assumed")
-        if p.px_per_m is not None or not ocr:
-            rgb = None  # no scale bar will be looked for: free the full-resolution image now
+        # kept only for a scale bar to be looked for; else the full-resolution image is freed now
+        rgb: np.ndarray | None = full if p.px_per_m is None and ocr else None
+        del full
         pre.check_not_blank(scale.raster, path)
     with clock("colour"):
         walk = W.walkable_colour(scale.raster, p)
     with clock("ocr"):  # text, and without a given scale a scale bar read from it
         texts = _spot_text(scale.raster, p, spotter) if ocr else []
-        if p.px_per_m is None and texts:
+        if rgb is not None and texts:
             scale, walk = _scale_from_bar(scale, walk, rgb, texts, p)
         rgb = None
     raster, q = scale.raster, scale.raster.px_per_m

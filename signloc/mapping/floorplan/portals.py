@@ -153,6 +153,8 @@ def _flight_sized(hull: Polygon, px_per_m: float, min_width_m: float, min_run_m:
     """A stair flight is at least `min_width_m` wide (a person) and `min_run_m` long (five
     treads or more); benches, mullions and short repeated strokes are smaller."""
     rect = hull.minimum_rotated_rectangle
+    if not isinstance(rect, Polygon):  # a degenerate hull (a line or a point): no flight
+        return False
     xy = np.asarray(rect.exterior.coords)[:4]
     sides = sorted(np.hypot(*(np.roll(xy, -1, axis=0) - xy).T))
     return sides[0] >= min_width_m * px_per_m and sides[-1] >= min_run_m * px_per_m

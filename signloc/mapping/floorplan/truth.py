@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from shapely.geometry import LineString, Point, Polygon
@@ -58,7 +58,7 @@ def _corridor_centrelines(polys: list[Polygon], size: tuple[int, int], ppm: floa
     mask = np.zeros((h, w), np.uint8)
     for poly in polys:
         # grown by 0.3 m: outlines of adjoining corridors are not quite on top of each other
-        g = poly.buffer(0.3 * ppm, join_style=2)
+        g = poly.buffer(0.3 * ppm, join_style="mitre")
         for part in getattr(g, "geoms", [g]):
             cv2.fillPoly(mask, [np.round(np.asarray(part.exterior.coords)).astype(np.int32)], 1)
     return centreline_graph(mask.astype(bool), ppm, spur_m=1.0, simplify_m=0.3, turn_deg=35.0,
@@ -142,8 +142,9 @@ def _door_to_centreline(g: NavGraph, door: str, lines: dict[tuple[str, str], Lin
         hub = f"cl_{door}"
         g.add_node(hub, "intersection", (q.x, q.y))
         del lines[(a, b)]
-        lines[(a, hub)] = substring(line, 0, t)
-        lines[(hub, b)] = substring(line, t, line.length)
+        # 0 < t < length: both pieces are lines (the stub also allows a point)
+        lines[(a, hub)] = cast(LineString, substring(line, 0, t))
+        lines[(hub, b)] = cast(LineString, substring(line, t, line.length))
     if not g.g.has_edge(door, hub):
         g.add_path(door, hub)
 
