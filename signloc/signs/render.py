@@ -498,7 +498,7 @@ def degrade(img: np.ndarray, rng: np.random.Generator, blur: float = 1.0, noise:
             kern[k // 2, :] = 1.0 / k
             M = cv2.getRotationMatrix2D((k / 2 - 0.5, k / 2 - 0.5), float(rng.uniform(0, 180)), 1.0)
             kern = cv2.warpAffine(kern, M, (k, k))
-            kern = kern / max(float(kern.sum()), 1e-6)
+            kern = (kern / max(float(kern.sum()), 1e-6)).astype(np.float32)
             out = cv2.filter2D(out, -1, kern)
         else:
             out = cv2.GaussianBlur(out, (0, 0), float(rng.uniform(0.3, blur)))
