@@ -20,7 +20,7 @@ if TYPE_CHECKING:
 class FloorplanSource:
     """Floor plans and venue maps (PNG/JPEG/TIFF) → graph of one floor (polygon space)."""
 
-    suffixes = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
+    suffixes: tuple[str, ...] = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
 
     def __init__(self, spotter: Any = None, **params: Any) -> None:
         # imported here: the registry loads every plugin at start-up, this one is heavy

@@ -13,7 +13,7 @@ from signloc.plugin_params import PluginParams
 class GraphMLSource:
     """GraphML exported by signloc (pos as x/y/z, lists as JSON text)."""
 
-    suffixes = (".graphml",)
+    suffixes: tuple[str, ...] = (".graphml",)
 
     def sniff(self, path: Path) -> bool:
         return True

@@ -13,7 +13,7 @@ from signloc.plugin_params import PluginParams
 class JsonGraphSource:
     """signloc graph JSON (node-link with a signloc_format field)."""
 
-    suffixes = (".json", ".json.gz")
+    suffixes: tuple[str, ...] = (".json", ".json.gz")
 
     def sniff(self, path: Path) -> bool:
         return True

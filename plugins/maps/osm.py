@@ -316,7 +316,7 @@ def _kinds_by_degree(graph: NavGraph, walk_ids: list[str]) -> None:
 class OsmSource:
     """OpenStreetMap XML (offline, osmnx): walking network, buildings, entrances in UTM."""
 
-    suffixes = (".osm", ".osm.bz2", ".osm.gz", ".osm.xml")
+    suffixes: tuple[str, ...] = (".osm", ".osm.bz2", ".osm.gz", ".osm.xml")
 
     def __init__(
         self,

@@ -227,7 +227,7 @@ def _assign_floors(graph: NavGraph) -> None:
 class ReferencePickleSource:
     """The SignLoc reference graph (.pickle/.pkl), loaded with a restricted unpickler."""
 
-    suffixes = (".pickle", ".pkl")
+    suffixes: tuple[str, ...] = (".pickle", ".pkl")
 
     def __init__(self, crs: str | None = None) -> None:
         self.crs = crs

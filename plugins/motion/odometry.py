@@ -70,7 +70,7 @@ def _check(name: str, value: float, lo: float, hi: float = math.inf, lo_open: bo
 class OdometryMotion:
     """Odometry increments walked along the walkable graph (see the module docstring)."""
 
-    events = ("odometry",)
+    events: tuple[str, ...] = ("odometry",)
     #: particles walk along edges (edge, fraction): the filter places them on the graph
     topometric = True
 

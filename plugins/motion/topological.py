@@ -32,7 +32,7 @@ from signloc.plugin_params import Field, PluginParams
 class TopologicalMotion:
     """Discrete actions along walkable edges (moves in the 8 directions, UP, DOWN)."""
 
-    events = ("action",)
+    events: tuple[str, ...] = ("action",)
 
     def __init__(self, graph: NavGraph, slip: float = 0.05, max_turn: float = 0.7,
                  stuck_weight: float = 0.05, heading_noise: float = 0.03,
