@@ -84,13 +84,8 @@ def _read_sign_understanding(data: dict[str, Any], path: Path) -> Annotations:
     return out
 
 
-def read_annotations(path: str | os.PathLike[str]) -> Annotations:
-    """Read a sign annotation file: image name -> [(label, direction)], in file order.
-
-    Raises `SignlocError` naming the file and line for unreadable files, bad JSON,
-    missing or mistyped fields, unknown directions and images listed twice.
-    """
-    p = Path(path)
+def _read_text(p: Path) -> str:
+    """The file's text (UTF-8, BOM allowed); unreadable files are a `SignlocError`."""
     try:
         raw = p.read_bytes()
     except FileNotFoundError:
@@ -104,6 +99,29 @@ def read_annotations(path: str | os.PathLike[str]) -> Annotations:
     except UnicodeDecodeError as exc:
         bad = raw[: exc.start].count(b"\n") + 1
         raise SignlocError("not UTF-8 text", path=p, line=bad) from None
+    return text
+
+
+def _json_line(line: str, p: Path, lineno: int) -> Any:
+    """One line parsed as JSON; bad JSON is a `SignlocError` naming the line."""
+    try:
+        return json.loads(line)
+    except RecursionError:
+        raise SignlocError("invalid JSON: nested too deeply", path=p, line=lineno) from None
+    except ValueError as exc:
+        raise SignlocError(f"invalid JSON: {exc.msg} (column {exc.colno})"
+                           if isinstance(exc, json.JSONDecodeError) else f"invalid JSON: {exc}",
+                           path=p, line=lineno) from None
+
+
+def read_annotations(path: str | os.PathLike[str]) -> Annotations:
+    """Read a sign annotation file: image name -> [(label, direction)], in file order.
+
+    Raises `SignlocError` naming the file and line for unreadable files, bad JSON,
+    missing or mistyped fields, unknown directions and images listed twice.
+    """
+    p = Path(path)
+    text = _read_text(p)
 
     if text.lstrip().startswith("{"):
         # one JSON object for the whole file: the Sign-Understanding layout?
@@ -119,15 +137,7 @@ def read_annotations(path: str | os.PathLike[str]) -> Annotations:
     for lineno, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
             continue
-        try:
-            obj = json.loads(line)
-        except RecursionError:
-            raise SignlocError("invalid JSON: nested too deeply", path=p, line=lineno) from None
-        except ValueError as exc:
-            raise SignlocError(f"invalid JSON: {exc.msg} (column {exc.colno})"
-                               if isinstance(exc, json.JSONDecodeError) else f"invalid JSON: {exc}",
-                               path=p, line=lineno) from None
-        image, cues = _parse_line(obj, p, lineno)
+        image, cues = _parse_line(_json_line(line, p, lineno), p, lineno)
         if image in out:
             raise SignlocError(f"image {image!r} is listed twice (first on line {first_line[image]})",
                                path=p, line=lineno)

@@ -90,14 +90,9 @@ def read_image(path: str | os.PathLike[str], max_pixels: int = 100_000_000, max_
     return decode_image(data, p, max_pixels=max_pixels, max_side=max_side)
 
 
-def decode_image(data: bytes, p: str | os.PathLike[str], max_pixels: int = 100_000_000,
-                 max_side: int = 1920) -> tuple[np.ndarray, float]:
-    """`read_image` of encoded bytes already in memory (`p` names them in messages)."""
-    import cv2
-
-    if not data:
-        raise SignlocError("image file is empty", path=p)
-    w = h = None
+def _header_size(data: bytes, p: str | os.PathLike[str], max_pixels: int) -> tuple[int, int] | None:
+    """(w, h) from the image header (PIL), checked against `max_pixels`; None when PIL
+    cannot tell (OpenCV then decodes and checks)."""
     try:
         import warnings
 
@@ -108,29 +103,40 @@ def decode_image(data: bytes, p: str | os.PathLike[str], max_pixels: int = 100_0
             with Image.open(io.BytesIO(data)) as im:
                 w, h = im.size
     except ImportError:  # pragma: no cover - PIL comes with matplotlib
-        pass
+        return None
     except Image.DecompressionBombError:  # over twice PIL's own limit
         if max_pixels <= 2 * int(Image.MAX_IMAGE_PIXELS or 0):
             raise SignlocError(f"image too large: more than {max_pixels} pixels "
                                "(decompression bomb?)", path=p) from None
-        w = h = None  # the configured limit is higher than PIL's: OpenCV's applies
+        return None  # the configured limit is higher than PIL's: OpenCV's applies
     except Exception:
-        w = h = None  # not a format PIL knows: let OpenCV try
-    if w is not None and h is not None:
-        if w <= 0 or h <= 0:
-            raise SignlocError("image has no pixels", path=p)
-        if w * h > max_pixels:
-            raise SignlocError(f"image too large: {w}x{h} = {w * h} pixels exceeds the limit of "
-                               f"{max_pixels} (decompression bomb?)", path=p)
-    flag = cv2.IMREAD_COLOR
-    if w is not None and h is not None:
-        longest = max(w, h)
-        # decode at 1/2, 1/4 or 1/8 directly when the image is much larger than needed
+        return None  # not a format PIL knows: let OpenCV try
+    if w <= 0 or h <= 0:
+        raise SignlocError("image has no pixels", path=p)
+    if w * h > max_pixels:
+        raise SignlocError(f"image too large: {w}x{h} = {w * h} pixels exceeds the limit of "
+                           f"{max_pixels} (decompression bomb?)", path=p)
+    return w, h
+
+
+def _decode_flag(size: tuple[int, int] | None, max_side: int) -> int:
+    """OpenCV's decode flag: at 1/2, 1/4 or 1/8 directly when the image is much larger
+    than needed."""
+    import cv2
+
+    if size is not None:
+        longest = max(size)
         for factor, f in ((8, cv2.IMREAD_REDUCED_COLOR_8), (4, cv2.IMREAD_REDUCED_COLOR_4),
                           (2, cv2.IMREAD_REDUCED_COLOR_2)):
             if longest / factor >= max_side:
-                flag = f
-                break
+                return f
+    return cv2.IMREAD_COLOR
+
+
+def _imdecode_bgr(data: bytes, flag: int, p: str | os.PathLike[str]) -> np.ndarray:
+    """The decoded image as 3-channel BGR, at least 8 pixels a side."""
+    import cv2
+
     try:
         img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), flag)
     except cv2.error as exc:
@@ -143,7 +149,19 @@ def decode_image(data: bytes, p: str | os.PathLike[str], max_pixels: int = 100_0
         img = cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)
     if img.size == 0 or min(img.shape[:2]) < 8:
         raise SignlocError(f"image too small ({img.shape[1]}x{img.shape[0]} pixels)", path=p)
-    orig_w = w if w is not None else img.shape[1]
+    return img
+
+
+def decode_image(data: bytes, p: str | os.PathLike[str], max_pixels: int = 100_000_000,
+                 max_side: int = 1920) -> tuple[np.ndarray, float]:
+    """`read_image` of encoded bytes already in memory (`p` names them in messages)."""
+    import cv2
+
+    if not data:
+        raise SignlocError("image file is empty", path=p)
+    size = _header_size(data, p, max_pixels)
+    img = _imdecode_bgr(data, _decode_flag(size, max_side), p)
+    orig_w = size[0] if size is not None else img.shape[1]
     longest = max(img.shape[:2])
     if longest > max_side:
         f = max_side / longest

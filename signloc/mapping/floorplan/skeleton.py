@@ -34,6 +34,56 @@ def skeletonize_mask(mask: np.ndarray) -> np.ndarray:
     return skeletonize(mask)
 
 
+Pixel = tuple[int, int]
+
+
+def _walk_chain(pix: set[Pixel]) -> tuple[list[Pixel], bool]:
+    """The pixels of one chain in walking order from an end (any pixel of a loop), and
+    whether the chain is a loop."""
+    def chain_nbs(p: Pixel) -> list[Pixel]:
+        return [(p[0] + dr, p[1] + dc) for dr, dc in _NB8 if (p[0] + dr, p[1] + dc) in pix]
+
+    # an end of the chain has one chain neighbour (or none: a single pixel)
+    end = next((p for p in pix if len(chain_nbs(p)) <= 1), None)
+    loop = end is None
+    start = next(iter(pix)) if end is None else end
+    order = [start]
+    seen = {start}
+    cur = start
+    while True:
+        nxt = [q for q in chain_nbs(cur) if q not in seen]
+        if not nxt:
+            break
+        # prefer 4-neighbours to keep the walk on the chain
+        nxt.sort(key=lambda q: abs(q[0] - cur[0]) + abs(q[1] - cur[1]))
+        cur = nxt[0]
+        seen.add(cur)
+        order.append(cur)
+    return order, loop
+
+
+def _chain_ends(order: list[Pixel], nlab: np.ndarray) -> list[int | None]:
+    """The node clusters (labels in `nlab`) touching the chain's two ends (None: none)."""
+    h, w = nlab.shape
+
+    def node_at(p: Pixel) -> list[int]:
+        found = []
+        for dr, dc in _NB8:
+            y, x = p[0] + dr, p[1] + dc
+            if 0 <= y < h and 0 <= x < w and nlab[y, x]:
+                found.append(int(nlab[y, x]))
+        return found
+
+    ends: list[int | None] = []
+    for p in (order[0], order[-1]):
+        cand = node_at(p)
+        ends.append(cand[0] if cand else None)
+    if len(order) == 1:
+        cand = sorted(set(node_at(order[0])))
+        ends = [cand[0] if cand else None, cand[1] if len(cand) > 1 else (cand[0] if cand else None)]
+    return ends
+
+
 def trace(skel: np.ndarray, dt: np.ndarray) -> nx.MultiGraph:
     """Trace a one-pixel skeleton into nodes (junction clusters, ends) and polyline edges."""
     sk = skel.astype(bool)
@@ -48,7 +98,6 @@ def trace(skel: np.ndarray, dt: np.ndarray) -> nx.MultiGraph:
             ir, ic = int(round(r)), int(round(c))
             g.add_node(i, xy=(float(c), float(r)), r=float(dt[min(max(ir, 0), dt.shape[0] - 1),
                                                                   min(max(ic, 0), dt.shape[1] - 1)]))
-    h, w = sk.shape
     # chains: skeleton pixels of degree 2, traced between node clusters
     chain = sk & ~is_node
     clab, n_chains = ndi.label(chain, structure=np.ones((3, 3)))
@@ -59,41 +108,8 @@ def trace(skel: np.ndarray, dt: np.ndarray) -> nx.MultiGraph:
             continue
         rr, cc = np.nonzero(clab[sl] == ci)
         pix = set(zip((rr + sl[0].start).tolist(), (cc + sl[1].start).tolist(), strict=True))
-        # an end of the chain has one chain neighbour (or none: a single pixel)
-        def chain_nbs(p, pix=pix):
-            return [(p[0] + dr, p[1] + dc) for dr, dc in _NB8 if (p[0] + dr, p[1] + dc) in pix]
-
-        end = next((p for p in pix if len(chain_nbs(p)) <= 1), None)
-        loop = end is None
-        start = next(iter(pix)) if end is None else end
-        order = [start]
-        seen = {start}
-        cur = start
-        while True:
-            nxt = [q for q in chain_nbs(cur) if q not in seen]
-            if not nxt:
-                break
-            # prefer 4-neighbours to keep the walk on the chain
-            nxt.sort(key=lambda q: abs(q[0] - cur[0]) + abs(q[1] - cur[1]))
-            cur = nxt[0]
-            seen.add(cur)
-            order.append(cur)
-
-        def node_at(p):
-            found = []
-            for dr, dc in _NB8:
-                y, x = p[0] + dr, p[1] + dc
-                if 0 <= y < h and 0 <= x < w and nlab[y, x]:
-                    found.append(int(nlab[y, x]))
-            return found
-
-        ends = []
-        for p in (order[0], order[-1]):
-            cand = node_at(p)
-            ends.append(cand[0] if cand else None)
-        if len(order) == 1:
-            cand = sorted(set(node_at(order[0])))
-            ends = [cand[0] if cand else None, cand[1] if len(cand) > 1 else (cand[0] if cand else None)]
+        order, loop = _walk_chain(pix)
+        ends = _chain_ends(order, nlab)
         pts = [(float(c), float(r)) for r, c in order]
         u, v = ends
         if u is None:
@@ -237,6 +253,22 @@ def _deviation_cuts(line: np.ndarray, cuts: list[int], max_dev_px: float) -> lis
     return out
 
 
+def _turn_cuts(simp: np.ndarray, cos_t: float) -> list[int]:
+    """Indices of the polyline's ends and of the vertices where it turns by more than the
+    angle whose cosine is `cos_t`."""
+    cuts = [0]
+    for i in range(1, len(simp) - 1):
+        a = simp[i] - simp[i - 1]
+        b = simp[i + 1] - simp[i]
+        na, nb = np.hypot(*a), np.hypot(*b)
+        if na < 1e-9 or nb < 1e-9:
+            continue
+        if float(a @ b) / (na * nb) < cos_t:
+            cuts.append(i)
+    cuts.append(len(simp) - 1)
+    return cuts
+
+
 def simplify_and_split(g: nx.MultiGraph, tol_px: float, turn_deg: float,
                        max_dev_px: float = float("inf")) -> nx.Graph:
     """Simplify polylines; turning vertices become nodes, and so do the vertices needed to
@@ -256,17 +288,7 @@ def simplify_and_split(g: nx.MultiGraph, tol_px: float, turn_deg: float,
         simp = np.asarray(LineString(line).simplify(tol_px).coords)
         if len(simp) < 2:
             continue
-        cuts = [0]
-        for i in range(1, len(simp) - 1):
-            a = simp[i] - simp[i - 1]
-            b = simp[i + 1] - simp[i]
-            na, nb = np.hypot(*a), np.hypot(*b)
-            if na < 1e-9 or nb < 1e-9:
-                continue
-            if float(a @ b) / (na * nb) < cos_t:
-                cuts.append(i)
-        cuts.append(len(simp) - 1)
-        cuts = _deviation_cuts(simp, cuts, max_dev_px)
+        cuts = _deviation_cuts(simp, _turn_cuts(simp, cos_t), max_dev_px)
         ids = [u]
         for i in cuts[1:-1]:
             out.add_node(nid, xy=tuple(simp[i].tolist()), r=0.0, turn=True)
