@@ -21,6 +21,7 @@ extraction's with its defaults: x = column / px_per_m, y = −row / px_per_m (me
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, cast
 
@@ -65,6 +66,48 @@ def _corridor_centrelines(polys: list[Polygon], size: tuple[int, int], ppm: floa
                             skeleton_px_per_m=min(ppm, 10.0))
 
 
+def _add_plan_node(g: NavGraph, n: dict[str, Any], xy: Callable[[float, float], tuple[float, float]],
+                   labels_drawn: bool, corridor_space: bool) -> None:
+    """One node of the plan's ground truth (a place, door or corridor) into `g`."""
+    kind = n["kind"]
+    name = n.get("name") or None
+    if kind in _PLACE_KINDS:
+        poly = None
+        if n.get("polygon"):
+            poly = Polygon([xy(*p) for p in n["polygon"]]).wkt
+        g.add_node(n["id"], "place", xy(n["x"], n["y"]), category=_PLACE_KINDS[kind],
+                   label=name if labels_drawn else None, gt_name=name, polygon=poly)
+    elif kind == "door":
+        g.add_node(n["id"], "portal", xy(n["x"], n["y"]), category="door")
+    elif kind == "corridor" and not corridor_space:
+        g.add_node(n["id"], "intersection", xy(n["x"], n["y"]), gt_name=name, point_only=True)
+    elif kind == "corridor":  # a corridor space: its polygon gives the centre line
+        g.add_node(n["id"], "place", xy(n["x"], n["y"]), category="corridor",
+                   label=name if labels_drawn else None, gt_name=name,
+                   polygon=Polygon([xy(*p) for p in n["polygon"]]).wkt)
+
+
+def _centreline_paths(g: NavGraph, corridor_polys: list[Polygon], image_size: Any, ppm: float,
+                      xy: Callable[[float, float], tuple[float, float]]
+                      ) -> dict[tuple[str, str], LineString]:
+    """The corridors' centre lines: their nodes into `g`, their lines (world, oriented
+    from the first node) by node pair."""
+    lines: dict[tuple[str, str], LineString] = {}
+    w, h = image_size
+    sk = _corridor_centrelines(corridor_polys, (int(w), int(h)), ppm)
+    ids = {}
+    for k, d in sk.nodes(data=True):
+        ids[k] = f"cl{k}"
+        kind = "terminal" if sk.degree(k) == 1 else "intersection"
+        g.add_node(ids[k], kind, xy(*d["xy"]))
+    for u, v, d in sk.edges(data=True):
+        line = LineString([xy(*p) for p in np.asarray(d["line"], np.float64)])
+        if Point(g.node(ids[u])["pos"][:2]).distance(Point(line.coords[0])) > 1e-6:
+            line = LineString(line.coords[::-1])
+        lines[(ids[u], ids[v])] = line
+    return lines
+
+
 def truth_graph(gt: dict[str, Any], labels_drawn: bool = False) -> NavGraph:
     """The ground-truth NavGraph of one plan (see the module docstring)."""
     ppm = float(gt["scale_px_per_m"])
@@ -78,36 +121,9 @@ def truth_graph(gt: dict[str, Any], labels_drawn: bool = False) -> NavGraph:
     corridor_polys = [Polygon(n["polygon"]) for n in gt["nodes"]
                       if n["kind"] == "corridor" and n.get("polygon")]
     for n in gt["nodes"]:
-        kind = n["kind"]
-        name = n.get("name") or None
-        if kind in _PLACE_KINDS:
-            poly = None
-            if n.get("polygon"):
-                poly = Polygon([xy(*p) for p in n["polygon"]]).wkt
-            g.add_node(n["id"], "place", xy(n["x"], n["y"]), category=_PLACE_KINDS[kind],
-                       label=name if labels_drawn else None, gt_name=name, polygon=poly)
-        elif kind == "door":
-            g.add_node(n["id"], "portal", xy(n["x"], n["y"]), category="door")
-        elif kind == "corridor" and not corridor_polys:
-            g.add_node(n["id"], "intersection", xy(n["x"], n["y"]), gt_name=name, point_only=True)
-        elif kind == "corridor":  # a corridor space: its polygon gives the centre line
-            g.add_node(n["id"], "place", xy(n["x"], n["y"]), category="corridor",
-                       label=name if labels_drawn else None, gt_name=name,
-                       polygon=Polygon([xy(*p) for p in n["polygon"]]).wkt)
-    lines: dict[tuple[str, str], LineString] = {}
-    if corridor_polys:
-        w, h = gt["image_size"]
-        sk = _corridor_centrelines(corridor_polys, (int(w), int(h)), ppm)
-        ids = {}
-        for k, d in sk.nodes(data=True):
-            ids[k] = f"cl{k}"
-            kind = "terminal" if sk.degree(k) == 1 else "intersection"
-            g.add_node(ids[k], kind, xy(*d["xy"]))
-        for u, v, d in sk.edges(data=True):
-            line = LineString([xy(*p) for p in np.asarray(d["line"], np.float64)])
-            if Point(g.node(ids[u])["pos"][:2]).distance(Point(line.coords[0])) > 1e-6:
-                line = LineString(line.coords[::-1])
-            lines[(ids[u], ids[v])] = line
+        _add_plan_node(g, n, xy, labels_drawn, corridor_space=bool(corridor_polys))
+    lines = (_centreline_paths(g, corridor_polys, gt["image_size"], ppm, xy)
+             if corridor_polys else {})
     # doors: access to the spaces they join; a path to the centre line when one joins a corridor
     space_kind = {i: by_id[i]["kind"] for i in by_id}
     for e in gt.get("edges", []):
