@@ -61,18 +61,7 @@ def draw_graph(ax, graph: NavGraph, nodes: list[Any] | None = None, labels: bool
     from matplotlib.collections import LineCollection
 
     keep = set(graph.g.nodes if nodes is None else nodes)
-    for n in keep:
-        d = graph.g.nodes[n]
-        if d.get("polygon") and d["kind"] == "place":
-            try:
-                from shapely import wkt
-
-                geom = wkt.loads(d["polygon"])
-                for poly in getattr(geom, "geoms", [geom]):
-                    x, y = poly.exterior.xy
-                    ax.fill(x, y, color=POLYGON_COLOR, ec="#aaaaaa", lw=0.4, alpha=0.6 * alpha, zorder=1)
-            except Exception:
-                pass
+    _draw_polygons(ax, graph, keep, alpha)
     segs: list[list[tuple[float, float]]] = []
     vsegs: list[list[tuple[float, float]]] = []
     for u, v, d in graph.g.edges(data=True):
@@ -90,13 +79,34 @@ def draw_graph(ax, graph: NavGraph, nodes: list[Any] | None = None, labels: bool
     if vsegs:
         _note(ax, "vertical")
     if labels:
-        pending = ax.__dict__.setdefault("_signloc_labels", [])
-        for n in keep:
-            d = graph.g.nodes[n]
-            if d.get("label") and d["kind"] == "place":
-                pending.append((d["label"], tuple(d["pos"][:2])))
+        _queue_labels(ax, graph, keep)
     ax.set_aspect("equal", adjustable="datalim")
     ax.autoscale_view()
+
+
+def _draw_polygons(ax, graph: NavGraph, keep: set[Any], alpha: float) -> None:
+    """Fill the polygons of the places in `keep` (unreadable ones are skipped)."""
+    for n in keep:
+        d = graph.g.nodes[n]
+        if d.get("polygon") and d["kind"] == "place":
+            try:
+                from shapely import wkt
+
+                geom = wkt.loads(d["polygon"])
+                for poly in getattr(geom, "geoms", [geom]):
+                    x, y = poly.exterior.xy
+                    ax.fill(x, y, color=POLYGON_COLOR, ec="#aaaaaa", lw=0.4, alpha=0.6 * alpha, zorder=1)
+            except Exception:
+                pass
+
+
+def _queue_labels(ax, graph: NavGraph, keep: set[Any]) -> None:
+    """Queue the labels of the places in `keep` for `finish_figure` to place."""
+    pending = ax.__dict__.setdefault("_signloc_labels", [])
+    for n in keep:
+        d = graph.g.nodes[n]
+        if d.get("label") and d["kind"] == "place":
+            pending.append((d["label"], tuple(d["pos"][:2])))
 
 
 def _note(ax, what: str) -> None:

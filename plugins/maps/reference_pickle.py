@@ -137,6 +137,24 @@ def _wkt(value: Any) -> str | None:
         return None
 
 
+def _node_attrs(typ: str, d: dict[str, Any]) -> dict[str, Any]:
+    """A reference node's attributes in the signloc model (label, aliases, category, polygon)."""
+    label, aliases = clean_label(d.get("name"))
+    attrs: dict[str, Any] = {"source_type": typ}
+    if label:
+        attrs["label"] = label
+    if aliases:
+        attrs["aliases"] = aliases
+    if d.get("category"):
+        attrs["category"] = str(d["category"])
+    elif typ == "parking":
+        attrs["category"] = "parking"
+    poly = _wkt(d.get("polygon"))
+    if poly and poly.startswith(("POLYGON", "MULTIPOLYGON")):
+        attrs["polygon"] = poly
+    return attrs
+
+
 def convert(raw: Any, path: Path) -> NavGraph:
     """Map the reference graph to the signloc model, keeping node ids."""
     import networkx as nx
@@ -157,20 +175,7 @@ def convert(raw: Any, path: Path) -> NavGraph:
         typ = d.get("type")
         if typ not in KIND_MAP:
             raise SignlocError(f"node {n!r}: unknown type {typ!r}", path=path)
-        label, aliases = clean_label(d.get("name"))
-        attrs: dict[str, Any] = {"source_type": typ}
-        if label:
-            attrs["label"] = label
-        if aliases:
-            attrs["aliases"] = aliases
-        if d.get("category"):
-            attrs["category"] = str(d["category"])
-        elif typ == "parking":
-            attrs["category"] = "parking"
-        poly = _wkt(d.get("polygon"))
-        if poly and poly.startswith(("POLYGON", "MULTIPOLYGON")):
-            attrs["polygon"] = poly
-        graph.add_node(n, KIND_MAP[typ], _pos(d.get("pos"), n, path), **attrs)
+        graph.add_node(n, KIND_MAP[typ], _pos(d.get("pos"), n, path), **_node_attrs(typ, d))
     for u, v, d in raw.edges(data=True):
         typ = d.get("type")
         if typ not in EDGE_MAP:
@@ -181,12 +186,31 @@ def convert(raw: Any, path: Path) -> NavGraph:
             rv = _RANK.get(graph.g.nodes[v]["kind"], 4)
             if ru > rv:
                 continue  # keep containment parent → child only
-        attrs = {"source_type": typ}
+        attrs: dict[str, Any] = {"source_type": typ}
         if "weight" in d:
             attrs["weight"] = float(d["weight"])
         graph.add_edge(u, v, kind, 0.0 if kind == "contains" else None, **attrs)
     _assign_floors(graph)
     return graph
+
+
+def _label_contents(g: Any, f: Any, fname: str, bname: str | None) -> None:
+    """Give everything floor `f` contains (transitively, stopping at floors, buildings and
+    the world) its `floor` and `building`."""
+    stack = [f]
+    seen = {f}
+    while stack:
+        x = stack.pop()
+        for c in g.successors(x):
+            if c in seen or g.edges[x, c]["kind"] != "contains":
+                continue
+            if g.nodes[c]["kind"] in ("floor", "building", "world"):
+                continue
+            seen.add(c)
+            g.nodes[c]["floor"] = fname
+            if bname:
+                g.nodes[c]["building"] = bname
+            stack.append(c)
 
 
 def _assign_floors(graph: NavGraph) -> None:
@@ -199,20 +223,7 @@ def _assign_floors(graph: NavGraph) -> None:
             if g.nodes[p]["kind"] == "building" and g.edges[p, f]["kind"] == "contains":
                 bname = g.nodes[p].get("label")
         g.nodes[f]["floor"] = fname
-        stack = [f]
-        seen = {f}
-        while stack:
-            x = stack.pop()
-            for c in g.successors(x):
-                if c in seen or g.edges[x, c]["kind"] != "contains":
-                    continue
-                if g.nodes[c]["kind"] in ("floor", "building", "world"):
-                    continue
-                seen.add(c)
-                g.nodes[c]["floor"] = fname
-                if bname:
-                    g.nodes[c]["building"] = bname
-                stack.append(c)
+        _label_contents(g, f, fname, bname)
         if bname:
             g.nodes[f]["building"] = bname
     # Portals take the floor of the places they give access to.

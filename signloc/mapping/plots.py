@@ -69,6 +69,24 @@ def _draw_exterior(ax, wkt_text: str | None, **style: Any) -> None:
         ax.plot(x, y, **style)
 
 
+def _plan_bgr(image: Any) -> np.ndarray | None:
+    """The plan image as 8-bit BGR (transparency on white); None when it cannot be read."""
+    try:
+        import cv2
+
+        img = cv2.imread(str(image), cv2.IMREAD_UNCHANGED)
+        if img is not None and img.ndim == 2:
+            img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+        elif img is not None and img.shape[2] == 4:  # transparent plan: on white
+            a = img[:, :, 3:4].astype(np.float32) / 255.0
+            img = (img[:, :, :3] * a + 255.0 * (1 - a)).astype(np.uint8)
+        if img is not None and img.dtype != np.uint8:
+            img = cv2.convertScaleAbs(img, alpha=255.0 / max(float(img.max()), 1.0))
+        return img
+    except Exception:
+        return None
+
+
 def plot_build(result, out_dir: Path) -> list[Path]:
     """Write the overlay PNGs of a `BuildResult` into `out_dir`; returns the files."""
     from matplotlib.lines import Line2D
@@ -88,19 +106,7 @@ def plot_build(result, out_dir: Path) -> list[Path]:
             (".json", ".json.gz", ".graphml")) else None)
         pix = _to_pixels(fr.graph) if image else None
         if pix is not None:
-            try:
-                import cv2
-
-                img = cv2.imread(str(image), cv2.IMREAD_UNCHANGED)
-                if img is not None and img.ndim == 2:
-                    img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
-                elif img is not None and img.shape[2] == 4:  # transparent plan: on white
-                    a = img[:, :, 3:4].astype(np.float32) / 255.0
-                    img = (img[:, :, :3] * a + 255.0 * (1 - a)).astype(np.uint8)
-                if img is not None and img.dtype != np.uint8:
-                    img = cv2.convertScaleAbs(img, alpha=255.0 / max(float(img.max()), 1.0))
-            except Exception:
-                img = None
+            img = _plan_bgr(image)
         legend = legend_handles(vertical=False)
         if img is not None and pix is not None:
             ax.imshow(img[:, :, ::-1], zorder=0)

@@ -138,6 +138,19 @@ class _Group:
         return max(self.names, key=self.names.__getitem__)
 
 
+def _matching_group(groups: list[_Group], label: str, taken: set[int],
+                    merge_threshold: float) -> int | None:
+    """Index of the group that `label` joins (None: a new group); `taken` are the groups
+    the same sample already voted in."""
+    for gi, g in enumerate(groups):
+        if any(same_label(label, n, merge_threshold) for n in islice(g.names, 5)):
+            # two different labels of one sample are two places, not one
+            if gi in taken and not any(normalize(label) == normalize(n) for n in g.names):
+                continue
+            return gi
+    return None
+
+
 def empirical_cues(
     samples: Sequence[SampleCues | None],
     *,
@@ -163,14 +176,7 @@ def empirical_cues(
             total = sum(dist.values())
             if not label or total <= 0:
                 continue
-            target = None
-            for gi, g in enumerate(groups):
-                if any(same_label(label, n, merge_threshold) for n in islice(g.names, 5)):
-                    # two different labels of one sample are two places, not one
-                    if gi in taken and not any(normalize(label) == normalize(n) for n in g.names):
-                        continue
-                    target = gi
-                    break
+            target = _matching_group(groups, label, taken, merge_threshold)
             if target is None:
                 target = len(groups)
                 groups.append(_Group(first=seq))
