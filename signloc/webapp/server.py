@@ -147,14 +147,17 @@ async def _body(request: Request) -> dict[str, Any]:
     return body
 
 
-def create_app(state: AppState) -> TokenGuard:
-    """The ASGI app (wrapped in the token guard)."""
-    s = state.session
+class _Api:
+    """The HTTP handlers of one app: `state` shared, graph operations one at a time."""
 
-    async def run(fn, *args):
+    def __init__(self, state: AppState) -> None:
+        self.state = state
+        self.s = state.session
+
+    async def run(self, fn, *args):
         """Run a graph operation off the event loop, one at a time."""
         def locked():
-            with state.lock:
+            with self.state.lock:
                 return fn(*args)
         try:
             return await asyncio.to_thread(locked)
@@ -163,35 +166,36 @@ def create_app(state: AppState) -> TokenGuard:
         except EditError as exc:
             return _error(exc, 400)
 
-    def as_json(fn):
+    def as_json(self, fn):
         async def handler(request: Request):
-            out = await run(fn, request)
+            out = await self.run(fn, request)
             return out if isinstance(out, Response) else JSONResponse(out)
         return handler
 
-    async def index(request: Request):
+    async def index(self, request: Request):
         resp = FileResponse(static_dir() / "index.html", headers={"Cache-Control": "no-store"})
-        resp.set_cookie(cookie_name(request.scope), state.token, httponly=True, samesite="strict")
+        resp.set_cookie(cookie_name(request.scope), self.state.token, httponly=True,
+                        samesite="strict")
         return resp
 
-    async def edit(request: Request):
+    async def edit(self, request: Request):
         try:
             body = await _body(request)
         except EditError as exc:
             return _error(exc, 400)
-        out = await run(lambda: s.apply(body.get("ops"), body.get("base_rev")))
+        out = await self.run(lambda: self.s.apply(body.get("ops"), body.get("base_rev")))
         return out if isinstance(out, Response) else JSONResponse(_client_patch(out))
 
-    async def undo(request: Request):
-        out = await run(s.undo)
+    async def undo(self, request: Request):
+        out = await self.run(self.s.undo)
         return out if isinstance(out, Response) else JSONResponse(_client_patch(out))
 
-    async def redo(request: Request):
-        out = await run(s.redo)
+    async def redo(self, request: Request):
+        out = await self.run(self.s.redo)
         return out if isinstance(out, Response) else JSONResponse(_client_patch(out))
 
-    def wall_test():
-        by_layer = {p.layer: p for p in state.plans if p.px_per_m}
+    def _wall_test(self):
+        by_layer = {p.layer: p for p in self.state.plans if p.px_per_m}
         if not by_layer:
             return None
 
@@ -200,58 +204,64 @@ def create_app(state: AppState) -> TokenGuard:
             return None if plan is None else plan.on_wall(xy)
         return test
 
-    def validate(request: Request):
+    def validate(self, request: Request):
         from signloc.webapp.validate import validate as run_checks
 
-        return run_checks(s.graph, wall_test())
+        return run_checks(self.s.graph, self._wall_test())
 
-    async def plan(request: Request):
+    async def plan(self, request: Request):
         i = request.path_params["i"]
-        if not 0 <= i < len(state.plans):
+        if not 0 <= i < len(self.state.plans):
             return _error(EditError(f"no plan #{i}"), 404)
-        p = state.plans[i]
+        p = self.state.plans[i]
         return FileResponse(p.path, media_type=p.media_type)
 
-    def export(request: Request):
+    def export(self, request: Request):
         import json
 
         from signloc.graph.io_geojson import to_geojson
 
+        s = self.s
         name = (s.target or s.source or Path("graph")).name.split(".")[0] or "graph"
         return Response(json.dumps(to_geojson(s.graph)), media_type="application/geo+json",
                         headers={"Content-Disposition": f'attachment; filename="{name}.geojson"'})
 
-    def run_info(request: Request):
-        if state.replay is None:
+    def run_info(self, request: Request):
+        if self.state.replay is None:
             raise EditError("no run loaded (open with `signloc view`)")
-        return state.replay.to_json()
+        return self.state.replay.to_json()
 
-    def run_particles(request: Request):
+    def run_particles(self, request: Request):
         k = request.path_params["k"]
-        if state.replay is None or k not in state.replay.particles:
+        replay = self.state.replay
+        if replay is None or k not in replay.particles:
             return {"frame": k, "nodes": [], "mass": [], "heading": [], "concentration": []}
-        return state.replay.particles[k]
+        return replay.particles[k]
 
-    async def run_image(request: Request):
+    async def run_image(self, request: Request):
         k = request.path_params["k"]
-        img = state.replay.images.get(k) if state.replay else None
+        img = self.state.replay.images.get(k) if self.state.replay else None
         if img is None or not img.is_file():
             return _error(EditError(f"no image for frame {k}"), 404)
         return FileResponse(img)
 
+
+def create_app(state: AppState) -> TokenGuard:
+    """The ASGI app (wrapped in the token guard)."""
+    api, s = _Api(state), state.session
     routes = [
-        Route("/", index),
-        Route("/api/graph", as_json(lambda r: graph_payload(state))),
-        Route("/api/edit", edit, methods=["POST"]),
-        Route("/api/undo", undo, methods=["POST"]),
-        Route("/api/redo", redo, methods=["POST"]),
-        Route("/api/validate", as_json(validate)),
-        Route("/api/save", as_json(lambda r: s.save()), methods=["POST"]),
-        Route("/api/export.geojson", as_json(export)),
-        Route("/api/plan/{i:int}", plan),
-        Route("/api/run", as_json(run_info)),
-        Route("/api/run/particles/{k:int}", as_json(run_particles)),
-        Route("/api/run/image/{k:int}", run_image),
+        Route("/", api.index),
+        Route("/api/graph", api.as_json(lambda r: graph_payload(state))),
+        Route("/api/edit", api.edit, methods=["POST"]),
+        Route("/api/undo", api.undo, methods=["POST"]),
+        Route("/api/redo", api.redo, methods=["POST"]),
+        Route("/api/validate", api.as_json(api.validate)),
+        Route("/api/save", api.as_json(lambda r: s.save()), methods=["POST"]),
+        Route("/api/export.geojson", api.as_json(api.export)),
+        Route("/api/plan/{i:int}", api.plan),
+        Route("/api/run", api.as_json(api.run_info)),
+        Route("/api/run/particles/{k:int}", api.as_json(api.run_particles)),
+        Route("/api/run/image/{k:int}", api.run_image),
         Mount("/static", StaticFiles(directory=static_dir()), name="static"),
     ]
     return TokenGuard(Starlette(routes=routes), state.token)
