@@ -159,7 +159,7 @@ def generate_plan(seed: int, layout: str | None = None) -> Plan:
 
 
 # ----- ground truth --------------------------------------------------------------------
-def plan_graph(plan: Plan, floor: str = "F0", z: float = 0.0, snap_m: float = 1.0) -> NavGraph:
+def plan_graph(plan: Plan, floor: str = "F0", z: float = 0.0, snap_m: float = 1.0) -> NavGraph:  # noqa: C901 - to split (rooms, segment cuts, hubs) once render_plan has moved to signloc/sim/
     """The ground-truth NavGraph of a plan (metres, x east, y north)."""
     g = NavGraph(meta={"source": "render-plan", "seed": plan.seed, "layout": plan.layout,
                        "floor": floor})
@@ -246,7 +246,7 @@ def exterior(plan: Plan):
 MAX_PLAN_PIXELS = 100_000_000
 
 
-def render(plan: Plan, style: str = "lines", px_per_m: float = 20.0, margin_m: float = 4.0,
+def render(plan: Plan, style: str = "lines", px_per_m: float = 20.0, margin_m: float = 4.0,  # noqa: C901 - to split (walls, doors, labels, style) once render_plan has moved to signloc/sim/
            rng_seed: int | None = None, scale_bar: bool = False) -> tuple[np.ndarray, dict[str, Any]]:
     """Draw a plan; returns (RGB uint8 image, the parameters that map it to the graph).
 

@@ -381,7 +381,7 @@ def _hole_fraction(sub: np.ndarray) -> float:
     return (total - int(sub.sum())) / total if total else 0.0
 
 
-def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentation | None = None,
+def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentation | None = None,  # noqa: C901 - to split (candidates, shape tests, dedupe) once arrows has moved to the offline parser
                 min_size: float | None = None, max_size: float | None = None,
                 min_confidence: float = 0.18, max_ink_offset: float = 0.6,
                 min_head: float = 0.25, chevrons: bool = True) -> list[Arrow]:
