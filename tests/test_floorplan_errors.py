@@ -53,8 +53,9 @@ def test_bad_parameters():
         _src(px_per_m=-3)
 
 
+@pytest.mark.slow
 def test_optional_steps_fail_clearly_when_missing(tmp_path, monkeypatch):
-    from signloc.mapping.render_plan import write_plan
+    from signloc.sim.render_plan import write_plan
 
     r = write_plan(tmp_path, 1, "lines")
     reg = get_registry()
@@ -65,13 +66,14 @@ def test_optional_steps_fail_clearly_when_missing(tmp_path, monkeypatch):
         _src(px_per_m=20, vlm=True).load(r["image"])
 
 
+@pytest.mark.slow
 def test_injected_spotter_gives_labels_and_erases_text(tmp_path):
     """Any object with spot() can be injected; its boxes label the rooms they fall in."""
     import json
 
     from signloc.graph.load import load_graph
     from signloc.mapping.floorplan import extract_floor
-    from signloc.mapping.render_plan import write_plan
+    from signloc.sim.render_plan import write_plan
     from signloc.types import TextBox
 
     r = write_plan(tmp_path, 2, "venue")
@@ -92,7 +94,7 @@ def test_injected_spotter_gives_labels_and_erases_text(tmp_path):
             return out
 
     ex = extract_floor(r["image"], params, spotter=Oracle())
-    from signloc.mapping.extraction_eval import evaluate
+    from signloc.eval.extraction import evaluate
 
     res = evaluate(ex.graph, truth)
     assert res["label_accuracy"] >= 0.85
@@ -100,14 +102,15 @@ def test_injected_spotter_gives_labels_and_erases_text(tmp_path):
     assert {"stairs", "lift"} <= cats
 
 
+@pytest.mark.slow
 def test_ppocr_labels_rendered_plan(tmp_path):
     pytest.importorskip("signloc_plugins.spotters.ppocr")
     import json
 
+    from signloc.eval.extraction import evaluate
     from signloc.graph.load import load_graph
-    from signloc.mapping.extraction_eval import evaluate
     from signloc.mapping.floorplan import extract_floor
-    from signloc.mapping.render_plan import write_plan
+    from signloc.sim.render_plan import write_plan
 
     r = write_plan(tmp_path, 3, "lines")
     params = json.loads(open(r["params"]).read())
@@ -116,9 +119,10 @@ def test_ppocr_labels_rendered_plan(tmp_path):
     assert res["label_accuracy"] >= 0.8, res
 
 
+@pytest.mark.slow
 def test_graph_info_warns_when_the_scale_is_assumed(tmp_path, capsys):
     from signloc.cli import main
-    from signloc.mapping.render_plan import write_plan
+    from signloc.sim.render_plan import write_plan
 
     r = write_plan(tmp_path, 102, "lines")
     assert main(["graph", "info", r["image"]]) == 0

@@ -8,8 +8,10 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from signloc.mapping.extraction_eval import wall_iou
+from signloc.eval.extraction import wall_iou
 from signloc.mapping.floorplan import extract_floor
+
+pytestmark = pytest.mark.slow
 
 PLANS = {  # floor id in fp.json -> (image, px per metre from SOURCE.txt)
     302: ("f23ccf42b9c42bfe7c37a1fb7a1ea100e3d34596.png", 188.445),

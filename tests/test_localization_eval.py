@@ -1,4 +1,4 @@
-"""Evaluation metrics (DESIGN.md §7) and the demo command."""
+"""Evaluation metrics (docs/architecture.md §7) and the demo command."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import math
 import pytest
 
 from signloc.cli import main
-from signloc.evaluation import format_table, score_sequence, summarize
+from signloc.eval.localization import format_table, score_sequence, summarize
 
 
 def _est(node, heading):
@@ -53,6 +53,7 @@ def test_eval_bad_input(tmp_path, capsys):
     assert "a.jsonl:1" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_demo_writes_table_results_and_figures(tmp_path, capsys):
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out), "--n", "2", "--signs", "3", "--seed", "3"]) == 0

@@ -1,4 +1,4 @@
-"""``signloc eval --sequences DIR --results DIR [--json OUT]``: the table of DESIGN.md §7."""
+"""``signloc eval --sequences DIR --results DIR [--json OUT]``: the table of docs/architecture.md §7."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ def add_parser(sub) -> None:
 
 def cmd_eval(args: argparse.Namespace) -> int:
     from signloc.atomic import check_writable, write_text
-    from signloc.evaluation import evaluate_dirs, format_table, scores_json
+    from signloc.eval.localization import evaluate_dirs, format_table, scores_json
 
     if args.json:
         check_writable(args.json, what="metrics")

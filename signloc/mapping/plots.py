@@ -53,27 +53,11 @@ def _to_pixels(graph: NavGraph) -> NavGraph | None:
     return out
 
 
-def _draw_exterior(ax, wkt_text: str | None, **style: Any) -> None:
-    if not wkt_text:
-        return
-    from shapely import wkt
+def _plan_image(image: Path) -> np.ndarray | None:
+    """The plan as 8-bit BGR for drawing under its graph, or None when OpenCV cannot read it."""
+    import cv2
 
     try:
-        geom = wkt.loads(wkt_text)
-    except Exception:
-        return
-    for poly in getattr(geom, "geoms", [geom]):
-        if poly.geom_type != "Polygon":
-            continue
-        x, y = poly.exterior.xy
-        ax.plot(x, y, **style)
-
-
-def _plan_bgr(image: Any) -> np.ndarray | None:
-    """The plan image as 8-bit BGR (transparency on white); None when it cannot be read."""
-    try:
-        import cv2
-
         img = cv2.imread(str(image), cv2.IMREAD_UNCHANGED)
         if img is not None and img.ndim == 2:
             img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
@@ -82,9 +66,30 @@ def _plan_bgr(image: Any) -> np.ndarray | None:
             img = (img[:, :, :3] * a + 255.0 * (1 - a)).astype(np.uint8)
         if img is not None and img.dtype != np.uint8:
             img = cv2.convertScaleAbs(img, alpha=255.0 / max(float(img.max()), 1.0))
-        return img
-    except Exception:
+    except cv2.error as exc:
+        log.warning("%s: plan not drawn under its graph, OpenCV cannot convert it (%s)", image, exc)
         return None
+    if img is None:
+        log.warning("%s: plan not drawn under its graph, OpenCV cannot read it", image)
+    return img
+
+
+def _draw_exterior(ax, wkt_text: str | None, **style: Any) -> None:
+    if not wkt_text:
+        return
+    from shapely import wkt
+    from shapely.errors import GEOSException
+
+    try:
+        geom = wkt.loads(wkt_text)
+    except (GEOSException, TypeError) as exc:
+        log.warning("floor outline not drawn, not valid WKT (%s)", exc)
+        return
+    for poly in getattr(geom, "geoms", [geom]):
+        if poly.geom_type != "Polygon":
+            continue
+        x, y = poly.exterior.xy
+        ax.plot(x, y, **style)
 
 
 def plot_build(result, out_dir: Path) -> list[Path]:
@@ -105,8 +110,8 @@ def plot_build(result, out_dir: Path) -> list[Path]:
         image = fr.graph.meta.get("image") or (fr.file if not str(fr.file).endswith(
             (".json", ".json.gz", ".graphml")) else None)
         pix = _to_pixels(fr.graph) if image else None
-        if pix is not None:
-            img = _plan_bgr(image)
+        if pix is not None and image:
+            img = _plan_image(Path(image))
         legend = legend_handles(vertical=False)
         if img is not None and pix is not None:
             ax.imshow(img[:, :, ::-1], zorder=0)

@@ -35,7 +35,7 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class SignResult:
-    """What the pipeline found in one image (DESIGN.md §6b).
+    """What the pipeline found in one image (docs/architecture.md §6b).
 
     ``signs``: one entry per parsed sign, ``{"box": [x0, y0, x1, y1], "cues": [Cue]}`` (box in
     the pixels of the original image); ``cues``: all signs' cues; ``skipped``: why the frame
@@ -109,7 +109,7 @@ def _header_size(data: bytes, p: str | os.PathLike[str], max_pixels: int) -> tup
             raise SignlocError(f"image too large: more than {max_pixels} pixels "
                                "(decompression bomb?)", path=p) from None
         return None  # the configured limit is higher than PIL's: OpenCV's applies
-    except Exception:
+    except (OSError, ValueError):  # PIL's UnidentifiedImageError is an OSError
         return None  # not a format PIL knows: let OpenCV try
     if w <= 0 or h <= 0:
         raise SignlocError("image has no pixels", path=p)
@@ -246,8 +246,10 @@ class SignPipeline:
         except SignlocError as exc:  # a plugin's bad config or a failing service
             res.error = res.skipped = f"{res.image}: {exc.format()}"
             res.signs, res.cues = [], []
-        except Exception as exc:  # a plugin bug must not end a long run: count the frame
-            log.debug("sign pipeline failed on %s", res.image, exc_info=True)
+        except Exception as exc:
+            log.warning("sign pipeline failed on %s (%s: %s); a plugin error ends only this "
+                        "frame, which gives no cues", res.image, type(exc).__name__, exc)
+            log.debug("sign pipeline failure on %s", res.image, exc_info=True)
             res.error = res.skipped = f"{res.image}: sign pipeline failed: {type(exc).__name__}: {exc}"
             res.signs, res.cues = [], []
 
@@ -309,8 +311,8 @@ class SignPipeline:
         front and its poster, on two faces of a cube sign, or part of it read again in a
         second region with the same direction, or a name of several words read again in
         a second copy of the sign): one cue per destination."""
+        from signloc.directions import top_direction
         from signloc.labels import normalize
-        from signloc.signs.evaluation import top_direction
 
         known = {normalize(c.label) for c in seen}
         earlier = [(set(normalize(c.label).split()), top_direction(c)) for c in seen]

@@ -4,7 +4,7 @@ Sign sequences are simulated on the ground-truth graph of a rendered plan and lo
 twice with the same filter settings: on the ground-truth graph, and on the graph the
 floor-plan extraction produced from the plan's image. Estimates on the extracted graph are
 carried back to ground-truth nodes with `match_nodes` (one-to-one within a tolerance), so
-both runs are scored against the same ground truth (DESIGN.md §7).
+both runs are scored against the same ground truth (docs/architecture.md §7).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ def localize_sequences(graph: NavGraph, paths: list[Path], truth: NavGraph,
     """Localize each sequence on `graph`; score against the ground truth in the files
     (node ids of `truth`). `to_truth` maps estimate nodes of `graph` to `truth` ids."""
     from signloc.config import load_config
-    from signloc.evaluation import score_sequence
+    from signloc.eval.localization import score_sequence
     from signloc.localization.run import Localizer
     from signloc.sequence import read_sequence
 
@@ -43,9 +43,9 @@ def compare(truth: NavGraph, extracted: NavGraph, n: int = 20, signs: int = 5,
             noise: str = "realistic", motion: str = "actions", seed: int = 0,
             tol: float = 1.5) -> dict[str, Any]:
     """Localization on the truth graph vs on the extracted graph for the same sequences."""
-    from signloc.evaluation import summarize
-    from signloc.mapping.extraction_eval import match_nodes
-    from signloc.simulate import simulate_to_dir
+    from signloc.eval.extraction import match_nodes
+    from signloc.eval.localization import summarize
+    from signloc.sim.simulate import simulate_to_dir
 
     to_truth = match_nodes(extracted, truth, tol)
     with tempfile.TemporaryDirectory() as tmp:
