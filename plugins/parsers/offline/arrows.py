@@ -381,7 +381,7 @@ def _hole_fraction(sub: np.ndarray) -> float:
     return (total - int(sub.sum())) / total if total else 0.0
 
 
-def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentation | None = None,  # noqa: C901 - to split (candidates, shape tests, dedupe) once arrows has moved to the offline parser
+def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentation | None = None,
                 min_size: float | None = None, max_size: float | None = None,
                 min_confidence: float = 0.18, max_ink_offset: float = 0.6,
                 min_head: float = 0.25, chevrons: bool = True) -> list[Arrow]:
@@ -421,21 +421,14 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
         if _hole_fraction(sub) > 0.08:
             # rings, outlined boxes, icons with counters: arrows are solid; but a disk or
             # square with an arrow cut out of it (a circled arrow) is the arrow
-            cut = _cut_out_arrow(sub)
-            if cut is not None:
-                angle, conf = cut
-                rel = float(math.remainder(angle - math.pi / 2, 2 * math.pi))
-                out.append(Arrow((float(x), float(y), float(x + w), float(y + h)),
-                                 (x + w / 2.0, y + h / 2.0), angle, rel, conf))
+            circled = _circled_arrow(sub, x, y, w, h)
+            if circled is not None:
+                out.append(circled)
             continue
         ys, xs = np.nonzero(sub)
-        if contrast > 0 and max_ink_offset > 0:
-            colour = to_lab(crop[ys + y, xs + x].reshape(-1, 3).astype(np.float32).mean(axis=0))
-            if float(np.linalg.norm(colour - ink)) > max_ink_offset * contrast:
-                continue
-        res = analyze_shape(xs + x, ys + y)
-        if res is None and chevrons:
-            res = analyze_chevron(xs + x, ys + y)
+        if _off_ink(crop, xs + x, ys + y, ink, contrast, max_ink_offset):
+            continue
+        res = _arrow_or_chevron(xs + x, ys + y, chevrons)
         if res is None:
             continue
         angle, conf = res
@@ -452,6 +445,36 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
         out.append(Arrow((float(x), float(y), float(x + w), float(y + h)),
                          (float(xs.mean() + x), float(ys.mean() + y)), angle, rel, conf))
     return drop_glyph_runs(out, others=[g for g in glyphs if g not in {a.box for a in out}])
+
+
+def _arrow_or_chevron(xs: np.ndarray, ys: np.ndarray, chevrons: bool) -> tuple[float, float] | None:
+    """(angle, confidence) of the glyph's pixels as an arrow, else (with `chevrons`) as a
+    chevron; None when it is neither."""
+    res = analyze_shape(xs, ys)
+    if res is None and chevrons:
+        res = analyze_chevron(xs, ys)
+    return res
+
+
+def _circled_arrow(sub: np.ndarray, x: int, y: int, w: int, h: int) -> Arrow | None:
+    """The arrow cut out of a disk or square (a circled arrow) in glyph `sub` at (x, y)."""
+    cut = _cut_out_arrow(sub)
+    if cut is None:
+        return None
+    angle, conf = cut
+    rel = float(math.remainder(angle - math.pi / 2, 2 * math.pi))
+    return Arrow((float(x), float(y), float(x + w), float(y + h)),
+                 (x + w / 2.0, y + h / 2.0), angle, rel, conf)
+
+
+def _off_ink(crop: np.ndarray, xs: np.ndarray, ys: np.ndarray, ink: np.ndarray | None,
+             contrast: float, max_ink_offset: float) -> bool:
+    """Is the mean colour of the glyph's pixels (`xs`, `ys` in `crop`) farther from the
+    text's `ink` (CIELAB) than `max_ink_offset` × the ink-to-panel `contrast`?"""
+    if ink is None or contrast <= 0 or max_ink_offset <= 0:
+        return False
+    colour = to_lab(crop[ys, xs].reshape(-1, 3).astype(np.float32).mean(axis=0))
+    return float(np.linalg.norm(colour - ink)) > max_ink_offset * contrast
 
 
 class _EdgeSharpness:
