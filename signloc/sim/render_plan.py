@@ -16,6 +16,7 @@ building's exterior.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -159,11 +160,10 @@ def generate_plan(seed: int, layout: str | None = None) -> Plan:
 
 
 # ----- ground truth --------------------------------------------------------------------
-def plan_graph(plan: Plan, floor: str = "F0", z: float = 0.0, snap_m: float = 1.0) -> NavGraph:  # noqa: C901 - to split (rooms, segment cuts, hubs) once render_plan has moved to signloc/sim/
+def plan_graph(plan: Plan, floor: str = "F0", z: float = 0.0, snap_m: float = 1.0) -> NavGraph:
     """The ground-truth NavGraph of a plan (metres, x east, y north)."""
     g = NavGraph(meta={"source": "render-plan", "seed": plan.seed, "layout": plan.layout,
                        "floor": floor})
-    pts: dict[tuple[float, float], int] = {}
     nid = [0]
 
     def node(xy, kind, **attrs):
@@ -172,11 +172,7 @@ def plan_graph(plan: Plan, floor: str = "F0", z: float = 0.0, snap_m: float = 1.
         g.add_node(i, kind, (xy[0], xy[1], z), floor=floor, **attrs)
         return i
 
-    for a, b in plan.segments:
-        for p in (a, b):
-            key = (round(p[0], 3), round(p[1], 3))
-            if key not in pts:
-                pts[key] = -1
+    ends = dict.fromkeys((round(p[0], 3), round(p[1], 3)) for seg in plan.segments for p in seg)
     # split segments where doors meet them
     seg_cuts: list[list[tuple[float, Any]]] = [[] for _ in plan.segments]
     lines = [LineString([a, b]) for a, b in plan.segments]
@@ -187,12 +183,33 @@ def plan_graph(plan: Plan, floor: str = "F0", z: float = 0.0, snap_m: float = 1.
         t = float(lines[j].project(door))
         door_hub.append((j, t))
     # nodes at segment ends
-    for key in pts:
-        pts[key] = node(key, "intersection")
+    pts = {key: node(key, "intersection") for key in ends}
     for j, (a, b) in enumerate(plan.segments):
         ka = (round(a[0], 3), round(a[1], 3))
         kb = (round(b[0], 3), round(b[1], 3))
         seg_cuts[j] = [(0.0, pts[ka]), (lines[j].length, pts[kb])]
+    hubs = _door_hubs(door_hub, seg_cuts, lines, node, snap_m)
+    for cuts in seg_cuts:
+        cuts.sort()
+        for (ta, na), (tb, nb) in zip(cuts[:-1], cuts[1:], strict=True):
+            if na != nb:
+                g.add_path(na, nb, length=tb - ta)
+    # terminal: degree-1 centre-line nodes
+    for n in list(g.nodes("intersection")):
+        if g.g.out_degree(n) == 1:
+            g.update_node(n, kind="terminal")
+    _add_rooms(g, plan.rooms, hubs, node)
+    ext = exterior(plan)
+    fl = node((ext.centroid.x, ext.centroid.y), "floor", label=floor, polygon=ext.wkt)
+    for n in list(g.nodes("place")):
+        g.add_edge(fl, n, "contains")
+    return g
+
+
+def _door_hubs(door_hub: list[tuple[int, float]], seg_cuts: list[list[tuple[float, Any]]],
+               lines: list[LineString], node: Callable[..., int], snap_m: float) -> list[Any]:
+    """The centre-line node each door joins: a segment's cut within `snap_m` of the door's
+    projection, else a new node there (added to the segment's cuts)."""
     hubs = []
     for j, t in door_hub:
         cuts = seg_cuts[j]
@@ -204,17 +221,13 @@ def plan_graph(plan: Plan, floor: str = "F0", z: float = 0.0, snap_m: float = 1.
         n = node((q.x, q.y), "intersection")
         cuts.append((t, n))
         hubs.append(n)
-    for cuts in seg_cuts:
-        cuts.sort()
-        for (ta, na), (tb, nb) in zip(cuts[:-1], cuts[1:], strict=True):
-            if na != nb:
-                g.add_path(na, nb, length=tb - ta)
-    # terminal: degree-1 centre-line nodes
-    for n in list(g.nodes("intersection")):
-        if g.g.out_degree(n) == 1:
-            g.update_node(n, kind="terminal")
-    # rooms, doors
-    for r, hub in zip(plan.rooms, hubs, strict=True):
+    return hubs
+
+
+def _add_rooms(g: NavGraph, rooms: list[Room], hubs: list[Any], node: Callable[..., int]) -> None:
+    """Each room as a place with its door (a portal, or the stairs'/lift's own) joined to
+    its hub on the centre line."""
+    for r, hub in zip(rooms, hubs, strict=True):
         c = r.rect.centroid
         place = node((c.x, c.y), "place", label=r.label, category=r.category,
                      polygon=r.rect.wkt)
@@ -223,11 +236,6 @@ def plan_graph(plan: Plan, floor: str = "F0", z: float = 0.0, snap_m: float = 1.
         g.add_edge(place, portal, "access")
         g.add_edge(portal, place, "access")
         g.add_path(portal, hub)
-    ext = exterior(plan)
-    fl = node((ext.centroid.x, ext.centroid.y), "floor", label=floor, polygon=ext.wkt)
-    for n in list(g.nodes("place")):
-        g.add_edge(fl, n, "contains")
-    return g
 
 
 def exterior(plan: Plan):
@@ -246,7 +254,7 @@ def exterior(plan: Plan):
 MAX_PLAN_PIXELS = 100_000_000
 
 
-def render(plan: Plan, style: str = "lines", px_per_m: float = 20.0, margin_m: float = 4.0,  # noqa: C901 - to split (walls, doors, labels, style) once render_plan has moved to signloc/sim/
+def render(plan: Plan, style: str = "lines", px_per_m: float = 20.0, margin_m: float = 4.0,  # noqa: C901 - next to split (walls, doors, labels, style): simulator code, left for lack of time
            rng_seed: int | None = None, scale_bar: bool = False) -> tuple[np.ndarray, dict[str, Any]]:
     """Draw a plan; returns (RGB uint8 image, the parameters that map it to the graph).
 

@@ -262,7 +262,7 @@ def _wrap(label: str, wrap_chars: int) -> list[str]:
     return [label[:cut].strip(), label[cut + 1:].strip()]
 
 
-def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layout: str | None = None,  # noqa: C901 - to split (layout, rows, arrows, border) once render has moved to signloc/sim/
+def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layout: str | None = None,  # noqa: C901 - next to split (layout, rows, arrows, border): simulator code, left for lack of time
                  scheme: int | None = None, font: str | int | None = None,
                  text_height: int = 30, wrap_chars: int = 24, circled: float = 0.0,
                  ) -> tuple[np.ndarray, dict[str, Any]]:
