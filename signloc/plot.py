@@ -19,7 +19,7 @@ from signloc.graph.model import NavGraph
 
 log = logging.getLogger(__name__)
 
-KIND_STYLE = {
+KIND_STYLE: dict[str, dict[str, Any]] = {
     "intersection": dict(c="#1f77b4", s=6, marker="o", zorder=3),
     "terminal": dict(c="#17becf", s=10, marker="s", zorder=3),
     "place": dict(c="#2ca02c", s=14, marker="^", zorder=4),
@@ -64,20 +64,9 @@ def draw_graph(ax, graph: NavGraph, nodes: list[Any] | None = None, labels: bool
     from matplotlib.collections import LineCollection
 
     keep = set(graph.g.nodes if nodes is None else nodes)
-    for n in keep:
-        d = graph.g.nodes[n]
-        if d.get("polygon") and d["kind"] == "place":
-            from shapely import wkt
-            from shapely.errors import GEOSException
-
-            try:
-                geom = wkt.loads(d["polygon"])
-                for poly in getattr(geom, "geoms", [geom]):
-                    x, y = poly.exterior.xy
-                    ax.fill(x, y, color=POLYGON_COLOR, ec="#aaaaaa", lw=0.4, alpha=0.6 * alpha, zorder=1)
-            except (GEOSException, TypeError, AttributeError) as exc:
-                log.warning("node %r: polygon not drawn, not a valid WKT area (%s)", n, exc)
-    segs, vsegs = [], []
+    _draw_polygons(ax, graph, keep, alpha)
+    segs: list[list[tuple[float, float]]] = []
+    vsegs: list[list[tuple[float, float]]] = []
     for u, v, d in graph.g.edges(data=True):
         if u in keep and v in keep and graph.is_walkable_edge(u, v, d):
             seg = [graph.g.nodes[u]["pos"][:2], graph.g.nodes[v]["pos"][:2]]
@@ -93,25 +82,47 @@ def draw_graph(ax, graph: NavGraph, nodes: list[Any] | None = None, labels: bool
     if vsegs:
         _note(ax, "vertical")
     if labels:
-        pending = ax.__dict__.setdefault("_signloc_labels", [])
-        for n in keep:
-            d = graph.g.nodes[n]
-            if d.get("label") and d["kind"] == "place":
-                pending.append((d["label"], tuple(d["pos"][:2])))
+        _queue_labels(ax, graph, keep)
     ax.set_aspect("equal", adjustable="datalim")
     ax.autoscale_view()
+
+
+def _draw_polygons(ax, graph: NavGraph, keep: set[Any], alpha: float) -> None:
+    """Fill the polygons of the places in `keep` (unreadable ones are logged and skipped)."""
+    for n in keep:
+        d = graph.g.nodes[n]
+        if d.get("polygon") and d["kind"] == "place":
+            from shapely import wkt
+            from shapely.errors import GEOSException
+
+            try:
+                geom = wkt.loads(d["polygon"])
+                for poly in getattr(geom, "geoms", [geom]):
+                    x, y = poly.exterior.xy
+                    ax.fill(x, y, color=POLYGON_COLOR, ec="#aaaaaa", lw=0.4, alpha=0.6 * alpha, zorder=1)
+            except (GEOSException, TypeError, AttributeError) as exc:
+                log.warning("node %r: polygon not drawn, not a valid WKT area (%s)", n, exc)
+
+
+def _queue_labels(ax, graph: NavGraph, keep: set[Any]) -> None:
+    """Queue the labels of the places in `keep` for `finish_figure` to place."""
+    pending = ax.__dict__.setdefault("_signloc_labels", [])
+    for n in keep:
+        d = graph.g.nodes[n]
+        if d.get("label") and d["kind"] == "place":
+            pending.append((d["label"], tuple(d["pos"][:2])))
 
 
 def _note(ax, what: str) -> None:
     ax.__dict__.setdefault("_signloc_drawn", set()).add(what)
 
 
-def legend_handles(faded: bool = False, vertical: bool = True) -> list:
+def legend_handles(faded: bool = False, vertical: bool = True) -> list[Any]:
     """Legend entries of `draw_graph`'s symbols (and of the faded other floors)."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    h = [Line2D([], [], ls="", marker=s["marker"], color=s["c"], markersize=5, label=k)
+    h: list[Any] = [Line2D([], [], ls="", marker=s["marker"], color=s["c"], markersize=5, label=k)
          for k, s in KIND_STYLE.items()]
     h.append(Line2D([], [], color=EDGE_COLOR, lw=1, label="walkable edge"))
     if vertical:
@@ -167,7 +178,7 @@ def place_labels(ax, items: list[tuple[str, tuple[float, float]]], fontsize: flo
     fig = ax.figure
     renderer = fig.canvas.get_renderer()
     box = ax.get_window_extent(renderer)
-    taken = []
+    taken: list[Any] = []
     placed = 0
     for text, xy in items:
         label = text if len(text) <= max_chars else text[: max_chars - 1] + "…"

@@ -8,16 +8,19 @@ A thin plugin over `signloc.mapping.floorplan`; its parameters are those of
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from signloc import hookimpl
 from signloc.graph import NavGraph
+
+if TYPE_CHECKING:
+    from signloc.mapping.floorplan.pipeline import Extraction
 
 
 class FloorplanSource:
     """Floor plans and venue maps (PNG/JPEG/TIFF) → graph of one floor (polygon space)."""
 
-    suffixes = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
+    suffixes: tuple[str, ...] = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
 
     def __init__(self, spotter: Any = None, **params: Any) -> None:
         # imported here: the registry loads every plugin at start-up, this one is heavy
@@ -25,7 +28,7 @@ class FloorplanSource:
 
         self.params = FloorplanParams.from_dict(params)
         self.spotter = spotter
-        self.last = None  # the last Extraction (masks, polygons, timings) for plots
+        self.last: Extraction | None = None  # the last Extraction (masks, polygons, timings) for plots
 
     def sniff(self, path: Path) -> bool:
         with open(path, "rb") as f:

@@ -209,7 +209,7 @@ def _undirected_ways(G):
     """The walkable ways as an undirected simple graph with the attributes that split chains."""
     import networkx as nx
 
-    U = nx.Graph()
+    U: nx.Graph = nx.Graph()
     for u, v, d in G.edges(data=True):
         if U.has_edge(u, v):
             continue
@@ -316,7 +316,7 @@ def _kinds_by_degree(graph: NavGraph, walk_ids: list[str]) -> None:
 class OsmSource:
     """OpenStreetMap XML (offline, osmnx): walking network, buildings, entrances in UTM."""
 
-    suffixes = (".osm", ".osm.bz2", ".osm.gz", ".osm.xml")
+    suffixes: tuple[str, ...] = (".osm", ".osm.bz2", ".osm.gz", ".osm.xml")
 
     def __init__(
         self,
@@ -482,7 +482,7 @@ class OsmSource:
         bids, polys, n_buildings = self._add_footprints(graph, feats)
         tree = STRtree(polys) if polys else None
         walk_pts = np.array([graph.node(n)["pos"][:2] for n in walk_ids]).reshape(-1, 2)
-        walk_tree = STRtree(shapely.points(walk_pts)) if len(walk_pts) else None
+        walk_tree = STRtree(np.asarray(shapely.points(walk_pts))) if len(walk_pts) else None
         ent = feats[feats["entrance"].notna()] if "entrance" in feats.columns else feats.iloc[:0]
         has_entrance: set[str] = set()
         n_entrances = 0

@@ -70,7 +70,7 @@ def _check(name: str, value: float, lo: float, hi: float = math.inf, lo_open: bo
 class OdometryMotion:
     """Odometry increments walked along the walkable graph (see the module docstring)."""
 
-    events = ("odometry",)
+    events: tuple[str, ...] = ("odometry",)
     #: particles walk along edges (edge, fraction): the filter places them on the graph
     topometric = True
 
@@ -178,8 +178,9 @@ class OdometryMotion:
                                  self.trans_noise * abs(u), sr))
         dist = np.full(n, d0)
         for k, sd in ((0, self.trans_noise * d0), (1, self.min_trans_noise * math.sqrt(d0))):
-            if z[k] is not None:
-                dist += sd * z[k]
+            zk = z[k]
+            if zk is not None:
+                dist += sd * zk
         np.maximum(dist, 0.0, out=dist)
         un = u + self.trans_noise * abs(u) * z[2] if z[2] is not None else np.full(n, u)
         moving = dist > _EPS

@@ -42,16 +42,15 @@ def localize_folder(batch: Any, graph: Any, config: Any, sequences: str | Path,
 
     res = SequenceBatch(list_sequences(sequences))
     outdir = ensure_dir(out, what="results folder")
-    todo = []
-    for f in res.files:
-        (res.skipped if (outdir / f.name).is_file() else todo).append(f)
-    res.skipped = [f.name for f in res.skipped]
+    done = {f.name for f in res.files if (outdir / f.name).is_file()}
+    todo = [f for f in res.files if f.name not in done]
+    res.skipped = [f.name for f in res.files if f.name in done]
     shared = batch.share(LocalizeInputs(graph, config, particles, seed))
     units = [Unit(f.name, str(f)) for f in todo]
     for o in run_units(units, localize_sequence, batch=batch, shared=shared, desc="localize",
                        total=len(res.files), done=len(res.skipped)):
         if not o.ok:
-            res.failed.append((o.key, o.error))
+            res.failed.append((o.key, o.error or "failed"))
             continue
         with ResultWriter(outdir / o.key) as w:
             for rec in o.value:

@@ -110,8 +110,8 @@ def plot_build(result, out_dir: Path) -> list[Path]:
         image = fr.graph.meta.get("image") or (fr.file if not str(fr.file).endswith(
             (".json", ".json.gz", ".graphml")) else None)
         pix = _to_pixels(fr.graph) if image else None
-        if pix is not None:
-            img = _plan_image(image)
+        if pix is not None and image:
+            img = _plan_image(Path(image))
         legend = legend_handles(vertical=False)
         if img is not None and pix is not None:
             ax.imshow(img[:, :, ::-1], zorder=0)

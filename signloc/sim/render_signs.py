@@ -230,7 +230,7 @@ class _Font:
     def size(self, text: str) -> tuple[int, int]:
         if isinstance(self.spec, str):
             x0, y0, x1, y1 = self.font.getbbox(text)
-            return x1 - x0, self.height
+            return int(x1 - x0), self.height
         import cv2
 
         (w, _), _ = cv2.getTextSize(text, self.spec, self.scale, self.thick)
@@ -262,7 +262,7 @@ def _wrap(label: str, wrap_chars: int) -> list[str]:
     return [label[:cut].strip(), label[cut + 1:].strip()]
 
 
-def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layout: str | None = None,
+def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layout: str | None = None,  # noqa: C901 - next to split (layout, rows, arrows, border): simulator code, left for lack of time
                  scheme: int | None = None, font: str | int | None = None,
                  text_height: int = 30, wrap_chars: int = 24, circled: float = 0.0,
                  ) -> tuple[np.ndarray, dict[str, Any]]:
@@ -408,7 +408,7 @@ def _occlude(img: np.ndarray, quad: np.ndarray, keep: list[np.ndarray], rng: np.
     import cv2
 
     h, w = img.shape[:2]
-    keep_mask = np.zeros((h, w), np.uint8)
+    keep_mask: np.ndarray = np.zeros((h, w), np.uint8)
     for k in keep:
         cv2.fillPoly(keep_mask, [np.round(k).astype(np.int32)], 255)
     keep_mask = cv2.dilate(keep_mask, np.ones((9, 9), np.uint8))
@@ -420,7 +420,7 @@ def _occlude(img: np.ndarray, quad: np.ndarray, keep: list[np.ndarray], rng: np.
         rh = float(rng.uniform(0.15, 0.5)) * (y1 - y0)
         cx = corner[0] + rng.uniform(-0.5, 0.5) * rw
         cy = corner[1] + rng.uniform(-0.5, 0.5) * rh
-        m = np.zeros((h, w), np.uint8)
+        m: np.ndarray = np.zeros((h, w), np.uint8)
         cv2.ellipse(m, (int(cx), int(cy)), (int(rw / 2), int(rh / 2)), float(rng.uniform(0, 180)), 0, 360, 255, -1)
         if not (m & keep_mask).any() and m.any():
             color = np.array(rng.integers(10, 120, size=3), np.uint8)
@@ -457,7 +457,7 @@ def place_in_scene(panel: np.ndarray, rng: np.random.Generator, size: tuple[int,
     else:
         dst[0, 1] -= yaw * th
         dst[3, 1] += yaw * th
-    dst += rng.uniform(-0.02, 0.02, size=(4, 2)).astype(np.float32) * np.float32([tw, th])
+    dst += rng.uniform(-0.02, 0.02, size=(4, 2)).astype(np.float32) * np.array([tw, th], np.float32)
     # camera roll: a few degrees
     roll = math.radians(float(rng.uniform(-roll_deg, roll_deg)))
     c0 = dst.mean(axis=0)
@@ -488,17 +488,17 @@ def degrade(img: np.ndarray, rng: np.random.Generator, blur: float = 1.0, noise:
     """Camera effects: defocus or motion blur, brightness/contrast, sensor noise."""
     import cv2
 
-    out = img.astype(np.float32)
+    out: np.ndarray = img.astype(np.float32)
     gain, bias = float(rng.uniform(0.8, 1.15)), float(rng.uniform(-20, 20))
     out = out * gain + bias
     if blur > 0:
         if rng.random() < 0.3:
             k = int(rng.integers(3, 6))
-            kern = np.zeros((k, k), np.float32)
+            kern: np.ndarray = np.zeros((k, k), np.float32)
             kern[k // 2, :] = 1.0 / k
             M = cv2.getRotationMatrix2D((k / 2 - 0.5, k / 2 - 0.5), float(rng.uniform(0, 180)), 1.0)
             kern = cv2.warpAffine(kern, M, (k, k))
-            kern /= max(kern.sum(), 1e-6)
+            kern = (kern / max(float(kern.sum()), 1e-6)).astype(np.float32)
             out = cv2.filter2D(out, -1, kern)
         else:
             out = cv2.GaussianBlur(out, (0, 0), float(rng.uniform(0.3, blur)))
@@ -538,9 +538,9 @@ def render_sign(cues: Sequence[tuple[str, str]], rng: np.random.Generator, size:
         img = degrade(img, rng)
     x0, y0 = np.floor(quad.min(axis=0)).astype(int)
     x1, y1 = np.ceil(quad.max(axis=0)).astype(int)
-    box = (max(0, int(x0)), max(0, int(y0)), min(size[0], int(x1)), min(size[1], int(y1)))
+    bbox = (max(0, int(x0)), max(0, int(y0)), min(size[0], int(x1)), min(size[1], int(y1)))
     ordered = [(lab, d) for lab, d in cues]  # as tuples, in the order given
-    return RenderedSign(img, ordered, box, style["layout"], style)
+    return RenderedSign(img, ordered, bbox, style["layout"], style)
 
 
 def random_sign_cues(labels: Sequence[str], rng: np.random.Generator, layout: str | None = None,

@@ -99,7 +99,7 @@ class EditSession:
                        key=lambda t: (self._norder.get(t[1][0], big), t[0]))
         edges = sorted(enumerate(g.edges(data=True)),
                        key=lambda t: (self._eorder.get(t[1][:2], big), t[0]))
-        out = nx.DiGraph()
+        out: nx.DiGraph = nx.DiGraph()
         out.add_nodes_from(nd for _, nd in nodes)
         out.add_edges_from(ed for _, ed in edges)
         return NavGraph(out, meta=self.graph.meta)
@@ -147,7 +147,7 @@ class EditSession:
                     {e: self._snap_edge(*e) for e in t.edges})
 
     # ----- edits ------------------------------------------------------------------
-    def apply(self, ops: list[dict[str, Any]], base_rev: int | None = None) -> dict[str, Any]:
+    def apply(self, ops: Any, base_rev: int | None = None) -> dict[str, Any]:
         """Apply a list of operations as one undo step; returns the change (`patch`)."""
         if self.readonly:
             raise EditError("this graph is open read-only (signloc view)")
