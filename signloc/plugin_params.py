@@ -87,7 +87,12 @@ def derived_params(factory: Callable[..., Any], context: tuple[str, ...] = CONTE
 def validate_params(model: type[BaseModel], params: dict[str, Any], *, slot: str, name: str,
                     config: Any = None) -> BaseModel:
     """`params` checked against `model`; SignlocError with the key (``slot.param``) of the
-    first problem, unknown keys listed with the parameters the plugin accepts."""
+    first problem, unknown keys listed with the parameters the plugin accepts. A model with
+    a ``from_dict(params)`` classmethod (one that also serves outside the registry, such as
+    `FloorplanParams`) validates the table itself and names the key the same way."""
+    own = getattr(model, "from_dict", None)
+    if callable(own):  # a model that also serves outside the registry validates itself
+        return own(params)
     try:
         return model.model_validate(params, context={"config": config})
     except ValidationError as exc:

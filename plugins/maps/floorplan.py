@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from signloc import hookimpl
 from signloc.graph import NavGraph
+from signloc.mapping.floorplan.params import FloorplanParams
 
 if TYPE_CHECKING:
     from signloc.mapping.floorplan.pipeline import Extraction
@@ -23,9 +24,6 @@ class FloorplanSource:
     suffixes: tuple[str, ...] = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
 
     def __init__(self, spotter: Any = None, **params: Any) -> None:
-        # imported here: the registry loads every plugin at start-up, this one is heavy
-        from signloc.mapping.floorplan import FloorplanParams
-
         self.params = FloorplanParams.from_dict(params)
         self.spotter = spotter
         self.last: Extraction | None = None  # the last Extraction (masks, polygons, timings) for plots
@@ -44,4 +42,4 @@ class FloorplanSource:
 
 @hookimpl
 def register_map_sources(register):
-    register("floorplan", FloorplanSource)
+    register("floorplan", FloorplanSource, params=FloorplanParams)

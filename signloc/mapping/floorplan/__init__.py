@@ -10,6 +10,16 @@ portals and stairs into the floor's graph), `pipeline` (`extract_floor`, which r
 stages in order).
 """
 
-from signloc.mapping.floorplan.pipeline import FloorplanParams, extract_floor
+from typing import Any
+
+from signloc.mapping.floorplan.params import FloorplanParams
 
 __all__ = ["FloorplanParams", "extract_floor"]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "extract_floor":  # the pipeline imports the image stack: only when used
+        from signloc.mapping.floorplan.pipeline import extract_floor
+
+        return extract_floor
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
