@@ -1,7 +1,8 @@
 """The live service over HTTP on loopback (a real `signloc serve` process):
 
-- one session, sequential: latency of sign, action and odometry events (target p99 ≤ 5 ms)
-  and the service's CPU time per event;
+- one session, sequential, three rounds (medians reported): latency of sign, action and
+  odometry events as the client sees it (target p99 ≤ 5 ms), the service's own time on each
+  (its Server-Timing header) and the service's CPU time per event;
 - load: 20 sessions × 200 events at once, one client thread each (p50/p99 per event type,
   throughput, errors);
 - image events: latency minus the sign pipeline's own time on the same frame (target ≤ 10 ms);
@@ -44,7 +45,10 @@ def _events(graph, n_sessions: int, per_session: int, seed: int) -> list[list[di
     return out
 
 
-def _drive(url: str, sid: str, events: list[dict], lat: dict[str, list[float]], errors: list[str]) -> None:
+def _drive(url: str, sid: str, events: list[dict], lat: dict[str, list[float]], errors: list[str],
+           served: dict[str, list[float]] | None = None) -> None:
+    """Post `events` one after the other: latency per type seen by the client (and in
+    `served`, the service's own time on each, from its Server-Timing header)."""
     with Client(url) as c:
         for ev in events:
             t0 = time.perf_counter()
@@ -54,13 +58,17 @@ def _drive(url: str, sid: str, events: list[dict], lat: dict[str, list[float]], 
                 errors.append(f"{type(exc).__name__}: {exc}")
                 continue
             lat.setdefault(ev["type"], []).append((time.perf_counter() - t0) * 1e3)
+            if served is not None and c.last_server_ms is not None:
+                served.setdefault(ev["type"], []).append(c.last_server_ms)
 
 
-def _single(svc: ServiceProcess, graph) -> dict:
-    """Sequential events of one session at a time; latency per type, and the service's CPU
-    time per event (its work, steadier than latency on a loaded machine)."""
-    evs = _events(graph, 2, 400, seed=100)
+def _single_round(svc: ServiceProcess, graph, seed: int) -> dict:
+    """Sequential events of one session at a time: per type the latency the client sees and
+    the service's own time (request received to answer sent), and the service's CPU time
+    per event (its work, steadier than latency on a loaded machine)."""
+    evs = _events(graph, 2, 400, seed=seed)
     lat: dict[str, list[float]] = {}
+    served: dict[str, list[float]] = {}
     errors: list[str] = []
     cpu = 0.0
     with Client(svc.url) as c:
@@ -68,12 +76,31 @@ def _single(svc: ServiceProcess, graph) -> dict:
             sid = c.create_session(id=f"single-{k}", odometry=bool(k % 2))["id"]
             _drive(svc.url, sid, seq[:20], {}, errors)  # warm up
             c0 = svc.cpu_s()
-            _drive(svc.url, sid, seq[20:], lat, errors)
+            _drive(svc.url, sid, seq[20:], lat, errors, served)
             cpu += svc.cpu_s() - c0
             c.delete_session(sid)
     n = sum(len(v) for v in lat.values())
-    return {"errors": len(errors), "service_cpu_ms_per_event": round(cpu * 1e3 / max(n, 1), 3),
-            **{t: _stats(v) for t, v in sorted(lat.items())}}
+    out: dict = {"errors": len(errors), "service_cpu_ms_per_event": round(cpu * 1e3 / max(n, 1), 3)}
+    for t, v in sorted(lat.items()):
+        srv = _stats(served.get(t, [float("nan")]))
+        out[t] = {**_stats(v), "server_p50_ms": srv["p50_ms"], "server_p99_ms": srv["p99_ms"]}
+    return out
+
+
+def _single(svc: ServiceProcess, graph, rounds: int = 3) -> dict:
+    """`rounds` single-session rounds (fresh events each); the median of each figure over
+    them, and the rounds themselves (on a loaded machine one round's p99 is noise)."""
+    runs = [_single_round(svc, graph, seed=100 + 7 * r) for r in range(rounds)]
+    med: dict = {"rounds": rounds, "errors": sum(r["errors"] for r in runs),
+                 "service_cpu_ms_per_event": _median(r["service_cpu_ms_per_event"] for r in runs)}
+    for t in ("action", "odometry", "sign"):
+        if all(t in r for r in runs):
+            med[t] = {k: _median(r[t][k] for r in runs) for k in runs[0][t] if k != "n"}
+    return {"median": med, "runs": runs}
+
+
+def _median(values) -> float:
+    return round(float(np.median(list(values))), 3)
 
 
 def _load(url: str, graph, sessions: int = 20, per_session: int = 200) -> dict:

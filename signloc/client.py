@@ -50,6 +50,9 @@ class Client:
                               other=0, backoff_factor=0.2, raise_on_status=False)
         self.http = urllib3.connection_from_url(self.base_url, maxsize=1, retries=retry,
                                                 timeout=urllib3.Timeout(total=timeout))
+        #: The service's own time on the latest request (ms, its ``Server-Timing`` header;
+        #: None when it sent none): the rest of a request's time is the client's and the wire's.
+        self.last_server_ms: float | None = None
 
     def close(self) -> None:
         self.http.close()
@@ -66,9 +69,11 @@ class Client:
         """The raw answer to one request (any status); SignlocError when unreachable."""
         url = self._prefix + path + (f"?{urlencode(params)}" if params else "")
         try:
-            return self.http.urlopen(method, url, body=body, headers=headers or {})
+            r = self.http.urlopen(method, url, body=body, headers=headers or {})
         except urllib3.exceptions.HTTPError as exc:
             raise SignlocError(f"cannot reach the service at {self.base_url}: {exc}") from None
+        self.last_server_ms = _server_ms(r.headers.get("server-timing"))
+        return r
 
     def _call(self, method: str, path: str, json_body: Any = None, body: bytes | None = None,
               content_type: str | None = None, params: dict[str, Any] | None = None) -> Any:
@@ -169,6 +174,17 @@ def _with_t(event: dict[str, Any], t: float | None) -> dict[str, Any]:
     if t is not None:
         event["t"] = t
     return event
+
+
+def _server_ms(header: str | None) -> float | None:
+    """The ``dur`` of a ``Server-Timing: app;dur=MS`` header (None without one)."""
+    if not header:
+        return None
+    _, sep, dur = header.partition("dur=")
+    try:
+        return float(dur.split(";")[0].split(",")[0]) if sep else None
+    except ValueError:
+        return None
 
 
 def _reason(r: urllib3.BaseHTTPResponse) -> str:

@@ -35,6 +35,7 @@ from signloc.service.core import Service
 from signloc.service.metrics import CONTENT_TYPE
 from signloc.service.refused import Refused
 from signloc.service.session import Session
+from signloc.service.timing import Timing
 from signloc.signs.image_bytes import safe_name
 
 IMAGE_TYPES = ("image/jpeg", "image/png", "application/octet-stream")
@@ -222,12 +223,13 @@ ROUTES = [
 ]
 
 
-def create_app(service: Service) -> Starlette:
-    """The ASGI app serving `service` (started and stopped with the app's lifespan)."""
+def create_app(service: Service) -> Timing:
+    """The ASGI app serving `service` (started and stopped with the app's lifespan), each
+    answer timed (`signloc.service.timing`)."""
     app = Starlette(routes=ROUTES, exception_handlers={Refused: refused}, lifespan=lifespan)
     app.state.service = service
     app.state.started = time.time()
-    return app
+    return Timing(app, service.metrics.request)
 
 
 async def _drain(ws: WebSocket) -> None:

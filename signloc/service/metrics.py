@@ -51,12 +51,18 @@ class Metrics:
         Gauge("signloc_frame_workers_busy", "Parsing threads busy", registry=r).set_function(frames_busy)
         Gauge("signloc_frames_waiting", "Sessions with a frame waiting for a thread",
               registry=r).set_function(frames_waiting)
+        self.requests = Histogram("signloc_request_seconds", "The service's time on an HTTP "
+                                  "request (received to answered), by route", ["route"],
+                                  buckets=BUCKETS, registry=r)
         self.quantiles = _Quantiles()
         r.register(self.quantiles)
 
     def observe(self, etype: str, seconds: float) -> None:
         self.latency.labels(etype).observe(seconds)
         self.quantiles.add(etype, seconds)
+
+    def request(self, route: str, seconds: float) -> None:
+        self.requests.labels(route).observe(seconds)
 
     def render(self) -> bytes:
         return generate_latest(self.registry)
