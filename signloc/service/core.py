@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import gc
 import logging
 import secrets
 from typing import TYPE_CHECKING, Any
@@ -24,6 +25,15 @@ if TYPE_CHECKING:
     from signloc.localization.run import Localizer
 
 log = logging.getLogger(__name__)
+
+
+def freeze_heap() -> None:
+    """Move every object alive now (graph, tables, caches, plugins: a long-lived heap of
+    ~10^5 objects) out of the garbage collector's sight (`gc.freeze`), so that the collections
+    the requests' garbage triggers scan only young objects: a full collection of the whole
+    heap would otherwise stall every session for milliseconds at random events."""
+    gc.collect()
+    gc.freeze()
 
 
 class Service:
@@ -83,6 +93,8 @@ class Service:
         if self.store is not None:
             for sid in self.store.saved():
                 self._restore(sid)
+        freeze_heap()
+
 
     def _restore(self, sid: str) -> None:
         assert self.store is not None

@@ -47,8 +47,11 @@ def serve(service: Service, host: str = "127.0.0.1", port: int = 8765,
     h = f"[{bound[0]}]" if ":" in bound[0] else bound[0]
     url = f"http://{h}:{bound[1]}"
     app = create_app(service)
+    # no proxy-header rewriting (it listens on loopback; a reverse proxy in front says who
+    # the client is itself) and no Server header: two fewer steps on every request
     config = uvicorn.Config(app, log_level="warning", access_log=False, lifespan="on",
-                            timeout_graceful_shutdown=10, ws_max_size=1024 * 1024)
+                            timeout_graceful_shutdown=10, ws_max_size=1024 * 1024,
+                            proxy_headers=False, server_header=False)
 
     class Server(uvicorn.Server):
         async def startup(self, sockets=None) -> None:
