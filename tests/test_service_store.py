@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 import json
 
+import numpy as np
 import pytest
 from runs import localize_in_process, same
 
@@ -85,3 +86,120 @@ def test_store_refuses_a_corrupt_journal_or_snapshot(tmp_path):
     assert journal == [{"seq": 0}]
     assert meta == {"x": 1} and arrays["node"].tolist() == [0, 1, 2]
     assert not list(tmp_path.glob("*.tmp"))
+
+
+class _HeldWrites:
+    """Snapshot writes of a Store held until released (or made to fail: the process died
+    before the snapshot's rename)."""
+
+    def __init__(self, store: Store, fail: bool = False) -> None:
+        import threading
+
+        self.release, self.started, self.fail = threading.Event(), threading.Event(), fail
+        self._write = store.write_snapshot
+        store.write_snapshot = self.write  # type: ignore[method-assign]
+
+    def write(self, *args, **kwargs) -> None:
+        self.started.set()
+        self.release.wait(30)
+        if self.fail:
+            raise OSError(28, "No space left on device")
+        self._write(*args, **kwargs)
+
+
+def _cfg(every: int):
+    cfg = load_config(None)
+    cfg.set("service.snapshot_every", every)
+    return cfg
+
+
+def _timed(events: list[dict]) -> list[dict]:
+    return [{**e, "t": float(i)} for i, e in enumerate(events)]
+
+
+def test_events_are_answered_while_a_snapshot_is_written(campus, tmp_path):
+    """The snapshot is written by a thread: events go on being applied and journaled; the
+    sealed journal segment goes once the snapshot is on disk."""
+    events = _timed(simulate(campus, n=1, signs=5, motion="actions", seed=5)[0])
+    cfg = _cfg(4)
+
+    async def run() -> None:
+        svc = Service(campus, cfg, state_dir=str(tmp_path))
+        svc.start()
+        svc.create({"id": "w"})
+        held = _HeldWrites(svc.store)
+        await _feed(svc, "w", events[:4])  # the 4th triggers a snapshot, held in its thread
+        assert await asyncio.to_thread(held.started.wait, 10)
+        await _feed(svc, "w", events[4:7])  # answered although the write has not finished
+        assert [p.name for p in svc.store.segments("w")] == ["w.journal.1.jsonl"]
+        assert len((tmp_path / "w.journal.jsonl").read_text().splitlines()) == 3
+        held.release.set()
+        for _ in range(200):
+            if not svc.store.segments("w"):
+                break
+            await asyncio.sleep(0.01)
+        assert svc.store.segments("w") == []
+        assert json.loads(str(np.load(tmp_path / "w.npz")["meta"]))["applied"] == 4
+        svc.stop()
+
+    asyncio.run(run())
+
+
+def test_a_snapshot_that_never_landed_loses_nothing(campus, tmp_path):
+    """Killed while a snapshot was being written (here: its write fails): the older snapshot
+    and the sealed segment plus the new journal restore every acknowledged event, and the
+    estimates go on exactly as without the interruption."""
+    events = _timed(simulate(campus, n=1, signs=6, motion="actions", seed=6)[0])
+    cfg = _cfg(3)
+    ref = localize_in_process(campus, cfg, events)
+    cut = 8
+
+    async def first() -> list[dict]:
+        svc = Service(campus, cfg, state_dir=str(tmp_path))
+        svc.start()
+        svc.create({"id": "k"})
+        got = await _feed(svc, "k", events[:5])
+        held = _HeldWrites(svc.store, fail=True)
+        got += await _feed(svc, "k", events[5:cut])  # the 6th's snapshot is held, then fails
+        assert svc.store.segments("k")
+        svc.store.close()  # the crash: no stop()
+        held.release.set()
+        return got
+
+    async def second() -> list[dict]:
+        svc = Service(campus, cfg, state_dir=str(tmp_path))
+        svc.start()
+        assert svc.sessions["k"].applied == cut
+        assert svc.store.segments("k") == []  # the restore wrote a fresh snapshot
+        got = await _feed(svc, "k", events[cut:])
+        svc.stop()
+        return got
+
+    got = asyncio.run(first())
+    got += asyncio.run(second())
+    assert len(got) == len(ref)
+    for a, b in zip(got, ref, strict=True):
+        assert not same(a, b), same(a, b)
+
+
+def test_a_session_deleted_while_its_snapshot_is_written_stays_deleted(campus, tmp_path):
+    events = _timed(simulate(campus, n=1, signs=3, motion="actions", seed=7)[0])
+
+    async def run() -> None:
+        svc = Service(campus, _cfg(2), state_dir=str(tmp_path))
+        svc.start()
+        svc.create({"id": "d"})
+        held = _HeldWrites(svc.store)
+        await _feed(svc, "d", events[:2])
+        assert await asyncio.to_thread(held.started.wait, 10)
+        svc.delete("d")
+        held.release.set()
+        for _ in range(200):
+            if "d" not in svc._saving:
+                break
+            await asyncio.sleep(0.01)
+        assert sorted(p.name for p in tmp_path.iterdir()) == []
+        svc.stop()
+
+    asyncio.run(run())
+    assert Service(campus, _cfg(2), state_dir=str(tmp_path)).store.saved() == []

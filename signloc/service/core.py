@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import gc
 import logging
 import secrets
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import TYPE_CHECKING, Any
 
 from signloc.errors import SignlocError
@@ -53,6 +55,11 @@ class Service:
             folder = str(config.resolve_path(folder))
         self.store = Store(folder) if folder else None
         self.sessions: dict[str, Session] = {}
+        # one thread writes every snapshot, in the order taken: an older snapshot of a session
+        # never lands after a newer one
+        self._writer = ThreadPoolExecutor(1, thread_name_prefix="signloc-snapshot")
+        self._saving: set[str] = set()
+        self._stopped = False
         self._template: Localizer | None = None
         self.pool = FramePool(int(self.settings["workers"]), self._make_pipeline)
         self.metrics = Metrics(lambda: len(self.sessions), lambda: self.pool.busy,
@@ -106,12 +113,13 @@ class Service:
             log.error("session %s not restored: %s", sid, exc)
             return
         self.sessions[sid] = s
-        if n:
-            self.save(s)
+        self.save(s)  # a fresh journal: a torn last line must not stay in the middle of one
         log.info("restored session %s (%d events, %d from the journal)", sid, s.applied, n)
 
     def stop(self) -> None:
         """Save every session and stop the pool (graceful shutdown)."""
+        self._writer.shutdown(wait=True)  # the snapshots in flight land first
+        self._stopped = True
         for s in list(self.sessions.values()):
             if self.store is not None:
                 self.save(s)
@@ -121,9 +129,48 @@ class Service:
             self.store.close()
 
     def save(self, s: Session) -> None:
+        """Snapshot a session now, on this thread (creation, restore, shutdown)."""
         if self.store is not None:
             meta, arrays = snapshot(s)
-            self.store.save(s.id, meta, arrays)
+            if self._stopped:  # the snapshot thread is done: nothing else writes any more
+                self.store.save(s.id, meta, arrays)
+                return
+            # behind the snapshots in flight, so none of theirs lands after this one
+            self._writer.submit(self.store.write_snapshot, s.id, meta, arrays).result()
+            self.store.reset_journal(s.id)
+
+    def save_later(self, s: Session) -> None:
+        """Snapshot a session off the event loop: the state is copied and the journal sealed
+        here, the file written by the snapshot thread, the sealed segments deleted once it is
+        on disk (`signloc.service.store`). One snapshot in flight per session: a trigger
+        meanwhile is skipped (the journal covers the events until the next one)."""
+        if self.store is None or s.id in self._saving:
+            return
+        store, loop = self.store, asyncio.get_running_loop()
+        meta, arrays = snapshot(s)
+        sealed = store.seal_journal(s.id)
+        self._saving.add(s.id)
+        job = self._writer.submit(store.write_snapshot, s.id, meta, arrays)
+
+        def done(f: Future) -> None:
+            with contextlib.suppress(RuntimeError):  # the loop is closed: the service stopped
+                loop.call_soon_threadsafe(self._saved, s, sealed, f)
+
+        job.add_done_callback(done)
+
+    def _saved(self, s: Session, sealed: list, job: Future) -> None:
+        """A background snapshot finished (on the event loop)."""
+        self._saving.discard(s.id)
+        if self.store is None:
+            return
+        if job.exception() is not None:  # the older snapshot and the segments still hold all
+            log.error("session %s: snapshot not written: %s", s.id, job.exception())
+            return
+        current = self.sessions.get(s.id)
+        if current is None:  # deleted while it was written: it must not come back
+            self.store.delete(s.id)
+        elif current is s:
+            self.store.drop_segments(sealed)
 
     # ----- sessions --------------------------------------------------------------------
     def create(self, body: Any) -> Session:

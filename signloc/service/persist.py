@@ -18,12 +18,13 @@ FORMAT = 1
 
 
 def snapshot(s: Session) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """(meta, arrays) of a session now."""
+    """(meta, arrays) of a session now: copies, so a thread may write them while the
+    session goes on."""
     fmeta, arrays = s.loc.filter.get_state()
     meta = {"format": FORMAT, "spec": s.spec, "next_index": s.next_index, "applied": s.applied,
             "applied_t": None if s.applied_t == -math.inf else s.applied_t,
-            "last_t": s.last_t, "last": s.last, "counts": s.counts, "filter": fmeta}
-    return meta, arrays
+            "last_t": s.last_t, "last": s.last, "counts": dict(s.counts), "filter": fmeta}
+    return meta, {k: np.array(v, copy=True) for k, v in arrays.items()}
 
 
 def journal_entry(seq: int, ev: Event, obj: dict[str, Any], cues: list[Cue],

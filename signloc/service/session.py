@@ -3,7 +3,8 @@
 Events are validated as sequence lines are (`signloc.sequence.parse_event`), then queued in
 timestamp order (`ordering`); an image holds the events after it until it has been read,
 dropped or timed out (`frameslot`). An event older than one already applied is refused
-(409). Every applied event is journaled before it is acknowledged (`persist`, `store`).
+(409). Every applied event is journaled before it is acknowledged (`persist`, `store`);
+every ``snapshot_every`` events a snapshot is written in a thread (`Service.save_later`).
 """
 
 from __future__ import annotations
@@ -142,13 +143,13 @@ class Session:
         if journal and self.service.store is not None:
             self.service.store.append(self.id, journal_entry(self.applied - 1, ev, obj, cues, extra))
             if self.applied % int(self.service.settings["snapshot_every"]) == 0:
-                # after the answer (its task runs first): the journal already holds the event
+                # after the answer (its task runs first); written off the loop
                 asyncio.get_running_loop().call_soon(self._snapshot)
         return result
 
     def _snapshot(self) -> None:
         if not self.closed:
-            self.service.save(self)
+            self.service.save_later(self)
 
     def _observe(self, ev: Event, cues: list[Cue], extra: dict[str, Any]) -> dict[str, Any]:
         rec = self.loc.observe(ev, cues, extra)

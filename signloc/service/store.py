@@ -1,11 +1,19 @@
 """Sessions on disk: a snapshot (``ID.npz``, written atomically) and a journal of the
-events applied since (``ID.journal.jsonl``, one line per event, flushed before the event is
-acknowledged). Restoring = loading the snapshot and re-applying the journal, so a killed
-service loses no acknowledged event. Only JSON and plain numpy arrays: nothing is unpickled.
+events applied (``ID.journal.jsonl``, one line per event, flushed before the event is
+acknowledged). Restoring = loading the snapshot and re-applying the journal's entries it does
+not hold yet (by their ``seq``), so a killed service loses no acknowledged event. Only JSON
+and plain numpy arrays: nothing is unpickled.
+
+A snapshot taken while the service runs is written off the event loop: the journal is first
+sealed (renamed ``ID.journal.N.jsonl``, N counting up) and a fresh one started, the snapshot is
+written in a thread while events keep being journaled, and the sealed segments are deleted
+only once it is on disk. Until then the old snapshot plus every segment still cover every
+acknowledged event.
 """
 
 from __future__ import annotations
 
+import glob
 import json
 import os
 import re
@@ -30,6 +38,7 @@ class Store:
         except OSError as exc:
             raise SignlocError(f"cannot create the state folder: {exc.strerror}", path=self.root) from None
         self._journals: dict[str, Any] = {}
+        self._sealed: dict[str, int] = {}  # the number of each session's latest sealed segment
 
     def snapshot_path(self, sid: str) -> Path:
         return self.root / f"{sid}.npz"
@@ -37,19 +46,55 @@ class Store:
     def journal_path(self, sid: str) -> Path:
         return self.root / f"{sid}.journal.jsonl"
 
+    def segments(self, sid: str) -> list[Path]:
+        """The sealed journal segments of a session, oldest first."""
+        pat = re.compile(re.escape(sid) + r"\.journal\.(\d+)\.jsonl")
+        found = [(int(m.group(1)), p) for p in self.root.glob(f"{glob.escape(sid)}.journal.*.jsonl")
+                 if (m := pat.fullmatch(p.name))]
+        return [p for _, p in sorted(found)]
+
     def save(self, sid: str, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
-        """Write the snapshot atomically (temp file, fsync, rename), then start an empty journal."""
+        """Write the snapshot, then start an empty journal (nothing may be journaled
+        meanwhile: for a new session, a restore and the final save)."""
+        self.write_snapshot(sid, meta, arrays)
+        self.reset_journal(sid)
+
+    def reset_journal(self, sid: str) -> None:
+        """Start an empty journal (and drop the sealed segments): a snapshot holding every
+        event journaled so far has just been written."""
+        self.drop_segments(self.segments(sid))
+        self._close_journal(sid)
+        self._journals[sid] = self.journal_path(sid).open("w", encoding="utf-8")
+
+    def write_snapshot(self, sid: str, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+        """Write the snapshot atomically (temp file, fsync, rename); touches no journal, so a
+        thread may run it while the event loop journals."""
         from signloc.atomic import atomic_open
 
         with atomic_open(self.snapshot_path(sid), "wb", what="session snapshot", fsync=True) as fh:
             np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)  # type: ignore[arg-type]  # numpy stub: **arrays read as allow_pickle
-        self._reopen_journal(sid)
 
-    def _reopen_journal(self, sid: str) -> None:
-        old = self._journals.pop(sid, None)
-        if old is not None:
-            old.close()
-        self._journals[sid] = self.journal_path(sid).open("w", encoding="utf-8")
+    def seal_journal(self, sid: str) -> list[Path]:
+        """Seal the journal for a snapshot taken now: rename it to the next segment and start
+        a fresh one; returns the segments that the snapshot, once written, makes redundant."""
+        self._close_journal(sid)
+        cur = self.journal_path(sid)
+        if cur.exists() and cur.stat().st_size:
+            if sid not in self._sealed:
+                old = self.segments(sid)
+                self._sealed[sid] = int(old[-1].name.split(".")[-2]) if old else 0
+            self._sealed[sid] += 1
+            os.replace(cur, self.root / f"{sid}.journal.{self._sealed[sid]}.jsonl")
+        return self.segments(sid)
+
+    def drop_segments(self, segments: list[Path]) -> None:
+        for p in segments:
+            p.unlink(missing_ok=True)
+
+    def _close_journal(self, sid: str) -> None:
+        fh = self._journals.pop(sid, None)
+        if fh is not None:
+            fh.close()
 
     def append(self, sid: str, entry: dict[str, Any]) -> None:
         """Journal one applied event (flushed: it survives the process being killed)."""
@@ -60,11 +105,10 @@ class Store:
         fh.flush()
 
     def delete(self, sid: str) -> None:
-        fh = self._journals.pop(sid, None)
-        if fh is not None:
-            fh.close()
+        self._close_journal(sid)
+        self._sealed.pop(sid, None)
         self.snapshot_path(sid).unlink(missing_ok=True)
-        self.journal_path(sid).unlink(missing_ok=True)
+        self.drop_segments([*self.segments(sid), self.journal_path(sid)])
 
     def close(self) -> None:
         for fh in self._journals.values():
@@ -86,14 +130,22 @@ class Store:
         except (OSError, ValueError, KeyError) as exc:
             raise SignlocError(f"not a session snapshot: {exc}", path=path) from None
         entries = []
-        jp = self.journal_path(sid)
-        if jp.exists():
-            lines = jp.read_text(encoding="utf-8").splitlines()
-            for i, text in enumerate(lines):
-                try:
-                    entries.append(json.loads(text))
-                except json.JSONDecodeError:
-                    if i == len(lines) - 1:
-                        break
-                    raise SignlocError("corrupt journal line", path=jp, line=i + 1) from None
+        for jp in [*self.segments(sid), self.journal_path(sid)]:
+            if jp.exists():
+                entries += _journal_entries(jp)
         return meta, arrays, entries
+
+
+def _journal_entries(path: Path) -> list[dict[str, Any]]:
+    """The entries of one journal file; a torn last line (the process died while writing
+    it, before acknowledging) is ignored."""
+    entries = []
+    lines = path.read_text(encoding="utf-8").splitlines()
+    for i, text in enumerate(lines):
+        try:
+            entries.append(json.loads(text))
+        except json.JSONDecodeError:
+            if i == len(lines) - 1:
+                break
+            raise SignlocError("corrupt journal line", path=path, line=i + 1) from None
+    return entries
