@@ -1,8 +1,9 @@
 """The live service over HTTP on loopback (a real `signloc serve` process):
 
 - one session, sequential, three rounds (medians reported): latency of sign, action and
-  odometry events as the client sees it (target p99 ≤ 5 ms), the service's own time on each
-  (its Server-Timing header) and the service's CPU time per event;
+  odometry events as the client sees it (target p99 ≤ 5 ms), the service's own time and its
+  event loop's CPU time on each (its Server-Timing header: the CPU time is what a request
+  costs even on a busy machine) and the whole service process's CPU time per event;
 - load: 20 sessions × 200 events at once, one client thread each (p50/p99 per event type,
   throughput, errors);
 - image events: latency minus the sign pipeline's own time on the same frame (target ≤ 10 ms);
@@ -46,9 +47,11 @@ def _events(graph, n_sessions: int, per_session: int, seed: int) -> list[list[di
 
 
 def _drive(url: str, sid: str, events: list[dict], lat: dict[str, list[float]], errors: list[str],
-           served: dict[str, list[float]] | None = None) -> None:
+           served: dict[str, list[float]] | None = None,
+           cpu: dict[str, list[float]] | None = None) -> None:
     """Post `events` one after the other: latency per type seen by the client (and in
-    `served`, the service's own time on each, from its Server-Timing header)."""
+    `served` and `cpu`, the service's own time and CPU time on each, from its Server-Timing
+    header)."""
     with Client(url) as c:
         for ev in events:
             t0 = time.perf_counter()
@@ -60,6 +63,8 @@ def _drive(url: str, sid: str, events: list[dict], lat: dict[str, list[float]], 
             lat.setdefault(ev["type"], []).append((time.perf_counter() - t0) * 1e3)
             if served is not None and c.last_server_ms is not None:
                 served.setdefault(ev["type"], []).append(c.last_server_ms)
+            if cpu is not None and c.last_server_cpu_ms is not None:
+                cpu.setdefault(ev["type"], []).append(c.last_server_cpu_ms)
 
 
 def _single_round(svc: ServiceProcess, graph, seed: int) -> dict:
@@ -69,6 +74,7 @@ def _single_round(svc: ServiceProcess, graph, seed: int) -> dict:
     evs = _events(graph, 2, 400, seed=seed)
     lat: dict[str, list[float]] = {}
     served: dict[str, list[float]] = {}
+    used: dict[str, list[float]] = {}
     errors: list[str] = []
     cpu = 0.0
     with Client(svc.url) as c:
@@ -76,14 +82,16 @@ def _single_round(svc: ServiceProcess, graph, seed: int) -> dict:
             sid = c.create_session(id=f"single-{k}", odometry=bool(k % 2))["id"]
             _drive(svc.url, sid, seq[:20], {}, errors)  # warm up
             c0 = svc.cpu_s()
-            _drive(svc.url, sid, seq[20:], lat, errors, served)
+            _drive(svc.url, sid, seq[20:], lat, errors, served, used)
             cpu += svc.cpu_s() - c0
             c.delete_session(sid)
     n = sum(len(v) for v in lat.values())
     out: dict = {"errors": len(errors), "service_cpu_ms_per_event": round(cpu * 1e3 / max(n, 1), 3)}
     for t, v in sorted(lat.items()):
         srv = _stats(served.get(t, [float("nan")]))
-        out[t] = {**_stats(v), "server_p50_ms": srv["p50_ms"], "server_p99_ms": srv["p99_ms"]}
+        own = _stats(used.get(t, [float("nan")]))
+        out[t] = {**_stats(v), "server_p50_ms": srv["p50_ms"], "server_p99_ms": srv["p99_ms"],
+                  "server_cpu_p50_ms": own["p50_ms"], "server_cpu_p99_ms": own["p99_ms"]}
     return out
 
 

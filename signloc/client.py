@@ -50,9 +50,11 @@ class Client:
                               other=0, backoff_factor=0.2, raise_on_status=False)
         self.http = urllib3.connection_from_url(self.base_url, maxsize=1, retries=retry,
                                                 timeout=urllib3.Timeout(total=timeout))
-        #: The service's own time on the latest request (ms, its ``Server-Timing`` header;
-        #: None when it sent none): the rest of a request's time is the client's and the wire's.
+        #: The service's own time on the latest request and its CPU time on it (ms, from its
+        #: ``Server-Timing`` header; None when it sent none): the rest of a request's time is
+        #: the client's and the wire's.
         self.last_server_ms: float | None = None
+        self.last_server_cpu_ms: float | None = None
 
     def close(self) -> None:
         self.http.close()
@@ -72,7 +74,8 @@ class Client:
             r = self.http.urlopen(method, url, body=body, headers=headers or {})
         except urllib3.exceptions.HTTPError as exc:
             raise SignlocError(f"cannot reach the service at {self.base_url}: {exc}") from None
-        self.last_server_ms = _server_ms(r.headers.get("server-timing"))
+        timing = _server_timing(r.headers.get("server-timing"))
+        self.last_server_ms, self.last_server_cpu_ms = timing.get("app"), timing.get("cpu")
         return r
 
     def _call(self, method: str, path: str, json_body: Any = None, body: bytes | None = None,
@@ -176,15 +179,18 @@ def _with_t(event: dict[str, Any], t: float | None) -> dict[str, Any]:
     return event
 
 
-def _server_ms(header: str | None) -> float | None:
-    """The ``dur`` of a ``Server-Timing: app;dur=MS`` header (None without one)."""
-    if not header:
-        return None
-    _, sep, dur = header.partition("dur=")
-    try:
-        return float(dur.split(";")[0].split(",")[0]) if sep else None
-    except ValueError:
-        return None
+def _server_timing(header: str | None) -> dict[str, float]:
+    """The durations of a ``Server-Timing: NAME;dur=MS, ...`` header, by name."""
+    out: dict[str, float] = {}
+    for metric in (header or "").split(","):
+        name, *params = (p.strip() for p in metric.split(";"))
+        for p in params:
+            if p.startswith("dur="):
+                try:
+                    out[name] = float(p[4:])
+                except ValueError:
+                    pass
+    return out
 
 
 def _reason(r: urllib3.BaseHTTPResponse) -> str:

@@ -1,7 +1,9 @@
 """The service's own time on each HTTP request: from the moment uvicorn hands it over
 (headers parsed) to the moment the answer's headers go out. Sent back as a standard
-``Server-Timing: app;dur=MS`` header (so a client can tell its own and the network's time
-from the service's) and observed in the metrics by route."""
+``Server-Timing: app;dur=MS, cpu;dur=MS`` header (so a client can tell its own and the
+network's time from the service's) and observed in the metrics by route. ``cpu`` is the
+event loop thread's CPU time over the same interval: on a busy machine, where the process
+waits for a core, it stays what the request costs while ``app`` grows."""
 
 from __future__ import annotations
 
@@ -39,13 +41,13 @@ class Timing:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
 
         async def timed(message: Message) -> None:
             if message["type"] == "http.response.start":
-                dt = time.perf_counter() - t0
-                message["headers"] = [*message.get("headers", ()),
-                                      (b"server-timing", b"app;dur=%.3f" % (dt * 1e3))]
+                dt, cpu = time.perf_counter() - t0, time.thread_time() - c0
+                message["headers"] = [*message.get("headers", ()), (
+                    b"server-timing", b"app;dur=%.3f, cpu;dur=%.3f" % (dt * 1e3, cpu * 1e3))]
                 self.observe(route_of(scope["path"]), dt)
             await send(message)
 
