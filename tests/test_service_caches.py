@@ -89,3 +89,36 @@ def test_client_reports_an_unreachable_service_in_one_line():
     with Client(f"http://127.0.0.1:{port}", retries=1) as c, pytest.raises(SignlocError) as e:
         c.health()
     assert "cannot reach the service" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_motion_models_are_built_once_and_each_session_gets_a_copy(campus):
+    """The second session's first action and odometry events build no model: each session
+    gets a shallow copy of the first one built (its graph tables shared, its attributes its own)."""
+    from signloc.registry import get_registry
+    from signloc.service.shared import SharedMotion
+
+    built: list[tuple[str, str]] = []
+
+    class Counting:
+        def create(self, slot, name, params=None, **context):
+            built.append((slot, name))
+            return get_registry().create(slot, name, params, **context)
+
+        def __getattr__(self, attr):
+            return getattr(get_registry(), attr)
+
+    async def run() -> list:
+        svc = Service(campus, load_config(None))
+        svc.plugins = SharedMotion(Counting())
+        sessions = [svc.create({"id": f"r{k}", "odometry": True}) for k in range(2)]
+        for s in sessions:
+            await s.accept({"type": "action", "moves": ["STRAIGHT"], "turn": 0.0, "t": 1.0}).future
+            await s.accept({"type": "odometry", "delta": [0.5, 0.0, 0.0, 0.1], "t": 2.0}).future
+        return [s.loc.filter.motion for s in sessions]
+
+    first, second = asyncio.run(run())
+    assert sorted(built) == [("motion_model", "odometry"), ("motion_model", "topological")]
+    for etype in ("action", "odometry"):
+        a, b = first[etype], second[etype]
+        assert a is not b and type(a) is type(b)
+        assert vars(a).keys() == vars(b).keys() and all(vars(a)[k] is vars(b)[k] for k in vars(a))

@@ -17,6 +17,7 @@ from signloc.service.persist import restore, snapshot
 from signloc.service.refused import Refused
 from signloc.service.session import Session
 from signloc.service.settings import service_settings
+from signloc.service.shared import SharedMotion
 from signloc.service.spec import new_spec
 from signloc.service.store import ID_RE, Store
 from signloc.service.warm import template, warm
@@ -49,6 +50,9 @@ class Service:
             if workers < 1:
                 raise SignlocError("--workers must be at least 1")
             self.settings["workers"] = workers
+        from signloc.registry import get_registry
+
+        self.plugins = SharedMotion(get_registry())  # motion models built once, copied per session
         self._check_plugins()
         folder = state_dir if state_dir is not None else self.settings["state_dir"]
         if folder and state_dir is None:
@@ -78,12 +82,12 @@ class Service:
             except SignlocError as exc:
                 raise SignlocError(exc.problem, path=self.config.source, key=f"{slot}.plugin") from None
         for slot in ("sign_detector", "sign_parser", "motion_model"):
-            self.config.create(slot, graph=self.graph)
+            self.config.create(slot, registry=self.plugins, graph=self.graph)
 
     def template(self) -> Localizer:
         """The localizer whose filter caches every session shares (`signloc.service.warm`)."""
         if self._template is None:
-            self._template = template(self.graph, self.config)
+            self._template = template(self.graph, self.config, self.plugins)
         return self._template
 
     def _make_pipeline(self) -> Any:

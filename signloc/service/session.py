@@ -41,7 +41,7 @@ class Session:
         self.spec = spec
         self.id: str = spec["id"]
         self.loc = Localizer(service.graph, service.config, particles=spec.get("particles"),
-                             seed=spec.get("seed", 0))
+                             seed=spec.get("seed", 0), registry=service.plugins)
         self.loc.filter.share_caches(service.template().filter)
         self.queue = EventQueue()
         self.frames = FrameSlot(self)

@@ -26,9 +26,10 @@ log = logging.getLogger(__name__)
 SOURCE = "<warm-up>"
 
 
-def template(graph: NavGraph, config: Config) -> Localizer:
-    """The localizer whose filter's caches the sessions share."""
-    return Localizer(graph, config, seed=0)
+def template(graph: NavGraph, config: Config, registry: Any = None) -> Localizer:
+    """The localizer whose filter's caches the sessions share (and, through `registry`, a
+    `signloc.service.shared.SharedMotion`, the motion models the warm-up builds)."""
+    return Localizer(graph, config, seed=0, registry=registry)
 
 
 def warm(tpl: Localizer, budget_s: float) -> dict[str, Any]:
@@ -64,7 +65,7 @@ def _exercise(tpl: Localizer, label: str | None) -> None:
     moves: dict[str, dict[str, Any]] = {"action": {"type": "action", "moves": ["STRAIGHT"], "turn": 0.0},
              "odometry": {"type": "odometry", "delta": [0.5, 0.0, 0.0, 0.1]}}
     for etype, obj in moves.items():
-        loc = Localizer(g, tpl.config, seed=0)
+        loc = Localizer(g, tpl.config, seed=0, registry=tpl.registry)
         loc.filter.share_caches(tpl.filter)
         loc.start(etype == "odometry")
         loc.observe(sign, sign.cues)
