@@ -159,11 +159,15 @@ def test_a_snapshot_that_never_landed_loses_nothing(campus, tmp_path):
         svc.start()
         svc.create({"id": "k"})
         got = await _feed(svc, "k", events[:5])
+        await asyncio.to_thread(svc.wait_snapshots, 30)  # the 3rd's snapshot is on disk
+        await asyncio.sleep(0.05)
         held = _HeldWrites(svc.store, fail=True)
         got += await _feed(svc, "k", events[5:cut])  # the 6th's snapshot is held, then fails
-        assert svc.store.segments("k")
+        assert await asyncio.to_thread(held.started.wait, 10)
+        assert len(svc.store.segments("k")) == 1
         svc.store.close()  # the crash: no stop()
         held.release.set()
+        await asyncio.to_thread(svc.wait_snapshots, 30)
         return got
 
     async def second() -> list[dict]:

@@ -98,7 +98,7 @@ async def metrics(request: Request) -> Response:
 async def sessions(request: Request) -> Response:
     service = _svc(request)
     if request.method == "POST":
-        s = service.create(await read_json(request, _limit(request, "max_event_bytes")))
+        s = await service.create_async(await read_json(request, _limit(request, "max_event_bytes")))
         return _json(s.info(), 201)
     return _json({"sessions": [s.info() for s in service.sessions.values()]})
 

@@ -64,6 +64,7 @@ class Service:
         self._writer = ThreadPoolExecutor(1, thread_name_prefix="signloc-snapshot")
         self._saving: set[str] = set()
         self._stopped = False
+        self._creating: set[str] = set()  # ids of sessions whose first snapshot is being written
         self._template: Localizer | None = None
         self.pool = FramePool(int(self.settings["workers"]), self._make_pipeline)
         self.metrics = Metrics(lambda: len(self.sessions), lambda: self.pool.busy,
@@ -162,6 +163,11 @@ class Service:
 
         job.add_done_callback(done)
 
+    def wait_snapshots(self, timeout: float | None = None) -> None:
+        """Block until every snapshot taken so far is written (not on the event loop)."""
+        if not self._stopped:
+            self._writer.submit(lambda: None).result(timeout)
+
     def _saved(self, s: Session, sealed: list, job: Future) -> None:
         """A background snapshot finished (on the event loop)."""
         self._saving.discard(s.id)
@@ -178,19 +184,40 @@ class Service:
 
     # ----- sessions --------------------------------------------------------------------
     def create(self, body: Any) -> Session:
+        """A new session, saved before it is returned (on this thread)."""
+        s = self._new_session(body)
+        self.sessions[s.id] = s
+        self.save(s)
+        return s
+
+    async def create_async(self, body: Any) -> Session:
+        """`create` for the event loop: the first snapshot (an fsync) is written by the
+        snapshot thread meanwhile other sessions go on; the session is served once it is
+        on disk (events posted to it before are refused 404, none is journaled unsaved)."""
+        s = self._new_session(body)
+        self._creating.add(s.id)
+        try:
+            if self.store is not None:
+                meta, arrays = snapshot(s)
+                await asyncio.wrap_future(self._writer.submit(self.store.write_snapshot, s.id, meta, arrays))
+                self.store.reset_journal(s.id)
+        finally:
+            self._creating.discard(s.id)
+        self.sessions[s.id] = s
+        return s
+
+    def _new_session(self, body: Any) -> Session:
         if not isinstance(body, dict):
             raise Refused(400, "the session must be a JSON object")
         sid = body.get("id") or secrets.token_hex(6)
         if not isinstance(sid, str) or not ID_RE.match(sid):
             raise Refused(400, "id must be 1-64 letters, digits, '.', '_' or '-'")
-        if sid in self.sessions:
+        if sid in self.sessions or sid in self._creating:
             raise Refused(409, f"session {sid!r} exists")
-        if len(self.sessions) >= int(self.settings["max_sessions"]):
+        if len(self.sessions) + len(self._creating) >= int(self.settings["max_sessions"]):
             raise Refused(503, f"too many sessions (max_sessions = {self.settings['max_sessions']})")
         s = Session(self, new_spec(body, sid))
         s.initialize()
-        self.sessions[sid] = s
-        self.save(s)
         return s
 
     def get(self, sid: str) -> Session:
