@@ -111,6 +111,26 @@ def _median(values) -> float:
     return round(float(np.median(list(values))), 3)
 
 
+def _first_events(svc: ServiceProcess, sessions: int = 5) -> dict:
+    """A new session's first action and first odometry increment (what a robot joining
+    waits, and every other session with it while the service builds what they need)."""
+    lat: dict[str, list[float]] = {"action": [], "odometry": []}
+    cpu: dict[str, list[float]] = {"action": [], "odometry": []}
+    firsts = {"action": {"type": "action", "moves": ["STRAIGHT"], "turn": 0.0, "t": 0.0},
+              "odometry": {"type": "odometry", "delta": [0.5, 0.0, 0.0, 0.05], "t": 0.0}}
+    with Client(svc.url) as c:
+        for k in range(sessions):
+            for etype, ev in firsts.items():
+                sid = c.create_session(id=f"first-{etype}-{k}", odometry=etype == "odometry")["id"]
+                t0 = time.perf_counter()
+                c.event(sid, ev)
+                lat[etype].append((time.perf_counter() - t0) * 1e3)
+                cpu[etype].append(c.last_server_cpu_ms or float("nan"))
+                c.delete_session(sid)
+    return {t: {"median_ms": _median(v), "max_ms": round(max(v), 3),
+                "server_cpu_median_ms": _median(cpu[t])} for t, v in lat.items()}
+
+
 def _load(url: str, graph, sessions: int = 20, per_session: int = 200) -> dict:
     evs = _events(graph, sessions, per_session, seed=200)
     lat: dict[str, list[float]] = {}
@@ -198,7 +218,9 @@ def main(out_dir: Path) -> dict:
     with tempfile.TemporaryDirectory() as tmp, ServiceProcess("--set", 'sign_parser.plugin="offline"',
                                                               "--state-dir", str(Path(tmp) / "state")) as svc:
         res = {"single_session": _single(svc, graph)}
-        print(f"single session: {res['single_session']}", flush=True)
+        print(f"single session: {res['single_session']['median']}", flush=True)
+        res["first_event_of_a_session"] = _first_events(svc)
+        print(f"first events: {res['first_event_of_a_session']}", flush=True)
         res["load_20x200"] = _load(svc.url, graph)
         print(f"load: {res['load_20x200']}", flush=True)
         res["image_events"] = _images(svc.url, graph, Path(tmp))
