@@ -83,7 +83,7 @@ class Service:
             except SignlocError as exc:
                 raise SignlocError(exc.problem, path=self.config.source, key=f"{slot}.plugin") from None
         for slot in ("sign_detector", "sign_parser", "motion_model"):
-            self.config.create(slot, registry=self.plugins, graph=self.graph)
+            self.config.create(slot, graph=self.graph)
 
     def template(self) -> Localizer:
         """The localizer whose filter caches every session shares (`signloc.service.warm`)."""
