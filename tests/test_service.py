@@ -74,6 +74,9 @@ def test_client_drives_campus_runs_and_gets_the_estimates_of_localize(runs):
         pose = c.pose(ids["odometry"])
         assert pose["event"] == seqs["odometry"][2][-1]["event"]
         assert pose["node"] == got["odometry"][-1]["node"]
+        # the service's own time and CPU time on the request, from its Server-Timing header
+        assert c.last_server_ms is not None and c.last_server_cpu_ms is not None
+        assert 0 < c.last_server_cpu_ms <= c.last_server_ms + 1.0
         info = c.session(ids["odometry"])
         assert info["frames_read"] == sum(e["type"] == "image" for e in seqs["odometry"][0])
         assert info["frames_dropped"] == 0
@@ -81,6 +84,7 @@ def test_client_drives_campus_runs_and_gets_the_estimates_of_localize(runs):
         assert 'signloc_events_total{outcome="applied",type="odometry"}' in metrics
         assert 'signloc_update_latency_seconds{quantile="0.99",type="sign"}' in metrics
         assert "signloc_sessions 2.0" in metrics
+        assert 'signloc_request_seconds_count{route="events"}' in metrics
         ended = threading.Event()
         waiter = threading.Thread(target=lambda: (list(Client(svc.url).stream(ids["actions"])), ended.set()),
                                   daemon=True)
