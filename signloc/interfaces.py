@@ -74,7 +74,9 @@ class MotionModel(Protocol):
     """Moves particles for one motion event (`action` or `odometry`, docs/architecture.md §5).
 
     Factories receive ``graph`` (the `NavGraph`) as a keyword argument.
-    ``events`` names the event types it handles.
+    ``events`` names the event types it handles. ``move`` must not change the model's own
+    tables in place: the service builds one model per graph and gives every session a shallow
+    copy of it (signloc/service/shared.py).
     """
 
     events: tuple[str, ...]
