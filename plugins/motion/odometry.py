@@ -171,18 +171,19 @@ class OdometryMotion:
         d0 = math.hypot(f, s)
         sr = math.sqrt((self.rot_noise * r) ** 2 + self.rot_per_m ** 2 * d0
                        + self.min_rot_noise ** 2 * abs(r))
-        # scale noise on the travelled distance plus a random walk; the sideways part of
-        # the increment is the robot's own measurement (its noise would be rate-dependent
-        # sideways drift). Only the noise terms that are not zero are drawn.
-        z = self._noise(rng, n, (self.trans_noise * d0, self.min_trans_noise * math.sqrt(d0),
-                                 self.trans_noise * abs(u), sr))
-        dist = np.full(n, d0)
-        for k, sd in ((0, self.trans_noise * d0), (1, self.min_trans_noise * math.sqrt(d0))):
-            zk = z[k]
-            if zk is not None:
-                dist += sd * zk
-        np.maximum(dist, 0.0, out=dist)
-        un = u + self.trans_noise * abs(u) * z[2] if z[2] is not None else np.full(n, u)
+        # scale noise on the travelled distance plus a random walk (one normal of their
+        # combined σ); the sideways part of the increment is the robot's own measurement
+        # (its noise would be rate-dependent sideways drift). Only the noise terms that
+        # are not zero are drawn.
+        st = math.hypot(self.trans_noise * d0, self.min_trans_noise * math.sqrt(d0))
+        zt, zu, zr = self._noise(rng, n, (st, self.trans_noise * abs(u), sr))
+        if zt is None:
+            dist = np.full(n, d0)
+        else:
+            dist = zt * st
+            dist += d0
+            np.maximum(dist, 0.0, out=dist)
+        un = u + self.trans_noise * abs(u) * zu if zu is not None else np.full(n, u)
         moving = dist > _EPS
         if self.vertical_heading_spread > 0 and abs(u) < self.vertical_min and d0 > _EPS:
             self._depart_vertical(edge, frac, heading, resid, moving, math.atan2(s, f), rng)
@@ -213,7 +214,7 @@ class OdometryMotion:
         if spread.any() and self.vertical_heading_spread > 0:
             pick = spread & (rng.random(n) < self.vertical_heading_spread)
             heading[pick] = rng.uniform(-math.pi, math.pi, int(pick.sum()))
-        rn = r + sr * z[3] if z[3] is not None else np.full(n, r)
+        rn = r + sr * zr if zr is not None else np.full(n, r)
         heading += rn
         if abs(r) + 6.0 * sr < 2.0 * math.pi:
             wrap_near(heading)  # heading + rn is within 3π of 0
