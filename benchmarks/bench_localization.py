@@ -113,7 +113,7 @@ def _kidnap_scores(graph, seqs, cfg, jump: int, info: dict[str, Any]) -> dict[st
 def heldout(graph, n: int = 30, seeds: tuple[int, ...] = (1, 2)) -> dict[str, Any]:
     """Accuracy on sequences of the independent generator (`benchmarks.heldout`), per
     motion form of the same walks, over several generator seeds; plus kidnapping."""
-    from benchmarks.heldout import HeldOut, first_localized, run_sequence, score
+    from benchmarks.heldout import HeldOut, first_localized, run_sequence, score, score_within
     from signloc.config import load_config
 
     cfg = load_config(None)
@@ -121,6 +121,7 @@ def heldout(graph, n: int = 30, seeds: tuple[int, ...] = (1, 2)) -> dict[str, An
     for noise, forms in (("realistic", ("edge", "small", "actions")), ("clean", ("actions",))):
         for form in forms:
             firsts: list[int | None] = []
+            near: list[int | None] = []
             wrong_converged = signs = 0
             for seed in seeds:
                 ho = HeldOut(graph, seed=seed, noise=noise)
@@ -129,6 +130,7 @@ def heldout(graph, n: int = 30, seeds: tuple[int, ...] = (1, 2)) -> dict[str, An
                     recs = run_sequence(graph, cfg, seq, seed=i)
                     ok = score(graph, seq, recs)
                     firsts.append(first_localized(ok))
+                    near.append(first_localized(score_within(graph, seq, recs)))
                     wrong_converged += sum(r["converged"] and not c for r, c in zip(recs, ok, strict=True))
                     signs += len(ok)
             m = len(firsts)
@@ -136,7 +138,10 @@ def heldout(graph, n: int = 30, seeds: tuple[int, ...] = (1, 2)) -> dict[str, An
                 "sequences": m,
                 "by_sign_2": sum(f is not None and f <= 2 for f in firsts) / m,
                 "success": sum(f is not None for f in firsts) / m,
-                "false_confidence": wrong_converged / signs if signs else 0.0}
+                "false_confidence": wrong_converged / signs if signs else 0.0,
+                # not the paper's measure: the node within 2 m of the ground truth
+                "by_sign_2_within_2m": sum(f is not None and f <= 2 for f in near) / m,
+                "success_within_2m": sum(f is not None for f in near) / m}
     for form in ("actions", "edge"):
         ho = HeldOut(graph, seed=7, noise="realistic")
         seqs = [ho.sequence(kidnap=(3, 6))[form] for _ in range(10)]

@@ -274,6 +274,23 @@ def score(graph, events: list[dict], records: list[dict]) -> list[bool]:
             for r, g in zip(records, gts, strict=True)]
 
 
+def score_within(graph, events: list[dict], records: list[dict], metres: float = 2.0) -> list[bool]:
+    """Per-sign correctness with the node relaxed to any node within `metres` of the
+    ground truth (same floor; heading within π/4 as in `score`). Not the paper's measure
+    (node must match): reported beside it to tell metric misses between stops a metre or
+    two apart from wrong places."""
+    from signloc.eval.localization import heading_ok
+
+    a = graph.arrays()
+    gts = [e["gt"] for e in events if e["type"] == "sign"]
+    out = []
+    for r, g in zip(records, gts, strict=True):
+        d = a.pos[a.index[r["node"]]] - a.pos[a.index[g["node"]]]
+        near = float(np.hypot(d[0], d[1])) <= metres and abs(float(d[2])) < 1.0
+        out.append(near and heading_ok(r["heading"], g["heading"]))
+    return out
+
+
 def first_localized(correct: list[bool]) -> int | None:
     last_wrong = max((i for i, c in enumerate(correct) if not c), default=-1)
     return last_wrong + 2 if last_wrong + 1 < len(correct) else None

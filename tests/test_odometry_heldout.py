@@ -8,16 +8,24 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from benchmarks.heldout import HeldOut, first_localized, run_sequence, score
+from benchmarks.heldout import HeldOut, first_localized, run_sequence, score, score_within
 from signloc.config import Config
 
-pytestmark = pytest.mark.slow
+
+def test_score_is_the_papers_node_match_and_within_2m_is_reported_beside_it(campus):
+    # campus stops 410 and 439 are 1.1 m apart (an OSM junction split in two); 409 is 16 m away
+    sign = {"type": "sign", "cues": [], "gt": {"node": 410, "heading": 0.0}}
+    recs = [{"node": n, "heading": h} for n, h in ((410, 0.3), (439, 0.3), (439, 2.0), (409, 0.0))]
+    events = [sign] * len(recs)
+    assert score(campus, events, recs) == [True, False, False, False]
+    assert score_within(campus, events, recs) == [True, True, False, False]
 
 
 def _near(graph, a, b) -> bool:
     return a == b or graph.g.has_edge(a, b) or graph.g.has_edge(b, a)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [3, 11])
 def test_same_walk_at_any_rate_gives_the_same_estimates(campus, seed):
     ho = HeldOut(campus, seed=seed, noise="clean")
@@ -33,6 +41,7 @@ def test_same_walk_at_any_rate_gives_the_same_estimates(campus, seed):
     assert correct[-1], correct
 
 
+@pytest.mark.slow
 def test_per_edge_odometry_localizes_held_out_sequences(campus):
     ho = HeldOut(campus, seed=21, noise="realistic")
     firsts = []
@@ -43,6 +52,7 @@ def test_per_edge_odometry_localizes_held_out_sequences(campus):
     assert sum(f is not None and f <= 3 for f in firsts) >= 6, firsts
 
 
+@pytest.mark.slow
 def test_kidnapping_is_reported_lost_not_confident(campus):
     ho = HeldOut(campus, seed=5, noise="clean")
     false_conf = recovered = 0
