@@ -116,6 +116,10 @@ class OdometryMotion:
         flat = np.where(geo.vertical, math.pi, self.max_branch_turn)  # lift / zero-length
         self._flat_cost = np.append(flat, np.inf)
         self._sentinel = m
+        # `_misfits` on the flat: cos(edge - travel) below this is a misfit (directed edges:
+        # cos(switch_angle); the others always or never, by their constant cost)
+        self._misfit_cos = np.where(self._directed, math.cos(self.switch_angle),
+                                    np.where(self._flat_cost > self.switch_angle, np.inf, -np.inf))
         # per edge, the candidates of a turn (`_orient`): the edge, its reverse and the
         # out-edges of its two end nodes (-1: none), with their cost terms, gathered by row
         k = geo.nbr.shape[1]
@@ -191,12 +195,11 @@ class OdometryMotion:
         fac = np.ones(n)
         lg_old = self._log_g(resid)
 
-        edge, frac, flipped, switched, snap_w = self._orient(edge, frac, phi, un, moving, resid)
-        fac *= snap_w
-        reset = switched
-        fac[reset] *= np.exp(self._log_g(resid[reset]) - lg_old[reset])
-        lg_old[reset] = 0.0
-        resid[reset] = 0.0
+        edge, frac, flipped, reset = self._orient(edge, frac, phi, un, moving, resid, fac)
+        if reset.size:
+            fac[reset] *= np.exp(self._log_g(resid[reset]) - lg_old[reset])
+            lg_old[reset] = 0.0
+            resid[reset] = 0.0
         resid[flipped, 0] *= -1.0
         # along / across the (possibly new) edge; vertical edges take the planar part as is
         off = wrap_near(phi - geo.angle.take(edge))
@@ -295,21 +298,20 @@ class OdometryMotion:
         return np.negative(r2, out=r2)
 
     def _orient(self, edge: np.ndarray, frac: np.ndarray, phi: np.ndarray, up: np.ndarray,
-                moving: np.ndarray, resid: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                moving: np.ndarray, resid: np.ndarray, fac: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Turn particles whose edge does not fit the travel direction onto the reverse edge
         or onto an edge leaving one of its end nodes. A turn happens at a node: the node may
         be as far as the distance walked since the last turn is uncertain (``branch_reach``
         + 3 σ, σ = ``trans_noise`` × distance), and the particle pays exp(-(d/σ')²/2) for a
-        node d metres away. Returns (edge, frac, flipped, switched, weight factor)."""
+        node d metres away (into `fac`, in place). Returns (edge, frac, indices of the
+        particles that turned onto the reverse edge, indices of those that switched to
+        another edge)."""
         geo = self.geo
-        n = edge.shape[0]
-        flipped = np.zeros(n, dtype=bool)
-        switched = np.zeros(n, dtype=bool)
-        wfac = np.ones(n)
         idx, cur_idx = self._misfits(edge, phi, up, moving)
         if idx.size == 0:
-            return edge, frac, flipped, switched, wfac
+            none = np.zeros(0, dtype=np.int64)
+            return edge, frac, none, none
         e, fr, ph, uu, mv = edge[idx], frac[idx], phi[idx][:, None], up[idx][:, None], moving[idx][:, None]
         sig = self.branch_reach + self.trans_noise * resid[idx, 2]
         reach = self.branch_reach + 3.0 * self.trans_noise * resid[idx, 2]
@@ -321,7 +323,7 @@ class OdometryMotion:
         if flat and self._branches is not None:
             best, j = self._orient_table(e, ph[:, 0], cur_idx, d_src / sig, d_dst / sig,
                                          far_src, far_dst)
-            return self._turned(edge, frac, idx, best, j, fr, d_src, d_dst, sig)
+            return self._turned(edge, frac, idx, best, j, fr, d_src, d_dst, sig, fac)
         cand = np.take(self._cand, e, axis=0)
         if flat:
             # `_flat_walk_cost` from the per-edge candidate tables (row gathers)
@@ -346,7 +348,7 @@ class OdometryMotion:
         best = cand[np.arange(idx.size), j]
         # candidate columns: 0 the edge, 1 its reverse, then k at the source, k at the end
         j = np.where(j < 2, j, np.where(j < 2 + k, 2, 3))
-        return self._turned(edge, frac, idx, best, j, fr, d_src, d_dst, sig)
+        return self._turned(edge, frac, idx, best, j, fr, d_src, d_dst, sig, fac)
 
     def _misfits(self, edge: np.ndarray, phi: np.ndarray, up: np.ndarray,
                  moving: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -359,12 +361,10 @@ class OdometryMotion:
         c = self._cos.take(edge)
         c *= np.cos(phi)
         c += self._sin.take(edge) * np.sin(phi)
-        directed = self._directed.take(edge)
-        flat = self._flat_cost.take(edge)
-        bad = np.where(directed, c < math.cos(self.switch_angle), flat > self.switch_angle)
-        idx = np.nonzero(bad)[0]
-        ci = np.clip(c[idx], -1.0, 1.0)
-        return idx, np.where(directed[idx], np.arccos(ci), flat[idx])
+        idx = np.nonzero(c < self._misfit_cos.take(edge))[0]
+        e = edge.take(idx)
+        ci = np.clip(c.take(idx), -1.0, 1.0)
+        return idx, np.where(self._directed.take(e), np.arccos(ci), self._flat_cost.take(e))
 
     def _orient_table(self, e: np.ndarray, phi: np.ndarray, cur: np.ndarray,
                       q_src: np.ndarray, q_dst: np.ndarray, far_src: np.ndarray,
@@ -389,22 +389,18 @@ class OdometryMotion:
     @staticmethod
     def _turned(edge: np.ndarray, frac: np.ndarray, idx: np.ndarray, best: np.ndarray,
                 j: np.ndarray, fr: np.ndarray, d_src: np.ndarray, d_dst: np.ndarray,
-                sig: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                sig: np.ndarray, fac: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Apply `_orient`'s choice `j` (0 stay, 1 reverse, 2 a branch at the source, 3 at
-        the end node) to the particles `idx`."""
-        n = edge.shape[0]
+        the end node) to the particles `idx` (the cost of reaching the node into `fac`)."""
         edge = edge.copy()
         frac = frac.copy()
         edge[idx] = best
         frac[idx] = np.where(j == 0, fr, np.where(j == 1, 1.0 - fr, 0.0))
-        dist = np.where(j < 2, 0.0, np.where(j == 2, d_src, d_dst))
-        flipped = np.zeros(n, dtype=bool)
-        switched = np.zeros(n, dtype=bool)
-        wfac = np.ones(n)
-        flipped[idx] = j == 1
-        switched[idx] = j >= 2
-        wfac[idx] = np.exp(-0.5 * (dist / sig) ** 2)
-        return edge, frac, flipped, switched, wfac
+        sw = j >= 2
+        dist = np.where(j == 2, d_src, d_dst)[sw]
+        switched = idx[sw]
+        fac[switched] *= np.exp(-0.5 * (dist / sig[sw]) ** 2)
+        return edge, frac, idx[j == 1], switched
 
     def _turn_at_node(self, edge: np.ndarray, frac: np.ndarray, resid: np.ndarray,
                       fac: np.ndarray) -> None:

@@ -32,6 +32,7 @@ class EdgeGeometry:
         self.dst = a.walk_dst.astype(np.int64)
         d = a.pos[self.dst] - a.pos[self.src]
         self.delta = d
+        self.src_pos = a.pos[self.src]
         self.planar = np.hypot(d[:, 0], d[:, 1])
         self.dz = d[:, 2].copy()
         #: metres for "how far is the particle from the end node": a floor's height counts
@@ -88,8 +89,10 @@ class EdgeGeometry:
 
     def position(self, edge: np.ndarray, frac: np.ndarray) -> np.ndarray:
         """(N, 3) positions along the edges."""
-        pos = self.arrays.pos
-        return np.take(pos, self.src.take(edge), axis=0) + np.take(self.delta, edge, axis=0) * frac[:, None]
+        out = np.take(self.delta, edge, axis=0)
+        out *= frac[:, None]
+        out += np.take(self.src_pos, edge, axis=0)
+        return out
 
     def nearer_node(self, edge: np.ndarray, frac: np.ndarray) -> np.ndarray:
         """The end node of each edge nearer to the particle."""
