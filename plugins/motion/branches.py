@@ -61,9 +61,14 @@ class BranchTable:
         return (k[:, :, 0].reshape(-1).astype(np.int64), c[:, :, 0].reshape(-1),
                 k[:, :, 1].reshape(-1).astype(np.int64), c[:, :, 1].reshape(-1))
 
-    def key(self, node: np.ndarray, phi: np.ndarray) -> np.ndarray:
-        """Row index of (node, direction bin of `phi`) for `e1`, `c1`, `e2`, `c2`."""
+    def bin(self, phi: np.ndarray) -> np.ndarray:
+        """Direction bin 0..BINS-1 of travel directions `phi` (radians)."""
         b = np.floor(phi * (self.BINS / (2 * math.pi))).astype(np.int64)
         b %= self.BINS
+        return b
+
+    def key(self, node: np.ndarray, phi: np.ndarray) -> np.ndarray:
+        """Row index of (node, direction bin of `phi`) for `e1`, `c1`, `e2`, `c2`."""
+        b = self.bin(phi)
         b += node * self.BINS
         return b

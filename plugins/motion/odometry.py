@@ -275,7 +275,8 @@ class OdometryMotion:
         pulled = np.abs(off) < self.snap_angle
         if 0.0 < q < 1.0:
             lam = self.snap_length / math.log(1.0 / q)
-            eff = lam * (1.0 - q ** (dist / self.snap_length))
+            eff = np.expm1(dist * (-1.0 / lam))  # q^(dist/snap_length) - 1
+            eff *= -lam
         elif q <= 0.0:
             eff = np.zeros_like(dist)
         else:
@@ -371,19 +372,33 @@ class OdometryMotion:
                       far_dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`_orient`'s choice on the flat from the branch table: the edge (cost `cur`), its
         reverse, the best out-edge of its source and of its end node (with the distance
-        penalty 0.1·q² of reaching them). Returns (edge, which: 0..3)."""
+        penalty 0.1·q² of reaching them; `q_src` and `q_dst` are overwritten). Returns
+        (edge, which: 0..3)."""
         geo, tab = self.geo, self._branches
         assert tab is not None
         rev = geo.rev.take(e)
-        ks, kd = tab.key(geo.src.take(e), phi), tab.key(geo.dst.take(e), phi)
-        es, ed = tab.e1.take(ks), tab.e1.take(kd)
+        b = tab.bin(phi)
+        ks = geo.src.take(e) * tab.BINS + b
+        kd = geo.dst.take(e) * tab.BINS + b
         cost = np.empty((e.size, 4))
         cost[:, 0] = cur
-        cost[:, 1] = self._flat_walk_cost(rev, phi)
-        cost[:, 2] = np.where(far_src, np.inf, tab.c1.take(ks) + 0.1 * q_src * q_src)
-        cost[:, 3] = np.where(far_dst, np.inf, tab.c1.take(kd) + 0.1 * q_dst * q_dst)
+        # the reverse of a directed edge points the other way: its angle to the travel
+        # direction is π minus the edge's (one-way edges: the sentinel's inf)
+        cost[:, 1] = np.where(self._directed.take(e) & (rev >= 0), math.pi - cur,
+                              self._flat_cost.take(rev))
+        q_src *= q_src
+        q_src *= 0.1
+        q_src += tab.c1.take(ks)
+        q_src[far_src] = np.inf
+        cost[:, 2] = q_src
+        q_dst *= q_dst
+        q_dst *= 0.1
+        q_dst += tab.c1.take(kd)
+        q_dst[far_dst] = np.inf
+        cost[:, 3] = q_dst
         j = np.argmin(cost, axis=1)
-        best = np.where(j == 0, e, np.where(j == 1, rev, np.where(j == 2, es, ed)))
+        best = np.where(j == 0, e, np.where(j == 1, rev, np.where(j == 2, tab.e1.take(ks),
+                                                                    tab.e1.take(kd))))
         return best, j
 
     @staticmethod
@@ -519,7 +534,10 @@ class OdometryMotion:
             return heading
         geo = self.geo
         err = wrap_near(geo.angle.take(edge) - phi)  # phi is within 2π of 0
-        share = 1.0 - (1.0 - self.heading_snap) ** (walked / self.snap_length)
+        if self.heading_snap >= 1.0:
+            share = (walked > 0).astype(float)
+        else:  # 1 - (1 - heading_snap)^(walked / snap_length)
+            share = -np.expm1(walked * (math.log1p(-self.heading_snap) / self.snap_length))
         pull = geo.sets_heading.take(edge) & (np.abs(err) < self.snap_angle) & (walked > 0)
         return heading + np.where(pull, share * err, 0.0)
 
