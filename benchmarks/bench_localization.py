@@ -233,6 +233,12 @@ def speed(graph, reps: int = 200) -> dict[str, float]:
     small = {"type": "odometry", "delta": [0.03, 0.0, 0.0, 0.0]}
     out["motion_odometry_50hz_ms"] = _median_ms(lambda: odo.move(tracked, small, rng), reps,
                                                 name="motion_odometry_50hz_ms")
+    # the same with every particle facing along its edge (about half of `tracked` does
+    # not: its headings were random), as in steady tracking; reported, not a target
+    aligned = tracked.copy()
+    aligned.heading = odo.geo.angle[aligned.edge].copy()
+    out["motion_odometry_50hz_aligned_ms"] = _median_ms(lambda: odo.move(aligned, small, rng), reps,
+                                                        name="motion_odometry_50hz_aligned_ms")
     out.update({f"{k2}_cpu": v for k2, v in _CPU.items()})
     return {k2: (round(v, 3) if isinstance(v, float) else v) for k2, v in out.items()}
 
