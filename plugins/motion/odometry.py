@@ -116,6 +116,10 @@ class OdometryMotion:
         flat = np.where(geo.vertical, math.pi, self.max_branch_turn)  # lift / zero-length
         self._flat_cost = np.append(flat, np.inf)
         self._sentinel = m
+        # `_misfits` on the flat: cos(edge - travel) below this is a misfit (directed edges:
+        # cos(switch_angle); the others always or never, by their constant cost)
+        self._misfit_cos = np.where(self._directed, math.cos(self.switch_angle),
+                                    np.where(self._flat_cost > self.switch_angle, np.inf, -np.inf))
         # per edge, the candidates of a turn (`_orient`): the edge, its reverse and the
         # out-edges of its two end nodes (-1: none), with their cost terms, gathered by row
         k = geo.nbr.shape[1]
@@ -171,18 +175,19 @@ class OdometryMotion:
         d0 = math.hypot(f, s)
         sr = math.sqrt((self.rot_noise * r) ** 2 + self.rot_per_m ** 2 * d0
                        + self.min_rot_noise ** 2 * abs(r))
-        # scale noise on the travelled distance plus a random walk; the sideways part of
-        # the increment is the robot's own measurement (its noise would be rate-dependent
-        # sideways drift). Only the noise terms that are not zero are drawn.
-        z = self._noise(rng, n, (self.trans_noise * d0, self.min_trans_noise * math.sqrt(d0),
-                                 self.trans_noise * abs(u), sr))
-        dist = np.full(n, d0)
-        for k, sd in ((0, self.trans_noise * d0), (1, self.min_trans_noise * math.sqrt(d0))):
-            zk = z[k]
-            if zk is not None:
-                dist += sd * zk
-        np.maximum(dist, 0.0, out=dist)
-        un = u + self.trans_noise * abs(u) * z[2] if z[2] is not None else np.full(n, u)
+        # scale noise on the travelled distance plus a random walk (one normal of their
+        # combined σ); the sideways part of the increment is the robot's own measurement
+        # (its noise would be rate-dependent sideways drift). Only the noise terms that
+        # are not zero are drawn.
+        st = math.hypot(self.trans_noise * d0, self.min_trans_noise * math.sqrt(d0))
+        zt, zu, zr = self._noise(rng, n, (st, self.trans_noise * abs(u), sr))
+        if zt is None:
+            dist = np.full(n, d0)
+        else:
+            dist = zt * st
+            dist += d0
+            np.maximum(dist, 0.0, out=dist)
+        un = u + self.trans_noise * abs(u) * zu if zu is not None else np.full(n, u)
         moving = dist > _EPS
         if self.vertical_heading_spread > 0 and abs(u) < self.vertical_min and d0 > _EPS:
             self._depart_vertical(edge, frac, heading, resid, moving, math.atan2(s, f), rng)
@@ -190,12 +195,11 @@ class OdometryMotion:
         fac = np.ones(n)
         lg_old = self._log_g(resid)
 
-        edge, frac, flipped, switched, snap_w = self._orient(edge, frac, phi, un, moving, resid)
-        fac *= snap_w
-        reset = switched
-        fac[reset] *= np.exp(self._log_g(resid[reset]) - lg_old[reset])
-        lg_old[reset] = 0.0
-        resid[reset] = 0.0
+        edge, frac, flipped, reset = self._orient(edge, frac, phi, un, moving, resid, fac)
+        if reset.size:
+            fac[reset] *= np.exp(self._log_g(resid[reset]) - lg_old[reset])
+            lg_old[reset] = 0.0
+            resid[reset] = 0.0
         resid[flipped, 0] *= -1.0
         # along / across the (possibly new) edge; vertical edges take the planar part as is
         off = wrap_near(phi - geo.angle.take(edge))
@@ -213,7 +217,7 @@ class OdometryMotion:
         if spread.any() and self.vertical_heading_spread > 0:
             pick = spread & (rng.random(n) < self.vertical_heading_spread)
             heading[pick] = rng.uniform(-math.pi, math.pi, int(pick.sum()))
-        rn = r + sr * z[3] if z[3] is not None else np.full(n, r)
+        rn = r + sr * zr if zr is not None else np.full(n, r)
         heading += rn
         if abs(r) + 6.0 * sr < 2.0 * math.pi:
             wrap_near(heading)  # heading + rn is within 3π of 0
@@ -271,7 +275,8 @@ class OdometryMotion:
         pulled = np.abs(off) < self.snap_angle
         if 0.0 < q < 1.0:
             lam = self.snap_length / math.log(1.0 / q)
-            eff = lam * (1.0 - q ** (dist / self.snap_length))
+            eff = np.expm1(dist * (-1.0 / lam))  # q^(dist/snap_length) - 1
+            eff *= -lam
         elif q <= 0.0:
             eff = np.zeros_like(dist)
         else:
@@ -294,21 +299,20 @@ class OdometryMotion:
         return np.negative(r2, out=r2)
 
     def _orient(self, edge: np.ndarray, frac: np.ndarray, phi: np.ndarray, up: np.ndarray,
-                moving: np.ndarray, resid: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                moving: np.ndarray, resid: np.ndarray, fac: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Turn particles whose edge does not fit the travel direction onto the reverse edge
         or onto an edge leaving one of its end nodes. A turn happens at a node: the node may
         be as far as the distance walked since the last turn is uncertain (``branch_reach``
         + 3 σ, σ = ``trans_noise`` × distance), and the particle pays exp(-(d/σ')²/2) for a
-        node d metres away. Returns (edge, frac, flipped, switched, weight factor)."""
+        node d metres away (into `fac`, in place). Returns (edge, frac, indices of the
+        particles that turned onto the reverse edge, indices of those that switched to
+        another edge)."""
         geo = self.geo
-        n = edge.shape[0]
-        flipped = np.zeros(n, dtype=bool)
-        switched = np.zeros(n, dtype=bool)
-        wfac = np.ones(n)
         idx, cur_idx = self._misfits(edge, phi, up, moving)
         if idx.size == 0:
-            return edge, frac, flipped, switched, wfac
+            none = np.zeros(0, dtype=np.int64)
+            return edge, frac, none, none
         e, fr, ph, uu, mv = edge[idx], frac[idx], phi[idx][:, None], up[idx][:, None], moving[idx][:, None]
         sig = self.branch_reach + self.trans_noise * resid[idx, 2]
         reach = self.branch_reach + 3.0 * self.trans_noise * resid[idx, 2]
@@ -320,7 +324,7 @@ class OdometryMotion:
         if flat and self._branches is not None:
             best, j = self._orient_table(e, ph[:, 0], cur_idx, d_src / sig, d_dst / sig,
                                          far_src, far_dst)
-            return self._turned(edge, frac, idx, best, j, fr, d_src, d_dst, sig)
+            return self._turned(edge, frac, idx, best, j, fr, d_src, d_dst, sig, fac)
         cand = np.take(self._cand, e, axis=0)
         if flat:
             # `_flat_walk_cost` from the per-edge candidate tables (row gathers)
@@ -345,7 +349,7 @@ class OdometryMotion:
         best = cand[np.arange(idx.size), j]
         # candidate columns: 0 the edge, 1 its reverse, then k at the source, k at the end
         j = np.where(j < 2, j, np.where(j < 2 + k, 2, 3))
-        return self._turned(edge, frac, idx, best, j, fr, d_src, d_dst, sig)
+        return self._turned(edge, frac, idx, best, j, fr, d_src, d_dst, sig, fac)
 
     def _misfits(self, edge: np.ndarray, phi: np.ndarray, up: np.ndarray,
                  moving: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -358,52 +362,60 @@ class OdometryMotion:
         c = self._cos.take(edge)
         c *= np.cos(phi)
         c += self._sin.take(edge) * np.sin(phi)
-        directed = self._directed.take(edge)
-        flat = self._flat_cost.take(edge)
-        bad = np.where(directed, c < math.cos(self.switch_angle), flat > self.switch_angle)
-        idx = np.nonzero(bad)[0]
-        ci = np.clip(c[idx], -1.0, 1.0)
-        return idx, np.where(directed[idx], np.arccos(ci), flat[idx])
+        idx = np.nonzero(c < self._misfit_cos.take(edge))[0]
+        e = edge.take(idx)
+        ci = np.clip(c.take(idx), -1.0, 1.0)
+        return idx, np.where(self._directed.take(e), np.arccos(ci), self._flat_cost.take(e))
 
     def _orient_table(self, e: np.ndarray, phi: np.ndarray, cur: np.ndarray,
                       q_src: np.ndarray, q_dst: np.ndarray, far_src: np.ndarray,
                       far_dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`_orient`'s choice on the flat from the branch table: the edge (cost `cur`), its
         reverse, the best out-edge of its source and of its end node (with the distance
-        penalty 0.1·q² of reaching them). Returns (edge, which: 0..3)."""
+        penalty 0.1·q² of reaching them; `q_src` and `q_dst` are overwritten). Returns
+        (edge, which: 0..3)."""
         geo, tab = self.geo, self._branches
         assert tab is not None
         rev = geo.rev.take(e)
-        ks, kd = tab.key(geo.src.take(e), phi), tab.key(geo.dst.take(e), phi)
-        es, ed = tab.e1.take(ks), tab.e1.take(kd)
+        b = tab.bin(phi)
+        ks = geo.src.take(e) * tab.BINS + b
+        kd = geo.dst.take(e) * tab.BINS + b
         cost = np.empty((e.size, 4))
         cost[:, 0] = cur
-        cost[:, 1] = self._flat_walk_cost(rev, phi)
-        cost[:, 2] = np.where(far_src, np.inf, tab.c1.take(ks) + 0.1 * q_src * q_src)
-        cost[:, 3] = np.where(far_dst, np.inf, tab.c1.take(kd) + 0.1 * q_dst * q_dst)
+        # the reverse of a directed edge points the other way: its angle to the travel
+        # direction is π minus the edge's (one-way edges: the sentinel's inf)
+        cost[:, 1] = np.where(self._directed.take(e) & (rev >= 0), math.pi - cur,
+                              self._flat_cost.take(rev))
+        q_src *= q_src
+        q_src *= 0.1
+        q_src += tab.c1.take(ks)
+        q_src[far_src] = np.inf
+        cost[:, 2] = q_src
+        q_dst *= q_dst
+        q_dst *= 0.1
+        q_dst += tab.c1.take(kd)
+        q_dst[far_dst] = np.inf
+        cost[:, 3] = q_dst
         j = np.argmin(cost, axis=1)
-        best = np.where(j == 0, e, np.where(j == 1, rev, np.where(j == 2, es, ed)))
+        best = np.where(j == 0, e, np.where(j == 1, rev, np.where(j == 2, tab.e1.take(ks),
+                                                                    tab.e1.take(kd))))
         return best, j
 
     @staticmethod
     def _turned(edge: np.ndarray, frac: np.ndarray, idx: np.ndarray, best: np.ndarray,
                 j: np.ndarray, fr: np.ndarray, d_src: np.ndarray, d_dst: np.ndarray,
-                sig: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                sig: np.ndarray, fac: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Apply `_orient`'s choice `j` (0 stay, 1 reverse, 2 a branch at the source, 3 at
-        the end node) to the particles `idx`."""
-        n = edge.shape[0]
+        the end node) to the particles `idx` (the cost of reaching the node into `fac`)."""
         edge = edge.copy()
         frac = frac.copy()
         edge[idx] = best
         frac[idx] = np.where(j == 0, fr, np.where(j == 1, 1.0 - fr, 0.0))
-        dist = np.where(j < 2, 0.0, np.where(j == 2, d_src, d_dst))
-        flipped = np.zeros(n, dtype=bool)
-        switched = np.zeros(n, dtype=bool)
-        wfac = np.ones(n)
-        flipped[idx] = j == 1
-        switched[idx] = j >= 2
-        wfac[idx] = np.exp(-0.5 * (dist / sig) ** 2)
-        return edge, frac, flipped, switched, wfac
+        sw = j >= 2
+        dist = np.where(j == 2, d_src, d_dst)[sw]
+        switched = idx[sw]
+        fac[switched] *= np.exp(-0.5 * (dist / sig[sw]) ** 2)
+        return edge, frac, idx[j == 1], switched
 
     def _turn_at_node(self, edge: np.ndarray, frac: np.ndarray, resid: np.ndarray,
                       fac: np.ndarray) -> None:
@@ -522,7 +534,10 @@ class OdometryMotion:
             return heading
         geo = self.geo
         err = wrap_near(geo.angle.take(edge) - phi)  # phi is within 2π of 0
-        share = 1.0 - (1.0 - self.heading_snap) ** (walked / self.snap_length)
+        if self.heading_snap >= 1.0:
+            share = (walked > 0).astype(float)
+        else:  # 1 - (1 - heading_snap)^(walked / snap_length)
+            share = -np.expm1(walked * (math.log1p(-self.heading_snap) / self.snap_length))
         pull = geo.sets_heading.take(edge) & (np.abs(err) < self.snap_angle) & (walked > 0)
         return heading + np.where(pull, share * err, 0.0)
 
