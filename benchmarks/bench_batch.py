@@ -34,13 +34,15 @@ def _noop(arg: Any, shared: Any) -> Any:
     return arg
 
 
-def _timed_read(arg: Any, shared: Any) -> float:
-    """`read_cues` of one frame; returns the CPU seconds of the thread that ran it."""
+def _timed_read(arg: Any, shared: Any) -> tuple[float, float]:
+    """`read_cues` of one frame; returns the CPU seconds of the thread that ran it and of the
+    process's other threads meanwhile (a Dask worker's event loop: heartbeats, monitors)."""
     from signloc.batch.tasks import read_cues
 
-    t = time.thread_time()
+    t, p = time.thread_time(), time.process_time()
     read_cues(arg, shared)
-    return time.thread_time() - t
+    task = time.thread_time() - t
+    return task, time.process_time() - p - task
 
 
 def _units_s(batch: Any, units: list, fn: Any, shared: Any) -> tuple[float, list[Any]]:
@@ -56,24 +58,100 @@ def _units_s(batch: Any, units: list, fn: Any, shared: Any) -> tuple[float, list
     return dt, [o.value for o in outs]
 
 
-def _frames_s(folder: Path, workers: int) -> tuple[float, float, float]:
-    """(whole-run s, units-only s, median task CPU s) of reading every frame with `workers`
-    workers."""
-    from signloc.batch.runner import Batch, Unit
-    from signloc.batch.tasks import read_cues, share_signs
+def _sign_config() -> Any:
     from signloc.config import load_config
-    from signloc.signs.pipeline import SignPipeline
 
     cfg = load_config(None)
     cfg.set("sign_parser.plugin", "offline")
+    return cfg
+
+
+def _frames_s(folder: Path, workers: int, quiet_workers: bool = True) -> dict[str, float]:
+    """Whole-run s, units-only s, median task CPU s and median other-thread CPU s per task
+    of reading every frame with `workers` workers."""
+    from signloc.batch.runner import Batch, Unit
+    from signloc.batch.tasks import read_cues, share_signs
+    from signloc.signs.pipeline import SignPipeline
+
     units = [Unit(p.name, str(p)) for p in sorted(folder.glob("*.jpg"))]
     t0 = time.perf_counter()
-    with Batch(workers, quiet=True) as b:
-        shared = share_signs(b, SignPipeline(cfg, None).prepare())
+    with Batch(workers, quiet=True, quiet_workers=quiet_workers) as b:
+        shared = share_signs(b, SignPipeline(_sign_config(), None).prepare())
         # warm every worker (its OCR engine), then time the units alone
         _units_s(b, units[: 2 * workers], read_cues, shared)
         units_s, cpu = _units_s(b, units, _timed_read, shared)
-    return time.perf_counter() - t0, units_s, statistics.median(cpu)
+    return {"units_s": round(units_s, 2), "with_start_s": round(time.perf_counter() - t0, 2),
+            "s_per_frame": round(units_s / len(units), 3),
+            "task_cpu_s_median": round(statistics.median(c for c, _ in cpu), 3),
+            "other_threads_cpu_s_median": round(statistics.median(o for _, o in cpu), 3)}
+
+
+# ----- the machine's ceiling: the same work in plain processes, and a compute kernel -------
+def _plain_proc(files: list[str], start: Any, out: Any) -> None:
+    """A plain process (no Dask) reading `files` as a worker does: one thread, its own
+    pipeline built and warmed first; reports (start, end, thread CPU) of the timed part."""
+    import cv2
+
+    from signloc.signs.pipeline import SignPipeline
+
+    cv2.setNumThreads(1)
+    pipe = SignPipeline(_sign_config(), None).prepare()
+    pipe.process(files[0])
+    start.wait()
+    t0, c0 = time.monotonic(), time.thread_time()
+    for f in files:
+        pipe.process(f)
+    out.put((t0, time.monotonic(), time.thread_time() - c0))
+
+
+def _kernel_proc(reps: int, start: Any, out: Any) -> None:
+    """A plain process multiplying 600×600 float32 matrices on one thread (SIMD-bound)."""
+    import numpy as np
+
+    a = np.random.default_rng(0).random((600, 600), dtype=np.float32)
+    a @ a
+    start.wait()
+    t0, c0 = time.monotonic(), time.thread_time()
+    for _ in range(reps):
+        a @ a
+    out.put((t0, time.monotonic(), time.thread_time() - c0))
+
+
+def _in_procs(target: Any, args: list[tuple], cpu_per: int = 1) -> tuple[float, float]:
+    """Run one spawned process per `args` at once (released together once all are ready);
+    (wall s from the release to the last end, median thread CPU s per process / `cpu_per`)."""
+    import multiprocessing as mp
+    import os
+
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")  # as the Dask nanny sets for its workers
+    ctx = mp.get_context("spawn")
+    start, out = ctx.Barrier(len(args) + 1), ctx.Queue()
+    procs = [ctx.Process(target=target, args=(*a, start, out)) for a in args]
+    for p in procs:
+        p.start()
+    start.wait(timeout=600)
+    res = [out.get(timeout=1800) for _ in procs]
+    for p in procs:
+        p.join()
+    return (max(e for _, e, _ in res) - min(s for s, _, _ in res),
+            statistics.median(c / cpu_per for _, _, c in res))
+
+
+def ceiling(files: list[str], kernel_reps: int = 300) -> dict[str, Any]:
+    """What this machine allows two processes: the frames read in 1 vs 2 plain processes
+    (no Dask), and a pure compute kernel in 1 vs 2 processes (each doing the same work)."""
+    out: dict[str, Any] = {}
+    k1, c1 = _in_procs(_kernel_proc, [(kernel_reps,)])
+    k2, c2 = _in_procs(_kernel_proc, [(kernel_reps,)] * 2)
+    out["kernel"] = {"one_s": round(k1, 2), "two_s": round(k2, 2), "cpu_s_one": round(c1, 2),
+                     "cpu_s_two": round(c2, 2), "speedup": round(2 * k1 / k2, 2)}
+    p1, c1 = _in_procs(_plain_proc, [(files,)], cpu_per=len(files))
+    p2, c2 = _in_procs(_plain_proc, [(files[0::2],), (files[1::2],)], cpu_per=len(files) // 2)
+    out["plain_processes"] = {"one_s": round(p1, 2), "two_s": round(p2, 2),
+                              "frame_cpu_s_one": round(c1, 3), "frame_cpu_s_two": round(c2, 3),
+                              "speedup": round(p1 / p2, 2)}
+    return out
 
 
 def _command_s(folder: Path, workers: int) -> float:
@@ -99,7 +177,8 @@ def _overhead_ms(n: int, repeat: int = 3) -> dict[str, float]:
     return out
 
 
-def main(out_dir: Path, frames: int = 200, noop: int = 1000, commands: bool = False) -> dict[str, Any]:
+def main(out_dir: Path, frames: int = 200, noop: int = 1000, commands: bool = False,
+         machine_ceiling: bool = True, dask_defaults: bool = False) -> dict[str, Any]:
     import cloudpickle
 
     from signloc.sim.render_signs import render_dataset
@@ -109,14 +188,25 @@ def main(out_dir: Path, frames: int = 200, noop: int = 1000, commands: bool = Fa
     folder = Path(out_dir) / "batch_frames"
     if not (folder / "annotations.jsonl").exists() or len(list(folder.glob("*.jpg"))) != frames:
         render_dataset(folder, frames, seed=14)
-    res: dict[str, Any] = {"frames": frames}
-    for w in (1, 2):
-        whole, units, cpu = _frames_s(folder, w)
-        res[f"workers_{w}"] = {"units_s": round(units, 2), "with_start_s": round(whole, 2),
-                               "s_per_frame": round(units / frames, 3),
-                               "task_cpu_s_median": round(cpu, 3)}
-        print(f"workers {w}: {res[f'workers_{w}']}", flush=True)
+    import os
+
+    res: dict[str, Any] = {"frames": frames, "load_avg_start": os.getloadavg()[0]}
+    runs = [("workers_1", 1, True), ("workers_2", 2, True)]
+    if dask_defaults:  # the same cluster with Dask's own worker settings (before issue 14's tuning)
+        runs.append(("workers_2_dask_defaults", 2, False))
+    for name, w, quiet in runs:
+        res[name] = _frames_s(folder, w, quiet)
+        print(f"{name}: {res[name]}", flush=True)
     res["speedup_units"] = round(res["workers_1"]["units_s"] / res["workers_2"]["units_s"], 2)
+    if dask_defaults:
+        res["speedup_units_dask_defaults"] = round(
+            res["workers_1"]["units_s"] / res["workers_2_dask_defaults"]["units_s"], 2)
+    if machine_ceiling:
+        res["ceiling"] = ceiling([str(p) for p in sorted(folder.glob("*.jpg"))])
+        print(f"ceiling: {res['ceiling']}", flush=True)
+        plain = res["ceiling"]["plain_processes"]["speedup"]
+        res["dask_efficiency_vs_plain"] = round(res["speedup_units"] / plain, 2)
+    res["load_avg_end"] = os.getloadavg()[0]
     if commands:  # the whole `signloc eval-signs` process too (doubles the bench's time)
         res["command_s"] = {f"workers_{w}": round(_command_s(folder, w), 2) for w in (1, 2)}
         res["speedup_command"] = round(res["command_s"]["workers_1"] / res["command_s"]["workers_2"], 2)
@@ -133,5 +223,9 @@ if __name__ == "__main__":
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--noop", type=int, default=1000)
     ap.add_argument("--commands", action="store_true", help="also time the eval-signs command")
+    ap.add_argument("--no-ceiling", action="store_true",
+                    help="skip the machine ceiling (the frames in plain processes, a kernel)")
+    ap.add_argument("--dask-defaults", action="store_true",
+                    help="also run 2 workers with Dask's own worker settings (before/after)")
     a = ap.parse_args()
-    main(a.out, a.frames, a.noop, a.commands)
+    main(a.out, a.frames, a.noop, a.commands, not a.no_ceiling, a.dask_defaults)

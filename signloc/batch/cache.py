@@ -20,3 +20,4 @@ def cached(what: str, key: str, build: Callable[[], T]) -> T:
     if k not in _CACHE:
         _CACHE[k] = build()
     return _CACHE[k]
+

@@ -27,6 +27,16 @@ log = logging.getLogger(__name__)
 SCHEDULER_ENV = "SIGNLOC_SCHEDULER"
 
 _LOCAL_KEYS = itertools.count()
+#: Dask settings of the local cluster's workers where the user has not set them (their
+#: defaults poll every 10-100 ms: the statistical profiler and the monitors cost a worker
+#: ~0.2 s of CPU per 0.9 s task on a loaded 2-core machine; benchmarks/bench_batch.py).
+#: ``DASK_*`` variables or Dask config files set them back.
+QUIET_WORKERS: dict[str, Any] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.worker.memory.monitor-interval": "500ms",
+}
 #: Tasks in flight on a cluster: this many per worker thread (at least WINDOW_MIN).
 WINDOW_PER_THREAD = 8
 WINDOW_MIN = 64
@@ -75,10 +85,13 @@ class Batch:
     """Where units run. ``Batch(workers=1)`` with no scheduler: in this process.
     ``workers=N`` (N > 1; 0 or None = the cores): a local cluster of N single-threaded
     worker processes. ``scheduler=ADDRESS`` (or ``$SIGNLOC_SCHEDULER``): a running cluster.
-    Use as a context manager; the local cluster is shut down on exit."""
+    Use as a context manager; the local cluster is shut down on exit. Workers compute on one
+    thread each (`signloc.batch.worker.OneThread`) and a local cluster's workers poll less
+    (`QUIET_WORKERS`); ``quiet_workers=False`` keeps Dask's own settings."""
 
     def __init__(self, workers: int | None = 1, scheduler: str | None = None, *,
-                 progress: bool = False, retries: int = 1, quiet: bool = False) -> None:
+                 progress: bool = False, retries: int = 1, quiet: bool = False,
+                 quiet_workers: bool = True) -> None:
         self.scheduler = scheduler or os.environ.get(SCHEDULER_ENV) or None
         if workers is not None and workers < 0:
             raise SignlocError(f"--workers must be at least 1, got {workers}")
@@ -86,6 +99,7 @@ class Batch:
         self.progress = progress
         self.retries = retries
         self.quiet = quiet
+        self.quiet_workers = quiet_workers  # False: Dask's own worker settings (benchmarks)
         self.client: Any = None
         self._cluster: Any = None
 
@@ -96,24 +110,38 @@ class Batch:
     def __enter__(self) -> Batch:
         if self.in_process:
             return self
+        self.client = self._connect() if self.scheduler else self._start_local()
+        if self.quiet_workers:
+            from signloc.batch.worker import OneThread
+
+            self.client.register_plugin(OneThread(), name="signloc-one-thread")
+        return self
+
+    def _connect(self) -> Any:
+        from distributed import Client
+
+        try:
+            client = Client(self.scheduler, timeout="20s")
+        except (OSError, TimeoutError) as exc:
+            raise SignlocError(f"cannot reach the Dask scheduler at {self.scheduler}: "
+                               f"{exc}") from None
+        self._say(f"dask: connected to {self.scheduler} "
+                  f"({len(client.scheduler_info()['workers'])} workers)")
+        return client
+
+    def _start_local(self) -> Any:
+        import dask
         from distributed import Client, LocalCluster
 
-        if self.scheduler:
-            try:
-                self.client = Client(self.scheduler, timeout="20s")
-            except (OSError, TimeoutError) as exc:
-                raise SignlocError(f"cannot reach the Dask scheduler at {self.scheduler}: "
-                                   f"{exc}") from None
-            self._say(f"dask: connected to {self.scheduler} "
-                      f"({len(self.client.scheduler_info()['workers'])} workers)")
-        else:
+        settings = _unset(QUIET_WORKERS) if self.quiet_workers else {}
+        with dask.config.set(settings):  # the workers' config is taken from here now
             self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
                                          processes=True, dashboard_address="127.0.0.1:0",
                                          host="127.0.0.1")
-            self.client = Client(self._cluster)
-            self._say(f"dask: local cluster of {self.workers} worker processes; dashboard "
-                      f"{self.client.dashboard_link}")
-        return self
+        client = Client(self._cluster)
+        self._say(f"dask: local cluster of {self.workers} worker processes; dashboard "
+                  f"{client.dashboard_link}")
+        return client
 
     def __exit__(self, *exc: Any) -> None:
         for thing in (self.client, self._cluster):
@@ -143,6 +171,19 @@ class Batch:
             if out.error is not None:
                 raise SignlocError(f"item {out.key} failed: {out.error}")
             yield out.value
+
+
+def _unset(settings: dict[str, Any]) -> dict[str, Any]:
+    """The `settings` whose keys still have Dask's shipped default (not set by the user)."""
+    import dask
+
+    shipped = dask.config.merge(*dask.config.defaults)
+    out = {}
+    for key, value in settings.items():
+        cur, ref = dask.config.get(key, None), dask.config.get(key, None, config=shipped)
+        if cur == ref:
+            out[key] = value
+    return out
 
 
 def _apply(arg: Any, fn: Shared) -> Any:

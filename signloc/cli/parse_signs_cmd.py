@@ -26,6 +26,9 @@ def add_parser(sub) -> None:
     p = sub.add_parser("parse-signs", help="parse the signs of every image in a folder (JSON Lines)")
     p.add_argument("images", metavar="DIR", help="folder of images (JPEG, PNG, ...)")
     p.add_argument("--out", required=True, help="JSON Lines file to write (resumed if it exists)")
+    from signloc.batch.options import add_restart_option
+
+    add_restart_option(p)
     add_config_options(p)
     add_graph_options(p)
     p.add_argument("--parser", help="sign parser plugin (overrides the config; default 'offline')")
@@ -46,30 +49,16 @@ def list_images(folder: str | Path) -> list[Path]:
 
 def cmd_parse_signs(args: argparse.Namespace) -> int:
     from signloc.batch.options import batch_from_args, report_failures
-    from signloc.batch.output import JsonlOutput
-    from signloc.batch.runner import Unit, run_units
-    from signloc.batch.tasks import parse_image, share_signs
+    from signloc.batch.runner import Unit
+    from signloc.batch.signs import made_by, parse_to_jsonl
     from signloc.cli.parse_sign_cmd import make_pipeline
 
     files = list_images(args.images)
-    out = JsonlOutput(args.out, key_field="image")
-    done = out.done()
-    todo = [Unit(p.name, str(p)) for p in files if p.name not in done]
     pipe = make_pipeline(args)  # a bad plugin or config is reported here, before any work
-    failed: list[tuple[str, str]] = []
+    units = [Unit(p.name, str(p)) for p in files]
     with batch_from_args(args) as batch:
-        shared = share_signs(batch, pipe)
-        try:
-            for o in run_units(todo, parse_image, batch=batch, shared=shared,
-                               desc="parse-signs", total=len(files), done=len(files) - len(todo)):
-                rec = o.value if o.ok else {"image": o.key, "signs": [], "skipped": o.error,
-                                            "error": o.error}
-                out.append(rec)
-                if rec.get("error"):
-                    failed.append((o.key, rec["error"]))
-        finally:
-            out.close()
-    out.finish([p.name for p in files])
-    print(f"wrote {args.out}: {len(files)} images ({len(todo)} parsed now, "
-          f"{len(files) - len(todo)} already there)")
-    return report_failures(failed, len(files), "images")
+        res = parse_to_jsonl(batch, pipe, units, args.out, restart=args.restart,
+                             made_by=made_by("parse-signs", pipe, args.images))
+    print(f"wrote {args.out}: {len(files)} images ({res.parsed} parsed now, "
+          f"{len(files) - res.parsed} already there)")
+    return report_failures(res.failed, len(files), "images")
