@@ -256,3 +256,77 @@ def test_interrupted_run_resumes_to_the_same_file(serial_parse, images, tmp_path
     assert "dashboard http://127.0.0.1:" in r.stderr  # --workers starts a local cluster
     assert "already there" in r.stdout
     assert out.read_text() == serial_parse[0].read_text()
+
+
+# ----- resume: eval-signs --out, and what made the output ----------------------------------
+def _eval_signs(images, out, *extra):
+    ann = images.parent / "batch_annotations.jsonl"
+    return main(["eval-signs", "--images", str(images), "--annotations", str(ann), "--graph",
+                 "campus", "--out", str(out), "--no-progress", *extra])
+
+
+@pytest.fixture(scope="module")
+def serial_eval(images, tmp_path_factory) -> tuple[Path, int]:
+    out = tmp_path_factory.mktemp("serial_eval") / "cues.jsonl"
+    return out, _eval_signs(images, out)
+
+
+def _table(text: str) -> str:
+    return "\n".join(x for x in text.splitlines() if not x.startswith("wrote "))
+
+
+@pytest.mark.slow
+def test_eval_signs_out_resumes_on_cluster_to_the_same_file_and_table(serial_eval, images, cluster,
+                                                                     tmp_path, capsys):
+    ref, rc = serial_eval
+    assert rc == 2  # broken.jpg
+    capsys.readouterr()
+    assert _eval_signs(images, tmp_path / "again.jsonl") == 2
+    table = _table(capsys.readouterr().out)
+    lines = ref.read_text().splitlines(keepends=True)
+    assert len(lines) == N_IMAGES + 1 and "error" in json.loads(lines[-1])  # annotation order
+    # a run stopped after two images and in the middle of the third line
+    out = tmp_path / "cues.jsonl"
+    out.write_text("".join(lines[:2]) + lines[2][:25])
+    shutil.copy(ref.with_name(ref.name + ".run.json"), out.with_name(out.name + ".run.json"))
+    assert _eval_signs(images, out, "--scheduler", cluster) == 2
+    cap = capsys.readouterr()
+    assert f"wrote {out}: {N_IMAGES + 1} images (3 read now, 2 already there)" in cap.out
+    assert _table(cap.out) == table and "broken.jpg" in cap.err
+    assert out.read_text() == ref.read_text()
+
+
+@pytest.mark.slow
+def test_resume_refuses_an_output_of_another_setup_and_redoes_changed_images(serial_eval, images,
+                                                                            tmp_path, capsys):
+    ref, _ = serial_eval
+    out = tmp_path / "cues.jsonl"
+    shutil.copy(ref, out)
+    shutil.copy(ref.with_name(ref.name + ".run.json"), out.with_name(out.name + ".run.json"))
+    before = out.read_text()
+    capsys.readouterr()
+    assert _eval_signs(images, out, "--parser", "mock") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "different config and parser" in err[0] and "--restart" in err[0]
+    assert out.read_text() == before  # untouched
+    main_ann = images.parent / "batch_annotations.jsonl"
+    assert main(["parse-signs", str(images), "--out", str(out), "--graph", "campus"]) == 2
+    assert "different command" in capsys.readouterr().err  # eval-signs' file is not parse-signs'
+    no_record = tmp_path / "old.jsonl"
+    shutil.copy(ref, no_record)
+    assert _eval_signs(images, no_record) == 2
+    assert "has no record of what produced it" in capsys.readouterr().err
+    # an image rewritten since is read again (as is the failed one, always)
+    img = images / "sign_0001.jpg"
+    st = img.stat()
+    os.utime(img, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    try:
+        assert _eval_signs(images, out) == 2
+        assert "(2 read now, 3 already there)" in capsys.readouterr().out
+        assert out.read_text() == before
+    finally:
+        os.utime(img, ns=(st.st_atime_ns, st.st_mtime_ns))
+    # --restart starts over with the other parser
+    assert _eval_signs(images, out, "--parser", "mock", "--restart") == 2
+    assert "(5 read now, 0 already there)" in capsys.readouterr().out
+    assert out.read_text() != before and main_ann.exists()

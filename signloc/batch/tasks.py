@@ -7,6 +7,8 @@ engine) is built once per worker process (`signloc.batch.cache`) and reused.
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -75,3 +77,21 @@ def localize_sequence(path: str, shared: Shared) -> list[dict[str, Any]]:
     loc = Localizer(inp.graph, inp.config, particles=inp.particles, seed=inp.seed, pipeline=pipe)
     loc.prepare(events, path)
     return list(loc.run(events, Path(path)))
+
+
+def floor_map(batch: Any) -> Callable[[Callable[[Any], Any], Iterable[Any]], Iterator[Any]]:
+    """The ``map_fn`` for `build_venue` on `batch` (one unit per floor) that drops each
+    floor's map source object (the plan's extraction: masks, polygons; ~145 MB pickled for a
+    large real plan) where the floor was built: neither the stitching nor ``--plot`` reads it
+    (the plots draw the floor graph on its image file), so it is never sent back."""
+    def run(fn: Callable[[Any], Any], jobs: Iterable[Any]) -> Iterator[Any]:
+        lean = functools.partial(_without_source, fn)
+        return map(lean, jobs) if batch.in_process else batch.map(lean, jobs)
+
+    return run
+
+
+def _without_source(fn: Callable[[Any], Any], job: Any) -> Any:
+    out = fn(job)
+    out.result.source_obj = None
+    return out

@@ -36,6 +36,7 @@ def _fmt_counts(c: dict) -> str:
 def cmd_build_map(args: argparse.Namespace) -> int:
     from signloc.atomic import check_writable, ensure_dir, write_text
     from signloc.batch.options import batch_from_args
+    from signloc.batch.tasks import floor_map
     from signloc.graph.load import output_format, save_graph
     from signloc.mapping.venue import build_venue, load_venue
 
@@ -49,8 +50,7 @@ def cmd_build_map(args: argparse.Namespace) -> int:
     venue = load_venue(args.venue)
     progress = not args.no_progress and sys.stderr.isatty()
     with batch_from_args(args) as batch:  # floors one unit each (docs/batch.md)
-        result = build_venue(venue, progress=progress,
-                             map_fn=map if batch.in_process else batch.map)
+        result = build_venue(venue, progress=progress, map_fn=floor_map(batch))
     summary = result.summary()
     requested = sum(len(b.floors) for b in venue.buildings)
     built = sum(1 for f in result.floors if f.ok)
