@@ -330,3 +330,27 @@ def test_resume_refuses_an_output_of_another_setup_and_redoes_changed_images(ser
     assert _eval_signs(images, out, "--parser", "mock", "--restart") == 2
     assert "(5 read now, 0 already there)" in capsys.readouterr().out
     assert out.read_text() != before and main_ann.exists()
+
+
+@pytest.mark.slow
+def test_build_map_floors_leave_their_extraction_on_the_worker(cluster, tmp_path):
+    """A floor built on a worker comes back as its graph and summary: the map source object
+    holding the plan's extraction (masks, polygons) is not sent to the client."""
+    pytest.importorskip("signloc_plugins.maps.floorplan")
+    from signloc.batch.tasks import floor_map
+    from signloc.mapping.venue import build_venue, load_venue
+    from signloc.sim.render_plan import write_plan
+
+    plan = write_plan(tmp_path, 3, "lines")
+    venue = tmp_path / "venue.toml"
+    venue.write_text(f'[venue]\nname = "plan"\n[[building]]\nname = "B"\n[[building.floor]]\n'
+                     f'name = "F0"\nimage = "{plan["image"]}"\nregister = false\n'
+                     'origin = [0.0, 0.0]\nscale = 20.0\n[building.floor.params]\nocr = false\n')
+    with Batch(scheduler=cluster, quiet=True) as b:
+        whole = build_venue(load_venue(venue), map_fn=b.map)
+        lean = build_venue(load_venue(venue), map_fn=floor_map(b))
+    assert whole.floors[0].ok and whole.floors[0].source_obj is not None  # what map_fn=b.map ships
+    fr = lean.floors[0]
+    assert fr.ok and fr.source_obj is None and fr.graph is not None
+    assert fr.nodes == whole.floors[0].nodes
+    assert lean.graph.counts() == whole.graph.counts()
