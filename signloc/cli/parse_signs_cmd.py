@@ -2,7 +2,8 @@
 every image in a folder, one `parse-sign` JSON object per line, in file-name order.
 
 Resumable: a rerun with the same ``--out`` skips the images already in it (and redoes the
-ones that failed). Exit 2 when some images failed (each is named on stderr, and its line
+ones that failed or whose file changed); it refuses an ``--out`` made with another config,
+parser, graph or folder (``OUT.run.json`` records them; ``--restart`` starts over). Exit 2 when some images failed (each is named on stderr, and its line
 carries the ``error``), 0 otherwise.
 """
 
