@@ -45,6 +45,16 @@ def _timed_read(arg: Any, shared: Any) -> tuple[float, float]:
     return task, time.process_time() - p - task
 
 
+def _worker_state() -> dict[str, int]:
+    """On a worker: sign pipelines built, tasks' inputs fetched from other workers."""
+    from distributed import get_worker
+
+    from signloc.batch.cache import BUILT
+
+    return {"pipelines_built": BUILT["sign-pipeline"],
+            "inputs_fetched": get_worker().state.transfer_incoming_count_total}
+
+
 def _units_s(batch: Any, units: list, fn: Any, shared: Any) -> tuple[float, list[Any]]:
     """Wall seconds of running `units` and their values."""
     from signloc.batch.runner import run_units
@@ -80,7 +90,10 @@ def _frames_s(folder: Path, workers: int, quiet_workers: bool = True) -> dict[st
         # warm every worker (its OCR engine), then time the units alone
         _units_s(b, units[: 2 * workers], read_cues, shared)
         units_s, cpu = _units_s(b, units, _timed_read, shared)
-    return {"units_s": round(units_s, 2), "with_start_s": round(time.perf_counter() - t0, 2),
+        # per worker: one pipeline (OCR engine) built, no input fetched (the frames are read
+        # by the worker from their paths; the config is there from the broadcast)
+        state = list(b.client.run(_worker_state).values()) if b.client is not None else []
+    return {"workers": state,"units_s": round(units_s, 2), "with_start_s": round(time.perf_counter() - t0, 2),
             "s_per_frame": round(units_s / len(units), 3),
             "task_cpu_s_median": round(statistics.median(c for c, _ in cpu), 3),
             "other_threads_cpu_s_median": round(statistics.median(o for _, o in cpu), 3)}
@@ -104,16 +117,24 @@ def _plain_proc(files: list[str], start: Any, out: Any) -> None:
     out.put((t0, time.monotonic(), time.thread_time() - c0))
 
 
-def _kernel_proc(reps: int, start: Any, out: Any) -> None:
-    """A plain process multiplying 600×600 float32 matrices on one thread (SIMD-bound)."""
+def _kernel_proc(kind: str, reps: int, start: Any, out: Any) -> None:
+    """A plain process running a compute kernel on one thread: "matmul" (600×600 float32
+    matrices, SIMD-bound) or "python" (an interpreter loop, scalar integer work)."""
     import numpy as np
 
     a = np.random.default_rng(0).random((600, 600), dtype=np.float32)
-    a @ a
+
+    def step() -> None:
+        if kind == "matmul":
+            a @ a
+        else:
+            sum(i * i for i in range(20_000))
+
+    step()
     start.wait()
     t0, c0 = time.monotonic(), time.thread_time()
     for _ in range(reps):
-        a @ a
+        step()
     out.put((t0, time.monotonic(), time.thread_time() - c0))
 
 
@@ -138,14 +159,19 @@ def _in_procs(target: Any, args: list[tuple], cpu_per: int = 1) -> tuple[float, 
             statistics.median(c / cpu_per for _, _, c in res))
 
 
-def ceiling(files: list[str], kernel_reps: int = 300) -> dict[str, Any]:
+KERNEL_REPS = {"matmul": 300, "python": 1500}
+
+
+def ceiling(files: list[str]) -> dict[str, Any]:
     """What this machine allows two processes: the frames read in 1 vs 2 plain processes
-    (no Dask), and a pure compute kernel in 1 vs 2 processes (each doing the same work)."""
+    (no Dask), and compute kernels in 1 vs 2 processes (each doing the same work)."""
     out: dict[str, Any] = {}
-    k1, c1 = _in_procs(_kernel_proc, [(kernel_reps,)])
-    k2, c2 = _in_procs(_kernel_proc, [(kernel_reps,)] * 2)
-    out["kernel"] = {"one_s": round(k1, 2), "two_s": round(k2, 2), "cpu_s_one": round(c1, 2),
-                     "cpu_s_two": round(c2, 2), "speedup": round(2 * k1 / k2, 2)}
+    for kind, reps in KERNEL_REPS.items():
+        k1, c1 = _in_procs(_kernel_proc, [(kind, reps)])
+        k2, c2 = _in_procs(_kernel_proc, [(kind, reps)] * 2)
+        out[f"kernel_{kind}"] = {"one_s": round(k1, 2), "two_s": round(k2, 2),
+                                 "cpu_s_one": round(c1, 2), "cpu_s_two": round(c2, 2),
+                                 "speedup": round(2 * k1 / k2, 2)}
     p1, c1 = _in_procs(_plain_proc, [(files,)], cpu_per=len(files))
     p2, c2 = _in_procs(_plain_proc, [(files[0::2],), (files[1::2],)], cpu_per=len(files) // 2)
     out["plain_processes"] = {"one_s": round(p1, 2), "two_s": round(p2, 2),

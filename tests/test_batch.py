@@ -354,3 +354,42 @@ def test_build_map_floors_leave_their_extraction_on_the_worker(cluster, tmp_path
     assert fr.ok and fr.source_obj is None and fr.graph is not None
     assert fr.nodes == whole.floors[0].nodes
     assert lean.graph.counts() == whole.graph.counts()
+
+
+def test_localize_sequences_refuses_a_folder_of_another_setup(sequences, tmp_path, capsys):
+    out = tmp_path / "res"
+    assert main(["localize", "--sequences", str(sequences), "--out", str(out), "--seed", "1"]) == 2
+    kept = (out / "seq_000.jsonl").read_text()
+    capsys.readouterr()
+    assert main(["localize", "--sequences", str(sequences), "--out", str(out), "--seed", "2"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "different seed" in err[0] and str(out) in err[0]
+    assert (out / "seq_000.jsonl").read_text() == kept
+    # a sequence file rewritten since its result: localized again, the others skipped
+    seq = sequences / "seq_000.jsonl"
+    st = seq.stat()
+    os.utime(seq, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    try:
+        assert main(["localize", "--sequences", str(sequences), "--out", str(out), "--seed", "1"]) == 2
+        assert "2 sequences already had one" in capsys.readouterr().out
+    finally:
+        os.utime(seq, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert (out / "seq_000.jsonl").read_text() == kept
+
+
+@pytest.mark.slow
+def test_local_cluster_workers_run_one_thread_and_poll_less(cluster):
+    import dask
+
+    def state():
+        import cv2
+
+        return (cv2.getNumThreads(), dask.config.get("distributed.worker.profile.enabled"),
+                dask.config.get("distributed.admin.tick.interval"), os.environ["OMP_NUM_THREADS"])
+
+    with dask.config.set({"distributed.admin.tick.interval": "50ms"}):  # the user's own setting
+        with Batch(2, quiet=True) as b:
+            mine = set(b.client.run(state).values())
+    assert mine == {(1, False, "50ms", "1")}
+    with Batch(scheduler=cluster, quiet=True) as b:  # a running cluster gets the one-thread plugin
+        assert {v[0] for v in b.client.run(state).values()} == {1}

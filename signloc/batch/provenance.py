@@ -22,6 +22,7 @@ from typing import Any
 from signloc.errors import SignlocError
 
 RUN_SUFFIX = ".run.json"
+RESTART = "rerun with --restart to start over, or use another --out"
 
 
 def digest(value: Any) -> str:
@@ -62,34 +63,43 @@ def run_file(out: str | os.PathLike[str]) -> Path:
 
 def begin(out: str | os.PathLike[str], made_by: Mapping[str, Any],
           inputs: Mapping[str, list[int] | None], restart: bool = False) -> set[str]:
-    """Check that `out` (if it holds records) was made by `made_by`, record this run, and
-    return the keys whose input stamp differs from the recorded one (to redo).
+    """Check that the JSON Lines file `out` (if it holds records) was made by `made_by`,
+    record this run beside it, and return the keys whose input stamp differs from the
+    recorded one (to redo).
 
     Raises SignlocError when `out` was made by something else, or has no record of what made
     it; with `restart` the output and its record are removed first (a fresh start).
     """
-    from signloc.atomic import write_text
-
-    out, rec_path = Path(out), run_file(out)
+    out, record = Path(out), run_file(out)
     if restart:
-        for p in (out, rec_path):
+        for p in (out, record):
             p.unlink(missing_ok=True)
     has_records = out.is_file() and out.stat().st_size > 0
-    old = _read(rec_path) if has_records else None
-    if has_records and old is None:
-        raise SignlocError(f"has no record of what produced it ({rec_path.name}); rerun with "
-                           "--restart to start over, or use another --out", path=out)
+    return check_and_record(record, made_by, inputs, what=out, refuse_unrecorded=has_records)
+
+
+def check_and_record(record: Path, made_by: Mapping[str, Any],
+                     inputs: Mapping[str, list[int] | None], *, what: Path,
+                     refuse_unrecorded: bool = True, hint: str = RESTART) -> set[str]:
+    """`begin` for any output `what` whose run record is `record`; `hint` says how to go
+    on when it was made by something else. Without a record: refused, unless not
+    `refuse_unrecorded` (nothing there to mix with, or results made by hand)."""
+    from signloc.atomic import write_text
+
+    old = _read(record)
+    if old is None and refuse_unrecorded:
+        raise SignlocError(f"has no record of what produced it ({record.name}); {hint}",
+                           path=what)
     if old is not None:
         changed = [k for k in sorted(set(made_by) | set(old["made_by"]))
                    if made_by.get(k) != old["made_by"].get(k)]
         if changed:
             raise SignlocError(f"was made by a run with a different {' and '.join(changed)}; "
-                               "rerun with --restart to start over, or use another --out",
-                               path=out)
+                               f"{hint}", path=what)
     before = old["inputs"] if old is not None else {}
     stale = {k for k, v in before.items() if inputs.get(k, v) != v}
-    write_text(rec_path, json.dumps({"made_by": dict(made_by), "inputs": {**before, **inputs}},
-                                    indent=1, sort_keys=True) + "\n", what="run record")
+    write_text(record, json.dumps({"made_by": dict(made_by), "inputs": {**before, **inputs}},
+                                  indent=1, sort_keys=True) + "\n", what="run record")
     return stale
 
 

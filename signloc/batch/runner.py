@@ -114,7 +114,13 @@ class Batch:
         if self.quiet_workers:
             from signloc.batch.worker import OneThread
 
-            self.client.register_plugin(OneThread(), name="signloc-one-thread")
+            try:
+                self.client.register_plugin(OneThread(), name="signloc-one-thread")
+            except Exception as exc:  # workers without signloc: nothing of the batch can run
+                self.__exit__()
+                raise SignlocError(f"the Dask workers cannot set up signloc ({type(exc).__name__}: "
+                                   f"{exc}); is the same signloc installed on them? "
+                                   "(docs/batch.md)") from None
         return self
 
     def _connect(self) -> Any:

@@ -1,7 +1,9 @@
 """Localize a folder of sequences, one unit per sequence (``localize --sequences``,
 ``eval --localize``): each result file is the one ``localize --sequence`` writes with the
 same seed. Resumable: a result file is written atomically once its sequence is done, so a
-rerun with the same output folder skips the sequences that have one."""
+rerun with the same output folder skips the sequences that have one; the folder's run record
+(`RUN_RECORD`) makes a rerun with another config, graph, seed or particle count refuse
+rather than mix results."""
 
 from __future__ import annotations
 
@@ -42,7 +44,8 @@ def localize_folder(batch: Any, graph: Any, config: Any, sequences: str | Path,
 
     res = SequenceBatch(list_sequences(sequences))
     outdir = ensure_dir(out, what="results folder")
-    done = {f.name for f in res.files if (outdir / f.name).is_file()}
+    stale = _check_run(outdir, graph, config, sequences, particles, seed, res.files)
+    done = {f.name for f in res.files if (outdir / f.name).is_file()} - stale
     todo = [f for f in res.files if f.name not in done]
     res.skipped = [f.name for f in res.files if f.name in done]
     shared = batch.share(LocalizeInputs(graph, config, particles, seed))
@@ -57,3 +60,26 @@ def localize_folder(batch: Any, graph: Any, config: Any, sequences: str | Path,
                 w.write(rec)
         res.localized.append(o.key)
     return res
+
+
+#: The run record of a results folder (`signloc.batch.provenance`).
+RUN_RECORD = ".signloc-run.json"
+
+
+def _check_run(outdir: Path, graph: Any, config: Any, sequences: str | Path,
+               particles: int | None, seed: int, files: list[Path]) -> set[str]:
+    """Refuse a results folder made with another config, graph, particles, seed or sequences
+    folder; the sequences whose file changed since are redone. A folder without a record
+    (results written one by one with ``localize --sequence``) is taken as it is."""
+    import signloc
+    from signloc.batch.provenance import check_and_record, config_digest, graph_digest, stamp
+
+    made_by = {"command": "localize", "signloc": signloc.__version__,
+               "config": config_digest(config), "graph": graph_digest(graph),
+               "particles": particles, "seed": seed, "sequences": str(Path(sequences).resolve())}
+    record = outdir / RUN_RECORD
+    if not any((outdir / f.name).is_file() for f in files):
+        record.unlink(missing_ok=True)  # no result to mix with: a fresh start
+    return check_and_record(record, made_by, {f.name: stamp(f) for f in files},
+                            what=outdir, refuse_unrecorded=False,
+                            hint="use another --out, or delete its result files to recompute them")
