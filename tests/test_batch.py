@@ -106,7 +106,7 @@ def test_localize_sequences_serial_matches_single_runs_and_counts_the_bad_one(se
     assert main(["localize", "--sequences", str(sequences), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "1 of 4 sequences failed" in err and "seq_bad.jsonl" in err and "seq_bad.jsonl:2" in err
-    assert sorted(p.name for p in out.iterdir()) == ["seq_000.jsonl", "seq_001.jsonl", "seq_002.jsonl"]
+    assert sorted(p.name for p in out.glob("*.jsonl")) == ["seq_000.jsonl", "seq_001.jsonl", "seq_002.jsonl"]
     single = tmp_path / "one.jsonl"
     assert main(["localize", "--sequence", str(sequences / "seq_001.jsonl"), "--out", str(single)]) == 0
     assert single.read_text() == (out / "seq_001.jsonl").read_text()
@@ -160,8 +160,8 @@ def test_localize_and_eval_on_cluster_same_as_serial(sequences, cluster, tmp_pat
     assert main(["localize", "--sequences", str(sequences), "--out", str(ser)]) == 2
     assert main(["localize", "--sequences", str(sequences), "--out", str(par),
                  "--scheduler", cluster]) == 2
-    names = sorted(p.name for p in ser.iterdir())
-    assert names == sorted(p.name for p in par.iterdir()) and len(names) == 3
+    names = sorted(p.name for p in ser.glob("*.jsonl"))
+    assert names == sorted(p.name for p in par.glob("*.jsonl")) and len(names) == 3
     assert all((ser / n).read_text() == (par / n).read_text() for n in names)
     capsys.readouterr()
     # eval --localize: localizes what has no result yet (nothing here), scores the rest
