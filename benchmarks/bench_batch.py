@@ -45,14 +45,13 @@ def _timed_read(arg: Any, shared: Any) -> tuple[float, float]:
     return task, time.process_time() - p - task
 
 
-def _worker_state() -> dict[str, int]:
-    """On a worker: sign pipelines built, tasks' inputs fetched from other workers."""
-    from distributed import get_worker
-
+def _worker_state(dask_worker: Any) -> dict[str, int]:
+    """On a worker (`Client.run`): sign pipelines built, tasks' inputs fetched from other
+    workers."""
     from signloc.batch.cache import BUILT
 
     return {"pipelines_built": BUILT["sign-pipeline"],
-            "inputs_fetched": get_worker().state.transfer_incoming_count_total}
+            "inputs_fetched": dask_worker.state.transfer_incoming_count_total}
 
 
 def _units_s(batch: Any, units: list, fn: Any, shared: Any) -> tuple[float, list[Any]]:
