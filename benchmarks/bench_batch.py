@@ -11,11 +11,19 @@ little, while equal task CPU on the workers and in-process shows the work is not
 
 Run: ``python -m benchmarks.bench_batch OUT_DIR [--frames N] [--noop N] [--commands]``.
 
-Measured 2026-12-15 on the 2-vCPU KVM development machine shared with other sessions
-(load 4-10), 20 frames: 1 worker 2.81 s/frame, 2 workers 2.05 s/frame (1.37x; target 1.8x
-not met there); the CPU seconds of one frame's thread rose from 0.74 to 1.05 s when two
-workers ran at once, so the two vCPUs do not give two cores' worth of work there. No-op
-tasks: 8.0 ms each on the 2-worker cluster (target <= 20 ms), 0.001 ms in-process.
+The machine's ceiling is measured beside it: the same frames in 1 vs 2 plain processes (no
+Dask, one thread each) and two one-thread kernels (600×600 float32 matmul; an interpreter
+loop) in 1 vs 2 processes; ``dask_efficiency_vs_plain`` = Dask's speed-up / the plain one.
+
+Measured 2026-12-15 on the 2-vCPU KVM development machine shared with ~6 sessions (load
+7-11, Linux autogroup on: one session gets one share however many processes it runs), 60
+frames: 1 worker 1.59 s/frame, 2 workers 1.90 s/frame (0.84x); plain processes 0.93x,
+matmul kernel 0.98x, Python kernel 0.92x — two processes got no more CPU than one there, so
+Dask reached 0.90 of what the machine allowed, and the 1.8x target cannot be shown on it.
+Thread CPU per frame 0.58 s alone, 0.83 s with both workers busy. Each worker built one
+pipeline and fetched no input. Worker event-loop CPU per task: 0.19-0.22 s with Dask's
+default worker settings, 0.02 s with `QUIET_WORKERS` (2 workers 165 s vs 124 s in one run).
+No-op tasks: 6.3 ms each on the 2-worker cluster (target <= 20 ms), 0.001 ms in-process.
 """
 
 from __future__ import annotations
