@@ -106,7 +106,7 @@ def test_localize_sequences_serial_matches_single_runs_and_counts_the_bad_one(se
     assert main(["localize", "--sequences", str(sequences), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "1 of 4 sequences failed" in err and "seq_bad.jsonl" in err and "seq_bad.jsonl:2" in err
-    assert sorted(p.name for p in out.iterdir()) == ["seq_000.jsonl", "seq_001.jsonl", "seq_002.jsonl"]
+    assert sorted(p.name for p in out.glob("*.jsonl")) == ["seq_000.jsonl", "seq_001.jsonl", "seq_002.jsonl"]
     single = tmp_path / "one.jsonl"
     assert main(["localize", "--sequence", str(sequences / "seq_001.jsonl"), "--out", str(single)]) == 0
     assert single.read_text() == (out / "seq_001.jsonl").read_text()
@@ -160,8 +160,8 @@ def test_localize_and_eval_on_cluster_same_as_serial(sequences, cluster, tmp_pat
     assert main(["localize", "--sequences", str(sequences), "--out", str(ser)]) == 2
     assert main(["localize", "--sequences", str(sequences), "--out", str(par),
                  "--scheduler", cluster]) == 2
-    names = sorted(p.name for p in ser.iterdir())
-    assert names == sorted(p.name for p in par.iterdir()) and len(names) == 3
+    names = sorted(p.name for p in ser.glob("*.jsonl"))
+    assert names == sorted(p.name for p in par.glob("*.jsonl")) and len(names) == 3
     assert all((ser / n).read_text() == (par / n).read_text() for n in names)
     capsys.readouterr()
     # eval --localize: localizes what has no result yet (nothing here), scores the rest
@@ -256,3 +256,140 @@ def test_interrupted_run_resumes_to_the_same_file(serial_parse, images, tmp_path
     assert "dashboard http://127.0.0.1:" in r.stderr  # --workers starts a local cluster
     assert "already there" in r.stdout
     assert out.read_text() == serial_parse[0].read_text()
+
+
+# ----- resume: eval-signs --out, and what made the output ----------------------------------
+def _eval_signs(images, out, *extra):
+    ann = images.parent / "batch_annotations.jsonl"
+    return main(["eval-signs", "--images", str(images), "--annotations", str(ann), "--graph",
+                 "campus", "--out", str(out), "--no-progress", *extra])
+
+
+@pytest.fixture(scope="module")
+def serial_eval(images, tmp_path_factory) -> tuple[Path, int]:
+    out = tmp_path_factory.mktemp("serial_eval") / "cues.jsonl"
+    return out, _eval_signs(images, out)
+
+
+def _table(text: str) -> str:
+    return "\n".join(x for x in text.splitlines() if not x.startswith("wrote "))
+
+
+@pytest.mark.slow
+def test_eval_signs_out_resumes_on_cluster_to_the_same_file_and_table(serial_eval, images, cluster,
+                                                                     tmp_path, capsys):
+    ref, rc = serial_eval
+    assert rc == 2  # broken.jpg
+    capsys.readouterr()
+    assert _eval_signs(images, tmp_path / "again.jsonl") == 2
+    table = _table(capsys.readouterr().out)
+    lines = ref.read_text().splitlines(keepends=True)
+    assert len(lines) == N_IMAGES + 1 and "error" in json.loads(lines[-1])  # annotation order
+    # a run stopped after two images and in the middle of the third line
+    out = tmp_path / "cues.jsonl"
+    out.write_text("".join(lines[:2]) + lines[2][:25])
+    shutil.copy(ref.with_name(ref.name + ".run.json"), out.with_name(out.name + ".run.json"))
+    assert _eval_signs(images, out, "--scheduler", cluster) == 2
+    cap = capsys.readouterr()
+    assert f"wrote {out}: {N_IMAGES + 1} images (3 read now, 2 already there)" in cap.out
+    assert _table(cap.out) == table and "broken.jpg" in cap.err
+    assert out.read_text() == ref.read_text()
+
+
+@pytest.mark.slow
+def test_resume_refuses_an_output_of_another_setup_and_redoes_changed_images(serial_eval, images,
+                                                                            tmp_path, capsys):
+    ref, _ = serial_eval
+    out = tmp_path / "cues.jsonl"
+    shutil.copy(ref, out)
+    shutil.copy(ref.with_name(ref.name + ".run.json"), out.with_name(out.name + ".run.json"))
+    before = out.read_text()
+    capsys.readouterr()
+    assert _eval_signs(images, out, "--parser", "mock") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "different config and parser" in err[0] and "--restart" in err[0]
+    assert out.read_text() == before  # untouched
+    main_ann = images.parent / "batch_annotations.jsonl"
+    assert main(["parse-signs", str(images), "--out", str(out), "--graph", "campus"]) == 2
+    assert "different command" in capsys.readouterr().err  # eval-signs' file is not parse-signs'
+    no_record = tmp_path / "old.jsonl"
+    shutil.copy(ref, no_record)
+    assert _eval_signs(images, no_record) == 2
+    assert "has no record of what produced it" in capsys.readouterr().err
+    # an image rewritten since is read again (as is the failed one, always)
+    img = images / "sign_0001.jpg"
+    st = img.stat()
+    os.utime(img, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    try:
+        assert _eval_signs(images, out) == 2
+        assert "(2 read now, 3 already there)" in capsys.readouterr().out
+        assert out.read_text() == before
+    finally:
+        os.utime(img, ns=(st.st_atime_ns, st.st_mtime_ns))
+    # --restart starts over with the other parser
+    assert _eval_signs(images, out, "--parser", "mock", "--restart") == 2
+    assert "(5 read now, 0 already there)" in capsys.readouterr().out
+    assert out.read_text() != before and main_ann.exists()
+
+
+@pytest.mark.slow
+def test_build_map_floors_leave_their_extraction_on_the_worker(cluster, tmp_path):
+    """A floor built on a worker comes back as its graph and summary: the map source object
+    holding the plan's extraction (masks, polygons) is not sent to the client."""
+    pytest.importorskip("signloc_plugins.maps.floorplan")
+    from signloc.batch.tasks import floor_map
+    from signloc.mapping.venue import build_venue, load_venue
+    from signloc.sim.render_plan import write_plan
+
+    plan = write_plan(tmp_path, 3, "lines")
+    venue = tmp_path / "venue.toml"
+    venue.write_text(f'[venue]\nname = "plan"\n[[building]]\nname = "B"\n[[building.floor]]\n'
+                     f'name = "F0"\nimage = "{plan["image"]}"\nregister = false\n'
+                     'origin = [0.0, 0.0]\nscale = 20.0\n[building.floor.params]\nocr = false\n')
+    with Batch(scheduler=cluster, quiet=True) as b:
+        whole = build_venue(load_venue(venue), map_fn=b.map)
+        lean = build_venue(load_venue(venue), map_fn=floor_map(b))
+    assert whole.floors[0].ok and whole.floors[0].source_obj is not None  # what map_fn=b.map ships
+    fr = lean.floors[0]
+    assert fr.ok and fr.source_obj is None and fr.graph is not None
+    assert fr.nodes == whole.floors[0].nodes
+    assert lean.graph.counts() == whole.graph.counts()
+
+
+def test_localize_sequences_refuses_a_folder_of_another_setup(sequences, tmp_path, capsys):
+    out = tmp_path / "res"
+    assert main(["localize", "--sequences", str(sequences), "--out", str(out), "--seed", "1"]) == 2
+    kept = (out / "seq_000.jsonl").read_text()
+    capsys.readouterr()
+    assert main(["localize", "--sequences", str(sequences), "--out", str(out), "--seed", "2"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "different seed" in err[0] and str(out) in err[0]
+    assert (out / "seq_000.jsonl").read_text() == kept
+    # a sequence file rewritten since its result: localized again, the others skipped
+    seq = sequences / "seq_000.jsonl"
+    st = seq.stat()
+    os.utime(seq, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    try:
+        assert main(["localize", "--sequences", str(sequences), "--out", str(out), "--seed", "1"]) == 2
+        assert "2 sequences already had one" in capsys.readouterr().out
+    finally:
+        os.utime(seq, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert (out / "seq_000.jsonl").read_text() == kept
+
+
+@pytest.mark.slow
+def test_local_cluster_workers_run_one_thread_and_poll_less(cluster):
+    import dask
+
+    def state():
+        import cv2
+
+        return (cv2.getNumThreads(), dask.config.get("distributed.worker.profile.enabled"),
+                dask.config.get("distributed.admin.tick.interval"), os.environ["OMP_NUM_THREADS"])
+
+    with dask.config.set({"distributed.admin.tick.interval": "50ms"}):  # the user's own setting
+        with Batch(2, quiet=True) as b:
+            mine = set(b.client.run(state).values())
+    assert mine == {(1, False, "50ms", "1")}
+    with Batch(scheduler=cluster, quiet=True) as b:  # a running cluster gets the one-thread plugin
+        assert {v[0] for v in b.client.run(state).values()} == {1}
