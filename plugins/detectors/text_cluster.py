@@ -34,12 +34,15 @@ class TextClusterDetector:
     one sign), ``expand_x``/``expand_y`` (how far the panel may extend beyond its text, in
     line heights), ``color_tol`` (colour distance still "panel background", as a fraction
     of the text contrast, at most ``max_color_dist`` in BGR units), ``min_score`` (drop regions whose background is less uniform),
-    ``min_chars`` (ignore text boxes with fewer alphanumerics).
+    ``min_chars`` (ignore text boxes with fewer alphanumerics), ``min_text_px`` (the panel
+    around lower text is found in its window enlarged to that text height, at most 4×:
+    at 6–10 px a 3×3 opening breaks a blade apart and arrows beside the text fall outside).
     """
 
     def __init__(self, max_line_gap: float = 1.8, align_tol: float = 2.0, height_ratio: float = 1.9,
                  expand_x: float = 4.0, expand_y: float = 1.5, color_tol: float = 0.4,
-                 min_score: float = 0.3, min_chars: int = 2, max_color_dist: float = 60.0) -> None:
+                 min_score: float = 0.3, min_chars: int = 2, max_color_dist: float = 60.0,
+                 min_text_px: float = 24.0) -> None:
         if min(max_line_gap, align_tol, expand_x, expand_y, color_tol) < 0 or height_ratio < 1:
             raise ValueError("gaps, tolerances and expansions must be >= 0 and height_ratio >= 1")
         self.max_line_gap = float(max_line_gap)
@@ -51,6 +54,7 @@ class TextClusterDetector:
         self.min_score = float(min_score)
         self.min_chars = int(min_chars)
         self.max_color_dist = float(max_color_dist)
+        self.min_text_px = float(min_text_px)
 
     # ----- clustering -------------------------------------------------------------
     def _linked(self, a: TextBox, b: TextBox) -> bool:
@@ -108,13 +112,20 @@ class TextClusterDetector:
         wy0 = int(max(0, y0 - self.expand_y * h))
         wx1 = int(min(W, x1 + self.expand_x * h))
         wy1 = int(min(H, y1 + self.expand_y * h))
-        win = image[wy0:wy1, wx0:wx1].astype(np.float32)
+        win = image[wy0:wy1, wx0:wx1]
+        # small text (a far sign, a low-resolution frame): the panel's shape is analysed
+        # enlarged, where the morphology below does not close it up or cut it apart
+        f = min(self.min_text_px / h, 4.0) if 0 < h < self.min_text_px else 1.0
+        if f > 1.0:
+            win = cv2.resize(win, None, fx=f, fy=f, interpolation=cv2.INTER_CUBIC)
+        win = win.astype(np.float32)
+        h *= f
         samples = []
         rects = []
         for t in group:
-            bx0, by0, bx1, by1 = (int(round(v)) for v in t.bbox)
-            bx0, by0 = max(bx0 - wx0, 0), max(by0 - wy0, 0)
-            bx1, by1 = min(bx1 - wx0, win.shape[1]), min(by1 - wy0, win.shape[0])
+            bx0, by0, bx1, by1 = (int(round(v)) for v in np.asarray(t.bbox) * f)
+            bx0, by0 = max(bx0 - int(wx0 * f), 0), max(by0 - int(wy0 * f), 0)
+            bx1, by1 = min(bx1 - int(wx0 * f), win.shape[1]), min(by1 - int(wy0 * f), win.shape[0])
             rects.append((bx0, by0, bx1, by1))
             if bx1 - bx0 >= 2 and by1 - by0 >= 2:
                 samples.append(win[by0:by1, bx0:bx1].reshape(-1, 3))
@@ -146,9 +157,10 @@ class TextClusterDetector:
                 continue
             region = cv2.morphologyEx((labels == key).astype(np.uint8), cv2.MORPH_CLOSE, np.ones((k, k), np.uint8))
             ys, xs = np.nonzero(region)
-            px0, py0 = min(mx0, xs.min() + wx0), min(my0, ys.min() + wy0)
-            px1, py1 = max(mx1, xs.max() + 1 + wx0), max(my1, ys.max() + 1 + wy0)
-            inside = same[int(py0 - wy0):int(py1 - wy0), int(px0 - wx0):int(px1 - wx0)]
+            ox, oy = int(wx0 * f), int(wy0 * f)
+            px0, py0 = min(mx0, (xs.min() + ox) / f), min(my0, (ys.min() + oy) / f)
+            px1, py1 = max(mx1, (xs.max() + 1 + ox) / f), max(my1, (ys.max() + 1 + oy) / f)
+            inside = same[int(py0 * f - oy):int(py1 * f - oy), int(px0 * f - ox):int(px1 * f - ox)]
             score = float(inside.mean()) if inside.size else 0.0
             out.append(((float(px0), float(py0), float(px1), float(py1)), score, members))
         return out
@@ -222,6 +234,8 @@ class TextClusterParams(PluginParams):
     min_score: float = Field(0.3, description="drop regions whose background is less uniform")
     min_chars: int = Field(2, description="ignore text boxes with fewer alphanumerics")
     max_color_dist: float = Field(60.0, description="cap of color_tol in BGR units")
+    min_text_px: float = Field(24.0, ge=0, description="panels around lower text (pixels) are "
+                               "analysed enlarged, at most 4 times (0: never)")
 
 
 @hookimpl

@@ -290,11 +290,14 @@ class OfflineParser:
             mine = [a for a in arrows if panels is None or panels.same_panel(colour, a)]
             own[id(ln)] = mine
             ln.arrow, ln.gap = (None, float("inf")) if ln.here else self._associate(_Line(ln.members), mine, dividers)
-            if ln.arrow is None and not ln.here and ln.vertical is None and not ln.distance:
-                ln.arrow = self._blade(ln, crop, seg, context or {}, f)
-                if ln.arrow is not None:
-                    ln.gap = 0.0
-                    arrows = [*arrows, ln.arrow]
+            weak = ln.arrow is None or ln.arrow.confidence < 0.5
+            if weak and not ln.here and ln.vertical is None and not ln.distance:
+                # a finger-post's pointed blade is the line's arrow, surer than a doubtful
+                # glyph beside the text (a pictogram on the blade: train, bus, museum)
+                blade = self._blade(ln, crop, seg, context or {}, f)
+                if blade is not None and (ln.arrow is None or blade.confidence > ln.arrow.confidence):
+                    ln.arrow, ln.gap = blade, 0.0
+                    arrows = [*arrows, blade]
         lines = self._attach_distances(lines)
         if index is None:
             # numbers and notices may still be the second row of a name ("Hall" / "C2")
