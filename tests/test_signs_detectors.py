@@ -160,3 +160,31 @@ def test_onnx_detector_from_config_relative_model(tmp_path, campus):
     r = pipe.process(DATA / name)
     assert r.error is None and r.cues
     assert r.signs[0]["box"] == pytest.approx([0, 0, img.shape[1], img.shape[0]], abs=1)
+
+
+@pytest.mark.slow
+def test_text_cluster_panels_around_small_text(shared_data):
+    """Text 6–10 px high (a far sign, a low-resolution frame): the panel is found in an
+    enlarged window, so the blade reaches its arrow or pictogram beside the text. At
+    native size a 3×3 opening cut the blade apart and the region shrank to the text box
+    (real_001: x0 46 instead of 26; the rendered set at 1/5 scale: 23 of 30 panels found
+    instead of 27)."""
+    import json
+
+    import cv2
+    from signloc_plugins.detectors.text_cluster import TextClusterDetector
+    from signloc_plugins.spotters.ppocr import PPOCRSpotter
+
+    spot, det = PPOCRSpotter(), TextClusterDetector()
+    folder = shared_data / "signs" / "real_dev"
+    # French finger-posts, blades 10-13 px high: the green ↑ at x 28-36, the train pictogram at x 58-66
+    for image, word, blade_x0 in (("real_001.jpg", "ostr", 30), ("real_002.jpg", "SNCF", 60)):
+        img = cv2.imread(str(folder / image))
+        regions = [r for r in det.detect(img, spot.spot(img)) if any(word in t.text for t in r.texts)]
+        assert len(regions) == 1 and regions[0].box[0] <= blade_x0, (image, [r.box for r in regions])
+    found = 0
+    for rec in (json.loads(x) for x in (DATA / "annotations.jsonl").read_text().splitlines()):
+        img = cv2.resize(cv2.imread(str(DATA / rec["image"])), None, fx=0.2, fy=0.2, interpolation=cv2.INTER_AREA)
+        panel = [v * 0.2 for v in rec["panel"]]
+        found += max([_iou(r.box, panel) for r in det.detect(img, spot.spot(img))] or [0.0]) > 0.75
+    assert found >= 26, found
