@@ -138,3 +138,29 @@ def test_rendered_circled_arrows(campus):
         s = score_image(r.image, r.cues, sign.cues)
         correct, total = correct + s.correct, total + s.annotated
     assert correct >= 0.8 * total, (correct, total)
+
+
+def test_rendered_small_finger_posts():
+    """Finger-posts seen from afar (the rendered posts at 0.4 scale: text 7-11 px, blades
+    10-15 px high, as on the real French posts): the OCR box is taller than its blade, and
+    the blade's height is taken beside the text, so the square end is not taken for a
+    second point. 28 of 30 cues read; 25 before."""
+    import cv2
+    import numpy as np
+
+    from signloc.sim.render_signs import render_fingerpost
+
+    cfg = load_config(None)
+    cfg.set("text_spotter.threads", 1)
+    pipe = SignPipeline(cfg, None).prepare()
+    labels = ["Gare SNCF", "Port Ostreicole", "Centre Ville", "Plage du Nord", "Mairie", "Bordeaux",
+              "Musee Gallo-Romain", "Office de Tourisme", "Library", "Cinema", "Hall B", "Information"]
+    correct = total = 0
+    for seed in range(10):
+        rng = np.random.default_rng(500 + seed)
+        cues = [(str(lab), str(rng.choice(["LEFT", "RIGHT"]))) for lab in rng.choice(labels, 3, replace=False)]
+        sign = render_fingerpost(cues, rng, distances=0.5, advert=0.5)
+        img = cv2.resize(sign.image, None, fx=0.4, fy=0.4, interpolation=cv2.INTER_AREA)
+        s = score_image(f"small_post_{seed}.png", pipe.process_array(img, f"small_post_{seed}.png").cues, sign.cues)
+        correct, total = correct + s.correct, total + s.annotated
+    assert correct >= 26, (correct, total)

@@ -725,6 +725,13 @@ def blade_direction(crop: np.ndarray, seg: Segmentation, box: tuple[float, float
     if span.size == 0:
         return None
     full = float(np.median(span))
+    # an OCR box taller than its blade (small text) inflates the span filled in above: the
+    # blade's own height shows in the columns right beyond the text
+    i0, i1 = max(0, int(x0)), min(W, int(np.ceil(x1)) + 1)
+    beside = [heights[max(0, i0 - 2):i0], heights[i1:i1 + 2]]
+    edge = max((float(np.median(b)) for b in beside if b.size), default=full)
+    if 0.6 * full <= edge < 0.85 * full:
+        full = edge
     if not 0.8 * line_height <= full <= 4.0 * line_height:
         return None  # a big panel (or none): its ends are not a pointer
     if (comp[0].any() or comp[-1].any()) and full >= 0.9 * (band1 - band0):
