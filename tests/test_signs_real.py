@@ -140,11 +140,13 @@ def test_rendered_circled_arrows(campus):
     assert correct >= 0.8 * total, (correct, total)
 
 
-def test_rendered_small_finger_posts():
-    """Finger-posts seen from afar (the rendered posts at 0.4 scale: text 7-11 px, blades
-    10-15 px high, as on the real French posts): the OCR box is taller than its blade, and
-    the blade's height is taken beside the text, so the square end is not taken for a
-    second point. 28 of 30 cues read; 25 before."""
+@pytest.mark.parametrize(("scale", "floor"), [(0.4, 26), (0.25, 20)])
+def test_rendered_small_finger_posts(scale, floor):
+    """Finger-posts seen from afar (the rendered posts at 0.4 and 0.25 scale: text 5-11 px,
+    blades 9-15 px high, as on the real French posts): the OCR box is taller than its
+    blade, so the blade's height is taken beside the text, and a cut end is a drop to
+    nothing between two columns (1 px), so the square end is not taken for a second
+    point. Cues read of 30: 28 and 22; 25 and 12 before."""
     import cv2
     import numpy as np
 
@@ -160,7 +162,7 @@ def test_rendered_small_finger_posts():
         rng = np.random.default_rng(500 + seed)
         cues = [(str(lab), str(rng.choice(["LEFT", "RIGHT"]))) for lab in rng.choice(labels, 3, replace=False)]
         sign = render_fingerpost(cues, rng, distances=0.5, advert=0.5)
-        img = cv2.resize(sign.image, None, fx=0.4, fy=0.4, interpolation=cv2.INTER_AREA)
+        img = cv2.resize(sign.image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
         s = score_image(f"small_post_{seed}.png", pipe.process_array(img, f"small_post_{seed}.png").cues, sign.cues)
         correct, total = correct + s.correct, total + s.annotated
-    assert correct >= 26, (correct, total)
+    assert correct >= floor, (correct, total)
