@@ -378,3 +378,26 @@ def test_blade_tip_touching_clutter_still_points():
     box = (105, 65, 300, 97)
     found = blade_direction(img, segment(img, [_box(*box, "gare SNCF")]), box, 32.0)
     assert found is not None and abs(found[0]) < 1e-6, found
+
+
+def test_small_blade_with_an_ocr_box_taller_than_it():
+    """A finger-post far away (blade 10 px high, a 6 px point): the OCR box reaches above
+    and below the blade, and a square end drops to nothing between two columns; the blade
+    still points, and a plaque of the same size still does not."""
+    import cv2
+    from signloc_plugins.parsers.offline.arrows import blade_direction, segment
+
+    def small(poly):
+        img = np.full((160, 480, 3), (200, 160, 90), np.uint8)  # sky, drawn at 4x then shrunk
+        cv2.fillPoly(img, [np.array(poly, np.int32)], (245, 245, 245), cv2.LINE_AA)
+        cv2.putText(img, "BORDEAUX", (110, 92), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (40, 40, 40), 2)
+        return cv2.resize(img, None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA)
+
+    box = (27.0, 14.5, 76.0, 26.0)  # taller than the 10 px blade (rows 15-25)
+    for poly, want in (([(60, 60), (380, 60), (404, 80), (380, 100), (60, 100)], 0.0),
+                       ([(36, 80), (60, 60), (380, 60), (380, 100), (60, 100)], math.pi),
+                       ([(60, 60), (380, 60), (380, 100), (60, 100)], None)):
+        img = small(poly)
+        found = blade_direction(img, segment(img, [_box(*box, "BORDEAUX")]), box, 11.5)
+        got = None if found is None else found[0]
+        assert got == want, (poly, found)
