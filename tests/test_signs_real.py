@@ -140,13 +140,13 @@ def test_rendered_circled_arrows(campus):
     assert correct >= 0.8 * total, (correct, total)
 
 
-@pytest.mark.parametrize(("scale", "floor"), [(0.4, 26), (0.25, 20)])
+@pytest.mark.parametrize(("scale", "floor"), [(0.4, 26), (0.25, 22)])
 def test_rendered_small_finger_posts(scale, floor):
     """Finger-posts seen from afar (the rendered posts at 0.4 and 0.25 scale: text 5-11 px,
     blades 9-15 px high, as on the real French posts): the OCR box is taller than its
     blade, so the blade's height is taken beside the text, and a cut end is a drop to
-    nothing between two columns (1 px), so the square end is not taken for a second
-    point. Cues read of 30: 28 and 22; 25 and 12 before."""
+    nothing within one or two columns, so the square end is not taken for a second
+    point. Cues read of 30: 28 and 24; 25 and 12 before."""
     import cv2
     import numpy as np
 

@@ -741,8 +741,8 @@ def blade_direction(crop: np.ndarray, seg: Segmentation, box: tuple[float, float
     if right is None or left is None:
         return None
     pointed = [(t >= 0.35 * full and not edge) for t, edge in (left, right)]
-    # a cut end drops from full height to nothing between two adjacent columns: 1 px
-    square = [(t <= max(0.12 * full, 1.0) and not edge) for t, edge in (left, right)]
+    # a cut end drops to nothing within one or two columns (one of them anti-aliased)
+    square = [(t <= max(0.12 * full, 2.0) and not edge) for t, edge in (left, right)]
     if pointed[1] and (square[0] or left[1]) and not pointed[0]:
         return 0.0, 0.75 if square[0] else 0.5
     if pointed[0] and (square[1] or right[1]) and not pointed[1]:
