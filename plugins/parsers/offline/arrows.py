@@ -725,6 +725,13 @@ def blade_direction(crop: np.ndarray, seg: Segmentation, box: tuple[float, float
     if span.size == 0:
         return None
     full = float(np.median(span))
+    # an OCR box taller than its blade (small text) inflates the span filled in above: the
+    # blade's own height shows in the columns right beyond the text
+    i0, i1 = max(0, int(x0)), min(W, int(np.ceil(x1)) + 1)
+    beside = [heights[max(0, i0 - 2):i0], heights[i1:i1 + 2]]
+    edge = max((float(np.median(b)) for b in beside if b.size), default=full)
+    if 0.6 * full <= edge < 0.85 * full:
+        full = edge
     if not 0.8 * line_height <= full <= 4.0 * line_height:
         return None  # a big panel (or none): its ends are not a pointer
     if (comp[0].any() or comp[-1].any()) and full >= 0.9 * (band1 - band0):
@@ -734,7 +741,8 @@ def blade_direction(crop: np.ndarray, seg: Segmentation, box: tuple[float, float
     if right is None or left is None:
         return None
     pointed = [(t >= 0.35 * full and not edge) for t, edge in (left, right)]
-    square = [(t <= 0.12 * full and not edge) for t, edge in (left, right)]
+    # a cut end drops to nothing within one or two columns (one of them anti-aliased)
+    square = [(t <= max(0.12 * full, 2.0) and not edge) for t, edge in (left, right)]
     if pointed[1] and (square[0] or left[1]) and not pointed[0]:
         return 0.0, 0.75 if square[0] else 0.5
     if pointed[0] and (square[1] or right[1]) and not pointed[1]:
