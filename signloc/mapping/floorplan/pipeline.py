@@ -30,7 +30,7 @@ from signloc.mapping.floorplan import walls as W
 from signloc.mapping.floorplan.assemble import FloorPieces, build_graph
 from signloc.mapping.floorplan.graph_build import Frame
 from signloc.mapping.floorplan.params import FloorplanParams
-from signloc.mapping.floorplan.skeleton import centreline_graph
+from signloc.mapping.floorplan.skeleton import centreline_graph, wall_obstacles
 
 log = logging.getLogger(__name__)
 
@@ -137,7 +137,7 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
         areas = find_areas(raster, walk.mask, lines, walls, p)
         _require_walkable(areas.traversable, p, scale.px_per_m, path)
     with clock("skeleton"):
-        trav, sk = centre_lines(areas.traversable, q, p, scale.px_per_m, path)
+        trav, sk = centre_lines(areas.traversable, q, p, scale.px_per_m, path, walls, lines)
     with clock("symbols"):
         stairs, doors = find_symbols(raster, walk, lines, areas, p)
     with clock("graph"):
@@ -213,10 +213,16 @@ def _require_walkable(trav: np.ndarray, p: FloorplanParams, ppm: float, path: Pa
 
 
 def centre_lines(trav: np.ndarray, q: float, p: FloorplanParams, ppm: float,
-                 path: Path | None = None) -> tuple[np.ndarray, nx.Graph]:
-    """The traversable mask with small holes filled and its centre-line graph (pixels)."""
+                 path: Path | None = None, walls: np.ndarray | None = None,
+                 lines: np.ndarray | None = None) -> tuple[np.ndarray, nx.Graph]:
+    """The traversable mask with small holes filled, less the walls drawn in it
+    (`wall_obstacles`, given `walls` and `lines`), and its centre-line graph (pixels)."""
     trav_s = A.fill_small_holes(trav, p.hole_fill_m2 * q * q)
-    sk = centreline_graph(trav_s, q, p.spur_m, p.simplify_m, p.turn_deg)
+    obst = (wall_obstacles(trav_s, walls, lines, q) if walls is not None and lines is not None
+            else None)
+    sk = centreline_graph(trav_s, q, p.spur_m, p.simplify_m, p.turn_deg, obstacles=obst)
+    if obst is not None:
+        trav_s &= ~obst
     if sk.number_of_edges() == 0:
         raise SignlocError(
             f"walkable area ({trav_s.sum() / q / q:.0f} m²) too small for a centre line at "

@@ -174,8 +174,11 @@ def prune(g: nx.MultiGraph, spur_px: float, spur_factor: float = 1.8,
             g.remove_nodes_from(comp)
 
 
-def merge_junctions(g: nx.MultiGraph, factor: float = 1.0, min_px: float = 0.0) -> None:
-    """Contract edges between junctions that are shorter than factor·max(half-widths)."""
+def merge_junctions(g: nx.MultiGraph, factor: float = 1.0, min_px: float = 0.0,
+                    max_px: float = float("inf")) -> None:
+    """Contract edges between junctions that are shorter than factor·max(half-widths)
+    (but at most `max_px`: in a hall the half-width is metres, and junctions that far apart
+    are the ends of separate corridors, not one crossing drawn twice)."""
     changed = True
     while changed:
         changed = False
@@ -184,7 +187,8 @@ def merge_junctions(g: nx.MultiGraph, factor: float = 1.0, min_px: float = 0.0) 
                 continue
             if g.degree(u) < 3 or g.degree(v) < 3:
                 continue
-            if d["length"] <= max(factor * max(g.nodes[u]["r"], g.nodes[v]["r"]), min_px):
+            if d["length"] <= min(max(factor * max(g.nodes[u]["r"], g.nodes[v]["r"]), min_px),
+                                  max_px):
                 _contract(g, u, v, k)
                 changed = True
                 break
@@ -260,11 +264,26 @@ def _turn_cuts(simp: np.ndarray, cos_t: float) -> list[int]:
     return cuts
 
 
+def _vertex_index(line: np.ndarray, simp: np.ndarray) -> list[int]:
+    """For each vertex of `simp` (a Douglas–Peucker simplification of `line`, whose
+    vertices are some of the line's, in order), its index in `line`."""
+    out, i = [], 0
+    for p in simp:
+        d = np.hypot(*(line[i:] - p).T)
+        j = i + int(np.argmax(d < 1e-6)) if (d < 1e-6).any() else i + int(np.argmin(d))
+        out.append(j)
+        i = j
+    out[-1] = len(line) - 1
+    out[0] = 0
+    return out
+
+
 def simplify_and_split(g: nx.MultiGraph, tol_px: float, turn_deg: float,
                        max_dev_px: float = float("inf")) -> nx.Graph:
     """Simplify polylines; turning vertices become nodes, and so do the vertices needed to
     keep each edge's chord within `max_dev_px` of its polyline (curves). Returns a simple
-    nx.Graph whose nodes have ``xy`` and ``turn`` (bool) and edges ``line`` and ``length``."""
+    nx.Graph whose nodes have ``xy`` and ``turn`` (bool) and edges ``line`` (the traced
+    pixel line between them) and ``length``."""
     from shapely.geometry import LineString
 
     out: nx.Graph = nx.Graph()
@@ -280,6 +299,7 @@ def simplify_and_split(g: nx.MultiGraph, tol_px: float, turn_deg: float,
         if len(simp) < 2:
             continue
         cuts = _deviation_cuts(simp, _turn_cuts(simp, cos_t), max_dev_px)
+        at = _vertex_index(line, simp)
         ids = [u]
         for i in cuts[1:-1]:
             out.add_node(nid, xy=tuple(simp[i].tolist()), r=0.0, turn=True)
@@ -288,7 +308,9 @@ def simplify_and_split(g: nx.MultiGraph, tol_px: float, turn_deg: float,
         ids.append(v)
         for j in range(len(ids) - 1):
             a, b = ids[j], ids[j + 1]
-            piece = simp[cuts[j]:cuts[j + 1] + 1]
+            # the traced line, not its simplification: a wall check that splits the edge
+            # follows the skeleton (through the door opening, not across its jamb)
+            piece = line[at[cuts[j]]:at[cuts[j + 1]] + 1]
             length = float(np.hypot(*np.diff(piece, axis=0).T).sum())
             if a == b:
                 continue
@@ -302,12 +324,15 @@ def simplify_and_split(g: nx.MultiGraph, tol_px: float, turn_deg: float,
 
 def centreline_graph(mask: np.ndarray, px_per_m: float, spur_m: float, simplify_m: float,
                      turn_deg: float, min_component_m: float = 3.0,
-                     skeleton_px_per_m: float = 8.0, max_dev_m: float = 1.0) -> nx.Graph:
+                     skeleton_px_per_m: float = 8.0, max_dev_m: float = 1.0,
+                     obstacles: np.ndarray | None = None, max_merge_m: float = 2.0) -> nx.Graph:
     """The pruned, simplified centre-line graph of a traversable mask (working pixels).
 
     The skeleton is computed at `skeleton_px_per_m` (thinning costs pixels × half-width);
     coordinates are scaled back to working pixels. Edges are straight to within
     `max_dev_m` of the traced centre line (curves get nodes, straight runs none).
+    `obstacles` (walls inside `mask`, `wall_obstacles`) stay closed at the coarser scale:
+    a wall thinner than a coarse pixel is not averaged away.
     """
     import cv2
 
@@ -316,9 +341,12 @@ def centreline_graph(mask: np.ndarray, px_per_m: float, spur_m: float, simplify_
         h, w = mask.shape
         size = (max(4, round(w * f)), max(4, round(h * f)))
         small = cv2.resize(mask.astype(np.uint8) * 255, size, interpolation=cv2.INTER_AREA) >= 128
+        if obstacles is not None:
+            small &= cv2.resize(obstacles.astype(np.uint8) * 255, size,
+                                interpolation=cv2.INTER_AREA) == 0
         fx, fy = size[0] / w, size[1] / h
     else:
-        small, fx, fy = mask, 1.0, 1.0
+        small, fx, fy = mask if obstacles is None else mask & ~obstacles, 1.0, 1.0
     dt = cv2.distanceTransform(small.astype(np.uint8), cv2.DIST_L2, 5)
     skel = skeletonize_mask(small)
     mg = trace(skel, dt)
@@ -332,6 +360,39 @@ def centreline_graph(mask: np.ndarray, px_per_m: float, spur_m: float, simplify_
             seg = np.diff(d["line"], axis=0)
             d["length"] = float(np.hypot(seg[:, 0], seg[:, 1]).sum())
     prune(mg, spur_m * px_per_m, min_component_px=min_component_m * px_per_m)
-    merge_junctions(mg, factor=1.0, min_px=0.5 * px_per_m)
+    merge_junctions(mg, factor=1.0, min_px=0.5 * px_per_m, max_px=max_merge_m * px_per_m)
     prune(mg, spur_m * px_per_m, min_component_px=min_component_m * px_per_m)
     return simplify_and_split(mg, simplify_m * px_per_m, turn_deg, max_dev_m * px_per_m)
+
+
+def wall_obstacles(trav: np.ndarray, walls: np.ndarray, lines: np.ndarray, px_per_m: float,
+                   min_extent_m: float = 1.0, min_piece_m2: float = 2.0) -> np.ndarray:
+    """The drawn ink inside traversable space that is a wall to the centre lines.
+
+    `trav` has its small holes filled (stair cores, islands of furniture), so it holds ink.
+    Wall-thick ink there (`walls`: a wall stub, a stair core's or a lift's walls) is always
+    a wall. A thin stroke (`lines`) is one when it is at least `min_extent_m` across (a long
+    handrail, a counter; not furniture symbols, treads, columns, text) and does not cut the
+    space apart: a stroke drawn across a corridor (a fire door, a segment line) is crossed.
+    The skeleton of ``trav & ~wall_obstacles(...)`` goes around these, through the rest.
+    """
+    from signloc.mapping.floorplan.preprocess import remove_small_components
+
+    thick = remove_small_components(walls & trav, min_extent_m * px_per_m)
+    thin = remove_small_components(lines & trav & ~thick, min_extent_m * px_per_m)
+    if thin.any():
+        lab_free, _ = ndi.label(trav & ~thick & ~thin)
+        sizes = np.bincount(lab_free.ravel())
+        big = sizes >= min_piece_m2 * px_per_m ** 2
+        big[0] = False
+        lab_ink, n_ink = ndi.label(thin, structure=np.ones((3, 3)))
+        # the large free pieces each stroke touches (its 1-pixel ring): two or more, and
+        # the stroke separates them
+        grown = ndi.grey_dilation(lab_ink, size=(3, 3))
+        ring = (grown > 0) & big[lab_free]
+        pairs = np.unique(np.stack([grown[ring], lab_free[ring]], axis=1), axis=0)
+        n_touch = np.bincount(pairs[:, 0], minlength=n_ink + 1)
+        keep = n_touch <= 1
+        keep[0] = False
+        thin = keep[lab_ink]
+    return thick | thin
