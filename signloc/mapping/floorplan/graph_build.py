@@ -370,7 +370,28 @@ class FloorGraph:
                 continue
             self._drop(u, v)
             dropped += 1
+        dropped += self._drop_redundant_crossings()
         return {"split": split, "dropped": dropped}
+
+    def _drop_redundant_crossings(self) -> int:
+        """Drop the centre-line edges that still cross a wall after splitting (a skeleton
+        that slipped through a thin wall) wherever the graph joins their ends another way;
+        one that is the only way between them stays (a corridor is not cut). How many."""
+        bad = [(a, b) for a, b in list(self._lines) if not self._edge_ok(a, b)]
+        if not bad:
+            return 0
+        walk: nx.Graph = nx.Graph()
+        walk.add_edges_from((u, v) for u, v, d in self.graph.g.edges(data=True)
+                            if d["kind"] in ("path", "access"))
+        n = 0
+        for a, b in bad:
+            walk.remove_edge(a, b)
+            if nx.has_path(walk, a, b):
+                self._drop(a, b)
+                n += 1
+            else:
+                walk.add_edge(a, b)
+        return n
 
     def _reroute(self, u: Any, v: Any, line: LineString) -> bool:
         """Replace the centre-line edge u — v by its drawn line's pieces (`_add_chain`).

@@ -215,14 +215,15 @@ def _require_walkable(trav: np.ndarray, p: FloorplanParams, ppm: float, path: Pa
 def centre_lines(trav: np.ndarray, q: float, p: FloorplanParams, ppm: float,
                  path: Path | None = None, walls: np.ndarray | None = None,
                  lines: np.ndarray | None = None) -> tuple[np.ndarray, nx.Graph]:
-    """The traversable mask with small holes filled, less the walls drawn in it
-    (`wall_obstacles`, given `walls` and `lines`), and its centre-line graph (pixels)."""
+    """The traversable mask with small holes filled, less the wall-thick ink in it, and its
+    centre-line graph (pixels), which goes around the walls drawn in it (`wall_obstacles`,
+    given `walls` and `lines`)."""
     trav_s = A.fill_small_holes(trav, p.hole_fill_m2 * q * q)
     obst = (wall_obstacles(trav_s, walls, lines, q) if walls is not None and lines is not None
             else None)
     sk = centreline_graph(trav_s, q, p.spur_m, p.simplify_m, p.turn_deg, obstacles=obst)
-    if obst is not None:
-        trav_s &= ~obst
+    if obst is not None:  # wall-thick ones are walls to the graph too; strokes stay strokes
+        trav_s &= ~(obst & walls)
     if sk.number_of_edges() == 0:
         raise SignlocError(
             f"walkable area ({trav_s.sum() / q / q:.0f} m²) too small for a centre line at "

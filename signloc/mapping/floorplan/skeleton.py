@@ -331,8 +331,7 @@ def centreline_graph(mask: np.ndarray, px_per_m: float, spur_m: float, simplify_
     The skeleton is computed at `skeleton_px_per_m` (thinning costs pixels × half-width);
     coordinates are scaled back to working pixels. Edges are straight to within
     `max_dev_m` of the traced centre line (curves get nodes, straight runs none).
-    `obstacles` (walls inside `mask`, `wall_obstacles`) stay closed at the coarser scale:
-    a wall thinner than a coarse pixel is not averaged away.
+    `obstacles` (walls inside `mask`, `wall_obstacles`) are taken out of it.
     """
     import cv2
 
@@ -340,10 +339,8 @@ def centreline_graph(mask: np.ndarray, px_per_m: float, spur_m: float, simplify_
     if f < 0.99:
         h, w = mask.shape
         size = (max(4, round(w * f)), max(4, round(h * f)))
-        small = cv2.resize(mask.astype(np.uint8) * 255, size, interpolation=cv2.INTER_AREA) >= 128
-        if obstacles is not None:
-            small &= cv2.resize(obstacles.astype(np.uint8) * 255, size,
-                                interpolation=cv2.INTER_AREA) == 0
+        free = mask if obstacles is None else mask & ~obstacles
+        small = cv2.resize(free.astype(np.uint8) * 255, size, interpolation=cv2.INTER_AREA) >= 128
         fx, fy = size[0] / w, size[1] / h
     else:
         small, fx, fy = mask if obstacles is None else mask & ~obstacles, 1.0, 1.0
@@ -366,14 +363,16 @@ def centreline_graph(mask: np.ndarray, px_per_m: float, spur_m: float, simplify_
 
 
 def wall_obstacles(trav: np.ndarray, walls: np.ndarray, lines: np.ndarray, px_per_m: float,
-                   min_extent_m: float = 1.0, min_piece_m2: float = 2.0) -> np.ndarray:
+                   min_extent_m: float = 1.0, min_piece_m2: float = 2.0,
+                   max_cross_m: float = 3.0) -> np.ndarray:
     """The drawn ink inside traversable space that is a wall to the centre lines.
 
     `trav` has its small holes filled (stair cores, islands of furniture), so it holds ink.
     Wall-thick ink there (`walls`: a wall stub, a stair core's or a lift's walls) is always
     a wall. A thin stroke (`lines`) is one when it is at least `min_extent_m` across (a long
-    handrail, a counter; not furniture symbols, treads, columns, text) and does not cut the
-    space apart: a stroke drawn across a corridor (a fire door, a segment line) is crossed.
+    handrail, a counter, a thin wall; not furniture symbols, treads, columns, text) unless
+    it cuts the space apart and spans at most `max_cross_m`: a stroke drawn across a
+    corridor (a fire door, a segment line) is crossed.
     The skeleton of ``trav & ~wall_obstacles(...)`` goes around these, through the rest.
     """
     from signloc.mapping.floorplan.preprocess import remove_small_components
@@ -392,7 +391,11 @@ def wall_obstacles(trav: np.ndarray, walls: np.ndarray, lines: np.ndarray, px_pe
         ring = (grown > 0) & big[lab_free]
         pairs = np.unique(np.stack([grown[ring], lab_free[ring]], axis=1), axis=0)
         n_touch = np.bincount(pairs[:, 0], minlength=n_ink + 1)
-        keep = n_touch <= 1
+        # ... and is no longer than a corridor is wide (a long one is a thin wall)
+        span = np.zeros(n_ink + 1)
+        for i, sl in enumerate(ndi.find_objects(lab_ink), start=1):
+            span[i] = math.hypot(sl[0].stop - sl[0].start, sl[1].stop - sl[1].start)
+        keep = (n_touch <= 1) | (span > max_cross_m * px_per_m)
         keep[0] = False
         thin = keep[lab_ink]
     return thick | thin
