@@ -1,0 +1,103 @@
+"""Centre lines that keep out of the walls drawn inside walkable space (issue 9):
+`wall_obstacles`, the junction-merge cap, traced edge lines and the final check that
+drops a redundant centre-line edge through a wall."""
+
+from __future__ import annotations
+
+import networkx as nx
+import numpy as np
+from shapely.geometry import LineString
+
+from signloc.mapping.floorplan.graph_build import FloorGraph, Frame
+from signloc.mapping.floorplan.skeleton import centreline_graph, merge_junctions, wall_obstacles
+
+Q = 10.0  # px per metre
+
+
+def _corridor() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A 2.5 m wide, 30 m long corridor (trav) with empty wall and stroke masks."""
+    trav = np.zeros((60, 320), bool)
+    trav[15:40, 10:310] = True
+    return trav, np.zeros_like(trav), np.zeros_like(trav)
+
+
+def test_wall_stub_and_long_stroke_are_walls_fire_door_and_symbols_are_not():
+    trav, walls, lines = _corridor()
+    walls[15:35, 60:63] = True  # a wall stub (2 m) in a filled hole: wall-thick
+    lines[15:40, 150] = True  # a fire door: a thin stroke across the whole corridor
+    lines[25, 200:260] = True  # a long handrail along the corridor, not across it
+    lines[30:33, 280:283] = True  # a small symbol (0.3 m)
+    obst = wall_obstacles(trav, walls, lines, Q)
+    assert obst[20, 61] and obst[25, 230]
+    assert not obst[30, 150] and not obst[31, 281]
+
+
+def test_a_long_thin_wall_that_cuts_the_space_is_a_wall():
+    """A stroke across the space that is longer than a corridor is wide (a thin wall
+    between two spaces joined elsewhere) is not crossed like a fire door."""
+    trav = np.zeros((120, 120), bool)
+    trav[10:110, 10:110] = True
+    lines = np.zeros_like(trav)
+    lines[10:110, 60] = True  # 10 m long
+    assert wall_obstacles(trav, np.zeros_like(trav), lines, Q)[50, 60]
+
+
+def test_centre_line_goes_around_a_wall_stub_not_through_it():
+    trav, walls, lines = _corridor()
+    walls[15:31, 150:153] = True  # a stub from the upper wall, 1.6 m of the 2.5 m
+    obst = wall_obstacles(trav, walls, lines, Q)
+    g = centreline_graph(trav, Q, 1.0, 0.4, 35.0, obstacles=obst)
+    assert nx.is_connected(g)
+    for _, _, d in g.edges(data=True):  # the traced line keeps out of the stub
+        line = d["line"]
+        c, r = np.round(line[:, 0]).astype(int), np.round(line[:, 1]).astype(int)
+        assert not walls[np.clip(r, 0, 59), np.clip(c, 0, 319)].any()
+    ys = [d["xy"][1] for _, d in g.nodes(data=True) if 140 <= d["xy"][0] <= 160]
+    assert ys and min(ys) >= 31  # passes below it
+
+
+def test_junction_merge_is_capped():
+    """In a hall the half-width is metres: two junctions 5 m apart are kept apart."""
+    def hall():
+        g = nx.MultiGraph()
+        g.add_node(0, xy=(0.0, 0.0), r=60.0)
+        g.add_node(1, xy=(50.0, 0.0), r=60.0)
+        for i, (x, y) in enumerate([(-30, 30), (-30, -30), (80, 30), (80, -30)], start=2):
+            g.add_node(i, xy=(float(x), float(y)), r=0.0)
+        for a, b in ((0, 1), (0, 2), (0, 3), (1, 4), (1, 5)):
+            line = np.array([g.nodes[a]["xy"], g.nodes[b]["xy"]])
+            g.add_edge(a, b, line=line, length=float(np.hypot(*(line[1] - line[0]))))
+        return g
+
+    g = hall()
+    merge_junctions(g, 1.0)
+    assert g.number_of_nodes() == 5  # merged without the cap
+    g = hall()
+    merge_junctions(g, 1.0, max_px=20.0)
+    assert g.number_of_nodes() == 6
+
+
+def test_edges_carry_the_traced_line_not_its_simplification():
+    trav, walls, lines = _corridor()
+    g = centreline_graph(trav, Q, 1.0, 0.4, 35.0)
+    (_, _, d), = g.edges(data=True)
+    assert len(d["line"]) > 10  # every traced pixel, the edge itself straight
+
+
+def test_final_check_drops_a_redundant_centre_line_edge_through_a_wall_keeps_a_bridge():
+    walls = np.zeros((100, 200), bool)
+    walls[:, 100:102] = True  # a thin wall at x = 10 m
+    fg = FloorGraph(Frame(Q), "F0", walls=walls, strokes=walls)
+    pts = {"a": (9.0, -2.0), "b": (11.0, -2.0), "c": (9.0, -8.0), "d": (11.0, -8.0),
+           "e": (15.0, -2.0), "f": (19.0, -2.0)}
+    for n, xy in pts.items():
+        fg.add_node(n, "intersection", xy)
+    for a, b in (("a", "b"), ("a", "c"), ("c", "d"), ("b", "d"), ("b", "e"), ("e", "f")):
+        fg._add_path(a, b, LineString([pts[a], pts[b]]))
+    # a—b and c—d both cross the wall; dropping one leaves the other as the only way
+    fg.drop_wall_crossings()
+    crossing = [e for e in (("a", "b"), ("c", "d")) if fg.graph.g.has_edge(*e)]
+    assert len(crossing) == 1  # one dropped, the bridge kept: still one piece
+    walk = nx.Graph((u, v) for u, v, k in fg.graph.g.edges(data="kind") if k == "path")
+    assert nx.is_connected(walk)
+    assert fg.graph.g.has_edge("e", "f")
