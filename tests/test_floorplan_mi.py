@@ -135,3 +135,20 @@ def test_rooms_are_separate_places_with_doors(mi):
     with_door = [n for n in places
                  if any(d["kind"] == "access" for _, _, d in g.g.out_edges(n, data=True))]
     assert len(with_door) >= 150
+
+
+def test_centre_lines_keep_out_of_walls_drawn_in_walkable_space(mi, shared_data):
+    """Stair cores, lift shafts and wall stubs inside the corridor fill (holes filled) used
+    to put 99 centre-line and access edges through drawn walls on this plan; the centre
+    lines now go around them (`wall_obstacles`) and the final check drops what still
+    crosses where the graph has another way. Measured against the image's own ink."""
+    from signloc.eval.real_plans import edges_through_walls, wall_ink
+    from signloc.mapping.floorplan.preprocess import load_rgb
+
+    rgb = load_rgb(shared_data / "floorplans" / "navigatum_tum_mi" / "mi_overlay_EG.png")
+    g = mi.graph
+    bad = edges_through_walls(g, wall_ink(rgb, PPM), PPM)
+    centre = {"intersection", "terminal"}
+    on_lines = [e for e in bad if {g.node(n)["kind"] for n in e} <= centre]
+    assert len(on_lines) <= 20, len(on_lines)
+    assert g.meta["edges_dropped_at_walls"] > 0

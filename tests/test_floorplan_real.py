@@ -26,13 +26,13 @@ FLOORS = {
     "heidelberg_L1_filled": {"room_recall": 0.95, "room_precision": 0.9, "door_recall": 0.8,
                              "corridor_coverage": 0.9, "edge_recall": 0.7, "label_accuracy": 0.9,
                              "connectivity": 0.9,
-                             "edges_through_walls": 3},
+                             "edges_through_walls": 0},
     "rf211_zentralgebaeude2_UG": {"room_recall": 0.6, "room_precision": 0.8,
-                                  "corridor_coverage": 0.85, "edges_through_walls": 10},
+                                  "corridor_coverage": 0.85, "edges_through_walls": 5},
     "rf228_zentralgebaeude7_EG": {"room_recall": 0.55, "room_precision": 0.85,
-                                  "corridor_coverage": 0.85, "edges_through_walls": 1},
+                                  "corridor_coverage": 0.85, "edges_through_walls": 0},
     "rf183_parkring35-39_3OG": {"room_recall": 0.85, "room_precision": 0.6,
-                                "edges_through_walls": 2},
+                                "edges_through_walls": 0},
 }
 
 

@@ -357,6 +357,8 @@ class FloorGraph:
             return {"split": 0, "dropped": 0}
         split = dropped = 0
         seen: set[frozenset] = set()
+        before = set(self._lines)
+        failed: list[tuple[Any, Any]] = []
         for u, v, d in list(self.graph.g.edges(data=True)):
             key = frozenset((u, v))
             if d["kind"] not in ("path", "access") or key in seen:
@@ -367,17 +369,21 @@ class FloorGraph:
             line = self._lines.get((u, v)) or self._lines.get((v, u))
             if line is not None:
                 split += self._reroute(u, v, line) if len(line.coords) > 2 else 0
+                failed.append((u, v))
                 continue
             self._drop(u, v)
             dropped += 1
-        dropped += self._drop_redundant_crossings()
+        # what still fails: an unsplit edge, or a piece of a split one
+        cands = [e for e in failed if e in self._lines] + [e for e in self._lines if e not in before]
+        dropped += self._drop_redundant_crossings(cands)
         return {"split": split, "dropped": dropped}
 
-    def _drop_redundant_crossings(self) -> int:
-        """Drop the centre-line edges that still cross a wall after splitting (a skeleton
-        that slipped through a thin wall) wherever the graph joins their ends another way;
-        one that is the only way between them stays (a corridor is not cut). How many."""
-        bad = [(a, b) for a, b in list(self._lines) if not self._edge_ok(a, b)]
+    def _drop_redundant_crossings(self, cands: list[tuple[Any, Any]]) -> int:
+        """Drop the centre-line edges of `cands` that still cross a wall after splitting (a
+        skeleton that slipped through a thin wall) wherever the graph joins their ends
+        another way; one that is the only way between them stays (a corridor is not cut).
+        How many."""
+        bad = [(a, b) for a, b in cands if not self._edge_ok(a, b)]
         if not bad:
             return 0
         walk: nx.Graph = nx.Graph()

@@ -189,9 +189,8 @@ def merge_junctions(g: nx.MultiGraph, factor: float = 1.0, min_px: float = 0.0,
                 continue
             if d["length"] <= min(max(factor * max(g.nodes[u]["r"], g.nodes[v]["r"]), min_px),
                                   max_px):
-                _contract(g, u, v, k)
+                _contract(g, u, v, k)  # edges gone from the list are skipped above
                 changed = True
-                break
 
 
 def _contract(g: nx.MultiGraph, u, v, k) -> None:
