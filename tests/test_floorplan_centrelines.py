@@ -46,7 +46,7 @@ def test_centre_line_goes_around_a_wall_stub_not_through_it():
     trav, walls, lines = _corridor()
     walls[15:31, 150:153] = True  # a stub from the upper wall, 1.6 m of the 2.5 m
     obst = wall_obstacles(trav, walls, lines, Q)
-    g = centreline_graph(trav, Q, 1.0, 0.4, 35.0, obstacles=obst)
+    g = centreline_graph(trav, Q, 1.0, 0.4, 35.0, obstacles=obst, traced_lines=True)
     assert nx.is_connected(g)
     for _, _, d in g.edges(data=True):  # the traced line keeps out of the stub
         line = d["line"]
@@ -79,9 +79,10 @@ def test_junction_merge_is_capped():
 
 def test_edges_carry_the_traced_line_not_its_simplification():
     trav, walls, lines = _corridor()
-    g = centreline_graph(trav, Q, 1.0, 0.4, 35.0)
-    (_, _, d), = g.edges(data=True)
+    (_, _, d), = centreline_graph(trav, Q, 1.0, 0.4, 35.0, traced_lines=True).edges(data=True)
     assert len(d["line"]) > 10  # every traced pixel, the edge itself straight
+    (_, _, d), = centreline_graph(trav, Q, 1.0, 0.4, 35.0).edges(data=True)
+    assert len(d["line"]) == 2
 
 
 def test_final_check_drops_a_redundant_centre_line_edge_through_a_wall_keeps_a_bridge():

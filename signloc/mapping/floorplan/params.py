@@ -72,7 +72,9 @@ class FloorplanParams(BaseModel):
     longest straight, wall-free link from a door or a stairs place to a centre line),
     ``stroke_run_m`` (an edge may cross a stroke drawn on walkable space — a door swing, a
     fire door, a stair tread — but not run over one for longer than this),
-    ``exterior_simplify_m``.
+    ``exterior_simplify_m``, ``merge_max_m`` (skeleton junctions closer than the corridor's
+    half-width are merged into one, but never ones farther apart than this: in a hall the
+    half-width is metres, and merging there makes a star of long edges through walls).
     Outside: ``outside_gap_m`` (openings of the outer contour up to this width — double
     doors, arcades, open walkways — do not let the outside in), ``crop_span_m`` (where walls
     run into the image edge no more than this apart, the plan is cropped there: the edge
@@ -133,6 +135,9 @@ class FloorplanParams(BaseModel):
     ocr_params: dict[str, Any] = Field(default_factory=dict)
     vlm: Annotated[bool, AfterValidator(_no_vlm)] = False
     vlm_params: dict[str, Any] = Field(default_factory=dict)
+    # centre lines (issue 9, graph side): skeleton junctions closer than their half-width
+    # are merged, but never farther apart than this (in a hall: no star of long edges)
+    merge_max_m: Positive = 2.0
 
     @classmethod
     def from_dict(cls, params: dict[str, Any] | None) -> FloorplanParams:

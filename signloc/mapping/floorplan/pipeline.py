@@ -221,7 +221,8 @@ def centre_lines(trav: np.ndarray, q: float, p: FloorplanParams, ppm: float,
     trav_s = A.fill_small_holes(trav, p.hole_fill_m2 * q * q)
     obst = (wall_obstacles(trav_s, walls, lines, q) if walls is not None and lines is not None
             else None)
-    sk = centreline_graph(trav_s, q, p.spur_m, p.simplify_m, p.turn_deg, obstacles=obst)
+    sk = centreline_graph(trav_s, q, p.spur_m, p.simplify_m, p.turn_deg, obstacles=obst,
+                          max_merge_m=p.merge_max_m, traced_lines=True)
     if obst is not None:  # wall-thick ones are walls to the graph too; strokes stay strokes
         trav_s &= ~(obst & walls)
     if sk.number_of_edges() == 0:

@@ -278,11 +278,12 @@ def _vertex_index(line: np.ndarray, simp: np.ndarray) -> list[int]:
 
 
 def simplify_and_split(g: nx.MultiGraph, tol_px: float, turn_deg: float,
-                       max_dev_px: float = float("inf")) -> nx.Graph:
+                       max_dev_px: float = float("inf"), traced: bool = False) -> nx.Graph:
     """Simplify polylines; turning vertices become nodes, and so do the vertices needed to
     keep each edge's chord within `max_dev_px` of its polyline (curves). Returns a simple
-    nx.Graph whose nodes have ``xy`` and ``turn`` (bool) and edges ``line`` (the traced
-    pixel line between them) and ``length``."""
+    nx.Graph whose nodes have ``xy`` and ``turn`` (bool) and edges ``line`` (with
+    `traced`, the traced pixel line between them, else its simplification) and
+    ``length``."""
     from shapely.geometry import LineString
 
     out: nx.Graph = nx.Graph()
@@ -309,7 +310,8 @@ def simplify_and_split(g: nx.MultiGraph, tol_px: float, turn_deg: float,
             a, b = ids[j], ids[j + 1]
             # the traced line, not its simplification: a wall check that splits the edge
             # follows the skeleton (through the door opening, not across its jamb)
-            piece = line[at[cuts[j]]:at[cuts[j + 1]] + 1]
+            piece = (line[at[cuts[j]]:at[cuts[j + 1]] + 1] if traced
+                     else simp[cuts[j]:cuts[j + 1] + 1])
             length = float(np.hypot(*np.diff(piece, axis=0).T).sum())
             if a == b:
                 continue
@@ -324,13 +326,16 @@ def simplify_and_split(g: nx.MultiGraph, tol_px: float, turn_deg: float,
 def centreline_graph(mask: np.ndarray, px_per_m: float, spur_m: float, simplify_m: float,
                      turn_deg: float, min_component_m: float = 3.0,
                      skeleton_px_per_m: float = 8.0, max_dev_m: float = 1.0,
-                     obstacles: np.ndarray | None = None, max_merge_m: float = 2.0) -> nx.Graph:
+                     obstacles: np.ndarray | None = None, max_merge_m: float = float("inf"),
+                     traced_lines: bool = False) -> nx.Graph:
     """The pruned, simplified centre-line graph of a traversable mask (working pixels).
 
     The skeleton is computed at `skeleton_px_per_m` (thinning costs pixels × half-width);
     coordinates are scaled back to working pixels. Edges are straight to within
     `max_dev_m` of the traced centre line (curves get nodes, straight runs none).
-    `obstacles` (walls inside `mask`, `wall_obstacles`) are taken out of it.
+    `obstacles` (walls inside `mask`, `wall_obstacles`) are taken out of it. Junctions
+    closer than their half-width, but at most `max_merge_m`, are merged. With
+    `traced_lines` an edge's ``line`` is the traced skeleton, else its simplification.
     """
     import cv2
 
@@ -358,7 +363,8 @@ def centreline_graph(mask: np.ndarray, px_per_m: float, spur_m: float, simplify_
     prune(mg, spur_m * px_per_m, min_component_px=min_component_m * px_per_m)
     merge_junctions(mg, factor=1.0, min_px=0.5 * px_per_m, max_px=max_merge_m * px_per_m)
     prune(mg, spur_m * px_per_m, min_component_px=min_component_m * px_per_m)
-    return simplify_and_split(mg, simplify_m * px_per_m, turn_deg, max_dev_m * px_per_m)
+    return simplify_and_split(mg, simplify_m * px_per_m, turn_deg, max_dev_m * px_per_m,
+                              traced_lines)
 
 
 def wall_obstacles(trav: np.ndarray, walls: np.ndarray, lines: np.ndarray, px_per_m: float,
