@@ -380,15 +380,17 @@ class FloorGraph:
 
     def _drop_redundant_crossings(self, cands: list[tuple[Any, Any]]) -> int:
         """Drop the centre-line edges of `cands` that still cross a wall after splitting (a
-        skeleton that slipped through a thin wall) wherever the graph joins their ends
-        another way; one that is the only way between them stays (a corridor is not cut).
+        skeleton that slipped through a thin wall) wherever the graph's paths join their
+        ends another way; one that is the only way between them stays (a corridor is not
+        cut).
         How many."""
         bad = [(a, b) for a, b in cands if not self._edge_ok(a, b)]
         if not bad:
             return 0
         walk: nx.Graph = nx.Graph()
+        # along paths only: a detour through a room's two doors is no corridor
         walk.add_edges_from((u, v) for u, v, d in self.graph.g.edges(data=True)
-                            if d["kind"] in ("path", "access"))
+                            if d["kind"] == "path")
         n = 0
         for a, b in bad:
             walk.remove_edge(a, b)
