@@ -15,7 +15,7 @@ import numpy as np
 from scipy import ndimage as ndi
 from shapely.geometry import MultiPolygon, Polygon
 
-from signloc.mapping.floorplan.preprocess import disk
+from signloc.mapping.floorplan.preprocess import _wide, disk
 
 
 @dataclass
@@ -218,21 +218,27 @@ def _largest(geom) -> Polygon:
 
 def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | None,
             px_per_m: float, door_width_m: float, min_area_m2: float,
-            hole_fill_m2: float, room_fill: np.ndarray | None = None) -> Segmentation:
+            hole_fill_m2: float, room_fill: np.ndarray | None = None,
+            strokes: np.ndarray | None = None, min_fill_share: float = 0.5) -> Segmentation:
     """Label the enclosed areas.
 
-    Line plans: free space of the walls closed over door openings (`door_width_m`), inside
-    the footprint (which alone decides what is outside: free space that reaches the image
-    edge is not outside by itself). Venue maps: the walkable-colour regions are
-    areas of their own (traversable); rooms are the remaining free space inside the outline.
+    Line plans: free space of the walls inside the footprint (which alone decides what is
+    outside: free space that reaches the image edge is not outside by itself), split at
+    door openings (`door_width_m`, `sealed_areas`). Venue maps: the walkable-colour regions
+    are areas of their own (traversable); rooms are the rest of the outline's free space,
+    split the same way at the openings of walls and partitions (`strokes` joined to the
+    walls: thin partitions between rooms, with their doors), kept where they are at least
+    `min_area_m2` and mostly (`min_fill_share`) a room fill (`room_fill`: a white void or a
+    shadow is no room; a blurred or JPEG fill still is).
     """
-    closed = _cv_morph(walls, "close", 0.5 * door_width_m * px_per_m)
-    free = ~closed & footprint
     min_px = min_area_m2 * px_per_m ** 2
     labels = np.zeros(walls.shape, np.int32)
     next_id = 1
     walk_ids: set[int] = set()
-    if walkable is not None:
+    seal_r = 0.5 * door_width_m * px_per_m
+    if walkable is None:
+        room_lab, next_id = sealed_areas(walls, ~walls & footprint, seal_r, 0.25 * min_px, next_id)
+    else:
         walk = _cv_morph(walkable, "open", 1.0)
         walk = fill_small_holes(walk, hole_fill_m2 * px_per_m ** 2)
         lab, n = ndi.label(walk, structure=np.ones((3, 3)))
@@ -244,36 +250,8 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
                 walk_ids.add(next_id)
                 next_id += 1
         labels = remap_w[lab]
-        free &= ~_cv_morph(walk, "dilate", 1.5)
-        if room_fill is not None:
-            # venue maps: rooms are the uniform fills (slivers of gradients opened away)
-            # (small holes filled first: JPEG ringing around strokes must not split a room;
-            # a closing would bridge rooms where their walls are drawn dashed)
-            rf = fill_small_holes(room_fill, 2.0 * px_per_m ** 2)
-            free = _cv_morph(rf & ~walls & footprint, "open", 1.0) & free
-    seal_r = 0.5 * door_width_m * px_per_m
-    if walkable is None:
-        # line plans: door openings are sealed by *dilating* the walls (a closing does not
-        # seal a gap in a thin wall), the cores labelled, then grown back to the walls
-        free = ~_cv_morph(walls, "dilate", seal_r) & footprint
-    lab, n = ndi.label(free)
-    sizes = np.bincount(lab.ravel())
-    remap = np.zeros(n + 1, np.int32)
-    core_min = min_px if walkable is not None else 0.25 * min_px
-    for i in range(1, n + 1):
-        if sizes[i] >= core_min:
-            remap[i] = next_id
-            next_id += 1
-    room_lab = remap[lab]
-    if walkable is None:
-        room_lab, next_id = _narrow_cores(room_lab, walls, footprint, seal_r, core_min, next_id)
-        room_lab = _grow(room_lab, ~walls & footprint, 1.5 * seal_r + 2.0)
-        # pixels where two areas meet (across a sealed opening) are the gaps between them
-        big = np.int32(2**30)
-        lmax = ndi.grey_dilation(room_lab, size=(3, 3))
-        lmin = ndi.grey_erosion(np.where(room_lab == 0, big, room_lab), size=(3, 3))
-        meet = (room_lab > 0) & (lmin != big) & (lmax != lmin)
-        room_lab[meet] = 0
+        room_lab, next_id = _venue_rooms(walls, footprint, walk, room_fill, strokes, px_per_m,
+                                         seal_r, min_px, min_fill_share, next_id)
     labels = np.where(labels > 0, labels, room_lab)
     gaps = ~walls & (labels == 0) & footprint
     areas = _areas_from_labels(labels, px_per_m)
@@ -286,7 +264,105 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
     return seg
 
 
-def _narrow_cores(cores: np.ndarray, walls: np.ndarray, footprint: np.ndarray, seal_r: float,
+def _venue_rooms(walls: np.ndarray, footprint: np.ndarray, walk: np.ndarray,
+                 room_fill: np.ndarray | None, strokes: np.ndarray | None, px_per_m: float,
+                 seal_r: float, min_px: float, min_fill_share: float,
+                 next_id: int, max_void_share: float = 0.5) -> tuple[np.ndarray, int]:
+    """The rooms of a venue map (see `segment`), labelled from `next_id`."""
+    free = footprint & ~_cv_morph(walk, "dilate", 1.5)
+    if room_fill is None:
+        lab, n = ndi.label(free & ~_cv_morph(walls, "close", seal_r))
+        sizes = np.bincount(lab.ravel())
+        keep = sizes >= min_px
+        keep[0] = False
+        remap = np.zeros(n + 1, np.int32)
+        remap[keep] = np.arange(next_id, next_id + int(keep.sum()))
+        return remap[lab], next_id + int(keep.sum())
+    # small holes filled first: JPEG ringing around strokes must not split a room
+    rf = fill_small_holes(room_fill, 2.0 * px_per_m ** 2)
+    barrier = walls | (strokes & ~rf) if strokes is not None else walls
+    space = free & ~barrier
+    # what is not a fill joins a room only as a thin strip (blur, JPEG noise, a light
+    # line); a wide white void or a courtyard seen through a window stays out
+    space &= ~_wide(space & ~rf, max(2.0, 0.15 * px_per_m))
+    # sealed against all that is not room space (a sliver between a wall and a void is none)
+    room_lab, _ = sealed_areas(~space, space, seal_r, 0.25 * min_px, next_id)
+    room_lab = _join_wide_openings(room_lab, space, 2.0 * seal_r)
+    n = int(room_lab.max()) + 1
+    sizes = np.bincount(room_lab.ravel(), minlength=n)
+    filled = np.bincount(room_lab[rf], minlength=n)
+    # a room is enclosed: at most `max_void_share` of its outline opens onto a void (the
+    # paper or the outside: a window niche, a sill, the lines of a courtyard drawing)
+    owner = ndi.grey_dilation(room_lab, size=(3, 3))
+    ring = (room_lab == 0) & (owner > 0) & ~_cv_morph(walk, "dilate", 3.0)
+    void = ring & ~barrier
+    open_share = np.bincount(owner[void], minlength=n) / np.maximum(
+        np.bincount(owner[ring], minlength=n), 1)
+    keep = ((sizes >= min_px) & (filled >= min_fill_share * np.maximum(sizes, 1))
+            & (open_share <= max_void_share))
+    keep[0] = False
+    remap = np.zeros(n, np.int32)
+    remap[keep] = np.arange(next_id, next_id + int(keep.sum()))
+    return remap[room_lab], next_id + int(keep.sum())
+
+
+def _join_wide_openings(labels: np.ndarray, space: np.ndarray, max_opening_px: float) -> np.ndarray:
+    """Join areas that the seal split along an opening wider than a door (`max_opening_px`:
+    a window niche off its room, a room narrowing): a door is narrower, a wider opening
+    is one space."""
+    big = np.int32(2**30)
+    lmax = ndi.grey_dilation(labels, size=(3, 3))
+    lmin = ndi.grey_erosion(np.where(labels == 0, big, labels), size=(3, 3))
+    meet = space & (labels == 0) & (lmax > 0) & (lmin != big) & (lmax != lmin)
+    if not meet.any():
+        return labels
+    pairs, counts = np.unique(np.stack([lmin[meet], lmax[meet]], axis=1), axis=0,
+                              return_counts=True)
+    wide = pairs[counts >= 2.0 * max_opening_px]  # the meeting line is about 2 px thick
+    if len(wide) == 0:
+        return labels
+    import networkx as nx
+
+    remap = np.arange(int(labels.max()) + 1, dtype=np.int32)
+    for comp in nx.connected_components(nx.Graph(wide.tolist())):
+        keep = min(comp)
+        for i in comp:
+            remap[i] = keep
+    out = remap[labels]
+    joined = meet & (remap[lmin] == remap[lmax])
+    out[joined] = remap[lmax[joined]]
+    return out
+
+
+def sealed_areas(barrier: np.ndarray, space: np.ndarray, seal_r: float, core_min: float,
+                 next_id: int) -> tuple[np.ndarray, int]:
+    """Areas of `space` split at the openings of `barrier` up to 2·`seal_r` wide.
+
+    Openings are sealed by *dilating* the barrier (a closing does not seal a gap in a thin
+    wall); the cores left (≥ `core_min` pixels) are labelled from `next_id`, cores of
+    spaces narrower than a door found again with smaller radii (`_narrow_cores`), then
+    grown back to the barrier (geodesically); pixels where two areas meet (across a sealed
+    opening) are left unlabelled: the gaps between them."""
+    free = space & ~_cv_morph(barrier, "dilate", seal_r)
+    lab, n = ndi.label(free)
+    sizes = np.bincount(lab.ravel())
+    remap = np.zeros(n + 1, np.int32)
+    for i in range(1, n + 1):
+        if sizes[i] >= core_min:
+            remap[i] = next_id
+            next_id += 1
+    room_lab = remap[lab]
+    room_lab, next_id = _narrow_cores(room_lab, barrier, space, seal_r, core_min, next_id)
+    room_lab = _grow(room_lab, space, 1.5 * seal_r + 2.0)
+    big = np.int32(2**30)
+    lmax = ndi.grey_dilation(room_lab, size=(3, 3))
+    lmin = ndi.grey_erosion(np.where(room_lab == 0, big, room_lab), size=(3, 3))
+    meet = (room_lab > 0) & (lmin != big) & (lmax != lmin)
+    room_lab[meet] = 0
+    return room_lab, next_id
+
+
+def _narrow_cores(cores: np.ndarray, barrier: np.ndarray, space: np.ndarray, seal_r: float,
                   core_min: float, next_id: int,
                   factors: tuple[float, ...] = (0.6, 0.35)) -> tuple[np.ndarray, int]:
     """Cores of spaces narrower than a door (corridors of 1.2 m, which the door seal closes
@@ -295,7 +371,7 @@ def _narrow_cores(cores: np.ndarray, walls: np.ndarray, footprint: np.ndarray, s
     reach = _cv_morph(cores > 0, "dilate", seal_r)
     for f in factors:
         r = max(2.0, f * seal_r)
-        cand = ~_cv_morph(walls, "dilate", r) & footprint & ~_cv_morph(reach, "dilate", r)
+        cand = space & ~_cv_morph(barrier, "dilate", r) & ~_cv_morph(reach, "dilate", r)
         lab, n = ndi.label(cand)
         if n == 0:
             continue

@@ -447,3 +447,16 @@ def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: 
         chosen.append(mean)
         out |= color_mask(rgb, tuple(mean), tol)
     return out & ~walkable
+
+
+def faint_strokes(rgb: np.ndarray, px_per_m: float, contrast: float = 30.0,
+                  width_m: float = 0.15) -> np.ndarray:
+    """Thin strokes lighter than the ink threshold: pixels at least `contrast` luma levels
+    darker than the lightest pixel within `width_m` (a black-hat). Light partitions of a
+    venue map (grey lines between grey rooms) are strokes; the blur and JPEG noise of a
+    fill (a few levels) are not."""
+    import cv2
+
+    luma = (rgb @ np.array([0.299, 0.587, 0.114], np.float32)).astype(np.float32)
+    k = disk(max(2.0, width_m * px_per_m)).astype(np.uint8)
+    return cv2.morphologyEx(luma, cv2.MORPH_BLACKHAT, k) >= contrast
