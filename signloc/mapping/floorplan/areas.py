@@ -219,7 +219,8 @@ def _largest(geom) -> Polygon:
 def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | None,
             px_per_m: float, door_width_m: float, min_area_m2: float,
             hole_fill_m2: float, room_fill: np.ndarray | None = None,
-            strokes: np.ndarray | None = None, min_fill_share: float = 0.5) -> Segmentation:
+            strokes: np.ndarray | None = None, faint: np.ndarray | None = None,
+            min_fill_share: float = 0.5) -> Segmentation:
     """Label the enclosed areas.
 
     Line plans: free space of the walls inside the footprint (which alone decides what is
@@ -227,7 +228,8 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
     door openings (`door_width_m`, `sealed_areas`). Venue maps: the walkable-colour regions
     are areas of their own (traversable); rooms are the rest of the outline's free space,
     split the same way at the openings of walls and partitions (`strokes` joined to the
-    walls: thin partitions between rooms, with their doors), kept where they are at least
+    walls: thin partitions between rooms, with their doors; `faint` strokes lighter than the
+    ink threshold, but not the rims of strokes drawn on a room), kept where they are at least
     `min_area_m2` and mostly (`min_fill_share`) a room fill (`room_fill`: a white void or a
     shadow is no room; a blurred or JPEG fill still is).
     """
@@ -250,7 +252,7 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
                 walk_ids.add(next_id)
                 next_id += 1
         labels = remap_w[lab]
-        room_lab, next_id = _venue_rooms(walls, footprint, walk, room_fill, strokes, px_per_m,
+        room_lab, next_id = _venue_rooms(walls, footprint, walk, room_fill, strokes, faint, px_per_m,
                                          seal_r, min_px, min_fill_share, next_id)
     labels = np.where(labels > 0, labels, room_lab)
     gaps = ~walls & (labels == 0) & footprint
@@ -265,7 +267,8 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
 
 
 def _venue_rooms(walls: np.ndarray, footprint: np.ndarray, walk: np.ndarray,
-                 room_fill: np.ndarray | None, strokes: np.ndarray | None, px_per_m: float,
+                 room_fill: np.ndarray | None, strokes: np.ndarray | None,
+                 faint: np.ndarray | None, px_per_m: float,
                  seal_r: float, min_px: float, min_fill_share: float,
                  next_id: int, max_void_share: float = 0.5) -> tuple[np.ndarray, int]:
     """The rooms of a venue map (see `segment`), labelled from `next_id`."""
@@ -280,7 +283,12 @@ def _venue_rooms(walls: np.ndarray, footprint: np.ndarray, walk: np.ndarray,
         return remap[lab], next_id + int(keep.sum())
     # small holes filled first: JPEG ringing around strokes must not split a room
     rf = fill_small_holes(room_fill, 2.0 * px_per_m ** 2)
-    barrier = walls | (strokes & ~rf) if strokes is not None else walls
+    barrier = walls | (strokes & ~rf) if strokes is not None else walls.copy()
+    if faint is not None:
+        # faint strokes part a room unless they are the rims of a stroke drawn on it
+        # (seating, furniture: `room_fill` holds those)
+        on_room = room_fill & strokes if strokes is not None else np.zeros_like(walls)
+        barrier |= faint & ~rf & ~_cv_morph(on_room, "dilate", 2.0)
     space = free & ~barrier
     # what is not a fill joins a room only as a thin strip (blur, JPEG noise, a light
     # line); a wide white void or a courtyard seen through a window stays out
@@ -306,10 +314,11 @@ def _venue_rooms(walls: np.ndarray, footprint: np.ndarray, walk: np.ndarray,
     return remap[room_lab], next_id + int(keep.sum())
 
 
-def _join_wide_openings(labels: np.ndarray, space: np.ndarray, max_opening_px: float) -> np.ndarray:
+def _join_wide_openings(labels: np.ndarray, space: np.ndarray, max_opening_px: float,
+                        open_share: float = 0.3) -> np.ndarray:
     """Join areas that the seal split along an opening wider than a door (`max_opening_px`:
-    a window niche off its room, a room narrowing): a door is narrower, a wider opening
-    is one space."""
+    a window niche off its room, a room narrowing), or along `open_share` of the smaller
+    one's outline: a door is narrower, a wider opening is one space."""
     big = np.int32(2**30)
     lmax = ndi.grey_dilation(labels, size=(3, 3))
     lmin = ndi.grey_erosion(np.where(labels == 0, big, labels), size=(3, 3))
@@ -318,7 +327,12 @@ def _join_wide_openings(labels: np.ndarray, space: np.ndarray, max_opening_px: f
         return labels
     pairs, counts = np.unique(np.stack([lmin[meet], lmax[meet]], axis=1), axis=0,
                               return_counts=True)
-    wide = pairs[counts >= 2.0 * max_opening_px]  # the meeting line is about 2 px thick
+    # the meeting line is about 2 px thick; an opening is wide for its own sake, or for
+    # the smaller area: `open_share` of its outline (pockets between furniture strokes)
+    edge = (labels > 0) & (ndi.grey_erosion(labels, size=(3, 3)) != labels)
+    perim = np.bincount(labels[edge], minlength=int(labels.max()) + 1)
+    small = np.minimum(perim[pairs[:, 0]], perim[pairs[:, 1]])
+    wide = pairs[(counts >= 2.0 * max_opening_px) | (counts >= 2.0 * open_share * small)]
     if len(wide) == 0:
         return labels
     import networkx as nx

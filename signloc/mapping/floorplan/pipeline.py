@@ -198,8 +198,7 @@ def find_areas(raster: pre.Raster, walkable: np.ndarray | None, lines: np.ndarra
         max(2.0, p.door_width_m), p.outside_gap_m, p.crop_span_m,
         None if p.footprint_px is None else np.asarray(p.footprint_px, np.float64) * raster.scale)
     seg = A.segment(walls, footprint, walkable, q, p.door_width_m, p.min_area_m2, p.hole_fill_m2,
-                    room_fill, lines if walkable is None else
-                    lines | pre.faint_strokes(raster.rgb, q))
+                    room_fill, lines, None if walkable is None else pre.faint_strokes(raster.rgb, q))
     A.classify(seg, q)
     return Areas(seg, footprint, A.traversable_mask(seg, max_gap_px=(2 * p.door_width_m * q) ** 2))
 
