@@ -10,7 +10,6 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from signloc.mapping.floorplan import areas as A
 from signloc.mapping.floorplan import preprocess as pre
 from signloc.mapping.floorplan import walls as W
 from signloc.mapping.floorplan.params import FloorplanParams
@@ -112,3 +111,17 @@ def test_voids_and_window_niches_are_no_rooms(shared_data):
     rooms = [i for i, a in seg.areas.items() if not a.traversable]
     empty = [i for i in rooms if i not in held]
     assert len(empty) <= 10, (len(empty), len(rooms))  # 11 without the void rule
+
+
+def test_label_frame_inside_a_room_does_not_split_it():
+    """A drawn label frame (a box of wall-thick strokes amid a room) encloses part of the
+    room: it is the same room, not one of its own. (A frame within a door's width of a
+    wall still splits the passage beside it off: not handled.)"""
+    img = _venue_plan()
+    img[62:68, 70:150] = WALL  # 4 m × 2 m, 1.8 m off the walls
+    img[102:108, 70:150] = WALL
+    img[62:108, 70:76] = WALL
+    img[62:108, 144:150] = WALL
+    seg = _areas(img)
+    rooms = [a for a in seg.areas.values() if not a.traversable]
+    assert len(rooms) == 2, [(a.polygon.bounds, a.area_px / 400) for a in rooms]

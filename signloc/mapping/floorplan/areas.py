@@ -255,8 +255,10 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
         room_lab, next_id = _venue_rooms(walls, footprint, walk, room_fill, strokes, faint, px_per_m,
                                          seal_r, min_px, min_fill_share, next_id)
     labels = np.where(labels > 0, labels, room_lab)
-    gaps = ~walls & (labels == 0) & footprint
     areas = _areas_from_labels(labels, px_per_m)
+    if walkable is not None and _join_enclosed(labels, areas, walk_ids):
+        areas = _areas_from_labels(labels, px_per_m)
+    gaps = ~walls & (labels == 0) & footprint
     for i in walk_ids:
         if i in areas:
             areas[i].traversable = True
@@ -264,6 +266,32 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
     seg = Segmentation(labels, gaps, areas, footprint)
     _neighbours(seg)
     return seg
+
+
+def _join_enclosed(labels: np.ndarray, areas: dict[int, Area], corridors: set[int]) -> bool:
+    """Rooms inside another room's outline (a drawn label frame, a pocket between
+    seating or furniture strokes) are part of it: relabelled in place. Whether any was."""
+    rooms = sorted((a for i, a in areas.items() if i not in corridors), key=lambda a: -a.area_px)
+    into: dict[int, int] = {}
+    for k, outer in enumerate(rooms):
+        if outer.id in into:
+            continue
+        shell = Polygon(outer.polygon.exterior)
+        x0, y0, x1, y1 = shell.bounds
+        for inner in rooms[k + 1:]:
+            if inner.id in into:
+                continue
+            b = inner.polygon.bounds
+            if (b[0] >= x0 and b[1] >= y0 and b[2] <= x1 and b[3] <= y1
+                    and shell.contains(inner.polygon.representative_point())):
+                into[inner.id] = outer.id
+    if not into:
+        return False
+    remap = np.arange(int(labels.max()) + 1, dtype=np.int32)
+    for i, o in into.items():
+        remap[i] = o
+    labels[...] = remap[labels]
+    return True
 
 
 def _venue_rooms(walls: np.ndarray, footprint: np.ndarray, walk: np.ndarray,
