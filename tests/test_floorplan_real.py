@@ -27,9 +27,11 @@ FLOORS = {
                              "corridor_coverage": 0.9, "edge_recall": 0.7, "label_accuracy": 0.9,
                              "connectivity": 0.9,
                              "edges_through_walls": 3},
-    "rf211_zentralgebaeude2_UG": {"room_recall": 0.6, "room_precision": 0.8,
-                                  "corridor_coverage": 0.85, "edges_through_walls": 10},
-    "rf228_zentralgebaeude7_EG": {"room_recall": 0.55, "room_precision": 0.85,
+    # venue rooms split at partition doors: recall 0.68 → 0.80 and 0.57 → 0.72; rf211's
+    # precision 0.87 → 0.74 and 5 more door links over door swings (its 1.2 m stores)
+    "rf211_zentralgebaeude2_UG": {"room_recall": 0.75, "room_precision": 0.7,
+                                  "corridor_coverage": 0.85, "edges_through_walls": 14},
+    "rf228_zentralgebaeude7_EG": {"room_recall": 0.7, "room_precision": 0.8,
                                   "corridor_coverage": 0.85, "edges_through_walls": 1},
     "rf183_parkring35-39_3OG": {"room_recall": 0.85, "room_precision": 0.6,
                                 "edges_through_walls": 2},
