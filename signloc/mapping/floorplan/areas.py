@@ -294,6 +294,23 @@ def _join_enclosed(labels: np.ndarray, areas: dict[int, Area], corridors: set[in
     return True
 
 
+def _partitions(thin: np.ndarray, door_px: float, compact: float = 0.3) -> np.ndarray:
+    """The thin strokes that part rooms: all but small, compact pieces (extent up to two
+    door widths `door_px`, bounding box at least `compact` as wide as long) — a door's
+    swing and leaf, a symbol — which a partition (long, or straight) is not. (A short
+    partition drawn at an angle has a compact box too: it is taken for a symbol.)"""
+    import cv2
+
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(thin.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return thin
+    w = stats[:, cv2.CC_STAT_WIDTH].astype(np.float64)
+    h = stats[:, cv2.CC_STAT_HEIGHT].astype(np.float64)
+    symbol = (np.hypot(w, h) <= 2.0 * door_px) & (np.minimum(w, h) >= compact * np.maximum(w, h))
+    symbol[0] = False
+    return thin & ~symbol[lab]
+
+
 def _venue_rooms(walls: np.ndarray, footprint: np.ndarray, walk: np.ndarray,
                  room_fill: np.ndarray | None, strokes: np.ndarray | None,
                  faint: np.ndarray | None, px_per_m: float,
@@ -311,12 +328,13 @@ def _venue_rooms(walls: np.ndarray, footprint: np.ndarray, walk: np.ndarray,
         return remap[lab], next_id + int(keep.sum())
     # small holes filled first: JPEG ringing around strokes must not split a room
     rf = fill_small_holes(room_fill, 2.0 * px_per_m ** 2)
-    barrier = walls | (strokes & ~rf) if strokes is not None else walls.copy()
+    thin = strokes & ~rf if strokes is not None else np.zeros_like(walls)
     if faint is not None:
         # faint strokes part a room unless they are the rims of a stroke drawn on it
         # (seating, furniture: `room_fill` holds those)
         on_room = room_fill & strokes if strokes is not None else np.zeros_like(walls)
-        barrier |= faint & ~rf & ~_cv_morph(on_room, "dilate", 2.0)
+        thin |= faint & ~rf & ~_cv_morph(on_room, "dilate", 2.0)
+    barrier = walls | _partitions(thin & ~walls, 2.0 * seal_r)
     space = free & ~barrier
     # what is not a fill joins a room only as a thin strip (blur, JPEG noise, a light
     # line); a wide white void or a courtyard seen through a window stays out
