@@ -403,15 +403,8 @@ def sealed_areas(barrier: np.ndarray, space: np.ndarray, seal_r: float, core_min
     spaces narrower than a door found again with smaller radii (`_narrow_cores`), then
     grown back to the barrier (geodesically); pixels where two areas meet (across a sealed
     opening) are left unlabelled: the gaps between them."""
-    free = space & ~_cv_morph(barrier, "dilate", seal_r)
-    lab, n = ndi.label(free)
-    sizes = np.bincount(lab.ravel())
-    remap = np.zeros(n + 1, np.int32)
-    for i in range(1, n + 1):
-        if sizes[i] >= core_min:
-            remap[i] = next_id
-            next_id += 1
-    room_lab = remap[lab]
+    room_lab, next_id = _label_cores(space & ~_cv_morph(barrier, "dilate", seal_r), core_min,
+                                     next_id)
     room_lab, next_id = _narrow_cores(room_lab, barrier, space, seal_r, core_min, next_id)
     room_lab = _grow(room_lab, space, 1.5 * seal_r + 2.0)
     big = np.int32(2**30)
@@ -420,6 +413,17 @@ def sealed_areas(barrier: np.ndarray, space: np.ndarray, seal_r: float, core_min
     meet = (room_lab > 0) & (lmin != big) & (lmax != lmin)
     room_lab[meet] = 0
     return room_lab, next_id
+
+
+def _label_cores(mask: np.ndarray, core_min: float, next_id: int) -> tuple[np.ndarray, int]:
+    """The components of `mask` of at least `core_min` pixels, labelled from `next_id`."""
+    lab, n = ndi.label(mask)
+    sizes = np.bincount(lab.ravel(), minlength=n + 1)
+    keep = sizes >= core_min
+    keep[0] = False
+    remap = np.zeros(n + 1, np.int32)
+    remap[keep] = np.arange(next_id, next_id + int(keep.sum()), dtype=np.int32)
+    return remap[lab], next_id + int(keep.sum())
 
 
 def _narrow_cores(cores: np.ndarray, barrier: np.ndarray, space: np.ndarray, seal_r: float,
@@ -432,16 +436,7 @@ def _narrow_cores(cores: np.ndarray, barrier: np.ndarray, space: np.ndarray, sea
     for f in factors:
         r = max(2.0, f * seal_r)
         cand = space & ~_cv_morph(barrier, "dilate", r) & ~_cv_morph(reach, "dilate", r)
-        lab, n = ndi.label(cand)
-        if n == 0:
-            continue
-        sizes = np.bincount(lab.ravel())
-        remap = np.zeros(n + 1, np.int32)
-        for i in range(1, n + 1):
-            if sizes[i] >= core_min:
-                remap[i] = next_id
-                next_id += 1
-        new = remap[lab]
+        new, next_id = _label_cores(cand, core_min, next_id)
         cores = np.where(cores > 0, cores, new)
         reach |= _cv_morph(new > 0, "dilate", r)
     return cores, next_id
