@@ -18,7 +18,7 @@ from shapely.ops import nearest_points, unary_union
 from signloc.graph.model import NavGraph
 from signloc.mapping.floorplan import areas as A
 from signloc.mapping.floorplan import portals as P
-from signloc.mapping.floorplan.graph_build import FloorGraph, Frame
+from signloc.mapping.floorplan.graph_build import FloorGraph, Frame, segment_clear
 
 if TYPE_CHECKING:
     from signloc.mapping.floorplan.pipeline import FloorplanParams
@@ -59,7 +59,8 @@ def build_graph(pieces: FloorPieces, frame: Frame, p: FloorplanParams) -> tuple[
     fg.add_centrelines(pieces.centrelines)
     places = _add_places(fg, pieces, p)
     dropped = _add_doors(fg, pieces, places, p)
-    _add_room_doors(fg, pieces.seg, places.place_of, places.rooms_px, frame, frame.px_per_m)
+    _add_room_doors(fg, pieces.seg, places.place_of, places.rooms_px, frame, frame.px_per_m,
+                    drawn=drawn, run_m=p.stroke_run_m)
     # stairs drawn inside traversable space (venue maps): places of their own
     for poly in pieces.stairs:
         if any(poly.intersection(pieces.seg.areas[i].polygon).area > 0.3 * poly.area
@@ -151,7 +152,8 @@ def _add_doors(fg: FloorGraph, pieces: FloorPieces, places: _Places,
 
 def _add_room_doors(fg: FloorGraph, seg: A.Segmentation, place_of: dict[int, Any],
                     rooms_px: dict[int, tuple[float, float]], frame: Frame, q: float,
-                    min_opening_m: float = 0.4) -> int:
+                    min_opening_m: float = 0.4, drawn: np.ndarray | None = None,
+                    run_m: float = 0.2) -> int:
     """Doors between two rooms (an office reached through another, a stair core off a
     lobby): the gap joining exactly two rooms and no traversable area becomes a portal
     with access edges to both (each straight and inside its room). Returns how many."""
@@ -163,6 +165,9 @@ def _add_room_doors(fg: FloorGraph, seg: A.Segmentation, place_of: dict[int, Any
             continue
         door = (float(cc.mean()), float(rr.mean()))
         if not all(_inside_room(seg.areas[i].polygon, rooms_px[i], door, q) for i in ids):
+            continue
+        if drawn is not None and not all(  # nor over a partition drawn between them
+                segment_clear(None, rooms_px[i], door, 0.5 * q, drawn, run_m * q, 0.5) for i in ids):
             continue
         xy = frame.xy(np.array([door]))[0]
         pid = fg.add_node(fg.new_id("d"), "portal", (float(xy[0]), float(xy[1])), category="door",
