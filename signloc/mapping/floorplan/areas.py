@@ -294,11 +294,12 @@ def _join_enclosed(labels: np.ndarray, areas: dict[int, Area], corridors: set[in
     return True
 
 
-def _partitions(thin: np.ndarray, door_px: float, compact: float = 0.3) -> np.ndarray:
+def _partitions(thin: np.ndarray, door_px: float, compact: float = 0.3,
+                straight: float = 0.04) -> np.ndarray:
     """The thin strokes that part rooms: all but small, compact pieces (extent up to two
     door widths `door_px`, bounding box at least `compact` as wide as long) — a door's
-    swing and leaf, a symbol — which a partition (long, or straight) is not. (A short
-    partition drawn at an angle has a compact box too: it is taken for a symbol.)"""
+    swing and leaf, a symbol — which a partition (long, or straight: its pixels spread
+    across their main axis less than `straight` of its extent) is not."""
     import cv2
 
     n, lab, stats, _ = cv2.connectedComponentsWithStats(thin.astype(np.uint8), connectivity=8)
@@ -308,6 +309,13 @@ def _partitions(thin: np.ndarray, door_px: float, compact: float = 0.3) -> np.nd
     h = stats[:, cv2.CC_STAT_HEIGHT].astype(np.float64)
     symbol = (np.hypot(w, h) <= 2.0 * door_px) & (np.minimum(w, h) >= compact * np.maximum(w, h))
     symbol[0] = False
+    for i in np.flatnonzero(symbol):  # a short straight partition drawn at an angle is none
+        x, y = stats[i, cv2.CC_STAT_LEFT], stats[i, cv2.CC_STAT_TOP]
+        rr, cc = np.nonzero(lab[y:y + int(h[i]), x:x + int(w[i])] == i)
+        pts = np.c_[cc, rr].astype(np.float64)
+        if len(pts) >= 3:  # spread across its main axis: a line has little, an arc much
+            across = np.linalg.eigvalsh(np.cov(pts.T))[0] ** 0.5
+            symbol[i] = across >= straight * np.hypot(w[i], h[i])
     return thin & ~symbol[lab]
 
 
