@@ -15,7 +15,7 @@ import numpy as np
 from scipy import ndimage as ndi
 from shapely.geometry import MultiPolygon, Polygon
 
-from signloc.mapping.floorplan.preprocess import disk
+from signloc.mapping.floorplan.preprocess import _wide, disk
 
 
 @dataclass
@@ -218,21 +218,29 @@ def _largest(geom) -> Polygon:
 
 def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | None,
             px_per_m: float, door_width_m: float, min_area_m2: float,
-            hole_fill_m2: float, room_fill: np.ndarray | None = None) -> Segmentation:
+            hole_fill_m2: float, room_fill: np.ndarray | None = None,
+            strokes: np.ndarray | None = None, faint: np.ndarray | None = None,
+            min_fill_share: float = 0.5) -> Segmentation:
     """Label the enclosed areas.
 
-    Line plans: free space of the walls closed over door openings (`door_width_m`), inside
-    the footprint (which alone decides what is outside: free space that reaches the image
-    edge is not outside by itself). Venue maps: the walkable-colour regions are
-    areas of their own (traversable); rooms are the remaining free space inside the outline.
+    Line plans: free space of the walls inside the footprint (which alone decides what is
+    outside: free space that reaches the image edge is not outside by itself), split at
+    door openings (`door_width_m`, `sealed_areas`). Venue maps: the walkable-colour regions
+    are areas of their own (traversable); rooms are the rest of the outline's free space,
+    split the same way at the openings of walls and partitions (`strokes` joined to the
+    walls: thin partitions between rooms, with their doors; `faint` strokes lighter than the
+    ink threshold, but not the rims of strokes drawn on a room), kept where they are at least
+    `min_area_m2` and mostly (`min_fill_share`) a room fill (`room_fill`: a white void or a
+    shadow is no room; a blurred or JPEG fill still is).
     """
-    closed = _cv_morph(walls, "close", 0.5 * door_width_m * px_per_m)
-    free = ~closed & footprint
     min_px = min_area_m2 * px_per_m ** 2
     labels = np.zeros(walls.shape, np.int32)
     next_id = 1
     walk_ids: set[int] = set()
-    if walkable is not None:
+    seal_r = 0.5 * door_width_m * px_per_m
+    if walkable is None:
+        room_lab, next_id = sealed_areas(walls, ~walls & footprint, seal_r, 0.25 * min_px, next_id)
+    else:
         walk = _cv_morph(walkable, "open", 1.0)
         walk = fill_small_holes(walk, hole_fill_m2 * px_per_m ** 2)
         lab, n = ndi.label(walk, structure=np.ones((3, 3)))
@@ -244,39 +252,13 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
                 walk_ids.add(next_id)
                 next_id += 1
         labels = remap_w[lab]
-        free &= ~_cv_morph(walk, "dilate", 1.5)
-        if room_fill is not None:
-            # venue maps: rooms are the uniform fills (slivers of gradients opened away)
-            # (small holes filled first: JPEG ringing around strokes must not split a room;
-            # a closing would bridge rooms where their walls are drawn dashed)
-            rf = fill_small_holes(room_fill, 2.0 * px_per_m ** 2)
-            free = _cv_morph(rf & ~walls & footprint, "open", 1.0) & free
-    seal_r = 0.5 * door_width_m * px_per_m
-    if walkable is None:
-        # line plans: door openings are sealed by *dilating* the walls (a closing does not
-        # seal a gap in a thin wall), the cores labelled, then grown back to the walls
-        free = ~_cv_morph(walls, "dilate", seal_r) & footprint
-    lab, n = ndi.label(free)
-    sizes = np.bincount(lab.ravel())
-    remap = np.zeros(n + 1, np.int32)
-    core_min = min_px if walkable is not None else 0.25 * min_px
-    for i in range(1, n + 1):
-        if sizes[i] >= core_min:
-            remap[i] = next_id
-            next_id += 1
-    room_lab = remap[lab]
-    if walkable is None:
-        room_lab, next_id = _narrow_cores(room_lab, walls, footprint, seal_r, core_min, next_id)
-        room_lab = _grow(room_lab, ~walls & footprint, 1.5 * seal_r + 2.0)
-        # pixels where two areas meet (across a sealed opening) are the gaps between them
-        big = np.int32(2**30)
-        lmax = ndi.grey_dilation(room_lab, size=(3, 3))
-        lmin = ndi.grey_erosion(np.where(room_lab == 0, big, room_lab), size=(3, 3))
-        meet = (room_lab > 0) & (lmin != big) & (lmax != lmin)
-        room_lab[meet] = 0
+        room_lab, next_id = _venue_rooms(walls, footprint, walk, room_fill, strokes, faint, px_per_m,
+                                         seal_r, min_px, min_fill_share, next_id)
     labels = np.where(labels > 0, labels, room_lab)
-    gaps = ~walls & (labels == 0) & footprint
     areas = _areas_from_labels(labels, px_per_m)
+    if walkable is not None and _join_enclosed(labels, areas, walk_ids):
+        areas = _areas_from_labels(labels, px_per_m)
+    gaps = ~walls & (labels == 0) & footprint
     for i in walk_ids:
         if i in areas:
             areas[i].traversable = True
@@ -286,7 +268,173 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
     return seg
 
 
-def _narrow_cores(cores: np.ndarray, walls: np.ndarray, footprint: np.ndarray, seal_r: float,
+def _join_enclosed(labels: np.ndarray, areas: dict[int, Area], corridors: set[int]) -> bool:
+    """Rooms inside another room's outline (a drawn label frame, a pocket between
+    seating or furniture strokes) are part of it: relabelled in place. Whether any was."""
+    rooms = sorted((a for i, a in areas.items() if i not in corridors), key=lambda a: -a.area_px)
+    into: dict[int, int] = {}
+    for k, outer in enumerate(rooms):
+        if outer.id in into:
+            continue
+        shell = Polygon(outer.polygon.exterior)
+        x0, y0, x1, y1 = shell.bounds
+        for inner in rooms[k + 1:]:
+            if inner.id in into:
+                continue
+            b = inner.polygon.bounds
+            if (b[0] >= x0 and b[1] >= y0 and b[2] <= x1 and b[3] <= y1
+                    and shell.contains(inner.polygon.representative_point())):
+                into[inner.id] = outer.id
+    if not into:
+        return False
+    remap = np.arange(int(labels.max()) + 1, dtype=np.int32)
+    for i, o in into.items():
+        remap[i] = o
+    labels[...] = remap[labels]
+    return True
+
+
+def _partitions(thin: np.ndarray, door_px: float, compact: float = 0.3,
+                straight: float = 0.04) -> np.ndarray:
+    """The thin strokes that part rooms: all but small, compact pieces (extent up to two
+    door widths `door_px`, bounding box at least `compact` as wide as long) — a door's
+    swing and leaf, a symbol — which a partition (long, or straight: its pixels spread
+    across their main axis less than `straight` of its extent) is not."""
+    import cv2
+
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(thin.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return thin
+    w = stats[:, cv2.CC_STAT_WIDTH].astype(np.float64)
+    h = stats[:, cv2.CC_STAT_HEIGHT].astype(np.float64)
+    symbol = (np.hypot(w, h) <= 2.0 * door_px) & (np.minimum(w, h) >= compact * np.maximum(w, h))
+    symbol[0] = False
+    for i in np.flatnonzero(symbol):  # a short straight partition drawn at an angle is none
+        x, y = stats[i, cv2.CC_STAT_LEFT], stats[i, cv2.CC_STAT_TOP]
+        rr, cc = np.nonzero(lab[y:y + int(h[i]), x:x + int(w[i])] == i)
+        pts = np.c_[cc, rr].astype(np.float64)
+        if len(pts) >= 3:  # spread across its main axis: a line has little, an arc much
+            across = np.linalg.eigvalsh(np.cov(pts.T))[0] ** 0.5
+            symbol[i] = across >= straight * np.hypot(w[i], h[i])
+    return thin & ~symbol[lab]
+
+
+def _venue_rooms(walls: np.ndarray, footprint: np.ndarray, walk: np.ndarray,
+                 room_fill: np.ndarray | None, strokes: np.ndarray | None,
+                 faint: np.ndarray | None, px_per_m: float,
+                 seal_r: float, min_px: float, min_fill_share: float,
+                 next_id: int, max_void_share: float = 0.5) -> tuple[np.ndarray, int]:
+    """The rooms of a venue map (see `segment`), labelled from `next_id`."""
+    free = footprint & ~_cv_morph(walk, "dilate", 1.5)
+    if room_fill is None:
+        lab, n = ndi.label(free & ~_cv_morph(walls, "close", seal_r))
+        sizes = np.bincount(lab.ravel())
+        keep = sizes >= min_px
+        keep[0] = False
+        remap = np.zeros(n + 1, np.int32)
+        remap[keep] = np.arange(next_id, next_id + int(keep.sum()))
+        return remap[lab], next_id + int(keep.sum())
+    # small holes filled first: JPEG ringing around strokes must not split a room
+    rf = fill_small_holes(room_fill, 2.0 * px_per_m ** 2)
+    thin = strokes & ~rf if strokes is not None else np.zeros_like(walls)
+    if faint is not None:
+        # faint strokes part a room unless they are the rims of a stroke drawn on it
+        # (seating, furniture: `room_fill` holds those)
+        on_room = room_fill & strokes if strokes is not None else np.zeros_like(walls)
+        thin |= faint & ~rf & ~_cv_morph(on_room, "dilate", 2.0)
+    barrier = walls | _partitions(thin & ~walls, 2.0 * seal_r)
+    space = free & ~barrier
+    # what is not a fill joins a room only as a thin strip (blur, JPEG noise, a light
+    # line); a wide white void or a courtyard seen through a window stays out
+    space &= ~_wide(space & ~rf, max(2.0, 0.15 * px_per_m))
+    # sealed against all that is not room space (a sliver between a wall and a void is none)
+    room_lab, _ = sealed_areas(~space, space, seal_r, 0.25 * min_px, next_id)
+    room_lab = _join_wide_openings(room_lab, space, 2.0 * seal_r)
+    n = int(room_lab.max()) + 1
+    sizes = np.bincount(room_lab.ravel(), minlength=n)
+    filled = np.bincount(room_lab[rf], minlength=n)
+    # a room is enclosed: at most `max_void_share` of its outline opens onto a void (the
+    # paper or the outside: a window niche, a sill, the lines of a courtyard drawing)
+    owner = ndi.grey_dilation(room_lab, size=(3, 3))
+    ring = (room_lab == 0) & (owner > 0) & ~_cv_morph(walk, "dilate", 3.0)
+    void = ring & ~barrier
+    open_share = np.bincount(owner[void], minlength=n) / np.maximum(
+        np.bincount(owner[ring], minlength=n), 1)
+    keep = ((sizes >= min_px) & (filled >= min_fill_share * np.maximum(sizes, 1))
+            & (open_share <= max_void_share))
+    keep[0] = False
+    remap = np.zeros(n, np.int32)
+    remap[keep] = np.arange(next_id, next_id + int(keep.sum()))
+    return remap[room_lab], next_id + int(keep.sum())
+
+
+def _join_wide_openings(labels: np.ndarray, space: np.ndarray, max_opening_px: float,
+                        open_share: float = 0.3) -> np.ndarray:
+    """Join areas that the seal split along an opening wider than a door (`max_opening_px`:
+    a window niche off its room, a room narrowing), or along `open_share` of the smaller
+    one's outline: a door is narrower, a wider opening is one space."""
+    big = np.int32(2**30)
+    lmax = ndi.grey_dilation(labels, size=(3, 3))
+    lmin = ndi.grey_erosion(np.where(labels == 0, big, labels), size=(3, 3))
+    meet = space & (labels == 0) & (lmax > 0) & (lmin != big) & (lmax != lmin)
+    if not meet.any():
+        return labels
+    pairs, counts = np.unique(np.stack([lmin[meet], lmax[meet]], axis=1), axis=0,
+                              return_counts=True)
+    # the meeting line is about 2 px thick; an opening is wide for its own sake, or for
+    # the smaller area: `open_share` of its outline (pockets between furniture strokes)
+    edge = (labels > 0) & (ndi.grey_erosion(labels, size=(3, 3)) != labels)
+    perim = np.bincount(labels[edge], minlength=int(labels.max()) + 1)
+    small = np.minimum(perim[pairs[:, 0]], perim[pairs[:, 1]])
+    wide = pairs[(counts >= 2.0 * max_opening_px) | (counts >= 2.0 * open_share * small)]
+    if len(wide) == 0:
+        return labels
+    import networkx as nx
+
+    remap = np.arange(int(labels.max()) + 1, dtype=np.int32)
+    for comp in nx.connected_components(nx.Graph(wide.tolist())):
+        keep = min(comp)
+        for i in comp:
+            remap[i] = keep
+    out = remap[labels]
+    joined = meet & (remap[lmin] == remap[lmax])
+    out[joined] = remap[lmax[joined]]
+    return out
+
+
+def sealed_areas(barrier: np.ndarray, space: np.ndarray, seal_r: float, core_min: float,
+                 next_id: int) -> tuple[np.ndarray, int]:
+    """Areas of `space` split at the openings of `barrier` up to 2·`seal_r` wide.
+
+    Openings are sealed by *dilating* the barrier (a closing does not seal a gap in a thin
+    wall); the cores left (≥ `core_min` pixels) are labelled from `next_id`, cores of
+    spaces narrower than a door found again with smaller radii (`_narrow_cores`), then
+    grown back to the barrier (geodesically); pixels where two areas meet (across a sealed
+    opening) are left unlabelled: the gaps between them."""
+    room_lab, next_id = _label_cores(space & ~_cv_morph(barrier, "dilate", seal_r), core_min,
+                                     next_id)
+    room_lab, next_id = _narrow_cores(room_lab, barrier, space, seal_r, core_min, next_id)
+    room_lab = _grow(room_lab, space, 1.5 * seal_r + 2.0)
+    big = np.int32(2**30)
+    lmax = ndi.grey_dilation(room_lab, size=(3, 3))
+    lmin = ndi.grey_erosion(np.where(room_lab == 0, big, room_lab), size=(3, 3))
+    meet = (room_lab > 0) & (lmin != big) & (lmax != lmin)
+    room_lab[meet] = 0
+    return room_lab, next_id
+
+
+def _label_cores(mask: np.ndarray, core_min: float, next_id: int) -> tuple[np.ndarray, int]:
+    """The components of `mask` of at least `core_min` pixels, labelled from `next_id`."""
+    lab, n = ndi.label(mask)
+    sizes = np.bincount(lab.ravel(), minlength=n + 1)
+    keep = sizes >= core_min
+    keep[0] = False
+    remap = np.zeros(n + 1, np.int32)
+    remap[keep] = np.arange(next_id, next_id + int(keep.sum()), dtype=np.int32)
+    return remap[lab], next_id + int(keep.sum())
+
+
+def _narrow_cores(cores: np.ndarray, barrier: np.ndarray, space: np.ndarray, seal_r: float,
                   core_min: float, next_id: int,
                   factors: tuple[float, ...] = (0.6, 0.35)) -> tuple[np.ndarray, int]:
     """Cores of spaces narrower than a door (corridors of 1.2 m, which the door seal closes
@@ -295,17 +443,8 @@ def _narrow_cores(cores: np.ndarray, walls: np.ndarray, footprint: np.ndarray, s
     reach = _cv_morph(cores > 0, "dilate", seal_r)
     for f in factors:
         r = max(2.0, f * seal_r)
-        cand = ~_cv_morph(walls, "dilate", r) & footprint & ~_cv_morph(reach, "dilate", r)
-        lab, n = ndi.label(cand)
-        if n == 0:
-            continue
-        sizes = np.bincount(lab.ravel())
-        remap = np.zeros(n + 1, np.int32)
-        for i in range(1, n + 1):
-            if sizes[i] >= core_min:
-                remap[i] = next_id
-                next_id += 1
-        new = remap[lab]
+        cand = space & ~_cv_morph(barrier, "dilate", r) & ~_cv_morph(reach, "dilate", r)
+        new, next_id = _label_cores(cand, core_min, next_id)
         cores = np.where(cores > 0, cores, new)
         reach |= _cv_morph(new > 0, "dilate", r)
     return cores, next_id
