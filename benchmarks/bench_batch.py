@@ -15,15 +15,14 @@ The machine's ceiling is measured beside it: the same frames in 1 vs 2 plain pro
 Dask, one thread each) and two one-thread kernels (600×600 float32 matmul; an interpreter
 loop) in 1 vs 2 processes; ``dask_efficiency_vs_plain`` = Dask's speed-up / the plain one.
 
-Measured 2026-12-15 on the 2-vCPU KVM development machine shared with ~6 sessions (load
-7-11, Linux autogroup on: one session gets one share however many processes it runs), 60
-frames: 1 worker 1.59 s/frame, 2 workers 1.90 s/frame (0.84x); plain processes 0.93x,
-matmul kernel 0.98x, Python kernel 0.92x — two processes got no more CPU than one there, so
-Dask reached 0.90 of what the machine allowed, and the 1.8x target cannot be shown on it.
-Thread CPU per frame 0.58 s alone, 0.83 s with both workers busy. Each worker built one
-pipeline and fetched no input. Worker event-loop CPU per task: 0.19-0.22 s with Dask's
-default worker settings, 0.02 s with `QUIET_WORKERS` (2 workers 165 s vs 124 s in one run).
-No-op tasks: 6.3 ms each on the 2-worker cluster (target <= 20 ms), 0.001 ms in-process.
+Measured 2026-12-15 on the quiet 2-vCPU KVM development machine (load 0.6-1.7), 120 frames,
+units alone: 1 worker 0.529 s/frame, 2 workers 0.284 s/frame: 1.86x (cluster start included
+1.73x); task thread CPU 0.520 s in-process, 0.535 s on the workers. Before the workers went
+without Dask's MALLOC_TRIM_THRESHOLD_ (runner.QUIET_WORKERS) their task CPU was 0.655 s
+(1.56x); plain processes (no Dask) gave 1.95x, the matmul kernel 1.96x. No-op tasks 3.9 ms
+each on the 2-worker cluster (target <= 20 ms), 0.001 ms in-process. On a shared machine
+(load 7-11, Linux autogroup: one session gets one share) the same run showed 0.84x: wall
+times there measure the share, not the runner.
 """
 
 from __future__ import annotations
@@ -153,6 +152,7 @@ def _in_procs(target: Any, args: list[tuple], cpu_per: int = 1) -> tuple[float, 
 
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")  # as the Dask nanny sets for its workers
+    os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)  # an earlier nanny's; workers go without it
     ctx = mp.get_context("spawn")
     start, out = ctx.Barrier(len(args) + 1), ctx.Queue()
     procs = [ctx.Process(target=target, args=(*a, start, out)) for a in args]

@@ -385,11 +385,15 @@ def test_local_cluster_workers_run_one_thread_and_poll_less(cluster):
         import cv2
 
         return (cv2.getNumThreads(), dask.config.get("distributed.worker.profile.enabled"),
-                dask.config.get("distributed.admin.tick.interval"), os.environ["OMP_NUM_THREADS"])
+                dask.config.get("distributed.admin.tick.interval"), os.environ["OMP_NUM_THREADS"],
+                os.environ.get("MALLOC_TRIM_THRESHOLD_"))
 
+    # the `cluster` fixture's nannies (Dask's defaults) left MALLOC_TRIM_THRESHOLD_ in this
+    # process's environment: the local cluster's workers must not inherit it
+    assert os.environ.get("MALLOC_TRIM_THRESHOLD_") == "65536"
     with dask.config.set({"distributed.admin.tick.interval": "50ms"}):  # the user's own setting
         with Batch(2, quiet=True) as b:
             mine = set(b.client.run(state).values())
-    assert mine == {(1, False, "50ms", "1")}
+    assert mine == {(1, False, "50ms", "1", None)}
     with Batch(scheduler=cluster, quiet=True) as b:  # a running cluster gets the one-thread plugin
         assert {v[0] for v in b.client.run(state).values()} == {1}

@@ -30,8 +30,12 @@ _LOCAL_KEYS = itertools.count()
 #: Dask settings of the local cluster's workers where the user has not set them (their
 #: defaults poll every 10-100 ms: the statistical profiler and the monitors cost a worker
 #: ~0.2 s of CPU per 0.9 s task on a loaded 2-core machine; benchmarks/bench_batch.py).
-#: ``DASK_*`` variables or Dask config files set them back.
+#: ``DASK_*`` variables or Dask config files set them back. Dask's nanny also starts workers
+#: with ``MALLOC_TRIM_THRESHOLD_=65536``, which pins glibc's mmap threshold at 128 KiB: every
+#: image-sized array is then mapped and unmapped afresh, +15-25 % CPU per OCR frame; the
+#: workers get glibc's own (adaptive) setting instead.
 QUIET_WORKERS: dict[str, Any] = {
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "1s",
     "distributed.admin.system-monitor.interval": "2s",
@@ -140,6 +144,8 @@ class Batch:
         from distributed import Client, LocalCluster
 
         settings = _unset(QUIET_WORKERS) if self.quiet_workers else {}
+        if _TRIM in settings:
+            _drop_inherited_trim()
         with dask.config.set(settings):  # the workers' config is taken from here now
             self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
                                          processes=True, dashboard_address="127.0.0.1:0",
@@ -177,6 +183,21 @@ class Batch:
             if out.error is not None:
                 raise SignlocError(f"item {out.key} failed: {out.error}")
             yield out.value
+
+
+_TRIM = "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_"
+
+
+def _drop_inherited_trim() -> None:
+    """Forget a ``MALLOC_TRIM_THRESHOLD_`` that an earlier Dask nanny in this process wrote
+    into its environment (nannies set their workers' variables there before spawning), so
+    that new workers do not inherit it; a value other than Dask's own is the user's: kept."""
+    import dask
+
+    shipped = dask.config.get(_TRIM.rsplit(".", 1)[0], {},
+                              config=dask.config.merge(*dask.config.defaults))
+    if os.environ.get("MALLOC_TRIM_THRESHOLD_") == str(shipped.get("MALLOC_TRIM_THRESHOLD_")):
+        del os.environ["MALLOC_TRIM_THRESHOLD_"]
 
 
 def _unset(settings: dict[str, Any]) -> dict[str, Any]:
