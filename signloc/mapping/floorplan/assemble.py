@@ -167,7 +167,8 @@ def _add_room_doors(fg: FloorGraph, seg: A.Segmentation, place_of: dict[int, Any
         if not all(_inside_room(seg.areas[i].polygon, rooms_px[i], door, q) for i in ids):
             continue
         if drawn is not None and not all(  # nor over a partition drawn between them
-                segment_clear(None, rooms_px[i], door, 0.5 * q, drawn, run_m * q, 0.5) for i in ids):
+                segment_clear(None, np.asarray(rooms_px[i]), np.asarray(door), 0.5 * q, drawn,
+                              run_m * q, 0.5) for i in ids):
             continue
         xy = frame.xy(np.array([door]))[0]
         pid = fg.add_node(fg.new_id("d"), "portal", (float(xy[0]), float(xy[1])), category="door",
