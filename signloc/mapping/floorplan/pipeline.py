@@ -139,13 +139,15 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
     with clock("skeleton"):
         trav, sk = centre_lines(areas.traversable, q, p, scale.px_per_m, path, walls, lines)
     with clock("symbols"):
-        stairs, doors = find_symbols(raster, walk, lines, areas, p)
+        stairs, textured, doors = find_symbols(raster, walk, lines, areas, p)
     with clock("graph"):
         frame = Frame(q, float(p.north_deg), (float(p.origin[0]), float(p.origin[1])), float(p.z))
         graph, dropped = build_graph(
-            FloorPieces(areas.seg, sk, lines, walls, trav, texts, stairs, doors), frame, p)
+            FloorPieces(areas.seg, sk, lines, walls, trav, texts, stairs, doors, textured),
+            frame, p)
         _add_meta(graph, scale, walk, p, path, dropped)
-    return Extraction(graph, raster, walls, lines, walk.mask, walk.color, areas.seg, trav, stairs,
+    return Extraction(graph, raster, walls, lines, walk.mask, walk.color, areas.seg, trav,
+                      stairs + textured,
                       texts, frame, clock.t)
 
 
@@ -234,15 +236,17 @@ def centre_lines(trav: np.ndarray, q: float, p: FloorplanParams, ppm: float,
 
 
 def find_symbols(raster: pre.Raster, walk: W.Walkable, lines: np.ndarray, areas: Areas,
-                 p: FloorplanParams) -> tuple[list[Polygon], list[P.Door]]:
-    """Stair flights (hatching; textured stairs on a venue map) and doors."""
+                 p: FloorplanParams) -> tuple[list[Polygon], list[Polygon], list[P.Door]]:
+    """Stair flights by their hatching, textured stairs (a venue map's, drawn in the
+    walkable colour) and doors."""
     q = raster.px_per_m
     stairs: list[Polygon] = []
+    textured: list[Polygon] = []
     if p.stairs:
         stairs = P.find_stairs(lines, q, p.stair_min_lines, allowed=areas.footprint)
         if walk.color is not None:
-            stairs += P.find_texture_stairs(P.mixed_walkable_mask(raster.rgb, walk.color), q)
-    return stairs, P.find_doors(areas.seg, q, p.wall_max_thickness_m)
+            textured = P.find_texture_stairs(P.mixed_walkable_mask(raster.rgb, walk.color), q)
+    return stairs, textured, P.find_doors(areas.seg, q, p.wall_max_thickness_m)
 
 
 def _add_meta(graph: NavGraph, scale: Scale, walk: W.Walkable, p: FloorplanParams,
