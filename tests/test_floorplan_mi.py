@@ -92,19 +92,19 @@ def test_stairs_found_in_the_stair_cores(mi):
         assert any(abs(x - c) < 150 and y < 420 for x, y in stairs), c
     for c in BOTTOM[:3]:
         assert any(abs(x - c) < 200 and y > 1900 for x, y in stairs), c
+    # the textured cores' hulls spill into the small grey rooms beside them: those stay
+    # rooms (they used to become stairs places, each behind its own door)
+    rooms = [_px(g, n) for n in g.nodes("place") if g.node(n).get("category") == "stairs"
+             and g.node(n).get("detected") != "hatching"]
+    assert rooms == [], rooms
     # stairs places are reachable: a portal with a path into the corridor graph. Links are
-    # straight and wall-free (issue 9), so bench blocks in the hall read as stairs, behind
-    # other benches, stay unlinked: at most four such, none in a finger's stair core
-    # (directly, or through the lobby room they open onto)
+    # straight and wall-free (issue 9); a core whose lobby is an island of centre lines is
+    # joined through the linked room beside it instead
     reach = nx.Graph([(u, v) for u, v, d in g.g.edges(data=True) if d["kind"] in ("path", "access")])
     main = next(c for c in nx.connected_components(reach) if _main_component(g) <= c)
     unreached = [_px(g, n) for n in g.nodes("place")
                  if g.node(n).get("category") == "stairs" and n not in main]
-    assert len(unreached) <= 4, unreached
-    for c in TOP:  # the real stair cores at the fingers' far ends are all reached
-        assert not any(abs(x - c) < 150 and y < 420 for x, y in unreached), c
-    for c in BOTTOM[:3]:
-        assert not any(abs(x - c) < 200 and y > 1900 for x, y in unreached), c
+    assert unreached == [], unreached
 
 
 def test_graph_is_metric_and_attributed(mi):
