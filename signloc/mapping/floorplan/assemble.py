@@ -172,7 +172,8 @@ def _add_room_doors(fg: FloorGraph, seg: A.Segmentation, place_of: dict[int, Any
         if not all(_inside_room(seg.areas[i].polygon, rooms_px[i], door, q) for i in ids):
             continue
         if drawn is not None and not all(  # nor over a partition drawn between them
-                segment_clear(None, rooms_px[i], door, 0.5 * q, drawn, run_m * q, 0.5) for i in ids):
+                segment_clear(None, np.asarray(rooms_px[i]), np.asarray(door), 0.5 * q, drawn, run_m * q,
+                              0.5) for i in ids):
             continue
         xy = frame.xy(np.array([door]))[0]
         pid = fg.add_node(fg.new_id("d"), "portal", (float(xy[0]), float(xy[1])), category="door",
@@ -323,9 +324,9 @@ def _stairs_hub(fg: FloorGraph, frame: Frame, poly: Polygon, p: FloorplanParams,
     pts = np.array([ring.interpolate(k / n, normalized=True).coords[0] for k in range(n)])
     wpts = frame.xy(pts)
     near = [fg.nearest_point((float(x), float(y))) for x, y in wpts]
-    if near[0] is None:
+    if any(q is None for q in near):  # no centre line at all
         return None
-    dist = np.array([math.dist(a, b) for a, b in zip(wpts, near, strict=True)])
+    dist = np.array([math.dist(a, b or a) for a, b in zip(wpts, near, strict=True)])
     open_ = np.ones(len(pts), bool)
     if seg is not None:
         h, w = seg.labels.shape
