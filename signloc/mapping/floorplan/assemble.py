@@ -7,11 +7,13 @@ walkable edge is checked against the plan's barriers (`FloorGraph.drop_wall_cros
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import networkx as nx
 import numpy as np
+from shapely import contains_xy
 from shapely.geometry import LineString, Point, Polygon
 from shapely.ops import nearest_points, unary_union
 
@@ -34,8 +36,11 @@ class FloorPieces:
     walls: np.ndarray
     traversable: np.ndarray  # small holes filled: the space the centre lines run in
     texts: list
-    stairs: list[Polygon]
+    stairs: list[Polygon]  # by their hatching
     doors: list[P.Door]
+    # stairs drawn in the walkable colour (a venue map's textured flights): in walkable
+    # space by how they are drawn, never a room's hatching
+    textured_stairs: list[Polygon] = field(default_factory=list)
 
 
 @dataclass
@@ -62,7 +67,7 @@ def build_graph(pieces: FloorPieces, frame: Frame, p: FloorplanParams) -> tuple[
     _add_room_doors(fg, pieces.seg, places.place_of, places.rooms_px, frame, frame.px_per_m,
                     drawn=drawn, run_m=p.stroke_run_m)
     # stairs drawn inside traversable space (venue maps): places of their own
-    for poly in pieces.stairs:
+    for poly in pieces.stairs + pieces.textured_stairs:
         if any(poly.intersection(pieces.seg.areas[i].polygon).area > 0.3 * poly.area
                for i in places.stair_areas):
             continue
@@ -167,8 +172,8 @@ def _add_room_doors(fg: FloorGraph, seg: A.Segmentation, place_of: dict[int, Any
         if not all(_inside_room(seg.areas[i].polygon, rooms_px[i], door, q) for i in ids):
             continue
         if drawn is not None and not all(  # nor over a partition drawn between them
-                segment_clear(None, np.asarray(rooms_px[i]), np.asarray(door), 0.5 * q, drawn,
-                              run_m * q, 0.5) for i in ids):
+                segment_clear(None, np.asarray(rooms_px[i]), np.asarray(door), 0.5 * q, drawn, run_m * q,
+                              0.5) for i in ids):
             continue
         xy = frame.xy(np.array([door]))[0]
         pid = fg.add_node(fg.new_id("d"), "portal", (float(xy[0]), float(xy[1])), category="door",
@@ -250,53 +255,133 @@ def _stairs_in_areas(seg: A.Segmentation, stairs: list[Polygon]) -> dict[int, Po
 def _add_open_stairs(fg: FloorGraph, frame: Frame, poly: Polygon, p: FloorplanParams,
                      seg: A.Segmentation | None = None,
                      place_of: dict[int, Any] | None = None) -> None:
-    """A stair flight drawn in open space: a stairs place and its portal, linked to the
-    centre line it sees, else through the room it opens onto (a lift lobby)."""
+    """A stair flight drawn in open space: a stairs place and its portal, linked to a
+    centre line it sees from its outline or through the room it opens onto (a lift lobby),
+    whichever joins the larger part of the corridor network (a stair core's own lobby can
+    be an island of centre lines); on a tie, the centre line when the flight stands in
+    traversable space."""
     wpoly = frame.geom(poly)
     c = wpoly.centroid
     place = fg.add_place((c.x, c.y), wpoly.simplify(0.1), "Stairs", "stairs", detected="hatching")
-    if _stairs_via_room(fg, frame, poly, place, seg, place_of):
-        return
-    near = fg.nearest_point((c.x, c.y))
-    if near is None:
-        return
-    # the portal on the flight's edge facing the centre line (the treads are no wall to
-    # the stairs' own access edge), then a wall-free link from there
-    near_pt = Point(near)
-    q = near_pt if wpoly.contains(near_pt) else nearest_points(wpoly.exterior, near_pt)[0]
-    hub = fg.attach((q.x, q.y), p.snap_m)
-    if hub is None:
-        return
-    pid = fg.add_node(fg.new_id("d"), "portal", (q.x, q.y), category="stairs")
-    fg.graph.add_edge(place, pid, "access")
-    fg.graph.add_edge(pid, place, "access")
-    fg.graph.add_path(pid, hub)
+    reach = _reach_sizes(fg)
+    line = _stairs_hub(fg, frame, poly, p, seg, reach)
+    room = _stairs_room(fg, poly, seg, place_of, reach) if seg is not None and place_of else None
+    in_open = seg is None or _in_traversable(seg, poly)
+    if room is not None and (line is None or room[1] > line[2]
+                             or (room[1] == line[2] and not in_open)):
+        assert seg is not None and place_of is not None
+        a, b = nearest_points(poly, seg.areas[room[0]].polygon)
+        xy = frame.xy(np.array([[(a.x + b.x) / 2, (a.y + b.y) / 2]]))[0]
+        pid = fg.add_node(fg.new_id("d"), "portal", (float(xy[0]), float(xy[1])),
+                          category="stairs")
+        for n in (place, place_of[room[0]]):
+            fg.graph.add_edge(n, pid, "access")
+            fg.graph.add_edge(pid, n, "access")
+    elif line is not None:
+        hub, xy, _ = line
+        pid = fg.add_node(fg.new_id("d"), "portal", xy, category="stairs")
+        fg.graph.add_edge(place, pid, "access")
+        fg.graph.add_edge(pid, place, "access")
+        fg.graph.add_path(pid, hub)
 
 
-def _stairs_via_room(fg: FloorGraph, frame: Frame, poly: Polygon, place: Any,
-                     seg: A.Segmentation | None, place_of: dict[int, Any] | None,
-                     reach_m: float = 0.5) -> bool:
-    """Join a stairs place to the room (not a corridor) it adjoins most, when that room is
-    reachable itself: a portal on their common edge with access edges to both."""
-    if seg is None or not place_of:
+def _reach_sizes(fg: FloorGraph) -> dict[Any, int]:
+    """Centre-line node → the size of its part of the path network."""
+    g = nx.Graph((u, v) for u, v, d in fg.graph.g.edges(data=True) if d["kind"] == "path")
+    return {n: len(c) for c in nx.connected_components(g) for n in c}
+
+
+def _hub_size(fg: FloorGraph, hub: Any, reach: dict[Any, int]) -> int:
+    """`_reach_sizes` of `hub`, or of the ends of the edge it was split from."""
+    if hub in reach:
+        return reach[hub]
+    return max((reach.get(v, 0) for _, v, d in fg.graph.g.out_edges(hub, data=True)
+                if d["kind"] == "path"), default=0)
+
+
+def _in_traversable(seg: A.Segmentation, poly: Polygon) -> bool:
+    """Whether most of the areas' pixels under `poly` (pixels) are traversable ones."""
+    x0, y0 = (max(0, int(v)) for v in poly.bounds[:2])
+    x1, y1 = (int(np.ceil(v)) + 1 for v in poly.bounds[2:])
+    sub = seg.labels[y0:y1, x0:x1]
+    rr, cc = np.nonzero(sub)
+    labs = sub[rr, cc][contains_xy(poly, cc + x0, rr + y0)]
+    if labs.size == 0:
         return False
-    grown = poly.buffer(reach_m * frame.px_per_m)
-    cands = sorted(((grown.intersection(seg.areas[i].polygon).area, i) for i in place_of
-                    if not seg.areas[i].traversable and seg.areas[i].polygon.intersects(grown)),
-                   reverse=True)
-    # the room must be reached itself (it has a door); else try the centre line
-    best = next((i for area, i in cands if area > 0 and any(
-        d["kind"] == "access" for _, _, d in fg.graph.g.out_edges(place_of[i], data=True))), None)
-    if best is None:
-        return False
-    room = place_of[best]
-    a, b = nearest_points(poly, seg.areas[best].polygon)
-    xy = frame.xy(np.array([[(a.x + b.x) / 2, (a.y + b.y) / 2]]))[0]
-    pid = fg.add_node(fg.new_id("d"), "portal", (float(xy[0]), float(xy[1])), category="stairs")
-    for n in (place, room):
-        fg.graph.add_edge(n, pid, "access")
-        fg.graph.add_edge(pid, n, "access")
-    return True
+    lut = np.zeros(int(seg.labels.max()) + 1, bool)
+    lut[[i for i, a in seg.areas.items() if a.traversable]] = True
+    return bool(lut[labs].mean() > 0.5)
+
+
+def _stairs_hub(fg: FloorGraph, frame: Frame, poly: Polygon, p: FloorplanParams,
+                seg: A.Segmentation | None, reach: dict[Any, int], step_m: float = 0.5,
+                tries: int = 8) -> tuple[Any, tuple[float, float], int] | None:
+    """A centre-line node with a straight, wall-free link from a point of the flight's
+    outline (where it meets traversable space, nearest a centre line first): (node, the
+    point, `_hub_size`), the largest part of `tries` points; None if none."""
+    ring = poly.exterior
+    n = max(4, int(ring.length / (step_m * frame.px_per_m)))
+    pts = np.array([ring.interpolate(k / n, normalized=True).coords[0] for k in range(n)])
+    wpts = frame.xy(pts)
+    near = [fg.nearest_point((float(x), float(y))) for x, y in wpts]
+    if any(q is None for q in near):  # no centre line at all
+        return None
+    dist = np.array([math.dist(a, b or a) for a, b in zip(wpts, near, strict=True)])
+    open_ = np.ones(len(pts), bool)
+    if seg is not None:
+        h, w = seg.labels.shape
+        lab = seg.labels[np.clip(pts[:, 1].round().astype(int), 0, h - 1),
+                         np.clip(pts[:, 0].round().astype(int), 0, w - 1)]
+        open_ = np.isin(lab, [i for i, a in seg.areas.items() if a.traversable])
+    best = None
+    biggest = max(reach.values(), default=0)
+    for k in np.lexsort((dist, ~open_))[:tries]:
+        xy = (float(wpts[k, 0]), float(wpts[k, 1]))
+        hub = fg.attach(xy, p.snap_m)
+        if hub is None:
+            continue
+        size = _hub_size(fg, hub, reach)
+        if best is None or size > best[2]:
+            best = (hub, xy, size)
+        if size >= biggest:
+            break
+    return best
+
+
+def _stairs_room(fg: FloorGraph, poly: Polygon, seg: A.Segmentation,
+                 place_of: dict[int, Any], reach: dict[Any, int], reach_m: float = 0.5
+                 ) -> tuple[int, int] | None:
+    """The room (not a corridor) adjoining the flight that is linked to the largest part
+    of the centre lines itself (`_linked_size`; ties: the one it adjoins most): (area id,
+    that size); None if none is linked."""
+    grown = poly.buffer(reach_m * fg.frame.px_per_m)
+    cands = [(_linked_size(fg, place_of[i], reach), grown.intersection(seg.areas[i].polygon).area, i)
+             for i in place_of
+             if not seg.areas[i].traversable and seg.areas[i].polygon.intersects(grown)]
+    size, area, i = max(cands, default=(0, 0.0, -1))
+    return (i, size) if size > 0 and area > 0 else None
+
+
+def _linked_size(fg: FloorGraph, place: Any, reach: dict[Any, int], depth: int = 3) -> int:
+    """The largest `_hub_size` among the centre-line links of the portals of a place, or
+    of the rooms its room-room doors lead to (up to `depth` rooms on); 0: none."""
+    g = fg.graph.g
+    best, seen, front = 0, {place}, [place]
+    for _ in range(depth):
+        nxt = []
+        for n in front:
+            for _, v, d in g.out_edges(n, data=True):
+                if d["kind"] != "access" or v in seen:
+                    continue
+                seen.add(v)
+                for _, w, e in g.out_edges(v, data=True):
+                    if e["kind"] == "path":
+                        best = max(best, _hub_size(fg, w, reach))
+                    elif e["kind"] == "access" and w not in seen:
+                        seen.add(w)
+                        nxt.append(w)
+        front = nxt
+    return best
 
 
 def _exterior(seg: A.Segmentation, frame: Frame, tol_m: float):
