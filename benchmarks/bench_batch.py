@@ -15,8 +15,9 @@ The machine's ceiling is measured beside it: the same frames in 1 vs 2 plain pro
 Dask, one thread each) and two one-thread kernels (600×600 float32 matmul; an interpreter
 loop) in 1 vs 2 processes; ``dask_efficiency_vs_plain`` = Dask's speed-up / the plain one.
 
-Measured 2026-12-15 on the quiet 2-vCPU KVM development machine (load 0.6-1.7), 120 frames,
-units alone: 1 worker 0.529 s/frame, 2 workers 0.284 s/frame: 1.86x (cluster start included
+Measured 2026-12-15 on the quiet 2-vCPU KVM development machine (load 0.5-1.9), 200 frames,
+units alone: 1 worker 119.1 s, 2 workers 60.6 s: 1.96x (cluster start included 1.84x), task
+thread CPU 0.575 / 0.580 s. 120 frames, units alone: 1 worker 0.529 s/frame, 2 workers 0.284 s/frame: 1.86x (cluster start included
 1.73x); task thread CPU 0.520 s in-process, 0.535 s on the workers. Before the workers went
 without Dask's MALLOC_TRIM_THRESHOLD_ (runner.QUIET_WORKERS) their task CPU was 0.655 s
 (1.56x); plain processes (no Dask) gave 1.95x, the matmul kernel 1.96x. No-op tasks 3.9 ms
