@@ -377,6 +377,29 @@ def test_localize_sequences_refuses_a_folder_of_another_setup(sequences, tmp_pat
     assert (out / "seq_000.jsonl").read_text() == kept
 
 
+def test_localize_sequences_restart_starts_over_with_the_new_setup(sequences, tmp_path, capsys):
+    out, fresh = tmp_path / "res", tmp_path / "fresh"
+    assert main(["localize", "--sequences", str(sequences), "--out", str(out), "--seed", "1"]) == 2
+    (out / "notes.txt").write_text("mine")
+    seed1 = {p.name: p.read_text() for p in out.glob("*.jsonl")}
+    assert main(["localize", "--sequences", str(sequences), "--out", str(out), "--seed", "2"]) == 2
+    assert "rerun with --restart" in capsys.readouterr().err
+    assert main(["localize", "--sequences", str(sequences), "--out", str(out), "--seed", "2",
+                 "--restart"]) == 2  # the malformed sequence still counts
+    assert main(["localize", "--sequences", str(sequences), "--out", str(fresh), "--seed", "2"]) == 2
+    names = sorted(p.name for p in fresh.glob("*.jsonl"))
+    assert names and names == sorted(p.name for p in out.glob("*.jsonl"))
+    assert all((out / n).read_text() == (fresh / n).read_text() for n in names)
+    assert any(seed1[n] != (fresh / n).read_text() for n in names)  # the seed does matter
+    assert (out / "notes.txt").read_text() == "mine"  # only the sequences' results go
+    capsys.readouterr()
+    assert main(["localize", "--sequence", str(sequences / names[0]), "--out",
+                 str(tmp_path / "one.jsonl"), "--restart"]) == 2
+    assert "--restart is for --sequences" in capsys.readouterr().err
+    assert main(["eval", "--sequences", str(sequences), "--results", str(out), "--restart"]) == 2
+    assert "--restart is for --localize" in capsys.readouterr().err
+
+
 @pytest.mark.slow
 def test_local_cluster_workers_run_one_thread_and_poll_less(cluster):
     import dask

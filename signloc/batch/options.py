@@ -21,10 +21,11 @@ def add_batch_options(p: argparse.ArgumentParser, progress: bool = True) -> None
                        help="no progress bar (it goes to stderr, and only when that is a terminal)")
 
 
-def add_restart_option(p: argparse.ArgumentParser) -> None:
+def add_restart_option(p: argparse.ArgumentParser, out: str = "--out") -> None:
     p.add_argument("--restart", action="store_true",
-                   help="discard what --out holds and start over (a rerun otherwise resumes it, "
-                   "and refuses an --out made with another config, parser, graph or folder)")
+                   help=f"discard what {out} holds and start over (a rerun otherwise resumes "
+                   f"it, and refuses an {out} made with another config, parser, graph or "
+                   "folder)")
 
 
 def batch_from_args(args: argparse.Namespace) -> Batch:

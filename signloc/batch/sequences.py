@@ -35,8 +35,11 @@ def list_sequences(folder: str | Path) -> list[Path]:
 
 
 def localize_folder(batch: Any, graph: Any, config: Any, sequences: str | Path,
-                    out: str | Path, particles: int | None = None, seed: int = 0) -> SequenceBatch:
-    """Localize every ``*.jsonl`` of `sequences` into ``out/NAME.jsonl`` on `batch`."""
+                    out: str | Path, particles: int | None = None, seed: int = 0,
+                    restart: bool = False) -> SequenceBatch:
+    """Localize every ``*.jsonl`` of `sequences` into ``out/NAME.jsonl`` on `batch`; with
+    `restart`, the results of those sequences (and the folder's run record) are removed
+    first, so that nothing is resumed."""
     from signloc.atomic import ensure_dir
     from signloc.batch.runner import Unit, run_units
     from signloc.batch.tasks import LocalizeInputs, localize_sequence
@@ -44,6 +47,9 @@ def localize_folder(batch: Any, graph: Any, config: Any, sequences: str | Path,
 
     res = SequenceBatch(list_sequences(sequences))
     outdir = ensure_dir(out, what="results folder")
+    if restart:
+        for p in [outdir / RUN_RECORD, *(outdir / f.name for f in res.files)]:
+            p.unlink(missing_ok=True)
     stale = _check_run(outdir, graph, config, sequences, particles, seed, res.files)
     done = {f.name for f in res.files if (outdir / f.name).is_file()} - stale
     todo = [f for f in res.files if f.name not in done]
@@ -82,4 +88,4 @@ def _check_run(outdir: Path, graph: Any, config: Any, sequences: str | Path,
         record.unlink(missing_ok=True)  # no result to mix with: a fresh start
     return check_and_record(record, made_by, {f.name: stamp(f) for f in files},
                             what=outdir, refuse_unrecorded=False,
-                            hint="use another --out, or delete its result files to recompute them")
+                            hint="rerun with --restart to start over, or use another results folder")

@@ -14,7 +14,7 @@ from signloc.cli.common import add_config_options
 
 
 def add_parser(sub) -> None:
-    from signloc.batch.options import add_batch_options
+    from signloc.batch.options import add_batch_options, add_restart_option
 
     p = sub.add_parser("eval", help="evaluate localization results against ground truth")
     p.add_argument("--sequences", required=True, help="folder of sequence .jsonl files (with gt)")
@@ -27,6 +27,7 @@ def add_parser(sub) -> None:
     g.add_argument("--particles", type=int, help="number of particles for --localize")
     g.add_argument("--seed", type=int, default=0, help="seed of every sequence's filter")
     add_config_options(g)
+    add_restart_option(g, "--results")
     add_batch_options(p)
     p.set_defaults(func=cmd_eval)
 
@@ -36,6 +37,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from signloc.batch.options import report_failures
     from signloc.eval.localization import evaluate_dirs, format_table, scores_json
 
+    if args.restart and not args.localize:
+        from signloc.errors import SignlocError
+
+        raise SignlocError("--restart is for --localize (it discards the results it made)")
     if args.json:
         check_writable(args.json, what="metrics")
     failed: list[tuple[str, str]] = []
@@ -65,4 +70,4 @@ def _localize(args: argparse.Namespace):
     graph = load_graph(args.graph)
     with batch_from_args(args) as batch:
         return localize_folder(batch, graph, config, args.sequences, args.results,
-                               particles=args.particles, seed=args.seed)
+                               particles=args.particles, seed=args.seed, restart=args.restart)

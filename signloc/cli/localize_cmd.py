@@ -25,10 +25,11 @@ def add_parser(sub) -> None:
     p.add_argument("--particles-out", metavar="FILE.jsonl",
                    help="also write per-event particle summaries (for `signloc view`)")
     from signloc.bags.options import add_bag_options
-    from signloc.batch.options import add_batch_options
+    from signloc.batch.options import add_batch_options, add_restart_option
 
     add_bag_options(p)
     add_batch_options(p)
+    add_restart_option(p, "--out (with --sequences)")
     p.set_defaults(func=cmd_localize)
 
 
@@ -73,7 +74,7 @@ def localize_sequences_args(args: argparse.Namespace, graph, config) -> int:
         raise SignlocError("--particles-out is for one --sequence, not --sequences")
     with batch_from_args(args) as batch:
         res = localize_folder(batch, graph, config, args.sequences, args.out,
-                              particles=args.particles, seed=args.seed)
+                              particles=args.particles, seed=args.seed, restart=args.restart)
     print(f"wrote {len(res.localized)} result files to {args.out}"
           + (f"; {len(res.skipped)} sequences already had one" if res.skipped else ""))
     return report_failures(res.failed, len(res.files), "sequences")
@@ -84,6 +85,8 @@ def cmd_localize(args: argparse.Namespace) -> int:
 
     if args.particles is not None and args.particles < 1:
         raise SignlocError("--particles must be at least 1")
+    if args.restart and not args.sequences:
+        raise SignlocError("--restart is for --sequences (one --sequence is always written afresh)")
     config = config_from_args(args)
     graph = load_graph(args.graph)
     if args.bag:
