@@ -563,13 +563,18 @@ def classify(seg: Segmentation, px_per_m: float, min_thinness: float = 3.0,
             best.category = "hall"
 
 
+def traversable_lut(seg: Segmentation) -> np.ndarray:
+    """Label → whether its area is traversable (index it with `seg.labels` or a part of it)."""
+    lut = np.zeros(int(seg.labels.max()) + 1, bool)
+    lut[[i for i, a in seg.areas.items() if a.traversable]] = True
+    return lut
+
+
 def traversable_mask(seg: Segmentation, max_gap_px: float = float("inf")) -> np.ndarray:
     """Union of the traversable areas and the (small) gaps that join two of them."""
-    ids = np.array(sorted(i for i, a in seg.areas.items() if a.traversable), np.int32)
-    if len(ids) == 0:
+    lut = traversable_lut(seg)
+    if not lut.any():
         return np.zeros(seg.labels.shape, bool)
-    lut = np.zeros(int(seg.labels.max()) + 1, bool)
-    lut[ids] = True
     mask = lut[seg.labels]
     for touched, (rr, cc) in gap_contacts(seg):
         if int(lut[touched].sum()) >= 2 and len(rr) <= max_gap_px:

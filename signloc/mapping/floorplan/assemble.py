@@ -279,10 +279,7 @@ def _add_open_stairs(fg: FloorGraph, frame: Frame, poly: Polygon, p: FloorplanPa
             fg.graph.add_edge(pid, n, "access")
     elif line is not None:
         hub, xy, _ = line
-        pid = fg.add_node(fg.new_id("d"), "portal", xy, category="stairs")
-        fg.graph.add_edge(place, pid, "access")
-        fg.graph.add_edge(pid, place, "access")
-        fg.graph.add_path(pid, hub)
+        fg.add_portal(place, xy, "stairs", p.snap_m, hub=hub)
 
 
 def _reach_sizes(fg: FloorGraph) -> dict[Any, int]:
@@ -308,9 +305,7 @@ def _in_traversable(seg: A.Segmentation, poly: Polygon) -> bool:
     labs = sub[rr, cc][contains_xy(poly, cc + x0, rr + y0)]
     if labs.size == 0:
         return False
-    lut = np.zeros(int(seg.labels.max()) + 1, bool)
-    lut[[i for i, a in seg.areas.items() if a.traversable]] = True
-    return bool(lut[labs].mean() > 0.5)
+    return bool(A.traversable_lut(seg)[labs].mean() > 0.5)
 
 
 def _stairs_hub(fg: FloorGraph, frame: Frame, poly: Polygon, p: FloorplanParams,
@@ -332,7 +327,7 @@ def _stairs_hub(fg: FloorGraph, frame: Frame, poly: Polygon, p: FloorplanParams,
         h, w = seg.labels.shape
         lab = seg.labels[np.clip(pts[:, 1].round().astype(int), 0, h - 1),
                          np.clip(pts[:, 0].round().astype(int), 0, w - 1)]
-        open_ = np.isin(lab, [i for i, a in seg.areas.items() if a.traversable])
+        open_ = A.traversable_lut(seg)[lab]
     best = None
     biggest = max(reach.values(), default=0)
     for k in np.lexsort((dist, ~open_))[:tries]:

@@ -296,12 +296,14 @@ class FloorGraph:
         return self.add_node(nid, "place", xy, label=label, category=category, polygon=wkt, **attrs)
 
     def add_portal(self, place: Any, xy: tuple[float, float], category: str, snap_m: float,
-                   **attrs: Any) -> Any:
-        """A portal at `xy`: access edges with `place` (both ways), a path to the corridor."""
+                   hub: Any = None, **attrs: Any) -> Any:
+        """A portal at `xy`: access edges with `place` (both ways), a path to the corridor
+        (to `hub` when the caller has attached it already)."""
         pid = self.add_node(self.new_id("d"), "portal", xy, category=category, **attrs)
         self.graph.add_edge(place, pid, "access")
         self.graph.add_edge(pid, place, "access")
-        hub = self.attach(xy, snap_m)
+        if hub is None:
+            hub = self.attach(xy, snap_m)
         if hub is not None:
             self.graph.add_path(pid, hub)
         return pid

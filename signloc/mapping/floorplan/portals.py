@@ -18,7 +18,7 @@ from scipy import ndimage as ndi
 from shapely.geometry import MultiPoint, Polygon
 from shapely.ops import nearest_points
 
-from signloc.mapping.floorplan.areas import Segmentation
+from signloc.mapping.floorplan.areas import Segmentation, traversable_lut
 
 
 @dataclass
@@ -39,9 +39,7 @@ def find_doors(seg: Segmentation, px_per_m: float, wall_max_thickness_m: float,
     doors: list[Door] = []
     have: set[int] = set()
     reach = 2.5  # a door gap touches both sides; farther would reach through walls
-    lut = np.zeros(int(seg.labels.max()) + 1, bool)
-    lut[list(trav)] = True
-    is_cor = lut[seg.labels]
+    is_cor = traversable_lut(seg)[seg.labels]
     is_room = (seg.labels > 0) & ~is_cor
     if trav and is_room.any():
         d_cor = cv2.distanceTransform((~is_cor).astype(np.uint8), cv2.DIST_L2, 5)
