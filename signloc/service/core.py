@@ -107,7 +107,6 @@ class Service:
                 self._restore(sid)
         freeze_heap()
 
-
     def _restore(self, sid: str) -> None:
         assert self.store is not None
         try:
@@ -136,13 +135,18 @@ class Service:
     def save(self, s: Session) -> None:
         """Snapshot a session now, on this thread (creation, restore, shutdown)."""
         if self.store is not None:
-            meta, arrays = snapshot(s)
             if self._stopped:  # the snapshot thread is done: nothing else writes any more
-                self.store.save(s.id, meta, arrays)
+                self.store.save(s.id, *snapshot(s))
                 return
             # behind the snapshots in flight, so none of theirs lands after this one
-            self._writer.submit(self.store.write_snapshot, s.id, meta, arrays).result()
+            self._write_snapshot(s).result()
             self.store.reset_journal(s.id)
+
+    def _write_snapshot(self, s: Session) -> Future:
+        """The session's state copied now, its file written by the snapshot thread."""
+        assert self.store is not None
+        meta, arrays = snapshot(s)
+        return self._writer.submit(self.store.write_snapshot, s.id, meta, arrays)
 
     def save_later(self, s: Session) -> None:
         """Snapshot a session off the event loop: the state is copied and the journal sealed
@@ -151,11 +155,10 @@ class Service:
         meanwhile is skipped (the journal covers the events until the next one)."""
         if self.store is None or s.id in self._saving:
             return
-        store, loop = self.store, asyncio.get_running_loop()
-        meta, arrays = snapshot(s)
-        sealed = store.seal_journal(s.id)
+        loop = asyncio.get_running_loop()
+        sealed = self.store.seal_journal(s.id)  # no event is journaled in between: no await
         self._saving.add(s.id)
-        job = self._writer.submit(store.write_snapshot, s.id, meta, arrays)
+        job = self._write_snapshot(s)
 
         def done(f: Future) -> None:
             with contextlib.suppress(RuntimeError):  # the loop is closed: the service stopped
@@ -198,8 +201,7 @@ class Service:
         self._creating.add(s.id)
         try:
             if self.store is not None:
-                meta, arrays = snapshot(s)
-                await asyncio.wrap_future(self._writer.submit(self.store.write_snapshot, s.id, meta, arrays))
+                await asyncio.wrap_future(self._write_snapshot(s))
                 self.store.reset_journal(s.id)
         finally:
             self._creating.discard(s.id)
