@@ -38,8 +38,7 @@ def localize_folder(batch: Any, graph: Any, config: Any, sequences: str | Path,
                     out: str | Path, particles: int | None = None, seed: int = 0,
                     restart: bool = False) -> SequenceBatch:
     """Localize every ``*.jsonl`` of `sequences` into ``out/NAME.jsonl`` on `batch`; with
-    `restart`, the results of those sequences (and the folder's run record) are removed
-    first, so that nothing is resumed."""
+    `restart`, the results of those sequences are removed first, so that nothing is resumed."""
     from signloc.atomic import ensure_dir
     from signloc.batch.runner import Unit, run_units
     from signloc.batch.tasks import LocalizeInputs, localize_sequence
@@ -47,9 +46,9 @@ def localize_folder(batch: Any, graph: Any, config: Any, sequences: str | Path,
 
     res = SequenceBatch(list_sequences(sequences))
     outdir = ensure_dir(out, what="results folder")
-    if restart:
-        for p in [outdir / RUN_RECORD, *(outdir / f.name for f in res.files)]:
-            p.unlink(missing_ok=True)
+    if restart:  # with no result left, `_check_run` drops the run record too
+        for f in res.files:
+            (outdir / f.name).unlink(missing_ok=True)
     stale = _check_run(outdir, graph, config, sequences, particles, seed, res.files)
     done = {f.name for f in res.files if (outdir / f.name).is_file()} - stale
     todo = [f for f in res.files if f.name not in done]
