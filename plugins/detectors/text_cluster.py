@@ -120,12 +120,13 @@ class TextClusterDetector:
             win = cv2.resize(win, None, fx=f, fy=f, interpolation=cv2.INTER_CUBIC)
         win = win.astype(np.float32)
         h *= f
+        ox, oy = int(wx0 * f), int(wy0 * f)  # the window's corner in enlarged pixels
         samples = []
         rects = []
         for t in group:
             bx0, by0, bx1, by1 = (int(round(v)) for v in np.asarray(t.bbox) * f)
-            bx0, by0 = max(bx0 - int(wx0 * f), 0), max(by0 - int(wy0 * f), 0)
-            bx1, by1 = min(bx1 - int(wx0 * f), win.shape[1]), min(by1 - int(wy0 * f), win.shape[0])
+            bx0, by0 = max(bx0 - ox, 0), max(by0 - oy, 0)
+            bx1, by1 = min(bx1 - ox, win.shape[1]), min(by1 - oy, win.shape[0])
             rects.append((bx0, by0, bx1, by1))
             if bx1 - bx0 >= 2 and by1 - by0 >= 2:
                 samples.append(win[by0:by1, bx0:bx1].reshape(-1, 3))
@@ -157,7 +158,6 @@ class TextClusterDetector:
                 continue
             region = cv2.morphologyEx((labels == key).astype(np.uint8), cv2.MORPH_CLOSE, np.ones((k, k), np.uint8))
             ys, xs = np.nonzero(region)
-            ox, oy = int(wx0 * f), int(wy0 * f)
             px0, py0 = min(mx0, (xs.min() + ox) / f), min(my0, (ys.min() + oy) / f)
             px1, py1 = max(mx1, (xs.max() + 1 + ox) / f), max(my1, (ys.max() + 1 + oy) / f)
             inside = same[int(py0 * f - oy):int(py1 * f - oy), int(px0 * f - ox):int(px1 * f - ox)]
