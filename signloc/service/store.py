@@ -48,10 +48,13 @@ class Store:
 
     def segments(self, sid: str) -> list[Path]:
         """The sealed journal segments of a session, oldest first."""
+        return [p for _, p in self._numbered_segments(sid)]
+
+    def _numbered_segments(self, sid: str) -> list[tuple[int, Path]]:
         pat = re.compile(re.escape(sid) + r"\.journal\.(\d+)\.jsonl")
         found = [(int(m.group(1)), p) for p in self.root.glob(f"{glob.escape(sid)}.journal.*.jsonl")
                  if (m := pat.fullmatch(p.name))]
-        return [p for _, p in sorted(found)]
+        return sorted(found)
 
     def save(self, sid: str, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
         """Write the snapshot, then start an empty journal (nothing may be journaled
@@ -81,8 +84,8 @@ class Store:
         cur = self.journal_path(sid)
         if cur.exists() and cur.stat().st_size:
             if sid not in self._sealed:
-                old = self.segments(sid)
-                self._sealed[sid] = int(old[-1].name.split(".")[-2]) if old else 0
+                old = self._numbered_segments(sid)
+                self._sealed[sid] = old[-1][0] if old else 0
             self._sealed[sid] += 1
             os.replace(cur, self.root / f"{sid}.journal.{self._sealed[sid]}.jsonl")
         return self.segments(sid)
