@@ -20,6 +20,9 @@ if TYPE_CHECKING:
     from signloc.graph.model import NavGraph
 
 _NON_WORD = re.compile(r"[^0-9a-z]+")
+#: normalized labels shorter than this are not indexed, and queries shorter than this
+#: match nothing: one character ("1." on a plan, a stray OCR glyph) names no place
+MIN_LABEL_CHARS = 2
 
 
 def normalize(text: str) -> str:
@@ -78,7 +81,7 @@ class LabelIndex:
         owners: list[Any] = []
         for node, text in entries:
             norm = normalize(text)
-            if len(norm) >= 2:
+            if len(norm) >= MIN_LABEL_CHARS:
                 texts.append(norm)
                 owners.append(node)
         self.texts = texts
@@ -106,7 +109,7 @@ class LabelIndex:
         from rapidfuzz import process
 
         q = normalize(query)
-        if not q or not self.texts:
+        if len(q) < MIN_LABEL_CHARS or not self.texts:
             return np.zeros(len(self.texts))
         return process.cdist([q], self.texts, scorer=self._score_fn, workers=1)[0] / 100.0
 

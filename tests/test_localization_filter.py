@@ -66,6 +66,25 @@ def test_fuzzy_labels_and_unmatched_cues():
                                               for h in np.arange(8) * math.pi / 4 - math.pi)
 
 
+def test_a_one_character_label_matches_no_place(campus):
+    # campus place 358 is labelled "1." (normalized "1", too short to index); the held-out
+    # signs named it and the query matched "B1" (ratio 0.67), a place 20 m away in
+    # another direction: a wrong cue on every such sign. One character names no place.
+    from signloc.labels import LabelIndex
+    from signloc.localization.config import filter_params
+    from signloc.localization.observation import SignObservation
+
+    idx = LabelIndex.from_graph(campus)
+    assert not idx.scores("1.").any() and idx.match("1.") == []
+    assert idx.best("B1") is not None  # two characters still match
+    obs = SignObservation(campus, filter_params(), labels=idx)
+    assert obs.match("1.") == [] and obs.match("B1")
+    pf = ParticleFilter(campus, seed=0)
+    pf.init_global()
+    info = pf.update_sign([Cue("1.", {"LEFT": 1.0})])
+    assert info.ignored and info.unmatched == ["1."]
+
+
 def test_contradictory_signs_never_nan():
     pf = ParticleFilter(plus_graph(), seed=0)
     pf.init_global()
