@@ -110,9 +110,10 @@ def _kidnap_scores(graph, seqs, cfg, jump: int, info: dict[str, Any]) -> dict[st
             "lost_at_jump": lost, "correct_from_jump_plus_2": recovered}
 
 
-def heldout(graph, n: int = 30, seeds: tuple[int, ...] = (1, 2)) -> dict[str, Any]:
+def heldout(graph, n: int = 30, seeds: tuple[int, ...] = (1, 2, 3, 4)) -> dict[str, Any]:
     """Accuracy on sequences of the independent generator (`benchmarks.heldout`), per
-    motion form of the same walks, over several generator seeds; plus kidnapping."""
+    motion form of the same walks, over several generator seeds (4 x 30 = 120 sequences:
+    the figures move by about ±0.03 between seeds of 30); plus kidnapping."""
     from benchmarks.heldout import HeldOut, first_localized, run_sequence, score, score_within
     from signloc.config import load_config
 

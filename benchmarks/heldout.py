@@ -11,6 +11,10 @@ from the same walk:
 * ``hz50``: the same motion at 50 Hz (1.4 m/s walking, 1 rad/s turning);
 * ``actions``: action events (moves quantized to the 8 directions, UP/DOWN).
 
+A sign lists 2-4 places, nearer ones more often, one per direction first and then more
+in directions already named; a label shared by several places (a staircase with a place
+node on every floor) is one destination, the nearest of them, as signs mean it.
+
 After a vertical edge (stairs, lift) the robot leaves in a random direction (switchback
 stairs, lift doors on either side). ``kidnap=(a, b)`` gives a signs at one place, then
 carries the robot (no motion reported) to a node at least 60 m away for b signs.
@@ -19,6 +23,7 @@ carries the robot (no motion reported) to a node at least 60 m away for b signs.
 from __future__ import annotations
 
 import math
+import re
 from typing import Any
 
 import networkx as nx
@@ -50,14 +55,19 @@ class HeldOut:
         big = max(nx.strongly_connected_components(g), key=len)
         self.g = g.subgraph(big).copy()
         self.stops = [n for n in self.g if graph.node(n)["kind"] in ("intersection", "terminal")]
-        self.places = []
+        # one destination per label, as a sign means it: places sharing a label (a
+        # staircase with a place node on every floor, two "Stair 1" in two buildings) are
+        # one destination, the nearest of them (docs/architecture.md §3)
+        groups: dict[str, tuple[str, list]] = {}
         for n in graph.labelled_nodes():
             d = graph.node(n)
             if d["kind"] != "place":
                 continue
             acc = [a for a in graph.access_nodes(n) if a in self.g]
             if acc:
-                self.places.append((d["label"], acc))
+                key = " ".join(re.sub(r"[^0-9a-z]+", " ", str(d["label"]).lower()).split())
+                groups.setdefault(key, (str(d["label"]), []))[1].extend(acc)
+        self.places = list(groups.values())
         self._trees: dict[Any, tuple[dict, dict]] = {}
 
     # ----- geometry ----------------------------------------------------------------------
@@ -116,13 +126,15 @@ class HeldOut:
         w = np.array([math.exp(-c[2] / 80.0) for c in cands])
         order = rng.choice(len(cands), size=len(cands), replace=False, p=w / w.sum())
         k = int(rng.integers(2, 5))
-        chosen, used = [], set()
-        for i in order:  # one place per direction first, as signs list destinations per branch
-            if cands[i][1] not in used:
-                chosen.append(cands[i])
-                used.add(cands[i][1])
-            if len(chosen) == k:
-                break
+        # one place per direction first, as signs list destinations per branch; then more
+        # places in directions already named, up to k
+        first: list[int] = []
+        rest: list[int] = []
+        named: set[str] = set()
+        for i in order:
+            (rest if cands[i][1] in named else first).append(int(i))
+            named.add(cands[i][1])
+        chosen = [cands[i] for i in (first + rest)[:k]]
         cues = [self._noisy(label, d) for label, d, _ in chosen]
         if self.noise == "realistic":
             if len(cues) > 1 and rng.random() < 0.1:

@@ -1,0 +1,67 @@
+"""The independent held-out generator (`benchmarks.heldout`) means what a sign means:
+one destination per label (the nearest place carrying it, docs/architecture.md §3), and
+signs that list several destinations, one per branch first, then more."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from benchmarks.heldout import HeldOut
+from signloc.labels import normalize
+from signloc.localization.config import filter_params
+from signloc.localization.observation import SignObservation
+from signloc.types import Cue
+
+
+def _signs(ho: HeldOut, n: int):
+    for _ in range(n):
+        v = ho.stops[int(ho.rng.integers(len(ho.stops)))]
+        h = float(ho.rng.uniform(-math.pi, math.pi))
+        yield v, h, ho.sign(v, h)
+
+
+def test_a_label_shared_by_places_is_one_destination_the_nearest(campus):
+    # "STAIR 1" is a place on COM3 L1 (42) and on B1 (317), "Stair 1" another in COM2
+    # (193). Routed per place, a sign on B1 beside 317 said "STAIR 1: UP" (toward the L1
+    # landing), which the observation model (nearest of the label's places) scored 0.02
+    # at the true pose.
+    ho = HeldOut(campus, seed=11, noise="clean")
+    keys = [normalize(label) for label, _ in ho.places]
+    assert len(keys) == len(set(keys))
+    stair1 = [acc for label, acc in ho.places if normalize(label) == "stair 1"]
+    assert len(stair1) == 1 and {42, 317, 193} <= set(stair1[0])
+    obs = SignObservation(campus, filter_params())
+    a = campus.arrays()
+    shared = 0
+    for v, h, cues in _signs(ho, 400):
+        names = [normalize(c["label"]) for c in cues]
+        assert len(names) == len(set(names)), cues
+        for c in cues:
+            if len(campus_places(campus, c["label"])) < 2:
+                continue
+            shared += 1
+            lik = obs.cue_likelihood(obs.prepare([Cue(c["label"], c["directions"])]).cues[0],
+                                     np.array([a.index[v]]), np.array([h]))[0]
+            assert lik > 0.3, (v, c, lik)
+    assert shared >= 10
+
+
+def campus_places(graph, label: str) -> list:
+    return [n for n in graph.labelled_nodes() if graph.node(n)["kind"] == "place"
+            and normalize(graph.node(n)["label"]) == normalize(label)]
+
+
+def test_signs_list_more_places_than_branches(campus):
+    # at a dead end every place lies one way; a sign there still lists several of them
+    ho = HeldOut(campus, seed=3, noise="clean")
+    dead_ends = [s for s in ho.stops if ho.g.out_degree(s) == 1]
+    counts = []
+    for _ in range(60):
+        v = dead_ends[int(ho.rng.integers(len(dead_ends)))]
+        cues = ho.sign(v, 0.0)
+        counts.append(len(cues))
+        planar = {d for c in cues for d in c["directions"] if d not in ("UP", "DOWN", "LOCATIONAL")}
+        assert len(planar) <= 1, cues
+    assert max(counts) >= 3 and np.mean(counts) >= 2.5, counts
