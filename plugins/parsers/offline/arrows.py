@@ -384,7 +384,7 @@ def _hole_fraction(sub: np.ndarray) -> float:
 def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentation | None = None,
                 min_size: float | None = None, max_size: float | None = None,
                 min_confidence: float = 0.18, max_ink_offset: float = 0.6,
-                min_head: float = 0.25, chevrons: bool = True) -> list[Arrow]:
+                min_head: float = 0.25, chevrons: bool = True, learned_check: bool = True) -> list[Arrow]:
     """Arrows in a sign crop (BGR). Text boxes are masked out first and set the scale:
     an arrow is between 0.5 and 5 text heights long unless `min_size`/`max_size` say so.
     A sign prints its arrows in the ink of its text: a glyph whose mean colour is farther
@@ -394,7 +394,8 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
     its axis than `min_head` OCR box heights: sign arrows have heads at least about half as
     wide as letters are high (thin strokes of a picture, rules and edges pass the shape
     tests by chance). With `chevrons`, glyphs that are no arrow but a chevron
-    (`analyze_chevron`) count too."""
+    (`analyze_chevron`) count too. With `learned_check`, the arrow classifier
+    (`arrow_model`) checks the direction of doubtful shapes (`_LearnedCheck`)."""
     import cv2
 
     texts = word_boxes(texts)
@@ -409,6 +410,7 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
     out: list[Arrow] = []
     edges: _EdgeSharpness | None = None
     glyphs: list[tuple[float, float, float, float]] = []  # every glyph of an arrow's size
+    learned = _LearnedCheck(crop) if learned_check else None
     for i in range(1, num):
         x, y, w, h, area = (int(v) for v in stats[i])
         size = math.hypot(w, h)
@@ -429,6 +431,7 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
         if _off_ink(crop, xs + x, ys + y, ink, contrast, max_ink_offset):
             continue
         res = _arrow_or_chevron(xs + x, ys + y, chevrons)
+        res = learned.check(sub, x, y, res) if learned is not None else res
         if res is None:
             continue
         angle, conf = res
@@ -445,6 +448,45 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
         out.append(Arrow((float(x), float(y), float(x + w), float(y + h)),
                          (float(xs.mean() + x), float(ys.mean() + y)), angle, rel, conf))
     return drop_glyph_runs(out, others=[g for g in glyphs if g not in {a.box for a in out}])
+
+
+class _LearnedCheck:
+    """The arrow classifier (`signloc_plugins.parsers.offline.arrow_model`) as a second
+    opinion on the shape rules' verdict for one glyph: where the rules found a doubtful
+    arrow (confidence under `doubt`) and the classifier is sure (`sure`) it points another
+    way, at least 90° off, the classifier's direction wins: on a glyph a few pixels long
+    the outline is a blob and the rules' tip is noise, while the grey levels still show
+    the head. It never adds an arrow the rules did not find, nor removes one."""
+
+    def __init__(self, crop: np.ndarray, doubt: float = 0.6, sure: float = 0.7) -> None:
+        self.crop = crop
+        self.grey: np.ndarray | None = None
+        self.doubt, self.sure = float(doubt), float(sure)
+
+    def probs(self, sub: np.ndarray, x: int, y: int) -> np.ndarray:
+        """Class probabilities of the glyph `sub` at (x, y) (`arrow_model.classify`)."""
+        import cv2
+        from signloc_plugins.parsers.offline.arrow_model import classify, glyph_patch
+
+        if self.grey is None:
+            c = self.crop
+            self.grey = (cv2.cvtColor(c, cv2.COLOR_BGR2GRAY) if c.ndim == 3 else c).astype(np.float32)
+        return classify(glyph_patch(self.grey, sub, x, y)[None])[0]
+
+    def check(self, sub: np.ndarray, x: int, y: int, res: tuple[float, float] | None) -> tuple[float, float] | None:
+        """The rules' (angle, confidence), or the classifier's direction in its place."""
+        if res is None or res[1] >= self.doubt:
+            return res
+        from signloc_plugins.parsers.offline.arrow_model import NONE, class_angle
+
+        p = self.probs(sub, x, y)
+        k = int(np.argmax(p[:NONE]))
+        if p[k] < self.sure:
+            return res
+        angle = class_angle(k)
+        if abs(math.remainder(angle - res[0], 2 * math.pi)) < math.radians(80):
+            return res
+        return angle, res[1]
 
 
 def _arrow_or_chevron(xs: np.ndarray, ys: np.ndarray, chevrons: bool) -> tuple[float, float] | None:
