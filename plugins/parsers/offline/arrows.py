@@ -428,10 +428,8 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
                 out.append(circled)
             continue
         ys, xs = np.nonzero(sub)
-        if _off_ink(crop, xs + x, ys + y, ink, contrast, max_ink_offset):
-            continue
-        res = _arrow_or_chevron(xs + x, ys + y, chevrons)
-        res = learned.check(sub, x, y, res) if learned is not None else res
+        off_ink = _off_ink(crop, xs + x, ys + y, ink, contrast, max_ink_offset)
+        res = _verdict(sub, (xs, ys), x, y, off_ink, chevrons, learned)
         if res is None:
             continue
         angle, conf = res
@@ -452,16 +450,25 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
 
 class _LearnedCheck:
     """The arrow classifier (`signloc_plugins.parsers.offline.arrow_model`) as a second
-    opinion on the shape rules' verdict for one glyph: where the rules found a doubtful
-    arrow (confidence under `doubt`) and the classifier is sure (`sure`) it points another
-    way, at least 90° off, the classifier's direction wins: on a glyph a few pixels long
-    the outline is a blob and the rules' tip is noise, while the grey levels still show
-    the head. It never adds an arrow the rules did not find, nor removes one."""
+    opinion on the shape rules' verdict for one glyph. On a glyph a few pixels long the
+    outline is a blob and the rules may find a tip in noise; the classifier reads the grey
+    levels around it. Two independent readings decide where the rules alone are doubtful:
 
-    def __init__(self, crop: np.ndarray, doubt: float = 0.6, sure: float = 0.7) -> None:
+    - a doubtful arrow (rules' confidence under `doubt`) stays when the classifier gives
+      its direction (or a neighbour of it) some support (`support`); else the classifier's
+      direction replaces it when the classifier is sure (`sure`), and it is dropped
+      when neither is sure (a fragment of a pictogram);
+    - a clear arrow in another colour than the text (which the ink test alone rejects:
+      coloured emblems pass the shape tests by chance) is kept when the classifier reads
+      it the same way, more likely than not (`agree`): many signs print green or red
+      arrows beside black text.
+    """
+
+    def __init__(self, crop: np.ndarray, doubt: float = 0.6, sure: float = 0.7, support: float = 0.1,
+                 agree: float = 0.5) -> None:
         self.crop = crop
         self.grey: np.ndarray | None = None
-        self.doubt, self.sure = float(doubt), float(sure)
+        self.doubt, self.sure, self.support, self.agree = float(doubt), float(sure), float(support), float(agree)
 
     def probs(self, sub: np.ndarray, x: int, y: int) -> np.ndarray:
         """Class probabilities of the glyph `sub` at (x, y) (`arrow_model.classify`)."""
@@ -473,20 +480,44 @@ class _LearnedCheck:
             self.grey = (cv2.cvtColor(c, cv2.COLOR_BGR2GRAY) if c.ndim == 3 else c).astype(np.float32)
         return classify(glyph_patch(self.grey, sub, x, y)[None])[0]
 
+    @staticmethod
+    def _class(angle: float) -> int:
+        return int(round(math.remainder(angle - math.pi / 2, 2 * math.pi) / (math.pi / 4))) % 8
+
     def check(self, sub: np.ndarray, x: int, y: int, res: tuple[float, float] | None) -> tuple[float, float] | None:
-        """The rules' (angle, confidence), or the classifier's direction in its place."""
+        """The rules' (angle, confidence), the classifier's direction in its place, or None."""
         if res is None or res[1] >= self.doubt:
             return res
         from signloc_plugins.parsers.offline.arrow_model import NONE, class_angle
 
         p = self.probs(sub, x, y)
-        k = int(np.argmax(p[:NONE]))
-        if p[k] < self.sure:
+        k = self._class(res[0])
+        if p[k] + p[(k + 1) % 8] + p[(k - 1) % 8] >= self.support:
             return res
-        angle = class_angle(k)
-        if abs(math.remainder(angle - res[0], 2 * math.pi)) < math.radians(80):
-            return res
-        return angle, res[1]
+        best = int(np.argmax(p[:NONE]))
+        return (class_angle(best), res[1]) if p[best] >= self.sure else None
+
+    def rescue(self, sub: np.ndarray, x: int, y: int, res: tuple[float, float] | None) -> tuple[float, float] | None:
+        """An off-ink glyph's verdict: kept when clear and read the same way by the classifier."""
+        if res is None or res[1] < self.doubt:
+            return None
+        p = self.probs(sub, x, y)
+        k = self._class(res[0])
+        return res if int(np.argmax(p)) == k and p[k] >= self.agree else None
+
+
+def _verdict(sub: np.ndarray, pixels: tuple[np.ndarray, np.ndarray], x: int, y: int, off_ink: bool,
+             chevrons: bool, learned: _LearnedCheck | None) -> tuple[float, float] | None:
+    """(angle, confidence) of glyph `sub` at (x, y) (its `pixels` xs, ys in the glyph's
+    box): the shape rules, checked by the classifier when there is one; a glyph off the
+    text's ink is none without it."""
+    if off_ink and learned is None:
+        return None
+    xs, ys = pixels
+    res = _arrow_or_chevron(xs + x, ys + y, chevrons)
+    if learned is None:
+        return res
+    return learned.rescue(sub, x, y, res) if off_ink else learned.check(sub, x, y, res)
 
 
 def _arrow_or_chevron(xs: np.ndarray, ys: np.ndarray, chevrons: bool) -> tuple[float, float] | None:
