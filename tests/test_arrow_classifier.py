@@ -8,7 +8,13 @@ import math
 
 import numpy as np
 import pytest
-from signloc_plugins.parsers.offline.arrow_model import MODEL_PATH, NONE, class_angle, classify, glyph_patch
+from signloc_plugins.parsers.offline.arrow_model import (
+    MODEL_PATH,
+    NONE,
+    class_angle,
+    classify,
+    glyph_patch,
+)
 from signloc_plugins.parsers.offline.arrows import _LearnedCheck, find_arrows
 
 from signloc.directions import PLANAR
@@ -100,6 +106,19 @@ def test_arrow_in_another_colour_than_the_text():
     assert find_arrows(img, texts, learned_check=False) == []
     arrows = find_arrows(img, texts)
     assert [a.direction for a in arrows] == ["STRAIGHT"]
+
+
+def test_without_the_model_the_shape_rules_read_alone(monkeypatch, tmp_path, caplog):
+    """A broken install (model file missing) is no failure: the rules read alone, and the
+    log says so."""
+    from signloc_plugins.parsers.offline import arrow_model
+
+    monkeypatch.setattr(arrow_model, "MODEL_PATH", tmp_path / "missing.onnx")
+    img, texts = _text_and_arrow((60, 140, 0))
+    assert find_arrows(img, texts) == []
+    img, texts = _text_and_arrow((20, 20, 20))
+    assert [a.direction for a in find_arrows(img, texts)] == ["STRAIGHT"]
+    assert "not loaded" in caplog.text
 
 
 def test_coloured_blob_beside_text_stays_rejected():

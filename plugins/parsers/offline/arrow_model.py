@@ -15,11 +15,16 @@ relative angle k·π/4, 0 = STRAIGHT = an arrow pointing to the top of the image
 
 from __future__ import annotations
 
+import logging
 import math
+import threading
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+log = logging.getLogger(__name__)
 
 #: Side of the square patch the classifier reads, in pixels.
 PATCH = 20
@@ -61,15 +66,44 @@ def glyph_patch(grey: np.ndarray, sub: np.ndarray, x: int, y: int) -> np.ndarray
     return np.stack([a, m]).astype(np.float32)
 
 
+_local = threading.local()  # an OpenCV dnn Net is not safe to share between threads
+
+
 @lru_cache(maxsize=4)
-def _net(path: str):
+def _model_bytes(path: str) -> bytes:
+    return Path(path).read_bytes()
+
+
+def _net(path: str) -> Any:
     import cv2
 
-    return cv2.dnn.readNetFromONNX(path)
+    nets = _local.__dict__.setdefault("nets", {})
+    if path not in nets:
+        nets[path] = cv2.dnn.readNetFromONNX(np.frombuffer(_model_bytes(path), np.uint8))
+    return nets[path]
 
 
-def classify(patches: np.ndarray, path: Path | str = MODEL_PATH) -> np.ndarray:
-    """Class probabilities (N, 9) for patches (N, 2, PATCH, PATCH) from `glyph_patch`."""
+def available(path: Path | str | None = None) -> bool:
+    """Whether the model (default `MODEL_PATH`) loads (a broken install leaves the parser
+    with its shape rules alone, and says so once in the log)."""
+    path = MODEL_PATH if path is None else path
+    try:
+        _net(str(path))
+        return True
+    except Exception as exc:  # OSError, cv2.error
+        if str(path) not in _warned:
+            _warned.add(str(path))
+            log.warning("arrow classifier %s not loaded (%s); arrows are read by their shape alone", path, exc)
+        return False
+
+
+_warned: set[str] = set()
+
+
+def classify(patches: np.ndarray, path: Path | str | None = None) -> np.ndarray:
+    """Class probabilities (N, 9) for patches (N, 2, PATCH, PATCH) from `glyph_patch`,
+    by the model at `path` (default `MODEL_PATH`)."""
+    path = MODEL_PATH if path is None else path
     x = np.ascontiguousarray(np.asarray(patches, np.float32).reshape(len(patches), -1))
     if x.shape[0] == 0:
         return np.zeros((0, NONE + 1), np.float32)

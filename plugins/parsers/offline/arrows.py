@@ -410,7 +410,7 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
     out: list[Arrow] = []
     edges: _EdgeSharpness | None = None
     glyphs: list[tuple[float, float, float, float]] = []  # every glyph of an arrow's size
-    learned = _LearnedCheck(crop) if learned_check else None
+    learned = _LearnedCheck(crop) if learned_check and _LearnedCheck.available() else None
     for i in range(1, num):
         x, y, w, h, area = (int(v) for v in stats[i])
         size = math.hypot(w, h)
@@ -479,6 +479,12 @@ class _LearnedCheck:
             c = self.crop
             self.grey = (cv2.cvtColor(c, cv2.COLOR_BGR2GRAY) if c.ndim == 3 else c).astype(np.float32)
         return classify(glyph_patch(self.grey, sub, x, y)[None])[0]
+
+    @staticmethod
+    def available() -> bool:
+        from signloc_plugins.parsers.offline.arrow_model import available
+
+        return available()
 
     @staticmethod
     def _class(angle: float) -> int:
