@@ -111,7 +111,8 @@ def _draw_other(img: np.ndarray, kind: str, L: float, fg: int, bg: int, rng: np.
         img[:] = f.draw(np.ascontiguousarray(np.repeat(img[..., None], 3, 2)), ch, c - w // 2, c - hh // 2,
                         (fg, fg, fg))[..., 0]
     elif kind == "icon":
-        draw_icon(img, str(rng.choice(["stairs", "lift", "info"])), (c - h, c - h, c + h, c + h), fg, bg)
+        draw_icon(img, str(rng.choice(["stairs", "lift", "info"])), (c - h, c - h, c + h, c + h),
+                  (fg, fg, fg), (bg, bg, bg))
     elif kind == "bar":
         a = rng.uniform(0, math.pi)
         p = _rot(np.array([[c - L / 2, c - t / 2], [c + L / 2, c - t / 2], [c + L / 2, c + t / 2],
@@ -147,7 +148,8 @@ def _canvas(rng: np.random.Generator) -> tuple[np.ndarray, int, int]:
         g = np.linspace(-1, 1, _S, dtype=np.float32)
         img += float(rng.uniform(-15, 15)) * g[None, :] + float(rng.uniform(-15, 15)) * g[:, None]
     if rng.random() < 0.3:
-        tex = cv2.GaussianBlur(rng.normal(0, 1, (_S, _S)).astype(np.float32), (0, 0), float(rng.uniform(2, 8)))
+        tex = np.asarray(cv2.GaussianBlur(rng.normal(0, 1, (_S, _S)).astype(np.float32), (0, 0),
+                                          float(rng.uniform(2, 8))), np.float32)
         img += tex / max(float(tex.std()), 1e-6) * float(rng.uniform(3, 12))
     return np.clip(img, 0, 255).astype(np.uint8), bg, fg
 
@@ -176,7 +178,7 @@ def _smudge(img: np.ndarray, fg: int, bg: int, L: float, rng: np.random.Generato
     layer = np.zeros_like(img, np.float32)
     cv2.ellipse(layer, centre, (int(L * rng.uniform(0.1, 0.3)), int(L * rng.uniform(0.1, 0.3))),
                 float(rng.uniform(0, 180)), 0, 360, 1.0, -1)
-    layer = cv2.GaussianBlur(layer, (0, 0), L * 0.05)
+    layer = np.asarray(cv2.GaussianBlur(layer, (0, 0), L * 0.05), np.float32)
     level = bg + float(rng.uniform(0.4, 0.8)) * (fg - bg)
     img[:] = np.clip(img * (1 - layer) + level * layer, 0, 255).astype(np.uint8)
 
@@ -184,7 +186,7 @@ def _smudge(img: np.ndarray, fg: int, bg: int, L: float, rng: np.random.Generato
 def _perspective(img: np.ndarray, truth: np.ndarray, rng: np.random.Generator, amount: float) -> tuple[np.ndarray, np.ndarray]:
     import cv2
 
-    src = np.float32([[0, 0], [_S, 0], [_S, _S], [0, _S]])
+    src = np.array([[0, 0], [_S, 0], [_S, _S], [0, _S]], np.float32)
     dst = src + rng.uniform(-amount, amount, (4, 2)).astype(np.float32) * _S
     M = cv2.getPerspectiveTransform(src, dst)
     return (cv2.warpPerspective(img, M, (_S, _S), borderMode=cv2.BORDER_REPLICATE),
@@ -196,12 +198,12 @@ def _degrade(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
     out = img.astype(np.float32)
     if rng.random() < 0.7:
-        out = cv2.GaussianBlur(out, (0, 0), float(rng.uniform(0.3, 1.0)))
+        out = np.asarray(cv2.GaussianBlur(out, (0, 0), float(rng.uniform(0.3, 1.0))), np.float32)
     out += rng.normal(0, float(rng.uniform(0.5, 6)), out.shape).astype(np.float32)
     out8 = np.clip(out, 0, 255).astype(np.uint8)
     if rng.random() < 0.5:
         ok, buf = cv2.imencode(".jpg", out8, [cv2.IMWRITE_JPEG_QUALITY, int(rng.integers(35, 95))])
-        out8 = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
+        out8 = np.asarray(cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE), np.uint8)
     return out8
 
 
@@ -262,7 +264,7 @@ def render_crop(rng: np.random.Generator, arrow: bool | None = None, min_px: flo
     small = _degrade(small, rng)
     up = min(4.0, max(1.0, 40.0 / native))  # the parser enlarges small signs before the analysis
     grey = cv2.resize(small, None, fx=up, fy=up, interpolation=cv2.INTER_CUBIC) if up > 1 else small
-    truth = cv2.resize(truth, (grey.shape[1], grey.shape[0]), interpolation=cv2.INTER_NEAREST)
+    truth = np.asarray(cv2.resize(truth, (grey.shape[1], grey.shape[0]), interpolation=cv2.INTER_NEAREST), np.uint8)
     comp = _component(grey, truth, float(rng.uniform(0.3, 0.6)))
     if comp is None:
         return None
