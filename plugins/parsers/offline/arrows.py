@@ -384,7 +384,7 @@ def _hole_fraction(sub: np.ndarray) -> float:
 def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentation | None = None,
                 min_size: float | None = None, max_size: float | None = None,
                 min_confidence: float = 0.18, max_ink_offset: float = 0.6,
-                min_head: float = 0.25, chevrons: bool = True) -> list[Arrow]:
+                min_head: float = 0.25, chevrons: bool = True, learned_check: bool = True) -> list[Arrow]:
     """Arrows in a sign crop (BGR). Text boxes are masked out first and set the scale:
     an arrow is between 0.5 and 5 text heights long unless `min_size`/`max_size` say so.
     A sign prints its arrows in the ink of its text: a glyph whose mean colour is farther
@@ -394,7 +394,8 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
     its axis than `min_head` OCR box heights: sign arrows have heads at least about half as
     wide as letters are high (thin strokes of a picture, rules and edges pass the shape
     tests by chance). With `chevrons`, glyphs that are no arrow but a chevron
-    (`analyze_chevron`) count too."""
+    (`analyze_chevron`) count too. With `learned_check`, the arrow classifier
+    (`arrow_model`) checks the direction of doubtful shapes (`_LearnedCheck`)."""
     import cv2
 
     texts = word_boxes(texts)
@@ -409,6 +410,7 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
     out: list[Arrow] = []
     edges: _EdgeSharpness | None = None
     glyphs: list[tuple[float, float, float, float]] = []  # every glyph of an arrow's size
+    learned = _LearnedCheck(crop) if learned_check and _LearnedCheck.available() else None
     for i in range(1, num):
         x, y, w, h, area = (int(v) for v in stats[i])
         size = math.hypot(w, h)
@@ -426,9 +428,8 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
                 out.append(circled)
             continue
         ys, xs = np.nonzero(sub)
-        if _off_ink(crop, xs + x, ys + y, ink, contrast, max_ink_offset):
-            continue
-        res = _arrow_or_chevron(xs + x, ys + y, chevrons)
+        off_ink = _off_ink(crop, xs + x, ys + y, ink, contrast, max_ink_offset)
+        res = _verdict(sub, (xs, ys), x, y, off_ink, chevrons, learned)
         if res is None:
             continue
         angle, conf = res
@@ -445,6 +446,84 @@ def find_arrows(crop: np.ndarray, texts: Sequence[TextBox] = (), seg: Segmentati
         out.append(Arrow((float(x), float(y), float(x + w), float(y + h)),
                          (float(xs.mean() + x), float(ys.mean() + y)), angle, rel, conf))
     return drop_glyph_runs(out, others=[g for g in glyphs if g not in {a.box for a in out}])
+
+
+class _LearnedCheck:
+    """The arrow classifier (`signloc_plugins.parsers.offline.arrow_model`) as a second
+    opinion on the shape rules' verdict for one glyph. On a glyph a few pixels long the
+    outline is a blob and the rules may find a tip in noise; the classifier reads the grey
+    levels around it. Two independent readings decide where the rules alone are doubtful:
+
+    - a doubtful arrow (rules' confidence under `doubt`) stays when the classifier gives
+      its direction (or a neighbour of it) some support (`support`); else the classifier's
+      direction replaces it when the classifier is sure (`sure`), and it is dropped
+      when neither is sure (a fragment of a pictogram);
+    - a clear arrow in another colour than the text (which the ink test alone rejects:
+      coloured emblems pass the shape tests by chance) is kept when the classifier reads
+      it the same way, more likely than not (`agree`): many signs print green or red
+      arrows beside black text.
+    """
+
+    def __init__(self, crop: np.ndarray, doubt: float = 0.6, sure: float = 0.7, support: float = 0.1,
+                 agree: float = 0.5) -> None:
+        self.crop = crop
+        self.grey: np.ndarray | None = None
+        self.doubt, self.sure, self.support, self.agree = float(doubt), float(sure), float(support), float(agree)
+
+    def probs(self, sub: np.ndarray, x: int, y: int) -> np.ndarray:
+        """Class probabilities of the glyph `sub` at (x, y) (`arrow_model.classify`)."""
+        import cv2
+        from signloc_plugins.parsers.offline.arrow_model import classify, glyph_patch
+
+        if self.grey is None:
+            c = self.crop
+            self.grey = (cv2.cvtColor(c, cv2.COLOR_BGR2GRAY) if c.ndim == 3 else c).astype(np.float32)
+        return classify(glyph_patch(self.grey, sub, x, y)[None])[0]
+
+    @staticmethod
+    def available() -> bool:
+        from signloc_plugins.parsers.offline.arrow_model import available
+
+        return available()
+
+    @staticmethod
+    def _class(angle: float) -> int:
+        return int(round(math.remainder(angle - math.pi / 2, 2 * math.pi) / (math.pi / 4))) % 8
+
+    def check(self, sub: np.ndarray, x: int, y: int, res: tuple[float, float] | None) -> tuple[float, float] | None:
+        """The rules' (angle, confidence), the classifier's direction in its place, or None."""
+        if res is None or res[1] >= self.doubt:
+            return res
+        from signloc_plugins.parsers.offline.arrow_model import NONE, class_angle
+
+        p = self.probs(sub, x, y)
+        k = self._class(res[0])
+        if p[k] + p[(k + 1) % 8] + p[(k - 1) % 8] >= self.support:
+            return res
+        best = int(np.argmax(p[:NONE]))
+        return (class_angle(best), res[1]) if p[best] >= self.sure else None
+
+    def rescue(self, sub: np.ndarray, x: int, y: int, res: tuple[float, float] | None) -> tuple[float, float] | None:
+        """An off-ink glyph's verdict: kept when clear and read the same way by the classifier."""
+        if res is None or res[1] < self.doubt:
+            return None
+        p = self.probs(sub, x, y)
+        k = self._class(res[0])
+        return res if int(np.argmax(p)) == k and p[k] >= self.agree else None
+
+
+def _verdict(sub: np.ndarray, pixels: tuple[np.ndarray, np.ndarray], x: int, y: int, off_ink: bool,
+             chevrons: bool, learned: _LearnedCheck | None) -> tuple[float, float] | None:
+    """(angle, confidence) of glyph `sub` at (x, y) (its `pixels` xs, ys in the glyph's
+    box): the shape rules, checked by the classifier when there is one; a glyph off the
+    text's ink is none without it."""
+    if off_ink and learned is None:
+        return None
+    xs, ys = pixels
+    res = _arrow_or_chevron(xs + x, ys + y, chevrons)
+    if learned is None:
+        return res
+    return learned.rescue(sub, x, y, res) if off_ink else learned.check(sub, x, y, res)
 
 
 def _arrow_or_chevron(xs: np.ndarray, ys: np.ndarray, chevrons: bool) -> tuple[float, float] | None:
