@@ -81,12 +81,9 @@ def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
 def wrap_near(a: np.ndarray) -> np.ndarray:
     """Wrap angles in (-3π, 3π) to [-π, π), in place (two masked passes: cheaper than
     the float modulo of `wrap_angle` on large arrays); returns `a`."""
-    out = a >= math.pi
-    if out.any():
-        a[out] -= 2 * math.pi
-    out = a < -math.pi
-    if out.any():
-        a[out] += 2 * math.pi
+    # masked ufuncs: no boolean-index gather/scatter, no branch per element
+    np.subtract(a, 2 * math.pi, out=a, where=a >= math.pi)
+    np.add(a, 2 * math.pi, out=a, where=a < -math.pi)
     return a
 
 

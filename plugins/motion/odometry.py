@@ -54,6 +54,9 @@ from signloc.plugin_params import Field, PluginParams
 
 log = logging.getLogger(__name__)
 
+#: cos and sin of the particles' travel directions
+Trig = tuple[np.ndarray, np.ndarray]
+
 #: parameters of the former snap-to-nearest-edge model, accepted and ignored
 LEGACY_KEYS = ("snap", "step", "z_scale", "grid_cell", "grid_max_cells")
 _EPS = 1e-6
@@ -150,13 +153,15 @@ class OdometryMotion:
         vcost = np.where(climb, np.where(good_way, tie, math.pi), np.where(moving, math.pi, 0.0))
         return np.where(e >= 0, np.where(vert, vcost, planar), np.inf)
 
-    def _flat_walk_cost(self, e: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    def _flat_walk_cost(self, e: np.ndarray, phi: np.ndarray, trig: Trig | None = None) -> np.ndarray:
         """`_cost` for the common case, walking without climbing: the angle between travel
-        and edge direction, a constant for edges whose direction does not count."""
+        and edge direction, a constant for edges whose direction does not count (`trig`:
+        cos and sin of `phi`, when known)."""
+        cphi, sphi = (np.cos(phi), np.sin(phi)) if trig is None else trig
         # e = -1 takes the sentinel at the end of each per-edge array
         c = self._cos.take(e)
-        c *= np.cos(phi)
-        c += self._sin.take(e) * np.sin(phi)
+        c *= cphi
+        c += self._sin.take(e) * sphi
         np.clip(c, -1.0, 1.0, out=c)
         return np.where(self._directed.take(e), np.arccos(c), self._flat_cost.take(e))
 
@@ -192,10 +197,13 @@ class OdometryMotion:
         if self.vertical_heading_spread > 0 and abs(u) < self.vertical_min and d0 > _EPS:
             self._depart_vertical(edge, frac, heading, resid, moving, math.atan2(s, f), rng)
         phi = heading + math.atan2(s, f)
+        # walking on the flat (the common case): the travel direction's cos and sin, once
+        flat = not np.any(np.abs(un) >= self.vertical_min) and bool(moving.all())
+        trig = (np.cos(phi), np.sin(phi)) if flat else None
         fac = np.ones(n)
         lg_old = self._log_g(resid)
 
-        edge, frac, flipped, reset = self._orient(edge, frac, phi, un, moving, resid, fac)
+        edge, frac, flipped, reset = self._orient(edge, frac, phi, un, moving, resid, fac, trig)
         if reset.size:
             fac[reset] *= np.exp(self._log_g(resid[reset]) - lg_old[reset])
             lg_old[reset] = 0.0
@@ -211,7 +219,7 @@ class OdometryMotion:
         resid[:, 1] -= np.minimum(along, 0.0)
         resid[:, 2] += dist
         walked, spread = self._walk(edge, frac, np.maximum(along, 0.0), un.copy(), phi,
-                                    moving, resid, fac, lg_old)
+                                    moving, resid, fac, lg_old, trig)
         fac *= np.exp(self._log_g(resid) - lg_old)
         heading = self._snap(heading, phi, edge, walked)
         if spread.any() and self.vertical_heading_spread > 0:
@@ -299,7 +307,7 @@ class OdometryMotion:
         return np.negative(r2, out=r2)
 
     def _orient(self, edge: np.ndarray, frac: np.ndarray, phi: np.ndarray, up: np.ndarray,
-                moving: np.ndarray, resid: np.ndarray, fac: np.ndarray
+                moving: np.ndarray, resid: np.ndarray, fac: np.ndarray, trig: Trig | None = None
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Turn particles whose edge does not fit the travel direction onto the reverse edge
         or onto an edge leaving one of its end nodes. A turn happens at a node: the node may
@@ -307,9 +315,9 @@ class OdometryMotion:
         + 3 σ, σ = ``trans_noise`` × distance), and the particle pays exp(-(d/σ')²/2) for a
         node d metres away (into `fac`, in place). Returns (edge, frac, indices of the
         particles that turned onto the reverse edge, indices of those that switched to
-        another edge)."""
+        another edge; `edge` and `frac` are changed in place)."""
         geo = self.geo
-        idx, cur_idx = self._misfits(edge, phi, up, moving)
+        idx, cur_idx = self._misfits(edge, phi, up, moving, trig)
         if idx.size == 0:
             none = np.zeros(0, dtype=np.int64)
             return edge, frac, none, none
@@ -352,16 +360,18 @@ class OdometryMotion:
         return self._turned(edge, frac, idx, best, j, fr, d_src, d_dst, sig, fac)
 
     def _misfits(self, edge: np.ndarray, phi: np.ndarray, up: np.ndarray,
-                 moving: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                 moving: np.ndarray, trig: Trig | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The particles whose edge is more than ``switch_angle`` off their travel
-        direction, and that cost (on the flat from the cosine, arccos only for them)."""
-        if np.any(np.abs(up) >= self.vertical_min) or not np.all(moving):
+        direction, and that cost (on the flat from the cosine, arccos only for them;
+        `trig`: cos and sin of `phi` when every particle walks on the flat)."""
+        if trig is None and (np.any(np.abs(up) >= self.vertical_min) or not np.all(moving)):
             cur = self._cost(edge, phi, up, moving)
             idx = np.nonzero(cur > self.switch_angle)[0]
             return idx, cur[idx]
+        cphi, sphi = (np.cos(phi), np.sin(phi)) if trig is None else trig
         c = self._cos.take(edge)
-        c *= np.cos(phi)
-        c += self._sin.take(edge) * np.sin(phi)
+        c *= cphi
+        c += self._sin.take(edge) * sphi
         idx = np.nonzero(c < self._misfit_cos.take(edge))[0]
         e = edge.take(idx)
         ci = np.clip(c.take(idx), -1.0, 1.0)
@@ -380,25 +390,32 @@ class OdometryMotion:
         b = tab.bin(phi)
         ks = geo.src.take(e) * tab.BINS + b
         kd = geo.dst.take(e) * tab.BINS + b
-        cost = np.empty((e.size, 4))
-        cost[:, 0] = cur
         # the reverse of a directed edge points the other way: its angle to the travel
         # direction is π minus the edge's (one-way edges: the sentinel's inf)
-        cost[:, 1] = np.where(self._directed.take(e) & (rev >= 0), math.pi - cur,
-                              self._flat_cost.take(rev))
+        c_rev = np.where(self._directed.take(e) & (rev >= 0), math.pi - cur,
+                         self._flat_cost.take(rev))
         q_src *= q_src
         q_src *= 0.1
         q_src += tab.c1.take(ks)
         q_src[far_src] = np.inf
-        cost[:, 2] = q_src
         q_dst *= q_dst
         q_dst *= 0.1
         q_dst += tab.c1.take(kd)
         q_dst[far_dst] = np.inf
-        cost[:, 3] = q_dst
-        j = np.argmin(cost, axis=1)
-        best = np.where(j == 0, e, np.where(j == 1, rev, np.where(j == 2, tab.e1.take(ks),
-                                                                    tab.e1.take(kd))))
+        # the first cheapest of the four (argmin over rows of 4 is a loop per row)
+        j = np.zeros(e.size, dtype=np.int64)
+        low = cur
+        for col, c in ((1, c_rev), (2, q_src), (3, q_dst)):
+            better = c < low
+            low = np.where(better, c, low)
+            j[better] = col
+        best = e.copy()
+        i = np.flatnonzero(j == 1)
+        best[i] = rev.take(i)
+        i = np.flatnonzero(j == 2)
+        best[i] = tab.e1.take(ks.take(i))
+        i = np.flatnonzero(j == 3)
+        best[i] = tab.e1.take(kd.take(i))
         return best, j
 
     @staticmethod
@@ -406,9 +423,8 @@ class OdometryMotion:
                 j: np.ndarray, fr: np.ndarray, d_src: np.ndarray, d_dst: np.ndarray,
                 sig: np.ndarray, fac: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Apply `_orient`'s choice `j` (0 stay, 1 reverse, 2 a branch at the source, 3 at
-        the end node) to the particles `idx` (the cost of reaching the node into `fac`)."""
-        edge = edge.copy()
-        frac = frac.copy()
+        the end node) to the particles `idx` (in place; the cost of reaching the node into
+        `fac`)."""
         edge[idx] = best
         frac[idx] = np.where(j == 0, fr, np.where(j == 1, 1.0 - fr, 0.0))
         sw = j >= 2
@@ -437,8 +453,9 @@ class OdometryMotion:
 
     def _walk(self, edge: np.ndarray, frac: np.ndarray, dist: np.ndarray, up: np.ndarray,
               phi: np.ndarray, moving: np.ndarray, resid: np.ndarray, fac: np.ndarray,
-              lg_old: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Walk `dist` metres (and climb `up`) along the graph, in place on edge/frac/resid.
+              lg_old: np.ndarray, trig: Trig | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Walk `dist` metres (and climb `up`) along the graph, in place on edge/frac/resid
+        (`trig`: cos and sin of `phi`, when every particle walks on the flat).
         Returns (planar metres walked, bool: crossed a vertical edge)."""
         geo = self.geo
         n = edge.shape[0]
@@ -487,7 +504,9 @@ class OdometryMotion:
             nxt = np.full(act.size, -1, dtype=np.int64)
             if go.any():
                 gi = np.nonzero(go)[0]
-                best, c = self._next_edge(e[gi], phi[act[gi]], U[gi], P[gi] > _EPS, climbing)
+                ag = act[gi]
+                best, c = self._next_edge(e[gi], phi[ag], U[gi], P[gi] > _EPS, climbing,
+                                          None if trig is None else (trig[0][ag], trig[1][ag]))
                 ok = c <= self.max_branch_turn
                 nxt[gi[ok]] = best[ok]
                 stuck[gi[~ok]] = True
@@ -509,7 +528,7 @@ class OdometryMotion:
         return walked, spread
 
     def _next_edge(self, e: np.ndarray, phi: np.ndarray, up: np.ndarray, moving: np.ndarray,
-                   climbing: bool) -> tuple[np.ndarray, np.ndarray]:
+                   climbing: bool, trig: Trig | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The out-edge of each edge's end node that best continues a walk in direction
         `phi` (climbing `up`), never the way back, and its cost."""
         geo = self.geo
@@ -519,7 +538,7 @@ class OdometryMotion:
             k = tab.key(geo.dst.take(e), phi)
             e1 = tab.e1.take(k)
             best = np.where(e1 == rev, tab.e2.take(k), e1)
-            return best, self._flat_walk_cost(best, phi)
+            return best, self._flat_walk_cost(best, phi, trig)
         cand = np.take(geo.nbr, geo.dst.take(e), axis=0)
         cand = np.where(cand == rev[:, None], -1, cand)  # no U-turn mid-walk
         cost = self._cost(cand, phi[:, None], up[:, None], moving[:, None])

@@ -261,14 +261,15 @@ class ParticleFilter:
         n = len(p)
         keep = low_variance(p.weight, n - rec.size, self.rng)
         k = keep.size
-        rnode = cnode[rec]
-        # gathered straight into the new arrays (no concatenation of temporaries)
+        rnode = cnode.take(rec)
+        # gathered straight into the new arrays (no concatenation of temporaries); the
+        # indices are valid, and take(out=) without mode="clip" buffers its output
         node = np.empty(n, dtype=np.int64)
-        np.take(p.node, keep, out=node[:k])
+        p.node.take(keep, out=node[:k], mode="clip")
         node[k:] = rnode
         heading = np.empty(n)
-        np.take(p.heading, keep, out=heading[:k])
-        np.take(chead, rec, out=heading[k:])
+        p.heading.take(keep, out=heading[:k], mode="clip")
+        chead.take(rec, out=heading[k:], mode="clip")
         if rec.size and self.state_headings.size > 1:
             # spread reciprocal headings over their sector
             half = math.pi / self.state_headings.size

@@ -11,6 +11,7 @@ convergence can recover. The share grows from ``reciprocal_share`` toward
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -23,36 +24,22 @@ def effective_sample_size(weight: np.ndarray) -> float:
     return 1.0 / s if s > 0 else 0.0
 
 
-_INDEX: dict[int, np.ndarray] = {}
-
-
-def _index(n: int) -> np.ndarray:
-    """0, 1, ..., n-1 (cached: the same particle counts come back every sign)."""
-    s = _INDEX.get(n)
-    if s is None:
-        if len(_INDEX) > 16:
-            _INDEX.clear()
-        s = _INDEX[n] = np.arange(n, dtype=np.int64)
-    return s
-
-
 def low_variance(weight: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarray:
-    """Indices (sorted) of `m` draws by systematic (low-variance) resampling of weights:
-    one random offset r, draws at (r + j)/m of the total, j = 0..m-1."""
+    """Indices (sorted) of `m` draws by systematic (low-variance) resampling of weights
+    (need not be normalized): one random offset r, draws at (r + j)/m of the total,
+    j = 0..m-1."""
     if m <= 0:
         return np.zeros(0, dtype=np.int64)
     c = np.cumsum(weight)
     c *= m / c[-1]
-    # particle i is drawn once per draw below its cumulative weight: k_i = floor(c_i - r) + 1
-    # draws up to it (c_i - r + 1 > 0, so truncation is the floor)
+    # k_i = floor(c_i - r) + 1 draws fall up to particle i (c_i - r + 1 > 0, so truncation
+    # is the floor); values past m (the last particle, rounding) only count as "all of them"
     c += 1.0 - rng.random()
     k = c.astype(np.int64)
-    np.minimum(k, m, out=k)
     k[-1] = m
-    counts = np.empty_like(k)
-    counts[0] = k[0]
-    np.subtract(k[1:], k[:-1], out=counts[1:])
-    return np.repeat(_index(weight.shape[0]), counts)
+    # draw j goes to the number of particles with k_i <= j: a count and a prefix sum, with
+    # no branch per particle (np.repeat over the counts mispredicts on every particle)
+    return np.cumsum(np.bincount(k, minlength=m + 1)[:m])
 
 
 class NormalPool:
@@ -98,12 +85,13 @@ def reciprocal_draw(likelihood: np.ndarray, m: int, relative: float,
     if m <= 0 or likelihood.size == 0:
         return np.zeros(0, dtype=np.int64)
     best = float(likelihood.max())
-    good = np.nonzero(likelihood >= relative * best)[0]
-    w = likelihood[good]
+    good = np.flatnonzero(likelihood >= relative * best)
+    w = likelihood.take(good)
     tot = float(w.sum())
-    if not np.isfinite(tot) or tot <= 0:
+    if not (math.isfinite(tot) and tot > 0):
         return rng.integers(0, likelihood.size, size=m)
-    return good[low_variance(w / tot, m, rng)]
+    w /= tot
+    return good.take(low_variance(w, m, rng))
 
 
 def reciprocal_share(fit: float, base: float, maximum: float, fit_ref: float) -> float:
