@@ -461,14 +461,16 @@ class OdometryMotion:
         n = edge.shape[0]
         walked = np.zeros(n)
         spread = np.zeros(n, dtype=bool)
-        active = (dist > _EPS) | (np.abs(up) >= self.vertical_min)
-        if not np.any(np.abs(up) >= self.vertical_min):
+        climb = np.abs(up) >= self.vertical_min
+        active = (dist > _EPS) | climb
+        if not climb.any():
             # most walks on the flat end on the edge they start on: advance those at once
+            # (masked ufuncs: no gather and scatter of most particles)
             plen = geo.planar.take(edge)
             inside = active & (dist < (1.0 - frac) * plen) & ~geo.vertical.take(edge)
-            i = np.nonzero(inside)[0]
-            frac[i] += dist[i] / plen[i]
-            walked[i] = dist[i]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                np.add(frac, dist / plen, out=frac, where=inside)
+            np.copyto(walked, dist, where=inside)
             active &= ~inside
         act = np.nonzero(active)[0]
         for _ in range(self.max_edges):
