@@ -190,8 +190,9 @@ def secret(env_name: str | None) -> str | None:
 
 def _check_table_name(table: str, source: Path | None) -> None:
     if not _known_section(table):
-        known = ", ".join(sorted(set(SLOTS) | set(DEFAULTS)))
-        raise SignlocError(f"unknown table [{table}] (known: {known})", path=source, key=table)
+        known = ", ".join(sorted(set(SLOTS) | set(DEFAULTS) | set(SECTION_MODULES)))
+        raise SignlocError(f"unknown table [{table}] (known: {known})", path=source,
+                           line=_key_line(source, table) if source else None, key=table)
 
 
 def _validate_table(table: str, values: dict[str, Any], source: Path | None,
@@ -214,7 +215,7 @@ def _table_error(table: str, model: type[BaseModel], exc: Any, source: Path | No
     if problem == "unknown key":
         problem = _unknown_key(table, model)
     key = f"{table}.{where(loc)}" if loc else table
-    return SignlocError(problem, path=source, key=key)
+    return SignlocError(problem, path=source, line=_key_line(source, key) if source else None, key=key)
 
 
 def _unknown_key(table: str, model: type[BaseModel]) -> str:

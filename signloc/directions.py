@@ -107,7 +107,7 @@ def distribution_vector(directions: dict[str, float]) -> np.ndarray:
 
     Raises ValueError on unknown names, negative or non-finite values, or an all-zero total.
     """
-    vec = np.zeros(len(ALL))
+    acc = [0.0] * len(ALL)  # Python floats: an overflow gives inf, not a warning
     for name, p in directions.items():
         canon = normalize_name(str(name))
         if canon is None:
@@ -118,7 +118,13 @@ def distribution_vector(directions: dict[str, float]) -> np.ndarray:
             raise ValueError(f"probability of {name!r} is not a number: {p!r}") from None
         if not math.isfinite(p) or p < 0:
             raise ValueError(f"probability of {name!r} must be finite and >= 0, got {p}")
-        vec[ALL.index(canon)] += p
+        acc[ALL.index(canon)] += p
+    peak = max(acc)
+    if not math.isfinite(peak):
+        raise ValueError("direction probabilities are too large to add up")
+    if not math.isfinite(sum(acc)):  # weights near the float limit: scale before adding up
+        acc = [v / peak for v in acc]
+    vec = np.array(acc)
     total = vec.sum()
     if total <= 0:
         raise ValueError("direction probabilities are all zero")

@@ -140,6 +140,13 @@ def _plausible(delta: list[float]) -> list[float]:
     return delta
 
 
+def _plausible_turn(turn: float) -> float:
+    if abs(turn) > MAX_ODOMETRY_TURN:
+        raise ValueError(f"{turn!r}: a rotation over {MAX_ODOMETRY_TURN:g} rad in one action "
+                         "is not plausible")
+    return turn
+
+
 Gt = Annotated[GroundTruthItem, AfterValidator(_with_heading)]
 
 
@@ -158,7 +165,7 @@ class ActionEvent(TypedDict):
 
     type: Literal["action"]
     moves: NotRequired[list[Annotated[StrictStr, AfterValidator(_move)]]]
-    turn: NotRequired[Finite]
+    turn: NotRequired[Annotated[Finite, AfterValidator(_plausible_turn)]]
     t: NotRequired[Finite]
     gt: NotRequired[Gt]
 

@@ -143,3 +143,65 @@ def test_a_misspelt_plugin_for_an_unused_slot_is_reported_too(tmp_path, capsys):
     assert main(["localize", "--sequence", str(p), "--out", str(tmp_path / "r.jsonl"),
                  "--set", "sign_parser.plugin=mokc"]) == 2
     _one_line_error(capsys, "sign_parser.plugin", "mokc", "mock")
+
+
+@pytest.mark.parametrize("line, needle", [
+    ('{"type": "action", "moves": ["STRAIGHT"], "turn": 1e300}', "not plausible"),
+    ('{"type": "sign", "cues": [{"label": "Seminar Room 14", '
+     '"directions": {"LEFT": 1e308, "left": 1e308}}]}', "too large"),
+])
+def test_absurd_events_name_file_and_line(tmp_path, line, needle, capsys):
+    p = tmp_path / "e.jsonl"
+    p.write_text(json.dumps(SIGN) + "\n" + line + "\n")
+    out = tmp_path / "r.jsonl"
+    assert main(["localize", "--sequence", str(p), "--out", str(out)]) == 2
+    _one_line_error(capsys, f"{p}:2", needle)
+    assert not out.exists()
+
+
+def test_huge_direction_weights_are_normalized(tmp_path, capsys):
+    p = tmp_path / "e.jsonl"
+    big = {"type": "sign", "cues": [{"label": "Seminar Room 14",
+                                     "directions": {"LEFT": 1e308, "RIGHT": 1e308}}]}
+    p.write_text(json.dumps(big) + "\n")
+    out = tmp_path / "r.jsonl"
+    assert main(["localize", "--sequence", str(p), "--out", str(out)]) == 0
+    assert "Traceback" not in capsys.readouterr().err
+    rec = json.loads(out.read_text())
+    assert all(isinstance(rec[k], float) and rec[k] == rec[k] for k in ("x", "y", "heading"))
+
+
+@pytest.mark.parametrize("table, line, needle", [
+    ("filter", "converged_mass = 2", "filter.converged_mass"),
+    ("filter", "likelihood_floor = 1.5", "filter.likelihood_floor"),
+    ("filter", "match_threshold = 1.1", "filter.match_threshold"),
+    ("filter", "particles = -5", "filter.particles"),
+    ("filter", "top_k = 0", "filter.top_k"),
+    ("filter", "resample_ess = inf", "filter.resample_ess"),
+    ("filter", "particls = 100", "unknown key"),
+    ("motion_model", 'plugin = "odometry"\ngraph_sigma = -1', "motion_model.graph_sigma"),
+    ("motion_model", 'plugin = "odometry"\nmax_edges = 0', "motion_model.max_edges"),
+])
+def test_out_of_range_values_in_a_config_file_name_its_line(tmp_path, seq, table, line, needle, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f"# my settings\n\n[{table}]\n{line}\n")
+    bad_line = 4 + line.count("\n")
+    out = tmp_path / "r.jsonl"
+    assert main(["localize", "--sequence", str(seq), "--out", str(out), "--config", str(cfg)]) == 2
+    _one_line_error(capsys, f"{cfg}:{bad_line}:", needle)
+    assert not out.exists()
+
+
+def test_a_misspelt_table_lists_the_real_ones(tmp_path, seq, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("\n[filtre]\nparticles = 100\n")
+    assert main(["localize", "--sequence", str(seq), "--out", str(tmp_path / "r.jsonl"),
+                 "--config", str(cfg)]) == 2
+    err = _one_line_error(capsys, f"{cfg}:2:", "[filtre]")
+    assert "filter" in err.split("known:")[1]
+
+
+def test_eval_signs_label_threshold_below_zero(tmp_path, capsys):
+    assert main(["eval-signs", "--images", str(tmp_path), "--annotations", "x.jsonl",
+                 "--label-threshold", "-1"]) == 2
+    _one_line_error(capsys, "[0, 1]")

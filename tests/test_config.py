@@ -140,7 +140,7 @@ def test_settings_tables_are_models_with_ranges(tmp_path):
         p.write_text(text)
         with pytest.raises(SignlocError) as exc:
             load_config(p)
-        assert f"{p}: {key}: " in str(exc.value) and problem in str(exc.value), str(exc.value)
+        assert f"{p}:2: {key}: " in str(exc.value) and problem in str(exc.value), str(exc.value)
     cfg = load_config(None)
     with pytest.raises(SignlocError, match=r"filter\.sigma: must be > 0, got -1"):
         cfg.set("filter.sigma", -1)

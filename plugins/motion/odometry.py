@@ -564,28 +564,28 @@ class OdometryMotion:
 
 
 class OdometryParams(PluginParams):
-    trans_noise: float = Field(0.08, description="translation σ per metre travelled (and of the up component)")
-    rot_noise: float = Field(0.08, description="rotation σ per radian turned")
-    rot_per_m: float = Field(0.01, description="rotation σ per √metre travelled (radians)")
-    min_trans_noise: float = Field(0.02, description="translation σ per √metre travelled")
-    min_rot_noise: float = Field(0.01, description="rotation σ per √radian turned")
-    graph_sigma: float = Field(1.5, description="metres of motion the graph cannot explain per e-fold of weight, "
+    trans_noise: float = Field(0.08, ge=0, le=10, description="translation σ per metre travelled (and of the up component)")
+    rot_noise: float = Field(0.08, ge=0, le=10, description="rotation σ per radian turned")
+    rot_per_m: float = Field(0.01, ge=0, le=10, description="rotation σ per √metre travelled (radians)")
+    min_trans_noise: float = Field(0.02, ge=0, le=10, description="translation σ per √metre travelled")
+    min_rot_noise: float = Field(0.01, ge=0, le=10, description="rotation σ per √radian turned")
+    graph_sigma: float = Field(1.5, gt=0, le=1e4, description="metres of motion the graph cannot explain per e-fold of weight, "
                                "g(r) = exp(-(r/graph_sigma)²)")
-    offgraph_weight: float = Field(0.05, description="floor of that weight factor")
-    heading_snap: float = Field(0.5, description="share of the heading error pulled toward the edge "
+    offgraph_weight: float = Field(0.05, gt=0, le=1, description="floor of that weight factor")
+    heading_snap: float = Field(0.5, ge=0, le=1, description="share of the heading error pulled toward the edge "
                                 "direction per snap_length metres")
-    snap_angle: float = Field(0.6, description="radians within which the heading is pulled")
-    snap_length: float = Field(2.0, description="metres over which heading_snap applies")
-    switch_angle: float = Field(0.6, description="radians off its edge at which a particle may "
+    snap_angle: float = Field(0.6, ge=0, le=math.pi, description="radians within which the heading is pulled")
+    snap_length: float = Field(2.0, gt=0, le=1e4, description="metres over which heading_snap applies")
+    switch_angle: float = Field(0.6, ge=0, le=math.pi, description="radians off its edge at which a particle may "
                                 "turn onto another edge")
-    branch_reach: float = Field(3.0, description="metres from a node within which any leaving "
+    branch_reach: float = Field(3.0, ge=0, le=1e4, description="metres from a node within which any leaving "
                                 "edge may be taken")
-    max_branch_turn: float = Field(1.2, description="radians the out-edge taken at a node may be off the "
+    max_branch_turn: float = Field(1.2, ge=0, le=math.pi, description="radians the out-edge taken at a node may be off the "
                                    "travel direction")
-    vertical_min: float = Field(0.01, description="metres of 'up' below which an increment is planar")
-    vertical_heading_spread: float = Field(0.5, description="share of particles given a uniform "
+    vertical_min: float = Field(0.01, gt=0, le=100, description="metres of 'up' below which an increment is planar")
+    vertical_heading_spread: float = Field(0.5, ge=0, le=1, description="share of particles given a uniform "
                                            "heading after a vertical move")
-    max_edges: int = Field(64, ge=1, description="most edges a particle crosses in one increment")
+    max_edges: int = Field(64, ge=1, le=10**6, description="most edges a particle crosses in one increment")
     snap: Any = Field(None, description="ignored (a parameter of the former model)")
     step: Any = Field(None, description="ignored (a parameter of the former model)")
     z_scale: Any = Field(None, description="ignored (a parameter of the former model)")
