@@ -205,3 +205,19 @@ def test_eval_signs_label_threshold_below_zero(tmp_path, capsys):
     assert main(["eval-signs", "--images", str(tmp_path), "--annotations", "x.jsonl",
                  "--label-threshold", "-1"]) == 2
     _one_line_error(capsys, "[0, 1]")
+
+
+def test_parse_signs_into_an_unwritable_path_is_named_before_any_work(tmp_path, blocker, capsys):
+    (tmp_path / "imgs").mkdir()
+    (tmp_path / "imgs" / "a.png").write_bytes(b"")
+    assert main(["parse-signs", str(tmp_path / "imgs"), "--out", f"{blocker}/x.jsonl"]) == 2
+    _one_line_error(capsys, "a parent of it is a file")  # not "unreadable run record"
+
+
+@pytest.mark.parametrize("opt", [["--out-sequence", "s.jsonl"], ["--out-bag", "b.mcap"],
+                                 ["--odom-topic", "/odom"], ["--gt", "gt.jsonl"]])
+def test_bag_options_without_a_bag_are_refused(tmp_path, seq, opt, capsys):
+    out = tmp_path / "r.jsonl"
+    assert main(["localize", "--sequence", str(seq), "--out", str(out), *opt]) == 2
+    _one_line_error(capsys, opt[0], "--bag")
+    assert not out.exists()

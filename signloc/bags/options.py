@@ -22,6 +22,18 @@ def add_bag_options(p: argparse.ArgumentParser) -> None:
                    "to this new .bag, .mcap or ROS 2 bag folder")
 
 
+#: the options above that mean something only with --bag (--rate has a default)
+BAG_ONLY = ("image_topic", "odom_topic", "gt", "gt_topic", "out_sequence", "out_bag")
+
+
+def bag_only_given(args: argparse.Namespace) -> str | None:
+    """The first --bag option given without --bag (as the user spelt it), or None."""
+    for dest in BAG_ONLY:
+        if getattr(args, dest, None) is not None:
+            return "--" + dest.replace("_", "-")
+    return None
+
+
 def localize_bag_args(args: argparse.Namespace, graph: Any, config: Any) -> int:
     from signloc.bags.replay import localize_bag
     from signloc.errors import SignlocError

@@ -87,6 +87,11 @@ def cmd_localize(args: argparse.Namespace) -> int:
         raise SignlocError("--particles must be at least 1")
     if args.restart and not args.sequences:
         raise SignlocError("--restart is for --sequences (one --sequence is always written afresh)")
+    if not args.bag:
+        from signloc.bags.options import bag_only_given
+
+        if (opt := bag_only_given(args)) is not None:
+            raise SignlocError(f"{opt} is for --bag (it would be ignored here)")
     config = config_from_args(args)
     graph = load_graph(args.graph)
     if args.bag:

@@ -49,12 +49,14 @@ def list_images(folder: str | Path) -> list[Path]:
 
 
 def cmd_parse_signs(args: argparse.Namespace) -> int:
+    from signloc.atomic import check_writable
     from signloc.batch.options import batch_from_args, report_failures
     from signloc.batch.runner import Unit
     from signloc.batch.signs import made_by, parse_to_jsonl
     from signloc.cli.parse_sign_cmd import make_pipeline
 
     files = list_images(args.images)
+    check_writable(args.out)  # before the run record beside it is read
     pipe = make_pipeline(args)  # a bad plugin or config is reported here, before any work
     units = [Unit(p.name, str(p)) for p in files]
     with batch_from_args(args) as batch:
