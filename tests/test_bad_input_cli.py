@@ -221,3 +221,13 @@ def test_bag_options_without_a_bag_are_refused(tmp_path, seq, opt, capsys):
     assert main(["localize", "--sequence", str(seq), "--out", str(out), *opt]) == 2
     _one_line_error(capsys, opt[0], "--bag")
     assert not out.exists()
+
+
+def test_a_hanging_vlm_costs_well_under_a_minute_by_default():
+    """The hanging-server behaviour itself is tested with a short deadline in
+    test_vlm_http; here: the default bounds every call (retries included) well under the
+    5 × 60 s a frame once cost."""
+    from signloc.vlm.settings import VlmSettings
+
+    s = VlmSettings.parse({"base_url": "http://127.0.0.1:1/v1", "model": "m"})
+    assert s.deadline is not None and s.deadline <= 30.0

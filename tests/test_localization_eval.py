@@ -105,3 +105,8 @@ def test_eval_json_to_an_unwritable_path_is_bad_input(tmp_path, capsys):
                  "--json", str(tmp_path / "file" / "m.json")]) == 2
     err = capsys.readouterr().err
     assert "cannot write metrics" in err and err.count("\n") == 1
+
+
+def test_no_ground_truth_at_all_gives_no_rates():
+    table = format_table([score_sequence("nogt", [], [])])
+    assert "nothing to rate" in table and "success: 0%" not in table

@@ -139,10 +139,13 @@ def format_table(scores: list[SequenceScore], per_row: int = 10) -> str:
         lines.append("".join(s.label.rjust(w) for s in chunk))
         lines.append("")
     s = summarize(scores)
-    lines.append(f"sequences: {s['sequences']}   localized by sign 1: {s['localized_by_sign_1']:.0%}   "
-                 f"by sign 2: {s['localized_by_sign_2']:.0%}   success: {s['success_rate']:.0%}   "
-                 f"false confidence: {s['false_confidence_rate']:.0%} of {s['signs']} signs "
-                 "(wrong and converged)")
+    if not s["sequences"]:  # 0 % would read as a result
+        lines.append("sequences: 0 with ground truth: nothing to rate")
+    else:
+        lines.append(f"sequences: {s['sequences']}   localized by sign 1: {s['localized_by_sign_1']:.0%}   "
+                     f"by sign 2: {s['localized_by_sign_2']:.0%}   success: {s['success_rate']:.0%}   "
+                     f"false confidence: {s['false_confidence_rate']:.0%} of {s['signs']} signs "
+                     "(wrong and converged)")
     if s["without_ground_truth"]:
         lines.append(f"left out (no ground truth): {', '.join(s['without_ground_truth'])}")
     for key, what in (("missing_results", "sign event(s) without a result line"),
