@@ -231,3 +231,28 @@ def test_a_hanging_vlm_costs_well_under_a_minute_by_default():
 
     s = VlmSettings.parse({"base_url": "http://127.0.0.1:1/v1", "model": "m"})
     assert s.deadline is not None and s.deadline <= 30.0
+
+
+def test_long_odometry_increments_keep_weights_finite():
+    """Increments near the plausibility bound (999 m, 99 rad) walk particles far past dead
+    ends: the weight factors must neither overflow nor turn into NaN (which the filter would
+    silently replace by uniform weights)."""
+    import warnings
+
+    import numpy as np
+
+    from signloc.graph.load import load_graph
+    from signloc.localization import ParticleFilter
+    from signloc.registry import get_registry
+
+    g = load_graph("campus")
+    pf = ParticleFilter(g, seed=0)
+    pf.init_global()
+    pf.add_motion(get_registry().create("motion_model", "odometry", {}, graph=g))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        for delta in ([999.0, 0, 0, 99.0], [999.0, 0, 0, 0], [0.5, 0, 0, 0], [999.0, 3, 0, -99.0]):
+            model = pf.motion["odometry"]
+            q = model.move(pf.particles, {"type": "odometry", "delta": delta}, pf.rng)
+            assert np.all(np.isfinite(q.weight)) and np.all(q.weight >= 0)
+            pf.move({"type": "odometry", "delta": delta})

@@ -62,6 +62,13 @@ LEGACY_KEYS = ("snap", "step", "z_scale", "grid_cell", "grid_max_cells")
 _EPS = 1e-6
 
 
+def _gain(log_ratio: np.ndarray) -> np.ndarray:
+    """The weight factor g(r_new)/g(r_old) from its log, capped at e^300: leaving an edge after hundreds
+    of metres of unexplained motion would otherwise overflow to inf, and inf times a weight
+    that had underflowed to 0 is NaN (the cap is never reached by plausible motion)."""
+    return np.exp(np.minimum(log_ratio, 300.0))
+
+
 def _check(name: str, value: float, lo: float, hi: float = math.inf, lo_open: bool = False) -> float:
     v = float(value)
     if not (math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi):
@@ -205,7 +212,7 @@ class OdometryMotion:
 
         edge, frac, flipped, reset = self._orient(edge, frac, phi, un, moving, resid, fac, trig)
         if reset.size:
-            fac[reset] *= np.exp(self._log_g(resid[reset]) - lg_old[reset])
+            fac[reset] *= _gain(self._log_g(resid[reset]) - lg_old[reset])
             lg_old[reset] = 0.0
             resid[reset] = 0.0
         resid[flipped, 0] *= -1.0
@@ -220,7 +227,7 @@ class OdometryMotion:
         resid[:, 2] += dist
         walked, spread = self._walk(edge, frac, np.maximum(along, 0.0), un.copy(), phi,
                                     moving, resid, fac, lg_old, trig)
-        fac *= np.exp(self._log_g(resid) - lg_old)
+        fac *= _gain(self._log_g(resid) - lg_old)
         heading = self._snap(heading, phi, edge, walked)
         if spread.any() and self.vertical_heading_spread > 0:
             pick = spread & (rng.random(n) < self.vertical_heading_spread)
@@ -517,7 +524,7 @@ class OdometryMotion:
             moved = nxt >= 0
             mi = act[moved]
             if mi.size:
-                fac[mi] *= np.exp(self._log_g(resid[mi]) - lg_old[mi])
+                fac[mi] *= _gain(self._log_g(resid[mi]) - lg_old[mi])
                 lg_old[mi] = 0.0
                 resid[mi, :2] = 0.0  # the distance since the last turn (index 2) goes on
                 edge[mi] = nxt[moved]
