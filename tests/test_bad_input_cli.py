@@ -143,3 +143,116 @@ def test_a_misspelt_plugin_for_an_unused_slot_is_reported_too(tmp_path, capsys):
     assert main(["localize", "--sequence", str(p), "--out", str(tmp_path / "r.jsonl"),
                  "--set", "sign_parser.plugin=mokc"]) == 2
     _one_line_error(capsys, "sign_parser.plugin", "mokc", "mock")
+
+
+@pytest.mark.parametrize("line, needle", [
+    ('{"type": "action", "moves": ["STRAIGHT"], "turn": 1e300}', "not plausible"),
+    ('{"type": "sign", "cues": [{"label": "Seminar Room 14", '
+     '"directions": {"LEFT": 1e308, "left": 1e308}}]}', "too large"),
+])
+def test_absurd_events_name_file_and_line(tmp_path, line, needle, capsys):
+    p = tmp_path / "e.jsonl"
+    p.write_text(json.dumps(SIGN) + "\n" + line + "\n")
+    out = tmp_path / "r.jsonl"
+    assert main(["localize", "--sequence", str(p), "--out", str(out)]) == 2
+    _one_line_error(capsys, f"{p}:2", needle)
+    assert not out.exists()
+
+
+def test_huge_direction_weights_are_normalized(tmp_path, capsys):
+    p = tmp_path / "e.jsonl"
+    big = {"type": "sign", "cues": [{"label": "Seminar Room 14",
+                                     "directions": {"LEFT": 1e308, "RIGHT": 1e308}}]}
+    p.write_text(json.dumps(big) + "\n")
+    out = tmp_path / "r.jsonl"
+    assert main(["localize", "--sequence", str(p), "--out", str(out)]) == 0
+    assert "Traceback" not in capsys.readouterr().err
+    rec = json.loads(out.read_text())
+    assert all(isinstance(rec[k], float) and rec[k] == rec[k] for k in ("x", "y", "heading"))
+
+
+@pytest.mark.parametrize("table, line, needle", [
+    ("filter", "converged_mass = 2", "filter.converged_mass"),
+    ("filter", "likelihood_floor = 1.5", "filter.likelihood_floor"),
+    ("filter", "match_threshold = 1.1", "filter.match_threshold"),
+    ("filter", "particles = -5", "filter.particles"),
+    ("filter", "top_k = 0", "filter.top_k"),
+    ("filter", "resample_ess = inf", "filter.resample_ess"),
+    ("filter", "particls = 100", "unknown key"),
+    ("motion_model", 'plugin = "odometry"\ngraph_sigma = -1', "motion_model.graph_sigma"),
+    ("motion_model", 'plugin = "odometry"\nmax_edges = 0', "motion_model.max_edges"),
+])
+def test_out_of_range_values_in_a_config_file_name_its_line(tmp_path, seq, table, line, needle, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f"# my settings\n\n[{table}]\n{line}\n")
+    bad_line = 4 + line.count("\n")
+    out = tmp_path / "r.jsonl"
+    assert main(["localize", "--sequence", str(seq), "--out", str(out), "--config", str(cfg)]) == 2
+    _one_line_error(capsys, f"{cfg}:{bad_line}:", needle)
+    assert not out.exists()
+
+
+def test_a_misspelt_table_lists_the_real_ones(tmp_path, seq, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("\n[filtre]\nparticles = 100\n")
+    assert main(["localize", "--sequence", str(seq), "--out", str(tmp_path / "r.jsonl"),
+                 "--config", str(cfg)]) == 2
+    err = _one_line_error(capsys, f"{cfg}:2:", "[filtre]")
+    assert "filter" in err.split("known:")[1]
+
+
+def test_eval_signs_label_threshold_below_zero(tmp_path, capsys):
+    assert main(["eval-signs", "--images", str(tmp_path), "--annotations", "x.jsonl",
+                 "--label-threshold", "-1"]) == 2
+    _one_line_error(capsys, "[0, 1]")
+
+
+def test_parse_signs_into_an_unwritable_path_is_named_before_any_work(tmp_path, blocker, capsys):
+    (tmp_path / "imgs").mkdir()
+    (tmp_path / "imgs" / "a.png").write_bytes(b"")
+    assert main(["parse-signs", str(tmp_path / "imgs"), "--out", f"{blocker}/x.jsonl"]) == 2
+    _one_line_error(capsys, "a parent of it is a file")  # not "unreadable run record"
+
+
+@pytest.mark.parametrize("opt", [["--out-sequence", "s.jsonl"], ["--out-bag", "b.mcap"],
+                                 ["--odom-topic", "/odom"], ["--gt", "gt.jsonl"]])
+def test_bag_options_without_a_bag_are_refused(tmp_path, seq, opt, capsys):
+    out = tmp_path / "r.jsonl"
+    assert main(["localize", "--sequence", str(seq), "--out", str(out), *opt]) == 2
+    _one_line_error(capsys, opt[0], "--bag")
+    assert not out.exists()
+
+
+def test_a_hanging_vlm_costs_well_under_a_minute_by_default():
+    """The hanging-server behaviour itself is tested with a short deadline in
+    test_vlm_http; here: the default bounds every call (retries included) well under the
+    5 × 60 s a frame once cost."""
+    from signloc.vlm.settings import VlmSettings
+
+    s = VlmSettings.parse({"base_url": "http://127.0.0.1:1/v1", "model": "m"})
+    assert s.deadline is not None and s.deadline <= 30.0
+
+
+def test_long_odometry_increments_keep_weights_finite():
+    """Increments near the plausibility bound (999 m, 99 rad) walk particles far past dead
+    ends: the weight factors must neither overflow nor turn into NaN (which the filter would
+    silently replace by uniform weights)."""
+    import warnings
+
+    import numpy as np
+
+    from signloc.graph.load import load_graph
+    from signloc.localization import ParticleFilter
+    from signloc.registry import get_registry
+
+    g = load_graph("campus")
+    pf = ParticleFilter(g, seed=0)
+    pf.init_global()
+    pf.add_motion(get_registry().create("motion_model", "odometry", {}, graph=g))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        for delta in ([999.0, 0, 0, 99.0], [999.0, 0, 0, 0], [0.5, 0, 0, 0], [999.0, 3, 0, -99.0]):
+            model = pf.motion["odometry"]
+            q = model.move(pf.particles, {"type": "odometry", "delta": delta}, pf.rng)
+            assert np.all(np.isfinite(q.weight)) and np.all(q.weight >= 0)
+            pf.move({"type": "odometry", "delta": delta})
