@@ -35,6 +35,11 @@ FLOORS = {
                                   "corridor_coverage": 0.85, "edges_through_walls": 1},
     "rf183_parkring35-39_3OG": {"room_recall": 0.85, "room_precision": 0.6,
                                 "edges_through_walls": 0},
+    # corridor colour scored closed over the fire doors drawn across it: coverage 0.00 →
+    # 1.00 (the lawn was picked); the crossings are centre-line edges over door swings
+    "rf175_physik1_garching_EG": {"room_recall": 0.9, "room_precision": 0.8,
+                                  "corridor_coverage": 0.9, "connectivity": 0.7,
+                                  "edges_through_walls": 15},
 }
 
 
@@ -113,6 +118,18 @@ def test_walkable_colour_is_the_yellow_corridor_not_the_blue_neighbours(shared_d
     r = pre.working_raster(rgb, 7.2, 20.0, 12_000_000, None)
     c = pre.detect_walkable_color(r.rgb, r.ink, r.px_per_m, 40.0)
     assert c is not None and np.linalg.norm(np.subtract(c, (254, 254, 77))) < 25
+
+
+def test_walkable_colour_is_the_corridor_cut_by_fire_doors_not_the_lawn(shared_data):
+    """rf175 cuts its yellow corridors into short pieces with fire doors and door swings,
+    and has larger lawn courtyards: scored closed over those strokes (as the pipeline's
+    walkable mask is), the corridor network wins over the courtyard."""
+    from signloc.mapping.floorplan import preprocess as pre
+
+    rgb = pre.load_rgb(shared_data / "floorplans" / "navigatum_roomfinder" / "rf175_physik1_garching_EG.png")
+    r = pre.working_raster(rgb, 4.9129, 20.0, 12_000_000, None)
+    c = pre.detect_walkable_color(r.rgb, r.ink, r.px_per_m, 40.0)
+    assert c is not None and np.linalg.norm(np.subtract(c, (254, 254, 2))) < 25
 
 
 def test_bench_writes_truth_graphs(tmp_path, shared_data):

@@ -231,7 +231,9 @@ def detect_walkable_color(rgb: np.ndarray, ink: np.ndarray, px_per_m: float, tol
         if any(np.linalg.norm(mean - t) < tol for t in tried):
             continue
         tried.append(mean)
-        m = color_mask(rgb, tuple(mean), tol)
+        # scored as the pipeline will use it: closed over the thin strokes drawn across it
+        # (a corridor cut into pieces by fire doors and door swings is one network)
+        m = bridge_strokes(color_mask(rgb, tuple(mean), tol), ink, px_per_m)
         lab, n = ndi.label(m)
         if n == 0:
             continue
@@ -252,6 +254,17 @@ def detect_walkable_color(rgb: np.ndarray, ink: np.ndarray, px_per_m: float, tol
         if score > best_score:
             best, best_score = tuple(int(round(v)) for v in mean), score
     return best  # type: ignore[return-value]
+
+
+def bridge_strokes(mask: np.ndarray, ink: np.ndarray, px_per_m: float,
+                   bridge_m: float = 0.25) -> np.ndarray:
+    """`mask` closed (disc of `bridge_m`, at least 1.5 px) over the ink drawn across it:
+    thin strokes on a fill (fire doors, door swings, segment lines) do not cut it."""
+    import cv2
+
+    k = disk(max(1.5, bridge_m * px_per_m)).astype(np.uint8)
+    closed = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, k).astype(bool)
+    return mask | (closed & (ink > 0))
 
 
 def _wide(mask: np.ndarray, radius_px: float) -> np.ndarray:

@@ -63,9 +63,8 @@ def walkable_mask(raster: pre.Raster, color: Colour | None, tol: float,
     door swings, segment lines: at room-finder scales every stroke is wall-thick)."""
     if color is None:
         return None
-    m = pre.color_mask(raster.rgb, color, tol)
-    r = max(1.5, bridge_m * raster.px_per_m)
-    return m | (_cv_morph(m, "close", r) & (raster.ink > 0))
+    return pre.bridge_strokes(pre.color_mask(raster.rgb, color, tol), raster.ink,
+                              raster.px_per_m, bridge_m)
 
 
 def ink_walls(raster: pre.Raster, walkable: np.ndarray | None, p: FloorplanParams,
