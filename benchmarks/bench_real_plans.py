@@ -61,12 +61,29 @@ def run_plan(plan: dict, ocr: bool, extra: dict | None = None) -> dict:
         return row
     row["seconds"] = time.perf_counter() - t
     row.update(evaluate_plan(ex.graph, truth, load_rgb(plan["image"])))
+    row.update(lift_scores(ex.graph, truth))
     row["warnings"] = ex.graph.meta.get("warnings", [])
     return row
 
 
+def lift_scores(extracted, truth, tol_m: float = 1.5) -> dict:
+    """Lifts: truth lift places matched one-to-one to extracted lift places (a truth
+    point inside an extracted lift's outline, or within `tol_m`)."""
+    from signloc.eval.real_plans import room_matches
+
+    def lifts(g):
+        return {n for n in g.nodes("place") if g.node(n).get("category") == "lift"}
+
+    t, e = lifts(truth), lifts(extracted)
+    matched = [(a, b) for a, b in room_matches(extracted, truth, tol_m) if a in t and b in e]
+    return {"lifts_truth": len(t), "lifts_extracted": len(e), "lifts_matched": len(matched),
+            "lift_recall": len(matched) / len(t) if t else None,
+            "lift_precision": len(matched) / len(e) if e else None}
+
+
 KEYS = ("room_recall", "room_precision", "door_recall", "corridor_coverage", "edge_recall",
-        "label_accuracy", "connectivity", "edges_through_walls", "longest_link_m", "seconds")
+        "label_accuracy", "connectivity", "edges_through_walls", "longest_link_m",
+        "lift_recall", "lift_precision", "seconds")
 
 
 def _fmt(v) -> str:

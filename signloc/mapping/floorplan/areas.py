@@ -490,6 +490,38 @@ def _areas_from_labels(labels: np.ndarray, px_per_m: float) -> dict[int, Area]:
     return out
 
 
+def box_polygon(x0: float, y0: float, x1: float, y1: float) -> Polygon:
+    """The axis-aligned rectangle [x0, x1] × [y0, y1] (pixels) as a polygon."""
+    return Polygon([(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
+
+
+def refresh_areas(seg: Segmentation, ids: set[int]) -> None:
+    """Recompute the outline, size and width of the areas `ids` after their labels were
+    edited in place (classes kept; an area left without pixels is removed), then the
+    contacts and neighbours of all."""
+    import cv2
+
+    objs = ndi.find_objects(seg.labels, max_label=max(ids))
+    for i in ids:
+        sl = objs[i - 1] if i <= len(objs) else None
+        if sl is None:
+            seg.areas.pop(i, None)
+            continue
+        m = seg.labels[sl] == i
+        poly = mask_polygon(m, offset=(sl[0].start, sl[1].start), simplify_px=1.0)
+        if poly is None:
+            seg.areas.pop(i, None)
+            continue
+        dt = cv2.distanceTransform(np.pad(m, 1).astype(np.uint8), cv2.DIST_L2, 5)
+        a = seg.areas.get(i) or Area(i, _largest(poly), 0.0, 0.0)
+        a.polygon, a.area_px, a.width_px = _largest(poly), float(m.sum()), 2.0 * float(dt.max())
+        seg.areas[i] = a
+    seg.contacts = None
+    for a in seg.areas.values():
+        a.neighbours.clear()
+    _neighbours(seg)
+
+
 def gap_contacts(seg: Segmentation, reach_px: float = 2.5
                  ) -> list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]]:
     """Gap components with the labels they touch: [(labels, (rows, cols))].

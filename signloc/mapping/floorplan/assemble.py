@@ -96,7 +96,7 @@ def _area_category(pieces: FloorPieces, i: int, label: str | None, stair_areas: 
         return cat
     if i in stair_areas:
         return "stairs"
-    if p.lifts and P.has_lift_symbol(pieces.lines, a.polygon, q):
+    if a.category == "lift" or (p.lifts and P.has_lift_symbol(pieces.lines, a.polygon, q)):
         return "lift"
     return "room"
 

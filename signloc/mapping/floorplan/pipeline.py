@@ -24,6 +24,7 @@ from shapely.geometry import Polygon
 from signloc.errors import SignlocError
 from signloc.graph.model import NavGraph
 from signloc.mapping.floorplan import areas as A
+from signloc.mapping.floorplan import lifts as L
 from signloc.mapping.floorplan import portals as P
 from signloc.mapping.floorplan import preprocess as pre
 from signloc.mapping.floorplan import walls as W
@@ -202,6 +203,8 @@ def find_areas(raster: pre.Raster, walkable: np.ndarray | None, lines: np.ndarra
     seg = A.segment(walls, footprint, walkable, q, p.door_width_m, p.min_area_m2, p.hole_fill_m2,
                     room_fill, lines, None if walkable is None else pre.faint_strokes(raster.rgb, q))
     A.classify(seg, q)
+    if p.lifts:  # crossed boxes drawn in a corridor or a room: lift areas of their own
+        L.add_lift_areas(seg, L.find_lift_boxes(raster.rgb, raster.ink, q), q)
     return Areas(seg, footprint, A.traversable_mask(seg, max_gap_px=(2 * p.door_width_m * q) ** 2))
 
 
