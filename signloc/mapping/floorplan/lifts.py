@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage as ndi
 
 from signloc.mapping.floorplan import areas as A
 from signloc.mapping.floorplan import preprocess as pre
@@ -160,15 +161,16 @@ def find_lift_boxes(rgb: np.ndarray, ink: np.ndarray, px_per_m: float,
 
 
 def add_lift_areas(seg: A.Segmentation, boxes: list[LiftBox], px_per_m: float,
-                   grow_m: float = 0.3, own_share: float = 0.6) -> list[int]:
+                   grow_m: float = 0.6, own_share: float = 0.6) -> list[int]:
     """Make each lift box an area of category ``lift`` (returns their ids).
 
     An area that the box covers mostly (`own_share` of its pixels: the lift's own room,
     or a lift box of the corridor colour walled off on its own) becomes the lift.
-    Otherwise the lift is the box's free pixels that belong to no area (a shaft too small
-    to be an area) and the pixels within `grow_m` of the box of the area it was drawn in
-    (its outline strokes, which the walkable mask bridged), cut out of that area; that
-    area's pixels along the cut become gaps: the lift's door where it opens onto it.
+    Otherwise the lift is the box (its cross and outline strokes included), the free
+    space of no area around it within `grow_m` (the rest of the shaft, up to its walls and
+    door) and the pixels within `grow_m` of the area it was drawn in (its outline strokes,
+    which the walkable mask bridged), cut out of that area; that area's pixels along the
+    cut become gaps: the lift's door where it opens onto it.
     """
     out: list[int] = []
     changed: set[int] = set()
@@ -187,11 +189,20 @@ def add_lift_areas(seg: A.Segmentation, boxes: list[LiftBox], px_per_m: float,
             a.traversable, a.category = False, "lift"
             out.append(host)
             continue
-        cut = inside & (sub == 0) & gaps
+        # the whole box (its cross and outline strokes included: the shaft), and the
+        # host's pixels around it (outline strokes the walkable mask bridged)
+        cut = inside & ((sub == 0) | (sub == host))
+        if cut.sum() < 0.5 * inside.sum():  # mostly another area's: not this lift's
+            continue
         if host:
             cut |= sub == host
-        if cut.sum() < 0.3 * inside.sum():
-            continue
+        # and the free space of the shaft around the box, up to its walls and its door
+        # (the door's gap, next to another area, stays a gap)
+        others = A._cv_morph((sub > 0) & ~cut, "dilate", 2.0)
+        free, n = ndi.label((sub == 0) & gaps & ~others)
+        if n:
+            touch = np.unique(free[A._cv_morph(inside, "dilate", 1.5) & (free > 0)])
+            cut |= np.isin(free, touch[touch > 0])
         new = int(seg.labels.max()) + 1
         sub[cut] = new
         gaps[cut] = False
@@ -207,3 +218,11 @@ def add_lift_areas(seg: A.Segmentation, boxes: list[LiftBox], px_per_m: float,
     if changed:
         A.refresh_areas(seg, changed)
     return out
+
+
+def clear_symbols(boxes: list[LiftBox], *masks: np.ndarray) -> None:
+    """Clear the lift symbols (cross and outline inside each box) from stroke masks in
+    place: a symbol is no barrier (the lift's access edge starts on its cross)."""
+    for b in boxes:
+        for m in masks:
+            m[b.y0:b.y1, b.x0:b.x1] = False

@@ -88,6 +88,7 @@ class Areas:
     seg: A.Segmentation
     footprint: np.ndarray
     traversable: np.ndarray
+    lifts: list[L.LiftBox]
 
 
 class _Clock:
@@ -136,6 +137,7 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
         lines, walls = W.ink_walls(raster, walk.mask, p,
                                    [np.asarray(tb.quad, np.float64) for tb in texts])
         areas = find_areas(raster, walk.mask, lines, walls, p)
+        L.clear_symbols(areas.lifts, lines, walls)
         _require_walkable(areas.traversable, p, scale.px_per_m, path)
     with clock("skeleton"):
         trav, sk = centre_lines(areas.traversable, q, p, scale.px_per_m, path, walls, lines)
@@ -203,9 +205,10 @@ def find_areas(raster: pre.Raster, walkable: np.ndarray | None, lines: np.ndarra
     seg = A.segment(walls, footprint, walkable, q, p.door_width_m, p.min_area_m2, p.hole_fill_m2,
                     room_fill, lines, None if walkable is None else pre.faint_strokes(raster.rgb, q))
     A.classify(seg, q)
-    if p.lifts:  # crossed boxes drawn in a corridor or a room: lift areas of their own
-        L.add_lift_areas(seg, L.find_lift_boxes(raster.rgb, raster.ink, q), q)
-    return Areas(seg, footprint, A.traversable_mask(seg, max_gap_px=(2 * p.door_width_m * q) ** 2))
+    lifts = L.find_lift_boxes(raster.rgb, raster.ink, q) if p.lifts else []
+    L.add_lift_areas(seg, lifts, q)  # crossed boxes in a corridor or a room: areas of their own
+    return Areas(seg, footprint, A.traversable_mask(seg, max_gap_px=(2 * p.door_width_m * q) ** 2),
+                 lifts)
 
 
 def _require_walkable(trav: np.ndarray, p: FloorplanParams, ppm: float, path: Path | None) -> None:
