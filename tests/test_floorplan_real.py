@@ -23,7 +23,8 @@ FLOORS = {
     "heidelberg_L1_lineart": {"room_recall": 0.95, "room_precision": 0.85, "door_recall": 0.85,
                               "corridor_coverage": 0.9, "edge_recall": 0.65, "connectivity": 0.9,
                               "label_accuracy": 0.9, "edges_through_walls": 0},
-    "heidelberg_L1_filled": {"room_recall": 0.95, "room_precision": 0.9, "door_recall": 0.8,
+    # two room-room doors by one wall corner were one gap touching three rooms: 0.84 → 0.90
+    "heidelberg_L1_filled": {"room_recall": 0.95, "room_precision": 0.9, "door_recall": 0.88,
                              "corridor_coverage": 0.9, "edge_recall": 0.7, "label_accuracy": 0.9,
                              "connectivity": 0.9,
                              "edges_through_walls": 3},

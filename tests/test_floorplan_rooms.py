@@ -126,3 +126,17 @@ def test_label_frame_inside_a_room_does_not_split_it():
     seg = _areas(img)
     rooms = [a for a in seg.areas.values() if not a.traversable]
     assert len(rooms) == 2, [(a.polygon.bounds, a.area_px / 400) for a in rooms]
+
+
+def test_two_room_doors_by_one_wall_corner_are_two_portals(shared_data):
+    """Heidelberg (filled) paints door openings in the corridor colour; room 103-s has a
+    door to 102-s and one to 104-s either side of one wall corner, and the margins around
+    the paint joined them into one gap touching three rooms, so neither door was made."""
+    d = shared_data / "floorplans" / "indoorgml_heidelberg_osm"
+    gt = json.loads((d / "heidelberg_L1.gt.json").read_text())
+    want = [(n["x"], n["y"]) for n in gt["nodes"] if n["id"] in ("node-6925", "node-6816")]
+    g = extract_floor(d / "heidelberg_L1_filled.png", {"px_per_m": 20.0}).graph
+    doors = np.array([g.node(n)["pos"][:2] for n in g.nodes("portal")
+                      if g.node(n).get("between") == "rooms"]) * (20.0, -20.0)
+    for x, y in want:
+        assert np.hypot(doors[:, 0] - x, doors[:, 1] - y).min() <= 20.0, (x, y)

@@ -561,6 +561,48 @@ def gap_contacts(seg: Segmentation, reach_px: float = 2.5
     return out
 
 
+def room_gap_contacts(seg: Segmentation, px_per_m: float, reach_px: float = 2.5,
+                      neck_m: float = 0.1) -> list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]]:
+    """`gap_contacts`, with each gap that touches three or more rooms and no traversable
+    area split at its necks (thinner than 2·`neck_m`): two doors of a room that sit by
+    one wall corner — a venue map paints both openings in the corridor colour, and the
+    margins around the paint join them — are two doors between two rooms each, not one
+    gap between three."""
+    lut = traversable_lut(seg)
+    r = max(1.5, neck_m * px_per_m)
+    out: list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] = []
+    for touched, (rr, cc) in gap_contacts(seg, reach_px):
+        if len(touched) < 3 or lut[touched].any():
+            out.append((touched, (rr, cc)))
+            continue
+        parts = _split_at_necks(seg, rr, cc, r, reach_px)
+        out.extend(parts if len(parts) >= 2 else [(touched, (rr, cc))])
+    return out
+
+
+def _split_at_necks(seg: Segmentation, rr: np.ndarray, cc: np.ndarray, r: float,
+                    reach_px: float) -> list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]]:
+    """The pieces of one gap (pixels rr, cc) left by an opening of radius `r`, each grown
+    back within the gap, that touch at least two areas within `reach_px`: [(labels, px)]."""
+    pad = int(np.ceil(r + reach_px)) + 2
+    h, w = seg.labels.shape
+    y0, x0 = max(0, int(rr.min()) - pad), max(0, int(cc.min()) - pad)
+    y1, x1 = min(h, int(rr.max()) + pad + 1), min(w, int(cc.max()) + pad + 1)
+    comp = np.zeros((y1 - y0, x1 - x0), bool)
+    comp[rr - y0, cc - x0] = True
+    cores, n = ndi.label(_cv_morph(comp, "open", r))
+    labels = seg.labels[y0:y1, x0:x1]
+    out = []
+    for k in range(1, n + 1):
+        part = _cv_morph(cores == k, "dilate", r + 1.0) & comp
+        near = _cv_morph(part, "dilate", reach_px) & (labels > 0)
+        touched = np.unique(labels[near])
+        if len(touched) >= 2:
+            pr, pc = np.nonzero(part)
+            out.append((touched, (pr + y0, pc + x0)))
+    return out
+
+
 def _neighbours(seg: Segmentation) -> None:
     for touched, _ in gap_contacts(seg):
         ids = [int(t) for t in touched if int(t) in seg.areas]

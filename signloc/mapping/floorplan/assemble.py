@@ -163,7 +163,7 @@ def _add_room_doors(fg: FloorGraph, seg: A.Segmentation, place_of: dict[int, Any
     lobby): the gap joining exactly two rooms and no traversable area becomes a portal
     with access edges to both (each straight and inside its room). Returns how many."""
     n = 0
-    for touched, (rr, cc) in A.gap_contacts(seg):
+    for touched, (rr, cc) in A.room_gap_contacts(seg, q):
         ids = sorted({int(t) for t in touched if int(t) in seg.areas})
         if (len(ids) != 2 or any(seg.areas[i].traversable for i in ids)
                 or any(i not in place_of for i in ids) or len(rr) < min_opening_m * q):
