@@ -490,6 +490,38 @@ def _areas_from_labels(labels: np.ndarray, px_per_m: float) -> dict[int, Area]:
     return out
 
 
+def box_polygon(x0: float, y0: float, x1: float, y1: float) -> Polygon:
+    """The axis-aligned rectangle [x0, x1] × [y0, y1] (pixels) as a polygon."""
+    return Polygon([(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
+
+
+def refresh_areas(seg: Segmentation, ids: set[int]) -> None:
+    """Recompute the outline, size and width of the areas `ids` after their labels were
+    edited in place (classes kept; an area left without pixels is removed), then the
+    contacts and neighbours of all."""
+    import cv2
+
+    objs = ndi.find_objects(seg.labels, max_label=max(ids))
+    for i in ids:
+        sl = objs[i - 1] if i <= len(objs) else None
+        if sl is None:
+            seg.areas.pop(i, None)
+            continue
+        m = seg.labels[sl] == i
+        poly = mask_polygon(m, offset=(sl[0].start, sl[1].start), simplify_px=1.0)
+        if poly is None:
+            seg.areas.pop(i, None)
+            continue
+        dt = cv2.distanceTransform(np.pad(m, 1).astype(np.uint8), cv2.DIST_L2, 5)
+        a = seg.areas.get(i) or Area(i, _largest(poly), 0.0, 0.0)
+        a.polygon, a.area_px, a.width_px = _largest(poly), float(m.sum()), 2.0 * float(dt.max())
+        seg.areas[i] = a
+    seg.contacts = None
+    for a in seg.areas.values():
+        a.neighbours.clear()
+    _neighbours(seg)
+
+
 def gap_contacts(seg: Segmentation, reach_px: float = 2.5
                  ) -> list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]]:
     """Gap components with the labels they touch: [(labels, (rows, cols))].
@@ -526,6 +558,48 @@ def gap_contacts(seg: Segmentation, reach_px: float = 2.5
         out.append((touched, (rr + sl[0].start, cc + sl[1].start)))
     if reach_px == 2.5:
         seg.contacts = out
+    return out
+
+
+def room_gap_contacts(seg: Segmentation, px_per_m: float, reach_px: float = 2.5,
+                      neck_m: float = 0.1) -> list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]]:
+    """`gap_contacts`, with each gap that touches three or more rooms and no traversable
+    area split at its necks (thinner than 2·`neck_m`): two doors of a room that sit by
+    one wall corner — a venue map paints both openings in the corridor colour, and the
+    margins around the paint join them — are two doors between two rooms each, not one
+    gap between three."""
+    lut = traversable_lut(seg)
+    r = max(1.5, neck_m * px_per_m)
+    out: list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] = []
+    for touched, (rr, cc) in gap_contacts(seg, reach_px):
+        if len(touched) < 3 or lut[touched].any():
+            out.append((touched, (rr, cc)))
+            continue
+        parts = _split_at_necks(seg, rr, cc, r, reach_px)
+        out.extend(parts if len(parts) >= 2 else [(touched, (rr, cc))])
+    return out
+
+
+def _split_at_necks(seg: Segmentation, rr: np.ndarray, cc: np.ndarray, r: float,
+                    reach_px: float) -> list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]]:
+    """The pieces of one gap (pixels rr, cc) left by an opening of radius `r`, each grown
+    back within the gap, that touch at least two areas within `reach_px`: [(labels, px)]."""
+    pad = int(np.ceil(r + reach_px)) + 2
+    h, w = seg.labels.shape
+    y0, x0 = max(0, int(rr.min()) - pad), max(0, int(cc.min()) - pad)
+    y1, x1 = min(h, int(rr.max()) + pad + 1), min(w, int(cc.max()) + pad + 1)
+    comp = np.zeros((y1 - y0, x1 - x0), bool)
+    comp[rr - y0, cc - x0] = True
+    cores, n = ndi.label(_cv_morph(comp, "open", r))
+    labels = seg.labels[y0:y1, x0:x1]
+    out = []
+    for k in range(1, n + 1):
+        part = _cv_morph(cores == k, "dilate", r + 1.0) & comp
+        near = _cv_morph(part, "dilate", reach_px) & (labels > 0)
+        touched = np.unique(labels[near])
+        if len(touched) >= 2:
+            pr, pc = np.nonzero(part)
+            out.append((touched, (pr + y0, pc + x0)))
     return out
 
 
