@@ -173,10 +173,15 @@ class TextClusterDetector:
                 if score >= self.min_score:
                     regions.append(SignRegion(box, score, []))
         regions = _merge(regions)
-        for r in regions:
-            x0, y0, x1, y1 = r.box
-            r.texts = [t for t in texts if x0 <= np.mean(t.quad[:, 0]) <= x1 and y0 <= np.mean(t.quad[:, 1]) <= y1]
-        regions.sort(key=lambda r: -(r.box[2] - r.box[0]) * (r.box[3] - r.box[1]))
+        # a line belongs to the smallest region around it: a plaque on a facade whose
+        # colour region is the whole frame is a sign of its own
+        for t in texts:
+            cx, cy = float(np.mean(t.quad[:, 0])), float(np.mean(t.quad[:, 1]))
+            around = [r for r in regions if r.box[0] <= cx <= r.box[2] and r.box[1] <= cy <= r.box[3]]
+            if around:
+                min(around, key=_area).texts.append(t)
+        regions = [r for r in regions if r.texts]
+        regions.sort(key=lambda r: -_area(r))
         return regions
 
 
@@ -198,6 +203,14 @@ def _same_panel(a: tuple[np.ndarray, float] | None, b: tuple[np.ndarray, float] 
     return float(np.linalg.norm(a[0] - b[0])) < min(0.35 * min(a[1], b[1]), 50.0)
 
 
+#: A region merges into another that holds it only when at least this share of its size.
+MIN_MERGE_SHARE = 0.02
+
+
+def _area(r: SignRegion) -> float:
+    return (r.box[2] - r.box[0]) * (r.box[3] - r.box[1])
+
+
 def _merge(regions: list[SignRegion]) -> list[SignRegion]:
     """Merge regions that overlap much (clusters on the same panel)."""
     changed = True
@@ -210,7 +223,10 @@ def _merge(regions: list[SignRegion]) -> list[SignRegion]:
                 iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
                 inter = ix * iy
                 small = min((a[2] - a[0]) * (a[3] - a[1]), (b[2] - b[0]) * (b[3] - b[1]))
-                if small > 0 and inter / small > 0.5:
+                big = max((a[2] - a[0]) * (a[3] - a[1]), (b[2] - b[0]) * (b[3] - b[1]))
+                # a small panel well inside a region many times its size (a facade, the
+                # scene around a plaque) is a sign of its own, not a part of that region
+                if small > 0 and inter / small > 0.5 and small >= MIN_MERGE_SHARE * big:
                     box = (min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3]))
                     regions[i] = SignRegion(box, max(regions[i].score, regions[j].score), [])
                     del regions[j]

@@ -43,7 +43,9 @@ class PPOCRSpotter:
     def __init__(self, threads: int = 1, max_side: int = 960, min_score: float = 0.5,
                  box_thresh: float = 0.5, unclip_ratio: float = 1.6, use_cls: bool = False,
                  log_level: str = "critical", model_dir: str | os.PathLike[str] | None = None,
-                 upscale_below: int = 640, max_upscale: float = 4.0, vertical: bool = True) -> None:
+                 upscale_below: int = 640, max_upscale: float = 4.0, vertical: bool = True,
+                 zoom_below: float = 20.0, zoom_to: float = 64.0, zoom_windows: int = 2,
+                 zoom_context: float = 8.0, max_zoom: float = 4.0, zoom_invert: bool = True) -> None:
         if int(threads) < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         if int(max_side) < 64:
@@ -52,7 +54,15 @@ class PPOCRSpotter:
             raise ValueError(f"min_score must be in [0, 1], got {min_score}")
         if int(upscale_below) < 0 or float(max_upscale) < 1.0:
             raise ValueError(f"upscale_below must be >= 0 and max_upscale >= 1, got {upscale_below}, {max_upscale}")
+        if float(zoom_below) < 0 or int(zoom_windows) < 0 or float(zoom_context) <= 0 or float(max_zoom) < 1:
+            raise ValueError("zoom_below and zoom_windows must be >= 0, zoom_context > 0 and max_zoom >= 1")
         self.vertical = bool(vertical)
+        self.zoom_below = float(zoom_below)
+        self.zoom_to = float(zoom_to)
+        self.zoom_windows = int(zoom_windows)
+        self.zoom_context = float(zoom_context)
+        self.max_zoom = float(max_zoom)
+        self.zoom_invert = bool(zoom_invert)
         self.upscale_below = int(upscale_below)
         self.max_upscale = float(max_upscale)
         self.threads = int(threads)
@@ -123,35 +133,92 @@ class PPOCRSpotter:
     # ----- spotting ----------------------------------------------------------------
     def spot(self, image: np.ndarray) -> list[TextBox]:
         """Text lines of a BGR uint8 image, in reading order (top to bottom, left to right)."""
-        img = np.asarray(image)
-        if img.ndim == 2:
-            img = np.repeat(img[:, :, None], 3, axis=2)
-        if img.ndim != 3 or img.shape[2] not in (3, 4) or img.shape[0] < 8 or img.shape[1] < 8:
+        img = _bgr(image)
+        if img is None:
             return []
-        if img.shape[2] == 4:
-            img = img[:, :, :3]
-        img = np.ascontiguousarray(img, dtype=np.uint8)
         longest = max(img.shape[:2])
-        f = 1.0
-        if 0 < longest < self.upscale_below:
-            import cv2
+        f = min(self.max_upscale, self.max_side / longest) if 0 < longest < self.upscale_below else 1.0
+        boxes = [TextBox(b.quad / np.float32(f), b.text, b.score) for b in self._read(_resized(img, f))]
+        return _reading_order(boxes)
 
-            f = min(self.max_upscale, self.max_side / longest)
-            img = cv2.resize(img, None, fx=f, fy=f, interpolation=cv2.INTER_CUBIC)
+    def _read(self, img: np.ndarray) -> list[TextBox]:
+        """The engine's lines of `img` (quads in its pixels) scored at least ``min_score``."""
         out = self.engine(img)
         if out is None or getattr(out, "boxes", None) is None or getattr(out, "txts", None) is None:
             return []
         boxes: list[TextBox] = []
         for quad, text, score in zip(out.boxes, out.txts, out.scores, strict=False):
+            quad = np.asarray(quad, dtype=np.float32).reshape(4, 2)
             if self.vertical:
-                text, score = self._read_vertical(img, np.asarray(quad, dtype=np.float32).reshape(4, 2), text, score)
+                text, score = self._read_vertical(img, quad, text, score)
             text = str(text).strip()
-            if not text or float(score) < self.min_score:
-                continue
-            quad = np.asarray(quad, dtype=np.float32).reshape(4, 2) / np.float32(f)
-            boxes.append(TextBox(quad, text, float(score)))
-        boxes.sort(key=lambda b: (round(b.bbox[1] / 8), b.bbox[0]))
+            if text and float(score) >= self.min_score:
+                boxes.append(TextBox(quad, text, float(score)))
         return boxes
+
+    # ----- the enlarged second read around small text ---------------------------------
+    def refine(self, image: np.ndarray, texts: list[TextBox]) -> list[TextBox]:
+        """`texts` (this spotter's lines of `image`) completed by a second, enlarged read
+        around small text (see ``zoom_below``): each line read in both passes keeps its
+        better-scored read, lines found only enlarged are added."""
+        img = _bgr(image)
+        if img is None or self.zoom_below <= 0 or self.zoom_windows < 1 or not texts:
+            return list(texts)
+        windows = self._zoom_windows(img.shape[:2], texts)
+        if not windows:
+            return list(texts)
+        found: list[TextBox] = []
+        for (x0, y0, x1, y1), z, seed in windows:
+            crop = _resized(np.ascontiguousarray(img[y0:y1, x0:x1]), z)
+            origin = np.array([x0, y0], np.float32)
+            reads = self._read(crop)
+            if self.zoom_invert and _light_on_dark(img, seed):
+                # the detector finds light text on a dark panel far less surely: read it
+                # inverted too (the panel may hold dark-on-light plaques as well)
+                reads = merge_reads(reads, self._read(np.ascontiguousarray(255 - crop)))
+            found += [TextBox(b.quad / np.float32(z) + origin, b.text, b.score) for b in reads]
+        return _reading_order(merge_reads(list(texts), found))
+
+    def _det_scale(self, shape: tuple[int, ...]) -> float:
+        """How much the detector enlarges (> 1) or shrinks (< 1) an image of this shape."""
+        longest = max(shape[:2])
+        f = min(self.max_upscale, self.max_side / longest) if 0 < longest < self.upscale_below else 1.0
+        return f * min(1.0, self.max_side / (longest * f))
+
+    def _zoom_windows(self, shape: tuple[int, ...],
+                      texts: list[TextBox]) -> list[tuple[tuple[int, int, int, int], float, TextBox]]:
+        """Windows (x0, y0, x1, y1) of `shape` to read again and their enlargement: around
+        the lines the detector saw under ``zoom_below`` pixels high, so that they come out
+        ``zoom_to`` high. Small text seldom comes alone (a directory, a plaque board, the
+        rows of a far sign): what the first pass found marks where smaller text may be. The
+        windows covering the most small lines with letters come first."""
+        H, W = shape[:2]
+        s = self._det_scale(shape)
+        seeds = [(b, _line_height(b)) for b in texts]
+        seeds = [(b, h) for b, h in seeds if 0 < h * s < self.zoom_below and any(c.isalpha() for c in b.text)]
+        cands = []
+        for b, h in seeds:
+            z = min(self.zoom_to / h, self.max_zoom * s)  # on `image`'s pixels
+            if z / s <= 1.25:
+                continue  # nothing to gain: the first pass already read it that large
+            side = self.max_side / z  # the window enlarged is at most max_side pixels a side
+            cx, cy = b.quad.mean(axis=0)
+            half_w = min(side, (b.bbox[2] - b.bbox[0]) + 2 * self.zoom_context * h) / 2
+            half_h = min(side, 2 * self.zoom_context * h) / 2
+            box = (int(max(0, cx - half_w)), int(max(0, cy - half_h)), int(min(W, cx + half_w)), int(min(H, cy + half_h)))
+            if box[2] - box[0] >= 8 and box[3] - box[1] >= 8:
+                cands.append((box, z, b))
+        chosen: list[tuple[tuple[int, int, int, int], float, TextBox]] = []
+        left = [b for b, _ in seeds]
+        while cands and left and len(chosen) < self.zoom_windows:
+            best = max(cands, key=lambda c: sum(sum(ch.isalpha() for ch in t.text) for t in _inside(c[0], left)))
+            inside = _inside(best[0], left)
+            if not inside:
+                break
+            chosen.append(best)
+            left = [t for t in left if all(t is not u for u in inside)]
+            cands.remove(best)
+        return chosen
 
     def _read_vertical(self, img: np.ndarray, quad: np.ndarray, text: str, score: float) -> tuple[str, float]:
         """A tall box's text read turned the other way too (see ``vertical``): the
@@ -170,6 +237,90 @@ class PPOCRSpotter:
         return text, score
 
 
+
+def _bgr(image: np.ndarray) -> np.ndarray | None:
+    """`image` as contiguous 3-channel uint8 (grey and BGRA accepted), None when it is no image."""
+    img = np.asarray(image)
+    if img.ndim == 2:
+        img = np.repeat(img[:, :, None], 3, axis=2)
+    if img.ndim != 3 or img.shape[2] not in (3, 4) or img.shape[0] < 8 or img.shape[1] < 8:
+        return None
+    return np.ascontiguousarray(img[:, :, :3], dtype=np.uint8)
+
+
+def _resized(img: np.ndarray, f: float) -> np.ndarray:
+    if f == 1.0:
+        return img
+    import cv2
+
+    return cv2.resize(img, None, fx=f, fy=f, interpolation=cv2.INTER_CUBIC)
+
+
+def _reading_order(boxes: list[TextBox]) -> list[TextBox]:
+    return sorted(boxes, key=lambda b: (round(b.bbox[1] / 8), b.bbox[0]))
+
+
+def _line_height(b: TextBox) -> float:
+    """A line's height from its quad (top-left, top-right, bottom-right, bottom-left),
+    not from its axis-aligned box, which a slanted line makes taller."""
+    q = np.asarray(b.quad, dtype=float)
+    return float(0.5 * (np.linalg.norm(q[3] - q[0]) + np.linalg.norm(q[2] - q[1])))
+
+
+def _light_on_dark(img: np.ndarray, b: TextBox) -> bool:
+    """Whether a line's ink is lighter than its background (white letters on a dark panel):
+    the pixels of its box farthest from the box's median grey are mostly the lighter ones."""
+    x0, y0, x1, y1 = (int(round(v)) for v in b.bbox)
+    box = img[max(0, y0):max(0, y1), max(0, x0):max(0, x1)]
+    if box.size < 12:
+        return False
+    grey = box.mean(axis=2).ravel()
+    d = grey - np.median(grey)
+    far = np.abs(d) >= np.percentile(np.abs(d), 80)
+    return bool(np.mean(d[far] > 0) > 0.5)
+
+
+def _inside(box: tuple[int, int, int, int], texts: list[TextBox]) -> list[TextBox]:
+    """The lines whose centre lies in `box`."""
+    return [t for t in texts if box[0] <= t.quad[:, 0].mean() <= box[2] and box[1] <= t.quad[:, 1].mean() <= box[3]]
+
+
+def _areas(a: TextBox, b: TextBox) -> tuple[float, float, float]:
+    """(intersection, area of a, area of b) of two lines' boxes."""
+    ax0, ay0, ax1, ay1 = a.bbox
+    bx0, by0, bx1, by1 = b.bbox
+    inter = max(0.0, min(ax1, bx1) - max(ax0, bx0)) * max(0.0, min(ay1, by1) - max(ay0, by0))
+    return inter, max((ax1 - ax0) * (ay1 - ay0), 1e-6), max((bx1 - bx0) * (by1 - by0), 1e-6)
+
+
+def merge_reads(first: list[TextBox], again: list[TextBox]) -> list[TextBox]:
+    """Two reads of one image merged, one read per line: a line of `again` that is the same
+    line as one of the result (their boxes overlap by more than half their union) keeps the
+    better-scored of the two reads; one that lies within a line of the result is a part of
+    it (a word of "Devil's Door") and gives way; one that holds lines of the result of about
+    its own height (the words of a line read apart) replaces them when it is read better
+    than each; one that meets no line is added. The better-scored lines of `again` go first."""
+    out = list(first)
+    for b in sorted(again, key=lambda t: -t.score):
+        hb = _line_height(b)
+        same, part, holds = [], False, []
+        for t in out:
+            inter, at, ab = _areas(t, b)
+            if inter <= 0:
+                continue
+            if inter / (at + ab - inter) > 0.5:
+                same.append(t)
+            elif inter / ab > 0.5:
+                part = True
+            elif inter / at > 0.5 and 0.67 < _line_height(t) / hb < 1.5:
+                holds.append(t)
+        rivals = same + holds
+        if part or (rivals and max(t.score for t in rivals) >= b.score):
+            continue
+        out = [t for t in out if all(t is not u for u in rivals)] + [b]
+    return out
+
+
 class PPOCRParams(PluginParams):
     threads: int = Field(1, ge=1, description="onnxruntime intra-op threads")
     max_side: int = Field(960, ge=64, description="the detector input's longer side, pixels")
@@ -184,6 +335,15 @@ class PPOCRParams(PluginParams):
                                "(0: never)")
     max_upscale: float = Field(4.0, ge=1, description="at most this many times")
     vertical: bool = Field(True, description="read tall narrow text boxes both ways up")
+    zoom_below: float = Field(20.0, ge=0, description="read the surroundings of lines the detector saw "
+                              "lower than this (pixels) again, enlarged (0: never)")
+    zoom_to: float = Field(64.0, gt=0, description="enlarge those lines to this height (pixels)")
+    zoom_windows: int = Field(2, ge=0, description="at most this many enlarged windows per image")
+    zoom_context: float = Field(8.0, gt=0, description="a window reaches this many line heights "
+                                "around its line")
+    max_zoom: float = Field(4.0, ge=1, description="enlarge at most this many times the detector's scale")
+    zoom_invert: bool = Field(True, description="read a window around light text on a dark panel "
+                              "with its colours inverted")
 
 
 @hookimpl

@@ -270,6 +270,12 @@ class SignPipeline:
         elif not texts:
             res.skipped = "shortlisted out: no text found"
             return
+        refine = getattr(spotter, "refine", None)
+        if callable(refine):  # a second read where the first found small text (kept frames only)
+            t = time.perf_counter()
+            texts = list(refine(image, texts))
+            res.timings["refine"] = time.perf_counter() - t
+            res.texts = texts
         t = time.perf_counter()
         regions: list[SignRegion] = list(self.plugin("sign_detector").detect(image, texts))
         res.timings["detect"] = time.perf_counter() - t
@@ -309,12 +315,13 @@ class SignPipeline:
     def _new_cues(cues: list[Cue], seen: list[Cue]) -> list[Cue]:
         """A region's cues less those already read in the frame (the same name on a shop
         front and its poster, on two faces of a cube sign, or part of it read again in a
-        second region with the same direction, or a name of several words read again in
-        a second copy of the sign): one cue per destination."""
+        second region with the same direction, a name of several words read again in a
+        second copy of the sign, or read again a letter off): one cue per destination."""
         from signloc.directions import top_direction
         from signloc.labels import normalize
 
         known = {normalize(c.label) for c in seen}
+        kept = list(seen)
         earlier = [(set(normalize(c.label).split()), top_direction(c)) for c in seen]
         out = []
         for c in cues:
@@ -324,7 +331,12 @@ class SignPipeline:
             # (a second, smaller copy of the sign), whatever arrow it got there
             if key and (key in known or any(words <= w and (d == wd or len(words) >= 2) for w, wd in earlier)):
                 continue
+            # the same name read twice, once a letter off ("Grand Ballroom" on two faces of
+            # a sign, one read "Srand Ballroom"): one destination
+            if any(_misread_of(key, normalize(k.label)) for k in kept):
+                continue
             known.add(key)
+            kept.append(c)
             out.append(c)
         return out
 
@@ -339,3 +351,18 @@ class SignPipeline:
             cue.raw = cue.label
         cue.place = m.node
         cue.label = str(self.graph.node(m.node).get("label", cue.label))
+
+
+def _misread_of(a: str, b: str) -> bool:
+    """Whether two normalized names are one name read twice a letter or two apart: word by
+    word the same, but for long words read alike ("srand ballroom" / "grand ballroom"). Codes
+    and numbers must agree ("terminal a" / "terminal b", "room 13" / "room 14" are two places)."""
+    from signloc.labels import similarity
+
+    wa, wb = a.split(), b.split()
+    if a == b or len(wa) != len(wb) or not wa:
+        return False
+    for x, y in zip(wa, wb, strict=True):
+        if x != y and (min(len(x), len(y)) < 4 or any(ch.isdigit() for ch in x + y) or similarity(x, y) < 0.75):
+            return False
+    return True
