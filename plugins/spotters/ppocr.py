@@ -45,7 +45,8 @@ class PPOCRSpotter:
                  log_level: str = "critical", model_dir: str | os.PathLike[str] | None = None,
                  upscale_below: int = 640, max_upscale: float = 4.0, vertical: bool = True,
                  zoom_below: float = 20.0, zoom_to: float = 64.0, zoom_windows: int = 2,
-                 zoom_context: float = 8.0, max_zoom: float = 4.0, zoom_invert: bool = True) -> None:
+                 zoom_context: float = 8.0, max_zoom: float = 4.0, zoom_invert: bool = True,
+                 zoom_anchor_score: float = 0.9) -> None:
         if int(threads) < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         if int(max_side) < 64:
@@ -63,6 +64,7 @@ class PPOCRSpotter:
         self.zoom_context = float(zoom_context)
         self.max_zoom = float(max_zoom)
         self.zoom_invert = bool(zoom_invert)
+        self.zoom_anchor_score = float(zoom_anchor_score)
         self.upscale_below = int(upscale_below)
         self.max_upscale = float(max_upscale)
         self.threads = int(threads)
@@ -195,7 +197,10 @@ class PPOCRSpotter:
         H, W = shape[:2]
         s = self._det_scale(shape)
         seeds = [(b, _line_height(b)) for b in texts]
-        seeds = [(b, h) for b, h in seeds if 0 < h * s < self.zoom_below and any(c.isalpha() for c in b.text)]
+        # a window is anchored on a word read surely (a sign's header, a name); doubtful
+        # small reads are as often texture, a logo or the print of a poster
+        seeds = [(b, h) for b, h in seeds if 0 < h * s < self.zoom_below and b.score >= self.zoom_anchor_score
+                 and sum(c.isalpha() for c in b.text) >= 2]
         cands = []
         for b, h in seeds:
             z = min(self.zoom_to / h, self.max_zoom * s)  # on `image`'s pixels
@@ -344,6 +349,8 @@ class PPOCRParams(PluginParams):
     max_zoom: float = Field(4.0, ge=1, description="enlarge at most this many times the detector's scale")
     zoom_invert: bool = Field(True, description="read a window around light text on a dark panel "
                               "with its colours inverted")
+    zoom_anchor_score: float = Field(0.9, ge=0, le=1, description="windows are placed around small "
+                                     "lines read with at least this score")
 
 
 @hookimpl
