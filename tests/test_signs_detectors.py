@@ -188,3 +188,31 @@ def test_text_cluster_panels_around_small_text(shared_data):
         panel = [v * 0.2 for v in rec["panel"]]
         found += max([_iou(r.box, panel) for r in det.detect(img, spot.spot(img))] or [0.0]) > 0.75
     assert found >= 26, found
+
+
+def test_text_cluster_keeps_a_plaque_inside_a_facade_apart():
+    """real_014: the colour region of a facade lettering is the whole frame, and a pylon's
+    plaque inside it is a sign of its own: it is not merged into the facade's region, and
+    its lines go to the plaque's region only. Regions of comparable size on one panel merge."""
+    from signloc_plugins.detectors.text_cluster import _merge
+
+    from signloc.types import SignRegion
+
+    facade, plaque = SignRegion((0, 0, 1600, 655), 0.5), SignRegion((1270, 364, 1365, 386), 0.7)
+    assert len(_merge([facade, plaque])) == 2
+    assert len(_merge([SignRegion((0, 0, 300, 200), 0.5), SignRegion((20, 20, 280, 150), 0.7)])) == 1
+
+
+def test_text_cluster_gives_each_line_to_the_smallest_region():
+    from signloc_plugins.detectors.text_cluster import TextClusterDetector
+
+    img = np.full((600, 1000, 3), (200, 200, 200), np.uint8)
+    img[400:440, 700:860] = (250, 250, 250)  # a white plaque on the grey facade
+    big = _box(100, 100, 700, 300, "quantum")
+    small = _box(710, 410, 850, 430, "Garmin GmbH")
+    for b, ink in ((big, (255, 255, 255)), (small, (30, 30, 30))):
+        x0, y0, x1, y1 = (int(v) for v in b.bbox)
+        img[y0 + 4:y1 - 4:3, x0 + 4:x1 - 4:5] = ink
+    regions = TextClusterDetector().detect(img, [big, small])
+    owners = [[t.text for t in r.texts] for r in regions]
+    assert ["Garmin GmbH"] in owners and all(len(o) == 1 for o in owners), (owners, [r.box for r in regions])

@@ -13,6 +13,7 @@ import pytest
 from signloc.config import load_config
 from signloc.eval.signs import evaluate, read_annotations
 from signloc.labels import similarity
+from signloc.types import TextBox
 
 DATA = Path(__file__).resolve().parent / "data" / "signs"
 
@@ -110,3 +111,46 @@ def test_ppocr_reads_text_running_up_or_down(turn):
     assert best(PPOCRSpotter()) >= 0.8
     if turn == 1:  # rapidocr's own quarter turn suits text running downwards only
         assert best(PPOCRSpotter(vertical=False)) < 0.8
+
+
+def _line(x0, y0, x1, y1, text, score):
+    return TextBox(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], np.float32), text, score)
+
+
+def test_two_reads_merge_into_one_read_per_line():
+    """The enlarged second read (ppocr ``refine``) against the first: the same line keeps
+    the better-scored read, a word of a line read alone gives way to the whole line, the
+    words of a line read apart give way to the line read whole and better, and a line only
+    the second read found is added."""
+    from signloc_plugins.spotters.ppocr import merge_reads
+
+    first = [_line(0, 0, 100, 20, "Gourmet Steet", 0.76), _line(0, 40, 150, 60, "Devil's Door", 0.95),
+             _line(0, 80, 60, 100, "Grand", 0.9), _line(65, 80, 150, 100, "Ballroom", 0.85)]
+    again = [_line(1, 1, 101, 21, "Gourmet Street", 0.84), _line(0, 40, 70, 60, "Devil's", 0.99),
+             _line(0, 80, 150, 100, "Grand Ballroom", 0.97), _line(0, 120, 80, 140, "Cinema", 0.86),
+             _line(0, 160, 80, 180, "Exit", 0.8)]
+    worse = [_line(0, 160, 80, 180, "Exlt", 0.6)]
+    texts = sorted(b.text for b in merge_reads(merge_reads(first, again), worse))
+    assert texts == ["Cinema", "Devil's Door", "Exit", "Gourmet Street", "Grand Ballroom"]
+
+
+@pytest.mark.slow
+def test_ppocr_reads_small_text_again_enlarged(shared_data):
+    """real_014: the names on the plaques of a parking pylon are 6-8 px high in a 1600 px
+    photo, under what the detector finds at its scale; the second read, enlarged around the
+    pylon's header read surely ("PARKRING"), finds "Garmin Deutschland GmbH". A frame with
+    no small text is not read again."""
+    import cv2
+    from signloc_plugins.spotters.ppocr import PPOCRSpotter
+
+    spotter = PPOCRSpotter(threads=1)
+    img = cv2.imread(str(shared_data / "signs" / "real_dev" / "real_014.jpg"))
+    first = spotter.spot(img)
+    assert not any(similarity(b.text, "Deutschland GmbH") >= 0.8 for b in first), [b.text for b in first]
+    again = spotter.refine(img, first)
+    assert any(similarity(b.text, "Deutschland GmbH") >= 0.8 for b in again), [b.text for b in again]
+    assert sum(b.text == "PARKRING" for b in again) == 1  # one read per line
+    big = np.full((300, 600, 3), 235, np.uint8)
+    cv2.putText(big, "Library", (40, 190), cv2.FONT_HERSHEY_DUPLEX, 3.0, (20, 20, 20), 6)
+    texts = spotter.spot(big)
+    assert spotter._zoom_windows(big.shape, texts) == [] and spotter.refine(big, texts) == texts

@@ -161,3 +161,17 @@ def test_a_name_read_again_in_a_second_copy_is_one_cue():
             Cue(label="Hall A", directions={"LEFT": 1.0})]
     new = [Cue(label="Geo Umwelt", directions={"STRAIGHT-LEFT": 1.0}), Cue(label="Hall", directions={"RIGHT": 1.0})]
     assert [c.label for c in SignPipeline._new_cues(new, seen)] == ["Hall"]
+
+
+def test_a_name_read_a_letter_off_is_one_cue():
+    """real_007: the plaque's two faces read "Grand Ballroom" and "Srand Ballroom": one
+    destination. Names that differ in a code or a number are two places."""
+    from signloc.types import Cue
+
+    def cue(label):
+        return Cue(label=label, directions={"LOCATIONAL": 1.0})
+
+    seen = [cue("Grand Ballroom"), cue("Terminal A"), cue("Room 13"), cue("Hall C2")]
+    new = [cue("Srand Ballroom"), cue("Terminal B"), cue("Room 14"), cue("Hall C3"), cue("Grand Ballroom East")]
+    assert [c.label for c in SignPipeline._new_cues(new, seen)] == ["Terminal B", "Room 14", "Hall C3",
+                                                                   "Grand Ballroom East"]

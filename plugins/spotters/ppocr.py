@@ -162,7 +162,8 @@ class PPOCRSpotter:
     def refine(self, image: np.ndarray, texts: list[TextBox]) -> list[TextBox]:
         """`texts` (this spotter's lines of `image`) completed by a second, enlarged read
         around small text (see ``zoom_below``): each line read in both passes keeps its
-        better-scored read, lines found only enlarged are added."""
+        better-scored read, lines found only enlarged are added when they are rows of a
+        sign with other lines."""
         img = _bgr(image)
         if img is None or self.zoom_below <= 0 or self.zoom_windows < 1 or not texts:
             return list(texts)
@@ -179,7 +180,12 @@ class PPOCRSpotter:
                 # inverted too (the panel may hold dark-on-light plaques as well)
                 reads = merge_reads(reads, self._read(np.ascontiguousarray(255 - crop)))
             found += [TextBox(b.quad / np.float32(z) + origin, b.text, b.score) for b in reads]
-        return _reading_order(merge_reads(list(texts), found))
+        merged = merge_reads(list(texts), found)
+        # a line only the enlarged read found counts when it is one row of several (a
+        # directory, a plaque board): a lone small word is as often the print of a poster
+        new = [b for b in merged if all(_areas(b, t)[0] <= 0 for t in texts)]
+        lone = [b for b in new if not any(_rows_of_one_sign(b, t) for t in merged if t is not b)]
+        return _reading_order([b for b in merged if all(b is not u for u in lone)])
 
     def _det_scale(self, shape: tuple[int, ...]) -> float:
         """How much the detector enlarges (> 1) or shrinks (< 1) an image of this shape."""
@@ -283,6 +289,24 @@ def _light_on_dark(img: np.ndarray, b: TextBox) -> bool:
     d = grey - np.median(grey)
     far = np.abs(d) >= np.percentile(np.abs(d), 80)
     return bool(np.mean(d[far] > 0) > 0.5)
+
+
+def _rows_of_one_sign(a: TextBox, b: TextBox) -> bool:
+    """Whether two lines are rows of one sign: about the same height, the gap between them
+    under 1.5 heights, side by side in one row or stacked with an edge or centre aligned."""
+    ha, hb = _line_height(a), _line_height(b)
+    if not 0.6 < ha / max(hb, 1e-6) < 1.6:
+        return False
+    h = max(ha, hb)
+    ax0, ay0, ax1, ay1 = a.bbox
+    bx0, by0, bx1, by1 = b.bbox
+    vgap = max(0.0, by0 - ay1, ay0 - by1)
+    hgap = max(0.0, bx0 - ax1, ax0 - bx1)
+    if vgap > 1.5 * h:
+        return False
+    if vgap == 0.0:
+        return hgap < 1.5 * h
+    return min(abs(ax0 - bx0), abs(ax1 - bx1), abs((ax0 + ax1) - (bx0 + bx1)) / 2) < h
 
 
 def _inside(box: tuple[int, int, int, int], texts: list[TextBox]) -> list[TextBox]:
