@@ -46,7 +46,7 @@ class PPOCRSpotter:
                  upscale_below: int = 640, max_upscale: float = 4.0, vertical: bool = True,
                  zoom_below: float = 20.0, zoom_to: float = 64.0, zoom_windows: int = 2,
                  zoom_context: float = 8.0, max_zoom: float = 4.0, zoom_invert: bool = True,
-                 zoom_anchor_score: float = 0.9) -> None:
+                 zoom_anchor_score: float = 0.9, zoom_side: int = 960) -> None:
         if int(threads) < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         if int(max_side) < 64:
@@ -65,6 +65,7 @@ class PPOCRSpotter:
         self.max_zoom = float(max_zoom)
         self.zoom_invert = bool(zoom_invert)
         self.zoom_anchor_score = float(zoom_anchor_score)
+        self.zoom_side = min(int(zoom_side), int(max_side))
         self.upscale_below = int(upscale_below)
         self.max_upscale = float(max_upscale)
         self.threads = int(threads)
@@ -212,7 +213,7 @@ class PPOCRSpotter:
             z = min(self.zoom_to / h, self.max_zoom * s)  # on `image`'s pixels
             if z / s <= 1.25:
                 continue  # nothing to gain: the first pass already read it that large
-            side = self.max_side / z  # the window enlarged is at most max_side pixels a side
+            side = self.zoom_side / z  # the window enlarged is at most zoom_side pixels a side
             cx, cy = b.quad.mean(axis=0)
             half_w = min(side, (b.bbox[2] - b.bbox[0]) + 2 * self.zoom_context * h) / 2
             half_h = min(side, 2 * self.zoom_context * h) / 2
@@ -373,6 +374,8 @@ class PPOCRParams(PluginParams):
     max_zoom: float = Field(4.0, ge=1, description="enlarge at most this many times the detector's scale")
     zoom_invert: bool = Field(True, description="read a window around light text on a dark panel "
                               "with its colours inverted")
+    zoom_side: int = Field(960, ge=64, description="an enlarged window is at most this many pixels "
+                           "a side (its cost)")
     zoom_anchor_score: float = Field(0.9, ge=0, le=1, description="windows are placed around small "
                                      "lines read with at least this score")
 
