@@ -38,14 +38,23 @@ class PPOCRSpotter:
     ways: PP-OCR turns a tall box a quarter turn one way only, so text running the other
     way comes out upside down; the better-scored read is kept. Costs one recognition per
     tall box).
+
+    The enlarged second read (`refine`, which the sign pipeline calls on frames it keeps):
+    around a line read surely (score ≥ ``zoom_anchor_score``) that the detector saw under
+    ``zoom_below`` pixels high, a window of ``zoom_context`` line heights is read again
+    enlarged so that the line comes out ``zoom_to`` high (at most ``max_zoom`` times the
+    detector's scale, at most ``zoom_side`` pixels a side), in at most ``zoom_windows``
+    windows per frame; with ``zoom_invert`` a window around light text on a dark panel is
+    read inverted too (the detector finds light text on dark far less surely; it costs a
+    second read). Each window costs about one detection of a frame.
     """
 
     def __init__(self, threads: int = 1, max_side: int = 960, min_score: float = 0.5,
                  box_thresh: float = 0.5, unclip_ratio: float = 1.6, use_cls: bool = False,
                  log_level: str = "critical", model_dir: str | os.PathLike[str] | None = None,
                  upscale_below: int = 640, max_upscale: float = 4.0, vertical: bool = True,
-                 zoom_below: float = 20.0, zoom_to: float = 64.0, zoom_windows: int = 2,
-                 zoom_context: float = 8.0, max_zoom: float = 4.0, zoom_invert: bool = True,
+                 zoom_below: float = 20.0, zoom_to: float = 64.0, zoom_windows: int = 1,
+                 zoom_context: float = 8.0, max_zoom: float = 4.0, zoom_invert: bool = False,
                  zoom_anchor_score: float = 0.9, zoom_side: int = 960) -> None:
         if int(threads) < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
@@ -368,11 +377,11 @@ class PPOCRParams(PluginParams):
     zoom_below: float = Field(20.0, ge=0, description="read the surroundings of lines the detector saw "
                               "lower than this (pixels) again, enlarged (0: never)")
     zoom_to: float = Field(64.0, gt=0, description="enlarge those lines to this height (pixels)")
-    zoom_windows: int = Field(2, ge=0, description="at most this many enlarged windows per image")
+    zoom_windows: int = Field(1, ge=0, description="at most this many enlarged windows per image")
     zoom_context: float = Field(8.0, gt=0, description="a window reaches this many line heights "
                                 "around its line")
     max_zoom: float = Field(4.0, ge=1, description="enlarge at most this many times the detector's scale")
-    zoom_invert: bool = Field(True, description="read a window around light text on a dark panel "
+    zoom_invert: bool = Field(False, description="read a window around light text on a dark panel "
                               "with its colours inverted")
     zoom_side: int = Field(960, ge=64, description="an enlarged window is at most this many pixels "
                            "a side (its cost)")
