@@ -61,8 +61,10 @@ def test_real_photos_without_a_map(shared_data):
     (real_dev + easyocr_examples; one test, so that the 22 photos are read once even with
     pytest-xdist). Before the real-photo work: P 0.13, R 0.21, sign accuracy 0.05; after
     the first round 0.42 / 0.38 / 0.23; then 0.58 / 0.52 / 0.45; now (doubtful reads
-    dropped) 0.67 / 0.52 / 0.50. The floor sits a little under today's figures. Then the
-    real cases, and no frame holds a name twice, a notice or a doubtful read."""
+    dropped) 0.67 / 0.52 / 0.50; now (small text read again enlarged, a plaque inside a
+    facade's region a sign of its own) 0.68 / 0.55 / 0.50. The floor sits a little under
+    today's figures. Then the real cases, and no frame holds a name twice, a notice or a
+    doubtful read."""
     signs = shared_data / "signs"
     cfg = load_config(None)
     cfg.set("text_spotter.threads", 1)
@@ -70,14 +72,17 @@ def test_real_photos_without_a_map(shared_data):
     ev, runs = evaluate_folders(pipe, [(signs / "real_dev", signs / "real_dev" / "annotations.jsonl"),
                                        (signs / "easyocr_examples", signs / "easyocr_examples" / "annotations.json")])
     assert len(ev.scores) == 22 and not ev.failed
-    assert ev.cue_precision >= 0.63, ev.table()
-    assert ev.cue_recall >= 0.5, ev.table()
+    assert ev.cue_precision >= 0.65, ev.table()
+    assert ev.cue_recall >= 0.54, ev.table()
     assert ev.sign_accuracy >= 0.45, ev.table()
     assert ev.error_kinds["spurious"] <= 5, ev.table()
     for image, want in REAL_CASES.items():
         got = {c.label: top_direction(c) for c in runs[image].cues}
         for label, d in want.items():
             assert got.get(label) == d, (image, got)
+    # a plaque's names 6-8 px high on a parking pylon, read in the enlarged second read
+    assert [top_direction(c) for c in runs["real_014.jpg"].cues
+            if similarity(c.label, "Garmin Deutschland GmbH") >= 0.8] == ["LOCATIONAL"], runs["real_014.jpg"].cues
     # lettering up a pillar, read turned the other way ("Mensa" read as "ensa": the "M" is a box of its own)
     assert any(similarity(c.label, "Mensa") >= 0.8 for c in runs["real_013.jpg"].cues), runs["real_013.jpg"].cues
     for name, r in runs.items():
