@@ -405,7 +405,8 @@ class OfflineParser:
         i = 0
         while i < len(out) - 1:
             a = out[i]
-            j = next((k for k in range(i + 1, len(out)) if self._stacked(a, out[k])), None)
+            # on a plaque a smaller word may sit over the name ("Gallery" over "BIEN")
+            j = next((k for k in range(i + 1, len(out)) if self._stacked(a, out[k], smaller_above=plaque)), None)
             if j is not None and _dangling_notice(a):
                 # "Twinned with" / "Eppingen, Germany": the notice goes on in the row below
                 b = out[j]
@@ -458,12 +459,13 @@ class OfflineParser:
         return out
 
     @staticmethod
-    def _stacked(a: _Text, b: _Text) -> bool:
-        """Whether line b sits right below line a, of the same height and aligned with it."""
+    def _stacked(a: _Text, b: _Text, smaller_above: bool = False) -> bool:
+        """Whether line b sits right below line a, of the same height (with `smaller_above`,
+        a may be down to a third of b's height) and aligned with it."""
         ha = _centre_line(a.members[-1])[3]
         hb = _centre_line(b.members[0])[3]
         h = max(ha, hb)
-        if not 0.7 <= ha / max(hb, 1e-6) <= 1.45:
+        if not (0.3 if smaller_above else 0.7) <= ha / max(hb, 1e-6) <= 1.45:
             return False
         # OCR boxes of tightly set rows overlap: the rows' centres tell "right below"
         dy = (b.box[1] + b.box[3]) / 2 - (a.box[1] + a.box[3]) / 2
