@@ -53,7 +53,7 @@ class PPOCRSpotter:
                  box_thresh: float = 0.5, unclip_ratio: float = 1.6, use_cls: bool = False,
                  log_level: str = "critical", model_dir: str | os.PathLike[str] | None = None,
                  upscale_below: int = 640, max_upscale: float = 4.0, vertical: bool = True,
-                 zoom_below: float = 40.0, zoom_to: float = 64.0, zoom_windows: int = 1,
+                 zoom_below: float = 20.0, zoom_to: float = 64.0, zoom_windows: int = 1,
                  zoom_context: float = 8.0, max_zoom: float = 4.0, zoom_invert: bool = False,
                  zoom_anchor_score: float = 0.9, zoom_side: int = 960) -> None:
         if int(threads) < 1:
@@ -374,7 +374,7 @@ class PPOCRParams(PluginParams):
                                "(0: never)")
     max_upscale: float = Field(4.0, ge=1, description="at most this many times")
     vertical: bool = Field(True, description="read tall narrow text boxes both ways up")
-    zoom_below: float = Field(40.0, ge=0, description="read the surroundings of lines the detector saw "
+    zoom_below: float = Field(20.0, ge=0, description="read the surroundings of lines the detector saw "
                               "lower than this (pixels) again, enlarged (0: never)")
     zoom_to: float = Field(64.0, gt=0, description="enlarge those lines to this height (pixels)")
     zoom_windows: int = Field(1, ge=0, description="at most this many enlarged windows per image")
