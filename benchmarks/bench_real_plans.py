@@ -86,6 +86,9 @@ def summarize(rows: list[dict]) -> dict:
         d = sum(r.get(den, 0) for r in rows)
         out[key] = sum(r.get(num, 0) for r in rows) / d if d else None
     out["edges_through_walls_total"] = sum(r.get("edges_through_walls", 0) for r in rows)
+    # the same with door leaves and swing arcs not counted as walls (`door_symbols`)
+    out["edges_through_walls_doors_open_total"] = sum(
+        r.get("edges_through_walls_doors_open", 0) for r in rows)
     return out
 
 
@@ -106,11 +109,13 @@ def main(out_dir: str | Path = "bench-out/real_plans", extra: dict | None = None
         if "failed" in r:
             print(f"  {r['plan'][:28]:28} FAILED: {r['failed']}")
         else:
-            print(f"  {r['plan'][:28]:28} " + " ".join(f"{_fmt(r.get(k)):>10}" for k in KEYS))
+            print(f"  {r['plan'][:28]:28} " + " ".join(f"{_fmt(r.get(k)):>10}" for k in KEYS)
+                  + f"  (doors open: {r.get('edges_through_walls_doors_open')})")
     s = summarize(rows)
     print("  median                       " + " ".join(f"{_fmt(s.get(k)):>10}" for k in KEYS))
     print(f"  pooled room recall {s['room_recall_pooled']:.3f}, precision "
           f"{s['room_precision_pooled']:.3f}; edges through walls {s['edges_through_walls_total']}"
+          f" ({s['edges_through_walls_doors_open_total']} with door swings not walls)"
           f"; failed {s['failed']}/{s['plans']}")
     res = {"ocr": ocr, "summary": s, "plans": rows}
     (out_dir / "real_plans.json").write_text(json.dumps(res, indent=1, default=str))

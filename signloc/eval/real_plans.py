@@ -110,6 +110,32 @@ def wall_ink(rgb: np.ndarray, px_per_m: float, min_extent_m: float = 1.0,
     return remove_small_components(ink, min_extent_m * px_per_m)
 
 
+def door_symbols(ink: np.ndarray, px_per_m: float, stroke_max_m: float = 0.2,
+                 door_max_m: float = 1.2, fragment_m: float = 0.6) -> np.ndarray:
+    """The door leaves and swing arcs of `wall_ink`: once the wall-thick ink (strokes
+    wider than `stroke_max_m`) is taken away, the thin pieces that are door-sized (up to
+    two `door_max_m` doors across), compact and curved (`areas._partitions`' rule for a
+    door symbol; a straight partition or a long thin wall is none), and the small
+    wall-thick bits (up to `fragment_m` across: a stroke's darker spots) touching one.
+    A door swing is the sweep of the door's own leaf: whoever walks through the door
+    crosses it, so it is no wall to an edge through that door."""
+    import cv2
+
+    from signloc.mapping.floorplan.areas import _partitions
+    from signloc.mapping.floorplan.preprocess import _wide
+
+    thick = _wide(ink, 0.5 * stroke_max_m * px_per_m)
+    thin = ink & ~thick
+    sym = thin & ~_partitions(thin, door_max_m * px_per_m)
+    n, lab, st, _ = cv2.connectedComponentsWithStats(thick.astype(np.uint8), connectivity=8)
+    small = np.hypot(st[:, cv2.CC_STAT_WIDTH], st[:, cv2.CC_STAT_HEIGHT]) <= fragment_m * px_per_m
+    touch = np.zeros(n, bool)
+    touch[np.unique(lab[cv2.dilate(sym.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0])] = True
+    keep = small & touch
+    keep[0] = False
+    return sym | keep[lab]
+
+
 def walkable_segments(g: NavGraph) -> list[tuple[Any, Any, np.ndarray, np.ndarray]]:
     """Each undirected path/access edge once: (u, v, pos u, pos v) in metres."""
     out, seen = [], set()
@@ -195,6 +221,8 @@ def evaluate_plan(extracted: NavGraph, truth: NavGraph, image_rgb: np.ndarray | 
         ppm = float(truth.meta["px_per_m"])
         ink = wall_ink(image_rgb, ppm)
         res["edges_through_walls"] = len(edges_through_walls(extracted, ink, ppm))
+        res["edges_through_walls_doors_open"] = len(edges_through_walls(
+            extracted, ink & ~door_symbols(ink, ppm), ppm))
         res["truth_edges_through_walls"] = len(edges_through_walls(truth, ink, ppm))
     res["longest_link_m"] = _longest_link(extracted)
     return res
