@@ -386,7 +386,8 @@ class FloorGraph:
         ends another way; one that is the only way between them stays (a corridor is not
         cut).
         How many."""
-        bad = [(a, b) for a, b in cands if not self._edge_ok(a, b)]
+        once = {frozenset(e): e for e in cands}  # an edge may be listed both ways
+        bad = [(a, b) for a, b in once.values() if not self._edge_ok(a, b)]
         if not bad:
             return 0
         walk: nx.Graph = nx.Graph()
