@@ -18,7 +18,8 @@ from benchmarks.bench_real_plans import plans, run_plan
 
 DATA = Path(__file__).parent / "data" / "floorplans"
 
-#: plan → floors (metric: minimum; edges_through_walls: maximum)
+#: plan → floors (metric: minimum; edges_through_walls*: maximum; ``_doors_open``: with
+#: door leaves and swing arcs not counted as walls, `real_plans.door_symbols`)
 FLOORS = {
     "heidelberg_L1_lineart": {"room_recall": 0.95, "room_precision": 0.85, "door_recall": 0.85,
                               "corridor_coverage": 0.9, "edge_recall": 0.65, "connectivity": 0.9,
@@ -26,13 +27,16 @@ FLOORS = {
     "heidelberg_L1_filled": {"room_recall": 0.95, "room_precision": 0.9, "door_recall": 0.8,
                              "corridor_coverage": 0.9, "edge_recall": 0.7, "label_accuracy": 0.9,
                              "connectivity": 0.9,
-                             "edges_through_walls": 3},
+                             "edges_through_walls": 0, "edges_through_walls_doors_open": 0},
     # venue rooms split at partition doors: recall 0.68 → 0.80 and 0.57 → 0.72; rf211's
     # precision 0.87 → 0.74 and 5 more door links over door swings (its 1.2 m stores)
     "rf211_zentralgebaeude2_UG": {"room_recall": 0.75, "room_precision": 0.7,
-                                  "corridor_coverage": 0.85, "edges_through_walls": 14},
+                                  "corridor_coverage": 0.85, "edges_through_walls": 8,
+                                  # 6 of the 8 cross door swings; left: one centre-line
+                                  # edge and one door link
+                                  "edges_through_walls_doors_open": 2},
     "rf228_zentralgebaeude7_EG": {"room_recall": 0.7, "room_precision": 0.8,
-                                  "corridor_coverage": 0.85, "edges_through_walls": 1},
+                                  "corridor_coverage": 0.85, "edges_through_walls": 0},
     "rf183_parkring35-39_3OG": {"room_recall": 0.85, "room_precision": 0.6,
                                 "edges_through_walls": 0},
 }
@@ -53,7 +57,7 @@ def test_real_plan_regression_floor(results, name):
     r = results[name]
     assert "failed" not in r, r.get("failed")
     for key, floor in FLOORS[name].items():
-        if key == "edges_through_walls":
+        if key.startswith("edges_through_walls"):
             assert r[key] <= floor, (key, r[key])
         else:
             assert r[key] is not None and r[key] >= floor, (key, r[key], r)
