@@ -152,3 +152,23 @@ def test_centre_lines_keep_out_of_walls_drawn_in_walkable_space(mi, shared_data)
     on_lines = [e for e in bad if {g.node(n)["kind"] for n in e} <= centre]
     assert len(on_lines) <= 20, len(on_lines)
     assert g.meta["edges_dropped_at_walls"] > 0
+
+
+def test_access_edges_cross_walls_almost_only_at_their_doors_swing(mi, shared_data):
+    """Of the ~100 access edges (room ↔ door) the strict ink metric counts on this plan,
+    all but about a tenth cross only door leaves and swing arcs (`door_symbols`): the sweep
+    of the room's own door, which no way into the room avoids. The rest cross walls."""
+    from signloc.eval.real_plans import door_symbols, edges_through_walls, wall_ink
+    from signloc.mapping.floorplan.preprocess import load_rgb
+
+    rgb = load_rgb(shared_data / "floorplans" / "navigatum_tum_mi" / "mi_overlay_EG.png")
+    g = mi.graph
+    ink = wall_ink(rgb, PPM)
+
+    def access(mask):
+        return [e for e in edges_through_walls(g, mask, PPM)
+                if "place" in {g.node(n)["kind"] for n in e}]
+
+    strict, open_ = access(ink), access(ink & ~door_symbols(ink, PPM))
+    assert len(strict) >= 60  # the swings are counted by the strict figure
+    assert len(open_) <= 12, len(open_)  # measured 98 → 11
