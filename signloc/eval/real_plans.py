@@ -114,19 +114,19 @@ def door_symbols(ink: np.ndarray, px_per_m: float, stroke_max_m: float = 0.2,
                  door_max_m: float = 1.2, fragment_m: float = 0.6) -> np.ndarray:
     """The door leaves and swing arcs of `wall_ink`: once the wall-thick ink (strokes
     wider than `stroke_max_m`) is taken away, the thin pieces that are door-sized (up to
-    two `door_max_m` doors across), compact and curved (`areas._partitions`' rule for a
+    two `door_max_m` doors across), compact and curved (`areas.partitions`' rule for a
     door symbol; a straight partition or a long thin wall is none), and the small
     wall-thick bits (up to `fragment_m` across: a stroke's darker spots) touching one.
     A door swing is the sweep of the door's own leaf: whoever walks through the door
     crosses it, so it is no wall to an edge through that door."""
     import cv2
 
-    from signloc.mapping.floorplan.areas import _partitions
+    from signloc.mapping.floorplan.areas import partitions
     from signloc.mapping.floorplan.preprocess import _wide
 
     thick = _wide(ink, 0.5 * stroke_max_m * px_per_m)
     thin = ink & ~thick
-    sym = thin & ~_partitions(thin, door_max_m * px_per_m)
+    sym = thin & ~partitions(thin, door_max_m * px_per_m)
     n, lab, st, _ = cv2.connectedComponentsWithStats(thick.astype(np.uint8), connectivity=8)
     small = np.hypot(st[:, cv2.CC_STAT_WIDTH], st[:, cv2.CC_STAT_HEIGHT]) <= fragment_m * px_per_m
     touch = np.zeros(n, bool)

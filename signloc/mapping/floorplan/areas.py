@@ -294,8 +294,8 @@ def _join_enclosed(labels: np.ndarray, areas: dict[int, Area], corridors: set[in
     return True
 
 
-def _partitions(thin: np.ndarray, door_px: float, compact: float = 0.3,
-                straight: float = 0.04) -> np.ndarray:
+def partitions(thin: np.ndarray, door_px: float, compact: float = 0.3,
+               straight: float = 0.04) -> np.ndarray:
     """The thin strokes that part rooms: all but small, compact pieces (extent up to two
     door widths `door_px`, bounding box at least `compact` as wide as long) — a door's
     swing and leaf, a symbol — which a partition (long, or straight: its pixels spread
@@ -342,7 +342,7 @@ def _venue_rooms(walls: np.ndarray, footprint: np.ndarray, walk: np.ndarray,
         # (seating, furniture: `room_fill` holds those)
         on_room = room_fill & strokes if strokes is not None else np.zeros_like(walls)
         thin |= faint & ~rf & ~_cv_morph(on_room, "dilate", 2.0)
-    barrier = walls | _partitions(thin & ~walls, 2.0 * seal_r)
+    barrier = walls | partitions(thin & ~walls, 2.0 * seal_r)
     space = free & ~barrier
     # what is not a fill joins a room only as a thin strip (blur, JPEG noise, a light
     # line); a wide white void or a courtyard seen through a window stays out
