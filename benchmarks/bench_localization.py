@@ -83,31 +83,38 @@ def accuracy(graph, n: int, noise: str, motion: str, seed: int = 100, stops: str
             "seconds": round(elapsed, 2)}
 
 
-def kidnapping(graph, n: int = 10, motion: str = "actions", seed: int = 300,
+def kidnapping(graph, n: int = 10, motion: str = "actions", seeds: tuple[int, ...] = (300, 1, 2, 3),
                jump: int = 3, signs: int = 9) -> dict[str, Any]:
     """The simulator's kidnapped robot: `jump` signs at one place, then the rest at a
-    stop >= 60 m away. Counts runs with a converged wrong pose at the jump sign, and runs
-    correct from the second sign after the jump on."""
+    stop >= 60 m away, `n` runs per seed (one seed of 10 says little: the confident-wrong
+    count at the jump ranges 1-3 of 10 between seeds). Counts runs with a converged wrong
+    pose at the jump sign, runs correct again within 2 signs, and runs correct at every
+    sign from the second after the jump on."""
     from signloc.config import load_config
     from signloc.sim.simulate import simulate
 
-    seqs = simulate(graph, n, signs, "realistic", motion, seed=seed, kidnap=jump)
-    return _kidnap_scores(graph, seqs, load_config(None), jump,
-                          {"source": "simulator", "motion": motion})
+    parts = [_kidnap_scores(graph, simulate(graph, n, signs, "realistic", motion, seed=s, kidnap=jump),
+                            load_config(None), jump, {}) for s in seeds]
+    keys = ("runs", "false_confident_at_jump", "lost_at_jump", "correct_within_2",
+            "correct_from_jump_plus_2")
+    return {"source": "simulator", "motion": motion, "seeds": list(seeds),
+            **{k: sum(p[k] for p in parts) for k in keys},
+            "false_confident_per_seed": [p["false_confident_at_jump"] for p in parts]}
 
 
 def _kidnap_scores(graph, seqs, cfg, jump: int, info: dict[str, Any]) -> dict[str, Any]:
     from benchmarks.heldout import run_sequence, score
 
-    false_conf = recovered = lost = 0
+    false_conf = recovered = within = lost = 0
     for i, seq in enumerate(seqs):
         recs = run_sequence(graph, cfg, seq, seed=i)
         ok = score(graph, seq, recs)
         false_conf += bool(recs[jump]["converged"] and not ok[jump])
         lost += bool(recs[jump].get("lost"))
+        within += any(ok[jump + 1:jump + 3])
         recovered += all(ok[jump + 2:])
     return {**info, "runs": len(seqs), "false_confident_at_jump": false_conf,
-            "lost_at_jump": lost, "correct_from_jump_plus_2": recovered}
+            "lost_at_jump": lost, "correct_within_2": within, "correct_from_jump_plus_2": recovered}
 
 
 def heldout(graph, n: int = 30, seeds: tuple[int, ...] = (1, 2, 3, 4)) -> dict[str, Any]:
@@ -349,7 +356,8 @@ def main(out_dir: str | os.PathLike[str] = "bench-out", quick: bool = False) -> 
     for k in kid:
         print(f"kidnapping ({k['source']}, {k['motion']}): confident and wrong at the jump "
               f"{k['false_confident_at_jump']}/{k['runs']}, lost {k['lost_at_jump']}/{k['runs']}, "
-              f"correct from 2 signs later {k['correct_from_jump_plus_2']}/{k['runs']}")
+              f"correct again within 2 signs {k['correct_within_2']}/{k['runs']}, "
+              f"correct from 2 signs later on {k['correct_from_jump_plus_2']}/{k['runs']}")
     res["heldout"] = ho = heldout(graph, n=10 if quick else 30)
     for k, v in ho.items():
         print(f"held-out {k}: {v}")
@@ -367,7 +375,7 @@ def main(out_dir: str | os.PathLike[str] = "bench-out", quick: bool = False) -> 
     t["odometry_edge_by2>=0.85"] = acc[("realistic", "odometry-edge")]["by_sign_2"] >= 0.85
     t["odometry_edge_success>=0.97"] = acc[("realistic", "odometry-edge")]["success"] >= 0.97
     for k in kid:
-        t[f"kidnap_{k['motion']}_false_confident<=1/10"] = k["false_confident_at_jump"] <= 1
+        t[f"kidnap_{k['motion']}_false_confident<=1/10"] = 10 * k["false_confident_at_jump"] <= k["runs"]
         t[f"kidnap_{k['motion']}_recovered_10/10"] = k["correct_from_jump_plus_2"] == k["runs"]
     t["heldout_edge_by2>=0.85"] = ho["realistic/edge"]["by_sign_2"] >= 0.85
     t["heldout_edge_success>=0.97"] = ho["realistic/edge"]["success"] >= 0.97
