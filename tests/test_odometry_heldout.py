@@ -65,3 +65,16 @@ def test_kidnapping_is_reported_lost_not_confident(campus):
         recovered += all(ok[5:])
         assert all(np.isfinite([r["x"], r["y"], r["heading"]]).all() for r in recs)
     assert false_conf <= 1 and recovered >= runs - 1, (false_conf, recovered)
+
+
+@pytest.mark.slow
+def test_simulated_kidnap_under_actions_is_seldom_confident_and_wrong(campus):
+    # seeds 1 and 2 of the simulator's kidnapped robot: with contradiction_fit 0.35 the
+    # converged belief kept its wrong pose through the jump sign in 4 of these 20 runs
+    from benchmarks.bench_localization import _kidnap_scores
+    from signloc.sim.simulate import simulate
+
+    seqs = [s for seed in (1, 2)
+            for s in simulate(campus, 10, 6, "realistic", "actions", seed=seed, kidnap=3)]
+    k = _kidnap_scores(campus, seqs, Config(), 3, {})
+    assert k["false_confident_at_jump"] <= 2 and k["correct_within_2"] >= 19, k

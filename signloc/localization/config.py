@@ -69,7 +69,7 @@ class FilterParams(BaseModel):
     reciprocal_candidates: int = Field(20000, ge=1, le=10**8, description="states scored for reciprocal sampling (all if fewer)")
     reciprocal_relative: Unit = Field(0.5, description="states within this fraction of the best likelihood qualify")
     lost_fit: Unit = Field(0.1, description="belief fit below this: lost flag, re-spread with the max share")
-    contradiction_fit: Unit = Field(0.35, description="a converged estimate whose belief fits a sign below this is lost")
+    contradiction_fit: Unit = Field(0.45, description="a converged estimate whose belief fits a sign below this is lost")
     heading_jitter: float = Field(0.03, ge=0, le=10, description="rad: noise on headings of resampled particles")
     xyz_jitter: float = Field(0.3, ge=0, le=100, description="m: noise on positions of resampled particles (topometric mode)")
     # --- estimate
