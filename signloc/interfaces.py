@@ -44,7 +44,12 @@ class MapSource(Protocol):
 
 @runtime_checkable
 class TextSpotter(Protocol):
-    """Finds text in an image (H×W×3 uint8, BGR as OpenCV reads it)."""
+    """Finds text in an image (H×W×3 uint8, BGR as OpenCV reads it).
+
+    A spotter may also offer ``refine(image, texts) -> list[TextBox]``: a second, closer
+    read of the frame given the first read's lines. The sign pipeline calls it (when
+    present) only on frames the shortlist keeps; it is optional, so it is not part of the
+    protocol that `create()` checks."""
 
     def spot(self, image: np.ndarray) -> list[TextBox]: ...
 
