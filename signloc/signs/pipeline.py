@@ -321,7 +321,6 @@ class SignPipeline:
         from signloc.labels import normalize
 
         known = {normalize(c.label) for c in seen}
-        kept = list(seen)
         earlier = [(set(normalize(c.label).split()), top_direction(c)) for c in seen]
         out = []
         for c in cues:
@@ -333,10 +332,9 @@ class SignPipeline:
                 continue
             # the same name read twice, once a letter off ("Grand Ballroom" on two faces of
             # a sign, one read "Srand Ballroom"): one destination
-            if any(_misread_of(key, normalize(k.label)) for k in kept):
+            if any(_misread_of(key, k) for k in known):
                 continue
             known.add(key)
-            kept.append(c)
             out.append(c)
         return out
 
