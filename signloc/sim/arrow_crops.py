@@ -17,8 +17,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from signloc.directions import PLANAR
-from signloc.sim.render_signs import ARROW_STYLES, arrow_polygon, draw_arrow_glyph, draw_icon
+from signloc.directions import PLANAR, relative_name
+from signloc.sim.render_signs import (
+    ARROW_STYLES,
+    arrow_polygon,
+    draw_arrow_glyph,
+    draw_icon,
+    fill_poly,
+)
 
 ARROW_KINDS = ("filled", "filled", "filled", "font", "line", "chevron", "head", "circled", "boxed")
 OTHER_KINDS = ("letter", "letter", "letter", "font_letter", "icon", "bar", "disk", "ring", "box", "cross", "blob")
@@ -50,12 +56,6 @@ def _rot(pts: np.ndarray, angle: float, c: float = _S / 2) -> np.ndarray:
     return np.stack([c + x * ca + y * sa, c - x * sa + y * ca], axis=1)
 
 
-def _poly(img: np.ndarray, pts: np.ndarray, colour: int) -> None:
-    import cv2
-
-    cv2.fillPoly(img, [np.round(pts * 16).astype(np.int32)], colour, lineType=cv2.LINE_AA, shift=4)
-
-
 def _draw_arrow(img: np.ndarray, kind: str, angle: float, L: float, fg: int, bg: int,
                 rng: np.random.Generator) -> None:
     import cv2
@@ -63,9 +63,9 @@ def _draw_arrow(img: np.ndarray, kind: str, angle: float, L: float, fg: int, bg:
     c = _S / 2
     if kind == "filled":
         style = str(rng.choice(list(ARROW_STYLES)))
-        _poly(img, arrow_polygon((c, c), L, angle, style), fg)
+        fill_poly(img, arrow_polygon((c, c), L, angle, style), fg)
     elif kind == "font":
-        d = PLANAR[int(round(math.remainder(angle - math.pi / 2, 2 * math.pi) / (math.pi / 4))) % 8]
+        d = relative_name(angle - math.pi / 2)
         img[:] = draw_arrow_glyph(np.ascontiguousarray(np.repeat(img[..., None], 3, 2)), (c, c), L, d,
                                   (fg, fg, fg))[..., 0]
     elif kind == "line":
@@ -80,14 +80,14 @@ def _draw_arrow(img: np.ndarray, kind: str, angle: float, L: float, fg: int, bg:
         cv2.polylines(img, [np.round(p).astype(np.int32)], False, fg, t, cv2.LINE_AA)
     elif kind == "head":
         w = L * rng.uniform(0.35, 0.5)
-        _poly(img, _rot(np.array([[c + L / 2, c], [c - L / 2, c - w], [c - L / 2, c + w]]), angle), fg)
+        fill_poly(img, _rot(np.array([[c + L / 2, c], [c - L / 2, c - w], [c - L / 2, c + w]]), angle), fg)
     else:  # circled / boxed: a disk or square in the ink, the arrow cut out in the panel's colour
         r = int(L * 0.62)
         if kind == "circled":
             cv2.circle(img, (int(c), int(c)), r, fg, -1, cv2.LINE_AA)
         else:
             cv2.rectangle(img, (int(c - r), int(c - r)), (int(c + r), int(c + r)), fg, -1)
-        _poly(img, arrow_polygon((c, c), 1.3 * r, angle, "bold"), bg)
+        fill_poly(img, arrow_polygon((c, c), 1.3 * r, angle, "bold"), bg)
 
 
 def _draw_other(img: np.ndarray, kind: str, L: float, fg: int, bg: int, rng: np.random.Generator) -> None:
@@ -117,7 +117,7 @@ def _draw_other(img: np.ndarray, kind: str, L: float, fg: int, bg: int, rng: np.
         a = rng.uniform(0, math.pi)
         p = _rot(np.array([[c - L / 2, c - t / 2], [c + L / 2, c - t / 2], [c + L / 2, c + t / 2],
                            [c - L / 2, c + t / 2]]), a)
-        _poly(img, p, fg)
+        fill_poly(img, p, fg)
     elif kind == "disk":
         cv2.ellipse(img, (c, c), (h, int(h * rng.uniform(0.6, 1.0))), float(rng.uniform(0, 180)), 0, 360, fg, -1)
     elif kind == "ring":
@@ -132,7 +132,7 @@ def _draw_other(img: np.ndarray, kind: str, L: float, fg: int, bg: int, rng: np.
         n = int(rng.integers(5, 11))
         ang = np.sort(rng.uniform(0, 2 * math.pi, n))
         rad = h * rng.uniform(0.4, 1.0, n)
-        _poly(img, np.stack([c + rad * np.cos(ang), c + rad * np.sin(ang)], 1), fg)
+        fill_poly(img, np.stack([c + rad * np.cos(ang), c + rad * np.sin(ang)], 1), fg)
 
 
 def _canvas(rng: np.random.Generator) -> tuple[np.ndarray, int, int]:

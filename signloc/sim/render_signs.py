@@ -172,7 +172,7 @@ def draw_arrow_glyph(img: np.ndarray, center: tuple[float, float], length: float
     return np.asarray(pil).copy()
 
 
-def _fill_poly(img: np.ndarray, pts: np.ndarray, color: tuple[int, int, int]) -> None:
+def fill_poly(img: np.ndarray, pts: np.ndarray, color: int | tuple[int, int, int]) -> None:
     import cv2
 
     cv2.fillPoly(img, [np.round(pts * 16).astype(np.int32)], color, lineType=cv2.LINE_AA, shift=4)
@@ -359,10 +359,10 @@ def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layo
                     panel = draw_arrow_glyph(panel, (arrow_cx, cy), length, d, fg)
                 elif arrow_style == "circled":
                     cv2.circle(panel, (int(arrow_cx), int(cy)), int(length * 0.5), fg, -1, cv2.LINE_AA)
-                    _fill_poly(panel, arrow_polygon((arrow_cx, cy), length * 0.7, direction_image_angle(d),
+                    fill_poly(panel, arrow_polygon((arrow_cx, cy), length * 0.7, direction_image_angle(d),
                                                     "standard"), bg)
                 else:
-                    _fill_poly(panel, arrow_polygon((arrow_cx, cy), length, direction_image_angle(d), arrow_style), fg)
+                    fill_poly(panel, arrow_polygon((arrow_cx, cy), length, direction_image_angle(d), arrow_style), fg)
         if gi < len(groups) - 1:
             y += group_gap
         if layout == "grouped" and gi < len(groups) - 1:

@@ -488,7 +488,9 @@ class _LearnedCheck:
 
     @staticmethod
     def _class(angle: float) -> int:
-        return int(round(math.remainder(angle - math.pi / 2, 2 * math.pi) / (math.pi / 4))) % 8
+        from signloc.directions import quantize8
+
+        return quantize8(angle - math.pi / 2)
 
     def check(self, sub: np.ndarray, x: int, y: int, res: tuple[float, float] | None) -> tuple[float, float] | None:
         """The rules' (angle, confidence), the classifier's direction in its place, or None."""
