@@ -222,8 +222,7 @@ def _merge(regions: list[SignRegion]) -> list[SignRegion]:
                 ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
                 iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
                 inter = ix * iy
-                small = min((a[2] - a[0]) * (a[3] - a[1]), (b[2] - b[0]) * (b[3] - b[1]))
-                big = max((a[2] - a[0]) * (a[3] - a[1]), (b[2] - b[0]) * (b[3] - b[1]))
+                small, big = sorted((_area(regions[i]), _area(regions[j])))
                 # a small panel well inside a region many times its size (a facade, the
                 # scene around a plaque) is a sign of its own, not a part of that region
                 if small > 0 and inter / small > 0.5 and small >= MIN_MERGE_SHARE * big:

@@ -148,8 +148,7 @@ class PPOCRSpotter:
         img = _bgr(image)
         if img is None:
             return []
-        longest = max(img.shape[:2])
-        f = min(self.max_upscale, self.max_side / longest) if 0 < longest < self.upscale_below else 1.0
+        f = self._upscale(max(img.shape[:2]))
         boxes = [TextBox(b.quad / np.float32(f), b.text, b.score) for b in self._read(_resized(img, f))]
         return _reading_order(boxes)
 
@@ -200,8 +199,12 @@ class PPOCRSpotter:
     def _det_scale(self, shape: tuple[int, ...]) -> float:
         """How much the detector enlarges (> 1) or shrinks (< 1) an image of this shape."""
         longest = max(shape[:2])
-        f = min(self.max_upscale, self.max_side / longest) if 0 < longest < self.upscale_below else 1.0
+        f = self._upscale(longest)
         return f * min(1.0, self.max_side / (longest * f))
+
+    def _upscale(self, longest: int) -> float:
+        """How much `spot` enlarges an image whose longer side is `longest` before reading."""
+        return min(self.max_upscale, self.max_side / longest) if 0 < longest < self.upscale_below else 1.0
 
     def _zoom_windows(self, shape: tuple[int, ...],
                       texts: list[TextBox]) -> list[tuple[tuple[int, int, int, int], float, TextBox]]:
