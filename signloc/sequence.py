@@ -134,17 +134,19 @@ def _plausible(delta: list[float]) -> list[float]:
     if max(abs(v) for v in delta[:3]) > MAX_ODOMETRY_STEP:
         raise ValueError(f"{delta!r}: a translation over {MAX_ODOMETRY_STEP:g} m in one "
                          "increment is not plausible")
-    if abs(delta[3]) > MAX_ODOMETRY_TURN:
-        raise ValueError(f"{delta!r}: a rotation over {MAX_ODOMETRY_TURN:g} rad in one "
-                         "increment is not plausible")
+    _check_turn(delta[3], delta, "increment")
     return delta
 
 
 def _plausible_turn(turn: float) -> float:
-    if abs(turn) > MAX_ODOMETRY_TURN:
-        raise ValueError(f"{turn!r}: a rotation over {MAX_ODOMETRY_TURN:g} rad in one action "
-                         "is not plausible")
+    _check_turn(turn, turn, "action")
     return turn
+
+
+def _check_turn(turn: float, shown: object, what: str) -> None:
+    if abs(turn) > MAX_ODOMETRY_TURN:
+        raise ValueError(f"{shown!r}: a rotation over {MAX_ODOMETRY_TURN:g} rad in one {what} "
+                         "is not plausible")
 
 
 Gt = Annotated[GroundTruthItem, AfterValidator(_with_heading)]

@@ -314,7 +314,7 @@ class OdometryMotion:
         return np.negative(r2, out=r2)
 
     def _orient(self, edge: np.ndarray, frac: np.ndarray, phi: np.ndarray, up: np.ndarray,
-                moving: np.ndarray, resid: np.ndarray, fac: np.ndarray, trig: Trig | None = None
+                moving: np.ndarray, resid: np.ndarray, fac: np.ndarray, trig: Trig | None
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Turn particles whose edge does not fit the travel direction onto the reverse edge
         or onto an edge leaving one of its end nodes. A turn happens at a node: the node may
@@ -335,7 +335,7 @@ class OdometryMotion:
         d_src, d_dst = fr * plen, (1.0 - fr) * plen
         k = self._k
         far_src, far_dst = ~(d_src <= reach), ~(d_dst <= reach)
-        flat = not np.any(np.abs(uu) >= self.vertical_min) and np.all(mv)
+        flat = trig is not None or (not np.any(np.abs(uu) >= self.vertical_min) and np.all(mv))
         if flat and self._branches is not None:
             best, j = self._orient_table(e, ph[:, 0], cur_idx, d_src / sig, d_dst / sig,
                                          far_src, far_dst)
@@ -367,15 +367,15 @@ class OdometryMotion:
         return self._turned(edge, frac, idx, best, j, fr, d_src, d_dst, sig, fac)
 
     def _misfits(self, edge: np.ndarray, phi: np.ndarray, up: np.ndarray,
-                 moving: np.ndarray, trig: Trig | None = None) -> tuple[np.ndarray, np.ndarray]:
+                 moving: np.ndarray, trig: Trig | None) -> tuple[np.ndarray, np.ndarray]:
         """The particles whose edge is more than ``switch_angle`` off their travel
         direction, and that cost (on the flat from the cosine, arccos only for them;
-        `trig`: cos and sin of `phi` when every particle walks on the flat)."""
-        if trig is None and (np.any(np.abs(up) >= self.vertical_min) or not np.all(moving)):
+        `trig`: cos and sin of `phi` when every particle walks on the flat, else None)."""
+        if trig is None:
             cur = self._cost(edge, phi, up, moving)
             idx = np.nonzero(cur > self.switch_angle)[0]
             return idx, cur[idx]
-        cphi, sphi = (np.cos(phi), np.sin(phi)) if trig is None else trig
+        cphi, sphi = trig
         c = self._cos.take(edge)
         c *= cphi
         c += self._sin.take(edge) * sphi
