@@ -17,15 +17,14 @@ ASGIApp = Callable[[Scope, Callable[[], Awaitable[Message]], Callable[[Message],
                    Awaitable[None]]
 
 #: Route names of the metrics, by the last part of a path (few values: bounded cardinality).
-ROUTES = {"events": "events", "images": "images", "pose": "pose", "health": "health",
-          "metrics": "metrics", "sessions": "sessions"}
+ROUTES = frozenset({"events", "images", "pose", "health", "metrics", "sessions"})
 
 
 def route_of(path: str) -> str:
     """The metrics' route name of a request path (``session`` for /v1/sessions/ID)."""
     last = path.rstrip("/").rpartition("/")[2]
     if last in ROUTES:
-        return ROUTES[last]
+        return last
     return "session" if path.startswith("/v1/sessions/") else "other"
 
 
