@@ -327,13 +327,7 @@ def _venue_rooms(walls: np.ndarray, footprint: np.ndarray, walk: np.ndarray,
     """The rooms of a venue map (see `segment`), labelled from `next_id`."""
     free = footprint & ~_cv_morph(walk, "dilate", 1.5)
     if room_fill is None:
-        lab, n = ndi.label(free & ~_cv_morph(walls, "close", seal_r))
-        sizes = np.bincount(lab.ravel())
-        keep = sizes >= min_px
-        keep[0] = False
-        remap = np.zeros(n + 1, np.int32)
-        remap[keep] = np.arange(next_id, next_id + int(keep.sum()))
-        return remap[lab], next_id + int(keep.sum())
+        return _label_cores(free & ~_cv_morph(walls, "close", seal_r), min_px, next_id)
     # small holes filled first: JPEG ringing around strokes must not split a room
     rf = fill_small_holes(room_fill, 2.0 * px_per_m ** 2)
     thin = strokes & ~rf if strokes is not None else np.zeros_like(walls)
@@ -373,10 +367,8 @@ def _join_wide_openings(labels: np.ndarray, space: np.ndarray, max_opening_px: f
     """Join areas that the seal split along an opening wider than a door (`max_opening_px`:
     a window niche off its room, a room narrowing), or along `open_share` of the smaller
     one's outline: a door is narrower, a wider opening is one space."""
-    big = np.int32(2**30)
-    lmax = ndi.grey_dilation(labels, size=(3, 3))
-    lmin = ndi.grey_erosion(np.where(labels == 0, big, labels), size=(3, 3))
-    meet = space & (labels == 0) & (lmax > 0) & (lmin != big) & (lmax != lmin)
+    lmin, lmax = _neighbour_labels(labels)
+    meet = space & (labels == 0) & (lmax > 0) & (lmin != _NONE) & (lmax != lmin)
     if not meet.any():
         return labels
     pairs, counts = np.unique(np.stack([lmin[meet], lmax[meet]], axis=1), axis=0,
@@ -415,12 +407,22 @@ def sealed_areas(barrier: np.ndarray, space: np.ndarray, seal_r: float, core_min
                                      next_id)
     room_lab, next_id = _narrow_cores(room_lab, barrier, space, seal_r, core_min, next_id)
     room_lab = _grow(room_lab, space, 1.5 * seal_r + 2.0)
-    big = np.int32(2**30)
-    lmax = ndi.grey_dilation(room_lab, size=(3, 3))
-    lmin = ndi.grey_erosion(np.where(room_lab == 0, big, room_lab), size=(3, 3))
-    meet = (room_lab > 0) & (lmin != big) & (lmax != lmin)
+    lmin, lmax = _neighbour_labels(room_lab)
+    meet = (room_lab > 0) & (lmin != _NONE) & (lmax != lmin)
     room_lab[meet] = 0
     return room_lab, next_id
+
+
+#: `_neighbour_labels`' smallest label where a pixel has no labelled neighbour
+_NONE = np.int32(2**30)
+
+
+def _neighbour_labels(labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The smallest and largest label (background 0 left out of the smallest: `_NONE`
+    where none) in each pixel's 3×3 neighbourhood: where they differ, two areas meet."""
+    lmax = ndi.grey_dilation(labels, size=(3, 3))
+    lmin = ndi.grey_erosion(np.where(labels == 0, _NONE, labels), size=(3, 3))
+    return lmin, lmax
 
 
 def _label_cores(mask: np.ndarray, core_min: float, next_id: int) -> tuple[np.ndarray, int]:

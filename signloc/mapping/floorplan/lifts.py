@@ -182,7 +182,8 @@ def add_lift_areas(seg: A.Segmentation, boxes: list[LiftBox], px_per_m: float,
         inside = np.zeros(sub.shape, bool)
         inside[b.y0 - y0:b.y1 - y0, b.x0 - x0:b.x1 - x0] = True
         labs, counts = np.unique(sub[inside & (sub > 0)], return_counts=True)
-        labs, counts = labs[np.isin(labs, list(seg.areas))], counts[np.isin(labs, list(seg.areas))]
+        known = np.isin(labs, list(seg.areas))
+        labs, counts = labs[known], counts[known]
         host = int(labs[np.argmax(counts)]) if len(labs) else 0
         if host and counts.max() >= own_share * seg.areas[host].area_px:
             a = seg.areas[host]

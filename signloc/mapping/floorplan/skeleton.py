@@ -340,14 +340,14 @@ def centreline_graph(mask: np.ndarray, px_per_m: float, spur_m: float, simplify_
     import cv2
 
     f = min(1.0, skeleton_px_per_m / px_per_m)
+    free = mask if obstacles is None else mask & ~obstacles
     if f < 0.99:
         h, w = mask.shape
         size = (max(4, round(w * f)), max(4, round(h * f)))
-        free = mask if obstacles is None else mask & ~obstacles
         small = cv2.resize(free.astype(np.uint8) * 255, size, interpolation=cv2.INTER_AREA) >= 128
         fx, fy = size[0] / w, size[1] / h
     else:
-        small, fx, fy = mask if obstacles is None else mask & ~obstacles, 1.0, 1.0
+        small, fx, fy = free, 1.0, 1.0
     dt = cv2.distanceTransform(small.astype(np.uint8), cv2.DIST_L2, 5)
     skel = skeletonize_mask(small)
     mg = trace(skel, dt)
