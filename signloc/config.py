@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 from signloc.errors import SignlocError
 from signloc.interfaces import SLOT_TABLE, SLOTS
+from signloc.validation import toml_key_line
 
 if TYPE_CHECKING:  # pydantic is imported only when a table is validated (fast `import signloc`)
     from pydantic import BaseModel
@@ -152,33 +153,9 @@ class Config:
             return reg.create(slot, name, params, **context)
         except SignlocError as exc:
             if exc.path is None and self.source is not None:
-                line = _key_line(self.source, exc.key) if exc.key else None
+                line = toml_key_line(self.source, exc.key) if exc.key else None
                 raise SignlocError(exc.problem, path=self.source, line=line, key=exc.key) from exc
             raise
-
-
-def _key_line(source: Path, dotted: str) -> int | None:
-    """The line of ``table.key`` (or of ``[table]``) in a TOML file, where it is written there."""
-    import re
-
-    table, _, key = dotted.partition(".")
-    key = key.split(".")[0]
-    try:
-        lines = source.read_text(encoding="utf-8").splitlines()
-    except (OSError, UnicodeDecodeError):
-        return None
-    header = re.compile(r"\s*\[\s*([^\]\s]+)\s*\]")
-    assign = re.compile(rf"\s*[\"']?{re.escape(key)}[\"']?\s*=") if key else None
-    current, table_line = None, None
-    for i, text in enumerate(lines, 1):
-        m = header.match(text)
-        if m:
-            current = m.group(1)
-            if current == table and table_line is None:
-                table_line = i
-        elif current == table and assign is not None and assign.match(text):
-            return i
-    return table_line
 
 
 def secret(env_name: str | None) -> str | None:
@@ -192,7 +169,7 @@ def _check_table_name(table: str, source: Path | None) -> None:
     if not _known_section(table):
         known = ", ".join(sorted(set(SLOTS) | set(DEFAULTS) | set(SECTION_MODULES)))
         raise SignlocError(f"unknown table [{table}] (known: {known})", path=source,
-                           line=_key_line(source, table) if source else None, key=table)
+                           line=toml_key_line(source, table) if source else None, key=table)
 
 
 def _validate_table(table: str, values: dict[str, Any], source: Path | None,
@@ -215,7 +192,7 @@ def _table_error(table: str, model: type[BaseModel], exc: Any, source: Path | No
     if problem == "unknown key":
         problem = _unknown_key(table, model)
     key = f"{table}.{where(loc)}" if loc else table
-    return SignlocError(problem, path=source, line=_key_line(source, key) if source else None, key=key)
+    return SignlocError(problem, path=source, line=toml_key_line(source, key) if source else None, key=key)
 
 
 def _unknown_key(table: str, model: type[BaseModel]) -> str:

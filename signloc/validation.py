@@ -11,7 +11,10 @@ pydantic is imported by the modules that define models, never by ``import signlo
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
+from os import PathLike
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -91,3 +94,58 @@ def first_error(exc: ValidationError) -> tuple[tuple[int | str, ...], str]:
         value = errors[0].get("input")
         return loc, f"expected {names}, got {type(value).__name__} {value!r}"
     return loc, problem(errors[0])
+
+
+def toml_key_line(source: str | PathLike[str], key: str) -> int | None:
+    """The line where `key` (``table.key``, ``building[0].floor[1].image``) is written in
+    a TOML file: its assignment under the deepest table header that holds it, else that
+    header's line; None when the file cannot be read or holds no such table.
+
+    Arrays of tables count their ``[[...]]`` headers, so ``floor[1]`` is the second
+    ``[[building.floor]]`` under its building."""
+    path = _key_path(key)
+    try:
+        lines = Path(source).read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError):
+        return None
+    best, best_len, counts, current = None, 0, {}, ()
+    for i, text in enumerate(lines, 1):
+        header = _HEADER.match(text)
+        if header:
+            current = _header_path(header, counts, current)
+            n = len(current)
+            if n > best_len and path[:n] == current:
+                best, best_len = i, n
+        elif current == path[:best_len] and len(path) > best_len \
+                and isinstance(path[best_len], str) and _assigns(text, path[best_len]):
+            return i
+    return best
+
+
+_HEADER = re.compile(r"\s*(\[\[?)\s*([^\]]+?)\s*\]\]?")
+
+
+def _key_path(key: str) -> tuple[int | str, ...]:
+    """``building[0].floor[1].image`` → ("building", 0, "floor", 1, "image")."""
+    return tuple(int(p) if p.isdigit() else p
+                 for p in re.findall(r"[^.\[\]]+", key) if p.strip())
+
+
+def _header_path(m: re.Match, counts: dict, current: tuple) -> tuple[int | str, ...]:
+    """The key path of a ``[a.b]`` or ``[[a.b]]`` header (arrays of tables indexed)."""
+    names = [p.strip().strip("\"'") for p in m.group(2).split(".")]
+    parent: tuple[int | str, ...] = ()
+    for name in names[:-1]:  # an enclosing array of tables means its latest element
+        parent += (name,)
+        if parent[:len(current)] == current[:len(parent)] and len(current) > len(parent) \
+                and isinstance(current[len(parent)], int):
+            parent += (current[len(parent)],)
+    parent += (names[-1],)
+    if m.group(1) == "[[":
+        counts[parent] = counts.get(parent, -1) + 1
+        return parent + (counts[parent],)
+    return parent
+
+
+def _assigns(text: str, name: str) -> bool:
+    return re.match(rf"\s*[\"']?{re.escape(name)}[\"']?\s*=", text) is not None

@@ -92,23 +92,37 @@ def test_manifest_loads(venue_dir):
     assert v.buildings[1].floors[0].z == 0.0
 
 
-@pytest.mark.parametrize("edit,key,problem", [
-    (("[venue]", "[venue]\ncolour = 1"), "venue.colour", "unknown key"),
-    (("[osm_params]", "[oops]\n[osm_params]"), "oops", "unknown table"),
-    (('osm_name = "Fisk Hall"', 'osm_name = "Fisk Hall"\nheight = 3'), "building[0].height", "unknown key"),
-    (('graph = "fisk_l0.json"', 'graph = "fisk_l0.json"\nscal = 20'), "building[0].floor[0].scal", "unknown key"),
-    (('graph = "fisk_l0.json"', 'graph = "nowhere.json"'), "building[0].floor[0].graph", "file not found"),
-    (('osm = "@OSM@"', 'osm = "missing.osm"'), "venue.osm", "not found"),
-    (('graph = "fisk_l0.json"', 'graph = "fisk_l0.json"\nimage = "fisk_l0.json"'), "building[0].floor[0]", "exactly one"),
-    (("level = 0", 'level = "ground"'), "building[0].floor[0].level", "must be int"),
-    (('name = "L1"', 'name = "L0"'), "building[0].floor[1].name", "duplicate floor"),
-    (("min_iou = 0.85", "min_iou = 1.5"), "venue.min_iou", "[0, 1]"),
+@pytest.mark.parametrize("edit,key,problem,at", [
+    (("[venue]", "[venue]\ncolour = 1"), "venue.colour", "unknown key", "colour = 1"),
+    (("[osm_params]", "[oops]\n[osm_params]"), "oops", "unknown table", "[oops]"),
+    (('osm_name = "Fisk Hall"', 'osm_name = "Fisk Hall"\nheight = 3'), "building[0].height", "unknown key",
+     "height = 3"),
+    (('graph = "fisk_l0.json"', 'graph = "fisk_l0.json"\nscal = 20'), "building[0].floor[0].scal", "unknown key",
+     "scal = 20"),
+    (('graph = "fisk_l0.json"', 'graph = "nowhere.json"'), "building[0].floor[0].graph", "file not found",
+     'graph = "nowhere.json"'),
+    (('osm = "@OSM@"', 'osm = "missing.osm"'), "venue.osm", "not found", 'osm = "missing.osm"'),
+    (('graph = "fisk_l0.json"', 'graph = "fisk_l0.json"\nimage = "fisk_l0.json"'), "building[0].floor[0]",
+     "exactly one", None),
+    (("level = 0", 'level = "ground"'), "building[0].floor[0].level", "must be int", 'level = "ground"'),
+    (('name = "L1"', 'name = "L0"'), "building[0].floor[1].name", "duplicate floor", 'name = "L0"'),
+    (("min_iou = 0.85", "min_iou = 1.5"), "venue.min_iou", "[0, 1]", "min_iou = 1.5"),
+    (('name = "Norris"', 'name = "Fisk"'), "building[1].name", "duplicate building", 'name = "Fisk"'),
 ])
-def test_manifest_errors_name_file_and_key(venue_dir, edit, key, problem):
-    p = _write(venue_dir, GOOD.replace(*edit, 1), "bad.toml")
+def test_manifest_errors_name_file_line_and_key(venue_dir, edit, key, problem, at):
+    text = GOOD.replace(*edit, 1)
+    p = _write(venue_dir, text, "bad.toml")
     with pytest.raises(SignlocError) as e:
         load_venue(p)
     assert e.value.path == str(p) and e.value.key == key and problem in e.value.problem
+    lines = p.read_text().splitlines()
+    edited = GOOD[:GOOD.index(edit[0])].count("\n")  # 0-based line where the edit starts
+    if at is None:  # a problem of the whole table: the line of its header
+        want = next(i for i in range(edited, -1, -1) if lines[i].startswith("[")) + 1
+    else:
+        want = next(i for i in range(edited, len(lines)) if lines[i].strip() == at) + 1
+    assert e.value.line == want, (e.value.line, want, lines[e.value.line - 1] if e.value.line else None)
+    assert f"{p}:{want}: {key}: " in str(e.value)
 
 
 def test_manifest_syntax_error_names_line(venue_dir):
@@ -260,6 +274,7 @@ def test_bad_osm_params_name_the_manifest_key(venue_dir):
     with pytest.raises(SignlocError) as e:
         build_venue(load_venue(p))
     assert e.value.path == str(p) and e.value.key == "osm_params.turn_tol"
+    assert p.read_text().splitlines()[e.value.line - 1] == "turn_tol = 1.0"
     assert "turn_tolerance" in e.value.problem  # lists the accepted parameters
 
 

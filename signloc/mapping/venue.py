@@ -24,6 +24,7 @@ from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Fie
 
 from signloc.errors import SignlocError
 from signloc.graph.model import NavGraph
+from signloc.validation import toml_key_line, where
 
 log = logging.getLogger(__name__)
 
@@ -130,14 +131,6 @@ _TYPE_NAMES = {"int_type": "int", "string_type": "str", "bool_type": "bool", "li
                "tuple_type": "list", "dict_type": "dict"}
 
 
-def _key(loc: tuple) -> str:
-    """``building[0].floor[1].scale`` from a pydantic error location."""
-    out = ""
-    for part in loc:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out
-
-
 def _model_at(loc: tuple) -> type[BaseModel] | None:
     """The manifest table model at a location (None inside free-form tables)."""
     model: Any = Manifest
@@ -166,29 +159,29 @@ def _problem(err: Mapping[str, Any]) -> tuple[str, str]:
         model = _model_at(loc[:-1])
         known = sorted((f.alias or n) for n, f in model.model_fields.items()) if model else []
         what = "table" if len(loc) == 1 else "key"
-        return _key(loc), f"unknown {what} (known: {', '.join(known)})"
+        return where(loc), f"unknown {what} (known: {', '.join(known)})"
     if typ == "missing":
-        return _key(loc), f"missing key {loc[-1]!r}{_MISSING_HINT.get(loc[-1], '')}"
+        return where(loc), f"missing key {loc[-1]!r}{_MISSING_HINT.get(loc[-1], '')}"
     if typ in ("list_type", "dict_type", "model_type") and loc:
         shape = _SHAPES.get(f"{loc[-2]}[]" if isinstance(loc[-1], int) else str(loc[-1]))
         if shape or typ == "model_type" or len(loc) == 1:
-            return _key(loc), f"must be {shape or 'a table'}"
+            return where(loc), f"must be {shape or 'a table'}"
     if typ == "float_type":
-        return _key(loc), (f"must be a number, got {v!r}" if isinstance(v, bool) else
+        return where(loc), (f"must be a number, got {v!r}" if isinstance(v, bool) else
                            f"must be int/float, got {type(v).__name__} {v!r}")
     if typ == "finite_number":
-        return _key(loc), f"must be a finite number, got {v!r}"
+        return where(loc), f"must be a finite number, got {v!r}"
     if typ == "greater_than":
-        return _key(loc), f"must be > {err['ctx']['gt']:g}"
+        return where(loc), f"must be > {err['ctx']['gt']:g}"
     if typ in ("greater_than_equal", "less_than_equal"):
-        return _key(loc), "must be in [0, 1]"
+        return where(loc), "must be in [0, 1]"
     if typ == "literal_error":
-        return _key(loc), f"must be {err['ctx']['expected']}, got {v!r}"
+        return where(loc), f"must be {err['ctx']['expected']}, got {v!r}"
     if typ == "value_error":
-        return _key(loc), str(err["ctx"]["error"])
+        return where(loc), str(err["ctx"]["error"])
     if typ in _TYPE_NAMES:
-        return _key(loc), f"must be {_TYPE_NAMES[typ]}, got {type(v).__name__} {v!r}"
-    return _key(loc), err["msg"]
+        return where(loc), f"must be {_TYPE_NAMES[typ]}, got {type(v).__name__} {v!r}"
+    return where(loc), err["msg"]
 
 
 def parse_manifest(doc: dict[str, Any], path: Path) -> Manifest:
@@ -254,8 +247,23 @@ class Venue:
 
 
 def load_venue(path: str | Path) -> Venue:
-    """Read and validate a venue manifest; relative file names are relative to it."""
+    """Read and validate a venue manifest; relative file names are relative to it. A
+    problem names the manifest, the line of the key where it is written, and the key."""
     path = Path(path)
+    try:
+        return _load_venue(path)
+    except SignlocError as exc:
+        raise _with_line(exc, path) from None
+
+
+def _with_line(exc: SignlocError, path: Path) -> SignlocError:
+    """`exc` with the manifest line of its key added, when it names a key of `path`."""
+    if exc.line is not None or not exc.key or exc.path != str(path):
+        return exc
+    return SignlocError(exc.problem, path=path, line=toml_key_line(path, exc.key), key=exc.key)
+
+
+def _load_venue(path: Path) -> Venue:
     m = parse_manifest(_read_toml(path), path)
     base = path.parent
     osm = None
@@ -539,8 +547,8 @@ def _osm_stage(venue: Venue, reg, progress: bool) -> tuple[NavGraph | None, dict
             osm = _load_osm(venue.osm, reg, params)
         except SignlocError as exc:
             if exc.key and exc.key.startswith("map_source"):  # a bad [osm_params] key
-                raise SignlocError(exc.problem, path=venue.path,
-                                   key="osm_params" + exc.key[len("map_source"):]) from None
+                raise _with_line(SignlocError(exc.problem, path=venue.path, key="osm_params"
+                                              + exc.key[len("map_source"):]), venue.path) from None
             raise
         bar.update()
     stats = dict(osm.meta.get("osm", {}))
