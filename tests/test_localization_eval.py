@@ -89,14 +89,17 @@ def test_eval_reports_missing_and_extra_result_lines(tmp_path, capsys):
              {"event": 7, "node": 1, "heading": 0.0, "converged": True}]
     (res / "a.jsonl").write_text("\n".join(json.dumps(r) for r in lines) + "\n")
     (res / "b.jsonl").write_text(json.dumps(lines[0]) + "\n")
+    (res / "c.jsonl").write_text(json.dumps(lines[0]) + "\n")  # results of no sequence
     out = tmp_path / "m.json"
     assert main(["eval", "--sequences", str(seq), "--results", str(res), "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "sign event(s) without a result line: a 2" in text
     assert "result line(s) for no sign event: a 1" in text
     assert "no ground truth): b" in text
+    assert "result file(s) with no sequence (not rated): c.jsonl" in text
     m = json.loads(out.read_text())
     assert m["sequences"] == 1 and m["missing_results"] == {"a": 2} and m["extra_results"] == {"a": 1}
+    assert m["unmatched_results"] == ["c.jsonl"]
 
 
 def test_eval_json_to_an_unwritable_path_is_bad_input(tmp_path, capsys):

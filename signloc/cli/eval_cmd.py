@@ -35,7 +35,12 @@ def add_parser(sub) -> None:
 def cmd_eval(args: argparse.Namespace) -> int:
     from signloc.atomic import check_writable, write_text
     from signloc.batch.options import report_failures
-    from signloc.eval.localization import evaluate_dirs, format_table, scores_json
+    from signloc.eval.localization import (
+        evaluate_dirs,
+        format_table,
+        scores_json,
+        unmatched_results,
+    )
 
     if args.restart and not args.localize:
         from signloc.errors import SignlocError
@@ -52,8 +57,13 @@ def cmd_eval(args: argparse.Namespace) -> int:
             return report_failures(failed, total, "sequences")
     scores = evaluate_dirs(args.sequences, args.results, skip={k for k, _ in failed})
     print(format_table(scores))
+    orphans = unmatched_results(args.sequences, args.results)
+    if orphans:
+        shown = ", ".join(orphans[:5]) + (", ..." if len(orphans) > 5 else "")
+        print(f"result file(s) with no sequence (not rated): {shown}")
     if args.json:
-        write_text(args.json, json.dumps(scores_json(scores), indent=2), what="metrics")
+        metrics = {**scores_json(scores), "unmatched_results": orphans}
+        write_text(args.json, json.dumps(metrics, indent=2), what="metrics")
     return report_failures(failed, total, "sequences")
 
 

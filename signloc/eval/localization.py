@@ -129,6 +129,12 @@ def evaluate_dirs(sequences: str | os.PathLike[str], results: str | os.PathLike[
     return scores
 
 
+def unmatched_results(sequences: str | os.PathLike[str], results: str | os.PathLike[str]) -> list[str]:
+    """Result files (``*.jsonl`` in `results`) with no same-named sequence: not rated."""
+    names = {f.name for f in Path(sequences).glob("*.jsonl")}
+    return sorted(f.name for f in Path(results).glob("*.jsonl") if f.name not in names)
+
+
 def format_table(scores: list[SequenceScore], per_row: int = 10) -> str:
     """The paper's table: i/n per sequence (rows of `per_row`), then the summary shares."""
     lines = []
