@@ -11,6 +11,9 @@ from the same walk:
 * ``hz50``: the same motion at 50 Hz (1.4 m/s walking, 1 rad/s turning);
 * ``actions``: action events (moves quantized to the 8 directions, UP/DOWN).
 
+Sign noise (and the noise of reported turns) has a random stream of its own: the clean and
+realistic sequences of one seed are the same walks with the same signs, paired.
+
 A sign lists 2-4 places, nearer ones more often, one per direction first and then more
 in directions already named; a label shared by several places (a staircase with a place
 node on every floor) is one destination, the nearest of them, as signs mean it.
@@ -47,6 +50,10 @@ class HeldOut:
     def __init__(self, graph, seed: int = 0, noise: str = "realistic") -> None:
         self.graph = graph
         self.rng = np.random.default_rng(seed)
+        # sign and action-report noise draw from a stream of their own, so that the clean
+        # and realistic sequences of one seed are the same walks with the same signs
+        # (paired: their difference is the noise alone)
+        self.noise_rng = np.random.default_rng([seed, 1])
         self.noise = noise
         g = nx.DiGraph()
         for u, v, d in graph.g.edges(data=True):
@@ -136,6 +143,7 @@ class HeldOut:
             named.add(cands[i][1])
         chosen = [cands[i] for i in (first + rest)[:k]]
         cues = [self._noisy(label, d) for label, d, _ in chosen]
+        rng = self.noise_rng
         if self.noise == "realistic":
             if len(cues) > 1 and rng.random() < 0.1:
                 cues.pop(int(rng.integers(len(cues))))
@@ -146,7 +154,7 @@ class HeldOut:
         return cues
 
     def _noisy(self, label: str, d: str) -> dict[str, Any]:
-        rng = self.rng
+        rng = self.noise_rng
         if self.noise != "realistic":
             return {"label": label, "directions": {d: 1.0}}
         if d in NAMES8 and rng.random() < 0.1:
@@ -212,7 +220,7 @@ class HeldOut:
                 act_heading = _wrap(act_heading + turn)
                 self._emit_turn(turn, forms)
                 forms["actions"].append({"type": "action", "moves": moves,
-                                         "turn": round(turn + (rng.normal(0, 0.03)
+                                         "turn": round(turn + (self.noise_rng.normal(0, 0.03)
                                                        if self.noise == "realistic" else 0.0), 4)})
             cues = self.sign(v, heading)
             ev = {"type": "sign", "cues": cues, "gt": {"node": v, "heading": round(heading, 4)}}

@@ -65,3 +65,36 @@ def test_signs_list_more_places_than_branches(campus):
         planar = {d for c in cues for d in c["directions"] if d not in ("UP", "DOWN", "LOCATIONAL")}
         assert len(planar) <= 1, cues
     assert max(counts) >= 3 and np.mean(counts) >= 2.5, counts
+
+
+def test_clean_and_realistic_of_one_seed_are_the_same_walks(campus):
+    # the benchmark compares clean with realistic signs "on the same walks": sign noise
+    # has its own random stream, so a seed's walks, turns and listed places are the same
+    # under both noise levels and only the noise differs (before, the noise draws shifted
+    # the walk's stream and every sequence after the first was another walk)
+    from signloc.labels import normalize as norm
+
+    clean, real = HeldOut(campus, seed=21, noise="clean"), HeldOut(campus, seed=21, noise="realistic")
+    noisy = 0
+    for _ in range(6):
+        c, r = clean.sequence(5), real.sequence(5)
+        for form in ("actions", "edge"):
+            sc = [e for e in c[form] if e["type"] == "sign"]
+            sr = [e for e in r[form] if e["type"] == "sign"]
+            assert [e["gt"] for e in sc] == [e["gt"] for e in sr]
+        ac = [e for e in c["actions"] if e["type"] == "action"]
+        ar = [e for e in r["actions"] if e["type"] == "action"]
+        assert [e["moves"] for e in ac] == [e["moves"] for e in ar]
+        assert all(abs(x["turn"] - y["turn"]) < 0.2 for x, y in zip(ac, ar, strict=True))
+        assert [e for e in c["edge"] if e["type"] != "sign"] == [e for e in r["edge"] if e["type"] != "sign"]
+        for s_c, s_r in zip(c["actions"], r["actions"], strict=True):
+            if s_c["type"] != "sign":
+                continue
+            listed = {norm(x["label"]) for x in s_c["cues"]}
+            # realistic signs keep the clean sign's places (one may be dropped, a
+            # distractor added, letters dropped) in the same order
+            kept = [x for x in s_r["cues"] if x["label"] not in
+                    ("Toilets", "Exit", "Fire Assembly Point", "Staff Only")]
+            assert len(kept) >= len(listed) - 1
+            noisy += sum(norm(x["label"]) not in listed for x in kept)
+    assert noisy > 0  # the letter drops are there
