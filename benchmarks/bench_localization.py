@@ -121,7 +121,14 @@ def heldout(graph, n: int = 30, seeds: tuple[int, ...] = (1, 2, 3, 4)) -> dict[s
     """Accuracy on sequences of the independent generator (`benchmarks.heldout`), per
     motion form of the same walks, over several generator seeds (4 x 30 = 120 sequences:
     the figures move by about ±0.03 between seeds of 30); plus kidnapping."""
-    from benchmarks.heldout import HeldOut, first_localized, run_sequence, score, score_within
+    from benchmarks.heldout import (
+        HeldOut,
+        consistency_ceiling,
+        first_localized,
+        run_sequence,
+        score,
+        score_within,
+    )
     from signloc.config import load_config
 
     cfg = load_config(None)
@@ -131,10 +138,12 @@ def heldout(graph, n: int = 30, seeds: tuple[int, ...] = (1, 2, 3, 4)) -> dict[s
             firsts: list[int | None] = []
             near: list[int | None] = []
             wrong_converged = signs = 0
+            seqs: list[list[dict]] = []
             for seed in seeds:
                 ho = HeldOut(graph, seed=seed, noise=noise)
                 for i in range(n):
                     seq = ho.sequence(5)[form]
+                    seqs.append(seq)
                     recs = run_sequence(graph, cfg, seq, seed=i)
                     ok = score(graph, seq, recs)
                     firsts.append(first_localized(ok))
@@ -150,6 +159,10 @@ def heldout(graph, n: int = 30, seeds: tuple[int, ...] = (1, 2, 3, 4)) -> dict[s
                 # not the paper's measure: the node within 2 m of the ground truth
                 "by_sign_2_within_2m": sum(f is not None and f <= 2 for f in near) / m,
                 "success_within_2m": sum(f is not None for f in near) / m}
+            if noise == "clean":
+                # what the clean signs and actions up to sign 2 allow at all (the
+                # realistic sequences are the same walks with noisier signs)
+                out[f"{noise}/{form}"]["ceiling_at_sign_2"] = consistency_ceiling(graph, seqs)["ceiling"]
     for form in ("actions", "edge"):
         ho = HeldOut(graph, seed=7, noise="realistic")
         seqs = [ho.sequence(kidnap=(3, 6))[form] for _ in range(10)]

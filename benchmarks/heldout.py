@@ -314,3 +314,68 @@ def score_within(graph, events: list[dict], records: list[dict], metres: float =
 def first_localized(correct: list[bool]) -> int | None:
     last_wrong = max((i for i, c in enumerate(correct) if not c), default=-1)
     return last_wrong + 2 if last_wrong + 1 < len(correct) else None
+
+
+#: heading grid (states per node) and move tolerance (the 8-way quantization plus the
+#: reported turn's rounding) of `consistency_ceiling`
+CEILING_HEADINGS = 180
+CEILING_TOLERANCE = math.pi / 8 + 0.03
+
+
+def consistency_ceiling(graph, sequences: list[list[dict]], at_sign: int = 2) -> dict[str, Any]:
+    """How often the first `at_sign` clean signs and the actions between them single out
+    the true node at all: an exact posterior over every (traversable node, heading on a
+    2° grid) state with hard consistency, not the localizer. A sign's cue counts a state
+    consistent when its named direction's sector (±π/8) holds the way toward the place
+    (the observation model with a zero floor, sector-flat, product over cues); an action
+    keeps the states whose every move finds an edge within the quantization of its
+    direction (the action semantics, no slip; UP/DOWN leave the heading unknown).
+
+    Returns ``{"sequences", "truth_consistent", "ceiling"}``: the share of sequences whose
+    truth survives (1.0 when the generator and the models mean the same thing) and the
+    expected share localized at sign `at_sign` by a perfect filter that picks uniformly
+    among the nodes of largest posterior mass (ties share the credit). Meaningful for
+    clean signs only; a realistic sequence of the same walk carries less information."""
+    from signloc.localization.config import filter_params
+    from signloc.localization.observation import SignObservation
+    from signloc.particles import Particles
+    from signloc.registry import get_registry
+    from signloc.sequence import parse_event
+
+    a = graph.arrays()
+    hard = filter_params({"likelihood_floor": 0.0, "combine": "product", "sigma": 0.05,
+                          "sector_halfwidth": math.pi / 8, "match_full_score": 0.0})
+    obs = SignObservation(graph, hard)
+    motion = get_registry().create(
+        "motion_model", "topological",
+        {"slip": 0.0, "heading_noise": 0.0, "stuck_weight": 0.0, "vertical_heading_spread": 1.0,
+         "max_turn": CEILING_TOLERANCE, "max_turn_next": CEILING_TOLERANCE}, graph=graph)
+    trav = np.nonzero(a.traversable)[0]
+    node0 = np.repeat(trav, CEILING_HEADINGS)
+    head0 = np.tile(np.arange(CEILING_HEADINGS) * (2 * math.pi / CEILING_HEADINGS) - math.pi,
+                    trav.size)
+    rng = np.random.default_rng(0)
+    alive = credit = 0.0
+    for seq in sequences:
+        p = Particles(node0.copy(), head0.copy(), np.ones(node0.size))
+        k = 0
+        for obj in seq:
+            if obj["type"] == "action":
+                p = motion.move(p, obj, rng)
+                continue
+            if obj["type"] != "sign":
+                continue
+            _, _, gt, _, cues = parse_event(obj, graph)
+            p.weight = p.weight * obs.likelihood(obs.prepare(cues), p.node, p.heading)
+            k += 1
+            if k < at_sign:
+                continue
+            mass = np.bincount(p.node, weights=p.weight, minlength=a.n)
+            top = mass.max()
+            truth = mass[a.index[gt.node]]
+            alive += float(truth > 0)
+            if top > 0 and truth >= top * (1 - 1e-9):
+                credit += 1.0 / int((mass >= top * (1 - 1e-9)).sum())
+            break
+    n = max(len(sequences), 1)
+    return {"sequences": len(sequences), "truth_consistent": alive / n, "ceiling": credit / n}

@@ -98,3 +98,21 @@ def test_clean_and_realistic_of_one_seed_are_the_same_walks(campus):
             assert len(kept) >= len(listed) - 1
             noisy += sum(norm(x["label"]) not in listed for x in kept)
     assert noisy > 0  # the letter drops are there
+
+
+def test_consistency_ceiling_keeps_the_truth_and_finds_ambiguous_walks(campus, monkeypatch):
+    # The held-out diagnosis: the walker's actions and clean signs always fit the true
+    # pose under the localizer's action semantics and observation model (no
+    # disagreement), yet some walks leave other nodes exactly as consistent by sign 2
+    # (information-limited; no filter can single out the truth there).
+    import benchmarks.heldout as ho_mod
+    from benchmarks.heldout import consistency_ceiling
+
+    ho = HeldOut(campus, seed=205, noise="clean")
+    seqs = [ho.sequence(5)["actions"] for _ in range(24)]
+    res = consistency_ceiling(campus, seqs)
+    assert res["sequences"] == 24 and res["truth_consistent"] == 1.0
+    assert 0.5 < res["ceiling"] < 1.0, res
+    # the check can fail: moves held to half the 8-way quantization lose true poses
+    monkeypatch.setattr(ho_mod, "CEILING_TOLERANCE", math.pi / 16)
+    assert consistency_ceiling(campus, seqs)["truth_consistent"] < 1.0
