@@ -379,3 +379,118 @@ def consistency_ceiling(graph, sequences: list[list[dict]], at_sign: int = 2) ->
             break
     n = max(len(sequences), 1)
     return {"sequences": len(sequences), "truth_consistent": alive / n, "ceiling": credit / n}
+
+
+
+DISTRACTORS = ("toilets", "exit", "fire assembly point", "staff only")
+
+
+def _trace(graph, config, events: list[dict], seed: int) -> list[dict[str, Any]]:
+    """Localize a sequence; per sign: correct, the mass near the truth just before the
+    update, converged, and each matched cue's best place (normalized label)."""
+    from signloc.directions import wrap_angle
+    from signloc.eval.localization import heading_ok
+    from signloc.localization.run import Localizer
+    from signloc.sequence import Event, parse_event
+
+    a = graph.arrays()
+    evs = []
+    for i, obj in enumerate(events):
+        etype, data, gt, t, cues = parse_event(obj, graph)
+        evs.append(Event(index=i, line=i + 1, type=etype, data=data, gt=gt, t=t, cues=cues))
+    loc = Localizer(graph, config, seed=seed)
+    loc.prepare(evs, "heldout.jsonl")
+    loc.start(False)
+    out = []
+    for ev in evs:
+        if ev.type != "sign":
+            loc.move(ev, "heldout.jsonl")
+            continue
+        assert ev.gt is not None and loc.filter.particles is not None
+        p = loc.filter.particles
+        near = (p.node == a.index[ev.gt.node]) & (
+            np.abs(wrap_angle(p.heading - ev.gt.heading)) <= math.pi / 4)
+        sign = loc.filter.obs.prepare(ev.cues)
+        rec = loc.observe(ev, ev.cues)
+        out.append({"ok": rec["node"] == ev.gt.node and heading_ok(rec["heading"], ev.gt.heading),
+                    "pre": float(p.weight[near].sum()), "converged": bool(rec["converged"]),
+                    "matches": [c.matches[0][0] for c in sign.cues]})
+    return out
+
+
+def diagnose_actions(graph, config, seeds: tuple[int, ...], n: int = 30) -> dict[str, Any]:
+    """Why realistic action sequences are not localized by sign 2, from paired clean and
+    realistic sequences (the same walks). Each failure is classified at its first wrong
+    sign from sign 2 on, first match wins:
+
+    * ``a_killed``: the truth's mass before that sign is below its uniform-prior level
+      (motion or resampling lost the true pose);
+    * ``d_action_model``: the motion model, run without noise from the true pose at the
+      sign before, does not reach the true node (a flat walk the action semantics read
+      differently);
+    * ``c_label``: a cue's best match is a place the clean signs did not name;
+    * ``b_noise``: the clean signs of the same walk are localized by sign 2 (the noise —
+      a direction flipped to a neighbour, a cue dropped — took the information);
+    * ``b_information``: the clean signs fail too (the signs and actions leave other
+      places as likely).
+
+    Returns the counts, the number of failures and how many of them were reported
+    converged at the failing sign (a failure should not be)."""
+    from signloc.labels import normalize
+    from signloc.particles import Particles
+    from signloc.registry import get_registry
+
+    a = graph.arrays()
+    exact = get_registry().create("motion_model", "topological",
+                                  {"slip": 0.0, "heading_noise": 0.0,
+                                   "vertical_heading_spread": 0.0}, graph=graph)
+    uniform = 1.0 / max(int(a.traversable.sum()), 1) / 4  # the truth's π/4 window of 2π
+    counts = {k: 0 for k in ("a_killed", "d_action_model", "c_label", "b_noise",
+                             "b_information")}
+    total = converged = 0
+    rng = np.random.default_rng(0)
+    for seed in seeds:
+        gens = {nz: HeldOut(graph, seed=seed, noise=nz) for nz in ("clean", "realistic")}
+        for i in range(n):
+            seqs = {nz: g.sequence(5)["actions"] for nz, g in gens.items()}
+            real = _trace(graph, config, seqs["realistic"], i)
+            f = first_localized([r["ok"] for r in real])
+            total += 1
+            if f is not None and f <= 2:
+                continue
+            k = next(j for j in range(1, len(real)) if not real[j]["ok"])
+            converged += real[k]["converged"]
+            signs = [e for e in seqs["clean"] if e["type"] == "sign"]
+            act = [e for e in seqs["clean"] if e["type"] == "action"][k - 1]
+            g0 = signs[k - 1]["gt"]
+            q = exact.move(Particles(np.array([a.index[g0["node"]]]), np.array([g0["heading"]]),
+                                     np.ones(1)), act, rng)
+            flat = all(m not in ("UP", "DOWN") for m in act["moves"])
+            named = {normalize(c["label"]) for s in signs[:k + 1] for c in s["cues"]}
+            fc = first_localized([r["ok"] for r in _trace(graph, config, seqs["clean"], i)])
+            if real[k]["pre"] < uniform:
+                counts["a_killed"] += 1
+            elif flat and (q.node[0] != a.index[signs[k]["gt"]["node"]] or q.weight[0] < 1):
+                counts["d_action_model"] += 1
+            elif any(m not in named and m not in DISTRACTORS for r in real[:k + 1]
+                     for m in r["matches"]):
+                counts["c_label"] += 1
+            elif fc is not None and fc <= 2:
+                counts["b_noise"] += 1
+            else:
+                counts["b_information"] += 1
+    return {"sequences": total, "failures": sum(counts.values()), **counts,
+            "converged_at_failure": converged}
+
+
+if __name__ == "__main__":  # python -m benchmarks.heldout --diagnose 201,202,...
+    import sys
+
+    from signloc.config import load_config
+    from signloc.graph.load import load_graph
+
+    if len(sys.argv) == 3 and sys.argv[1] == "--diagnose":
+        print(diagnose_actions(load_graph("campus"), load_config(None),
+                               tuple(int(s) for s in sys.argv[2].split(","))))
+    else:
+        print("usage: python -m benchmarks.heldout --diagnose SEED,SEED,...")

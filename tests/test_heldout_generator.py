@@ -116,3 +116,15 @@ def test_consistency_ceiling_keeps_the_truth_and_finds_ambiguous_walks(campus, m
     # the check can fail: moves held to half the 8-way quantization lose true poses
     monkeypatch.setattr(ho_mod, "CEILING_TOLERANCE", math.pi / 16)
     assert consistency_ceiling(campus, seqs)["truth_consistent"] < 1.0
+
+
+def test_diagnose_actions_classifies_every_failure(campus):
+    from benchmarks.heldout import diagnose_actions
+    from signloc.config import load_config
+
+    # seed 203's first 8 walks: 3 not localized by sign 2, two of them ambiguous even
+    # with clean signs, one lost to sign noise; none reported converged
+    res = diagnose_actions(campus, load_config(None), (203,), n=8)
+    assert res["sequences"] == 8 and res["failures"] >= 2
+    assert res["b_information"] >= 1 and res["a_killed"] == res["d_action_model"] == 0
+    assert res["converged_at_failure"] == 0
