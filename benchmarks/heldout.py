@@ -11,6 +11,9 @@ from the same walk:
 * ``hz50``: the same motion at 50 Hz (1.4 m/s walking, 1 rad/s turning);
 * ``actions``: action events (moves quantized to the 8 directions, UP/DOWN).
 
+Sign noise (and the noise of reported turns) has a random stream of its own: the clean and
+realistic sequences of one seed are the same walks with the same signs, paired.
+
 A sign lists 2-4 places, nearer ones more often, one per direction first and then more
 in directions already named; a label shared by several places (a staircase with a place
 node on every floor) is one destination, the nearest of them, as signs mean it.
@@ -47,6 +50,10 @@ class HeldOut:
     def __init__(self, graph, seed: int = 0, noise: str = "realistic") -> None:
         self.graph = graph
         self.rng = np.random.default_rng(seed)
+        # sign and action-report noise draw from a stream of their own, so that the clean
+        # and realistic sequences of one seed are the same walks with the same signs
+        # (paired: their difference is the noise alone)
+        self.noise_rng = np.random.default_rng([seed, 1])
         self.noise = noise
         g = nx.DiGraph()
         for u, v, d in graph.g.edges(data=True):
@@ -136,6 +143,7 @@ class HeldOut:
             named.add(cands[i][1])
         chosen = [cands[i] for i in (first + rest)[:k]]
         cues = [self._noisy(label, d) for label, d, _ in chosen]
+        rng = self.noise_rng
         if self.noise == "realistic":
             if len(cues) > 1 and rng.random() < 0.1:
                 cues.pop(int(rng.integers(len(cues))))
@@ -146,7 +154,7 @@ class HeldOut:
         return cues
 
     def _noisy(self, label: str, d: str) -> dict[str, Any]:
-        rng = self.rng
+        rng = self.noise_rng
         if self.noise != "realistic":
             return {"label": label, "directions": {d: 1.0}}
         if d in NAMES8 and rng.random() < 0.1:
@@ -212,7 +220,7 @@ class HeldOut:
                 act_heading = _wrap(act_heading + turn)
                 self._emit_turn(turn, forms)
                 forms["actions"].append({"type": "action", "moves": moves,
-                                         "turn": round(turn + (rng.normal(0, 0.03)
+                                         "turn": round(turn + (self.noise_rng.normal(0, 0.03)
                                                        if self.noise == "realistic" else 0.0), 4)})
             cues = self.sign(v, heading)
             ev = {"type": "sign", "cues": cues, "gt": {"node": v, "heading": round(heading, 4)}}
@@ -306,3 +314,183 @@ def score_within(graph, events: list[dict], records: list[dict], metres: float =
 def first_localized(correct: list[bool]) -> int | None:
     last_wrong = max((i for i, c in enumerate(correct) if not c), default=-1)
     return last_wrong + 2 if last_wrong + 1 < len(correct) else None
+
+
+#: heading grid (states per node) and move tolerance (the 8-way quantization plus the
+#: reported turn's rounding) of `consistency_ceiling`
+CEILING_HEADINGS = 180
+CEILING_TOLERANCE = math.pi / 8 + 0.03
+
+
+def consistency_ceiling(graph, sequences: list[list[dict]], at_sign: int = 2) -> dict[str, Any]:
+    """How often the first `at_sign` clean signs and the actions between them single out
+    the true node at all: an exact posterior over every (traversable node, heading on a
+    2° grid) state with hard consistency, not the localizer. A sign's cue counts a state
+    consistent when its named direction's sector (±π/8) holds the way toward the place
+    (the observation model with a zero floor, sector-flat, product over cues); an action
+    keeps the states whose every move finds an edge within the quantization of its
+    direction (the action semantics, no slip; UP/DOWN leave the heading unknown).
+
+    Returns ``{"sequences", "truth_consistent", "ceiling"}``: the share of sequences whose
+    truth survives (1.0 when the generator and the models mean the same thing) and the
+    expected share localized at sign `at_sign` by a perfect filter that picks uniformly
+    among the nodes of largest posterior mass (ties share the credit). Meaningful for
+    clean signs only; a realistic sequence of the same walk carries less information."""
+    from signloc.localization.config import filter_params
+    from signloc.localization.observation import SignObservation
+    from signloc.particles import Particles
+    from signloc.registry import get_registry
+    from signloc.sequence import parse_event
+
+    a = graph.arrays()
+    hard = filter_params({"likelihood_floor": 0.0, "combine": "product", "sigma": 0.05,
+                          "sector_halfwidth": math.pi / 8, "match_full_score": 0.0})
+    obs = SignObservation(graph, hard)
+    motion = get_registry().create(
+        "motion_model", "topological",
+        {"slip": 0.0, "heading_noise": 0.0, "stuck_weight": 0.0, "vertical_heading_spread": 1.0,
+         "max_turn": CEILING_TOLERANCE, "max_turn_next": CEILING_TOLERANCE}, graph=graph)
+    trav = np.nonzero(a.traversable)[0]
+    node0 = np.repeat(trav, CEILING_HEADINGS)
+    head0 = np.tile(np.arange(CEILING_HEADINGS) * (2 * math.pi / CEILING_HEADINGS) - math.pi,
+                    trav.size)
+    rng = np.random.default_rng(0)
+    alive = credit = 0.0
+    for seq in sequences:
+        p = Particles(node0.copy(), head0.copy(), np.ones(node0.size))
+        k = 0
+        for obj in seq:
+            if obj["type"] == "action":
+                p = motion.move(p, obj, rng)
+                continue
+            if obj["type"] != "sign":
+                continue
+            _, _, gt, _, cues = parse_event(obj, graph)
+            p.weight = p.weight * obs.likelihood(obs.prepare(cues), p.node, p.heading)
+            k += 1
+            if k < at_sign:
+                continue
+            mass = np.bincount(p.node, weights=p.weight, minlength=a.n)
+            top = mass.max()
+            truth = mass[a.index[gt.node]]
+            alive += float(truth > 0)
+            if top > 0 and truth >= top * (1 - 1e-9):
+                credit += 1.0 / int((mass >= top * (1 - 1e-9)).sum())
+            break
+    n = max(len(sequences), 1)
+    return {"sequences": len(sequences), "truth_consistent": alive / n, "ceiling": credit / n}
+
+
+
+DISTRACTORS = ("toilets", "exit", "fire assembly point", "staff only")
+
+
+def _trace(graph, config, events: list[dict], seed: int) -> list[dict[str, Any]]:
+    """Localize a sequence; per sign: correct, the mass near the truth just before the
+    update, converged, and each matched cue's best place (normalized label)."""
+    from signloc.directions import wrap_angle
+    from signloc.eval.localization import heading_ok
+    from signloc.localization.run import Localizer
+    from signloc.sequence import Event, parse_event
+
+    a = graph.arrays()
+    evs = []
+    for i, obj in enumerate(events):
+        etype, data, gt, t, cues = parse_event(obj, graph)
+        evs.append(Event(index=i, line=i + 1, type=etype, data=data, gt=gt, t=t, cues=cues))
+    loc = Localizer(graph, config, seed=seed)
+    loc.prepare(evs, "heldout.jsonl")
+    loc.start(False)
+    out = []
+    for ev in evs:
+        if ev.type != "sign":
+            loc.move(ev, "heldout.jsonl")
+            continue
+        assert ev.gt is not None and loc.filter.particles is not None
+        p = loc.filter.particles
+        near = (p.node == a.index[ev.gt.node]) & (
+            np.abs(wrap_angle(p.heading - ev.gt.heading)) <= math.pi / 4)
+        sign = loc.filter.obs.prepare(ev.cues)
+        rec = loc.observe(ev, ev.cues)
+        out.append({"ok": rec["node"] == ev.gt.node and heading_ok(rec["heading"], ev.gt.heading),
+                    "pre": float(p.weight[near].sum()), "converged": bool(rec["converged"]),
+                    "matches": [c.matches[0][0] for c in sign.cues]})
+    return out
+
+
+def diagnose_actions(graph, config, seeds: tuple[int, ...], n: int = 30) -> dict[str, Any]:
+    """Why realistic action sequences are not localized by sign 2, from paired clean and
+    realistic sequences (the same walks). Each failure is classified at its first wrong
+    sign from sign 2 on, first match wins:
+
+    * ``a_killed``: the truth's mass before that sign is below its uniform-prior level
+      (motion or resampling lost the true pose);
+    * ``d_action_model``: the motion model, run without noise from the true pose at the
+      sign before, does not reach the true node (a flat walk the action semantics read
+      differently);
+    * ``c_label``: a cue's best match is a place the clean signs did not name;
+    * ``b_noise``: the clean signs of the same walk are localized by sign 2 (the noise —
+      a direction flipped to a neighbour, a cue dropped — took the information);
+    * ``b_information``: the clean signs fail too (the signs and actions leave other
+      places as likely).
+
+    Returns the counts, the number of failures and how many of them were reported
+    converged at the failing sign (a failure should not be)."""
+    from signloc.labels import normalize
+    from signloc.particles import Particles
+    from signloc.registry import get_registry
+
+    a = graph.arrays()
+    exact = get_registry().create("motion_model", "topological",
+                                  {"slip": 0.0, "heading_noise": 0.0,
+                                   "vertical_heading_spread": 0.0}, graph=graph)
+    uniform = 1.0 / max(int(a.traversable.sum()), 1) / 4  # the truth's π/4 window of 2π
+    counts = {k: 0 for k in ("a_killed", "d_action_model", "c_label", "b_noise",
+                             "b_information")}
+    total = converged = 0
+    rng = np.random.default_rng(0)
+    for seed in seeds:
+        gens = {nz: HeldOut(graph, seed=seed, noise=nz) for nz in ("clean", "realistic")}
+        for i in range(n):
+            seqs = {nz: g.sequence(5)["actions"] for nz, g in gens.items()}
+            real = _trace(graph, config, seqs["realistic"], i)
+            f = first_localized([r["ok"] for r in real])
+            total += 1
+            if f is not None and f <= 2:
+                continue
+            k = next(j for j in range(1, len(real)) if not real[j]["ok"])
+            converged += real[k]["converged"]
+            signs = [e for e in seqs["clean"] if e["type"] == "sign"]
+            act = [e for e in seqs["clean"] if e["type"] == "action"][k - 1]
+            g0 = signs[k - 1]["gt"]
+            q = exact.move(Particles(np.array([a.index[g0["node"]]]), np.array([g0["heading"]]),
+                                     np.ones(1)), act, rng)
+            flat = all(m not in ("UP", "DOWN") for m in act["moves"])
+            named = {normalize(c["label"]) for s in signs[:k + 1] for c in s["cues"]}
+            fc = first_localized([r["ok"] for r in _trace(graph, config, seqs["clean"], i)])
+            if real[k]["pre"] < uniform:
+                counts["a_killed"] += 1
+            elif flat and (q.node[0] != a.index[signs[k]["gt"]["node"]] or q.weight[0] < 1):
+                counts["d_action_model"] += 1
+            elif any(m not in named and m not in DISTRACTORS for r in real[:k + 1]
+                     for m in r["matches"]):
+                counts["c_label"] += 1
+            elif fc is not None and fc <= 2:
+                counts["b_noise"] += 1
+            else:
+                counts["b_information"] += 1
+    return {"sequences": total, "failures": sum(counts.values()), **counts,
+            "converged_at_failure": converged}
+
+
+if __name__ == "__main__":  # python -m benchmarks.heldout --diagnose 201,202,...
+    import sys
+
+    from signloc.config import load_config
+    from signloc.graph.load import load_graph
+
+    if len(sys.argv) == 3 and sys.argv[1] == "--diagnose":
+        print(diagnose_actions(load_graph("campus"), load_config(None),
+                               tuple(int(s) for s in sys.argv[2].split(","))))
+    else:
+        print("usage: python -m benchmarks.heldout --diagnose SEED,SEED,...")

@@ -65,3 +65,66 @@ def test_signs_list_more_places_than_branches(campus):
         planar = {d for c in cues for d in c["directions"] if d not in ("UP", "DOWN", "LOCATIONAL")}
         assert len(planar) <= 1, cues
     assert max(counts) >= 3 and np.mean(counts) >= 2.5, counts
+
+
+def test_clean_and_realistic_of_one_seed_are_the_same_walks(campus):
+    # the benchmark compares clean with realistic signs "on the same walks": sign noise
+    # has its own random stream, so a seed's walks, turns and listed places are the same
+    # under both noise levels and only the noise differs (before, the noise draws shifted
+    # the walk's stream and every sequence after the first was another walk)
+    from signloc.labels import normalize as norm
+
+    clean, real = HeldOut(campus, seed=21, noise="clean"), HeldOut(campus, seed=21, noise="realistic")
+    noisy = 0
+    for _ in range(6):
+        c, r = clean.sequence(5), real.sequence(5)
+        for form in ("actions", "edge"):
+            sc = [e for e in c[form] if e["type"] == "sign"]
+            sr = [e for e in r[form] if e["type"] == "sign"]
+            assert [e["gt"] for e in sc] == [e["gt"] for e in sr]
+        ac = [e for e in c["actions"] if e["type"] == "action"]
+        ar = [e for e in r["actions"] if e["type"] == "action"]
+        assert [e["moves"] for e in ac] == [e["moves"] for e in ar]
+        assert all(abs(x["turn"] - y["turn"]) < 0.2 for x, y in zip(ac, ar, strict=True))
+        assert [e for e in c["edge"] if e["type"] != "sign"] == [e for e in r["edge"] if e["type"] != "sign"]
+        for s_c, s_r in zip(c["actions"], r["actions"], strict=True):
+            if s_c["type"] != "sign":
+                continue
+            listed = {norm(x["label"]) for x in s_c["cues"]}
+            # realistic signs keep the clean sign's places (one may be dropped, a
+            # distractor added, letters dropped) in the same order
+            kept = [x for x in s_r["cues"] if x["label"] not in
+                    ("Toilets", "Exit", "Fire Assembly Point", "Staff Only")]
+            assert len(kept) >= len(listed) - 1
+            noisy += sum(norm(x["label"]) not in listed for x in kept)
+    assert noisy > 0  # the letter drops are there
+
+
+def test_consistency_ceiling_keeps_the_truth_and_finds_ambiguous_walks(campus, monkeypatch):
+    # The held-out diagnosis: the walker's actions and clean signs always fit the true
+    # pose under the localizer's action semantics and observation model (no
+    # disagreement), yet some walks leave other nodes exactly as consistent by sign 2
+    # (information-limited; no filter can single out the truth there).
+    import benchmarks.heldout as ho_mod
+    from benchmarks.heldout import consistency_ceiling
+
+    ho = HeldOut(campus, seed=205, noise="clean")
+    seqs = [ho.sequence(5)["actions"] for _ in range(24)]
+    res = consistency_ceiling(campus, seqs)
+    assert res["sequences"] == 24 and res["truth_consistent"] == 1.0
+    assert 0.5 < res["ceiling"] < 1.0, res
+    # the check can fail: moves held to half the 8-way quantization lose true poses
+    monkeypatch.setattr(ho_mod, "CEILING_TOLERANCE", math.pi / 16)
+    assert consistency_ceiling(campus, seqs)["truth_consistent"] < 1.0
+
+
+def test_diagnose_actions_classifies_every_failure(campus):
+    from benchmarks.heldout import diagnose_actions
+    from signloc.config import load_config
+
+    # seed 203's first 8 walks: 3 not localized by sign 2, two of them ambiguous even
+    # with clean signs, one lost to sign noise; none reported converged
+    res = diagnose_actions(campus, load_config(None), (203,), n=8)
+    assert res["sequences"] == 8 and res["failures"] >= 2
+    assert res["b_information"] >= 1 and res["a_killed"] == res["d_action_model"] == 0
+    assert res["converged_at_failure"] == 0
