@@ -8,7 +8,7 @@ import networkx as nx
 import numpy as np
 from shapely.geometry import LineString
 
-from signloc.mapping.floorplan.graph_build import FloorGraph, Frame
+from signloc.mapping.floorplan.graph_build import FloorGraph, Frame, segment_clear
 from signloc.mapping.floorplan.skeleton import centreline_graph, merge_junctions, wall_obstacles
 
 Q = 10.0  # px per metre
@@ -85,9 +85,8 @@ def test_edges_carry_the_traced_line_not_its_simplification():
     assert len(d["line"]) == 2
 
 
-def test_final_check_drops_a_redundant_centre_line_edge_through_a_wall_keeps_a_bridge():
-    walls = np.zeros((100, 200), bool)
-    walls[:, 100:102] = True  # a thin wall at x = 10 m
+def _two_crossings(walls: np.ndarray) -> FloorGraph:
+    """a—b and c—d both cross the wall at x = 10 m; e—f lies beside it."""
     fg = FloorGraph(Frame(Q), "F0", walls=walls, strokes=walls)
     pts = {"a": (9.0, -2.0), "b": (11.0, -2.0), "c": (9.0, -8.0), "d": (11.0, -8.0),
            "e": (15.0, -2.0), "f": (19.0, -2.0)}
@@ -95,10 +94,37 @@ def test_final_check_drops_a_redundant_centre_line_edge_through_a_wall_keeps_a_b
         fg.add_node(n, "intersection", xy)
     for a, b in (("a", "b"), ("a", "c"), ("c", "d"), ("b", "d"), ("b", "e"), ("e", "f")):
         fg._add_path(a, b, LineString([pts[a], pts[b]]))
-    # a—b and c—d both cross the wall; dropping one leaves the other as the only way
-    fg.drop_wall_crossings()
-    crossing = [e for e in (("a", "b"), ("c", "d")) if fg.graph.g.has_edge(*e)]
-    assert len(crossing) == 1  # one dropped, the bridge kept: still one piece
-    walk = nx.Graph((u, v) for u, v, k in fg.graph.g.edges(data="kind") if k == "path")
+    return fg
+
+
+def _walk(fg: FloorGraph) -> nx.Graph:
+    return nx.Graph((u, v) for u, v, k in fg.graph.g.edges(data="kind") if k == "path")
+
+
+def test_final_check_routes_a_centre_line_edge_through_a_wall_around_it():
+    """A wall with an opening at its far end: one crossing edge is dropped (the graph
+    joins its ends another way), the other, the only way, is rerouted through the opening
+    in straight pieces that each clear the wall."""
+    walls = np.zeros((150, 200), bool)
+    walls[:120, 100:102] = True  # a thin wall at x = 10 m, open below y = -12 m
+    fg = _two_crossings(walls)
+    counts = fg.drop_wall_crossings()
+    assert counts["rerouted"] == 1 and counts["unroutable"] == 0
+    assert not any(fg.graph.g.has_edge(*e) for e in (("a", "b"), ("c", "d")))
+    walk = _walk(fg)
     assert nx.is_connected(walk)
+    for u, v in walk.edges:  # no straight piece through the wall
+        pa, pb = fg.frame.px(np.array([fg.graph.node(n)["pos"][:2] for n in (u, v)]))
+        assert segment_clear(walls, pa, pb, 0.5)
+    new = [n for n in walk if fg.graph.node(n).get("rerouted")]
+    assert new and all(fg.graph.node(n)["pos"][1] < -11.5 for n in new)  # by the opening
+
+
+def test_final_check_drops_an_edge_with_no_way_around_and_says_so():
+    walls = np.zeros((100, 200), bool)
+    walls[:, 100:102] = True  # a thin wall at x = 10 m, right across the plan
+    fg = _two_crossings(walls)
+    counts = fg.drop_wall_crossings()
+    assert counts["unroutable"] == 1 and counts["dropped"] == 2
+    assert not any(fg.graph.g.has_edge(*e) for e in (("a", "b"), ("c", "d")))
     assert fg.graph.g.has_edge("e", "f")

@@ -73,10 +73,26 @@ def build_graph(pieces: FloorPieces, frame: Frame, p: FloorplanParams) -> tuple[
             continue
         _add_open_stairs(fg, frame, poly, p, pieces.seg, places.place_of)
     fg.add_floor(_exterior(pieces.seg, frame, p.exterior_simplify_m))
-    checked = fg.drop_wall_crossings()
-    fg.graph.meta.update({"edges_split_at_walls": checked["split"],
-                          "edges_dropped_at_walls": checked["dropped"]})
+    _record_wall_check(fg.graph, fg.drop_wall_crossings())
     return fg.graph, dropped
+
+
+def _record_wall_check(g: NavGraph, checked: dict[str, int]) -> None:
+    """The final wall check's counts in the graph's meta, and a warning for every edge
+    it had to drop (a way lost, not one moved)."""
+    g.meta.update({"edges_split_at_walls": checked["split"],
+                   "edges_rerouted_at_walls": checked["rerouted"],
+                   "edges_dropped_at_walls": checked["dropped"],
+                   "edges_unroutable_at_walls": checked["unroutable"],
+                   "access_edges_dropped_at_walls": checked["access_dropped"]})
+    if checked["unroutable"]:
+        g.meta.setdefault("warnings", []).append(
+            f"{checked['unroutable']} walkable edge(s) crossed a wall with no way around it "
+            "in free space and were dropped (edges_unroutable_at_walls)")
+    if checked["access_dropped"]:
+        g.meta.setdefault("warnings", []).append(
+            f"{checked['access_dropped']} room-to-door edge(s) crossed a wall and were dropped "
+            "(access_edges_dropped_at_walls)")
 
 
 def _stair_areas(seg: A.Segmentation, stairs: list[Polygon], q: float) -> dict[int, Polygon]:

@@ -136,6 +136,7 @@ class FloorGraph:
         self._lines: dict[tuple[Any, Any], LineString] = {}
         self._tree: STRtree | None = None
         self._tree_keys: list[tuple[Any, Any]] = []
+        self._rerouter: Any = None
         self._count = 0
 
     @property
@@ -351,16 +352,23 @@ class FloorGraph:
 
     def drop_wall_crossings(self) -> dict[str, int]:
         """No walkable edge through a wall: every path and access edge is tested against
-        the barriers; a centre-line edge that fails is split along its drawn line (never
-        dropped: the line runs in walkable space, and a corridor cut at each fire door
-        would fall apart), any other (a door's link or access edge) is dropped, both ways.
-        Returns the counts."""
+        the barriers (`_edge_ok`). A centre-line edge that fails is first split along its
+        drawn line; a piece that still fails is dropped where the paths join its ends
+        another way. Every path edge still failing (a centre line that is the only way, a
+        door's or a stairs' link) is rerouted around the wall through free space
+        (`reroute.Rerouter`: new intersection nodes, straight pieces that each pass the
+        check), or dropped when its ends are not joined in free space. An access edge
+        (a place and its door) that fails is dropped. Returns the counts: split, rerouted,
+        dropped (all), and of the dropped ones the path edges no free way was found for
+        (``unroutable``) and the access edges (``access_dropped``)."""
+        counts = {"split": 0, "rerouted": 0, "dropped": 0, "unroutable": 0,
+                  "access_dropped": 0}
         if self.walls is None:
-            return {"split": 0, "dropped": 0}
-        split = dropped = 0
+            return counts
         seen: set[frozenset] = set()
         before = set(self._lines)
         failed: list[tuple[Any, Any]] = []
+        links: list[tuple[Any, Any]] = []
         for u, v, d in list(self.graph.g.edges(data=True)):
             key = frozenset((u, v))
             if d["kind"] not in ("path", "access") or key in seen:
@@ -370,15 +378,27 @@ class FloorGraph:
                 continue
             line = self._lines.get((u, v)) or self._lines.get((v, u))
             if line is not None:
-                split += self._reroute(u, v, line) if len(line.coords) > 2 else 0
+                counts["split"] += self._split_along(u, v, line) if len(line.coords) > 2 else 0
                 failed.append((u, v))
-                continue
-            self._drop(u, v)
-            dropped += 1
+            elif d["kind"] == "path":
+                links.append((u, v))
+            else:
+                self._drop(u, v)
+                counts["dropped"] += 1
+                counts["access_dropped"] += 1
         # what still fails: an unsplit edge, or a piece of a split one
         cands = [e for e in failed if e in self._lines] + [e for e in self._lines if e not in before]
-        dropped += self._drop_redundant_crossings(cands)
-        return {"split": split, "dropped": dropped}
+        counts["dropped"] += self._drop_redundant_crossings(cands)
+        bad = {frozenset(e): e for e in cands + links
+               if self.graph.g.has_edge(*e) and not self._edge_ok(*e)}
+        for u, v in bad.values():
+            if self._route_around(u, v):
+                counts["rerouted"] += 1
+            else:
+                self._drop(u, v)
+                counts["dropped"] += 1
+                counts["unroutable"] += 1
+        return counts
 
     def _drop_redundant_crossings(self, cands: list[tuple[Any, Any]]) -> int:
         """Drop the centre-line edges of `cands` that still cross a wall after splitting (a
@@ -404,7 +424,7 @@ class FloorGraph:
                 walk.add_edge(a, b)
         return n
 
-    def _reroute(self, u: Any, v: Any, line: LineString) -> bool:
+    def _split_along(self, u: Any, v: Any, line: LineString) -> bool:
         """Replace the centre-line edge u — v by its drawn line's pieces (`_add_chain`).
         Whether it was split."""
         px = self.frame.px(np.asarray(line.coords))
@@ -414,6 +434,41 @@ class FloorGraph:
         self._remove_path(u, v)
         self._add_chain(u, v, px)
         return len(self._lines) > before
+
+    def _end_px(self, n: Any) -> float:
+        """What `_edge_ok` leaves unchecked next to node `n` (pixels): a portal's jambs."""
+        return self.door_end_m * self.frame.px_per_m if self.graph.node(n)["kind"] == "portal" else 0.5
+
+    def _route_around(self, u: Any, v: Any) -> bool:
+        """Replace the path edge u — v (both ways) by a free-space route of straight
+        pieces through new intersection nodes (`reroute.Rerouter`); False (the graph
+        unchanged) when there is none."""
+        from signloc.mapping.floorplan.reroute import Rerouter
+
+        assert self.walls is not None
+        if self._rerouter is None:
+            self._rerouter = Rerouter(self.walls, self.strokes, self.frame.px_per_m)
+        ea, eb = self._end_px(u), self._end_px(v)
+
+        def check(a: np.ndarray, b: np.ndarray, first: bool, last: bool) -> bool:
+            return self._clear_px(a, b, eb if last else 0.5, ea if first else 0.5)
+
+        pa, pb = self.frame.px(np.array([self.graph.node(n)["pos"][:2] for n in (u, v)]))
+        pts = self._rerouter.route(pa, pb, check, max(ea, 1.5), max(eb, 1.5))
+        if pts is None:
+            return False
+        self._drop(u, v)
+        prev = u
+        for k in range(1, len(pts)):
+            if k == len(pts) - 1:
+                nxt = v
+            else:
+                xy = self.frame.xy(pts[k:k + 1])[0]
+                nxt = self.add_node(self.new_id("n"), "intersection",
+                                    (float(xy[0]), float(xy[1])), rerouted=True)
+            self._add_path(prev, nxt, LineString(self.frame.xy(pts[k - 1:k + 1])))
+            prev = nxt
+        return True
 
     def _drop(self, u: Any, v: Any) -> None:
         self.graph.remove_path(u, v)  # absent directions are ignored
