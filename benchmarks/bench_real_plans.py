@@ -66,6 +66,38 @@ def run_plan(plan: dict, ocr: bool, extra: dict | None = None) -> dict:
     return row
 
 
+#: MLSTRUCT-FP's two CAD storeys: floor id in fp.json → (image, px per metre from
+#: SOURCE.txt), and the wall thicknesses of its drawings
+MLSTRUCT = {302: ("f23ccf42b9c42bfe7c37a1fb7a1ea100e3d34596.png", 188.445),
+            1058: ("2cb0cff60c42d1df4f4607b2ccb7570b0464f29e.png", 150.877)}
+MLSTRUCT_PARAMS = {"wall_min_thickness_m": 0.1, "wall_max_thickness_m": 0.4}
+
+
+def mlstruct_walls(fid: int, shared: Path = SHARED) -> list:
+    """The true wall polygons of MLSTRUCT floor `fid` ((k, 2) x/y in metres)."""
+    import numpy as np
+
+    fp = json.loads((shared / "mlstruct_fp" / "fp.json").read_text())
+    return [np.c_[r["x"], r["y"]] for r in fp["rect"].values() if r["floorID"] == fid]
+
+
+def run_mlstruct(fid: int, ocr: bool = False) -> dict:
+    """Extract one MLSTRUCT storey and count its walkable edges through the true walls."""
+    from signloc.eval.real_plans import edges_through_true_walls, walkable_segments
+    from signloc.mapping.floorplan import extract_floor
+
+    name, ppm = MLSTRUCT[fid]
+    t = time.perf_counter()
+    ex = extract_floor(SHARED / "mlstruct_fp" / name,
+                       {"px_per_m": ppm, "floor": f"fp{fid}", "ocr": ocr, **MLSTRUCT_PARAMS})
+    seconds = time.perf_counter() - t
+    bad, fit = edges_through_true_walls(ex.graph, ex.walls, mlstruct_walls(fid), ex.raster.px_per_m)
+    return {"plan": f"mlstruct_{fid}", "seconds": seconds, "true_wall_fit_iou": fit["iou"],
+            "walkable_edges": len(walkable_segments(ex.graph)),
+            "edges_through_true_walls": len(bad),
+            "edges_rerouted_at_walls": ex.graph.meta.get("edges_rerouted_at_walls")}
+
+
 def lift_scores(extracted, truth, tol_m: float = 1.5) -> dict:
     """Lifts: truth lift places matched one-to-one to extracted lift places (a truth
     point inside an extracted lift's outline, or within `tol_m`)."""
@@ -134,7 +166,13 @@ def main(out_dir: str | Path = "bench-out/real_plans", extra: dict | None = None
           f"{s['room_precision_pooled']:.3f}; edges through walls {s['edges_through_walls_total']}"
           f" ({s['edges_through_walls_doors_open_total']} with door swings not walls)"
           f"; failed {s['failed']}/{s['plans']}")
-    res = {"ocr": ocr, "summary": s, "plans": rows}
+    ml = [run_mlstruct(fid) for fid in MLSTRUCT]
+    for r in ml:
+        print(f"  {r['plan']:28} edges through TRUE walls {r['edges_through_true_walls']} of "
+              f"{r['walkable_edges']} walkable (wall fit IoU {r['true_wall_fit_iou']:.2f}, "
+              f"{r['seconds']:.1f} s)")
+    s["edges_through_true_walls_total"] = sum(r["edges_through_true_walls"] for r in ml)
+    res = {"ocr": ocr, "summary": s, "plans": rows, "mlstruct": ml}
     (out_dir / "real_plans.json").write_text(json.dumps(res, indent=1, default=str))
     return res
 

@@ -8,16 +8,15 @@ import networkx as nx
 import numpy as np
 import pytest
 
+from benchmarks.bench_real_plans import MLSTRUCT, MLSTRUCT_PARAMS
 from signloc.eval.extraction import wall_iou
+from signloc.eval.real_plans import edges_through_true_walls, walkable_segments
 from signloc.mapping.floorplan import extract_floor
 
 pytestmark = pytest.mark.slow
 
-PLANS = {  # floor id in fp.json -> (image, px per metre from SOURCE.txt)
-    302: ("f23ccf42b9c42bfe7c37a1fb7a1ea100e3d34596.png", 188.445),
-    1058: ("2cb0cff60c42d1df4f4607b2ccb7570b0464f29e.png", 150.877),
-}
-PARAMS = {"wall_min_thickness_m": 0.1, "wall_max_thickness_m": 0.4}
+PLANS = MLSTRUCT  # floor id in fp.json -> (image, px per metre from SOURCE.txt)
+PARAMS = MLSTRUCT_PARAMS
 
 
 @pytest.fixture(scope="module")
@@ -96,3 +95,36 @@ def test_corridor_graph_with_stair_core_portal(extracted):
     # rooms along the corridor reach it through doors
     doors = [n for n in g.nodes("portal") if n in comp and g.node(n).get("category") == "door"]
     assert len(doors) >= 6
+
+
+def test_no_walkable_edge_through_a_true_wall(extracted, fp_json):
+    """The extracted walkable edges against MLSTRUCT's true wall polygons (placed by the
+    wall fit): none runs 0.2 m or more through one, away from the 0.5 m next to a door.
+    (2 on f23c before and after the final check reroutes edges around walls: a door link
+    and an access edge run inside a wall drawn as two outlines with white between.)"""
+    for fid, ex in extracted.items():
+        bad, fit = edges_through_true_walls(ex.graph, ex.walls, _walls(fp_json, fid),
+                                            ex.raster.px_per_m)
+        print(f"fp{fid}: {len(bad)} of {len(walkable_segments(ex.graph))} walkable edges "
+              f"through true walls (fit IoU {fit['iou']:.2f})")
+        assert len(bad) <= {302: 2, 1058: 0}[fid], [
+            (ex.graph.node(u)["pos"], ex.graph.node(v)["pos"]) for u, v in bad]
+    assert len(walkable_segments(extracted[302].graph)) >= 100  # a graph to check
+
+
+def test_true_wall_count_sees_a_wall():
+    """The true-wall count is no formality: an edge straight through a wall is counted,
+    one beside it or through the door's jamb zone is not."""
+    from shapely.geometry import Polygon
+
+    from signloc.eval.real_plans import edges_through_polygons
+    from signloc.graph.model import NavGraph
+
+    g = NavGraph()
+    for n, xy, kind in (("a", (0, 0), "intersection"), ("b", (4, 0), "intersection"),
+                        ("c", (0, 2), "intersection"), ("d", (2.3, 0.3), "portal")):
+        g.add_node(n, kind, (*xy, 0.0))
+    for u, v in (("a", "b"), ("a", "c"), ("a", "d")):
+        g.add_path(u, v)
+    wall = Polygon([(1.9, -1), (2.1, -1), (2.1, 1), (1.9, 1)])  # 0.2 m thick, x = 2 m
+    assert edges_through_polygons(g, [wall]) == [("a", "b")]

@@ -150,7 +150,9 @@ def wall_iou(pred: np.ndarray, walls_m: list[np.ndarray], px_per_m: float,
     The true polygons ((k, 2) arrays of x/y in metres, e.g. MLSTRUCT's wall rectangles) are
     rasterized at `px_per_m`; the offset between the plan image and the polygons' frame is
     unknown, so it is found by FFT cross-correlation (with and without flipping y, as the
-    source's y may point up). Returns iou, the shift (pixels) and whether y was flipped.
+    source's y may point up). Returns iou, the shift (pixels), whether y was flipped and
+    the polygons' pixel origin (a true point (x, y) m lies at pixel ``(x, ∓y) · px_per_m −
+    origin_px + shift_px``).
     """
     import cv2
     from scipy.signal import fftconvolve
@@ -177,6 +179,7 @@ def wall_iou(pred: np.ndarray, walls_m: list[np.ndarray], px_per_m: float,
         union = float((placed | pred).sum())
         iou = inter / union if union else 0.0
         res = {"iou": iou, "shift_px": [int(dx), int(dy)], "flip_y": flip,
+               "origin_px": [float(x0), float(y0)],
                "truth_px": int(truth.sum()), "pred_px": int(pred.sum()),
                "precision": inter / max(1.0, float(pred.sum())),
                "recall": inter / max(1.0, float(truth.sum()))}

@@ -157,8 +157,7 @@ def edges_through_walls(g: NavGraph, ink: np.ndarray, px_per_m: float,
     run_px = max(2.0, wall_run_m * px_per_m)
     bad = []
     for u, v, a, b in walkable_segments(g):
-        if "stairs" in (g.node(u).get("category"), g.node(v).get("category")) and {
-                g.node(u)["kind"], g.node(v)["kind"]} == {"place", "portal"}:
+        if _stairs_access(g, u, v):
             continue  # a stairs place's own access edge runs over its treads
         pa, pb = a * (px_per_m, -px_per_m), b * (px_per_m, -px_per_m)
         length = float(np.hypot(*(pb - pa)))
@@ -180,6 +179,66 @@ def edges_through_walls(g: NavGraph, ink: np.ndarray, px_per_m: float,
         if ((ends - starts).max() * 0.5) >= run_px:
             bad.append((u, v))
     return bad
+
+
+def true_walls_px(walls_m: list[np.ndarray], fit: dict[str, Any], px_per_m: float) -> list[np.ndarray]:
+    """True wall polygons ((k, 2) x/y in metres) placed on the plan's pixels (x, y) by a
+    `signloc.eval.extraction.wall_iou` fit (its flip, origin and shift)."""
+    o = np.asarray(fit["origin_px"], np.float64)
+    s = np.asarray(fit["shift_px"], np.float64)
+    sign = -1.0 if fit["flip_y"] else 1.0
+    return [np.c_[w[:, 0], sign * w[:, 1]] * px_per_m - o + s for w in walls_m]
+
+
+def edges_through_polygons(g: NavGraph, walls: list[Any], min_run_m: float = 0.2,
+                           door_m: float = 0.5) -> list[tuple[Any, Any]]:
+    """Walkable edges whose straight segment runs ≥ `min_run_m` through one piece of the
+    wall polygons `walls` (shapely, graph frame, metres), the `door_m` next to a portal
+    end not looked at (its jambs: a door is a gap in a true wall only where it was drawn
+    as one), nor a stairs place's access edge (`edges_through_walls`)."""
+    from shapely.ops import substring, unary_union
+
+    if not walls:
+        return []
+    wall = unary_union(walls)
+    bad = []
+    for u, v, a, b in walkable_segments(g):
+        if _stairs_access(g, u, v):
+            continue
+        seg = LineString([a, b])
+        t0 = door_m if g.node(u)["kind"] == "portal" else 0.0
+        t1 = seg.length - (door_m if g.node(v)["kind"] == "portal" else 0.0)
+        if t1 - t0 < min_run_m:
+            continue
+        hit = wall.intersection(substring(seg, t0, t1))
+        pieces = getattr(hit, "geoms", [hit])
+        if max((p.length for p in pieces), default=0.0) >= min_run_m:
+            bad.append((u, v))
+    return bad
+
+
+def edges_through_true_walls(g: NavGraph, walls_px: np.ndarray, walls_m: list[np.ndarray],
+                             px_per_m: float, min_run_m: float = 0.2,
+                             door_m: float = 0.5) -> tuple[list[tuple[Any, Any]], dict[str, Any]]:
+    """`edges_through_polygons` against a plan's *true* walls ((k, 2) polygons in metres,
+    e.g. MLSTRUCT's rectangles), placed on the extraction by fitting them to its wall
+    mask `walls_px` (working pixels at `px_per_m`; `wall_iou`); the graph's frame is
+    x = col/ppm, y = −row/ppm. Returns the edges and the fit."""
+    from shapely.geometry import Polygon
+
+    from signloc.eval.extraction import wall_iou
+
+    fit = wall_iou(walls_px, walls_m, px_per_m)
+    polys = [Polygon(np.c_[w[:, 0], -w[:, 1]] / px_per_m)
+             for w in true_walls_px(walls_m, fit, px_per_m)]
+    return edges_through_polygons(g, [q for q in polys if q.is_valid and q.area > 0],
+                                  min_run_m, door_m), fit
+
+
+def _stairs_access(g: NavGraph, u: Any, v: Any) -> bool:
+    """Whether u — v is a stairs place's access edge (it runs over its own treads)."""
+    return "stairs" in (g.node(u).get("category"), g.node(v).get("category")) and {
+        g.node(u)["kind"], g.node(v)["kind"]} == {"place", "portal"}
 
 
 def evaluate_plan(extracted: NavGraph, truth: NavGraph, image_rgb: np.ndarray | None = None,

@@ -451,7 +451,7 @@ class FloorGraph:
         ea, eb = self._end_px(u), self._end_px(v)
 
         def check(a: np.ndarray, b: np.ndarray, first: bool, last: bool) -> bool:
-            return self._clear_px(a, b, eb if last else 0.5, ea if first else 0.5)
+            return self._clear_px(a, b, eb if last else 0.0, ea if first else 0.0)
 
         pa, pb = self.frame.px(np.array([self.graph.node(n)["pos"][:2] for n in (u, v)]))
         pts = self._rerouter.route(pa, pb, check, max(ea, 1.5), max(eb, 1.5))
