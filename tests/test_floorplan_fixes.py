@@ -114,7 +114,7 @@ def test_final_check_drops_access_edges_through_walls_and_splits_chords():
     c = fg.add_node("c", "terminal", (19.0, -2.0))
     fg._add_path(a, c, LineString([(5.0, -2.0), (19.0, -2.0)]))  # over the thin stroke
     assert fg.drop_wall_crossings() == {"split": 1, "rerouted": 0, "dropped": 1,
-                                        "unroutable": 0, "access_dropped": 1}
+                                        "unroutable": 0, "access_dropped": 1, "moved": 0}
     assert not fg.graph.g.has_edge(room, door) and not fg.graph.g.has_edge(door, room)
     assert not fg.graph.g.has_edge(a, b) and fg.graph.g.has_edge(a, c)
     assert fg.graph.g.number_of_nodes() == 6  # a turn node at (9, -2)

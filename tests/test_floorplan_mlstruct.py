@@ -99,7 +99,8 @@ def test_corridor_graph_with_stair_core_portal(extracted):
 
 def test_no_walkable_edge_through_a_true_wall(extracted, fp_json):
     """The extracted walkable edges against MLSTRUCT's true wall polygons (placed by the
-    wall fit): none runs 0.2 m or more through one, away from the 0.5 m next to a door.
+    wall fit) that run 0.2 m or more through one, away from the 0.5 m next to a door: the
+    target is none, the limits are what the extraction reaches.
     (2 on f23c before and after the final check reroutes edges around walls: a door link
     and an access edge run inside a wall drawn as two outlines with white between.)"""
     for fid, ex in extracted.items():

@@ -41,6 +41,9 @@ class FloorPieces:
     # stairs drawn in the walkable colour (a venue map's textured flights): in walkable
     # space by how they are drawn, never a room's hatching
     textured_stairs: list[Polygon] = field(default_factory=list)
+    # everything drawn, symbols included (`walls | lines` before the lift symbols were
+    # cleared from them): what the final edge check holds edges to; None: walls | lines
+    drawn: np.ndarray | None = None
 
 
 @dataclass
@@ -55,12 +58,16 @@ def build_graph(pieces: FloorPieces, frame: Frame, p: FloorplanParams) -> tuple[
     """The floor's NavGraph and the number of drawn doors left out (their room's centre
     does not see them)."""
     # barriers: whatever is drawn outside walkable space (walls, thin walls, glazing,
-    # partitions); strokes drawn on walkable space (door swings, fire doors, stair treads,
-    # furniture) only where an edge runs over one for more than stroke_run_m
+    # partitions) and wall-thick ink anywhere (a stair core's or a lift's walls, a wall
+    # stub, a column standing in a corridor); thin strokes drawn on walkable space (door
+    # swings, fire doors, stair treads, furniture) only where an edge runs over one for
+    # more than stroke_run_m
     drawn = pieces.walls | pieces.lines
-    fg = FloorGraph(frame, str(p.floor), p.building, walls=drawn & ~pieces.traversable,
+    barrier = drawn if pieces.drawn is None else pieces.drawn
+    fg = FloorGraph(frame, str(p.floor), p.building,
+                    walls=(barrier & ~pieces.traversable) | pieces.walls,
                     link_max_m=p.link_max_m, door_end_m=0.5,
-                    strokes=drawn, stroke_run_m=p.stroke_run_m, room_walls=pieces.walls)
+                    strokes=barrier, stroke_run_m=p.stroke_run_m, room_walls=pieces.walls)
     fg.add_centrelines(pieces.centrelines)
     places = _add_places(fg, pieces, p)
     dropped = _add_doors(fg, pieces, places, p)
@@ -84,7 +91,8 @@ def _record_wall_check(g: NavGraph, checked: dict[str, int]) -> None:
                    "edges_rerouted_at_walls": checked["rerouted"],
                    "edges_dropped_at_walls": checked["dropped"],
                    "edges_unroutable_at_walls": checked["unroutable"],
-                   "access_edges_dropped_at_walls": checked["access_dropped"]})
+                   "access_edges_dropped_at_walls": checked["access_dropped"],
+                   "nodes_moved_off_ink": checked["moved"]})
     if checked["unroutable"]:
         g.meta.setdefault("warnings", []).append(
             f"{checked['unroutable']} walkable edge(s) crossed a wall with no way around it "

@@ -344,7 +344,7 @@ class FloorGraph:
             return True
         pa, pb = self.frame.px(np.array([nu["pos"][:2], nv["pos"][:2]]))
         door = self.door_end_m * self.frame.px_per_m
-        ends = (door if nv["kind"] == "portal" else 0.5, door if nu["kind"] == "portal" else 0.5)
+        ends = (door if nv["kind"] == "portal" else 0.0, door if nu["kind"] == "portal" else 0.0)
         if access:
             return segment_clear(None, pa, pb, ends[0], self.room_walls, self.stroke_run_px,
                                  ends[1])
@@ -358,13 +358,15 @@ class FloorGraph:
         door's or a stairs' link) is rerouted around the wall through free space
         (`reroute.Rerouter`: new intersection nodes, straight pieces that each pass the
         check), or dropped when its ends are not joined in free space. An access edge
-        (a place and its door) that fails is dropped. Returns the counts: split, rerouted,
-        dropped (all), and of the dropped ones the path edges no free way was found for
-        (``unroutable``) and the access edges (``access_dropped``)."""
+        (a place and its door) that fails is dropped. First, centre-line nodes that sit on
+        drawn ink are moved off it (`_nodes_off_ink`). Returns the counts: split,
+        rerouted, dropped (all), and of the dropped ones the path edges no free way was
+        found for (``unroutable``) and the access edges (``access_dropped``); ``moved``."""
         counts = {"split": 0, "rerouted": 0, "dropped": 0, "unroutable": 0,
-                  "access_dropped": 0}
+                  "access_dropped": 0, "moved": 0}
         if self.walls is None:
             return counts
+        counts["moved"] = self._nodes_off_ink()
         seen: set[frozenset] = set()
         before = set(self._lines)
         failed: list[tuple[Any, Any]] = []
@@ -387,7 +389,9 @@ class FloorGraph:
                 counts["dropped"] += 1
                 counts["access_dropped"] += 1
         # what still fails: an unsplit edge, or a piece of a split one
-        cands = [e for e in failed if e in self._lines] + [e for e in self._lines if e not in before]
+        # (either way round: the edge was met in the direction the graph lists it)
+        cands = ([e for e in failed if e in self._lines or e[::-1] in self._lines]
+                 + [e for e in self._lines if e not in before])
         counts["dropped"] += self._drop_redundant_crossings(cands)
         bad = {frozenset(e): e for e in cands + links
                if self.graph.g.has_edge(*e) and not self._edge_ok(*e)}
@@ -399,6 +403,52 @@ class FloorGraph:
                 counts["dropped"] += 1
                 counts["unroutable"] += 1
         return counts
+
+    def _nodes_off_ink(self, reach_m: float = 0.5) -> int:
+        """Move each centre-line node that lies on a barrier or a stroke to the nearest
+        pixel within `reach_m` that is on neither (its path lines' ends follow): an edge
+        leaving a node inside a wall starts in that wall. How many were moved."""
+        assert self.walls is not None
+        ink = self.walls if self.strokes is None else self.walls | self.strokes
+        h, w = ink.shape
+        k = int(np.ceil(reach_m * self.frame.px_per_m))
+        moved = 0
+        for n in list(self.graph.nodes(("intersection", "terminal"))):
+            x, y = self.frame.px(np.asarray([self.graph.node(n)["pos"][:2]]))[0]
+            c, r = int(round(x)), int(round(y))
+            if not (0 <= r < h and 0 <= c < w) or not ink[r, c]:
+                continue
+            r0, c0 = max(0, r - k), max(0, c - k)
+            rr, cc = np.nonzero(~ink[r0:r + k + 1, c0:c + k + 1])
+            if rr.size == 0:
+                continue
+            d = np.hypot(cc + c0 - x, rr + r0 - y)
+            i = int(np.argmin(d))
+            if d[i] > k:
+                continue
+            self._move(n, self.frame.xy(np.array([[cc[i] + c0, rr[i] + r0]], np.float64))[0])
+            moved += 1
+        return moved
+
+    def _move(self, n: Any, xy: np.ndarray) -> None:
+        """Put node `n` at world `xy`; its path lines end there, and its edges' lengths
+        and directions follow."""
+        pos = self.graph.node(n)["pos"]
+        self.graph.update_node(n, pos=[float(xy[0]), float(xy[1]), pos[2]])
+        for key, line in list(self._lines.items()):
+            if n in key:
+                pts = list(line.coords)
+                pts[0 if key[0] == n else -1] = (float(xy[0]), float(xy[1]))
+                self._lines[key] = LineString(pts)
+        g = self.graph.g
+        for u, v, d in [*g.out_edges(n, data=True), *g.in_edges(n, data=True)]:
+            if d["kind"] == "contains":
+                continue
+            line = self._lines.get((u, v)) or self._lines.get((v, u))
+            attrs = {k: val for k, val in d.items() if k not in ("kind", "length", "dir8")}
+            self.graph.add_edge(u, v, d["kind"], None if line is None else float(line.length),
+                                **attrs)
+        self._tree = None
 
     def _drop_redundant_crossings(self, cands: list[tuple[Any, Any]]) -> int:
         """Drop the centre-line edges of `cands` that still cross a wall after splitting (a
@@ -437,7 +487,7 @@ class FloorGraph:
 
     def _end_px(self, n: Any) -> float:
         """What `_edge_ok` leaves unchecked next to node `n` (pixels): a portal's jambs."""
-        return self.door_end_m * self.frame.px_per_m if self.graph.node(n)["kind"] == "portal" else 0.5
+        return self.door_end_m * self.frame.px_per_m if self.graph.node(n)["kind"] == "portal" else 0.0
 
     def _route_around(self, u: Any, v: Any) -> bool:
         """Replace the path edge u — v (both ways) by a free-space route of straight

@@ -137,6 +137,7 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
         lines, walls = W.ink_walls(raster, walk.mask, p,
                                    [np.asarray(tb.quad, np.float64) for tb in texts])
         areas = find_areas(raster, walk.mask, lines, walls, p)
+        drawn = walls | lines  # the lift boxes' walls stay barriers to the final edge check
         L.clear_symbols(areas.lifts, lines, walls)
         _require_walkable(areas.traversable, p, scale.px_per_m, path)
     with clock("skeleton"):
@@ -146,7 +147,8 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
     with clock("graph"):
         frame = Frame(q, float(p.north_deg), (float(p.origin[0]), float(p.origin[1])), float(p.z))
         graph, dropped = build_graph(
-            FloorPieces(areas.seg, sk, lines, walls, trav, texts, stairs, doors, textured),
+            FloorPieces(areas.seg, sk, lines, walls, trav, texts, stairs, doors, textured,
+                        drawn),
             frame, p)
         _add_meta(graph, scale, walk, p, path, dropped)
     return Extraction(graph, raster, walls, lines, walk.mask, walk.color, areas.seg, trav,
