@@ -183,3 +183,28 @@ def test_wall_mask_is_the_pipelines(shared_data):
     assert wm.walkable.color == ex.walkable_color is not None
     assert wm.walls.any() and np.array_equal(wm.walls, ex.walls)
     assert np.array_equal(wm.lines, ex.lines)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rows, cols", [((800, 1250), (1450, 1950)), ((1350, 1700), (1350, 1700))])
+def test_centre_lines_go_around_the_walls_of_a_real_plan(shared_data, rows, cols):
+    """Two crops of TUM MI 01 (a lift core's wall inside the corridor fill; a stair core):
+    centre-line edges used to run through their walls (1 and 2 of them, measured against
+    the image's own ink with door swings open), from a node inside the wall or as the only
+    way between their ends. The final check now moves such nodes off the ink and
+    reroutes the edges around the walls through free space, with none dropped."""
+    from signloc.eval.real_plans import door_symbols, edges_through_walls, wall_ink
+    from signloc.mapping.floorplan import extract_floor
+    from signloc.mapping.floorplan.preprocess import load_rgb
+
+    ppm = 14.7704
+    rgb = load_rgb(shared_data / "floorplans" / "navigatum_tum_mi" / "mi_overlay_01.png")
+    crop = np.ascontiguousarray(rgb[slice(*rows), slice(*cols)])
+    g = extract_floor(crop, {"px_per_m": ppm}).graph
+    ink = wall_ink(crop, ppm)
+    bad = [e for e in edges_through_walls(g, ink & ~door_symbols(ink, ppm), ppm)
+           if "place" not in {g.node(n)["kind"] for n in e}]
+    assert bad == [], [g.node(u)["pos"] for u, _ in bad]
+    assert g.meta["edges_rerouted_at_walls"] >= 1  # there were some to reroute
+    assert g.meta["edges_unroutable_at_walls"] == 0
+    assert not any("no way around" in w for w in g.meta.get("warnings", []))

@@ -161,11 +161,15 @@ def edges_through_walls(g: NavGraph, ink: np.ndarray, px_per_m: float,
             continue  # a stairs place's own access edge runs over its treads
         pa, pb = a * (px_per_m, -px_per_m), b * (px_per_m, -px_per_m)
         length = float(np.hypot(*(pb - pa)))
-        n = int(np.ceil(length * 2)) + 1
         t0 = door_m * px_per_m / length if g.node(u)["kind"] == "portal" and length else 0.0
         t1 = 1.0 - (door_m * px_per_m / length if g.node(v)["kind"] == "portal" and length else 0.0)
         if t1 <= t0:
             continue
+        # samples at most 0.5 px apart over the part looked at, a run measured by their
+        # spacing (until 2026-12: as many samples as over the whole edge, each counted
+        # 0.5 px, which made a run next to a door up to 1/(t1 − t0) times too long)
+        n = int(np.ceil(length * (t1 - t0) * 2)) + 1
+        step = length * (t1 - t0) / max(n - 1, 1)
         t = np.linspace(t0, t1, n)
         pts = pa[None] + t[:, None] * (pb - pa)[None]
         c = np.clip(np.round(pts[:, 0]).astype(int), 0, w - 1)
@@ -173,10 +177,9 @@ def edges_through_walls(g: NavGraph, ink: np.ndarray, px_per_m: float,
         on = ink[r, c].astype(np.int8)
         if not on.any():
             continue
-        # longest run of consecutive ink samples (samples are 0.5 px apart)
         edges = np.diff(np.r_[0, on, 0])
         starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-        if ((ends - starts).max() * 0.5) >= run_px:
+        if (ends - starts).max() * step >= run_px:
             bad.append((u, v))
     return bad
 
