@@ -58,14 +58,12 @@ def build_graph(pieces: FloorPieces, frame: Frame, p: FloorplanParams) -> tuple[
     """The floor's NavGraph and the number of drawn doors left out (their room's centre
     does not see them)."""
     # barriers: whatever is drawn outside walkable space (walls, thin walls, glazing,
-    # partitions) and wall-thick ink anywhere (a stair core's or a lift's walls, a wall
-    # stub, a column standing in a corridor); thin strokes drawn on walkable space (door
-    # swings, fire doors, stair treads, furniture) only where an edge runs over one for
-    # more than stroke_run_m
+    # partitions, the lift boxes); strokes drawn on walkable space (door swings, fire
+    # doors — wall-thick at room-finder scales —, stair treads, furniture) only where an
+    # edge runs over one for more than stroke_run_m
     drawn = pieces.walls | pieces.lines
     barrier = drawn if pieces.drawn is None else pieces.drawn
-    fg = FloorGraph(frame, str(p.floor), p.building,
-                    walls=(barrier & ~pieces.traversable) | pieces.walls,
+    fg = FloorGraph(frame, str(p.floor), p.building, walls=barrier & ~pieces.traversable,
                     link_max_m=p.link_max_m, door_end_m=0.5,
                     strokes=barrier, stroke_run_m=p.stroke_run_m, room_walls=pieces.walls)
     fg.add_centrelines(pieces.centrelines)
