@@ -170,5 +170,8 @@ def test_access_edges_cross_walls_almost_only_at_their_doors_swing(mi, shared_da
                 if "place" in {g.node(n)["kind"] for n in e}]
 
     strict, open_ = access(ink), access(ink & ~door_symbols(ink, PPM))
-    assert len(strict) >= 60  # the swings are counted by the strict figure
-    assert len(open_) <= 12, len(open_)  # measured 98 → 11
+    # the swings are counted by the strict figure (36 since its runs are measured by
+    # their samples' real spacing, `edges_through_walls`; 98 before)
+    print("access edges through walls, strict / doors open:", len(strict), len(open_))
+    assert len(strict) >= 25
+    assert len(open_) <= 3, len(open_)  # measured 98 → 11 → 2 (edges rerouted around walls)
