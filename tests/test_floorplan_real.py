@@ -31,20 +31,21 @@ FLOORS = {
                              "edges_through_walls": 0, "edges_through_walls_doors_open": 0},
     # venue rooms split at partition doors: recall 0.68 → 0.80 and 0.57 → 0.72; rf211's
     # precision 0.87 → 0.74 and 5 more door links over door swings (its 1.2 m stores)
+    # edges through walls 8 → 0 and 2 → 0 (doors open): the metric's runs measured by
+    # their samples' spacing (8 → 1), the final check rerouting around walls (1 → 0)
     "rf211_zentralgebaeude2_UG": {"room_recall": 0.75, "room_precision": 0.7,
-                                  "corridor_coverage": 0.85, "edges_through_walls": 8,
-                                  # 6 of the 8 cross door swings; left: one centre-line
-                                  # edge and one door link
-                                  "edges_through_walls_doors_open": 2},
+                                  "corridor_coverage": 0.85, "edges_through_walls": 0,
+                                  "edges_through_walls_doors_open": 0},
     "rf228_zentralgebaeude7_EG": {"room_recall": 0.7, "room_precision": 0.8,
                                   "corridor_coverage": 0.85, "edges_through_walls": 0},
     "rf183_parkring35-39_3OG": {"room_recall": 0.85, "room_precision": 0.6,
                                 "edges_through_walls": 0},
     # corridor colour scored closed over the fire doors drawn across it: coverage 0.00 →
-    # 1.00 (the lawn was picked); the crossings are centre-line edges over door swings
+    # 1.00 (the lawn was picked); edges through walls 15 → 6 (metric's run spacing) → 0
+    # (centre-line nodes moved off the ink, edges rerouted around walls)
     "rf175_physik1_garching_EG": {"room_recall": 0.9, "room_precision": 0.8,
-                                  "corridor_coverage": 0.9, "connectivity": 0.7,
-                                  "edges_through_walls": 15},
+                                  "corridor_coverage": 0.9, "connectivity": 0.75,
+                                  "edges_through_walls": 0, "edges_through_walls_doors_open": 0},
 }
 
 
@@ -183,3 +184,28 @@ def test_wall_mask_is_the_pipelines(shared_data):
     assert wm.walkable.color == ex.walkable_color is not None
     assert wm.walls.any() and np.array_equal(wm.walls, ex.walls)
     assert np.array_equal(wm.lines, ex.lines)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rows, cols", [((800, 1250), (1450, 1950)), ((1350, 1700), (1350, 1700))])
+def test_centre_lines_go_around_the_walls_of_a_real_plan(shared_data, rows, cols):
+    """Two crops of TUM MI 01 (a lift core's wall inside the corridor fill; a stair core):
+    centre-line edges used to run through their walls (1 and 2 of them, measured against
+    the image's own ink with door swings open), from a node inside the wall or as the only
+    way between their ends. The final check now moves such nodes off the ink and
+    reroutes the edges around the walls through free space, with none dropped."""
+    from signloc.eval.real_plans import door_symbols, edges_through_walls, wall_ink
+    from signloc.mapping.floorplan import extract_floor
+    from signloc.mapping.floorplan.preprocess import load_rgb
+
+    ppm = 14.7704
+    rgb = load_rgb(shared_data / "floorplans" / "navigatum_tum_mi" / "mi_overlay_01.png")
+    crop = np.ascontiguousarray(rgb[slice(*rows), slice(*cols)])
+    g = extract_floor(crop, {"px_per_m": ppm}).graph
+    ink = wall_ink(crop, ppm)
+    bad = [e for e in edges_through_walls(g, ink & ~door_symbols(ink, ppm), ppm)
+           if "place" not in {g.node(n)["kind"] for n in e}]
+    assert bad == [], [g.node(u)["pos"] for u, _ in bad]
+    assert g.meta["edges_rerouted_at_walls"] >= 1  # there were some to reroute
+    assert g.meta["edges_unroutable_at_walls"] == 0
+    assert not any("no way around" in w for w in g.meta.get("warnings", []))
