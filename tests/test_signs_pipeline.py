@@ -175,3 +175,14 @@ def test_a_name_read_a_letter_off_is_one_cue():
     new = [cue("Srand Ballroom"), cue("Terminal B"), cue("Room 14"), cue("Hall C3"), cue("Grand Ballroom East")]
     assert [c.label for c in SignPipeline._new_cues(new, seen)] == ["Terminal B", "Room 14", "Hall C3",
                                                                    "Grand Ballroom East"]
+
+
+def test_alike_names_in_one_directory_are_two_cues():
+    """A rendered hospital directory lost "Cardiology" as a misread of "Radiology" on the
+    row above: rows of one sign, or alike names with other directions, are two places."""
+    from signloc.types import Cue
+
+    rows = [Cue(label="Radiology", directions={"LEFT": 1.0}), Cue(label="Cardiology", directions={"RIGHT": 1.0})]
+    assert [c.label for c in SignPipeline._new_cues(rows, [])] == ["Radiology", "Cardiology"]
+    later = [Cue(label="Neurology", directions={"STRAIGHT": 1.0}), Cue(label="Cardiolgy", directions={"RIGHT": 1.0})]
+    assert [c.label for c in SignPipeline._new_cues(later, rows)] == ["Neurology"]

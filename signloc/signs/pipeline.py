@@ -322,6 +322,7 @@ class SignPipeline:
 
         known = {normalize(c.label) for c in seen}
         earlier = [(set(normalize(c.label).split()), top_direction(c)) for c in seen]
+        read_before = {(normalize(c.label), top_direction(c)) for c in seen}
         out = []
         for c in cues:
             key = normalize(c.label)
@@ -331,8 +332,10 @@ class SignPipeline:
             if key and (key in known or any(words <= w and (d == wd or len(words) >= 2) for w, wd in earlier)):
                 continue
             # the same name read twice, once a letter off ("Grand Ballroom" on two faces of
-            # a sign, one read "Srand Ballroom"): one destination
-            if any(_misread_of(key, k) for k in known):
+            # a sign, one read "Srand Ballroom"): one destination. Only against another
+            # region's cue with the same direction: the rows of one directory are different
+            # places however alike they read ("Radiology" / "Cardiology")
+            if any(_misread_of(key, k) and d == kd for k, kd in read_before):
                 continue
             known.add(key)
             out.append(c)
