@@ -401,3 +401,29 @@ def test_small_blade_with_an_ocr_box_taller_than_it():
         found = blade_direction(img, segment(img, [_box(*box, "BORDEAUX")]), box, 11.5)
         got = None if found is None else found[0]
         assert got == want, (poly, found)
+
+
+def test_a_header_arrow_above_a_rule_serves_the_names_below():
+    """A directory set as "header arrow, rule, names": each name takes the header over its
+    section (also when the next section's rule is not seen: the arrow below a name is the
+    next header, not its own); a name with an arrow in its row keeps its own."""
+    import cv2
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    fg = (255, 255, 255)
+    img = np.full((520, 420, 3), (110, 50, 10), np.uint8)
+    for angle, cy in ((math.pi, 35), (0.0, 285)):  # LEFT header, RIGHT header
+        fill = np.round(arrow_polygon((60, cy), 60, angle, "standard")).astype(np.int32)
+        cv2.fillPoly(img, [fill], fg)
+    cv2.line(img, (10, 75), (410, 75), fg, 3)  # the rule under the first header only
+    pts = arrow_polygon((60, 470), 44, math.pi / 2, "standard")  # a row's own STRAIGHT arrow
+    cv2.fillPoly(img, [np.round(pts).astype(np.int32)], fg)
+    rows = [("Radiology", 100), ("Outpatients", 150), ("Pharmacy", 200), ("Cafeteria", 340), ("Chapel", 390),
+            ("Main Entrance", 455)]
+    texts = [_box(120, y, 360, y + 30, t) for t, y in rows]
+    for t in texts:
+        x0, y0, x1, y1 = (int(v) for v in t.bbox)
+        cv2.putText(img, t.text, (x0, y1 - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.8, fg, 2)
+    top = _top(OfflineParser(label_threshold=0).parse(img, texts, {}))
+    assert top == {"Radiology": "LEFT", "Outpatients": "LEFT", "Pharmacy": "LEFT", "Cafeteria": "RIGHT",
+                   "Chapel": "RIGHT", "Main Entrance": "STRAIGHT"}

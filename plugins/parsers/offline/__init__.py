@@ -298,6 +298,7 @@ class OfflineParser:
                 if blade is not None and (ln.arrow is None or blade.confidence > ln.arrow.confidence):
                     ln.arrow, ln.gap = blade, 0.0
                     arrows = [*arrows, blade]
+        self._take_headers(lines, own, dividers)
         lines = self._attach_distances(lines)
         if index is None:
             # numbers and notices may still be the second row of a name ("Hall" / "C2")
@@ -311,6 +312,50 @@ class OfflineParser:
             total = sum(dist.values())
             cues.append(Cue(label=ln.label, directions={k: round(v / total, 4) for k, v in dist.items()}, raw=ln.raw))
         return cues
+
+    @staticmethod
+    def _take_headers(lines: list[_Text], own: dict[int, list[Arrow]],
+                      dividers: list[tuple[float, float]]) -> None:
+        """A directory's header: an arrow in a row of its own (no name beside it, at most a
+        floor mark: "‹ 1F") right above a rule serves the names listed below the rule that
+        have no arrow in their own row. Without the rule the layout says nothing of it, and
+        the nearest arrow stays (`_associate`)."""
+        if not dividers:
+            return
+        names = [ln for ln in lines if not ln.distance and not ln.here and not ln.notice
+                 and not_a_destination(ln.label) is None]
+
+        def rule_y(d: tuple[float, float], x: float) -> float:
+            return d[0] + d[1] * x
+
+        def beside(a: Arrow, y0: float, y1: float) -> bool:  # a name in the band [y0, y1]
+            return any(min(n.box[3], y1) - max(n.box[1], y0) > 0.3 * (y1 - y0) for n in names)
+
+        for ln in names:
+            geo = _Line(ln.members)
+            if ln.vertical is not None:
+                continue
+            if ln.arrow is not None and ln.arrow.center[1] < geo.y_at(ln.arrow.center[0]) + geo.half_height:
+                continue  # an arrow in its own row, or a nearer header above it
+            cx = (ln.box[0] + ln.box[2]) / 2
+            above = [d for d in dividers if rule_y(d, cx) < geo.y_at(cx)]
+            if not above:
+                continue
+            rule = max(above, key=lambda d: rule_y(d, cx))
+            upper = [d for d in above if rule_y(d, cx) < rule_y(rule, cx) - 1.0]
+            top = max((rule_y(d, cx) for d in upper), default=-math.inf)
+            heads = []
+            for a in own.get(id(ln), []):
+                acx, acy = a.center
+                if not top < acy < geo.y_at(acx) - geo.half_height or beside(a, a.box[1], a.box[3]):
+                    continue  # not above the name in its part of the sign, or a name's own arrow
+                below_rule = acy > rule_y(rule, acx)  # a nearer header whose rule is not seen
+                if not below_rule and (a.box[3] > rule_y(rule, acx) + 1.0 or any(
+                        a.box[3] < n.box[1] and n.box[3] < rule_y(rule, acx) for n in names)):
+                    continue  # across the rule, or names between it and the rule
+                heads.append(a)
+            if heads:
+                ln.arrow, ln.gap = max(heads, key=lambda a: a.box[3]), 1.0
 
     @staticmethod
     def _blade(ln: _Text, crop: np.ndarray, seg: Any, context: dict[str, Any], f: float) -> Arrow | None:
