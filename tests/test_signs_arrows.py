@@ -427,3 +427,27 @@ def test_a_header_arrow_above_a_rule_serves_the_names_below():
     top = _top(OfflineParser(label_threshold=0).parse(img, texts, {}))
     assert top == {"Radiology": "LEFT", "Outpatients": "LEFT", "Pharmacy": "LEFT", "Cafeteria": "RIGHT",
                    "Chapel": "RIGHT", "Main Entrance": "STRAIGHT"}
+
+
+def test_blade_whose_ocr_box_reaches_into_its_point():
+    """Rendered finger-posts at 1280x720 (6 of 70 blades read LOCATIONAL or wrong): the
+    OCR box is taller than the blade and starts inside its point; the point still counts
+    from where the blade's paint narrows, and a rectangular plaque under the same box has none."""
+    import cv2
+    from signloc_plugins.parsers.offline.arrows import blade_direction, segment
+
+    for poly, want in (([(458, 209), (482, 188), (695, 188), (695, 230), (482, 230)], math.pi),
+                       ([(300, 188), (513, 188), (537, 209), (513, 230), (300, 230)], 0.0),
+                       ([(300, 188), (537, 188), (537, 230), (300, 230)], None)):
+        img = np.full((420, 900, 3), (80, 85, 140), np.uint8)
+        cv2.fillPoly(img, [np.array(poly, np.int32)], (215, 215, 215), cv2.LINE_AA)
+        cv2.rectangle(img, (666, 72), (678, 419), (70, 70, 70), -1)  # the pole behind
+        cv2.fillPoly(img, [np.array(poly, np.int32)], (215, 215, 215), cv2.LINE_AA)
+        x0 = poly[0][0] + 15 if want == math.pi else poly[0][0] + 8
+        cv2.putText(img, "Gare SNCF", (x0 + 8, 220), cv2.FONT_HERSHEY_SIMPLEX, 0.9, (40, 40, 40), 2)
+        box = (float(x0), 184.0, float(x0 + 227), 236.0)  # 52 px, the blade 42 px
+        found = blade_direction(img, segment(img, [_box(*box, "Gare SNCF")]), box, 52.0)
+        if want is None:
+            assert found is None, found
+        else:
+            assert found is not None and abs(math.remainder(found[0] - want, 2 * math.pi)) < 1e-6, found

@@ -786,6 +786,7 @@ def blade_direction(crop: np.ndarray, seg: Segmentation, box: tuple[float, float
     # the panel: its own colour (a uniform paint), with the text line itself filled in
     panel = (np.linalg.norm(img - seg.background, axis=2) < min(0.5 * contrast, 45.0)).astype(np.uint8)
     x0, y0, x1, y1 = box
+    painted = cv2.morphologyEx(panel, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
     panel[max(0, int(y0)):int(np.ceil(y1)) + 1, max(0, int(x0)):int(np.ceil(x1)) + 1] = 1
     panel = cv2.morphologyEx(panel, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
     cx, cy = int(round((x0 + x1) / 2)), int(round((y0 + y1) / 2))
@@ -802,23 +803,25 @@ def blade_direction(crop: np.ndarray, seg: Segmentation, box: tuple[float, float
     rows = np.arange(comp.shape[0], dtype=float)[:, None]
     with np.errstate(invalid="ignore", divide="ignore"):
         centres = (comp * rows).sum(axis=0) / heights
+    # a column's blade height is the extent of its paint (over and under the letters): an
+    # OCR box taller than the blade, or reaching into its point, must not count as blade
+    paint = comp & (painted[band0:band1] > 0)
+    has = paint.any(axis=0)
+    top = np.argmax(paint, axis=0)
+    bottom = paint.shape[0] - np.argmax(paint[::-1], axis=0)
+    heights = np.where(has, np.minimum(bottom - top, heights), heights)
+    centres = np.where(has, (top + bottom - 1) / 2.0, centres)
     span = heights[max(0, int(x0)):min(W, int(x1) + 1)]
     if span.size == 0:
         return None
     full = float(np.median(span))
-    # an OCR box taller than its blade (small text) inflates the span filled in above: the
-    # blade's own height shows in the columns right beyond the text
-    i0, i1 = max(0, int(x0)), min(W, int(np.ceil(x1)) + 1)
-    beside = [heights[max(0, i0 - 2):i0], heights[i1:i1 + 2]]
-    edge = max((float(np.median(b)) for b in beside if b.size), default=full)
-    if 0.6 * full <= edge < 0.85 * full:
-        full = edge
-    if not 0.8 * line_height <= full <= 4.0 * line_height:
+    if not 0.6 * line_height <= full <= 4.0 * line_height:  # (the OCR box may be taller)
         return None  # a big panel (or none): its ends are not a pointer
     if (comp[0].any() or comp[-1].any()) and full >= 0.9 * (band1 - band0):
         return None  # the panel fills the band: not a blade
-    right = _end_taper(heights, min(W - 1, int(x1)), 1, full, centres)
-    left = _end_taper(heights, max(0, int(x0)), -1, full, centres)
+    # from the middle of the line: its box may reach into the point
+    right = _end_taper(heights, cx, 1, full, centres)
+    left = _end_taper(heights, cx, -1, full, centres)
     if right is None or left is None:
         return None
     pointed = [(t >= 0.35 * full and not edge) for t, edge in (left, right)]
