@@ -71,3 +71,22 @@ def test_nothing_valid_gives_no_cues():
     assert empirical_cues([None, None]) == []
     assert empirical_cues([]) == []
     assert empirical_cues([[], []]) == []
+
+
+@pytest.mark.parametrize("line", ["AUTHORISED PERSONNEL ONLY", "FIRE EXTINGUISHER", "CAUTION WET FLOOR",
+                                  "CCTV IN OPERATION", "Fire door keep shut", "PRIVATE", "Do not enter",
+                                  "Mon-Fri 9-17", "Priority seating", "Keep clear"])
+def test_prohibitions_and_door_lettering_are_not_destinations(line):
+    """Seen beside rendered signs (a notice read as a LOCATIONAL cue) and on the doors and
+    walls real photos show: no map needed to tell them from a place."""
+    from signloc.signs.text import not_a_destination
+
+    assert not_a_destination(line) is not None
+
+
+@pytest.mark.parametrize("name", ["Staff Room", "Staff Entrance", "Fire Station", "Emergency", "Exit", "Door 4",
+                                  "Devil's Door", "Sun Plaza", "Main Entrance", "WC"])
+def test_names_made_of_notice_words_stay_destinations(name):
+    from signloc.signs.text import not_a_destination
+
+    assert not_a_destination(name) is None

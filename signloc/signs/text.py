@@ -36,11 +36,22 @@ _NOT_DESTINATION = frozenset({
     "take", "out", "menu", "price", "free", "new", "special", "offer", "welcome", "thank", "thanks",
     "twinned", "with", "caution", "warning", "danger", "attention", "keep", "please", "smoking",
     "entry", "stop", "push", "pull", "cctv", "camera", "coming", "soon", "route", "rte", "floor", "level",
+    # prohibitions and door lettering ("AUTHORISED PERSONNEL ONLY", "FIRE DOOR KEEP SHUT",
+    # "CAUTION WET FLOOR", "CCTV IN OPERATION"): none of them alone names a place
+    "authorised", "authorized", "unauthorised", "unauthorized", "personnel", "staff", "private",
+    "automatic", "shut", "enter", "clear", "fire", "extinguisher", "alarm", "hose", "operation", "wet", "slippery",
+    "mind", "step", "gap", "beware", "do", "must", "wait", "priority", "seating", "order", "use",
+    # opening hours ("Mon-Fri 9-17", "daily")
+    "mon", "tue", "wed", "thu", "fri", "sat", "sun", "daily",
 })
+#: Small words a notice's phrase is made of besides its notice words ("CCTV in operation").
+_NOTICE_FILLERS = frozenset({"in", "at", "on", "to", "is", "are", "be", "this", "all", "a", "an", "you", "your",
+                             "by", "here"})
 #: Whole lines that are notices even though each word could be part of a name.
 _NOT_DESTINATION_LINES = frozenset({
     "take out", "take away", "no entry", "no smoking", "speed limit", "twinned with", "open",
     "closed", "exit only", "staff only", "push", "pull", "sale",
+    "fire door keep shut", "fire door keep closed", "keep door closed", "automatic door", "fire door",
 })
 #: Short names that are real destinations although they have few letters.
 SHORT_DESTINATIONS = frozenset({"wc", "atm", "bar", "spa", "zoo", "gym", "bus", "car", "gare", "lab", "inn"})
@@ -145,7 +156,8 @@ def not_a_destination(text: str) -> str | None:
         return "a notice"
     # "ROUTE7", "Level2": letters and digits glued by the OCR are two words
     words = [w for w in re.split(r"[\s/-]+|(?<=[a-z])(?=\d)|(?<=\d)(?=[a-z])", folded) if w]
-    if words and all(w in _NOT_DESTINATION or w.isdigit() or w in _CONNECTORS for w in words):
+    if words and all(w in _NOT_DESTINATION or w.isdigit() or w in _CONNECTORS or w in _NOTICE_FILLERS
+                     for w in words):
         return "a notice or advert"
     if letters < 3 and folded.replace(" ", "") not in SHORT_DESTINATIONS:
         return "too short"
