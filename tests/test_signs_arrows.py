@@ -451,3 +451,36 @@ def test_blade_whose_ocr_box_reaches_into_its_point():
             assert found is None, found
         else:
             assert found is not None and abs(math.remainder(found[0] - want, 2 * math.pi)) < 1e-6, found
+
+
+def test_a_vertical_rule_keeps_two_columns_apart():
+    """A two-column sign ("← Gates A1-A10 | Baggage claim →", rendered): the OCR boxes of
+    the two columns follow one another on the row, but the rule between them (slanted a
+    little, as seen at an angle) makes them two destinations; a "|" set between words is
+    no rule, and without one the boxes stay one line."""
+    import cv2
+    from signloc_plugins.parsers.offline import OfflineParser, build_lines, ruled_apart
+
+    fg = (255, 255, 255)
+    texts = [_box(90, 40, 330, 80, "Gates A1-A10"), _box(380, 40, 600, 80, "Baggage claim")]
+
+    def sign(rule):
+        img = np.full((160, 720, 3), (110, 50, 10), np.uint8)
+        for t in texts:
+            x0, _, _, y1 = (int(v) for v in t.bbox)
+            cv2.putText(img, t.text, (x0 + 4, y1 - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.9, fg, 2)
+        if rule == "rule":
+            cv2.line(img, (353, 10), (357, 150), fg, 3, cv2.LINE_AA)
+        elif rule == "bar":
+            cv2.line(img, (355, 47), (355, 73), fg, 3)
+        for angle, cx in ((math.pi, 45), (0.0, 660)):
+            cv2.fillPoly(img, [np.round(arrow_polygon((cx, 60), 60, angle, "standard")).astype(np.int32)], fg)
+        return img
+
+    def rows(img):
+        return [raw for raw, _, _ in build_lines(texts, apart=lambda a, b: ruled_apart(img, a, b))]
+
+    assert rows(sign("rule")) == ["Gates A1-A10", "Baggage claim"]
+    assert rows(sign("bar")) == rows(sign(None)) == ["Gates A1-A10 Baggage claim"]
+    top = _top(OfflineParser(label_threshold=0).parse(sign("rule"), texts, {}))
+    assert top == {"Gates A1-A10": "LEFT", "Baggage claim": "RIGHT"}

@@ -117,9 +117,39 @@ def _centre_line(b: TextBox) -> tuple[float, float, float, float]:
     return float(c[0]), float(c[1]), slope, float(h)
 
 
-def build_lines(texts: list[TextBox], max_gap: float = 1.5) -> list[tuple[str, tuple[float, float, float, float], list[TextBox]]]:
+def ruled_apart(crop: np.ndarray, a: TextBox, b: TextBox, reach: float = 0.05) -> bool:
+    """Whether a vertical rule stands between two text boxes of one row: a thin straight
+    stroke that crosses the row (the height both boxes share) and `reach` × its height
+    above and below: the divider of a two-column sign (a "|" or "/" set between words
+    stays within the letters' height, which OCR boxes exceed)."""
+    ax1, bx0 = int(np.ceil(a.bbox[2])), int(np.floor(b.bbox[0]))
+    y0, y1 = max(a.bbox[1], b.bbox[1]), min(a.bbox[3], b.bbox[3])
+    h = y1 - y0
+    ys, ye = int(max(0, y0 - reach * h)), int(min(crop.shape[0], y1 + reach * h))
+    if bx0 - ax1 < 3 or ye - ys < 4 or ys > y0 - 0.5 * reach * h or ye < y1 + 0.5 * reach * h:
+        return False  # no room between them, or no room around the row to tell
+    strip = crop[ys:ye, max(0, ax1):min(crop.shape[1], bx0)].astype(np.float32)
+    if strip.size == 0:
+        return False
+    d = np.linalg.norm(strip - np.median(strip.reshape(-1, 3), axis=0), axis=2)
+    ink = d > max(40.0, 0.5 * float(d.max()))
+    rows = ink.any(axis=1)
+    if rows.mean() < 0.9:
+        return False
+    # one thin stroke in each row, its rows in a straight line (a rule seen at an angle)
+    width = ink[rows].sum(axis=1)
+    cols = np.arange(ink.shape[1], dtype=float)
+    centre = (ink[rows] * cols).sum(axis=1) / width
+    y = np.flatnonzero(rows).astype(float)
+    fit = np.polyval(np.polyfit(y, centre, 1), y)
+    return bool(np.median(width) <= max(4.0, 0.3 * h) and np.std(centre - fit) <= 1.5)
+
+
+def build_lines(texts: list[TextBox], max_gap: float = 1.5, apart: Any = None,
+                ) -> list[tuple[str, tuple[float, float, float, float], list[TextBox]]]:
     """Join text boxes that continue one another on the same row (the next box starts
-    where the previous ends, at most `max_gap` heights later, on its slanted centre line)."""
+    where the previous ends, at most `max_gap` heights later, on its slanted centre line),
+    unless `apart(previous, next)` says they are set apart (`ruled_apart`)."""
     boxes = sorted(texts, key=lambda b: b.bbox[0])
     lines: list[list[TextBox]] = []
     for b in boxes:
@@ -133,7 +163,7 @@ def build_lines(texts: list[TextBox], max_gap: float = 1.5) -> list[tuple[str, t
             h = max(bh, lh)
             on_row = abs(by - (ly + ls * (bx - lx))) < 0.5 * min(bh, lh)
             follows = -0.8 * h < x0 - lx1 < max_gap * h
-            if on_row and follows and 0.55 < bh / max(lh, 1e-6) < 1.8:
+            if on_row and follows and 0.55 < bh / max(lh, 1e-6) < 1.8 and not (apart and apart(last, b)):
                 line.append(b)
                 placed = True
                 break
@@ -259,7 +289,7 @@ class OfflineParser:
     def parse(self, crop: np.ndarray, texts: list[TextBox], context: dict[str, Any]) -> list[Cue]:
         """Cues of one sign (crop BGR, text boxes in crop coordinates)."""
         index = self._labels(context or {})
-        lines = self._read_lines(texts, index)
+        lines = self._read_lines(texts, index, crop)
         if not lines:
             return []
         th = text_height(texts)
@@ -377,13 +407,15 @@ class OfflineParser:
         return Arrow((x0, y0, x1, y1), ((x0 + x1) / 2, (y0 + y1) / 2), angle,
                      float(math.remainder(angle - math.pi / 2, 2 * math.pi)), conf)
 
-    def _read_lines(self, texts: list[TextBox], index: LabelIndex | None) -> list[_Text]:
-        """The sign's text lines that may be destinations, their labels cleaned."""
+    def _read_lines(self, texts: list[TextBox], index: LabelIndex | None, crop: np.ndarray | None = None) -> list[_Text]:
+        """The sign's text lines that may be destinations, their labels cleaned; boxes
+        with a vertical rule between them are two lines (`ruled_apart`)."""
+        apart = (lambda a, b: ruled_apart(crop, a, b)) if crop is not None and crop.ndim == 3 else None
         lines: list[_Text] = []
         foreign: list[_Text] = []
         distances: list[_Text] = []
         # single characters count here ("COM" + "3"); arrow glyphs read as symbols do not
-        for raw, box, members in build_lines([b for b in texts if is_word(b, min_alnum=1)]):
+        for raw, box, members in build_lines([b for b in texts if is_word(b, min_alnum=1)], apart=apart):
             text = latin_part(raw)
             if is_here_marker(text):
                 continue
