@@ -484,3 +484,28 @@ def test_a_vertical_rule_keeps_two_columns_apart():
     assert rows(sign("bar")) == rows(sign(None)) == ["Gates A1-A10 Baggage claim"]
     top = _top(OfflineParser(label_threshold=0).parse(sign("rule"), texts, {}))
     assert top == {"Gates A1-A10": "LEFT", "Baggage claim": "RIGHT"}
+
+
+def test_two_names_on_one_line_with_arrows_pointing_away_are_two_cues():
+    """No rule between the columns: the line the boxes make has an arrow pointing away at
+    each end, so it is two destinations; a name in two boxes with one arrow stays one."""
+    import cv2
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    fg = (255, 255, 255)
+
+    def sign(texts, arrows):
+        img = np.full((160, 720, 3), (110, 50, 10), np.uint8)
+        for t in texts:
+            x0, _, _, y1 = (int(v) for v in t.bbox)
+            cv2.putText(img, t.text, (x0 + 4, y1 - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.9, fg, 2)
+        for angle, cx in arrows:
+            cv2.fillPoly(img, [np.round(arrow_polygon((cx, 60), 60, angle, "standard")).astype(np.int32)], fg)
+        return img
+
+    two = [_box(90, 40, 330, 80, "Gates A1-A10"), _box(380, 40, 600, 80, "Baggage claim")]
+    parser = OfflineParser(label_threshold=0)
+    assert _top(parser.parse(sign(two, ((math.pi, 45), (0.0, 660))), two, {})) == {
+        "Gates A1-A10": "LEFT", "Baggage claim": "RIGHT"}
+    one = [_box(90, 40, 300, 80, "Accident and"), _box(330, 40, 520, 80, "Emergency")]
+    assert _top(parser.parse(sign(one, ((0.0, 580),)), one, {})) == {"Accident and Emergency": "RIGHT"}

@@ -311,6 +311,7 @@ class OfflineParser:
                 ln.members = scaled(ln.members)
         seg = segment(crop, texts)
         arrows = merge_arrows(find_arrows(crop, texts, seg=seg), text_arrows(texts))
+        lines = self._split_outward(lines, arrows, index)
         dividers = find_dividers(seg, texts) if arrows else []
         panels = PanelColours(crop, seg) if arrows else None
         own: dict[int, list[Arrow]] = {}
@@ -342,6 +343,42 @@ class OfflineParser:
             total = sum(dist.values())
             cues.append(Cue(label=ln.label, directions={k: round(v / total, 4) for k, v in dist.items()}, raw=ln.raw))
         return cues
+
+    def _split_outward(self, lines: list[_Text], arrows: list[Arrow], index: LabelIndex | None) -> list[_Text]:
+        """Two destinations the OCR boxes set on one line, each with its arrow on its outer
+        side ("← Gates A  Baggage claim →"): an arrow pointing away at each end of a line of
+        two or more boxes splits it at its widest gap between boxes."""
+        out = []
+        for ln in lines:
+            parts = self._outward_parts(ln, arrows)
+            if parts is None:
+                out.append(ln)
+                continue
+            out.extend(p for members in parts for p in self._read_lines(members, index))
+        return out
+
+    @staticmethod
+    def _outward_parts(ln: _Text, arrows: list[Arrow]) -> list[list[TextBox]] | None:
+        if len(ln.members) < 2 or ln.distance or ln.here:
+            return None
+        geo = _Line(ln.members)
+        h = 2.0 * geo.half_height
+
+        def at_end(a: Arrow, left: bool) -> bool:
+            acx, acy = a.center
+            in_row = abs(acy - geo.y_at(acx)) <= geo.half_height
+            side = geo.x0 - 3 * h <= a.box[2] <= geo.x0 + 0.2 * h if left else geo.x1 - 0.2 * h <= a.box[0] <= geo.x1 + 3 * h
+            away = math.sin(a.relative_angle) > 0.5 if left else math.sin(a.relative_angle) < -0.5  # LEFT is +pi/2
+            return in_row and side and away
+
+        if not (any(at_end(a, True) for a in arrows) and any(at_end(a, False) for a in arrows)):
+            return None
+        members = sorted(ln.members, key=lambda b: b.bbox[0])
+        gaps = [members[i + 1].bbox[0] - members[i].bbox[2] for i in range(len(members) - 1)]
+        k = int(np.argmax(gaps))
+        if gaps[k] < 0.5 * h:
+            return None  # letters of one name, not two names apart
+        return [members[:k + 1], members[k + 1:]]
 
     @staticmethod
     def _take_headers(lines: list[_Text], own: dict[int, list[Arrow]],
