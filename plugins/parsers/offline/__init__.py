@@ -13,6 +13,9 @@ For one sign crop and the text lines spotted in it:
 4. association: each line takes the arrow nearest to its row (vertical gap first,
    horizontal distance as tie-break) not separated from it by a divider rule, so one
    arrow can serve a group of lines and a line's own arrow wins over its neighbours';
+   a directory's header arrow (a row of its own above a rule) serves the names below the
+   rule that have no arrow in their row; boxes set apart by a vertical rule, or a line
+   with an arrow pointing away at each end, are two lines (two columns);
    rows that continue one name (a two-row label) are joined: with a graph when together
    they match a place better, without one when they share their arrow and the lower row
    reads as a continuation ("du PALAIS-ROYAL", "401, 402, 403") or the sign is a plaque;
