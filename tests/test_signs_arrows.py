@@ -509,3 +509,28 @@ def test_two_names_on_one_line_with_arrows_pointing_away_are_two_cues():
         "Gates A1-A10": "LEFT", "Baggage claim": "RIGHT"}
     one = [_box(90, 40, 300, 80, "Accident and"), _box(330, 40, 520, 80, "Emergency")]
     assert _top(parser.parse(sign(one, ((0.0, 580),)), one, {})) == {"Accident and Emergency": "RIGHT"}
+
+
+def test_hiking_blade_with_several_destinations_and_times():
+    """A hiking finger-post blade (rendered, Swiss style) holds three destinations, each
+    with its walking time ("1 h 30" too): the blade's point serves every row, the times
+    are cut from the labels; the same rows on a rectangular panel stay a plaque's."""
+    import cv2
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    rows = [("Lac Blanc 1 h 30", 30), ("Refuge 45 min", 68), ("Chamonix 3 h", 106)]
+    texts = [_box(40, y, 330, y + 32, t) for t, y in rows]
+
+    def blade(poly):
+        img = np.full((200, 520, 3), (200, 160, 90), np.uint8)  # sky
+        cv2.fillPoly(img, [np.array(poly, np.int32)], (20, 200, 250), cv2.LINE_AA)
+        for t in texts:
+            x0, _, _, y1 = (int(v) for v in t.bbox)
+            cv2.putText(img, t.text, (x0 + 4, y1 - 7), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (20, 20, 20), 2)
+        return img
+
+    parser = OfflineParser(label_threshold=0)
+    pointed = blade([(20, 20), (412, 20), (460, 84), (412, 148), (20, 148)])  # a right-angled tip
+    assert _top(parser.parse(pointed, texts, {})) == {"Lac Blanc": "RIGHT", "Refuge": "RIGHT", "Chamonix": "RIGHT"}
+    square = blade([(20, 20), (460, 20), (460, 148), (20, 148)])
+    assert set(_top(parser.parse(square, texts, {})).values()) == {"LOCATIONAL"}

@@ -15,7 +15,8 @@ import unicodedata
 
 #: A distance or a walking/driving time, with its unit (the value is kept as metadata).
 _MEASURE = re.compile(
-    r"(?<![\w])(\d+(?:[.,]\d+)?\s*(?:km|m|mi|ft|yds?|mins?|minutes?|h|hrs?|hours?|sec|s)\.?)(?![\w])",
+    r"(?<![\w])(\d+\s*h\s*\d{1,2}(?:\s*min)?|"  # hiking times: "1 h 30", "2h15", "1 h 30 min"
+    r"\d+(?:[.,]\d+)?\s*(?:km|m|mi|ft|yds?|mins?|minutes?|h|hrs?|hours?|sec|s)\.?)(?![\w])",
     re.IGNORECASE)
 #: A bare decimal number at either end of a line: finger-post distances ("0.2", "1,5").
 _BARE_DISTANCE = re.compile(r"^\s*\d+[.,]\d+\s+|\s+\d+[.,]\d+\s*$")

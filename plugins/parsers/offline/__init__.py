@@ -332,6 +332,7 @@ class OfflineParser:
                 if blade is not None and (ln.arrow is None or blade.confidence > ln.arrow.confidence):
                     ln.arrow, ln.gap = blade, 0.0
                     arrows = [*arrows, blade]
+        arrows += self._stacked_blades(lines, crop, seg, context or {}, f)
         self._take_headers(lines, own, dividers)
         lines = self._attach_distances(lines)
         if index is None:
@@ -427,8 +428,40 @@ class OfflineParser:
             if heads:
                 ln.arrow, ln.gap = max(heads, key=lambda a: a.box[3]), 1.0
 
+    def _stacked_blades(self, lines: list[_Text], crop: np.ndarray, seg: Any, context: dict[str, Any],
+                        f: float) -> list[Arrow]:
+        """A hiking finger-post's blade holds several destinations, one a row, each with its
+        walking time or distance ("Lac Blanc 1 h 30" over "Refuge 45 min"): rows stacked
+        close together with no arrow of their own, two or more of them with a time or a
+        distance (a plaque's rows have none), are tried as one blade, and its point serves
+        each of them."""
+        free = sorted((ln for ln in lines if ln.arrow is None and not ln.here and ln.vertical is None),
+                      key=lambda ln: ln.box[1])
+        stacks: list[list[_Text]] = []
+        for ln in free:
+            last = stacks[-1][-1] if stacks else None
+            h = ln.box[3] - ln.box[1]
+            if last is not None and 0 <= ln.box[1] - last.box[3] + 0.25 * h < h and min(
+                    ln.box[2], last.box[2]) - max(ln.box[0], last.box[0]) > 0:
+                stacks[-1].append(ln)
+            else:
+                stacks.append([ln])
+        found = []
+        for stack in (s for s in stacks if sum(bool(strip_measures(ln.raw)[1]) for ln in s) >= 2):
+            members = [b for ln in stack for b in ln.members]
+            x0, y0, x1, y1 = _box_union(members)
+            whole = _Text("", "", None, (x0, y0, x1, y1), members)
+            # a blade of several rows has a point short for its height (a right-angled tip)
+            blade = self._blade(whole, crop, seg, context, f, min_point=0.25)
+            if blade is not None:
+                for ln in stack:
+                    ln.arrow, ln.gap = blade, 0.0
+                found.append(blade)
+        return found
+
     @staticmethod
-    def _blade(ln: _Text, crop: np.ndarray, seg: Any, context: dict[str, Any], f: float) -> Arrow | None:
+    def _blade(ln: _Text, crop: np.ndarray, seg: Any, context: dict[str, Any], f: float,
+               min_point: float = 0.35) -> Arrow | None:
         """The line's finger-post blade as an arrow (`signloc_plugins.parsers.offline.arrows.blade_direction`),
         looked for in the whole frame when the pipeline gives it (a sign region's crop often
         cuts the blade's ends off)."""
@@ -437,9 +470,9 @@ class OfflineParser:
         if isinstance(frame, np.ndarray) and frame.ndim == 3:
             ox, oy = context.get("crop_origin", (0, 0))
             box = (ln.box[0] / f + ox, ln.box[1] / f + oy, ln.box[2] / f + ox, ln.box[3] / f + oy)
-            found = blade_direction(frame, seg, box, h / f)
+            found = blade_direction(frame, seg, box, h / f, min_point)
         else:
-            found = blade_direction(crop, seg, ln.box, h)
+            found = blade_direction(crop, seg, ln.box, h, min_point)
         if found is None:
             return None
         angle, conf = found

@@ -763,10 +763,10 @@ def _end_taper(heights: np.ndarray, start: int, step: int, full: float,
 
 
 def blade_direction(crop: np.ndarray, seg: Segmentation, box: tuple[float, float, float, float],
-                    line_height: float) -> tuple[float, float] | None:
+                    line_height: float, min_point: float = 0.35) -> tuple[float, float] | None:
     """(image angle, confidence) of a finger-post blade: a panel hardly taller than its
-    line of text whose one end is pointed (it narrows over a length of a quarter of its
-    height or more) while the other is cut square. The pointed end is the direction
+    line of text whose one end is pointed (it narrows over `min_point` of its height or
+    more) while the other is cut square. The pointed end is the direction
     (LEFT or RIGHT as seen). None for rectangular panels, rounded plaques and when the
     panel's colour cannot be told from its surroundings."""
     import cv2
@@ -824,7 +824,7 @@ def blade_direction(crop: np.ndarray, seg: Segmentation, box: tuple[float, float
     left = _end_taper(heights, cx, -1, full, centres)
     if right is None or left is None:
         return None
-    pointed = [(t >= 0.35 * full and not edge) for t, edge in (left, right)]
+    pointed = [(t >= min_point * full and not edge) for t, edge in (left, right)]
     # a cut end drops to nothing within one or two columns (one of them anti-aliased)
     square = [(t <= max(0.12 * full, 2.0) and not edge) for t, edge in (left, right)]
     if pointed[1] and (square[0] or left[1]) and not pointed[0]:
