@@ -401,3 +401,136 @@ def test_small_blade_with_an_ocr_box_taller_than_it():
         found = blade_direction(img, segment(img, [_box(*box, "BORDEAUX")]), box, 11.5)
         got = None if found is None else found[0]
         assert got == want, (poly, found)
+
+
+def test_a_header_arrow_above_a_rule_serves_the_names_below():
+    """A directory set as "header arrow, rule, names": each name takes the header over its
+    section (also when the next section's rule is not seen: the arrow below a name is the
+    next header, not its own); a name with an arrow in its row keeps its own."""
+    import cv2
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    fg = (255, 255, 255)
+    img = np.full((520, 420, 3), (110, 50, 10), np.uint8)
+    for angle, cy in ((math.pi, 35), (0.0, 285)):  # LEFT header, RIGHT header
+        fill = np.round(arrow_polygon((60, cy), 60, angle, "standard")).astype(np.int32)
+        cv2.fillPoly(img, [fill], fg)
+    cv2.line(img, (10, 75), (410, 75), fg, 3)  # the rule under the first header only
+    pts = arrow_polygon((60, 470), 44, math.pi / 2, "standard")  # a row's own STRAIGHT arrow
+    cv2.fillPoly(img, [np.round(pts).astype(np.int32)], fg)
+    rows = [("Radiology", 100), ("Outpatients", 150), ("Pharmacy", 200), ("Cafeteria", 340), ("Chapel", 390),
+            ("Main Entrance", 455)]
+    texts = [_box(120, y, 360, y + 30, t) for t, y in rows]
+    for t in texts:
+        x0, y0, x1, y1 = (int(v) for v in t.bbox)
+        cv2.putText(img, t.text, (x0, y1 - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.8, fg, 2)
+    top = _top(OfflineParser(label_threshold=0).parse(img, texts, {}))
+    assert top == {"Radiology": "LEFT", "Outpatients": "LEFT", "Pharmacy": "LEFT", "Cafeteria": "RIGHT",
+                   "Chapel": "RIGHT", "Main Entrance": "STRAIGHT"}
+
+
+def test_blade_whose_ocr_box_reaches_into_its_point():
+    """Rendered finger-posts at 1280x720 (6 of 70 blades read LOCATIONAL or wrong): the
+    OCR box is taller than the blade and starts inside its point; the point still counts
+    from where the blade's paint narrows, and a rectangular plaque under the same box has none."""
+    import cv2
+    from signloc_plugins.parsers.offline.arrows import blade_direction, segment
+
+    for poly, want in (([(458, 209), (482, 188), (695, 188), (695, 230), (482, 230)], math.pi),
+                       ([(300, 188), (513, 188), (537, 209), (513, 230), (300, 230)], 0.0),
+                       ([(300, 188), (537, 188), (537, 230), (300, 230)], None)):
+        img = np.full((420, 900, 3), (80, 85, 140), np.uint8)
+        cv2.fillPoly(img, [np.array(poly, np.int32)], (215, 215, 215), cv2.LINE_AA)
+        cv2.rectangle(img, (666, 72), (678, 419), (70, 70, 70), -1)  # the pole behind
+        cv2.fillPoly(img, [np.array(poly, np.int32)], (215, 215, 215), cv2.LINE_AA)
+        x0 = poly[0][0] + 15 if want == math.pi else poly[0][0] + 8
+        cv2.putText(img, "Gare SNCF", (x0 + 8, 220), cv2.FONT_HERSHEY_SIMPLEX, 0.9, (40, 40, 40), 2)
+        box = (float(x0), 184.0, float(x0 + 227), 236.0)  # 52 px, the blade 42 px
+        found = blade_direction(img, segment(img, [_box(*box, "Gare SNCF")]), box, 52.0)
+        if want is None:
+            assert found is None, found
+        else:
+            assert found is not None and abs(math.remainder(found[0] - want, 2 * math.pi)) < 1e-6, found
+
+
+def test_a_vertical_rule_keeps_two_columns_apart():
+    """A two-column sign ("← Gates A1-A10 | Baggage claim →", rendered): the OCR boxes of
+    the two columns follow one another on the row, but the rule between them (slanted a
+    little, as seen at an angle) makes them two destinations; a "|" set between words is
+    no rule, and without one the boxes stay one line."""
+    import cv2
+    from signloc_plugins.parsers.offline import OfflineParser, build_lines, ruled_apart
+
+    fg = (255, 255, 255)
+    texts = [_box(90, 40, 330, 80, "Gates A1-A10"), _box(380, 40, 600, 80, "Baggage claim")]
+
+    def sign(rule):
+        img = np.full((160, 720, 3), (110, 50, 10), np.uint8)
+        for t in texts:
+            x0, _, _, y1 = (int(v) for v in t.bbox)
+            cv2.putText(img, t.text, (x0 + 4, y1 - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.9, fg, 2)
+        if rule == "rule":
+            cv2.line(img, (353, 10), (357, 150), fg, 3, cv2.LINE_AA)
+        elif rule == "bar":
+            cv2.line(img, (355, 47), (355, 73), fg, 3)
+        for angle, cx in ((math.pi, 45), (0.0, 660)):
+            cv2.fillPoly(img, [np.round(arrow_polygon((cx, 60), 60, angle, "standard")).astype(np.int32)], fg)
+        return img
+
+    def rows(img):
+        return [raw for raw, _, _ in build_lines(texts, apart=lambda a, b: ruled_apart(img, a, b))]
+
+    assert rows(sign("rule")) == ["Gates A1-A10", "Baggage claim"]
+    assert rows(sign("bar")) == rows(sign(None)) == ["Gates A1-A10 Baggage claim"]
+    top = _top(OfflineParser(label_threshold=0).parse(sign("rule"), texts, {}))
+    assert top == {"Gates A1-A10": "LEFT", "Baggage claim": "RIGHT"}
+
+
+def test_two_names_on_one_line_with_arrows_pointing_away_are_two_cues():
+    """No rule between the columns: the line the boxes make has an arrow pointing away at
+    each end, so it is two destinations; a name in two boxes with one arrow stays one."""
+    import cv2
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    fg = (255, 255, 255)
+
+    def sign(texts, arrows):
+        img = np.full((160, 720, 3), (110, 50, 10), np.uint8)
+        for t in texts:
+            x0, _, _, y1 = (int(v) for v in t.bbox)
+            cv2.putText(img, t.text, (x0 + 4, y1 - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.9, fg, 2)
+        for angle, cx in arrows:
+            cv2.fillPoly(img, [np.round(arrow_polygon((cx, 60), 60, angle, "standard")).astype(np.int32)], fg)
+        return img
+
+    two = [_box(90, 40, 330, 80, "Gates A1-A10"), _box(380, 40, 600, 80, "Baggage claim")]
+    parser = OfflineParser(label_threshold=0)
+    assert _top(parser.parse(sign(two, ((math.pi, 45), (0.0, 660))), two, {})) == {
+        "Gates A1-A10": "LEFT", "Baggage claim": "RIGHT"}
+    one = [_box(90, 40, 300, 80, "Accident and"), _box(330, 40, 520, 80, "Emergency")]
+    assert _top(parser.parse(sign(one, ((0.0, 580),)), one, {})) == {"Accident and Emergency": "RIGHT"}
+
+
+def test_hiking_blade_with_several_destinations_and_times():
+    """A hiking finger-post blade (rendered, Swiss style) holds three destinations, each
+    with its walking time ("1 h 30" too): the blade's point serves every row, the times
+    are cut from the labels; the same rows on a rectangular panel stay a plaque's."""
+    import cv2
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    rows = [("Lac Blanc 1 h 30", 30), ("Refuge 45 min", 68), ("Chamonix 3 h", 106)]
+    texts = [_box(40, y, 330, y + 32, t) for t, y in rows]
+
+    def blade(poly):
+        img = np.full((200, 520, 3), (200, 160, 90), np.uint8)  # sky
+        cv2.fillPoly(img, [np.array(poly, np.int32)], (20, 200, 250), cv2.LINE_AA)
+        for t in texts:
+            x0, _, _, y1 = (int(v) for v in t.bbox)
+            cv2.putText(img, t.text, (x0 + 4, y1 - 7), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (20, 20, 20), 2)
+        return img
+
+    parser = OfflineParser(label_threshold=0)
+    pointed = blade([(20, 20), (412, 20), (460, 84), (412, 148), (20, 148)])  # a right-angled tip
+    assert _top(parser.parse(pointed, texts, {})) == {"Lac Blanc": "RIGHT", "Refuge": "RIGHT", "Chamonix": "RIGHT"}
+    square = blade([(20, 20), (460, 20), (460, 148), (20, 148)])
+    assert set(_top(parser.parse(square, texts, {})).values()) == {"LOCATIONAL"}

@@ -13,6 +13,9 @@ For one sign crop and the text lines spotted in it:
 4. association: each line takes the arrow nearest to its row (vertical gap first,
    horizontal distance as tie-break) not separated from it by a divider rule, so one
    arrow can serve a group of lines and a line's own arrow wins over its neighbours';
+   a directory's header arrow (a row of its own above a rule) serves the names below the
+   rule that have no arrow in their row; boxes set apart by a vertical rule, or a line
+   with an arrow pointing away at each end, are two lines (two columns);
    rows that continue one name (a two-row label) are joined: with a graph when together
    they match a place better, without one when they share their arrow and the lower row
    reads as a continuation ("du PALAIS-ROYAL", "401, 402, 403") or the sign is a plaque;
@@ -117,9 +120,39 @@ def _centre_line(b: TextBox) -> tuple[float, float, float, float]:
     return float(c[0]), float(c[1]), slope, float(h)
 
 
-def build_lines(texts: list[TextBox], max_gap: float = 1.5) -> list[tuple[str, tuple[float, float, float, float], list[TextBox]]]:
+def ruled_apart(crop: np.ndarray, a: TextBox, b: TextBox, reach: float = 0.05) -> bool:
+    """Whether a vertical rule stands between two text boxes of one row: a thin straight
+    stroke that crosses the row (the height both boxes share) and `reach` × its height
+    above and below: the divider of a two-column sign (a "|" or "/" set between words
+    stays within the letters' height, which OCR boxes exceed)."""
+    ax1, bx0 = int(np.ceil(a.bbox[2])), int(np.floor(b.bbox[0]))
+    y0, y1 = max(a.bbox[1], b.bbox[1]), min(a.bbox[3], b.bbox[3])
+    h = y1 - y0
+    ys, ye = int(max(0, y0 - reach * h)), int(min(crop.shape[0], y1 + reach * h))
+    if bx0 - ax1 < 3 or ye - ys < 4 or ys > y0 - 0.5 * reach * h or ye < y1 + 0.5 * reach * h:
+        return False  # no room between them, or no room around the row to tell
+    strip = crop[ys:ye, max(0, ax1):min(crop.shape[1], bx0)].astype(np.float32)
+    if strip.size == 0:
+        return False
+    d = np.linalg.norm(strip - np.median(strip.reshape(-1, 3), axis=0), axis=2)
+    ink = d > max(40.0, 0.5 * float(d.max()))
+    rows = ink.any(axis=1)
+    if rows.mean() < 0.9:
+        return False
+    # one thin stroke in each row, its rows in a straight line (a rule seen at an angle)
+    width = ink[rows].sum(axis=1)
+    cols = np.arange(ink.shape[1], dtype=float)
+    centre = (ink[rows] * cols).sum(axis=1) / width
+    y = np.flatnonzero(rows).astype(float)
+    fit = np.polyval(np.polyfit(y, centre, 1), y)
+    return bool(np.median(width) <= max(4.0, 0.3 * h) and np.std(centre - fit) <= 1.5)
+
+
+def build_lines(texts: list[TextBox], max_gap: float = 1.5, apart: Any = None,
+                ) -> list[tuple[str, tuple[float, float, float, float], list[TextBox]]]:
     """Join text boxes that continue one another on the same row (the next box starts
-    where the previous ends, at most `max_gap` heights later, on its slanted centre line)."""
+    where the previous ends, at most `max_gap` heights later, on its slanted centre line),
+    unless `apart(previous, next)` says they are set apart (`ruled_apart`)."""
     boxes = sorted(texts, key=lambda b: b.bbox[0])
     lines: list[list[TextBox]] = []
     for b in boxes:
@@ -133,7 +166,7 @@ def build_lines(texts: list[TextBox], max_gap: float = 1.5) -> list[tuple[str, t
             h = max(bh, lh)
             on_row = abs(by - (ly + ls * (bx - lx))) < 0.5 * min(bh, lh)
             follows = -0.8 * h < x0 - lx1 < max_gap * h
-            if on_row and follows and 0.55 < bh / max(lh, 1e-6) < 1.8:
+            if on_row and follows and 0.55 < bh / max(lh, 1e-6) < 1.8 and not (apart and apart(last, b)):
                 line.append(b)
                 placed = True
                 break
@@ -259,7 +292,7 @@ class OfflineParser:
     def parse(self, crop: np.ndarray, texts: list[TextBox], context: dict[str, Any]) -> list[Cue]:
         """Cues of one sign (crop BGR, text boxes in crop coordinates)."""
         index = self._labels(context or {})
-        lines = self._read_lines(texts, index)
+        lines = self._read_lines(texts, index, crop)
         if not lines:
             return []
         th = text_height(texts)
@@ -281,6 +314,7 @@ class OfflineParser:
                 ln.members = scaled(ln.members)
         seg = segment(crop, texts)
         arrows = merge_arrows(find_arrows(crop, texts, seg=seg), text_arrows(texts))
+        lines = self._split_outward(lines, arrows, index)
         dividers = find_dividers(seg, texts) if arrows else []
         panels = PanelColours(crop, seg) if arrows else None
         own: dict[int, list[Arrow]] = {}
@@ -298,6 +332,8 @@ class OfflineParser:
                 if blade is not None and (ln.arrow is None or blade.confidence > ln.arrow.confidence):
                     ln.arrow, ln.gap = blade, 0.0
                     arrows = [*arrows, blade]
+        arrows += self._stacked_blades(lines, crop, seg, context or {}, f)
+        self._take_headers(lines, own, dividers)
         lines = self._attach_distances(lines)
         if index is None:
             # numbers and notices may still be the second row of a name ("Hall" / "C2")
@@ -312,8 +348,120 @@ class OfflineParser:
             cues.append(Cue(label=ln.label, directions={k: round(v / total, 4) for k, v in dist.items()}, raw=ln.raw))
         return cues
 
+    def _split_outward(self, lines: list[_Text], arrows: list[Arrow], index: LabelIndex | None) -> list[_Text]:
+        """Two destinations the OCR boxes set on one line, each with its arrow on its outer
+        side ("← Gates A  Baggage claim →"): an arrow pointing away at each end of a line of
+        two or more boxes splits it at its widest gap between boxes."""
+        out = []
+        for ln in lines:
+            parts = self._outward_parts(ln, arrows)
+            if parts is None:
+                out.append(ln)
+                continue
+            out.extend(p for members in parts for p in self._read_lines(members, index))
+        return out
+
     @staticmethod
-    def _blade(ln: _Text, crop: np.ndarray, seg: Any, context: dict[str, Any], f: float) -> Arrow | None:
+    def _outward_parts(ln: _Text, arrows: list[Arrow]) -> list[list[TextBox]] | None:
+        if len(ln.members) < 2 or ln.distance or ln.here:
+            return None
+        geo = _Line(ln.members)
+        h = 2.0 * geo.half_height
+
+        def at_end(a: Arrow, left: bool) -> bool:
+            acx, acy = a.center
+            in_row = abs(acy - geo.y_at(acx)) <= geo.half_height
+            side = geo.x0 - 3 * h <= a.box[2] <= geo.x0 + 0.2 * h if left else geo.x1 - 0.2 * h <= a.box[0] <= geo.x1 + 3 * h
+            away = math.sin(a.relative_angle) > 0.5 if left else math.sin(a.relative_angle) < -0.5  # LEFT is +pi/2
+            return in_row and side and away
+
+        if not (any(at_end(a, True) for a in arrows) and any(at_end(a, False) for a in arrows)):
+            return None
+        members = sorted(ln.members, key=lambda b: b.bbox[0])
+        gaps = [members[i + 1].bbox[0] - members[i].bbox[2] for i in range(len(members) - 1)]
+        k = int(np.argmax(gaps))
+        if gaps[k] < 0.5 * h:
+            return None  # letters of one name, not two names apart
+        return [members[:k + 1], members[k + 1:]]
+
+    @staticmethod
+    def _take_headers(lines: list[_Text], own: dict[int, list[Arrow]],
+                      dividers: list[tuple[float, float]]) -> None:
+        """A directory's header: an arrow in a row of its own (no name beside it, at most a
+        floor mark: "‹ 1F") right above a rule serves the names listed below the rule that
+        have no arrow in their own row. Without the rule the layout says nothing of it, and
+        the nearest arrow stays (`_associate`)."""
+        if not dividers:
+            return
+        names = [ln for ln in lines if not ln.distance and not ln.here and not ln.notice
+                 and not_a_destination(ln.label) is None]
+
+        def rule_y(d: tuple[float, float], x: float) -> float:
+            return d[0] + d[1] * x
+
+        def beside(a: Arrow, y0: float, y1: float) -> bool:  # a name in the band [y0, y1]
+            return any(min(n.box[3], y1) - max(n.box[1], y0) > 0.3 * (y1 - y0) for n in names)
+
+        for ln in names:
+            geo = _Line(ln.members)
+            if ln.vertical is not None:
+                continue
+            if ln.arrow is not None and ln.arrow.center[1] < geo.y_at(ln.arrow.center[0]) + geo.half_height:
+                continue  # an arrow in its own row, or a nearer header above it
+            cx = (ln.box[0] + ln.box[2]) / 2
+            above = [d for d in dividers if rule_y(d, cx) < geo.y_at(cx)]
+            if not above:
+                continue
+            rule = max(above, key=lambda d: rule_y(d, cx))
+            upper = [d for d in above if rule_y(d, cx) < rule_y(rule, cx) - 1.0]
+            top = max((rule_y(d, cx) for d in upper), default=-math.inf)
+            heads = []
+            for a in own.get(id(ln), []):
+                acx, acy = a.center
+                if not top < acy < geo.y_at(acx) - geo.half_height or beside(a, a.box[1], a.box[3]):
+                    continue  # not above the name in its part of the sign, or a name's own arrow
+                below_rule = acy > rule_y(rule, acx)  # a nearer header whose rule is not seen
+                if not below_rule and (a.box[3] > rule_y(rule, acx) + 1.0 or any(
+                        a.box[3] < n.box[1] and n.box[3] < rule_y(rule, acx) for n in names)):
+                    continue  # across the rule, or names between it and the rule
+                heads.append(a)
+            if heads:
+                ln.arrow, ln.gap = max(heads, key=lambda a: a.box[3]), 1.0
+
+    def _stacked_blades(self, lines: list[_Text], crop: np.ndarray, seg: Any, context: dict[str, Any],
+                        f: float) -> list[Arrow]:
+        """A hiking finger-post's blade holds several destinations, one a row, each with its
+        walking time or distance ("Lac Blanc 1 h 30" over "Refuge 45 min"): rows stacked
+        close together with no arrow of their own, two or more of them with a time or a
+        distance (a plaque's rows have none), are tried as one blade, and its point serves
+        each of them."""
+        free = sorted((ln for ln in lines if ln.arrow is None and not ln.here and ln.vertical is None),
+                      key=lambda ln: ln.box[1])
+        stacks: list[list[_Text]] = []
+        for ln in free:
+            last = stacks[-1][-1] if stacks else None
+            h = ln.box[3] - ln.box[1]
+            if last is not None and 0 <= ln.box[1] - last.box[3] + 0.25 * h < h and min(
+                    ln.box[2], last.box[2]) - max(ln.box[0], last.box[0]) > 0:
+                stacks[-1].append(ln)
+            else:
+                stacks.append([ln])
+        found = []
+        for stack in (s for s in stacks if sum(bool(strip_measures(ln.raw)[1]) for ln in s) >= 2):
+            members = [b for ln in stack for b in ln.members]
+            x0, y0, x1, y1 = _box_union(members)
+            whole = _Text("", "", None, (x0, y0, x1, y1), members)
+            # a blade of several rows has a point short for its height (a right-angled tip)
+            blade = self._blade(whole, crop, seg, context, f, min_point=0.25)
+            if blade is not None:
+                for ln in stack:
+                    ln.arrow, ln.gap = blade, 0.0
+                found.append(blade)
+        return found
+
+    @staticmethod
+    def _blade(ln: _Text, crop: np.ndarray, seg: Any, context: dict[str, Any], f: float,
+               min_point: float = 0.35) -> Arrow | None:
         """The line's finger-post blade as an arrow (`signloc_plugins.parsers.offline.arrows.blade_direction`),
         looked for in the whole frame when the pipeline gives it (a sign region's crop often
         cuts the blade's ends off)."""
@@ -322,9 +470,9 @@ class OfflineParser:
         if isinstance(frame, np.ndarray) and frame.ndim == 3:
             ox, oy = context.get("crop_origin", (0, 0))
             box = (ln.box[0] / f + ox, ln.box[1] / f + oy, ln.box[2] / f + ox, ln.box[3] / f + oy)
-            found = blade_direction(frame, seg, box, h / f)
+            found = blade_direction(frame, seg, box, h / f, min_point)
         else:
-            found = blade_direction(crop, seg, ln.box, h)
+            found = blade_direction(crop, seg, ln.box, h, min_point)
         if found is None:
             return None
         angle, conf = found
@@ -332,13 +480,15 @@ class OfflineParser:
         return Arrow((x0, y0, x1, y1), ((x0 + x1) / 2, (y0 + y1) / 2), angle,
                      float(math.remainder(angle - math.pi / 2, 2 * math.pi)), conf)
 
-    def _read_lines(self, texts: list[TextBox], index: LabelIndex | None) -> list[_Text]:
-        """The sign's text lines that may be destinations, their labels cleaned."""
+    def _read_lines(self, texts: list[TextBox], index: LabelIndex | None, crop: np.ndarray | None = None) -> list[_Text]:
+        """The sign's text lines that may be destinations, their labels cleaned; boxes
+        with a vertical rule between them are two lines (`ruled_apart`)."""
+        apart = (lambda a, b: ruled_apart(crop, a, b)) if crop is not None and crop.ndim == 3 else None
         lines: list[_Text] = []
         foreign: list[_Text] = []
         distances: list[_Text] = []
         # single characters count here ("COM" + "3"); arrow glyphs read as symbols do not
-        for raw, box, members in build_lines([b for b in texts if is_word(b, min_alnum=1)]):
+        for raw, box, members in build_lines([b for b in texts if is_word(b, min_alnum=1)], apart=apart):
             text = latin_part(raw)
             if is_here_marker(text):
                 continue
