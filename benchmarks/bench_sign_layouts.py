@@ -8,13 +8,14 @@ hiking blades with several destinations and times, circled arrows, grouped arrow
 two-row names, pictograms. Each case is scored like the real photos (`score_image`); the
 report lists every case that is not read exactly. 1280×720 frames.
 
-Run: ``python -m benchmarks.bench_sign_layouts [--out DIR]`` (about 45 s on one core;
+Run: ``python -m benchmarks --only sign_layouts`` (or ``python -m benchmarks.bench_sign_layouts [--out DIR]`` to keep the frames) (about 45 s on one core;
 ``--out`` keeps the frames).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -183,14 +184,17 @@ def run(out: Path | None = None) -> dict[str, Any]:
     return {"evaluation": ev, "imperfect": ev.details()}
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=None, help="keep the rendered frames here")
-    res = run(ap.parse_args().out)
+def main(out_dir: str | os.PathLike[str] | None = None, keep: Path | None = None) -> dict[str, Any]:
+    """Run the benchmark (``python -m benchmarks --only sign_layouts``), print the table and
+    the cases not read exactly, return the figures; `keep`: write the rendered frames there."""
+    res = run(keep)
     print(res["evaluation"].table("offline (sign layouts)"))
     for line in res["imperfect"]:
         print(line)
+    return {**res["evaluation"].summary(), "imperfect": res["imperfect"]}
 
 
 if __name__ == "__main__":
-    main()
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=None, help="keep the rendered frames here")
+    main(keep=ap.parse_args().out)
