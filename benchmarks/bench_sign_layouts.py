@@ -8,8 +8,8 @@ hiking blades with several destinations and times, circled arrows, grouped arrow
 two-row names, pictograms. Each case is scored like the real photos (`score_image`); the
 report lists every case that is not read exactly. 1280×720 frames.
 
-Run: ``python -m benchmarks --only sign_layouts`` (or ``python -m benchmarks.bench_sign_layouts [--out DIR]`` to keep the frames) (about 45 s on one core;
-``--out`` keeps the frames).
+Run with ``python -m benchmarks --only sign_layouts`` (about 45 s on one core), or
+``python -m benchmarks.bench_sign_layouts [--out DIR]`` to keep the rendered frames in DIR.
 """
 
 from __future__ import annotations
