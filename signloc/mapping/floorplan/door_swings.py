@@ -1,0 +1,219 @@
+"""Doors from their swing symbol: a leaf drawn from the hinge and a quarter-circle arc
+from the leaf's tip to the far jamb (the commonest door symbol of architectural plans).
+
+The symbol gives a door's position even where the wall shows no gap (thin CAD walls, a
+gap closed by downscaling). Candidates come from the leaves: straight axis-aligned runs of
+ink as long as a door is wide (`radius_m`); each end of a run is tried as the leaf's tip,
+and the arc from it around the hinge to either side is scored on the ink. A swing is kept
+when its arc is drawn, the quarter disc it sweeps is clear, the circle does not go on past
+the tip or the jamb (a round table, a stair turn or a curved wall does) and a wall runs on
+behind the hinge. Two swings whose jambs meet are one double door. Coordinates are
+working pixels: x = column, y = row.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class DoorSwing:
+    """One door found from its swing (working pixels, x/y)."""
+
+    a: tuple[float, float]  # one end of the opening (a hinge)
+    b: tuple[float, float]  # the other end (the far jamb, or the other leaf's hinge)
+    side: tuple[float, float]  # unit vector from the wall into the space the door swings into
+    radius_px: float  # leaf length (for a double door: the longer one)
+    double: bool = False
+
+    @property
+    def centre(self) -> tuple[float, float]:
+        return (0.5 * (self.a[0] + self.b[0]), 0.5 * (self.a[1] + self.b[1]))
+
+    @property
+    def width_px(self) -> float:
+        return float(np.hypot(self.b[0] - self.a[0], self.b[1] - self.a[1]))
+
+
+@dataclass(frozen=True)
+class SwingRules:
+    """What a swing must show (shares of samples on ink, dilated by a pixel)."""
+
+    arc_min: float = 0.8  # of the arc (10°–80° of the quarter)
+    clear_max: float = 0.12  # of the swept quarter disc's inside
+    ring_max: float = 0.3  # of a ring just outside the arc
+    beyond_max: float = 0.5  # of the circle's continuation past the tip or the jamb
+    wall_min: float = 0.7  # of the wall line behind the hinge or past the jamb
+    wall_m: float = 0.5  # the length of that line (metres)
+
+
+def _runs(mask: np.ndarray, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertical runs of `mask` with length in [lo, hi]: (column, first row, last row)."""
+    m = np.zeros((mask.shape[0] + 2, mask.shape[1]), np.int8)
+    m[1:-1] = mask
+    d = np.diff(m, axis=0)
+    sr, sc = np.nonzero(d.T == 1)  # transposed: sorted by column, then row
+    er, ec = np.nonzero(d.T == -1)
+    length = ec - sc
+    keep = (length >= lo) & (length <= hi)
+    return sr[keep], sc[keep], ec[keep] - 1
+
+
+def _candidates(ink: np.ndarray, r_lo: int, r_hi: int, extra: int) -> np.ndarray:
+    """Leaf tips with their direction to the hinge: rows of (tip x, tip y, dx, dy)."""
+    out = []
+    for transpose in (False, True):
+        m = ink.T if transpose else ink
+        col, top, bot = _runs(m, r_lo - 1, r_hi + extra)
+        for tip, d in ((top, 1), (bot, -1)):
+            xy = np.c_[col, tip] if not transpose else np.c_[tip, col]
+            dd = np.array([0, d] if not transpose else [d, 0])
+            out.append(np.c_[xy, np.broadcast_to(dd, xy.shape)])
+    return np.concatenate(out).astype(np.float64) if out else np.zeros((0, 4))
+
+
+def _share(inkd: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Share of sample points on ink: pts (..., n, 2) x/y → (...)."""
+    h, w = inkd.shape
+    x = np.rint(pts[..., 0]).astype(np.int64)
+    y = np.rint(pts[..., 1]).astype(np.int64)
+    ok = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+    v = inkd[np.clip(y, 0, h - 1), np.clip(x, 0, w - 1)] & ok
+    return v.mean(axis=-1)
+
+
+def _arc(h: np.ndarray, r: np.ndarray, d: np.ndarray, s: np.ndarray, deg: np.ndarray,
+         frac: float = 1.0) -> np.ndarray:
+    """Points H + frac·r·(−d cos θ + s sin θ) for θ in `deg`: (n, len(deg), 2)."""
+    t = np.radians(deg)[None, :, None]
+    rr = (frac * r)[:, None, None]
+    return h[:, None, :] + rr * (-d[:, None, :] * np.cos(t) + s[:, None, :] * np.sin(t))
+
+
+def find_door_swings(ink: np.ndarray, px_per_m: float, radius_m: tuple[float, float] = (0.6, 1.2),
+                     wall_max_m: float = 0.6, rules: SwingRules | None = None) -> list[DoorSwing]:
+    """The door swings drawn in `ink` (bool, working pixels at `px_per_m`), with leaves
+    `radius_m` long, in the plan's axes; double doors as one. See the module docstring."""
+    import cv2
+
+    rules = rules or SwingRules()
+    r_lo = max(4, int(np.floor(radius_m[0] * px_per_m)))
+    r_hi = max(r_lo, int(np.ceil(radius_m[1] * px_per_m)))
+    inkd = cv2.dilate(ink.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    # a leaf run may go on through the wall at its hinge
+    cand = _candidates(ink, r_lo, r_hi, int(np.ceil(wall_max_m * px_per_m)))
+    if len(cand) == 0:
+        return []
+    tip, d = cand[:, :2], cand[:, 2:]
+    found = []
+    for r in range(r_lo, r_hi + 1):
+        for sign in (1.0, -1.0):
+            s = sign * d[:, ::-1]  # across the leaf: the jamb's side
+            keep = _swing_ok(inkd, tip, d, s, float(r), px_per_m, rules)
+            for i in np.flatnonzero(keep):
+                h = tip[i] + r * d[i]
+                found.append((h, h + r * s[i], tip[i], float(r), float(keep[i])))
+    return _pair_doubles(_best_per_place(found), px_per_m)
+
+
+def _wall_share(inkd: np.ndarray, h: np.ndarray, s: np.ndarray, d: np.ndarray,
+                length_px: float, offsets: tuple[float, ...] = (-4.0, -2.0, 0.0, 2.0, 4.0)
+                ) -> np.ndarray:
+    """Share of ink on the line from `h` away from the opening (−`s`), `length_px` long,
+    at the best of `offsets` across it (a hinge sits on a wall face, not its middle)."""
+    back = np.linspace(2.0, max(3.0, length_px), 8)
+    best = np.zeros(len(h))
+    for off in offsets:
+        line = h[:, None, :] - s[:, None, :] * back[None, :, None] + d[:, None, :] * off
+        best = np.maximum(best, _share(inkd, line))
+    return best
+
+
+def _swing_ok(inkd: np.ndarray, tip: np.ndarray, d: np.ndarray, s: np.ndarray, r: float,
+              px_per_m: float, rules: SwingRules) -> np.ndarray:
+    """Which candidates (tip, direction d to the hinge, jamb side s) at radius `r` are
+    swings: their arc score where they are, 0 elsewhere."""
+    n = len(tip)
+    rr = np.full(n, r)
+    h = tip + r * d
+    leaf = h[:, None, :] - d[:, None, :] * np.linspace(0.1, 0.9, 6)[None, :, None] * r
+    score = np.zeros(n)
+    ok = _share(inkd, leaf) >= 0.8
+    step = max(3.0, 90.0 / max(4.0, r))  # about a pixel apart along the arc
+    arc_deg = np.arange(10.0, 80.01, step)
+    idx = np.flatnonzero(ok)
+    arc = _share(inkd, _arc(h[idx], rr[idx], d[idx], s[idx], arc_deg))
+    good = arc >= rules.arc_min
+    idx, arc = idx[good], arc[good]
+    if len(idx) == 0:
+        return score
+    inner = np.concatenate([_arc(h[idx], rr[idx], d[idx], s[idx], np.arange(20.0, 71.0, 10.0), f)
+                            for f in (0.35, 0.55, 0.75)], axis=1)
+    # a drawn arc is a thin stroke: the ring just outside it is clear too (a box of
+    # furniture lines near the wall is no arc)
+    outer = _arc(h[idx], rr[idx], d[idx], s[idx], np.arange(20.0, 71.0, 5.0),
+                 1.0 + max(3.5, 0.2 * r) / r)
+    clear = (_share(inkd, inner) <= rules.clear_max) & (_share(inkd, outer) <= rules.ring_max)
+    beyond_deg_tip = np.arange(-45.0, -19.9, step)
+    beyond_deg_jamb = np.arange(125.0, 150.1, step)
+    past_tip = _share(inkd, _arc(h[idx], rr[idx], d[idx], s[idx], beyond_deg_tip))
+    past_jamb = _share(inkd, _arc(h[idx], rr[idx], d[idx], s[idx], beyond_deg_jamb))
+    not_circle = (past_tip <= rules.beyond_max) & (past_jamb <= rules.beyond_max)
+    # the wall the door sits in goes on behind the hinge or past the jamb (one of the two:
+    # a hinge by a wall corner, a double door's middle): a leaf read as the wall does not
+    wall = np.maximum(_wall_share(inkd, h[idx], s[idx], d[idx], rules.wall_m * px_per_m),
+                      _wall_share(inkd, h[idx] + r * s[idx], -s[idx], d[idx],
+                                  rules.wall_m * px_per_m))
+    keep = clear & not_circle & (wall >= rules.wall_min)
+    score[idx[keep]] = arc[keep] + wall[keep]
+    return score
+
+
+def _best_per_place(found: list, min_sep: float = 0.5) -> list:
+    """One swing per arc, the best-scored: of those with hinges and jambs within `min_sep`
+    of a radius (one arc read at several radii, a thick arc), and of an arc read both ways
+    round (its leaf taken for the wall: tip and jamb swapped), and of openings whose
+    centres are within 0.7 of a radius."""
+    found.sort(key=lambda f: -f[4])
+    kept: list = []
+    for f in found:
+        h, j, tip, r, _ = f
+        sep = min_sep * r
+        if any(np.hypot(*(h - k[0])) < sep and (
+                np.hypot(*(j - k[1])) < sep or (np.hypot(*(j - k[2])) < sep
+                                                 and np.hypot(*(tip - k[1])) < sep))
+               or np.hypot(*(0.5 * (h + j) - 0.5 * (k[0] + k[1]))) < 0.7 * min(r, k[3])
+               for k in kept):
+            continue
+        kept.append(f)
+    return kept
+
+
+def _pair_doubles(kept: list, px_per_m: float, tol_m: float = 0.25) -> list[DoorSwing]:
+    """Two swings into the same side whose jambs meet, hinges apart along one line: a
+    double door, its opening from hinge to hinge."""
+    used = [False] * len(kept)
+    out: list[DoorSwing] = []
+    sides = [(f[2] - f[0]) / f[3] for f in kept]
+    for i, (h, j, _, r, _) in enumerate(kept):
+        side = sides[i]
+        if used[i]:
+            continue
+        for k in range(i + 1, len(kept)):
+            h2, j2, _, r2, _ = kept[k]
+            side2 = sides[k]
+            if (not used[k] and np.hypot(*(j - j2)) <= tol_m * px_per_m
+                    and float(np.dot(side, side2)) > 0.9):
+                used[i] = used[k] = True
+                out.append(DoorSwing(_xy(h), _xy(h2), _xy(side), max(r, r2), double=True))
+                break
+        if not used[i]:
+            used[i] = True
+            out.append(DoorSwing(_xy(h), _xy(j), _xy(side), r))
+    return out
+
+
+def _xy(v: np.ndarray) -> tuple[float, float]:
+    return (float(v[0]), float(v[1]))
