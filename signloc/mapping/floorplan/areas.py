@@ -45,6 +45,10 @@ class Segmentation:
     areas: dict[int, Area]
     footprint: np.ndarray  # bool: the building's outline, filled
     contacts: list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] | None = None  # gap_contacts
+    # doors between two rooms found from their swings where no gap shows them
+    # (`add_swing_contacts`): gap_contacts items that `room_gap_contacts` adds
+    swing_contacts: list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] = field(
+        default_factory=list)
 
 
 def _cv_morph(mask: np.ndarray, op: str, radius_px: float) -> np.ndarray:
@@ -579,7 +583,27 @@ def room_gap_contacts(seg: Segmentation, px_per_m: float, reach_px: float = 2.5,
             continue
         parts = _split_at_necks(seg, rr, cc, r, reach_px)
         out.extend(parts if len(parts) >= 2 else [(touched, (rr, cc))])
-    return out
+    return out + seg.swing_contacts
+
+
+def add_swing_contacts(seg: Segmentation,
+                       contacts: list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]],
+                       px_per_m: float, merge_m: float = 2.0) -> int:
+    """Keep the room–room openings found from door swings (`contacts`: two labels and
+    the opening's pixels) that no gap between the same two rooms, nor one kept before,
+    has within `merge_m` (a door seen both ways is one door). Returns how many."""
+    merge_px = merge_m * px_per_m
+    known = [(frozenset(int(t) for t in touched), float(cc.mean()), float(rr.mean()))
+             for touched, (rr, cc) in room_gap_contacts(seg, px_per_m)]
+    n = 0
+    for touched, (rr, cc) in contacts:
+        pair, x, y = frozenset(int(t) for t in touched), float(cc.mean()), float(rr.mean())
+        if any(pair <= k and np.hypot(x - kx, y - ky) < merge_px for k, kx, ky in known):
+            continue
+        seg.swing_contacts.append((touched, (rr, cc)))
+        known.append((pair, x, y))
+        n += 1
+    return n
 
 
 def _split_at_necks(seg: Segmentation, rr: np.ndarray, cc: np.ndarray, r: float,

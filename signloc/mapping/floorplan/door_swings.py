@@ -217,3 +217,46 @@ def _pair_doubles(kept: list, px_per_m: float, tol_m: float = 0.25) -> list[Door
 
 def _xy(v: np.ndarray) -> tuple[float, float]:
     return (float(v[0]), float(v[1]))
+
+
+def spaces_of(labels: np.ndarray, sw: DoorSwing, reach_px: float) -> tuple[int, int]:
+    """The area labels on the two sides of a swing's opening: (the side it swings into,
+    the other), each the first labelled pixel met walking from the opening's centre
+    across the wall, up to `reach_px` (0: none within reach)."""
+    c, n = np.asarray(sw.centre), np.asarray(sw.side)
+    t = np.arange(0.0, reach_px + 1.0, 1.0)
+    out = []
+    for sign in (1.0, -1.0):
+        pts = c[None, :] + sign * t[:, None] * n[None, :]
+        x = np.clip(np.rint(pts[:, 0]).astype(int), 0, labels.shape[1] - 1)
+        y = np.clip(np.rint(pts[:, 1]).astype(int), 0, labels.shape[0] - 1)
+        hit = labels[y, x]
+        hit = hit[hit > 0]
+        out.append(int(hit[0]) if len(hit) else 0)
+    return out[0], out[1]
+
+
+def chord_pixels(sw: DoorSwing) -> tuple[np.ndarray, np.ndarray]:
+    """The pixels (rows, cols) of the opening, hinge to jamb."""
+    n = max(2, int(np.ceil(sw.width_px)) + 1)
+    t = np.linspace(0.0, 1.0, n)
+    x = np.rint(sw.a[0] + t * (sw.b[0] - sw.a[0])).astype(int)
+    y = np.rint(sw.a[1] + t * (sw.b[1] - sw.a[1])).astype(int)
+    return y, x
+
+
+def seal_mask(shape: tuple[int, ...], swings: list[DoorSwing], extend_px: float = 1.5
+              ) -> np.ndarray:
+    """The openings of `swings` drawn as lines (2 px wide, `extend_px` longer at each end
+    to meet the jambs): a barrier that parts the spaces a door joins, as a closed door
+    would (an open swing leaves the opening to the sealing radius, which wide rooms and
+    corridors leak through)."""
+    import cv2
+
+    m = np.zeros(shape[:2], np.uint8)
+    for sw in swings:
+        a, b = np.asarray(sw.a), np.asarray(sw.b)
+        u = (b - a) / max(sw.width_px, 1e-9)
+        p, q = np.rint(a - extend_px * u).astype(int), np.rint(b + extend_px * u).astype(int)
+        cv2.line(m, (int(p[0]), int(p[1])), (int(q[0]), int(q[1])), 1, 2)
+    return m.astype(bool)

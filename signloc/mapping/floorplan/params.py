@@ -6,7 +6,15 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+)
 
 from signloc.errors import SignlocError
 
@@ -86,7 +94,9 @@ class FloorplanParams(BaseModel):
     CAD sheets it also fills furniture channels and cuts corridors: false by default;
     "auto" = when the plan is downscaled more than 2×).
     Symbols: ``stairs`` (detect hatching), ``lifts`` (detect the crossed-box symbol),
-    ``stair_min_lines``. ``assume_doors``: which rooms without a drawn opening that share a
+    ``stair_min_lines``, ``door_swings`` (find doors from their swing symbol — a leaf and
+    a quarter-circle arc — also where the wall shows no gap), ``door_swing_min_m`` /
+    ``door_swing_max_m`` (the leaf lengths looked for, 0.3–2 m; min ≤ max). ``assume_doors``: which rooms without a drawn opening that share a
     wall with a corridor get an assumed door: ``"labelled"`` (default: named rooms,
     stairs and lifts; when no text was read at all, every room), ``"all"`` or ``"none"`` —
     an unnamed closed box is more often a shaft or a void than a room with an undrawn door.
@@ -138,6 +148,18 @@ class FloorplanParams(BaseModel):
     # centre lines (issue 9, graph side): skeleton junctions closer than their half-width
     # are merged, but never farther apart than this (in a hall: no star of long edges)
     merge_max_m: Positive = 2.0
+    # doors from their swing symbol (leaf + quarter arc), leaves this long (metres)
+    door_swings: bool = True
+    door_swing_min_m: Annotated[float, Field(strict=True, ge=0.3, le=2.0)] = 0.6
+    door_swing_max_m: Annotated[float, Field(strict=True, ge=0.3, le=2.0)] = 1.2
+
+    @field_validator("door_swing_max_m")
+    @classmethod
+    def _swing_range(cls, v: float, info: ValidationInfo) -> float:
+        lo = info.data.get("door_swing_min_m")
+        if lo is not None and v < lo:
+            raise ValueError(f"must be at least door_swing_min_m ({lo:g}), got {v:g}")
+        return v
 
     @classmethod
     def from_dict(cls, params: dict[str, Any] | None) -> FloorplanParams:

@@ -13,7 +13,7 @@ import logging
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import networkx as nx
@@ -29,6 +29,7 @@ from signloc.mapping.floorplan import portals as P
 from signloc.mapping.floorplan import preprocess as pre
 from signloc.mapping.floorplan import walls as W
 from signloc.mapping.floorplan.assemble import FloorPieces, build_graph
+from signloc.mapping.floorplan.door_swings import DoorSwing, find_door_swings, seal_mask
 from signloc.mapping.floorplan.graph_build import Frame
 from signloc.mapping.floorplan.params import FloorplanParams
 from signloc.mapping.floorplan.skeleton import centreline_graph, wall_obstacles
@@ -89,6 +90,7 @@ class Areas:
     footprint: np.ndarray
     traversable: np.ndarray
     lifts: list[L.LiftBox]
+    swings: list[DoorSwing] = field(default_factory=list)  # doors by their swing symbol
 
 
 class _Clock:
@@ -195,20 +197,24 @@ def _room_fill(raster: pre.Raster, walkable: np.ndarray | None, lines: np.ndarra
 
 def find_areas(raster: pre.Raster, walkable: np.ndarray | None, lines: np.ndarray,
                walls: np.ndarray, p: FloorplanParams) -> Areas:
-    """Footprint → enclosed areas (classified) → the traversable mask."""
+    """Door swings → footprint → enclosed areas (classified; the swings' openings part
+    them as closed doors would) → the traversable mask."""
     q = raster.px_per_m
+    swings = (find_door_swings(lines, q, (p.door_swing_min_m, p.door_swing_max_m),
+                               p.wall_max_thickness_m) if p.door_swings else [])
     room_fill = _room_fill(raster, walkable, lines, walls)
     footprint = A.footprint_mask(
         walls | room_fill if room_fill is not None else walls, walkable, q,
         max(2.0, p.door_width_m), p.outside_gap_m, p.crop_span_m,
         None if p.footprint_px is None else np.asarray(p.footprint_px, np.float64) * raster.scale)
-    seg = A.segment(walls, footprint, walkable, q, p.door_width_m, p.min_area_m2, p.hole_fill_m2,
+    seg = A.segment(walls | seal_mask(walls.shape, swings) if swings else walls, footprint,
+                    walkable, q, p.door_width_m, p.min_area_m2, p.hole_fill_m2,
                     room_fill, lines, None if walkable is None else pre.faint_strokes(raster.rgb, q))
     A.classify(seg, q)
     lifts = L.find_lift_boxes(raster.rgb, raster.ink, q) if p.lifts else []
     L.add_lift_areas(seg, lifts, q)  # crossed boxes in a corridor or a room: areas of their own
     return Areas(seg, footprint, A.traversable_mask(seg, max_gap_px=(2 * p.door_width_m * q) ** 2),
-                 lifts)
+                 lifts, swings)
 
 
 def _require_walkable(trav: np.ndarray, p: FloorplanParams, ppm: float, path: Path | None) -> None:
@@ -244,7 +250,8 @@ def centre_lines(trav: np.ndarray, q: float, p: FloorplanParams, ppm: float,
 def find_symbols(raster: pre.Raster, walk: W.Walkable, lines: np.ndarray, areas: Areas,
                  p: FloorplanParams) -> tuple[list[Polygon], list[Polygon], list[P.Door]]:
     """Stair flights by their hatching, textured stairs (a venue map's, drawn in the
-    walkable colour) and doors."""
+    walkable colour) and doors: from gaps in the walls and from door swings (a door
+    between two rooms that shows no gap goes into the segmentation's contacts)."""
     q = raster.px_per_m
     stairs: list[Polygon] = []
     textured: list[Polygon] = []
@@ -252,7 +259,10 @@ def find_symbols(raster: pre.Raster, walk: W.Walkable, lines: np.ndarray, areas:
         stairs = P.find_stairs(lines, q, p.stair_min_lines, allowed=areas.footprint)
         if walk.color is not None:
             textured = P.find_texture_stairs(P.mixed_walkable_mask(raster.rgb, walk.color), q)
-    return stairs, textured, P.find_doors(areas.seg, q, p.wall_max_thickness_m)
+    doors = P.find_doors(areas.seg, q, p.wall_max_thickness_m, swings=areas.swings)
+    A.add_swing_contacts(areas.seg, P.room_swing_contacts(areas.seg, areas.swings, q,
+                                                          p.wall_max_thickness_m), q)
+    return stairs, textured, doors
 
 
 def _add_meta(graph: NavGraph, scale: Scale, walk: W.Walkable, p: FloorplanParams,

@@ -19,6 +19,7 @@ from shapely.geometry import MultiPoint, Polygon
 from shapely.ops import nearest_points
 
 from signloc.mapping.floorplan.areas import Segmentation, traversable_lut
+from signloc.mapping.floorplan.door_swings import DoorSwing, chord_pixels, spaces_of
 
 
 @dataclass
@@ -30,9 +31,12 @@ class Door:
 
 
 def find_doors(seg: Segmentation, px_per_m: float, wall_max_thickness_m: float,
-               min_opening_m: float = 0.4, merge_m: float = 2.0) -> list[Door]:
+               min_opening_m: float = 0.4, merge_m: float = 2.0,
+               swings: list[DoorSwing] | None = None) -> list[Door]:
     """Doors: gap pixels within reach of both a room and a traversable area, one per
-    opening (pieces closer than `merge_m` merged); assumed doors for rooms without one."""
+    opening (pieces closer than `merge_m` merged); then the door `swings` between a room
+    and a traversable area that no gap door of the room has within `merge_m` (a door in a
+    wall that shows no gap); assumed doors for rooms without one."""
     import cv2
 
     trav = {i for i, a in seg.areas.items() if a.traversable}
@@ -71,8 +75,17 @@ def find_doors(seg: Segmentation, px_per_m: float, wall_max_thickness_m: float,
                 prev.append(xy)
                 doors.append(Door(room, -1, xy))
                 have.add(room)
-    # rooms that share a wall with a corridor but have no opening: an assumed door
-    reach = wall_max_thickness_m * px_per_m + 3.0
+    for d in swing_doors(seg, swings or [], px_per_m, wall_max_thickness_m, doors, merge_m):
+        doors.append(d)
+        have.add(d.room)
+    return doors + _assumed_doors(seg, trav, have, wall_max_thickness_m * px_per_m + 3.0)
+
+
+def _assumed_doors(seg: Segmentation, trav: set[int], have: set[int], reach: float
+                   ) -> list[Door]:
+    """Rooms that share a wall with a corridor (within `reach` pixels) but have no
+    opening: an assumed door at the nearest point."""
+    doors: list[Door] = []
     trav_polys = [(i, seg.areas[i].polygon) for i in trav]
     for i, a in seg.areas.items():
         if i in trav or i in have or not trav_polys:
@@ -90,6 +103,48 @@ def find_doors(seg: Segmentation, px_per_m: float, wall_max_thickness_m: float,
         xy = ((p_room.x + p_cor.x) / 2, (p_room.y + p_cor.y) / 2)
         doors.append(Door(i, j, xy, assumed=True))
     return doors
+
+
+def swing_doors(seg: Segmentation, swings: list[DoorSwing], px_per_m: float,
+                wall_max_thickness_m: float, known: list[Door], merge_m: float = 2.0
+                ) -> list[Door]:
+    """The door swings that join a room and a traversable area (the spaces on the two
+    sides of the opening), as doors of the room, but not where the room already has a
+    door (`known`, or a swing found before) within `merge_m`."""
+    out: list[Door] = []
+    near = merge_m * px_per_m
+    for sw, a, b in _swing_spaces(seg, swings, px_per_m, wall_max_thickness_m):
+        ta, tb = seg.areas[a].traversable, seg.areas[b].traversable
+        if ta == tb:
+            continue  # two rooms (`room_swing_contacts` has those) or two corridors
+        room, cor = (b, a) if ta else (a, b)
+        xy = sw.centre
+        if any(d.room == room and math.hypot(d.xy[0] - xy[0], d.xy[1] - xy[1]) < near
+               for d in known + out):
+            continue
+        out.append(Door(room, cor, xy))
+    return out
+
+
+def _swing_spaces(seg: Segmentation, swings: list[DoorSwing], px_per_m: float,
+                  wall_max_thickness_m: float) -> list[tuple[DoorSwing, int, int]]:
+    """Each swing with the two different areas on the sides of its opening."""
+    out = []
+    for sw in swings:
+        a, b = spaces_of(seg.labels, sw, wall_max_thickness_m * px_per_m + 0.5 * sw.radius_px)
+        if a and b and a != b and a in seg.areas and b in seg.areas:
+            out.append((sw, a, b))
+    return out
+
+
+def room_swing_contacts(seg: Segmentation, swings: list[DoorSwing], px_per_m: float,
+                        wall_max_thickness_m: float
+                        ) -> list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]]:
+    """The door swings between two rooms as `areas.gap_contacts` items: (the two labels,
+    the opening's pixels), for `areas.add_swing_contacts`."""
+    return [(np.array(sorted((a, b))), chord_pixels(sw))
+            for sw, a, b in _swing_spaces(seg, swings, px_per_m, wall_max_thickness_m)
+            if not seg.areas[a].traversable and not seg.areas[b].traversable]
 
 
 def find_stairs(lines: np.ndarray, px_per_m: float, min_lines: int = 4, window_m: float = 1.5,
