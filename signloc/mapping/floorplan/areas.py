@@ -224,7 +224,7 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
             px_per_m: float, door_width_m: float, min_area_m2: float,
             hole_fill_m2: float, room_fill: np.ndarray | None = None,
             strokes: np.ndarray | None = None, faint: np.ndarray | None = None,
-            min_fill_share: float = 0.5) -> Segmentation:
+            min_fill_share: float = 0.5, seals: np.ndarray | None = None) -> Segmentation:
     """Label the enclosed areas.
 
     Line plans: free space of the walls inside the footprint (which alone decides what is
@@ -235,8 +235,12 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
     walls: thin partitions between rooms, with their doors; `faint` strokes lighter than the
     ink threshold, but not the rims of strokes drawn on a room), kept where they are at least
     `min_area_m2` and mostly (`min_fill_share`) a room fill (`room_fill`: a white void or a
-    shadow is no room; a blurred or JPEG fill still is).
+    shadow is no room; a blurred or JPEG fill still is). `seals` (door openings found from
+    their swings) part areas as walls do, and are gaps between them, as open doors are.
     """
+    free_walls = walls
+    if seals is not None:
+        walls = walls | seals
     min_px = min_area_m2 * px_per_m ** 2
     labels = np.zeros(walls.shape, np.int32)
     next_id = 1
@@ -262,7 +266,7 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
     areas = _areas_from_labels(labels, px_per_m)
     if walkable is not None and _join_enclosed(labels, areas, walk_ids):
         areas = _areas_from_labels(labels, px_per_m)
-    gaps = ~walls & (labels == 0) & footprint
+    gaps = ~free_walls & (labels == 0) & footprint
     for i in walk_ids:
         if i in areas:
             areas[i].traversable = True

@@ -44,7 +44,8 @@ class SwingRules:
     arc_min: float = 0.8  # of the arc (10°–80° of the quarter)
     clear_max: float = 0.12  # of the swept quarter disc's inside
     ring_max: float = 0.3  # of a ring just outside the arc
-    beyond_max: float = 0.5  # of the circle's continuation past the tip or the jamb
+    beyond_max: float = 0.45  # of the circle's continuation past the tip and the jamb
+    beyond_one_max: float = 0.85  # of the one past the tip or the one past the jamb
     wall_min: float = 0.7  # of the wall line behind the hinge or past the jamb
     wall_m: float = 0.5  # the length of that line (metres)
 
@@ -111,7 +112,7 @@ def find_door_swings(ink: np.ndarray, px_per_m: float, radius_m: tuple[float, fl
     for r in range(r_lo, r_hi + 1):
         for sign in (1.0, -1.0):
             s = sign * d[:, ::-1]  # across the leaf: the jamb's side
-            keep = _swing_ok(inkd, tip, d, s, float(r), px_per_m, rules)
+            keep = _swing_ok(ink, inkd, tip, d, s, float(r), px_per_m, rules)
             for i in np.flatnonzero(keep):
                 h = tip[i] + r * d[i]
                 found.append((h, h + r * s[i], tip[i], float(r), float(keep[i])))
@@ -131,10 +132,28 @@ def _wall_share(inkd: np.ndarray, h: np.ndarray, s: np.ndarray, d: np.ndarray,
     return best
 
 
-def _swing_ok(inkd: np.ndarray, tip: np.ndarray, d: np.ndarray, s: np.ndarray, r: float,
-              px_per_m: float, rules: SwingRules) -> np.ndarray:
+def _inner(h: np.ndarray, d: np.ndarray, s: np.ndarray, r: float, margin_px: float = 4.5
+           ) -> np.ndarray:
+    """Sample points inside the swept quarter disc, `margin_px` or more from the leaf and
+    the wall line (a thick leaf or wall, dilated, reaches that far) and inside the arc:
+    (n, k, 2)."""
+    f, deg = np.meshgrid(np.arange(0.3, 0.81, 0.1), np.arange(15.0, 76.0, 7.5))
+    f, t = f.ravel(), np.radians(deg.ravel())
+    ok = (np.minimum(np.sin(t), np.cos(t)) * f * r >= margin_px) & (f * r <= r - 3.0)
+    if not ok.any():
+        ok = (deg.ravel() == 45.0) & (f == f.max())
+    f, t = f[ok], t[ok]
+    off = r * f[None, :, None] * (-d[:, None, :] * np.cos(t)[None, :, None]
+                                  + s[:, None, :] * np.sin(t)[None, :, None])
+    return h[:, None, :] + off
+
+
+def _swing_ok(ink: np.ndarray, inkd: np.ndarray, tip: np.ndarray, d: np.ndarray,
+              s: np.ndarray, r: float, px_per_m: float, rules: SwingRules) -> np.ndarray:
     """Which candidates (tip, direction d to the hinge, jamb side s) at radius `r` are
-    swings: their arc score where they are, 0 elsewhere."""
+    swings (on `inkd`, the ink dilated by a pixel): their score where they are (how well
+    the arc and the wall are drawn, and the arc on the exact `ink`: the best radius and
+    hinge of the several the tolerance lets through), 0 elsewhere."""
     n = len(tip)
     rr = np.full(n, r)
     h = tip + r * d
@@ -149,25 +168,29 @@ def _swing_ok(inkd: np.ndarray, tip: np.ndarray, d: np.ndarray, s: np.ndarray, r
     idx, arc = idx[good], arc[good]
     if len(idx) == 0:
         return score
-    inner = np.concatenate([_arc(h[idx], rr[idx], d[idx], s[idx], np.arange(20.0, 71.0, 10.0), f)
-                            for f in (0.35, 0.55, 0.75)], axis=1)
+    inner = _inner(h[idx], d[idx], s[idx], r)
     # a drawn arc is a thin stroke: the ring just outside it is clear too (a box of
     # furniture lines near the wall is no arc)
-    outer = _arc(h[idx], rr[idx], d[idx], s[idx], np.arange(20.0, 71.0, 5.0),
-                 1.0 + max(3.5, 0.2 * r) / r)
+    outer = _arc(h[idx], rr[idx], d[idx], s[idx], np.arange(25.0, 66.0, 5.0),
+                 1.0 + max(3.5, 0.2 * r) / r)  # the middle: a jamb wall may run by its end
     clear = (_share(inkd, inner) <= rules.clear_max) & (_share(inkd, outer) <= rules.ring_max)
     beyond_deg_tip = np.arange(-45.0, -19.9, step)
     beyond_deg_jamb = np.arange(125.0, 150.1, step)
     past_tip = _share(inkd, _arc(h[idx], rr[idx], d[idx], s[idx], beyond_deg_tip))
     past_jamb = _share(inkd, _arc(h[idx], rr[idx], d[idx], s[idx], beyond_deg_jamb))
-    not_circle = (past_tip <= rules.beyond_max) & (past_jamb <= rules.beyond_max)
+    # a leaf opened flat against a wall has that wall past its tip: one side may be
+    # partly inked, a circle (a table) or a long curve (a curved wall) inks it all
+    not_circle = ((np.maximum(past_tip, past_jamb) <= rules.beyond_one_max)
+                  & (0.5 * (past_tip + past_jamb) <= rules.beyond_max))
     # the wall the door sits in goes on behind the hinge or past the jamb (one of the two:
     # a hinge by a wall corner, a double door's middle): a leaf read as the wall does not
     wall = np.maximum(_wall_share(inkd, h[idx], s[idx], d[idx], rules.wall_m * px_per_m),
                       _wall_share(inkd, h[idx] + r * s[idx], -s[idx], d[idx],
                                   rules.wall_m * px_per_m))
     keep = clear & not_circle & (wall >= rules.wall_min)
-    score[idx[keep]] = arc[keep] + wall[keep]
+    idx = idx[keep]
+    exact = _share(ink, _arc(h[idx], rr[idx], d[idx], s[idx], arc_deg))
+    score[idx] = arc[keep] + wall[keep] + exact
     return score
 
 
@@ -175,20 +198,33 @@ def _best_per_place(found: list, min_sep: float = 0.5) -> list:
     """One swing per arc, the best-scored: of those with hinges and jambs within `min_sep`
     of a radius (one arc read at several radii, a thick arc), and of an arc read both ways
     round (its leaf taken for the wall: tip and jamb swapped), and of openings whose
-    centres are within 0.7 of a radius."""
+    centres are within 0.7 of the larger radius. Where several read the same arc the same
+    way equally well (a thick arc), their mean geometry: the middle of the stroke."""
     found.sort(key=lambda f: -f[4])
     kept: list = []
+    ties: list[list] = []
     for f in found:
-        h, j, tip, r, _ = f
+        h, j, tip, r, score = f
         sep = min_sep * r
-        if any(np.hypot(*(h - k[0])) < sep and (
-                np.hypot(*(j - k[1])) < sep or (np.hypot(*(j - k[2])) < sep
-                                                 and np.hypot(*(tip - k[1])) < sep))
-               or np.hypot(*(0.5 * (h + j) - 0.5 * (k[0] + k[1]))) < 0.7 * min(r, k[3])
-               for k in kept):
-            continue
-        kept.append(f)
-    return kept
+        for k, g in zip(kept, ties, strict=True):
+            if (np.hypot(*(h - k[0])) < sep and (
+                    np.hypot(*(j - k[1])) < sep or (np.hypot(*(j - k[2])) < sep
+                                                     and np.hypot(*(tip - k[1])) < sep))
+                    or np.hypot(*(0.5 * (h + j) - 0.5 * (k[0] + k[1]))) < 0.7 * max(r, k[3])):
+                if score >= k[4] - 1e-9 and _same_way(f, k):
+                    g.append(f)
+                break
+        else:
+            kept.append(f)
+            ties.append([f])
+    return [tuple(np.mean([g[i] for g in group], axis=0) for i in range(4)) + (group[0][4],)
+            for group in ties]
+
+
+def _same_way(f: tuple, k: tuple) -> bool:
+    """Two readings of a swing with the same side and the same jamb direction."""
+    return bool(np.dot(f[2] - f[0], k[2] - k[0]) > 0.9 * f[3] * k[3]
+                and np.dot(f[1] - f[0], k[1] - k[0]) > 0.9 * f[3] * k[3])
 
 
 def _pair_doubles(kept: list, px_per_m: float, tol_m: float = 0.25) -> list[DoorSwing]:
@@ -207,11 +243,11 @@ def _pair_doubles(kept: list, px_per_m: float, tol_m: float = 0.25) -> list[Door
             if (not used[k] and np.hypot(*(j - j2)) <= tol_m * px_per_m
                     and float(np.dot(side, side2)) > 0.9):
                 used[i] = used[k] = True
-                out.append(DoorSwing(_xy(h), _xy(h2), _xy(side), max(r, r2), double=True))
+                out.append(DoorSwing(_xy(h), _xy(h2), _xy(side), float(max(r, r2)), double=True))
                 break
         if not used[i]:
             used[i] = True
-            out.append(DoorSwing(_xy(h), _xy(j), _xy(side), r))
+            out.append(DoorSwing(_xy(h), _xy(j), _xy(side), float(r)))
     return out
 
 

@@ -207,9 +207,9 @@ def find_areas(raster: pre.Raster, walkable: np.ndarray | None, lines: np.ndarra
         walls | room_fill if room_fill is not None else walls, walkable, q,
         max(2.0, p.door_width_m), p.outside_gap_m, p.crop_span_m,
         None if p.footprint_px is None else np.asarray(p.footprint_px, np.float64) * raster.scale)
-    seg = A.segment(walls | seal_mask(walls.shape, swings) if swings else walls, footprint,
-                    walkable, q, p.door_width_m, p.min_area_m2, p.hole_fill_m2,
-                    room_fill, lines, None if walkable is None else pre.faint_strokes(raster.rgb, q))
+    seg = A.segment(walls, footprint, walkable, q, p.door_width_m, p.min_area_m2, p.hole_fill_m2,
+                    room_fill, lines, None if walkable is None else pre.faint_strokes(raster.rgb, q),
+                    seals=seal_mask(walls.shape, swings) if swings else None)
     A.classify(seg, q)
     lifts = L.find_lift_boxes(raster.rgb, raster.ink, q) if p.lifts else []
     L.add_lift_areas(seg, lifts, q)  # crossed boxes in a corridor or a room: areas of their own
