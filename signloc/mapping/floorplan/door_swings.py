@@ -296,3 +296,23 @@ def seal_mask(shape: tuple[int, ...], swings: list[DoorSwing], extend_px: float 
         p, q = np.rint(a - extend_px * u).astype(int), np.rint(b + extend_px * u).astype(int)
         cv2.line(m, (int(p[0]), int(p[1])), (int(q[0]), int(q[1])), 1, 2)
     return m.astype(bool)
+
+
+def swept_mask(shape: tuple[int, ...], sw: DoorSwing, grow_px: float = 1.5) -> np.ndarray:
+    """The quarter disc(s) a door's leaf sweeps (a double door's two), `grow_px` larger
+    (its arc's stroke): part of the space it swings into."""
+    import cv2
+
+    m = np.zeros(shape[:2], np.uint8)
+    a, b = np.asarray(sw.a), np.asarray(sw.b)
+    r = sw.width_px / 2.0 if sw.double else sw.width_px
+    hinges = ((a, b), (b, a)) if sw.double else ((a, b),)
+    side = np.degrees(np.arctan2(sw.side[1], sw.side[0]))
+    for h, other in hinges:
+        jamb = np.degrees(np.arctan2(*(other - h)[::-1]))
+        lo, hi = sorted((side, jamb))
+        if hi - lo > 180:
+            lo, hi = hi, lo + 360
+        cv2.ellipse(m, (int(round(h[0])), int(round(h[1]))), (int(round(r + grow_px)),) * 2,
+                    0, lo, hi, 1, -1)
+    return m.astype(bool)

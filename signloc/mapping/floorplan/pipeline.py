@@ -197,8 +197,9 @@ def _room_fill(raster: pre.Raster, walkable: np.ndarray | None, lines: np.ndarra
 
 def find_areas(raster: pre.Raster, walkable: np.ndarray | None, lines: np.ndarray,
                walls: np.ndarray, p: FloorplanParams) -> Areas:
-    """Door swings → footprint → enclosed areas (classified; the swings' openings part
-    them as closed doors would) → the traversable mask."""
+    """Door swings → footprint → enclosed areas (classified; on a line plan the swings'
+    openings part them as closed doors would: a venue map's fill colours part them
+    already) → the traversable mask."""
     q = raster.px_per_m
     swings = (find_door_swings(lines, q, (p.door_swing_min_m, p.door_swing_max_m),
                                p.wall_max_thickness_m) if p.door_swings else [])
@@ -209,7 +210,7 @@ def find_areas(raster: pre.Raster, walkable: np.ndarray | None, lines: np.ndarra
         None if p.footprint_px is None else np.asarray(p.footprint_px, np.float64) * raster.scale)
     seg = A.segment(walls, footprint, walkable, q, p.door_width_m, p.min_area_m2, p.hole_fill_m2,
                     room_fill, lines, None if walkable is None else pre.faint_strokes(raster.rgb, q),
-                    seals=seal_mask(walls.shape, swings) if swings else None)
+                    seals=seal_mask(walls.shape, swings) if swings and walkable is None else None)
     A.classify(seg, q)
     lifts = L.find_lift_boxes(raster.rgb, raster.ink, q) if p.lifts else []
     L.add_lift_areas(seg, lifts, q)  # crossed boxes in a corridor or a room: areas of their own
@@ -259,6 +260,7 @@ def find_symbols(raster: pre.Raster, walk: W.Walkable, lines: np.ndarray, areas:
         stairs = P.find_stairs(lines, q, p.stair_min_lines, allowed=areas.footprint)
         if walk.color is not None:
             textured = P.find_texture_stairs(P.mixed_walkable_mask(raster.rgb, walk.color), q)
+    P.join_swept(areas.seg, areas.swings, q, p.wall_max_thickness_m)
     doors = P.find_doors(areas.seg, q, p.wall_max_thickness_m, swings=areas.swings)
     A.add_swing_contacts(areas.seg, P.room_swing_contacts(areas.seg, areas.swings, q,
                                                           p.wall_max_thickness_m), q)

@@ -18,8 +18,8 @@ from scipy import ndimage as ndi
 from shapely.geometry import MultiPoint, Polygon
 from shapely.ops import nearest_points
 
-from signloc.mapping.floorplan.areas import Segmentation, traversable_lut
-from signloc.mapping.floorplan.door_swings import DoorSwing, chord_pixels, spaces_of
+from signloc.mapping.floorplan.areas import Segmentation, refresh_areas, traversable_lut
+from signloc.mapping.floorplan.door_swings import DoorSwing, chord_pixels, spaces_of, swept_mask
 
 
 @dataclass
@@ -124,6 +124,26 @@ def swing_doors(seg: Segmentation, swings: list[DoorSwing], px_per_m: float,
             continue
         out.append(Door(room, cor, xy))
     return out
+
+
+def join_swept(seg: Segmentation, swings: list[DoorSwing], px_per_m: float,
+               wall_max_thickness_m: float) -> int:
+    """The quarter disc that a door swings through into a room is part of that room:
+    the leaf, the arc and the wall close it off, so it was left out of the room (too
+    small for an area of its own), and the room's outline, notched, hid its own door.
+    Its unlabelled free pixels (`seg.gaps`) join the room. Returns how many rooms grew."""
+    rooms: set[int] = set()
+    for sw, a, _ in _swing_spaces(seg, swings, px_per_m, wall_max_thickness_m):
+        if seg.areas[a].traversable:
+            continue
+        take = swept_mask(seg.labels.shape, sw) & seg.gaps
+        if take.any():
+            seg.labels[take] = a
+            seg.gaps &= ~take
+            rooms.add(a)
+    if rooms:
+        refresh_areas(seg, rooms)
+    return len(rooms)
 
 
 def _swing_spaces(seg: Segmentation, swings: list[DoorSwing], px_per_m: float,
