@@ -45,10 +45,11 @@ class Segmentation:
     areas: dict[int, Area]
     footprint: np.ndarray  # bool: the building's outline, filled
     contacts: list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] | None = None  # gap_contacts
-    # doors between two rooms found from their swings where no gap shows them
-    # (`add_swing_contacts`): gap_contacts items that `room_gap_contacts` adds
+    # doors between two rooms found from their swings (`add_swing_contacts`):
+    # gap_contacts items that `room_gap_contacts` gives, in place of gaps at the same door
     swing_contacts: list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] = field(
         default_factory=list)
+    swing_merge_px: float = 0.0  # a gap contact this close to a swing contact is that door
 
 
 def _cv_morph(mask: np.ndarray, op: str, radius_px: float) -> np.ndarray:
@@ -587,27 +588,37 @@ def room_gap_contacts(seg: Segmentation, px_per_m: float, reach_px: float = 2.5,
             continue
         parts = _split_at_necks(seg, rr, cc, r, reach_px)
         out.extend(parts if len(parts) >= 2 else [(touched, (rr, cc))])
-    return out + seg.swing_contacts
+    if not seg.swing_contacts:
+        return out
+    return [c for c in out if not any(_same_opening(c, s, seg.swing_merge_px)
+                                      for s in seg.swing_contacts)] + seg.swing_contacts
 
 
 def add_swing_contacts(seg: Segmentation,
                        contacts: list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]],
-                       px_per_m: float, merge_m: float = 2.0) -> int:
+                       px_per_m: float, merge_m: float = 1.0) -> int:
     """Keep the room–room openings found from door swings (`contacts`: two labels and
-    the opening's pixels) that no gap between the same two rooms, nor one kept before,
-    has within `merge_m` (a door seen both ways is one door). Returns how many."""
+    the opening's pixels), one per place (`merge_m`); `room_gap_contacts` gives them in
+    place of a gap between the same two rooms that close (the symbol marks the opening
+    better than the gap's pixels do). Returns how many."""
     merge_px = merge_m * px_per_m
-    known = [(frozenset(int(t) for t in touched), float(cc.mean()), float(rr.mean()))
-             for touched, (rr, cc) in room_gap_contacts(seg, px_per_m)]
     n = 0
     for touched, (rr, cc) in contacts:
-        pair, x, y = frozenset(int(t) for t in touched), float(cc.mean()), float(rr.mean())
-        if any(pair <= k and np.hypot(x - kx, y - ky) < merge_px for k, kx, ky in known):
+        if any(_same_opening((touched, (rr, cc)), k, merge_px) for k in seg.swing_contacts):
             continue
         seg.swing_contacts.append((touched, (rr, cc)))
-        known.append((pair, x, y))
         n += 1
+    seg.swing_merge_px = merge_px
     return n
+
+
+def _same_opening(a: tuple[np.ndarray, tuple[np.ndarray, np.ndarray]],
+                  b: tuple[np.ndarray, tuple[np.ndarray, np.ndarray]], near_px: float) -> bool:
+    """Two contacts between the same areas whose centres are within `near_px`."""
+    if set(int(t) for t in a[0]) != set(int(t) for t in b[0]):
+        return False
+    (ra, ca), (rb, cb) = a[1], b[1]
+    return bool(np.hypot(ca.mean() - cb.mean(), ra.mean() - rb.mean()) < near_px)
 
 
 def _split_at_necks(seg: Segmentation, rr: np.ndarray, cc: np.ndarray, r: float,

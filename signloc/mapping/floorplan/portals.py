@@ -19,7 +19,13 @@ from shapely.geometry import MultiPoint, Polygon
 from shapely.ops import nearest_points
 
 from signloc.mapping.floorplan.areas import Segmentation, refresh_areas, traversable_lut
-from signloc.mapping.floorplan.door_swings import DoorSwing, chord_pixels, spaces_of, swept_mask
+from signloc.mapping.floorplan.door_swings import (
+    DoorSwing,
+    chord_pixels,
+    seal_mask,
+    spaces_of,
+    swept_mask,
+)
 
 
 @dataclass
@@ -110,7 +116,8 @@ def swing_doors(seg: Segmentation, swings: list[DoorSwing], px_per_m: float,
                 ) -> list[Door]:
     """The door swings that join a room and a traversable area (the spaces on the two
     sides of the opening), as doors of the room, but not where the room already has a
-    door (`known`, or a swing found before) within `merge_m`."""
+    door (`known`, or a swing found before) within `merge_m`; a known door within a
+    metre (or the opening's width) is that door, and moves to the opening's centre."""
     out: list[Door] = []
     near = merge_m * px_per_m
     for sw, a, b in _swing_spaces(seg, swings, px_per_m, wall_max_thickness_m):
@@ -119,10 +126,15 @@ def swing_doors(seg: Segmentation, swings: list[DoorSwing], px_per_m: float,
             continue  # two rooms (`room_swing_contacts` has those) or two corridors
         room, cor = (b, a) if ta else (a, b)
         xy = sw.centre
-        if any(d.room == room and math.hypot(d.xy[0] - xy[0], d.xy[1] - xy[1]) < near
-               for d in known + out):
-            continue
-        out.append(Door(room, cor, xy))
+        same = [d for d in known + out if d.room == room
+                and math.hypot(d.xy[0] - xy[0], d.xy[1] - xy[1]) < near]
+        # the gap door of this opening: the symbol marks its centre better
+        moved = [d for d in same if math.hypot(d.xy[0] - xy[0], d.xy[1] - xy[1])
+                 < max(px_per_m, sw.width_px)]
+        if moved:
+            moved[0].xy = xy
+        elif not same:
+            out.append(Door(room, cor, xy))
     return out
 
 
@@ -136,7 +148,8 @@ def join_swept(seg: Segmentation, swings: list[DoorSwing], px_per_m: float,
     for sw, a, _ in _swing_spaces(seg, swings, px_per_m, wall_max_thickness_m):
         if seg.areas[a].traversable:
             continue
-        take = swept_mask(seg.labels.shape, sw) & seg.gaps
+        # not the opening itself: it stays a gap between the two sides
+        take = swept_mask(seg.labels.shape, sw) & seg.gaps & ~seal_mask(seg.labels.shape, [sw])
         if take.any():
             seg.labels[take] = a
             seg.gaps &= ~take
