@@ -116,8 +116,7 @@ def swing_doors(seg: Segmentation, swings: list[DoorSwing], px_per_m: float,
                 ) -> list[Door]:
     """The door swings that join a room and a traversable area (the spaces on the two
     sides of the opening), as doors of the room, but not where the room already has a
-    door (`known`, or a swing found before) within `merge_m`; a known door within a
-    metre (or the opening's width) is that door, and moves to the opening's centre."""
+    door (`known`, or a swing found before) within `merge_m`."""
     out: list[Door] = []
     near = merge_m * px_per_m
     for sw, a, b in _swing_spaces(seg, swings, px_per_m, wall_max_thickness_m):
@@ -126,14 +125,10 @@ def swing_doors(seg: Segmentation, swings: list[DoorSwing], px_per_m: float,
             continue  # two rooms (`room_swing_contacts` has those) or two corridors
         room, cor = (b, a) if ta else (a, b)
         xy = sw.centre
-        same = [d for d in known + out if d.room == room
-                and math.hypot(d.xy[0] - xy[0], d.xy[1] - xy[1]) < near]
-        # the gap door of this opening: the symbol marks its centre better
-        moved = [d for d in same if math.hypot(d.xy[0] - xy[0], d.xy[1] - xy[1])
-                 < max(px_per_m, sw.width_px)]
-        if moved:
-            moved[0].xy = xy
-        elif not same:
+        # a gap door of the room this close is this door: it keeps its place (the gap's
+        # centre is where a way through the wall is, which the access edge needs)
+        if not any(d.room == room and math.hypot(d.xy[0] - xy[0], d.xy[1] - xy[1]) < near
+                   for d in known + out):
             out.append(Door(room, cor, xy))
     return out
 
