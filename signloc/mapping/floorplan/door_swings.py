@@ -63,7 +63,8 @@ def _runs(mask: np.ndarray, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray, n
 
 
 def _candidates(ink: np.ndarray, r_lo: int, r_hi: int, extra: int) -> np.ndarray:
-    """Leaf tips with their direction to the hinge: rows of (tip x, tip y, dx, dy)."""
+    """Leaf tips with their direction to the hinge and the run's length: rows of
+    (tip x, tip y, dx, dy, length)."""
     out = []
     for transpose in (False, True):
         m = ink.T if transpose else ink
@@ -71,8 +72,8 @@ def _candidates(ink: np.ndarray, r_lo: int, r_hi: int, extra: int) -> np.ndarray
         for tip, d in ((top, 1), (bot, -1)):
             xy = np.c_[col, tip] if not transpose else np.c_[tip, col]
             dd = np.array([0, d] if not transpose else [d, 0])
-            out.append(np.c_[xy, np.broadcast_to(dd, xy.shape)])
-    return np.concatenate(out).astype(np.float64) if out else np.zeros((0, 4))
+            out.append(np.c_[xy, np.broadcast_to(dd, xy.shape), bot - top + 1])
+    return np.concatenate(out).astype(np.float64) if out else np.zeros((0, 5))
 
 
 def _share(inkd: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -107,9 +108,12 @@ def find_door_swings(ink: np.ndarray, px_per_m: float, radius_m: tuple[float, fl
     cand = _candidates(ink, r_lo, r_hi, int(np.ceil(wall_max_m * px_per_m)))
     if len(cand) == 0:
         return []
-    tip, d = cand[:, :2], cand[:, 2:]
     found = []
     for r in range(r_lo, r_hi + 1):
+        # the run is the leaf, from its tip to the hinge (a drawn leaf may stop a little
+        # short of the arc's radius; the run may go on through the wall)
+        sel = cand[cand[:, 4] >= 0.85 * r]
+        tip, d = sel[:, :2], sel[:, 2:4]
         for sign in (1.0, -1.0):
             s = sign * d[:, ::-1]  # across the leaf: the jamb's side
             keep = _swing_ok(ink, inkd, tip, d, s, float(r), px_per_m, rules)
@@ -150,47 +154,39 @@ def _inner(h: np.ndarray, d: np.ndarray, s: np.ndarray, r: float, margin_px: flo
 
 def _swing_ok(ink: np.ndarray, inkd: np.ndarray, tip: np.ndarray, d: np.ndarray,
               s: np.ndarray, r: float, px_per_m: float, rules: SwingRules) -> np.ndarray:
-    """Which candidates (tip, direction d to the hinge, jamb side s) at radius `r` are
+    """Which candidates (a leaf's tip, direction d to the hinge, jamb side s) at radius `r` are
     swings (on `inkd`, the ink dilated by a pixel): their score where they are (how well
     the arc and the wall are drawn, and the arc on the exact `ink`: the best radius and
-    hinge of the several the tolerance lets through), 0 elsewhere."""
-    n = len(tip)
-    rr = np.full(n, r)
+    hinge of the several the tolerance lets through), 0 elsewhere. The tests run in turn,
+    each on the candidates the ones before left."""
+    score = np.zeros(len(tip))
     h = tip + r * d
-    leaf = h[:, None, :] - d[:, None, :] * np.linspace(0.1, 0.9, 6)[None, :, None] * r
-    score = np.zeros(n)
-    ok = _share(inkd, leaf) >= 0.8
     step = max(3.0, 90.0 / max(4.0, r))  # about a pixel apart along the arc
     arc_deg = np.arange(10.0, 80.01, step)
-    idx = np.flatnonzero(ok)
-    arc = _share(inkd, _arc(h[idx], rr[idx], d[idx], s[idx], arc_deg))
-    good = arc >= rules.arc_min
-    idx, arc = idx[good], arc[good]
-    if len(idx) == 0:
-        return score
-    inner = _inner(h[idx], d[idx], s[idx], r)
+
+    def arc_share(i: np.ndarray, deg: np.ndarray, frac: float = 1.0, m: np.ndarray = inkd):
+        return _share(m, _arc(h[i], np.full(len(i), r), d[i], s[i], deg, frac))
+
+    idx = np.flatnonzero(arc_share(np.arange(len(tip)), arc_deg) >= rules.arc_min)
+    idx = idx[_share(inkd, _inner(h[idx], d[idx], s[idx], r)) <= rules.clear_max]
     # a drawn arc is a thin stroke: the ring just outside it is clear too (a box of
-    # furniture lines near the wall is no arc)
-    outer = _arc(h[idx], rr[idx], d[idx], s[idx], np.arange(25.0, 66.0, 5.0),
-                 1.0 + max(3.5, 0.2 * r) / r)  # the middle: a jamb wall may run by its end
-    clear = (_share(inkd, inner) <= rules.clear_max) & (_share(inkd, outer) <= rules.ring_max)
-    beyond_deg_tip = np.arange(-45.0, -19.9, step)
-    beyond_deg_jamb = np.arange(125.0, 150.1, step)
-    past_tip = _share(inkd, _arc(h[idx], rr[idx], d[idx], s[idx], beyond_deg_tip))
-    past_jamb = _share(inkd, _arc(h[idx], rr[idx], d[idx], s[idx], beyond_deg_jamb))
+    # furniture lines near the wall is no arc); its middle only: a jamb wall may run by
+    # its end
+    idx = idx[arc_share(idx, np.arange(25.0, 66.0, 5.0), 1.0 + max(3.5, 0.2 * r) / r)
+              <= rules.ring_max]
     # a leaf opened flat against a wall has that wall past its tip: one side may be
     # partly inked, a circle (a table) or a long curve (a curved wall) inks it all
-    not_circle = ((np.maximum(past_tip, past_jamb) <= rules.beyond_one_max)
-                  & (0.5 * (past_tip + past_jamb) <= rules.beyond_max))
+    past_tip = arc_share(idx, np.arange(-45.0, -19.9, step))
+    past_jamb = arc_share(idx, np.arange(125.0, 150.1, step))
+    idx = idx[(np.maximum(past_tip, past_jamb) <= rules.beyond_one_max)
+              & (0.5 * (past_tip + past_jamb) <= rules.beyond_max)]
     # the wall the door sits in goes on behind the hinge or past the jamb (one of the two:
     # a hinge by a wall corner, a double door's middle): a leaf read as the wall does not
     wall = np.maximum(_wall_share(inkd, h[idx], s[idx], d[idx], rules.wall_m * px_per_m),
                       _wall_share(inkd, h[idx] + r * s[idx], -s[idx], d[idx],
                                   rules.wall_m * px_per_m))
-    keep = clear & not_circle & (wall >= rules.wall_min)
-    idx = idx[keep]
-    exact = _share(ink, _arc(h[idx], rr[idx], d[idx], s[idx], arc_deg))
-    score[idx] = arc[keep] + wall[keep] + exact
+    idx, wall = idx[wall >= rules.wall_min], wall[wall >= rules.wall_min]
+    score[idx] = arc_share(idx, arc_deg) + wall + arc_share(idx, arc_deg, m=ink)
     return score
 
 
@@ -203,10 +199,15 @@ def _best_per_place(found: list, min_sep: float = 0.5) -> list:
     found.sort(key=lambda f: -f[4])
     kept: list = []
     ties: list[list] = []
+    cell = 2.0 * max((f[3] for f in found), default=1.0)  # hinges of one arc: a cell apart
+    grid: dict[tuple[int, int], list[int]] = {}
     for f in found:
         h, j, tip, r, score = f
         sep = min_sep * r
-        for k, g in zip(kept, ties, strict=True):
+        gx, gy = int(h[0] // cell), int(h[1] // cell)
+        near = [i for dx in (-1, 0, 1) for dy in (-1, 0, 1) for i in grid.get((gx + dx, gy + dy), ())]
+        for i in near:
+            k, g = kept[i], ties[i]
             if (np.hypot(*(h - k[0])) < sep and (
                     np.hypot(*(j - k[1])) < sep or (np.hypot(*(j - k[2])) < sep
                                                      and np.hypot(*(tip - k[1])) < sep))
@@ -215,6 +216,7 @@ def _best_per_place(found: list, min_sep: float = 0.5) -> list:
                     g.append(f)
                 break
         else:
+            grid.setdefault((gx, gy), []).append(len(kept))
             kept.append(f)
             ties.append([f])
     return [tuple(np.mean([g[i] for g in group], axis=0) for i in range(4)) + (group[0][4],)

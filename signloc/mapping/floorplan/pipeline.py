@@ -260,7 +260,8 @@ def find_symbols(raster: pre.Raster, walk: W.Walkable, lines: np.ndarray, areas:
         stairs = P.find_stairs(lines, q, p.stair_min_lines, allowed=areas.footprint)
         if walk.color is not None:
             textured = P.find_texture_stairs(P.mixed_walkable_mask(raster.rgb, walk.color), q)
-    P.join_swept(areas.seg, areas.swings, q, p.wall_max_thickness_m)
+    P.join_swept(areas.seg, areas.swings, q, p.wall_max_thickness_m,
+                 sealed=walk.mask is None)
     doors = P.find_doors(areas.seg, q, p.wall_max_thickness_m, swings=areas.swings)
     A.add_swing_contacts(areas.seg, P.room_swing_contacts(areas.seg, areas.swings, q,
                                                           p.wall_max_thickness_m), q)

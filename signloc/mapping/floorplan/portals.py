@@ -134,17 +134,20 @@ def swing_doors(seg: Segmentation, swings: list[DoorSwing], px_per_m: float,
 
 
 def join_swept(seg: Segmentation, swings: list[DoorSwing], px_per_m: float,
-               wall_max_thickness_m: float) -> int:
+               wall_max_thickness_m: float, sealed: bool = False) -> int:
     """The quarter disc that a door swings through into a room is part of that room:
     the leaf, the arc and the wall close it off, so it was left out of the room (too
     small for an area of its own), and the room's outline, notched, hid its own door.
-    Its unlabelled free pixels (`seg.gaps`) join the room. Returns how many rooms grew."""
+    Its unlabelled free pixels (`seg.gaps`) join the room, but for the opening where
+    `sealed` (the segmentation was parted there: it stays the gap between the two sides).
+    Returns how many rooms grew."""
     rooms: set[int] = set()
     for sw, a, _ in _swing_spaces(seg, swings, px_per_m, wall_max_thickness_m):
         if seg.areas[a].traversable:
             continue
-        # not the opening itself: it stays a gap between the two sides
-        take = swept_mask(seg.labels.shape, sw) & seg.gaps & ~seal_mask(seg.labels.shape, [sw])
+        take = swept_mask(seg.labels.shape, sw) & seg.gaps
+        if sealed:
+            take &= ~seal_mask(seg.labels.shape, [sw])
         if take.any():
             seg.labels[take] = a
             seg.gaps &= ~take
