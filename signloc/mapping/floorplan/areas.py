@@ -45,6 +45,11 @@ class Segmentation:
     areas: dict[int, Area]
     footprint: np.ndarray  # bool: the building's outline, filled
     contacts: list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] | None = None  # gap_contacts
+    # doors between two rooms found from their swings (`add_swing_contacts`):
+    # gap_contacts items that `room_gap_contacts` gives, in place of gaps at the same door
+    swing_contacts: list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]] = field(
+        default_factory=list)
+    swing_merge_px: float = 0.0  # a gap contact this close to a swing contact is that door
 
 
 def _cv_morph(mask: np.ndarray, op: str, radius_px: float) -> np.ndarray:
@@ -220,7 +225,7 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
             px_per_m: float, door_width_m: float, min_area_m2: float,
             hole_fill_m2: float, room_fill: np.ndarray | None = None,
             strokes: np.ndarray | None = None, faint: np.ndarray | None = None,
-            min_fill_share: float = 0.5) -> Segmentation:
+            min_fill_share: float = 0.5, seals: np.ndarray | None = None) -> Segmentation:
     """Label the enclosed areas.
 
     Line plans: free space of the walls inside the footprint (which alone decides what is
@@ -231,8 +236,12 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
     walls: thin partitions between rooms, with their doors; `faint` strokes lighter than the
     ink threshold, but not the rims of strokes drawn on a room), kept where they are at least
     `min_area_m2` and mostly (`min_fill_share`) a room fill (`room_fill`: a white void or a
-    shadow is no room; a blurred or JPEG fill still is).
+    shadow is no room; a blurred or JPEG fill still is). `seals` (door openings found from
+    their swings) part areas as walls do, and are gaps between them, as open doors are.
     """
+    free_walls = walls
+    if seals is not None:
+        walls = walls | seals
     min_px = min_area_m2 * px_per_m ** 2
     labels = np.zeros(walls.shape, np.int32)
     next_id = 1
@@ -258,7 +267,7 @@ def segment(walls: np.ndarray, footprint: np.ndarray, walkable: np.ndarray | Non
     areas = _areas_from_labels(labels, px_per_m)
     if walkable is not None and _join_enclosed(labels, areas, walk_ids):
         areas = _areas_from_labels(labels, px_per_m)
-    gaps = ~walls & (labels == 0) & footprint
+    gaps = ~free_walls & (labels == 0) & footprint
     for i in walk_ids:
         if i in areas:
             areas[i].traversable = True
@@ -579,7 +588,37 @@ def room_gap_contacts(seg: Segmentation, px_per_m: float, reach_px: float = 2.5,
             continue
         parts = _split_at_necks(seg, rr, cc, r, reach_px)
         out.extend(parts if len(parts) >= 2 else [(touched, (rr, cc))])
-    return out
+    if not seg.swing_contacts:
+        return out
+    return [c for c in out if not any(_same_opening(c, s, seg.swing_merge_px)
+                                      for s in seg.swing_contacts)] + seg.swing_contacts
+
+
+def add_swing_contacts(seg: Segmentation,
+                       contacts: list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]],
+                       px_per_m: float, merge_m: float = 1.0) -> int:
+    """Keep the room–room openings found from door swings (`contacts`: two labels and
+    the opening's pixels), one per place (`merge_m`); `room_gap_contacts` gives them in
+    place of a gap between the same two rooms that close (the symbol marks the opening
+    better than the gap's pixels do). Returns how many."""
+    merge_px = merge_m * px_per_m
+    n = 0
+    for touched, (rr, cc) in contacts:
+        if any(_same_opening((touched, (rr, cc)), k, merge_px) for k in seg.swing_contacts):
+            continue
+        seg.swing_contacts.append((touched, (rr, cc)))
+        n += 1
+    seg.swing_merge_px = merge_px
+    return n
+
+
+def _same_opening(a: tuple[np.ndarray, tuple[np.ndarray, np.ndarray]],
+                  b: tuple[np.ndarray, tuple[np.ndarray, np.ndarray]], near_px: float) -> bool:
+    """Two contacts between the same areas whose centres are within `near_px`."""
+    if set(int(t) for t in a[0]) != set(int(t) for t in b[0]):
+        return False
+    (ra, ca), (rb, cb) = a[1], b[1]
+    return bool(np.hypot(ca.mean() - cb.mean(), ra.mean() - rb.mean()) < near_px)
 
 
 def _split_at_necks(seg: Segmentation, rr: np.ndarray, cc: np.ndarray, r: float,
