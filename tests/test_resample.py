@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from signloc.directions import wrap_near
-from signloc.localization.resample import low_variance, reciprocal_draw
+from signloc.localization.resample import (
+    low_variance,
+    moved_share,
+    reciprocal_draw,
+    sign_posterior_draw,
+)
 
 
 @pytest.mark.parametrize("seed", range(20))
@@ -55,3 +60,32 @@ def test_wrap_near() -> None:
     out = wrap_near(a.copy())
     assert np.all(out >= -math.pi) and np.all(out < math.pi)
     assert np.allclose(np.cos(out), np.cos(a)) and np.allclose(np.sin(out), np.sin(a))
+
+
+def test_moved_share_is_the_bayes_posterior_of_an_unreported_move() -> None:
+    # off, a sign the belief explains as well as the uniform prior does, a far better and
+    # a far worse explained one, and a belief that cannot explain the sign at all
+    assert moved_share(0.2, 0.1, 0.0) == 0.0
+    assert moved_share(0.3, 0.3, 0.1) == pytest.approx(0.1)
+    assert moved_share(0.9, 0.1, 0.1) == pytest.approx(0.01 / (0.01 + 0.81))
+    assert moved_share(0.01, 0.2, 0.1) > 0.5
+    assert moved_share(0.0, 0.2, 0.1) == 1.0
+    assert moved_share(0.0, 0.0, 0.1) == 0.0  # the sign explains nothing anywhere
+    for b, u in ((1e-300, 1e300), (float("nan"), 0.1), (0.1, float("nan"))):
+        assert 0.0 <= moved_share(b, u, 0.3) <= 1.0
+    # monotone: the worse the belief explains the sign, the larger the share
+    bs = np.linspace(0.01, 1.0, 50)
+    shares = [moved_share(float(b), 0.2, 0.1) for b in bs]
+    assert np.all(np.diff(shares) < 0)
+
+
+def test_sign_posterior_draw_follows_the_likelihood_over_all_states() -> None:
+    rng = np.random.default_rng(0)
+    lik = np.array([0.05, 0.05, 0.4, 0.0, 0.5])
+    idx = sign_posterior_draw(lik, 1000, rng)
+    counts = np.bincount(idx, minlength=5)
+    # every state in proportion (not only those near the best, as reciprocal_draw keeps)
+    assert np.all(np.abs(counts - 1000 * lik / lik.sum()) <= 1)
+    assert sign_posterior_draw(lik, 0, rng).size == 0
+    flat = sign_posterior_draw(np.zeros(4), 8, rng)
+    assert flat.size == 8 and flat.min() >= 0 and flat.max() < 4

@@ -28,10 +28,13 @@ from signloc.localization.estimate import Estimate, estimate
 from signloc.localization.observation import SignObservation
 from signloc.localization.resample import (
     NormalPool,
+    contradicts,
     effective_sample_size,
     low_variance,
     reciprocal_draw,
+    moved_share,
     reciprocal_share,
+    sign_posterior_draw,
 )
 from signloc.localization.topometric import EdgeGeometry
 from signloc.particles import Particles
@@ -52,7 +55,8 @@ class SignUpdate:
     lost: bool = False  # the belief contradicted the sign; particles were re-spread
     ess: float = 0.0
     fit: float = 1.0  # how well the prior belief explains the sign vs. the best state (0..1)
-    reciprocal: int = 0  # particles drawn from the best states
+    reciprocal: int = 0  # particles drawn from the best states and the sign-only posterior
+    moved: float = 0.0  # posterior probability that the robot moved unreported (see `moved_share`)
     matches: list[dict[str, Any]] = field(default_factory=list)
 
 
@@ -223,9 +227,13 @@ class ParticleFilter:
         clik = self.obs.likelihood(sign, cnode, chead, chb, fixed_states=fixed)
         best = float(clik.max()) if clik.size else 0.0
         fit = min(fit_num / best, 1.0) if best > 0 else 0.0
-        # a sign that the last reported (converged) estimate explains much worse than the
-        # best state does contradicts it: report lost rather than a confident pose
-        contradicted = fit < float(self.p["contradiction_fit"]) and self.converged
+        uniform = float(clik.mean()) if clik.size else 0.0
+        # a sign that the last reported (converged) estimate explains worse than the best
+        # state does, by more than it explains it better than the uniform prior does,
+        # contradicts it: report lost rather than a confident pose
+        contradicted = self.converged and (contradicts(fit_num, uniform, best)
+                                           or fit < float(self.p["contradiction_fit"]))
+        moved = moved_share(fit_num, uniform, float(self.p["kidnap_prior"]))
         w = p.weight * lik
         tot = float(w.sum())
         n = len(p)
@@ -237,15 +245,23 @@ class ParticleFilter:
             w /= tot
         p.weight = w
         info.fit = fit
+        info.moved = moved
         info.ess = effective_sample_size(w)
-        lost = fit < float(self.p["lost_fit"]) or contradicted
-        if info.ess < float(self.p["resample_ess"]) * n or fit < float(self.p["resample_fit"]) or lost:
+        lost = fit < float(self.p["lost_fit"]) or contradicted or (self.converged and moved > 0.5)
+        # the share of the posterior on "moved unreported" is drawn from the sign-only
+        # posterior; below the standing reciprocal share it does not call for a resampling
+        m_moved = int(round(moved * n)) if moved >= float(self.p["reciprocal_share"]) else 0
+        if (info.ess < float(self.p["resample_ess"]) * n or fit < float(self.p["resample_fit"])
+                or lost or m_moved):
             share = reciprocal_share(fit, float(self.p["reciprocal_share"]),
                                      float(self.p["reciprocal_max_share"]), float(self.p["resample_fit"]))
             if lost:
                 share = float(self.p["reciprocal_max_share"])
             m = int(round(share * n))
+            m_moved = min(m_moved, n - m)
             rec = reciprocal_draw(clik, m, float(self.p["reciprocal_relative"]), self.rng)
+            if m_moved:
+                rec = np.concatenate([rec, sign_posterior_draw(clik, m_moved, self.rng)])
             self._resample(rec, cnode, chead)
             info.resampled = True
             info.reciprocal = int(rec.size)

@@ -101,3 +101,40 @@ def reciprocal_share(fit: float, base: float, maximum: float, fit_ref: float) ->
         return base
     short = min(max(1.0 - fit / fit_ref, 0.0), 1.0)
     return base + (maximum - base) * short
+
+
+def contradicts(belief: float, uniform: float, best: float) -> bool:
+    """Whether a sign contradicts the belief: its mean likelihood under the belief (B) is
+    nearer, in log-likelihood, to its mean under the uniform prior (U) than to the best
+    state's (M): ln(B/U) < ln(M/B), i.e. B² < U·M. Scale-free (no absolute likelihood or
+    fit threshold): a sign that hardly tells places apart (M ≈ U) contradicts nothing."""
+    if not (uniform > 0 and best > 0):
+        return False
+    return not belief * belief >= uniform * best
+
+
+def moved_share(belief: float, uniform: float, prior: float) -> float:
+    """Posterior probability that the robot is no longer where the belief says (moved
+    unreported, a kidnapping), given a sign's mean likelihood under the belief (`belief`,
+    Σ w·l) and under the uniform prior over all states (`uniform`, mean l), with a prior
+    probability `prior` of such a move per sign: prior·U / (prior·U + (1-prior)·B).
+    The belief posterior mixed with this share of the sign-only posterior is the Bayes
+    posterior of "belief or anywhere" (augmented MCL's random injection, normalized by
+    the sign's own evidence rather than by a running average of raw likelihoods)."""
+    if prior <= 0 or not uniform > 0:
+        return 0.0
+    if not belief > 0:
+        return 1.0
+    a = prior * uniform
+    return float(a / (a + (1.0 - prior) * belief))
+
+
+def sign_posterior_draw(likelihood: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarray:
+    """Indices of `m` candidate states drawn ∝ likelihood over all of them (the sign-only
+    posterior under a uniform prior), by low-variance resampling."""
+    if m <= 0 or likelihood.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    tot = float(likelihood.sum())
+    if not (math.isfinite(tot) and tot > 0):
+        return rng.integers(0, likelihood.size, size=m)
+    return low_variance(likelihood, m, rng)
