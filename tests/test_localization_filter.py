@@ -268,3 +268,42 @@ def test_cached_state_likelihood_matches_and_follows_new_routes():
     changed = pf.obs.likelihood(sign2, node, heading, hb, fixed_states=True)
     assert np.array_equal(changed, pf.obs.likelihood(sign2, node, heading))
     assert not np.array_equal(changed, plain)
+
+
+def test_kidnapped_on_a_plus_junction_is_lost_at_once_then_found():
+    # converged at C facing north; then carried, unreported, to N facing south
+    pf = ParticleFilter(plus_graph(), seed=2)
+    pf.init_global()
+    at_c = [Cue("Archive", {"LEFT": 1.0}), Cue("Bookshop", {"STRAIGHT": 1.0}), Cue("Cafe", {"RIGHT": 1.0})]
+    for _ in range(2):
+        info = pf.update_sign(at_c)
+        est = pf.estimate()
+    assert est.node == "C" and est.converged
+    info = pf.update_sign(at_c)  # a sign that agrees with the belief: not lost
+    assert not info.lost and pf.estimate().converged and info.moved < 0.1
+    at_n = [Cue("Bookshop", {"BACK": 1.0}), Cue("Dock", {"STRAIGHT": 1.0}), Cue("Archive", {"STRAIGHT": 1.0})]
+    info = pf.update_sign(at_n)
+    _check(pf)
+    est = pf.estimate()
+    assert info.lost and not est.converged and info.moved > 0.1
+    assert info.reciprocal > 0
+    for _ in range(2):
+        pf.update_sign(at_n)
+        _check(pf)
+    est = pf.estimate()
+    assert est.node == "N" and abs(est.heading + math.pi / 2) < math.pi / 4 and est.converged
+
+
+@pytest.mark.parametrize("prior", [0.0, 0.1, 1.0])
+def test_contradictory_signs_never_nan_whatever_the_kidnap_prior(prior):
+    pf = ParticleFilter(plus_graph(), params={"kidnap_prior": prior, "likelihood_floor": 0.0,
+                                              "combine": "product"}, seed=4)
+    pf.init_prior(node="E", sigma=0.5, heading=0.0, heading_sigma=0.05)
+    for cues in ([Cue("Archive", {"LEFT": 1.0}), Cue("Archive", {"RIGHT": 1.0})],
+                 [Cue("Bookshop", {"UP": 1.0}), Cue("Cafe", {"BACK": 1.0})],
+                 [Cue("Dock", {"STRAIGHT": 1.0})]):
+        info = pf.update_sign(cues)
+        _check(pf)
+        est = pf.estimate()
+        assert math.isfinite(info.fit) and 0.0 <= info.moved <= 1.0
+        assert all(math.isfinite(v) for v in (est.x, est.y, est.heading, est.confidence))

@@ -7,6 +7,7 @@ import pytest
 
 from signloc.directions import wrap_near
 from signloc.localization.resample import (
+    contradicts,
     low_variance,
     moved_share,
     reciprocal_draw,
@@ -89,3 +90,17 @@ def test_sign_posterior_draw_follows_the_likelihood_over_all_states() -> None:
     assert sign_posterior_draw(lik, 0, rng).size == 0
     flat = sign_posterior_draw(np.zeros(4), 8, rng)
     assert flat.size == 8 and flat.min() >= 0 and flat.max() < 4
+
+
+def test_contradiction_is_a_likelihood_ratio_not_a_level() -> None:
+    # B² < U·M: the belief (B) nearer, in log-likelihood, to the uniform prior (U) than
+    # to the best state (M); the same at any likelihood scale
+    for scale in (1.0, 1e-3, 1e-200):
+        assert contradicts(0.1 * scale, 0.1 * scale, 0.9 * scale)      # no better than uniform
+        assert not contradicts(0.5 * scale, 0.1 * scale, 0.9 * scale)  # 5x uniform, 0.55 of best
+        assert contradicts(0.25 * scale, 0.1 * scale, 0.9 * scale)     # 2.5x uniform, 0.28 of best
+    # a fit of 0.4 of the best state contradicts a sharp sign but not a vague one
+    assert contradicts(0.4, 0.2, 1.0) and not contradicts(0.4, 0.1, 1.0)
+    assert not contradicts(0.3, 0.3, 0.3)  # a sign that tells no state from another
+    assert not contradicts(0.0, 0.0, 0.0) and not contradicts(float("nan"), 0.0, 1.0)
+    assert contradicts(float("nan"), 0.1, 1.0)  # a belief that cannot be scored is in doubt

@@ -110,7 +110,9 @@ def contradicts(belief: float, uniform: float, best: float) -> bool:
     fit threshold): a sign that hardly tells places apart (M ≈ U) contradicts nothing."""
     if not (uniform > 0 and best > 0):
         return False
-    return not belief * belief >= uniform * best
+    if not belief > 0:
+        return True
+    return not belief / uniform >= best / belief  # as ratios: B² underflows at tiny scales
 
 
 def moved_share(belief: float, uniform: float, prior: float) -> float:
