@@ -307,3 +307,21 @@ def test_contradictory_signs_never_nan_whatever_the_kidnap_prior(prior):
         est = pf.estimate()
         assert math.isfinite(info.fit) and 0.0 <= info.moved <= 1.0
         assert all(math.isfinite(v) for v in (est.x, est.y, est.heading, est.confidence))
+
+
+@pytest.mark.parametrize(("seed", "run", "loc_seed"), [(14, 5, 35), (21, 2, 102)])
+def test_simulated_kidnaps_that_stayed_confident_and_recovered_late(campus, seed, run, loc_seed):
+    # simulator kidnappings (dev seeds, not the benchmark's) where the fit rule
+    # (contradiction_fit 0.45) kept a converged wrong pose at the jump sign and was wrong
+    # at both following signs (main at 21c8e93); the likelihood-ratio test reports them
+    # lost at the jump, and the filter is right again within 2 signs
+    from benchmarks.heldout import run_sequence, score
+    from signloc.config import Config
+    from signloc.sim.simulate import simulate
+
+    seq = simulate(campus, 10, 9, "realistic", "actions", seed=seed, kidnap=3)[run]
+    recs = run_sequence(campus, Config(), seq, seed=loc_seed)
+    ok = score(campus, seq, recs)
+    assert ok[2] and recs[2]["converged"]  # converged and right before the jump
+    assert recs[3].get("lost") and not recs[3]["converged"]
+    assert ok[4] or ok[5], ok
