@@ -31,8 +31,8 @@ from signloc.localization.resample import (
     contradicts,
     effective_sample_size,
     low_variance,
-    reciprocal_draw,
     moved_share,
+    reciprocal_draw,
     reciprocal_share,
     sign_posterior_draw,
 )
@@ -210,7 +210,11 @@ class ParticleFilter:
         return node, self.rng.uniform(-math.pi, math.pi, m)
 
     def update_sign(self, cues: list[Cue]) -> SignUpdate:
-        """Reweight by a sign's likelihood; resample (with reciprocal sampling) when needed."""
+        """Reweight by a sign's likelihood; resample (with reciprocal sampling) when needed.
+        Lost when the sign contradicts a converged estimate (`contradicts`: its likelihood
+        under the belief against the uniform prior and the best state); the Bayes share of
+        an unreported move (`moved_share`, ``kidnap_prior``) is re-seeded from the
+        sign-only posterior."""
         p = self._require()
         sign = self.obs.prepare(cues)
         info = SignUpdate(unmatched=list(sign.unmatched), matches=sign.report())

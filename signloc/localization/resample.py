@@ -6,7 +6,10 @@ see `ParticleFilter.update_sign`). A share of the new particles is then drawn fr
 (node, heading) states that best explain the current sign (reciprocal sampling, after
 Prorok et al.), the rest by low-variance resampling of the posterior, so that a wrong early
 convergence can recover. The share grows from ``reciprocal_share`` toward
-``reciprocal_max_share`` as the fit falls.
+``reciprocal_max_share`` as the fit falls. Kidnapping: `contradicts` tells a sign that
+contradicts the belief by a likelihood ratio, `moved_share` is the posterior probability
+of an unreported move, and `sign_posterior_draw` re-seeds that share from the sign-only
+posterior over all candidate states.
 """
 
 from __future__ import annotations
