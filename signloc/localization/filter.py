@@ -253,8 +253,11 @@ class ParticleFilter:
         info.ess = effective_sample_size(w)
         lost = fit < float(self.p["lost_fit"]) or contradicted or (self.converged and moved > 0.5)
         # the share of the posterior on "moved unreported" is drawn from the sign-only
-        # posterior; below the standing reciprocal share it does not call for a resampling
-        m_moved = int(round(moved * n)) if moved >= float(self.p["reciprocal_share"]) else 0
+        # posterior. Only from a converged belief: a spread one already holds the sign-only
+        # posterior (from a uniform one it is the same), and mixing it in again adds only
+        # sampling noise; below the standing reciprocal share it calls for no resampling
+        m_moved = (int(round(moved * n))
+                   if self.converged and moved >= float(self.p["reciprocal_share"]) else 0)
         if (info.ess < float(self.p["resample_ess"]) * n or fit < float(self.p["resample_fit"])
                 or lost or m_moved):
             share = reciprocal_share(fit, float(self.p["reciprocal_share"]),
