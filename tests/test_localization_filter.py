@@ -268,3 +268,60 @@ def test_cached_state_likelihood_matches_and_follows_new_routes():
     changed = pf.obs.likelihood(sign2, node, heading, hb, fixed_states=True)
     assert np.array_equal(changed, pf.obs.likelihood(sign2, node, heading))
     assert not np.array_equal(changed, plain)
+
+
+def test_kidnapped_on_a_plus_junction_is_lost_at_once_then_found():
+    # converged at C facing north; then carried, unreported, to N facing south
+    pf = ParticleFilter(plus_graph(), seed=2)
+    pf.init_global()
+    at_c = [Cue("Archive", {"LEFT": 1.0}), Cue("Bookshop", {"STRAIGHT": 1.0}), Cue("Cafe", {"RIGHT": 1.0})]
+    for _ in range(2):
+        info = pf.update_sign(at_c)
+        est = pf.estimate()
+    assert est.node == "C" and est.converged
+    info = pf.update_sign(at_c)  # a sign that agrees with the belief: not lost
+    assert not info.lost and pf.estimate().converged and info.moved < 0.1
+    at_n = [Cue("Bookshop", {"BACK": 1.0}), Cue("Dock", {"STRAIGHT": 1.0}), Cue("Archive", {"STRAIGHT": 1.0})]
+    info = pf.update_sign(at_n)
+    _check(pf)
+    est = pf.estimate()
+    assert info.lost and not est.converged and info.moved > 0.1
+    assert info.reciprocal > 0
+    for _ in range(2):
+        pf.update_sign(at_n)
+        _check(pf)
+    est = pf.estimate()
+    assert est.node == "N" and abs(est.heading + math.pi / 2) < math.pi / 4 and est.converged
+
+
+@pytest.mark.parametrize("prior", [0.0, 0.1, 1.0])
+def test_contradictory_signs_never_nan_whatever_the_kidnap_prior(prior):
+    pf = ParticleFilter(plus_graph(), params={"kidnap_prior": prior, "likelihood_floor": 0.0,
+                                              "combine": "product"}, seed=4)
+    pf.init_prior(node="E", sigma=0.5, heading=0.0, heading_sigma=0.05)
+    for cues in ([Cue("Archive", {"LEFT": 1.0}), Cue("Archive", {"RIGHT": 1.0})],
+                 [Cue("Bookshop", {"UP": 1.0}), Cue("Cafe", {"BACK": 1.0})],
+                 [Cue("Dock", {"STRAIGHT": 1.0})]):
+        info = pf.update_sign(cues)
+        _check(pf)
+        est = pf.estimate()
+        assert math.isfinite(info.fit) and 0.0 <= info.moved <= 1.0
+        assert all(math.isfinite(v) for v in (est.x, est.y, est.heading, est.confidence))
+
+
+@pytest.mark.parametrize(("seed", "run", "loc_seed"), [(14, 5, 35), (21, 2, 102)])
+def test_simulated_kidnaps_that_stayed_confident_and_recovered_late(campus, seed, run, loc_seed):
+    # simulator kidnappings (dev seeds, not the benchmark's) where the fit rule
+    # (contradiction_fit 0.45) kept a converged wrong pose at the jump sign and was wrong
+    # at both following signs (main at 21c8e93); the likelihood-ratio test reports them
+    # lost at the jump, and the filter is right again within 2 signs
+    from benchmarks.heldout import run_sequence, score
+    from signloc.config import Config
+    from signloc.sim.simulate import simulate
+
+    seq = simulate(campus, 10, 9, "realistic", "actions", seed=seed, kidnap=3)[run]
+    recs = run_sequence(campus, Config(), seq, seed=loc_seed)
+    ok = score(campus, seq, recs)
+    assert ok[2] and recs[2]["converged"]  # converged and right before the jump
+    assert recs[3].get("lost") and not recs[3]["converged"]
+    assert ok[4] or ok[5], ok
