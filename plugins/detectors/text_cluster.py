@@ -180,9 +180,59 @@ class TextClusterDetector:
             around = [r for r in regions if r.box[0] <= cx <= r.box[2] and r.box[1] <= cy <= r.box[3]]
             if around:
                 min(around, key=_area).texts.append(t)
-        regions = [r for r in regions if r.texts]
+        regions = self._join_rows(image, [r for r in regions if r.texts])
         regions.sort(key=lambda r: -_area(r))
         return regions
+
+    def _join_rows(self, image: np.ndarray, regions: list[SignRegion]) -> list[SignRegion]:
+        """Regions stacked on one panel joined into one sign: rows of a tall sign set far
+        apart (each name under a row the OCR could not read: another script, a pictogram,
+        an arrow) come out as regions of their own, each holding only a part of the sign —
+        and the arrow of a group of rows in the region of another. Two regions are rows of
+        one panel when they overlap sideways, their backgrounds are one colour and the band
+        between their lines is of that colour too (two signs one above the other have the
+        wall between them; the blades of a post, the sky)."""
+        changed = True
+        while changed:
+            changed = False
+            for i in range(len(regions)):
+                for j in range(len(regions)):
+                    if i != j and self._one_panel(image, regions[i], regions[j]):
+                        a, b = regions[i], regions[j]
+                        box = (min(a.box[0], b.box[0]), min(a.box[1], b.box[1]),
+                               max(a.box[2], b.box[2]), max(a.box[3], b.box[3]))
+                        regions[i] = SignRegion(box, max(a.score, b.score), a.texts + b.texts)
+                        del regions[j]
+                        changed = True
+                        break
+                if changed:
+                    break
+        return regions
+
+    def _one_panel(self, image: np.ndarray, upper: SignRegion, lower: SignRegion) -> bool:
+        """Whether `lower` continues the panel of `upper` below it (see `_join_rows`)."""
+        ua, la = upper.box, lower.box
+        if not ua[1] <= la[1] or la[3] <= ua[3]:
+            return False
+        overlap = min(ua[2], la[2]) - max(ua[0], la[0])
+        if overlap < 0.5 * min(ua[2] - ua[0], la[2] - la[0]):
+            return False
+        h = min(float(np.median([_h(t) for t in r.texts])) for r in (upper, lower))
+        top = max(t.bbox[3] for t in upper.texts)  # the band between the two regions' lines
+        bottom = min(t.bbox[1] for t in lower.texts)
+        if bottom - top > 2 * self.max_line_gap * h + (la[1] - ua[3] if la[1] > ua[3] else 0.0):
+            return False
+        cu, cl = _region_colors(image, upper), _region_colors(image, lower)
+        if cu is None or cl is None or not _same_panel(cu, cl):
+            return False
+        x0, x1 = int(max(ua[0], la[0])), int(min(ua[2], la[2]))
+        y0, y1 = int(max(0, min(top, bottom))), int(max(top, bottom))
+        band = image[y0:y1, x0:x1].reshape(-1, 3).astype(np.float32)
+        if band.shape[0] < 4:
+            return True  # the lines touch: one panel's rows
+        tol = min(self.color_tol * min(cu[1], cl[1]), self.max_color_dist)
+        # mostly panel colour: the band may carry what the OCR did not read
+        return float(np.mean(np.linalg.norm(band - cu[0], axis=1) < tol)) >= 0.6
 
 
 def _box_colors(image: np.ndarray, b: TextBox) -> tuple[np.ndarray, float] | None:
@@ -195,6 +245,14 @@ def _box_colors(image: np.ndarray, b: TextBox) -> tuple[np.ndarray, float] | Non
     px = image[y0:y1, x0:x1].reshape(-1, 3).astype(np.float32)
     bg = np.median(px, axis=0)
     return bg, max(30.0, float(np.percentile(np.linalg.norm(px - bg, axis=1), 96)))
+
+
+def _region_colors(image: np.ndarray, r: SignRegion) -> tuple[np.ndarray, float] | None:
+    """(background colour, contrast) of a region's lines: the median over its lines'."""
+    cols = [c for c in (_box_colors(image, t) for t in r.texts) if c is not None]
+    if not cols:
+        return None
+    return np.median([c[0] for c in cols], axis=0), float(np.median([c[1] for c in cols]))
 
 
 def _same_panel(a: tuple[np.ndarray, float] | None, b: tuple[np.ndarray, float] | None) -> bool:

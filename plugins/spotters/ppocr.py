@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import os
 import threading
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -171,29 +172,36 @@ class PPOCRSpotter:
     def refine(self, image: np.ndarray, texts: list[TextBox]) -> list[TextBox]:
         """`texts` (this spotter's lines of `image`) completed by a second, enlarged read
         around small text (see ``zoom_below``): each line read in both passes keeps its
-        better-scored read, lines found only enlarged are added when they are rows of a
-        sign with other lines."""
+        better-scored read; lines found only enlarged are added when they lie on the sign
+        panel that was read, or (a window of scene) when they are rows of a sign with other
+        lines."""
         img = _bgr(image)
         if img is None or self.zoom_below <= 0 or self.zoom_windows < 1 or not texts:
             return list(texts)
-        windows = self._zoom_windows(img.shape[:2], texts)
+        windows = self._zoom_windows(img, texts)
         if not windows:
             return list(texts)
         found: list[TextBox] = []
-        for (x0, y0, x1, y1), z, seed in windows:
-            crop = _resized(np.ascontiguousarray(img[y0:y1, x0:x1]), z)
-            origin = np.array([x0, y0], np.float32)
-            reads = self._read(crop)
-            if self.zoom_invert and _light_on_dark(img, seed):
+        on_panel: list[tuple[int, int, int, int]] = []
+        for w in windows:
+            x0, y0, x1, y1 = w.box
+            crop = _resized(np.ascontiguousarray(img[y0:y1, x0:x1]), w.zoom)
+            reads = self._read(crop) if w.plain else []
+            if w.invert:
                 # the detector finds light text on a dark panel far less surely: read it
                 # inverted too (the panel may hold dark-on-light plaques as well)
                 reads = merge_reads(reads, self._read(np.ascontiguousarray(255 - crop)))
-            found += [TextBox(b.quad / np.float32(z) + origin, b.text, b.score) for b in reads]
+            origin = np.array([x0, y0], np.float32)
+            found += [TextBox(b.quad / np.float32(w.zoom) + origin, b.text, b.score) for b in reads]
+            if w.panel:
+                on_panel.append(w.box)
         merged = merge_reads(list(texts), found)
-        # a line only the enlarged read found counts when it is one row of several (a
-        # directory, a plaque board): a lone small word is as often the print of a poster
+        # a line only the enlarged read found counts when it lies on a sign panel read, or is
+        # one row of several (a directory, a plaque board): a lone small word in a window of
+        # scene is as often the print of a poster
         new = [b for b in merged if all(_areas(b, t)[0] <= 0 for t in texts)]
-        lone = [b for b in new if not any(_rows_of_one_sign(b, t) for t in merged if t is not b)]
+        lone = [b for b in new if not _inside_any(b, on_panel)
+                and not any(_rows_of_one_sign(b, t) for t in merged if t is not b)]
         return _reading_order([b for b in merged if all(b is not u for u in lone)])
 
     def _det_scale(self, shape: tuple[int, ...]) -> float:
@@ -206,42 +214,66 @@ class PPOCRSpotter:
         """How much `spot` enlarges an image whose longer side is `longest` before reading."""
         return min(self.max_upscale, self.max_side / longest) if 0 < longest < self.upscale_below else 1.0
 
-    def _zoom_windows(self, shape: tuple[int, ...],
-                      texts: list[TextBox]) -> list[tuple[tuple[int, int, int, int], float, TextBox]]:
-        """Windows (x0, y0, x1, y1) of `shape` to read again and their enlargement: around
-        the lines the detector saw under ``zoom_below`` pixels high, so that they come out
+    def _zoom_windows(self, img: np.ndarray, texts: list[TextBox]) -> list[_Window]:
+        """Windows of `img` to read again and their enlargement: around the lines seen under
+        ``zoom_below`` pixels high (at the detector's scale, or in the image itself when the
+        detector enlarged it: interpolation adds no detail), so that they come out
         ``zoom_to`` high. Small text seldom comes alone (a directory, a plaque board, the
-        rows of a far sign): what the first pass found marks where smaller text may be. The
-        windows covering the most small lines with letters come first."""
-        H, W = shape[:2]
-        s = self._det_scale(shape)
-        seeds = [(b, _line_height(b)) for b in texts]
+        rows of a far sign): what the first pass found marks where smaller text may be.
+        The sign panel a line sits on is read first (a tight crop reads better than the
+        same text amid scene, and costs little), then the scene around the line; the windows
+        covering the most small lines with letters come first, while their enlarged pixels
+        add up to less than ``zoom_windows`` windows of ``zoom_side`` pixels a side."""
+        from signloc_plugins.spotters.panels import panel_around
+
+        H, W = img.shape[:2]
+        s = self._det_scale(img.shape)
         # a window is anchored on a word read surely (a sign's header, a name); doubtful
         # small reads are as often texture, a logo or the print of a poster
-        seeds = [(b, h) for b, h in seeds if 0 < h * s < self.zoom_below and b.score >= self.zoom_anchor_score
-                 and sum(c.isalpha() for c in b.text) >= 2]
-        cands = []
+        seeds = [(b, _line_height(b)) for b in texts]
+        seeds = [(b, h) for b, h in seeds if 0 < h * min(s, 1.0) < self.zoom_below
+                 and b.score >= self.zoom_anchor_score and sum(c.isalpha() for c in b.text) >= 2]
+        cands: list[_Window] = []
         for b, h in seeds:
             z = min(self.zoom_to / h, self.max_zoom * s)  # on `image`'s pixels
-            if z / s <= 1.25:
-                continue  # nothing to gain: the first pass already read it that large
-            side = self.zoom_side / z  # the window enlarged is at most zoom_side pixels a side
+            # small only in the image itself: enlarging again reads what the detector saw;
+            # the inverted panel (below) is a read it did not make
+            gain = h * s < self.zoom_below and z / s > 1.25
             cx, cy = b.quad.mean(axis=0)
-            half_w = min(side, (b.bbox[2] - b.bbox[0]) + 2 * self.zoom_context * h) / 2
-            half_h = min(side, 2 * self.zoom_context * h) / 2
-            box = (int(max(0, cx - half_w)), int(max(0, cy - half_h)), int(min(W, cx + half_w)), int(min(H, cy + half_h)))
-            if box[2] - box[0] >= 8 and box[3] - box[1] >= 8:
-                cands.append((box, z, b))
-        chosen: list[tuple[tuple[int, int, int, int], float, TextBox]] = []
-        left = [b for b, _ in seeds]
-        while cands and left and len(chosen) < self.zoom_windows:
-            best = max(cands, key=lambda c: sum(sum(ch.isalpha() for ch in t.text) for t in _inside(c[0], left)))
-            inside = _inside(best[0], left)
-            if not inside:
-                break
-            chosen.append(best)
-            left = [t for t in left if all(t is not u for u in inside)]
+            reach = 2 * self.zoom_context * h
+            side = self.zoom_side / z  # the window enlarged is at most zoom_side pixels a side
+            half_w, half_h = min(side, (b.bbox[2] - b.bbox[0]) + reach) / 2, min(side, reach) / 2
+            around = (int(max(0, cx - half_w)), int(max(0, cy - half_h)), int(min(W, cx + half_w)), int(min(H, cy + half_h)))
+            invert = self.zoom_invert and _light_on_dark(img, b)
+            if not (gain or invert):
+                continue
+            panel = panel_around(img, b.bbox, h, around)
+            if panel is not None and _box_area(panel) > 2.0 * _box_area(b.bbox):
+                pad = int(np.ceil(0.5 * h))  # arrows sit at a panel's edge
+                px0, py0, px1, py1 = panel
+                box = (max(0, px0 - pad), max(0, py0 - pad), min(W, px1 + pad), min(H, py1 + pad))
+                cands.append(_Window(box, z if gain else s, b, panel=True, plain=gain, invert=invert))
+            if gain and around[2] - around[0] >= 8 and around[3] - around[1] >= 8:
+                cands.append(_Window(around, z, b, panel=False, plain=True, invert=invert))
+        chosen: list[_Window] = []
+        budget = self.zoom_windows * float(self.zoom_side) ** 2
+        # the seeds no panel window / no scene window read yet: a scene window holds the
+        # line's panel, a panel window not the scene around it
+        left = {True: [b for b, _ in seeds], False: [b for b, _ in seeds]}
+
+        def rank(w: _Window) -> tuple[bool, int]:
+            return w.panel, sum(sum(ch.isalpha() for ch in t.text) for t in _inside(w.box, left[w.panel]))
+
+        while cands and budget > 0:
+            best = max(cands, key=rank)
             cands.remove(best)
+            inside = _inside(best.box, left[best.panel])
+            if not inside:
+                continue
+            chosen.append(best)
+            budget -= best.cost
+            for kind in (True, False) if not best.panel else (True,):
+                left[kind] = [t for t in left[kind] if all(t is not u for u in inside)]
         return chosen
 
     def _read_vertical(self, img: np.ndarray, quad: np.ndarray, text: str, score: float) -> tuple[str, float]:
@@ -260,6 +292,34 @@ class PPOCRSpotter:
             return str(txts[0]), float(scores[0])
         return text, score
 
+
+
+@dataclass
+class _Window:
+    """A window to read again: its box in the image, its enlargement, the line it is
+    placed around, whether it is that line's sign panel (else the scene around it), and
+    whether it is read as it is (`plain`) and inverted."""
+
+    box: tuple[int, int, int, int]
+    zoom: float
+    seed: TextBox
+    panel: bool
+    plain: bool = True
+    invert: bool = False
+
+    @property
+    def cost(self) -> float:
+        """The pixels read: the window's area enlarged, once per read."""
+        return _box_area(self.box) * self.zoom ** 2 * (int(self.plain) + int(self.invert))
+
+
+def _box_area(box: tuple[float, float, float, float]) -> float:
+    return max(0.0, box[2] - box[0]) * max(0.0, box[3] - box[1])
+
+
+def _inside_any(b: TextBox, boxes: list[tuple[int, int, int, int]]) -> bool:
+    """Whether a line's centre lies in one of `boxes`."""
+    return any(_inside(box, [b]) for box in boxes)
 
 
 def _bgr(image: np.ndarray) -> np.ndarray | None:
