@@ -223,40 +223,59 @@ class PPOCRSpotter:
         The sign panel a line sits on is read first (a tight crop reads better than the
         same text amid scene, and costs little), then the scene around the line; the windows
         covering the most small lines with letters come first, while their enlarged pixels
-        add up to less than ``zoom_windows`` windows of ``zoom_side`` pixels a side."""
+        fit in ``zoom_windows`` windows of ``zoom_side`` pixels a side, for panels and for
+        scene windows each (the first of each is always read)."""
         from signloc_plugins.spotters.panels import panel_around
 
         H, W = img.shape[:2]
         s = self._det_scale(img.shape)
         # a window is anchored on a word read surely (a sign's header, a name); doubtful
         # small reads are as often texture, a logo or the print of a poster
-        seeds = [(b, _line_height(b)) for b in texts]
-        seeds = [(b, h) for b, h in seeds if 0 < h * min(s, 1.0) < self.zoom_below
-                 and b.score >= self.zoom_anchor_score and sum(c.isalpha() for c in b.text) >= 2]
+        sure = [(t, _line_height(t)) for t in texts
+                if t.score >= self.zoom_anchor_score and sum(c.isalpha() for c in t.text) >= 2]
+        seeds = [(t, h) for t, h in sure if 0 < h * min(s, 1.0) < self.zoom_below]
+        read = [t.bbox for t in texts]
         cands: list[_Window] = []
-        for b, h in seeds:
+        for t, h in sure:
+            small = 0 < h * min(s, 1.0) < self.zoom_below
             z = min(self.zoom_to / h, self.max_zoom * s)  # on `image`'s pixels
             # small only in the image itself: enlarging again reads what the detector saw;
             # the inverted panel (below) is a read it did not make
-            gain = h * s < self.zoom_below and z / s > 1.25
-            cx, cy = b.quad.mean(axis=0)
+            gain = small and h * s < self.zoom_below and z / s > 1.25
+            cx, cy = t.quad.mean(axis=0)
             reach = 2 * self.zoom_context * h
             side = self.zoom_side / z  # the window enlarged is at most zoom_side pixels a side
-            half_w, half_h = min(side, (b.bbox[2] - b.bbox[0]) + reach) / 2, min(side, reach) / 2
+            half_w, half_h = min(side, (t.bbox[2] - t.bbox[0]) + reach) / 2, min(side, reach) / 2
             around = (int(max(0, cx - half_w)), int(max(0, cy - half_h)), int(min(W, cx + half_w)), int(min(H, cy + half_h)))
-            invert = self.zoom_invert and _light_on_dark(img, b)
-            if not (gain or invert):
-                continue
-            panel = panel_around(img, b.bbox, h, around)
-            if panel is not None and _box_area(panel) > 2.0 * _box_area(b.bbox):
+            invert = small and self.zoom_invert and _light_on_dark(img, t)
+            if small:
+                panel = panel_around(img, t.bbox, h, around)
+            else:  # its panel near it: small words of its own sign (a title, a unit number)
+                x0, y0, x1, y1 = t.bbox
+                cx, cy = NEAR[0] * h, NEAR[1] * h
+                near = (int(max(0, x0 - cx)), int(max(0, y0 - cy)), int(min(W, x1 + cx)), int(min(H, y1 + cy)))
+                panel = panel_around(img, t.bbox, h, near, read)
+            if panel is not None and not small and panel.unread_height is not None:
+                # a sure line of good size on a panel holding glyph rows nobody read (the
+                # small "Gallery" over a big "BIEN"): read the panel so that they come out
+                # zoom_to high (a line box is about 1.6 glyph heights)
+                z = min(self.zoom_to / (UNREAD_LINE * panel.unread_height), self.max_zoom * s)
+                gain = z / s > 1.25
+                if gain:
+                    seeds.append((t, h))
+            if panel is not None and _box_area(panel.box) > 2.0 * _box_area(t.bbox) and (gain or invert):
                 pad = int(np.ceil(0.5 * h))  # arrows sit at a panel's edge
-                px0, py0, px1, py1 = panel
+                px0, py0, px1, py1 = panel.box
                 box = (max(0, px0 - pad), max(0, py0 - pad), min(W, px1 + pad), min(H, py1 + pad))
-                cands.append(_Window(box, z if gain else s, b, panel=True, plain=gain, invert=invert))
-            if gain and around[2] - around[0] >= 8 and around[3] - around[1] >= 8:
-                cands.append(_Window(around, z, b, panel=False, plain=True, invert=invert))
+                # the panel enlarged is at most zoom_side pixels a side, as a window is
+                zp = min(z, self.zoom_side / max(box[2] - box[0], box[3] - box[1]))
+                if zp / s > 1.25 or invert:
+                    cands.append(_Window(box, zp if zp / s > 1.25 else s, t, panel=True, plain=zp / s > 1.25, invert=invert))
+            if small and gain and around[2] - around[0] >= 8 and around[3] - around[1] >= 8:
+                cands.append(_Window(around, z, t, panel=False, plain=True, invert=invert))
         chosen: list[_Window] = []
-        budget = self.zoom_windows * float(self.zoom_side) ** 2
+        # panels and scene windows each read at most zoom_windows windows' pixels
+        budget = {True: self.zoom_windows * float(self.zoom_side) ** 2, False: self.zoom_windows * float(self.zoom_side) ** 2}
         # the seeds no panel window / no scene window read yet: a scene window holds the
         # line's panel, a panel window not the scene around it
         left = {True: [b for b, _ in seeds], False: [b for b, _ in seeds]}
@@ -264,14 +283,15 @@ class PPOCRSpotter:
         def rank(w: _Window) -> tuple[bool, int]:
             return w.panel, sum(sum(ch.isalpha() for ch in t.text) for t in _inside(w.box, left[w.panel]))
 
-        while cands and budget > 0:
+        while cands:
             best = max(cands, key=rank)
             cands.remove(best)
             inside = _inside(best.box, left[best.panel])
-            if not inside:
-                continue
+            first = all(w.panel != best.panel for w in chosen)
+            if not inside or (not first and best.cost > budget[best.panel]):
+                continue  # nothing left to read there / it does not fit what is left
             chosen.append(best)
-            budget -= best.cost
+            budget[best.panel] -= best.cost
             for kind in (True, False) if not best.panel else (True,):
                 left[kind] = [t for t in left[kind] if all(t is not u for u in inside)]
         return chosen
@@ -292,6 +312,13 @@ class PPOCRSpotter:
             return str(txts[0]), float(scores[0])
         return text, score
 
+
+
+#: A line's box is about this many times the height of its glyphs.
+UNREAD_LINE = 1.6
+#: Unread small words are looked for this far around a line of good size (line heights,
+#: sideways and up/down): the words of its own sign.
+NEAR = (4.0, 2.0)
 
 
 @dataclass
