@@ -216,3 +216,56 @@ def test_text_cluster_gives_each_line_to_the_smallest_region():
     regions = TextClusterDetector().detect(img, [big, small])
     owners = [[t.text for t in r.texts] for r in regions]
     assert ["Garmin GmbH"] in owners and all(len(o) == 1 for o in owners), (owners, [r.box for r in regions])
+
+
+def _panel_scene():
+    """A dark panel with two rows far apart (each under a row the OCR did not read, drawn
+    as blurred blobs) above a second dark panel, a strip of wall between them."""
+    import cv2
+
+    img = np.full((420, 300, 3), (200, 205, 210), np.uint8)
+    cv2.rectangle(img, (40, 20), (260, 250), (35, 30, 30), -1)    # the sign
+    cv2.rectangle(img, (40, 300), (260, 400), (35, 30, 30), -1)   # another sign below the wall strip
+    texts = [_box(60, 40, 200, 60, "Library"), _box(60, 150, 220, 170, "Gourmet Street"),
+             _box(60, 330, 200, 350, "Parking")]
+    for t in texts:
+        x0, _, _, y1 = (int(v) for v in t.bbox)
+        cv2.putText(img, t.text, (x0, y1 - 4), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (240, 240, 240), 1)
+    for y in (95, 120):  # rows of another script between the names, not read
+        img[y:y + 8, 60:190:6] = (150, 150, 150)
+    return img, texts
+
+
+def test_text_cluster_joins_rows_of_one_panel_not_two_signs():
+    """Rows of one sign set far apart (another script's row between each name) came out as
+    regions of their own, each a part of the sign (real_015's ROUTE 7 panel: its chevron
+    in one region, the names it points for in the next): regions stacked on one panel are
+    one sign; a sign below it, with wall between, stays apart."""
+    from signloc_plugins.detectors.text_cluster import TextClusterDetector
+
+    img, texts = _panel_scene()
+    regions = TextClusterDetector().detect(img, texts)
+    owners = sorted(sorted(t.text for t in r.texts) for r in regions)
+    assert owners == [["Gourmet Street", "Library"], ["Parking"]], (owners, [r.box for r in regions])
+    # without the join the first sign is two regions (the rows are > max_line_gap apart)
+    det = TextClusterDetector()
+    det._join_rows = lambda image, regs: regs  # type: ignore[method-assign]
+    assert len(det.detect(img, texts)) == 3
+
+
+@pytest.mark.slow
+def test_text_cluster_real_mall_panel_is_one_sign(shared_data):
+    """real_015: after the panel's second read, the ROUTE 7 panel's rows ("ROUTE7", the
+    names under it) are one sign region, apart from the poster below it."""
+    import cv2
+    from signloc_plugins.detectors.text_cluster import TextClusterDetector
+    from signloc_plugins.spotters.ppocr import PPOCRSpotter
+
+    spot = PPOCRSpotter(threads=1)
+    img = cv2.imread(str(shared_data / "signs" / "real_dev" / "real_015.jpg"))
+    texts = spot.refine(img, spot.spot(img))
+    regions = TextClusterDetector().detect(img, texts)
+    panel = [r for r in regions if any(t.text.replace(" ", "") == "ROUTE7" for t in r.texts)]
+    assert len(panel) == 1, [(r.box, [t.text for t in r.texts]) for r in regions]
+    names = [t.text for t in panel[0].texts]
+    assert any("Street" in n for n in names) and not any("OFF" in n for n in names), names

@@ -153,4 +153,48 @@ def test_ppocr_reads_small_text_again_enlarged(shared_data):
     big = np.full((300, 600, 3), 235, np.uint8)
     cv2.putText(big, "Library", (40, 190), cv2.FONT_HERSHEY_DUPLEX, 3.0, (20, 20, 20), 6)
     texts = spotter.spot(big)
-    assert spotter._zoom_windows(big.shape, texts) == [] and spotter.refine(big, texts) == texts
+    assert spotter._zoom_windows(big, texts) == [] and spotter.refine(big, texts) == texts
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("image, word, why", [
+    ("real_015.jpg", "Gourmet Street", "6 px names on a dark mall panel under its 16 px header 'ROUTE 7': "
+     "read in the panel enlarged (the window of scene around the header does not read them)"),
+    ("real_009.jpg", "Gallery", "a 12 px word over the 42 px 'BIEN' on a shop's plaque: the header "
+     "is no small text, but its panel carries a word nobody read"),
+])
+def test_ppocr_reads_a_signs_panel_again_enlarged(shared_data, image, word, why):
+    """The second read of a sign's panel (ppocr ``refine``): small text the first pass
+    missed is read in the panel enlarged, and kept (it lies on the panel read)."""
+    import cv2
+    from signloc_plugins.spotters.ppocr import PPOCRSpotter
+
+    spotter = PPOCRSpotter(threads=1)
+    img = cv2.imread(str(shared_data / "signs" / "real_dev" / image))
+    first = spotter.spot(img)
+    assert not any(similarity(b.text, word) >= 0.8 for b in first), (why, [b.text for b in first])
+    windows = spotter._zoom_windows(img, first)
+    assert any(w.panel for w in windows), why
+    again = spotter.refine(img, first)
+    assert any(similarity(b.text, word) >= 0.8 for b in again), (why, [b.text for b in again])
+
+
+def test_panel_around_a_line_and_its_unread_words():
+    """`panel_around`: the box of the panel behind a line, and the height of a small word
+    on it that no read line covers; none for a line on a photo's texture."""
+    import cv2
+    from signloc_plugins.spotters.panels import panel_around
+
+    img = np.full((300, 400, 3), (200, 210, 205), np.uint8)
+    cv2.rectangle(img, (50, 40), (330, 220), (40, 30, 30), -1)
+    cv2.putText(img, "BIEN", (100, 170), cv2.FONT_HERSHEY_DUPLEX, 2.0, (240, 240, 240), 3)
+    line = (95, 120, 260, 175)
+    cv2.putText(img, "Gallery", (100, 95), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (240, 240, 240), 1)
+    whole = (0, 0, 400, 300)
+    p = panel_around(img, line, 50.0, whole, [line])
+    assert p is not None and abs(p.box[0] - 50) <= 2 and abs(p.box[3] - 221) <= 2, p
+    assert p.unread_height is not None and 5 <= p.unread_height <= 14, p
+    read = [line, (98, 82, 160, 98)]  # "Gallery" read too: nothing unread
+    assert panel_around(img, line, 50.0, whole, read).unread_height is None
+    noise = np.random.default_rng(0).integers(0, 255, (300, 400, 3), dtype=np.uint8)
+    assert panel_around(noise, line, 50.0, whole, [line]) is None

@@ -226,7 +226,9 @@ class TextClusterDetector:
         if cu is None or cl is None or not _same_panel(cu, cl):
             return False
         x0, x1 = int(max(ua[0], la[0])), int(min(ua[2], la[2]))
-        y0, y1 = int(max(0, min(top, bottom))), int(max(top, bottom))
+        # the strip between the two panels as found (the wall between two signs), else,
+        # when they touch, the band between their lines
+        y0, y1 = (int(ua[3]), int(np.ceil(la[1]))) if la[1] - ua[3] >= 2 else (int(max(0, min(top, bottom))), int(max(top, bottom)))
         band = image[y0:y1, x0:x1].reshape(-1, 3).astype(np.float32)
         if band.shape[0] < 4:
             return True  # the lines touch: one panel's rows
@@ -248,11 +250,14 @@ def _box_colors(image: np.ndarray, b: TextBox) -> tuple[np.ndarray, float] | Non
 
 
 def _region_colors(image: np.ndarray, r: SignRegion) -> tuple[np.ndarray, float] | None:
-    """(background colour, contrast) of a region's lines: the median over its lines'."""
+    """(background colour, contrast) of a region: the median colour of its box (the panel
+    is most of it; the boxes of small blurred lines are mostly ink), its lines' contrast."""
     cols = [c for c in (_box_colors(image, t) for t in r.texts) if c is not None]
-    if not cols:
+    x0, y0, x1, y1 = (int(round(v)) for v in r.box)
+    box = image[max(0, y0):max(0, y1), max(0, x0):max(0, x1)].reshape(-1, 3)
+    if not cols or box.shape[0] < 4:
         return None
-    return np.median([c[0] for c in cols], axis=0), float(np.median([c[1] for c in cols]))
+    return np.median(box, axis=0).astype(np.float32), float(np.median([c[1] for c in cols]))
 
 
 def _same_panel(a: tuple[np.ndarray, float] | None, b: tuple[np.ndarray, float] | None) -> bool:
