@@ -53,6 +53,7 @@ REAL_CASES = {
     "real_014.jpg": {"PARKRING 37": "LOCATIONAL"},           # no arrow from the building behind; the big code
     "real_011.jpg": {"EPPING": "LOCATIONAL"},                # the crest's bands are no arrow
     "french.jpg": {"Théâtre du PALAIS-ROYAL": "LEFT", "LES ARTS DÉCORATIFS": "RIGHT"},  # two-row blade
+    "real_009.jpg": {"Gallery BIEN": "LOCATIONAL"},          # a small word over a big one, read in the panel
 }
 
 
@@ -62,7 +63,8 @@ def test_real_photos_without_a_map(shared_data):
     pytest-xdist). Before the real-photo work: P 0.13, R 0.21, sign accuracy 0.05; after
     the first round 0.42 / 0.38 / 0.23; then 0.58 / 0.52 / 0.45; now (doubtful reads
     dropped) 0.67 / 0.52 / 0.50; now (small text read again enlarged, a plaque inside a
-    facade's region a sign of its own) 0.68 / 0.55 / 0.50. The floor sits a little under
+    facade's region a sign of its own) 0.68 / 0.55 / 0.50; now (a sign's panel read again
+    enlarged, rows of one panel one sign) 0.74 / 0.60 / 0.50. The floor sits a little under
     today's figures. Then the real cases, and no frame holds a name twice, a notice or a
     doubtful read."""
     signs = shared_data / "signs"
@@ -72,8 +74,8 @@ def test_real_photos_without_a_map(shared_data):
     ev, runs = evaluate_folders(pipe, [(signs / "real_dev", signs / "real_dev" / "annotations.jsonl"),
                                        (signs / "easyocr_examples", signs / "easyocr_examples" / "annotations.json")])
     assert len(ev.scores) == 22 and not ev.failed
-    assert ev.cue_precision >= 0.65, ev.table()
-    assert ev.cue_recall >= 0.54, ev.table()
+    assert ev.cue_precision >= 0.70, ev.table()
+    assert ev.cue_recall >= 0.58, ev.table()
     assert ev.sign_accuracy >= 0.45, ev.table()
     assert ev.error_kinds["spurious"] <= 5, ev.table()
     for image, want in REAL_CASES.items():
@@ -85,6 +87,10 @@ def test_real_photos_without_a_map(shared_data):
             if similarity(c.label, "Garmin Deutschland GmbH") >= 0.8] == ["LOCATIONAL"], runs["real_014.jpg"].cues
     # lettering up a pillar, read turned the other way ("Mensa" read as "ensa": the "M" is a box of its own)
     assert any(similarity(c.label, "Mensa") >= 0.8 for c in runs["real_013.jpg"].cues), runs["real_013.jpg"].cues
+    # the mall panel's names under "ROUTE 7" are one sign with its chevrons; a name it reads
+    # with no arrow near it is no cue, not a wrong one (their chevrons: issue 8, open)
+    assert not any(top_direction(c) in ("STRAIGHT", "STRAIGHT-LEFT") for c in runs["real_015.jpg"].cues), \
+        runs["real_015.jpg"].cues
     for name, r in runs.items():
         labels = [c.label.lower() for c in r.cues]
         assert len(labels) == len(set(labels)), (name, labels)

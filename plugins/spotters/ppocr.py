@@ -42,12 +42,15 @@ class PPOCRSpotter:
 
     The enlarged second read (`refine`, which the sign pipeline calls on frames it keeps):
     around a line read surely (score ≥ ``zoom_anchor_score``) that the detector saw under
-    ``zoom_below`` pixels high, a window of ``zoom_context`` line heights is read again
-    enlarged so that the line comes out ``zoom_to`` high (at most ``max_zoom`` times the
-    detector's scale, at most ``zoom_side`` pixels a side), in at most ``zoom_windows``
-    windows per frame; with ``zoom_invert`` a window around light text on a dark panel is
+    ``zoom_below`` pixels high, its sign panel (`signloc_plugins.spotters.panels`) and a
+    window of ``zoom_context`` line heights of scene are read again enlarged so that the
+    line comes out ``zoom_to`` high (at most ``max_zoom`` times the detector's scale, at
+    most ``zoom_side`` pixels a side); around a sure line of good size whose panel carries
+    small words nobody read, the panel near it, so that they come out ``zoom_to`` high.
+    Panels and scene windows each read at most ``zoom_windows`` windows' worth of
+    pixels per frame. With ``zoom_invert`` a window around light text on a dark panel is
     read inverted too (the detector finds light text on dark far less surely; it costs a
-    second read). Each window costs about one detection of a frame.
+    second read). Each full window costs about one detection of a frame.
     """
 
     def __init__(self, threads: int = 1, max_side: int = 960, min_score: float = 0.5,
@@ -467,7 +470,8 @@ class PPOCRParams(PluginParams):
     zoom_below: float = Field(20.0, ge=0, description="read the surroundings of lines the detector saw "
                               "lower than this (pixels) again, enlarged (0: never)")
     zoom_to: float = Field(64.0, gt=0, description="enlarge those lines to this height (pixels)")
-    zoom_windows: int = Field(1, ge=0, description="at most this many enlarged windows per image")
+    zoom_windows: int = Field(1, ge=0, description="read at most this many windows' worth of enlarged "
+                              "pixels (zoom_side a side) per image, for panels and for scene each")
     zoom_context: float = Field(8.0, gt=0, description="a window reaches this many line heights "
                                 "around its line")
     max_zoom: float = Field(4.0, ge=1, description="enlarge at most this many times the detector's scale")
