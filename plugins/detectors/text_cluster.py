@@ -13,6 +13,8 @@ and aligned, with arrows beside them. The detector
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from signloc import hookimpl
@@ -192,22 +194,7 @@ class TextClusterDetector:
         one panel when they overlap sideways, their backgrounds are one colour and the band
         between their lines is of that colour too (two signs one above the other have the
         wall between them; the blades of a post, the sky)."""
-        changed = True
-        while changed:
-            changed = False
-            for i in range(len(regions)):
-                for j in range(len(regions)):
-                    if i != j and self._one_panel(image, regions[i], regions[j]):
-                        a, b = regions[i], regions[j]
-                        box = (min(a.box[0], b.box[0]), min(a.box[1], b.box[1]),
-                               max(a.box[2], b.box[2]), max(a.box[3], b.box[3]))
-                        regions[i] = SignRegion(box, max(a.score, b.score), a.texts + b.texts)
-                        del regions[j]
-                        changed = True
-                        break
-                if changed:
-                    break
-        return regions
+        return _merge_pairs(regions, lambda a, b: self._one_panel(image, a, b))
 
     def _one_panel(self, image: np.ndarray, upper: SignRegion, lower: SignRegion) -> bool:
         """Whether `lower` continues the panel of `upper` below it (see `_join_rows`)."""
@@ -276,25 +263,32 @@ def _area(r: SignRegion) -> float:
 
 def _merge(regions: list[SignRegion]) -> list[SignRegion]:
     """Merge regions that overlap much (clusters on the same panel)."""
+
+    def overlapping(ra: SignRegion, rb: SignRegion) -> bool:
+        a, b = ra.box, rb.box
+        inter = max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+        small, big = sorted((_area(ra), _area(rb)))
+        # a small panel well inside a region many times its size (a facade, the scene
+        # around a plaque) is a sign of its own, not a part of that region
+        return small > 0 and inter / small > 0.5 and small >= MIN_MERGE_SHARE * big
+
+    return _merge_pairs(regions, overlapping)
+
+
+def _merge_pairs(regions: list[SignRegion], joinable: Callable[[SignRegion, SignRegion], bool]) -> list[SignRegion]:
+    """`regions` with every pair that `joinable` accepts (in that order) made one region,
+    until none is left: the boxes' union, the better score, both regions' lines."""
+    regions = list(regions)
     changed = True
     while changed:
         changed = False
-        for i in range(len(regions)):
-            for j in range(i + 1, len(regions)):
-                a, b = regions[i].box, regions[j].box
-                ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-                iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-                inter = ix * iy
-                small, big = sorted((_area(regions[i]), _area(regions[j])))
-                # a small panel well inside a region many times its size (a facade, the
-                # scene around a plaque) is a sign of its own, not a part of that region
-                if small > 0 and inter / small > 0.5 and small >= MIN_MERGE_SHARE * big:
-                    box = (min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3]))
-                    regions[i] = SignRegion(box, max(regions[i].score, regions[j].score), [])
-                    del regions[j]
-                    changed = True
-                    break
-            if changed:
+        for i, j in ((i, j) for i in range(len(regions)) for j in range(len(regions)) if i != j):
+            if joinable(regions[i], regions[j]):
+                a, b = regions[i], regions[j]
+                box = (min(a.box[0], b.box[0]), min(a.box[1], b.box[1]), max(a.box[2], b.box[2]), max(a.box[3], b.box[3]))
+                regions[i] = SignRegion(box, max(a.score, b.score), a.texts + b.texts)
+                del regions[j]
+                changed = True
                 break
     return regions
 
