@@ -198,3 +198,17 @@ def test_panel_around_a_line_and_its_unread_words():
     assert panel_around(img, line, 50.0, whole, read).unread_height is None
     noise = np.random.default_rng(0).integers(0, 255, (300, 400, 3), dtype=np.uint8)
     assert panel_around(noise, line, 50.0, whole, [line]) is None
+
+
+def test_a_line_cut_by_the_window_is_no_better_read():
+    """A line the second read's window cuts is read in part (a rendered sign's "Seminar
+    Room 11(ALC) Downstai", scored above the whole line's first read, lost its direction
+    word): reads reaching an edge of the window inside the image are not taken; at an
+    edge of the image they are."""
+    from signloc_plugins.spotters.ppocr import _cut
+
+    crop, shape = (200, 400, 3), (720, 1280, 3)
+    inside, at_right = _line(20, 50, 300, 80, "Lift", 0.9), _line(100, 50, 399, 80, "Downstai", 0.99)
+    assert not _cut(inside, crop, (100, 100, 300, 200), shape)
+    assert _cut(at_right, crop, (100, 100, 300, 200), shape)
+    assert not _cut(at_right, crop, (1080, 100, 1280, 200), shape)  # the window ends where the image does

@@ -195,6 +195,8 @@ class PPOCRSpotter:
                 # inverted too (the panel may hold dark-on-light plaques as well)
                 reads = merge_reads(reads, self._read(np.ascontiguousarray(255 - crop)))
             origin = np.array([x0, y0], np.float32)
+            # a line the window's edge cuts is read in part ("Downstai"): not a better read
+            reads = [b for b in reads if not _cut(b, crop.shape, w.box, img.shape)]
             found += [TextBox(b.quad / np.float32(w.zoom) + origin, b.text, b.score) for b in reads]
             if w.panel:
                 on_panel.append(w.box)
@@ -242,6 +244,7 @@ class PPOCRSpotter:
         for t, h in sure:
             small = 0 < h * min(s, 1.0) < self.zoom_below
             z = min(self.zoom_to / h, self.max_zoom * s)  # on `image`'s pixels
+            target = h  # the height of the text to bring to zoom_to
             # small only in the image itself: enlarging again reads what the detector saw;
             # the inverted panel (below) is a read it did not make
             gain = small and h * s < self.zoom_below and z / s > 1.25
@@ -262,8 +265,10 @@ class PPOCRSpotter:
                 # a sure line of good size on a panel holding glyph rows nobody read (the
                 # small "Gallery" over a big "BIEN"): read the panel so that they come out
                 # zoom_to high (a line box is about 1.6 glyph heights)
-                z = min(self.zoom_to / (UNREAD_LINE * panel.unread_height), self.max_zoom * s)
-                gain = z / s > 1.25
+                target = UNREAD_LINE * panel.unread_height
+                z = min(self.zoom_to / target, self.max_zoom * s)
+                # only words the detector sees under zoom_below, as for the lines above
+                gain = target * s < self.zoom_below and z / s > 1.25
                 if gain:
                     seeds.append((t, h))
             if panel is not None and _box_area(panel.box) > 2.0 * _box_area(t.bbox) and (gain or invert):
@@ -272,8 +277,10 @@ class PPOCRSpotter:
                 box = (max(0, px0 - pad), max(0, py0 - pad), min(W, px1 + pad), min(H, py1 + pad))
                 # the panel enlarged is at most zoom_side pixels a side, as a window is
                 zp = min(z, self.zoom_side / max(box[2] - box[0], box[3] - box[1]))
-                if zp / s > 1.25 or invert:
-                    cands.append(_Window(box, zp if zp / s > 1.25 else s, t, panel=True, plain=zp / s > 1.25, invert=invert))
+                # a panel too large to bring its small text near zoom_to is not read
+                plain = gain and zp / s > 1.25 and zp * target >= 0.5 * self.zoom_to
+                if plain or invert:
+                    cands.append(_Window(box, zp if plain else s, t, panel=True, plain=plain, invert=invert))
             if small and gain and around[2] - around[0] >= 8 and around[3] - around[1] >= 8:
                 cands.append(_Window(around, z, t, panel=False, plain=True, invert=invert))
         chosen: list[_Window] = []
@@ -350,6 +357,16 @@ def _box_area(box: tuple[float, float, float, float]) -> float:
 def _inside_any(b: TextBox, boxes: list[tuple[int, int, int, int]]) -> bool:
     """Whether a line's centre lies in one of `boxes`."""
     return any(_inside(box, [b]) for box in boxes)
+
+
+def _cut(b: TextBox, crop_shape: tuple[int, ...], box: tuple[int, int, int, int], shape: tuple[int, ...]) -> bool:
+    """Whether a line read in a window's crop reaches an edge of the window that is not an
+    edge of the image (the line goes on outside the window)."""
+    x0, y0, x1, y1 = b.bbox
+    h, w = crop_shape[:2]
+    m = 2.0
+    return bool((x0 <= m and box[0] > 0) or (y0 <= m and box[1] > 0)
+                or (x1 >= w - 1 - m and box[2] < shape[1]) or (y1 >= h - 1 - m and box[3] < shape[0]))
 
 
 def _bgr(image: np.ndarray) -> np.ndarray | None:
