@@ -13,6 +13,8 @@ and aligned, with arrows beside them. The detector
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from signloc import hookimpl
@@ -180,9 +182,46 @@ class TextClusterDetector:
             around = [r for r in regions if r.box[0] <= cx <= r.box[2] and r.box[1] <= cy <= r.box[3]]
             if around:
                 min(around, key=_area).texts.append(t)
-        regions = [r for r in regions if r.texts]
+        regions = self._join_rows(image, [r for r in regions if r.texts])
         regions.sort(key=lambda r: -_area(r))
         return regions
+
+    def _join_rows(self, image: np.ndarray, regions: list[SignRegion]) -> list[SignRegion]:
+        """Regions stacked on one panel joined into one sign: rows of a tall sign set far
+        apart (each name under a row the OCR could not read: another script, a pictogram,
+        an arrow) come out as regions of their own, each holding only a part of the sign —
+        and the arrow of a group of rows in the region of another. Two regions are rows of
+        one panel when they overlap sideways, their backgrounds are one colour and the band
+        between their lines is of that colour too (two signs one above the other have the
+        wall between them; the blades of a post, the sky)."""
+        return _merge_pairs(regions, lambda a, b: self._one_panel(image, a, b))
+
+    def _one_panel(self, image: np.ndarray, upper: SignRegion, lower: SignRegion) -> bool:
+        """Whether `lower` continues the panel of `upper` below it (see `_join_rows`)."""
+        ua, la = upper.box, lower.box
+        if not ua[1] <= la[1] or la[3] <= ua[3]:
+            return False
+        overlap = min(ua[2], la[2]) - max(ua[0], la[0])
+        if overlap < 0.5 * min(ua[2] - ua[0], la[2] - la[0]):
+            return False
+        h = min(float(np.median([_h(t) for t in r.texts])) for r in (upper, lower))
+        top = max(t.bbox[3] for t in upper.texts)  # the band between the two regions' lines
+        bottom = min(t.bbox[1] for t in lower.texts)
+        if bottom - top > 2 * self.max_line_gap * h + (la[1] - ua[3] if la[1] > ua[3] else 0.0):
+            return False
+        cu, cl = _region_colors(image, upper), _region_colors(image, lower)
+        if cu is None or cl is None or not _same_panel(cu, cl):
+            return False
+        x0, x1 = int(max(ua[0], la[0])), int(min(ua[2], la[2]))
+        # the strip between the two panels as found (the wall between two signs), else,
+        # when they touch, the band between their lines
+        y0, y1 = (int(ua[3]), int(np.ceil(la[1]))) if la[1] - ua[3] >= 2 else (int(max(0, min(top, bottom))), int(max(top, bottom)))
+        band = image[y0:y1, x0:x1].reshape(-1, 3).astype(np.float32)
+        if band.shape[0] < 4:
+            return True  # the lines touch: one panel's rows
+        tol = min(self.color_tol * min(cu[1], cl[1]), self.max_color_dist)
+        # mostly panel colour: the band may carry what the OCR did not read
+        return float(np.mean(np.linalg.norm(band - cu[0], axis=1) < tol)) >= 0.6
 
 
 def _box_colors(image: np.ndarray, b: TextBox) -> tuple[np.ndarray, float] | None:
@@ -195,6 +234,17 @@ def _box_colors(image: np.ndarray, b: TextBox) -> tuple[np.ndarray, float] | Non
     px = image[y0:y1, x0:x1].reshape(-1, 3).astype(np.float32)
     bg = np.median(px, axis=0)
     return bg, max(30.0, float(np.percentile(np.linalg.norm(px - bg, axis=1), 96)))
+
+
+def _region_colors(image: np.ndarray, r: SignRegion) -> tuple[np.ndarray, float] | None:
+    """(background colour, contrast) of a region: the median colour of its box (the panel
+    is most of it; the boxes of small blurred lines are mostly ink), its lines' contrast."""
+    cols = [c for c in (_box_colors(image, t) for t in r.texts) if c is not None]
+    x0, y0, x1, y1 = (int(round(v)) for v in r.box)
+    box = image[max(0, y0):max(0, y1), max(0, x0):max(0, x1)].reshape(-1, 3)
+    if not cols or box.shape[0] < 4:
+        return None
+    return np.median(box, axis=0).astype(np.float32), float(np.median([c[1] for c in cols]))
 
 
 def _same_panel(a: tuple[np.ndarray, float] | None, b: tuple[np.ndarray, float] | None) -> bool:
@@ -213,25 +263,32 @@ def _area(r: SignRegion) -> float:
 
 def _merge(regions: list[SignRegion]) -> list[SignRegion]:
     """Merge regions that overlap much (clusters on the same panel)."""
+
+    def overlapping(ra: SignRegion, rb: SignRegion) -> bool:
+        a, b = ra.box, rb.box
+        inter = max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+        small, big = sorted((_area(ra), _area(rb)))
+        # a small panel well inside a region many times its size (a facade, the scene
+        # around a plaque) is a sign of its own, not a part of that region
+        return small > 0 and inter / small > 0.5 and small >= MIN_MERGE_SHARE * big
+
+    return _merge_pairs(regions, overlapping)
+
+
+def _merge_pairs(regions: list[SignRegion], joinable: Callable[[SignRegion, SignRegion], bool]) -> list[SignRegion]:
+    """`regions` with every pair that `joinable` accepts (in that order) made one region,
+    until none is left: the boxes' union, the better score, both regions' lines."""
+    regions = list(regions)
     changed = True
     while changed:
         changed = False
-        for i in range(len(regions)):
-            for j in range(i + 1, len(regions)):
-                a, b = regions[i].box, regions[j].box
-                ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-                iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-                inter = ix * iy
-                small, big = sorted((_area(regions[i]), _area(regions[j])))
-                # a small panel well inside a region many times its size (a facade, the
-                # scene around a plaque) is a sign of its own, not a part of that region
-                if small > 0 and inter / small > 0.5 and small >= MIN_MERGE_SHARE * big:
-                    box = (min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3]))
-                    regions[i] = SignRegion(box, max(regions[i].score, regions[j].score), [])
-                    del regions[j]
-                    changed = True
-                    break
-            if changed:
+        for i, j in ((i, j) for i in range(len(regions)) for j in range(len(regions)) if i != j):
+            if joinable(regions[i], regions[j]):
+                a, b = regions[i], regions[j]
+                box = (min(a.box[0], b.box[0]), min(a.box[1], b.box[1]), max(a.box[2], b.box[2]), max(a.box[3], b.box[3]))
+                regions[i] = SignRegion(box, max(a.score, b.score), a.texts + b.texts)
+                del regions[j]
+                changed = True
                 break
     return regions
 
