@@ -112,7 +112,7 @@ def toml_key_line(source: str | PathLike[str], key: str) -> int | None:
     for i, text in enumerate(lines, 1):
         header = _HEADER.match(text)
         if header:
-            current = _header_path(header, counts, current)
+            current = _header_path(header, counts)
             n = len(current)
             if n > best_len and path[:n] == current:
                 best, best_len = i, n
@@ -122,7 +122,9 @@ def toml_key_line(source: str | PathLike[str], key: str) -> int | None:
     return best
 
 
-_HEADER = re.compile(r"\s*(\[\[?)\s*([^\]]+?)\s*\]\]?")
+#: a whole ``[a.b]`` / ``[[a.b]]`` line (an optional comment after it); not a line of a
+#: multi-line array value such as ``  [0, 0],``
+_HEADER = re.compile(r"\s*(\[\[?)\s*([\w\-\"' .]+?)\s*\]\]?\s*(?:#.*)?$")
 
 
 def _key_path(key: str) -> tuple[int | str, ...]:
@@ -131,15 +133,14 @@ def _key_path(key: str) -> tuple[int | str, ...]:
                  for p in re.findall(r"[^.\[\]]+", key) if p.strip())
 
 
-def _header_path(m: re.Match, counts: dict, current: tuple) -> tuple[int | str, ...]:
+def _header_path(m: re.Match, counts: dict) -> tuple[int | str, ...]:
     """The key path of a ``[a.b]`` or ``[[a.b]]`` header (arrays of tables indexed)."""
     names = [p.strip().strip("\"'") for p in m.group(2).split(".")]
     parent: tuple[int | str, ...] = ()
     for name in names[:-1]:  # an enclosing array of tables means its latest element
         parent += (name,)
-        if parent[:len(current)] == current[:len(parent)] and len(current) > len(parent) \
-                and isinstance(current[len(parent)], int):
-            parent += (current[len(parent)],)
+        if parent in counts:
+            parent += (counts[parent],)
     parent += (names[-1],)
     if m.group(1) == "[[":
         counts[parent] = counts.get(parent, -1) + 1

@@ -164,3 +164,33 @@ def test_filter_params_validate_like_the_config():
         with pytest.raises(ValueError) as exc:
             filter_params(bad)
         assert words in str(exc.value), str(exc.value)
+
+
+def test_toml_key_line_finds_keys_in_tables_and_arrays_of_tables(tmp_path):
+    from signloc.validation import toml_key_line
+
+    p = tmp_path / "v.toml"
+    p.write_text("\n".join([
+        'name = "top"',                 # 1
+        "[venue]  # the venue",         # 2
+        'osm = "a.osm"',                # 3
+        "outline = [",                  # 4
+        "  [0, 0],",                    # 5: a line of an array value, no header
+        "  [1, 0],",                    # 6
+        "]",                            # 7
+        "origin = [1, 2]",              # 8
+        "[[building]]",                 # 9
+        'name = "A"',                   # 10
+        "[[building]]",                 # 11
+        '"name" = "B"',                 # 12
+        "[other]",                      # 13
+        "x = 1",                        # 14
+        "[[building.floor]]",           # 15: the first floor of the latest building
+        'image = "b.png"',              # 16
+    ]) + "\n")
+    want = {"name": 1, "venue": 2, "venue.osm": 3, "venue.origin": 8, "venue.origin[1]": 8,
+            "venue.nosuch": 2, "building[0].name": 10, "building[1].name": 12,
+            "building[1].floor[0].image": 16, "building[1].floor[0]": 15, "other.x": 14,
+            "building[0].floor[0].image": 9, "nosuch.key": None}  # no floor: its building
+    assert {k: toml_key_line(p, k) for k in want} == want
+    assert toml_key_line(tmp_path / "missing.toml", "venue.osm") is None

@@ -11,7 +11,6 @@ from signloc.localization.resample import (
     low_variance,
     moved_share,
     reciprocal_draw,
-    sign_posterior_draw,
 )
 
 
@@ -72,7 +71,8 @@ def test_moved_share_is_the_bayes_posterior_of_an_unreported_move() -> None:
     assert moved_share(0.01, 0.2, 0.1) > 0.5
     assert moved_share(0.0, 0.2, 0.1) == 1.0
     assert moved_share(0.0, 0.0, 0.1) == 0.0  # the sign explains nothing anywhere
-    for b, u in ((1e-300, 1e300), (float("nan"), 0.1), (0.1, float("nan"))):
+    for b, u in ((1e-300, 1e300), (float("nan"), 0.1), (0.1, float("nan")), (5e-324, 5e-324),
+                 (1e300, 5e-324)):  # both terms underflow; the ratio overflows
         assert 0.0 <= moved_share(b, u, 0.3) <= 1.0
     # monotone: the worse the belief explains the sign, the larger the share
     bs = np.linspace(0.01, 1.0, 50)
@@ -80,15 +80,15 @@ def test_moved_share_is_the_bayes_posterior_of_an_unreported_move() -> None:
     assert np.all(np.diff(shares) < 0)
 
 
-def test_sign_posterior_draw_follows_the_likelihood_over_all_states() -> None:
+def test_uncut_reciprocal_draw_follows_the_likelihood_over_all_states() -> None:
     rng = np.random.default_rng(0)
     lik = np.array([0.05, 0.05, 0.4, 0.0, 0.5])
-    idx = sign_posterior_draw(lik, 1000, rng)
+    idx = reciprocal_draw(lik, 1000, 0.0, rng)  # the sign-only posterior
     counts = np.bincount(idx, minlength=5)
-    # every state in proportion (not only those near the best, as reciprocal_draw keeps)
+    # every state in proportion (not only those near the best, as a cut > 0 keeps)
     assert np.all(np.abs(counts - 1000 * lik / lik.sum()) <= 1)
-    assert sign_posterior_draw(lik, 0, rng).size == 0
-    flat = sign_posterior_draw(np.zeros(4), 8, rng)
+    assert reciprocal_draw(lik, 0, 0.0, rng).size == 0
+    flat = reciprocal_draw(np.zeros(4), 8, 0.0, rng)
     assert flat.size == 8 and flat.min() >= 0 and flat.max() < 4
 
 

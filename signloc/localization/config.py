@@ -70,7 +70,7 @@ class FilterParams(BaseModel):
     reciprocal_relative: Unit = Field(0.5, description="states within this fraction of the best likelihood qualify")
     lost_fit: Unit = Field(0.1, description="belief fit below this: lost flag, re-spread with the max share")
     contradiction_fit: Unit = Field(0.0, description="also lost: a converged estimate whose belief fits a sign below this (0: off; the likelihood-ratio test B² < U·M always applies)")
-    kidnap_prior: Unit = Field(0.1, description="prior probability per sign that the robot moved unreported: that share of the Bayes posterior is re-seeded from the sign-only posterior, and a converged estimate is lost when it exceeds 1/2 (0: off)")
+    kidnap_prior: float = Field(0.1, ge=0, lt=1, description="prior probability per sign that the robot moved unreported: that share of the Bayes posterior is re-seeded from the sign-only posterior, and a converged estimate is lost when it exceeds 1/2 (0: off)")
     heading_jitter: float = Field(0.03, ge=0, le=10, description="rad: noise on headings of resampled particles")
     xyz_jitter: float = Field(0.3, ge=0, le=100, description="m: noise on positions of resampled particles (topometric mode)")
     # --- estimate

@@ -34,7 +34,6 @@ from signloc.localization.resample import (
     moved_share,
     reciprocal_draw,
     reciprocal_share,
-    sign_posterior_draw,
 )
 from signloc.localization.topometric import EdgeGeometry
 from signloc.particles import Particles
@@ -265,10 +264,11 @@ class ParticleFilter:
             if lost:
                 share = float(self.p["reciprocal_max_share"])
             m = int(round(share * n))
-            m_moved = min(m_moved, n - m)
+            if m_moved:  # the Bayes mixture: a share `moved` of what the reciprocal draw leaves
+                m_moved = int(round(moved * (n - m)))
             rec = reciprocal_draw(clik, m, float(self.p["reciprocal_relative"]), self.rng)
             if m_moved:
-                rec = np.concatenate([rec, sign_posterior_draw(clik, m_moved, self.rng)])
+                rec = np.concatenate([rec, reciprocal_draw(clik, m_moved, 0.0, self.rng)])
             self._resample(rec, cnode, chead)
             info.resampled = True
             info.reciprocal = int(rec.size)

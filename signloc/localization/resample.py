@@ -8,7 +8,7 @@ Prorok et al.), the rest by low-variance resampling of the posterior, so that a 
 convergence can recover. The share grows from ``reciprocal_share`` toward
 ``reciprocal_max_share`` as the fit falls. Kidnapping: `contradicts` tells a sign that
 contradicts the belief by a likelihood ratio, `moved_share` is the posterior probability
-of an unreported move, and `sign_posterior_draw` re-seeds that share from the sign-only
+of an unreported move, and `reciprocal_draw` (with no cut) re-seeds that share from the sign-only
 posterior over all candidate states.
 """
 
@@ -130,16 +130,5 @@ def moved_share(belief: float, uniform: float, prior: float) -> float:
         return 0.0
     if not belief > 0:
         return 1.0
-    a = prior * uniform
-    return float(a / (a + (1.0 - prior) * belief))
+    return float(1.0 / (1.0 + (1.0 - prior) / prior * (belief / uniform)))
 
-
-def sign_posterior_draw(likelihood: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarray:
-    """Indices of `m` candidate states drawn ∝ likelihood over all of them (the sign-only
-    posterior under a uniform prior), by low-variance resampling."""
-    if m <= 0 or likelihood.size == 0:
-        return np.zeros(0, dtype=np.int64)
-    tot = float(likelihood.sum())
-    if not (math.isfinite(tot) and tot > 0):
-        return rng.integers(0, likelihood.size, size=m)
-    return low_variance(likelihood, m, rng)
