@@ -275,14 +275,20 @@ class HeldOut:
 def run_sequence(graph, config, events: list[dict], seed: int = 0) -> list[dict[str, Any]]:
     """Localize one in-memory sequence; returns the result records."""
     from signloc.localization.run import Localizer
+
+    loc = Localizer(graph, config, seed=seed)
+    return list(loc.run(_events(graph, events), "heldout.jsonl"))
+
+
+def _events(graph, events: list[dict]) -> list:
+    """In-memory event dicts as the localizer's parsed events (line = index + 1)."""
     from signloc.sequence import Event, parse_event
 
     evs = []
     for i, obj in enumerate(events):
         etype, data, gt, t, cues = parse_event(obj, graph)
         evs.append(Event(index=i, line=i + 1, type=etype, data=data, gt=gt, t=t, cues=cues))
-    loc = Localizer(graph, config, seed=seed)
-    return list(loc.run(evs, "heldout.jsonl"))
+    return evs
 
 
 def score(graph, events: list[dict], records: list[dict]) -> list[bool]:
@@ -329,7 +335,9 @@ def consistency_ceiling(graph, sequences: list[list[dict]], at_sign: int = 2) ->
     consistent when its named direction's sector (±π/8) holds the way toward the place
     (the observation model with a zero floor, sector-flat, product over cues); an action
     keeps the states whose every move finds an edge within the quantization of its
-    direction (the action semantics, no slip; UP/DOWN leave the heading unknown).
+    direction (the action semantics, no slip; after UP/DOWN each state takes one random
+    heading, as the motion model's vertical spread does, so that step is sampled, not
+    exact). Action sequences only (an odometry event raises ValueError).
 
     Returns ``{"sequences", "truth_consistent", "ceiling"}``: the share of sequences whose
     truth survives (1.0 when the generator and the models mean the same thing) and the
@@ -364,7 +372,7 @@ def consistency_ceiling(graph, sequences: list[list[dict]], at_sign: int = 2) ->
                 p = motion.move(p, obj, rng)
                 continue
             if obj["type"] != "sign":
-                continue
+                raise ValueError(f"consistency_ceiling takes action sequences, got {obj['type']!r}")
             _, _, gt, _, cues = parse_event(obj, graph)
             p.weight = p.weight * obs.likelihood(obs.prepare(cues), p.node, p.heading)
             k += 1
@@ -391,13 +399,9 @@ def _trace(graph, config, events: list[dict], seed: int) -> list[dict[str, Any]]
     from signloc.directions import wrap_angle
     from signloc.eval.localization import heading_ok
     from signloc.localization.run import Localizer
-    from signloc.sequence import Event, parse_event
 
     a = graph.arrays()
-    evs = []
-    for i, obj in enumerate(events):
-        etype, data, gt, t, cues = parse_event(obj, graph)
-        evs.append(Event(index=i, line=i + 1, type=etype, data=data, gt=gt, t=t, cues=cues))
+    evs = _events(graph, events)
     loc = Localizer(graph, config, seed=seed)
     loc.prepare(evs, "heldout.jsonl")
     loc.start(False)
