@@ -81,15 +81,16 @@ def mlstruct_walls(fid: int, shared: Path = SHARED) -> list:
     return [np.c_[r["x"], r["y"]] for r in fp["rect"].values() if r["floorID"] == fid]
 
 
-def run_mlstruct(fid: int, ocr: bool = False) -> dict:
-    """Extract one MLSTRUCT storey and count its walkable edges through the true walls."""
+def run_mlstruct(fid: int) -> dict:
+    """Extract one MLSTRUCT storey (no OCR: its labels are not scored, as in
+    tests/test_floorplan_mlstruct.py) and count its walkable edges through the true walls."""
     from signloc.eval.real_plans import edges_through_true_walls, walkable_segments
     from signloc.mapping.floorplan import extract_floor
 
     name, ppm = MLSTRUCT[fid]
     t = time.perf_counter()
     ex = extract_floor(SHARED / "mlstruct_fp" / name,
-                       {"px_per_m": ppm, "floor": f"fp{fid}", "ocr": ocr, **MLSTRUCT_PARAMS})
+                       {"px_per_m": ppm, "floor": f"fp{fid}", **MLSTRUCT_PARAMS})
     seconds = time.perf_counter() - t
     bad, fit = edges_through_true_walls(ex.graph, ex.walls, mlstruct_walls(fid), ex.raster.px_per_m)
     return {"plan": f"mlstruct_{fid}", "seconds": seconds, "true_wall_fit_iou": fit["iou"],

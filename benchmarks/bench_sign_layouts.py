@@ -186,7 +186,8 @@ def run(out: Path | None = None) -> dict[str, Any]:
 
 def main(out_dir: str | os.PathLike[str] | None = None, keep: Path | None = None) -> dict[str, Any]:
     """Run the benchmark (``python -m benchmarks --only sign_layouts``), print the table and
-    the cases not read exactly, return the figures; `keep`: write the rendered frames there."""
+    the cases not read exactly, return the figures (`python -m benchmarks` writes them into
+    `out_dir`, so it is not used here); `keep`: write the rendered frames there."""
     res = run(keep)
     print(res["evaluation"].table("offline (sign layouts)"))
     for line in res["imperfect"]:

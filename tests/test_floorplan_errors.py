@@ -146,3 +146,12 @@ def test_parameter_messages_name_the_key(params, words):
         FloorplanParams.from_dict(params)
     assert words in str(exc.value), str(exc.value)
     assert FloorplanParams.from_dict({"crop_span_m": float("inf"), "origin": [1, 2]}).origin == (1.0, 2.0)
+
+
+@pytest.mark.parametrize("params", [{"door_swing_min_m": 1.5}, {"door_swing_min_m": 0.9, "door_swing_max_m": 0.7}])
+def test_door_swing_range_is_checked_against_the_default_too(params):
+    """A minimum leaf above the maximum, given or default, is refused naming the key."""
+    from signloc.mapping.floorplan.params import FloorplanParams
+
+    with pytest.raises(SignlocError, match="door_swing_max_m: must be at least door_swing_min_m"):
+        FloorplanParams.from_dict(params)

@@ -75,7 +75,7 @@ def test_nothing_valid_gives_no_cues():
 
 @pytest.mark.parametrize("line", ["AUTHORISED PERSONNEL ONLY", "FIRE EXTINGUISHER", "CAUTION WET FLOOR",
                                   "CCTV IN OPERATION", "Fire door keep shut", "PRIVATE", "Do not enter",
-                                  "Mon-Fri 9-17", "Priority seating", "Keep clear"])
+                                  "Mon-Fri 9-17", "Sat 10-16", "Priority seating", "Keep clear", "Mind the gap"])
 def test_prohibitions_and_door_lettering_are_not_destinations(line):
     """Seen beside rendered signs (a notice read as a LOCATIONAL cue) and on the doors and
     walls real photos show: no map needed to tell them from a place."""
@@ -85,8 +85,17 @@ def test_prohibitions_and_door_lettering_are_not_destinations(line):
 
 
 @pytest.mark.parametrize("name", ["Staff Room", "Staff Entrance", "Fire Station", "Emergency", "Exit", "Door 4",
-                                  "Devil's Door", "Sun Plaza", "Main Entrance", "WC"])
+                                  "Devil's Door", "Sun Plaza", "Main Entrance", "WC", "Gap", "Sun"])
 def test_names_made_of_notice_words_stay_destinations(name):
     from signloc.signs.text import not_a_destination
 
     assert not_a_destination(name) is None
+
+
+@pytest.mark.parametrize("line,label", [("Lac Blanc 1 h 30", "Lac Blanc"), ("Lac 2 h 30 minutes", "Lac"),
+                                        ("Refuge 1 h 30 mins", "Refuge"), ("Le Tour 2h15", "Le Tour")])
+def test_hiking_times_are_cut_whole(line, label):
+    """The unit after a hiking time goes with it ("2 h 30 minutes"), not into the label."""
+    from signloc.signs.text import strip_measures
+
+    assert strip_measures(line)[0] == label

@@ -212,3 +212,13 @@ def test_a_line_cut_by_the_window_is_no_better_read():
     assert not _cut(inside, crop, (100, 100, 300, 200), shape)
     assert _cut(at_right, crop, (100, 100, 300, 200), shape)
     assert not _cut(at_right, crop, (1080, 100, 1280, 200), shape)  # the window ends where the image does
+
+
+def test_panel_around_odd_windows_give_no_panel():
+    """A grey image, or a window much narrower than the line is high: no panel, no error."""
+    from signloc_plugins.spotters.panels import panel_around
+
+    grey = np.full((200, 300), 200, np.uint8)
+    assert panel_around(grey, (50, 50, 150, 80), 30.0, (0, 0, 300, 200)) is None
+    thin = np.full((4000, 8, 3), 200, np.uint8)
+    assert panel_around(thin, (0, 100, 8, 3100), 3000.0, (0, 0, 8, 4000)) is None

@@ -91,6 +91,7 @@ def test_real_photos_without_a_map(shared_data):
     # with no arrow near it is no cue, not a wrong one (their chevrons: issue 8, open)
     assert not any(top_direction(c) in ("STRAIGHT", "STRAIGHT-LEFT") for c in runs["real_015.jpg"].cues), \
         runs["real_015.jpg"].cues
+    assert any(similarity(c.label, "PLATFORM PLACE") >= 0.8 for c in runs["real_015.jpg"].cues)  # read at all
     for name, r in runs.items():
         labels = [c.label.lower() for c in r.cues]
         assert len(labels) == len(set(labels)), (name, labels)

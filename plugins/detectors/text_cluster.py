@@ -212,10 +212,12 @@ class TextClusterDetector:
         cu, cl = _region_colors(image, upper), _region_colors(image, lower)
         if cu is None or cl is None or not _same_panel(cu, cl):
             return False
-        x0, x1 = int(max(ua[0], la[0])), int(min(ua[2], la[2]))
+        x0, x1 = int(max(0, ua[0], la[0])), int(min(ua[2], la[2]))
         # the strip between the two panels as found (the wall between two signs), else,
         # when they touch, the band between their lines
-        y0, y1 = (int(ua[3]), int(np.ceil(la[1]))) if la[1] - ua[3] >= 2 else (int(max(0, min(top, bottom))), int(max(top, bottom)))
+        y0, y1 = (int(max(0, ua[3])), int(np.ceil(la[1]))) if la[1] - ua[3] >= 2 else (int(max(0, min(top, bottom))), int(max(top, bottom)))
+        if x1 - x0 < 2:
+            return False  # no shared column inside the image
         band = image[y0:y1, x0:x1].reshape(-1, 3).astype(np.float32)
         if band.shape[0] < 4:
             return True  # the lines touch: one panel's rows

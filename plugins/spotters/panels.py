@@ -47,7 +47,7 @@ def panel_around(image: np.ndarray, line: tuple[float, float, float, float], hei
     f = min(1.0, norm_height / max(height, 1e-6))
     wx0, wy0, wx1, wy1 = window
     win = image[wy0:wy1, wx0:wx1]
-    if win.size == 0:
+    if win.size == 0 or win.ndim != 3 or min(win.shape[:2]) * f < 1:
         return None
     if f < 1.0:
         win = cv2.resize(win, None, fx=f, fy=f, interpolation=cv2.INTER_AREA)

@@ -280,14 +280,14 @@ class PPOCRSpotter:
                 # a panel too large to bring its small text near zoom_to is not read
                 plain = gain and zp / s > 1.25 and zp * target >= 0.5 * self.zoom_to
                 if plain or invert:
-                    cands.append(_Window(box, zp if plain else s, t, panel=True, plain=plain, invert=invert))
+                    cands.append(_Window(box, zp if plain else s, panel=True, plain=plain, invert=invert))
             if small and gain and around[2] - around[0] >= 8 and around[3] - around[1] >= 8:
-                cands.append(_Window(around, z, t, panel=False, plain=True, invert=invert))
+                cands.append(_Window(around, z, panel=False, plain=True, invert=invert))
         chosen: list[_Window] = []
         # panels and scene windows each read at most zoom_windows windows' pixels
         budget = {True: self.zoom_windows * float(self.zoom_side) ** 2, False: self.zoom_windows * float(self.zoom_side) ** 2}
-        # the seeds no panel window / no scene window read yet: a scene window holds the
-        # line's panel, a panel window not the scene around it
+        # the seeds no panel window / no scene window read yet (every panel window ranks
+        # before every scene window)
         left = {True: [b for b, _ in seeds], False: [b for b, _ in seeds]}
 
         def rank(w: _Window) -> tuple[bool, int]:
@@ -302,8 +302,7 @@ class PPOCRSpotter:
                 continue  # nothing left to read there / it does not fit what is left
             chosen.append(best)
             budget[best.panel] -= best.cost
-            for kind in (True, False) if not best.panel else (True,):
-                left[kind] = [t for t in left[kind] if all(t is not u for u in inside)]
+            left[best.panel] = [t for t in left[best.panel] if all(t is not u for u in inside)]
         return chosen
 
     def _read_vertical(self, img: np.ndarray, quad: np.ndarray, text: str, score: float) -> tuple[str, float]:
@@ -333,13 +332,12 @@ NEAR = (4.0, 2.0)
 
 @dataclass
 class _Window:
-    """A window to read again: its box in the image, its enlargement, the line it is
-    placed around, whether it is that line's sign panel (else the scene around it), and
+    """A window to read again: its box in the image, its enlargement, whether it is the
+    sign panel of the line it is placed around (else the scene around that line), and
     whether it is read as it is (`plain`) and inverted."""
 
     box: tuple[int, int, int, int]
     zoom: float
-    seed: TextBox
     panel: bool
     plain: bool = True
     invert: bool = False

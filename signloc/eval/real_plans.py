@@ -153,7 +153,8 @@ def edges_through_walls(g: NavGraph, ink: np.ndarray, px_per_m: float,
     (`ink`: bool image mask, pixels at `px_per_m`; graph frame x = col/ppm, y = −row/ppm),
     away from a door: the `door_m` next to a portal end (its jambs) is not looked at, nor
     a stairs place's access edge (it runs over the treads drawn in its own space)."""
-    h, w = ink.shape
+    from signloc.mapping.floorplan.graph_build import longest_run, segment_samples
+
     run_px = max(2.0, wall_run_m * px_per_m)
     bad = []
     for u, v, a, b in walkable_segments(g):
@@ -168,18 +169,8 @@ def edges_through_walls(g: NavGraph, ink: np.ndarray, px_per_m: float,
         # samples at most 0.5 px apart over the part looked at, a run measured by their
         # spacing (until 2026-12: as many samples as over the whole edge, each counted
         # 0.5 px, which made a run next to a door up to 1/(t1 − t0) times too long)
-        n = int(np.ceil(length * (t1 - t0) * 2)) + 1
-        step = length * (t1 - t0) / max(n - 1, 1)
-        t = np.linspace(t0, t1, n)
-        pts = pa[None] + t[:, None] * (pb - pa)[None]
-        c = np.clip(np.round(pts[:, 0]).astype(int), 0, w - 1)
-        r = np.clip(np.round(pts[:, 1]).astype(int), 0, h - 1)
-        on = ink[r, c].astype(np.int8)
-        if not on.any():
-            continue
-        edges = np.diff(np.r_[0, on, 0])
-        starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-        if (ends - starts).max() * step >= run_px:
+        on = segment_samples(ink, pa, pb, t0, t1)
+        if longest_run(on) * length * (t1 - t0) / (on.size - 1) >= run_px:
             bad.append((u, v))
     return bad
 
@@ -231,6 +222,8 @@ def edges_through_true_walls(g: NavGraph, walls_px: np.ndarray, walls_m: list[np
 
     from signloc.eval.extraction import wall_iou
 
+    if not walls_m:
+        return [], {"iou": 0.0}
     fit = wall_iou(walls_px, walls_m, px_per_m)
     polys = [Polygon(np.c_[w[:, 0], -w[:, 1]] / px_per_m)
              for w in true_walls_px(walls_m, fit, px_per_m)]

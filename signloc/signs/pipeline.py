@@ -316,7 +316,8 @@ class SignPipeline:
         """A region's cues less those already read in the frame (the same name on a shop
         front and its poster, on two faces of a cube sign, or part of it read again in a
         second region with the same direction, a name of several words read again in a
-        second copy of the sign, or read again a letter off): one cue per destination."""
+        second copy of the sign, or read a letter off in another region with the same
+        direction): one cue per destination."""
         from signloc.directions import top_direction
         from signloc.labels import normalize
 

@@ -15,7 +15,7 @@ import unicodedata
 
 #: A distance or a walking/driving time, with its unit (the value is kept as metadata).
 _MEASURE = re.compile(
-    r"(?<![\w])(\d+\s*h\s*\d{1,2}(?:\s*min)?|"  # hiking times: "1 h 30", "2h15", "1 h 30 min"
+    r"(?<![\w])(\d+\s*h\s*\d{1,2}(?:\s*(?:mins?|minutes?))?|"  # hiking times: "1 h 30", "2h15", "1 h 30 min"
     r"\d+(?:[.,]\d+)?\s*(?:km|m|mi|ft|yds?|mins?|minutes?|h|hrs?|hours?|sec|s)\.?)(?![\w])",
     re.IGNORECASE)
 #: A bare decimal number at either end of a line: finger-post distances ("0.2", "1,5").
@@ -41,10 +41,12 @@ _NOT_DESTINATION = frozenset({
     # "CAUTION WET FLOOR", "CCTV IN OPERATION"): none of them alone names a place
     "authorised", "authorized", "unauthorised", "unauthorized", "personnel", "staff", "private",
     "automatic", "shut", "enter", "clear", "fire", "extinguisher", "alarm", "hose", "operation", "wet", "slippery",
-    "mind", "step", "gap", "beware", "do", "must", "wait", "priority", "seating", "order", "use",
-    # opening hours ("Mon-Fri 9-17", "daily")
-    "mon", "tue", "wed", "thu", "fri", "sat", "sun", "daily",
+    "mind", "step", "beware", "do", "must", "wait", "priority", "seating", "order", "use",
+    "daily",
 })
+#: Day names: notice words only beside another word or a time ("Mon-Fri 9-17", "Sat 10-16");
+#: alone, "Sun" or "Wed" may be a name.
+_DAYS = frozenset({"mon", "tue", "wed", "thu", "fri", "sat", "sun"})
 #: Small words a notice's phrase is made of besides its notice words ("CCTV in operation").
 _NOTICE_FILLERS = frozenset({"in", "at", "on", "to", "is", "are", "be", "this", "all", "a", "an", "you", "your",
                              "by", "here"})
@@ -53,6 +55,7 @@ _NOT_DESTINATION_LINES = frozenset({
     "take out", "take away", "no entry", "no smoking", "speed limit", "twinned with", "open",
     "closed", "exit only", "staff only", "push", "pull", "sale",
     "fire door keep shut", "fire door keep closed", "keep door closed", "automatic door", "fire door",
+    "mind the gap",
 })
 #: Short names that are real destinations although they have few letters.
 SHORT_DESTINATIONS = frozenset({"wc", "atm", "bar", "spa", "zoo", "gym", "bus", "car", "gare", "lab", "inn"})
@@ -158,7 +161,7 @@ def not_a_destination(text: str) -> str | None:
     # "ROUTE7", "Level2": letters and digits glued by the OCR are two words
     words = [w for w in re.split(r"[\s/-]+|(?<=[a-z])(?=\d)|(?<=\d)(?=[a-z])", folded) if w]
     if words and all(w in _NOT_DESTINATION or w.isdigit() or w in _CONNECTORS or w in _NOTICE_FILLERS
-                     for w in words):
+                     or (w in _DAYS and len(words) > 1) for w in words):
         return "a notice or advert"
     if letters < 3 and folded.replace(" ", "") not in SHORT_DESTINATIONS:
         return "too short"

@@ -399,7 +399,7 @@ class OfflineParser:
         def rule_y(d: tuple[float, float], x: float) -> float:
             return d[0] + d[1] * x
 
-        def beside(a: Arrow, y0: float, y1: float) -> bool:  # a name in the band [y0, y1]
+        def beside(y0: float, y1: float) -> bool:  # a name in the band [y0, y1]
             return any(min(n.box[3], y1) - max(n.box[1], y0) > 0.3 * (y1 - y0) for n in names)
 
         for ln in names:
@@ -418,7 +418,7 @@ class OfflineParser:
             heads = []
             for a in own.get(id(ln), []):
                 acx, acy = a.center
-                if not top < acy < geo.y_at(acx) - geo.half_height or beside(a, a.box[1], a.box[3]):
+                if not top < acy < geo.y_at(acx) - geo.half_height or beside(a.box[1], a.box[3]):
                     continue  # not above the name in its part of the sign, or a name's own arrow
                 below_rule = acy > rule_y(rule, acx)  # a nearer header whose rule is not seen
                 if not below_rule and (a.box[3] > rule_y(rule, acx) + 1.0 or any(

@@ -73,7 +73,7 @@ def _candidates(ink: np.ndarray, r_lo: int, r_hi: int, extra: int) -> np.ndarray
             xy = np.c_[col, tip] if not transpose else np.c_[tip, col]
             dd = np.array([0, d] if not transpose else [d, 0])
             out.append(np.c_[xy, np.broadcast_to(dd, xy.shape), bot - top + 1])
-    return np.concatenate(out).astype(np.float64) if out else np.zeros((0, 5))
+    return np.concatenate(out).astype(np.float64)
 
 
 def _share(inkd: np.ndarray, pts: np.ndarray) -> np.ndarray:

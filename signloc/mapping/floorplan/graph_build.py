@@ -67,7 +67,7 @@ class Frame:
                                              self.origin[0], self.origin[1]])
 
 
-def _samples(mask: np.ndarray, a: np.ndarray, b: np.ndarray, t0: float, t1: float) -> np.ndarray:
+def segment_samples(mask: np.ndarray, a: np.ndarray, b: np.ndarray, t0: float, t1: float) -> np.ndarray:
     """`mask` at points 0.5 px apart along a → b (pixels, x/y), from fraction t0 to t1."""
     length = float(np.hypot(*(b - a)))
     n = int(np.ceil(length * (t1 - t0) * 2)) + 1
@@ -100,9 +100,9 @@ def segment_clear(walls: np.ndarray | None, a: np.ndarray, b: np.ndarray, end_px
     if length <= ea + end_px:
         return True
     t0, t1 = ea / length, 1.0 - end_px / length
-    if walls is not None and _samples(walls, a, b, t0, t1).any():
+    if walls is not None and segment_samples(walls, a, b, t0, t1).any():
         return False
-    return strokes is None or longest_run(_samples(strokes, a, b, t0, t1)) * 0.5 < run_px
+    return strokes is None or longest_run(segment_samples(strokes, a, b, t0, t1)) * 0.5 < run_px
 
 
 class FloorGraph:
@@ -343,8 +343,7 @@ class FloorGraph:
         if access and "stairs" in (nu.get("category"), nv.get("category")):
             return True
         pa, pb = self.frame.px(np.array([nu["pos"][:2], nv["pos"][:2]]))
-        door = self.door_end_m * self.frame.px_per_m
-        ends = (door if nv["kind"] == "portal" else 0.0, door if nu["kind"] == "portal" else 0.0)
+        ends = (self._end_px(v), self._end_px(u))
         if access:
             return segment_clear(None, pa, pb, ends[0], self.room_walls, self.stroke_run_px,
                                  ends[1])

@@ -151,7 +151,8 @@ class FloorplanParams(BaseModel):
     # doors from their swing symbol (leaf + quarter arc), leaves this long (metres)
     door_swings: bool = True
     door_swing_min_m: Annotated[float, Field(strict=True, ge=0.3, le=2.0)] = 0.6
-    door_swing_max_m: Annotated[float, Field(strict=True, ge=0.3, le=2.0)] = 1.2
+    # validated with its default too, so that a min above the default max is refused
+    door_swing_max_m: Annotated[float, Field(strict=True, ge=0.3, le=2.0, validate_default=True)] = 1.2
 
     @field_validator("door_swing_max_m")
     @classmethod
@@ -160,7 +161,6 @@ class FloorplanParams(BaseModel):
         if lo is not None and v < lo:
             raise ValueError(f"must be at least door_swing_min_m ({lo:g}), got {v:g}")
         return v
-
     @classmethod
     def from_dict(cls, params: dict[str, Any] | None) -> FloorplanParams:
         """Validate a parameter table (unknown keys and bad values name the key)."""

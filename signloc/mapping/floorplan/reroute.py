@@ -36,7 +36,6 @@ class Rerouter:
             cost[strokes] = stroke_cost
         cost[walls] = np.inf
         self.cost = cost
-        self.px_per_m = px_per_m
         self.margin_px = margin_m * px_per_m
 
     def route(self, a: np.ndarray, b: np.ndarray, check: Check, end_a_px: float = 1.5,
@@ -77,8 +76,8 @@ class Rerouter:
 
 
 def _free_disk(cost: np.ndarray, xy: np.ndarray, r: float) -> list[tuple[int, int]]:
-    """Passable (row, col) cells of `cost` within `r` of `xy` (x, y); the nearest first
-    (at most the cell under `xy` when it is free)."""
+    """Where a route may start or end at `xy` (x, y): the cell under it when passable, else
+    the passable (row, col) cells of `cost` within `r` of it (in no particular order)."""
     h, w = cost.shape
     c0, r0 = int(round(xy[0])), int(round(xy[1]))
     if 0 <= r0 < h and 0 <= c0 < w and np.isfinite(cost[r0, c0]):
