@@ -108,7 +108,10 @@ def toml_key_line(source: str | PathLike[str], key: str) -> int | None:
         lines = Path(source).read_text(encoding="utf-8").splitlines()
     except (OSError, UnicodeDecodeError):
         return None
-    best, best_len, counts, current = None, 0, {}, ()
+    best: int | None = None
+    best_len = 0
+    counts: dict[tuple[int | str, ...], int] = {}
+    current: tuple[int | str, ...] = ()
     for i, text in enumerate(lines, 1):
         header = _HEADER.match(text)
         if header:
@@ -116,9 +119,10 @@ def toml_key_line(source: str | PathLike[str], key: str) -> int | None:
             n = len(current)
             if n > best_len and path[:n] == current:
                 best, best_len = i, n
-        elif current == path[:best_len] and len(path) > best_len \
-                and isinstance(path[best_len], str) and _assigns(text, path[best_len]):
-            return i
+        elif current == path[:best_len] and len(path) > best_len:
+            name = path[best_len]
+            if isinstance(name, str) and _assigns(text, name):
+                return i
     return best
 
 
@@ -133,7 +137,7 @@ def _key_path(key: str) -> tuple[int | str, ...]:
                  for p in re.findall(r"[^.\[\]]+", key) if p.strip())
 
 
-def _header_path(m: re.Match, counts: dict) -> tuple[int | str, ...]:
+def _header_path(m: re.Match, counts: dict[tuple[int | str, ...], int]) -> tuple[int | str, ...]:
     """The key path of a ``[a.b]`` or ``[[a.b]]`` header (arrays of tables indexed)."""
     names = [p.strip().strip("\"'") for p in m.group(2).split(".")]
     parent: tuple[int | str, ...] = ()

@@ -443,9 +443,9 @@ class FloorGraph:
         for u, v, d in [*g.out_edges(n, data=True), *g.in_edges(n, data=True)]:
             if d["kind"] == "contains":
                 continue
-            line = self._lines.get((u, v)) or self._lines.get((v, u))
+            drawn = self._lines.get((u, v)) or self._lines.get((v, u))
             attrs = {k: val for k, val in d.items() if k not in ("kind", "length", "dir8")}
-            self.graph.add_edge(u, v, d["kind"], None if line is None else float(line.length),
+            self.graph.add_edge(u, v, d["kind"], None if drawn is None else float(drawn.length),
                                 **attrs)
         self._tree = None
 

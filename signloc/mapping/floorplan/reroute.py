@@ -35,7 +35,7 @@ class Rerouter:
         if strokes is not None:
             cost[strokes] = stroke_cost
         cost[walls] = np.inf
-        self.cost = cost
+        self.cost: np.ndarray = cost
         self.margin_px = margin_m * px_per_m
 
     def route(self, a: np.ndarray, b: np.ndarray, check: Check, end_a_px: float = 1.5,
