@@ -194,10 +194,21 @@ class TextClusterDetector:
         one panel when they overlap sideways, their backgrounds are one colour and the band
         between their lines is of that colour too (two signs one above the other have the
         wall between them; the blades of a post, the sky)."""
-        return _merge_pairs(regions, lambda a, b: self._one_panel(image, a, b))
+        cache: dict[int, tuple[SignRegion, tuple[np.ndarray, float] | None]] = {}
 
-    def _one_panel(self, image: np.ndarray, upper: SignRegion, lower: SignRegion) -> bool:
-        """Whether `lower` continues the panel of `upper` below it (see `_join_rows`)."""
+        def colors(r: SignRegion) -> tuple[np.ndarray, float] | None:
+            # once per region: the pairs are scanned again after every join
+            hit = cache.get(id(r))
+            if hit is None or hit[0] is not r:
+                hit = cache[id(r)] = (r, _region_colors(image, r))
+            return hit[1]
+
+        return _merge_pairs(regions, lambda a, b: self._one_panel(image, a, b, colors))
+
+    def _one_panel(self, image: np.ndarray, upper: SignRegion, lower: SignRegion,
+                   colors: Callable[[SignRegion], tuple[np.ndarray, float] | None] | None = None) -> bool:
+        """Whether `lower` continues the panel of `upper` below it (see `_join_rows`);
+        `colors`: a region's (background, contrast), `_region_colors` by default."""
         ua, la = upper.box, lower.box
         if not ua[1] <= la[1] or la[3] <= ua[3]:
             return False
@@ -209,7 +220,8 @@ class TextClusterDetector:
         bottom = min(t.bbox[1] for t in lower.texts)
         if bottom - top > 2 * self.max_line_gap * h + (la[1] - ua[3] if la[1] > ua[3] else 0.0):
             return False
-        cu, cl = _region_colors(image, upper), _region_colors(image, lower)
+        colors = colors or (lambda r: _region_colors(image, r))
+        cu, cl = colors(upper), colors(lower)
         if cu is None or cl is None or not _same_panel(cu, cl):
             return False
         x0, x1 = int(max(0, ua[0], la[0])), int(min(ua[2], la[2]))
