@@ -76,9 +76,9 @@ def panel_around(image: np.ndarray, line: tuple[float, float, float, float], hei
     unread = None
     if read is not None:
         ink = (labels[y0:y1, x0:x1] != key).astype(np.uint8)
+        m = int(np.ceil(0.15 * height * f))  # the read glyphs' edges outside their box
         for box in read:  # what was read is no unread glyph
             bx0, by0, bx1, by1 = _local(box, window, f, win.shape)
-            m = int(np.ceil(0.15 * height * f))  # the read glyphs' edges outside their box
             ink[max(0, by0 - y0 - m):max(0, by1 - y0 + m), max(0, bx0 - x0 - m):max(0, bx1 - x0 + m)] = 0
         unread = _row_height(ink, height * f)
         unread = None if unread is None else unread / f

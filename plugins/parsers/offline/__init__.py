@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -148,7 +149,8 @@ def ruled_apart(crop: np.ndarray, a: TextBox, b: TextBox, reach: float = 0.05) -
     return bool(np.median(width) <= max(4.0, 0.3 * h) and np.std(centre - fit) <= 1.5)
 
 
-def build_lines(texts: list[TextBox], max_gap: float = 1.5, apart: Any = None,
+def build_lines(texts: list[TextBox], max_gap: float = 1.5,
+                apart: Callable[[TextBox, TextBox], bool] | None = None,
                 ) -> list[tuple[str, tuple[float, float, float, float], list[TextBox]]]:
     """Join text boxes that continue one another on the same row (the next box starts
     where the previous ends, at most `max_gap` heights later, on its slanted centre line),
