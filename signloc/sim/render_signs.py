@@ -388,6 +388,84 @@ def render_panel(cues: Sequence[tuple[str, str]], rng: np.random.Generator, layo
 
 
 # ----- scenes ---------------------------------------------------------------------------
+def draw_chevron(img: np.ndarray, center: tuple[float, float], height: float, direction: str,
+                 color: tuple[int, int, int], depth: float = 0.4, stroke: float = 0.14) -> None:
+    """Draw an open chevron ("‹", "›", "^", an angle bracket when `depth` is small) of
+    `height` (across its axis) pointing the way of `direction`; `depth` and `stroke` are
+    shares of the height."""
+    import cv2
+
+    a = direction_image_angle(direction)
+    d, h = depth * height, height / 2
+    pts = np.array([(-d / 2, -h), (d / 2, 0.0), (-d / 2, h)])
+    c, s = math.cos(a), math.sin(a)
+    x = center[0] + pts[:, 0] * c - pts[:, 1] * s
+    y = center[1] - (pts[:, 0] * s + pts[:, 1] * c)
+    poly = np.round(np.stack([x, y], axis=1) * 16).astype(np.int32)
+    cv2.polylines(img, [poly], False, color, max(2, int(round(stroke * height))), cv2.LINE_AA, shift=4)
+
+
+def render_column_panel(groups: Sequence[tuple[str, Sequence[str]]], rng: np.random.Generator,
+                        scheme: int | None = None, font: str | int | None = None, text_height: int = 28,
+                        chevrons: bool = True, stagger: bool = False, header: str | None = None,
+                        ) -> tuple[np.ndarray, list[tuple[str, str]]]:
+    """A panel of column arrows (malls, airports, hospital corridors): each group
+    (direction, names) is an arrow alone on a row, on the side it points to (left for the
+    left-hand directions, else right), with the names it serves listed below it, aligned on
+    that side, until the next group's arrow. `chevrons`: LEFT/RIGHT/STRAIGHT arrows are thin
+    angle brackets ("‹", "›"), as on many mall signs, else filled arrows. `stagger`: a
+    group's arrow sits on the row of the previous group's last name when they are on
+    opposite sides (the previous names end on the other side). `header`: a title row at
+    the top ("ROUTE 7"), centred. Returns the panel (BGR) and the cues drawn, in order."""
+    scheme = int(rng.integers(len(SCHEMES))) if scheme is None else scheme
+    bg, fg = SCHEMES[scheme]
+    if font is None:
+        pool: list[str | int] = list(TTF_FONTS[:3])
+        font = pool[int(rng.integers(len(pool)))]
+    H = int(text_height)
+    f = _Font(font, H)
+    pad, pitch, aw = int(H * 1.0), int(H * 2.2), int(H * 1.6)
+    text_w = max(f.size(n)[0] for _, names in groups for n in names)
+    W = 2 * pad + max(text_w + aw, int(1.6 * text_w))
+    slots: list[tuple[int, str, str | None]] = []  # (row, side, text or None for the arrow)
+    row = 1 if header else 0
+    prev_side: str | None = None
+    for d, names in groups:
+        side = "left" if "LEFT" in d else "right"
+        if stagger and prev_side is not None and side != prev_side:
+            row -= 1  # the arrow shares the row of the other side's last name
+        slots.append((row, side, None))
+        for n in names:
+            row += 1
+            slots.append((row, side, n))
+        row += 1
+        prev_side = side
+    panel = np.empty((2 * pad + pitch * row, W, 3), np.uint8)
+    panel[:] = bg
+    if header:
+        hf = _Font(font, int(H * 0.8))
+        panel = hf.draw(panel, header, (W - hf.size(header)[0]) // 2, pad, fg)
+    cues: list[tuple[str, str]] = []
+    gi = -1
+    for r, side, text in slots:
+        top = pad + r * pitch
+        if text is None:
+            gi += 1
+            d = groups[gi][0]
+            ah = 1.5 * H
+            ax = pad + ah / 2 if side == "left" else W - pad - ah / 2
+            if chevrons and d in ("LEFT", "RIGHT", "STRAIGHT"):
+                draw_chevron(panel, (ax, top + H / 2), ah * 1.3, d, fg, depth=float(rng.uniform(0.3, 0.5)),
+                             stroke=float(rng.uniform(0.1, 0.15)))
+            else:
+                fill_poly(panel, arrow_polygon((ax, top + H / 2), ah * 1.2, direction_image_angle(d)), fg)
+            continue
+        x = pad if side == "left" else W - pad - f.size(text)[0]
+        panel = f.draw(panel, text, x, top, fg)
+        cues.append((text, groups[gi][0]))
+    return panel, cues
+
+
 def _background(h: int, w: int, rng: np.random.Generator) -> np.ndarray:
     import cv2
 

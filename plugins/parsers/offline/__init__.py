@@ -243,6 +243,65 @@ class _Text:
     gap: float = field(default=float("inf"))
 
 
+class _Columns:
+    """The column layout of a sign's names and arrows: an arrow with no name beside it in
+    its row (`beside`) heads a column; it serves the names listed below it, aligned with it
+    on its left or right side or centred under it, down to the next arrow in the column,
+    each step of the list within `max_gap` line heights, never across a rule (`dividers`)
+    or onto another panel (`own`: each name's arrows on its panel)."""
+
+    def __init__(self, names: list[_Text], own: dict[int, list[Arrow]],
+                 dividers: list[tuple[float, float]], max_gap: float) -> None:
+        self.names, self.own, self.dividers, self.max_gap = names, own, dividers, max_gap
+        self.geo = {id(n): _Line(n.members) for n in names}
+        self.arrows = list({id(a): a for n in names for a in own.get(id(n), [])}.values())
+        self.heads = [a for a in self.arrows if not any(self.beside(a, n) for n in names)]
+
+    def height(self, n: _Text) -> float:
+        return 2.0 * self.geo[id(n)].half_height
+
+    def in_row(self, a: Arrow, n: _Text) -> bool:
+        """Whether the arrow overlaps the name's row (its slanted band) by a good share."""
+        g = self.geo[id(n)]
+        y = g.y_at(a.center[0])
+        overlap = min(a.box[3], y + g.half_height) - max(a.box[1], y - g.half_height)
+        return overlap > 0.3 * min(a.box[3] - a.box[1], 2 * g.half_height)
+
+    def beside(self, a: Arrow, n: _Text) -> bool:
+        """Whether the arrow is in the name's row, at most 1.5 line heights from its ends."""
+        return self.in_row(a, n) and max(0.0, a.box[0] - n.box[2], n.box[0] - a.box[2]) <= 1.5 * self.height(n)
+
+    def aligned(self, a: Arrow, n: _Text) -> bool:
+        h, (ax0, _, ax1, _), (x0, _, x1, _) = self.height(n), a.box, n.box
+        return abs(ax0 - x0) <= h or abs(ax1 - x1) <= h or abs(ax0 + ax1 - x0 - x1) <= 2 * h
+
+    def ruled(self, a: Arrow, n: _Text) -> bool:
+        """Whether a rule runs between the arrow and the name."""
+        cx = (n.box[0] + n.box[2]) / 2
+        return any(a.center[1] < d[0] + d[1] * cx < self.geo[id(n)].y_at(cx) for d in self.dividers)
+
+    def arrow_for(self, n: _Text) -> Arrow | None:
+        """The column arrow serving name n, or None."""
+        h = self.height(n)
+        above = [a for a in self.heads if a in self.own.get(id(n), []) and a.box[3] <= n.box[1] + 0.25 * h
+                 and self.aligned(a, n) and not self.ruled(a, n)]
+        if not above:
+            return None
+        a = max(above, key=lambda b: b.box[3])
+        top, bottom = a.center[1], self.geo[id(n)].cy
+        x0, x1 = min(a.box[0], n.box[0]) - h, max(a.box[2], n.box[2]) + h
+        if any(b is not a and top < b.center[1] < bottom and b.box[0] < x1 and b.box[2] > x0 for b in self.arrows):
+            return None  # the next arrow down the column takes over
+        chain = sorted((m for m in self.names if m is n or (self.aligned(a, m) and top < self.geo[id(m)].cy < bottom)),
+                       key=lambda m: m.box[1])
+        edge = a.box[3]
+        for m in chain:
+            if (m.box[1] - edge) / max(self.height(m), 1.0) > self.max_gap:
+                return None  # the list breaks off before this name
+            edge = max(edge, m.box[3])
+        return a
+
+
 class OfflineParser:
     """Offline sign parser: OCR lines + arrow glyphs, associated by layout.
 
@@ -336,6 +395,7 @@ class OfflineParser:
                     arrows = [*arrows, blade]
         arrows += self._stacked_blades(lines, crop, seg, context or {}, f)
         self._take_headers(lines, own, dividers)
+        self._take_columns(lines, own, dividers)
         lines = self._attach_distances(lines)
         if index is None:
             # numbers and notices may still be the second row of a name ("Hall" / "C2")
@@ -429,6 +489,28 @@ class OfflineParser:
                 heads.append(a)
             if heads:
                 ln.arrow, ln.gap = max(heads, key=lambda a: a.box[3]), 1.0
+
+    def _take_columns(self, lines: list[_Text], own: dict[int, list[Arrow]],
+                      dividers: list[tuple[float, float]]) -> None:
+        """Column arrows (mall, airport and hospital signs): an arrow with no name beside
+        it in its row serves the names listed below it in its column (`_Columns`). A name
+        takes its column's arrow when it has none in its own row, or when its row's arrow
+        stands apart from it and is itself another column's arrow (a "›" at the right end
+        of a row whose name, at the left, belongs to the "‹" above)."""
+        names = [ln for ln in lines if not ln.distance and not ln.here and not ln.notice
+                 and ln.vertical is None and not_a_destination(ln.label) is None]
+        if not names:
+            return
+        cols = _Columns(names, own, dividers, self.max_arrow_gap)
+        column = {id(n): cols.arrow_for(n) for n in names}
+        serving = {id(a) for a in column.values() if a is not None}
+        for n in names:
+            a = column[id(n)]
+            if a is None or a is n.arrow:
+                continue
+            mine = n.arrow is not None and cols.in_row(n.arrow, n)
+            if not mine or (id(n.arrow) in serving and not cols.beside(n.arrow, n)):
+                n.arrow, n.gap = a, 1.0
 
     def _stacked_blades(self, lines: list[_Text], crop: np.ndarray, seg: Any, context: dict[str, Any],
                         f: float) -> list[Arrow]:

@@ -330,7 +330,7 @@ def analyze_chevron(xs: np.ndarray, ys: np.ndarray) -> tuple[float, float] | Non
         ext = hi - lo
         mid = (hi + lo) / 2
         e_max = float(ext.max())
-        if e_max < 0.6 * length or e_max > 2.5 * length:
+        if e_max < 0.6 * length or e_max > 3.5 * length:
             continue
         grows = ext[::-1]  # from the apex (high t, where `major` points) to the open end
         if grows[0] > 0.35 * e_max or grows[-1] < 0.75 * e_max:
