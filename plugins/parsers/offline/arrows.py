@@ -298,7 +298,9 @@ def analyze_chevron(xs: np.ndarray, ys: np.ndarray) -> tuple[float, float] | Non
     """(image angle, confidence) if the pixel set is a chevron ("‹", "›", "^"): two
     strokes meeting at an apex, mirror-symmetric about the axis through the apex, the
     extent across the axis growing steadily from the apex to the open end, where the
-    strokes are apart. It points towards the apex."""
+    strokes are apart (a narrow angle bracket, "〉", too: up to 3.5 times as high as
+    deep). It points towards the apex. The confidence measures the fit (`find_arrows`
+    lets the arrow classifier check doubtful ones)."""
     import cv2
 
     n = xs.size
@@ -339,7 +341,13 @@ def analyze_chevron(xs: np.ndarray, ys: np.ndarray) -> tuple[float, float] | Non
             continue  # not steadily opening, or not symmetric about this axis
         if np.mean(np.abs(s[idx == 0]) < 0.15 * e_max) > 0.1:
             continue  # the open end is filled: a triangle, not two strokes
-        return math.atan2(-major[1], major[0]), 0.5
+        # confidence from the fit: a printed chevron is a mirror image about its axis, with
+        # a sharp apex, opening steadily; fragments of letters (a Hangul "ㅅ", a stroke of
+        # a pictogram) pass the tests above with one arm off the mirror line
+        steady = float(np.mean(np.diff(grows) >= -0.08 * e_max))
+        conf = (0.5 * (1.0 - float(np.abs(mid).max()) / (0.1 * e_max)) + 0.25 * (1.0 - grows[0] / (0.35 * e_max))
+                + 0.25 * steady)
+        return math.atan2(-major[1], major[0]), float(np.clip(conf, 0.05, 0.85))
     return None
 
 
