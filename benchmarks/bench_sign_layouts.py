@@ -5,7 +5,9 @@ rows and rules, a header arrow above a rule, arrows right of the text, two colum
 and without a rule between them), distances and walking times, "You are here" and "You
 are in ZONE F", WC/lift rows, finger-posts (the blade's point is the arrow), Swiss-style
 hiking blades with several destinations and times, circled arrows, grouped arrows,
-two-row names, pictograms. Each case is scored like the real photos (`score_image`); the
+two-row names, pictograms, column arrows (an arrow alone on a row serving the names listed
+below it on its side, thin chevrons or filled arrows). Each case is scored like the real
+photos (`score_image`); the
 report lists every case that is not read exactly. 1280×720 frames.
 
 Run with ``python -m benchmarks --only sign_layouts`` (about 45 s on one core), or
@@ -137,11 +139,28 @@ def _panels() -> Iterator[tuple[str, np.ndarray, dict[str, str]]]:
         "WC": "LEFT", "Lift": "RIGHT", "Exit": "STRAIGHT"}
 
 
+#: Column-arrow panels (`render_signs.render_column_panel`): (groups, stagger, header).
+COLUMN_PANELS = [
+    ([("LEFT", ["Food Court", "Library"]), ("RIGHT", ["Cinema", "Car Park", "Toilets"])], True, "ROUTE 7"),
+    ([("RIGHT", ["Departures", "Check-in", "Car Park"]), ("LEFT", ["Arrivals", "Taxis"])], False, None),
+    ([("STRAIGHT", ["Radiology", "Pharmacy"]), ("RIGHT", ["Cafeteria", "Chapel", "Outpatients"])], False, "Level 2"),
+]
+
+
+def _column_cases() -> Iterator[Case]:
+    for i, (groups, stagger, header) in enumerate(COLUMN_PANELS):
+        for seed, chevrons in ((0, True), (1, False)):
+            rng = np.random.default_rng(700 + 10 * i + seed)
+            panel, cues = R.render_column_panel(groups, rng, stagger=stagger, chevrons=chevrons, header=header)
+            yield f"column-arrows-{i}-{seed}", _scene(panel, seed), dict(cues)
+
+
 def cases() -> Iterator[Case]:
     """Every case: (name, 1280×720 BGR frame, {label: direction})."""
     for name, panel, want in _panels():
         for seed in (0, 1):
             yield f"{name}-{seed}", _scene(panel, seed), want
+    yield from _column_cases()
     for seed in range(6):
         rng = np.random.default_rng(100 + seed)
         labels = ["Mairie", "Gare SNCF", "Port de plaisance", "Musée"][: 2 + seed % 3]
