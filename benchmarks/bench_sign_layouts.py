@@ -7,8 +7,8 @@ are in ZONE F", WC/lift rows, finger-posts (the blade's point is the arrow), Swi
 hiking blades with several destinations and times, circled arrows, grouped arrows,
 two-row names, pictograms, column arrows (an arrow alone on a row serving the names listed
 below it on its side, thin chevrons or filled arrows). Each case is scored like the real
-photos (`score_image`); the
-report lists every case that is not read exactly. 1280×720 frames.
+photos (`score_image`); the report lists every case that is not read exactly. 1280×720
+frames.
 
 Run with ``python -m benchmarks --only sign_layouts`` (about 45 s on one core), or
 ``python -m benchmarks.bench_sign_layouts [--out DIR]`` to keep the rendered frames in DIR.

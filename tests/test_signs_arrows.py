@@ -9,7 +9,7 @@ import pytest
 from signloc_plugins.parsers.offline.arrows import angle_distribution, find_arrows
 
 from signloc.directions import PLANAR
-from signloc.sim.render_signs import arrow_polygon, direction_image_angle, draw_icon
+from signloc.sim.render_signs import arrow_polygon, direction_image_angle, draw_chevron, draw_icon
 from signloc.types import TextBox
 
 
@@ -534,3 +534,66 @@ def test_hiking_blade_with_several_destinations_and_times():
     assert _top(parser.parse(pointed, texts, {})) == {"Lac Blanc": "RIGHT", "Refuge": "RIGHT", "Chamonix": "RIGHT"}
     square = blade([(20, 20), (460, 20), (460, 148), (20, 148)])
     assert set(_top(parser.parse(square, texts, {})).values()) == {"LOCATIONAL"}
+
+
+@pytest.mark.parametrize("direction", ["LEFT", "RIGHT", "STRAIGHT"])
+@pytest.mark.parametrize("height", [40, 64])
+def test_thin_chevrons_are_arrows(direction, height):
+    """Angle brackets ("‹", "›") as thin as a mall sign's (2.5-3 times as high as deep,
+    which the chevron test refused): found, the right way, with the arrow classifier on."""
+    for depth in (0.33, 0.45):
+        img = _panel(lambda im, fg, bg, d=depth: draw_chevron(im, (100, 80), height, direction, fg, depth=d,
+                                                               stroke=0.12), bg=(25, 25, 25), fg=(20, 200, 250))
+        arrows = find_arrows(img, [_box(10, 140, 190, 158, "Cinema")], min_size=10, max_size=150)
+        assert [a.direction for a in arrows] == [direction], (depth, [(a.direction, a.confidence) for a in arrows])
+
+
+def _column_sign(own_arrow=False, rule=False):
+    """A ROUTE 7 style panel (drawn, OCR boxes given): "‹" alone at the top left over
+    "Food Court"; "›" at the right end of Food Court's row, over "Cinema", "Car Park",
+    "Toilets" set flush right; Toilets 4.8 line heights below "›"."""
+    import cv2
+
+    fg = (20, 200, 250)
+    img = np.full((360, 620, 3), (25, 25, 25), np.uint8)
+    draw_chevron(img, (45, 60), 46, "LEFT", fg, depth=0.35, stroke=0.12)
+    draw_chevron(img, (580, 118), 46, "RIGHT", fg, depth=0.35, stroke=0.12)
+    rows = [("Food Court", 30, 100), ("Cinema", None, 165), ("Car Park", None, 225), ("Toilets", None, 285)]
+    texts = []
+    for text, x0, y0 in rows:
+        (w, _), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, 0.9, 2)
+        x0 = 596 - w if x0 is None else x0
+        cv2.putText(img, text, (x0, y0 + 25), cv2.FONT_HERSHEY_SIMPLEX, 0.9, fg, 2)
+        texts.append(_box(x0 - 2, y0 - 2, x0 + w + 2, y0 + 30, text))
+    if own_arrow:  # Car Park's own arrow, in its row
+        x0 = int(texts[2].bbox[0])
+        pts = arrow_polygon((x0 - 30, 237), 40, math.pi, "standard")
+        cv2.fillPoly(img, [np.round(pts).astype(np.int32)], fg)
+    if rule:  # a rule between "›" and the names below it
+        cv2.line(img, (10, 150), (610, 150), fg, 3)
+    return img, texts
+
+
+def test_column_arrows_serve_the_names_listed_below_them():
+    """An arrow alone on its row serves the names below it on its side, down the list
+    (beyond max_arrow_gap from the arrow, each name close to the one above); a "›" at the
+    far end of a name's row is the other column's arrow, not that name's."""
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    img, texts = _column_sign()
+    assert _top(OfflineParser(label_threshold=0).parse(img, texts, {})) == {
+        "Food Court": "LEFT", "Cinema": "RIGHT", "Car Park": "RIGHT", "Toilets": "RIGHT"}
+
+
+def test_column_arrows_stop_at_an_arrow_of_its_own_and_at_a_rule():
+    """A name with an arrow in its row keeps it and ends the column above it; no column
+    arrow reaches across a rule."""
+    from signloc_plugins.parsers.offline import OfflineParser
+
+    img, texts = _column_sign(own_arrow=True)
+    top = _top(OfflineParser(label_threshold=0).parse(img, texts, {}))
+    assert top["Food Court"] == "LEFT" and top["Cinema"] == "RIGHT" and top["Car Park"] == "LEFT", top
+    assert top.get("Toilets") != "RIGHT", top
+    img, texts = _column_sign(rule=True)
+    top = _top(OfflineParser(label_threshold=0).parse(img, texts, {}))
+    assert top["Food Court"] == "LEFT" and not {"Cinema", "Car Park", "Toilets"} & set(top), top

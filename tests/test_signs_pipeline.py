@@ -186,3 +186,26 @@ def test_alike_names_in_one_directory_are_two_cues():
     assert [c.label for c in SignPipeline._new_cues(rows, [])] == ["Radiology", "Cardiology"]
     later = [Cue(label="Neurology", directions={"STRAIGHT": 1.0}), Cue(label="Cardiolgy", directions={"RIGHT": 1.0})]
     assert [c.label for c in SignPipeline._new_cues(later, rows)] == ["Neurology"]
+
+
+def test_rendered_column_arrow_panels():
+    """Mall, airport and hospital panels with column arrows (`render_column_panel`: an
+    arrow alone on a row, the names it serves listed below it on its side), read end to
+    end with OCR and no map: thin chevrons and filled arrows, the ROUTE 7 layout where
+    the right column's "›" sits at the end of the left column's last row. Before column
+    arrows, names more than max_arrow_gap below their arrow and the left name beside the
+    "›" were no cue or a wrong one (32 of 52 on these frames, 45 after)."""
+    from benchmarks.bench_sign_layouts import _column_cases
+    from signloc.eval.signs import top_direction
+
+    cfg = load_config(None)
+    cfg.set("text_spotter.threads", 1)
+    pipe = SignPipeline(cfg, None).prepare()
+    right = total = 0
+    for name, img, want in _column_cases():
+        got = {c.label: top_direction(c) for c in pipe.process_array(img, name).cues}
+        wrong = {lab: d for lab, d in got.items() if lab in want and d != want[lab]}
+        assert not wrong, (name, got, want)
+        right += sum(got.get(lab) == d for lab, d in want.items())
+        total += len(want)
+    assert right >= total - 2, (right, total)

@@ -178,3 +178,23 @@ def test_rendered_small_finger_posts(scale, floor):
         s = score_image(f"small_post_{seed}.png", pipe.process_array(img, f"small_post_{seed}.png").cues, sign.cues)
         correct, total = correct + s.correct, total + s.annotated
     assert correct >= floor, (correct, total)
+
+
+def test_real_mall_panel_column_chevrons(shared_data):
+    """The ROUTE 7 mall panel (real_015, a small part of the photo): its thin "‹" / "›"
+    are found as arrows, and "Gourmet Street", listed under the "›" on the right, two
+    line heights below it, takes RIGHT from it (issue 8: a name with no arrow in its row
+    was no cue). On the 130×210 crop of it (real_018) the OCR does not read the names
+    well enough; whatever it reads takes no wrong direction."""
+    cfg = load_config(None)
+    cfg.set("text_spotter.threads", 1)
+    pipe = SignPipeline(cfg, None).prepare()
+    folder = shared_data / "signs" / "real_dev"
+    got = {c.label: top_direction(c) for c in pipe.process(folder / "real_015.jpg").cues}
+    assert [d for lab, d in got.items() if similarity(lab, "Gourmet Street") >= 0.8] == ["RIGHT"], got
+    r18 = pipe.process(folder / "real_018.jpg")
+    want = {"Starfield Library": "LEFT", "Gourmet Street": "RIGHT", "Cinema": "RIGHT"}
+    for c in r18.cues:
+        for lab, d in want.items():
+            if similarity(c.label, lab) >= 0.8:
+                assert top_direction(c) == d, r18.cues

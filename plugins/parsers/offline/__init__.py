@@ -289,11 +289,13 @@ class _Columns:
             return None
         a = max(above, key=lambda b: b.box[3])
         top, bottom = a.center[1], self.geo[id(n)].cy
-        x0, x1 = min(a.box[0], n.box[0]) - h, max(a.box[2], n.box[2]) + h
-        if any(b is not a and top < b.center[1] < bottom and b.box[0] < x1 and b.box[2] > x0 for b in self.arrows):
-            return None  # the next arrow down the column takes over
         chain = sorted((m for m in self.names if m is n or (self.aligned(a, m) and top < self.geo[id(m)].cy < bottom)),
                        key=lambda m: m.box[1])
+        x0, x1 = min(a.box[0], n.box[0]) - h, max(a.box[2], n.box[2]) + h
+        for b in self.arrows:
+            if b is not a and top < b.center[1] < bottom and (
+                    b.box[0] < x1 and b.box[2] > x0 or any(self.beside(b, m) for m in chain)):
+                return None  # the next arrow down the column (a listed name's own) takes over
         edge = a.box[3]
         for m in chain:
             if (m.box[1] - edge) / max(self.height(m), 1.0) > self.max_gap:
