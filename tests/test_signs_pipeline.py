@@ -193,8 +193,8 @@ def test_rendered_column_arrow_panels():
     arrow alone on a row, the names it serves listed below it on its side), read end to
     end with OCR and no map: thin chevrons and filled arrows, the ROUTE 7 layout where
     the right column's "›" sits at the end of the left column's last row. Before column
-    arrows, names more than max_arrow_gap below their arrow and the left name beside the
-    "›" were no cue or a wrong one (32 of 52 on these frames, 45 after)."""
+    arrows 22 of these 30 names were right and 7 wrong (the left name beside the "›",
+    names far down a list taking the next group's arrow); now 30 of 30."""
     from benchmarks.bench_sign_layouts import _column_cases
     from signloc.eval.signs import top_direction
 
