@@ -64,7 +64,8 @@ def test_real_photos_without_a_map(shared_data):
     the first round 0.42 / 0.38 / 0.23; then 0.58 / 0.52 / 0.45; now (doubtful reads
     dropped) 0.67 / 0.52 / 0.50; now (small text read again enlarged, a plaque inside a
     facade's region a sign of its own) 0.68 / 0.55 / 0.50; now (a sign's panel read again
-    enlarged, rows of one panel one sign) 0.74 / 0.60 / 0.55. The floor sits a little under
+    enlarged, rows of one panel one sign) 0.74 / 0.60 / 0.55; now (column arrows, thin
+    chevrons) 0.74 / 0.62 / 0.55. The floor sits a little under
     today's figures. Then the real cases, and no frame holds a name twice, a notice or a
     doubtful read."""
     signs = shared_data / "signs"
@@ -75,7 +76,7 @@ def test_real_photos_without_a_map(shared_data):
                                        (signs / "easyocr_examples", signs / "easyocr_examples" / "annotations.json")])
     assert len(ev.scores) == 22 and not ev.failed
     assert ev.cue_precision >= 0.70, ev.table()
-    assert ev.cue_recall >= 0.58, ev.table()
+    assert ev.cue_recall >= 0.61, ev.table()
     assert ev.sign_accuracy >= 0.45, ev.table()
     assert ev.error_kinds["spurious"] <= 5, ev.table()
     for image, want in REAL_CASES.items():
