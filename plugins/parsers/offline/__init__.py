@@ -14,7 +14,9 @@ For one sign crop and the text lines spotted in it:
    horizontal distance as tie-break) not separated from it by a divider rule, so one
    arrow can serve a group of lines and a line's own arrow wins over its neighbours';
    a directory's header arrow (a row of its own above a rule) serves the names below the
-   rule that have no arrow in their row; boxes set apart by a vertical rule, or a line
+   rule that have no arrow in their row; a column arrow (no name beside it in its row)
+   serves the names listed below it on its side down to the next arrow (`_Columns`);
+   boxes set apart by a vertical rule, or a line
    with an arrow pointing away at each end, are two lines (two columns);
    rows that continue one name (a two-row label) are joined: with a graph when together
    they match a place better, without one when they share their arrow and the lower row
@@ -510,8 +512,8 @@ class OfflineParser:
             a = column[id(n)]
             if a is None or a is n.arrow:
                 continue
-            mine = n.arrow is not None and cols.in_row(n.arrow, n)
-            if not mine or (id(n.arrow) in serving and not cols.beside(n.arrow, n)):
+            row = n.arrow
+            if row is None or not cols.in_row(row, n) or (id(row) in serving and not cols.beside(row, n)):
                 n.arrow, n.gap = a, 1.0
 
     def _stacked_blades(self, lines: list[_Text], crop: np.ndarray, seg: Any, context: dict[str, Any],
