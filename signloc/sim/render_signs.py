@@ -2,7 +2,8 @@
 
 A sign is a panel of lines (a place label, an arrow, sometimes an icon) in one of several
 layouts — one arrow per line (left or right of the text), one arrow shared by a group of
-lines, a door plaque without arrows (LOCATIONAL) — drawn with offline fonts (DejaVu TTFs
+lines, a door plaque without arrows (LOCATIONAL); column-arrow panels (`render_column_panel`:
+an arrow alone on a row over the names it serves, thin chevrons) — drawn with offline fonts (DejaVu TTFs
 bundled with matplotlib through PIL, or OpenCV's Hershey fonts) in one of several colour
 schemes, then put into a scene with perspective, blur, noise, JPEG artefacts and partial
 occlusion of the panel's margins. The annotation is exact because it is what was drawn.
