@@ -64,7 +64,8 @@ def test_real_photos_without_a_map(shared_data):
     the first round 0.42 / 0.38 / 0.23; then 0.58 / 0.52 / 0.45; now (doubtful reads
     dropped) 0.67 / 0.52 / 0.50; now (small text read again enlarged, a plaque inside a
     facade's region a sign of its own) 0.68 / 0.55 / 0.50; now (a sign's panel read again
-    enlarged, rows of one panel one sign) 0.74 / 0.60 / 0.55. The floor sits a little under
+    enlarged, rows of one panel one sign) 0.74 / 0.60 / 0.55; now (column arrows, thin
+    chevrons) 0.74 / 0.62 / 0.55. The floor sits a little under
     today's figures. Then the real cases, and no frame holds a name twice, a notice or a
     doubtful read."""
     signs = shared_data / "signs"
@@ -75,7 +76,7 @@ def test_real_photos_without_a_map(shared_data):
                                        (signs / "easyocr_examples", signs / "easyocr_examples" / "annotations.json")])
     assert len(ev.scores) == 22 and not ev.failed
     assert ev.cue_precision >= 0.70, ev.table()
-    assert ev.cue_recall >= 0.58, ev.table()
+    assert ev.cue_recall >= 0.61, ev.table()
     assert ev.sign_accuracy >= 0.45, ev.table()
     assert ev.error_kinds["spurious"] <= 5, ev.table()
     for image, want in REAL_CASES.items():
@@ -178,3 +179,23 @@ def test_rendered_small_finger_posts(scale, floor):
         s = score_image(f"small_post_{seed}.png", pipe.process_array(img, f"small_post_{seed}.png").cues, sign.cues)
         correct, total = correct + s.correct, total + s.annotated
     assert correct >= floor, (correct, total)
+
+
+def test_real_mall_panel_column_chevrons(shared_data):
+    """The ROUTE 7 mall panel (real_015, a small part of the photo): its thin "‹" / "›"
+    are found as arrows, and "Gourmet Street", listed under the "›" on the right, two
+    line heights below it, takes RIGHT from it (issue 8: a name with no arrow in its row
+    was no cue). On the 130×210 crop of it (real_018) the OCR does not read the names
+    well enough; whatever it reads takes no wrong direction."""
+    cfg = load_config(None)
+    cfg.set("text_spotter.threads", 1)
+    pipe = SignPipeline(cfg, None).prepare()
+    folder = shared_data / "signs" / "real_dev"
+    got = {c.label: top_direction(c) for c in pipe.process(folder / "real_015.jpg").cues}
+    assert [d for lab, d in got.items() if similarity(lab, "Gourmet Street") >= 0.8] == ["RIGHT"], got
+    r18 = pipe.process(folder / "real_018.jpg")
+    want = {"Starfield Library": "LEFT", "Gourmet Street": "RIGHT", "Cinema": "RIGHT"}
+    for c in r18.cues:
+        for lab, d in want.items():
+            if similarity(c.label, lab) >= 0.8:
+                assert top_direction(c) == d, r18.cues
