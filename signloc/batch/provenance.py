@@ -47,6 +47,15 @@ def graph_digest(graph: Any) -> str | None:
     return h.hexdigest()[:16]
 
 
+def made_by(command: str, config: Any, graph: Any, **inputs: Any) -> dict[str, Any]:
+    """The run record's ``made_by``: the command, signloc version, config and graph digests,
+    and the run's own inputs (`inputs`, e.g. the input folder resolved, seed, sign parser)."""
+    import signloc
+
+    return {"command": command, "signloc": signloc.__version__, "config": config_digest(config),
+            "graph": graph_digest(graph), **inputs}
+
+
 def stamp(path: str | os.PathLike[str]) -> list[int] | None:
     """(size, mtime in ns) of an input file; None when it cannot be read."""
     try:

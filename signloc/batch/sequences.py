@@ -76,15 +76,13 @@ def _check_run(outdir: Path, graph: Any, config: Any, sequences: str | Path,
     """Refuse a results folder made with another config, graph, particles, seed or sequences
     folder; the sequences whose file changed since are redone. A folder without a record
     (results written one by one with ``localize --sequence``) is taken as it is."""
-    import signloc
-    from signloc.batch.provenance import check_and_record, config_digest, graph_digest, stamp
+    from signloc.batch.provenance import check_and_record, made_by, stamp
 
-    made_by = {"command": "localize", "signloc": signloc.__version__,
-               "config": config_digest(config), "graph": graph_digest(graph),
-               "particles": particles, "seed": seed, "sequences": str(Path(sequences).resolve())}
+    record_of = made_by("localize", config, graph, particles=particles, seed=seed,
+                        sequences=str(Path(sequences).resolve()))
     record = outdir / RUN_RECORD
     if not any((outdir / f.name).is_file() for f in files):
         record.unlink(missing_ok=True)  # no result to mix with: a fresh start
-    return check_and_record(record, made_by, {f.name: stamp(f) for f in files},
+    return check_and_record(record, record_of, {f.name: stamp(f) for f in files},
                             what=outdir, refuse_unrecorded=False,
                             hint="rerun with --restart to start over, or use another results folder")

@@ -22,12 +22,11 @@ class ImageBatch:
 
 def made_by(command: str, pipe: Any, folder: str | Path) -> dict[str, Any]:
     """What the records of a sign run depend on (`signloc.batch.provenance`)."""
-    import signloc
-    from signloc.batch.provenance import config_digest, graph_digest
+    from signloc.batch import provenance
 
-    return {"command": command, "signloc": signloc.__version__,
-            "config": config_digest(pipe.config), "parser": pipe.config.plugin("sign_parser")[0],
-            "graph": graph_digest(pipe.graph), "images": str(Path(folder).resolve())}
+    return provenance.made_by(command, pipe.config, pipe.graph,
+                              parser=pipe.config.plugin("sign_parser")[0],
+                              images=str(Path(folder).resolve()))
 
 
 def parse_to_jsonl(batch: Any, pipe: Any, units: list[Unit], out: str | Path, *,
