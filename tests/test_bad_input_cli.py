@@ -215,7 +215,9 @@ def test_parse_signs_into_an_unwritable_path_is_named_before_any_work(tmp_path, 
 
 
 @pytest.mark.parametrize("opt", [["--out-sequence", "s.jsonl"], ["--out-bag", "b.mcap"],
-                                 ["--odom-topic", "/odom"], ["--gt", "gt.jsonl"]])
+                                 ["--odom-topic", "/odom"], ["--gt", "gt.jsonl"],
+                                 ["--image-topic", "/cam"], ["--gt-topic", "/pose"],
+                                 ["--rate", "5"]])
 def test_bag_options_without_a_bag_are_refused(tmp_path, seq, opt, capsys):
     out = tmp_path / "r.jsonl"
     assert main(["localize", "--sequence", str(seq), "--out", str(out), *opt]) == 2
@@ -256,3 +258,12 @@ def test_long_odometry_increments_keep_weights_finite():
             q = model.move(pf.particles, {"type": "odometry", "delta": delta}, pf.rng)
             assert np.all(np.isfinite(q.weight)) and np.all(q.weight >= 0)
             pf.move({"type": "odometry", "delta": delta})
+
+
+@pytest.mark.parametrize("rate", ["nan", "-1"])
+def test_a_bag_rate_that_is_not_a_rate_is_refused(tmp_path, rate, capsys):
+    out = tmp_path / "r.jsonl"
+    assert main(["localize", "--bag", str(tmp_path / "run.bag"), "--image-topic", "/cam",
+                 "--out", str(out), "--rate", rate]) == 2
+    _one_line_error(capsys, "--rate")
+    assert not out.exists()

@@ -87,7 +87,7 @@ def localize_bag(graph: NavGraph, config: Config, bag: str | Path, out: str | Pa
 
         gts = topic_ground_truth(bag, gt_topic, graph)
     derived: list[dict[str, Any]] = []
-    if rate < 0:
+    if not rate >= 0:  # NaN too
         raise SignlocError("--rate must be >= 0 (0: every frame)")
     loc = Localizer(graph, config, particles=particles, seed=seed)
     loc.start(_has_odometry(bag, odom_topic))
