@@ -88,6 +88,37 @@ def test_store_refuses_a_corrupt_journal_or_snapshot(tmp_path):
     assert not list(tmp_path.glob("*.tmp"))
 
 
+def test_sealing_keeps_its_segments_without_listing_the_folder_again(tmp_path, monkeypatch):
+    """The folder is listed once per session (what an earlier run left); then seal and drop
+    keep the list, numbers only count up, and a late drop never takes a newer segment."""
+    from pathlib import Path
+
+    (tmp_path / "a.journal.4.jsonl").write_text('{"seq": 0}\n')  # left by an earlier run
+    st = Store(tmp_path)
+    globs = []
+    real_glob = Path.glob
+    monkeypatch.setattr(Path, "glob", lambda self, pat: globs.append(pat) or real_glob(self, pat))
+    sealed = []
+    for i in range(1, 4):
+        st.append("a", {"seq": i})
+        sealed.append(st.seal_journal("a"))
+    assert [[p.name for p in s] for s in sealed] == [
+        ["a.journal.4.jsonl", "a.journal.5.jsonl"],
+        ["a.journal.4.jsonl", "a.journal.5.jsonl", "a.journal.6.jsonl"],
+        ["a.journal.4.jsonl", "a.journal.5.jsonl", "a.journal.6.jsonl", "a.journal.7.jsonl"]]
+    assert len(globs) == 1
+    st.drop_segments(sealed[0])
+    st.append("a", {"seq": 4})
+    assert [p.name for p in st.seal_journal("a")] == ["a.journal.6.jsonl", "a.journal.7.jsonl",
+                                                      "a.journal.8.jsonl"]
+    st.drop_segments(sealed[0])  # the same list again, late: nothing newer goes
+    assert sorted(p.name for p in real_glob(tmp_path, "a.journal.*")) == [
+        "a.journal.6.jsonl", "a.journal.7.jsonl", "a.journal.8.jsonl"]
+    assert st.segments("a") == sorted(real_glob(tmp_path, "a.journal.*.jsonl"))
+    assert len(globs) == 1
+    st.close()
+
+
 class _HeldWrites:
     """Snapshot writes of a Store held until released (or made to fail: the process died
     before the snapshot's rename)."""

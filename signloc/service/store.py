@@ -38,7 +38,12 @@ class Store:
         except OSError as exc:
             raise SignlocError(f"cannot create the state folder: {exc.strerror}", path=self.root) from None
         self._journals: dict[str, Any] = {}
-        self._sealed: dict[str, int] = {}  # the number of each session's latest sealed segment
+        # each session's sealed segments on disk (number, path), oldest first: read from the
+        # folder once per session, then kept up to date by sealing and dropping
+        self._segments: dict[str, list[tuple[int, Path]]] = {}
+        # the number of each session's latest sealed segment: it only counts up, so a list of
+        # segments to drop that comes late never names a newer segment
+        self._sealed: dict[str, int] = {}
 
     def snapshot_path(self, sid: str) -> Path:
         return self.root / f"{sid}.npz"
@@ -51,10 +56,13 @@ class Store:
         return [p for _, p in self._numbered_segments(sid)]
 
     def _numbered_segments(self, sid: str) -> list[tuple[int, Path]]:
-        pat = re.compile(re.escape(sid) + r"\.journal\.(\d+)\.jsonl")
-        found = [(int(m.group(1)), p) for p in self.root.glob(f"{glob.escape(sid)}.journal.*.jsonl")
-                 if (m := pat.fullmatch(p.name))]
-        return sorted(found)
+        known = self._segments.get(sid)
+        if known is None:  # the first look at this session: what an earlier run left
+            pat = re.compile(re.escape(sid) + r"\.journal\.(\d+)\.jsonl")
+            known = self._segments[sid] = sorted(
+                (int(m.group(1)), p) for p in self.root.glob(f"{glob.escape(sid)}.journal.*.jsonl")
+                if (m := pat.fullmatch(p.name)))
+        return known
 
     def save(self, sid: str, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
         """Write the snapshot, then start an empty journal (nothing may be journaled
@@ -82,17 +90,20 @@ class Store:
         a fresh one; returns the segments that the snapshot, once written, makes redundant."""
         self._close_journal(sid)
         cur = self.journal_path(sid)
+        known = self._numbered_segments(sid)
         if cur.exists() and cur.stat().st_size:
-            if sid not in self._sealed:
-                old = self._numbered_segments(sid)
-                self._sealed[sid] = old[-1][0] if old else 0
-            self._sealed[sid] += 1
-            os.replace(cur, self.root / f"{sid}.journal.{self._sealed[sid]}.jsonl")
-        return self.segments(sid)
+            n = self._sealed[sid] = max(self._sealed.get(sid, 0), known[-1][0] if known else 0) + 1
+            sealed = self.root / f"{sid}.journal.{n}.jsonl"
+            os.replace(cur, sealed)
+            known.append((n, sealed))
+        return [p for _, p in known]
 
     def drop_segments(self, segments: list[Path]) -> None:
-        for p in segments:
+        gone = set(segments)
+        for p in gone:
             p.unlink(missing_ok=True)
+        for sid, known in self._segments.items():
+            self._segments[sid] = [(n, p) for n, p in known if p not in gone]
 
     def _close_journal(self, sid: str) -> None:
         fh = self._journals.pop(sid, None)
@@ -109,9 +120,10 @@ class Store:
 
     def delete(self, sid: str) -> None:
         self._close_journal(sid)
-        self._sealed.pop(sid, None)
         self.snapshot_path(sid).unlink(missing_ok=True)
         self.drop_segments([*self.segments(sid), self.journal_path(sid)])
+        self._segments.pop(sid, None)
+        self._sealed.pop(sid, None)
 
     def close(self) -> None:
         for fh in self._journals.values():
