@@ -108,6 +108,22 @@ def test_render_sizes_are_capped(tmp_path, capsys):
     _one_line_error(capsys, "[0, 1]")
 
 
+@pytest.mark.parametrize("argv, needle", [
+    (["simulate", "--n", "1000000000"], "--n must be at most 100000"),
+    (["simulate", "--signs", "100000000"], "--signs must be at most 10000"),
+    (["simulate", "--n", "0"], "--n must be at least 1"),
+    (["demo", "--n", "1000000000", "--no-plots"], "--n must be at most"),
+    (["demo", "--signs", "0", "--no-plots"], "--signs must be at least 1"),
+    (["render-signs", "--n", "1000000000"], "--n must be at most"),
+    (["render-plan", "--n", "1000000000"], "--n must be at most"),
+])
+def test_counts_are_capped_before_any_output(tmp_path, argv, needle, capsys):
+    out = tmp_path / "out"
+    assert main([*argv, "--out", str(out)]) == 2
+    _one_line_error(capsys, needle)
+    assert not out.exists()
+
+
 def test_result_lines_carry_floor_and_building(tmp_path, capsys):
     p = tmp_path / "s.jsonl"
     cue = {"label": "Seminar Room 14", "directions": {"LEFT": 1.0}}

@@ -15,6 +15,16 @@ def add_config_options(p: argparse.ArgumentParser) -> None:
                    help="override one config value (TOML syntax: 0.5, true, \"text\"); repeatable")
 
 
+def check_range(option: str, value: float, lo: float | None = None,
+                hi: float | None = None) -> None:
+    """Refuse an option's value below `lo` or above `hi` (NaN too) with one line, exit 2:
+    the caps that keep a typo from running for days or ending in MemoryError."""
+    if lo is not None and not value >= lo:
+        raise SignlocError(f"{option} must be at least {lo:g}, got {value:g}")
+    if hi is not None and not value <= hi:
+        raise SignlocError(f"{option} must be at most {hi:g}, got {value:g}")
+
+
 def parse_override(text: str) -> tuple[str, object]:
     """``filter.sigma=0.5`` → ("filter.sigma", 0.5); bare words are strings."""
     key, sep, raw = text.partition("=")

@@ -131,12 +131,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     from signloc.atomic import ensure_dir, write_text
     from signloc.cli.common import config_from_args
+    from signloc.cli.simulate_cmd import check_counts
     from signloc.eval.localization import format_table, heading_ok, score_sequence, scores_json
     from signloc.graph.load import load_graph
     from signloc.localization.run import Localizer, particles_snapshot
     from signloc.sequence import ResultWriter, read_sequence
     from signloc.sim.simulate import simulate_to_dir
 
+    check_counts(args)
     out = Path(args.out)
     seq_dir, res_dir, fig_dir = out / "sequences", out / "results", out / "figures"
     for d in (seq_dir, res_dir, fig_dir):

@@ -9,6 +9,8 @@ from signloc.errors import SignlocError
 
 #: finest drawing scale (pixels per metre): 200 px/m is 5 mm per pixel
 MAX_PX_PER_M = 200.0
+#: most plans one run draws
+MAX_PLANS = 10_000
 
 
 def add_parser(sub) -> None:
@@ -27,6 +29,7 @@ def add_parser(sub) -> None:
 
 
 def cmd_render_plan(args: argparse.Namespace) -> int:
+    from signloc.cli.common import check_range
     from signloc.sim.render_plan import LAYOUTS, STYLES, write_plan
 
     styles = list(STYLES) if args.style == "all" else [args.style]
@@ -37,10 +40,10 @@ def cmd_render_plan(args: argparse.Namespace) -> int:
     if args.layout is not None and args.layout not in LAYOUTS:
         raise SignlocError(f"unknown layout {args.layout!r} (layouts: {', '.join(LAYOUTS)})",
                            key="--layout")
-    if args.n < 1 or not args.px_per_m > 0:
-        raise SignlocError("--n must be >= 1 and --px-per-m > 0")
-    if args.px_per_m > MAX_PX_PER_M:
-        raise SignlocError(f"--px-per-m must be at most {MAX_PX_PER_M:g}, got {args.px_per_m:g}")
+    if not args.px_per_m > 0:
+        raise SignlocError(f"--px-per-m must be > 0, got {args.px_per_m:g}")
+    check_range("--px-per-m", args.px_per_m, hi=MAX_PX_PER_M)
+    check_range("--n", args.n, 1, MAX_PLANS)
     for seed in range(args.seed, args.seed + args.n):
         for s in styles:
             try:

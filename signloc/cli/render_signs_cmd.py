@@ -8,6 +8,8 @@ from signloc.errors import SignlocError
 
 #: largest sign image side (pixels): an 8K camera frame
 MAX_SIDE = 8192
+#: most images of each kind (--n, --no-sign) one run writes
+MAX_IMAGES = 100_000
 
 
 def add_parser(sub) -> None:
@@ -23,6 +25,7 @@ def add_parser(sub) -> None:
 
 
 def cmd_render_signs(args: argparse.Namespace) -> int:
+    from signloc.cli.common import check_range
     from signloc.graph.load import load_graph
     from signloc.sim.render_signs import render_dataset
 
@@ -30,12 +33,13 @@ def cmd_render_signs(args: argparse.Namespace) -> int:
         w, h = (int(v) for v in args.size.lower().split("x"))
     except ValueError:
         raise SignlocError(f"--size must be WxH like 640x480, got {args.size!r}") from None
-    if w < 160 or h < 120 or args.n < 0 or args.no_sign < 0:
-        raise SignlocError("--size must be at least 160x120 and --n, --no-sign >= 0")
+    if w < 160 or h < 120:
+        raise SignlocError(f"--size must be at least 160x120, got {w}x{h}")
     if w > MAX_SIDE or h > MAX_SIDE:
         raise SignlocError(f"--size must be at most {MAX_SIDE}x{MAX_SIDE}, got {w}x{h}")
-    if not 1 <= args.quality <= 100:
-        raise SignlocError(f"--quality must be in 1..100, got {args.quality}")
+    check_range("--n", args.n, 0, MAX_IMAGES)
+    check_range("--no-sign", args.no_sign, 0, MAX_IMAGES)
+    check_range("--quality", args.quality, 1, 100)
     graph = load_graph(args.graph)
     try:
         ann = render_dataset(args.out, args.n, seed=args.seed, graph=graph, size=(w, h),

@@ -7,6 +7,10 @@ import argparse
 
 from signloc.errors import SignlocError
 
+#: most sequences one run writes, and most signs in one sequence (also for `signloc demo`)
+MAX_SEQUENCES = 100_000
+MAX_SIGNS = 10_000
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("simulate", help="simulate sign sequences on a graph")
@@ -28,12 +32,19 @@ def add_parser(sub) -> None:
     p.set_defaults(func=cmd_simulate)
 
 
+def check_counts(args: argparse.Namespace) -> None:
+    """--n and --signs within 1..MAX_SEQUENCES and 1..MAX_SIGNS."""
+    from signloc.cli.common import check_range
+
+    check_range("--n", args.n, 1, MAX_SEQUENCES)
+    check_range("--signs", args.signs, 1, MAX_SIGNS)
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     from signloc.graph.load import load_graph
     from signloc.sim.simulate import simulate_to_dir
 
-    if args.n < 1 or args.signs < 1:
-        raise SignlocError("--n and --signs must be at least 1")
+    check_counts(args)
     if args.kidnap < 0 or (args.kidnap and args.kidnap >= args.signs):
         raise SignlocError(f"--kidnap must be 0 (off) or 1..{args.signs - 1} (a later sign)")
     graph = load_graph(args.graph)
