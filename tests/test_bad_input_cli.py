@@ -124,6 +124,28 @@ def test_counts_are_capped_before_any_output(tmp_path, argv, needle, capsys):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("argv, needle", [
+    (["localize", "--seed", "-1"], "--seed must be at least 0"),  # was "filter: expected ..."
+    (["simulate", "--seed", "-1"], "--seed must be at least 0"),
+    (["render-signs", "--seed", "-2"], "--seed must be at least 0"),
+    (["render-plan", "--seed", "-2"], "--seed must be at least 0"),
+    (["demo", "--seed", "x"], "--seed must be a whole number"),
+    (["localize", "--particles", "100000000000"], "--particles must be at most"),  # MemoryError
+    (["localize", "--particles", "0"], "--particles must be at least 1"),
+    (["eval", "--sequences", "s", "--results", "r", "--localize", "--particles", "-3"],
+     "--particles must be at least 1"),
+])
+def test_seeds_and_particle_counts_are_checked_by_the_parser(tmp_path, seq, argv, needle, capsys):
+    out = tmp_path / "out"
+    if argv[0] == "localize":
+        argv = [*argv, "--sequence", str(seq)]
+    if argv[0] != "eval":
+        argv = [*argv, "--out", str(out)]
+    assert main(argv) == 2
+    _one_line_error(capsys, needle)
+    assert not out.exists()
+
+
 def test_result_lines_carry_floor_and_building(tmp_path, capsys):
     p = tmp_path / "s.jsonl"
     cue = {"label": "Seminar Room 14", "directions": {"LEFT": 1.0}}

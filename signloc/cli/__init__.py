@@ -51,9 +51,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _bad_input(exc: SignlocError) -> int:
+    print(f"signloc: error: {exc}", file=sys.stderr)
+    return 2
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SignlocError as exc:  # an option's value refused by its type (signloc.cli.common)
+        return _bad_input(exc)
     logging.basicConfig(level=logging.WARNING - 10 * min(args.verbose, 2),
                         format="%(levelname)s %(name)s: %(message)s")
     if not getattr(args, "func", None):
@@ -62,8 +70,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except SignlocError as exc:
-        print(f"signloc: error: {exc}", file=sys.stderr)
-        return 2
+        return _bad_input(exc)
     except KeyboardInterrupt:
         print("signloc: interrupted", file=sys.stderr)
         return 130

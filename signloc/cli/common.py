@@ -20,9 +20,38 @@ def check_range(option: str, value: float, lo: float | None = None,
     """Refuse an option's value below `lo` or above `hi` (NaN too) with one line, exit 2:
     the caps that keep a typo from running for days or ending in MemoryError."""
     if lo is not None and not value >= lo:
-        raise SignlocError(f"{option} must be at least {lo:g}, got {value:g}")
+        raise SignlocError(f"{option} must be at least {_num(lo)}, got {_num(value)}")
     if hi is not None and not value <= hi:
-        raise SignlocError(f"{option} must be at most {hi:g}, got {value:g}")
+        raise SignlocError(f"{option} must be at most {_num(hi)}, got {_num(value)}")
+
+
+def _num(v: float) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _whole(option: str, text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise SignlocError(f"{option} must be a whole number, got {text!r}") from None
+
+
+def seed_arg(text: str) -> int:
+    """argparse type of ``--seed``: a whole number >= 0 (numpy refuses a negative seed far
+    from the option). Raises SignlocError: one line, exit 2 (`signloc.cli.main`)."""
+    value = _whole("--seed", text)
+    check_range("--seed", value, 0)
+    return value
+
+
+def particles_arg(text: str) -> int:
+    """argparse type of ``--particles``: 1 up to the bound of ``[filter] particles``."""
+    from signloc.localization.config import FilterParams
+
+    value = _whole("--particles", text)
+    most = next(m.le for m in FilterParams.model_fields["particles"].metadata if hasattr(m, "le"))
+    check_range("--particles", value, 1, most)
+    return value
 
 
 def parse_override(text: str) -> tuple[str, object]:

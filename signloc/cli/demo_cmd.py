@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from signloc.cli.common import add_config_options
+from signloc.cli.common import add_config_options, seed_arg
 from signloc.errors import SignlocError
 
 
@@ -28,7 +28,7 @@ def add_parser(sub) -> None:
     p.add_argument("--signs", type=int, default=5, help="signs per sequence (default 5)")
     p.add_argument("--noise", choices=("clean", "realistic"), default="realistic")
     p.add_argument("--motion", choices=("actions", "odometry"), default="actions")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_arg, default=0)
     add_config_options(p)
     p.add_argument("--no-plots", action="store_true", help="skip the PNGs")
     p.set_defaults(func=cmd_demo)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from signloc.cli.common import add_config_options
+from signloc.cli.common import add_config_options, particles_arg, seed_arg
 from signloc.errors import SignlocError
 
 
@@ -44,8 +44,8 @@ def add_parser(sub) -> None:
                    "filter is re-run with --config/--seed/--particles)")
     _plan_options(v)
     add_config_options(v)
-    v.add_argument("--particles", type=int, help="particles of the re-run (as for localize)")
-    v.add_argument("--seed", type=int, default=0, help="seed of the re-run (default 0)")
+    v.add_argument("--particles", type=particles_arg, help="particles of the re-run (as for localize)")
+    v.add_argument("--seed", type=seed_arg, default=0, help="seed of the re-run (default 0)")
     _server_options(v)
     v.set_defaults(func=cmd_view)
 
@@ -146,8 +146,6 @@ def open_for_view(args: argparse.Namespace):
     from signloc.webapp.server import AppState
     from signloc.webapp.session import EditSession
 
-    if args.particles is not None and args.particles < 1:
-        raise SignlocError("--particles must be at least 1")
     plans, notes = open_plans(args)  # a bad plan fails before the (slow) replay
     graph = load_graph(args.graph)
     config = config_from_args(args)  # the re-run's, or the sign pipeline's for image cues

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from signloc.cli.common import add_config_options
+from signloc.cli.common import add_config_options, particles_arg, seed_arg
 
 
 def add_parser(sub) -> None:
@@ -24,8 +24,8 @@ def add_parser(sub) -> None:
     g.add_argument("--localize", action="store_true",
                    help="localize the sequences that have no result file in --results first")
     g.add_argument("--graph", default="campus", help="graph for --localize (default campus)")
-    g.add_argument("--particles", type=int, help="number of particles for --localize")
-    g.add_argument("--seed", type=int, default=0, help="seed of every sequence's filter")
+    g.add_argument("--particles", type=particles_arg, help="number of particles for --localize")
+    g.add_argument("--seed", type=seed_arg, default=0, help="seed of every sequence's filter")
     add_config_options(g)
     add_restart_option(g, "--results")
     add_batch_options(p)
@@ -71,11 +71,8 @@ def _localize(args: argparse.Namespace):
     from signloc.batch.options import batch_from_args
     from signloc.batch.sequences import localize_folder
     from signloc.cli.common import config_from_args
-    from signloc.errors import SignlocError
     from signloc.graph.load import load_graph
 
-    if args.particles is not None and args.particles < 1:
-        raise SignlocError("--particles must be at least 1")
     config = config_from_args(args)
     graph = load_graph(args.graph)
     with batch_from_args(args) as batch:

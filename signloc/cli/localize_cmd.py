@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from signloc.cli.common import add_config_options, config_from_args
+from signloc.cli.common import add_config_options, config_from_args, particles_arg, seed_arg
 from signloc.errors import SignlocError
 
 
@@ -20,8 +20,8 @@ def add_parser(sub) -> None:
     p.add_argument("--out", required=True, help="result file to write (JSON Lines); with "
                    "--sequences a folder (resumed: sequences with a result there are skipped)")
     add_config_options(p)
-    p.add_argument("--particles", type=int, help="number of particles (default: one per state)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--particles", type=particles_arg, help="number of particles (default: one per state)")
+    p.add_argument("--seed", type=seed_arg, default=0)
     p.add_argument("--particles-out", metavar="FILE.jsonl",
                    help="also write per-event particle summaries (for `signloc view`)")
     from signloc.bags.options import add_bag_options
@@ -83,8 +83,6 @@ def localize_sequences_args(args: argparse.Namespace, graph, config) -> int:
 def cmd_localize(args: argparse.Namespace) -> int:
     from signloc.graph.load import load_graph
 
-    if args.particles is not None and args.particles < 1:
-        raise SignlocError("--particles must be at least 1")
     if args.restart and not args.sequences:
         raise SignlocError("--restart is for --sequences (one --sequence is always written afresh)")
     if not args.bag:

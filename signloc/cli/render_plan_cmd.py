@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from signloc.cli.common import seed_arg
 from signloc.errors import SignlocError
 
 #: finest drawing scale (pixels per metre): 200 px/m is 5 mm per pixel
@@ -18,7 +19,7 @@ def add_parser(sub) -> None:
 
     p = sub.add_parser("render-plan", help="draw synthetic floor plans with ground-truth graphs")
     p.add_argument("--out", required=True, help="folder to write plan_<seed>_<style>.png/.graph.json")
-    p.add_argument("--seed", type=int, default=0, help="random seed of the first plan")
+    p.add_argument("--seed", type=seed_arg, default=0, help="random seed of the first plan")
     p.add_argument("--n", type=int, default=1, help="number of plans (seeds seed..seed+n-1)")
     p.add_argument("--style", default="lines", help=f"drawing style: {', '.join(STYLES)} or all")
     p.add_argument("--layout", default=None, help=f"corridor layout: {', '.join(LAYOUTS)} (random)")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from signloc.cli.common import seed_arg
 from signloc.errors import SignlocError
 
 #: largest sign image side (pixels): an 8K camera frame
@@ -16,7 +17,7 @@ def add_parser(sub) -> None:
     p = sub.add_parser("render-signs", help="render synthetic wayfinding signs with exact annotations")
     p.add_argument("--out", required=True, help="folder for the images and annotations.jsonl")
     p.add_argument("--n", type=int, default=30, help="number of sign images (default 30)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_arg, default=0)
     p.add_argument("--graph", default="campus", help="graph whose place labels are drawn (default campus)")
     p.add_argument("--size", default="640x480", help="image size WxH (default 640x480)")
     p.add_argument("--no-sign", type=int, default=0, help="also write this many frames without a sign")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 
+from signloc.cli.common import seed_arg
 from signloc.errors import SignlocError
 
 #: most sequences one run writes, and most signs in one sequence (also for `signloc demo`)
@@ -25,7 +26,7 @@ def add_parser(sub) -> None:
     p.add_argument("--kidnap", type=int, default=0, metavar="K",
                    help="carry the robot, unreported, at least 60 m away before sign K "
                         "(1-based count of signs seen before; 0: off)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_arg, default=0)
     p.add_argument("--same-direction-cues", action="store_true",
                    help="draw a sign's places by distance only (default: one place per direction "
                         "first, as wayfinding signs list destinations per branch)")
