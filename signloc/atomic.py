@@ -67,6 +67,26 @@ def check_writable(path: str | os.PathLike[str], what: str = "output") -> Path:
     return p
 
 
+def check_not_input(out: str | os.PathLike[str] | None, what: str,
+                    inputs: dict[str, str | os.PathLike[str] | None]) -> None:
+    """Refuse an output that is one of the inputs or another output (the same file or
+    folder, by any name): it would be overwritten by, or mistaken for, the results.
+    `inputs` maps the option that names it (``--sequence``) to its path; None: skipped."""
+    if out is None:
+        return
+    for option, src in inputs.items():
+        if src is not None and _same(Path(out), Path(src)):
+            raise SignlocError(f"cannot write {what}: {option} names the same path (it would "
+                               "be overwritten)", path=Path(out))
+
+
+def _same(a: Path, b: Path) -> bool:
+    try:
+        return a.samefile(b)
+    except OSError:  # one of them does not exist (yet)
+        return a.resolve() == b.resolve()
+
+
 _MODE: list[int] = []
 
 

@@ -305,3 +305,39 @@ def test_a_bag_rate_that_is_not_a_rate_is_refused(tmp_path, rate, capsys):
                  "--out", str(out), "--rate", rate]) == 2
     _one_line_error(capsys, "--rate")
     assert not out.exists()
+
+
+def test_an_output_that_is_an_input_is_refused_and_the_input_kept(tmp_path, seq, capsys):
+    """`--out` naming the sequence replaced it by its results; a results folder that is the
+    sequences folder took every sequence as done; `eval-signs --out ANN --restart` deleted
+    the annotations."""
+    import shutil
+
+    folder = tmp_path / "seqs"
+    folder.mkdir()
+    shutil.copy(seq, folder / "a.jsonl")
+    ann = tmp_path / "ann.jsonl"
+    ann.write_text('{"image": "a.png", "cues": []}\n')
+    keep = {p: p.read_bytes() for p in (seq, folder / "a.jsonl", ann)}
+    (tmp_path / "imgs").mkdir()
+    (tmp_path / "imgs" / "a.png").write_bytes(b"")
+    cases = [
+        (["localize", "--sequence", str(seq), "--out", str(tmp_path / "x" / ".." / seq.name)],
+         "--sequence names the same path"),
+        (["localize", "--sequence", str(seq), "--out", str(tmp_path / "r.jsonl"),
+          "--particles-out", str(tmp_path / "r.jsonl")], "--out names the same path"),
+        (["localize", "--sequences", str(folder), "--out", f"{folder}/"], "sequences folder"),
+        (["eval", "--localize", "--sequences", str(folder), "--results", str(folder)],
+         "sequences folder"),
+        (["eval-signs", "--images", str(tmp_path / "imgs"), "--annotations", str(ann), "--out",
+          str(ann), "--restart"], "--annotations names the same path"),
+        (["eval-signs", "--images", str(tmp_path / "imgs"), "--annotations", str(ann), "--json",
+          str(ann)], "--annotations names the same path"),
+        (["build-map", str(ann), "--out", str(tmp_path / "g.json"), "--summary", str(ann)],
+         "the venue file names the same path"),
+    ]
+    for argv, needle in cases:
+        assert main(argv) == 2, argv
+        _one_line_error(capsys, needle)
+    assert {p: p.read_bytes() for p in keep} == keep
+    assert sorted(p.name for p in folder.iterdir()) == ["a.jsonl"]

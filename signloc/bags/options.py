@@ -41,11 +41,15 @@ def bag_only_given(args: argparse.Namespace) -> str | None:
 
 
 def localize_bag_args(args: argparse.Namespace, graph: Any, config: Any) -> int:
+    from signloc.atomic import check_not_input
     from signloc.bags.replay import localize_bag
     from signloc.errors import SignlocError
 
     if not (args.image_topic or args.odom_topic):
         raise SignlocError("--bag needs --image-topic and/or --odom-topic")
+    inputs = {"--bag": args.bag, "--gt": args.gt}
+    check_not_input(args.out, "results", inputs)
+    check_not_input(args.out_sequence, "sequence", {**inputs, "--out": args.out})
     recs = localize_bag(graph, config, args.bag, args.out, args.image_topic, args.odom_topic,
                         rate=1.0 if args.rate is None else args.rate, out_bag=args.out_bag, particles=args.particles, seed=args.seed,
                         gt=args.gt, gt_topic=args.gt_topic, out_sequence=args.out_sequence)

@@ -39,12 +39,13 @@ def localize_folder(batch: Any, graph: Any, config: Any, sequences: str | Path,
                     restart: bool = False) -> SequenceBatch:
     """Localize every ``*.jsonl`` of `sequences` into ``out/NAME.jsonl`` on `batch`; with
     `restart`, the results of those sequences are removed first, so that nothing is resumed."""
-    from signloc.atomic import ensure_dir
+    from signloc.atomic import check_not_input, ensure_dir
     from signloc.batch.runner import Unit, run_units
     from signloc.batch.tasks import LocalizeInputs, localize_sequence
     from signloc.sequence import ResultWriter
 
     res = SequenceBatch(list_sequences(sequences))
+    check_not_input(out, "results folder", {"the sequences folder": sequences})
     outdir = ensure_dir(out, what="results folder")
     if restart:  # with no result left, `_check_run` drops the run record too
         for f in res.files:

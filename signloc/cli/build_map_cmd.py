@@ -34,7 +34,7 @@ def _fmt_counts(c: dict) -> str:
 
 
 def cmd_build_map(args: argparse.Namespace) -> int:
-    from signloc.atomic import check_writable, ensure_dir, write_text
+    from signloc.atomic import check_not_input, check_writable, ensure_dir, write_text
     from signloc.batch.options import batch_from_args
     from signloc.batch.tasks import floor_map
     from signloc.graph.load import output_format, save_graph
@@ -43,7 +43,9 @@ def cmd_build_map(args: argparse.Namespace) -> int:
     out = Path(args.out)
     output_format(out)  # refuse an unknown extension or an unwritable path before building
     check_writable(out, what="graph")
+    check_not_input(out, "graph", {"the venue file": args.venue})
     if args.summary:
+        check_not_input(args.summary, "summary", {"the venue file": args.venue, "--out": out})
         check_writable(args.summary, what="summary")
     if args.plot:
         ensure_dir(args.plot, what="plot folder")

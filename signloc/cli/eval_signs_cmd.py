@@ -39,15 +39,18 @@ def add_parser(sub) -> None:
 
 
 def cmd_eval_signs(args: argparse.Namespace) -> int:
-    from signloc.atomic import check_writable, write_text
+    from signloc.atomic import check_not_input, check_writable, write_text
     from signloc.cli.parse_sign_cmd import make_pipeline
     from signloc.eval.signs import evaluate, read_annotations
 
     if not 0.0 <= args.label_threshold <= 1.0:
         raise SignlocError(f"--label-threshold must be in [0, 1], got {args.label_threshold}")
+    inputs = {"--annotations": args.annotations}
     if args.json_out:
+        check_not_input(args.json_out, "metrics", {**inputs, "--out": args.out})
         check_writable(args.json_out, what="metrics")
     if args.out:
+        check_not_input(args.out, "output", inputs)
         check_writable(args.out, what="output")
     images = Path(args.images)
     if not images.is_dir():

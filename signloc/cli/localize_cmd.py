@@ -39,9 +39,12 @@ def localize_file(graph, config, sequence, out, particles=None, seed=0, registry
     With `particles_out`, per-event particle summaries go there (JSON Lines)."""
     from contextlib import ExitStack
 
+    from signloc.atomic import check_not_input
     from signloc.localization.run import Localizer
     from signloc.sequence import ResultWriter, read_sequence
 
+    check_not_input(out, "results", {"--sequence": sequence})
+    check_not_input(particles_out, "particle summaries", {"--sequence": sequence, "--out": out})
     events = read_sequence(sequence, graph)
     with ExitStack() as stack:
         on_sign = None
