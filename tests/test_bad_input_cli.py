@@ -131,6 +131,8 @@ def test_counts_are_capped_before_any_output(tmp_path, argv, needle, capsys):
     (["render-plan", "--seed", "-2"], "--seed must be at least 0"),
     (["demo", "--seed", "x"], "--seed must be a whole number"),
     (["localize", "--particles", "100000000000"], "--particles must be at most"),  # MemoryError
+    (["serve", "--port", "99999"], "--port must be at most 65535"),  # served on port 34463
+    (["edit", "campus", "--port", "-1"], "--port must be at least 0"),
     (["localize", "--particles", "0"], "--particles must be at least 1"),
     (["eval", "--sequences", "s", "--results", "r", "--localize", "--particles", "-3"],
      "--particles must be at least 1"),
@@ -139,7 +141,7 @@ def test_seeds_and_particle_counts_are_checked_by_the_parser(tmp_path, seq, argv
     out = tmp_path / "out"
     if argv[0] == "localize":
         argv = [*argv, "--sequence", str(seq)]
-    if argv[0] != "eval":
+    if argv[0] not in ("eval", "serve", "edit"):
         argv = [*argv, "--out", str(out)]
     assert main(argv) == 2
     _one_line_error(capsys, needle)
@@ -341,3 +343,9 @@ def test_an_output_that_is_an_input_is_refused_and_the_input_kept(tmp_path, seq,
         _one_line_error(capsys, needle)
     assert {p: p.read_bytes() for p in keep} == keep
     assert sorted(p.name for p in folder.iterdir()) == ["a.jsonl"]
+
+
+def test_a_state_folder_that_is_a_file_is_named_so(blocker, capsys):
+    assert main(["serve", "--state-dir", str(blocker)]) == 2
+    _one_line_error(capsys, "a file exists where a folder is needed")
+    assert blocker.read_text() == "not a folder"

@@ -44,6 +44,13 @@ def seed_arg(text: str) -> int:
     return value
 
 
+def port_arg(text: str) -> int:
+    """argparse type of ``--port``: 0..65535 (a larger number was taken modulo 65536)."""
+    value = _whole("--port", text)
+    check_range("--port", value, 0, 65535)
+    return value
+
+
 def particles_arg(text: str) -> int:
     """argparse type of ``--particles``: 1 up to the bound of ``[filter] particles``."""
     from signloc.localization.config import FilterParams

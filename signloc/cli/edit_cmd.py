@@ -6,12 +6,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from signloc.cli.common import add_config_options, particles_arg, seed_arg
+from signloc.cli.common import add_config_options, particles_arg, port_arg, seed_arg
 from signloc.errors import SignlocError
 
 
 def _server_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--port", type=int, default=0, help="port (default: a free one)")
+    p.add_argument("--port", type=port_arg, default=0, help="port (default: a free one)")
     p.add_argument("--host", default="127.0.0.1",
                    help="address to listen on (default 127.0.0.1: this machine only)")
     p.add_argument("--open", action="store_true", help="open the page in a browser")
@@ -52,11 +52,6 @@ def add_parser(sub) -> None:
 
 def _is_json(path: Path) -> bool:
     return path.name.lower().endswith((".json", ".json.gz"))
-
-
-def _check_port(args) -> None:
-    if not 0 <= args.port <= 65535:
-        raise SignlocError(f"--port must be 0..65535, got {args.port}")
 
 
 def _check_plan_args(args) -> None:
@@ -130,7 +125,6 @@ def _launch(args, open_state) -> int:
     """Open the graph (and run), print its notes, serve until interrupted."""
     from signloc.webapp.server import serve
 
-    _check_port(args)
     state = open_state(args)
     for note in state.notes:
         print(f"note: {note}")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from signloc.cli.common import add_config_options, config_from_args
+from signloc.cli.common import add_config_options, config_from_args, port_arg
 
 
 def add_parser(sub) -> None:
@@ -13,7 +13,7 @@ def add_parser(sub) -> None:
     p.add_argument("--graph", default="campus", help="a graph file or bundled name (default campus)")
     add_config_options(p)
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=8765, help="port (default 8765; 0 picks a free one)")
+    p.add_argument("--port", type=port_arg, default=8765, help="port (default 8765; 0 picks a free one)")
     p.add_argument("--state-dir", help="save sessions here and restore them at start "
                    "(default: [service] state_dir; none: sessions are not saved)")
     p.add_argument("--workers", type=int, help="image-parsing threads (default [service] workers)")

@@ -32,11 +32,9 @@ class Store:
     """The state folder of a service."""
 
     def __init__(self, root: str | os.PathLike[str]) -> None:
-        self.root = Path(root)
-        try:
-            self.root.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise SignlocError(f"cannot create the state folder: {exc.strerror}", path=self.root) from None
+        from signloc.atomic import ensure_dir
+
+        self.root = ensure_dir(root, what="state folder")
         self._journals: dict[str, Any] = {}
         # each session's sealed segments on disk (number, path), oldest first: read from the
         # folder once per session, then kept up to date by sealing and dropping
