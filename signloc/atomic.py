@@ -2,7 +2,8 @@
 
 A file is written to a temporary name next to its destination and renamed over it only
 when complete, so that an existing good file is never replaced by a partial one (an
-error half-way leaves the old file as it was). A path that cannot be written (its parent
+error half-way leaves the old file as it was). A symbolic link keeps pointing to the new
+file; a device or FIFO (``/dev/stdout``, ``/dev/null``) is written in place. A path that cannot be written (its parent
 is a file, it is a folder, no permission) is bad input: `SignlocError`, exit status 2.
 
 Usage::
@@ -57,6 +58,10 @@ def check_writable(path: str | os.PathLike[str], what: str = "output") -> Path:
     p = Path(path)
     if p.is_dir():
         raise SignlocError(f"cannot write {what}: it is a folder", path=p)
+    if p.exists() and not p.is_file():  # a device or FIFO: written in place (atomic_path)
+        if not os.access(p, os.W_OK):
+            raise SignlocError(f"cannot write {what}: permission denied", path=p)
+        return p
     parent = p.parent if str(p.parent) else Path(".")
     try:
         parent.mkdir(parents=True, exist_ok=True)
@@ -104,6 +109,11 @@ def atomic_path(path: str | os.PathLike[str], what: str = "output") -> Iterator[
     """A temporary file name beside `path` (same suffix); renamed to `path` when the
     block ends without an exception, removed otherwise."""
     p = check_writable(path, what)
+    if p.exists() and not p.is_file():  # a device or FIFO (/dev/null, /dev/stdout): a stream,
+        yield p  # written in place; a rename over it would replace the device node itself
+        return
+    if p.is_symlink():  # replace the file it points to, not the link
+        p = Path(os.path.realpath(p))
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=f".tmp{''.join(p.suffixes[-1:])}",
                                    dir=p.parent if str(p.parent) else ".")
@@ -133,11 +143,31 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w", what: str = "outp
         raise ValueError(f"atomic_open writes whole files: mode 'w' or 'wb', got {mode!r}")
     with atomic_path(path, what) as tmp:
         enc = None if "b" in mode else encoding
-        with open(tmp, mode, encoding=enc, **kwargs) as fh:
+        try:
+            fh = open(tmp, mode, encoding=enc, **kwargs)
+        except OSError as exc:
+            raise _fail(Path(path), what, exc) from None
+        try:
             yield fh
-            if fsync:
-                fh.flush()
-                os.fsync(fh.fileno())
+            if not fh.closed:  # a caller may close it first (ResultWriter)
+                _commit(fh, fsync, Path(path), what)
+        finally:
+            with contextlib.suppress(OSError):  # after a failed flush: the data is lost anyway
+                fh.close()
+
+
+def _commit(fh: IO[Any], fsync: bool, path: Path, what: str) -> None:
+    """Flush (and fsync) and close: a full disk or a device that refuses (/dev/full) is a
+    `SignlocError`, and the rename does not happen."""
+    try:
+        fh.flush()
+        if fsync:
+            os.fsync(fh.fileno())
+        fh.close()
+    except BrokenPipeError:  # a reader that stopped (`| head`): not bad input
+        raise
+    except OSError as exc:
+        raise _fail(path, what, exc) from None
 
 
 def write_text(path: str | os.PathLike[str], text: str, what: str = "output") -> Path:

@@ -360,15 +360,20 @@ class ResultWriter:
         self._fh = self._ctx.__enter__()
 
     def write(self, record: dict[str, Any]) -> None:
-        self._fh.write(json.dumps(_jsonable(record)) + "\n")
-        self._fh.flush()
+        try:
+            self._fh.write(json.dumps(_jsonable(record)) + "\n")
+            self._fh.flush()
+        except BrokenPipeError:  # `--out /dev/stdout | head`: the reader has all it wants
+            raise
+        except OSError as exc:  # a full disk, a device that refuses (/dev/full)
+            raise SignlocError(f"cannot write results: {exc.strerror or exc}",
+                               path=self.path) from None
 
     def close(self, failed: bool = False) -> None:
         """Commit the file; with `failed`, discard it and keep the old one."""
         if self._ctx is None:
             return
         ctx, self._ctx = self._ctx, None
-        self._fh.close()
         err = RuntimeError("discarded") if failed else None
         try:
             ctx.__exit__(type(err) if err else None, err, None)

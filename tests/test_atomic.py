@@ -51,3 +51,34 @@ def test_unwritable_paths_are_bad_input(tmp_path):
     with pytest.raises(SignlocError, match="cannot write results"):
         ResultWriter(f / "r.jsonl")
     assert f.read_text() == "x"
+
+
+def test_a_fifo_is_written_in_place_and_a_link_keeps_pointing_to_the_new_file(tmp_path):
+    """A rename over a device or FIFO replaced the node itself (as root, `--out /dev/full`
+    turned /dev/full into a plain file); a rename over a link replaced the link."""
+    import threading
+
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    got: list[str] = []
+    reader = threading.Thread(target=lambda: got.append(fifo.read_text()))
+    reader.start()
+    write_text(fifo, "streamed\n")
+    reader.join(10)
+    assert got == ["streamed\n"] and stat.S_ISFIFO(os.stat(fifo).st_mode)
+    assert sorted(os.listdir(tmp_path)) == ["pipe"]  # no temp file left beside it
+    target = tmp_path / "real.json"
+    target.write_text("old")
+    link = tmp_path / "link.json"
+    link.symlink_to(target)
+    write_text(link, "new")
+    assert link.is_symlink() and target.read_text() == "new"
+    assert sorted(os.listdir(tmp_path)) == ["link.json", "pipe", "real.json"]
+
+
+def test_a_device_that_refuses_the_write_is_bad_input(tmp_path):
+    if not os.path.exists("/dev/full"):
+        pytest.skip("no /dev/full")
+    with pytest.raises(SignlocError, match="cannot write metrics"):
+        write_text("/dev/full", "x" * 100, what="metrics")
+    assert stat.S_ISCHR(os.stat("/dev/full").st_mode)

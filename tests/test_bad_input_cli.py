@@ -349,3 +349,20 @@ def test_a_state_folder_that_is_a_file_is_named_so(blocker, capsys):
     assert main(["serve", "--state-dir", str(blocker)]) == 2
     _one_line_error(capsys, "a file exists where a folder is needed")
     assert blocker.read_text() == "not a folder"
+
+
+def test_outputs_to_a_device_or_through_a_link_keep_the_node(tmp_path, seq, capsys):
+    """Run as root, `--out /dev/full` renamed a plain file over the device."""
+    import os
+    import stat
+
+    if os.path.exists("/dev/full"):
+        assert main(["localize", "--sequence", str(seq), "--out", "/dev/full"]) == 2
+        _one_line_error(capsys, "No space left on device")
+        assert stat.S_ISCHR(os.stat("/dev/full").st_mode)
+    real = tmp_path / "real.jsonl"
+    real.write_text("old\n")
+    link = tmp_path / "link.jsonl"
+    link.symlink_to(real)
+    assert main(["localize", "--sequence", str(seq), "--out", str(link)]) == 0
+    assert link.is_symlink() and json.loads(real.read_text().splitlines()[0])["event"] == 0
