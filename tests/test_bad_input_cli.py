@@ -360,6 +360,13 @@ def test_outputs_to_a_device_or_through_a_link_keep_the_node(tmp_path, seq, caps
         assert main(["localize", "--sequence", str(seq), "--out", "/dev/full"]) == 2
         _one_line_error(capsys, "No space left on device")
         assert stat.S_ISCHR(os.stat("/dev/full").st_mode)
+    fifo = tmp_path / "pipe.jsonl"
+    os.mkfifo(fifo)
+    (tmp_path / "imgs").mkdir()
+    (tmp_path / "imgs" / "a.png").write_bytes(b"")
+    assert main(["parse-signs", str(tmp_path / "imgs"), "--out", str(fifo)]) == 2  # not read
+    _one_line_error(capsys, "must be a plain file")
+    assert not (tmp_path / "pipe.jsonl.run.json").exists()
     real = tmp_path / "real.jsonl"
     real.write_text("old\n")
     link = tmp_path / "link.jsonl"

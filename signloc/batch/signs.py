@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from signloc.batch.runner import Unit
+from signloc.errors import SignlocError
 
 
 @dataclass
@@ -39,6 +40,9 @@ def parse_to_jsonl(batch: Any, pipe: Any, units: list[Unit], out: str | Path, *,
     from signloc.batch.runner import run_units
     from signloc.batch.tasks import parse_image, share_signs
 
+    if Path(out).exists() and not Path(out).is_file():  # /dev/stdout: nothing to resume from
+        raise SignlocError("cannot write output: it must be a plain file (a run is resumed "
+                           "from it, and a run record is kept beside it)", path=Path(out))
     stale = begin(out, made_by, {u.key: stamp(u.arg) for u in units}, restart=restart)
     jl = JsonlOutput(out, key_field="image")
     done = jl.done() - stale
