@@ -373,3 +373,10 @@ def test_outputs_to_a_device_or_through_a_link_keep_the_node(tmp_path, seq, caps
     link.symlink_to(real)
     assert main(["localize", "--sequence", str(seq), "--out", str(link)]) == 0
     assert link.is_symlink() and json.loads(real.read_text().splitlines()[0])["event"] == 0
+
+
+def test_a_sequence_file_given_as_a_folder_says_so(seq, tmp_path, capsys):
+    assert main(["localize", "--sequences", str(seq), "--out", str(tmp_path / "r")]) == 2
+    _one_line_error(capsys, "is a file", "--sequence")  # was "sequences folder not found"
+    assert main(["eval", "--sequences", str(seq), "--results", str(tmp_path)]) == 2
+    _one_line_error(capsys, "is a file")

@@ -26,6 +26,9 @@ class SequenceBatch:
 
 def list_sequences(folder: str | Path) -> list[Path]:
     d = Path(folder)
+    if d.is_file():
+        raise SignlocError("is a file; a folder of .jsonl sequences was expected (one sequence: "
+                           "localize --sequence)", path=d)
     if not d.is_dir():
         raise SignlocError("sequences folder not found", path=d)
     files = sorted(d.glob("*.jsonl"))

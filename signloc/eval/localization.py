@@ -101,15 +101,15 @@ def evaluate_dirs(sequences: str | os.PathLike[str], results: str | os.PathLike[
                   skip: Collection[str] = ()) -> list[SequenceScore]:
     """Score every ``*.jsonl`` sequence in `sequences` against the same-named file in
     `results` (but the file names in `skip`: sequences that could not be localized)."""
+    from signloc.batch.sequences import list_sequences
     from signloc.sequence import read_results, read_sequence
 
-    sdir, rdir = Path(sequences), Path(results)
-    for d, what in ((sdir, "sequences"), (rdir, "results")):
-        if not d.is_dir():
-            raise SignlocError(f"{what} folder not found", path=d)
-    files = sorted(f for f in sdir.glob("*.jsonl") if f.name not in skip)
+    rdir = Path(results)
+    files = [f for f in list_sequences(sequences) if f.name not in skip]
     if not files:
-        raise SignlocError("no .jsonl sequence files", path=sdir)
+        raise SignlocError("no sequence was localized, so none can be scored", path=rdir)
+    if not rdir.is_dir():
+        raise SignlocError("results folder not found", path=rdir)
     scores = []
     for f in files:
         events = read_sequence(f)
