@@ -380,3 +380,10 @@ def test_a_sequence_file_given_as_a_folder_says_so(seq, tmp_path, capsys):
     _one_line_error(capsys, "is a file", "--sequence")  # was "sequences folder not found"
     assert main(["eval", "--sequences", str(seq), "--results", str(tmp_path)]) == 2
     _one_line_error(capsys, "is a file")
+
+
+def test_a_folder_that_is_no_ros2_bag_says_what_bag_takes(tmp_path, capsys):
+    (tmp_path / "run").mkdir()
+    assert main(["localize", "--bag", str(tmp_path / "run"), "--odom-topic", "/odom",
+                 "--out", str(tmp_path / "r.jsonl")]) == 2
+    _one_line_error(capsys, "no metadata.yaml", "--bag takes")  # was rosbags' "metadata file"

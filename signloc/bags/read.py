@@ -98,6 +98,9 @@ def open_bag(path: str | Path) -> Iterator[Any]:
     p = Path(path)
     if not p.exists():
         raise SignlocError("bag not found", path=p)
+    if p.is_dir() and not (p / "metadata.yaml").is_file():
+        raise SignlocError("not a ROS 2 bag folder (it has no metadata.yaml); --bag takes a "
+                           "ROS 1 .bag, a ROS 2 bag folder or a .mcap/.db3 file", path=p)
     try:
         reader = AnyReader([p], default_typestore=_typestore())
         reader.open()
