@@ -153,8 +153,8 @@ class Config:
             return reg.create(slot, name, params, **context)
         except SignlocError as exc:
             if exc.path is None and self.source is not None:
-                line = toml_key_line(self.source, exc.key) if exc.key else None
-                raise SignlocError(exc.problem, path=self.source, line=line, key=exc.key) from exc
+                raise SignlocError(exc.problem, path=self.source,
+                                   line=toml_key_line(self.source, exc.key), key=exc.key) from exc
             raise
 
 
@@ -169,7 +169,7 @@ def _check_table_name(table: str, source: Path | None) -> None:
     if not _known_section(table):
         known = ", ".join(sorted(set(SLOTS) | set(DEFAULTS) | set(SECTION_MODULES)))
         raise SignlocError(f"unknown table [{table}] (known: {known})", path=source,
-                           line=toml_key_line(source, table) if source else None, key=table)
+                           line=toml_key_line(source, table), key=table)
 
 
 def _validate_table(table: str, values: dict[str, Any], source: Path | None,
@@ -192,7 +192,7 @@ def _table_error(table: str, model: type[BaseModel], exc: Any, source: Path | No
     if problem == "unknown key":
         problem = _unknown_key(table, model)
     key = f"{table}.{where(loc)}" if loc else table
-    return SignlocError(problem, path=source, line=toml_key_line(source, key) if source else None, key=key)
+    return SignlocError(problem, path=source, line=toml_key_line(source, key), key=key)
 
 
 def _unknown_key(table: str, model: type[BaseModel]) -> str:

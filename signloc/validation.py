@@ -96,13 +96,16 @@ def first_error(exc: ValidationError) -> tuple[tuple[int | str, ...], str]:
     return loc, problem(errors[0])
 
 
-def toml_key_line(source: str | PathLike[str], key: str) -> int | None:
+def toml_key_line(source: str | PathLike[str] | None, key: str | None) -> int | None:
     """The line where `key` (``table.key``, ``building[0].floor[1].image``) is written in
     a TOML file: its assignment under the deepest table header that holds it, else that
-    header's line; None when the file cannot be read or holds no such table.
+    header's line; None when there is no file or key, the file cannot be read or holds no
+    such table.
 
     Arrays of tables count their ``[[...]]`` headers, so ``floor[1]`` is the second
     ``[[building.floor]]`` under its building."""
+    if source is None or not key:
+        return None
     path = _key_path(key)
     try:
         lines = Path(source).read_text(encoding="utf-8").splitlines()
