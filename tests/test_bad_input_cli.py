@@ -387,3 +387,11 @@ def test_a_folder_that_is_no_ros2_bag_says_what_bag_takes(tmp_path, capsys):
     assert main(["localize", "--bag", str(tmp_path / "run"), "--odom-topic", "/odom",
                  "--out", str(tmp_path / "r.jsonl")]) == 2
     _one_line_error(capsys, "no metadata.yaml", "--bag takes")  # was rosbags' "metadata file"
+
+
+def test_an_unwritable_out_sequence_is_found_before_the_bag_is_read(tmp_path, blocker, capsys):
+    out = tmp_path / "r.jsonl"
+    assert main(["localize", "--bag", str(tmp_path / "run.bag"), "--odom-topic", "/odom",
+                 "--out", str(out), "--out-sequence", f"{blocker}/s.jsonl"]) == 2
+    _one_line_error(capsys, "cannot write sequence")  # it was found after the whole replay
+    assert not out.exists()

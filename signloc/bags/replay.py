@@ -11,6 +11,7 @@ from __future__ import annotations
 import bisect
 import contextlib
 import math
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -76,25 +77,20 @@ def localize_bag(graph: NavGraph, config: Config, bag: str | Path, out: str | Pa
     """Localize a bag; writes the result lines to `out` (and the poses to `out_bag`; the
     events read, with ground truth from the side file `gt` or the pose topic `gt_topic`,
     to `out_sequence`)."""
+    from signloc.atomic import check_writable
     from signloc.signs.pipeline import SignPipeline
 
     bag = Path(bag)
-    if gt is not None and gt_topic:
-        raise SignlocError("give --gt or --gt-topic, not both")
-    gts = read_ground_truth(gt, graph) if gt is not None else []
-    if gt_topic:
-        from signloc.bags.read import topic_ground_truth
-
-        gts = topic_ground_truth(bag, gt_topic, graph)
-    derived: list[dict[str, Any]] = []
     if not rate >= 0:  # NaN too
         raise SignlocError("--rate must be >= 0 (0: every frame)")
+    if out_sequence is not None:  # before the run, not after it
+        check_writable(out_sequence, what="sequence")
+    gts = _ground_truth(bag, graph, gt, gt_topic)
     loc = Localizer(graph, config, particles=particles, seed=seed)
     loc.start(_has_odometry(bag, odom_topic))
     pipe = SignPipeline(config, graph).prepare() if image_topic else None
     records: list[dict[str, Any]] = []
-    last_sign_t: float | None = None
-    index = 0
+    derived: list[dict[str, Any]] = []
     with contextlib.ExitStack() as stack:
         writer = None
         if out_bag is not None:
@@ -102,31 +98,52 @@ def localize_bag(graph: NavGraph, config: Config, bag: str | Path, out: str | Pa
 
             writer = stack.enter_context(PoseBagWriter(out_bag))
         with ResultWriter(out) as w:
-            for be in bag_events(bag, image_topic, odom_topic):
-                if be.type == "image" and rate > 0 and last_sign_t is not None \
-                        and be.t - last_sign_t < 1.0 / rate:
-                    continue
-                obj = be.to_json()
-                if be.type == "image" and (g := _gt_at(gts, be.t)) is not None:
-                    obj["gt"] = g
-                derived.append(obj)
-                etype, data, _, t, cues = parse_event(obj)
-                ev = Event(index=index, line=index + 1, type=etype, data=data, t=t)
-                index += 1
-                if be.type == "odometry":
-                    loc.move(ev, bag)
-                    continue
-                res = parse_bytes(pipe, be.data or b"", be.name)
-                if not str(res.skipped or "").startswith("shortlisted out"):
-                    last_sign_t = be.t
-                rec = pose_record(loc.filter, graph, loc.observe(ev, *frame_cues(res)))
-                rec["t"] = round(be.t, 9)
+            for t, rec in _replay(loc, pipe, bag, image_topic, odom_topic, rate, gts, derived):
                 w.write(rec)
                 records.append(rec)
                 if writer is not None:
-                    writer.write(be.t, rec)
+                    writer.write(t, rec)
     if out_sequence is not None:
         from signloc.sequence import write_sequence
 
         write_sequence(out_sequence, derived)
     return records
+
+
+def _ground_truth(bag: Path, graph: NavGraph, gt: str | Path | None,
+                  gt_topic: str | None) -> list[tuple[float, dict[str, Any]]]:
+    """The ground truth of the side file `gt` or of the pose topic `gt_topic` (or none)."""
+    if gt is not None and gt_topic:
+        raise SignlocError("give --gt or --gt-topic, not both")
+    if gt_topic:
+        from signloc.bags.read import topic_ground_truth
+
+        return topic_ground_truth(bag, gt_topic, graph)
+    return read_ground_truth(gt, graph) if gt is not None else []
+
+
+def _replay(loc: Localizer, pipe: Any, bag: Path, image_topic: str | None,
+            odom_topic: str | None, rate: float, gts: list[tuple[float, dict[str, Any]]],
+            derived: list[dict[str, Any]]) -> Iterator[tuple[float, dict[str, Any]]]:
+    """(time, result line) of every frame read; odometry moves the filter. Each event read
+    (with its ground truth) is appended to `derived`."""
+    last_sign_t: float | None = None
+    for be in bag_events(bag, image_topic, odom_topic):
+        if be.type == "image" and rate > 0 and last_sign_t is not None \
+                and be.t - last_sign_t < 1.0 / rate:
+            continue
+        obj = be.to_json()
+        if be.type == "image" and (g := _gt_at(gts, be.t)) is not None:
+            obj["gt"] = g
+        derived.append(obj)
+        etype, data, _, t, _cues = parse_event(obj)
+        ev = Event(index=len(derived) - 1, line=len(derived), type=etype, data=data, t=t)
+        if be.type == "odometry":
+            loc.move(ev, bag)
+            continue
+        res = parse_bytes(pipe, be.data or b"", be.name)
+        if not str(res.skipped or "").startswith("shortlisted out"):
+            last_sign_t = be.t
+        rec = pose_record(loc.filter, loc.graph, loc.observe(ev, *frame_cues(res)))
+        rec["t"] = round(be.t, 9)
+        yield be.t, rec
