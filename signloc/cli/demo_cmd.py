@@ -132,10 +132,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from signloc.atomic import ensure_dir, write_text
     from signloc.cli.common import config_from_args
     from signloc.cli.simulate_cmd import check_counts
-    from signloc.eval.localization import format_table, heading_ok, score_sequence, scores_json
+    from signloc.eval.localization import format_table, scores_json
     from signloc.graph.load import load_graph
-    from signloc.localization.run import Localizer, particles_snapshot
-    from signloc.sequence import ResultWriter, read_sequence
     from signloc.sim.simulate import simulate_to_dir
 
     check_counts(args)
@@ -154,23 +152,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         raise SignlocError(str(exc), path=args.graph) from None
     scores = []
     for path in tqdm(paths, desc="localizing", unit="seq", disable=None):
-        events = read_sequence(path, graph)
-        snaps: list[dict[str, Any]] = []
-
-        def on_sign(ev, rec, pf, snaps=snaps):
-            ok = ev.gt is not None and rec["node"] == ev.gt.node and heading_ok(rec["heading"], ev.gt.heading)
-            snaps.append({**particles_snapshot(pf), "rec": dict(rec), "i": len(snaps) + 1,
-                          "gt": None if ev.gt is None else ev.gt.node,
-                          "gt_heading": None if ev.gt is None else ev.gt.heading, "ok": ok,
-                          "cues": [(c.label, dict(c.directions)) for c in ev.cues]})
-
-        loc = Localizer(graph, config, seed=args.seed, on_sign=on_sign)
-        with ResultWriter(res_dir / path.name) as w:
-            for rec in loc.run(events, path):
-                w.write(rec)
-        gts = [(s["gt"], s["gt_heading"]) for s in snaps if s["gt"] is not None]
-        ests = [s["rec"] for s in snaps if s["gt"] is not None]
-        sc = score_sequence(path.stem, gts, ests)
+        snaps, sc = localize_and_score(graph, config, path, res_dir / path.name, args.seed)
         scores.append(sc)
         if not args.no_plots:
             plot_sequence(graph, snaps, fig_dir / f"{path.stem}.png",
@@ -179,3 +161,28 @@ def cmd_demo(args: argparse.Namespace) -> int:
     write_text(out / "metrics.json", json.dumps(scores_json(scores), indent=2), what="metrics")
     print(f"sequences, results, figures and metrics.json in {out}")
     return 0
+
+
+def localize_and_score(graph, config, path: Path, out: Path, seed: int) -> tuple[list, Any]:
+    """Localize one sequence into `out`; (a snapshot per sign for the figure, its score)."""
+    from signloc.eval.localization import heading_ok, score_sequence
+    from signloc.localization.run import Localizer, particles_snapshot
+    from signloc.sequence import ResultWriter, read_sequence
+
+    events = read_sequence(path, graph)
+    snaps: list[dict[str, Any]] = []
+
+    def on_sign(ev, rec, pf):
+        ok = ev.gt is not None and rec["node"] == ev.gt.node and heading_ok(rec["heading"], ev.gt.heading)
+        snaps.append({**particles_snapshot(pf), "rec": dict(rec), "i": len(snaps) + 1,
+                      "gt": None if ev.gt is None else ev.gt.node,
+                      "gt_heading": None if ev.gt is None else ev.gt.heading, "ok": ok,
+                      "cues": [(c.label, dict(c.directions)) for c in ev.cues]})
+
+    loc = Localizer(graph, config, seed=seed, on_sign=on_sign)
+    with ResultWriter(out) as w:
+        for rec in loc.run(events, path):
+            w.write(rec)
+    gts = [(s["gt"], s["gt_heading"]) for s in snaps if s["gt"] is not None]
+    ests = [s["rec"] for s in snaps if s["gt"] is not None]
+    return snaps, score_sequence(path.stem, gts, ests)
