@@ -395,3 +395,23 @@ def test_an_unwritable_out_sequence_is_found_before_the_bag_is_read(tmp_path, bl
                  "--out", str(out), "--out-sequence", f"{blocker}/s.jsonl"]) == 2
     _one_line_error(capsys, "cannot write sequence")  # it was found after the whole replay
     assert not out.exists()
+
+
+def test_worker_counts_are_capped_before_anything_starts(tmp_path, seq, capsys):
+    """`--workers 100000` started that many Dask worker processes; `serve --workers 1e8`
+    ended in "can't start new thread" and a service that did not exit."""
+    from signloc.batch.runner import OVERSUBSCRIBE, default_workers
+
+    folder = tmp_path / "seqs"
+    folder.mkdir()
+    (folder / "a.jsonl").write_bytes(seq.read_bytes())
+    too_many = str(OVERSUBSCRIBE * default_workers() + 1)
+    assert main(["localize", "--sequences", str(folder), "--out", str(tmp_path / "r"),
+                 "--workers", too_many]) == 2
+    _one_line_error(capsys, "--workers must be at most", "per core")
+    assert main(["serve", "--workers", "100000000"]) == 2
+    _one_line_error(capsys, "--workers must be at most 64")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[service]\nworkers = 100000\n")
+    assert main(["serve", "--config", str(cfg)]) == 2
+    _one_line_error(capsys, "service.workers: must be at most 64")

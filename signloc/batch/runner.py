@@ -77,6 +77,10 @@ class Shared:
     key: str
 
 
+#: most local worker processes per core (`--workers 100000` started that many processes)
+OVERSUBSCRIBE = 4
+
+
 def default_workers() -> int:
     """The cores this process may use."""
     try:
@@ -99,6 +103,10 @@ class Batch:
         self.scheduler = scheduler or os.environ.get(SCHEDULER_ENV) or None
         if workers is not None and workers < 0:
             raise SignlocError(f"--workers must be at least 1, got {workers}")
+        most = OVERSUBSCRIBE * default_workers()
+        if self.scheduler is None and workers is not None and workers > most:
+            raise SignlocError(f"--workers must be at most {most} ({OVERSUBSCRIBE} per core "
+                               f"here: each is a process with its own OCR engine), got {workers}")
         self.workers = workers or default_workers()
         self.progress = progress
         self.retries = retries

@@ -29,7 +29,8 @@ def _num(v: float) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
-def _whole(option: str, text: str) -> int:
+def whole(option: str, text: str) -> int:
+    """`text` as an int; SignlocError naming `option` when it is not a whole number."""
     try:
         return int(text)
     except ValueError:
@@ -39,14 +40,14 @@ def _whole(option: str, text: str) -> int:
 def seed_arg(text: str) -> int:
     """argparse type of ``--seed``: a whole number >= 0 (numpy refuses a negative seed far
     from the option). Raises SignlocError: one line, exit 2 (`signloc.cli.main`)."""
-    value = _whole("--seed", text)
+    value = whole("--seed", text)
     check_range("--seed", value, 0)
     return value
 
 
 def port_arg(text: str) -> int:
     """argparse type of ``--port``: 0..65535 (a larger number was taken modulo 65536)."""
-    value = _whole("--port", text)
+    value = whole("--port", text)
     check_range("--port", value, 0, 65535)
     return value
 
@@ -55,7 +56,7 @@ def particles_arg(text: str) -> int:
     """argparse type of ``--particles``: 1 up to the bound of ``[filter] particles``."""
     from signloc.localization.config import FilterParams
 
-    value = _whole("--particles", text)
+    value = whole("--particles", text)
     most = next(m.le for m in FilterParams.model_fields["particles"].metadata if hasattr(m, "le"))
     check_range("--particles", value, 1, most)
     return value

@@ -16,8 +16,19 @@ def add_parser(sub) -> None:
     p.add_argument("--port", type=port_arg, default=8765, help="port (default 8765; 0 picks a free one)")
     p.add_argument("--state-dir", help="save sessions here and restore them at start "
                    "(default: [service] state_dir; none: sessions are not saved)")
-    p.add_argument("--workers", type=int, help="image-parsing threads (default [service] workers)")
+    p.add_argument("--workers", type=workers_arg,
+                   help="image-parsing threads (default [service] workers)")
     p.set_defaults(func=cmd_serve)
+
+
+def workers_arg(text: str) -> int:
+    """argparse type of ``--workers``: 1..`MAX_WORKERS` threads."""
+    from signloc.cli.common import check_range, whole
+    from signloc.service.settings import MAX_WORKERS
+
+    value = whole("--workers", text)
+    check_range("--workers", value, 1, MAX_WORKERS)
+    return value
 
 
 def cmd_serve(args: argparse.Namespace) -> int:

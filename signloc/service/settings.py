@@ -26,12 +26,20 @@ _MIN = {"workers": 1, "frame_timeout": 0.01, "max_image_bytes": 1024, "max_event
         "warm_s": 0}
 
 
+#: most image-parsing threads: each holds its own sign pipeline (OCR engine); a typo such as
+#: 100000000 ended in "can't start new thread" and a service that never exited
+MAX_WORKERS = 64
+
+
 def service_settings(config: Config) -> dict[str, Any]:
-    """The ``[service]`` table, with every number checked against its lower bound."""
+    """The ``[service]`` table, with every number checked against its bounds."""
     s = config.section("service")
     for key, low in _MIN.items():
         v = s[key]
         if isinstance(v, bool) or not isinstance(v, int | float) or not v >= low:
             raise SignlocError(f"must be a number >= {low}, got {v!r}", path=config.source,
                                key=f"service.{key}")
+    if s["workers"] > MAX_WORKERS:
+        raise SignlocError(f"must be at most {MAX_WORKERS}, got {s['workers']!r}",
+                           path=config.source, key="service.workers")
     return s
