@@ -415,3 +415,10 @@ def test_worker_counts_are_capped_before_anything_starts(tmp_path, seq, capsys):
     cfg.write_text("[service]\nworkers = 100000\n")
     assert main(["serve", "--config", str(cfg)]) == 2
     _one_line_error(capsys, "service.workers: must be at most 64")
+
+
+def test_map_source_parameters_for_the_bundled_graph_are_refused(tmp_path, capsys):
+    out = tmp_path / "g.json"
+    assert main(["graph", "convert", "campus", str(out), "--px-per-m", "20"]) == 2
+    _one_line_error(capsys, "campus", "no map-source parameters", "px_per_m")  # was ignored
+    assert not out.exists()

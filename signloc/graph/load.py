@@ -27,6 +27,10 @@ def load_graph(spec: str | Path, registry=None, source: str | None = None,
     if s in BUNDLED and not Path(s).exists():
         from signloc.graph.io_json import read_json
 
+        if params:  # as a JSON graph file refuses them
+            raise SignlocError(f"a bundled graph takes no map-source parameters, got "
+                               f"{', '.join(sorted(params))}", path=s)
+
         return read_json(bundled_path(s))
     path = Path(s)
     if not path.exists():
