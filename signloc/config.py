@@ -240,7 +240,7 @@ def load_config(path: str | os.PathLike[str] | None = None) -> Config:
     except OSError as exc:
         raise SignlocError(f"cannot read config: {exc.strerror}", path=p) from None
     try:
-        data = tomllib.loads(raw.decode("utf-8"))
+        data = tomllib.loads(raw.decode("utf-8-sig"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         line = _toml_line(str(exc))
         raise SignlocError(f"invalid TOML: {exc}", path=p, line=line) from None

@@ -283,7 +283,7 @@ def iter_json_lines(path: str | os.PathLike[str], what: str) -> Iterator[tuple[i
     a missing file, unreadable text or a line that is not JSON names the file (and line)."""
     p = Path(path)
     try:
-        fh = p.open(encoding="utf-8")
+        fh = p.open(encoding="utf-8-sig")  # a BOM (Windows editors) is no content
     except FileNotFoundError:
         raise SignlocError(f"{what} file not found", path=p) from None
     except OSError as exc:

@@ -108,7 +108,7 @@ def toml_key_line(source: str | PathLike[str] | None, key: str | None) -> int | 
         return None
     path = _key_path(key)
     try:
-        lines = Path(source).read_text(encoding="utf-8").splitlines()
+        lines = Path(source).read_text(encoding="utf-8-sig").splitlines()
     except (OSError, UnicodeDecodeError):
         return None
     best: int | None = None

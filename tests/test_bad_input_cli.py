@@ -422,3 +422,18 @@ def test_map_source_parameters_for_the_bundled_graph_are_refused(tmp_path, capsy
     assert main(["graph", "convert", "campus", str(out), "--px-per-m", "20"]) == 2
     _one_line_error(capsys, "campus", "no map-source parameters", "px_per_m")  # was ignored
     assert not out.exists()
+
+
+def test_a_byte_order_mark_is_read_as_no_content(tmp_path, seq, capsys):
+    """Files saved by Windows editors start with a BOM: it was 'Invalid statement' at 1:1
+    in a config and 'Unexpected UTF-8 BOM' in a sequence (annotation files took it)."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_bytes(b"\xef\xbb\xbf[filter]\nparticles = 500\n")
+    bom = tmp_path / "bom.jsonl"
+    bom.write_bytes(b"\xef\xbb\xbf" + seq.read_bytes())
+    out = tmp_path / "r.jsonl"
+    assert main(["localize", "--sequence", str(bom), "--out", str(out), "--config", str(cfg)]) == 0
+    assert len(out.read_text().splitlines()) == 2
+    cfg.write_bytes(b"\xef\xbb\xbf[filter]\nparticles = -5\n")
+    assert main(["localize", "--sequence", str(bom), "--out", str(out), "--config", str(cfg)]) == 2
+    _one_line_error(capsys, "c.toml:2", "filter.particles")
