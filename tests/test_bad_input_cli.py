@@ -437,3 +437,12 @@ def test_a_byte_order_mark_is_read_as_no_content(tmp_path, seq, capsys):
     cfg.write_bytes(b"\xef\xbb\xbf[filter]\nparticles = -5\n")
     assert main(["localize", "--sequence", str(bom), "--out", str(out), "--config", str(cfg)]) == 2
     _one_line_error(capsys, "c.toml:2", "filter.particles")
+
+
+def test_simulate_into_a_folder_with_older_sequences_says_so(tmp_path, capsys):
+    out = tmp_path / "seqs"
+    assert main(["simulate", "--out", str(out), "--n", "3", "--signs", "2"]) == 0
+    assert "note:" not in capsys.readouterr().out
+    assert main(["simulate", "--out", str(out), "--n", "1", "--signs", "2", "--seed", "4"]) == 0
+    said = capsys.readouterr().out
+    assert "also holds 2 other .jsonl file(s)" in said and "seq_001.jsonl" in said, said

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from signloc.cli.common import seed_arg
 from signloc.errors import SignlocError
@@ -58,4 +59,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise SignlocError(str(exc), path=args.graph) from None
     print(f"wrote {len(paths)} sequences of {args.signs} signs to {args.out} "
           f"(noise {args.noise}, motion {args.motion}, seed {args.seed})")
+    if others := sorted(set(Path(args.out).glob("*.jsonl")) - set(paths)):
+        print(f"note: {args.out} also holds {len(others)} other .jsonl file(s) not written now "
+              f"(e.g. {others[0].name}), which `localize --sequences` and `eval` would take too")
     return 0
