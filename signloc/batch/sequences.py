@@ -7,6 +7,7 @@ rather than mix results."""
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,7 +25,8 @@ class SequenceBatch:
     failed: list[tuple[str, str]] = field(default_factory=list)
 
 
-def list_sequences(folder: str | Path) -> list[Path]:
+def list_sequences(folder: str | os.PathLike[str]) -> list[Path]:
+    """The ``*.jsonl`` files of a sequences folder, sorted by name."""
     d = Path(folder)
     if d.is_file():
         raise SignlocError("is a file; a folder of .jsonl sequences was expected (one sequence: "
