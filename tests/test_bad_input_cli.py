@@ -108,6 +108,46 @@ def test_render_sizes_are_capped(tmp_path, capsys):
     _one_line_error(capsys, "[0, 1]")
 
 
+@pytest.mark.parametrize("argv, needle", [
+    (["simulate", "--n", "1000000000"], "--n must be at most 100000"),
+    (["simulate", "--signs", "100000000"], "--signs must be at most 10000"),
+    (["simulate", "--n", "0"], "--n must be at least 1"),
+    (["demo", "--n", "1000000000", "--no-plots"], "--n must be at most"),
+    (["demo", "--signs", "0", "--no-plots"], "--signs must be at least 1"),
+    (["render-signs", "--n", "1000000000"], "--n must be at most"),
+    (["render-plan", "--n", "1000000000"], "--n must be at most"),
+])
+def test_counts_are_capped_before_any_output(tmp_path, argv, needle, capsys):
+    out = tmp_path / "out"
+    assert main([*argv, "--out", str(out)]) == 2
+    _one_line_error(capsys, needle)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["localize", "--seed", "-1"], "--seed must be at least 0"),  # was "filter: expected ..."
+    (["simulate", "--seed", "-1"], "--seed must be at least 0"),
+    (["render-signs", "--seed", "-2"], "--seed must be at least 0"),
+    (["render-plan", "--seed", "-2"], "--seed must be at least 0"),
+    (["demo", "--seed", "x"], "--seed must be a whole number"),
+    (["localize", "--particles", "100000000000"], "--particles must be at most"),  # MemoryError
+    (["serve", "--port", "99999"], "--port must be at most 65535"),  # served on port 34463
+    (["edit", "campus", "--port", "-1"], "--port must be at least 0"),
+    (["localize", "--particles", "0"], "--particles must be at least 1"),
+    (["eval", "--sequences", "s", "--results", "r", "--localize", "--particles", "-3"],
+     "--particles must be at least 1"),
+])
+def test_seeds_and_particle_counts_are_checked_by_the_parser(tmp_path, seq, argv, needle, capsys):
+    out = tmp_path / "out"
+    if argv[0] == "localize":
+        argv = [*argv, "--sequence", str(seq)]
+    if argv[0] not in ("eval", "serve", "edit"):
+        argv = [*argv, "--out", str(out)]
+    assert main(argv) == 2
+    _one_line_error(capsys, needle)
+    assert not out.exists()
+
+
 def test_result_lines_carry_floor_and_building(tmp_path, capsys):
     p = tmp_path / "s.jsonl"
     cue = {"label": "Seminar Room 14", "directions": {"LEFT": 1.0}}
@@ -215,7 +255,9 @@ def test_parse_signs_into_an_unwritable_path_is_named_before_any_work(tmp_path, 
 
 
 @pytest.mark.parametrize("opt", [["--out-sequence", "s.jsonl"], ["--out-bag", "b.mcap"],
-                                 ["--odom-topic", "/odom"], ["--gt", "gt.jsonl"]])
+                                 ["--odom-topic", "/odom"], ["--gt", "gt.jsonl"],
+                                 ["--image-topic", "/cam"], ["--gt-topic", "/pose"],
+                                 ["--rate", "5"]])
 def test_bag_options_without_a_bag_are_refused(tmp_path, seq, opt, capsys):
     out = tmp_path / "r.jsonl"
     assert main(["localize", "--sequence", str(seq), "--out", str(out), *opt]) == 2
@@ -256,3 +298,151 @@ def test_long_odometry_increments_keep_weights_finite():
             q = model.move(pf.particles, {"type": "odometry", "delta": delta}, pf.rng)
             assert np.all(np.isfinite(q.weight)) and np.all(q.weight >= 0)
             pf.move({"type": "odometry", "delta": delta})
+
+
+@pytest.mark.parametrize("rate", ["nan", "-1"])
+def test_a_bag_rate_that_is_not_a_rate_is_refused(tmp_path, rate, capsys):
+    out = tmp_path / "r.jsonl"
+    assert main(["localize", "--bag", str(tmp_path / "run.bag"), "--image-topic", "/cam",
+                 "--out", str(out), "--rate", rate]) == 2
+    _one_line_error(capsys, "--rate")
+    assert not out.exists()
+
+
+def test_an_output_that_is_an_input_is_refused_and_the_input_kept(tmp_path, seq, capsys):
+    """`--out` naming the sequence replaced it by its results; a results folder that is the
+    sequences folder took every sequence as done; `eval-signs --out ANN --restart` deleted
+    the annotations."""
+    import shutil
+
+    folder = tmp_path / "seqs"
+    folder.mkdir()
+    shutil.copy(seq, folder / "a.jsonl")
+    ann = tmp_path / "ann.jsonl"
+    ann.write_text('{"image": "a.png", "cues": []}\n')
+    keep = {p: p.read_bytes() for p in (seq, folder / "a.jsonl", ann)}
+    (tmp_path / "imgs").mkdir()
+    (tmp_path / "imgs" / "a.png").write_bytes(b"")
+    cases = [
+        (["localize", "--sequence", str(seq), "--out", str(tmp_path / "x" / ".." / seq.name)],
+         "--sequence names the same path"),
+        (["localize", "--sequence", str(seq), "--out", str(tmp_path / "r.jsonl"),
+          "--particles-out", str(tmp_path / "r.jsonl")], "--out names the same path"),
+        (["localize", "--sequences", str(folder), "--out", f"{folder}/"], "sequences folder"),
+        (["eval", "--localize", "--sequences", str(folder), "--results", str(folder)],
+         "sequences folder"),
+        (["eval-signs", "--images", str(tmp_path / "imgs"), "--annotations", str(ann), "--out",
+          str(ann), "--restart"], "--annotations names the same path"),
+        (["eval-signs", "--images", str(tmp_path / "imgs"), "--annotations", str(ann), "--json",
+          str(ann)], "--annotations names the same path"),
+        (["build-map", str(ann), "--out", str(tmp_path / "g.json"), "--summary", str(ann)],
+         "the venue file names the same path"),
+    ]
+    for argv, needle in cases:
+        assert main(argv) == 2, argv
+        _one_line_error(capsys, needle)
+    assert {p: p.read_bytes() for p in keep} == keep
+    assert sorted(p.name for p in folder.iterdir()) == ["a.jsonl"]
+
+
+def test_a_state_folder_that_is_a_file_is_named_so(blocker, capsys):
+    assert main(["serve", "--state-dir", str(blocker)]) == 2
+    _one_line_error(capsys, "a file exists where a folder is needed")
+    assert blocker.read_text() == "not a folder"
+
+
+def test_outputs_to_a_device_or_through_a_link_keep_the_node(tmp_path, seq, capsys):
+    """Run as root, `--out /dev/full` renamed a plain file over the device."""
+    import os
+    import stat
+
+    if os.path.exists("/dev/full"):
+        assert main(["localize", "--sequence", str(seq), "--out", "/dev/full"]) == 2
+        _one_line_error(capsys, "No space left on device")
+        assert stat.S_ISCHR(os.stat("/dev/full").st_mode)
+    fifo = tmp_path / "pipe.jsonl"
+    os.mkfifo(fifo)
+    (tmp_path / "imgs").mkdir()
+    (tmp_path / "imgs" / "a.png").write_bytes(b"")
+    assert main(["parse-signs", str(tmp_path / "imgs"), "--out", str(fifo)]) == 2  # not read
+    _one_line_error(capsys, "must be a plain file")
+    assert not (tmp_path / "pipe.jsonl.run.json").exists()
+    real = tmp_path / "real.jsonl"
+    real.write_text("old\n")
+    link = tmp_path / "link.jsonl"
+    link.symlink_to(real)
+    assert main(["localize", "--sequence", str(seq), "--out", str(link)]) == 0
+    assert link.is_symlink() and json.loads(real.read_text().splitlines()[0])["event"] == 0
+
+
+def test_a_sequence_file_given_as_a_folder_says_so(seq, tmp_path, capsys):
+    assert main(["localize", "--sequences", str(seq), "--out", str(tmp_path / "r")]) == 2
+    _one_line_error(capsys, "is a file", "--sequence")  # was "sequences folder not found"
+    assert main(["eval", "--sequences", str(seq), "--results", str(tmp_path)]) == 2
+    _one_line_error(capsys, "is a file")
+
+
+def test_a_folder_that_is_no_ros2_bag_says_what_bag_takes(tmp_path, capsys):
+    (tmp_path / "run").mkdir()
+    assert main(["localize", "--bag", str(tmp_path / "run"), "--odom-topic", "/odom",
+                 "--out", str(tmp_path / "r.jsonl")]) == 2
+    _one_line_error(capsys, "no metadata.yaml", "--bag takes")  # was rosbags' "metadata file"
+
+
+def test_an_unwritable_out_sequence_is_found_before_the_bag_is_read(tmp_path, blocker, capsys):
+    out = tmp_path / "r.jsonl"
+    assert main(["localize", "--bag", str(tmp_path / "run.bag"), "--odom-topic", "/odom",
+                 "--out", str(out), "--out-sequence", f"{blocker}/s.jsonl"]) == 2
+    _one_line_error(capsys, "cannot write sequence")  # it was found after the whole replay
+    assert not out.exists()
+
+
+def test_worker_counts_are_capped_before_anything_starts(tmp_path, seq, capsys):
+    """`--workers 100000` started that many Dask worker processes; `serve --workers 1e8`
+    ended in "can't start new thread" and a service that did not exit."""
+    from signloc.batch.runner import OVERSUBSCRIBE, default_workers
+
+    folder = tmp_path / "seqs"
+    folder.mkdir()
+    (folder / "a.jsonl").write_bytes(seq.read_bytes())
+    too_many = str(OVERSUBSCRIBE * default_workers() + 1)
+    assert main(["localize", "--sequences", str(folder), "--out", str(tmp_path / "r"),
+                 "--workers", too_many]) == 2
+    _one_line_error(capsys, "--workers must be at most", "per core")
+    assert main(["serve", "--workers", "100000000"]) == 2
+    _one_line_error(capsys, "--workers must be at most 64")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[service]\nworkers = 100000\n")
+    assert main(["serve", "--config", str(cfg)]) == 2
+    _one_line_error(capsys, "service.workers: must be at most 64")
+
+
+def test_map_source_parameters_for_the_bundled_graph_are_refused(tmp_path, capsys):
+    out = tmp_path / "g.json"
+    assert main(["graph", "convert", "campus", str(out), "--px-per-m", "20"]) == 2
+    _one_line_error(capsys, "campus", "no map-source parameters", "px_per_m")  # was ignored
+    assert not out.exists()
+
+
+def test_a_byte_order_mark_is_read_as_no_content(tmp_path, seq, capsys):
+    """Files saved by Windows editors start with a BOM: it was 'Invalid statement' at 1:1
+    in a config and 'Unexpected UTF-8 BOM' in a sequence (annotation files took it)."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_bytes(b"\xef\xbb\xbf[filter]\nparticles = 500\n")
+    bom = tmp_path / "bom.jsonl"
+    bom.write_bytes(b"\xef\xbb\xbf" + seq.read_bytes())
+    out = tmp_path / "r.jsonl"
+    assert main(["localize", "--sequence", str(bom), "--out", str(out), "--config", str(cfg)]) == 0
+    assert len(out.read_text().splitlines()) == 2
+    cfg.write_bytes(b"\xef\xbb\xbf[filter]\nparticles = -5\n")
+    assert main(["localize", "--sequence", str(bom), "--out", str(out), "--config", str(cfg)]) == 2
+    _one_line_error(capsys, "c.toml:2", "filter.particles")
+
+
+def test_simulate_into_a_folder_with_older_sequences_says_so(tmp_path, capsys):
+    out = tmp_path / "seqs"
+    assert main(["simulate", "--out", str(out), "--n", "3", "--signs", "2"]) == 0
+    assert "note:" not in capsys.readouterr().out
+    assert main(["simulate", "--out", str(out), "--n", "1", "--signs", "2", "--seed", "4"]) == 0
+    said = capsys.readouterr().out
+    assert "also holds 2 other .jsonl file(s)" in said and "seq_001.jsonl" in said, said

@@ -7,6 +7,7 @@ rather than mix results."""
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,8 +25,12 @@ class SequenceBatch:
     failed: list[tuple[str, str]] = field(default_factory=list)
 
 
-def list_sequences(folder: str | Path) -> list[Path]:
+def list_sequences(folder: str | os.PathLike[str]) -> list[Path]:
+    """The ``*.jsonl`` files of a sequences folder, sorted by name."""
     d = Path(folder)
+    if d.is_file():
+        raise SignlocError("is a file; a folder of .jsonl sequences was expected (one sequence: "
+                           "localize --sequence)", path=d)
     if not d.is_dir():
         raise SignlocError("sequences folder not found", path=d)
     files = sorted(d.glob("*.jsonl"))
@@ -39,12 +44,13 @@ def localize_folder(batch: Any, graph: Any, config: Any, sequences: str | Path,
                     restart: bool = False) -> SequenceBatch:
     """Localize every ``*.jsonl`` of `sequences` into ``out/NAME.jsonl`` on `batch`; with
     `restart`, the results of those sequences are removed first, so that nothing is resumed."""
-    from signloc.atomic import ensure_dir
+    from signloc.atomic import check_not_input, ensure_dir
     from signloc.batch.runner import Unit, run_units
     from signloc.batch.tasks import LocalizeInputs, localize_sequence
     from signloc.sequence import ResultWriter
 
     res = SequenceBatch(list_sequences(sequences))
+    check_not_input(out, "results folder", {"the sequences folder": sequences})
     outdir = ensure_dir(out, what="results folder")
     if restart:  # with no result left, `_check_run` drops the run record too
         for f in res.files:
@@ -76,15 +82,13 @@ def _check_run(outdir: Path, graph: Any, config: Any, sequences: str | Path,
     """Refuse a results folder made with another config, graph, particles, seed or sequences
     folder; the sequences whose file changed since are redone. A folder without a record
     (results written one by one with ``localize --sequence``) is taken as it is."""
-    import signloc
-    from signloc.batch.provenance import check_and_record, config_digest, graph_digest, stamp
+    from signloc.batch.provenance import check_and_record, made_by, stamp
 
-    made_by = {"command": "localize", "signloc": signloc.__version__,
-               "config": config_digest(config), "graph": graph_digest(graph),
-               "particles": particles, "seed": seed, "sequences": str(Path(sequences).resolve())}
+    record_of = made_by("localize", config, graph, particles=particles, seed=seed,
+                        sequences=str(Path(sequences).resolve()))
     record = outdir / RUN_RECORD
     if not any((outdir / f.name).is_file() for f in files):
         record.unlink(missing_ok=True)  # no result to mix with: a fresh start
-    return check_and_record(record, made_by, {f.name: stamp(f) for f in files},
+    return check_and_record(record, record_of, {f.name: stamp(f) for f in files},
                             what=outdir, refuse_unrecorded=False,
                             hint="rerun with --restart to start over, or use another results folder")

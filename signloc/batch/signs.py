@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from signloc.batch.runner import Unit
+from signloc.errors import SignlocError
 
 
 @dataclass
@@ -22,12 +23,11 @@ class ImageBatch:
 
 def made_by(command: str, pipe: Any, folder: str | Path) -> dict[str, Any]:
     """What the records of a sign run depend on (`signloc.batch.provenance`)."""
-    import signloc
-    from signloc.batch.provenance import config_digest, graph_digest
+    from signloc.batch import provenance
 
-    return {"command": command, "signloc": signloc.__version__,
-            "config": config_digest(pipe.config), "parser": pipe.config.plugin("sign_parser")[0],
-            "graph": graph_digest(pipe.graph), "images": str(Path(folder).resolve())}
+    return provenance.made_by(command, pipe.config, pipe.graph,
+                              parser=pipe.config.plugin("sign_parser")[0],
+                              images=str(Path(folder).resolve()))
 
 
 def parse_to_jsonl(batch: Any, pipe: Any, units: list[Unit], out: str | Path, *,
@@ -40,6 +40,9 @@ def parse_to_jsonl(batch: Any, pipe: Any, units: list[Unit], out: str | Path, *,
     from signloc.batch.runner import run_units
     from signloc.batch.tasks import parse_image, share_signs
 
+    if Path(out).exists() and not Path(out).is_file():  # /dev/stdout: nothing to resume from
+        raise SignlocError("cannot write output: it must be a plain file (a run is resumed "
+                           "from it, and a run record is kept beside it)", path=Path(out))
     stale = begin(out, made_by, {u.key: stamp(u.arg) for u in units}, restart=restart)
     jl = JsonlOutput(out, key_field="image")
     done = jl.done() - stale

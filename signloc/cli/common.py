@@ -15,6 +15,53 @@ def add_config_options(p: argparse.ArgumentParser) -> None:
                    help="override one config value (TOML syntax: 0.5, true, \"text\"); repeatable")
 
 
+def check_range(option: str, value: float, lo: float | None = None,
+                hi: float | None = None) -> None:
+    """Refuse an option's value below `lo` or above `hi` (NaN too) with one line, exit 2:
+    the caps that keep a typo from running for days or ending in MemoryError."""
+    if lo is not None and not value >= lo:
+        raise SignlocError(f"{option} must be at least {_num(lo)}, got {_num(value)}")
+    if hi is not None and not value <= hi:
+        raise SignlocError(f"{option} must be at most {_num(hi)}, got {_num(value)}")
+
+
+def _num(v: float) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def whole(option: str, text: str) -> int:
+    """`text` as an int; SignlocError naming `option` when it is not a whole number."""
+    try:
+        return int(text)
+    except ValueError:
+        raise SignlocError(f"{option} must be a whole number, got {text!r}") from None
+
+
+def seed_arg(text: str) -> int:
+    """argparse type of ``--seed``: a whole number >= 0 (numpy refuses a negative seed far
+    from the option). Raises SignlocError: one line, exit 2 (`signloc.cli.main`)."""
+    value = whole("--seed", text)
+    check_range("--seed", value, 0)
+    return value
+
+
+def port_arg(text: str) -> int:
+    """argparse type of ``--port``: 0..65535 (a larger number was taken modulo 65536)."""
+    value = whole("--port", text)
+    check_range("--port", value, 0, 65535)
+    return value
+
+
+def particles_arg(text: str) -> int:
+    """argparse type of ``--particles``: 1 up to the bound of ``[filter] particles``."""
+    from signloc.localization.config import FilterParams
+
+    value = whole("--particles", text)
+    most = next(m.le for m in FilterParams.model_fields["particles"].metadata if hasattr(m, "le"))
+    check_range("--particles", value, 1, most)
+    return value
+
+
 def parse_override(text: str) -> tuple[str, object]:
     """``filter.sigma=0.5`` → ("filter.sigma", 0.5); bare words are strings."""
     key, sep, raw = text.partition("=")

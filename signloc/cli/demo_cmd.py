@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from signloc.cli.common import add_config_options
+from signloc.cli.common import add_config_options, seed_arg
 from signloc.errors import SignlocError
 
 
@@ -28,7 +28,7 @@ def add_parser(sub) -> None:
     p.add_argument("--signs", type=int, default=5, help="signs per sequence (default 5)")
     p.add_argument("--noise", choices=("clean", "realistic"), default="realistic")
     p.add_argument("--motion", choices=("actions", "odometry"), default="actions")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_arg, default=0)
     add_config_options(p)
     p.add_argument("--no-plots", action="store_true", help="skip the PNGs")
     p.set_defaults(func=cmd_demo)
@@ -131,12 +131,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     from signloc.atomic import ensure_dir, write_text
     from signloc.cli.common import config_from_args
-    from signloc.eval.localization import format_table, heading_ok, score_sequence, scores_json
+    from signloc.cli.simulate_cmd import check_counts
+    from signloc.eval.localization import format_table, scores_json
     from signloc.graph.load import load_graph
-    from signloc.localization.run import Localizer, particles_snapshot
-    from signloc.sequence import ResultWriter, read_sequence
     from signloc.sim.simulate import simulate_to_dir
 
+    check_counts(args)
     out = Path(args.out)
     seq_dir, res_dir, fig_dir = out / "sequences", out / "results", out / "figures"
     for d in (seq_dir, res_dir, fig_dir):
@@ -152,23 +152,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         raise SignlocError(str(exc), path=args.graph) from None
     scores = []
     for path in tqdm(paths, desc="localizing", unit="seq", disable=None):
-        events = read_sequence(path, graph)
-        snaps: list[dict[str, Any]] = []
-
-        def on_sign(ev, rec, pf, snaps=snaps):
-            ok = ev.gt is not None and rec["node"] == ev.gt.node and heading_ok(rec["heading"], ev.gt.heading)
-            snaps.append({**particles_snapshot(pf), "rec": dict(rec), "i": len(snaps) + 1,
-                          "gt": None if ev.gt is None else ev.gt.node,
-                          "gt_heading": None if ev.gt is None else ev.gt.heading, "ok": ok,
-                          "cues": [(c.label, dict(c.directions)) for c in ev.cues]})
-
-        loc = Localizer(graph, config, seed=args.seed, on_sign=on_sign)
-        with ResultWriter(res_dir / path.name) as w:
-            for rec in loc.run(events, path):
-                w.write(rec)
-        gts = [(s["gt"], s["gt_heading"]) for s in snaps if s["gt"] is not None]
-        ests = [s["rec"] for s in snaps if s["gt"] is not None]
-        sc = score_sequence(path.stem, gts, ests)
+        snaps, sc = localize_and_score(graph, config, path, res_dir / path.name, args.seed)
         scores.append(sc)
         if not args.no_plots:
             plot_sequence(graph, snaps, fig_dir / f"{path.stem}.png",
@@ -177,3 +161,28 @@ def cmd_demo(args: argparse.Namespace) -> int:
     write_text(out / "metrics.json", json.dumps(scores_json(scores), indent=2), what="metrics")
     print(f"sequences, results, figures and metrics.json in {out}")
     return 0
+
+
+def localize_and_score(graph, config, path: Path, out: Path, seed: int) -> tuple[list, Any]:
+    """Localize one sequence into `out`; (a snapshot per sign for the figure, its score)."""
+    from signloc.eval.localization import heading_ok, score_sequence
+    from signloc.localization.run import Localizer, particles_snapshot
+    from signloc.sequence import ResultWriter, read_sequence
+
+    events = read_sequence(path, graph)
+    snaps: list[dict[str, Any]] = []
+
+    def on_sign(ev, rec, pf):
+        ok = ev.gt is not None and rec["node"] == ev.gt.node and heading_ok(rec["heading"], ev.gt.heading)
+        snaps.append({**particles_snapshot(pf), "rec": dict(rec), "i": len(snaps) + 1,
+                      "gt": None if ev.gt is None else ev.gt.node,
+                      "gt_heading": None if ev.gt is None else ev.gt.heading, "ok": ok,
+                      "cues": [(c.label, dict(c.directions)) for c in ev.cues]})
+
+    loc = Localizer(graph, config, seed=seed, on_sign=on_sign)
+    with ResultWriter(out) as w:
+        for rec in loc.run(events, path):
+            w.write(rec)
+    gts = [(s["gt"], s["gt_heading"]) for s in snaps if s["gt"] is not None]
+    ests = [s["rec"] for s in snaps if s["gt"] is not None]
+    return snaps, score_sequence(path.stem, gts, ests)

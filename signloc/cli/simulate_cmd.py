@@ -4,8 +4,14 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
+from signloc.cli.common import seed_arg
 from signloc.errors import SignlocError
+
+#: most sequences one run writes, and most signs in one sequence (also for `signloc demo`)
+MAX_SEQUENCES = 100_000
+MAX_SIGNS = 10_000
 
 
 def add_parser(sub) -> None:
@@ -21,19 +27,26 @@ def add_parser(sub) -> None:
     p.add_argument("--kidnap", type=int, default=0, metavar="K",
                    help="carry the robot, unreported, at least 60 m away before sign K "
                         "(1-based count of signs seen before; 0: off)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_arg, default=0)
     p.add_argument("--same-direction-cues", action="store_true",
                    help="draw a sign's places by distance only (default: one place per direction "
                         "first, as wayfinding signs list destinations per branch)")
     p.set_defaults(func=cmd_simulate)
 
 
+def check_counts(args: argparse.Namespace) -> None:
+    """--n and --signs within 1..MAX_SEQUENCES and 1..MAX_SIGNS."""
+    from signloc.cli.common import check_range
+
+    check_range("--n", args.n, 1, MAX_SEQUENCES)
+    check_range("--signs", args.signs, 1, MAX_SIGNS)
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     from signloc.graph.load import load_graph
     from signloc.sim.simulate import simulate_to_dir
 
-    if args.n < 1 or args.signs < 1:
-        raise SignlocError("--n and --signs must be at least 1")
+    check_counts(args)
     if args.kidnap < 0 or (args.kidnap and args.kidnap >= args.signs):
         raise SignlocError(f"--kidnap must be 0 (off) or 1..{args.signs - 1} (a later sign)")
     graph = load_graph(args.graph)
@@ -46,4 +59,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise SignlocError(str(exc), path=args.graph) from None
     print(f"wrote {len(paths)} sequences of {args.signs} signs to {args.out} "
           f"(noise {args.noise}, motion {args.motion}, seed {args.seed})")
+    if others := sorted(set(Path(args.out).glob("*.jsonl")) - set(paths)):
+        print(f"note: {args.out} also holds {len(others)} other .jsonl file(s) not written now "
+              f"(e.g. {others[0].name}), which `localize --sequences` and `eval` would take too")
     return 0
