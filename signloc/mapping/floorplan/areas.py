@@ -119,6 +119,33 @@ def _keep_large(filled: np.ndarray, frac: float = 0.02) -> np.ndarray:
     return keep[lab]
 
 
+def edge_share(mask: np.ndarray, margin_px: float) -> float:
+    """The share of `mask`'s pixels in pieces (8-connected) that come within `margin_px`
+    of the image edge."""
+    import cv2
+
+    n, lab = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return 0.0
+    k = max(1, int(round(margin_px)))
+    edge = np.unique(np.r_[lab[:k].ravel(), lab[-k:].ravel(), lab[:, :k].ravel(),
+                           lab[:, -k:].ravel()])
+    sizes = np.bincount(lab.ravel(), minlength=n)
+    return float(sizes[edge[edge > 0]].sum() / max(1, sizes[1:].sum()))
+
+
+def ground_colours(rgb: np.ndarray, walkable: np.ndarray, colours: list[np.ndarray],
+                   tol: float, margin_px: float, min_share: float = 0.4) -> list[bool]:
+    """Which fill `colours` are the ground the building stands on (the paper, lawns,
+    squares), not room fills: at least `min_share` of the colour's pixels lie in pieces
+    that reach the image's margin (`edge_share`). A room fill reaches it only where the
+    crop cuts a room; courtyards in a ground colour go with it."""
+    from signloc.mapping.floorplan.preprocess import color_mask
+
+    return [edge_share(color_mask(rgb, tuple(c), tol) & ~walkable, margin_px) >= min_share
+            for c in colours]
+
+
 def polygon_mask(shape: tuple[int, ...], polygon_px: np.ndarray) -> np.ndarray:
     """Bool mask of a polygon given as x/y pixel vertices."""
     import cv2

@@ -417,8 +417,21 @@ def walls_from_ink(ink: np.ndarray, px_per_m: float, wall_min_thickness_m: float
 
 
 def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: float = 8.0,
-                   min_share: float = 0.01, max_colors: int = 8) -> np.ndarray:
-    """Pixels of the uniform room fills of a venue map (colour clustering).
+                   min_share: float = 0.01, max_colors: int = 8,
+                   colors: list[np.ndarray] | None = None) -> np.ndarray:
+    """Pixels of the uniform room fills of a venue map (`colors`, by default
+    `room_fill_colors`; each within `tol`), less the walkable ones."""
+    out = np.zeros(rgb.shape[:2], bool)
+    if colors is None:
+        colors = room_fill_colors(rgb, ink, walkable, tol, min_share, max_colors)
+    for mean in colors:
+        out |= color_mask(rgb, tuple(mean), tol)
+    return out & ~walkable
+
+
+def room_fill_colors(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: float = 8.0,
+                     min_share: float = 0.01, max_colors: int = 8) -> list[np.ndarray]:
+    """The uniform room fill colours of a venue map (colour clustering), most frequent first.
 
     The frequent colours (bins of 8 levels per channel, then their mean colour; bins closer
     than `tol` merged) among drawn, non-line, non-walkable pixels — grey rooms, pastel
@@ -428,7 +441,7 @@ def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: 
     score = 255 - rgb.min(axis=2).astype(np.int32)
     cand = (score >= 10) & (ink < 0.2) & ~walkable
     if not cand.any():
-        return np.zeros(rgb.shape[:2], bool)
+        return []
     step = 3 if cand.size > 2_000_000 else 1  # colour statistics need no full raster
     px = rgb[::step, ::step][cand[::step, ::step]].astype(np.int32)
     q = px >> 3
@@ -448,7 +461,6 @@ def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: 
             best[b_], mode[b_] = n_, e_
     sums = np.c_[(mode >> 16) & 255, (mode >> 8) & 255, mode & 255].astype(np.float64) * counts[:, None]
     order = np.argsort(-counts)
-    out = np.zeros(rgb.shape[:2], bool)
     total = float(len(px))
     chosen: list[np.ndarray] = []
     for k in order:
@@ -458,8 +470,7 @@ def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: 
         if any(np.linalg.norm(mean - c) < tol for c in chosen):
             continue
         chosen.append(mean)
-        out |= color_mask(rgb, tuple(mean), tol)
-    return out & ~walkable
+    return chosen
 
 
 def faint_strokes(rgb: np.ndarray, px_per_m: float, contrast: float = 30.0,
