@@ -86,11 +86,19 @@ def footprint_mask(walls: np.ndarray, walkable: np.ndarray | None, px_per_m: flo
     the outside in: a pocket the wider closing adds counts as inside when the building
     encloses most of its boundary. Where the drawing is cropped (walls run into the image
     edge), the crop edge closes the outline (a corridor cut by the crop stays inside).
-    `polygon_px` (x/y working pixels: a user polygon, a registered OSM footprint) replaces
+    A frame line drawn around the whole image (`frame_band`) is no wall: the outline is
+    found inside it. `polygon_px` (x/y working pixels: a user polygon, a registered OSM footprint) replaces
     all of this.
     """
     if polygon_px is not None:
         return polygon_mask(walls.shape, polygon_px)
+    t, b, l, r = frame_band(walls)
+    if t or b or l or r:  # a frame drawn around the image: the image is what is inside it
+        h, w = walls.shape
+        inner = footprint_mask(walls[t:h - b, l:w - r],
+                               None if walkable is None else walkable[t:h - b, l:w - r],
+                               px_per_m, gap_m, outside_gap_m, crop_span_m)
+        return np.pad(inner, ((t, b), (l, r)))
     drawn = walls.copy()
     if walkable is not None:
         drawn |= walkable
@@ -99,6 +107,20 @@ def footprint_mask(walls: np.ndarray, walkable: np.ndarray | None, px_per_m: flo
     if outside_gap_m <= gap_m:
         return strict
     return strict | enclosed_pockets(strict, drawn, 0.5 * outside_gap_m * px_per_m)
+
+
+def frame_band(ink: np.ndarray, max_px: int = 6, full: float = 0.9) -> tuple[int, int, int, int]:
+    """How many rows (top, bottom) and columns (left, right) of a frame line drawn along
+    the image's edges: outer lines each at least `full` ink, up to `max_px` deep."""
+    h, w = ink.shape
+
+    def depth(lines: np.ndarray) -> int:
+        k = 0
+        while k < min(max_px, len(lines) // 4) and lines[k].mean() >= full:
+            k += 1
+        return k
+
+    return depth(ink), depth(ink[::-1]), depth(ink.T), depth(ink.T[::-1])
 
 
 def _close_padded(mask: np.ndarray, radius_px: float) -> np.ndarray:
