@@ -377,6 +377,29 @@ def partitions(thin: np.ndarray, door_px: float, compact: float = 0.3,
     return thin & ~symbol[lab]
 
 
+def anchored(strokes: np.ndarray, walls: np.ndarray, min_contacts: int = 1,
+             reach_px: float = 1.5) -> np.ndarray:
+    """The pieces of `strokes` (8-connected) that meet `walls` (walls, the corridor's
+    edge; within `reach_px`) at `min_contacts` separate places or more: partitions run
+    from wall to wall; furniture, seating, shelves and drawn frames stand free of the
+    walls or meet them at one end."""
+    import cv2
+
+    n, lab = cv2.connectedComponents(strokes.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return strokes
+    touch = strokes & _cv_morph(walls, "dilate", reach_px)
+    m, blob = cv2.connectedComponents(touch.astype(np.uint8), connectivity=8)
+    if m <= 1:
+        return np.zeros_like(strokes)
+    sel = blob > 0
+    pairs = np.unique(np.stack([blob[sel], lab[sel]], axis=1), axis=0)
+    contacts = np.bincount(pairs[:, 1], minlength=n)
+    keep = contacts >= min_contacts
+    keep[0] = False
+    return keep[lab]
+
+
 def _venue_rooms(walls: np.ndarray, footprint: np.ndarray, walk: np.ndarray,
                  room_fill: np.ndarray | None, strokes: np.ndarray | None,
                  faint: np.ndarray | None, px_per_m: float,
@@ -394,7 +417,8 @@ def _venue_rooms(walls: np.ndarray, footprint: np.ndarray, walk: np.ndarray,
         # (seating, furniture: `room_fill` holds those)
         on_room = room_fill & strokes if strokes is not None else np.zeros_like(walls)
         thin |= faint & ~rf & ~_cv_morph(on_room, "dilate", 2.0)
-    barrier = walls | partitions(thin & ~walls, 2.0 * seal_r)
+    barrier = walls | anchored(partitions(thin & ~walls, 2.0 * seal_r), walls | walk,
+                               reach_px=max(1.5, 0.3 * px_per_m))
     space = free & ~barrier
     # what is not a fill joins a room only as a thin strip (blur, JPEG noise, a light
     # line); a wide white void or a courtyard seen through a window stays out
