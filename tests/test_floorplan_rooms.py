@@ -140,3 +140,78 @@ def test_two_room_doors_by_one_wall_corner_are_two_portals(shared_data):
                       if g.node(n).get("between") == "rooms"]) * (20.0, -20.0)
     for x, y in want:
         assert np.hypot(doors[:, 0] - x, doors[:, 1] - y).min() <= 20.0, (x, y)
+
+
+def _room_at(seg, x: float, y: float) -> bool:
+    i = int(seg.labels[int(round(y)), int(round(x))])
+    return bool(i) and not seg.areas[i].traversable
+
+
+@pytest.mark.parametrize("plan,outside", [
+    # the paper (RGB 245) around Zentralgebäude 2 and the street strip by Arcisstraße
+    ("rf211_zentralgebaeude2_UG", [(137, 276), (681, 289)]),
+    # the lawn (179, 201, 141) of a courtyard and around Physik I, the square (255, 255, 205)
+    ("rf175_physik1_garching_EG", [(616, 208), (370, 362), (255, 445), (580, 480)])])
+def test_ground_around_the_building_is_no_room(shared_data, plan, outside):
+    """Room-finder maps paint the ground the building stands on (paper, lawns, squares)
+    in light fills of their own; counted among the room fills they made rooms of up to
+    2600 m² (13 of rf175's 28 false rooms). A fill colour whose pixels lie mostly in
+    pieces reaching the image's margin is ground, a courtyard in it too."""
+    path = shared_data / "floorplans" / "navigatum_roomfinder" / f"{plan}.png"
+    ppm = float(json.loads(path.with_name(f"{plan}.gt.json").read_text())["scale_px_per_m"])
+    seg = _areas(pre.load_rgb(path), ppm)
+    assert not [xy for xy in outside if _room_at(seg, *xy)]
+    _, rooms, at = _gt_areas(shared_data, plan)  # the rooms stay
+    assert sum(1 for a in at if a and not seg.areas[a].traversable) >= 0.8 * len(rooms)
+
+
+def test_ground_colours_are_told_from_room_fills(shared_data):
+    from signloc.mapping.floorplan.areas import ground_colours
+
+    path = shared_data / "floorplans" / "navigatum_roomfinder" / "rf175_physik1_garching_EG.png"
+    p = FloorplanParams.from_dict({"px_per_m": 7.2})
+    r = W.working_raster(pre.load_rgb(path), 7.2, p)
+    walk = W.walkable_colour(r, p)
+    fills = pre.room_fill_colors(r.rgb, r.ink, walk.mask)
+    ground = ground_colours(r.rgb, walk.mask, fills, 8.0, 5.4)
+    named = {tuple(int(v) for v in c): g for c, g in zip(fills, ground, strict=True)}
+    assert named[(179, 201, 141)] and named[(255, 255, 205)]  # lawn, square
+    assert not named[(222, 222, 222)]  # the rooms' grey
+
+
+def test_frame_around_the_image_is_no_wall(shared_data):
+    """Room-finder maps draw a 1 px frame around the image: as a wall it closed the
+    building's outline at the image's edge, so the footprint was the whole image and
+    nothing was outside (Parkring: 7 of 104 places fewer, all false, one room more
+    found). The outline is found inside the frame."""
+    _, rooms, at = _gt_areas(shared_data, "rf183_parkring35-39_3OG")
+    path = shared_data / "floorplans" / "navigatum_roomfinder" / "rf183_parkring35-39_3OG.png"
+    ppm = float(json.loads(path.with_name("rf183_parkring35-39_3OG.gt.json").read_text())[
+        "scale_px_per_m"])
+    seg = _areas(pre.load_rgb(path), ppm)
+    assert seg.footprint.mean() < 0.6  # the whole image before
+    for x, y in ((100, 100), (533, 400), (60, 500)):  # outside the building
+        assert not seg.footprint[y, x]
+    assert all(seg.footprint[int(round(n["y"])), int(round(n["x"]))] for n in rooms)
+
+
+def test_frame_band_measures_a_drawn_frame():
+    from signloc.mapping.floorplan.areas import frame_band
+
+    ink = np.zeros((100, 120), bool)
+    assert frame_band(ink) == (0, 0, 0, 0)
+    ink[0], ink[-2:], ink[:, 0] = True, True, True
+    assert frame_band(ink) == (1, 2, 1, 0)
+    ink[:, -1] = True
+    ink[:, 5] = True  # a wall running across the image is no frame
+    assert frame_band(ink) == (1, 2, 1, 1)
+
+
+def test_lecture_hall_seating_does_not_split_the_hall(shared_data):
+    """Physik I's Hörsaal 2 and 3 draw their rows of seats as free-standing arcs; they
+    split each hall into three or four areas (Hörsaal 3's ground-truth point lay in
+    none of them). Strokes that touch neither a wall nor the corridor part no rooms."""
+    seg, rooms, at = _gt_areas(shared_data, "rf175_physik1_garching_EG")
+    size = {n["name"]: seg.areas[a].area_px / 7.2 ** 2 if a else 0.0
+            for n, a in zip(rooms, at, strict=True)}
+    assert size["2502"] >= 60 and size["2503"] >= 25, size  # 38 and 0 before

@@ -92,13 +92,13 @@ def footprint_mask(walls: np.ndarray, walkable: np.ndarray | None, px_per_m: flo
     """
     if polygon_px is not None:
         return polygon_mask(walls.shape, polygon_px)
-    t, b, l, r = frame_band(walls)
-    if t or b or l or r:  # a frame drawn around the image: the image is what is inside it
+    top, bottom, left, right = frame_band(walls)
+    if top or bottom or left or right:  # a frame around the image: the image is inside it
         h, w = walls.shape
-        inner = footprint_mask(walls[t:h - b, l:w - r],
-                               None if walkable is None else walkable[t:h - b, l:w - r],
-                               px_per_m, gap_m, outside_gap_m, crop_span_m)
-        return np.pad(inner, ((t, b), (l, r)))
+        inner = (slice(top, h - bottom), slice(left, w - right))
+        return np.pad(footprint_mask(walls[inner], None if walkable is None else walkable[inner],
+                                     px_per_m, gap_m, outside_gap_m, crop_span_m),
+                      ((top, bottom), (left, right)))
     drawn = walls.copy()
     if walkable is not None:
         drawn |= walkable
