@@ -78,3 +78,69 @@ def test_no_lifts_without_the_symbol(shared_data):
         r = working_raster(load_rgb(shared_data / "floorplans" / sub / name), ppm, 20.0,
                            12_000_000, None)
         assert L.find_lift_boxes(r.rgb, r.ink, r.px_per_m) == [], name
+
+
+def _plain_boxes(hall):
+    """The MI hall crop with the crosses of its lift boxes painted over in the box's own
+    fill (plain boxes, as rf211 and many plans draw lifts), and the crossed boxes."""
+    from signloc.mapping.floorplan import lifts as L
+    from signloc.mapping.floorplan.preprocess import working_raster
+
+    rgb, _ = hall
+    r = working_raster(rgb, PPM, 20.0, 12_000_000, None)
+    assert r.scale == 1.0
+    boxes = L.find_lift_boxes(r.rgb, r.ink, r.px_per_m)
+    plain = rgb.copy()
+    for b in boxes:
+        inner = plain[b.y0 + 3:b.y1 - 3, b.x0 + 3:b.x1 - 3]
+        inner[...] = np.median(inner.reshape(-1, 3), axis=0).astype(np.uint8)
+    return working_raster(plain, PPM, 20.0, 12_000_000, None), boxes
+
+
+def _label(text: str, x: float, y: float):
+    from signloc.types import TextBox
+
+    return TextBox(np.array([[x - 8, y - 4], [x + 8, y - 4], [x + 8, y + 4], [x - 8, y + 4]],
+                            np.float64), text, 0.95)
+
+
+def test_plain_box_is_a_lift_where_a_label_says_so(hall):
+    """A lift drawn as a plain box is found from a label that names it inside it
+    ("Personenaufzug", as rf211's truth calls its lift), not from the box alone, not from
+    another label in it, and not from a lift label in the open hall."""
+    from signloc.mapping.floorplan import lifts as L
+
+    r, crossed = _plain_boxes(hall)
+    assert len(crossed) >= 5
+    assert L.find_lift_boxes(r.rgb, r.ink, r.px_per_m) == []  # the crosses are gone
+    named = [_label("Personenaufzug", *b.centre) for b in crossed]
+    found = L.find_labelled_boxes(named, r.rgb, r.ink, r.px_per_m)
+    assert len(found) >= len(crossed) - 1
+    for b in found:  # each is the shaft the cross marked
+        assert any(L.overlaps(b, [c]) and abs(b.centre[0] - c.centre[0]) < 0.5 * PPM
+                   and abs(b.centre[1] - c.centre[1]) < 0.5 * PPM for c in crossed), b
+    others = [_label("Lager", *b.centre) for b in crossed]
+    assert L.find_labelled_boxes(others, r.rgb, r.ink, r.px_per_m) == []
+    open_hall = [_label("Aufzug", 620.0, 330.0)]  # the middle of the hall
+    assert L.find_labelled_boxes(open_hall, r.rgb, r.ink, r.px_per_m) == []
+
+
+def test_labelled_plain_box_becomes_a_lift_place(hall):
+    """End to end with the labels as OCR lines: lift places, none without the labels."""
+    from signloc.mapping.floorplan import extract_floor
+
+    r, crossed = _plain_boxes(hall)
+
+    class Spotter:
+        def __init__(self, texts):
+            self.texts = texts
+
+        def spot(self, bgr):
+            return list(self.texts)
+
+    def lifts(texts):
+        g = extract_floor(r.rgb, {"px_per_m": PPM}, spotter=Spotter(texts)).graph
+        return [n for n in g.nodes("place") if g.node(n).get("category") == "lift"]
+
+    assert lifts([]) == []
+    assert len(lifts([_label("Aufzug", *b.centre) for b in crossed])) >= len(crossed) - 1

@@ -1,4 +1,5 @@
-"""Lifts by their symbol: a crossed box (a rectangle with both diagonals drawn).
+"""Lifts by their symbol: a crossed box (a rectangle with both diagonals drawn), or a
+plain box that a label names a lift (`find_labelled_boxes`).
 
 The symbol is found in the drawing itself, not in the areas: on a venue map a lift box
 drawn in the corridor colour is part of the corridor (its thin outline is bridged like a
@@ -155,9 +156,81 @@ def find_lift_boxes(rgb: np.ndarray, ink: np.ndarray, px_per_m: float,
                         min_side_m, max_side_m)
     boxes: list[LiftBox] = []
     for _, b in sorted(found, key=lambda r: -r[0]):
-        if not any(o.x0 < b.x1 and b.x0 < o.x1 and o.y0 < b.y1 and b.y0 < o.y1 for o in boxes):
+        if not overlaps(b, boxes):
             boxes.append(b)
     return boxes
+
+
+def overlaps(b: LiftBox, boxes: list[LiftBox]) -> bool:
+    """Whether box `b` overlaps any of `boxes`."""
+    return any(o.x0 < b.x1 and b.x0 < o.x1 and o.y0 < b.y1 and b.y0 < o.y1 for o in boxes)
+
+
+def find_labelled_boxes(texts: list, rgb: np.ndarray, ink: np.ndarray, px_per_m: float,
+                        min_side_m: float = 0.7, max_side_m: float = 3.0,
+                        seal_m: tuple[float, ...] = (0.3, 0.45, 0.6),
+                        max_aspect: float = 2.5) -> list[LiftBox]:
+    """Lifts drawn as a plain box (no cross) where the plan says so: an OCR line that
+    names a lift (`portals.category_from_label`: "Aufzug", "Personenaufzug", "Lift",
+    "Elevator") inside a box of drawn strokes (`stroke_strength`, faint ones too; the
+    label's own glyphs left out) `min_side_m` to `max_side_m` a side, at most
+    `max_aspect` long for its width. The box is the free region around the label, sealed
+    over its door by the smallest of `seal_m` that closes it; a label in open space, or
+    in a room larger than a lift, gives none. A small box with no such label is no lift."""
+    from signloc.mapping.floorplan.portals import category_from_label
+
+    named = [tb for tb in texts if category_from_label(str(tb.text)) == "lift"]
+    if not named:
+        return []
+    q = px_per_m
+    drawn = stroke_strength(rgb, ink, q) >= 0.5
+    h, w = drawn.shape
+    half = int(np.ceil(max_side_m * q)) + 2
+    out: list[LiftBox] = []
+    for tb in named:
+        quad = np.asarray(tb.quad, np.float64)
+        cx, cy = (float(v) for v in quad.mean(axis=0))
+        x0, y0 = max(0, int(cx) - half), max(0, int(cy) - half)
+        sub = drawn[y0:min(h, int(cy) + half + 1), x0:min(w, int(cx) + half + 1)].copy()
+        (qx0, qy0), (qx1, qy1) = quad.min(axis=0) - 1, quad.max(axis=0) + 1
+        sub[max(0, int(qy0) - y0):max(0, int(np.ceil(qy1)) - y0 + 1),
+            max(0, int(qx0) - x0):max(0, int(np.ceil(qx1)) - x0 + 1)] = False  # the glyphs
+        box = _box_around(sub, (int(round(cy)) - y0, int(round(cx)) - x0), q, seal_m)
+        if box is None:
+            continue
+        bx0, by0, bx1, by1 = box
+        sides = sorted((bx1 - bx0, by1 - by0))
+        if (sides[0] >= min_side_m * q and sides[1] <= max_side_m * q
+                and sides[1] <= max_aspect * sides[0]):
+            out.append(LiftBox(bx0 + x0, by0 + y0, bx1 + x0, by1 + y0))
+    return out
+
+
+def _box_around(barrier: np.ndarray, at: tuple[int, int], px_per_m: float,
+                seal_m: tuple[float, ...]) -> tuple[int, int, int, int] | None:
+    """The bounding box (x0, y0, x1, y1; exclusive ends) of the free region of `barrier`
+    around pixel `at` (row, col), sealed over openings by the smallest radius of `seal_m`
+    for which it does not reach the window's edge; None if none closes it."""
+    r0, c0 = at
+    for m in seal_m:
+        r = max(1.0, m * px_per_m)
+        free = ~A._cv_morph(barrier, "dilate", r)
+        lab, _ = ndi.label(free)
+        if not (0 <= r0 < lab.shape[0] and 0 <= c0 < lab.shape[1]):
+            return None
+        k = lab[r0, c0]
+        if k == 0:  # the label's centre sealed over: the nearest free pixel's region
+            d, (ii, jj) = ndi.distance_transform_edt(lab == 0, return_indices=True)
+            if d[r0, c0] > r + 2:
+                continue
+            k = lab[ii[r0, c0], jj[r0, c0]]
+        core = lab == k
+        if core[0].any() or core[-1].any() or core[:, 0].any() or core[:, -1].any():
+            continue  # open to the window's edge: not enclosed at this seal
+        grown = A._cv_morph(core, "dilate", r) & ~barrier
+        rr, cc = np.nonzero(grown)
+        return int(cc.min()), int(rr.min()), int(cc.max()) + 1, int(rr.max()) + 1
+    return None
 
 
 def add_lift_areas(seg: A.Segmentation, boxes: list[LiftBox], px_per_m: float,

@@ -138,7 +138,7 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
     with clock("areas"):
         lines, walls = W.ink_walls(raster, walk.mask, p,
                                    [np.asarray(tb.quad, np.float64) for tb in texts])
-        areas = find_areas(raster, walk.mask, lines, walls, p)
+        areas = find_areas(raster, walk.mask, lines, walls, p, texts)
         drawn = walls | lines  # the lift boxes' walls stay barriers to the final edge check
         L.clear_symbols(areas.lifts, lines, walls)
         _require_walkable(areas.traversable, p, scale.px_per_m, path)
@@ -207,10 +207,11 @@ def _room_fill(raster: pre.Raster, walkable: np.ndarray | None, lines: np.ndarra
 
 
 def find_areas(raster: pre.Raster, walkable: np.ndarray | None, lines: np.ndarray,
-               walls: np.ndarray, p: FloorplanParams) -> Areas:
+               walls: np.ndarray, p: FloorplanParams, texts: list | None = None) -> Areas:
     """Door swings → footprint → enclosed areas (classified; on a line plan the swings'
     openings part them as closed doors would: a venue map's fill colours part them
-    already) → the traversable mask."""
+    already) → lifts (crossed boxes; plain boxes that one of the OCR `texts` names a
+    lift) → the traversable mask."""
     q = raster.px_per_m
     swings = (find_door_swings(lines, q, (p.door_swing_min_m, p.door_swing_max_m),
                                p.wall_max_thickness_m) if p.door_swings else [])
@@ -224,6 +225,9 @@ def find_areas(raster: pre.Raster, walkable: np.ndarray | None, lines: np.ndarra
                     seals=seal_mask(walls.shape, swings) if swings and walkable is None else None)
     A.classify(seg, q)
     lifts = L.find_lift_boxes(raster.rgb, raster.ink, q) if p.lifts else []
+    if p.lifts and texts:
+        lifts += [b for b in L.find_labelled_boxes(texts, raster.rgb, raster.ink, q)
+                  if not L.overlaps(b, lifts)]
     L.add_lift_areas(seg, lifts, q)  # crossed boxes in a corridor or a room: areas of their own
     return Areas(seg, footprint, A.traversable_mask(seg, max_gap_px=(2 * p.door_width_m * q) ** 2),
                  lifts, swings)
