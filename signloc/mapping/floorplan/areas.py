@@ -15,7 +15,10 @@ import numpy as np
 from scipy import ndimage as ndi
 from shapely.geometry import MultiPolygon, Polygon
 
-from signloc.mapping.floorplan.preprocess import _wide, disk
+from signloc.mapping.floorplan.preprocess import _wide, disk, remove_small_components
+
+#: wall-thick pieces shorter than this (diagonal, metres) standing alone are furniture
+_FREE_WALL_M = 1.0
 
 
 @dataclass
@@ -417,8 +420,11 @@ def _venue_rooms(walls: np.ndarray, footprint: np.ndarray, walk: np.ndarray,
         # (seating, furniture: `room_fill` holds those)
         on_room = room_fill & strokes if strokes is not None else np.zeros_like(walls)
         thin |= faint & ~rf & ~_cv_morph(on_room, "dilate", 2.0)
-    barrier = walls | anchored(partitions(thin & ~walls, 2.0 * seal_r), walls | walk,
-                               reach_px=max(1.5, 0.3 * px_per_m))
+    # wall-thick bits standing alone (seat rows, shelves, columns) part rooms only as
+    # the strokes do: where they meet the walls or the corridor
+    big = remove_small_components(walls, _FREE_WALL_M * px_per_m)
+    barrier = big | anchored(partitions((thin & ~walls) | (walls & ~big), 2.0 * seal_r),
+                             big | walk, reach_px=max(1.5, 0.3 * px_per_m))
     space = free & ~barrier
     # what is not a fill joins a room only as a thin strip (blur, JPEG noise, a light
     # line); a wide white void or a courtyard seen through a window stays out
