@@ -175,3 +175,14 @@ def test_access_edges_cross_walls_almost_only_at_their_doors_swing(mi, shared_da
     print("access edges through walls, strict / doors open:", len(strict), len(open_))
     assert len(strict) >= 25
     assert len(open_) <= 3, len(open_)  # measured 98 → 11 → 2 (edges rerouted around walls)
+
+
+def test_library_shelves_and_tables_do_not_split_the_library(mi):
+    """The library of MI EG draws its shelves and tables as strokes and wall-thick bits
+    standing free in the room; pockets between them and the wall were 25 room places in
+    this part of the plan. Pieces that meet neither a wall nor the corridor part nothing."""
+    x0, y0, x1, y1 = 130, 1240, 600, 1740  # pixels: the library's northern half
+    g = mi.graph
+    inside = [n for n in g.nodes("place") if g.node(n).get("category") == "room"
+              and x0 <= g.node(n)["pos"][0] * PPM < x1 and y0 <= -g.node(n)["pos"][1] * PPM < y1]
+    assert len(inside) <= 18, len(inside)
