@@ -33,17 +33,20 @@ FLOORS = {
     # precision 0.87 → 0.74 and 5 more door links over door swings (its 1.2 m stores)
     # edges through walls 8 → 0 and 2 → 0 (doors open): the metric's runs measured by
     # their samples' spacing (8 → 1), the final check rerouting around walls (1 → 0)
-    "rf211_zentralgebaeude2_UG": {"room_recall": 0.75, "room_precision": 0.7,
+    # the paper around the building no room (ground colours): precision 0.83 → 0.85
+    "rf211_zentralgebaeude2_UG": {"room_recall": 0.75, "room_precision": 0.8,
                                   "corridor_coverage": 0.85, "edges_through_walls": 0,
                                   "edges_through_walls_doors_open": 0},
-    "rf228_zentralgebaeude7_EG": {"room_recall": 0.7, "room_precision": 0.8,
+    "rf228_zentralgebaeude7_EG": {"room_recall": 0.7, "room_precision": 0.83,
                                   "corridor_coverage": 0.85, "edges_through_walls": 0},
-    "rf183_parkring35-39_3OG": {"room_recall": 0.85, "room_precision": 0.6,
+    # the image's frame no wall, free-standing strokes part nothing: 0.67 → 0.74
+    "rf183_parkring35-39_3OG": {"room_recall": 0.85, "room_precision": 0.7,
                                 "edges_through_walls": 0},
     # corridor colour scored closed over the fire doors drawn across it: coverage 0.00 →
     # 1.00 (the lawn was picked); edges through walls 15 → 6 (metric's run spacing) → 0
     # (centre-line nodes moved off the ink, edges rerouted around walls)
-    "rf175_physik1_garching_EG": {"room_recall": 0.9, "room_precision": 0.8,
+    # lawns and squares no rooms, lecture-hall seating no split: precision 0.86 → 0.95
+    "rf175_physik1_garching_EG": {"room_recall": 0.9, "room_precision": 0.9,
                                   "corridor_coverage": 0.9, "connectivity": 0.75,
                                   "edges_through_walls": 0, "edges_through_walls_doors_open": 0},
 }
