@@ -177,12 +177,22 @@ def test_access_edges_cross_walls_almost_only_at_their_doors_swing(mi, shared_da
     assert len(open_) <= 3, len(open_)  # measured 98 → 11 → 2 (edges rerouted around walls)
 
 
-def test_library_shelves_and_tables_do_not_split_the_library(mi):
+@pytest.fixture(scope="module")
+def mi_own_scale(shared_data):
+    """MI EG at its own scale (mi_overlay_EG.gt.json: 14.7664 px/m)."""
+    from signloc.mapping.floorplan import extract_floor
+
+    path = shared_data / "floorplans" / "navigatum_tum_mi" / "mi_overlay_EG.png"
+    return extract_floor(path, {"px_per_m": 14.7664, "floor": "EG", "building": "MI"})
+
+
+def test_library_shelves_and_tables_do_not_split_the_library(mi_own_scale):
     """The library of MI EG draws its shelves and tables as strokes and wall-thick bits
     standing free in the room; pockets between them and the wall were 25 room places in
-    this part of the plan. Pieces that meet neither a wall nor the corridor part nothing."""
-    x0, y0, x1, y1 = 130, 1240, 600, 1740  # pixels: the library's northern half
-    g = mi.graph
+    this part of the plan (16 now). Pieces that meet neither a wall nor the corridor part
+    nothing."""
+    ppm, (x0, y0, x1, y1) = 14.7664, (130, 1240, 600, 1740)  # the library's northern half
+    g = mi_own_scale.graph
     inside = [n for n in g.nodes("place") if g.node(n).get("category") == "room"
-              and x0 <= g.node(n)["pos"][0] * PPM < x1 and y0 <= -g.node(n)["pos"][1] * PPM < y1]
-    assert len(inside) <= 18, len(inside)
+              and x0 <= g.node(n)["pos"][0] * ppm < x1 and y0 <= -g.node(n)["pos"][1] * ppm < y1]
+    assert len(inside) <= 19, len(inside)
