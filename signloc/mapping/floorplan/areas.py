@@ -15,7 +15,10 @@ import numpy as np
 from scipy import ndimage as ndi
 from shapely.geometry import MultiPolygon, Polygon
 
-from signloc.mapping.floorplan.preprocess import _wide, disk
+from signloc.mapping.floorplan.preprocess import _wide, disk, remove_small_components
+
+#: wall-thick pieces shorter than this (diagonal, metres) standing alone are furniture
+_FREE_WALL_M = 1.0
 
 
 @dataclass
@@ -86,11 +89,19 @@ def footprint_mask(walls: np.ndarray, walkable: np.ndarray | None, px_per_m: flo
     the outside in: a pocket the wider closing adds counts as inside when the building
     encloses most of its boundary. Where the drawing is cropped (walls run into the image
     edge), the crop edge closes the outline (a corridor cut by the crop stays inside).
-    `polygon_px` (x/y working pixels: a user polygon, a registered OSM footprint) replaces
+    A frame line drawn around the whole image (`frame_band`) is no wall: the outline is
+    found inside it. `polygon_px` (x/y working pixels: a user polygon, a registered OSM footprint) replaces
     all of this.
     """
     if polygon_px is not None:
         return polygon_mask(walls.shape, polygon_px)
+    top, bottom, left, right = frame_band(walls)
+    if top or bottom or left or right:  # a frame around the image: the image is inside it
+        h, w = walls.shape
+        inner = (slice(top, h - bottom), slice(left, w - right))
+        return np.pad(footprint_mask(walls[inner], None if walkable is None else walkable[inner],
+                                     px_per_m, gap_m, outside_gap_m, crop_span_m),
+                      ((top, bottom), (left, right)))
     drawn = walls.copy()
     if walkable is not None:
         drawn |= walkable
@@ -99,6 +110,20 @@ def footprint_mask(walls: np.ndarray, walkable: np.ndarray | None, px_per_m: flo
     if outside_gap_m <= gap_m:
         return strict
     return strict | enclosed_pockets(strict, drawn, 0.5 * outside_gap_m * px_per_m)
+
+
+def frame_band(ink: np.ndarray, max_px: int = 6, full: float = 0.9) -> tuple[int, int, int, int]:
+    """How many rows (top, bottom) and columns (left, right) of a frame line drawn along
+    the image's edges: outer lines each at least `full` ink, up to `max_px` deep."""
+    h, w = ink.shape
+
+    def depth(lines: np.ndarray) -> int:
+        k = 0
+        while k < min(max_px, len(lines) // 4) and lines[k].mean() >= full:
+            k += 1
+        return k
+
+    return depth(ink), depth(ink[::-1]), depth(ink.T), depth(ink.T[::-1])
 
 
 def _close_padded(mask: np.ndarray, radius_px: float) -> np.ndarray:
@@ -117,6 +142,33 @@ def _keep_large(filled: np.ndarray, frac: float = 0.02) -> np.ndarray:
     keep = sizes >= frac * sizes.max()
     keep[0] = False
     return keep[lab]
+
+
+def edge_share(mask: np.ndarray, margin_px: float) -> float:
+    """The share of `mask`'s pixels in pieces (8-connected) that come within `margin_px`
+    of the image edge."""
+    import cv2
+
+    n, lab = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return 0.0
+    k = max(1, int(round(margin_px)))
+    edge = np.unique(np.r_[lab[:k].ravel(), lab[-k:].ravel(), lab[:, :k].ravel(),
+                           lab[:, -k:].ravel()])
+    sizes = np.bincount(lab.ravel(), minlength=n)
+    return float(sizes[edge[edge > 0]].sum() / max(1, sizes[1:].sum()))
+
+
+def ground_colours(rgb: np.ndarray, walkable: np.ndarray, colours: list[np.ndarray],
+                   tol: float, margin_px: float, min_share: float = 0.4) -> list[bool]:
+    """Which fill `colours` are the ground the building stands on (the paper, lawns,
+    squares), not room fills: at least `min_share` of the colour's pixels lie in pieces
+    that reach the image's margin (`edge_share`). A room fill reaches it only where the
+    crop cuts a room; courtyards in a ground colour go with it."""
+    from signloc.mapping.floorplan.preprocess import color_mask
+
+    return [edge_share(color_mask(rgb, tuple(c), tol) & ~walkable, margin_px) >= min_share
+            for c in colours]
 
 
 def polygon_mask(shape: tuple[int, ...], polygon_px: np.ndarray) -> np.ndarray:
@@ -328,6 +380,29 @@ def partitions(thin: np.ndarray, door_px: float, compact: float = 0.3,
     return thin & ~symbol[lab]
 
 
+def anchored(strokes: np.ndarray, walls: np.ndarray, min_contacts: int = 1,
+             reach_px: float = 1.5) -> np.ndarray:
+    """The pieces of `strokes` (8-connected) that meet `walls` (walls, the corridor's
+    edge; within `reach_px`) at `min_contacts` separate places or more: partitions run
+    from wall to wall; furniture, seating, shelves and drawn frames stand free of the
+    walls or meet them at one end."""
+    import cv2
+
+    n, lab = cv2.connectedComponents(strokes.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return strokes
+    touch = strokes & _cv_morph(walls, "dilate", reach_px)
+    m, blob = cv2.connectedComponents(touch.astype(np.uint8), connectivity=8)
+    if m <= 1:
+        return np.zeros_like(strokes)
+    sel = blob > 0
+    pairs = np.unique(np.stack([blob[sel], lab[sel]], axis=1), axis=0)
+    contacts = np.bincount(pairs[:, 1], minlength=n)
+    keep = contacts >= min_contacts
+    keep[0] = False
+    return keep[lab]
+
+
 def _venue_rooms(walls: np.ndarray, footprint: np.ndarray, walk: np.ndarray,
                  room_fill: np.ndarray | None, strokes: np.ndarray | None,
                  faint: np.ndarray | None, px_per_m: float,
@@ -345,7 +420,11 @@ def _venue_rooms(walls: np.ndarray, footprint: np.ndarray, walk: np.ndarray,
         # (seating, furniture: `room_fill` holds those)
         on_room = room_fill & strokes if strokes is not None else np.zeros_like(walls)
         thin |= faint & ~rf & ~_cv_morph(on_room, "dilate", 2.0)
-    barrier = walls | partitions(thin & ~walls, 2.0 * seal_r)
+    # wall-thick bits standing alone (seat rows, shelves, columns) part rooms only as
+    # the strokes do: where they meet the walls or the corridor
+    big = remove_small_components(walls, _FREE_WALL_M * px_per_m)
+    barrier = big | anchored(partitions((thin & ~walls) | (walls & ~big), 2.0 * seal_r),
+                             big | walk, reach_px=max(1.5, 0.3 * px_per_m))
     space = free & ~barrier
     # what is not a fill joins a room only as a thin strip (blur, JPEG noise, a light
     # line); a wide white void or a courtyard seen through a window stays out

@@ -138,7 +138,7 @@ def extract_floor(source: str | Path | np.ndarray, params: FloorplanParams | dic
     with clock("areas"):
         lines, walls = W.ink_walls(raster, walk.mask, p,
                                    [np.asarray(tb.quad, np.float64) for tb in texts])
-        areas = find_areas(raster, walk.mask, lines, walls, p)
+        areas = find_areas(raster, walk.mask, lines, walls, p, texts)
         drawn = walls | lines  # the lift boxes' walls stay barriers to the final edge check
         L.clear_symbols(areas.lifts, lines, walls)
         _require_walkable(areas.traversable, p, scale.px_per_m, path)
@@ -178,14 +178,23 @@ def _scale_from_bar(scale: Scale, walk: W.Walkable, rgb: np.ndarray, texts: list
     return Scale(raster, ppm, "scale bar", bar), walk
 
 
+#: a room fill colour's tolerance (Euclidean RGB distance)
+_FILL_TOL = 8.0
+
+
 def _room_fill(raster: pre.Raster, walkable: np.ndarray | None, lines: np.ndarray,
                walls: np.ndarray) -> np.ndarray | None:
-    """The room fills of a venue map (None without a walkable colour), with the strokes
-    drawn on a room (labels, symbols, hatching); thin strokes joined to the walls are
-    partitions between rooms and stay out."""
+    """The room fills of a venue map (None without a walkable colour; ground colours —
+    paper, lawns — are none: `areas.ground_colours`), with the strokes drawn on a room
+    (labels, symbols, hatching); thin strokes joined to the walls are partitions between
+    rooms and stay out."""
     if walkable is None:
         return None
-    room_fill = pre.room_fill_mask(raster.rgb, raster.ink, walkable)
+    colours = pre.room_fill_colors(raster.rgb, raster.ink, walkable, _FILL_TOL)
+    ground = A.ground_colours(raster.rgb, walkable, colours, _FILL_TOL,
+                              max(4.0, 0.01 * min(walkable.shape)))
+    room_fill = pre.room_fill_mask(raster.rgb, raster.ink, walkable, _FILL_TOL, colors=[
+        c for c, g in zip(colours, ground, strict=True) if not g])
     on_room = A._cv_morph(room_fill, "dilate", 2.0) & ~A._cv_morph(walkable, "dilate", 2.0)
     strokes = lines & ~walls
     slab, ns = ndi.label(strokes, structure=np.ones((3, 3)))
@@ -198,10 +207,11 @@ def _room_fill(raster: pre.Raster, walkable: np.ndarray | None, lines: np.ndarra
 
 
 def find_areas(raster: pre.Raster, walkable: np.ndarray | None, lines: np.ndarray,
-               walls: np.ndarray, p: FloorplanParams) -> Areas:
+               walls: np.ndarray, p: FloorplanParams, texts: list | None = None) -> Areas:
     """Door swings → footprint → enclosed areas (classified; on a line plan the swings'
     openings part them as closed doors would: a venue map's fill colours part them
-    already) → the traversable mask."""
+    already) → lifts (crossed boxes; plain boxes that one of the OCR `texts` names a
+    lift) → the traversable mask."""
     q = raster.px_per_m
     swings = (find_door_swings(lines, q, (p.door_swing_min_m, p.door_swing_max_m),
                                p.wall_max_thickness_m) if p.door_swings else [])
@@ -215,6 +225,9 @@ def find_areas(raster: pre.Raster, walkable: np.ndarray | None, lines: np.ndarra
                     seals=seal_mask(walls.shape, swings) if swings and walkable is None else None)
     A.classify(seg, q)
     lifts = L.find_lift_boxes(raster.rgb, raster.ink, q) if p.lifts else []
+    if p.lifts and texts:
+        lifts += [b for b in L.find_labelled_boxes(texts, raster.rgb, raster.ink, q)
+                  if not L.overlaps(b, lifts)]
     L.add_lift_areas(seg, lifts, q)  # crossed boxes in a corridor or a room: areas of their own
     return Areas(seg, footprint, A.traversable_mask(seg, max_gap_px=(2 * p.door_width_m * q) ** 2),
                  lifts, swings)
