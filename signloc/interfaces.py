@@ -49,7 +49,9 @@ class TextSpotter(Protocol):
     A spotter may also offer ``refine(image, texts) -> list[TextBox]``: a second, closer
     read of the frame given the first read's lines. The sign pipeline calls it (when
     present) only on frames the shortlist keeps; it is optional, so it is not part of the
-    protocol that `create()` checks."""
+    protocol that `create()` checks. When ``refine`` takes a ``panels`` keyword and the
+    sign detector offers ``panel_around(image, line, height, window, read=None)`` (the
+    sign panel behind a text line, by the detector's colour rule), the pipeline passes it."""
 
     def spot(self, image: np.ndarray) -> list[TextBox]: ...
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from signloc_plugins.detectors.panels import ColourRule, Panel, panel_around
 
 from signloc import hookimpl
 from signloc.plugin_params import Field, PluginParams
@@ -42,8 +43,8 @@ class TextClusterDetector:
     """
 
     def __init__(self, max_line_gap: float = 1.8, align_tol: float = 2.0, height_ratio: float = 1.9,
-                 expand_x: float = 4.0, expand_y: float = 1.5, color_tol: float = 0.4,
-                 min_score: float = 0.3, min_chars: int = 2, max_color_dist: float = 60.0,
+                 expand_x: float = 4.0, expand_y: float = 1.5, color_tol: float = ColourRule.tol,
+                 min_score: float = 0.3, min_chars: int = 2, max_color_dist: float = ColourRule.cap,
                  min_text_px: float = 24.0) -> None:
         if min(max_line_gap, align_tol, expand_x, expand_y, color_tol) < 0 or height_ratio < 1:
             raise ValueError("gaps, tolerances and expansions must be >= 0 and height_ratio >= 1")
@@ -52,10 +53,9 @@ class TextClusterDetector:
         self.height_ratio = float(height_ratio)
         self.expand_x = float(expand_x)
         self.expand_y = float(expand_y)
-        self.color_tol = float(color_tol)
         self.min_score = float(min_score)
         self.min_chars = int(min_chars)
-        self.max_color_dist = float(max_color_dist)
+        self.colours = ColourRule(float(color_tol), float(max_color_dist))
         self.min_text_px = float(min_text_px)
 
     # ----- clustering -------------------------------------------------------------
@@ -135,12 +135,7 @@ class TextClusterDetector:
         whole = (float(x0), float(y0), float(x1), float(y1))
         if not samples:
             return [(whole, 0.0, group)]
-        px = np.concatenate(samples)
-        bg = np.median(px, axis=0)
-        d = np.linalg.norm(px - bg, axis=1)
-        contrast = max(float(np.percentile(d, 96)), 30.0)
-        dist = np.linalg.norm(win - bg, axis=2)
-        same = (dist < min(self.color_tol * contrast, self.max_color_dist)).astype(np.uint8)
+        same = self.colours.same(win, *self.colours.background(np.concatenate(samples)))
         same = cv2.morphologyEx(same, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
         num, labels, _, _ = cv2.connectedComponentsWithStats(same, connectivity=4)
         # each line belongs to the panel-coloured region that fills most of its box
@@ -185,6 +180,14 @@ class TextClusterDetector:
         regions = self._join_rows(image, [r for r in regions if r.texts])
         regions.sort(key=lambda r: -_area(r))
         return regions
+
+    def panel_around(self, image: np.ndarray, line: tuple[float, float, float, float], height: float,
+                     window: tuple[int, int, int, int],
+                     read: list[tuple[float, float, float, float]] | None = None) -> Panel | None:
+        """The sign panel behind a text line (`panels.panel_around`) by this detector's
+        colour rule (``color_tol``, ``max_color_dist``): the panel the spotter's second read
+        (``refine``) enlarges."""
+        return panel_around(image, line, height, window, read, rule=self.colours)
 
     def _join_rows(self, image: np.ndarray, regions: list[SignRegion]) -> list[SignRegion]:
         """Regions stacked on one panel joined into one sign: rows of a tall sign set far
@@ -233,7 +236,7 @@ class TextClusterDetector:
         band = image[y0:y1, x0:x1].reshape(-1, 3).astype(np.float32)
         if band.shape[0] < 4:
             return True  # the lines touch: one panel's rows
-        tol = min(self.color_tol * min(cu[1], cl[1]), self.max_color_dist)
+        tol = self.colours.limit(min(cu[1], cl[1]))
         # mostly panel colour: the band may carry what the OCR did not read
         return float(np.mean(np.linalg.norm(band - cu[0], axis=1) < tol)) >= 0.6
 
@@ -245,9 +248,7 @@ def _box_colors(image: np.ndarray, b: TextBox) -> tuple[np.ndarray, float] | Non
     x0, y0, x1, y1 = max(0, x0), max(0, y0), min(W, x1), min(H, y1)
     if x1 - x0 < 2 or y1 - y0 < 2:
         return None
-    px = image[y0:y1, x0:x1].reshape(-1, 3).astype(np.float32)
-    bg = np.median(px, axis=0)
-    return bg, max(30.0, float(np.percentile(np.linalg.norm(px - bg, axis=1), 96)))
+    return ColourRule.background(image[y0:y1, x0:x1])
 
 
 def _region_colors(image: np.ndarray, r: SignRegion) -> tuple[np.ndarray, float] | None:
@@ -290,21 +291,35 @@ def _merge(regions: list[SignRegion]) -> list[SignRegion]:
 
 
 def _merge_pairs(regions: list[SignRegion], joinable: Callable[[SignRegion, SignRegion], bool]) -> list[SignRegion]:
-    """`regions` with every pair that `joinable` accepts (in that order) made one region,
-    until none is left: the boxes' union, the better score, both regions' lines."""
-    regions = list(regions)
-    changed = True
-    while changed:
-        changed = False
-        for i, j in ((i, j) for i in range(len(regions)) for j in range(len(regions)) if i != j):
-            if joinable(regions[i], regions[j]):
-                a, b = regions[i], regions[j]
-                box = (min(a.box[0], b.box[0]), min(a.box[1], b.box[1]), max(a.box[2], b.box[2]), max(a.box[3], b.box[3]))
-                regions[i] = SignRegion(box, max(a.score, b.score), a.texts + b.texts)
-                del regions[j]
-                changed = True
-                break
-    return regions
+    """`regions` with every pair that `joinable` accepts (either way round: `joinable(a, b)`
+    joins a and b as a then b) made one region, until none is left: the boxes' union, the
+    better score, both regions' lines. A pair found apart is not tested again while both
+    stand (a join makes one new region, tested against the others): a wall directory of
+    hundreds of lines is no rescan of every pair after every join."""
+    alive = list(regions)
+    kept = list(alive)  # every region made: their ids stay theirs while `apart` holds them
+    apart: set[tuple[int, int]] = set()
+    i = 0
+    while i < len(alive):
+        a = alive[i]
+        for j, b in enumerate(alive):
+            pair = (min(id(a), id(b)), max(id(a), id(b)))
+            if j == i or pair in apart:
+                continue
+            first, second = (a, b) if joinable(a, b) else (b, a) if joinable(b, a) else (None, None)
+            if first is None or second is None:
+                apart.add(pair)
+                continue
+            box = (min(a.box[0], b.box[0]), min(a.box[1], b.box[1]), max(a.box[2], b.box[2]), max(a.box[3], b.box[3]))
+            joined = SignRegion(box, max(a.score, b.score), first.texts + second.texts)
+            kept.append(joined)
+            alive[i] = joined
+            del alive[j]
+            i -= int(j < i)  # where the new region now stands: test it against every other first
+            break
+        else:
+            i += 1
+    return alive
 
 
 class TextClusterParams(PluginParams):
@@ -315,11 +330,11 @@ class TextClusterParams(PluginParams):
     expand_x: float = Field(4.0, ge=0, description="how far the panel may extend beyond its text "
                             "sideways, in line heights")
     expand_y: float = Field(1.5, ge=0, description="the same, up and down")
-    color_tol: float = Field(0.4, ge=0, description="colour distance still 'panel background', "
-                             "as a share of the text contrast")
+    color_tol: float = Field(ColourRule.tol, ge=0, description="colour distance still 'panel background', "
+                             "as a share of the text contrast (the spotter's panel read too)")
     min_score: float = Field(0.3, description="drop regions whose background is less uniform")
     min_chars: int = Field(2, description="ignore text boxes with fewer alphanumerics")
-    max_color_dist: float = Field(60.0, description="cap of color_tol in BGR units")
+    max_color_dist: float = Field(ColourRule.cap, description="cap of color_tol in BGR units")
     min_text_px: float = Field(24.0, ge=0, description="panels around lower text (pixels) are "
                                "analysed enlarged, at most 4 times (0: never)")
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import os
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,10 @@ import numpy as np
 from signloc import hookimpl
 from signloc.plugin_params import ConfigPath, Field, PluginParams
 from signloc.types import TextBox
+
+#: Finds the sign panel behind a text line: (image, line box, text height, window, boxes
+#: read or None) -> a panel (`signloc_plugins.detectors.panels.Panel`) or None.
+PanelFinder = Callable[..., Any]
 
 
 class PPOCRSpotter:
@@ -42,7 +47,7 @@ class PPOCRSpotter:
 
     The enlarged second read (`refine`, which the sign pipeline calls on frames it keeps):
     around a line read surely (score ≥ ``zoom_anchor_score``) that the detector saw under
-    ``zoom_below`` pixels high, its sign panel (`signloc_plugins.spotters.panels`) and a
+    ``zoom_below`` pixels high, its sign panel (`signloc_plugins.detectors.panels`) and a
     window of ``zoom_context`` line heights of scene are read again enlarged so that the
     line comes out ``zoom_to`` high (at most ``max_zoom`` times the detector's scale, at
     most ``zoom_side`` pixels a side); around a sure line of good size whose panel carries
@@ -172,16 +177,18 @@ class PPOCRSpotter:
         return boxes
 
     # ----- the enlarged second read around small text ---------------------------------
-    def refine(self, image: np.ndarray, texts: list[TextBox]) -> list[TextBox]:
+    def refine(self, image: np.ndarray, texts: list[TextBox], panels: PanelFinder | None = None) -> list[TextBox]:
         """`texts` (this spotter's lines of `image`) completed by a second, enlarged read
         around small text (see ``zoom_below``): each line read in both passes keeps its
         better-scored read; lines found only enlarged are added when they lie on the sign
         panel that was read, or (a window of scene) when they are rows of a sign with other
-        lines."""
+        lines. `panels`: how to find the sign panel behind a line (the sign detector's
+        `panel_around`, so that its colour rule holds here too; by default
+        `signloc_plugins.detectors.panels.panel_around`)."""
         img = _bgr(image)
         if img is None or self.zoom_below <= 0 or self.zoom_windows < 1 or not texts:
             return list(texts)
-        windows = self._zoom_windows(img, texts)
+        windows = self._zoom_windows(img, texts, panels)
         if not windows:
             return list(texts)
         found: list[TextBox] = []
@@ -219,80 +226,97 @@ class PPOCRSpotter:
         """How much `spot` enlarges an image whose longer side is `longest` before reading."""
         return min(self.max_upscale, self.max_side / longest) if 0 < longest < self.upscale_below else 1.0
 
-    def _zoom_windows(self, img: np.ndarray, texts: list[TextBox]) -> list[_Window]:
+    def _zoom_windows(self, img: np.ndarray, texts: list[TextBox], panels: PanelFinder | None = None) -> list[_Window]:
         """Windows of `img` to read again and their enlargement: around the lines seen under
         ``zoom_below`` pixels high (at the detector's scale, or in the image itself when the
         detector enlarged it: interpolation adds no detail), so that they come out
         ``zoom_to`` high. Small text seldom comes alone (a directory, a plaque board, the
         rows of a far sign): what the first pass found marks where smaller text may be.
-        The sign panel a line sits on is read first (a tight crop reads better than the
-        same text amid scene, and costs little), then the scene around the line; the windows
-        covering the most small lines with letters come first, while their enlarged pixels
-        fit in ``zoom_windows`` windows of ``zoom_side`` pixels a side, for panels and for
-        scene windows each (the first of each is always read)."""
-        from signloc_plugins.spotters.panels import panel_around
-
-        H, W = img.shape[:2]
+        The sign panel a line sits on (found by `panels`, the sign detector's
+        `panel_around`; `panels.panel_around` by default) is read first, then the scene
+        around the line (`_windows_around`); `_within_budget` chooses among them."""
+        if panels is None:
+            from signloc_plugins.detectors.panels import panel_around as panels
         s = self._det_scale(img.shape)
         # a window is anchored on a word read surely (a sign's header, a name); doubtful
         # small reads are as often texture, a logo or the print of a poster
         sure = [(t, _line_height(t)) for t in texts
                 if t.score >= self.zoom_anchor_score and sum(c.isalpha() for c in t.text) >= 2]
-        seeds = [(t, h) for t, h in sure if 0 < h * min(s, 1.0) < self.zoom_below]
+        seeds = [t for t, h in sure if 0 < h * min(s, 1.0) < self.zoom_below]
         read = [t.bbox for t in texts]
         cands: list[_Window] = []
         for t, h in sure:
-            small = 0 < h * min(s, 1.0) < self.zoom_below
-            z = min(self.zoom_to / h, self.max_zoom * s)  # on `image`'s pixels
-            target = h  # the height of the text to bring to zoom_to
-            # small only in the image itself: enlarging again reads what the detector saw;
-            # the inverted panel (below) is a read it did not make
-            gain = small and h * s < self.zoom_below and z / s > 1.25
-            cx, cy = t.quad.mean(axis=0)
-            reach = 2 * self.zoom_context * h
-            side = self.zoom_side / z  # the window enlarged is at most zoom_side pixels a side
-            half_w, half_h = min(side, (t.bbox[2] - t.bbox[0]) + reach) / 2, min(side, reach) / 2
-            around = (int(max(0, cx - half_w)), int(max(0, cy - half_h)), int(min(W, cx + half_w)), int(min(H, cy + half_h)))
-            invert = small and self.zoom_invert and _light_on_dark(img, t)
-            if small:
-                panel = panel_around(img, t.bbox, h, around)
-            else:  # its panel near it: small words of its own sign (a title, a unit number)
-                x0, y0, x1, y1 = t.bbox
-                cx, cy = NEAR[0] * h, NEAR[1] * h
-                near = (int(max(0, x0 - cx)), int(max(0, y0 - cy)), int(min(W, x1 + cx)), int(min(H, y1 + cy)))
-                panel = panel_around(img, t.bbox, h, near, read)
-            if panel is not None and not small and panel.unread_height is not None:
-                # a sure line of good size on a panel holding glyph rows nobody read (the
-                # small "Gallery" over a big "BIEN"): read the panel so that they come out
-                # zoom_to high (a line box is about 1.6 glyph heights)
-                target = UNREAD_LINE * panel.unread_height
-                z = min(self.zoom_to / target, self.max_zoom * s)
-                # only words the detector sees under zoom_below, as for the lines above
-                gain = target * s < self.zoom_below and z / s > 1.25
-                if gain:
-                    seeds.append((t, h))
-            if panel is not None and _box_area(panel.box) > 2.0 * _box_area(t.bbox) and (gain or invert):
-                pad = int(np.ceil(0.5 * h))  # arrows sit at a panel's edge
-                px0, py0, px1, py1 = panel.box
-                box = (max(0, px0 - pad), max(0, py0 - pad), min(W, px1 + pad), min(H, py1 + pad))
-                # the panel enlarged is at most zoom_side pixels a side, as a window is
-                zp = min(z, self.zoom_side / max(box[2] - box[0], box[3] - box[1]))
-                # a panel too large to bring its small text near zoom_to is not read
-                plain = gain and zp / s > 1.25 and zp * target >= 0.5 * self.zoom_to
-                if plain or invert:
-                    cands.append(_Window(box, zp if plain else s, panel=True, plain=plain, invert=invert))
-            if small and gain and around[2] - around[0] >= 8 and around[3] - around[1] >= 8:
-                cands.append(_Window(around, z, panel=False, plain=True, invert=invert))
+            windows, seed = self._windows_around(img, t, h, s, read, panels)
+            cands += windows
+            if seed:
+                seeds.append(t)
+        return self._within_budget(cands, seeds)
+
+    def _windows_around(self, img: np.ndarray, t: TextBox, h: float, s: float,
+                        read: list[tuple[float, float, float, float]],
+                        panels: PanelFinder) -> tuple[list[_Window], bool]:
+        """The windows to read again around one sure line `t` (`h` high; `s`: the
+        detector's scale; `read`: the boxes of every line read) — its panel and, for a
+        small line, the scene around it — and whether `t` marks small text of a line of good
+        size (its panel carries small words nobody read: then it counts as a small line)."""
+        H, W = img.shape[:2]
+        small = 0 < h * min(s, 1.0) < self.zoom_below
+        z = min(self.zoom_to / h, self.max_zoom * s)  # on `image`'s pixels
+        target = h  # the height of the text to bring to zoom_to
+        # small only in the image itself: enlarging again reads what the detector saw;
+        # the inverted panel (below) is a read it did not make
+        gain = small and h * s < self.zoom_below and z / s > 1.25
+        seed = False
+        cx, cy = t.quad.mean(axis=0)
+        reach = 2 * self.zoom_context * h
+        side = self.zoom_side / z  # the window enlarged is at most zoom_side pixels a side
+        half_w, half_h = min(side, (t.bbox[2] - t.bbox[0]) + reach) / 2, min(side, reach) / 2
+        around = (int(max(0, cx - half_w)), int(max(0, cy - half_h)), int(min(W, cx + half_w)), int(min(H, cy + half_h)))
+        invert = small and self.zoom_invert and _light_on_dark(img, t)
+        if small:
+            panel = panels(img, t.bbox, h, around)
+        else:  # its panel near it: small words of its own sign (a title, a unit number)
+            x0, y0, x1, y1 = t.bbox
+            nx, ny = NEAR[0] * h, NEAR[1] * h
+            near = (int(max(0, x0 - nx)), int(max(0, y0 - ny)), int(min(W, x1 + nx)), int(min(H, y1 + ny)))
+            panel = panels(img, t.bbox, h, near, read)
+        if panel is not None and not small and panel.unread_height is not None:
+            # a sure line of good size on a panel holding glyph rows nobody read (the
+            # small "Gallery" over a big "BIEN"): read the panel so that they come out
+            # zoom_to high (a line box is about 1.6 glyph heights)
+            target = UNREAD_LINE * panel.unread_height
+            z = min(self.zoom_to / target, self.max_zoom * s)
+            # only words the detector sees under zoom_below, as for the lines above
+            gain = seed = target * s < self.zoom_below and z / s > 1.25
+        out: list[_Window] = []
+        if panel is not None and _box_area(panel.box) > 2.0 * _box_area(t.bbox) and (gain or invert):
+            pad = int(np.ceil(0.5 * h))  # arrows sit at a panel's edge
+            px0, py0, px1, py1 = panel.box
+            box = (max(0, px0 - pad), max(0, py0 - pad), min(W, px1 + pad), min(H, py1 + pad))
+            # the panel enlarged is at most zoom_side pixels a side, as a window is
+            zp = min(z, self.zoom_side / max(box[2] - box[0], box[3] - box[1]))
+            # a panel too large to bring its small text near zoom_to is not read
+            plain = gain and zp / s > 1.25 and zp * target >= 0.5 * self.zoom_to
+            if plain or invert:
+                out.append(_Window(box, zp if plain else s, panel=True, plain=plain, invert=invert))
+        if small and gain and around[2] - around[0] >= 8 and around[3] - around[1] >= 8:
+            out.append(_Window(around, z, panel=False, plain=True, invert=invert))
+        return out, seed
+
+    def _within_budget(self, cands: list[_Window], seeds: list[TextBox]) -> list[_Window]:
+        """The windows to read among `cands`: those covering the most small lines (`seeds`)
+        with letters that no chosen window of their kind covers yet come first (every panel
+        before every scene window), while their enlarged pixels fit in ``zoom_windows``
+        windows of ``zoom_side`` pixels a side, for panels and for scene windows each (the
+        first of each kind is always read)."""
         chosen: list[_Window] = []
-        # panels and scene windows each read at most zoom_windows windows' pixels
         budget = {True: self.zoom_windows * float(self.zoom_side) ** 2, False: self.zoom_windows * float(self.zoom_side) ** 2}
-        # the seeds no panel window / no scene window read yet (every panel window ranks
-        # before every scene window)
-        left = {True: [b for b, _ in seeds], False: [b for b, _ in seeds]}
+        left = {True: list(seeds), False: list(seeds)}  # the seeds no panel / no scene window read yet
 
         def rank(w: _Window) -> tuple[bool, int]:
             return w.panel, sum(sum(ch.isalpha() for ch in t.text) for t in _inside(w.box, left[w.panel]))
 
+        cands = list(cands)
         while cands:
             best = max(cands, key=rank)
             cands.remove(best)

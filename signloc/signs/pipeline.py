@@ -10,6 +10,7 @@ a run: `SignResult.skipped` / `SignResult.error` say why and the frame has no cu
 
 from __future__ import annotations
 
+import inspect
 import io
 import logging
 import os
@@ -273,7 +274,10 @@ class SignPipeline:
         refine = getattr(spotter, "refine", None)
         if callable(refine):  # a second read where the first found small text (kept frames only)
             t = time.perf_counter()
-            texts = list(refine(image, texts))
+            # the detector's own rule for the sign panel behind a line, where both offer it
+            panels = getattr(self.plugin("sign_detector"), "panel_around", None)
+            takes = callable(panels) and "panels" in inspect.signature(refine).parameters
+            texts = list(refine(image, texts, panels=panels) if takes else refine(image, texts))
             res.timings["refine"] = time.perf_counter() - t
             res.texts = texts
         t = time.perf_counter()

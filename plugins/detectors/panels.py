@@ -1,4 +1,4 @@
-"""The sign panel around a line of text, for the spotter's second read.
+"""The sign panel around a line of text, and what counts as a panel's own colour.
 
 A sign's small text seldom comes alone: the line read surely (a header, a name) sits on a
 panel of one colour that carries the rest of the sign. `panel_around` finds that panel
@@ -6,6 +6,11 @@ panel of one colour that carries the rest of the sign. `panel_around` finds that
 that the second read can enlarge the panel alone: a tight crop reads better than the same
 text in a window full of scene (the detector's thresholds follow what is around it), and
 it costs far less than the window, so that more panels can be read per frame.
+
+`ColourRule` is the one rule for "panel background" that the sign detector
+(`text_cluster`) and `panel_around` share: a user's ``[sign_detector] color_tol`` reaches
+the spotter's second read through the detector's `panel_around`, which the sign pipeline
+hands to the spotter's ``refine``.
 """
 
 from __future__ import annotations
@@ -14,12 +19,39 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: Colour distance still "panel background": this share of the line's text contrast, at
-#: most MAX_COLOUR_DIST BGR units (the sign detector's defaults).
-COLOUR_TOL = 0.4
-MAX_COLOUR_DIST = 60.0
 #: Unread glyphs count as small text under this share of the line's height.
 SMALL_TEXT = 0.6
+
+
+@dataclass(frozen=True)
+class ColourRule:
+    """What counts as a panel's own colour around text: a line's background is the median
+    colour of its box, its contrast how far its ink lies from that (the 96th percentile of
+    the colour distances, at least `MIN_CONTRAST`); a pixel is background when it lies
+    within `tol` of that contrast of the background colour, at most `cap` BGR units."""
+
+    tol: float = 0.4
+    cap: float = 60.0
+
+    @staticmethod
+    def background(px: np.ndarray) -> tuple[np.ndarray, float]:
+        """(background colour, text contrast) of pixels (N×3) sampled in text boxes."""
+        px = np.asarray(px, dtype=np.float32).reshape(-1, 3)
+        bg = np.median(px, axis=0)
+        return bg, max(float(np.percentile(np.linalg.norm(px - bg, axis=1), 96)), MIN_CONTRAST)
+
+    def limit(self, contrast: float) -> float:
+        """The largest colour distance that is still background, for text of `contrast`."""
+        return min(self.tol * contrast, self.cap)
+
+    def same(self, image: np.ndarray, bg: np.ndarray, contrast: float) -> np.ndarray:
+        """The background mask (uint8 0/1) of an image (H×W×3) for that background."""
+        dist = np.linalg.norm(np.asarray(image, dtype=np.float32) - bg, axis=2)
+        return (dist < self.limit(contrast)).astype(np.uint8)
+
+
+#: Text contrast is taken as at least this (BGR units): blurred text on its panel.
+MIN_CONTRAST = 30.0
 
 
 @dataclass
@@ -34,14 +66,15 @@ class Panel:
 
 def panel_around(image: np.ndarray, line: tuple[float, float, float, float], height: float,
                  window: tuple[int, int, int, int], read: list[tuple[float, float, float, float]] | None = None,
-                 norm_height: float = 48.0) -> Panel | None:
+                 norm_height: float = 48.0, rule: ColourRule | None = None) -> Panel | None:
     """The panel behind a text line (`line`: its box; `height`: its text height): the
     region of the line's background colour connected to it, within `window`, closed over
     the glyphs it carries. None when the line has no panel of its own (text on a photo, on
     a poster's texture). With `read` (the boxes of every line read), the panel's glyphs
     outside them that stand in a row of three or more (a word the first read missed: a
     small name under a big one) give `Panel.unread_height`. Analysed at a scale where the
-    line is at most `norm_height` pixels high."""
+    line is at most `norm_height` pixels high; `rule`: what is the panel's colour (the
+    default `ColourRule`)."""
     import cv2
 
     f = min(1.0, norm_height / max(height, 1e-6))
@@ -54,11 +87,8 @@ def panel_around(image: np.ndarray, line: tuple[float, float, float, float], hei
     lx0, ly0, lx1, ly1 = _local(line, window, f, win.shape)
     if lx1 - lx0 < 2 or ly1 - ly0 < 2:
         return None
-    px = win[ly0:ly1, lx0:lx1].reshape(-1, 3).astype(np.float32)
-    bg = np.median(px, axis=0)
-    contrast = max(float(np.percentile(np.linalg.norm(px - bg, axis=1), 96)), 30.0)
-    dist = np.linalg.norm(win.astype(np.float32) - bg, axis=2)
-    same = (dist < min(COLOUR_TOL * contrast, MAX_COLOUR_DIST)).astype(np.uint8)
+    rule = rule or ColourRule()
+    same = rule.same(win, *rule.background(win[ly0:ly1, lx0:lx1]))
     if height * f >= 12:  # at a few pixels a text height the opening would cut the panel apart
         same = cv2.morphologyEx(same, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     _, labels, stats, _ = cv2.connectedComponentsWithStats(same, connectivity=4)
@@ -112,10 +142,17 @@ def _row_height(ink: np.ndarray, line_height: float) -> float | None:
     fill = area / np.maximum(w * h, 1)
     words = small & (w >= 2 * h) & (fill >= 0.25) & (fill <= 0.8)
     heights = [float(v) for v in h[words]]
+    # rows of separate glyphs: about a glyph's height, on its row, close; the glyphs sorted
+    # top to bottom, so that each one's row is a slice of them (a wall directory's
+    # hundreds of glyphs are no all-pairs scan)
     idx = np.nonzero(small & (w <= 2.5 * h))[0]
-    for i in idx:  # rows of separate glyphs: about this one's height, on its row, close
+    idx = idx[np.argsort(cent[idx + 1, 1], kind="stable")]
+    cy = cent[idx + 1, 1]
+    lo = np.searchsorted(cy, cy - 0.5 * h[idx], side="right")
+    up = np.searchsorted(cy, cy + 0.5 * h[idx], side="left")
+    for i, a, b in zip(idx, lo, up, strict=True):
         hi = h[i]
-        row = idx[(np.abs(cent[idx + 1][:, 1] - cent[i + 1][1]) < 0.5 * hi) & (h[idx] > 0.5 * hi) & (h[idx] < 2 * hi)]
+        row = idx[a:b][(h[idx[a:b]] > 0.5 * hi) & (h[idx[a:b]] < 2 * hi)]
         if len(row) >= 3 and np.sum(np.diff(np.sort(x[row])) < 2.0 * hi) >= 2:
             heights.append(float(np.median(h[row])))
     return min(heights) if heights else None

@@ -1,0 +1,128 @@
+"""The sign panel behind a text line (`signloc_plugins.detectors.panels`), the one colour
+rule it shares with the text-cluster detector, and the detector's joins at scale."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from signloc.config import load_config
+from signloc.types import SignRegion, TextBox
+
+
+def _line(x0, y0, x1, y1, text, score=0.95):
+    return TextBox(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], np.float32), text, score)
+
+
+def test_the_detectors_colour_rule_is_the_panel_reads():
+    """One rule: the detector's `color_tol` / `max_color_dist` decide what its own panels
+    and the panel behind a line are; with no tolerance at all there is no panel."""
+    import cv2
+    from signloc_plugins.detectors.panels import ColourRule
+    from signloc_plugins.detectors.text_cluster import TextClusterDetector
+
+    img = np.full((300, 400, 3), (200, 210, 205), np.uint8)
+    cv2.rectangle(img, (50, 40), (330, 220), (40, 30, 30), -1)
+    cv2.putText(img, "BIEN", (100, 170), cv2.FONT_HERSHEY_DUPLEX, 2.0, (240, 240, 240), 3)
+    line, whole = (95, 120, 260, 175), (0, 0, 400, 300)
+    default = TextClusterDetector()
+    assert default.colours == ColourRule()
+    p = default.panel_around(img, line, 50.0, whole)
+    assert p is not None and abs(p.box[0] - 50) <= 2 and abs(p.box[2] - 331) <= 2, p
+    assert TextClusterDetector(color_tol=0.0).panel_around(img, line, 50.0, whole) is None
+    assert TextClusterDetector(max_color_dist=0.0).panel_around(img, line, 50.0, whole) is None
+
+
+def test_the_pipeline_hands_the_detectors_panel_rule_to_the_second_read():
+    """A user's ``[sign_detector] color_tol`` reaches the spotter's second read: the
+    pipeline passes the configured detector's `panel_around` to ``refine``; a spotter whose
+    ``refine`` takes no ``panels`` is called as before."""
+    from signloc.signs.pipeline import SignPipeline
+
+    cfg = load_config(None)
+    cfg.set("sign_detector.color_tol", 0.25)
+    pipe = SignPipeline(cfg, None)
+    spotter = pipe.plugin("text_spotter")
+    seen: list = []
+
+    def refine(image, texts, panels=None):
+        seen.append(panels)
+        return texts
+
+    spotter.spot = lambda image: [_line(10, 10, 90, 30, "Library")]
+    spotter.refine = refine
+    pipe.process_array(np.full((120, 160, 3), 200, np.uint8))
+    assert len(seen) == 1 and seen[0].__self__ is pipe.plugin("sign_detector")
+    assert seen[0].__self__.colours.tol == 0.25
+
+    def old_refine(image, texts):
+        seen.append("old")
+        return texts
+
+    spotter.refine = old_refine
+    pipe.process_array(np.full((120, 160, 3), 200, np.uint8))
+    assert seen[-1] == "old"
+
+
+def _directory_ink(rows: int, per_row: int, glyph_h: int, pitch: int) -> np.ndarray:
+    """Ink of a wall directory: `rows` rows of `per_row` glyph blobs each."""
+    ink = np.zeros((20 + rows * pitch, 20 + per_row * (glyph_h + 4)), np.uint8)
+    for r in range(rows):
+        for c in range(per_row):
+            y, x = 10 + r * pitch, 10 + c * (glyph_h + 4)
+            ink[y:y + glyph_h, x:x + glyph_h - 2] = 1
+    return ink
+
+
+def test_unread_rows_of_a_wall_directory():
+    """`_row_height` finds the glyph height of the smallest unread row among thousands of
+    glyphs (a wall directory), rows of three or more glyphs only (two glyphs are no word),
+    and none under 3 px or near the read line's own height."""
+    from signloc_plugins.detectors.panels import _row_height
+
+    ink = _directory_ink(rows=60, per_row=120, glyph_h=8, pitch=20)
+    ink[-8:-2, 5:9] = 1  # a lone 6 px blob: no row
+    assert _row_height(ink, 40.0) == 8.0
+    assert _row_height(_directory_ink(rows=5, per_row=2, glyph_h=8, pitch=20), 40.0) is None
+    assert _row_height(_directory_ink(rows=5, per_row=10, glyph_h=8, pitch=20), 12.0) is None  # ~ the line's size
+    small = _directory_ink(rows=3, per_row=10, glyph_h=8, pitch=20)
+    small[-14:-11, 10:60:5] = 1  # a row of 3 px blobs, 4 wide: glyph-like, smaller
+    assert _row_height(small, 40.0) == 3.0
+
+
+def test_region_joins_scale_and_test_each_pair_once():
+    """`_merge_pairs` joins every joinable pair (either way round), chains included, and
+    tests a pair found apart once while both stand: a directory of hundreds of regions is
+    no rescan of every pair after every join."""
+    from signloc_plugins.detectors.text_cluster import _merge_pairs
+
+    n = 200
+    regions = [SignRegion((0.0, 30.0 * i, 100.0, 30.0 * i + 20), 0.5, [_line(0, 30 * i, 100, 30 * i + 20, f"r{i}")])
+               for i in range(n)]
+    calls = 0
+
+    def stacked(upper: SignRegion, lower: SignRegion) -> bool:
+        # rows 10..14 are one panel, as are rows 100 and 101 (given in either order)
+        nonlocal calls
+        calls += 1
+        bottom, top = round((upper.box[3] - 20) / 30), round(lower.box[1] / 30)
+        return top == bottom + 1 and (10 <= bottom < 14 or bottom == 100)
+
+    out = _merge_pairs(list(reversed(regions)), stacked)
+    assert len(out) == n - 5
+    joined = sorted((sorted(t.text for t in r.texts) for r in out if len(r.texts) > 1), key=len)
+    assert joined == [["r100", "r101"], ["r10", "r11", "r12", "r13", "r14"]]
+    big = next(r for r in out if len(r.texts) == 5)
+    assert big.box == (0.0, 300.0, 100.0, 440.0)
+    assert [t.text for t in big.texts] == ["r10", "r11", "r12", "r13", "r14"]  # upper rows first
+    # every pair both ways once, and the new regions' pairs again: far below a rescan after
+    # every join (5 joins × n² tests)
+    assert calls <= n * (n - 1) + 5 * 2 * n
+
+
+@pytest.mark.parametrize("n", [0, 1])
+def test_region_joins_of_nothing(n):
+    from signloc_plugins.detectors.text_cluster import _merge_pairs
+
+    regions = [SignRegion((0.0, 0.0, 10.0, 10.0), 0.5, [])][:n]
+    assert _merge_pairs(regions, lambda a, b: True) == regions
