@@ -126,3 +126,56 @@ def test_region_joins_of_nothing(n):
 
     regions = [SignRegion((0.0, 0.0, 10.0, 10.0), 0.5, [])][:n]
     assert _merge_pairs(regions, lambda a, b: True) == regions
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("image, word, first_read, why", [
+    ("real_014.jpg", "quantum", "cganfum", "a facade's 180 px display face: the detector's box is its "
+     "x-height, which cuts the q's tail and the t's stem"),
+    ("real_001.jpg", "église St Éloi", "église 5' Elo", "a 6 px finger-post blade read 0.76, under the "
+     "parser's line score"),
+])
+def test_doubtful_lines_read_again_from_taller_crops(shared_data, image, word, first_read, why):
+    """ppocr ``refine`` recognises a doubtful line again from taller crops and keeps the
+    better-scored read: the word is read, and scored surely enough for the parser (0.8);
+    with ``reread_below = 0`` the first read stays. A line read surely is not re-read."""
+    import cv2
+    from signloc_plugins.spotters.ppocr import PPOCRSpotter
+
+    from signloc.labels import similarity
+
+    img = cv2.imread(str(shared_data / "signs" / "real_dev" / image))
+    spotter = PPOCRSpotter(threads=1)
+
+    def usable(b: TextBox) -> bool:  # the word, scored enough for the parser to keep it
+        return similarity(b.text, word) >= 0.8 and b.score >= 0.8
+
+    first = spotter.spot(img)
+    line = max(first, key=lambda b: similarity(b.text, first_read))
+    assert similarity(line.text, first_read) >= 0.9 and not any(usable(b) for b in first), (why, line)
+    again = [b for b in spotter.refine(img, first) if usable(b)]
+    assert len(again) == 1 and np.allclose(again[0].quad, line.quad), (why, again)  # the line's box stays
+    off = PPOCRSpotter(threads=1, reread_below=0.0)
+    assert not any(usable(b) for b in off.refine(img, off.spot(img))), why
+
+
+def test_sure_lines_are_not_read_again():
+    """Only doubtful lines with letters are recognised again; sure ones, digits and tall
+    (vertical) boxes never reach the recogniser."""
+    from signloc_plugins.spotters.ppocr import PPOCRSpotter
+
+    class Engine:
+        calls: list = []
+
+        def recognize_txt(self, crops):
+            self.calls.append(len(crops))
+            raise AssertionError("nothing to re-read")
+
+    spotter = PPOCRSpotter(threads=1)
+    spotter._engine = Engine()
+    img = np.full((200, 300, 3), 200, np.uint8)
+    texts = [_line(10, 10, 120, 30, "Library", 0.97), _line(10, 50, 120, 70, "0217", 0.6),
+             _line(200, 10, 215, 150, "Mensa", 0.6)]
+    assert spotter._reread_taller(img, texts) == texts and Engine.calls == []
+    with pytest.raises(ValueError):
+        PPOCRSpotter(reread_heights=(0.5,))

@@ -56,6 +56,13 @@ class PPOCRSpotter:
     pixels per frame. With ``zoom_invert`` a window around light text on a dark panel is
     read inverted too (the detector finds light text on dark far less surely; it costs a
     second read). Each full window costs about one detection of a frame.
+
+    Then (`refine` too) each doubtful line (score under ``reread_below``) is recognised
+    again from crops ``reread_heights`` times its box's height, and takes the best of those
+    reads that scores ``reread_gain`` better than its own: the detector's box of a display
+    face is often its x-height, cutting off the ascenders and descenders that tell its
+    letters apart (real_014's "quantum" read "cganfum"). Recognition only: a few
+    milliseconds a line.
     """
 
     def __init__(self, threads: int = 1, max_side: int = 960, min_score: float = 0.5,
@@ -64,7 +71,8 @@ class PPOCRSpotter:
                  upscale_below: int = 640, max_upscale: float = 4.0, vertical: bool = True,
                  zoom_below: float = 20.0, zoom_to: float = 64.0, zoom_windows: int = 1,
                  zoom_context: float = 8.0, max_zoom: float = 4.0, zoom_invert: bool = False,
-                 zoom_anchor_score: float = 0.9, zoom_side: int = 960) -> None:
+                 zoom_anchor_score: float = 0.9, zoom_side: int = 960, reread_below: float = 0.9,
+                 reread_heights: tuple[float, ...] = (1.25, 1.5, 1.75), reread_gain: float = 0.05) -> None:
         if int(threads) < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         if int(max_side) < 64:
@@ -75,6 +83,9 @@ class PPOCRSpotter:
             raise ValueError(f"upscale_below must be >= 0 and max_upscale >= 1, got {upscale_below}, {max_upscale}")
         if float(zoom_below) < 0 or int(zoom_windows) < 0 or float(zoom_context) <= 0 or float(max_zoom) < 1:
             raise ValueError("zoom_below and zoom_windows must be >= 0, zoom_context > 0 and max_zoom >= 1")
+        if not 0.0 <= float(reread_below) <= 1.0 or float(reread_gain) < 0 or any(float(k) < 1 for k in reread_heights):
+            raise ValueError("reread_below must be in [0, 1], reread_gain >= 0 and reread_heights >= 1, "
+                             f"got {reread_below}, {reread_gain}, {list(reread_heights)}")
         self.vertical = bool(vertical)
         self.zoom_below = float(zoom_below)
         self.zoom_to = float(zoom_to)
@@ -84,6 +95,9 @@ class PPOCRSpotter:
         self.zoom_invert = bool(zoom_invert)
         self.zoom_anchor_score = float(zoom_anchor_score)
         self.zoom_side = min(int(zoom_side), int(max_side))
+        self.reread_below = float(reread_below)
+        self.reread_heights = tuple(float(v) for v in reread_heights)
+        self.reread_gain = float(reread_gain)
         self.upscale_below = int(upscale_below)
         self.max_upscale = float(max_upscale)
         self.threads = int(threads)
@@ -186,7 +200,13 @@ class PPOCRSpotter:
         `panel_around`, so that its colour rule holds here too; by default
         `signloc_plugins.detectors.panels.panel_around`)."""
         img = _bgr(image)
-        if img is None or self.zoom_below <= 0 or self.zoom_windows < 1 or not texts:
+        if img is None or not texts:
+            return list(texts)
+        return self._reread_taller(img, self._zoom_read(img, texts, panels))
+
+    def _zoom_read(self, img: np.ndarray, texts: list[TextBox], panels: PanelFinder | None) -> list[TextBox]:
+        """`texts` merged with the enlarged reads of `_zoom_windows` (see `refine`)."""
+        if self.zoom_below <= 0 or self.zoom_windows < 1:
             return list(texts)
         windows = self._zoom_windows(img, texts, panels)
         if not windows:
@@ -215,6 +235,41 @@ class PPOCRSpotter:
         lone = [b for b in new if not _inside_any(b, on_panel)
                 and not any(_rows_of_one_sign(b, t) for t in merged if t is not b)]
         return _reading_order([b for b in merged if all(b is not u for u in lone)])
+
+    def _reread_taller(self, img: np.ndarray, texts: list[TextBox]) -> list[TextBox]:
+        """Doubtful lines (score under ``reread_below``, three letters or more) recognised
+        again from crops ``reread_heights`` times their box's height: the detector's box
+        of a line in a display face is often its x-height alone, cutting the ascenders and
+        descenders that tell the letters apart ("quantum" read "cganfum"). A taller read
+        replaces the line's text when it scores ``reread_gain`` better; the box stays."""
+        if self.reread_below <= 0 or not self.reread_heights:
+            return texts
+        from rapidocr.utils.process_img import get_rotate_crop_image
+
+        H, W = img.shape[:2]
+        todo = [i for i, t in enumerate(texts) if t.score < self.reread_below
+                and sum(c.isalpha() for c in t.text) >= 3 and not _tall(t.quad)]
+        crops, owner = [], []
+        for i in todo:
+            q = np.asarray(texts[i].quad, dtype=np.float32)
+            up = q[[0, 1]] - q[[3, 2]]  # bottom to top, at each end
+            for k in self.reread_heights:
+                d = up * (k - 1) / 2
+                qq = np.vstack([q[[0, 1]] + d, q[[2, 3]] - d[::-1]])
+                qq[:, 0], qq[:, 1] = qq[:, 0].clip(0, W - 1), qq[:, 1].clip(0, H - 1)
+                crop = get_rotate_crop_image(img, qq)
+                if min(crop.shape[:2]) >= 2:
+                    crops.append(np.ascontiguousarray(crop))
+                    owner.append(i)
+        if not crops:
+            return texts
+        res = self.engine.recognize_txt(crops)
+        best: dict[int, tuple[str, float]] = {}
+        for i, text, score in zip(owner, res.txts, res.scores, strict=False):
+            text = str(text).strip()
+            if text and float(score) >= texts[i].score + self.reread_gain and float(score) > best.get(i, ("", 0.0))[1]:
+                best[i] = (text, float(score))
+        return [TextBox(t.quad, *best[i]) if i in best else t for i, t in enumerate(texts)]
 
     def _det_scale(self, shape: tuple[int, ...]) -> float:
         """How much the detector enlarges (> 1) or shrinks (< 1) an image of this shape."""
@@ -372,6 +427,14 @@ class _Window:
         return _box_area(self.box) * self.zoom ** 2 * (int(self.plain) + int(self.invert))
 
 
+def _tall(quad: np.ndarray) -> bool:
+    """Whether a line's quad is tall and narrow (text running up or down: rapidocr turns
+    such crops a quarter turn, see ``vertical``)."""
+    w = max(np.linalg.norm(quad[0] - quad[1]), np.linalg.norm(quad[2] - quad[3]))
+    h = max(np.linalg.norm(quad[0] - quad[3]), np.linalg.norm(quad[1] - quad[2]))
+    return bool(h >= 1.5 * w)
+
+
 def _box_area(box: tuple[float, float, float, float]) -> float:
     return max(0.0, box[2] - box[0]) * max(0.0, box[3] - box[1])
 
@@ -520,6 +583,12 @@ class PPOCRParams(PluginParams):
                            "a side (its cost)")
     zoom_anchor_score: float = Field(0.9, ge=0, le=1, description="windows are placed around small "
                                      "lines read with at least this score")
+    reread_below: float = Field(0.9, ge=0, le=1, description="recognise lines read with a lower score "
+                                "again from taller crops (0: never)")
+    reread_heights: list[float] = Field([1.25, 1.5, 1.75], description="those crops' heights, in the "
+                                        "line box's heights (each >= 1)")
+    reread_gain: float = Field(0.05, ge=0, description="a taller read replaces the line's read when it "
+                               "scores this much better")
 
 
 @hookimpl
