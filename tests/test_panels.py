@@ -179,3 +179,25 @@ def test_sure_lines_are_not_read_again():
     assert spotter._reread_taller(img, texts) == texts and Engine.calls == []
     with pytest.raises(ValueError):
         PPOCRSpotter(reread_heights=(0.5,))
+
+
+@pytest.mark.slow
+def test_the_scene_is_not_read_where_the_panel_held_the_small_text(shared_data):
+    """real_004: the convention-centre panel's small rows ("Hall A", "Devil's Door" and
+    their CJK lines) are read on the panel enlarged; the window of scene around them,
+    three times the pixels, is then not read (it found nothing of the sign's). The same
+    lines come out."""
+    import cv2
+    from signloc_plugins.spotters.ppocr import PPOCRSpotter
+
+    img = cv2.imread(str(shared_data / "signs" / "real_dev" / "real_004.jpg"))
+    spotter = PPOCRSpotter(threads=1)
+    first = spotter.spot(img)
+    windows = spotter._zoom_windows(img, first)
+    assert [w.panel for w in windows] == [True, False]
+    shapes: list = []
+    read = spotter._read
+    spotter._read = lambda crop: shapes.append(crop.shape) or read(crop)
+    texts = [b.text for b in spotter.refine(img, first)]
+    assert len(shapes) == 1, shapes  # the panel alone
+    assert "Hall A" in texts and any("Devil's Door" in t for t in texts), texts

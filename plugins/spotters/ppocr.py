@@ -213,7 +213,15 @@ class PPOCRSpotter:
             return list(texts)
         found: list[TextBox] = []
         on_panel: list[tuple[int, int, int, int]] = []
-        for w in windows:
+        # the scene around a small line is read for the small text of its sign beyond its
+        # panel: not where the panel reads found new lines, or several small lines (the
+        # sign's small text is its panel's, read already)
+        s = self._det_scale(img.shape)
+        panel_new: list[TextBox] = []
+        panel_small: list[TextBox] = []
+        for w in windows:  # panels first
+            if not w.panel and (_inside(w.box, panel_new) or len(_inside(w.box, panel_small)) >= 2):
+                continue
             x0, y0, x1, y1 = w.box
             crop = _resized(np.ascontiguousarray(img[y0:y1, x0:x1]), w.zoom)
             reads = self._read(crop) if w.plain else []
@@ -224,9 +232,12 @@ class PPOCRSpotter:
             origin = np.array([x0, y0], np.float32)
             # a line the window's edge cuts is read in part ("Downstai"): not a better read
             reads = [b for b in reads if not _cut(b, crop.shape, w.box, img.shape)]
-            found += [TextBox(b.quad / np.float32(w.zoom) + origin, b.text, b.score) for b in reads]
+            reads = [TextBox(b.quad / np.float32(w.zoom) + origin, b.text, b.score) for b in reads]
+            found += reads
             if w.panel:
                 on_panel.append(w.box)
+                panel_new += [b for b in reads if all(_areas(b, t)[0] <= 0 for t in texts)]
+                panel_small += [b for b in reads if _line_height(b) * min(s, 1.0) < self.zoom_below]
         merged = merge_reads(list(texts), found)
         # a line only the enlarged read found counts when it lies on a sign panel read, or is
         # one row of several (a directory, a plaque board): a lone small word in a window of
@@ -291,7 +302,9 @@ class PPOCRSpotter:
         `panel_around`; `panels.panel_around` by default) is read first, then the scene
         around the line (`_windows_around`); `_within_budget` chooses among them."""
         if panels is None:
-            from signloc_plugins.detectors.panels import panel_around as panels
+            from signloc_plugins.detectors.panels import panel_around
+
+            panels = panel_around
         s = self._det_scale(img.shape)
         # a window is anchored on a word read surely (a sign's header, a name); doubtful
         # small reads are as often texture, a logo or the print of a poster
