@@ -598,7 +598,7 @@ class PPOCRParams(PluginParams):
                                      "lines read with at least this score")
     reread_below: float = Field(0.9, ge=0, le=1, description="recognise lines read with a lower score "
                                 "again from taller crops (0: never)")
-    reread_heights: list[float] = Field([1.25, 1.5, 1.75], description="those crops' heights, in the "
+    reread_heights: tuple[float, ...] = Field((1.25, 1.5, 1.75), description="those crops' heights, in the "
                                         "line box's heights (each >= 1)")
     reread_gain: float = Field(0.05, ge=0, description="a taller read replaces the line's read when it "
                                "scores this much better")
