@@ -10,7 +10,7 @@ from __future__ import annotations
 import logging
 import os
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -72,7 +72,8 @@ class PPOCRSpotter:
                  zoom_below: float = 20.0, zoom_to: float = 64.0, zoom_windows: int = 1,
                  zoom_context: float = 8.0, max_zoom: float = 4.0, zoom_invert: bool = False,
                  zoom_anchor_score: float = 0.9, zoom_side: int = 960, reread_below: float = 0.9,
-                 reread_heights: tuple[float, ...] = (1.25, 1.5, 1.75), reread_gain: float = 0.05) -> None:
+                 reread_heights: Sequence[float] | None = None, reread_gain: float = 0.05) -> None:
+        reread_heights = REREAD_HEIGHTS if reread_heights is None else reread_heights
         if int(threads) < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         if int(max_side) < 64:
@@ -415,6 +416,8 @@ class PPOCRSpotter:
 
 
 
+#: The heights of the crops a doubtful line is recognised again from (its box's heights).
+REREAD_HEIGHTS = (1.25, 1.5, 1.75)
 #: A line's box is about this many times the height of its glyphs.
 UNREAD_LINE = 1.6
 #: Unread small words are looked for this far around a line of good size (line heights,
@@ -598,8 +601,8 @@ class PPOCRParams(PluginParams):
                                      "lines read with at least this score")
     reread_below: float = Field(0.9, ge=0, le=1, description="recognise lines read with a lower score "
                                 "again from taller crops (0: never)")
-    reread_heights: tuple[float, ...] = Field((1.25, 1.5, 1.75), description="those crops' heights, in the "
-                                        "line box's heights (each >= 1)")
+    reread_heights: list[float] | None = Field(None, description="those crops' heights, in the line "
+                                               "box's heights (each >= 1; default [1.25, 1.5, 1.75])")
     reread_gain: float = Field(0.05, ge=0, description="a taller read replaces the line's read when it "
                                "scores this much better")
 
