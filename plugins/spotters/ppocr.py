@@ -58,8 +58,9 @@ class PPOCRSpotter:
     second read). Each full window costs about one detection of a frame.
 
     Then (`refine` too) each doubtful line (score under ``reread_below``) is recognised
-    again from crops ``reread_heights`` times its box's height, and takes the best of those
-    reads that scores ``reread_gain`` better than its own: the detector's box of a display
+    again from crops ``reread_heights`` times its box's height, and takes the text of the
+    best of those reads that scores ``reread_gain`` better than its own (keeping its own
+    score): the detector's box of a display
     face is often its x-height, cutting off the ascenders and descenders that tell its
     letters apart (real_014's "quantum" read "cganfum"). Recognition only: a few
     milliseconds a line.
@@ -253,7 +254,8 @@ class PPOCRSpotter:
         again from crops ``reread_heights`` times their box's height: the detector's box
         of a line in a display face is often its x-height alone, cutting the ascenders and
         descenders that tell the letters apart ("quantum" read "cganfum"). A taller read
-        replaces the line's text when it scores ``reread_gain`` better; the box stays."""
+        replaces the line's text when it scores ``reread_gain`` better; the box and the
+        first read's score stay."""
         if self.reread_below <= 0 or not self.reread_heights:
             return texts
         from rapidocr.utils.process_img import get_rotate_crop_image
@@ -281,7 +283,10 @@ class PPOCRSpotter:
             text = str(text).strip()
             if text and float(score) >= texts[i].score + self.reread_gain and float(score) > best.get(i, ("", 0.0))[1]:
                 best[i] = (text, float(score))
-        return [TextBox(t.quad, *best[i]) if i in best else t for i, t in enumerate(texts)]
+        # the line keeps its first score: a taller crop scores any read higher (more
+        # context), so it says which letters, not whether the line is text (a logo's
+        # reflection read 'SS KICHEN' 0.78 would pass the parser's line score)
+        return [TextBox(t.quad, best[i][0], t.score) if i in best else t for i, t in enumerate(texts)]
 
     def _det_scale(self, shape: tuple[int, ...]) -> float:
         """How much the detector enlarges (> 1) or shrinks (< 1) an image of this shape."""
