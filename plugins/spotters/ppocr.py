@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import os
 import threading
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,10 @@ import numpy as np
 from signloc import hookimpl
 from signloc.plugin_params import ConfigPath, Field, PluginParams
 from signloc.types import TextBox
+
+#: Finds the sign panel behind a text line: (image, line box, text height, window, boxes
+#: read or None) -> a panel (`signloc_plugins.detectors.panels.Panel`) or None.
+PanelFinder = Callable[..., Any]
 
 
 class PPOCRSpotter:
@@ -42,7 +47,7 @@ class PPOCRSpotter:
 
     The enlarged second read (`refine`, which the sign pipeline calls on frames it keeps):
     around a line read surely (score ≥ ``zoom_anchor_score``) that the detector saw under
-    ``zoom_below`` pixels high, its sign panel (`signloc_plugins.spotters.panels`) and a
+    ``zoom_below`` pixels high, its sign panel (`signloc_plugins.detectors.panels`) and a
     window of ``zoom_context`` line heights of scene are read again enlarged so that the
     line comes out ``zoom_to`` high (at most ``max_zoom`` times the detector's scale, at
     most ``zoom_side`` pixels a side); around a sure line of good size whose panel carries
@@ -51,6 +56,14 @@ class PPOCRSpotter:
     pixels per frame. With ``zoom_invert`` a window around light text on a dark panel is
     read inverted too (the detector finds light text on dark far less surely; it costs a
     second read). Each full window costs about one detection of a frame.
+
+    Then (`refine` too) each doubtful line (score under ``reread_below``) is recognised
+    again from crops ``reread_heights`` times its box's height, and takes the text of the
+    best of those reads that scores ``reread_gain`` better than its own (keeping its own
+    score): the detector's box of a display
+    face is often its x-height, cutting off the ascenders and descenders that tell its
+    letters apart (real_014's "quantum" read "cganfum"). Recognition only: a few
+    milliseconds a line.
     """
 
     def __init__(self, threads: int = 1, max_side: int = 960, min_score: float = 0.5,
@@ -59,7 +72,9 @@ class PPOCRSpotter:
                  upscale_below: int = 640, max_upscale: float = 4.0, vertical: bool = True,
                  zoom_below: float = 20.0, zoom_to: float = 64.0, zoom_windows: int = 1,
                  zoom_context: float = 8.0, max_zoom: float = 4.0, zoom_invert: bool = False,
-                 zoom_anchor_score: float = 0.9, zoom_side: int = 960) -> None:
+                 zoom_anchor_score: float = 0.9, zoom_side: int = 960, reread_below: float = 0.9,
+                 reread_heights: Sequence[float] | None = None, reread_gain: float = 0.05) -> None:
+        reread_heights = REREAD_HEIGHTS if reread_heights is None else reread_heights
         if int(threads) < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         if int(max_side) < 64:
@@ -70,6 +85,9 @@ class PPOCRSpotter:
             raise ValueError(f"upscale_below must be >= 0 and max_upscale >= 1, got {upscale_below}, {max_upscale}")
         if float(zoom_below) < 0 or int(zoom_windows) < 0 or float(zoom_context) <= 0 or float(max_zoom) < 1:
             raise ValueError("zoom_below and zoom_windows must be >= 0, zoom_context > 0 and max_zoom >= 1")
+        if not 0.0 <= float(reread_below) <= 1.0 or float(reread_gain) < 0 or any(float(k) < 1 for k in reread_heights):
+            raise ValueError("reread_below must be in [0, 1], reread_gain >= 0 and reread_heights >= 1, "
+                             f"got {reread_below}, {reread_gain}, {list(reread_heights)}")
         self.vertical = bool(vertical)
         self.zoom_below = float(zoom_below)
         self.zoom_to = float(zoom_to)
@@ -79,6 +97,9 @@ class PPOCRSpotter:
         self.zoom_invert = bool(zoom_invert)
         self.zoom_anchor_score = float(zoom_anchor_score)
         self.zoom_side = min(int(zoom_side), int(max_side))
+        self.reread_below = float(reread_below)
+        self.reread_heights = tuple(float(v) for v in reread_heights)
+        self.reread_gain = float(reread_gain)
         self.upscale_below = int(upscale_below)
         self.max_upscale = float(max_upscale)
         self.threads = int(threads)
@@ -172,21 +193,37 @@ class PPOCRSpotter:
         return boxes
 
     # ----- the enlarged second read around small text ---------------------------------
-    def refine(self, image: np.ndarray, texts: list[TextBox]) -> list[TextBox]:
+    def refine(self, image: np.ndarray, texts: list[TextBox], panels: PanelFinder | None = None) -> list[TextBox]:
         """`texts` (this spotter's lines of `image`) completed by a second, enlarged read
         around small text (see ``zoom_below``): each line read in both passes keeps its
         better-scored read; lines found only enlarged are added when they lie on the sign
         panel that was read, or (a window of scene) when they are rows of a sign with other
-        lines."""
+        lines. `panels`: how to find the sign panel behind a line (the sign detector's
+        `panel_around`, so that its colour rule holds here too; by default
+        `signloc_plugins.detectors.panels.panel_around`)."""
         img = _bgr(image)
-        if img is None or self.zoom_below <= 0 or self.zoom_windows < 1 or not texts:
+        if img is None or not texts:
             return list(texts)
-        windows = self._zoom_windows(img, texts)
+        return self._reread_taller(img, self._zoom_read(img, texts, panels))
+
+    def _zoom_read(self, img: np.ndarray, texts: list[TextBox], panels: PanelFinder | None) -> list[TextBox]:
+        """`texts` merged with the enlarged reads of `_zoom_windows` (see `refine`)."""
+        if self.zoom_below <= 0 or self.zoom_windows < 1:
+            return list(texts)
+        windows = self._zoom_windows(img, texts, panels)
         if not windows:
             return list(texts)
         found: list[TextBox] = []
         on_panel: list[tuple[int, int, int, int]] = []
-        for w in windows:
+        # the scene around a small line is read for the small text of its sign beyond its
+        # panel: not where the panel reads found new lines, or several small lines (the
+        # sign's small text is its panel's, read already)
+        s = self._det_scale(img.shape)
+        panel_new: list[TextBox] = []
+        panel_small: list[TextBox] = []
+        for w in windows:  # panels first
+            if not w.panel and (_inside(w.box, panel_new) or len(_inside(w.box, panel_small)) >= 2):
+                continue
             x0, y0, x1, y1 = w.box
             crop = _resized(np.ascontiguousarray(img[y0:y1, x0:x1]), w.zoom)
             reads = self._read(crop) if w.plain else []
@@ -197,9 +234,12 @@ class PPOCRSpotter:
             origin = np.array([x0, y0], np.float32)
             # a line the window's edge cuts is read in part ("Downstai"): not a better read
             reads = [b for b in reads if not _cut(b, crop.shape, w.box, img.shape)]
-            found += [TextBox(b.quad / np.float32(w.zoom) + origin, b.text, b.score) for b in reads]
+            reads = [TextBox(b.quad / np.float32(w.zoom) + origin, b.text, b.score) for b in reads]
+            found += reads
             if w.panel:
                 on_panel.append(w.box)
+                panel_new += [b for b in reads if all(_areas(b, t)[0] <= 0 for t in texts)]
+                panel_small += [b for b in reads if _line_height(b) * min(s, 1.0) < self.zoom_below]
         merged = merge_reads(list(texts), found)
         # a line only the enlarged read found counts when it lies on a sign panel read, or is
         # one row of several (a directory, a plaque board): a lone small word in a window of
@@ -208,6 +248,45 @@ class PPOCRSpotter:
         lone = [b for b in new if not _inside_any(b, on_panel)
                 and not any(_rows_of_one_sign(b, t) for t in merged if t is not b)]
         return _reading_order([b for b in merged if all(b is not u for u in lone)])
+
+    def _reread_taller(self, img: np.ndarray, texts: list[TextBox]) -> list[TextBox]:
+        """Doubtful lines (score under ``reread_below``, three letters or more) recognised
+        again from crops ``reread_heights`` times their box's height: the detector's box
+        of a line in a display face is often its x-height alone, cutting the ascenders and
+        descenders that tell the letters apart ("quantum" read "cganfum"). A taller read
+        replaces the line's text when it scores ``reread_gain`` better; the box and the
+        first read's score stay."""
+        if self.reread_below <= 0 or not self.reread_heights:
+            return texts
+        from rapidocr.utils.process_img import get_rotate_crop_image
+
+        H, W = img.shape[:2]
+        todo = [i for i, t in enumerate(texts) if t.score < self.reread_below
+                and sum(c.isalpha() for c in t.text) >= 3 and not _tall(t.quad)]
+        crops, owner = [], []
+        for i in todo:
+            q = np.asarray(texts[i].quad, dtype=np.float32)
+            up = q[[0, 1]] - q[[3, 2]]  # bottom to top, at each end
+            for k in self.reread_heights:
+                d = up * (k - 1) / 2
+                qq = np.vstack([q[[0, 1]] + d, q[[2, 3]] - d[::-1]])
+                qq[:, 0], qq[:, 1] = qq[:, 0].clip(0, W - 1), qq[:, 1].clip(0, H - 1)
+                crop = get_rotate_crop_image(img, qq)
+                if min(crop.shape[:2]) >= 2:
+                    crops.append(np.ascontiguousarray(crop))
+                    owner.append(i)
+        if not crops:
+            return texts
+        res = self.engine.recognize_txt(crops)
+        best: dict[int, tuple[str, float]] = {}
+        for i, text, score in zip(owner, res.txts, res.scores, strict=False):
+            text = str(text).strip()
+            if text and float(score) >= texts[i].score + self.reread_gain and float(score) > best.get(i, ("", 0.0))[1]:
+                best[i] = (text, float(score))
+        # the line keeps its first score: a taller crop scores any read higher (more
+        # context), so it says which letters, not whether the line is text (a logo's
+        # reflection read 'SS KICHEN' 0.78 would pass the parser's line score)
+        return [TextBox(t.quad, best[i][0], t.score) if i in best else t for i, t in enumerate(texts)]
 
     def _det_scale(self, shape: tuple[int, ...]) -> float:
         """How much the detector enlarges (> 1) or shrinks (< 1) an image of this shape."""
@@ -219,80 +298,99 @@ class PPOCRSpotter:
         """How much `spot` enlarges an image whose longer side is `longest` before reading."""
         return min(self.max_upscale, self.max_side / longest) if 0 < longest < self.upscale_below else 1.0
 
-    def _zoom_windows(self, img: np.ndarray, texts: list[TextBox]) -> list[_Window]:
+    def _zoom_windows(self, img: np.ndarray, texts: list[TextBox], panels: PanelFinder | None = None) -> list[_Window]:
         """Windows of `img` to read again and their enlargement: around the lines seen under
         ``zoom_below`` pixels high (at the detector's scale, or in the image itself when the
         detector enlarged it: interpolation adds no detail), so that they come out
         ``zoom_to`` high. Small text seldom comes alone (a directory, a plaque board, the
         rows of a far sign): what the first pass found marks where smaller text may be.
-        The sign panel a line sits on is read first (a tight crop reads better than the
-        same text amid scene, and costs little), then the scene around the line; the windows
-        covering the most small lines with letters come first, while their enlarged pixels
-        fit in ``zoom_windows`` windows of ``zoom_side`` pixels a side, for panels and for
-        scene windows each (the first of each is always read)."""
-        from signloc_plugins.spotters.panels import panel_around
+        The sign panel a line sits on (found by `panels`, the sign detector's
+        `panel_around`; `panels.panel_around` by default) is read first, then the scene
+        around the line (`_windows_around`); `_within_budget` chooses among them."""
+        if panels is None:
+            from signloc_plugins.detectors.panels import panel_around
 
-        H, W = img.shape[:2]
+            panels = panel_around
         s = self._det_scale(img.shape)
         # a window is anchored on a word read surely (a sign's header, a name); doubtful
         # small reads are as often texture, a logo or the print of a poster
         sure = [(t, _line_height(t)) for t in texts
                 if t.score >= self.zoom_anchor_score and sum(c.isalpha() for c in t.text) >= 2]
-        seeds = [(t, h) for t, h in sure if 0 < h * min(s, 1.0) < self.zoom_below]
+        seeds = [t for t, h in sure if 0 < h * min(s, 1.0) < self.zoom_below]
         read = [t.bbox for t in texts]
         cands: list[_Window] = []
         for t, h in sure:
-            small = 0 < h * min(s, 1.0) < self.zoom_below
-            z = min(self.zoom_to / h, self.max_zoom * s)  # on `image`'s pixels
-            target = h  # the height of the text to bring to zoom_to
-            # small only in the image itself: enlarging again reads what the detector saw;
-            # the inverted panel (below) is a read it did not make
-            gain = small and h * s < self.zoom_below and z / s > 1.25
-            cx, cy = t.quad.mean(axis=0)
-            reach = 2 * self.zoom_context * h
-            side = self.zoom_side / z  # the window enlarged is at most zoom_side pixels a side
-            half_w, half_h = min(side, (t.bbox[2] - t.bbox[0]) + reach) / 2, min(side, reach) / 2
-            around = (int(max(0, cx - half_w)), int(max(0, cy - half_h)), int(min(W, cx + half_w)), int(min(H, cy + half_h)))
-            invert = small and self.zoom_invert and _light_on_dark(img, t)
-            if small:
-                panel = panel_around(img, t.bbox, h, around)
-            else:  # its panel near it: small words of its own sign (a title, a unit number)
-                x0, y0, x1, y1 = t.bbox
-                cx, cy = NEAR[0] * h, NEAR[1] * h
-                near = (int(max(0, x0 - cx)), int(max(0, y0 - cy)), int(min(W, x1 + cx)), int(min(H, y1 + cy)))
-                panel = panel_around(img, t.bbox, h, near, read)
-            if panel is not None and not small and panel.unread_height is not None:
-                # a sure line of good size on a panel holding glyph rows nobody read (the
-                # small "Gallery" over a big "BIEN"): read the panel so that they come out
-                # zoom_to high (a line box is about 1.6 glyph heights)
-                target = UNREAD_LINE * panel.unread_height
-                z = min(self.zoom_to / target, self.max_zoom * s)
-                # only words the detector sees under zoom_below, as for the lines above
-                gain = target * s < self.zoom_below and z / s > 1.25
-                if gain:
-                    seeds.append((t, h))
-            if panel is not None and _box_area(panel.box) > 2.0 * _box_area(t.bbox) and (gain or invert):
-                pad = int(np.ceil(0.5 * h))  # arrows sit at a panel's edge
-                px0, py0, px1, py1 = panel.box
-                box = (max(0, px0 - pad), max(0, py0 - pad), min(W, px1 + pad), min(H, py1 + pad))
-                # the panel enlarged is at most zoom_side pixels a side, as a window is
-                zp = min(z, self.zoom_side / max(box[2] - box[0], box[3] - box[1]))
-                # a panel too large to bring its small text near zoom_to is not read
-                plain = gain and zp / s > 1.25 and zp * target >= 0.5 * self.zoom_to
-                if plain or invert:
-                    cands.append(_Window(box, zp if plain else s, panel=True, plain=plain, invert=invert))
-            if small and gain and around[2] - around[0] >= 8 and around[3] - around[1] >= 8:
-                cands.append(_Window(around, z, panel=False, plain=True, invert=invert))
+            windows, seed = self._windows_around(img, t, h, s, read, panels)
+            cands += windows
+            if seed:
+                seeds.append(t)
+        return self._within_budget(cands, seeds)
+
+    def _windows_around(self, img: np.ndarray, t: TextBox, h: float, s: float,
+                        read: list[tuple[float, float, float, float]],
+                        panels: PanelFinder) -> tuple[list[_Window], bool]:
+        """The windows to read again around one sure line `t` (`h` high; `s`: the
+        detector's scale; `read`: the boxes of every line read) — its panel and, for a
+        small line, the scene around it — and whether `t` marks small text of a line of good
+        size (its panel carries small words nobody read: then it counts as a small line)."""
+        H, W = img.shape[:2]
+        small = 0 < h * min(s, 1.0) < self.zoom_below
+        z = min(self.zoom_to / h, self.max_zoom * s)  # on `image`'s pixels
+        target = h  # the height of the text to bring to zoom_to
+        # small only in the image itself: enlarging again reads what the detector saw;
+        # the inverted panel (below) is a read it did not make
+        gain = small and h * s < self.zoom_below and z / s > 1.25
+        seed = False
+        cx, cy = t.quad.mean(axis=0)
+        reach = 2 * self.zoom_context * h
+        side = self.zoom_side / z  # the window enlarged is at most zoom_side pixels a side
+        half_w, half_h = min(side, (t.bbox[2] - t.bbox[0]) + reach) / 2, min(side, reach) / 2
+        around = (int(max(0, cx - half_w)), int(max(0, cy - half_h)), int(min(W, cx + half_w)), int(min(H, cy + half_h)))
+        invert = small and self.zoom_invert and _light_on_dark(img, t)
+        if small:
+            panel = panels(img, t.bbox, h, around)
+        else:  # its panel near it: small words of its own sign (a title, a unit number)
+            x0, y0, x1, y1 = t.bbox
+            nx, ny = NEAR[0] * h, NEAR[1] * h
+            near = (int(max(0, x0 - nx)), int(max(0, y0 - ny)), int(min(W, x1 + nx)), int(min(H, y1 + ny)))
+            panel = panels(img, t.bbox, h, near, read)
+        if panel is not None and not small and panel.unread_height is not None:
+            # a sure line of good size on a panel holding glyph rows nobody read (the
+            # small "Gallery" over a big "BIEN"): read the panel so that they come out
+            # zoom_to high (a line box is about 1.6 glyph heights)
+            target = UNREAD_LINE * panel.unread_height
+            z = min(self.zoom_to / target, self.max_zoom * s)
+            # only words the detector sees under zoom_below, as for the lines above
+            gain = seed = target * s < self.zoom_below and z / s > 1.25
+        out: list[_Window] = []
+        if panel is not None and _box_area(panel.box) > 2.0 * _box_area(t.bbox) and (gain or invert):
+            pad = int(np.ceil(0.5 * h))  # arrows sit at a panel's edge
+            px0, py0, px1, py1 = panel.box
+            box = (max(0, px0 - pad), max(0, py0 - pad), min(W, px1 + pad), min(H, py1 + pad))
+            # the panel enlarged is at most zoom_side pixels a side, as a window is
+            zp = min(z, self.zoom_side / max(box[2] - box[0], box[3] - box[1]))
+            # a panel too large to bring its small text near zoom_to is not read
+            plain = gain and zp / s > 1.25 and zp * target >= 0.5 * self.zoom_to
+            if plain or invert:
+                out.append(_Window(box, zp if plain else s, panel=True, plain=plain, invert=invert))
+        if small and gain and around[2] - around[0] >= 8 and around[3] - around[1] >= 8:
+            out.append(_Window(around, z, panel=False, plain=True, invert=invert))
+        return out, seed
+
+    def _within_budget(self, cands: list[_Window], seeds: list[TextBox]) -> list[_Window]:
+        """The windows to read among `cands`: those covering the most small lines (`seeds`)
+        with letters that no chosen window of their kind covers yet come first (every panel
+        before every scene window), while their enlarged pixels fit in ``zoom_windows``
+        windows of ``zoom_side`` pixels a side, for panels and for scene windows each (the
+        first of each kind is always read)."""
         chosen: list[_Window] = []
-        # panels and scene windows each read at most zoom_windows windows' pixels
         budget = {True: self.zoom_windows * float(self.zoom_side) ** 2, False: self.zoom_windows * float(self.zoom_side) ** 2}
-        # the seeds no panel window / no scene window read yet (every panel window ranks
-        # before every scene window)
-        left = {True: [b for b, _ in seeds], False: [b for b, _ in seeds]}
+        left = {True: list(seeds), False: list(seeds)}  # the seeds no panel / no scene window read yet
 
         def rank(w: _Window) -> tuple[bool, int]:
             return w.panel, sum(sum(ch.isalpha() for ch in t.text) for t in _inside(w.box, left[w.panel]))
 
+        cands = list(cands)
         while cands:
             best = max(cands, key=rank)
             cands.remove(best)
@@ -323,6 +421,8 @@ class PPOCRSpotter:
 
 
 
+#: The heights of the crops a doubtful line is recognised again from (its box's heights).
+REREAD_HEIGHTS = (1.25, 1.5, 1.75)
 #: A line's box is about this many times the height of its glyphs.
 UNREAD_LINE = 1.6
 #: Unread small words are looked for this far around a line of good size (line heights,
@@ -346,6 +446,14 @@ class _Window:
     def cost(self) -> float:
         """The pixels read: the window's area enlarged, once per read."""
         return _box_area(self.box) * self.zoom ** 2 * (int(self.plain) + int(self.invert))
+
+
+def _tall(quad: np.ndarray) -> bool:
+    """Whether a line's quad is tall and narrow (text running up or down: rapidocr turns
+    such crops a quarter turn, see ``vertical``)."""
+    w = max(np.linalg.norm(quad[0] - quad[1]), np.linalg.norm(quad[2] - quad[3]))
+    h = max(np.linalg.norm(quad[0] - quad[3]), np.linalg.norm(quad[1] - quad[2]))
+    return bool(h >= 1.5 * w)
 
 
 def _box_area(box: tuple[float, float, float, float]) -> float:
@@ -496,6 +604,12 @@ class PPOCRParams(PluginParams):
                            "a side (its cost)")
     zoom_anchor_score: float = Field(0.9, ge=0, le=1, description="windows are placed around small "
                                      "lines read with at least this score")
+    reread_below: float = Field(0.9, ge=0, le=1, description="recognise lines read with a lower score "
+                                "again from taller crops (0: never)")
+    reread_heights: list[float] | None = Field(None, description="those crops' heights, in the line "
+                                               "box's heights (each >= 1; default [1.25, 1.5, 1.75])")
+    reread_gain: float = Field(0.05, ge=0, description="a taller read replaces the line's read when it "
+                               "scores this much better")
 
 
 @hookimpl
