@@ -26,11 +26,12 @@ carries the robot (no motion reported) to a node at least 60 m away for b signs.
 from __future__ import annotations
 
 import math
-import re
 from typing import Any
 
 import networkx as nx
 import numpy as np
+
+from signloc.labels import normalize
 
 NAMES8 = ("STRAIGHT", "STRAIGHT-LEFT", "LEFT", "BACK-LEFT", "BACK", "BACK-RIGHT", "RIGHT",
           "STRAIGHT-RIGHT")
@@ -72,7 +73,7 @@ class HeldOut:
                 continue
             acc = [a for a in graph.access_nodes(n) if a in self.g]
             if acc:
-                key = " ".join(re.sub(r"[^0-9a-z]+", " ", str(d["label"]).lower()).split())
+                key = normalize(str(d["label"]))
                 groups.setdefault(key, (str(d["label"]), []))[1].extend(acc)
         self.places = list(groups.values())
         self._trees: dict[Any, tuple[dict, dict]] = {}
@@ -440,7 +441,6 @@ def diagnose_actions(graph, config, seeds: tuple[int, ...], n: int = 30) -> dict
 
     Returns the counts, the number of failures and how many of them were reported
     converged at the failing sign (a failure should not be)."""
-    from signloc.labels import normalize
     from signloc.particles import Particles
     from signloc.registry import get_registry
 
