@@ -48,6 +48,7 @@ from signloc_plugins.motion.branches import BranchTable
 from signloc import hookimpl
 from signloc.directions import wrap_angle, wrap_near
 from signloc.graph.model import NavGraph
+from signloc.interfaces import CONTEXT
 from signloc.localization.topometric import EdgeGeometry
 from signloc.particles import Particles
 from signloc.plugin_params import Field, PluginParams
@@ -69,12 +70,36 @@ def _gain(log_ratio: np.ndarray) -> np.ndarray:
     return np.exp(np.minimum(log_ratio, 300.0))
 
 
-def _check(name: str, value: float, lo: float, hi: float = math.inf, lo_open: bool = False) -> float:
-    v = float(value)
-    if not (math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi):
-        raise ValueError(f"motion_model.{name} must be in {'(' if lo_open else '['}{lo:g}, "
-                         f"{hi:g}], got {value!r}")
-    return v
+class OdometryParams(PluginParams):
+    """The odometry model's parameters: their one definition, defaults and bounds."""
+
+    trans_noise: float = Field(0.08, ge=0, le=10, description="translation σ per metre travelled (and of the up component)")
+    rot_noise: float = Field(0.08, ge=0, le=10, description="rotation σ per radian turned")
+    rot_per_m: float = Field(0.01, ge=0, le=10, description="rotation σ per √metre travelled (radians)")
+    min_trans_noise: float = Field(0.02, ge=0, le=10, description="translation σ per √metre travelled")
+    min_rot_noise: float = Field(0.01, ge=0, le=10, description="rotation σ per √radian turned")
+    graph_sigma: float = Field(1.5, gt=0, le=1e4, description="metres of motion the graph cannot explain per e-fold of weight, "
+                               "g(r) = exp(-(r/graph_sigma)²)")
+    offgraph_weight: float = Field(0.05, gt=0, le=1, description="floor of that weight factor")
+    heading_snap: float = Field(0.5, ge=0, le=1, description="share of the heading error pulled toward the edge "
+                                "direction per snap_length metres")
+    snap_angle: float = Field(0.6, ge=0, le=math.pi, description="radians within which the heading is pulled")
+    snap_length: float = Field(2.0, gt=0, le=1e4, description="metres over which heading_snap applies")
+    switch_angle: float = Field(0.6, ge=0, le=math.pi, description="radians off its edge at which a particle may "
+                                "turn onto another edge")
+    branch_reach: float = Field(3.0, ge=0, le=1e4, description="metres from a node within which any leaving "
+                                "edge may be taken")
+    max_branch_turn: float = Field(1.2, ge=0, le=math.pi, description="radians the out-edge taken at a node may be off the "
+                                   "travel direction")
+    vertical_min: float = Field(0.01, gt=0, le=100, description="metres of 'up' below which an increment is planar")
+    vertical_heading_spread: float = Field(0.5, ge=0, le=1, description="share of particles given a uniform "
+                                           "heading after a vertical move")
+    max_edges: int = Field(64, ge=1, le=10**6, description="most edges a particle crosses in one increment")
+    snap: Any = Field(None, description="ignored (a parameter of the former model)")
+    step: Any = Field(None, description="ignored (a parameter of the former model)")
+    z_scale: Any = Field(None, description="ignored (a parameter of the former model)")
+    grid_cell: Any = Field(None, description="ignored (a parameter of the former model)")
+    grid_max_cells: Any = Field(None, description="ignored (a parameter of the former model)")
 
 
 class OdometryMotion:
@@ -84,36 +109,29 @@ class OdometryMotion:
     #: particles walk along edges (edge, fraction): the filter places them on the graph
     topometric = True
 
-    def __init__(self, graph: NavGraph, trans_noise: float = 0.08, rot_noise: float = 0.08,
-                 rot_per_m: float = 0.01, min_trans_noise: float = 0.02,
-                 min_rot_noise: float = 0.01, graph_sigma: float = 1.5,
-                 offgraph_weight: float = 0.05, heading_snap: float = 0.5,
-                 snap_angle: float = 0.6, snap_length: float = 2.0, switch_angle: float = 0.6,
-                 branch_reach: float = 3.0, max_branch_turn: float = 1.2,
-                 vertical_min: float = 0.01, vertical_heading_spread: float = 0.5,
-                 max_edges: int = 64, snap: Any = None, step: Any = None, z_scale: Any = None,
-                 grid_cell: Any = None, grid_max_cells: Any = None) -> None:
-        given = dict(snap=snap, step=step, z_scale=z_scale, grid_cell=grid_cell,
-                     grid_max_cells=grid_max_cells)
-        legacy = [k for k in LEGACY_KEYS if given[k] is not None]
+    def __init__(self, graph: NavGraph, **params: Any) -> None:
+        """`params`: fields of `OdometryParams`, validated there (context keys other than
+        `graph` that a registry passes along are not parameters)."""
+        p = OdometryParams(**{k: v for k, v in params.items() if k not in CONTEXT})
+        legacy = [k for k in LEGACY_KEYS if getattr(p, k) is not None]
         if legacy:
             log.info("odometry: ignoring parameters of the former model: %s", ", ".join(legacy))
-        self.trans_noise = _check("trans_noise", trans_noise, 0, 10)
-        self.rot_noise = _check("rot_noise", rot_noise, 0, 10)
-        self.rot_per_m = _check("rot_per_m", rot_per_m, 0, 10)
-        self.min_trans_noise = _check("min_trans_noise", min_trans_noise, 0, 10)
-        self.min_rot_noise = _check("min_rot_noise", min_rot_noise, 0, 10)
-        self.graph_sigma = _check("graph_sigma", graph_sigma, 0, 1e4, lo_open=True)
-        self.offgraph_weight = _check("offgraph_weight", offgraph_weight, 0, 1, lo_open=True)
-        self.heading_snap = _check("heading_snap", heading_snap, 0, 1)
-        self.snap_angle = _check("snap_angle", snap_angle, 0, math.pi)
-        self.snap_length = _check("snap_length", snap_length, 0, 1e4, lo_open=True)
-        self.switch_angle = _check("switch_angle", switch_angle, 0, math.pi)
-        self.branch_reach = _check("branch_reach", branch_reach, 0, 1e4)
-        self.max_branch_turn = _check("max_branch_turn", max_branch_turn, 0, math.pi)
-        self.vertical_min = _check("vertical_min", vertical_min, 0, 100, lo_open=True)
-        self.vertical_heading_spread = _check("vertical_heading_spread", vertical_heading_spread, 0, 1)
-        self.max_edges = int(_check("max_edges", max_edges, 1, 1e6))
+        self.trans_noise = p.trans_noise
+        self.rot_noise = p.rot_noise
+        self.rot_per_m = p.rot_per_m
+        self.min_trans_noise = p.min_trans_noise
+        self.min_rot_noise = p.min_rot_noise
+        self.graph_sigma = p.graph_sigma
+        self.offgraph_weight = p.offgraph_weight
+        self.heading_snap = p.heading_snap
+        self.snap_angle = p.snap_angle
+        self.snap_length = p.snap_length
+        self.switch_angle = p.switch_angle
+        self.branch_reach = p.branch_reach
+        self.max_branch_turn = p.max_branch_turn
+        self.vertical_min = p.vertical_min
+        self.vertical_heading_spread = p.vertical_heading_spread
+        self.max_edges = p.max_edges
         self._tail_c2 = math.log(1.0 / self.offgraph_weight)
         self.graph = graph
         self.geo = geo = EdgeGeometry.for_graph(graph)
@@ -568,36 +586,6 @@ class OdometryMotion:
             share = -np.expm1(walked * (math.log1p(-self.heading_snap) / self.snap_length))
         pull = geo.sets_heading.take(edge) & (np.abs(err) < self.snap_angle) & (walked > 0)
         return heading + np.where(pull, share * err, 0.0)
-
-
-class OdometryParams(PluginParams):
-    trans_noise: float = Field(0.08, ge=0, le=10, description="translation σ per metre travelled (and of the up component)")
-    rot_noise: float = Field(0.08, ge=0, le=10, description="rotation σ per radian turned")
-    rot_per_m: float = Field(0.01, ge=0, le=10, description="rotation σ per √metre travelled (radians)")
-    min_trans_noise: float = Field(0.02, ge=0, le=10, description="translation σ per √metre travelled")
-    min_rot_noise: float = Field(0.01, ge=0, le=10, description="rotation σ per √radian turned")
-    graph_sigma: float = Field(1.5, gt=0, le=1e4, description="metres of motion the graph cannot explain per e-fold of weight, "
-                               "g(r) = exp(-(r/graph_sigma)²)")
-    offgraph_weight: float = Field(0.05, gt=0, le=1, description="floor of that weight factor")
-    heading_snap: float = Field(0.5, ge=0, le=1, description="share of the heading error pulled toward the edge "
-                                "direction per snap_length metres")
-    snap_angle: float = Field(0.6, ge=0, le=math.pi, description="radians within which the heading is pulled")
-    snap_length: float = Field(2.0, gt=0, le=1e4, description="metres over which heading_snap applies")
-    switch_angle: float = Field(0.6, ge=0, le=math.pi, description="radians off its edge at which a particle may "
-                                "turn onto another edge")
-    branch_reach: float = Field(3.0, ge=0, le=1e4, description="metres from a node within which any leaving "
-                                "edge may be taken")
-    max_branch_turn: float = Field(1.2, ge=0, le=math.pi, description="radians the out-edge taken at a node may be off the "
-                                   "travel direction")
-    vertical_min: float = Field(0.01, gt=0, le=100, description="metres of 'up' below which an increment is planar")
-    vertical_heading_spread: float = Field(0.5, ge=0, le=1, description="share of particles given a uniform "
-                                           "heading after a vertical move")
-    max_edges: int = Field(64, ge=1, le=10**6, description="most edges a particle crosses in one increment")
-    snap: Any = Field(None, description="ignored (a parameter of the former model)")
-    step: Any = Field(None, description="ignored (a parameter of the former model)")
-    z_scale: Any = Field(None, description="ignored (a parameter of the former model)")
-    grid_cell: Any = Field(None, description="ignored (a parameter of the former model)")
-    grid_max_cells: Any = Field(None, description="ignored (a parameter of the former model)")
 
 
 @hookimpl
