@@ -325,3 +325,26 @@ def test_simulated_kidnaps_that_stayed_confident_and_recovered_late(campus, seed
     assert ok[2] and recs[2]["converged"]  # converged and right before the jump
     assert recs[3].get("lost") and not recs[3]["converged"]
     assert ok[4] or ok[5], ok
+
+
+def test_direction_confusion_moves_a_named_direction_toward_its_neighbours():
+    # "Archive <-" read at C (Archive lies west): facing north the way is LEFT (the named
+    # sector), facing north-east it is BACK-LEFT (a neighbour), facing east BACK (two off)
+    from signloc.localization.config import filter_params
+    from signloc.localization.observation import SignObservation
+
+    g = plus_graph()
+    node = np.full(3, g.arrays().index["C"])
+    heading = np.array([math.pi / 2, math.pi / 4, 0.0])
+    cue = [Cue("Archive", {"LEFT": 1.0})]
+
+    def lik(conf):
+        obs = SignObservation(g, filter_params({"direction_confusion": conf, "likelihood_floor": 0.0}))
+        return obs.likelihood(obs.prepare(cue), node, heading)
+
+    plain, confused = lik(0.0), lik(0.2)
+    assert plain[0] > 0.99 and plain[1] < 0.1  # exp(-(π/4 / σ)²) one sector off
+    # a tenth of the reading goes to each neighbour: one sector off now scores about 0.1 more
+    assert confused[1] - plain[1] == pytest.approx(0.1, abs=0.02)
+    assert confused[0] == pytest.approx(0.8 * plain[0] + 0.1 * 2 * plain[1], rel=1e-3)
+    assert abs(confused[2] - plain[2]) < 0.02  # two sectors off gains only a neighbour's tail

@@ -230,6 +230,10 @@ class ParticleFilter:
         clik = self.obs.likelihood(sign, cnode, chead, chb, fixed_states=fixed)
         best = float(clik.max()) if clik.size else 0.0
         fit = min(fit_num / best, 1.0) if best > 0 else 0.0
+        if self.p["combine"] == "product" and len(sign.cues) > 1:
+            # the fit thresholds are per cue: a product of J cues' likelihoods is on the
+            # scale of one cue's to the J-th power (the geometric mean's scale)
+            fit **= 1.0 / len(sign.cues)
         uniform = float(clik.mean()) if clik.size else 0.0
         # a sign that the last reported (converged) estimate explains worse than the best
         # state does, by more than it explains it better than the uniform prior does,

@@ -263,6 +263,10 @@ class SignObservation:
                 d = (rel - ANGLE[name] + math.pi) % TWO_PI - math.pi
                 d = np.maximum(np.abs(d) - half, 0.0)
                 table += vec[k] * np.exp(-((d / sigma) ** 2))
+        conf = float(self.p.get("direction_confusion", 0.0))
+        if conf > 0:  # the named direction is a neighbour of the true one with prob. conf
+            s = bins // 8
+            table = (1.0 - conf) * table + 0.5 * conf * (np.roll(table, s) + np.roll(table, -s))
         at_value = float(self.p["at_target"]) * float(vec[: len(PLANAR)].sum())
         table = np.concatenate([table, np.full(bins, at_value), np.zeros(bins)])
         self._table_cache[key] = table
