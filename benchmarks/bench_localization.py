@@ -124,6 +124,7 @@ def heldout(graph, n: int = 30, seeds: tuple[int, ...] = (1, 2, 3, 4)) -> dict[s
     from benchmarks.heldout import (
         HeldOut,
         consistency_ceiling,
+        exact_posterior,
         first_localized,
         run_sequence,
         score,
@@ -159,6 +160,10 @@ def heldout(graph, n: int = 30, seeds: tuple[int, ...] = (1, 2, 3, 4)) -> dict[s
                 # not the paper's measure: the node within 2 m of the ground truth
                 "by_sign_2_within_2m": sum(f is not None and f <= 2 for f in near) / m,
                 "success_within_2m": sum(f is not None for f in near) / m}
+            if form == "actions":
+                # exact inference (no sampling) with the filter's own sign model: what the
+                # particle filter could reach at sign 2 with that model
+                out[f"{noise}/{form}"]["exact_at_sign_2"] = exact_posterior(graph, seqs)["ceiling"]
             if noise == "clean":
                 # what the clean signs and actions up to sign 2 allow at all (the
                 # realistic sequences are the same walks with noisier signs)

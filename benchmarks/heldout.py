@@ -344,7 +344,25 @@ def consistency_ceiling(graph, sequences: list[list[dict]], at_sign: int = 2) ->
     truth survives (1.0 when the generator and the models mean the same thing) and the
     expected share localized at sign `at_sign` by a perfect filter that picks uniformly
     among the nodes of largest posterior mass (ties share the credit). Meaningful for
-    clean signs only; a realistic sequence of the same walk carries less information."""
+    clean signs only; a realistic sequence of the same walk carries less information
+    (`exact_posterior` with the filter's own sign model measures that)."""
+    return exact_posterior(graph, sequences, at_sign, HARD_SIGNS)
+
+
+#: the sign model of `consistency_ceiling`: hard sector consistency, no floor
+HARD_SIGNS = {"likelihood_floor": 0.0, "combine": "product", "sigma": 0.05,
+              "sector_halfwidth": math.pi / 8, "match_full_score": 0.0,
+              "direction_confusion": 0.0}
+
+
+def exact_posterior(graph, sequences: list[list[dict]], at_sign: int = 2,
+                    signs: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The exact posterior at sign `at_sign` over every (traversable node, 2° heading)
+    state under the sign model `signs` (``[filter]`` overrides; None: the filter's
+    defaults) and the hard action model of `consistency_ceiling`: what inference without
+    sampling error makes of the signs with that model. Returns ``{"sequences",
+    "truth_consistent", "ceiling"}`` as `consistency_ceiling` does ("ceiling": the share
+    whose truth is the node of largest mass, ties sharing the credit)."""
     from signloc.localization.config import filter_params
     from signloc.localization.observation import SignObservation
     from signloc.particles import Particles
@@ -352,9 +370,7 @@ def consistency_ceiling(graph, sequences: list[list[dict]], at_sign: int = 2) ->
     from signloc.sequence import parse_event
 
     a = graph.arrays()
-    hard = filter_params({"likelihood_floor": 0.0, "combine": "product", "sigma": 0.05,
-                          "sector_halfwidth": math.pi / 8, "match_full_score": 0.0})
-    obs = SignObservation(graph, hard)
+    obs = SignObservation(graph, filter_params(signs))
     motion = get_registry().create(
         "motion_model", "topological",
         {"slip": 0.0, "heading_noise": 0.0, "stuck_weight": 0.0, "vertical_heading_spread": 1.0,
@@ -373,7 +389,7 @@ def consistency_ceiling(graph, sequences: list[list[dict]], at_sign: int = 2) ->
                 p = motion.move(p, obj, rng)
                 continue
             if obj["type"] != "sign":
-                raise ValueError(f"consistency_ceiling takes action sequences, got {obj['type']!r}")
+                raise ValueError(f"exact_posterior takes action sequences, got {obj['type']!r}")
             _, _, gt, _, cues = parse_event(obj, graph)
             p.weight = p.weight * obs.likelihood(obs.prepare(cues), p.node, p.heading)
             k += 1
@@ -388,7 +404,6 @@ def consistency_ceiling(graph, sequences: list[list[dict]], at_sign: int = 2) ->
             break
     n = max(len(sequences), 1)
     return {"sequences": len(sequences), "truth_consistent": alive / n, "ceiling": credit / n}
-
 
 
 DISTRACTORS = ("toilets", "exit", "fire assembly point", "staff only")

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from benchmarks.heldout import HeldOut
 from signloc.labels import normalize
@@ -128,3 +129,22 @@ def test_diagnose_actions_classifies_every_failure(campus):
     assert res["sequences"] == 8 and res["failures"] >= 2
     assert res["b_information"] >= 1 and res["a_killed"] == res["d_action_model"] == 0
     assert res["converged_at_failure"] == 0
+
+
+def test_exact_posterior_realistic_signs_cost_little_under_the_robust_sign_model(campus):
+    # seed 205's first 24 walks (dev seed), clean and realistic (directions flipped to a
+    # neighbour, letters dropped) under exact inference: with the product of cues and the
+    # adjacent-sector confusion the realistic signs single out as many true nodes at sign 2
+    # as the clean ones (23 of 24); the paper's geometric mean without confusion loses two
+    from benchmarks.heldout import exact_posterior
+
+    gens = {nz: HeldOut(campus, seed=205, noise=nz) for nz in ("clean", "realistic")}
+    seqs = {nz: [g.sequence(5)["actions"] for _ in range(24)] for nz, g in gens.items()}
+    clean, real = (exact_posterior(campus, seqs[nz]) for nz in ("clean", "realistic"))
+    paper = exact_posterior(campus, seqs["realistic"],
+                            signs={"combine": "geometric", "direction_confusion": 0.0})
+    assert clean["truth_consistent"] == real["truth_consistent"] == 1.0
+    assert real["ceiling"] >= clean["ceiling"] - 1e-9 and real["ceiling"] > 0.9, (clean, real)
+    assert paper["ceiling"] < real["ceiling"] - 0.05, paper
+    with pytest.raises(ValueError, match="action sequences"):
+        exact_posterior(campus, [[{"type": "odometry", "delta": [1.0, 0, 0, 0]}]])

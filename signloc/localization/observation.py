@@ -13,13 +13,16 @@ For a state (node v, heading θ) and a sign with cues (label_j, D_j):
   looked up per particle. With ``sector_halfwidth`` h > 0 the angular error is measured
   from the edge of the direction's sector (|Δ| - h, at least 0): a sign quantizes the way
   to 8 names, so any edge within ±h of the named direction fits equally well.
+  ``direction_confusion`` c: a parsed direction is one sector off the true one with
+  probability c (c/2 each side), so the table is (1 - c) T(Δ) + c/2 (T(Δ - π/4) + T(Δ + π/4)).
 * UP/DOWN: ``D(UP)`` counts where the shortest way from v toward u starts with a vertical
   connector going up (DOWN: down): its first vertical edge goes up and is reached within
   ``vertical_reach`` metres; otherwise ``vertical_miss`` times that mass. The first
   vertical edge is found for all nodes at once by pointer jumping along next_hop.
 * LOCATIONAL: ``D(LOC) · exp(-dist(v, u) / locational_scale)``.
 * cue likelihood ``l_j = floor + (1 - floor) Σ_u p(u) L_u``; the sign's likelihood is the
-  geometric mean of the l_j (the paper) or their product.
+  product of the l_j (cues independent given the state; the default) or their geometric
+  mean (the paper).
 
 Cues whose label matches nothing are ignored and reported. Everything is vectorized over
 the particle arrays; per-target arrays are cached next to the router's routes.
@@ -263,8 +266,8 @@ class SignObservation:
                 d = (rel - ANGLE[name] + math.pi) % TWO_PI - math.pi
                 d = np.maximum(np.abs(d) - half, 0.0)
                 table += vec[k] * np.exp(-((d / sigma) ** 2))
-        conf = float(self.p.get("direction_confusion", 0.0))
-        if conf > 0:  # the named direction is a neighbour of the true one with prob. conf
+        conf = float(self.p["direction_confusion"])
+        if conf > 0:  # the named direction is a neighbour of the true one: conf/2 each side
             s = bins // 8
             table = (1.0 - conf) * table + 0.5 * conf * (np.roll(table, s) + np.roll(table, -s))
         at_value = float(self.p["at_target"]) * float(vec[: len(PLANAR)].sum())
