@@ -348,3 +348,20 @@ def test_direction_confusion_moves_a_named_direction_toward_its_neighbours():
     assert confused[1] - plain[1] == pytest.approx(0.1, abs=0.02)
     assert confused[0] == pytest.approx(0.8 * plain[0] + 0.1 * 2 * plain[1], rel=1e-3)
     assert abs(confused[2] - plain[2]) < 0.02  # two sectors off gains only a neighbour's tail
+
+
+@pytest.mark.parametrize("combine", ["product", "geometric"])
+def test_fit_is_per_cue_whatever_the_number_of_cues(combine):
+    # at C facing north Archive lies LEFT; a sign saying STRAIGHT-LEFT fits it moderately.
+    # Three such cues fit it as well per cue as one does, so the fit thresholds
+    # (resample_fit, lost_fit) mean the same for any sign: no "lost" from the cue count
+    def update(cues):
+        pf = ParticleFilter(plus_graph(), params={"combine": combine}, seed=0)
+        pf.init_prior(node="C", sigma=0.1, heading=math.pi / 2, heading_sigma=0.01)
+        return pf.update_sign(cues)
+
+    one = update([Cue("Archive", {"STRAIGHT-LEFT": 1.0})])
+    three = update([Cue("Archive", {"STRAIGHT-LEFT": 1.0})] * 3)
+    assert 0.1 < one.fit < 0.5
+    assert three.fit == pytest.approx(one.fit, abs=0.01)
+    assert not one.lost and not three.lost
