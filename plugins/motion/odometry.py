@@ -48,7 +48,6 @@ from signloc_plugins.motion.branches import BranchTable
 from signloc import hookimpl
 from signloc.directions import wrap_angle, wrap_near
 from signloc.graph.model import NavGraph
-from signloc.interfaces import CONTEXT
 from signloc.localization.topometric import EdgeGeometry
 from signloc.particles import Particles
 from signloc.plugin_params import Field, PluginParams
@@ -109,10 +108,19 @@ class OdometryMotion:
     #: particles walk along edges (edge, fraction): the filter places them on the graph
     topometric = True
 
-    def __init__(self, graph: NavGraph, **params: Any) -> None:
-        """`params`: fields of `OdometryParams`, validated there (context keys other than
-        `graph` that a registry passes along are not parameters)."""
-        p = OdometryParams(**{k: v for k, v in params.items() if k not in CONTEXT})
+    def __init__(self, graph: NavGraph, trans_noise: float = 0.08, rot_noise: float = 0.08,
+                 rot_per_m: float = 0.01, min_trans_noise: float = 0.02,
+                 min_rot_noise: float = 0.01, graph_sigma: float = 1.5,
+                 offgraph_weight: float = 0.05, heading_snap: float = 0.5,
+                 snap_angle: float = 0.6, snap_length: float = 2.0, switch_angle: float = 0.6,
+                 branch_reach: float = 3.0, max_branch_turn: float = 1.2,
+                 vertical_min: float = 0.01, vertical_heading_spread: float = 0.5,
+                 max_edges: int = 64, snap: Any = None, step: Any = None, z_scale: Any = None,
+                 grid_cell: Any = None, grid_max_cells: Any = None) -> None:
+        # the bounds live in OdometryParams alone (the registry validates config tables with
+        # it; direct construction is validated here by the same model)
+        given = locals()
+        p = OdometryParams(**{k: given[k] for k in OdometryParams.model_fields})
         legacy = [k for k in LEGACY_KEYS if getattr(p, k) is not None]
         if legacy:
             log.info("odometry: ignoring parameters of the former model: %s", ", ".join(legacy))
