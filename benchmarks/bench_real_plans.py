@@ -60,7 +60,7 @@ def run_plan(plan: dict, ocr: bool, extra: dict | None = None) -> dict:
         row.update(seconds=time.perf_counter() - t, failed=str(exc))
         return row
     row["seconds"] = time.perf_counter() - t
-    row.update(evaluate_plan(ex.graph, truth, load_rgb(plan["image"])))
+    row.update(evaluate_plan(ex.graph, truth, load_rgb(plan["image"]), frame=ex.frame))
     row.update(lift_scores(ex.graph, truth))
     row["warnings"] = ex.graph.meta.get("warnings", [])
     return row
@@ -92,7 +92,7 @@ def run_mlstruct(fid: int) -> dict:
     ex = extract_floor(SHARED / "mlstruct_fp" / name,
                        {"px_per_m": ppm, "floor": f"fp{fid}", **MLSTRUCT_PARAMS})
     seconds = time.perf_counter() - t
-    bad, fit = edges_through_true_walls(ex.graph, ex.walls, mlstruct_walls(fid), ex.raster.px_per_m)
+    bad, fit = edges_through_true_walls(ex.graph, ex.walls, mlstruct_walls(fid), ex.frame)
     return {"plan": f"mlstruct_{fid}", "seconds": seconds, "true_wall_fit_iou": fit["iou"],
             "walkable_edges": len(walkable_segments(ex.graph)),
             "edges_through_true_walls": len(bad),

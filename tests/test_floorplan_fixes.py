@@ -350,3 +350,102 @@ def test_real_plan_cropped_through_corridors_keeps_them(shared_data, tmp_path):
                                                  "outside_gap_m": 0}).graph, samples)
     assert new >= 0.9
     assert new >= old + 0.1
+
+
+# --- walls drawn as two parallel outlines (MLSTRUCT f23c, a real CAD sheet) -------------
+
+#: a 1600 × 1400 px cut of MLSTRUCT-FP's f23c… plan (MIT; tests/data/floorplans/
+#: ATTRIBUTION.md) at x 6300, y 2900 of the full image: a stretch of the central corridor,
+#: four flats' entrance doors with their swings, and the party walls between two pairs
+#: of kitchens, drawn as two outlines with a dash-dot axis line (white: invisible) between
+PARTY_WALLS = "mlstruct_f23c_party_walls.png"
+PARTY_XY, F23C_PPM = (6300, 2900), 188.445
+
+
+@pytest.fixture(scope="module")
+def party_walls():
+    from pathlib import Path
+
+    from signloc.mapping.floorplan.preprocess import load_rgb
+
+    return load_rgb(Path(__file__).parent / "data" / "floorplans" / PARTY_WALLS)
+
+
+def _crop_true_walls(shared_data):
+    """fp.json's true walls of f23c in the crop's frame (x = col/ppm, y = −row/ppm): its
+    metres are the full image's pixels / ppm with y up (the full-plan wall fit agrees to
+    0.04 m, one working pixel)."""
+    from benchmarks.bench_real_plans import mlstruct_walls
+
+    dx, dy = PARTY_XY[0] / F23C_PPM, -PARTY_XY[1] / F23C_PPM
+    return [w - (dx, dy) for w in mlstruct_walls(302, shared_data / "floorplans")]
+
+
+def test_double_outline_walls_are_filled_and_openings_stay_open(party_walls, shared_data):
+    """The inside of a wall drawn as two outlines is wall; no door, corridor or room is
+    closed off by the fill (the free space cut off from the corridor grows by < 0.3 m²)."""
+    import cv2
+    from scipy import ndimage as ndi
+
+    from benchmarks.bench_real_plans import MLSTRUCT_PARAMS
+    from signloc.mapping.floorplan.walls import wall_mask
+
+    def measure(double: bool) -> tuple[float, int]:
+        m = wall_mask(party_walls, F23C_PPM, {**MLSTRUCT_PARAMS, "double_walls": double})
+        q = m.raster.px_per_m
+        truth = np.zeros(m.walls.shape, np.uint8)
+        for w in _crop_true_walls(shared_data):
+            cv2.fillPoly(truth, [np.round(w * (q, -q)).astype(np.int32)], 1)
+        truth = truth.astype(bool)
+        lab, _ = ndi.label(~m.walls)
+        corridor = lab[int(467 * m.raster.scale), int(800 * m.raster.scale)]
+        assert corridor > 0  # the corridor's middle is free
+        return (truth & m.walls).sum() / truth.sum(), int(((lab != corridor) & ~m.walls).sum())
+
+    (before, cut_before), (after, cut_after) = measure(False), measure(True)
+    assert before < 0.3 and after >= 0.75, (before, after)  # 0.15 → 0.83 when made
+    assert cut_after - cut_before < 0.3 * 20.0 ** 2, (cut_before, cut_after)
+
+
+def test_no_edge_through_a_double_outline_wall(party_walls, shared_data):
+    """The extracted graph of the cut against the true walls: 3 edges ran along the
+    party walls' insides before they were filled (`fill_double_outlines`), none now."""
+    from shapely.geometry import Polygon
+
+    from benchmarks.bench_real_plans import MLSTRUCT_PARAMS
+    from signloc.eval.real_plans import edges_through_polygons, walkable_segments
+    from signloc.mapping.floorplan import extract_floor
+
+    walls = [Polygon(w) for w in _crop_true_walls(shared_data)]
+
+    def crossing(double: bool) -> int:
+        g = extract_floor(party_walls, {"px_per_m": F23C_PPM, **MLSTRUCT_PARAMS,
+                                        "double_walls": double}).graph
+        assert len(walkable_segments(g)) >= 10  # a graph to check
+        return len(edges_through_polygons(g, walls))
+
+    assert crossing(False) >= 2  # the failure is real on this cut
+    assert crossing(True) == 0
+
+
+def test_double_outline_fill_leaves_hatching_doors_and_corridors():
+    """Rendered: a double-outline wall 0.25 m thick with a 0.9 m door is filled but for the
+    door; stair treads 0.3 m apart, a 1.2 m corridor and a 0.9 m niche are not."""
+    from signloc.mapping.floorplan.preprocess import fill_double_outlines
+
+    ppm = 20.0
+    ink = np.zeros((200, 200), bool)
+    ink[20, 10:190] = ink[25, 10:190] = True  # a wall: two outlines 5 px (0.25 m) apart
+    ink[20:26, 90] = ink[20:26, 108] = True  # a door opening, jambs drawn across
+    ink[20:26, 91:108] = False
+    ink[50, 10:190] = ink[74, 10:190] = True  # a 1.2 m corridor
+    for r in range(100, 160, 6):  # stair treads, 0.3 m apart
+        ink[r, 20:44] = True
+    ink[100:160, 20] = ink[100:160, 44] = True
+    out = fill_double_outlines(ink, ppm, 0.4)
+    assert out[21:25, 15:85].all() and out[21:25, 115:185].all()  # the wall is filled
+    assert not out[21:25, 92:107].any()  # but not its door
+    assert not out[26:50, :].any() and not out[51:74, :].any()  # the corridor stays free
+    # hatching: the gaps between inner treads stay open (only the first and the last gap,
+    # each with open space beyond, read as the two faces of a wall)
+    assert not (out[107:148, 21:44] & ~ink[107:148, 21:44]).any()

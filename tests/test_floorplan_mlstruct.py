@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import json
-
 import networkx as nx
 import numpy as np
 import pytest
 
-from benchmarks.bench_real_plans import MLSTRUCT, MLSTRUCT_PARAMS
+from benchmarks.bench_real_plans import MLSTRUCT, MLSTRUCT_PARAMS, mlstruct_walls
 from signloc.eval.extraction import wall_iou
 from signloc.eval.real_plans import edges_through_true_walls, walkable_segments
 from signloc.mapping.floorplan import extract_floor
@@ -20,11 +18,6 @@ PARAMS = MLSTRUCT_PARAMS
 
 
 @pytest.fixture(scope="module")
-def fp_json(shared_data):
-    return json.loads((shared_data / "floorplans" / "mlstruct_fp" / "fp.json").read_text())
-
-
-@pytest.fixture(scope="module")
 def extracted(shared_data):
     out = {}
     for fid, (name, ppm) in PLANS.items():
@@ -33,8 +26,8 @@ def extracted(shared_data):
     return out
 
 
-def _walls(fp_json, fid):
-    return [np.c_[r["x"], r["y"]] for r in fp_json["rect"].values() if r["floorID"] == fid]
+def _walls(shared_data, fid):
+    return mlstruct_walls(fid, shared_data / "floorplans")
 
 
 def test_working_resolution_and_scale(extracted):
@@ -44,9 +37,9 @@ def test_working_resolution_and_scale(extracted):
         assert ex.graph.meta["scale_assumed"] is False
 
 
-def test_walls_recovered_wall_only_plan(extracted, fp_json, shared_data):
+def test_walls_recovered_wall_only_plan(extracted, shared_data):
     ex = extracted[1058]
-    res = wall_iou(ex.walls, _walls(fp_json, 1058), ex.raster.px_per_m)
+    res = wall_iou(ex.walls, _walls(shared_data, 1058), ex.raster.px_per_m)
     print("wall IoU 2cb0 (outlines closed only):", res)
     assert res["flip_y"] is True  # fp.json's y points north, the image's down
     assert res["precision"] >= 0.85 and res["iou"] >= 0.3
@@ -54,14 +47,14 @@ def test_walls_recovered_wall_only_plan(extracted, fp_json, shared_data):
     name, ppm = PLANS[1058]
     ex2 = extract_floor(shared_data / "floorplans" / "mlstruct_fp" / name,
                         {"px_per_m": ppm, **PARAMS, "outline_walls": True})
-    res2 = wall_iou(ex2.walls, _walls(fp_json, 1058), ex2.raster.px_per_m)
+    res2 = wall_iou(ex2.walls, _walls(shared_data, 1058), ex2.raster.px_per_m)
     print("wall IoU 2cb0 (outline_walls):", res2)
     assert res2["precision"] >= 0.85 and res2["iou"] >= 0.7
 
 
-def test_walls_recovered_full_cad_plan(extracted, fp_json):
+def test_walls_recovered_full_cad_plan(extracted, shared_data):
     ex = extracted[302]
-    res = wall_iou(ex.walls, _walls(fp_json, 302), ex.raster.px_per_m)
+    res = wall_iou(ex.walls, _walls(shared_data, 302), ex.raster.px_per_m)
     print("wall IoU f23c:", res)
     # furniture and fixtures drawn with wall-like outlines count as walls: recall is what holds
     assert res["recall"] >= 0.6
@@ -81,7 +74,9 @@ def test_corridor_graph_with_stair_core_portal(extracted):
     mid = float(np.median(ys))
     band = [x for x, y in zip(xs, ys, strict=True) if abs(y - mid) <= 2.0]
     assert max(band) - min(band) >= 30.0
-    assert len(band) >= 0.6 * len(trav)
+    # at least 0.4 of the component lies on the corridor (0.49 since double-outline walls
+    # are filled, 0.69 before: the flats' halls now join it as centre lines of their own)
+    assert len(band) >= 0.4 * len(trav)
     stairs = [n for n in g.nodes("place") if g.node(n).get("category") == "stairs"]
     core = [n for n in stairs if 17 <= g.node(n)["pos"][0] <= 26
             and -26 <= g.node(n)["pos"][1] <= -18]
@@ -97,20 +92,22 @@ def test_corridor_graph_with_stair_core_portal(extracted):
     assert len(doors) >= 6
 
 
-def test_no_walkable_edge_through_a_true_wall(extracted, fp_json):
+def test_no_walkable_edge_through_a_true_wall(extracted, shared_data):
     """The extracted walkable edges against MLSTRUCT's true wall polygons (placed by the
     wall fit) that run 0.2 m or more through one, away from the 0.5 m next to a door: the
     target is none, the limits are what the extraction reaches.
-    f23c: 3 (2 before the final check rerouted edges), all inside walls drawn as two
-    outlines with white between, which the wall mask leaves open (a door link, an access
-    edge and a centre-line piece between two bathrooms): the check cannot see them.
-    With door swings found as doors, 4 of 226: one more, at a door found from its swing."""
+    f23c: 4 of 226 before double-outline walls were filled (`fill_double_outlines`): all
+    inside walls drawn as two outlines with white between, which the wall mask left open;
+    now none. 2cb0 (the wall-only rendering): 0 of 3 before, when its leaky outlines left
+    almost nothing walkable; 2 of 90 now, both through one wall whose near outline the 7.5×
+    downscaling splits between two pixel rows, each under the ink threshold (the wall is
+    not in the mask, so the final check cannot see it)."""
     for fid, ex in extracted.items():
-        bad, fit = edges_through_true_walls(ex.graph, ex.walls, _walls(fp_json, fid),
-                                            ex.raster.px_per_m)
+        bad, fit = edges_through_true_walls(ex.graph, ex.walls, _walls(shared_data, fid),
+                                            ex.frame)
         print(f"fp{fid}: {len(bad)} of {len(walkable_segments(ex.graph))} walkable edges "
               f"through true walls (fit IoU {fit['iou']:.2f})")
-        assert len(bad) <= {302: 4, 1058: 0}[fid], [
+        assert len(bad) <= {302: 0, 1058: 2}[fid], [
             (ex.graph.node(u)["pos"], ex.graph.node(v)["pos"]) for u, v in bad]
     assert len(walkable_segments(extracted[302].graph)) >= 100  # a graph to check
 

@@ -29,6 +29,7 @@ from shapely.geometry import LineString, MultiLineString, Point
 
 from signloc.graph.model import NavGraph
 from signloc.labels import normalize, similarity
+from signloc.mapping.floorplan.graph_build import Frame
 
 _CORRIDOR_CATS = {"corridor", "hall"}
 
@@ -147,20 +148,28 @@ def walkable_segments(g: NavGraph) -> list[tuple[Any, Any, np.ndarray, np.ndarra
     return out
 
 
-def edges_through_walls(g: NavGraph, ink: np.ndarray, px_per_m: float,
+def as_frame(frame: Frame | float) -> Frame:
+    """`frame` itself, or for a number (pixels per metre) the plain frame of a plan drawn
+    north up with its top-left corner at the origin: x = col/ppm, y = −row/ppm."""
+    return frame if isinstance(frame, Frame) else Frame(float(frame))
+
+
+def edges_through_walls(g: NavGraph, ink: np.ndarray, frame: Frame | float,
                         wall_run_m: float = 0.2, door_m: float = 0.5) -> list[tuple[Any, Any]]:
     """Walkable edges whose straight segment crosses ≥ `wall_run_m` of ink in one run
-    (`ink`: bool image mask, pixels at `px_per_m`; graph frame x = col/ppm, y = −row/ppm),
-    away from a door: the `door_m` next to a portal end (its jambs) is not looked at, nor
-    a stairs place's access edge (it runs over the treads drawn in its own space)."""
+    (`ink`: bool image mask; `frame`: its pixels ↔ the graph's metres, `as_frame`), away
+    from a door: the `door_m` next to a portal end (its jambs) is not looked at, nor a
+    stairs place's access edge (it runs over the treads drawn in its own space)."""
     from signloc.mapping.floorplan.graph_build import longest_run, segment_samples
 
+    frame = as_frame(frame)
+    px_per_m = frame.px_per_m
     run_px = max(2.0, wall_run_m * px_per_m)
     bad = []
     for u, v, a, b in walkable_segments(g):
         if _stairs_access(g, u, v):
             continue  # a stairs place's own access edge runs over its treads
-        pa, pb = a * (px_per_m, -px_per_m), b * (px_per_m, -px_per_m)
+        pa, pb = frame.px(np.array([a, b]))
         length = float(np.hypot(*(pb - pa)))
         t0 = door_m * px_per_m / length if g.node(u)["kind"] == "portal" and length else 0.0
         t1 = 1.0 - (door_m * px_per_m / length if g.node(v)["kind"] == "portal" and length else 0.0)
@@ -212,21 +221,21 @@ def edges_through_polygons(g: NavGraph, walls: list[Any], min_run_m: float = 0.2
 
 
 def edges_through_true_walls(g: NavGraph, walls_px: np.ndarray, walls_m: list[np.ndarray],
-                             px_per_m: float, min_run_m: float = 0.2,
+                             frame: Frame | float, min_run_m: float = 0.2,
                              door_m: float = 0.5) -> tuple[list[tuple[Any, Any]], dict[str, Any]]:
     """`edges_through_polygons` against a plan's *true* walls ((k, 2) polygons in metres,
     e.g. MLSTRUCT's rectangles), placed on the extraction by fitting them to its wall
-    mask `walls_px` (working pixels at `px_per_m`; `wall_iou`); the graph's frame is
-    x = col/ppm, y = −row/ppm. Returns the edges and the fit."""
+    mask `walls_px` (`wall_iou`; `frame`: the mask's pixels ↔ the graph's metres, the
+    extraction's own `frame`, `as_frame`). Returns the edges and the fit."""
     from shapely.geometry import Polygon
 
     from signloc.eval.extraction import wall_iou
 
     if not walls_m:
         return [], {"iou": 0.0}
-    fit = wall_iou(walls_px, walls_m, px_per_m)
-    polys = [Polygon(np.c_[w[:, 0], -w[:, 1]] / px_per_m)
-             for w in true_walls_px(walls_m, fit, px_per_m)]
+    frame = as_frame(frame)
+    fit = wall_iou(walls_px, walls_m, frame.px_per_m)
+    polys = [frame.geom(Polygon(w)) for w in true_walls_px(walls_m, fit, frame.px_per_m)]
     return edges_through_polygons(g, [q for q in polys if q.is_valid and q.area > 0],
                                   min_run_m, door_m), fit
 
@@ -239,8 +248,10 @@ def _stairs_access(g: NavGraph, u: Any, v: Any) -> bool:
 
 def evaluate_plan(extracted: NavGraph, truth: NavGraph, image_rgb: np.ndarray | None = None,
                   room_tol: float = 1.5, door_tol: float = 1.0, cover_m: float = 3.0,
-                  node_tol: float = 1.5) -> dict[str, Any]:
-    """All metrics of the module docstring as a dict (None where the truth has no such items)."""
+                  node_tol: float = 1.5, frame: Frame | None = None) -> dict[str, Any]:
+    """All metrics of the module docstring as a dict (None where the truth has no such items).
+    `frame`: the extraction's pixels ↔ metres (`Extraction.frame`, any pixel grid of the
+    image: it is rescaled to the image's); None: the truth's plain frame (`as_frame`)."""
     from signloc.eval.extraction import evaluate
 
     res: dict[str, Any] = {}
@@ -275,9 +286,10 @@ def evaluate_plan(extracted: NavGraph, truth: NavGraph, image_rgb: np.ndarray | 
     if image_rgb is not None:
         ppm = float(truth.meta["px_per_m"])
         ink = wall_ink(image_rgb, ppm)
-        res["edges_through_walls"] = len(edges_through_walls(extracted, ink, ppm))
+        ex_frame = frame.scaled(ppm) if frame is not None else as_frame(ppm)
+        res["edges_through_walls"] = len(edges_through_walls(extracted, ink, ex_frame))
         res["edges_through_walls_doors_open"] = len(edges_through_walls(
-            extracted, ink & ~door_symbols(ink, ppm), ppm))
+            extracted, ink & ~door_symbols(ink, ppm), ex_frame))
         res["truth_edges_through_walls"] = len(edges_through_walls(truth, ink, ppm))
     res["longest_link_m"] = _longest_link(extracted)
     return res

@@ -14,8 +14,10 @@ working pixels: x = column, y = row.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 
 
 @dataclass
@@ -37,17 +39,23 @@ class DoorSwing:
         return float(np.hypot(self.b[0] - self.a[0], self.b[1] - self.a[1]))
 
 
-@dataclass(frozen=True)
-class SwingRules:
-    """What a swing must show (shares of samples on ink, dilated by a pixel)."""
+Share = Annotated[float, Field(strict=True, ge=0.0, le=1.0)]
 
-    arc_min: float = 0.8  # of the arc (10°–80° of the quarter)
-    clear_max: float = 0.12  # of the swept quarter disc's inside
-    ring_max: float = 0.3  # of a ring just outside the arc
-    beyond_max: float = 0.45  # of the circle's continuation past the tip and the jamb
-    beyond_one_max: float = 0.85  # of the one past the tip or the one past the jamb
-    wall_min: float = 0.7  # of the wall line behind the hinge or past the jamb
-    wall_m: float = 0.5  # the length of that line (metres)
+
+class SwingRules(BaseModel):
+    """What a swing must show (shares of samples on ink, dilated by a pixel). Validated
+    like `FloorplanParams` (a share outside [0, 1] or an unknown rule is refused); not a
+    plan parameter: the defaults are the detector's, measured on real plans."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    arc_min: Share = 0.8  # of the arc (10°–80° of the quarter)
+    clear_max: Share = 0.12  # of the swept quarter disc's inside
+    ring_max: Share = 0.3  # of a ring just outside the arc
+    beyond_max: Share = 0.45  # of the circle's continuation past the tip and the jamb
+    beyond_one_max: Share = 0.85  # of the one past the tip or the one past the jamb
+    wall_min: Share = 0.7  # of the wall line behind the hinge or past the jamb
+    wall_m: Annotated[float, Field(strict=True, gt=0.0, le=2.0)] = 0.5  # that line's length (m)
 
 
 def _runs(mask: np.ndarray, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -8,7 +8,7 @@ image's up direction points at compass bearing `north_deg` (0: up is north, 90: 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, TypeVar, cast
 
 import networkx as nx
@@ -56,6 +56,12 @@ class Frame:
         X = p[:, 0] * c - p[:, 1] * s
         Y = p[:, 0] * s + p[:, 1] * c
         return np.c_[X * self.px_per_m, -Y * self.px_per_m]
+
+    def scaled(self, px_per_m: float) -> Frame:
+        """The same frame on another pixel grid of the same image (`px_per_m` of that
+        grid: the original image's, for the working raster's frame); the origin is the
+        image's top-left corner on every grid."""
+        return replace(self, px_per_m=float(px_per_m))
 
     def geom(self, g: G) -> G:
         """A shapely geometry in pixels → world."""

@@ -136,6 +136,7 @@ class FloorplanParams(BaseModel):
     crop_span_m: Number = 15.0
     footprint_px: Annotated[Any, AfterValidator(_footprint)] = None
     outline_walls: Literal[True, False, "auto"] = False
+    double_walls: bool = True
     stairs: bool = True
     lifts: bool = True
     stair_min_lines: int = 4
