@@ -115,8 +115,11 @@ def lift_scores(extracted, truth, tol_m: float = 1.5) -> dict:
 
 
 KEYS = ("room_recall", "room_precision", "door_recall", "corridor_coverage", "edge_recall",
-        "label_accuracy", "connectivity", "edges_through_walls", "longest_link_m",
-        "lift_recall", "lift_precision", "seconds")
+        "label_accuracy", "connectivity", "edges_through_walls_doors_open",
+        "edges_through_walls", "longest_link_m", "lift_recall", "lift_precision", "seconds")
+#: column heads (10 characters) where the key's first 10 would mislead: the issue's
+#: "through walls" target is the count with a door's own swing symbol not a wall
+HEADS = {"edges_through_walls_doors_open": "thru_walls", "edges_through_walls": "(strict)"}
 
 
 def _fmt(v) -> str:
@@ -136,7 +139,8 @@ def summarize(rows: list[dict]) -> dict:
         d = sum(r.get(den, 0) for r in rows)
         out[key] = sum(r.get(num, 0) for r in rows) / d if d else None
     out["edges_through_walls_total"] = sum(r.get("edges_through_walls", 0) for r in rows)
-    # the same with door leaves and swing arcs not counted as walls (`door_symbols`)
+    # the target: the same with a door's own leaf and swing arc not counted as
+    # walls (`door_symbols`, `swing_symbols`; see signloc.eval.real_plans)
     out["edges_through_walls_doors_open_total"] = sum(
         r.get("edges_through_walls_doors_open", 0) for r in rows)
     return out
@@ -154,25 +158,26 @@ def main(out_dir: str | Path = "bench-out/real_plans", extra: dict | None = None
         pass
     ocr = "ppocr" in get_registry().names("text_spotter")
     rows = [run_plan(p, ocr, extra) for p in plans()]
-    print(f"real plans (ocr={ocr}): " + " ".join(f"{k[:10]:>10}" for k in KEYS))
+    print(f"real plans (ocr={ocr}): " + " ".join(f"{HEADS.get(k, k)[:10]:>10}" for k in KEYS))
     for r in rows:
         if "failed" in r:
             print(f"  {r['plan'][:28]:28} FAILED: {r['failed']}")
         else:
-            print(f"  {r['plan'][:28]:28} " + " ".join(f"{_fmt(r.get(k)):>10}" for k in KEYS)
-                  + f"  (doors open: {r.get('edges_through_walls_doors_open')})")
+            print(f"  {r['plan'][:28]:28} " + " ".join(f"{_fmt(r.get(k)):>10}" for k in KEYS))
     s = summarize(rows)
     print("  median                       " + " ".join(f"{_fmt(s.get(k)):>10}" for k in KEYS))
     print(f"  pooled room recall {s['room_recall_pooled']:.3f}, precision "
-          f"{s['room_precision_pooled']:.3f}; edges through walls {s['edges_through_walls_total']}"
-          f" ({s['edges_through_walls_doors_open_total']} with door swings not walls)"
-          f"; failed {s['failed']}/{s['plans']}")
+          f"{s['room_precision_pooled']:.3f}; failed {s['failed']}/{s['plans']}")
+    print(f"  EDGES THROUGH WALLS (target 0): {s['edges_through_walls_doors_open_total']}, "
+          f"a door's own leaf and swing arc not counted as wall (every way through a door "
+          f"crosses them); strict, those counted too: {s['edges_through_walls_total']}")
     ml = [run_mlstruct(fid) for fid in MLSTRUCT]
     for r in ml:
         print(f"  {r['plan']:28} edges through TRUE walls {r['edges_through_true_walls']} of "
               f"{r['walkable_edges']} walkable (wall fit IoU {r['true_wall_fit_iou']:.2f}, "
               f"{r['seconds']:.1f} s)")
     s["edges_through_true_walls_total"] = sum(r["edges_through_true_walls"] for r in ml)
+    print(f"  EDGES THROUGH TRUE WALLS (MLSTRUCT, target 0): {s['edges_through_true_walls_total']}")
     res = {"ocr": ocr, "summary": s, "plans": rows, "mlstruct": ml}
     (out_dir / "real_plans.json").write_text(json.dumps(res, indent=1, default=str))
     return res

@@ -12,9 +12,16 @@ corridor centre lines or corridor points, in the extraction's frame). Metrics:
 * edge recall (`signloc.eval.extraction.evaluate`), label accuracy of the matched, labelled rooms;
 * connectivity: the share of truth rooms whose matched place lies in the largest walkable
   component of the extraction;
-* edges crossing walls: walkable edges whose straight segment runs over at least
-  `wall_run_m` of wall ink in the image (`wall_ink`), i.e. through a drawn wall, away
-  from doors; and the longest access/path edge that touches a place or a portal.
+* edges crossing walls, two counts: walkable edges whose straight segment runs over at
+  least `wall_run_m` of ink in the image, away from doors (the 0.5 m next to a portal).
+  ``edges_through_walls_doors_open`` — the issue's "edges through walls" target (0) —
+  counts every stroke that can be a wall (`wall_ink`: pieces ≥ 1 m, no fills, no solid
+  blocks) but a door's own swing symbol (`door_symbols`, `swing_symbols`): the leaf and
+  the quarter arc it sweeps close off the quarter disc in front of the door, so every way
+  through that door crosses them, and they are no wall. ``edges_through_walls`` (strict)
+  counts those too and is printed beside it. Both count furniture (a desk row, a
+  counter) as wall: nothing crossed is hidden but door symbols.
+* the longest access/path edge that touches a place or a portal.
 """
 
 from __future__ import annotations
@@ -135,6 +142,37 @@ def door_symbols(ink: np.ndarray, px_per_m: float, stroke_max_m: float = 0.2,
     keep = small & touch
     keep[0] = False
     return sym | keep[lab]
+
+
+def swing_symbols(ink: np.ndarray, px_per_m: float, wall_m: float = 0.3,
+                  leaf_m: float = 0.1) -> np.ndarray:
+    """The ink of the door swings that `door_swings.find_door_swings` finds in `ink` (a
+    leaf and its quarter arc, checked as a symbol there: a clear swept quarter, a wall on
+    behind the hinge): the arc's ring (0.8–1.15 of the leaf's length from the hinge, over
+    the quarter but for its last 5° at the far jamb, where the arc meets the wall) and the
+    leaf (within `leaf_m` of it, from `wall_m` out of the hinge's wall). A door's own
+    symbol — however thick it is drawn — is no wall to an edge through that door."""
+    from signloc.mapping.floorplan.door_swings import find_door_swings
+
+    out = np.zeros(ink.shape, bool)
+    ys, xs = np.nonzero(ink)
+    pts = np.c_[xs, ys].astype(np.float64)
+    for s in find_door_swings(ink, px_per_m):
+        side = np.asarray(s.side)
+        a, b = np.asarray(s.a), np.asarray(s.b)
+        hinges = [(a, b - a)] if not s.double else [(a, b - a), (b, a - b)]
+        r = s.radius_px if not s.double else 0.5 * s.width_px
+        for h, along in hinges:
+            along = along / max(1e-9, float(np.hypot(*along)))
+            d = pts - h
+            u, w = d @ side, d @ along  # along the leaf, along the wall
+            rad = np.hypot(u, w)
+            ang = np.degrees(np.arctan2(w, u))
+            arc = (rad >= 0.8 * r) & (rad <= 1.15 * r) & (ang >= -5.0) & (ang <= 85.0)
+            leaf = (u >= wall_m * px_per_m) & (u <= 1.05 * r) & (np.abs(w) <= leaf_m * px_per_m)
+            hit = arc | leaf
+            out[ys[hit], xs[hit]] = True
+    return out
 
 
 def walkable_segments(g: NavGraph) -> list[tuple[Any, Any, np.ndarray, np.ndarray]]:
@@ -289,7 +327,7 @@ def evaluate_plan(extracted: NavGraph, truth: NavGraph, image_rgb: np.ndarray | 
         ex_frame = frame.scaled(ppm) if frame is not None else as_frame(ppm)
         res["edges_through_walls"] = len(edges_through_walls(extracted, ink, ex_frame))
         res["edges_through_walls_doors_open"] = len(edges_through_walls(
-            extracted, ink & ~door_symbols(ink, ppm), ex_frame))
+            extracted, ink & ~door_symbols(ink, ppm) & ~swing_symbols(ink, ppm), ex_frame))
         res["truth_edges_through_walls"] = len(edges_through_walls(truth, ink, ppm))
     res["longest_link_m"] = _longest_link(extracted)
     return res

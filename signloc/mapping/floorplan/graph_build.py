@@ -85,6 +85,18 @@ def segment_samples(mask: np.ndarray, a: np.ndarray, b: np.ndarray, t0: float, t
     return mask[r, c]
 
 
+def _ink_between(mask: np.ndarray, starts: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """For each start (n, 2 pixels x/y): how many of the points 0.5 px apart on the
+    straight line to `end` lie on `mask`."""
+    length = float(np.hypot(*(starts - end).T).max(initial=0.0))
+    t = np.linspace(0.0, 1.0, max(2, int(np.ceil(length * 2)) + 1))
+    pts = starts[:, None, :] + t[None, :, None] * (end[None, None, :] - starts[:, None, :])
+    h, w = mask.shape
+    c = np.clip(np.round(pts[..., 0]).astype(int), 0, w - 1)
+    r = np.clip(np.round(pts[..., 1]).astype(int), 0, h - 1)
+    return mask[r, c].sum(axis=1).astype(np.float64)
+
+
 def longest_run(on: np.ndarray) -> int:
     """The longest run of True in a bool vector."""
     if not on.any():
@@ -371,7 +383,7 @@ class FloorGraph:
                   "access_dropped": 0, "moved": 0}
         if self.walls is None:
             return counts
-        counts["moved"] = self._nodes_off_ink()
+        counts["moved"] = self._nodes_off_ink() + self._places_off_ink()
         seen: set[frozenset] = set()
         before = set(self._lines)
         failed: list[tuple[Any, Any]] = []
@@ -432,6 +444,40 @@ class FloorGraph:
             if d[i] > k:
                 continue
             self._move(n, self.frame.xy(np.array([[cc[i] + c0, rr[i] + r0]], np.float64))[0])
+            moved += 1
+        return moved
+
+    def _places_off_ink(self, reach_m: float = 0.5) -> int:
+        """Move each place (not a stairs place: it stands on its treads) whose point lies
+        on a barrier or a stroke (a lecture hall's desk row, a table) to the pixel within
+        `reach_m` on neither from which the straight lines to its doors run over the
+        fewest stroke pixels (the nearest of those): an access edge that starts on a desk
+        row crosses it. How many were moved."""
+        assert self.walls is not None
+        ink = self.walls if self.strokes is None else self.walls | self.strokes
+        h, w = ink.shape
+        k = int(np.ceil(reach_m * self.frame.px_per_m))
+        g = self.graph
+        moved = 0
+        for n in list(g.nodes("place")):
+            if g.node(n).get("category") == "stairs":
+                continue
+            x, y = self.frame.px(np.asarray([g.node(n)["pos"][:2]]))[0]
+            c, r = int(round(x)), int(round(y))
+            if not (0 <= r < h and 0 <= c < w) or not ink[r, c]:
+                continue
+            r0, c0 = max(0, r - k), max(0, c - k)
+            rr, cc = np.nonzero(~ink[r0:r + k + 1, c0:c + k + 1])
+            cand = np.c_[cc + c0, rr + r0].astype(np.float64)
+            dist = np.hypot(cand[:, 0] - x, cand[:, 1] - y)
+            cand, dist = cand[dist <= k], dist[dist <= k]
+            if len(cand) == 0:
+                continue
+            cost = np.zeros(len(cand))
+            for d in {v for v in g.g.successors(n) if g.node(v)["kind"] == "portal"}:
+                cost += _ink_between(ink, cand, self.frame.px(np.asarray([g.node(d)["pos"][:2]]))[0])
+            i = int(np.lexsort((dist, cost))[0])
+            self._move(n, self.frame.xy(cand[i:i + 1])[0])
             moved += 1
         return moved
 

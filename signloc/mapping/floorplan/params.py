@@ -92,7 +92,10 @@ class FloorplanParams(BaseModel):
     drawing).
     ``outline_walls`` (fill wall outlines left open — for wall-only CAD renderings; on full
     CAD sheets it also fills furniture channels and cuts corridors: false by default;
-    "auto" = when the plan is downscaled more than 2×).
+    "auto" = when the plan is downscaled more than 2×). ``double_walls`` (fill walls drawn
+    as two parallel thin outlines with blank paper between, a wall-thickness apart — CAD
+    drawings; "auto", the default: when the plan is downscaled more than 2×, as CAD
+    sheets are; true on a CAD plan drawn at the working resolution).
     Symbols: ``stairs`` (detect hatching), ``lifts`` (detect the crossed-box symbol),
     ``stair_min_lines``, ``door_swings`` (find doors from their swing symbol — a leaf and
     a quarter-circle arc — also where the wall shows no gap), ``door_swing_min_m`` /
@@ -136,7 +139,7 @@ class FloorplanParams(BaseModel):
     crop_span_m: Number = 15.0
     footprint_px: Annotated[Any, AfterValidator(_footprint)] = None
     outline_walls: Literal[True, False, "auto"] = False
-    double_walls: bool = True
+    double_walls: Literal[True, False, "auto"] = "auto"
     stairs: bool = True
     lifts: bool = True
     stair_min_lines: int = 4

@@ -364,10 +364,11 @@ def fill_outline_walls(filled: np.ndarray, px_per_m: float, wall_max_thickness_m
     return filled | cand
 
 
-def _between_runs(ink: np.ndarray, gap_px: float) -> np.ndarray:
-    """Background pixels in runs along each row no longer than `gap_px` with ink at both
-    ends (not the image edge), unless the runs beyond both bounding strokes are that short
-    too (three gaps in a row: hatching or stair treads, not the two faces of a wall)."""
+def _gap_runs(ink: np.ndarray, gap_px: float) -> np.ndarray:
+    """For each background pixel of `ink`, the length of its run along the row when that
+    run is no longer than `gap_px` with ink at both ends (not the image edge), unless the
+    runs beyond both bounding strokes are that short too (three gaps in a row: hatching
+    or stair treads, not the two faces of a wall); 0 elsewhere."""
     h, w = ink.shape
     bg = np.zeros((h, w + 2), np.int8)
     bg[:, 1:-1] = ~ink
@@ -382,10 +383,24 @@ def _between_runs(ink: np.ndarray, gap_px: float) -> np.ndarray:
     prev_short = same_prev & np.r_[False, short[:-1]]
     next_short = same_next & np.r_[short[1:], False]
     keep = short & bounded & ~(prev_short & next_short)
-    out = np.zeros((h, w + 1), np.int16)
-    np.add.at(out, (rows[keep], starts[keep]), 1)
-    np.add.at(out, (rows[keep], ends[keep]), -1)
-    return np.cumsum(out, axis=1)[:, :w] > 0
+    out = np.zeros((h, w + 1), np.int32)
+    np.add.at(out, (rows[keep], starts[keep]), length[keep])
+    np.add.at(out, (rows[keep], ends[keep]), -length[keep])
+    return np.cumsum(out, axis=1)[:, :w]
+
+
+def _parallel(gaps: np.ndarray, n: int, tol_px: float) -> np.ndarray:
+    """Pixels of windows of `n` rows (down the columns) that lie wholly in gaps whose
+    width (`_gap_runs`) varies by no more than `tol_px` over the window: two strokes side
+    by side, parallel (a wedge between two lines at an angle widens)."""
+    import cv2
+
+    k = np.ones((n, 1), np.uint8)
+    g = gaps.astype(np.float32)
+    lo = cv2.erode(g, k, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    hi = cv2.dilate(g, k, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    ok = ((lo > 0) & (hi - lo <= tol_px)).astype(np.uint8)
+    return cv2.dilate(ok, k) > 0
 
 
 def fill_double_outlines(filled: np.ndarray, px_per_m: float, wall_max_thickness_m: float,
@@ -393,20 +408,18 @@ def fill_double_outlines(filled: np.ndarray, px_per_m: float, wall_max_thickness
     """Fill walls drawn as two parallel outlines with blank paper between (CAD drawings)
     where the outline is not closed, so `fill_thin_holes` leaves its inside open: the
     background between two strokes at most `wall_max_thickness_m` apart across (rows for
-    vertical walls, columns for horizontal ones), where both strokes run on side by side
-    for `min_len_m` along the wall. A door opening stays open (nothing bounds it across
-    the wall, and its jambs are shorter than `min_len_m`), so do corridors and rooms
-    (wider than a wall) and hatching (see `_between_runs`). Walls at other angles than
-    the image axes are not filled."""
-    import cv2
-
+    vertical walls, columns for horizontal ones) that run on side by side and parallel
+    (the gap's width within 1.5 px or a tenth of it) for `min_len_m` along the wall. A
+    door opening stays open (nothing bounds it across the wall, and its jambs are
+    shorter than `min_len_m`), so do corridors and rooms (wider than a wall), hatching
+    (`_gap_runs`) and the wedges between crossing lines (a lift's cross). Walls at other
+    angles than the image axes are not filled."""
     gap = wall_max_thickness_m * px_per_m
     n = max(3, int(round(min_len_m * px_per_m)))
-    across_rows = _between_runs(filled, gap).astype(np.uint8)
-    across_cols = _between_runs(filled.T, gap).T.astype(np.uint8)
-    along_v = cv2.morphologyEx(across_rows, cv2.MORPH_OPEN, np.ones((n, 1), np.uint8))
-    along_h = cv2.morphologyEx(across_cols, cv2.MORPH_OPEN, np.ones((1, n), np.uint8))
-    return filled | (along_v > 0) | (along_h > 0)
+    tol = max(1.5, 0.1 * gap)
+    along_v = _parallel(_gap_runs(filled, gap), n, tol)
+    along_h = _parallel(_gap_runs(filled.T, gap), n, tol).T
+    return filled | along_v | along_h
 
 
 def disk(radius_px: float) -> np.ndarray:
@@ -420,7 +433,7 @@ def walls_from_ink(ink: np.ndarray, px_per_m: float, wall_min_thickness_m: float
                    wall_max_thickness_m: float, clutter_m: float,
                    text_quads: list[np.ndarray] | None = None,
                    scale: float = 1.0, outline_walls: bool | str = "auto",
-                   double_walls: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                   double_walls: bool | str = False) -> tuple[np.ndarray, np.ndarray]:
     """Binarize the ink and keep the walls: (lines, walls), both bool H×W.
 
     `lines` is every stroke (text and clutter removed) — used for symbols such as stair
@@ -430,7 +443,10 @@ def walls_from_ink(ink: np.ndarray, px_per_m: float, wall_min_thickness_m: float
     lines of a strongly downscaled plan survive. `outline_walls` fills leaky wall outlines
     (`fill_outline_walls`); "auto" does so for plans downscaled more than 2× (CAD drawings,
     whose outlines leak after downscaling), where small symbols no longer form channels.
-    `double_walls` fills walls drawn as two parallel outlines (`fill_double_outlines`).
+    `double_walls` fills walls drawn as two parallel outlines (`fill_double_outlines`);
+    "auto", like `outline_walls`, for plans downscaled more than 2× (CAD sheets drawn in
+    thin lines: at full resolution a thick wall with a thin line beside it — a lift car
+    in its shaft — is no double outline, and rendered and venue plans draw walls solid).
     """
     raw = ink >= min(0.2, 0.6 * scale)
     in_text = None
@@ -445,7 +461,7 @@ def walls_from_ink(ink: np.ndarray, px_per_m: float, wall_min_thickness_m: float
     filled = fill_thin_holes(src, 0.5 * wall_max_thickness_m * px_per_m)
     if outline_walls is True or (outline_walls == "auto" and scale < 0.5):
         filled = fill_outline_walls(filled, px_per_m, wall_max_thickness_m)
-    if double_walls:
+    if double_walls is True or (double_walls == "auto" and scale < 0.5):
         filled = fill_double_outlines(filled, px_per_m, wall_max_thickness_m)
     k = wall_min_thickness_m * px_per_m
     if k >= 1.5:
