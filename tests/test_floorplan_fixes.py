@@ -449,3 +449,63 @@ def test_double_outline_fill_leaves_hatching_doors_and_corridors():
     # hatching: the gaps between inner treads stay open (only the first and the last gap,
     # each with open space beyond, read as the two faces of a wall)
     assert not (out[107:148, 21:44] & ~ink[107:148, 21:44]).any()
+
+
+def test_a_place_on_a_desk_row_moves_off_it_towards_its_door():
+    """A room's point on a drawn stroke (MI 01's lecture hall: the place sat on a desk
+    row, so its access edge started on the row and crossed it) moves to the free pixel
+    from which the line to its door crosses no stroke; a stairs place stays on its treads."""
+    from signloc.mapping.floorplan.graph_build import FloorGraph, Frame
+
+    walls = np.zeros((100, 100), bool)
+    strokes = walls.copy()
+    strokes[50:52, 10:90] = True  # a desk row, 0.2 m thick at 10 px/m
+    fg = FloorGraph(Frame(10.0), "F0", walls=walls, strokes=strokes)
+    room = fg.add_place((5.0, -5.05), None, "Hall", "room")  # on the row
+    door = fg.add_node("d", "portal", (3.0, -2.0), category="door")  # north of it
+    stairs = fg.add_place((8.0, -5.05), None, None, "stairs")
+    for a, b in ((room, door), (door, room)):
+        fg.graph.add_edge(a, b, "access")
+    assert fg.drop_wall_crossings()["moved"] == 1
+    x, y = fg.graph.node(room)["pos"][:2]
+    assert not strokes[int(round(-y * 10)), int(round(x * 10))]
+    assert y > -5.0 and np.hypot(x - 5.0, y + 5.05) <= 0.5  # north of the row, near
+    assert fg.graph.node(stairs)["pos"][:2] == [8.0, -5.05]
+
+
+def test_crossing_metrics_use_the_extraction_frame():
+    """The crossing count reads the graph in its own frame (`north_deg`, `origin`): the
+    same wall and edge, the graph rotated and shifted, give the same crossing; read in
+    the plain frame (x = col/ppm, y = −row/ppm) the rotated edge misses the wall."""
+    from signloc.eval.real_plans import edges_through_true_walls, edges_through_walls
+    from signloc.graph.model import NavGraph
+    from signloc.mapping.floorplan.graph_build import Frame
+
+    ink = np.zeros((100, 200), bool)
+    ink[:, 98:102] = True  # a wall at x = 10 m (10 px/m)
+    frame = Frame(10.0, north_deg=90.0, origin=(30.0, -7.0))
+    g = NavGraph()
+    for n, px in (("a", (50, 40)), ("b", (150, 40))):  # an edge across the wall
+        g.add_node(n, "intersection", (*frame.xy(np.array([px]))[0], 0.0))
+    g.add_path("a", "b")
+    assert edges_through_walls(g, ink, frame) == [("a", "b")]
+    assert edges_through_walls(g, ink, 10.0) == []
+    assert frame.scaled(20.0).px(np.array(g.node("a")["pos"][:2]))[0] == pytest.approx((100, 80))
+    # true walls: a wall rectangle in metres, fitted to its own mask, in the graph's frame
+    wall_m = [np.array([[9.8, -10.0], [10.2, -10.0], [10.2, 0.0], [9.8, 0.0]])]
+    bad, fit = edges_through_true_walls(g, ink, wall_m, frame)
+    assert fit["iou"] > 0.5 and bad == [("a", "b")]
+
+
+def test_swing_rules_are_validated():
+    from pydantic import ValidationError
+
+    from signloc.mapping.floorplan.door_swings import SwingRules
+
+    assert SwingRules().arc_min == 0.8
+    with pytest.raises(ValidationError):
+        SwingRules(arc_min=1.5)  # a share
+    with pytest.raises(ValidationError):
+        SwingRules(arcmin=0.5)  # not a rule
+    with pytest.raises(ValidationError):
+        SwingRules(wall_m=0.0)
