@@ -384,8 +384,8 @@ def _gap_runs(ink: np.ndarray, gap_px: float) -> np.ndarray:
     next_short = same_next & np.r_[short[1:], False]
     keep = short & bounded & ~(prev_short & next_short)
     out = np.zeros((h, w + 1), np.int32)
-    np.add.at(out, (rows[keep], starts[keep]), length[keep])
-    np.add.at(out, (rows[keep], ends[keep]), -length[keep])
+    out[rows[keep], starts[keep]] = length[keep]  # a pixel starts one run at most,
+    out[rows[keep], ends[keep]] -= length[keep]  # and ends one, never both (ink between)
     return np.cumsum(out, axis=1)[:, :w]
 
 
