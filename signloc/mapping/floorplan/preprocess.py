@@ -397,10 +397,13 @@ def _parallel(gaps: np.ndarray, n: int, tol_px: float) -> np.ndarray:
 
     k = np.ones((n, 1), np.uint8)
     g = gaps.astype(np.float32)
-    lo = cv2.erode(g, k, borderType=cv2.BORDER_CONSTANT, borderValue=0)
-    hi = cv2.dilate(g, k, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    # explicit anchors (the default centre is off by one for even n): a window starts at
+    # its row (erode/dilate look down), and the mark goes back up over the same n rows
+    lo = cv2.erode(g, k, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    hi = cv2.dilate(g, k, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=0)
     ok = ((lo > 0) & (hi - lo <= tol_px)).astype(np.uint8)
-    return cv2.dilate(ok, k) > 0
+    return cv2.dilate(ok, k, anchor=(0, n - 1), borderType=cv2.BORDER_CONSTANT,
+                      borderValue=0) > 0
 
 
 def fill_double_outlines(filled: np.ndarray, px_per_m: float, wall_max_thickness_m: float,
