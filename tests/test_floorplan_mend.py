@@ -16,3 +16,15 @@ def test_parallel_fills_the_gap_and_nothing_past_it(n: int) -> None:
     out = _parallel(gaps, n, 1.5)
     assert not (out & (gaps == 0)).any()
     assert out[10:30, 2].all()
+
+
+@pytest.mark.parametrize("label,cat", [
+    ("Aufzug", "lift"), ("Aufzug 2", "lift"), ("Personenaufzug", "lift"),
+    ("Lastenaufzug", "lift"), ("Aufzüge", "lift"), ("Aufzuege", "lift"), ("Fahrstuhl", "lift"),
+    ("Aufzugsvorraum", None), ("Aufzugsmaschinenraum", None), ("Lift lobby", "lift"),
+])
+def test_lift_words_must_end(label: str, cat: str | None) -> None:
+    """A compound that goes on past "Aufzug" names a room beside the lift, not a lift."""
+    from signloc.mapping.floorplan.portals import category_from_label
+
+    assert category_from_label(label) == cat

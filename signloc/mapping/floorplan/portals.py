@@ -320,8 +320,10 @@ def has_lift_symbol(lines: np.ndarray, polygon: Polygon, px_per_m: float) -> boo
 
 _CATEGORY_WORDS: list[tuple[str, re.Pattern]] = [
     ("escalator", re.compile(r"escalator|rolltreppe|escalera mec|roltrap", re.I)),
-    # German compounds end in the word: "Personenaufzug", "Lastenaufzug", "Aufzüge"
-    ("lift", re.compile(r"\b(lift|elevator|ascensor|elev\.?)\b|aufz[uü]g|fahrstuhl", re.I)),
+    # German compounds that end in the word are lifts ("Personenaufzug", "Lastenaufzug",
+    # "Aufzüge"); ones that go on are rooms beside one ("Aufzugsvorraum": a lift lobby)
+    ("lift", re.compile(r"\b(lift|elevator|ascensor|elev\.?)\b"
+                        r"|(aufz(ug|üge|uege)|fahrst(uhl|ühle|uehle))\b", re.I)),
     ("stairs", re.compile(r"stair|treppe|escalera|\bstg\b|trh", re.I)),
     ("toilet", re.compile(r"\b(wc|toilet|restroom|lavatory|ba[nñ]o)s?\b", re.I)),
     ("entrance", re.compile(r"entrance|eingang|entrada|\bexit\b|ausgang", re.I)),
