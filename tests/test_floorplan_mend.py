@@ -28,3 +28,14 @@ def test_lift_words_must_end(label: str, cat: str | None) -> None:
     from signloc.mapping.floorplan.portals import category_from_label
 
     assert category_from_label(label) == cat
+
+
+def test_two_labels_in_one_box_give_one_lift() -> None:
+    """Labelled boxes are checked against the crossed boxes and against each other."""
+    from signloc.mapping.floorplan.lifts import LiftBox, add_new_boxes
+
+    crossed = [LiftBox(0, 0, 10, 10)]
+    labelled = [LiftBox(50, 50, 70, 70), LiftBox(51, 50, 70, 71), LiftBox(5, 5, 12, 12),
+                LiftBox(100, 0, 120, 20)]
+    assert add_new_boxes(crossed, labelled) == [crossed[0], labelled[0], labelled[3]]
+    assert crossed == [LiftBox(0, 0, 10, 10)]  # the input list is left as it was

@@ -166,6 +166,16 @@ def overlaps(b: LiftBox, boxes: list[LiftBox]) -> bool:
     return any(o.x0 < b.x1 and b.x0 < o.x1 and o.y0 < b.y1 and b.y0 < o.y1 for o in boxes)
 
 
+def add_new_boxes(boxes: list[LiftBox], more: list[LiftBox]) -> list[LiftBox]:
+    """`boxes` and, one by one, each of `more` that overlaps none found so far (two OCR
+    lines in one box give one lift)."""
+    out = list(boxes)
+    for b in more:
+        if not overlaps(b, out):
+            out.append(b)
+    return out
+
+
 def find_labelled_boxes(texts: list, rgb: np.ndarray, ink: np.ndarray, px_per_m: float,
                         min_side_m: float = 0.7, max_side_m: float = 3.0,
                         seal_m: tuple[float, ...] = (0.3, 0.45, 0.6),

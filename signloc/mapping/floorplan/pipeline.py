@@ -226,8 +226,7 @@ def find_areas(raster: pre.Raster, walkable: np.ndarray | None, lines: np.ndarra
     A.classify(seg, q)
     lifts = L.find_lift_boxes(raster.rgb, raster.ink, q) if p.lifts else []
     if p.lifts and texts:
-        lifts += [b for b in L.find_labelled_boxes(texts, raster.rgb, raster.ink, q)
-                  if not L.overlaps(b, lifts)]
+        lifts = L.add_new_boxes(lifts, L.find_labelled_boxes(texts, raster.rgb, raster.ink, q))
     L.add_lift_areas(seg, lifts, q)  # crossed boxes in a corridor or a room: areas of their own
     return Areas(seg, footprint, A.traversable_mask(seg, max_gap_px=(2 * p.door_width_m * q) ** 2),
                  lifts, swings)
