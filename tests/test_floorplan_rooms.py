@@ -200,10 +200,11 @@ def test_frame_band_measures_a_drawn_frame():
 
     ink = np.zeros((100, 120), bool)
     assert frame_band(ink) == (0, 0, 0, 0)
-    ink[0], ink[-2:], ink[:, 0] = True, True, True
-    assert frame_band(ink) == (1, 2, 1, 0)
+    ink[:, 0] = True  # an outer wall along one edge of a cropped plan is no frame
+    assert frame_band(ink) == (0, 0, 0, 0)
+    ink[0], ink[-2:] = True, True  # nor are three sides
+    assert frame_band(ink) == (0, 0, 0, 0)
     ink[:, -1] = True
-    ink[:, 5] = True  # a wall running across the image is no frame
     assert frame_band(ink) == (1, 2, 1, 1)
 
 

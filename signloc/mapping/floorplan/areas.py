@@ -96,7 +96,7 @@ def footprint_mask(walls: np.ndarray, walkable: np.ndarray | None, px_per_m: flo
     if polygon_px is not None:
         return polygon_mask(walls.shape, polygon_px)
     top, bottom, left, right = frame_band(walls)
-    if top or bottom or left or right:  # a frame around the image: the image is inside it
+    if top:  # a frame around the image (all four sides): the image is inside it
         h, w = walls.shape
         inner = (slice(top, h - bottom), slice(left, w - right))
         return np.pad(footprint_mask(walls[inner], None if walkable is None else walkable[inner],
@@ -114,8 +114,9 @@ def footprint_mask(walls: np.ndarray, walkable: np.ndarray | None, px_per_m: flo
 
 def frame_band(ink: np.ndarray, max_px: int = 6, full: float = 0.9) -> tuple[int, int, int, int]:
     """How many rows (top, bottom) and columns (left, right) of a frame line drawn along
-    the image's edges: outer lines each at least `full` ink, up to `max_px` deep."""
-    h, w = ink.shape
+    the image's edges: outer lines each at least `full` ink, up to `max_px` deep, on all
+    four sides; none where a side has none (an outer wall along one edge of a cropped
+    plan is a wall, not a frame)."""
 
     def depth(lines: np.ndarray) -> int:
         k = 0
@@ -123,7 +124,8 @@ def frame_band(ink: np.ndarray, max_px: int = 6, full: float = 0.9) -> tuple[int
             k += 1
         return k
 
-    return depth(ink), depth(ink[::-1]), depth(ink.T), depth(ink.T[::-1])
+    band = (depth(ink), depth(ink[::-1]), depth(ink.T), depth(ink.T[::-1]))
+    return band if all(band) else (0, 0, 0, 0)
 
 
 def _close_padded(mask: np.ndarray, radius_px: float) -> np.ndarray:
