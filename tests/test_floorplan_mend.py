@@ -39,3 +39,25 @@ def test_two_labels_in_one_box_give_one_lift() -> None:
                 LiftBox(100, 0, 120, 20)]
     assert add_new_boxes(crossed, labelled) == [crossed[0], labelled[0], labelled[3]]
     assert crossed == [LiftBox(0, 0, 10, 10)]  # the input list is left as it was
+
+
+def test_place_off_ink_stays_in_its_own_room() -> None:
+    """A room's point on its thin south wall, its door beyond the wall in the corridor:
+    the point moves off the wall into the room (its polygon), not to the corridor side
+    where the line to the door would cross no ink."""
+    from shapely.geometry import box
+
+    from signloc.mapping.floorplan.graph_build import FloorGraph, Frame
+
+    walls = np.zeros((100, 100), bool)
+    strokes = walls.copy()
+    strokes[50:52, :] = True  # a thin wall at y = -5.0 … -5.2 m (10 px/m)
+    fg = FloorGraph(Frame(10.0), "F0", walls=walls, strokes=strokes)
+    room = fg.add_place((5.0, -5.05), box(0.0, -5.1, 10.0, 0.0), "Office", "room")
+    door = fg.add_node("d", "portal", (3.0, -8.0), category="door")  # across the wall
+    for a, b in ((room, door), (door, room)):
+        fg.graph.add_edge(a, b, "access")
+    assert fg.drop_wall_crossings()["moved"] == 1
+    x, y = fg.graph.node(room)["pos"][:2]
+    assert not strokes[int(round(-y * 10)), int(round(x * 10))]
+    assert -5.1 < y < 0.0  # still in the office

@@ -13,6 +13,7 @@ from typing import Any, TypeVar, cast
 
 import networkx as nx
 import numpy as np
+import shapely
 from shapely import affinity
 from shapely.geometry import LineString, Point
 from shapely.geometry.base import BaseGeometry
@@ -452,7 +453,7 @@ class FloorGraph:
         on a barrier or a stroke (a lecture hall's desk row, a table) to the pixel within
         `reach_m` on neither from which the straight lines to its doors run over the
         fewest stroke pixels (the nearest of those): an access edge that starts on a desk
-        row crosses it. How many were moved."""
+        row crosses it. The pixel lies in the place's own polygon. How many were moved."""
         assert self.walls is not None
         ink = self.walls if self.strokes is None else self.walls | self.strokes
         h, w = ink.shape
@@ -470,7 +471,11 @@ class FloorGraph:
             rr, cc = np.nonzero(~ink[r0:r + k + 1, c0:c + k + 1])
             cand = np.c_[cc + c0, rr + r0].astype(np.float64)
             dist = np.hypot(cand[:, 0] - x, cand[:, 1] - y)
-            cand, dist = cand[dist <= k], dist[dist <= k]
+            inside = dist <= k
+            if g.node(n).get("polygon"):  # never out of its own room (over a thin wall)
+                inside &= shapely.contains_xy(shapely.from_wkt(g.node(n)["polygon"]),
+                                              *self.frame.xy(cand).T)
+            cand, dist = cand[inside], dist[inside]
             if len(cand) == 0:
                 continue
             cost = np.zeros(len(cand))
