@@ -435,8 +435,8 @@ def disk(radius_px: float) -> np.ndarray:
 def walls_from_ink(ink: np.ndarray, px_per_m: float, wall_min_thickness_m: float,
                    wall_max_thickness_m: float, clutter_m: float,
                    text_quads: list[np.ndarray] | None = None,
-                   scale: float = 1.0, outline_walls: bool | str = "auto",
-                   double_walls: bool | str = False) -> tuple[np.ndarray, np.ndarray]:
+                   scale: float = 1.0, *, outline_walls: bool | str,
+                   double_walls: bool | str) -> tuple[np.ndarray, np.ndarray]:
     """Binarize the ink and keep the walls: (lines, walls), both bool H×W.
 
     `lines` is every stroke (text and clutter removed) — used for symbols such as stair
@@ -450,6 +450,7 @@ def walls_from_ink(ink: np.ndarray, px_per_m: float, wall_min_thickness_m: float
     "auto", like `outline_walls`, for plans downscaled more than 2× (CAD sheets drawn in
     thin lines: at full resolution a thick wall with a thin line beside it — a lift car
     in its shaft — is no double outline, and rendered and venue plans draw walls solid).
+    Neither has a default here: their defaults are `FloorplanParams`'s.
     """
     raw = ink >= min(0.2, 0.6 * scale)
     in_text = None

@@ -73,7 +73,8 @@ def ink_walls(raster: pre.Raster, walkable: np.ndarray | None, p: FloorplanParam
     walkable colour's inside (a saturated corridor fill is no wall)."""
     lines, walls = pre.walls_from_ink(raster.ink, raster.px_per_m, p.wall_min_thickness_m,
                                       p.wall_max_thickness_m, p.clutter_m, text_quads,
-                                      raster.scale, p.outline_walls, p.double_walls)
+                                      raster.scale, outline_walls=p.outline_walls,
+                                      double_walls=p.double_walls)
     if walkable is not None:
         walls &= ~_cv_morph(walkable, "erode", 1.0)
     return lines, walls
