@@ -74,28 +74,30 @@ class Frame:
                                              self.origin[0], self.origin[1]])
 
 
+def _line_samples(mask: np.ndarray, a: np.ndarray, b: np.ndarray, t0: float = 0.0,
+                  t1: float = 1.0) -> np.ndarray:
+    """`mask` at points 0.5 px apart (along the longest line) on the lines from each of
+    `a` (n, 2 pixels x/y) to `b` (one point or n), from fraction t0 to t1: n × m."""
+    a = np.asarray(a, np.float64).reshape(-1, 2)
+    d = np.asarray(b, np.float64) - a
+    length = float(np.hypot(d[:, 0], d[:, 1]).max(initial=0.0))
+    t = np.linspace(t0, t1, max(2, int(np.ceil(length * (t1 - t0) * 2)) + 1))
+    pts = a[:, None, :] + t[None, :, None] * d[:, None, :]
+    h, w = mask.shape
+    c = np.clip(np.round(pts[..., 0]).astype(int), 0, w - 1)
+    r = np.clip(np.round(pts[..., 1]).astype(int), 0, h - 1)
+    return mask[r, c]
+
+
 def segment_samples(mask: np.ndarray, a: np.ndarray, b: np.ndarray, t0: float, t1: float) -> np.ndarray:
     """`mask` at points 0.5 px apart along a → b (pixels, x/y), from fraction t0 to t1."""
-    length = float(np.hypot(*(b - a)))
-    n = int(np.ceil(length * (t1 - t0) * 2)) + 1
-    t = np.linspace(t0, t1, max(n, 2))
-    pts = a[None] + t[:, None] * (b - a)[None]
-    h, w = mask.shape
-    c = np.clip(np.round(pts[:, 0]).astype(int), 0, w - 1)
-    r = np.clip(np.round(pts[:, 1]).astype(int), 0, h - 1)
-    return mask[r, c]
+    return _line_samples(mask, a, b, t0, t1)[0]
 
 
 def _ink_between(mask: np.ndarray, starts: np.ndarray, end: np.ndarray) -> np.ndarray:
     """For each start (n, 2 pixels x/y): how many of the points 0.5 px apart on the
     straight line to `end` lie on `mask`."""
-    length = float(np.hypot(*(starts - end).T).max(initial=0.0))
-    t = np.linspace(0.0, 1.0, max(2, int(np.ceil(length * 2)) + 1))
-    pts = starts[:, None, :] + t[None, :, None] * (end[None, None, :] - starts[:, None, :])
-    h, w = mask.shape
-    c = np.clip(np.round(pts[..., 0]).astype(int), 0, w - 1)
-    r = np.clip(np.round(pts[..., 1]).astype(int), 0, h - 1)
-    return mask[r, c].sum(axis=1).astype(np.float64)
+    return _line_samples(mask, starts, end).sum(axis=1).astype(np.float64)
 
 
 def longest_run(on: np.ndarray) -> int:
