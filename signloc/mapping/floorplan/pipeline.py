@@ -178,10 +178,6 @@ def _scale_from_bar(scale: Scale, walk: W.Walkable, rgb: np.ndarray, texts: list
     return Scale(raster, ppm, "scale bar", bar), walk
 
 
-#: a room fill colour's tolerance (Euclidean RGB distance)
-_FILL_TOL = 8.0
-
-
 def _room_fill(raster: pre.Raster, walkable: np.ndarray | None, lines: np.ndarray,
                walls: np.ndarray) -> np.ndarray | None:
     """The room fills of a venue map (None without a walkable colour; ground colours —
@@ -190,10 +186,10 @@ def _room_fill(raster: pre.Raster, walkable: np.ndarray | None, lines: np.ndarra
     rooms and stay out."""
     if walkable is None:
         return None
-    colours = pre.room_fill_colors(raster.rgb, raster.ink, walkable, _FILL_TOL)
-    ground = A.ground_colours(raster.rgb, walkable, colours, _FILL_TOL,
+    colours = pre.room_fill_colors(raster.rgb, raster.ink, walkable, pre.ROOM_FILL_TOL)
+    ground = A.ground_colours(raster.rgb, walkable, colours, pre.ROOM_FILL_TOL,
                               max(4.0, 0.01 * min(walkable.shape)))
-    room_fill = pre.room_fill_mask(raster.rgb, raster.ink, walkable, _FILL_TOL, colors=[
+    room_fill = pre.room_fill_mask(raster.rgb, raster.ink, walkable, pre.ROOM_FILL_TOL, colors=[
         c for c, g in zip(colours, ground, strict=True) if not g])
     on_room = A._cv_morph(room_fill, "dilate", 2.0) & ~A._cv_morph(walkable, "dilate", 2.0)
     strokes = lines & ~walls

@@ -485,7 +485,12 @@ def walls_from_ink(ink: np.ndarray, px_per_m: float, wall_min_thickness_m: float
     return lines, walls
 
 
-def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: float = 8.0,
+#: a room fill colour's tolerance (Euclidean RGB distance)
+ROOM_FILL_TOL = 8.0
+
+
+def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray,
+                   tol: float = ROOM_FILL_TOL,
                    min_share: float = 0.01, max_colors: int = 8,
                    colors: list[np.ndarray] | None = None) -> np.ndarray:
     """Pixels of the uniform room fills of a venue map (`colors`, by default
@@ -498,7 +503,7 @@ def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: 
     return out & ~walkable
 
 
-def room_fill_colors(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: float = 8.0,
+def room_fill_colors(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: float = ROOM_FILL_TOL,
                      min_share: float = 0.01, max_colors: int = 8) -> list[np.ndarray]:
     """The uniform room fill colours of a venue map (colour clustering), most frequent first.
 
