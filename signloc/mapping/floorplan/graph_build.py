@@ -13,6 +13,7 @@ from typing import Any, TypeVar, cast
 
 import networkx as nx
 import numpy as np
+import shapely
 from shapely import affinity
 from shapely.geometry import LineString, Point
 from shapely.geometry.base import BaseGeometry
@@ -73,28 +74,30 @@ class Frame:
                                              self.origin[0], self.origin[1]])
 
 
+def _line_samples(mask: np.ndarray, a: np.ndarray, b: np.ndarray, t0: float = 0.0,
+                  t1: float = 1.0) -> np.ndarray:
+    """`mask` at points 0.5 px apart (along the longest line) on the lines from each of
+    `a` (n, 2 pixels x/y) to `b` (one point or n), from fraction t0 to t1: n × m."""
+    a = np.asarray(a, np.float64).reshape(-1, 2)
+    d = np.asarray(b, np.float64) - a
+    length = float(np.hypot(d[:, 0], d[:, 1]).max(initial=0.0))
+    t = np.linspace(t0, t1, max(2, int(np.ceil(length * (t1 - t0) * 2)) + 1))
+    pts = a[:, None, :] + t[None, :, None] * d[:, None, :]
+    h, w = mask.shape
+    c = np.clip(np.round(pts[..., 0]).astype(int), 0, w - 1)
+    r = np.clip(np.round(pts[..., 1]).astype(int), 0, h - 1)
+    return mask[r, c]
+
+
 def segment_samples(mask: np.ndarray, a: np.ndarray, b: np.ndarray, t0: float, t1: float) -> np.ndarray:
     """`mask` at points 0.5 px apart along a → b (pixels, x/y), from fraction t0 to t1."""
-    length = float(np.hypot(*(b - a)))
-    n = int(np.ceil(length * (t1 - t0) * 2)) + 1
-    t = np.linspace(t0, t1, max(n, 2))
-    pts = a[None] + t[:, None] * (b - a)[None]
-    h, w = mask.shape
-    c = np.clip(np.round(pts[:, 0]).astype(int), 0, w - 1)
-    r = np.clip(np.round(pts[:, 1]).astype(int), 0, h - 1)
-    return mask[r, c]
+    return _line_samples(mask, a, b, t0, t1)[0]
 
 
 def _ink_between(mask: np.ndarray, starts: np.ndarray, end: np.ndarray) -> np.ndarray:
     """For each start (n, 2 pixels x/y): how many of the points 0.5 px apart on the
     straight line to `end` lie on `mask`."""
-    length = float(np.hypot(*(starts - end).T).max(initial=0.0))
-    t = np.linspace(0.0, 1.0, max(2, int(np.ceil(length * 2)) + 1))
-    pts = starts[:, None, :] + t[None, :, None] * (end[None, None, :] - starts[:, None, :])
-    h, w = mask.shape
-    c = np.clip(np.round(pts[..., 0]).astype(int), 0, w - 1)
-    r = np.clip(np.round(pts[..., 1]).astype(int), 0, h - 1)
-    return mask[r, c].sum(axis=1).astype(np.float64)
+    return _line_samples(mask, starts, end).sum(axis=1).astype(np.float64)
 
 
 def longest_run(on: np.ndarray) -> int:
@@ -452,7 +455,7 @@ class FloorGraph:
         on a barrier or a stroke (a lecture hall's desk row, a table) to the pixel within
         `reach_m` on neither from which the straight lines to its doors run over the
         fewest stroke pixels (the nearest of those): an access edge that starts on a desk
-        row crosses it. How many were moved."""
+        row crosses it. The pixel lies in the place's own polygon. How many were moved."""
         assert self.walls is not None
         ink = self.walls if self.strokes is None else self.walls | self.strokes
         h, w = ink.shape
@@ -470,7 +473,11 @@ class FloorGraph:
             rr, cc = np.nonzero(~ink[r0:r + k + 1, c0:c + k + 1])
             cand = np.c_[cc + c0, rr + r0].astype(np.float64)
             dist = np.hypot(cand[:, 0] - x, cand[:, 1] - y)
-            cand, dist = cand[dist <= k], dist[dist <= k]
+            inside = dist <= k
+            if g.node(n).get("polygon"):  # never out of its own room (over a thin wall)
+                inside &= shapely.contains_xy(shapely.from_wkt(g.node(n)["polygon"]),
+                                              *self.frame.xy(cand).T)
+            cand, dist = cand[inside], dist[inside]
             if len(cand) == 0:
                 continue
             cost = np.zeros(len(cand))

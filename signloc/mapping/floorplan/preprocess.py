@@ -397,10 +397,13 @@ def _parallel(gaps: np.ndarray, n: int, tol_px: float) -> np.ndarray:
 
     k = np.ones((n, 1), np.uint8)
     g = gaps.astype(np.float32)
-    lo = cv2.erode(g, k, borderType=cv2.BORDER_CONSTANT, borderValue=0)
-    hi = cv2.dilate(g, k, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    # explicit anchors (the default centre is off by one for even n): a window starts at
+    # its row (erode/dilate look down), and the mark goes back up over the same n rows
+    lo = cv2.erode(g, k, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    hi = cv2.dilate(g, k, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=0)
     ok = ((lo > 0) & (hi - lo <= tol_px)).astype(np.uint8)
-    return cv2.dilate(ok, k) > 0
+    return cv2.dilate(ok, k, anchor=(0, n - 1), borderType=cv2.BORDER_CONSTANT,
+                      borderValue=0) > 0
 
 
 def fill_double_outlines(filled: np.ndarray, px_per_m: float, wall_max_thickness_m: float,
@@ -432,8 +435,8 @@ def disk(radius_px: float) -> np.ndarray:
 def walls_from_ink(ink: np.ndarray, px_per_m: float, wall_min_thickness_m: float,
                    wall_max_thickness_m: float, clutter_m: float,
                    text_quads: list[np.ndarray] | None = None,
-                   scale: float = 1.0, outline_walls: bool | str = "auto",
-                   double_walls: bool | str = False) -> tuple[np.ndarray, np.ndarray]:
+                   scale: float = 1.0, *, outline_walls: bool | str,
+                   double_walls: bool | str) -> tuple[np.ndarray, np.ndarray]:
     """Binarize the ink and keep the walls: (lines, walls), both bool H×W.
 
     `lines` is every stroke (text and clutter removed) — used for symbols such as stair
@@ -447,6 +450,7 @@ def walls_from_ink(ink: np.ndarray, px_per_m: float, wall_min_thickness_m: float
     "auto", like `outline_walls`, for plans downscaled more than 2× (CAD sheets drawn in
     thin lines: at full resolution a thick wall with a thin line beside it — a lift car
     in its shaft — is no double outline, and rendered and venue plans draw walls solid).
+    Neither has a default here: their defaults are `FloorplanParams`'s.
     """
     raw = ink >= min(0.2, 0.6 * scale)
     in_text = None
@@ -481,7 +485,12 @@ def walls_from_ink(ink: np.ndarray, px_per_m: float, wall_min_thickness_m: float
     return lines, walls
 
 
-def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: float = 8.0,
+#: a room fill colour's tolerance (Euclidean RGB distance)
+ROOM_FILL_TOL = 8.0
+
+
+def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray,
+                   tol: float = ROOM_FILL_TOL,
                    min_share: float = 0.01, max_colors: int = 8,
                    colors: list[np.ndarray] | None = None) -> np.ndarray:
     """Pixels of the uniform room fills of a venue map (`colors`, by default
@@ -494,7 +503,7 @@ def room_fill_mask(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: 
     return out & ~walkable
 
 
-def room_fill_colors(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: float = 8.0,
+def room_fill_colors(rgb: np.ndarray, ink: np.ndarray, walkable: np.ndarray, tol: float = ROOM_FILL_TOL,
                      min_share: float = 0.01, max_colors: int = 8) -> list[np.ndarray]:
     """The uniform room fill colours of a venue map (colour clustering), most frequent first.
 
