@@ -345,10 +345,16 @@ def analyze_chevron(xs: np.ndarray, ys: np.ndarray) -> tuple[float, float] | Non
         # a sharp apex, opening steadily; fragments of letters (a Hangul "ㅅ", a stroke of
         # a pictogram) pass the tests above with one arm off the mirror line
         steady = float(np.mean(np.diff(grows) >= -0.08 * e_max))
-        conf = (0.5 * (1.0 - float(np.abs(mid).max()) / (0.1 * e_max)) + 0.25 * (1.0 - grows[0] / (0.35 * e_max))
+        conf = (0.5 * _fit(float(np.abs(mid).max()), 0.15 * e_max) + 0.25 * _fit(float(grows[0]), 0.35 * e_max)
                 + 0.25 * steady)
         return math.atan2(-major[1], major[0]), float(np.clip(conf, 0.05, 0.85))
     return None
+
+
+def _fit(off: float, gate: float) -> float:
+    """How well a measure `off` passes its `gate` (the largest value the shape test lets
+    through): 1 at 0, 0 at the gate, within [0, 1]."""
+    return float(np.clip(1.0 - off / max(gate, 1e-9), 0.0, 1.0))
 
 
 def _cut_out_arrow(sub: np.ndarray) -> tuple[float, float] | None:
