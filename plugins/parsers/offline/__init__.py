@@ -14,8 +14,8 @@ For one sign crop and the text lines spotted in it:
    horizontal distance as tie-break) not separated from it by a divider rule, so one
    arrow can serve a group of lines and a line's own arrow wins over its neighbours';
    a directory's header arrow (a row of its own above a rule) serves the names below the
-   rule that have no arrow in their row; a column arrow (no name beside it in its row)
-   serves the names listed below it on its side down to the next arrow (`_Columns`);
+   rule that have no arrow in their row; a column arrow (no name near it in its row:
+   a name far along the row does not count, as it does for a header) serves the names listed below it on its side down to the next arrow (`_Columns`);
    boxes set apart by a vertical rule, or a line
    with an arrow pointing away at each end, are two lines (two columns);
    rows that continue one name (a two-row label) are joined: with a graph when together
@@ -243,11 +243,27 @@ class _Text:
     notice: bool = False
     arrow: Arrow | None = None
     gap: float = field(default=float("inf"))
+    _geo: tuple[list[TextBox], _Line] | None = field(default=None, init=False, repr=False, compare=False)
+
+    @property
+    def geo(self) -> _Line:
+        """The line's centre line and height (`_Line` of its members, built once for them)."""
+        if self._geo is None or self._geo[0] is not self.members:
+            self._geo = (self.members, _Line(self.members))
+        return self._geo[1]
+
+
+def _names(lines: list[_Text]) -> list[_Text]:
+    """The lines that may name a destination: not a distance, not "you are here", not a
+    notice, not a word that names no place ("Exit", a floor number)."""
+    return [ln for ln in lines if not ln.distance and not ln.here and not ln.notice
+            and not_a_destination(ln.label) is None]
 
 
 class _Columns:
     """The column layout of a sign's names and arrows: an arrow with no name beside it in
-    its row (`beside`) heads a column; it serves the names listed below it, aligned with it
+    its row (`beside`: in the name's slanted band and within 1.5 line heights of its ends;
+    a name far along the same row does not count) heads a column; it serves the names listed below it, aligned with it
     on its left or right side or centred under it, down to the next arrow in the column,
     each step of the list within `max_gap` line heights, never across a rule (`dividers`)
     or onto another panel (`own`: each name's arrows on its panel)."""
@@ -255,7 +271,7 @@ class _Columns:
     def __init__(self, names: list[_Text], own: dict[int, list[Arrow]],
                  dividers: list[tuple[float, float]], max_gap: float) -> None:
         self.names, self.own, self.dividers, self.max_gap = names, own, dividers, max_gap
-        self.geo = {id(n): _Line(n.members) for n in names}
+        self.geo = {id(n): n.geo for n in names}
         self.arrows = list({id(a): a for n in names for a in own.get(id(n), [])}.values())
         self.heads = [a for a in self.arrows if not any(self.beside(a, n) for n in names)]
 
@@ -388,7 +404,7 @@ class OfflineParser:
             colour = panels.line(ln.members) if panels is not None else None
             mine = [a for a in arrows if panels is None or panels.same_panel(colour, a)]
             own[id(ln)] = mine
-            ln.arrow, ln.gap = (None, float("inf")) if ln.here else self._associate(_Line(ln.members), mine, dividers)
+            ln.arrow, ln.gap = (None, float("inf")) if ln.here else self._associate(ln.geo, mine, dividers)
             weak = ln.arrow is None or ln.arrow.confidence < 0.5
             if weak and not ln.here and ln.vertical is None and not ln.distance:
                 # a finger-post's pointed blade is the line's arrow, surer than a doubtful
@@ -453,14 +469,13 @@ class OfflineParser:
     @staticmethod
     def _take_headers(lines: list[_Text], own: dict[int, list[Arrow]],
                       dividers: list[tuple[float, float]]) -> None:
-        """A directory's header: an arrow in a row of its own (no name beside it, at most a
-        floor mark: "‹ 1F") right above a rule serves the names listed below the rule that
+        """A directory's header: an arrow in a row of its own (no name anywhere across its
+        row, unlike a column arrow's `_Columns.beside`; at most a floor mark: "‹ 1F") right above a rule serves the names listed below the rule that
         have no arrow in their own row. Without the rule the layout says nothing of it, and
         the nearest arrow stays (`_associate`)."""
         if not dividers:
             return
-        names = [ln for ln in lines if not ln.distance and not ln.here and not ln.notice
-                 and not_a_destination(ln.label) is None]
+        names = _names(lines)  # vertical ones too: they are not headed, but fill a row
 
         def rule_y(d: tuple[float, float], x: float) -> float:
             return d[0] + d[1] * x
@@ -469,7 +484,7 @@ class OfflineParser:
             return any(min(n.box[3], y1) - max(n.box[1], y0) > 0.3 * (y1 - y0) for n in names)
 
         for ln in names:
-            geo = _Line(ln.members)
+            geo = ln.geo
             if ln.vertical is not None:
                 continue
             if ln.arrow is not None and ln.arrow.center[1] < geo.y_at(ln.arrow.center[0]) + geo.half_height:
@@ -501,8 +516,7 @@ class OfflineParser:
         takes its column's arrow when it has none in its own row, or when its row's arrow
         stands apart from it and is itself another column's arrow (a "›" at the right end
         of a row whose name, at the left, belongs to the "‹" above)."""
-        names = [ln for ln in lines if not ln.distance and not ln.here and not ln.notice
-                 and ln.vertical is None and not_a_destination(ln.label) is None]
+        names = [ln for ln in _names(lines) if ln.vertical is None]
         if not names:
             return
         cols = _Columns(names, own, dividers, self.max_arrow_gap)
@@ -553,7 +567,7 @@ class OfflineParser:
         """The line's finger-post blade as an arrow (`signloc_plugins.parsers.offline.arrows.blade_direction`),
         looked for in the whole frame when the pipeline gives it (a sign region's crop often
         cuts the blade's ends off)."""
-        h = 2.0 * _Line(ln.members).half_height
+        h = 2.0 * ln.geo.half_height
         frame = context.get("frame")
         if isinstance(frame, np.ndarray) and frame.ndim == 3:
             ox, oy = context.get("crop_origin", (0, 0))
