@@ -13,7 +13,7 @@ import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 
@@ -278,8 +278,11 @@ class PPOCRSpotter:
         if not crops:
             return texts
         res = self.engine.recognize_txt(crops)
+        txts, scores = getattr(res, "txts", None), getattr(res, "scores", None)
+        if not txts or not scores or len(txts) != len(crops) or len(scores) != len(crops):
+            return texts  # the recogniser gave nothing usable back: keep the first reads
         best: dict[int, tuple[str, float]] = {}
-        for i, text, score in zip(owner, res.txts, res.scores, strict=False):
+        for i, text, score in zip(owner, txts, scores, strict=True):
             text = str(text).strip()
             if text and float(score) >= texts[i].score + self.reread_gain and float(score) > best.get(i, ("", 0.0))[1]:
                 best[i] = (text, float(score))
@@ -408,9 +411,7 @@ class PPOCRSpotter:
         better-scored of the two reads."""
         from rapidocr.utils.process_img import get_rotate_crop_image
 
-        w = max(np.linalg.norm(quad[0] - quad[1]), np.linalg.norm(quad[2] - quad[3]))
-        h = max(np.linalg.norm(quad[0] - quad[3]), np.linalg.norm(quad[1] - quad[2]))
-        if h < 1.5 * w:  # rapidocr turns crops at 1.5 and more
+        if not _tall(quad):
             return text, score
         crop = get_rotate_crop_image(img, quad.astype(np.float32))
         res = self.engine.recognize_txt([np.ascontiguousarray(np.rot90(crop, 2))])  # recognition only
@@ -453,7 +454,7 @@ def _tall(quad: np.ndarray) -> bool:
     such crops a quarter turn, see ``vertical``)."""
     w = max(np.linalg.norm(quad[0] - quad[1]), np.linalg.norm(quad[2] - quad[3]))
     h = max(np.linalg.norm(quad[0] - quad[3]), np.linalg.norm(quad[1] - quad[2]))
-    return bool(h >= 1.5 * w)
+    return bool(h >= 1.5 * w)  # rapidocr turns crops at 1.5 and more
 
 
 def _box_area(box: tuple[float, float, float, float]) -> float:
@@ -606,7 +607,7 @@ class PPOCRParams(PluginParams):
                                      "lines read with at least this score")
     reread_below: float = Field(0.9, ge=0, le=1, description="recognise lines read with a lower score "
                                 "again from taller crops (0: never)")
-    reread_heights: list[float] | None = Field(None, description="those crops' heights, in the line "
+    reread_heights: list[Annotated[float, Field(ge=1)]] | None = Field(None, description="those crops' heights, in the line "
                                                "box's heights (each >= 1; default [1.25, 1.5, 1.75])")
     reread_gain: float = Field(0.05, ge=0, description="a taller read replaces the line's read when it "
                                "scores this much better")
