@@ -33,6 +33,10 @@ class ColourRule:
     tol: float = 0.4
     cap: float = 60.0
 
+    def __post_init__(self) -> None:
+        if not (self.tol >= 0 and self.cap >= 0):  # also rejects NaN
+            raise ValueError(f"colour tolerance and cap must be >= 0, got tol={self.tol}, cap={self.cap}")
+
     @staticmethod
     def background(px: np.ndarray) -> tuple[np.ndarray, float]:
         """(background colour, text contrast) of pixels (N×3) sampled in text boxes."""

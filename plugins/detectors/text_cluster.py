@@ -334,7 +334,7 @@ class TextClusterParams(PluginParams):
                              "as a share of the text contrast (the spotter's panel read too)")
     min_score: float = Field(0.3, description="drop regions whose background is less uniform")
     min_chars: int = Field(2, description="ignore text boxes with fewer alphanumerics")
-    max_color_dist: float = Field(ColourRule.cap, description="cap of color_tol in BGR units")
+    max_color_dist: float = Field(ColourRule.cap, ge=0, description="cap of color_tol in BGR units")
     min_text_px: float = Field(24.0, ge=0, description="panels around lower text (pixels) are "
                                "analysed enlarged, at most 4 times (0: never)")
 
