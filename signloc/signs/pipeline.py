@@ -28,6 +28,8 @@ from signloc.signs.shortlist import shortlist
 from signloc.types import Cue, SignRegion, TextBox
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from signloc.graph.model import NavGraph
     from signloc.registry import Registry
 
@@ -188,6 +190,7 @@ class SignPipeline:
         self.index = LabelIndex.from_graph(graph) if graph is not None else None
         self.labels: list[str] = sorted({str(graph.node(n)["label"]) for n in graph.labelled_nodes()}) if graph is not None else []
         self._plugins: dict[str, Any] = {}
+        self._refine_takes: tuple[Any, bool] | None = None  # (spotter, its refine takes panels=)
 
     def prepare(self) -> SignPipeline:
         """Create the spotter, detector and parser now, so that a bad plugin name or
@@ -201,6 +204,17 @@ class SignPipeline:
         if slot not in self._plugins:
             self._plugins[slot] = self.config.create(slot, registry=self.registry, graph=self.graph)
         return self._plugins[slot]
+
+    def _takes_panels(self, spotter: Any, refine: Callable[..., Any]) -> bool:
+        """Whether the spotter's ``refine`` takes ``panels=`` (worked out once per spotter;
+        False where its signature cannot be read: a builtin, a C extension)."""
+        if self._refine_takes is None or self._refine_takes[0] is not spotter:
+            try:
+                takes = "panels" in inspect.signature(refine).parameters
+            except (TypeError, ValueError):
+                takes = False
+            self._refine_takes = (spotter, takes)
+        return self._refine_takes[1]
 
     def process(self, image_path: str | os.PathLike[str]) -> SignResult:
         """Cues found in one image file; never raises for a bad image (see SignResult)."""
@@ -276,7 +290,7 @@ class SignPipeline:
             t = time.perf_counter()
             # the detector's own rule for the sign panel behind a line, where both offer it
             panels = getattr(self.plugin("sign_detector"), "panel_around", None)
-            takes = callable(panels) and "panels" in inspect.signature(refine).parameters
+            takes = callable(panels) and self._takes_panels(spotter, refine)
             texts = list(refine(image, texts, panels=panels) if takes else refine(image, texts))
             res.timings["refine"] = time.perf_counter() - t
             res.texts = texts
