@@ -147,7 +147,9 @@ COLUMN_PANELS = [
 ]
 
 
-def _column_cases() -> Iterator[Case]:
+def column_cases() -> Iterator[Case]:
+    """The column-arrow cases (`COLUMN_PANELS`, chevrons and filled arrows each, in a
+    scene): (name, frame, {label: direction}); the pipeline's tests read them too."""
     for i, (groups, stagger, header) in enumerate(COLUMN_PANELS):
         for seed, chevrons in ((0, True), (1, False)):
             rng = np.random.default_rng(700 + 10 * i + seed)
@@ -160,7 +162,7 @@ def cases() -> Iterator[Case]:
     for name, panel, want in _panels():
         for seed in (0, 1):
             yield f"{name}-{seed}", _scene(panel, seed), want
-    yield from _column_cases()
+    yield from column_cases()
     for seed in range(6):
         rng = np.random.default_rng(100 + seed)
         labels = ["Mairie", "Gare SNCF", "Port de plaisance", "Musée"][: 2 + seed % 3]

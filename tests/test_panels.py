@@ -173,6 +173,39 @@ def test_sure_lines_are_not_read_again():
         PPOCRSpotter(reread_heights=(0.5,))
 
 
+def test_bad_reread_heights_in_a_config_name_file_and_line(tmp_path):
+    """Each of `reread_heights` is checked by the config's model, so a bad value in a
+    TOML file names the file, its line and the key (not a bare ValueError)."""
+    from signloc.errors import SignlocError
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[text_spotter]\nplugin = "ppocr"\n\nreread_heights = [1.5, 0.5]\n')
+    with pytest.raises(SignlocError) as err:
+        load_config(cfg).create("text_spotter")
+    assert (err.value.path, err.value.line) == (str(cfg), 4), str(err.value)
+    assert "text_spotter.reread_heights" in str(err.value) and ">= 1" in str(err.value)
+    cfg.write_text('[text_spotter]\nplugin = "ppocr"\nreread_heights = [1.2, 2]\n')
+    assert load_config(cfg).create("text_spotter").reread_heights == (1.2, 2.0)
+
+
+def test_negative_colour_distances_are_refused(tmp_path):
+    """A negative `max_color_dist` would silently find no panel at all: the config names
+    the line, and the colour rule itself refuses it."""
+    from signloc_plugins.detectors.panels import ColourRule
+
+    from signloc.errors import SignlocError
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[sign_detector]\nplugin = "text-cluster"\nmax_color_dist = -5\n')
+    with pytest.raises(SignlocError) as err:
+        load_config(cfg).create("sign_detector")
+    assert err.value.line == 3 and "sign_detector.max_color_dist" in str(err.value), str(err.value)
+    for tol, cap in ((0.4, -5.0), (-0.1, 60.0), (float("nan"), 60.0)):
+        with pytest.raises(ValueError, match="must be >= 0"):
+            ColourRule(tol, cap)
+    assert ColourRule(0.0, 0.0).limit(100.0) == 0.0
+
+
 @pytest.mark.slow
 def test_the_scene_is_not_read_where_the_panel_held_the_small_text(shared_data):
     """real_004: the convention-centre panel's small rows ("Hall A", "Devil's Door" and

@@ -593,7 +593,25 @@ def test_column_arrows_stop_at_an_arrow_of_its_own_and_at_a_rule():
     img, texts = _column_sign(own_arrow=True)
     top = _top(OfflineParser(label_threshold=0).parse(img, texts, {}))
     assert top["Food Court"] == "LEFT" and top["Cinema"] == "RIGHT" and top["Car Park"] == "LEFT", top
-    assert top.get("Toilets") != "RIGHT", top
+    # Toilets, below Car Park, is out of the "›" column too: it takes the nearest arrow,
+    # Car Park's own "←" one row up (`_associate`)
+    assert top["Toilets"] == "LEFT", top
     img, texts = _column_sign(rule=True)
     top = _top(OfflineParser(label_threshold=0).parse(img, texts, {}))
     assert top["Food Court"] == "LEFT" and not {"Cinema", "Car Park", "Toilets"} & set(top), top
+
+
+def test_chevron_confidence_follows_its_gates():
+    """Each term of a chevron's confidence runs from 1 (a perfect fit) to 0 at the gate its
+    shape test lets through, never below: a chevron just inside the symmetry gate (0.15 of
+    its spread) is not scored as if it broke it."""
+    from signloc.sim.render_signs import draw_chevron
+    from signloc_plugins.parsers.offline.arrows import _fit, analyze_chevron
+
+    assert _fit(0.0, 0.15) == 1.0 and _fit(0.15, 0.15) == 0.0 and _fit(0.2, 0.15) == 0.0
+    assert _fit(0.075, 0.15) == pytest.approx(0.5) and _fit(1.0, 0.0) == 0.0
+    img = np.zeros((120, 120, 3), np.uint8)
+    draw_chevron(img, (60, 60), 70, "RIGHT", (255, 255, 255), depth=0.4, stroke=0.12)
+    ys, xs = np.nonzero(img[:, :, 0] > 128)
+    angle, conf = analyze_chevron(xs, ys)
+    assert abs(angle) < 0.05 and conf == pytest.approx(0.85)

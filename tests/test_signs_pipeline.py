@@ -136,6 +136,32 @@ def test_pipeline_survives_a_failing_parser_and_reports_bad_plugins(campus):
         SignPipeline(cfg, campus, registry=reg).prepare()
 
 
+def test_refine_signature_is_read_once_and_odd_callables_are_tolerated():
+    """Whether the spotter's `refine` takes `panels=` is worked out once per spotter, and
+    a callable whose signature cannot be read is called without them (no crash)."""
+    pipe = SignPipeline(load_config(None), None)
+
+    class Spotter:
+        def refine(self, image, texts, panels=None):
+            return texts
+
+    s = Spotter()
+    assert pipe._takes_panels(s, s.refine) is True
+    pipe._refine_takes = (s, False)  # cached: not read again for the same spotter
+    assert pipe._takes_panels(s, s.refine) is False
+    other = Spotter()
+    assert pipe._takes_panels(other, other.refine) is True
+    assert pipe._takes_panels(other, lambda image, texts: texts) is True  # cached for `other`
+
+    class Odd:  # a callable whose signature inspect cannot read
+        __signature__ = "not a signature"
+
+        def __call__(self, image, texts):
+            return texts
+
+    assert pipe._takes_panels(object(), Odd()) is False
+
+
 def test_shortlist_two_row_label():
     from signloc.labels import LabelIndex
     from signloc.signs.shortlist import shortlist
@@ -195,14 +221,14 @@ def test_rendered_column_arrow_panels():
     the right column's "›" sits at the end of the left column's last row. Before column
     arrows 22 of these 30 names were right and 7 wrong (the left name beside the "›",
     names far down a list taking the next group's arrow); now 30 of 30."""
-    from benchmarks.bench_sign_layouts import _column_cases
+    from benchmarks.bench_sign_layouts import column_cases
     from signloc.eval.signs import top_direction
 
     cfg = load_config(None)
     cfg.set("text_spotter.threads", 1)
     pipe = SignPipeline(cfg, None).prepare()
     right = total = 0
-    for name, img, want in _column_cases():
+    for name, img, want in column_cases():
         got = {c.label: top_direction(c) for c in pipe.process_array(img, name).cues}
         wrong = {lab: d for lab, d in got.items() if lab in want and d != want[lab]}
         assert not wrong, (name, got, want)

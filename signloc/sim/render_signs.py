@@ -396,14 +396,35 @@ def draw_chevron(img: np.ndarray, center: tuple[float, float], height: float, di
     shares of the height."""
     import cv2
 
+    poly = np.round(_chevron_points(center, height, direction, depth) * 16).astype(np.int32)
+    cv2.polylines(img, [poly], False, color, _chevron_stroke(height, stroke), cv2.LINE_AA, shift=4)
+
+
+def _chevron_points(center: tuple[float, float], height: float, direction: str, depth: float) -> np.ndarray:
+    """The three points (3×2, image pixels) of the chevron `draw_chevron` draws."""
     a = direction_image_angle(direction)
     d, h = depth * height, height / 2
     pts = np.array([(-d / 2, -h), (d / 2, 0.0), (-d / 2, h)])
     c, s = math.cos(a), math.sin(a)
     x = center[0] + pts[:, 0] * c - pts[:, 1] * s
     y = center[1] - (pts[:, 0] * s + pts[:, 1] * c)
-    poly = np.round(np.stack([x, y], axis=1) * 16).astype(np.int32)
-    cv2.polylines(img, [poly], False, color, max(2, int(round(stroke * height))), cv2.LINE_AA, shift=4)
+    return np.stack([x, y], axis=1)
+
+
+def _chevron_stroke(height: float, stroke: float) -> int:
+    """The line width (pixels) of a chevron of `height` and `stroke` share."""
+    return max(2, int(round(stroke * height)))
+
+
+def _column_arrow_width(direction: str, ah: float, chevron: tuple[float, float] | None) -> float:
+    """The width (pixels) of a column panel's arrow as `render_column_panel` draws it: a
+    chevron of height 1.3·`ah` with (depth, stroke) shares `chevron`, else a filled arrow
+    1.2·`ah` long."""
+    if chevron is None:
+        xs = arrow_polygon((0.0, 0.0), ah * 1.2, direction_image_angle(direction))[:, 0]
+        return float(xs.max() - xs.min())
+    xs = _chevron_points((0.0, 0.0), ah * 1.3, direction, chevron[0])[:, 0]
+    return float(xs.max() - xs.min()) + _chevron_stroke(ah * 1.3, chevron[1])
 
 
 def render_column_panel(groups: Sequence[tuple[str, Sequence[str]]], rng: np.random.Generator,
@@ -418,6 +439,8 @@ def render_column_panel(groups: Sequence[tuple[str, Sequence[str]]], rng: np.ran
     group's arrow sits on the row of the previous group's last name when they are on
     opposite sides (the previous names end on the other side). `header`: a title row at
     the top ("ROUTE 7"), centred. Returns the panel (BGR) and the cues drawn, in order."""
+    if not groups or any(not names for _, names in groups):
+        raise ValueError("render_column_panel needs at least one group, each with at least one name")
     scheme = int(rng.integers(len(SCHEMES))) if scheme is None else scheme
     bg, fg = SCHEMES[scheme]
     if font is None:
@@ -425,7 +448,12 @@ def render_column_panel(groups: Sequence[tuple[str, Sequence[str]]], rng: np.ran
         font = pool[int(rng.integers(len(pool)))]
     H = int(text_height)
     f = _Font(font, H)
-    pad, pitch, aw = int(H * 1.0), int(H * 2.2), int(H * 1.6)
+    ah = 1.5 * H
+    # each group's arrow: (chevron depth, stroke) or None for a filled arrow, drawn in order
+    shapes = [(float(rng.uniform(0.3, 0.5)), float(rng.uniform(0.1, 0.15)))
+              if chevrons and d in ("LEFT", "RIGHT", "STRAIGHT") else None for d, _ in groups]
+    widths = [_column_arrow_width(d, ah, shape) for (d, _), shape in zip(groups, shapes, strict=True)]
+    pad, pitch, aw = int(H * 1.0), int(H * 2.2), int(math.ceil(max(widths) + 0.2 * H))
     text_w = max(f.size(n)[0] for _, names in groups for n in names)
     W = 2 * pad + max(text_w + aw, int(1.6 * text_w))
     slots: list[tuple[int, str, str | None]] = []  # (row, side, text or None for the arrow)
@@ -452,12 +480,10 @@ def render_column_panel(groups: Sequence[tuple[str, Sequence[str]]], rng: np.ran
         top = pad + r * pitch
         if text is None:
             gi += 1
-            d = groups[gi][0]
-            ah = 1.5 * H
-            ax = pad + ah / 2 if side == "left" else W - pad - ah / 2
-            if chevrons and d in ("LEFT", "RIGHT", "STRAIGHT"):
-                draw_chevron(panel, (ax, top + H / 2), ah * 1.3, d, fg, depth=float(rng.uniform(0.3, 0.5)),
-                             stroke=float(rng.uniform(0.1, 0.15)))
+            d, shape, half = groups[gi][0], shapes[gi], widths[gi] / 2
+            ax = pad + half if side == "left" else W - pad - half
+            if shape is not None:
+                draw_chevron(panel, (ax, top + H / 2), ah * 1.3, d, fg, depth=shape[0], stroke=shape[1])
             else:
                 fill_poly(panel, arrow_polygon((ax, top + H / 2), ah * 1.2, direction_image_angle(d)), fg)
             continue
