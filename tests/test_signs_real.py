@@ -186,7 +186,9 @@ def test_real_mall_panel_column_chevrons(shared_data):
     are found as arrows, and "Gourmet Street", listed under the "›" on the right, two
     line heights below it, takes RIGHT from it (issue 8: a name with no arrow in its row
     was no cue). On the 130×210 crop of it (real_018) the OCR does not read the names
-    well enough; whatever it reads takes no wrong direction."""
+    well enough for a cue today ("Gourmet Steet" 0.76, under the parser's line score; the
+    other names garbled): the OCR must still find the panel's lines, and any cue it gives
+    is one of the panel's names with its direction, never a wrong one or a stray."""
     cfg = load_config(None)
     cfg.set("text_spotter.threads", 1)
     pipe = SignPipeline(cfg, None).prepare()
@@ -194,8 +196,8 @@ def test_real_mall_panel_column_chevrons(shared_data):
     got = {c.label: top_direction(c) for c in pipe.process(folder / "real_015.jpg").cues}
     assert [d for lab, d in got.items() if similarity(lab, "Gourmet Street") >= 0.8] == ["RIGHT"], got
     r18 = pipe.process(folder / "real_018.jpg")
+    assert any(similarity(t.text, "Gourmet Street") >= 0.8 for t in r18.texts), r18.texts
     want = {"Starfield Library": "LEFT", "Gourmet Street": "RIGHT", "Cinema": "RIGHT"}
     for c in r18.cues:
-        for lab, d in want.items():
-            if similarity(c.label, lab) >= 0.8:
-                assert top_direction(c) == d, r18.cues
+        match = [d for lab, d in want.items() if similarity(c.label, lab) >= 0.8]
+        assert match == [top_direction(c)], r18.cues
