@@ -235,3 +235,22 @@ def test_rendered_column_arrow_panels():
         right += sum(got.get(lab) == d for lab, d in want.items())
         total += len(want)
     assert right >= total - 2, (right, total)
+
+
+def test_column_panel_needs_groups_and_fits_its_arrows():
+    """`render_column_panel` refuses an empty panel (clearly, not a crash in max()), and the
+    arrow slot is as wide as the arrow drawn: a wide "^" chevron over short names stays
+    inside the panel with the pad around it."""
+    from signloc.sim import render_signs as R
+
+    rng = np.random.default_rng(0)
+    for groups in ([], [("LEFT", [])]):
+        with pytest.raises(ValueError, match="at least one group"):
+            R.render_column_panel(groups, rng)
+    for chevrons in (True, False):
+        panel, cues = R.render_column_panel([("STRAIGHT", ["Ab"]), ("LEFT", ["Cd"])], np.random.default_rng(1),
+                                            scheme=0, chevrons=chevrons)
+        bg = np.array(R.SCHEMES[0][0], np.uint8)
+        ink = np.nonzero(np.any(panel != bg, axis=2))
+        assert cues == [("Ab", "STRAIGHT"), ("Cd", "LEFT")]
+        assert ink[1].min() >= 20 and ink[1].max() < panel.shape[1] - 20, (chevrons, ink[1].min(), ink[1].max())
