@@ -183,7 +183,7 @@ def test_bad_reread_heights_in_a_config_name_file_and_line(tmp_path):
     with pytest.raises(SignlocError) as err:
         load_config(cfg).create("text_spotter")
     assert (err.value.path, err.value.line) == (str(cfg), 4), str(err.value)
-    assert "text_spotter.reread_heights" in str(err.value) and ">= 1" in str(err.value)
+    assert "text_spotter.reread_heights.1: " in str(err.value) and "greater than or equal to 1" in str(err.value)
     cfg.write_text('[text_spotter]\nplugin = "ppocr"\nreread_heights = [1.2, 2]\n')
     assert load_config(cfg).create("text_spotter").reread_heights == (1.2, 2.0)
 

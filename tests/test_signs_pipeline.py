@@ -147,11 +147,11 @@ def test_refine_signature_is_read_once_and_odd_callables_are_tolerated():
 
     s = Spotter()
     assert pipe._takes_panels(s, s.refine) is True
-    pipe._refine_takes = (s, False)  # cached: not read again for the same spotter
+    pipe._refine_takes = (s, Spotter.refine, False)  # cached: not read again for the same spotter
     assert pipe._takes_panels(s, s.refine) is False
     other = Spotter()
     assert pipe._takes_panels(other, other.refine) is True
-    assert pipe._takes_panels(other, lambda image, texts: texts) is True  # cached for `other`
+    assert pipe._takes_panels(other, lambda image, texts: texts) is False  # a new refine is read
 
     class Odd:  # a callable whose signature inspect cannot read
         __signature__ = "not a signature"

@@ -190,7 +190,7 @@ class SignPipeline:
         self.index = LabelIndex.from_graph(graph) if graph is not None else None
         self.labels: list[str] = sorted({str(graph.node(n)["label"]) for n in graph.labelled_nodes()}) if graph is not None else []
         self._plugins: dict[str, Any] = {}
-        self._refine_takes: tuple[Any, bool] | None = None  # (spotter, its refine takes panels=)
+        self._refine_takes: tuple[Any, Any, bool] | None = None  # (spotter, refine, takes panels=)
 
     def prepare(self) -> SignPipeline:
         """Create the spotter, detector and parser now, so that a bad plugin name or
@@ -206,15 +206,17 @@ class SignPipeline:
         return self._plugins[slot]
 
     def _takes_panels(self, spotter: Any, refine: Callable[..., Any]) -> bool:
-        """Whether the spotter's ``refine`` takes ``panels=`` (worked out once per spotter;
-        False where its signature cannot be read: a builtin, a C extension)."""
-        if self._refine_takes is None or self._refine_takes[0] is not spotter:
+        """Whether the spotter's ``refine`` takes ``panels=`` (worked out once per spotter
+        and refine function; False where its signature cannot be read)."""
+        func = getattr(refine, "__func__", refine)  # a bound method is new on each lookup
+        cached = self._refine_takes
+        if cached is None or cached[0] is not spotter or cached[1] is not func:
             try:
                 takes = "panels" in inspect.signature(refine).parameters
             except (TypeError, ValueError):
                 takes = False
-            self._refine_takes = (spotter, takes)
-        return self._refine_takes[1]
+            cached = self._refine_takes = (spotter, func, takes)
+        return cached[2]
 
     def process(self, image_path: str | os.PathLike[str]) -> SignResult:
         """Cues found in one image file; never raises for a bad image (see SignResult)."""
