@@ -605,8 +605,9 @@ def test_chevron_confidence_follows_its_gates():
     """Each term of a chevron's confidence runs from 1 (a perfect fit) to 0 at the gate its
     shape test lets through, never below: a chevron just inside the symmetry gate (0.15 of
     its spread) is not scored as if it broke it."""
-    from signloc.sim.render_signs import draw_chevron
     from signloc_plugins.parsers.offline.arrows import _fit, analyze_chevron
+
+    from signloc.sim.render_signs import draw_chevron
 
     assert _fit(0.0, 0.15) == 1.0 and _fit(0.15, 0.15) == 0.0 and _fit(0.2, 0.15) == 0.0
     assert _fit(0.075, 0.15) == pytest.approx(0.5) and _fit(1.0, 0.0) == 0.0
