@@ -10,7 +10,8 @@ below it on its side, thin chevrons or filled arrows). Each case is scored like 
 photos (`score_image`); the report lists every case that is not read exactly. 1280×720
 frames.
 
-Run with ``python -m benchmarks --only sign_layouts`` (about 45 s on one core), or
+Run with ``python -m benchmarks --only sign_layouts`` (2 to 3 min with
+OMP_NUM_THREADS=1 on a 2-core machine shared with other jobs: 120 s and 192 s, 2026-12), or
 ``python -m benchmarks.bench_sign_layouts [--out DIR]`` to keep the rendered frames in DIR.
 """
 
