@@ -10,7 +10,8 @@ below it on its side, thin chevrons or filled arrows). Each case is scored like 
 photos (`score_image`); the report lists every case that is not read exactly. 1280×720
 frames.
 
-Run with ``python -m benchmarks --only sign_layouts`` (about 45 s on one core), or
+Run with ``python -m benchmarks --only sign_layouts`` (2 to 3 min with
+OMP_NUM_THREADS=1 on a 2-core machine shared with other jobs: 120 s and 192 s, 2026-12), or
 ``python -m benchmarks.bench_sign_layouts [--out DIR]`` to keep the rendered frames in DIR.
 """
 
@@ -147,7 +148,9 @@ COLUMN_PANELS = [
 ]
 
 
-def _column_cases() -> Iterator[Case]:
+def column_cases() -> Iterator[Case]:
+    """The column-arrow cases (`COLUMN_PANELS`, chevrons and filled arrows each, in a
+    scene): (name, frame, {label: direction}); the pipeline's tests read them too."""
     for i, (groups, stagger, header) in enumerate(COLUMN_PANELS):
         for seed, chevrons in ((0, True), (1, False)):
             rng = np.random.default_rng(700 + 10 * i + seed)
@@ -160,7 +163,7 @@ def cases() -> Iterator[Case]:
     for name, panel, want in _panels():
         for seed in (0, 1):
             yield f"{name}-{seed}", _scene(panel, seed), want
-    yield from _column_cases()
+    yield from column_cases()
     for seed in range(6):
         rng = np.random.default_rng(100 + seed)
         labels = ["Mairie", "Gare SNCF", "Port de plaisance", "Musée"][: 2 + seed % 3]

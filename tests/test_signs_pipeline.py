@@ -136,6 +136,32 @@ def test_pipeline_survives_a_failing_parser_and_reports_bad_plugins(campus):
         SignPipeline(cfg, campus, registry=reg).prepare()
 
 
+def test_refine_signature_is_read_once_and_odd_callables_are_tolerated():
+    """Whether the spotter's `refine` takes `panels=` is worked out once per spotter, and
+    a callable whose signature cannot be read is called without them (no crash)."""
+    pipe = SignPipeline(load_config(None), None)
+
+    class Spotter:
+        def refine(self, image, texts, panels=None):
+            return texts
+
+    s = Spotter()
+    assert pipe._takes_panels(s, s.refine) is True
+    pipe._refine_takes = (s, Spotter.refine, False)  # cached: not read again for the same spotter
+    assert pipe._takes_panels(s, s.refine) is False
+    other = Spotter()
+    assert pipe._takes_panels(other, other.refine) is True
+    assert pipe._takes_panels(other, lambda image, texts: texts) is False  # a new refine is read
+
+    class Odd:  # a callable whose signature inspect cannot read
+        __signature__ = "not a signature"
+
+        def __call__(self, image, texts):
+            return texts
+
+    assert pipe._takes_panels(object(), Odd()) is False
+
+
 def test_shortlist_two_row_label():
     from signloc.labels import LabelIndex
     from signloc.signs.shortlist import shortlist
@@ -195,17 +221,36 @@ def test_rendered_column_arrow_panels():
     the right column's "›" sits at the end of the left column's last row. Before column
     arrows 22 of these 30 names were right and 7 wrong (the left name beside the "›",
     names far down a list taking the next group's arrow); now 30 of 30."""
-    from benchmarks.bench_sign_layouts import _column_cases
+    from benchmarks.bench_sign_layouts import column_cases
     from signloc.eval.signs import top_direction
 
     cfg = load_config(None)
     cfg.set("text_spotter.threads", 1)
     pipe = SignPipeline(cfg, None).prepare()
     right = total = 0
-    for name, img, want in _column_cases():
+    for name, img, want in column_cases():
         got = {c.label: top_direction(c) for c in pipe.process_array(img, name).cues}
         wrong = {lab: d for lab, d in got.items() if lab in want and d != want[lab]}
         assert not wrong, (name, got, want)
         right += sum(got.get(lab) == d for lab, d in want.items())
         total += len(want)
     assert right >= total - 2, (right, total)
+
+
+def test_column_panel_needs_groups_and_fits_its_arrows():
+    """`render_column_panel` refuses an empty panel (clearly, not a crash in max()), and the
+    arrow slot is as wide as the arrow drawn: a wide "^" chevron over short names stays
+    inside the panel with the pad around it."""
+    from signloc.sim import render_signs as R
+
+    rng = np.random.default_rng(0)
+    for groups in ([], [("LEFT", [])]):
+        with pytest.raises(ValueError, match="at least one group"):
+            R.render_column_panel(groups, rng)
+    for chevrons in (True, False):
+        panel, cues = R.render_column_panel([("STRAIGHT", ["Ab"]), ("LEFT", ["Cd"])], np.random.default_rng(1),
+                                            scheme=0, chevrons=chevrons)
+        bg = np.array(R.SCHEMES[0][0], np.uint8)
+        ink = np.nonzero(np.any(panel != bg, axis=2))
+        assert cues == [("Ab", "STRAIGHT"), ("Cd", "LEFT")]
+        assert ink[1].min() >= 20 and ink[1].max() < panel.shape[1] - 20, (chevrons, ink[1].min(), ink[1].max())
