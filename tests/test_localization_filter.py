@@ -365,3 +365,49 @@ def test_fit_is_per_cue_whatever_the_number_of_cues(combine):
     assert 0.1 < one.fit < 0.5
     assert three.fit == pytest.approx(one.fit, abs=0.01)
     assert not one.lost and not three.lost
+
+
+def test_many_cues_do_not_underflow():
+    # 1000 copies of a vague cue (best state ~0.34) are a product of 1000 likelihoods
+    # (~1e-460): far below the smallest
+    # double unless computed in logs. The sign must still update the belief (no NaN,
+    # not lost, not re-spread) and give the same estimate as the single cue does
+    def update(cues):
+        pf = ParticleFilter(plus_graph(), params={"combine": "product"}, seed=0)
+        pf.init_prior(node="C", sigma=0.1, heading=math.pi / 2, heading_sigma=0.01)
+        pf.update_sign([Cue("Archive", {"LEFT": 1.0})])
+        assert pf.estimate().converged
+        info = pf.update_sign(cues)
+        return pf, info
+
+    cue = Cue("Archive", {"LEFT": 0.34, "STRAIGHT": 0.33, "RIGHT": 0.33})
+    few_pf, few = update([cue])
+    many_pf, many = update([cue] * 1000)
+    assert np.all(np.isfinite(many_pf.particles.weight))
+    assert not many.lost and not few.lost
+    assert many.fit == pytest.approx(few.fit, abs=0.01)
+    assert many_pf.estimate().node == few_pf.estimate().node == "C"
+
+
+def test_zero_confidence_cues_do_not_dilute_the_fit():
+    # J is the effective number of cues (the sum of match confidences): a doubtful extra
+    # cue that says nothing must not pull the per-cue fit toward 1
+    pf = ParticleFilter(plus_graph(), params={"combine": "product"}, seed=0)
+    sign = pf.obs.prepare([Cue("Archive", {"LEFT": 1.0})] * 3)
+    assert pf.obs.cue_count(sign) == pytest.approx(3.0)
+    for c in sign.cues[1:]:
+        c.confidence = 0.0
+    assert pf.obs.cue_count(sign) == pytest.approx(1.0)
+    assert pf.obs.fit_power(sign) == pytest.approx(1.0)
+
+
+def test_contradictory_many_cues_without_floor_stay_finite():
+    # with no floor, contradictory cues rule out every state (log-likelihood -inf
+    # everywhere): the filter must keep a finite, normalized belief, fit 0, no NaN
+    pf = ParticleFilter(plus_graph(), params={"combine": "product", "likelihood_floor": 0.0}, seed=0)
+    pf.init_global()
+    info = pf.update_sign([Cue("Archive", {"LEFT": 1.0}), Cue("Archive", {"RIGHT": 1.0})] * 200)
+    w = pf.particles.weight
+    assert np.all(np.isfinite(w)) and w.sum() == pytest.approx(1.0)
+    assert math.isfinite(info.fit) and math.isfinite(info.moved)
+    assert pf.update_sign([]).ignored

@@ -221,26 +221,28 @@ class ParticleFilter:
             info.ignored = True
             info.ess = effective_sample_size(p.weight)
             return info
-        lik = self.obs.likelihood(sign, p.node, p.heading)
-        fit_num = float(np.dot(p.weight, lik))
+        ll = self.obs.log_likelihood(sign, p.node, p.heading)
         cnode, chead = self.candidate_states()
         states = self._all_states
         fixed = states is not None and cnode is states[0]
         chb = states[2] if states is not None and fixed else None
-        clik = self.obs.likelihood(sign, cnode, chead, chb, fixed_states=fixed)
-        best = float(clik.max()) if clik.size else 0.0
-        fit = min(fit_num / best, 1.0) if best > 0 else 0.0
-        if self.p["combine"] == "product" and len(sign.cues) > 1:
-            # the fit thresholds are per cue: a product of J cues' likelihoods is on the
-            # scale of one cue's to the J-th power (the geometric mean's scale)
-            fit **= 1.0 / len(sign.cues)
-        uniform = float(clik.mean()) if clik.size else 0.0
+        cll = self.obs.log_likelihood(sign, cnode, chead, chb, fixed_states=fixed)
+        lik, top = _relative(ll)
+        clik, log_best = _relative(cll)
+        # the belief's (B) and the uniform prior's (U) mean likelihood against the best
+        # state's (M), in logs (a product of many cues underflows), then rooted to one
+        # cue's scale (`fit_power`): the fit, contradiction and kidnap rules see the same
+        # numbers for a sign of any number of cues
+        power = self.obs.fit_power(sign)
+        belief = _scaled(float(np.dot(p.weight, lik)), top - log_best, power)
+        uniform = _scaled(float(clik.mean()) if clik.size else 0.0, 0.0, power)
+        fit = min(belief, 1.0)
         # a sign that the last reported (converged) estimate explains worse than the best
         # state does, by more than it explains it better than the uniform prior does,
         # contradicts it: report lost rather than a confident pose
-        contradicted = self.converged and (contradicts(fit_num, uniform, best)
+        contradicted = self.converged and (contradicts(belief, uniform, 1.0)
                                            or fit < float(self.p["contradiction_fit"]))
-        moved = moved_share(fit_num, uniform, float(self.p["kidnap_prior"]))
+        moved = moved_share(belief, uniform, float(self.p["kidnap_prior"]))
         w = p.weight * lik
         tot = float(w.sum())
         n = len(p)
@@ -408,3 +410,19 @@ class ParticleFilter:
             est.converged = False
         self.converged = est.converged
         return est
+
+
+def _relative(loglik: np.ndarray) -> tuple[np.ndarray, float]:
+    """Likelihoods relative to the largest (exp of `loglik` minus its max) and that max
+    (-inf when every state is ruled out; then all zeros)."""
+    top = float(loglik.max()) if loglik.size else -math.inf
+    if not math.isfinite(top):
+        return np.zeros(loglik.shape[0]), -math.inf
+    return np.exp(loglik - top), top
+
+
+def _scaled(mean: float, log_offset: float, power: float) -> float:
+    """(mean · e^log_offset)^power, computed in logs; 0 for a zero mean or -inf offset."""
+    if not (mean > 0 and math.isfinite(mean)) or not math.isfinite(log_offset):
+        return 0.0
+    return math.exp((math.log(mean) + log_offset) * power)

@@ -348,9 +348,10 @@ class SignObservation:
 
     def _cached_factor(self, cue: PreparedCue, node: np.ndarray, heading: np.ndarray,
                        hb: np.ndarray) -> np.ndarray:
-        """`_cue_factor` over a fixed state table (`node` the same array object every call),
-        cached per cue: a sign read again (the next video frame, the next pass) scores the
-        states once. Entries are checked against the cue's current targets (weakly held)."""
+        """The log of `_cue_factor` over a fixed state table (`node` the same array object
+        every call), cached per cue: a sign read again (the next video frame, the next pass)
+        scores the states once. Entries are checked against the cue's current targets
+        (weakly held)."""
         key = (cue.label, cue.vector.tobytes(), cue.confidence)
         ent = self._state_cache.get(key)
         if ent is not None:
@@ -359,7 +360,7 @@ class SignObservation:
                     and all(r() is t and rw == w for (r, rw), (t, w) in zip(refs, cue.targets, strict=True))):
                 self._state_cache.move_to_end(key)
                 return lc
-        lc = self._cue_factor(cue, node, heading, hb)
+        lc = _log(self._cue_factor(cue, node, heading, hb))
         lc.flags.writeable = False
         try:
             ref_node = weakref.ref(node)
@@ -371,25 +372,54 @@ class SignObservation:
             self._state_cache.popitem(last=False)
         return lc
 
-    def likelihood(self, sign: PreparedSign, node: np.ndarray, heading: np.ndarray,
-                   hb: np.ndarray | None = None, fixed_states: bool = False) -> np.ndarray:
-        """The sign's likelihood for every state (in [floor^J or floor, ~1]; never zero);
-        `hb`: the headings' bins when known (`heading_bins`). `fixed_states`: `node`,
-        `heading` are a state table passed again as the same arrays (cue factors cached)."""
+    @staticmethod
+    def cue_count(sign: PreparedSign) -> float:
+        """The sign's effective number of cues J: the sum of its cues' match confidences
+        (at least 1), so that near-zero-confidence cues (which say almost nothing) count
+        for almost nothing."""
+        return max(1.0, float(sum(c.confidence for c in sign.cues)))
+
+    def fit_power(self, sign: PreparedSign) -> float:
+        """The power that brings a ratio of this sign's likelihoods to one cue's scale (1/J
+        for ``combine="product"``; 1 for "geometric", whose likelihood is already rooted):
+        fit thresholds then mean the same for any number of cues."""
+        return 1.0 if self.p["combine"] == "geometric" else 1.0 / self.cue_count(sign)
+
+    def log_likelihood(self, sign: PreparedSign, node: np.ndarray, heading: np.ndarray,
+                       hb: np.ndarray | None = None, fixed_states: bool = False) -> np.ndarray:
+        """The log of the sign's likelihood for every state: the sum of its cues' log
+        factors (``combine="product"``; divided by J for "geometric"). Finite with a
+        positive floor; -inf where a floor of 0 rules a state out. Never underflows,
+        whatever the number of cues. Arguments as for `likelihood`."""
         n = node.shape[0]
         if sign.empty:
-            return np.ones(n)
+            return np.zeros(n)
         if hb is None:
             hb = self.heading_bins(heading)
-        factor = self._cached_factor if fixed_states else self._cue_factor
-        prod = None
+        total: np.ndarray | None = None
         for cue in sign.cues:
-            lc = factor(cue, node, heading, hb)
-            if prod is None:
-                prod = lc.copy() if fixed_states else lc
+            lc = (self._cached_factor(cue, node, heading, hb) if fixed_states
+                  else _log(self._cue_factor(cue, node, heading, hb)))
+            if total is None:
+                total = lc.copy() if fixed_states else lc
             else:
-                prod *= lc
-        assert prod is not None
+                total += lc
+        assert total is not None
         if self.p["combine"] == "geometric" and len(sign.cues) > 1:
-            np.power(prod, 1.0 / len(sign.cues), out=prod)
-        return prod
+            total *= 1.0 / self.cue_count(sign)
+        return total
+
+    def likelihood(self, sign: PreparedSign, node: np.ndarray, heading: np.ndarray,
+                   hb: np.ndarray | None = None, fixed_states: bool = False) -> np.ndarray:
+        """The sign's likelihood for every state (the exp of `log_likelihood`: in
+        [floor^J or floor, ~1]; may underflow for signs of very many cues, where the
+        filter works with `log_likelihood`); `hb`: the headings' bins when known
+        (`heading_bins`). `fixed_states`: `node`, `heading` are a state table passed again
+        as the same arrays (cue factors cached)."""
+        return np.exp(self.log_likelihood(sign, node, heading, hb, fixed_states))
+
+
+def _log(x: np.ndarray) -> np.ndarray:
+    """In-place natural log (-inf at 0, without a warning)."""
+    with np.errstate(divide="ignore"):
+        return np.log(x, out=x)
