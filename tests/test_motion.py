@@ -238,3 +238,17 @@ def test_odometry_branch_table_matches_scoring_every_candidate(campus):
         q2 = exact.move(p, ev, np.random.default_rng(5))
         assert np.mean(q1.edge == q2.edge) > 0.99
         assert np.allclose(q1.weight, q2.weight, atol=1e-3)
+
+
+def test_odometry_direct_construction_is_lax_but_bounded():
+    # Python callers pass numpy scalars and integral floats (config tables are strict)
+    import pydantic
+    from signloc_plugins.motion.odometry import OdometryMotion
+
+    m = OdometryMotion(plus_graph(), max_edges=np.int64(5), trans_noise=np.float32(0.1))
+    assert m.max_edges == 5 and type(m.max_edges) is int
+    assert OdometryMotion(plus_graph(), max_edges=64.0).max_edges == 64
+    with pytest.raises(pydantic.ValidationError):
+        OdometryMotion(plus_graph(), max_edges=2.5)
+    with pytest.raises(pydantic.ValidationError):
+        OdometryMotion(plus_graph(), trans_noise=-1.0)

@@ -118,9 +118,11 @@ class OdometryMotion:
                  max_edges: int = 64, snap: Any = None, step: Any = None, z_scale: Any = None,
                  grid_cell: Any = None, grid_max_cells: Any = None) -> None:
         # the bounds live in OdometryParams alone (the registry validates config tables with
-        # it; direct construction is validated here by the same model)
+        # it, strictly; direct construction is validated here by the same model, laxly:
+        # numpy scalars and integral floats are fine from Python callers)
         given = locals()
-        p = OdometryParams(**{k: given[k] for k in OdometryParams.model_fields})
+        p = OdometryParams.model_validate({k: given[k] for k in OdometryParams.model_fields},
+                                          strict=False)
         legacy = [k for k in LEGACY_KEYS if getattr(p, k) is not None]
         if legacy:
             log.info("odometry: ignoring parameters of the former model: %s", ", ".join(legacy))
