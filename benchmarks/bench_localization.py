@@ -163,7 +163,8 @@ def heldout(graph, n: int = 30, seeds: tuple[int, ...] = (1, 2, 3, 4)) -> dict[s
             if form == "actions":
                 # exact inference (no sampling) with the filter's own sign model: what the
                 # particle filter could reach at sign 2 with that model
-                out[f"{noise}/{form}"]["exact_at_sign_2"] = exact_posterior(graph, seqs)["ceiling"]
+                out[f"{noise}/{form}"]["exact_at_sign_2"] = exact_posterior(
+                    graph, seqs, signs=cfg.section("filter"))["ceiling"]
             if noise == "clean":
                 # what the clean signs and actions up to sign 2 allow at all (the
                 # realistic sequences are the same walks with noisier signs)
