@@ -44,6 +44,7 @@ def test_odometry_sequences_converge(campus, tmp_path):
 def test_cli_localize_and_eval(campus, tmp_path, capsys):
     seq, res = tmp_path / "seq", tmp_path / "res"
     assert main(["simulate", "--out", str(seq), "--n", "3", "--noise", "clean", "--seed", "2"]) == 0
+    capsys.readouterr()
     cfg = tmp_path / "c.toml"
     cfg.write_text('[filter]\nsigma = 0.5\ncombine = "geometric"\n[motion_model]\nplugin = "topological"\nslip = 0.05\n')
     for f in sorted(seq.glob("*.jsonl")):
@@ -52,7 +53,9 @@ def test_cli_localize_and_eval(campus, tmp_path, capsys):
         recs = read_results(res / f.name)
         assert [r["event"] for r in recs] == [e.index for e in read_sequence(f) if e.type == "sign"]
         assert {"node", "heading", "x", "y", "z", "confidence", "converged"} <= set(recs[0])
-    capsys.readouterr()
+    # status lines go to stderr: `--out /dev/stdout` (docs/cli.md) must stay pure JSONL
+    io = capsys.readouterr()
+    assert io.out == "" and "estimates to" in io.err
     assert main(["eval", "--sequences", str(seq), "--results", str(res), "--json", str(tmp_path / "m.json")]) == 0
     out = capsys.readouterr().out
     assert "seq_000" in out and "success" in out

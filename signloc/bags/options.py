@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Any
 
 #: the --bag options: (flag, argparse keywords)
@@ -56,5 +57,5 @@ def localize_bag_args(args: argparse.Namespace, graph: Any, config: Any) -> int:
     msg = f"wrote {len(recs)} estimates to {args.out}"
     if args.out_bag:
         msg += f" and {args.out_bag}"
-    print(msg)
+    print(msg, file=sys.stderr)
     return 0

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from signloc.cli.common import add_config_options, config_from_args, particles_arg, seed_arg
 from signloc.errors import SignlocError
@@ -108,13 +109,13 @@ def cmd_localize(args: argparse.Namespace) -> int:
     if last is not None:
         msg += (f"; last: node {last['node']} heading {last['heading']:.2f} "
                 f"confidence {last['confidence']:.2f}{' (converged)' if last['converged'] else ''}")
-    print(msg)
+    print(msg, file=sys.stderr)
     from collections import Counter
 
     why = Counter(str(r.get("error") or r.get("skipped") or "no cue matched a place")
                   for r in recs if r.get("ignored"))
     if why:
-        print(f"{sum(why.values())} of {len(recs)} signs/frames gave no usable cue:")
+        print(f"{sum(why.values())} of {len(recs)} signs/frames gave no usable cue:", file=sys.stderr)
         for reason, k in why.most_common():
-            print(f"  {k} × {reason}")
+            print(f"  {k} × {reason}", file=sys.stderr)
     return 0
