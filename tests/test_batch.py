@@ -420,3 +420,19 @@ def test_local_cluster_workers_run_one_thread_and_poll_less(cluster):
     assert mine == {(1, False, "50ms", "1", None)}
     with Batch(scheduler=cluster, quiet=True) as b:  # a running cluster gets the one-thread plugin
         assert {v[0] for v in b.client.run(state).values()} == {1}
+
+
+def test_workers_zero_is_refused_and_bare_workers_is_one_per_core():
+    import argparse
+
+    from signloc.batch.options import add_batch_options, batch_from_args
+    from signloc.batch.runner import default_workers
+    from signloc.errors import SignlocError
+
+    p = argparse.ArgumentParser()
+    add_batch_options(p)
+    with pytest.raises(SignlocError, match="at least 1"):
+        batch_from_args(p.parse_args(["--workers", "0"]))
+    assert batch_from_args(p.parse_args(["--workers"])).workers == default_workers()
+    assert batch_from_args(p.parse_args(["--workers", "2"])).workers == 2
+    assert batch_from_args(p.parse_args([])).workers == 1

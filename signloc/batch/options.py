@@ -6,11 +6,15 @@ import argparse
 import sys
 
 from signloc.batch.runner import SCHEDULER_ENV, Batch
+from signloc.errors import SignlocError
+
+#: `--workers` given without N (not a string: argparse would pass that through `type`)
+PER_CORE = object()
 
 
 def add_batch_options(p: argparse.ArgumentParser, progress: bool = True) -> None:
     g = p.add_argument_group("batch (docs/batch.md)")
-    g.add_argument("--workers", type=int, nargs="?", const=0, default=None, metavar="N",
+    g.add_argument("--workers", type=int, nargs="?", const=PER_CORE, default=None, metavar="N",
                    help="run on a local Dask cluster of N worker processes (N left out: one "
                    "per core); default: in this process")
     g.add_argument("--scheduler", metavar="ADDRESS",
@@ -30,7 +34,15 @@ def add_restart_option(p: argparse.ArgumentParser, out: str = "--out") -> None:
 
 def batch_from_args(args: argparse.Namespace) -> Batch:
     """The `Batch` the options name (not started: use it as a context manager)."""
-    workers = 1 if args.workers is None else args.workers
+    if args.workers is None:
+        workers: int | None = 1
+    elif args.workers is PER_CORE:
+        workers = None  # one per core
+    elif args.workers < 1:
+        raise SignlocError(f"--workers must be at least 1 (or given without N: one per core), "
+                           f"got {args.workers}")
+    else:
+        workers = args.workers
     quiet = getattr(args, "no_progress", False)
     return Batch(workers, args.scheduler, progress=not quiet and sys.stderr.isatty())
 

@@ -102,7 +102,7 @@ class Batch:
                  quiet_workers: bool = True) -> None:
         self.scheduler = scheduler or os.environ.get(SCHEDULER_ENV) or None
         if workers is not None and workers < 0:
-            raise SignlocError(f"--workers must be at least 1, got {workers}")
+            raise SignlocError(f"workers must be at least 0 (0 or None: one per core), got {workers}")
         most = OVERSUBSCRIBE * default_workers()
         if self.scheduler is None and workers is not None and workers > most:
             raise SignlocError(f"--workers must be at most {most} ({OVERSUBSCRIBE} per core "

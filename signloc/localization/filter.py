@@ -230,19 +230,22 @@ class ParticleFilter:
         lik, top = _relative(ll)
         clik, log_best = _relative(cll)
         # the belief's (B) and the uniform prior's (U) mean likelihood against the best
-        # state's (M), in logs (a product of many cues underflows), then rooted to one
-        # cue's scale (`fit_power`): the fit, contradiction and kidnap rules see the same
-        # numbers for a sign of any number of cues
+        # state's (M), in logs (a product of many cues underflows). The fit and the
+        # contradiction rule see them rooted to one cue's scale (`fit_power`), so their
+        # thresholds mean the same for any number of cues; the kidnap share (Bayes) sees
+        # the whole sign's evidence B/U (rooting it measured worse on held-out kidnaps)
         power = self.obs.fit_power(sign)
-        belief = _scaled(float(np.dot(p.weight, lik)), top - log_best, power)
-        uniform = _scaled(float(clik.mean()) if clik.size else 0.0, 0.0, power)
+        log_b = _log_mean(float(np.dot(p.weight, lik)), top - log_best)
+        log_u = _log_mean(float(clik.mean()) if clik.size else 0.0, 0.0)
+        belief, uniform = math.exp(log_b * power), math.exp(log_u * power)
         fit = min(belief, 1.0)
         # a sign that the last reported (converged) estimate explains worse than the best
         # state does, by more than it explains it better than the uniform prior does,
         # contradicts it: report lost rather than a confident pose
         contradicted = self.converged and (contradicts(belief, uniform, 1.0)
                                            or fit < float(self.p["contradiction_fit"]))
-        moved = moved_share(belief, uniform, float(self.p["kidnap_prior"]))
+        moved = (moved_share(math.exp(min(log_b - log_u, 700.0)), 1.0, float(self.p["kidnap_prior"]))
+                 if log_u > -math.inf else 0.0)
         w = p.weight * lik
         tot = float(w.sum())
         n = len(p)
@@ -421,8 +424,8 @@ def _relative(loglik: np.ndarray) -> tuple[np.ndarray, float]:
     return np.exp(loglik - top), top
 
 
-def _scaled(mean: float, log_offset: float, power: float) -> float:
-    """(mean · e^log_offset)^power, computed in logs; 0 for a zero mean or -inf offset."""
+def _log_mean(mean: float, log_offset: float) -> float:
+    """log(mean · e^log_offset); -inf for a zero mean or a non-finite offset."""
     if not (mean > 0 and math.isfinite(mean)) or not math.isfinite(log_offset):
-        return 0.0
-    return math.exp((math.log(mean) + log_offset) * power)
+        return -math.inf
+    return math.log(mean) + log_offset
