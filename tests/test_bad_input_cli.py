@@ -446,3 +446,14 @@ def test_simulate_into_a_folder_with_older_sequences_says_so(tmp_path, capsys):
     assert main(["simulate", "--out", str(out), "--n", "1", "--signs", "2", "--seed", "4"]) == 0
     said = capsys.readouterr().out
     assert "also holds 2 other .jsonl file(s)" in said and "seq_001.jsonl" in said, said
+
+
+def test_particles_arg_without_a_bound_in_the_model(monkeypatch):
+    # the cap comes from FilterParams; should it disappear, --particles still parses
+    # (no StopIteration traceback)
+    from signloc.cli.common import particles_arg
+    from signloc.localization.config import FilterParams
+
+    assert particles_arg("100") == 100
+    monkeypatch.setattr(FilterParams.model_fields["particles"], "metadata", [])
+    assert particles_arg("10000000") == 10000000

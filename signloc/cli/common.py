@@ -57,7 +57,9 @@ def particles_arg(text: str) -> int:
     from signloc.localization.config import FilterParams
 
     value = whole("--particles", text)
-    most = next(m.le for m in FilterParams.model_fields["particles"].metadata if hasattr(m, "le"))
+    # the model's bound (None, no cap here, should it ever be dropped from the model)
+    most = next((m.le for m in FilterParams.model_fields["particles"].metadata
+                 if hasattr(m, "le")), None)
     check_range("--particles", value, 1, most)
     return value
 
