@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -86,6 +87,10 @@ def check_not_input(out: str | os.PathLike[str] | None, what: str,
 
 
 def _same(a: Path, b: Path) -> bool:
+    # a device or FIFO (`--sequence /dev/stdin --out /dev/stdout` in a terminal: one tty)
+    # is a stream, never overwritten as a file: no clash
+    if any(p.exists() and not (p.is_file() or p.is_dir()) for p in (a, b)):
+        return False
     try:
         return a.samefile(b)
     except OSError:  # one of them does not exist (yet)
@@ -113,6 +118,10 @@ def atomic_path(path: str | os.PathLike[str], what: str = "output") -> Iterator[
         yield p  # written in place; a rename over it would replace the device node itself
         return
     if p.is_symlink():  # replace the file it points to, not the link
+        if hasattr(os, "getuid") and p.lstat().st_uid != os.getuid():
+            # a link planted by another user (in /tmp) would redirect our output
+            raise SignlocError(f"cannot write {what}: it is a symbolic link owned by another "
+                               "user (not followed)", path=p)
         p = Path(os.path.realpath(p))
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=f".tmp{''.join(p.suffixes[-1:])}",
@@ -121,7 +130,13 @@ def atomic_path(path: str | os.PathLike[str], what: str = "output") -> Iterator[
         raise _fail(p, what, exc) from None
     os.close(fd)
     tmp_path = Path(tmp)
-    os.chmod(tmp_path, _file_mode())  # mkstemp's 0600 would stick to the result
+    # mkstemp's 0600 would stick to the result: a new file gets open()'s mode, a replaced
+    # one keeps its own (a private 0600 file stays private)
+    try:
+        mode = stat.S_IMODE(p.stat().st_mode)
+    except OSError:
+        mode = _file_mode()
+    os.chmod(tmp_path, mode)
     try:
         yield tmp_path
         try:
@@ -149,7 +164,7 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w", what: str = "outp
             raise _fail(Path(path), what, exc) from None
         try:
             yield fh
-            if not fh.closed:  # a caller may close it first (ResultWriter)
+            if not fh.closed:
                 _commit(fh, fsync, Path(path), what)
         finally:
             with contextlib.suppress(OSError):  # after a failed flush: the data is lost anyway

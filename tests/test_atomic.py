@@ -82,3 +82,37 @@ def test_a_device_that_refuses_the_write_is_bad_input(tmp_path):
     with pytest.raises(SignlocError, match="cannot write metrics"):
         write_text("/dev/full", "x" * 100, what="metrics")
     assert stat.S_ISCHR(os.stat("/dev/full").st_mode)
+
+
+def test_a_replaced_file_keeps_its_mode(tmp_path):
+    out = tmp_path / "secret.json"
+    out.write_text("old")
+    os.chmod(out, 0o600)
+    write_text(out, "new")
+    assert out.read_text() == "new"
+    assert stat.S_IMODE(out.stat().st_mode) == 0o600
+
+
+@pytest.mark.skipif(not hasattr(os, "getuid") or os.getuid() != 0,
+                    reason="planting a link owned by another user needs root")
+def test_a_link_owned_by_another_user_is_not_followed(tmp_path):
+    target = tmp_path / "victim.txt"
+    target.write_text("precious")
+    link = tmp_path / "out.jsonl"
+    link.symlink_to(target)
+    os.lchown(link, 12345, 12345)
+    with pytest.raises(SignlocError, match="owned by another user"):
+        write_text(link, "overwritten")
+    assert target.read_text() == "precious"
+
+
+def test_a_stream_is_never_the_same_path_as_an_input(tmp_path):
+    from signloc.atomic import check_not_input
+
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    check_not_input(fifo, "results", {"--sequence": fifo})  # one tty both ways: fine
+    f = tmp_path / "a.jsonl"
+    f.write_text("x")
+    with pytest.raises(SignlocError, match="same path"):
+        check_not_input(f, "results", {"--sequence": f})
