@@ -434,6 +434,7 @@ def test_a_byte_order_mark_is_read_as_no_content(tmp_path, seq, capsys):
     out = tmp_path / "r.jsonl"
     assert main(["localize", "--sequence", str(bom), "--out", str(out), "--config", str(cfg)]) == 0
     assert len(out.read_text().splitlines()) == 2
+    assert "wrote 2 estimates" in capsys.readouterr().err  # status: stderr, not the output
     cfg.write_bytes(b"\xef\xbb\xbf[filter]\nparticles = -5\n")
     assert main(["localize", "--sequence", str(bom), "--out", str(out), "--config", str(cfg)]) == 2
     _one_line_error(capsys, "c.toml:2", "filter.particles")
