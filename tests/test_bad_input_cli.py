@@ -434,6 +434,7 @@ def test_a_byte_order_mark_is_read_as_no_content(tmp_path, seq, capsys):
     out = tmp_path / "r.jsonl"
     assert main(["localize", "--sequence", str(bom), "--out", str(out), "--config", str(cfg)]) == 0
     assert len(out.read_text().splitlines()) == 2
+    assert "wrote 2 estimates" in capsys.readouterr().err  # status: stderr, not the output
     cfg.write_bytes(b"\xef\xbb\xbf[filter]\nparticles = -5\n")
     assert main(["localize", "--sequence", str(bom), "--out", str(out), "--config", str(cfg)]) == 2
     _one_line_error(capsys, "c.toml:2", "filter.particles")
@@ -446,3 +447,14 @@ def test_simulate_into_a_folder_with_older_sequences_says_so(tmp_path, capsys):
     assert main(["simulate", "--out", str(out), "--n", "1", "--signs", "2", "--seed", "4"]) == 0
     said = capsys.readouterr().out
     assert "also holds 2 other .jsonl file(s)" in said and "seq_001.jsonl" in said, said
+
+
+def test_particles_arg_without_a_bound_in_the_model(monkeypatch):
+    # the cap comes from FilterParams; should it disappear, --particles still parses
+    # (no StopIteration traceback)
+    from signloc.cli.common import particles_arg
+    from signloc.localization.config import FilterParams
+
+    assert particles_arg("100") == 100
+    monkeypatch.setattr(FilterParams.model_fields["particles"], "metadata", [])
+    assert particles_arg("10000000") == 10000000
