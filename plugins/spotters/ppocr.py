@@ -11,7 +11,7 @@ import logging
 import os
 import threading
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -204,7 +204,12 @@ class PPOCRSpotter:
         img = _bgr(image)
         if img is None or not texts:
             return list(texts)
-        return self._reread_taller(img, self._zoom_read(img, texts, panels))
+        zoomed = self._zoom_read(img, texts, panels)
+        # a line the enlarged read gave is read again from the image enlarged as much (the
+        # recogniser's own resize of a few-pixel crop reads it worse than the window did)
+        zoom = [1.0 if any(t is u for u in texts) else max(1.0, self.zoom_to / max(_line_height(t), 1.0))
+                for t in zoomed]
+        return self._reread_taller(img, zoomed, zoom)
 
     def _zoom_read(self, img: np.ndarray, texts: list[TextBox], panels: PanelFinder | None) -> list[TextBox]:
         """`texts` merged with the enlarged reads of `_zoom_windows` (see `refine`)."""
@@ -249,13 +254,14 @@ class PPOCRSpotter:
                 and not any(_rows_of_one_sign(b, t) for t in merged if t is not b)]
         return _reading_order([b for b in merged if all(b is not u for u in lone)])
 
-    def _reread_taller(self, img: np.ndarray, texts: list[TextBox]) -> list[TextBox]:
+    def _reread_taller(self, img: np.ndarray, texts: list[TextBox], zoom: list[float] | None = None) -> list[TextBox]:
         """Doubtful lines (score under ``reread_below``, three letters or more) recognised
         again from crops ``reread_heights`` times their box's height: the detector's box
         of a line in a display face is often its x-height alone, cutting the ascenders and
         descenders that tell the letters apart ("quantum" read "cganfum"). A taller read
         replaces the line's text when it scores ``reread_gain`` better; the box and the
-        first read's score stay."""
+        first read's score stay. `zoom`: how much to enlarge the image around each line
+        before cropping it (1 each by default)."""
         if self.reread_below <= 0 or not self.reread_heights:
             return texts
         from rapidocr.utils.process_img import get_rotate_crop_image
@@ -271,7 +277,7 @@ class PPOCRSpotter:
                 d = up * (k - 1) / 2
                 qq = np.vstack([q[[0, 1]] + d, q[[2, 3]] - d[::-1]])
                 qq[:, 0], qq[:, 1] = qq[:, 0].clip(0, W - 1), qq[:, 1].clip(0, H - 1)
-                crop = get_rotate_crop_image(img, qq)
+                crop = _enlarged_crop(img, qq, zoom[i] if zoom else 1.0, get_rotate_crop_image)
                 if min(crop.shape[:2]) >= 2:
                     crops.append(np.ascontiguousarray(crop))
                     owner.append(i)
@@ -318,9 +324,11 @@ class PPOCRSpotter:
                 if t.score >= self.zoom_anchor_score and sum(c.isalpha() for c in t.text) >= 2]
         seeds = [t for t, h in sure if 0 < h * min(s, 1.0) < self.zoom_below]
         read = [t.bbox for t in texts]
+        # lines read doubtfully: rows of a sign the first read saw but could not make out
+        doubtful = [t for t in texts if t.score < self.zoom_anchor_score and not _tall(t.quad)]
         cands: list[_Window] = []
         for t, h in sure:
-            windows, seed = self._windows_around(img, t, h, s, read, panels)
+            windows, seed = self._windows_around(img, t, h, s, read, panels, doubtful)
             cands += windows
             if seed:
                 seeds.append(t)
@@ -328,7 +336,7 @@ class PPOCRSpotter:
 
     def _windows_around(self, img: np.ndarray, t: TextBox, h: float, s: float,
                         read: list[tuple[float, float, float, float]],
-                        panels: PanelFinder) -> tuple[list[_Window], bool]:
+                        panels: PanelFinder, doubtful: list[TextBox] | None = None) -> tuple[list[_Window], bool]:
         """The windows to read again around one sure line `t` (`h` high; `s`: the
         detector's scale; `read`: the boxes of every line read) — its panel and, for a
         small line, the scene around it — and whether `t` marks small text of a line of good
@@ -362,6 +370,25 @@ class PPOCRSpotter:
             z = min(self.zoom_to / target, self.max_zoom * s)
             # only words the detector sees under zoom_below, as for the lines above
             gain = seed = target * s < self.zoom_below and z / s > 1.25
+        scene_z, scene_gain = z, gain
+        rows = None if panel is None or not small else self._small_rows(panel, t, h, doubtful or [])
+        if rows is not None:
+            # a small line's panel whose smaller rows were read doubtfully, small in the
+            # image itself (even where the detector enlarged them): a tight crop of those
+            # rows, enlarged so that they come out zoom_to high, reads what the whole frame
+            # did not (its detector's thresholds follow the scene)
+            target, block = rows
+            z = self.zoom_to / target  # held by the panel's zoom_side below, not max_zoom
+            gain = z / s > 1.25
+            # the panel is bounded by its colour, which may run on into the scene: read the
+            # block of its rows, one row pitch beyond them (the rows no one read), on the
+            # panel looked for twice as far as the window around the line
+            wide = (int(max(0, cx - 2 * half_w)), int(max(0, cy - 2 * half_h)),
+                    int(min(W, cx + 2 * half_w)), int(min(H, cy + 2 * half_h)))
+            found = panels(img, t.bbox, h, wide) or panel
+            fb = found.box
+            box = (max(fb[0], block[0]), max(fb[1], block[1]), min(fb[2], block[2]), min(fb[3], block[3]))
+            panel = replace(found, box=box) if box[2] > box[0] and box[3] > box[1] else None
         out: list[_Window] = []
         if panel is not None and _box_area(panel.box) > 2.0 * _box_area(t.bbox) and (gain or invert):
             pad = int(np.ceil(0.5 * h))  # arrows sit at a panel's edge
@@ -373,9 +400,25 @@ class PPOCRSpotter:
             plain = gain and zp / s > 1.25 and zp * target >= 0.5 * self.zoom_to
             if plain or invert:
                 out.append(_Window(box, zp if plain else s, panel=True, plain=plain, invert=invert))
-        if small and gain and around[2] - around[0] >= 8 and around[3] - around[1] >= 8:
-            out.append(_Window(around, z, panel=False, plain=True, invert=invert))
+        if small and scene_gain and around[2] - around[0] >= 8 and around[3] - around[1] >= 8:
+            out.append(_Window(around, scene_z, panel=False, plain=True, invert=invert))
         return out, seed
+
+    def _small_rows(self, panel: Any, t: TextBox, h: float,
+                    doubtful: list[TextBox]) -> tuple[float, tuple[int, int, int, int]] | None:
+        """The smallest lines read doubtfully (`doubtful`) on the `panel` of a small line `t`
+        (`h` high), lower than it and than ``zoom_below`` in the image itself: (their
+        height, the block of `t` and those rows grown by one row pitch on each side); None
+        when there are none."""
+        rows = [b for b in _inside(panel.box, doubtful) if 0 < _line_height(b) < min(h, self.zoom_below)]
+        if not rows:
+            return None
+        lines = [t, *rows]
+        cys = np.sort([b.quad[:, 1].mean() for b in lines])
+        pitch = float(np.median(np.diff(cys)))
+        x0, y0 = min(b.bbox[0] for b in lines) - pitch, min(b.bbox[1] for b in lines) - pitch
+        x1, y1 = max(b.bbox[2] for b in lines) + pitch, max(b.bbox[3] for b in lines) + pitch
+        return min(_line_height(b) for b in rows), (int(x0), int(y0), int(np.ceil(x1)), int(np.ceil(y1)))
 
     def _within_budget(self, cands: list[_Window], seeds: list[TextBox]) -> list[_Window]:
         """The windows to read among `cands`: those covering the most small lines (`seeds`)
@@ -454,6 +497,18 @@ def _tall(quad: np.ndarray) -> bool:
     w = max(np.linalg.norm(quad[0] - quad[1]), np.linalg.norm(quad[2] - quad[3]))
     h = max(np.linalg.norm(quad[0] - quad[3]), np.linalg.norm(quad[1] - quad[2]))
     return bool(h >= 1.5 * w)
+
+
+def _enlarged_crop(img: np.ndarray, quad: np.ndarray, f: float, crop_quad: Callable[..., np.ndarray]) -> np.ndarray:
+    """The crop of `quad` (image pixels) from `img` enlarged `f` times (cubic) around it;
+    `crop_quad`: rapidocr's rotated crop."""
+    if f <= 1.0:
+        return crop_quad(img, quad)
+    x0, y0 = np.floor(quad.min(axis=0)).astype(int) - 2
+    x1, y1 = np.ceil(quad.max(axis=0)).astype(int) + 3
+    x0, y0 = max(int(x0), 0), max(int(y0), 0)
+    patch = _resized(np.ascontiguousarray(img[y0:int(y1), x0:int(x1)]), f)
+    return crop_quad(patch, ((quad - np.array([x0, y0], np.float32)) * np.float32(f)).astype(np.float32))
 
 
 def _box_area(box: tuple[float, float, float, float]) -> float:
