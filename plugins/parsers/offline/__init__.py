@@ -245,6 +245,10 @@ class _Text:
     gap: float = field(default=float("inf"))
 
 
+#: A column arrow's least shape confidence.
+SURE_HEAD = 0.5
+
+
 class _Columns:
     """The column layout of a sign's names and arrows: an arrow with no name beside it in
     its row (`beside`) heads a column; it serves the names listed below it, aligned with it
@@ -256,7 +260,10 @@ class _Columns:
                  dividers: list[tuple[float, float]], max_gap: float) -> None:
         self.names, self.own, self.dividers, self.max_gap = names, own, dividers, max_gap
         self.geo = {id(n): _Line(n.members) for n in names}
-        self.arrows = list({id(a): a for n in names for a in own.get(id(n), [])}.values())
+        # only clear shapes head or break a column: a doubtful blob (a blurred word of
+        # another script, a letter's stroke) serves at most the name beside it
+        self.arrows = [a for a in {id(a): a for n in names for a in own.get(id(n), [])}.values()
+                       if a.confidence >= SURE_HEAD]
         self.heads = [a for a in self.arrows if not any(self.beside(a, n) for n in names)]
 
     def height(self, n: _Text) -> float:
