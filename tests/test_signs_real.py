@@ -199,3 +199,18 @@ def test_real_mall_panel_column_chevrons(shared_data):
         for lab, d in want.items():
             if similarity(c.label, lab) >= 0.8:
                 assert top_direction(c) == d, r18.cues
+
+
+def test_real_mall_panel_small_rows_read_enlarged(shared_data):
+    """real_018 (a 130×210 crop of the ROUTE 7 mall panel): the detector already enlarged
+    the photo 4×, yet read its small rows doubtfully ("Gourmet Steet" 0.76) or not at all
+    ("Cinema"). The panel of the sure header, holding those doubtful small rows, gets one
+    tight enlarged read of its rows (issue 8), and the column chevron "›" above gives both
+    names RIGHT; a blurred word of Korean found as a doubtful 'arrow' heads no column."""
+    cfg = load_config(None)
+    cfg.set("text_spotter.threads", 1)
+    pipe = SignPipeline(cfg, None).prepare()
+    cues = pipe.process(shared_data / "signs" / "real_dev" / "real_018.jpg").cues
+    got = {lab: [top_direction(c) for c in cues if similarity(c.label, lab) >= 0.8]
+           for lab in ("Gourmet Street", "Cinema")}
+    assert got == {"Gourmet Street": ["RIGHT"], "Cinema": ["RIGHT"]}, cues
