@@ -193,3 +193,21 @@ def test_the_scene_is_not_read_where_the_panel_held_the_small_text(shared_data):
     texts = [b.text for b in spotter.refine(img, first)]
     assert len(shapes) == 1, shapes  # the panel alone
     assert "Hall A" in texts and any("Devil's Door" in t for t in texts), texts
+
+
+def test_small_rows_of_a_panel_give_its_block_of_rows():
+    """A small sure header's panel holding smaller rows read doubtfully: their height and
+    the block of the header and those rows, one row pitch beyond them; sure rows, rows no
+    smaller than the header and rows off the panel give none."""
+    from signloc_plugins.detectors.panels import Panel
+    from signloc_plugins.spotters.ppocr import PPOCRSpotter
+
+    spotter = PPOCRSpotter(threads=1)
+    head = _line(40, 20, 80, 34, "ROUTE 7", 1.0)  # 14 px
+    rows = [_line(30, 60, 70, 69, "Safecubiy", 0.55), _line(60, 86, 96, 95, "Gourmet Steet", 0.76)]
+    panel = Panel((20, 10, 110, 160), None)
+    height, block = spotter._small_rows(panel, head, 14.0, rows)
+    # the pitch: the median gap between the lines' centres (37.5, 26 px)
+    assert height == pytest.approx(9.0) and block == (-1, -11, 128, 127), block
+    assert spotter._small_rows(panel, head, 14.0, [_line(30, 60, 90, 80, "Cinema", 0.6)]) is None
+    assert spotter._small_rows(Panel((200, 200, 300, 300), None), head, 14.0, rows) is None
