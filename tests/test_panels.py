@@ -1,4 +1,4 @@
-"""The sign panel behind a text line (`signloc_plugins.detectors.panels`), the one colour
+"""The sign panel behind a text line (`signloc.signs.panels`), the one colour
 rule it shares with the text-cluster detector, and the detector's joins at scale."""
 
 from __future__ import annotations
@@ -18,8 +18,9 @@ def test_the_detectors_colour_rule_is_the_panel_reads():
     """One rule: the detector's `color_tol` / `max_color_dist` decide what its own panels
     and the panel behind a line are; with no tolerance at all there is no panel."""
     import cv2
-    from signloc_plugins.detectors.panels import ColourRule
     from signloc_plugins.detectors.text_cluster import TextClusterDetector
+
+    from signloc.signs.panels import ColourRule
 
     img = np.full((300, 400, 3), (200, 210, 205), np.uint8)
     cv2.rectangle(img, (50, 40), (330, 220), (40, 30, 30), -1)
@@ -78,7 +79,7 @@ def test_unread_rows_of_a_wall_directory():
     """`_row_height` finds the glyph height of the smallest unread row among thousands of
     glyphs (a wall directory), rows of three or more glyphs only (two glyphs are no word),
     and none under 3 px or near the read line's own height."""
-    from signloc_plugins.detectors.panels import _row_height
+    from signloc.signs.panels import _row_height
 
     ink = _directory_ink(rows=60, per_row=120, glyph_h=8, pitch=20)
     ink[-8:-2, 5:9] = 1  # a lone 6 px blob: no row
@@ -191,9 +192,8 @@ def test_bad_reread_heights_in_a_config_name_file_and_line(tmp_path):
 def test_negative_colour_distances_are_refused(tmp_path):
     """A negative `max_color_dist` would silently find no panel at all: the config names
     the line, and the colour rule itself refuses it."""
-    from signloc_plugins.detectors.panels import ColourRule
-
     from signloc.errors import SignlocError
+    from signloc.signs.panels import ColourRule
 
     cfg = tmp_path / "c.toml"
     cfg.write_text('[sign_detector]\nplugin = "text-cluster"\nmax_color_dist = -5\n')
@@ -232,8 +232,9 @@ def test_small_rows_of_a_panel_give_its_block_of_rows():
     """A small sure header's panel holding smaller rows read doubtfully: their height and
     the block of the header and those rows, one row pitch beyond them; sure rows, rows no
     smaller than the header and rows off the panel give none."""
-    from signloc_plugins.detectors.panels import Panel
     from signloc_plugins.spotters.ppocr import PPOCRSpotter
+
+    from signloc.signs.panels import Panel
 
     spotter = PPOCRSpotter(threads=1)
     head = _line(40, 20, 80, 34, "ROUTE 7", 1.0)  # 14 px

@@ -183,7 +183,8 @@ def test_panel_around_a_line_and_its_unread_words():
     """`panel_around`: the box of the panel behind a line, and the height of a small word
     on it that no read line covers; none for a line on a photo's texture."""
     import cv2
-    from signloc_plugins.detectors.panels import panel_around
+
+    from signloc.signs.panels import panel_around
 
     img = np.full((300, 400, 3), (200, 210, 205), np.uint8)
     cv2.rectangle(img, (50, 40), (330, 220), (40, 30, 30), -1)
@@ -216,7 +217,7 @@ def test_a_line_cut_by_the_window_is_no_better_read():
 
 def test_panel_around_odd_windows_give_no_panel():
     """A grey image, or a window much narrower than the line is high: no panel, no error."""
-    from signloc_plugins.detectors.panels import panel_around
+    from signloc.signs.panels import panel_around
 
     grey = np.full((200, 300), 200, np.uint8)
     assert panel_around(grey, (50, 50, 150, 80), 30.0, (0, 0, 300, 200)) is None

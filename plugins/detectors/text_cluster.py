@@ -16,10 +16,10 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from signloc_plugins.detectors.panels import ColourRule, Panel, panel_around
 
 from signloc import hookimpl
 from signloc.plugin_params import Field, PluginParams
+from signloc.signs.panels import ColourRule, Panel, panel_around
 from signloc.types import SignRegion, TextBox
 
 

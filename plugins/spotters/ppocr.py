@@ -19,11 +19,12 @@ import numpy as np
 
 from signloc import hookimpl
 from signloc.plugin_params import ConfigPath, Field, PluginParams
+from signloc.signs.panels import Panel
 from signloc.types import TextBox
 
 #: Finds the sign panel behind a text line: (image, line box, text height, window, boxes
-#: read or None) -> a panel (`signloc_plugins.detectors.panels.Panel`) or None.
-PanelFinder = Callable[..., Any]
+#: read or None) -> a panel (`signloc.signs.panels.Panel`) or None.
+PanelFinder = Callable[..., "Panel | None"]
 
 
 class PPOCRSpotter:
@@ -47,7 +48,7 @@ class PPOCRSpotter:
 
     The enlarged second read (`refine`, which the sign pipeline calls on frames it keeps):
     around a line read surely (score ≥ ``zoom_anchor_score``) that the detector saw under
-    ``zoom_below`` pixels high, its sign panel (`signloc_plugins.detectors.panels`) and a
+    ``zoom_below`` pixels high, its sign panel (`signloc.signs.panels`) and a
     window of ``zoom_context`` line heights of scene are read again enlarged so that the
     line comes out ``zoom_to`` high (at most ``max_zoom`` times the detector's scale, at
     most ``zoom_side`` pixels a side); around a sure line of good size whose panel carries
@@ -200,7 +201,7 @@ class PPOCRSpotter:
         panel that was read, or (a window of scene) when they are rows of a sign with other
         lines. `panels`: how to find the sign panel behind a line (the sign detector's
         `panel_around`, so that its colour rule holds here too; by default
-        `signloc_plugins.detectors.panels.panel_around`)."""
+        `signloc.signs.panels.panel_around`)."""
         img = _bgr(image)
         if img is None or not texts:
             return list(texts)
@@ -317,7 +318,7 @@ class PPOCRSpotter:
         `panel_around`; `panels.panel_around` by default) is read first, then the scene
         around the line (`_windows_around`); `_within_budget` chooses among them."""
         if panels is None:
-            from signloc_plugins.detectors.panels import panel_around
+            from signloc.signs.panels import panel_around
 
             panels = panel_around
         s = self._det_scale(img.shape)
@@ -375,7 +376,7 @@ class PPOCRSpotter:
             gain = seed = target * s < self.zoom_below and z / s > 1.25
         scene_z, scene_gain = z, gain
         rows = None if panel is None or not small else self._small_rows(panel, t, h, doubtful or [])
-        if rows is not None:
+        if rows is not None and panel is not None:
             # a small line's panel whose smaller rows were read doubtfully, small in the
             # image itself (even where the detector enlarged them): a tight crop of those
             # rows, enlarged so that they come out zoom_to high, reads what the whole frame
