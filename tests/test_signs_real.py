@@ -65,7 +65,8 @@ def test_real_photos_without_a_map(shared_data):
     dropped) 0.67 / 0.52 / 0.50; now (small text read again enlarged, a plaque inside a
     facade's region a sign of its own) 0.68 / 0.55 / 0.50; now (a sign's panel read again
     enlarged, rows of one panel one sign) 0.74 / 0.60 / 0.55; now (column arrows, thin
-    chevrons) 0.74 / 0.62 / 0.55. The floor sits a little under
+    chevrons) 0.74 / 0.62 / 0.55; now (doubtful lines re-read from taller crops, a panel's
+    doubtful small rows read enlarged) 0.78 / 0.69 / 0.59. The floor sits a little under
     today's figures. Then the real cases, and no frame holds a name twice, a notice or a
     doubtful read."""
     signs = shared_data / "signs"
@@ -75,8 +76,8 @@ def test_real_photos_without_a_map(shared_data):
     ev, runs = evaluate_folders(pipe, [(signs / "real_dev", signs / "real_dev" / "annotations.jsonl"),
                                        (signs / "easyocr_examples", signs / "easyocr_examples" / "annotations.json")])
     assert len(ev.scores) == 22 and not ev.failed
-    assert ev.cue_precision >= 0.70, ev.table()
-    assert ev.cue_recall >= 0.61, ev.table()
+    assert ev.cue_precision >= 0.72, ev.table()
+    assert ev.cue_recall >= 0.66, ev.table()
     assert ev.sign_accuracy >= 0.45, ev.table()
     assert ev.error_kinds["spurious"] <= 5, ev.table()
     for image, want in REAL_CASES.items():
@@ -185,10 +186,9 @@ def test_real_mall_panel_column_chevrons(shared_data):
     """The ROUTE 7 mall panel (real_015, a small part of the photo): its thin "‹" / "›"
     are found as arrows, and "Gourmet Street", listed under the "›" on the right, two
     line heights below it, takes RIGHT from it (issue 8: a name with no arrow in its row
-    was no cue). On the 130×210 crop of it (real_018) the OCR does not read the names
-    well enough for a cue today ("Gourmet Steet" 0.76, under the parser's line score; the
-    other names garbled): the OCR must still find the panel's lines, and any cue it gives
-    is one of the panel's names with its direction, never a wrong one or a stray."""
+    was no cue). On the 130×210 crop of it (real_018) the OCR must still find the panel's
+    lines, and any cue it gives is one of the panel's names with its direction, never a
+    wrong one or a stray (which names it reads is the next test's)."""
     cfg = load_config(None)
     cfg.set("text_spotter.threads", 1)
     pipe = SignPipeline(cfg, None).prepare()
