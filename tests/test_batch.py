@@ -240,7 +240,10 @@ def test_interrupted_run_resumes_to_the_same_file(serial_parse, images, tmp_path
     out = tmp_path / "r.jsonl"
     cmd = [sys.executable, "-m", "signloc", "parse-signs", str(images), "--out", str(out),
            "--graph", "campus"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    # a SIGINT ignored by the test process would be inherited (Python then installs no
+    # KeyboardInterrupt handler): the child gets the default, whatever ran before
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
         if out.exists() and out.read_text().count("\n") >= 2:
