@@ -154,11 +154,7 @@ def find_lift_boxes(rgb: np.ndarray, ink: np.ndarray, px_per_m: float,
     along = (cv2.dilate(dark, np.ones((3, 1), np.uint8)), cv2.dilate(dark, np.ones((1, 3), np.uint8)))
     found = _best_boxes(dark, darkd, along, _cross_centres(dark, darkd, px_per_m), px_per_m,
                         min_side_m, max_side_m)
-    boxes: list[LiftBox] = []
-    for _, b in sorted(found, key=lambda r: -r[0]):
-        if not overlaps(b, boxes):
-            boxes.append(b)
-    return boxes
+    return add_new_boxes([], [b for _, b in sorted(found, key=lambda r: -r[0])])
 
 
 def overlaps(b: LiftBox, boxes: list[LiftBox]) -> bool:
