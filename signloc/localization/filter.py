@@ -264,17 +264,17 @@ class ParticleFilter:
         # posterior. Only from a converged belief: a spread one already holds the sign-only
         # posterior (from a uniform one it is the same), and mixing it in again adds only
         # sampling noise; below the standing reciprocal share it calls for no resampling
-        m_moved = (int(round(moved * n))
-                   if self.converged and moved >= float(self.p["reciprocal_share"]) else 0)
+        inject = (self.converged and moved >= float(self.p["reciprocal_share"])
+                  and round(moved * n) > 0)
         if (info.ess < float(self.p["resample_ess"]) * n or fit < float(self.p["resample_fit"])
-                or lost or m_moved):
+                or lost or inject):
             share = reciprocal_share(fit, float(self.p["reciprocal_share"]),
                                      float(self.p["reciprocal_max_share"]), float(self.p["resample_fit"]))
             if lost:
                 share = float(self.p["reciprocal_max_share"])
             m = int(round(share * n))
-            if m_moved:  # the Bayes mixture: a share `moved` of what the reciprocal draw leaves
-                m_moved = int(round(moved * (n - m)))
+            # the Bayes mixture: a share `moved` of what the reciprocal draw leaves
+            m_moved = int(round(moved * (n - m))) if inject else 0
             rec = reciprocal_draw(clik, m, float(self.p["reciprocal_relative"]), self.rng)
             if m_moved:
                 rec = np.concatenate([rec, reciprocal_draw(clik, m_moved, 0.0, self.rng)])
